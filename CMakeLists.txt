@@ -1,0 +1,83 @@
+cmake_minimum_required(VERSION 3.16)
+project(feeler VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(BUILD_SHARED_LIBS "Build feeler as a shared library" ON)
+option(FEELER_BUILD_TESTS "Build the test suite" ON)
+option(FEELER_BUILD_BENCHMARKS "Build the benchmarks" ON)
+option(FEELER_BUILD_EXAMPLES "Build the examples" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+include(FeelerHelpers)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(yaml-cpp REQUIRED)
+find_package(CLI11 QUIET)
+find_package(Ceres 2.0 REQUIRED)
+
+# ---------------------------------------------------------------- library
+# One library; every module is a folder of src/ (see README, "Layout"). Heavy
+# third-party headers (Ceres, PCL, OctoMap, yaml-cpp) stay inside src/.
+file(GLOB_RECURSE FEELER_SOURCES CONFIGURE_DEPENDS
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
+list(FILTER FEELER_SOURCES EXCLUDE REGEX ".*/src/cli/.*")
+
+add_library(feeler ${FEELER_SOURCES})
+add_library(feeler::feeler ALIAS feeler)
+target_include_directories(feeler PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_include_directories(feeler PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(feeler
+  PUBLIC Eigen3::Eigen
+  PRIVATE yaml-cpp Ceres::ceres)
+target_compile_options(feeler PRIVATE -Wall -Wextra)
+set_target_properties(feeler PROPERTIES
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+target_compile_definitions(feeler PRIVATE
+  FEELER_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+
+# ---------------------------------------------------------------- CLI
+add_executable(feeler_cli src/cli/feeler_main.cc)
+set_target_properties(feeler_cli PROPERTIES OUTPUT_NAME feeler)
+target_link_libraries(feeler_cli PRIVATE feeler::feeler)
+if(TARGET CLI11::CLI11)
+  target_link_libraries(feeler_cli PRIVATE CLI11::CLI11)
+endif()
+
+# ---------------------------------------------------------------- install
+install(TARGETS feeler feeler_cli EXPORT feelerTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/feeler DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY data/config DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler)
+install(EXPORT feelerTargets NAMESPACE feeler::
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/feeler)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/feelerConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/feelerConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/feeler)
+write_basic_package_version_file(
+  ${CMAKE_CURRENT_BINARY_DIR}/feelerConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/feelerConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/feelerConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/feeler)
+
+# ---------------------------------------------------------------- tests
+if(FEELER_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(test)
+endif()
+if(FEELER_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

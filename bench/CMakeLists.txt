@@ -1,0 +1,6 @@
+find_package(benchmark REQUIRED)
+file(GLOB FEELER_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cc)
+add_executable(feeler_bench ${FEELER_BENCH_SOURCES})
+target_link_libraries(feeler_bench PRIVATE feeler::feeler benchmark::benchmark
+                                            benchmark::benchmark_main)
+target_compile_definitions(feeler_bench PRIVATE FEELER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

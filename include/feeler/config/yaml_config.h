@@ -1,0 +1,38 @@
+// YAML loading and writing of configuration structs.
+//
+// The loader is strict: an unknown key, a value of the wrong type or a value out
+// of its range is an error whose message names the file, the key (dotted path)
+// and the reason, for example
+//   bluerov2_antenna.yaml: rod.length_m: must be > 0, got -0.4
+// Keys that the file leaves out keep their in-class defaults.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "feeler/config/system_config.h"
+
+namespace feeler::config {
+
+/// Loads `path` into `*config`, starting from the values already in it. Returns
+/// false and sets `*error` (one line) on any problem; `*config` is then unspecified.
+bool LoadSystemConfig(const std::string& path, SystemConfig* config, std::string* error);
+
+/// Same, from YAML text; `source_name` stands for the file name in messages.
+bool ParseSystemConfig(const std::string& yaml_text, const std::string& source_name,
+                       SystemConfig* config, std::string* error);
+
+/// Applies `key=value` overrides (dotted keys, YAML values: `rod.length_m=0.5`,
+/// `model.large_deflection.enabled=false`, `sensors.ft.noise_std=[0,0,0,0,0,0]`),
+/// then validates. Messages name the override.
+bool ApplyOverrides(const std::vector<std::string>& assignments, SystemConfig* config,
+                    std::string* error);
+
+/// The config as YAML text, every field written (round-trips through the loader).
+std::string SystemConfigToYaml(const SystemConfig& config);
+
+/// The shipped default config file, data/config/bluerov2_antenna.yaml, located
+/// next to the installed or source data directory; empty if not found.
+std::string DefaultConfigPath();
+
+}  // namespace feeler::config

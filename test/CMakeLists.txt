@@ -1,0 +1,15 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# All unit tests in one executable: a single link on 2 cores. Each module adds
+# its files under test/<module>/.
+file(GLOB_RECURSE FEELER_UNIT_TESTS CONFIGURE_DEPENDS
+     ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+feeler_test(feeler_tests ${FEELER_UNIT_TESTS})
+
+add_test(NAME cli_decode
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})
+add_test(NAME find_package_consumer
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.sh ${PROJECT_BINARY_DIR}
+          ${PROJECT_SOURCE_DIR})
