@@ -11,6 +11,7 @@ rod:                     # carbon-fibre rod (measured)
   second_moment_m4: 7.85e-13   # documented value (pi d^4/64 would give 7.39e-13)
   drag_coefficient: 1.2        # cylinder in cross-flow
   added_mass_coefficient: 1.0  # cylinder: rho pi d^2/4 per metre
+  damping_ratio: 0.01          # structural damping of every bending mode
 
 tip:                     # tip sphere
   radius_m: 0.004        # not documented; configurable
@@ -43,7 +44,7 @@ rov:                     # planar Fossen model, Fossen's signs (SYSTEM.md §8)
     - [ 0.0,     0.0,     0.0,     0.0,    -1.0,   -1.0  ]
     - [ 0.0,     0.0,     0.0,     0.0,     0.115, -0.115]
     - [ 0.0,     0.0,     0.0,     0.0,     0.0,    0.0  ]
-    - [-0.1773, -0.1773, -0.1773, -0.1773,  0.0,    0.0  ]
+    - [-0.1773,  0.1773, -0.1773,  0.1773,  0.0,    0.0  ]   # yaw signs alternate (see README)
   max_thrust_n: 40.0
   depth_time_constant_s: 1.0
 
@@ -77,6 +78,7 @@ sensors:
     noise_std: [0.005, 0.005, 0.01, 0.001, 0.001, 0.001]   # datasheet resolution
     range: [20, 20, 60, 1, 1, 1]
     rate_hz: 77.0
+    latency_s: 0.010     # frame stamp minus sampling instant
   mocap:
     rate_hz: 100.0
     noise_std_m: 0.001

@@ -96,7 +96,7 @@ struct RovConfig {
        0, 0, 0, 0, -1, -1,                                                     //
        0, 0, 0, 0, 0.115, -0.115,                                              //
        0, 0, 0, 0, 0, 0,                                                       //
-       -0.1773, -0.1773, -0.1773, -0.1773, 0, 0)
+       -0.1773, 0.1773, -0.1773, 0.1773, 0, 0)
           .finished();
   double max_thrust_n = 40.0;          ///< Per thruster (T200 at 16 V, forward).
   double depth_time_constant_s = 1.0;  ///< Regulated depth loop, first order.
@@ -174,6 +174,9 @@ struct FtSensorConfig {
   Eigen::Matrix<double, 6, 1> range =
       (Eigen::Matrix<double, 6, 1>() << 20, 20, 60, 1, 1, 1).finished();
   double rate_hz = 77.0;  ///< Nominal frame rate; the real rate jitters.
+  /// Stamp − sampling instant of a frame (transport through the boards); the
+  /// alignment subtracts it.
+  double latency_s = 0.010;
   /// The ADC's input range (LTC1859, ±10 V with margin): a channel field whose
   /// volts lie outside ±adc_range_v cannot come from the converter.
   double adc_range_v = 10.24;
@@ -192,6 +195,7 @@ struct FtSensorConfig {
     a->Visit("noise_std", &noise_std, NonNegative());
     a->Visit("range", &range, Positive());
     a->Visit("rate_hz", &rate_hz, Positive());
+    a->Visit("latency_s", &latency_s, NonNegative());
   }
 };
 

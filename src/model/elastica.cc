@@ -1,0 +1,243 @@
+#include "feeler/model/elastica.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+namespace feeler::model {
+namespace {
+
+// Always-on check for programmer errors.
+#define FEELER_MODEL_CHECK(cond, msg)                                                  \
+  do {                                                                                 \
+    if (!(cond)) {                                                                     \
+      std::fprintf(stderr, "%s:%d: check failed: %s: %s\n", __FILE__, __LINE__, #cond, \
+                   msg);                                                               \
+      std::abort();                                                                    \
+    }                                                                                  \
+  } while (0)
+
+struct Shot {
+  double phi, kappa, x, y;
+};
+
+// Integrates the dimensionless elastica (s in [0, 1], unit EI and L, load
+// (fx, fy) = F L²/EI) from the clamp with initial curvature kappa0.
+Shot Integrate(double kappa0, double fx, double fy, int steps) {
+  const double h = 1.0 / steps;
+  Shot s{0.0, kappa0, 0.0, 0.0};
+  auto deriv = [fx, fy](const Shot& q) {
+    return Shot{q.kappa, std::sin(q.phi) * fx - std::cos(q.phi) * fy, std::cos(q.phi),
+                std::sin(q.phi)};
+  };
+  auto add = [](const Shot& a, const Shot& b, double k) {
+    return Shot{a.phi + k * b.phi, a.kappa + k * b.kappa, a.x + k * b.x, a.y + k * b.y};
+  };
+  for (int i = 0; i < steps; ++i) {
+    const Shot k1 = deriv(s);
+    const Shot k2 = deriv(add(s, k1, h / 2));
+    const Shot k3 = deriv(add(s, k2, h / 2));
+    const Shot k4 = deriv(add(s, k3, h));
+    s.phi += h / 6 * (k1.phi + 2 * k2.phi + 2 * k3.phi + k4.phi);
+    s.kappa += h / 6 * (k1.kappa + 2 * k2.kappa + 2 * k3.kappa + k4.kappa);
+    s.x += h / 6 * (k1.x + 2 * k2.x + 2 * k3.x + k4.x);
+    s.y += h / 6 * (k1.y + 2 * k2.y + 2 * k3.y + k4.y);
+  }
+  return s;
+}
+
+}  // namespace
+
+bool ElasticaOptions::IsValid(std::string* error) const {
+  std::string e;
+  if (steps < 10)
+    e = "elastica.steps: must be >= 10";
+  else if (!(tolerance > 0))
+    e = "elastica.tolerance: must be > 0";
+  else if (max_iterations < 1)
+    e = "elastica.max_iterations: must be >= 1";
+  if (error) *error = e;
+  return e.empty();
+}
+
+ElasticaSolution SolveElastica(double EI, double length, double force, double direction,
+                               const ElasticaOptions& options) {
+  FEELER_MODEL_CHECK(EI > 0 && length > 0, "EI and length must be > 0");
+  FEELER_MODEL_CHECK(options.IsValid(nullptr), "invalid ElasticaOptions");
+  const double k = force * length * length / EI;  // dimensionless load
+  const double fx = k * std::cos(direction);
+  const double fy = k * std::sin(direction);
+  ElasticaSolution out;
+  out.force = force;
+  // Residual: tip curvature (must vanish). Secant from the linear guess, with
+  // a bracket kept for a bisection fallback.
+  auto residual = [&](double kappa0) {
+    return Integrate(kappa0, fx, fy, options.steps).kappa;
+  };
+  double k0 = fy;  // small deflection: M(0) = L F_y
+  double k1 = fy * 1.05 + 1e-3;
+  double r0 = residual(k0);
+  double r1 = residual(k1);
+  double lo = 0, hi = 0, rlo = 0, rhi = 0;
+  bool bracketed = false;
+  auto update_bracket = [&](double kk, double rr) {
+    if (!bracketed) return;
+    if ((rr < 0) == (rlo < 0)) {
+      lo = kk;
+      rlo = rr;
+    } else {
+      hi = kk;
+      rhi = rr;
+    }
+  };
+  if ((r0 < 0) != (r1 < 0)) {
+    bracketed = true;
+    lo = k0;
+    rlo = r0;
+    hi = k1;
+    rhi = r1;
+  }
+  int it = 0;
+  for (; it < options.max_iterations; ++it) {
+    if (std::abs(r1) < options.tolerance) break;
+    double next;
+    if (r1 != r0) {
+      next = k1 - r1 * (k1 - k0) / (r1 - r0);
+    } else {
+      next = k1 + 1e-3;
+    }
+    if (bracketed && !(next > std::min(lo, hi) && next < std::max(lo, hi))) {
+      next = 0.5 * (lo + hi);
+    }
+    const double rn = residual(next);
+    if (!bracketed && (rn < 0) != (r1 < 0)) {
+      bracketed = true;
+      lo = k1;
+      rlo = r1;
+      hi = next;
+      rhi = rn;
+    } else {
+      update_bracket(next, rn);
+    }
+    k0 = k1;
+    r0 = r1;
+    k1 = next;
+    r1 = rn;
+    if (!std::isfinite(k1)) break;
+  }
+  (void)rhi;
+  const Shot s = Integrate(k1, fx, fy, options.steps);
+  out.iterations = it;
+  out.converged = std::isfinite(s.kappa) && std::abs(s.kappa) < options.tolerance * 10;
+  out.p_AT = Eigen::Vector2d(s.x, s.y) * length;
+  out.chord_angle = std::atan2(s.y, s.x);
+  out.chord_length = out.p_AT.norm();
+  out.tip_slope = s.phi;
+  out.base_moment = k1 * EI / length;
+  return out;
+}
+
+ElasticaSolution SolveElasticaForChordAngle(double EI, double length, double psi,
+                                            double direction,
+                                            const ElasticaOptions& options) {
+  FEELER_MODEL_CHECK(EI > 0 && length > 0, "EI and length must be > 0");
+  if (psi == 0.0) return SolveElastica(EI, length, 0.0, direction, options);
+  // Signed load; the linear estimate F ≈ 3 EI ψ / (L² sin(direction)) sets the
+  // scale. Bracket the chord-angle error in the load, then bisect.
+  const double sd = std::sin(direction);
+  double scale = 3.0 * EI * std::abs(psi) / (length * length);
+  double sign = (sd * psi >= 0) ? 1.0 : -1.0;
+  if (std::abs(sd) > 1e-3) scale /= std::abs(sd);
+  auto err = [&](double f, ElasticaSolution* sol) {
+    *sol = SolveElastica(EI, length, f, direction, options);
+    return sol->chord_angle - psi;
+  };
+  ElasticaSolution sol;
+  double lo = 0.0, hi = sign * scale;
+  double elo = -psi;
+  double ehi = err(hi, &sol);
+  int expand = 0;
+  while ((ehi < 0) == (elo < 0) && expand < 60) {
+    lo = hi;
+    elo = ehi;
+    hi *= 1.5;
+    ehi = err(hi, &sol);
+    ++expand;
+    if (!sol.converged) break;
+  }
+  if ((ehi < 0) == (elo < 0) || !sol.converged) {
+    sol.converged = false;
+    return sol;
+  }
+  for (int i = 0; i < 200; ++i) {
+    // Regula falsi (Illinois) converges much faster than bisection here.
+    const double mid = (lo * ehi - hi * elo) / (ehi - elo);
+    const double em = err(mid, &sol);
+    if (std::abs(em) < 1e-14 || !sol.converged) break;
+    if ((em < 0) == (ehi < 0)) {
+      hi = mid;
+      ehi = em;
+      elo *= 0.5;
+    } else {
+      lo = mid;
+      elo = em;
+      ehi *= 0.5;
+    }
+  }
+  sol.converged = sol.converged && std::abs(sol.chord_angle - psi) < 1e-10;
+  return sol;
+}
+
+ElasticaTable::ElasticaTable(double max_psi, int intervals)
+    : max_psi_(max_psi), step_(max_psi / intervals) {
+  FEELER_MODEL_CHECK(max_psi > 0 && max_psi <= 1.2, "max_psi must be in (0, 1.2]");
+  FEELER_MODEL_CHECK(intervals >= 8, "intervals must be >= 8");
+  chord_ratio_.assign(intervals + 1, 1.0);
+  moment_ratio_.assign(intervals + 1, 0.0);
+  // Sweep the dimensionless perpendicular load finely and resample on the ψ
+  // grid (the chord angle increases monotonically with the load).
+  std::vector<double> psi_s{0.0}, chord_s{1.0}, moment_s{0.0};
+  double k = 0.0;
+  const double dk = 2.4 * step_;  // Δψ ≈ 0.8 step_ at small loads, less beyond
+  ElasticaOptions opt;
+  opt.steps = 200;  // RK4: tip error ~1e-11 L, far below the interpolation error
+  while (psi_s.back() < max_psi + step_) {
+    k += dk;
+    const ElasticaSolution s = SolveElastica(1.0, 1.0, k, M_PI / 2, opt);
+    FEELER_MODEL_CHECK(s.converged && s.chord_angle > psi_s.back(),
+                       "elastica sweep failed");
+    psi_s.push_back(s.chord_angle);
+    chord_s.push_back(s.chord_length);
+    moment_s.push_back(s.base_moment);
+  }
+  size_t j = 0;
+  for (int i = 0; i <= intervals; ++i) {
+    const double p = i * step_;
+    while (j + 2 < psi_s.size() && psi_s[j + 1] < p) ++j;
+    const double t = (p - psi_s[j]) / (psi_s[j + 1] - psi_s[j]);
+    chord_ratio_[i] = chord_s[j] + t * (chord_s[j + 1] - chord_s[j]);
+    moment_ratio_[i] = moment_s[j] + t * (moment_s[j + 1] - moment_s[j]);
+  }
+}
+
+double ElasticaTable::Interpolate(const std::vector<double>& table,
+                                  double abs_psi) const {
+  const double u = std::min(abs_psi, max_psi_) / step_;
+  const int n = static_cast<int>(table.size()) - 1;
+  int i = static_cast<int>(u);
+  if (i >= n) i = n - 1;
+  const double t = u - i;
+  return table[i] + t * (table[i + 1] - table[i]);
+}
+
+double ElasticaTable::ChordLengthRatio(double psi) const {
+  return Interpolate(chord_ratio_, std::abs(psi));
+}
+
+double ElasticaTable::MomentRatio(double psi) const {
+  const double m = Interpolate(moment_ratio_, std::abs(psi));
+  return psi < 0 ? -m : m;
+}
+
+}  // namespace feeler::model

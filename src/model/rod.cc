@@ -1,0 +1,94 @@
+#include "feeler/model/rod.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+
+#include "feeler/model/elastica.h"
+#include "feeler/model/kinematics.h"
+
+namespace feeler::model {
+
+RodMassProperties ComputeRodMass(const config::RodConfig& rod,
+                                 const config::TipConfig& tip,
+                                 const config::ModelEffects& effects,
+                                 double fluid_density_kg_m3) {
+  RodMassProperties m;
+  m.rod_mass_kg = rod.mass_kg;
+  m.sphere_mass_kg = tip.mass_kg;
+  if (effects.added_mass.enabled) {
+    const double d = rod.diameter_m;
+    m.rod_added_mass_kg = fluid_density_kg_m3 * rod.added_mass_coefficient * M_PI * d *
+                          d / 4.0 * rod.length_m;
+    const double r = tip.radius_m;
+    m.sphere_added_mass_kg =
+        tip.added_mass_coefficient * fluid_density_kg_m3 * 4.0 / 3.0 * M_PI * r * r * r;
+  }
+  m.lumped_mass_kg = m.sphere_mass_kg + m.sphere_added_mass_kg +
+                     33.0 / 140.0 * (m.rod_mass_kg + m.rod_added_mass_kg);
+  m.mass_per_length_kg_m = (m.rod_mass_kg + m.rod_added_mass_kg) / rod.length_m;
+  m.tip_mass_kg = m.sphere_mass_kg + m.sphere_added_mass_kg;
+  return m;
+}
+
+double EffectiveEI(const config::RodConfig& rod, const config::ModelEffects& effects) {
+  return rod.EI() *
+         (effects.stiffness_scale.enabled ? effects.stiffness_scale.value : 1.0);
+}
+
+const ElasticaTable& SharedElasticaTable() {
+  static const ElasticaTable table(0.8, 640);
+  return table;
+}
+
+RodStatics::RodStatics(const config::RodConfig& rod, const config::TipConfig& tip,
+                       const config::ModelEffects& effects, const Options& options)
+    : length_m_(rod.length_m),
+      EI_(EffectiveEI(rod, effects)),
+      tip_radius_m_(effects.tip_sphere_radius.enabled ? tip.radius_m : 0.0),
+      large_deflection_(effects.large_deflection.enabled),
+      options_(options),
+      table_(&SharedElasticaTable()) {
+  std::string error;
+  if (!rod.IsValid(&error) || !(EI_ > 0)) {
+    std::fprintf(stderr, "RodStatics: invalid rod config: %s\n", error.c_str());
+    std::abort();
+  }
+}
+
+double RodStatics::MomentFromDeflection(double psi) const {
+  if (large_deflection_ &&
+      options_.large_deflection_model == LargeDeflectionModel::kElastica) {
+    return table_->MomentRatio(psi) * EI_ / length_m_;
+  }
+  return stiffness() * psi;
+}
+
+double RodStatics::ContactMoment(double delta_theta, double contact_distance) const {
+  if (!(contact_distance > 0)) return std::numeric_limits<double>::quiet_NaN();
+  return 3.0 * EI_ * delta_theta / contact_distance;
+}
+
+double RodStatics::ContactDistanceFromSlope(double moment_slope) const {
+  if (!(moment_slope > 0)) return std::numeric_limits<double>::quiet_NaN();
+  return 3.0 * EI_ / moment_slope;
+}
+
+Eigen::Vector3d RodStatics::TipPositionInA(double psi) const {
+  if (large_deflection_ &&
+      options_.large_deflection_model == LargeDeflectionModel::kElastica) {
+    const double l = table_->ChordLengthRatio(psi) * length_m_;
+    return Eigen::Vector3d(l * std::cos(psi), l * std::sin(psi), 0.0);
+  }
+  return model::TipPositionInA(psi, length_m_, large_deflection_);
+}
+
+Eigen::Vector3d RodStatics::WallPoint(const Eigen::Vector3d& p_WT,
+                                      const Eigen::Vector3d& n_W) const {
+  const double n = n_W.norm();
+  if (!(n > 0)) return p_WT;
+  return p_WT - tip_radius_m_ * n_W / n;
+}
+
+}  // namespace feeler::model
