@@ -9,10 +9,10 @@ fail() { echo "FAIL: $*"; exit 1; }
 
 "$feeler" decode "$source_dir/data/logs/sample" -o "$scratch/out.csv" >"$scratch/log" 2>&1 ||
   fail "decode of the sample log exited $?: $(cat "$scratch/log")"
-grep -q "decoded 770" "$scratch/log" || fail "summary: $(cat "$scratch/log")"
+grep -q "decoded 773" "$scratch/log" || fail "summary: $(cat "$scratch/log")"
 [ "$(head -1 "$scratch/out.csv")" = "stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset" ] ||
   fail "header"
-[ "$(wc -l <"$scratch/out.csv")" = 771 ] || fail "row count"
+[ "$(wc -l <"$scratch/out.csv")" = 774 ] || fail "row count"
 
 # Missing directory: exit 2, one line.
 "$feeler" decode "$scratch/none" -o "$scratch/x.csv" 2>"$scratch/err"

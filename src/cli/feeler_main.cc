@@ -11,6 +11,8 @@
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
 #include "feeler/pipeline/progress.h"
+#include "feeler/sim/scenario.h"
+#include "feeler/sim/simulator.h"
 
 namespace {
 
@@ -51,6 +53,32 @@ int RunDecode(const std::string& log_dir, const std::string& output,
   return 0;
 }
 
+int RunSimulate(const std::string& scenario_path, const std::string& output, int seed,
+                double duration, std::vector<std::string> overrides) {
+  using namespace feeler;
+  if (seed >= 0) overrides.push_back("seed=" + std::to_string(seed));
+  if (duration > 0) overrides.push_back("duration_s=" + std::to_string(duration));
+  sim::Scenario scenario;
+  config::SystemConfig system;
+  std::string error;
+  if (!sim::LoadScenario(scenario_path, overrides, &scenario, &system, &error))
+    return Fail(error);
+  sim::SimulationOptions options;
+  options.output_dir = output;
+  options.scenario_dir = sim::ScenarioDirectory(scenario_path);
+  options.config_name = scenario.config;
+  pipeline::ProgressBar bar("simulate " + scenario.name);
+  options.progress = [&bar](double f) { bar.Update(f); };
+  sim::SimulationSummary summary;
+  const bool ok = sim::Simulate(scenario, system, options, &summary);
+  bar.Done();
+  if (!ok) return Fail(summary.error);
+  std::cout << "simulated " << scenario.name << " (seed " << scenario.seed << ") -> "
+            << output << "\n"
+            << summary.BriefReport();
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -69,6 +97,19 @@ int main(int argc, char** argv) {
   decode->add_option("--set", overrides, "Override a config key: key=value")
       ->allow_extra_args(false);
 
+  auto* simulate =
+      app.add_subcommand("simulate", "Simulate a scenario into a log directory");
+  std::string sim_scenario, sim_out;
+  int sim_seed = -1;
+  double sim_duration = -1;
+  std::vector<std::string> sim_overrides;
+  simulate->add_option("SCENARIO", sim_scenario, "Scenario YAML")->required();
+  simulate->add_option("-o,--output", sim_out, "Output log directory")->required();
+  simulate->add_option("--seed", sim_seed, "Random seed (overrides the scenario's)");
+  simulate->add_option("--duration", sim_duration, "Simulated seconds");
+  simulate->add_option("--set", sim_overrides,
+                       "Override a scenario key (config.KEY for the system config)");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -78,6 +119,8 @@ int main(int argc, char** argv) {
   try {
     if (decode->parsed())
       return RunDecode(decode_log, decode_out, config_path, overrides);
+    if (simulate->parsed())
+      return RunSimulate(sim_scenario, sim_out, sim_seed, sim_duration, sim_overrides);
   } catch (const std::exception& e) {
     return Fail(std::string("internal error: ") + e.what());
   }

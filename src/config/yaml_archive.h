@@ -115,6 +115,17 @@ class YamlReadArchive {
     }
     *v = std::move(out);
   }
+  void ReadValue(const YAML::Node& n, const std::string& path, Rows* v) {
+    if (!n.IsSequence()) return Fail(n, path, "expected a list of rows, got " + Text(n));
+    Rows out;
+    for (size_t i = 0; i < n.size(); ++i) {
+      std::vector<double> row;
+      ReadValue(n[i], path + "[" + std::to_string(i) + "]", &row);
+      if (!error_.empty()) return;
+      out.push_back(std::move(row));
+    }
+    *v = std::move(out);
+  }
   // Eigen fixed-size matrix: a flat list (row-major) or a list of rows.
   template <typename Derived>
   void ReadValue(const YAML::Node& n, const std::string& path,
@@ -210,6 +221,10 @@ class YamlWriteArchive {
       *out_ << *value;
     } else if constexpr (std::is_same_v<T, std::vector<double>>) {
       *out_ << YAML::Flow << *value;
+    } else if constexpr (std::is_same_v<T, Rows>) {
+      *out_ << YAML::BeginSeq;
+      for (const auto& row : *value) *out_ << YAML::Flow << row;
+      *out_ << YAML::EndSeq;
     } else {
       if (value->cols() == 1 || value->rows() == 1) {
         *out_ << YAML::Flow << YAML::BeginSeq;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 
 namespace feeler::model {
 namespace {
@@ -223,6 +224,7 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
 
 double ElasticaTable::Interpolate(const std::vector<double>& table,
                                   double abs_psi) const {
+  if (!(abs_psi >= 0.0)) return std::numeric_limits<double>::quiet_NaN();  // NaN in.
   const double u = std::min(abs_psi, max_psi_) / step_;
   const int n = static_cast<int>(table.size()) - 1;
   int i = static_cast<int>(u);

@@ -1,5 +1,5 @@
 format_version: 1
-setup: bench
-medium: air
+setup: mission
+medium: water
 config: bluerov2_antenna.yaml
-description: hand-made sample, fixed base sweeping against a flat stop beyond theta = 0.35 rad (scripts/make_sample_log.py)
+description: "simulated: pool_wall - planar pool wall at x = 1 m; two passes along it at 0.5 m and 0.9 m depth, tapping sweep on the right (seed 1)"

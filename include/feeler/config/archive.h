@@ -78,6 +78,9 @@ inline Constraint OneOf(std::initializer_list<const char*> choices) {
   return c;
 }
 
+// A list of rows of numbers (waypoints, breakpoints): `[[x, y], [x, y]]`.
+using Rows = std::vector<std::vector<double>>;
+
 // Detects nested structs: anything with a Serialize(Archive*) member.
 template <typename T, typename A, typename = void>
 struct IsSerializable : std::false_type {};
@@ -109,6 +112,10 @@ class ValidateArchive {
     } else if constexpr (std::is_same_v<T, std::vector<double>>) {
       for (size_t i = 0; i < value->size() && error_.empty(); ++i)
         Report(key, c.Check((*value)[i]), (*value)[i], static_cast<int>(i));
+    } else if constexpr (std::is_same_v<T, Rows>) {
+      for (size_t i = 0; i < value->size() && error_.empty(); ++i)
+        for (size_t j = 0; j < (*value)[i].size() && error_.empty(); ++j)
+          Report(key, c.Check((*value)[i][j]), (*value)[i][j], static_cast<int>(i));
     } else {
       // Eigen fixed-size matrices and vectors.
       for (Eigen::Index i = 0; i < value->size() && error_.empty(); ++i)

@@ -1,0 +1,48 @@
+// Simulated seconds per wall-clock second for the shipped scenarios on one core
+// (physics at 1 kHz, every sensor, the log and truth written to a scratch dir).
+//
+//   ./build/bench/feeler_bench --benchmark_filter=Simulate \
+//       --benchmark_out=bench_sim.json --benchmark_out_format=json
+#include <benchmark/benchmark.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "feeler/sim/scenario.h"
+#include "feeler/sim/simulator.h"
+
+namespace {
+
+void BM_Simulate(benchmark::State& state, const char* name) {
+  const std::string path =
+      std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
+  feeler::sim::Scenario scenario;
+  feeler::config::SystemConfig system;
+  std::string error;
+  if (!feeler::sim::LoadScenario(path, {}, &scenario, &system, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  feeler::sim::SimulationOptions options;
+  options.output_dir = (std::filesystem::temp_directory_path() /
+                        ("feeler_bench_sim_" + std::to_string(::getpid())))
+                           .string();
+  options.scenario_dir = feeler::sim::ScenarioDirectory(path);
+  double simulated = 0;
+  for (auto _ : state) {
+    feeler::sim::SimulationSummary summary;
+    if (!feeler::sim::Simulate(scenario, system, options, &summary)) {
+      state.SkipWithError(summary.error.c_str());
+      break;
+    }
+    simulated += summary.simulated_s;
+  }
+  std::filesystem::remove_all(options.output_dir);
+  state.counters["sim_s_per_s"] =
+      benchmark::Counter(simulated, benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(BM_Simulate, pool_wall, "pool_wall")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Simulate, bench_air_chirp, "bench_air_chirp")
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace

@@ -1,0 +1,450 @@
+#include "feeler/ident/identify.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace feeler::ident {
+namespace {
+
+bool Fail(std::string* error, const std::string& msg) {
+  if (error) *error = msg;
+  return false;
+}
+
+std::string Num(double x) {
+  if (!std::isfinite(x)) return "null";
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.10g", x);
+  return buf;
+}
+
+// NaN/inf as YAML's .nan/.inf.
+std::string YamlNum(double x) {
+  if (std::isnan(x)) return ".nan";
+  if (std::isinf(x)) return x > 0 ? ".inf" : "-.inf";
+  return Num(x);
+}
+
+std::string JsonString(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    switch (c) {
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          char buf[8];
+          std::snprintf(buf, sizeof(buf), "\\u%04x", c);
+          out += buf;
+        } else {
+          out += c;
+        }
+    }
+  }
+  return out + "\"";
+}
+
+template <typename F>
+std::string List(size_t n, F item) {
+  std::string s = "[";
+  for (size_t i = 0; i < n; ++i) s += (i ? ", " : "") + item(i);
+  return s + "]";
+}
+
+std::string ComplexList(const std::vector<std::complex<double>>& v, bool yaml) {
+  return List(v.size(), [&](size_t i) {
+    return "[" + (yaml ? YamlNum(v[i].real()) : Num(v[i].real())) + ", " +
+           (yaml ? YamlNum(v[i].imag()) : Num(v[i].imag())) + "]";
+  });
+}
+
+std::string VectorList(const Eigen::VectorXd& v, bool yaml) {
+  return List(static_cast<size_t>(v.size()),
+              [&](size_t i) { return yaml ? YamlNum(v[i]) : Num(v[i]); });
+}
+
+double MedianCoherence(const FrequencyResponse& frf) {
+  std::vector<double> c;
+  for (const auto& p : frf.points)
+    if (std::isfinite(p.coherence)) c.push_back(p.coherence);
+  if (c.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::nth_element(c.begin(), c.begin() + c.size() / 2, c.end());
+  return c[c.size() / 2];
+}
+
+// FRFs and fit of one system; false (with *error) on failure.
+bool IdentifySystem(const std::vector<double>& u, const std::vector<double>& y,
+                    double rate_hz, const IdentifyOptions& o, size_t segment_length,
+                    int m, int n, SystemIdentification* sys,
+                    std::vector<std::string>* warnings, std::string* error) {
+  FrfOptions fo;
+  fo.segment_length = segment_length;
+  fo.min_omega_rad_s = o.band_min_rad_s;
+  fo.max_omega_rad_s = o.band_max_rad_s;
+  fo.max_fraction_of_rate = o.resample.trustworthy_fraction;
+  fo.input_energy_threshold = o.input_energy_threshold;
+  fo.method = FrfOptions::Method::kFft;
+  if (!EstimateFrf(u, y, rate_hz, fo, &sys->fft, error)) return false;
+  fo.method = FrfOptions::Method::kWelch;
+  if (!EstimateFrf(u, y, rate_hz, fo, &sys->welch, error)) return false;
+  TfFitOptions to;
+  to.numerator_order = m;
+  to.denominator_order = n;
+  to.weighting = o.weighting;
+  if (!FitTransferFunction(sys->welch, to, &sys->fit, error)) return false;
+  for (const auto& w : sys->fit.warnings) warnings->push_back(sys->name + " fit: " + w);
+  const double coh = MedianCoherence(sys->welch);
+  if (coh < 0.5)
+    warnings->push_back(sys->name + ": median coherence " + Num(coh) +
+                        " < 0.5 in the band: noisy or nonlinear response");
+  sys->identified = true;
+  return true;
+}
+
+}  // namespace
+
+bool IdentifyOptions::IsValid(std::string* error) const {
+  const std::string p = "IdentifyOptions: ";
+  TfFitOptions t;
+  t.numerator_order = rod_numerator_order;
+  t.denominator_order = rod_denominator_order;
+  std::string e;
+  if (!t.IsValid(&e)) return Fail(error, p + "rod orders: " + e);
+  t.numerator_order = motor_numerator_order;
+  t.denominator_order = motor_denominator_order;
+  if (!t.IsValid(&e)) return Fail(error, p + "motor orders: " + e);
+  if (welch_segment_length < 64)
+    return Fail(error, p + "welch_segment_length must be >= 64");
+  if (!(band_min_rad_s >= 0.0) || !(band_max_rad_s > band_min_rad_s))
+    return Fail(error, p + "need 0 <= band_min_rad_s < band_max_rad_s");
+  if (!(input_energy_threshold >= 0.0 && input_energy_threshold < 1.0))
+    return Fail(error, p + "input_energy_threshold must be in [0, 1)");
+  if (!arx.IsValid(&e)) return Fail(error, p + e);
+  if (!resample.IsValid(&e)) return Fail(error, p + e);
+  return true;
+}
+
+std::string IdentifyResult::BriefReport() const {
+  std::ostringstream s;
+  s << "ident: " << grid.size() << " samples at " << Num(grid.rate_hz) << " Hz ("
+    << Num(duration_s) << " s), band " << Num(band_min_rad_s) << "–"
+    << Num(band_max_rad_s) << " rad/s (trustworthy ≤ " << Num(trustworthy_max_rad_s)
+    << "), " << grid.gaps.size() << " gaps\n";
+  for (const SystemIdentification* sys : {&motor, &rod}) {
+    if (!sys->identified) continue;
+    s << sys->name << ": fit " << Num(sys->fit.fit_percent) << " %";
+    for (const auto& m : sys->fit.modes)
+      s << ", ω_n " << Num(m.natural_frequency_rad_s) << " rad/s ζ "
+        << Num(m.damping_ratio);
+    s << "\n";
+  }
+  s << "arx(" << arx.model.a.size() << "," << arx.model.b.size() << "," << arx.model.nk
+    << "): fit train " << Num(arx.fit_train_percent) << " %, validation "
+    << Num(arx.fit_validation_percent) << " %\n";
+  for (const auto& w : warnings) s << "warning: " << w << "\n";
+  return s.str();
+}
+
+bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
+              IdentifyResult* result, std::string* error) {
+  *result = IdentifyResult();
+  if (!options.IsValid(error)) return false;
+  const std::string p = "Identify: ";
+  const size_t n = streams.stamp_ns.size();
+  if (streams.gamma_Nm.size() != n || streams.theta_rad.size() != n)
+    return Fail(error, p + "haptic streams differ in size (stamp_ns " +
+                           std::to_string(n) + ", gamma_Nm " +
+                           std::to_string(streams.gamma_Nm.size()) + ", theta_rad " +
+                           std::to_string(streams.theta_rad.size()) + ")");
+  if (streams.cmd_stamp_ns.size() != streams.theta_ref_rad.size())
+    return Fail(error, p + "command streams differ in size (cmd_stamp_ns " +
+                           std::to_string(streams.cmd_stamp_ns.size()) +
+                           ", theta_ref_rad " +
+                           std::to_string(streams.theta_ref_rad.size()) + ")");
+  if (streams.cmd_stamp_ns.empty()) return Fail(error, p + "no motor command");
+  for (size_t k = 0; k < streams.cmd_stamp_ns.size(); ++k) {
+    if (k > 0 && streams.cmd_stamp_ns[k] <= streams.cmd_stamp_ns[k - 1])
+      return Fail(error, p + "command stamps not strictly increasing at command " +
+                             std::to_string(k));
+    if (!std::isfinite(streams.theta_ref_rad[k]))
+      return Fail(error, p + "non-finite reference at command " + std::to_string(k));
+  }
+  for (size_t k = 1; k < n; ++k)
+    if (streams.stamp_ns[k] <= streams.stamp_ns[k - 1])
+      return Fail(error, p + "haptic stamps not strictly increasing at frame " +
+                             std::to_string(k));
+
+  // Haptic frames from the first command on; θ* held at each frame.
+  const auto first = std::lower_bound(streams.stamp_ns.begin(), streams.stamp_ns.end(),
+                                      streams.cmd_stamp_ns.front());
+  const size_t i0 = static_cast<size_t>(first - streams.stamp_ns.begin());
+  if (i0 >= n)
+    return Fail(error, p + "the command stream starts after the last haptic frame");
+  if (i0 > 0)
+    result->warnings.push_back(std::to_string(i0) +
+                               " haptic frames before the first command were dropped");
+  const std::vector<int64_t> stamps(streams.stamp_ns.begin() + i0,
+                                    streams.stamp_ns.end());
+  const std::vector<double> theta(streams.theta_rad.begin() + i0,
+                                  streams.theta_rad.end());
+  const std::vector<double> gamma(streams.gamma_Nm.begin() + i0, streams.gamma_Nm.end());
+  const std::vector<double> theta_ref =
+      InterpolateAt(streams.cmd_stamp_ns, streams.theta_ref_rad, stamps,
+                    options.reference_interpolation);
+
+  ResampleOptions ro = options.resample;
+  ro.min_samples = std::max<size_t>(ro.min_samples, 128);
+  UniformSignal& grid = result->grid;
+  std::string e;
+  const bool resampled =
+      ResampleUniform(stamps, {&theta_ref, &theta, &gamma}, ro, &grid, &e);
+  for (const auto& g : grid.gaps)
+    result->warnings.push_back("gap of " + Num(g.duration_s()) + " s after stamp " +
+                               std::to_string(g.start_stamp_ns) + " ns");
+  if (!resampled) return Fail(error, p + e);
+  if (!grid.gaps.empty())
+    result->warnings.push_back("kept the longest gap-free segment, frames " +
+                               std::to_string(grid.first_input_index + i0) + ".." +
+                               std::to_string(grid.last_input_index + i0));
+  const size_t N = grid.size();
+  const double fs = grid.rate_hz;
+  result->duration_s = (N - 1) * grid.sample_time_s;
+  result->trustworthy_max_rad_s = 2.0 * M_PI * grid.trustworthy_max_hz;
+  const std::vector<double>& u = grid.channels[0];
+  const std::vector<double>& th = grid.channels[1];
+  const std::vector<double>& gm = grid.channels[2];
+  if (IsConstant(u))
+    return Fail(error,
+                p + "the motor reference θ* is constant over the log: no excitation, "
+                    "nothing to identify");
+  if (IsConstant(th))
+    return Fail(error,
+                p + "the measured motor angle θ is constant: the motor did not move "
+                    "(torque off, or wrong channel?)");
+  if (options.band_max_rad_s > result->trustworthy_max_rad_s &&
+      std::isfinite(options.band_max_rad_s))
+    result->warnings.push_back("requested band up to " + Num(options.band_max_rad_s) +
+                               " rad/s capped at the trustworthy " +
+                               Num(result->trustworthy_max_rad_s) + " rad/s (0.4 fs)");
+
+  // Welch segment: at most half the log (so that there are ≥ 3 segments).
+  size_t L = options.welch_segment_length;
+  while (L > N / 2 && L >= 128) L /= 2;
+  if (L > N / 2)
+    return Fail(error, p + "log too short: " + std::to_string(N) + " samples (" +
+                           Num(result->duration_s) + " s) at " + Num(fs) +
+                           " Hz, need at least 128");
+  if (L != options.welch_segment_length)
+    result->warnings.push_back("log too short for Welch segments of " +
+                               std::to_string(options.welch_segment_length) +
+                               " samples: used " + std::to_string(L));
+  result->welch_segment_length = L;
+  const double resolution = 2.0 * M_PI * fs / static_cast<double>(L);
+  if (options.band_min_rad_s > 0.0 && options.band_min_rad_s < 2.0 * resolution)
+    result->warnings.push_back(
+        "the log/segment is too short for the requested band: "
+        "Welch resolution " +
+        Num(resolution) + " rad/s, band starts at " + Num(options.band_min_rad_s) +
+        " rad/s");
+
+  // Motor θ* → θ.
+  result->motor.name = "motor";
+  result->motor.input = "theta_ref_rad";
+  result->motor.output = "theta_rad";
+  if (!IdentifySystem(u, th, fs, options, L, options.motor_numerator_order,
+                      options.motor_denominator_order, &result->motor, &result->warnings,
+                      &e))
+    return Fail(error, p + "motor: " + e);
+  result->band_min_rad_s = result->motor.welch.points.front().omega_rad_s;
+  result->band_max_rad_s = result->motor.welch.points.back().omega_rad_s;
+  if (options.band_min_rad_s > 0.0 &&
+      result->band_min_rad_s > options.band_min_rad_s + 2.0 * resolution)
+    result->warnings.push_back("the excitation starts at " + Num(result->band_min_rad_s) +
+                               " rad/s, above the requested " +
+                               Num(options.band_min_rad_s));
+  const double requested_max =
+      std::min(options.band_max_rad_s, result->trustworthy_max_rad_s);
+  if (result->band_max_rad_s < requested_max - 2.0 * resolution)
+    result->warnings.push_back("the excitation ends at " + Num(result->band_max_rad_s) +
+                               " rad/s, below the band's " + Num(requested_max) +
+                               " rad/s");
+
+  // Rod θ → Γ.
+  result->rod.name = "rod";
+  result->rod.input = "theta_rad";
+  result->rod.output = "gamma_Nm";
+  if (!options.identify_rod) {
+    result->warnings.push_back("rod identification disabled");
+  } else if (IsConstant(gm)) {
+    result->warnings.push_back("gamma_Nm is constant: rod not identified");
+  } else if (!IdentifySystem(th, gm, fs, options, L, options.rod_numerator_order,
+                             options.rod_denominator_order, &result->rod,
+                             &result->warnings, &e)) {
+    result->warnings.push_back("rod not identified: " + e);
+    result->rod.identified = false;
+  }
+
+  // ARX of the motor.
+  if (!FitArx(u, th, grid.sample_time_s, options.arx, &result->arx, &e))
+    return Fail(error, p + "ARX: " + e);
+  for (const auto& w : result->arx.warnings) result->warnings.push_back("arx: " + w);
+  return true;
+}
+
+bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
+                         std::string* error) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(output_dir, ec);
+  if (ec)
+    return Fail(error,
+                "WriteIdentification: cannot create " + output_dir + ": " + ec.message());
+  auto write = [&](const std::string& name, const std::string& text) {
+    const std::string path = (fs::path(output_dir) / name).string();
+    std::ofstream f(path);
+    if (!f) return Fail(error, "WriteIdentification: cannot open " + path);
+    f << text;
+    f.close();
+    if (!f) return Fail(error, "WriteIdentification: write failed: " + path);
+    return true;
+  };
+  const std::vector<const SystemIdentification*> systems = {&r.motor, &r.rod};
+
+  std::ostringstream csv;
+  csv << "system,method,omega_rad_s,magnitude,phase_rad,coherence\n";
+  for (const auto* sys : systems) {
+    if (!sys->identified) continue;
+    for (const FrequencyResponse* frf : {&sys->fft, &sys->welch})
+      for (const auto& pt : frf->points)
+        csv << sys->name << ',' << frf->method << ',' << Num(pt.omega_rad_s) << ','
+            << Num(pt.magnitude) << ',' << Num(pt.phase_rad) << ','
+            << (std::isfinite(pt.coherence) ? Num(pt.coherence) : "nan") << '\n';
+  }
+  if (!write("frf.csv", csv.str())) return false;
+
+  std::ostringstream y;
+  y << "# Continuous transfer functions fitted by feeler::ident; polynomials in s\n"
+       "# (rad/s), highest power first; poles/zeros as [re, im] in rad/s.\n";
+  for (const auto* sys : systems) {
+    if (!sys->identified) continue;
+    const auto& f = sys->fit;
+    y << sys->name << ":\n"
+      << "  input: " << sys->input << "\n  output: " << sys->output << "\n"
+      << "  numerator: " << VectorList(f.model.numerator, true) << "\n"
+      << "  denominator: " << VectorList(f.model.denominator, true) << "\n"
+      << "  poles: " << ComplexList(f.poles, true) << "\n"
+      << "  zeros: " << ComplexList(f.zeros, true) << "\n"
+      << "  natural_frequencies_rad_s: "
+      << List(f.modes.size(),
+              [&](size_t i) { return YamlNum(f.modes[i].natural_frequency_rad_s); })
+      << "\n  damping_ratios: "
+      << List(f.modes.size(), [&](size_t i) { return YamlNum(f.modes[i].damping_ratio); })
+      << "\n  dc_gain: " << YamlNum(f.model.DcGain()) << "\n"
+      << "  fit_percent: " << YamlNum(f.fit_percent) << "\n"
+      << "  fitted_to: " << sys->welch.method << "\n";
+  }
+  const auto& am = r.arx.model;
+  y << "arx:\n"
+    << "  input: theta_ref_rad\n  output: theta_rad\n"
+    << "  na: " << am.a.size() << "\n  nb: " << am.b.size() << "\n  nk: " << am.nk << "\n"
+    << "  sample_time_s: " << YamlNum(am.sample_time_s) << "\n"
+    << "  a: " << VectorList(am.a, true) << "\n  b: " << VectorList(am.b, true) << "\n"
+    << "  offset: " << YamlNum(am.offset) << "\n"
+    << "  discrete_poles: " << ComplexList(r.arx.discrete_poles, true) << "\n"
+    << "  continuous_poles: " << ComplexList(r.arx.continuous_poles, true) << "\n";
+  if (!write("tf.yaml", y.str())) return false;
+
+  // The headline resonances: the rod's, or the motor's if the rod was skipped.
+  const SystemIdentification& head = r.rod.identified ? r.rod : r.motor;
+  auto modes_json = [&](const TfFitResult& f, std::ostringstream& j,
+                        const std::string& ind) {
+    j << ind << "\"resonances_rad_s\": "
+      << List(f.modes.size(),
+              [&](size_t i) { return Num(f.modes[i].natural_frequency_rad_s); })
+      << ",\n"
+      << ind << "\"damping\": "
+      << List(f.modes.size(), [&](size_t i) { return Num(f.modes[i].damping_ratio); })
+      << ",\n"
+      << ind << "\"fit_percent\": " << Num(f.fit_percent) << ",\n";
+  };
+  std::ostringstream j;
+  j << "{\n";
+  j << "  \"system\": " << JsonString(head.name) << ",\n";
+  modes_json(head.fit, j, "  ");
+  for (const auto* sys : systems) {
+    j << "  " << JsonString(sys->name)
+      << ": {\n    \"identified\": " << (sys->identified ? "true" : "false") << ",\n";
+    if (sys->identified) {
+      modes_json(sys->fit, j, "    ");
+      j << "    \"initial_fit_percent\": " << Num(sys->fit.initial_fit_percent) << ",\n"
+        << "    \"median_coherence\": " << Num(MedianCoherence(sys->welch)) << ",\n"
+        << "    \"numerator_order\": " << sys->fit.model.numerator_order() << ",\n"
+        << "    \"denominator_order\": " << sys->fit.model.denominator_order() << ",\n"
+        << "    \"poles\": " << ComplexList(sys->fit.poles, false) << ",\n";
+    }
+    j << "    \"input\": " << JsonString(sys->input)
+      << ",\n    \"output\": " << JsonString(sys->output) << "\n  },\n";
+  }
+  j << "  \"arx\": {\n"
+    << "    \"na\": " << am.a.size() << ",\n    \"nb\": " << am.b.size() << ",\n"
+    << "    \"nk\": " << am.nk << ",\n"
+    << "    \"fit_train_percent\": " << Num(r.arx.fit_train_percent) << ",\n"
+    << "    \"fit_validation_percent\": " << Num(r.arx.fit_validation_percent) << ",\n"
+    << "    \"num_train\": " << r.arx.num_train << ",\n"
+    << "    \"num_validation\": " << r.arx.num_validation << ",\n"
+    << "    \"continuous_poles\": " << ComplexList(r.arx.continuous_poles, false) << ",\n"
+    << "    \"natural_frequencies_rad_s\": "
+    << List(r.arx.continuous_modes.size(),
+            [&](size_t i) {
+              return Num(r.arx.continuous_modes[i].natural_frequency_rad_s);
+            })
+    << ",\n    \"damping\": "
+    << List(r.arx.continuous_modes.size(),
+            [&](size_t i) { return Num(r.arx.continuous_modes[i].damping_ratio); })
+    << ",\n    \"dc_gain\": " << Num(am.DcGain()) << "\n  },\n";
+  j << "  \"sample_rate_hz\": " << Num(r.grid.rate_hz) << ",\n"
+    << "  \"num_samples\": " << r.grid.size() << ",\n"
+    << "  \"duration_s\": " << Num(r.duration_s) << ",\n"
+    << "  \"median_interval_s\": " << Num(r.grid.median_interval_s) << ",\n"
+    << "  \"interval_std_s\": " << Num(r.grid.interval_std_s) << ",\n"
+    << "  \"trustworthy_band_rad_s\": [0, " << Num(r.trustworthy_max_rad_s) << "],\n"
+    << "  \"band_rad_s\": [" << Num(r.band_min_rad_s) << ", " << Num(r.band_max_rad_s)
+    << "],\n"
+    << "  \"welch_segment_length\": " << r.welch_segment_length << ",\n"
+    << "  \"gaps\": "
+    << List(r.grid.gaps.size(),
+            [&](size_t i) {
+              const auto& g = r.grid.gaps[i];
+              return "{\"start_stamp_ns\": " + std::to_string(g.start_stamp_ns) +
+                     ", \"end_stamp_ns\": " + std::to_string(g.end_stamp_ns) +
+                     ", \"duration_s\": " + Num(g.duration_s()) + "}";
+            })
+    << ",\n"
+    << "  \"warnings\": "
+    << List(r.warnings.size(), [&](size_t i) { return JsonString(r.warnings[i]); })
+    << "\n}\n";
+  return write("summary.json", j.str());
+}
+
+bool IdentifyBench(const BenchStreams& streams, const IdentifyOptions& options,
+                   const std::string& output_dir, IdentifyResult* result,
+                   std::string* error) {
+  return Identify(streams, options, result, error) &&
+         WriteIdentification(*result, output_dir, error);
+}
+
+}  // namespace feeler::ident

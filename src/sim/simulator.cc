@@ -1,0 +1,699 @@
+#include "feeler/sim/simulator.h"
+
+#include <Eigen/LU>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <random>
+#include <sstream>
+
+#include "config/yaml_archive.h"
+#include "feeler/ident/excitation.h"
+#include "feeler/io/log_directory.h"
+#include "feeler/model/motor.h"
+#include "feeler/model/rod_dynamics.h"
+#include "feeler/model/rov.h"
+#include "feeler/sensors/encoder.h"
+#include "feeler/sensors/haptic_frame.h"
+#include "feeler/sim/ply_io.h"
+
+namespace feeler::sim {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr double kGravity = 9.81;
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+
+// A CSV file written with a large buffer.
+class CsvOut {
+ public:
+  bool Open(const std::string& path, const char* header) {
+    f_ = std::fopen(path.c_str(), "wb");
+    if (!f_) return false;
+    std::setvbuf(f_, nullptr, _IOFBF, 1 << 16);
+    std::fputs(header, f_);
+    std::fputc('\n', f_);
+    return true;
+  }
+  ~CsvOut() {
+    if (f_) std::fclose(f_);
+  }
+  std::FILE* get() { return f_; }
+
+ private:
+  std::FILE* f_ = nullptr;
+};
+
+inline int64_t ToNs(double t_s) { return static_cast<int64_t>(std::llround(t_s * 1e9)); }
+
+// The state sampled by the sensors, interpolated between physics steps.
+struct Snapshot {
+  double t = 0.0;
+  Eigen::Vector3d eta = Eigen::Vector3d::Zero();  // x, y, yaw
+  double z = 0.0;
+  Eigen::Vector3d nu = Eigen::Vector3d::Zero();
+  Eigen::Vector3d nu_dot = Eigen::Vector3d::Zero();
+  double z_dot = 0.0;
+  double theta_servo = 0.0;  // encoder angle
+  double theta = 0.0;        // antenna base angle (after backlash)
+  double psi = 0.0;
+  double gamma = 0.0;
+  bool contact = false;
+  Eigen::Vector3d p_WT = Eigen::Vector3d::Zero();
+};
+
+Snapshot Lerp(const Snapshot& a, const Snapshot& b, double s) {
+  Snapshot o = b;
+  o.t = a.t + s * (b.t - a.t);
+  o.eta = a.eta + s * (b.eta - a.eta);
+  o.eta[2] = a.eta[2] + s * sensors::WrapAngle(b.eta[2] - a.eta[2]);
+  o.z = a.z + s * (b.z - a.z);
+  o.nu = a.nu + s * (b.nu - a.nu);
+  o.nu_dot = a.nu_dot + s * (b.nu_dot - a.nu_dot);
+  o.z_dot = a.z_dot + s * (b.z_dot - a.z_dot);
+  o.theta_servo = a.theta_servo + s * (b.theta_servo - a.theta_servo);
+  o.theta = a.theta + s * (b.theta - a.theta);
+  o.psi = a.psi + s * (b.psi - a.psi);
+  o.gamma = a.gamma + s * (b.gamma - a.gamma);
+  o.p_WT = a.p_WT + s * (b.p_WT - a.p_WT);
+  o.contact = s < 0.5 ? a.contact : b.contact;
+  return o;
+}
+
+Eigen::Isometry3d PoseOf(const Snapshot& s) {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  X.translation() = Eigen::Vector3d(s.eta[0], s.eta[1], s.z);
+  X.linear() = Eigen::AngleAxisd(s.eta[2], Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return X;
+}
+
+bool InIntervals(double t, const config::Rows& rows) {
+  for (const auto& r : rows)
+    if (r.size() == 2 && t >= r[0] && t < r[1]) return true;
+  return false;
+}
+
+// Motor-1 reference generator.
+class MotorReference {
+ public:
+  MotorReference(const MotorPattern& p, double start_s, double duration_s)
+      : p_(p), start_s_(start_s) {
+    if (p.type == "chirp") {
+      ident::ChirpOptions o;
+      o.sweep = p.chirp_sweep == "linear" ? ident::ChirpOptions::Sweep::kLinear
+                                          : ident::ChirpOptions::Sweep::kLogarithmic;
+      o.amplitude_rad = p.chirp_amplitude_rad;
+      o.start_hz = p.chirp_start_hz;
+      o.end_hz = p.chirp_end_hz;
+      o.duration_s = std::max(0.1, duration_s - start_s - 0.5);
+      o.offset_rad = p.offset_rad;
+      std::string e;
+      auto c = ident::Chirp::Create(o, &e);
+      if (c) chirp_ = std::make_unique<ident::Chirp>(*c);
+      error_ = e;
+    } else if (p.type == "aprbs") {
+      ident::AprbsOptions o;
+      o.min_level_rad = p.aprbs_min_level_rad + p.offset_rad;
+      o.max_level_rad = p.aprbs_max_level_rad + p.offset_rad;
+      o.min_hold_s = p.aprbs_min_hold_s;
+      o.max_hold_s = p.aprbs_max_hold_s;
+      o.duration_s = std::max(0.1, duration_s - start_s);
+      std::string e;
+      auto a = ident::Aprbs::Create(o, &e);
+      if (a) aprbs_ = std::make_unique<ident::Aprbs>(*a);
+      error_ = e;
+    }
+    theta_ = InitialAngle();
+  }
+  const std::string& error() const { return error_; }
+
+  double InitialAngle() const {
+    if (p_.type == "sweep" || p_.type == "hold") return p_.max_angle_rad;
+    if (p_.type == "fixed") return p_.fixed_angle_rad;
+    return p_.offset_rad;
+  }
+
+  // θ* at time t; `psi_measured` feeds the hold regulator.
+  double Value(double t, double dt, double psi_measured) {
+    const double tau = t - start_s_;
+    if (tau < 0) return InitialAngle();
+    if (p_.type == "fixed") return p_.fixed_angle_rad;
+    if (p_.type == "chirp") return chirp_ ? chirp_->Value(tau) : p_.offset_rad;
+    if (p_.type == "aprbs") return aprbs_ ? aprbs_->Value(tau) : p_.offset_rad;
+    const double span = p_.max_angle_rad - p_.min_angle_rad;
+    if (p_.type == "sweep") {
+      // Triangle from max down to min and back, at speed.
+      const double period = 2.0 * span / p_.speed_rad_s;
+      const double ph = std::fmod(tau, period) / period;
+      return ph < 0.5 ? p_.max_angle_rad - 2.0 * ph * span
+                      : p_.min_angle_rad + (2.0 * ph - 1.0) * span;
+    }
+    // hold: approach towards min until touching, then regulate |ψ|.
+    if (!holding_ && std::abs(psi_measured) > 0.5 * std::abs(p_.psi_target_rad))
+      holding_ = true;
+    if (!holding_) {
+      theta_ = std::max(p_.min_angle_rad, theta_ - p_.speed_rad_s * dt);
+    } else {
+      const double err = std::abs(p_.psi_target_rad) - std::abs(psi_measured);
+      const double rate =
+          std::clamp(p_.hold_gain_per_s * err, -p_.speed_rad_s, p_.speed_rad_s);
+      theta_ = std::clamp(theta_ - rate * dt, p_.min_angle_rad, p_.max_angle_rad);
+    }
+    return theta_;
+  }
+
+ private:
+  MotorPattern p_;
+  double start_s_;
+  std::unique_ptr<ident::Chirp> chirp_;
+  std::unique_ptr<ident::Aprbs> aprbs_;
+  std::string error_;
+  double theta_ = 0.0;
+  bool holding_ = false;
+};
+
+// Finds ψ with SignedDistance(p_WT(ψ)) = r, starting from a penetrating ψ0.
+class ContactSolver {
+ public:
+  ContactSolver(const Wall* wall, const model::RodStatics* statics, double radius)
+      : wall_(wall), statics_(statics), radius_(radius) {}
+
+  // f(ψ) = SignedDistance(tip) − r.
+  double Residual(const Eigen::Vector3d& p_WA, double angle_W, double psi,
+                  Eigen::Vector3d* p_WT = nullptr) const {
+    const Eigen::Vector3d p_AT = statics_->TipPositionInA(psi);
+    const double c = std::cos(angle_W), s = std::sin(angle_W);
+    const Eigen::Vector3d tip = p_WA + Eigen::Vector3d(c * p_AT.x() - s * p_AT.y(),
+                                                       s * p_AT.x() + c * p_AT.y(), 0);
+    if (p_WT) *p_WT = tip;
+    return wall_->SignedDistance(tip) - radius_;
+  }
+
+  // ψ on the constraint nearest to psi_free, on the side where f grows.
+  std::optional<double> Solve(const Eigen::Vector3d& p_WA, double angle_W,
+                              double psi_free) const {
+    double a = psi_free;
+    double fa = Residual(p_WA, angle_W, a);
+    if (fa >= 0) return a;
+    const double h = 1e-5;
+    const double slope =
+        (Residual(p_WA, angle_W, a + h) - Residual(p_WA, angle_W, a - h)) / (2 * h);
+    const double dir = slope >= 0 ? 1.0 : -1.0;
+    // Bracket: march towards growing f.
+    double step = 0.002, b = a, fb = fa;
+    for (int i = 0; i < 60 && fb < 0; ++i) {
+      a = b;
+      fa = fb;
+      b = b + dir * step;
+      step *= 1.6;
+      if (std::abs(b) > 1.4) return std::nullopt;
+      fb = Residual(p_WA, angle_W, b);
+    }
+    if (fb < 0) return std::nullopt;
+    // Illinois regula falsi.
+    int side = 0;
+    for (int i = 0; i < 100; ++i) {
+      const double c = fb != fa ? (a * fb - b * fa) / (fb - fa) : 0.5 * (a + b);
+      const double fc = Residual(p_WA, angle_W, c);
+      if (std::abs(fc) < 1e-10 || std::abs(b - a) < 1e-13) return c;
+      if ((fc < 0) == (fa < 0)) {
+        a = c;
+        fa = fc;
+        if (side == -1) fb *= 0.5;
+        side = -1;
+      } else {
+        b = c;
+        fb = fc;
+        if (side == 1) fa *= 0.5;
+        side = 1;
+      }
+    }
+    return std::abs(fa) < std::abs(fb) ? a : b;
+  }
+
+ private:
+  const Wall* wall_;
+  const model::RodStatics* statics_;
+  double radius_;
+};
+
+Eigen::Quaterniond SmallRotation(const Eigen::Vector3d& v) {
+  const double a = v.norm();
+  if (a < 1e-15) return Eigen::Quaterniond::Identity();
+  return Eigen::Quaterniond(Eigen::AngleAxisd(a, v / a));
+}
+
+}  // namespace
+
+std::string SimulationSummary::BriefReport() const {
+  std::ostringstream s;
+  s << "simulated " << simulated_s << " s in " << wall_clock_s << " s ("
+    << (wall_clock_s > 0 ? simulated_s / wall_clock_s : 0) << "x real time), " << steps
+    << " steps\n"
+    << "haptic frames " << haptic_frames << " (" << contact_frames << " in contact, "
+    << saturated_frames << " saturated), max |psi| " << max_abs_psi_rad << " rad\n"
+    << "mocap " << mocap_samples << " (" << mocap_dropped << " occluded), imu "
+    << imu_samples << ", depth " << depth_samples << "\n";
+  if (unresolved_contacts)
+    s << "warning: " << unresolved_contacts
+      << " steps with a head-on contact the rod model cannot resolve (deflection held)\n";
+  return s.str();
+}
+
+bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
+              const SimulationOptions& options, SimulationSummary* summary) {
+  *summary = SimulationSummary();
+  const auto wall_start = std::chrono::steady_clock::now();
+  std::string error;
+  config::SystemConfig sys = system_in;
+  sys.medium = sc.medium;
+  const bool bench = sc.setup == "bench";
+
+  // ---- the truth model
+  const SimEffects& fx = sc.effects;
+  config::TipConfig tip = sys.tip;
+  if (!fx.model.tip_sphere_radius.enabled)
+    tip.radius_m = 0.0;
+  else if (fx.model.tip_sphere_radius.value > 0)
+    tip.radius_m = fx.model.tip_sphere_radius.value;
+  model::RodDynamics rod(sys.rod, tip, fx.model, sys.fluid_density());
+  const model::RodStatics& statics = rod.statics();
+  const double dt = 1.0 / sc.physics_rate_hz;
+  model::MotorModel motor(sys.motor, fx.model, dt);
+  model::RovModel rov(sys.rov, sys.joint);
+
+  std::unique_ptr<Wall> wall;
+  if (sc.has_wall) {
+    wall = MakeWall(sc.wall, options.scenario_dir, &error);
+    if (!wall) {
+      summary->error = "wall: " + error;
+      return false;
+    }
+  }
+  ContactSolver solver(wall.get(), &statics, tip.radius_m);
+
+  MotorReference reference(sc.motor, bench ? 2.0 : 1.5, sc.duration_s);
+  if (!reference.error().empty()) {
+    summary->error = "motor: " + reference.error();
+    return false;
+  }
+
+  // ---- output
+  std::error_code ec;
+  fs::create_directories(options.output_dir, ec);
+  if (options.write_truth) fs::create_directories(options.output_dir + "/truth", ec);
+  if (ec) {
+    summary->error = options.output_dir + ": cannot create (" + ec.message() + ")";
+    return false;
+  }
+  const std::string out = options.output_dir + "/";
+  CsvOut haptic_csv, cmd_csv, mocap_csv, imu_csv, depth_csv, truth_pose, truth_antenna;
+  bool ok = haptic_csv.Open(out + "haptic.csv", "stamp_ns,data") &&
+            cmd_csv.Open(out + "motor_cmd.csv", "stamp_ns,ticks1,ticks2");
+  if (!bench) {
+    ok = ok && mocap_csv.Open(out + "mocap.csv", "stamp_ns,x,y,z,qx,qy,qz,qw");
+    if (sc.sensors.write_imu)
+      ok = ok && imu_csv.Open(out + "imu.csv", "stamp_ns,wx,wy,wz,ax,ay,az");
+    if (sc.sensors.write_depth)
+      ok = ok && depth_csv.Open(out + "depth.csv", "stamp_ns,depth_m");
+  } else {
+    for (const char* f : {"mocap.csv", "imu.csv", "depth.csv"}) fs::remove(out + f, ec);
+  }
+  if (options.write_truth) {
+    ok = ok && truth_pose.Open(out + "truth/pose.csv", "stamp_ns,x,y,z,qx,qy,qz,qw") &&
+         truth_antenna.Open(out + "truth/antenna.csv",
+                            "stamp_ns,theta,psi,gamma,contact,cx,cy,cz,tx,ty,tz");
+  }
+  if (!ok) {
+    summary->error = options.output_dir + ": cannot write the log files";
+    return false;
+  }
+  {
+    io::LogInfo info;
+    info.setup = sc.setup;
+    info.medium = sc.medium;
+    info.config = options.config_name;
+    info.description = "simulated: " + sc.name + (sc.description.empty() ? "" : " - ") +
+                       sc.description + " (seed " + std::to_string(sc.seed) + ")";
+    if (!io::WriteLogInfo(options.output_dir, info, &error)) {
+      summary->error = error;
+      return false;
+    }
+  }
+
+  // ---- random streams, one per sensor so that changing one leaves the others.
+  std::mt19937_64 rng_haptic(static_cast<uint64_t>(sc.seed) * 7919 + 1);
+  std::mt19937_64 rng_mocap(static_cast<uint64_t>(sc.seed) * 7919 + 2);
+  std::mt19937_64 rng_imu(static_cast<uint64_t>(sc.seed) * 7919 + 3);
+  std::mt19937_64 rng_depth(static_cast<uint64_t>(sc.seed) * 7919 + 4);
+  std::normal_distribution<double> N01(0.0, 1.0);
+
+  // FT sensor: a constant zero offset per log plus noise at the datasheet level.
+  const config::FtSensorConfig& ft = sys.sensors.ft;
+  Vector6d ft_offset;
+  for (int i = 0; i < 6; ++i) ft_offset[i] = 5.0 * ft.noise_std[i] * N01(rng_haptic);
+  const Eigen::Matrix<double, 6, 6> volts_from_wrench = ft.calibration.inverse();
+  Eigen::Matrix<double, 6, 6> R_SA6 = Eigen::Matrix<double, 6, 6>::Zero();
+  R_SA6.topLeftCorner<3, 3>() = ft.mounting.transpose();
+  R_SA6.bottomRightCorner<3, 3>() = ft.mounting.transpose();
+  sensors::FrameLimits limits{ft.adc_range_v, ft.ticks_min, ft.ticks_max};
+  const int encoder_offset_ticks =
+      fx.encoder_offset.enabled ? static_cast<int>(std::lround(fx.encoder_offset.value))
+                                : 0;
+  const double haptic_latency =
+      ft.latency_s + (fx.time_offset.enabled ? fx.time_offset.value : 0.0);
+  const Eigen::Vector3d p_BM =
+      fx.mocap_lever_arm.enabled ? fx.lever_arm_m : sys.sensors.mocap.p_BM_m;
+
+  // ---- initial state
+  model::RovState s0;
+  s0.eta = Eigen::Vector3d(sc.start.x_m, sc.start.y_m, sc.start.yaw_rad);
+  s0.z = -sc.start.depth_m;
+  rov.Reset(s0);
+  motor.Reset(reference.InitialAngle());
+  rod.Reset();
+  const Eigen::Vector3d p_BA = rov.p_BA();
+
+  auto snapshot_now = [&](double t, bool contact) {
+    Snapshot s;
+    s.t = t;
+    s.eta = rov.state().eta;
+    s.z = rov.state().z;
+    s.nu = rov.state().nu;
+    s.nu_dot = rov.nu_dot();
+    s.theta_servo = motor.theta();
+    s.theta = motor.output_angle();
+    s.psi = rod.psi();
+    s.gamma = rod.BaseMoment();
+    s.contact = contact;
+    const Eigen::Isometry3d X_WB = PoseOf(s);
+    const Eigen::Vector3d p_AT = statics.TipPositionInA(s.psi);
+    s.p_WT = X_WB * (p_BA + Eigen::AngleAxisd(s.theta, Eigen::Vector3d::UnitZ()) * p_AT);
+    return s;
+  };
+
+  Snapshot prev = snapshot_now(0.0, false), cur = prev;
+  double z_prev = s0.z;
+  double theta_out_prev = motor.output_angle(), theta_out_dot_prev = 0.0;
+  double psi_measured = 0.0;  // What the hold regulator sees (noisy Γ / c).
+  Eigen::Vector3d f_B_antenna = Eigen::Vector3d::Zero();
+  double m_z_antenna = 0.0;
+  size_t waypoint = 0;
+
+  // Sensor schedules (true sampling instants).
+  const double haptic_period = 1.0 / ft.rate_hz;
+  double t_haptic = 0.5 * haptic_period;
+  const double mocap_period = 1.0 / sys.sensors.mocap.rate_hz;
+  double t_mocap = 0.0;
+  const double imu_period = 1.0 / sys.sensors.imu.rate_hz;
+  double t_imu = 0.0;
+  const double depth_period = 1.0 / sys.sensors.depth.rate_hz;
+  double t_depth = 0.0;
+  const double cmd_period = 1.0 / sc.motor.command_rate_hz;
+  double t_cmd = 0.0;
+  // Regular instants as index × period (no drift from repeated addition).
+  int64_t n_mocap = 0, n_imu = 0, n_depth = 0, n_cmd = 0;
+  Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero(),
+                  accel_bias = Eigen::Vector3d::Zero();
+  const double t0_ns_offset = 0.0;  // Stamps start at 0 ns: simulated logs are relative.
+  (void)t0_ns_offset;
+
+  const int64_t steps = static_cast<int64_t>(std::ceil(sc.duration_s / dt));
+  double theta_ref = reference.InitialAngle();
+  char frame[sensors::kHapticFrameLength + 1];
+  frame[sensors::kHapticFrameLength] = '\0';
+
+  for (int64_t k = 1; k <= steps; ++k) {
+    const double t = k * dt;
+    // ---- motion reference → thrust
+    model::RovInput in;
+    in.f_B_antenna = f_B_antenna;
+    in.m_z_antenna = m_z_antenna;
+    double depth_ref = sc.start.depth_m;
+    for (const auto& p : sc.depth.passes)
+      if (t >= p[0]) depth_ref = p[1];
+    if (!bench) {
+      const model::RovState& st = rov.state();
+      Eigen::Vector3d nu_ref = Eigen::Vector3d::Zero();
+      if (sc.motion.type == "constant_velocity") {
+        nu_ref = sc.motion.velocity_B;
+      } else if (sc.motion.type == "waypoints") {
+        const auto& w = sc.motion.waypoints[waypoint];
+        const Eigen::Vector2d e_W(w[0] - st.eta[0], w[1] - st.eta[1]);
+        const double dist = e_W.norm();
+        if (dist < sc.motion.arrive_radius_m && waypoint + 1 < sc.motion.waypoints.size())
+          ++waypoint;
+        const double c = std::cos(st.eta[2]), s = std::sin(st.eta[2]);
+        const Eigen::Vector2d e_B(c * e_W.x() + s * e_W.y(), -s * e_W.x() + c * e_W.y());
+        const double speed = std::min(sc.motion.speed_m_s, 0.5 * dist);
+        if (dist > 1e-9) nu_ref.head<2>() = speed * e_B / dist;
+        nu_ref[2] = sc.motion.yaw_gain_per_s * sensors::WrapAngle(w[3] - st.eta[2]);
+        depth_ref = w[2];
+      }
+      // Feed-forward of the damping plus a proportional velocity loop.
+      const Eigen::Vector3d mass(sys.rov.mass_kg - sys.rov.added_mass_x_kg,
+                                 sys.rov.mass_kg - sys.rov.added_mass_y_kg,
+                                 sys.rov.inertia_zz_kg_m2 - sys.rov.added_mass_yaw_kg_m2);
+      const Eigen::Vector3d tau_des =
+          rov.Damping(nu_ref) +
+          sc.motion.velocity_gain_per_s * mass.cwiseProduct(nu_ref - st.nu);
+      model::RovModel::Vector6d wrench = model::RovModel::Vector6d::Zero();
+      wrench << tau_des[0], tau_des[1], 0, 0, 0, tau_des[2];
+      const model::RovModel::Vector6d thrust = rov.AllocateThrust(wrench);
+      in.tau = model::RovModel::PlanarWrench(rov.WrenchFromThrust(thrust));
+      in.z_reference = -depth_ref;
+      rov.Step(dt, in);
+    }
+
+    // ---- motor
+    theta_ref = reference.Value(t, dt, psi_measured);
+    motor.Step(theta_ref);
+    const double theta_out = motor.output_angle();
+    const double theta_out_dot = (theta_out - theta_out_prev) / dt;
+    const double theta_out_ddot = (theta_out_dot - theta_out_dot_prev) / dt;
+    theta_out_prev = theta_out;
+    theta_out_dot_prev = theta_out_dot;
+
+    // ---- rod: free step, then the contact constraint
+    const model::RovState& st = rov.state();
+    const model::RodBaseMotion base = model::MakeRodBaseMotion(
+        st.eta[2], st.nu, rov.nu_dot(), p_BA, theta_out, theta_out_dot, theta_out_ddot);
+    const double psi_before = rod.psi();
+    const double psi_dot_before = rod.psi_dot();
+    bool contact = false;
+    const bool finger = sc.motor.release_psi_rad != 0.0 && t >= 1.0 && t < 2.0;
+    if (finger) {
+      // A finger holds the tip: ψ ramps to release_psi over [1, 1.5] s, then holds.
+      const double psi = sc.motor.release_psi_rad * std::min(1.0, (t - 1.0) / 0.5);
+      rod.SetState(psi, (psi - psi_before) / dt);
+    } else {
+      rod.Step(dt, base);
+    }
+    if (wall) {
+      const Eigen::Isometry3d X_WB = PoseOf(snapshot_now(t, false));
+      const Eigen::Vector3d p_WA = X_WB * p_BA;
+      const double angle_W = st.eta[2] + theta_out;
+      const double f_free = solver.Residual(p_WA, angle_W, rod.psi());
+      if (f_free < 0) {
+        const std::optional<double> psi_c = solver.Solve(p_WA, angle_W, rod.psi());
+        if (!psi_c) {
+          // No deflection below 1.4 rad keeps the tip out: the rod meets the
+          // surface head-on (it would buckle or slip sideways, which a single
+          // bending mode cannot do). Hold the last deflection and count it.
+          ++summary->unresolved_contacts;
+          rod.SetState(psi_before, 0.0);
+        } else {
+          rod.SetState(*psi_c, (*psi_c - psi_before) / dt);
+        }
+        contact = true;
+      }
+    }
+    (void)psi_dot_before;
+    if (!std::isfinite(rod.psi())) {
+      summary->error = "the rod state became non-finite at t = " + std::to_string(t) +
+                       " s (contact with the wall could not be resolved)";
+      return false;
+    }
+    // Reaction on the ROV (quasi-static): the wall force on the tip, Γ/L along
+    // the chord normal, transmitted to the base; moment Γ at A.
+    {
+      const double gamma = rod.BaseMoment();
+      const double chord = theta_out + rod.psi();
+      const Eigen::Vector3d e_perp_B(-std::sin(chord), std::cos(chord), 0.0);
+      f_B_antenna = contact ? Eigen::Vector3d(gamma / sys.rod.length_m * e_perp_B)
+                            : Eigen::Vector3d::Zero();
+      m_z_antenna = contact ? gamma : 0.0;
+    }
+    prev = cur;
+    cur = snapshot_now(t, contact);
+    cur.z_dot = (cur.z - z_prev) / dt;
+    z_prev = cur.z;
+    summary->max_abs_psi_rad = std::max(summary->max_abs_psi_rad, std::abs(cur.psi));
+    ++summary->steps;
+
+    // ---- sensors due in (t − dt, t]
+    while (t_haptic <= t) {
+      Snapshot s = Lerp(prev, cur, (t_haptic - prev.t) / dt);
+      if (wall && (prev.contact || cur.contact)) {
+        // Between steps the constraint is not linear in time: re-solve it for
+        // the interpolated base so that the truth is exact at the instant.
+        const Eigen::Isometry3d X_WB = PoseOf(s);
+        const Eigen::Vector3d p_WA = X_WB * p_BA;
+        const double angle_W = s.eta[2] + s.theta;
+        const double f = solver.Residual(p_WA, angle_W, s.psi);
+        if (f < 0) {
+          if (const std::optional<double> psi_c = solver.Solve(p_WA, angle_W, s.psi)) {
+            s.psi = *psi_c;
+            s.contact = true;
+          }
+        } else if (f > 1e-9) {
+          s.contact = false;
+        }
+        solver.Residual(p_WA, angle_W, s.psi, &s.p_WT);
+      }
+      s.gamma = statics.MomentFromDeflection(s.psi);
+      // The wrench the rod applies to the sensor, in A.
+      Vector6d w_A = Vector6d::Zero();
+      w_A[5] = s.gamma;
+      w_A[0] = -s.gamma / sys.rod.length_m * std::sin(s.psi);
+      w_A[1] = s.gamma / sys.rod.length_m * std::cos(s.psi);
+      Vector6d w_S = R_SA6 * w_A + ft_offset;
+      if (fx.ft_bias_drift.enabled) {
+        w_S[5] += fx.ft_bias_drift.value * s.t;
+        w_S[1] += fx.ft_bias_drift.value / sys.rod.length_m * s.t;
+      }
+      for (int i = 0; i < 6; ++i) w_S[i] += ft.noise_std[i] * N01(rng_haptic);
+      bool saturated = false;
+      for (int i = 0; i < 6; ++i) {
+        if (std::abs(w_S[i]) >= ft.range[i]) saturated = true;
+        w_S[i] = std::clamp(w_S[i], -ft.range[i], ft.range[i]);
+      }
+      if (saturated) ++summary->saturated_frames;
+      const Vector6d v = volts_from_wrench * w_S;
+      std::array<double, 6> volts;
+      for (int i = 0; i < 6; ++i) volts[i] = v[i];
+      const int ticks1 = sensors::AngleToTicks(
+          s.theta_servo, sys.motor.zero_ticks + encoder_offset_ticks,
+          sys.motor.ticks_per_rev);
+      sensors::EncodeHapticFrame(volts, ticks1, sys.motor.zero_ticks, false, limits,
+                                 frame);
+      const int64_t stamp = ToNs(s.t + haptic_latency);
+      std::fprintf(haptic_csv.get(), "%lld,%s\n", static_cast<long long>(stamp), frame);
+      psi_measured = (s.gamma + ft.noise_std[5] * N01(rng_haptic)) / statics.stiffness();
+      if (options.write_truth) {
+        Eigen::Vector3d c = Eigen::Vector3d::Constant(NAN);
+        if (s.contact && wall) {
+          wall->SignedDistance(s.p_WT, &c);
+        }
+        std::fprintf(truth_antenna.get(),
+                     "%lld,%.10g,%.10g,%.10g,%d,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",
+                     static_cast<long long>(stamp), s.theta, s.psi, s.gamma,
+                     s.contact ? 1 : 0, c.x(), c.y(), c.z(), s.p_WT.x(), s.p_WT.y(),
+                     s.p_WT.z());
+      }
+      ++summary->haptic_frames;
+      if (s.contact) ++summary->contact_frames;
+      const double jitter = sc.sensors.haptic_jitter_std_s * N01(rng_haptic);
+      t_haptic +=
+          std::clamp(haptic_period + jitter, 0.5 * haptic_period, 1.5 * haptic_period);
+    }
+    while (t_cmd <= t) {
+      const int ticks =
+          sensors::AngleToTicks(theta_ref, sys.motor.zero_ticks, sys.motor.ticks_per_rev);
+      std::fprintf(cmd_csv.get(), "%lld,%d,%d\n", static_cast<long long>(ToNs(t_cmd)),
+                   ticks, sys.motor.zero_ticks);
+      t_cmd = static_cast<double>(++n_cmd) * cmd_period;
+    }
+    while (t_mocap <= t) {
+      const Snapshot s = Lerp(prev, cur, std::clamp((t_mocap - prev.t) / dt, 0.0, 1.0));
+      const Eigen::Isometry3d X_WB = PoseOf(s);
+      if (options.write_truth) {
+        const Eigen::Quaterniond q(X_WB.linear());
+        std::fprintf(truth_pose.get(), "%lld,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",
+                     static_cast<long long>(ToNs(t_mocap)), X_WB.translation().x(),
+                     X_WB.translation().y(), X_WB.translation().z(), q.x(), q.y(), q.z(),
+                     q.w());
+      }
+      if (!bench) {
+        if (InIntervals(t_mocap, sc.sensors.mocap_dropouts)) {
+          ++summary->mocap_dropped;
+        } else {
+          const config::MocapConfig& mc = sys.sensors.mocap;
+          const Eigen::Vector3d p_WM =
+              X_WB * p_BM + mc.noise_std_m * Eigen::Vector3d(N01(rng_mocap),
+                                                             N01(rng_mocap),
+                                                             N01(rng_mocap));
+          const Eigen::Quaterniond q_WM =
+              (Eigen::Quaterniond(X_WB.linear()) *
+               SmallRotation(mc.noise_std_rad * Eigen::Vector3d(N01(rng_mocap),
+                                                                N01(rng_mocap),
+                                                                N01(rng_mocap))))
+                  .normalized();
+          std::fprintf(mocap_csv.get(), "%lld,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f\n",
+                       static_cast<long long>(ToNs(t_mocap + mc.latency_s)), p_WM.x(),
+                       p_WM.y(), p_WM.z(), q_WM.x(), q_WM.y(), q_WM.z(), q_WM.w());
+          ++summary->mocap_samples;
+        }
+      }
+      t_mocap = static_cast<double>(++n_mocap) * mocap_period;
+    }
+    if (!bench && imu_csv.get()) {
+      while (t_imu <= t) {
+        const Snapshot s = Lerp(prev, cur, std::clamp((t_imu - prev.t) / dt, 0.0, 1.0));
+        const config::ImuConfig& ic = sys.sensors.imu;
+        const double sq = std::sqrt(imu_period);
+        for (int i = 0; i < 3; ++i) {
+          gyro_bias[i] += ic.gyro_bias_walk_rad_s2 * sq * N01(rng_imu);
+          accel_bias[i] += ic.accel_bias_walk_m_s3 * sq * N01(rng_imu);
+        }
+        const Eigen::Vector3d w_B(0, 0, s.nu[2]);
+        const Eigen::Vector3d a_B(s.nu_dot[0] - s.nu[2] * s.nu[1],
+                                  s.nu_dot[1] + s.nu[2] * s.nu[0], kGravity);
+        Eigen::Vector3d wn, an;
+        for (int i = 0; i < 3; ++i) {
+          wn[i] = w_B[i] + gyro_bias[i] + ic.gyro_noise_std_rad_s * N01(rng_imu);
+          an[i] = a_B[i] + accel_bias[i] + ic.accel_noise_std_m_s2 * N01(rng_imu);
+        }
+        std::fprintf(imu_csv.get(), "%lld,%.7g,%.7g,%.7g,%.7g,%.7g,%.7g\n",
+                     static_cast<long long>(ToNs(t_imu)), wn.x(), wn.y(), wn.z(), an.x(),
+                     an.y(), an.z());
+        ++summary->imu_samples;
+        t_imu = static_cast<double>(++n_imu) * imu_period;
+      }
+    }
+    if (!bench && depth_csv.get()) {
+      while (t_depth <= t) {
+        const Snapshot s = Lerp(prev, cur, std::clamp((t_depth - prev.t) / dt, 0.0, 1.0));
+        const double d = -s.z + std::sqrt(sys.sensors.depth.variance_m2) * N01(rng_depth);
+        std::fprintf(depth_csv.get(), "%lld,%.6f\n",
+                     static_cast<long long>(ToNs(t_depth)), d);
+        ++summary->depth_samples;
+        t_depth = static_cast<double>(++n_depth) * depth_period;
+      }
+    }
+    if (options.progress && (k & 0x3FFF) == 0) options.progress(double(k) / steps);
+  }
+  if (options.progress) options.progress(1.0);
+
+  // ---- truth: wall and effects
+  if (options.write_truth) {
+    std::ofstream(out + "truth/wall.yaml") << config::WriteStruct(sc.wall);
+    std::ofstream(out + "truth/effects.yaml") << config::WriteStruct(sc.effects);
+    if (wall && !WritePly(out + "truth/wall.ply", wall->ToMesh(), &error)) {
+      summary->error = error;
+      return false;
+    }
+  }
+  summary->simulated_s = steps * dt;
+  summary->wall_clock_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start)
+          .count();
+  return true;
+}
+
+}  // namespace feeler::sim
