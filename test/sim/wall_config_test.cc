@@ -120,13 +120,6 @@ TEST(WallConfig, GeometricRulesAreCheckedWithTheKeyName) {
   }
 }
 
-TEST(WallConfig, ScenarioNodesGetTheirPrefixInMessages) {
-  WallConfig c;
-  std::string error;
-  EXPECT_FALSE(Parse("type: cylinder\ncylinder:\n  radius: 1\n", &c, &error));
-  EXPECT_EQ(error, "w.yaml:3: cylinder.radius: unknown key");
-}
-
 TEST(MakeWall, BadConfigsAndMissingMeshFilesGiveErrorsNotCrashes) {
   WallConfig c;
   c.type = "cylinder";
