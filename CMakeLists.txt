@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.16)
-project(feeler VERSION 0.1.0 LANGUAGES CXX)
+project(feeler VERSION 0.1.0 LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -22,6 +22,20 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(CLI11 QUIET)
 find_package(Ceres 2.0 REQUIRED)
+# Debian's VTK (an optional dependency of PCL's io and surface) links MPI::MPI_C
+# but does not look for it (FindMPI needs the C language).
+find_package(MPI QUIET COMPONENTS C)
+find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search features surface io filters)
+find_package(octomap REQUIRED)
+# ROS 1 bags through Debian's rosbag_storage. Its catkin CMake config needs
+# catkin and ament at configure time, so the libraries are found directly; the
+# headers (rosbag, roscpp_serialization, message packages) are in /usr/include.
+foreach(lib rosbag_storage roscpp_serialization rostime console_bridge)
+  find_library(FEELER_LIB_${lib} ${lib} REQUIRED)
+  list(APPEND FEELER_ROSBAG_LIBRARIES ${FEELER_LIB_${lib}})
+endforeach()
+find_path(FEELER_ROSBAG_INCLUDE_DIR rosbag/bag.h REQUIRED)
+set(FEELER_ROSBAG_INCLUDE_DIRS ${FEELER_ROSBAG_INCLUDE_DIR})
 
 # ---------------------------------------------------------------- library
 # One library; every module is a folder of src/ (see README, "Layout"). Heavy
@@ -38,7 +52,11 @@ target_include_directories(feeler PUBLIC
 target_include_directories(feeler PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(feeler
   PUBLIC Eigen3::Eigen
-  PRIVATE yaml-cpp Ceres::ceres)
+  PRIVATE yaml-cpp Ceres::ceres ${PCL_LIBRARIES} ${OCTOMAP_LIBRARIES}
+          ${FEELER_ROSBAG_LIBRARIES})
+target_include_directories(feeler SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS}
+                           ${FEELER_ROSBAG_INCLUDE_DIRS})
+target_compile_definitions(feeler PRIVATE ${PCL_DEFINITIONS})
 target_compile_options(feeler PRIVATE -Wall -Wextra)
 set_target_properties(feeler PROPERTIES
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
@@ -46,7 +64,8 @@ target_compile_definitions(feeler PRIVATE
   FEELER_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 
 # ---------------------------------------------------------------- CLI
-add_executable(feeler_cli src/cli/feeler_main.cc)
+file(GLOB FEELER_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cc)
+add_executable(feeler_cli ${FEELER_CLI_SOURCES})
 set_target_properties(feeler_cli PROPERTIES OUTPUT_NAME feeler)
 target_link_libraries(feeler_cli PRIVATE feeler::feeler)
 if(TARGET CLI11::CLI11)

@@ -1,0 +1,58 @@
+// `feeler simulate SCENARIO.yaml -o LOGDIR`: a log with ground truth.
+#include "feeler/config/system_config.h"
+#include "feeler/pipeline/progress.h"
+#include "feeler/sim/scenario.h"
+#include "feeler/sim/simulator.h"
+#include "verb.h"
+
+namespace feeler::cli {
+namespace {
+
+struct SimulateArgs {
+  std::string scenario_path, output;
+  int seed = -1;
+  double duration = -1;
+  std::vector<std::string> overrides;
+};
+
+int RunSimulate(const SimulateArgs& args) {
+  std::vector<std::string> overrides = args.overrides;
+  if (args.seed >= 0) overrides.push_back("seed=" + std::to_string(args.seed));
+  if (args.duration > 0)
+    overrides.push_back("duration_s=" + std::to_string(args.duration));
+  sim::Scenario scenario;
+  config::SystemConfig system;
+  std::string error;
+  if (!sim::LoadScenario(args.scenario_path, overrides, &scenario, &system, &error))
+    return Fail(error);
+  sim::SimulationOptions options;
+  options.output_dir = args.output;
+  options.scenario_dir = sim::ScenarioDirectory(args.scenario_path);
+  options.config_name = scenario.config;
+  pipeline::ProgressBar bar("simulate " + scenario.name);
+  options.progress = [&bar](double f) { bar.Update(f); };
+  sim::SimulationSummary summary;
+  const bool ok = sim::Simulate(scenario, system, options, &summary);
+  bar.Done();
+  if (!ok) return Fail(summary.error);
+  std::cout << "simulated " << scenario.name << " (seed " << scenario.seed << ") -> "
+            << args.output << "\n"
+            << summary.BriefReport();
+  return 0;
+}
+
+}  // namespace
+
+Verb AddSimulateVerb(CLI::App& app) {
+  auto args = std::make_shared<SimulateArgs>();
+  auto* cmd = app.add_subcommand("simulate", "Simulate a scenario into a log directory");
+  cmd->add_option("SCENARIO", args->scenario_path, "Scenario YAML")->required();
+  cmd->add_option("-o,--output", args->output, "Output log directory")->required();
+  cmd->add_option("--seed", args->seed, "Random seed (overrides the scenario's)");
+  cmd->add_option("--duration", args->duration, "Simulated seconds");
+  cmd->add_option("--set", args->overrides,
+                  "Override a scenario key (config.KEY for the system config)");
+  return {cmd, [args] { return RunSimulate(*args); }};
+}
+
+}  // namespace feeler::cli

@@ -1,0 +1,34 @@
+// The command-line verbs of `feeler`. Each verb lives in its own file and
+// registers a subcommand; the verb's `run` is called when it was parsed. The
+// verbs are thin: they parse options, call the library and print a summary.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <iostream>
+#include <memory>
+#include <string>
+
+namespace feeler::cli {
+
+// Exit codes: 0 success, 1 the job ran but failed, 2 bad input (missing file,
+// invalid config or log).
+constexpr int kExitFailed = 1;
+constexpr int kExitBadInput = 2;
+
+inline int Fail(const std::string& message, int code = kExitBadInput) {
+  std::cerr << "feeler: " << message << "\n";
+  return code;
+}
+
+struct Verb {
+  CLI::App* command = nullptr;
+  std::function<int()> run;
+};
+
+// Each Add*Verb adds its subcommand to `app`; the options it binds live in
+// state owned by the returned `run`.
+Verb AddDecodeVerb(CLI::App& app);
+Verb AddSimulateVerb(CLI::App& app);
+
+}  // namespace feeler::cli
