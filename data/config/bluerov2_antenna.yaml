@@ -113,3 +113,17 @@ model:                   # effect switches (SYSTEM.md §10) the estimator models
   shaft_contact:     {enabled: false, value: 0.0}
   contact_friction:  {enabled: false, value: 0.3}
   motor_backlash:    {enabled: false, value: 0.00436}
+
+contact:                 # detection and localisation
+  on_sigma: 5.0          # contact when |Γ − Γ_free| > on_sigma · σ ...
+  off_sigma: 2.5         # ... and until it falls below off_sigma · σ
+  free_model_rel_std: 0.1      # relative uncertainty of the free-rod moment
+  free_model_abs_std_nm: 0.0005
+  min_tap_frames: 2
+  time_offset_s: 0.0     # haptic vs mocap, on top of sensors.ft.latency_s
+  time_offset_std_s: 0.001
+  pose_half_window_s: 0.15     # mocap smoother half-width; 0 interpolates
+  refine_taps: true
+  stiffness_rel_std: 0.01
+  shaft_distance_ratio: 0.85
+  wall_memory_s: 5.0

@@ -557,11 +557,32 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
         solver.Residual(p_WA, angle_W, s.psi, &s.p_WT);
       }
       s.gamma = statics.MomentFromDeflection(s.psi);
-      // The wrench the rod applies to the sensor, in A.
+      // The wrench the rod applies to the sensor, in A. Free rod: the drag and
+      // inertial loads act across the chord. In contact the wall's force acts
+      // along the wall normal (frictionless), scaled so that its moment about
+      // the base is Γ; the axial part is carried by the rod in compression.
       Vector6d w_A = Vector6d::Zero();
       w_A[5] = s.gamma;
       w_A[0] = -s.gamma / sys.rod.length_m * std::sin(s.psi);
       w_A[1] = s.gamma / sys.rod.length_m * std::cos(s.psi);
+      Eigen::Vector3d contact_W = Eigen::Vector3d::Constant(NAN);
+      if (s.contact && wall) {
+        Eigen::Vector3d n_W;
+        wall->SignedDistance(s.p_WT, &contact_W, &n_W);
+        const double angle_W = s.eta[2] + s.theta;
+        const double ca = std::cos(angle_W), sa = std::sin(angle_W);
+        const Eigen::Vector2d n_A(ca * n_W.x() + sa * n_W.y(),
+                                  -sa * n_W.x() + ca * n_W.y());
+        const Eigen::Vector3d p_AT = statics.TipPositionInA(s.psi);
+        const double arm = p_AT.x() * n_A.y() - p_AT.y() * n_A.x();  // (p_AT × n_A)_z
+        // A wall met nearly along the chord would need an unbounded force;
+        // there the across-chord load stands (the rod would slip or buckle).
+        if (std::abs(arm) > 0.2 * sys.rod.length_m && n_A.norm() > 0.5) {
+          const double lambda = s.gamma / arm;
+          w_A[0] = lambda * n_A.x();
+          w_A[1] = lambda * n_A.y();
+        }
+      }
       Vector6d w_S = R_SA6 * w_A + ft_offset;
       if (fx.ft_bias_drift.enabled) {
         w_S[5] += fx.ft_bias_drift.value * s.t;
@@ -586,10 +607,7 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
       std::fprintf(haptic_csv.get(), "%lld,%s\n", static_cast<long long>(stamp), frame);
       psi_measured = (s.gamma + ft.noise_std[5] * N01(rng_haptic)) / statics.stiffness();
       if (options.write_truth) {
-        Eigen::Vector3d c = Eigen::Vector3d::Constant(NAN);
-        if (s.contact && wall) {
-          wall->SignedDistance(s.p_WT, &c);
-        }
+        const Eigen::Vector3d& c = contact_W;
         std::fprintf(truth_antenna.get(),
                      "%lld,%.10g,%.10g,%.10g,%d,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",
                      static_cast<long long>(stamp), s.theta, s.psi, s.gamma,

@@ -344,6 +344,52 @@ struct ModelEffects {
 };
 
 // The whole system. Loaded from YAML by LoadSystemConfig (config/yaml_config.h).
+/// Contact detection and localisation (contact module).
+struct ContactConfig {
+  /// Contact starts when |Γ − Γ_free| exceeds on_sigma residual standard
+  /// deviations and ends when it falls below off_sigma (hysteresis).
+  double on_sigma = 5.0;
+  double off_sigma = 2.5;
+  /// Relative uncertainty of the free-rod moment model (drag, inertia).
+  double free_model_rel_std = 0.1;
+  /// Absolute floor of the free-rod model's uncertainty (N·m).
+  double free_model_abs_std_nm = 0.0005;
+  int min_tap_frames = 2;  ///< Shorter detections are dropped as noise.
+  /// Extra offset of the haptic stream relative to the motion capture (s),
+  /// added to the FT latency: t_sample = stamp − ft.latency − time_offset.
+  double time_offset_s = 0.0;
+  double time_offset_std_s = 0.001;  ///< Its uncertainty (s), for the covariance.
+  /// Half-width of the motion-capture smoother (s); 0 interpolates.
+  double pose_half_window_s = 0.15;
+  /// Offline: classify the frames around each detected tap with its fitted
+  /// moment-angle line (onset and release frames below the threshold).
+  bool refine_taps = true;
+  /// Relative uncertainty of the rod stiffness c, for the covariance.
+  double stiffness_rel_std = 0.01;
+  /// A tap whose contact distance a = 3EI/slope is below this share of L is
+  /// flagged as a shaft contact (with shaft_contact modelled).
+  double shaft_distance_ratio = 0.85;
+  /// How long contacts count for the wall estimate of the online interface (s).
+  double wall_memory_s = 5.0;
+
+  template <typename A>
+  void Serialize(A* a) {
+    a->Visit("on_sigma", &on_sigma, Positive());
+    a->Visit("off_sigma", &off_sigma, Positive());
+    RequireIfValidating(a, off_sigma <= on_sigma, "off_sigma", "must be <= on_sigma");
+    a->Visit("free_model_rel_std", &free_model_rel_std, NonNegative());
+    a->Visit("free_model_abs_std_nm", &free_model_abs_std_nm, NonNegative());
+    a->Visit("min_tap_frames", &min_tap_frames, InRange(1, 1000));
+    a->Visit("time_offset_s", &time_offset_s, InRange(-1.0, 1.0));
+    a->Visit("time_offset_std_s", &time_offset_std_s, NonNegative());
+    a->Visit("pose_half_window_s", &pose_half_window_s, InRange(0.0, 2.0));
+    a->Visit("refine_taps", &refine_taps);
+    a->Visit("stiffness_rel_std", &stiffness_rel_std, NonNegative());
+    a->Visit("shaft_distance_ratio", &shaft_distance_ratio, InRange(0.0, 1.0));
+    a->Visit("wall_memory_s", &wall_memory_s, Positive());
+  }
+};
+
 struct SystemConfig {
   std::string medium = "water";  ///< `water` or `air`.
   RodConfig rod;
@@ -354,6 +400,7 @@ struct SystemConfig {
   SensorsConfig sensors;
   DecoderConfig decoder;
   ModelEffects model;
+  ContactConfig contact;
 
   template <typename A>
   void Serialize(A* a) {
@@ -366,6 +413,7 @@ struct SystemConfig {
     a->Visit("sensors", &sensors);
     a->Visit("decoder", &decoder);
     a->Visit("model", &model);
+    a->Visit("contact", &contact);
   }
   bool IsValid(std::string* error) const { return ValidateStruct(*this, error); }
 

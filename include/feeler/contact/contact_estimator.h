@@ -1,0 +1,151 @@
+// Contact detection and localisation from the bending moment, the motor angle
+// and the ROV pose (SYSTEM.md §6, §7).
+//
+// Detection. A Kalman filter runs the free rod of the model module
+// (model::RodDynamics: drag from the sweep and from the ROV's motion, added
+// mass, base inertia) driven by the measured motor angle (its rate and
+// acceleration from a constant-acceleration filter on the encoder) and the
+// pose's velocity; it predicts the moment the free rod would feel. The
+// innovation r = Γ − Γ_free is tested against on_sigma·σ to start a contact
+// and off_sigma·σ to end it (hysteresis), σ² = σ_Γ² + c² P_ψψ + model error².
+// A contact also ends when r changes sign: the rod has sprung back through
+// its free position. In contact the filter is held at the measured ψ = Γ/c,
+// so that after a release it follows the rod's ring-down.
+//
+// Localisation. ψ = Γ/c; the tip centre p_WT from the kinematics (the
+// configured large-deflection model when enabled); the wall normal from the
+// direction of the contact force measured in A (a frictionless contact pushes
+// along the normal), summed over the tap so far; the contact point p_WC =
+// p_WT − r n_W. Its 3×3 covariance is propagated to first order from the FT
+// noise, the encoder resolution (and backlash if modelled), the pose
+// covariance, the time-offset uncertainty and the normal's direction error.
+//
+// Online use (inside a controller, at the sensor rate): Update() takes each
+// decoded sample and the pose at its instant; no allocation and no exception
+// after construction. The wall estimate for the wall-following loop (§9)
+// comes from the contacts of the last wall_memory_s.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+
+#include "feeler/config/system_config.h"
+#include "feeler/contact/contact_types.h"
+#include "feeler/contact/pose_buffer.h"
+#include "feeler/sensors/haptic_decoder.h"
+
+namespace feeler::contact {
+
+/// The wall as the recent contacts see it, for the controller of §9.
+struct WallEstimate {
+  bool valid = false;
+  /// Distance from the body origin to the wall plane through the recent
+  /// contacts, along the wall normal (m).
+  double distance_m = 0.0;
+  Eigen::Vector3d normal_W = Eigen::Vector3d::Zero();  ///< Out of the wall, horizontal.
+  double heading_rad = 0.0;  ///< Direction of the wall's horizontal tangent ξ.
+  int contacts = 0;          ///< Contacts that made it.
+};
+
+/// The result of one Update().
+struct ContactState {
+  int64_t stamp_ns = 0;
+  int64_t sample_time_ns = 0;  ///< The true sampling instant used for the pose.
+  bool in_contact = false;
+  bool onset = false;    ///< This sample started a tap.
+  bool release = false;  ///< The previous sample was the tap's last.
+  int tap = -1;          ///< Index of the current (or last) tap.
+  double theta = 0.0;    ///< Motor angle used (rad).
+  double theta_dot = 0.0;
+  double gamma = 0.0;           ///< Measured Γ (N·m).
+  double gamma_free = 0.0;      ///< Free-rod prediction (N·m).
+  double residual_sigma = 0.0;  ///< σ of Γ − Γ_free (N·m).
+  double psi = 0.0;             ///< Γ / c (rad).
+  ContactPoint point;           ///< Valid when in_contact.
+  RodSample rod;                ///< Always filled.
+  WallEstimate wall;
+};
+
+/// Geometry and noise for localisation, from the system config.
+class ContactLocaliser {
+ public:
+  explicit ContactLocaliser(const config::SystemConfig& config);
+
+  /// The contact point for deflection ψ at motor angle θ with the ROV at
+  /// `pose`, wall normal n_A (unit, in the plane of A; zero: unknown, taken
+  /// opposite to the deflection) of angular variance normal_var (rad²). a is
+  /// the contact distance along the rod (L: at the tip).
+  ContactPoint Localise(double theta, double psi, const Eigen::Vector2d& n_A,
+                        double normal_var, const PoseEstimate& pose,
+                        double contact_distance) const;
+  /// The rod's swept geometry at (θ, ψ, pose).
+  RodSample Rod(double theta, double psi, const PoseEstimate& pose) const;
+
+  double stiffness() const;
+  double EI() const;
+  double length() const;
+  double tip_radius() const;
+  double moment_std() const { return moment_std_; }
+  const Eigen::Vector3d& p_BA() const { return p_BA_; }
+
+  ~ContactLocaliser();
+  ContactLocaliser(const ContactLocaliser&) = delete;
+  ContactLocaliser& operator=(const ContactLocaliser&) = delete;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  Eigen::Vector3d p_BA_;
+  double moment_std_;
+};
+
+class ContactEstimator {
+ public:
+  explicit ContactEstimator(const config::SystemConfig& config);
+  ~ContactEstimator();
+  ContactEstimator(const ContactEstimator&) = delete;
+  ContactEstimator& operator=(const ContactEstimator&) = delete;
+
+  /// The true sampling instant of a haptic frame stamped stamp_ns:
+  /// stamp − ft.latency − contact.time_offset. The pose passed to Update()
+  /// must be the pose at this instant.
+  int64_t SampleTime(int64_t stamp_ns) const;
+
+  /// One decoded haptic sample and the ROV pose at SampleTime(stamp).
+  const ContactState& Update(const sensors::HapticSample& sample,
+                             const PoseEstimate& pose);
+  /// A sample without a usable pose (e.g. in a motion-capture gap): the
+  /// detector still runs on Γ and θ; no point and no wall update.
+  const ContactState& UpdateWithoutPose(const sensors::HapticSample& sample);
+
+  const ContactState& state() const { return state_; }
+  const ContactLocaliser& localiser() const { return localiser_; }
+  int taps() const { return taps_; }
+  void Reset();
+
+ private:
+  const ContactState& Step(const sensors::HapticSample& sample, const PoseEstimate* pose);
+  void UpdateWall(const ContactPoint& p, const PoseEstimate& pose);
+
+  struct Filters;
+  config::ContactConfig options_;
+  int64_t offset_ns_;
+  ContactLocaliser localiser_;
+  std::unique_ptr<Filters> filters_;
+  ContactState state_;
+  int taps_ = 0;
+  int run_ = 0;  // consecutive samples over the threshold, before a tap starts
+  double tap_sign_ = 0.0;
+  Eigen::Vector3d tap_force_W_ = Eigen::Vector3d::Zero();
+  double tap_force_info_ = 0.0;
+  double force_std_ = 0.005;  // FT lateral force noise (N)
+  double theta_var_ = 0.0;    // encoder quantisation variance (rad²)
+  // Wall estimate: exponentially forgotten sums of contact normals and points.
+  double wall_weight_ = 0.0;
+  Eigen::Vector3d wall_normal_sum_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d wall_point_sum_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d wall_point_ = Eigen::Vector3d::Zero();
+};
+
+}  // namespace feeler::contact

@@ -1,0 +1,78 @@
+// Evaluation of contact localisation against a simulated log's truth/
+// (truth/antenna.csv). Only evaluation reads truth/; the localisation never
+// does (LOG_FORMAT.md).
+//
+// Per haptic frame (matched by stamp): detection against the true contact
+// flag (precision, recall), the contact-point error |p̂ − p| for true
+// positives, its normalised error squared e ᵀ Σ⁻¹ e against the 95 %
+// chi-square bounds of 3 degrees of freedom, and the error binned by
+// deflection, sweep speed and ROV speed. Shaft contacts are those whose true
+// contact point is farther than the tip radius (+1 mm) from the tip centre.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "feeler/contact/log_localiser.h"
+
+namespace feeler::contact {
+
+struct TruthAntennaRow {
+  double theta = 0.0, psi = 0.0, gamma = 0.0;
+  bool contact = false;
+  Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();  ///< NaN when not in contact.
+  Eigen::Vector3d p_WT = Eigen::Vector3d::Zero();
+};
+
+/// Reads truth/antenna.csv keyed by stamp_ns. False with a one-line error.
+bool ReadTruthAntenna(const std::string& path,
+                      std::unordered_map<int64_t, TruthAntennaRow>* rows,
+                      std::string* error);
+
+struct ErrorStats {
+  int64_t count = 0;
+  double rms = 0.0, median = 0.0, p95 = 0.0, max = 0.0;
+};
+ErrorStats ComputeErrorStats(std::vector<double> errors);
+
+struct BinnedError {
+  std::string variable;       ///< "psi_rad", "sweep_speed_rad_s", "rov_speed_m_s".
+  std::vector<double> edges;  ///< Bin i is [edges[i], edges[i+1]).
+  std::vector<ErrorStats> bins;
+};
+
+struct ContactEvaluation {
+  int64_t frames = 0, matched = 0;
+  int64_t true_positive = 0, false_positive = 0, false_negative = 0, true_negative = 0;
+  double precision = 0.0, recall = 0.0;
+  ErrorStats error;        ///< Tip contacts (true positives with a pose).
+  ErrorStats shaft_error;  ///< True shaft contacts.
+  int64_t shaft_true = 0,
+          shaft_flagged = 0;    ///< Shaft contacts and how many were flagged.
+  double nees_in_bounds = 0.0;  ///< Share of contacts with NEES in [0.216, 9.35].
+  double nees_mean = 0.0;
+  std::vector<BinnedError> binned;
+  std::vector<double> errors;  ///< Per contact (tip and shaft), for histograms.
+
+  std::string BriefReport() const;
+};
+
+class ContactEvaluator {
+ public:
+  explicit ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
+                            double tip_radius);
+  void Add(const FrameResult& frame);
+  ContactEvaluation Result() const;
+
+ private:
+  std::unordered_map<int64_t, TruthAntennaRow> truth_;
+  double tip_radius_;
+  ContactEvaluation eval_;
+  std::vector<double> tip_errors_, shaft_errors_, nees_;
+  std::vector<double> psi_, sweep_, rov_;  // per tip error
+};
+
+}  // namespace feeler::contact

@@ -1,0 +1,101 @@
+// Offline contact localisation over a whole log: the motion capture is
+// smoothed around each haptic sample (PoseBuffer), the ContactEstimator runs
+// sample by sample, and each detected tap is then refined with the samples
+// around it, which an online estimator cannot see:
+//  - taps shorter than min_tap_frames are dropped as noise;
+//  - the tap's moment–angle line Γ = α + β θ (β = −3EI/a, SYSTEM.md §6) gives
+//    the contact distance a: a < shaft_distance_ratio · L flags a shaft
+//    contact, localised at a along the rod;
+//  - the frames just before the onset and after the release whose motor angle
+//    lies past the line's touch angle θ₀ = −α/β, and whose moment agrees with
+//    the line, are contact frames too (the first millimetres of a tap are
+//    below the detection threshold);
+//  - the wall normal is the direction of the contact force summed over the
+//    whole tap.
+//
+// Memory is bounded by the longest tap (capped), not by the log. Frames come
+// out in stamp order through the callback, each with its final decision.
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "feeler/config/system_config.h"
+#include "feeler/contact/contact_estimator.h"
+#include "feeler/contact/contact_types.h"
+#include "feeler/contact/pose_buffer.h"
+#include "feeler/sensors/haptic_decoder.h"
+
+namespace feeler::contact {
+
+/// One haptic frame's final result.
+struct FrameResult {
+  int64_t stamp_ns = 0;
+  bool pose_valid = false;
+  bool in_contact = false;
+  ContactPoint point;  ///< Valid when in_contact and pose_valid.
+  RodSample rod;
+  double theta = 0.0, theta_dot = 0.0;
+  double gamma = 0.0, gamma_free = 0.0, residual_sigma = 0.0;
+  double rov_speed_m_s = 0.0;
+};
+
+struct LocaliserCounts {
+  int64_t frames = 0;
+  int64_t contact_frames = 0;
+  int64_t taps = 0;          ///< Taps kept.
+  int64_t dropped_taps = 0;  ///< Shorter than min_tap_frames.
+  int64_t shaft_taps = 0;
+  int64_t refined_frames = 0;  ///< Added at tap boundaries by the line test.
+  int64_t pose_unusable = 0;   ///< Frames without a pose (gap, before/after mocap).
+  int64_t pose_gap = 0;        ///< ... of which in a motion-capture gap.
+};
+
+class LogLocaliser {
+ public:
+  using FrameCallback = std::function<void(const FrameResult&)>;
+  LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame);
+  ~LogLocaliser();
+
+  /// Streams, each in stamp order; any interleaving.
+  void PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
+                 const Eigen::Quaterniond& q_WM);
+  void PushHaptic(const sensors::HapticSample& sample);
+  /// End of the log: everything pending comes out.
+  void Finish();
+
+  const LocaliserCounts& counts() const { return counts_; }
+
+ private:
+  struct Record {
+    sensors::HapticSample sample;
+    ContactState state;
+    PoseEstimate pose;
+    bool has_pose = false;
+    bool contact = false;  // final decision
+    int tap = -1;          // estimator's tap index
+  };
+  void Drain(bool final);
+  void Process(const sensors::HapticSample& sample);
+  void OnRecord(Record&& rec);
+  void FinalizeTap(size_t end);
+  void Emit(size_t count);
+
+  config::SystemConfig config_;
+  FrameCallback on_frame_;
+  PoseBuffer poses_;
+  ContactEstimator estimator_;
+  std::deque<sensors::HapticSample> pending_;
+  std::deque<Record> window_;
+  // The open tap in window_: [tap_begin_, tap_end_) once released.
+  bool tap_open_ = false;
+  bool tap_released_ = false;
+  size_t tap_begin_ = 0, tap_end_ = 0;
+  int next_tap_ = 0;
+  LocaliserCounts counts_;
+};
+
+}  // namespace feeler::contact

@@ -1,0 +1,394 @@
+#include "feeler/contact/contact_estimator.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#include "feeler/model/rod.h"
+#include "feeler/model/rod_dynamics.h"
+
+namespace feeler::contact {
+namespace {
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+Eigen::Matrix3d RotZ(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
+double WrapPi(double a) {
+  a = std::fmod(a + M_PI, 2.0 * M_PI);
+  if (a < 0) a += 2.0 * M_PI;
+  return a - M_PI;
+}
+
+// Jerk density of the constant-acceleration filter on θ (rad²/s⁵): the servo
+// reverses a 0.5 rad/s sweep in about 50 ms.
+constexpr double kThetaJerkDensity = 4.0e4;
+// Acceleration density of the free-rod filter's model error (rad²/s³).
+constexpr double kRodModelAccelDensity = 0.02;
+
+}  // namespace
+
+// ---------------------------------------------------------------- localiser
+
+struct ContactLocaliser::Impl {
+  explicit Impl(const config::SystemConfig& c) : statics(c.rod, c.tip, c.model) {}
+  model::RodStatics statics;
+  double rod_radius = 0.0;
+  double theta_var = 0.0;
+  double psi_var = 0.0;
+  double stiffness_rel_var = 0.0;
+  double time_var = 0.0;
+};
+
+ContactLocaliser::ContactLocaliser(const config::SystemConfig& config)
+    : impl_(std::make_unique<Impl>(config)),
+      p_BA_(config.joint.offset_m, 0.0, config.joint.height_m),
+      moment_std_(config.sensors.ft.noise_std[5]) {
+  const double tick = 2.0 * M_PI / config.motor.ticks_per_rev;
+  impl_->theta_var = tick * tick / 12.0;
+  if (config.model.motor_backlash.enabled)
+    impl_->theta_var +=
+        config.model.motor_backlash.value * config.model.motor_backlash.value / 12.0;
+  const double c = impl_->statics.stiffness();
+  impl_->psi_var = (moment_std_ / c) * (moment_std_ / c);
+  impl_->stiffness_rel_var =
+      config.contact.stiffness_rel_std * config.contact.stiffness_rel_std;
+  impl_->time_var = config.contact.time_offset_std_s * config.contact.time_offset_std_s;
+  impl_->rod_radius = 0.5 * config.rod.diameter_m;
+}
+
+ContactLocaliser::~ContactLocaliser() = default;
+
+double ContactLocaliser::stiffness() const { return impl_->statics.stiffness(); }
+double ContactLocaliser::EI() const { return impl_->statics.EI(); }
+double ContactLocaliser::length() const { return impl_->statics.length(); }
+double ContactLocaliser::tip_radius() const { return impl_->statics.tip_radius(); }
+
+ContactPoint ContactLocaliser::Localise(double theta, double psi,
+                                        const Eigen::Vector2d& n_A_in, double normal_var,
+                                        const PoseEstimate& pose,
+                                        double contact_distance) const {
+  const model::RodStatics& st = impl_->statics;
+  const double L = st.length();
+  const bool shaft = contact_distance < 0.999 * L && contact_distance > 0.0;
+  Eigen::Vector3d p_AX;   // the loaded point on the rod's axis, in A
+  Eigen::Vector3d dp_AX;  // its derivative with respect to ψ
+  double rho;             // offset from the axis to the surface touched
+  if (!shaft) {
+    p_AX = st.TipPositionInA(psi);
+    dp_AX = Eigen::Vector3d(-L * std::sin(psi), L * std::cos(psi), 0.0);
+    rho = st.tip_radius();
+  } else {
+    // Point load at a: w(a) = Γ a² / (3 EI) with Γ = c ψ.
+    const double a = contact_distance;
+    const double k = st.stiffness() * a * a / (3.0 * st.EI());
+    p_AX = Eigen::Vector3d(a, k * psi, 0.0);
+    dp_AX = Eigen::Vector3d(0.0, k, 0.0);
+    rho = impl_->rod_radius;
+  }
+  Eigen::Vector3d n_A(n_A_in.x(), n_A_in.y(), 0.0);
+  uint32_t flags = shaft ? kShaftContact : 0u;
+  if (n_A.norm() < 0.5) {
+    // No force direction: the wall pushes the rod towards its deflection.
+    const double s = psi >= 0 ? 1.0 : -1.0;
+    n_A = Eigen::Vector3d(-std::sin(psi), std::cos(psi), 0.0) * s;
+    flags |= kNormalFromRod;
+  } else {
+    n_A.normalize();
+  }
+  const Eigen::Matrix3d R_WB = pose.q_WB.toRotationMatrix();
+  const Eigen::Matrix3d R_BA = RotZ(theta);
+  const Eigen::Matrix3d R_WA = R_WB * R_BA;
+  const Eigen::Vector3d q_B = p_BA_ + R_BA * (p_AX - rho * n_A);
+
+  ContactPoint out;
+  out.p_W = pose.p_WB + R_WB * q_B;
+  out.p_WT = pose.p_WB + R_WB * (p_BA_ + R_BA * st.TipPositionInA(psi));
+  out.normal_W = R_WA * n_A;
+  out.psi = psi;
+  out.contact_distance_m = shaft ? contact_distance : L;
+  out.flags = flags;
+
+  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d J_psi = R_WA * dp_AX;
+  const Eigen::Vector3d J_theta = R_WA * z.cross(p_AX - rho * n_A);
+  const Eigen::Matrix3d J_rot = -R_WB * Skew(q_B);
+  const Eigen::Vector3d J_normal = -rho * (R_WA * z.cross(n_A));
+  const Eigen::Vector3d v_C = pose.v_WB + pose.w_WB.cross(R_WB * q_B);
+  const double psi_var = impl_->psi_var + psi * psi * impl_->stiffness_rel_var;
+  out.cov_W = pose.cov_p + J_rot * pose.cov_rot * J_rot.transpose() +
+              psi_var * J_psi * J_psi.transpose() +
+              impl_->theta_var * J_theta * J_theta.transpose() +
+              normal_var * J_normal * J_normal.transpose() +
+              impl_->time_var * v_C * v_C.transpose();
+  out.cov_W = 0.5 * (out.cov_W + out.cov_W.transpose());
+  return out;
+}
+
+RodSample ContactLocaliser::Rod(double theta, double psi,
+                                const PoseEstimate& pose) const {
+  const model::RodStatics& st = impl_->statics;
+  const Eigen::Matrix3d R_WB = pose.q_WB.toRotationMatrix();
+  const Eigen::Matrix3d R_BA = RotZ(theta);
+  const Eigen::Vector3d p_AT = st.TipPositionInA(psi);
+  RodSample r;
+  r.p_WA = pose.p_WB + R_WB * p_BA_;
+  r.p_WT = r.p_WA + R_WB * R_BA * p_AT;
+  // Tip-loaded cantilever: y(L/2) = 5/16 of the tip's lateral deflection.
+  const Eigen::Vector3d p_Amid(0.5 * p_AT.x(), 5.0 / 16.0 * p_AT.y(), 0.0);
+  r.p_W_mid = r.p_WA + R_WB * R_BA * p_Amid;
+  r.tip_radius_m = st.tip_radius();
+  return r;
+}
+
+// ---------------------------------------------------------------- estimator
+
+struct ContactEstimator::Filters {
+  Filters(const config::SystemConfig& c)
+      : rod(c.rod, c.tip, c.model, c.fluid_density()),
+        c(rod.statics().stiffness()),
+        omega(rod.natural_frequency_rad_s()),
+        damping(2.0 * c_rod_damping(c) * rod.natural_frequency_rad_s()) {}
+  static double c_rod_damping(const config::SystemConfig& c) {
+    return c.rod.damping_ratio;
+  }
+
+  model::RodDynamics rod;
+  double c;
+  double omega;
+  double damping;
+  // θ filter: constant acceleration.
+  Eigen::Vector3d th = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d Pth = Eigen::Matrix3d::Identity();
+  // Free-rod covariance of (ψ, ψ̇).
+  Eigen::Matrix2d P = Eigen::Matrix2d::Zero();
+  bool started = false;
+  int64_t t_prev_ns = 0;
+  PoseEstimate pose;  // last pose (for the base velocity)
+  bool has_pose = false;
+};
+
+ContactEstimator::ContactEstimator(const config::SystemConfig& config)
+    : options_(config.contact),
+      offset_ns_(static_cast<int64_t>(std::llround(
+          (config.sensors.ft.latency_s + config.contact.time_offset_s) * 1e9))),
+      localiser_(config),
+      filters_(std::make_unique<Filters>(config)) {
+  force_std_ =
+      std::hypot(config.sensors.ft.noise_std[0], config.sensors.ft.noise_std[1]) /
+      std::sqrt(2.0);
+  const double tick = 2.0 * M_PI / config.motor.ticks_per_rev;
+  theta_var_ = tick * tick / 12.0;
+}
+
+ContactEstimator::~ContactEstimator() = default;
+
+int64_t ContactEstimator::SampleTime(int64_t stamp_ns) const {
+  return stamp_ns - offset_ns_;
+}
+
+void ContactEstimator::Reset() {
+  Filters& f = *filters_;
+  f.started = false;
+  f.has_pose = false;
+  f.rod.Reset();
+  state_ = ContactState();
+  taps_ = 0;
+  tap_sign_ = 0.0;
+  tap_force_W_.setZero();
+  tap_force_info_ = 0.0;
+  wall_weight_ = 0.0;
+  wall_normal_sum_.setZero();
+  wall_point_sum_.setZero();
+}
+
+const ContactState& ContactEstimator::Update(const sensors::HapticSample& sample,
+                                             const PoseEstimate& pose) {
+  return Step(sample, &pose);
+}
+
+const ContactState& ContactEstimator::UpdateWithoutPose(
+    const sensors::HapticSample& sample) {
+  return Step(sample, nullptr);
+}
+
+const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
+                                           const PoseEstimate* pose) {
+  Filters& f = *filters_;
+  ContactState& s = state_;
+  const int64_t t_ns = SampleTime(sample.stamp_ns);
+  const double gamma = sample.gamma();
+  const double sigma_m = localiser_.moment_std();
+  const double theta_var = theta_var_;
+  const bool was_in_contact = s.in_contact;
+  s.onset = false;
+  s.release = false;
+  s.stamp_ns = sample.stamp_ns;
+  s.sample_time_ns = t_ns;
+  s.gamma = gamma;
+  if (pose) {
+    f.pose = *pose;
+    f.has_pose = true;
+  }
+
+  if (!f.started) {
+    f.started = true;
+    f.th = Eigen::Vector3d(sample.theta1, 0.0, 0.0);
+    f.Pth = Eigen::Vector3d(theta_var, 1.0, 100.0).asDiagonal();
+    f.rod.SetState(gamma / f.c, 0.0);
+    const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
+    f.P << psi_var, 0.0, 0.0, 1e-2;
+    f.t_prev_ns = t_ns;
+  } else {
+    const double dt = std::clamp((t_ns - f.t_prev_ns) * 1e-9, 1e-4, 0.5);
+    f.t_prev_ns = t_ns;
+    // Free rod over [t_prev, t] under the base motion at t_prev.
+    model::RodBaseMotion base;
+    if (f.has_pose) {
+      const Eigen::Matrix3d R_BW = f.pose.q_WB.conjugate().toRotationMatrix();
+      const Eigen::Vector3d v_B = R_BW * f.pose.v_WB;
+      const Eigen::Vector3d nu(v_B.x(), v_B.y(), f.pose.w_WB.z());
+      base = model::MakeRodBaseMotion(f.pose.yaw(), nu, Eigen::Vector3d::Zero(),
+                                      localiser_.p_BA(), f.th[0], f.th[1], f.th[2]);
+    } else {
+      base =
+          model::MakeRodBaseMotion(0.0, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+                                   localiser_.p_BA(), f.th[0], f.th[1], f.th[2]);
+    }
+    const int steps = std::max(1, static_cast<int>(std::ceil(dt / 0.002)));
+    for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
+    Eigen::Matrix2d F;
+    F << 1.0, dt, -f.omega * f.omega * dt, 1.0 - f.damping * dt;
+    Eigen::Matrix2d Q;
+    const double q = kRodModelAccelDensity;
+    Q << q * dt * dt * dt / 3.0, q * dt * dt / 2.0, q * dt * dt / 2.0, q * dt;
+    f.P = F * f.P * F.transpose() + Q;
+
+    // θ: constant-acceleration predict and update.
+    Eigen::Matrix3d A;
+    A << 1, dt, 0.5 * dt * dt, 0, 1, dt, 0, 0, 1;
+    const double j = kThetaJerkDensity;
+    Eigen::Matrix3d Qt;
+    Qt << std::pow(dt, 5) / 20, std::pow(dt, 4) / 8, std::pow(dt, 3) / 6,  //
+        std::pow(dt, 4) / 8, std::pow(dt, 3) / 3, dt * dt / 2,             //
+        std::pow(dt, 3) / 6, dt * dt / 2, dt;
+    f.th = A * f.th;
+    f.Pth = A * f.Pth * A.transpose() + j * Qt;
+    const double innov = WrapPi(sample.theta1 - f.th[0]);
+    const double S = f.Pth(0, 0) + theta_var;
+    const Eigen::Vector3d K = f.Pth.col(0) / S;
+    f.th += K * innov;
+    f.th[0] = WrapPi(f.th[0]);
+    f.Pth -= K * f.Pth.row(0);
+  }
+
+  // Innovation of the free-rod hypothesis.
+  const double gamma_free = f.c * f.rod.psi();
+  const double model_std = std::hypot(options_.free_model_rel_std * gamma_free,
+                                      options_.free_model_abs_std_nm);
+  const double S = f.c * f.c * f.P(0, 0) + sigma_m * sigma_m + model_std * model_std;
+  const double sigma = std::sqrt(S);
+  const double r = gamma - gamma_free;
+  s.gamma_free = gamma_free;
+  s.residual_sigma = sigma;
+  s.theta = sample.theta1;
+  s.theta_dot = f.th[1];
+  s.psi = gamma / f.c;
+
+  if (!was_in_contact) {
+    if (std::abs(r) > options_.on_sigma * sigma) {
+      s.in_contact = true;
+      s.onset = true;
+      s.tap = taps_++;
+      tap_sign_ = r > 0 ? 1.0 : -1.0;
+      tap_force_W_.setZero();
+      tap_force_info_ = 0.0;
+    }
+  } else if (tap_sign_ * r < options_.off_sigma * sigma) {
+    s.in_contact = false;
+    s.release = true;
+  }
+
+  if (!s.in_contact) {
+    // Measurement update of the free rod: z = c ψ.
+    const Eigen::Vector2d K = f.P.col(0) * f.c / S;
+    const double psi = f.rod.psi() + K[0] * r;
+    const double psi_dot = f.rod.psi_dot() + K[1] * r;
+    f.rod.SetState(psi, psi_dot);
+    f.P -= K * f.c * f.P.row(0);
+  }
+
+  if (f.has_pose && pose) {
+    s.rod = localiser_.Rod(sample.theta1, s.psi, *pose);
+    s.rod.stamp_ns = sample.stamp_ns;
+    s.rod.in_contact = s.in_contact;
+    s.rod.pose_valid = true;
+  } else {
+    s.rod = RodSample();
+    s.rod.stamp_ns = sample.stamp_ns;
+    s.rod.in_contact = s.in_contact;
+    s.rod.pose_valid = false;
+  }
+
+  if (s.in_contact && pose) {
+    // The contact force in W, summed over the tap: its direction is the
+    // wall normal; its angular variance ≈ N σ_F² / |ΣF|².
+    const Eigen::Matrix3d R_WA = pose->q_WB.toRotationMatrix() * RotZ(sample.theta1);
+    const Eigen::Vector3d F_A(sample.wrench_A[0], sample.wrench_A[1], 0.0);
+    tap_force_W_ += R_WA * F_A;
+    tap_force_info_ += 1.0;
+    const Eigen::Matrix3d R_AW = R_WA.transpose();
+    Eigen::Vector3d n_A3 = R_AW * tap_force_W_;
+    Eigen::Vector2d n_A(n_A3.x(), n_A3.y());
+    const double norm = n_A.norm();
+    double normal_var = 0.0;
+    const double force_std = force_std_;
+    if (norm > 3.0 * force_std * std::sqrt(tap_force_info_)) {
+      normal_var = tap_force_info_ * force_std * force_std / (norm * norm);
+      n_A /= norm;
+    } else {
+      n_A.setZero();
+      normal_var = (M_PI / 4) * (M_PI / 4);
+    }
+    s.point = localiser_.Localise(sample.theta1, s.psi, n_A, normal_var, *pose,
+                                  localiser_.length());
+    s.point.stamp_ns = sample.stamp_ns;
+    s.point.tap = s.tap;
+    if (pose->bridged_gap) s.point.flags |= kPoseInterpolated;
+    UpdateWall(s.point, *pose);
+  }
+  if (pose && state_.wall.valid) {
+    // Keep the distance current as the ROV moves.
+    s.wall.distance_m = s.wall.normal_W.dot(pose->p_WB - wall_point_);
+  }
+  return s;
+}
+
+void ContactEstimator::UpdateWall(const ContactPoint& p, const PoseEstimate& pose) {
+  // Exponential forgetting with time constant wall_memory_s, per sample.
+  const double dt = 1.0 / 77.0;
+  const double keep = std::exp(-dt / options_.wall_memory_s);
+  Eigen::Vector3d n = p.normal_W;
+  n.z() = 0.0;
+  if (n.norm() < 1e-6) return;
+  n.normalize();
+  wall_weight_ = keep * wall_weight_ + 1.0;
+  wall_normal_sum_ = keep * wall_normal_sum_ + n;
+  wall_point_sum_ = keep * wall_point_sum_ + p.p_W;
+  WallEstimate& w = state_.wall;
+  w.contacts = std::min(w.contacts + 1, 1 << 30);
+  const Eigen::Vector3d nn = wall_normal_sum_.normalized();
+  wall_point_ = wall_point_sum_ / wall_weight_;
+  w.valid = true;
+  w.normal_W = nn;
+  w.distance_m = nn.dot(pose.p_WB - wall_point_);
+  w.heading_rad = std::atan2(nn.x(), -nn.y());  // tangent ẑ × n
+}
+
+}  // namespace feeler::contact

@@ -1,0 +1,160 @@
+#include "feeler/contact/evaluation.h"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "feeler/io/csv_reader.h"
+
+namespace feeler::contact {
+namespace {
+
+// 95 % two-sided bounds of the chi-square distribution with 3 degrees of
+// freedom: its 2.5 % and 97.5 % quantiles.
+constexpr double kChi2Low = 0.2158;
+constexpr double kChi2High = 9.3484;
+
+double Quantile(std::vector<double>& v, double q) {
+  if (v.empty()) return 0.0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+BinnedError Bin(const std::string& name, std::vector<double> edges,
+                const std::vector<double>& x, const std::vector<double>& err) {
+  BinnedError b;
+  b.variable = name;
+  b.edges = edges;
+  std::vector<std::vector<double>> per(edges.size() - 1);
+  for (size_t i = 0; i < x.size(); ++i)
+    for (size_t k = 0; k + 1 < edges.size(); ++k)
+      if (x[i] >= edges[k] && x[i] < edges[k + 1]) per[k].push_back(err[i]);
+  for (auto& v : per) b.bins.push_back(ComputeErrorStats(v));
+  return b;
+}
+
+}  // namespace
+
+bool ReadTruthAntenna(const std::string& path,
+                      std::unordered_map<int64_t, TruthAntennaRow>* rows,
+                      std::string* error) {
+  io::CsvReader reader;
+  static const std::vector<std::string> kColumns = {
+      "stamp_ns", "theta", "psi", "gamma", "contact", "cx", "cy", "cz", "tx", "ty", "tz"};
+  if (!reader.Open(path, kColumns, error)) return false;
+  std::vector<std::string_view> f;
+  io::RejectionLog rejections;
+  int64_t stamp = 0;
+  while (reader.Next(&stamp, &f, &rejections)) {
+    TruthAntennaRow r;
+    double v[10];
+    bool ok = true;
+    for (int i = 0; i < 10; ++i) ok = ok && io::ParseDouble(f[i + 1], &v[i], true);
+    if (!ok) continue;
+    reader.Accept(stamp);
+    r.theta = v[0];
+    r.psi = v[1];
+    r.gamma = v[2];
+    r.contact = v[3] > 0.5;
+    r.p_WC = Eigen::Vector3d(v[4], v[5], v[6]);
+    r.p_WT = Eigen::Vector3d(v[7], v[8], v[9]);
+    (*rows)[stamp] = r;
+  }
+  return true;
+}
+
+ErrorStats ComputeErrorStats(std::vector<double> e) {
+  ErrorStats s;
+  s.count = static_cast<int64_t>(e.size());
+  if (e.empty()) return s;
+  double ss = 0;
+  for (double x : e) ss += x * x;
+  s.rms = std::sqrt(ss / e.size());
+  s.max = *std::max_element(e.begin(), e.end());
+  s.median = Quantile(e, 0.5);
+  s.p95 = Quantile(e, 0.95);
+  return s;
+}
+
+ContactEvaluator::ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
+                                   double tip_radius)
+    : truth_(std::move(truth)), tip_radius_(tip_radius) {}
+
+void ContactEvaluator::Add(const FrameResult& frame) {
+  ++eval_.frames;
+  const auto it = truth_.find(frame.stamp_ns);
+  if (it == truth_.end()) return;
+  ++eval_.matched;
+  const TruthAntennaRow& t = it->second;
+  if (t.contact && frame.in_contact)
+    ++eval_.true_positive;
+  else if (!t.contact && frame.in_contact)
+    ++eval_.false_positive;
+  else if (t.contact && !frame.in_contact)
+    ++eval_.false_negative;
+  else
+    ++eval_.true_negative;
+  if (!(t.contact && frame.in_contact && frame.pose_valid)) return;
+  const Eigen::Vector3d e = frame.point.p_W - t.p_WC;
+  const double err = e.norm();
+  const bool shaft = (t.p_WC - t.p_WT).norm() > tip_radius_ + 1e-3;
+  if (shaft) {
+    ++eval_.shaft_true;
+    if (frame.point.flags & kShaftContact) ++eval_.shaft_flagged;
+    shaft_errors_.push_back(err);
+  } else {
+    tip_errors_.push_back(err);
+    psi_.push_back(std::abs(t.psi));
+    sweep_.push_back(std::abs(frame.theta_dot));
+    rov_.push_back(frame.rov_speed_m_s);
+  }
+  eval_.errors.push_back(err);
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(frame.point.cov_W);
+  if (ldlt.info() == Eigen::Success && ldlt.isPositive())
+    nees_.push_back(e.dot(ldlt.solve(e)));
+}
+
+ContactEvaluation ContactEvaluator::Result() const {
+  ContactEvaluation r = eval_;
+  const double tp = r.true_positive;
+  r.precision = tp + r.false_positive > 0 ? tp / (tp + r.false_positive) : 0.0;
+  r.recall = tp + r.false_negative > 0 ? tp / (tp + r.false_negative) : 0.0;
+  r.error = ComputeErrorStats(tip_errors_);
+  r.shaft_error = ComputeErrorStats(shaft_errors_);
+  int64_t in = 0;
+  double sum = 0;
+  for (double n : nees_) {
+    in += n >= kChi2Low && n <= kChi2High;
+    sum += n;
+  }
+  r.nees_in_bounds = nees_.empty() ? 0.0 : double(in) / nees_.size();
+  r.nees_mean = nees_.empty() ? 0.0 : sum / nees_.size();
+  r.binned.push_back(
+      Bin("psi_rad", {0, 0.01, 0.02, 0.04, 0.08, 0.16, 1.0}, psi_, tip_errors_));
+  r.binned.push_back(
+      Bin("sweep_speed_rad_s", {0, 0.05, 0.2, 0.4, 0.8, 10.0}, sweep_, tip_errors_));
+  r.binned.push_back(
+      Bin("rov_speed_m_s", {0, 0.02, 0.05, 0.1, 0.2, 10.0}, rov_, tip_errors_));
+  return r;
+}
+
+std::string ContactEvaluation::BriefReport() const {
+  std::ostringstream s;
+  s.precision(4);
+  s << "detection: precision " << precision << ", recall " << recall << " (TP "
+    << true_positive << ", FP " << false_positive << ", FN " << false_negative << ")\n";
+  s << "contact error (tip, " << error.count << "): RMS " << error.rms * 1e3
+    << " mm, median " << error.median * 1e3 << " mm, p95 " << error.p95 * 1e3
+    << " mm, max " << error.max * 1e3 << " mm\n";
+  if (shaft_true)
+    s << "shaft contacts: " << shaft_true << " frames, flagged " << shaft_flagged
+      << ", RMS " << shaft_error.rms * 1e3 << " mm, max " << shaft_error.max * 1e3
+      << " mm\n";
+  s << "NEES in the 95 % bounds: " << nees_in_bounds * 100 << " % (mean " << nees_mean
+    << ", expected 3)\n";
+  return s.str();
+}
+
+}  // namespace feeler::contact

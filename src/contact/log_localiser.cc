@@ -1,0 +1,258 @@
+#include "feeler/contact/log_localiser.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace feeler::contact {
+namespace {
+
+// Frames kept before an onset and after a release for the boundary test.
+constexpr size_t kBoundaryFrames = 4;
+// Longest tap held for refinement; longer contacts (holds) are emitted as
+// they are.
+constexpr size_t kMaxTapFrames = 20000;
+
+Eigen::Matrix3d RotZ(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
+}  // namespace
+
+LogLocaliser::LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame)
+    : config_(config),
+      on_frame_(std::move(on_frame)),
+      poses_(PoseBuffer::Options::FromConfig(config)),
+      estimator_(config) {}
+
+LogLocaliser::~LogLocaliser() = default;
+
+void LogLocaliser::PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
+                             const Eigen::Quaterniond& q_WM) {
+  poses_.Push(stamp_ns, p_WM, q_WM);
+  Drain(false);
+}
+
+void LogLocaliser::PushHaptic(const sensors::HapticSample& sample) {
+  pending_.push_back(sample);
+  Drain(false);
+}
+
+void LogLocaliser::Finish() {
+  Drain(true);
+  if (tap_open_) FinalizeTap(tap_released_ ? tap_end_ : window_.size());
+  Emit(window_.size());
+}
+
+void LogLocaliser::Drain(bool final) {
+  while (!pending_.empty()) {
+    const int64_t t = estimator_.SampleTime(pending_.front().stamp_ns);
+    if (!final && !poses_.Settled(t)) {
+      // Wait for the smoother's window, unless the mocap has stopped far
+      // behind (then the sample has no pose anyway, once the haptic stream
+      // is well ahead).
+      const int64_t lead = estimator_.SampleTime(pending_.back().stamp_ns) - t;
+      if (lead < static_cast<int64_t>(2e9)) break;
+    }
+    Process(pending_.front());
+    pending_.pop_front();
+  }
+}
+
+void LogLocaliser::Process(const sensors::HapticSample& sample) {
+  Record rec;
+  rec.sample = sample;
+  const PoseBuffer::Status st =
+      poses_.Query(estimator_.SampleTime(sample.stamp_ns), &rec.pose);
+  rec.has_pose = st == PoseBuffer::Status::kOk;
+  if (!rec.has_pose) {
+    ++counts_.pose_unusable;
+    if (st == PoseBuffer::Status::kGap) ++counts_.pose_gap;
+  }
+  rec.state = rec.has_pose ? estimator_.Update(sample, rec.pose)
+                           : estimator_.UpdateWithoutPose(sample);
+  rec.contact = rec.state.in_contact;
+  rec.tap = rec.state.in_contact ? rec.state.tap : -1;
+  OnRecord(std::move(rec));
+}
+
+void LogLocaliser::OnRecord(Record&& rec) {
+  const bool onset = rec.state.onset;
+  const bool contact = rec.contact;
+  if (onset && tap_open_) {
+    // A new tap before the last one's boundary frames were all in.
+    FinalizeTap(tap_end_);
+  }
+  window_.push_back(std::move(rec));
+  const size_t i = window_.size() - 1;
+  if (onset) {
+    // Emit what is older than the boundary frames of this tap.
+    const size_t keep = std::min(kBoundaryFrames, i);
+    Emit(i - keep);
+    tap_open_ = true;
+    tap_released_ = false;
+    tap_begin_ = window_.size() - 1;
+    return;
+  }
+  if (tap_open_ && !tap_released_) {
+    if (!contact) {
+      tap_released_ = true;
+      tap_end_ = i;
+    } else if (i - tap_begin_ >= kMaxTapFrames) {
+      FinalizeTap(i + 1);
+    }
+  }
+  if (tap_open_ && tap_released_ && window_.size() >= tap_end_ + kBoundaryFrames) {
+    FinalizeTap(tap_end_);
+  }
+  if (!tap_open_ && window_.size() > kBoundaryFrames)
+    Emit(window_.size() - kBoundaryFrames);
+}
+
+void LogLocaliser::FinalizeTap(size_t end) {
+  const size_t begin = tap_begin_;
+  tap_open_ = false;
+  tap_released_ = false;
+  const size_t n = end - begin;
+  const config::ContactConfig& cc = config_.contact;
+  const ContactLocaliser& loc = estimator_.localiser();
+  if (static_cast<int>(n) < cc.min_tap_frames) {
+    for (size_t i = begin; i < end; ++i) window_[i].contact = false;
+    ++counts_.dropped_taps;
+    Emit(end);
+    return;
+  }
+  const int tap = next_tap_++;
+  ++counts_.taps;
+  // Moment–angle lines over the tap: one for the loading phase (the base
+  // turning into the wall) and one for the unloading phase, since the drag
+  // on the rod shifts Γ with the sweep's direction.
+  double sum_g = 0;
+  for (size_t i = begin; i < end; ++i) sum_g += window_[i].sample.gamma();
+  const double sign = sum_g >= 0 ? 1.0 : -1.0;
+  struct Line {
+    double n = 0, st = 0, sg = 0, stt = 0, stg = 0, sgg = 0;
+    void Add(double t, double g) {
+      n += 1, st += t, sg += g, stt += t * t, stg += t * g, sgg += g * g;
+    }
+    double var_t() const { return stt / n - (st / n) * (st / n); }
+    double var_g() const { return sgg / n - (sg / n) * (sg / n); }
+    double cov() const { return stg / n - (st / n) * (sg / n); }
+    bool ok() const {
+      return n >= 3 && var_t() > 1e-7 && var_g() > 0 && cov() < 0 &&
+             cov() * cov() / (var_t() * var_g()) > 0.8;
+    }
+    double beta() const { return cov() / var_t(); }
+    double alpha() const { return sg / n - beta() * st / n; }
+    double at(double t) const { return alpha() + beta() * t; }
+  } all, load, unload;
+  for (size_t i = begin; i < end; ++i) {
+    const Record& r = window_[i];
+    all.Add(r.sample.theta1, r.sample.gamma());
+    (sign * r.state.theta_dot < 0 ? load : unload).Add(r.sample.theta1, r.sample.gamma());
+  }
+  double a = loc.length();
+  if (all.ok()) {
+    const double a_fit = 3.0 * loc.EI() / -(load.ok() ? load.beta() : all.beta());
+    if (a_fit < cc.shaft_distance_ratio * loc.length()) {
+      a = std::max(a_fit, 0.05 * loc.length());
+      ++counts_.shaft_taps;
+    }
+  }
+  size_t first = begin, last = end;  // contact frames [first, last)
+  if (cc.refine_taps) {
+    // A boundary frame is in contact when its phase's line predicts more push
+    // than the free rod and the measured moment is closer to the line.
+    auto agrees = [&](const Record& r, const Line& line) {
+      const double m = line.at(r.sample.theta1);
+      const double g = r.sample.gamma(), gf = r.state.gamma_free;
+      return sign * (m - gf) > 0 && std::abs(g - m) < std::abs(g - gf);
+    };
+    if (load.ok()) {
+      while (first > 0 && begin - first < kBoundaryFrames &&
+             agrees(window_[first - 1], load))
+        --first;
+    }
+    if (unload.ok()) {
+      // The detector holds a tap up to a frame past the release: the released
+      // rod has not reached the free rod's deflection yet. Trim the frames
+      // that leave the unloading line, then extend over those that follow it.
+      while (last > first + 1 && last > end - 2 && !agrees(window_[last - 1], unload))
+        --last;
+      if (last == end)
+        while (last < window_.size() && last - end < kBoundaryFrames &&
+               agrees(window_[last], unload))
+          ++last;
+    }
+    counts_.refined_frames +=
+        static_cast<int64_t>(begin - first) +
+        std::abs(static_cast<int64_t>(last) - static_cast<int64_t>(end));
+    for (size_t i = last; i < end; ++i) window_[i].contact = false;
+  }
+  // Wall normal from the force summed over the tap.
+  Eigen::Vector3d F_W = Eigen::Vector3d::Zero();
+  int nf = 0;
+  for (size_t i = first; i < last; ++i) {
+    const Record& r = window_[i];
+    if (!r.has_pose) continue;
+    const Eigen::Matrix3d R_WA = r.pose.q_WB.toRotationMatrix() * RotZ(r.sample.theta1);
+    F_W += R_WA * Eigen::Vector3d(r.sample.wrench_A[0], r.sample.wrench_A[1], 0.0);
+    ++nf;
+  }
+  const double force_std =
+      std::hypot(config_.sensors.ft.noise_std[0], config_.sensors.ft.noise_std[1]) /
+      std::sqrt(2.0);
+  const bool normal_ok = nf > 0 && F_W.norm() > 3.0 * force_std * std::sqrt(nf);
+  const double normal_var = normal_ok ? nf * force_std * force_std / F_W.squaredNorm()
+                                      : (M_PI / 4) * (M_PI / 4);
+  for (size_t i = first; i < last; ++i) {
+    Record& r = window_[i];
+    r.contact = true;
+    r.tap = tap;
+    if (!r.has_pose) continue;
+    Eigen::Vector2d n_A = Eigen::Vector2d::Zero();
+    if (normal_ok) {
+      const Eigen::Matrix3d R_AW =
+          (r.pose.q_WB.toRotationMatrix() * RotZ(r.sample.theta1)).transpose();
+      const Eigen::Vector3d n = R_AW * F_W.normalized();
+      n_A = Eigen::Vector2d(n.x(), n.y());
+    }
+    const double psi = r.sample.gamma() / loc.stiffness();
+    ContactPoint p = loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a);
+    p.stamp_ns = r.sample.stamp_ns;
+    p.tap = tap;
+    if (r.pose.bridged_gap) p.flags |= kPoseInterpolated;
+    r.state.point = p;
+  }
+  Emit(last);
+}
+
+void LogLocaliser::Emit(size_t count) {
+  count = std::min(count, window_.size());
+  for (size_t k = 0; k < count; ++k) {
+    Record& r = window_.front();
+    FrameResult f;
+    f.stamp_ns = r.sample.stamp_ns;
+    f.pose_valid = r.has_pose;
+    f.in_contact = r.contact;
+    f.rod = r.state.rod;
+    f.rod.in_contact = r.contact;
+    if (r.contact && r.has_pose) f.point = r.state.point;
+    f.theta = r.sample.theta1;
+    f.theta_dot = r.state.theta_dot;
+    f.gamma = r.sample.gamma();
+    f.gamma_free = r.state.gamma_free;
+    f.residual_sigma = r.state.residual_sigma;
+    f.rov_speed_m_s = r.has_pose ? r.pose.v_WB.norm() : 0.0;
+    ++counts_.frames;
+    if (f.in_contact) ++counts_.contact_frames;
+    if (on_frame_) on_frame_(f);
+    window_.pop_front();
+  }
+  // Indices into window_ shift by count.
+  if (tap_open_) {
+    tap_begin_ = tap_begin_ >= count ? tap_begin_ - count : 0;
+    tap_end_ = tap_end_ >= count ? tap_end_ - count : 0;
+  }
+}
+
+}  // namespace feeler::contact

@@ -1,0 +1,202 @@
+#include "feeler/contact/pose_buffer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace feeler::contact {
+namespace {
+
+Eigen::Vector3d LogRotation(const Eigen::Quaterniond& q) {
+  const Eigen::AngleAxisd aa(q);
+  double angle = aa.angle();
+  if (angle > M_PI) angle -= 2.0 * M_PI;
+  return aa.axis() * angle;
+}
+
+Eigen::Quaterniond ExpRotation(const Eigen::Vector3d& v) {
+  const double angle = v.norm();
+  if (angle < 1e-12)
+    return Eigen::Quaterniond(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
+  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, v / angle));
+}
+
+}  // namespace
+
+Eigen::Isometry3d PoseEstimate::X_WB() const {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  X.linear() = q_WB.toRotationMatrix();
+  X.translation() = p_WB;
+  return X;
+}
+
+double PoseEstimate::yaw() const {
+  const Eigen::Vector3d x = q_WB * Eigen::Vector3d::UnitX();
+  return std::atan2(x.y(), x.x());
+}
+
+PoseBuffer::Options PoseBuffer::Options::FromConfig(const config::SystemConfig& config) {
+  Options o;
+  const auto& m = config.sensors.mocap;
+  o.latency_s = m.latency_s;
+  o.p_BM = m.p_BM_m;
+  o.max_gap_s = m.max_gap_s;
+  o.noise_std_m = m.noise_std_m;
+  o.noise_std_rad = m.noise_std_rad;
+  o.rate_hz = m.rate_hz;
+  o.half_window_s = config.contact.pose_half_window_s;
+  // Enough for the window and the largest bridged gap at the mocap rate.
+  o.capacity = std::max(
+      64, static_cast<int>(
+              std::ceil((4.0 * o.half_window_s + 2.0 * o.max_gap_s + 1.0) * m.rate_hz)));
+  return o;
+}
+
+PoseBuffer::PoseBuffer(const Options& options)
+    : options_(options), ring_(static_cast<size_t>(std::max(4, options.capacity))) {
+  Eigen::Isometry3d X_BM = Eigen::Isometry3d::Identity();
+  X_BM.translation() = options.p_BM;
+  X_MB_ = X_BM.inverse();
+}
+
+bool PoseBuffer::Push(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
+                      const Eigen::Quaterniond& q_WM) {
+  const int64_t t_ns =
+      stamp_ns - static_cast<int64_t>(std::llround(options_.latency_s * 1e9));
+  if (count_ > 0 && t_ns <= at(count_ - 1).t_ns) return false;
+  Sample s;
+  s.t_ns = t_ns;
+  s.q = q_WM.normalized();
+  s.p = p_WM + s.q * X_MB_.translation();
+  if (count_ > 0 && s.q.dot(at(count_ - 1).q) < 0) s.q.coeffs() *= -1.0;
+  if (count_ == ring_.size()) {
+    head_ = (head_ + 1) % ring_.size();
+    --count_;
+  }
+  ring_[(head_ + count_) % ring_.size()] = s;
+  ++count_;
+  return true;
+}
+
+int64_t PoseBuffer::newest_ns() const {
+  return count_ ? at(count_ - 1).t_ns : std::numeric_limits<int64_t>::min();
+}
+int64_t PoseBuffer::oldest_ns() const {
+  return count_ ? at(0).t_ns : std::numeric_limits<int64_t>::max();
+}
+
+bool PoseBuffer::Settled(int64_t t_ns) const {
+  const int64_t need =
+      t_ns + static_cast<int64_t>(std::llround(options_.half_window_s * 1e9));
+  return count_ > 0 && newest_ns() >= need;
+}
+
+size_t PoseBuffer::UpperBound(int64_t t_ns) const {
+  size_t lo = 0, hi = count_;
+  while (lo < hi) {
+    const size_t mid = (lo + hi) / 2;
+    if (at(mid).t_ns <= t_ns)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
+
+PoseBuffer::Status PoseBuffer::Query(int64_t t_ns, PoseEstimate* out) const {
+  if (count_ < 2) return count_ == 0 ? Status::kNotYet : Status::kTooFew;
+  if (t_ns < at(0).t_ns) return Status::kTooOld;
+  const size_t after = UpperBound(t_ns);  // first sample later than t
+  if (after == count_) {
+    // Exactly on the newest sample is fine; later is not yet known.
+    if (at(count_ - 1).t_ns != t_ns) return Status::kNotYet;
+  }
+  const size_t before = after - 1;  // at(before).t_ns <= t_ns
+  const int64_t max_gap_ns = static_cast<int64_t>(std::llround(options_.max_gap_s * 1e9));
+  if (after < count_ && at(after).t_ns - at(before).t_ns > max_gap_ns)
+    return Status::kGap;
+  out->bridged_gap = after < count_ && at(after).t_ns - at(before).t_ns >
+                                           static_cast<int64_t>(1.5e9 / options_.rate_hz);
+
+  const double s2p = options_.noise_std_m * options_.noise_std_m;
+  const double s2r = options_.noise_std_rad * options_.noise_std_rad;
+  if (options_.half_window_s <= 0.0 || after == count_) {
+    // Interpolation between the bracketing samples (or the newest itself).
+    const Sample& a = at(before);
+    const Sample& b = at(after == count_ ? before : after);
+    const double span = static_cast<double>(b.t_ns - a.t_ns);
+    const double s = span > 0 ? static_cast<double>(t_ns - a.t_ns) / span : 0.0;
+    out->q_WB = a.q.slerp(s, b.q);
+    out->p_WB = (1.0 - s) * a.p + s * b.p;
+    const double k = (1.0 - s) * (1.0 - s) + s * s;
+    out->cov_p = Eigen::Matrix3d::Identity() * (s2p * k);
+    out->cov_rot = Eigen::Matrix3d::Identity() * (s2r * k);
+    if (span > 0) {
+      out->v_WB = (b.p - a.p) / (span * 1e-9);
+      out->w_WB = a.q * LogRotation(a.q.conjugate() * b.q) / (span * 1e-9);
+    } else {
+      const Sample& p = at(before - 1);
+      const double dt = (a.t_ns - p.t_ns) * 1e-9;
+      out->v_WB = (a.p - p.p) / dt;
+      out->w_WB = p.q * LogRotation(p.q.conjugate() * a.q) / dt;
+    }
+    return Status::kOk;
+  }
+
+  // Local quadratic fit over the window, bounded by gaps longer than max_gap.
+  const int64_t hw = static_cast<int64_t>(std::llround(options_.half_window_s * 1e9));
+  size_t lo = before, hi = after == count_ ? before : after;
+  while (lo > 0 && at(lo - 1).t_ns >= t_ns - hw &&
+         at(lo).t_ns - at(lo - 1).t_ns <= max_gap_ns)
+    --lo;
+  while (hi + 1 < count_ && at(hi + 1).t_ns <= t_ns + hw &&
+         at(hi + 1).t_ns - at(hi).t_ns <= max_gap_ns)
+    ++hi;
+  const size_t n = hi - lo + 1;
+  const size_t nearest =
+      (t_ns - at(before).t_ns <= (after < count_ ? at(after).t_ns - t_ns : 0)) ? before
+                                                                               : after;
+  const Eigen::Quaterniond q0 = at(nearest).q;
+  const int order = n >= 5 ? 2 : 1;
+  Eigen::Matrix3d N = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d rhs_p = Eigen::Matrix3d::Zero();  // columns: basis, rows: xyz
+  Eigen::Matrix3d rhs_r = Eigen::Matrix3d::Zero();
+  for (size_t i = lo; i <= hi; ++i) {
+    const Sample& s = at(i);
+    const double tau = (s.t_ns - t_ns) * 1e-9;
+    const Eigen::Vector3d basis(1.0, tau, order == 2 ? tau * tau : 0.0);
+    N += basis * basis.transpose();
+    rhs_p += s.p * basis.transpose();
+    rhs_r += LogRotation(q0.conjugate() * s.q) * basis.transpose();
+  }
+  if (order == 1) N(2, 2) = 1.0;  // decouple the unused quadratic term
+  const Eigen::Matrix3d Ninv = N.inverse();
+  const Eigen::Matrix3d coef_p = rhs_p * Ninv;  // xyz × basis
+  const Eigen::Matrix3d coef_r = rhs_r * Ninv;
+  const double k = Ninv(0, 0);
+  out->p_WB = coef_p.col(0);
+  out->v_WB = coef_p.col(1);
+  out->q_WB = (q0 * ExpRotation(coef_r.col(0))).normalized();
+  out->w_WB = q0 * coef_r.col(1);
+  out->cov_p = Eigen::Matrix3d::Identity() * (s2p * k);
+  out->cov_rot = Eigen::Matrix3d::Identity() * (s2r * k);
+  return Status::kOk;
+}
+
+const char* ToString(PoseBuffer::Status status) {
+  switch (status) {
+    case PoseBuffer::Status::kOk:
+      return "ok";
+    case PoseBuffer::Status::kNotYet:
+      return "not_yet";
+    case PoseBuffer::Status::kTooOld:
+      return "too_old";
+    case PoseBuffer::Status::kGap:
+      return "mocap_gap";
+    case PoseBuffer::Status::kTooFew:
+      return "too_few_poses";
+  }
+  return "unknown";
+}
+
+}  // namespace feeler::contact

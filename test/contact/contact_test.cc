@@ -1,0 +1,214 @@
+// Contact detection and localisation: the pose buffer, the localiser's
+// geometry and covariance, and the whole chain on simulated logs against
+// their truth.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <random>
+
+#include "feeler/config/yaml_config.h"
+#include "feeler/contact/contact_estimator.h"
+#include "feeler/contact/evaluation.h"
+#include "feeler/contact/pose_buffer.h"
+#include "feeler/pipeline/localise_log.h"
+#include "feeler/sim/scenario.h"
+#include "feeler/sim/simulator.h"
+
+namespace feeler::contact {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string ScenarioPath(const std::string& name) {
+  return std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
+}
+
+TEST(PoseBuffer, InterpolatesAConstantVelocityMotionExactly) {
+  PoseBuffer::Options o;
+  o.latency_s = 0.0;
+  o.half_window_s = 0.0;
+  PoseBuffer buf(o);
+  for (int i = 0; i < 20; ++i) {
+    const double t = 0.01 * i;
+    buf.Push(static_cast<int64_t>(t * 1e9), Eigen::Vector3d(0.1 * t, -0.2 * t, 0.5),
+             Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * t, Eigen::Vector3d::UnitZ())));
+  }
+  PoseEstimate p;
+  ASSERT_EQ(buf.Query(static_cast<int64_t>(0.0537e9), &p), PoseBuffer::Status::kOk);
+  // Linear position and constant-rate yaw are reproduced to rounding.
+  EXPECT_NEAR((p.p_WB - Eigen::Vector3d(0.1 * 0.0537, -0.2 * 0.0537, 0.5)).norm(), 0,
+              1e-12);
+  EXPECT_NEAR(p.yaw(), 0.3 * 0.0537, 1e-9);
+  EXPECT_NEAR((p.v_WB - Eigen::Vector3d(0.1, -0.2, 0)).norm(), 0, 1e-9);
+  EXPECT_NEAR(p.w_WB.z(), 0.3, 1e-9);
+}
+
+TEST(PoseBuffer, RefusesLongGapsAndAppliesLatencyAndLeverArm) {
+  PoseBuffer::Options o;
+  o.latency_s = 0.005;
+  o.max_gap_s = 0.05;
+  o.p_BM = Eigen::Vector3d(0.1, 0, 0);
+  o.half_window_s = 0.0;
+  PoseBuffer buf(o);
+  const Eigen::Quaterniond yaw90(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
+  for (int i = 0; i < 10; ++i)
+    buf.Push(static_cast<int64_t>(i * 1e7), Eigen::Vector3d::Zero(), yaw90);
+  for (int i = 20; i < 30; ++i)
+    buf.Push(static_cast<int64_t>(i * 1e7), Eigen::Vector3d::Zero(), yaw90);
+  PoseEstimate p;
+  // 0.1 s gap between 0.085 s and 0.185 s (true times): refused inside it.
+  EXPECT_EQ(buf.Query(static_cast<int64_t>(0.13e9), &p), PoseBuffer::Status::kGap);
+  ASSERT_EQ(buf.Query(static_cast<int64_t>(0.05e9), &p), PoseBuffer::Status::kOk);
+  // Body origin = marker position − R_WM p_BM = (0, −0.1, 0) at 90° yaw.
+  EXPECT_NEAR((p.p_WB - Eigen::Vector3d(0, -0.1, 0)).norm(), 0, 1e-12);
+  EXPECT_EQ(buf.Query(static_cast<int64_t>(0.3e9), &p), PoseBuffer::Status::kNotYet);
+}
+
+TEST(PoseBuffer, SmootherReducesWhiteNoiseAsItsCovarianceSays) {
+  PoseBuffer::Options o;
+  o.latency_s = 0.0;
+  o.half_window_s = 0.15;
+  o.noise_std_m = 0.001;
+  o.capacity = 2000;
+  PoseBuffer buf(o);
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0.0, 0.001);
+  for (int i = 0; i < 1000; ++i) {
+    const double t = 0.01 * i;
+    buf.Push(static_cast<int64_t>(std::llround(t * 1e9)),
+             Eigen::Vector3d(0.05 * t + n(rng), 0.02 * t * t + n(rng), n(rng)),
+             Eigen::Quaterniond::Identity());
+  }
+  double ss = 0, predicted = 0;
+  int count = 0;
+  for (int i = 50; i < 950; i += 3) {
+    const double t = 0.01 * i + 0.004;
+    PoseEstimate p;
+    ASSERT_EQ(buf.Query(static_cast<int64_t>(std::llround(t * 1e9)), &p),
+              PoseBuffer::Status::kOk);
+    const Eigen::Vector3d truth(0.05 * t, 0.02 * t * t, 0);
+    ss += (p.p_WB - truth).squaredNorm() / 3.0;
+    predicted += p.cov_p(0, 0);
+    ++count;
+  }
+  const double rms = std::sqrt(ss / count), predicted_std = std::sqrt(predicted / count);
+  // 31 samples, quadratic fit: the centre's std is about 0.27 of the raw
+  // noise. 300 queries over 3 axes (correlated through the window) estimate
+  // it to about ±15 %.
+  EXPECT_LT(rms, 0.4e-3);
+  EXPECT_NEAR(rms / predicted_std, 1.0, 0.2);
+}
+
+TEST(ContactLocaliser, CovarianceMatchesFiniteDifferencesOfTheAngle) {
+  config::SystemConfig c;
+  c.sensors.ft.noise_std.setZero();
+  c.contact.stiffness_rel_std = 0.0;
+  c.contact.time_offset_std_s = 0.0;
+  ContactLocaliser loc(c);
+  PoseEstimate pose;
+  pose.p_WB = Eigen::Vector3d(0.5, -1, -0.6);
+  pose.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(1.2, Eigen::Vector3d::UnitZ()));
+  const Eigen::Vector2d n_A(0.3, 0.95);
+  const double theta = -0.9, psi = 0.05;
+  const ContactPoint p =
+      loc.Localise(theta, psi, n_A.normalized(), 0.0, pose, loc.length());
+  // Only the encoder contributes: cov = σθ² J Jᵀ with J = ∂p/∂θ.
+  const double h = 1e-6;
+  const Eigen::Vector3d J =
+      (loc.Localise(theta + h, psi, n_A.normalized(), 0.0, pose, loc.length()).p_W -
+       loc.Localise(theta - h, psi, n_A.normalized(), 0.0, pose, loc.length()).p_W) /
+      (2 * h);
+  const double tick = 2 * M_PI / 4096;
+  const Eigen::Matrix3d expected = tick * tick / 12.0 * J * J.transpose();
+  EXPECT_LT((p.cov_W - expected).norm(), 1e-3 * expected.norm());
+  // The contact point lies the sphere radius from the tip centre, along −n.
+  EXPECT_NEAR((p.p_WT - p.p_W).norm(), c.tip.radius_m, 1e-12);
+  EXPECT_GT((p.p_WT - p.p_W).dot(p.normal_W), 0.0);
+}
+
+struct Localised {
+  ContactEvaluation eval;
+  pipeline::LocaliseLogSummary summary;
+};
+
+Localised SimulateAndLocalise(const std::string& scenario,
+                              const std::vector<std::string>& ov) {
+  sim::Scenario sc;
+  config::SystemConfig sys;
+  std::string error;
+  EXPECT_TRUE(sim::LoadScenario(ScenarioPath(scenario), ov, &sc, &sys, &error)) << error;
+  const std::string dir = (fs::temp_directory_path() /
+                           ("feeler_contact_" + scenario + std::to_string(::getpid())))
+                              .string();
+  fs::remove_all(dir);
+  sim::SimulationOptions so;
+  so.output_dir = dir;
+  so.scenario_dir = sim::ScenarioDirectory(ScenarioPath(scenario));
+  sim::SimulationSummary ss;
+  EXPECT_TRUE(sim::Simulate(sc, sys, so, &ss)) << ss.error;
+  // The estimator's config: the shipped default (what a user runs with).
+  config::SystemConfig est;
+  EXPECT_TRUE(config::LoadSystemConfig(config::DefaultConfigPath(), &est, &error))
+      << error;
+  est.medium = sys.medium;
+  std::unordered_map<int64_t, TruthAntennaRow> truth;
+  EXPECT_TRUE(ReadTruthAntenna(dir + "/truth/antenna.csv", &truth, &error)) << error;
+  ContactEvaluator evaluator(truth, est.tip.radius_m);
+  pipeline::LocaliseLogOptions lo;
+  lo.log_dir = dir;
+  lo.config = est;
+  lo.on_frame = [&](const FrameResult& f) { evaluator.Add(f); };
+  Localised out;
+  EXPECT_TRUE(pipeline::LocaliseLog(lo, &out.summary)) << out.summary.error;
+  out.eval = evaluator.Result();
+  fs::remove_all(dir);
+  return out;
+}
+
+TEST(LocaliseLog, PoolWallDetectionAndAccuracyAgainstTruth) {
+  const Localised r = SimulateAndLocalise("pool_wall", {"duration_s=30", "seed=3"});
+  const ContactEvaluation& e = r.eval;
+  ASSERT_GT(e.true_positive, 200);
+  // Measured over 5 seeds of the full 70 s run: precision ≥ 0.98, recall ≈
+  // 0.97 (the frames at onset and release carry less force than the noise),
+  // RMS ≈ 1.2 mm. On one 30 s seed the bounds leave room for its scatter.
+  EXPECT_GE(e.precision, 0.96);
+  EXPECT_GE(e.recall, 0.95);
+  EXPECT_LE(e.error.rms, 2.0e-3);
+  EXPECT_LE(e.error.max, 6.0e-3);
+  // Consistent covariance: the NEES of ≥ 90 % of contacts in the 95 % bounds,
+  // and its mean near 3 (±1: contacts of a tap share the pose error).
+  EXPECT_GE(e.nees_in_bounds, 0.9);
+  EXPECT_NEAR(e.nees_mean, 3.0, 1.0);
+  EXPECT_EQ(r.summary.counts.pose_unusable, 0);
+}
+
+TEST(LocaliseLog, MotionCaptureDropoutsAreCountedNotBridged) {
+  const Localised r = SimulateAndLocalise(
+      "pool_wall",
+      {"duration_s=20", "seed=4", "sensors.mocap_dropouts=[[5.0, 5.5], [12.0, 12.2]]"});
+  // 0.7 s of occlusion at ≈ 77 Hz: about 54 frames without a pose.
+  EXPECT_NEAR(static_cast<double>(r.summary.counts.pose_gap), 0.7 * 77, 10);
+  EXPECT_LE(r.eval.error.rms, 2.0e-3);
+}
+
+TEST(LocaliseLog, MissingMotionCaptureIsAClearError) {
+  const std::string dir =
+      (fs::temp_directory_path() / ("feeler_nomocap" + std::to_string(::getpid())))
+          .string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  fs::copy_file(std::string(FEELER_SOURCE_DIR) + "/data/logs/sample/haptic.csv",
+                dir + "/haptic.csv");
+  pipeline::LocaliseLogOptions lo;
+  lo.log_dir = dir;
+  pipeline::LocaliseLogSummary s;
+  EXPECT_FALSE(pipeline::LocaliseLog(lo, &s));
+  EXPECT_NE(s.error.find("mocap.csv"), std::string::npos) << s.error;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace feeler::contact
