@@ -13,3 +13,10 @@ add_test(NAME cli_decode
 add_test(NAME find_package_consumer
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})
+
+# The mapping export test reads the files back with PCL's and OctoMap's own
+# readers.
+target_include_directories(feeler_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
+target_compile_definitions(feeler_tests PRIVATE ${PCL_DEFINITIONS})
+target_link_libraries(feeler_tests PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES}
+                      ${OCTOMAP_LIBRARIES})

@@ -1,0 +1,202 @@
+#include "feeler/mapping/map_metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <sstream>
+#include <unordered_map>
+#include <vector>
+
+#include "feeler/sim/ply_io.h"
+#include "feeler/sim/triangle_mesh.h"
+#include "feeler/sim/wall.h"
+
+namespace feeler::mapping {
+namespace {
+
+// Points hashed on a grid of cell `radius`: "is any point within radius of q"
+// visits the 27 cells around q.
+class PointGrid {
+ public:
+  PointGrid(const std::vector<Eigen::Vector3d>& points, double radius)
+      : radius_(radius), points_(points) {
+    for (int i = 0; i < static_cast<int>(points_.size()); ++i)
+      cells_[Key(Cell(points_[i]))].push_back(i);
+  }
+
+  bool AnyWithin(const Eigen::Vector3d& q) const {
+    const Eigen::Vector3i c = Cell(q);
+    const double r2 = radius_ * radius_;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = cells_.find(Key(c + Eigen::Vector3i(dx, dy, dz)));
+          if (it == cells_.end()) continue;
+          for (const int i : it->second)
+            if ((points_[i] - q).squaredNorm() <= r2) return true;
+        }
+    return false;
+  }
+
+ private:
+  Eigen::Vector3i Cell(const Eigen::Vector3d& p) const {
+    return (p / radius_).array().floor().cast<int>();
+  }
+  static int64_t Key(const Eigen::Vector3i& c) {
+    return ((int64_t{c.x()} & 0x1FFFFF) << 42) | ((int64_t{c.y()} & 0x1FFFFF) << 21) |
+           (int64_t{c.z()} & 0x1FFFFF);
+  }
+
+  double radius_;
+  std::vector<Eigen::Vector3d> points_;
+  std::unordered_map<int64_t, std::vector<int>> cells_;
+};
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  const std::size_t k =
+      std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(q * v.size())) - 1);
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+}  // namespace
+
+std::string MapMetrics::BriefReport() const {
+  std::ostringstream s;
+  s.precision(4);
+  s << fused_points << " fused points: distance to the wall RMS " << rms_m * 1e3
+    << " mm, p95 " << p95_m * 1e3 << " mm, max " << max_m * 1e3 << " mm, mean signed "
+    << mean_signed_m * 1e3 << " mm; normals mean " << normal_mean_deg << " deg, p95 "
+    << normal_p95_deg << " deg; swept " << swept_area_m2 << " m2, completeness "
+    << completeness * 100 << " % (cloud " << cloud_completeness * 100 << " %, surface "
+    << surface_completeness * 100 << " %, surface area " << surface_area_m2
+    << " m2); octree occupied " << occupied_leaves << " (" << occupied_on_wall
+    << " on the wall, " << occupied_off_wall << " off), free " << free_leaves << " ("
+    << free_inside_wall << " inside the wall, " << free_touching_wall << " touching it)";
+  return s.str();
+}
+
+bool EvaluateMap(const WallMap& map, const std::string& wall_ply,
+                 const MetricsOptions& options, MapMetrics* metrics, std::string* error) {
+  *metrics = MapMetrics();
+  sim::TriangleMesh truth_mesh;
+  if (!sim::ReadPly(wall_ply, &truth_mesh, error)) return false;
+  const auto wall = sim::MeshWall::Create(truth_mesh, error);
+  if (wall == nullptr) {
+    *error = wall_ply + ": " + *error;
+    return false;
+  }
+
+  // Cloud error and normals.
+  const std::vector<FusedPoint> points = map.FusedPoints();
+  std::vector<double> dist, angle_deg;
+  std::vector<Eigen::Vector3d> cloud;
+  double sum2 = 0.0, sum_signed = 0.0;
+  for (const FusedPoint& p : points) {
+    Eigen::Vector3d n_true;
+    const double d = wall->SignedDistance(p.p_W, nullptr, &n_true);
+    if (!std::isfinite(d)) continue;
+    cloud.push_back(p.p_W);
+    dist.push_back(std::abs(d));
+    sum2 += d * d;
+    sum_signed += d;
+    if (p.normal_W.squaredNorm() > 0.5) {
+      const double c = std::clamp(p.normal_W.normalized().dot(n_true), -1.0, 1.0);
+      angle_deg.push_back(std::acos(c) * 180.0 / M_PI);
+    }
+  }
+  metrics->fused_points = static_cast<int64_t>(dist.size());
+  if (!dist.empty()) {
+    metrics->rms_m = std::sqrt(sum2 / dist.size());
+    metrics->mean_signed_m = sum_signed / dist.size();
+    metrics->p95_m = Percentile(dist, 0.95);
+    metrics->max_m = *std::max_element(dist.begin(), dist.end());
+  }
+  if (!angle_deg.empty()) {
+    double s = 0.0;
+    for (const double a : angle_deg) s += a;
+    metrics->normal_mean_deg = s / angle_deg.size();
+    metrics->normal_p95_deg = Percentile(angle_deg, 0.95);
+  }
+
+  // Completeness over the swept region.
+  const sim::TriangleMesh& surface = map.surface();
+  for (const Eigen::Vector3i& t : surface.triangles)
+    metrics->surface_area_m2 +=
+        0.5 * (surface.vertices[t[1]] - surface.vertices[t[0]])
+                  .cross(surface.vertices[t[2]] - surface.vertices[t[0]])
+                  .norm();
+  const std::vector<Eigen::Vector3d> tips = map.TipPath();
+  if (!tips.empty()) {
+    const double reach = map.tip_radius_m() + options.swept_reach_m;
+    const PointGrid tip_grid(tips, reach);
+    const PointGrid cloud_grid(cloud, options.coverage_tolerance_m);
+    sim::TriangleMeshBvh surface_bvh;
+    const bool has_surface = !surface.triangles.empty();
+    if (has_surface) surface_bvh = sim::TriangleMeshBvh(surface);
+    Eigen::Vector3d lo = tips[0], hi = tips[0];
+    for (const auto& t : tips) {
+      lo = lo.cwiseMin(t);
+      hi = hi.cwiseMax(t);
+    }
+    lo.array() -= reach;
+    hi.array() += reach;
+    std::mt19937_64 rng(options.seed);
+    std::uniform_real_distribution<double> u01(0.0, 1.0);
+    const double cell_area = options.sample_spacing_m * options.sample_spacing_m;
+    const double tol2 = options.coverage_tolerance_m * options.coverage_tolerance_m;
+    int64_t swept = 0, by_cloud = 0, by_surface = 0, by_map = 0;
+    for (const Eigen::Vector3i& t : truth_mesh.triangles) {
+      const Eigen::Vector3d& a = truth_mesh.vertices[t[0]];
+      const Eigen::Vector3d& b = truth_mesh.vertices[t[1]];
+      const Eigen::Vector3d& c = truth_mesh.vertices[t[2]];
+      const Eigen::Vector3d tlo = a.cwiseMin(b).cwiseMin(c),
+                            thi = a.cwiseMax(b).cwiseMax(c);
+      if ((tlo.array() > hi.array()).any() || (thi.array() < lo.array()).any()) continue;
+      const double expected = 0.5 * (b - a).cross(c - a).norm() / cell_area;
+      int n = static_cast<int>(std::floor(expected));
+      if (u01(rng) < expected - n) ++n;  // Stochastic rounding: unbiased area.
+      for (int i = 0; i < n; ++i) {
+        double s = u01(rng), r = u01(rng);
+        if (s + r > 1.0) {
+          s = 1.0 - s;
+          r = 1.0 - r;
+        }
+        const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
+        if (!tip_grid.AnyWithin(q)) continue;
+        ++swept;
+        const bool in_cloud = cloud_grid.AnyWithin(q);
+        const bool in_surface =
+            has_surface && surface_bvh.ClosestPoint(q).squared_distance <= tol2;
+        by_cloud += in_cloud;
+        by_surface += in_surface;
+        by_map += in_cloud || in_surface;
+      }
+    }
+    metrics->swept_area_m2 = swept * cell_area;
+    if (swept > 0) {
+      metrics->completeness = static_cast<double>(by_map) / swept;
+      metrics->cloud_completeness = static_cast<double>(by_cloud) / swept;
+      metrics->surface_completeness = static_cast<double>(by_surface) / swept;
+    }
+  }
+
+  // Octree classification.
+  for (const MapVoxel& v : map.Voxels()) {
+    const double d = wall->SignedDistance(v.center_W);
+    const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
+    if (v.occupied) {
+      ++metrics->occupied_leaves;
+      (std::abs(d) <= half_diagonal ? metrics->occupied_on_wall
+                                    : metrics->occupied_off_wall)++;
+    } else {
+      ++metrics->free_leaves;
+      if (d < 0.0) ++metrics->free_inside_wall;
+      if (d < half_diagonal) ++metrics->free_touching_wall;
+    }
+  }
+  return true;
+}
+
+}  // namespace feeler::mapping

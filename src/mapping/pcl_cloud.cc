@@ -1,0 +1,234 @@
+// The only translation unit of the mapping module that includes PCL.
+#include "mapping/pcl_cloud.h"
+
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
+#include <pcl/surface/gp3.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <exception>
+
+namespace feeler::mapping::internal {
+
+/// The point type of map.pcd: position, normal, curvature, the upper triangle
+/// of the covariance (m²) and the number of contacts fused.
+struct EIGEN_ALIGN16 MapPcdPoint {
+  PCL_ADD_POINT4D;
+  PCL_ADD_NORMAL4D;
+  float curvature;
+  float cov_xx, cov_xy, cov_xz, cov_yy, cov_yz, cov_zz;
+  int32_t count;
+  PCL_MAKE_ALIGNED_OPERATOR_NEW
+};
+
+}  // namespace feeler::mapping::internal
+
+POINT_CLOUD_REGISTER_POINT_STRUCT(
+    feeler::mapping::internal::MapPcdPoint,
+    (float, x, x)(float, y, y)(float, z, z)(float, normal_x, normal_x)(float, normal_y,
+                                                                       normal_y)(
+        float, normal_z, normal_z)(float, curvature, curvature)(float, cov_xx, cov_xx)(
+        float, cov_xy, cov_xy)(float, cov_xz, cov_xz)(float, cov_yy, cov_yy)(
+        float, cov_yz, cov_yz)(float, cov_zz, cov_zz)(int32_t, count, count))
+
+namespace feeler::mapping::internal {
+namespace {
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr ToXyz(const std::vector<FusedPoint>& points) {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  cloud->reserve(points.size());
+  for (const FusedPoint& p : points)
+    cloud->push_back(pcl::PointXYZ(static_cast<float>(p.p_W.x()),
+                                   static_cast<float>(p.p_W.y()),
+                                   static_cast<float>(p.p_W.z())));
+  return cloud;
+}
+
+}  // namespace
+
+void EstimateNormals(const std::vector<Eigen::Vector3d>& prior, double radius_m,
+                     double planarity_ratio, std::vector<FusedPoint>* points,
+                     std::vector<float>* curvature) {
+  const int n = static_cast<int>(points->size());
+  curvature->assign(n, std::numeric_limits<float>::quiet_NaN());
+  if (n == 0) return;
+  const auto cloud = ToXyz(*points);
+  pcl::search::KdTree<pcl::PointXYZ> tree;
+  tree.setInputCloud(cloud);
+  pcl::Indices neighbours;
+  std::vector<float> squared_distances;
+  for (int i = 0; i < n; ++i) {
+    FusedPoint& fp = (*points)[i];
+    const Eigen::Vector3d& toward_water = prior[i];
+    tree.radiusSearch((*cloud)[i], radius_m, neighbours, squared_distances);
+    // Principal components in double, centred on the point (the float sums
+    // of a single pass lose the millimetre spread at metre coordinates).
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto j : neighbours) mean += (*points)[j].p_W - fp.p_W;
+    const double k = static_cast<double>(neighbours.size());
+    Eigen::Vector3d normal = toward_water;
+    if (k >= 3) {
+      mean /= k;
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (const auto j : neighbours) {
+        const Eigen::Vector3d d = (*points)[j].p_W - fp.p_W - mean;
+        cov += d * d.transpose();
+      }
+      cov /= k;
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+      const Eigen::Vector3d lambda = eig.eigenvalues();  // Ascending.
+      if (lambda(1) >= planarity_ratio * lambda(2) && lambda(2) > 0.0) {
+        normal = eig.eigenvectors().col(0);
+        (*curvature)[i] = static_cast<float>(lambda(0) / lambda.sum());
+      } else if (lambda(2) > 0.0 && toward_water.squaredNorm() > 0.0) {
+        const Eigen::Vector3d e = eig.eigenvectors().col(2);
+        normal = toward_water - toward_water.dot(e) * e;
+      }
+    }
+    if (normal.norm() < 1e-9) normal = toward_water;
+    if (normal.norm() < 1e-9) {
+      fp.normal_W.setZero();
+      continue;
+    }
+    normal.normalize();
+    if (normal.dot(toward_water) < 0.0) normal = -normal;
+    fp.normal_W = normal;
+  }
+}
+
+double MedianSpacing(const std::vector<FusedPoint>& points) {
+  if (points.size() < 2) return 0.0;
+  const auto cloud = ToXyz(points);
+  pcl::search::KdTree<pcl::PointXYZ> tree;
+  tree.setInputCloud(cloud);
+  pcl::Indices idx;
+  std::vector<float> d2;
+  std::vector<double> nearest;
+  nearest.reserve(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (tree.nearestKSearch((*cloud)[i], 2, idx, d2) == 2)
+      nearest.push_back(std::sqrt(d2[1]));
+  }
+  if (nearest.empty()) return 0.0;
+  std::nth_element(nearest.begin(), nearest.begin() + nearest.size() / 2, nearest.end());
+  return nearest[nearest.size() / 2];
+}
+
+bool Triangulate(const std::vector<FusedPoint>& points, double max_edge_m,
+                 sim::TriangleMesh* mesh, std::string* error) {
+  mesh->vertices.clear();
+  mesh->triangles.clear();
+  pcl::PointCloud<pcl::PointNormal>::Ptr cloud(new pcl::PointCloud<pcl::PointNormal>);
+  std::vector<int> source;  // Cloud index -> points index.
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const FusedPoint& p = points[i];
+    if (p.normal_W.squaredNorm() < 0.5) continue;  // No normal.
+    pcl::PointNormal q;
+    q.x = static_cast<float>(p.p_W.x());
+    q.y = static_cast<float>(p.p_W.y());
+    q.z = static_cast<float>(p.p_W.z());
+    q.normal_x = static_cast<float>(p.normal_W.x());
+    q.normal_y = static_cast<float>(p.normal_W.y());
+    q.normal_z = static_cast<float>(p.normal_W.z());
+    cloud->push_back(q);
+    source.push_back(static_cast<int>(i));
+  }
+  if (cloud->size() < 3 || !(max_edge_m > 0.0)) return true;
+  std::vector<pcl::Vertices> polygons;
+  try {
+    pcl::search::KdTree<pcl::PointNormal>::Ptr tree(
+        new pcl::search::KdTree<pcl::PointNormal>);
+    tree->setInputCloud(cloud);
+    pcl::GreedyProjectionTriangulation<pcl::PointNormal> gp3;
+    gp3.setSearchRadius(max_edge_m);
+    // The local edge bound is mu × the distance to the nearest neighbour; the
+    // search radius caps it globally.
+    gp3.setMu(2.5);
+    gp3.setMaximumNearestNeighbors(100);
+    gp3.setMaximumSurfaceAngle(M_PI / 4);
+    gp3.setMinimumAngle(M_PI / 18);
+    gp3.setMaximumAngle(2 * M_PI / 3);
+    gp3.setNormalConsistency(true);
+    gp3.setInputCloud(cloud);
+    gp3.setSearchMethod(tree);
+    gp3.reconstruct(polygons);
+  } catch (const std::exception& e) {
+    *error = std::string("surface triangulation failed: ") + e.what();
+    return false;
+  }
+  // Vertices: the points used by some triangle, in cloud order.
+  std::vector<int> vertex_of(cloud->size(), -1);
+  for (const pcl::Vertices& poly : polygons) {
+    if (poly.vertices.size() != 3) continue;
+    int v[3];
+    for (int k = 0; k < 3; ++k) {
+      const auto c = poly.vertices[k];
+      if (vertex_of[c] < 0) {
+        vertex_of[c] = static_cast<int>(mesh->vertices.size());
+        mesh->vertices.push_back(points[source[c]].p_W);
+      }
+      v[k] = vertex_of[c];
+    }
+    const Eigen::Vector3d n_sum = points[source[poly.vertices[0]]].normal_W +
+                                  points[source[poly.vertices[1]]].normal_W +
+                                  points[source[poly.vertices[2]]].normal_W;
+    const Eigen::Vector3d& a = mesh->vertices[v[0]];
+    const Eigen::Vector3d face =
+        (mesh->vertices[v[1]] - a).cross(mesh->vertices[v[2]] - a);
+    if (face.dot(n_sum) < 0.0) std::swap(v[1], v[2]);
+    mesh->triangles.emplace_back(v[0], v[1], v[2]);
+  }
+  return true;
+}
+
+bool WritePcd(const std::string& path, const std::vector<FusedPoint>& points,
+              const std::vector<float>& curvature, std::string* error) {
+  pcl::PointCloud<MapPcdPoint> cloud;
+  cloud.reserve(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const FusedPoint& p = points[i];
+    MapPcdPoint q;
+    q.x = static_cast<float>(p.p_W.x());
+    q.y = static_cast<float>(p.p_W.y());
+    q.z = static_cast<float>(p.p_W.z());
+    q.data[3] = 1.0f;
+    q.normal_x = static_cast<float>(p.normal_W.x());
+    q.normal_y = static_cast<float>(p.normal_W.y());
+    q.normal_z = static_cast<float>(p.normal_W.z());
+    q.data_n[3] = 0.0f;
+    q.curvature =
+        i < curvature.size() ? curvature[i] : std::numeric_limits<float>::quiet_NaN();
+    q.cov_xx = static_cast<float>(p.cov_W(0, 0));
+    q.cov_xy = static_cast<float>(p.cov_W(0, 1));
+    q.cov_xz = static_cast<float>(p.cov_W(0, 2));
+    q.cov_yy = static_cast<float>(p.cov_W(1, 1));
+    q.cov_yz = static_cast<float>(p.cov_W(1, 2));
+    q.cov_zz = static_cast<float>(p.cov_W(2, 2));
+    q.count = p.count;
+    cloud.push_back(q);
+  }
+  cloud.width = static_cast<std::uint32_t>(cloud.size());
+  cloud.height = 1;
+  cloud.is_dense = false;
+  pcl::PCDWriter writer;
+  try {
+    // PCL's binary writer refuses an empty cloud; an empty map is written as
+    // an ASCII PCD with no points, which its readers accept.
+    const int rc =
+        cloud.empty() ? writer.writeASCII(path, cloud) : writer.writeBinary(path, cloud);
+    if (rc != 0) {
+      *error = path + ": cannot write the PCD file";
+      return false;
+    }
+  } catch (const std::exception& e) {
+    *error = path + ": cannot write the PCD file (" + e.what() + ")";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace feeler::mapping::internal

@@ -1,0 +1,298 @@
+#include "feeler/mapping/wall_map.h"
+
+#include <octomap/OcTree.h>
+
+#include <Eigen/Cholesky>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <sstream>
+#include <unordered_map>
+#include <utility>
+
+#include "feeler/sim/ply_io.h"
+#include "mapping/pcl_cloud.h"
+
+namespace feeler::mapping {
+namespace {
+
+bool Finite(const Eigen::Vector3d& v) { return v.allFinite(); }
+
+constexpr double kTipPathCell_m = 0.002;  // Grid of WallMap::TipPath.
+
+// A voxel index packed into 64 bits (21 bits per axis, ±1 M voxels: ±5 km at 5 mm).
+int64_t VoxelKey(const Eigen::Vector3d& p, double voxel) {
+  constexpr int64_t kHalf = int64_t{1} << 20;
+  constexpr int64_t kMask = (int64_t{1} << 21) - 1;
+  int64_t k = 0;
+  for (int a = 0; a < 3; ++a) {
+    const int64_t i = static_cast<int64_t>(std::floor(p(a) / voxel)) + kHalf;
+    k = (k << 21) | (i & kMask);
+  }
+  return k;
+}
+
+octomap::point3d ToOcto(const Eigen::Vector3d& p) {
+  return octomap::point3d(static_cast<float>(p.x()), static_cast<float>(p.y()),
+                          static_cast<float>(p.z()));
+}
+
+}  // namespace
+
+bool MapOptions::IsValid(std::string* error) const {
+  auto fail = [&](const char* field, const char* reason) {
+    *error = std::string("MapOptions.") + field + ": " + reason;
+    return false;
+  };
+  if (!(fusion_voxel_m > 1e-5 && fusion_voxel_m < 1.0))
+    return fail("fusion_voxel_m", "must be in (1e-5, 1) m");
+  if (!(octree_resolution_m > 1e-4 && octree_resolution_m < 1.0))
+    return fail("octree_resolution_m", "must be in (1e-4, 1) m");
+  if (!(free_stop_m >= 0.0 && std::isfinite(free_stop_m)))
+    return fail("free_stop_m", "must be finite and >= 0");
+  if (!(normal_radius_m > 0.0 && std::isfinite(normal_radius_m)))
+    return fail("normal_radius_m", "must be finite and > 0");
+  if (!(planarity_ratio >= 0.0 && planarity_ratio <= 1.0))
+    return fail("planarity_ratio", "must be in [0, 1]");
+  if (!(surface_edge_factor > 0.0 && std::isfinite(surface_edge_factor)))
+    return fail("surface_edge_factor", "must be finite and > 0");
+  if (!(surface_max_edge_m > 0.0 && std::isfinite(surface_max_edge_m)))
+    return fail("surface_max_edge_m", "must be finite and > 0");
+  if (!(max_contact_std_m > 0.0)) return fail("max_contact_std_m", "must be > 0");
+  return true;
+}
+
+std::string MapSummary::BriefReport() const {
+  std::ostringstream s;
+  s << "contacts " << contacts_added << " (+" << contacts_rejected << " rejected) -> "
+    << fused_points << " fused points; rod samples " << rod_samples_added << " (+"
+    << rod_samples_skipped << " skipped); surface " << surface_triangles
+    << " triangles (edges <= " << surface_max_edge_m * 1e3 << " mm); octree "
+    << occupied_leaves << " occupied / " << free_leaves << " free leaves, "
+    << octree_bytes << " bytes";
+  return s.str();
+}
+
+struct WallMap::Impl {
+  struct Cell {
+    Eigen::Matrix3d information = Eigen::Matrix3d::Zero();   // Σ Σᵢ⁻¹.
+    Eigen::Vector3d eta = Eigen::Vector3d::Zero();           // Σ Σᵢ⁻¹ pᵢ.
+    Eigen::Vector3d toward_water = Eigen::Vector3d::Zero();  // Σ unit(p_WT − p_W).
+    int count = 0;
+  };
+
+  explicit Impl(const MapOptions& o) : options(o), tree(o.octree_resolution_m) {}
+
+  MapOptions options;
+  std::vector<Cell> cells;
+  std::unordered_map<int64_t, int> cell_of;
+  // Normals and curvature of the last BuildSurface, per cell.
+  std::vector<Eigen::Vector3d> normals;
+  std::vector<float> curvature;
+  bool surface_current = true;
+  double surface_edge_m = 0.0;
+  sim::TriangleMesh surface;
+  octomap::OcTree tree;
+  octomap::KeyRay ray;
+  octomap::KeySet free_keys;
+  std::vector<Eigen::Vector3d> tip_path;
+  std::unordered_map<int64_t, int> tip_cell;
+  double tip_radius = 0.0;
+  MapSummary counts;
+
+  void CarveSegment(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    if ((b - a).squaredNorm() == 0.0) return;
+    if (!tree.computeRayKeys(ToOcto(a), ToOcto(b), ray)) return;  // Outside the tree.
+    for (const octomap::OcTreeKey& k : ray) free_keys.insert(k);
+  }
+};
+
+WallMap::WallMap(const MapOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) {
+    std::fprintf(stderr, "feeler::mapping::WallMap: %s\n", error.c_str());
+    std::abort();
+  }
+  impl_ = std::make_unique<Impl>(options);
+}
+WallMap::~WallMap() = default;
+WallMap::WallMap(WallMap&&) noexcept = default;
+WallMap& WallMap::operator=(WallMap&&) noexcept = default;
+
+bool WallMap::AddContact(const contact::ContactPoint& c) {
+  Impl& m = *impl_;
+  const double max_var = m.options.max_contact_std_m * m.options.max_contact_std_m;
+  bool ok = Finite(c.p_W) && c.cov_W.allFinite() && Finite(c.p_WT) &&
+            (c.cov_W - c.cov_W.transpose()).cwiseAbs().maxCoeff() <=
+                1e-9 * c.cov_W.cwiseAbs().maxCoeff() &&
+            c.cov_W.diagonal().maxCoeff() <= max_var;
+  Eigen::LLT<Eigen::Matrix3d> llt;
+  if (ok) {
+    llt.compute(c.cov_W);
+    ok = llt.info() == Eigen::Success;
+  }
+  if (!ok) {
+    ++m.counts.contacts_rejected;
+    return false;
+  }
+  const Eigen::Matrix3d information = llt.solve(Eigen::Matrix3d::Identity());
+  if (!information.allFinite()) {
+    ++m.counts.contacts_rejected;
+    return false;
+  }
+  const int64_t key = VoxelKey(c.p_W, m.options.fusion_voxel_m);
+  auto [it, inserted] = m.cell_of.try_emplace(key, static_cast<int>(m.cells.size()));
+  if (inserted) m.cells.emplace_back();
+  Impl::Cell& cell = m.cells[it->second];
+  cell.information += information;
+  cell.eta += information * c.p_W;
+  const Eigen::Vector3d d = c.p_WT - c.p_W;
+  if (d.norm() > 1e-9) {
+    cell.toward_water += d.normalized();
+  } else if (c.normal_W.allFinite() && c.normal_W.norm() > 1e-9) {
+    cell.toward_water += c.normal_W.normalized();
+  }
+  ++cell.count;
+  ++m.counts.contacts_added;
+  m.surface_current = false;
+
+  // Occupied at the contact; a voxel that rays made free before is set to
+  // one hit's log-odds (a touch is certain evidence of the wall).
+  const octomap::point3d p = ToOcto(c.p_W);
+  octomap::OcTreeNode* node = m.tree.updateNode(p, true);
+  if (node != nullptr && !m.tree.isNodeOccupied(node))
+    m.tree.setNodeValue(p, m.tree.getProbHitLog());
+  return true;
+}
+
+bool WallMap::AddRodSample(const contact::RodSample& s) {
+  Impl& m = *impl_;
+  if (!s.pose_valid || !Finite(s.p_WA) || !Finite(s.p_WT) || !Finite(s.p_W_mid) ||
+      !std::isfinite(s.tip_radius_m)) {
+    ++m.counts.rod_samples_skipped;
+    return false;
+  }
+  ++m.counts.rod_samples_added;
+  m.tip_radius = std::max(m.tip_radius, s.tip_radius_m);
+  const int64_t tip_key = VoxelKey(s.p_WT, kTipPathCell_m);
+  if (m.tip_cell.emplace(tip_key, static_cast<int>(m.tip_path.size())).second)
+    m.tip_path.push_back(s.p_WT);
+
+  // The polyline base → bend point → tip, shortened by free_stop_m at the tip.
+  const double l2 = (s.p_WT - s.p_W_mid).norm();
+  const double l1 = (s.p_W_mid - s.p_WA).norm();
+  const double stop = m.options.free_stop_m;
+  m.free_keys.clear();
+  if (stop < l2) {
+    m.CarveSegment(s.p_WA, s.p_W_mid);
+    m.CarveSegment(s.p_W_mid, s.p_WT + (s.p_W_mid - s.p_WT) * (stop / l2));
+  } else if (stop < l1 + l2) {
+    m.CarveSegment(s.p_WA, s.p_W_mid + (s.p_WA - s.p_W_mid) * ((stop - l2) / l1));
+  }
+  for (const octomap::OcTreeKey& k : m.free_keys) {
+    const octomap::OcTreeNode* node = m.tree.search(k);
+    if (node != nullptr && m.tree.isNodeOccupied(node)) continue;  // Touched: wall.
+    m.tree.updateNode(k, false);
+  }
+  return true;
+}
+
+bool WallMap::BuildSurface(std::string* error) {
+  Impl& m = *impl_;
+  std::vector<FusedPoint> points = FusedPoints();
+  std::vector<Eigen::Vector3d> prior(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3d& t = m.cells[i].toward_water;
+    prior[i] =
+        t.norm() > 1e-9 ? Eigen::Vector3d(t.normalized()) : Eigen::Vector3d::Zero();
+  }
+  internal::EstimateNormals(prior, m.options.normal_radius_m, m.options.planarity_ratio,
+                            &points, &m.curvature);
+  m.normals.resize(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) m.normals[i] = points[i].normal_W;
+  m.surface_edge_m =
+      std::min(m.options.surface_max_edge_m,
+               m.options.surface_edge_factor * internal::MedianSpacing(points));
+  if (!internal::Triangulate(points, m.surface_edge_m, &m.surface, error)) return false;
+  m.surface_current = true;
+  return true;
+}
+
+bool WallMap::Write(const std::string& dir, std::string* error) {
+  Impl& m = *impl_;
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) {
+    *error = dir + ": cannot create the directory (" + ec.message() + ")";
+    return false;
+  }
+  if (!m.surface_current && !BuildSurface(error)) return false;
+  if (!internal::WritePcd(dir + "/map.pcd", FusedPoints(), m.curvature, error))
+    return false;
+  sim::PlyWriteOptions ply;
+  ply.comment = "feeler wall map surface (W, m)";
+  if (!sim::WritePly(dir + "/surface.ply", m.surface, error, ply)) return false;
+  if (!m.tree.writeBinaryConst(dir + "/map.bt")) {
+    *error = dir + "/map.bt: cannot write the OctoMap file";
+    return false;
+  }
+  return true;
+}
+
+std::vector<FusedPoint> WallMap::FusedPoints() const {
+  const Impl& m = *impl_;
+  std::vector<FusedPoint> out(m.cells.size());
+  for (std::size_t i = 0; i < m.cells.size(); ++i) {
+    const Impl::Cell& c = m.cells[i];
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(c.information);
+    out[i].cov_W = ldlt.solve(Eigen::Matrix3d::Identity());
+    out[i].p_W = ldlt.solve(c.eta);
+    out[i].count = c.count;
+    if (i < m.normals.size()) out[i].normal_W = m.normals[i];
+  }
+  return out;
+}
+
+const sim::TriangleMesh& WallMap::surface() const { return impl_->surface; }
+
+std::vector<MapVoxel> WallMap::Voxels() const {
+  const octomap::OcTree& tree = impl_->tree;
+  std::vector<MapVoxel> out;
+  out.reserve(tree.getNumLeafNodes());
+  for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
+    MapVoxel v;
+    const octomap::point3d c = it.getCoordinate();
+    v.center_W = Eigen::Vector3d(c.x(), c.y(), c.z());
+    v.size_m = it.getSize();
+    v.occupied = tree.isNodeOccupied(*it);
+    out.push_back(v);
+  }
+  return out;
+}
+
+int WallMap::Occupancy(const Eigen::Vector3d& p_W) const {
+  if (!Finite(p_W)) return -1;
+  const octomap::OcTreeNode* node = impl_->tree.search(ToOcto(p_W));
+  if (node == nullptr) return -1;
+  return impl_->tree.isNodeOccupied(node) ? 1 : 0;
+}
+
+std::vector<Eigen::Vector3d> WallMap::TipPath() const { return impl_->tip_path; }
+double WallMap::tip_radius_m() const { return impl_->tip_radius; }
+std::size_t WallMap::octree_memory_bytes() const { return impl_->tree.memoryUsage(); }
+const MapOptions& WallMap::options() const { return impl_->options; }
+
+MapSummary WallMap::Summary() const {
+  const Impl& m = *impl_;
+  MapSummary s = m.counts;
+  s.fused_points = static_cast<int64_t>(m.cells.size());
+  s.surface_triangles = static_cast<int64_t>(m.surface.triangles.size());
+  s.surface_max_edge_m = m.surface_edge_m;
+  for (auto it = m.tree.begin_leafs(), end = m.tree.end_leafs(); it != end; ++it)
+    (m.tree.isNodeOccupied(*it) ? s.occupied_leaves : s.free_leaves)++;
+  s.octree_bytes = m.tree.memoryUsage();
+  return s;
+}
+
+}  // namespace feeler::mapping
