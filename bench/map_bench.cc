@@ -32,7 +32,14 @@ using feeler::mapping::testing::SimContacts;
 
 // Simulated once per (scenario, duration) and kept for the process.
 const SimContacts& Inputs(const std::string& scenario, const std::string& duration) {
-  static std::map<std::string, SimContacts> cache;
+  // The simulated logs are removed when the process ends.
+  struct Cache : std::map<std::string, SimContacts> {
+    ~Cache() {
+      for (const auto& [key, in] : *this)
+        if (!in.dir.empty()) std::filesystem::remove_all(in.dir);
+    }
+  };
+  static Cache cache;
   const std::string key = scenario + "/" + duration;
   auto it = cache.find(key);
   if (it == cache.end()) {
@@ -89,6 +96,8 @@ void BM_MapMemory(benchmark::State& state) {
   }
   const double area = std::max(m.swept_area_m2, 1e-9);
   state.counters["swept_m2"] = m.swept_area_m2;
+  state.counters["octree_B"] = octree;
+  state.counters["octree_B_per_sample"] = static_cast<double>(octree) / in.samples.size();
   state.counters["octree_B_per_m2"] = octree / area;
   state.counters["cloud_pts_per_m2"] = points / area;
   state.counters["cloud_B_per_m2"] = points * sizeof(feeler::mapping::FusedPoint) / area;

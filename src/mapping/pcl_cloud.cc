@@ -51,7 +51,7 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr ToXyz(const std::vector<FusedPoint>& points)
 }  // namespace
 
 void EstimateNormals(const std::vector<Eigen::Vector3d>& prior, double radius_m,
-                     double planarity_ratio, std::vector<FusedPoint>* points,
+                     double planar_extent_sigmas, std::vector<FusedPoint>* points,
                      std::vector<float>* curvature) {
   const int n = static_cast<int>(points->size());
   curvature->assign(n, std::numeric_limits<float>::quiet_NaN());
@@ -68,11 +68,16 @@ void EstimateNormals(const std::vector<Eigen::Vector3d>& prior, double radius_m,
     // Principal components in double, centred on the point (the float sums
     // of a single pass lose the millimetre spread at metre coordinates).
     Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (const auto j : neighbours) mean += (*points)[j].p_W - fp.p_W;
+    double sigma = 0.0;  // Mean standard deviation of the neighbours.
+    for (const auto j : neighbours) {
+      mean += (*points)[j].p_W - fp.p_W;
+      sigma += std::sqrt(std::max(0.0, (*points)[j].cov_W.trace() / 3.0));
+    }
     const double k = static_cast<double>(neighbours.size());
     Eigen::Vector3d normal = toward_water;
     if (k >= 3) {
       mean /= k;
+      sigma /= k;
       Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
       for (const auto j : neighbours) {
         const Eigen::Vector3d d = (*points)[j].p_W - fp.p_W - mean;
@@ -81,7 +86,8 @@ void EstimateNormals(const std::vector<Eigen::Vector3d>& prior, double radius_m,
       cov /= k;
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
       const Eigen::Vector3d lambda = eig.eigenvalues();  // Ascending.
-      if (lambda(1) >= planarity_ratio * lambda(2) && lambda(2) > 0.0) {
+      const double min_spread = planar_extent_sigmas * sigma;
+      if (k >= 5 && lambda(1) >= min_spread * min_spread && lambda(1) > 0.0) {
         normal = eig.eigenvectors().col(0);
         (*curvature)[i] = static_cast<float>(lambda(0) / lambda.sum());
       } else if (lambda(2) > 0.0 && toward_water.squaredNorm() > 0.0) {

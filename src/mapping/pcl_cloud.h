@@ -16,11 +16,12 @@ namespace feeler::mapping::internal {
 /// pcl::eigen33: the computation of pcl::NormalEstimation). `prior[i]` is a
 /// direction toward the water at point i (unit or zero); it orients the
 /// normal and replaces it, made orthogonal to the principal direction, where
-/// the neighbourhood is not planar (middle eigenvalue below
-/// `planarity_ratio` × largest). Writes points[i].normal_W and curvature[i]
-/// (λ₀ / Σλ, NaN where not planar).
+/// the neighbourhood is not planar (fewer than 5 points, or a second principal
+/// standard deviation below `planar_extent_sigmas` × the neighbours' mean
+/// standard deviation √(tr Σ / 3)). Writes points[i].normal_W and
+/// curvature[i] (λ₀ / Σλ, NaN where not planar).
 void EstimateNormals(const std::vector<Eigen::Vector3d>& prior, double radius_m,
-                     double planarity_ratio, std::vector<FusedPoint>* points,
+                     double planar_extent_sigmas, std::vector<FusedPoint>* points,
                      std::vector<float>* curvature);
 
 /// Median distance from each point to its nearest other point (0 for fewer

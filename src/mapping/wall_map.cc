@@ -53,8 +53,8 @@ bool MapOptions::IsValid(std::string* error) const {
     return fail("free_stop_m", "must be finite and >= 0");
   if (!(normal_radius_m > 0.0 && std::isfinite(normal_radius_m)))
     return fail("normal_radius_m", "must be finite and > 0");
-  if (!(planarity_ratio >= 0.0 && planarity_ratio <= 1.0))
-    return fail("planarity_ratio", "must be in [0, 1]");
+  if (!(planar_extent_sigmas >= 0.0 && std::isfinite(planar_extent_sigmas)))
+    return fail("planar_extent_sigmas", "must be finite and >= 0");
   if (!(surface_edge_factor > 0.0 && std::isfinite(surface_edge_factor)))
     return fail("surface_edge_factor", "must be finite and > 0");
   if (!(surface_max_edge_m > 0.0 && std::isfinite(surface_max_edge_m)))
@@ -207,8 +207,8 @@ bool WallMap::BuildSurface(std::string* error) {
     prior[i] =
         t.norm() > 1e-9 ? Eigen::Vector3d(t.normalized()) : Eigen::Vector3d::Zero();
   }
-  internal::EstimateNormals(prior, m.options.normal_radius_m, m.options.planarity_ratio,
-                            &points, &m.curvature);
+  internal::EstimateNormals(prior, m.options.normal_radius_m,
+                            m.options.planar_extent_sigmas, &points, &m.curvature);
   m.normals.resize(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) m.normals[i] = points[i].normal_W;
   m.surface_edge_m =

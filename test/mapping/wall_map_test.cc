@@ -292,11 +292,29 @@ TEST_F(MapPoolWall, NoFreeVoxelInsideTheWall) {
   EXPECT_GE(metrics_.occupied_on_wall, 0.98 * metrics_.occupied_leaves);
 }
 
+TEST_F(MapPoolWall, CarvingUpToTheTipWouldReachTheWall) {
+  // The same run without the stop before the tip: the last carved voxels
+  // straddle the wall, which the metric must see (the check above can fail).
+  MapOptions o;
+  o.free_stop_m = 0.0;
+  WallMap map(o);
+  for (const auto& s : inputs_->samples) map.AddRodSample(s);
+  for (const auto& c : inputs_->contacts) map.AddContact(c);
+  MapMetrics m;
+  std::string error;
+  ASSERT_TRUE(EvaluateMap(map, inputs_->wall_ply(), MetricsOptions(), &m, &error))
+      << error;
+  EXPECT_GT(m.free_touching_wall, 0);
+}
+
 TEST_F(MapPoolWall, NormalsPointIntoTheWater) {
   // The wall normal is −x; every fused point's normal must be on the water
   // side, and on average close to it.
   for (const auto& p : map_->FusedPoints()) EXPECT_LT(p.normal_W.x(), 0.0);
+  // The tip direction of one noisy contact is off by ~σ/r ≈ 10°; a plane fit
+  // through a stroke's noise (a line) would put the p95 near 70°.
   EXPECT_LT(metrics_.normal_mean_deg, 15.0);
+  EXPECT_LT(metrics_.normal_p95_deg, 30.0);
 }
 
 TEST_F(MapPoolWall, SurfaceStaysOnTheTouchedPatches) {
@@ -337,6 +355,7 @@ TEST(MapPoolWallSeeds, FiveSeedsMeetTheAccuracyAndFreeSpaceBounds) {
     MapMetrics m;
     ASSERT_TRUE(EvaluateMap(map, in.wall_ply(), MetricsOptions(), &m, &error)) << error;
     std::filesystem::remove_all(in.dir);
+    std::printf("seed %d: %s\n", seed, m.BriefReport().c_str());
     EXPECT_GT(m.fused_points, 100) << "seed " << seed;
     EXPECT_LE(m.rms_m, 1.5e-3) << "seed " << seed;
     EXPECT_EQ(m.free_inside_wall, 0) << "seed " << seed;

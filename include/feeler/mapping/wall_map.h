@@ -6,11 +6,11 @@
 // in information form: a voxel holds Λ = Σ Σᵢ⁻¹ and η = Σ Σᵢ⁻¹ pᵢ, its point is
 // Λ⁻¹η and its covariance Λ⁻¹, so n touches of one place with covariance Σ
 // give one point with covariance Σ/n. Normals (BuildSurface) come from PCL's
-// principal-component estimator over a kd-tree neighbourhood, oriented toward
-// the tip-sphere centres of the voxel's contacts (they lie on the water side).
-// Where the neighbourhood is not planar (a single tap is a short stroke of
-// points, a line), the normal is the tip direction made orthogonal to the
-// stroke.
+// principal components of a kd-tree neighbourhood, oriented toward the
+// tip-sphere centres of the voxel's contacts (they lie on the water side).
+// Where the neighbourhood is not planar beyond the noise (a single tap is a
+// short stroke of points, a line), the normal is the tip direction made
+// orthogonal to the stroke.
 //
 // Surface. PCL's greedy projection triangulation of the fused points with
 // their normals; the longest edge is tied to the spacing of the points
@@ -51,9 +51,12 @@ struct MapOptions {
   double free_stop_m = 0.03;
   /// Radius of the neighbourhood for normal estimation (m).
   double normal_radius_m = 0.02;
-  /// The neighbourhood counts as planar when its middle eigenvalue is at least
-  /// this share of the largest; else the normal is taken from the tip direction.
-  double planarity_ratio = 0.05;
+  /// The neighbourhood counts as planar (its smallest principal axis is the
+  /// normal) when it has at least 5 points and its second principal standard
+  /// deviation is at least this many times the points' own (from their
+  /// covariance): a plane through a noisy line is noise. Else the normal is
+  /// the tip direction made orthogonal to the principal direction.
+  double planar_extent_sigmas = 3.0;
   /// Longest surface edge as a multiple of the median nearest-neighbour
   /// distance of the fused points.
   double surface_edge_factor = 3.0;
