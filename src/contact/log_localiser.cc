@@ -233,6 +233,7 @@ void LogLocaliser::Emit(size_t count) {
     FrameResult f;
     f.stamp_ns = r.sample.stamp_ns;
     f.pose_valid = r.has_pose;
+    f.pose = r.pose;
     f.in_contact = r.contact;
     f.rod = r.state.rod;
     f.rod.in_contact = r.contact;

@@ -38,6 +38,7 @@ struct FrameResult {
   bool in_contact = false;
   ContactPoint point;  ///< Valid when in_contact and pose_valid.
   RodSample rod;
+  PoseEstimate pose;  ///< The smoothed pose at the frame's instant (if pose_valid).
   double theta = 0.0, theta_dot = 0.0;
   double gamma = 0.0, gamma_free = 0.0, residual_sigma = 0.0;
   double rov_speed_m_s = 0.0;

@@ -1,0 +1,57 @@
+// `feeler reconstruct LOG -o OUTDIR`: the main offline job.
+#include "feeler/io/log_directory.h"
+#include "feeler/pipeline/decode_log.h"
+#include "feeler/pipeline/progress.h"
+#include "feeler/pipeline/reconstruct.h"
+#include "verb.h"
+
+namespace feeler::cli {
+namespace {
+
+struct ReconstructArgs {
+  std::string log, output, config_path;
+  std::vector<std::string> overrides;
+  bool no_report = false;
+};
+
+int RunReconstruct(const ReconstructArgs& args) {
+  io::LogInfo info;
+  std::string error;
+  if (!io::ReadLogInfo(args.log, &info, &error)) {
+    if (error.find("log.yaml: missing") == std::string::npos) return Fail(error);
+    std::cerr << "feeler: warning: " << error << "; using the default config\n";
+    info.directory = args.log;
+  }
+  pipeline::ReconstructOptions options;
+  options.log_dir = args.log;
+  options.output_dir = args.output;
+  options.write_report = !args.no_report;
+  if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config, &error))
+    return Fail(error);
+  pipeline::ProgressBar bar("reconstruct");
+  options.progress = [&bar](double f) { bar.Update(f); };
+  pipeline::ReconstructSummary summary;
+  const bool ok = pipeline::Reconstruct(options, &summary);
+  bar.Done();
+  if (!ok) return Fail(summary.error);
+  std::cout << "reconstructed " << args.log << " -> " << args.output << "\n"
+            << summary.BriefReport();
+  if (!summary.report_note.empty()) std::cerr << "feeler: " << summary.report_note << "\n";
+  return 0;
+}
+
+}  // namespace
+
+Verb AddReconstructVerb(CLI::App& app) {
+  auto args = std::make_shared<ReconstructArgs>();
+  auto* cmd = app.add_subcommand(
+      "reconstruct", "Reconstruct the touched wall from a log: map, surface, OctoMap, report");
+  cmd->add_option("LOG", args->log, "Log directory")->required();
+  cmd->add_option("-o,--output", args->output, "Output directory")->required();
+  cmd->add_option("--config", args->config_path, "System config YAML (default: the log's)");
+  cmd->add_option("--set", args->overrides, "Override a config key: key=value");
+  cmd->add_flag("--no-report", args->no_report, "Skip report.html");
+  return {cmd, [args] { return RunReconstruct(*args); }};
+}
+
+}  // namespace feeler::cli

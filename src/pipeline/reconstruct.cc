@@ -1,0 +1,242 @@
+#include "feeler/pipeline/reconstruct.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "feeler/io/log_directory.h"
+#include "feeler/mapping/wall_map.h"
+
+namespace feeler::pipeline {
+namespace fs = std::filesystem;
+namespace {
+
+struct File {
+  std::FILE* f = nullptr;
+  explicit File(const std::string& path) : f(std::fopen(path.c_str(), "wb")) {}
+  ~File() {
+    if (f) std::fclose(f);
+  }
+};
+
+// truth/pose.csv as arrays (small: one row per 10 ms).
+bool ReadTruthPoses(const std::string& path, std::vector<int64_t>* t,
+                    std::vector<Eigen::Vector3d>* p) {
+  io::MocapStream s;
+  std::string error;
+  if (!s.Open(path, &error)) return false;
+  io::RejectionLog rej;
+  io::MocapRow row;
+  while (s.Next(&row, &rej)) {
+    t->push_back(row.stamp_ns);
+    p->push_back(row.p_WM);
+  }
+  return !t->empty();
+}
+
+std::string Json(double v) {
+  if (!std::isfinite(v)) return "null";
+  std::ostringstream s;
+  s.precision(10);
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+std::string ReconstructSummary::BriefReport() const {
+  std::ostringstream s;
+  s.precision(4);
+  s << "frames read " << localise.frames_read << ", decoded " << localise.decoded
+    << ", rejected " << localise.rejected << "\n";
+  for (const auto& [reason, n] : localise.rejections.by_reason())
+    s << "  rejected " << reason << ": " << n << "\n";
+  for (const auto& e : localise.rejections.examples()) s << "  " << e << "\n";
+  s << "contacts " << contacts << " in " << taps << " taps";
+  if (localise.counts.pose_unusable)
+    s << "; " << localise.counts.pose_unusable << " frames without a pose";
+  s << "\n" << log_seconds << " s of log in " << processing_seconds << " s ("
+    << (processing_seconds > 0 ? log_seconds / processing_seconds : 0) << "x real time)\n";
+  if (has_truth) {
+    s << "accuracy against truth/:\n";
+    s << "  " << contact_accuracy.BriefReport();
+    s << "  map: RMS " << map_accuracy.rms_m * 1e3 << " mm, p95 " << map_accuracy.p95_m * 1e3
+      << " mm, completeness " << map_accuracy.completeness * 100 << " %, free voxels inside the wall "
+      << map_accuracy.free_inside_wall << "\n";
+    s << "  trajectory RMS " << trajectory_error_rms_m * 1e3 << " mm\n";
+  }
+  return s.str();
+}
+
+bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary) {
+  *summary = ReconstructSummary();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::error_code ec;
+  fs::create_directories(options.output_dir, ec);
+  if (!fs::is_directory(options.output_dir, ec)) {
+    summary->error = options.output_dir + ": cannot create the output directory";
+    return false;
+  }
+  const std::string out = options.output_dir + "/";
+  File contacts_csv(out + "contacts.csv"), tum(out + "trajectory.tum"),
+      frames_csv(out + "frames.csv");
+  if (!contacts_csv.f || !tum.f || !frames_csv.f) {
+    summary->error = options.output_dir + ": cannot write the outputs";
+    return false;
+  }
+  std::fputs("stamp_ns,x,y,z,cxx,cxy,cxz,cyy,cyz,czz,tap,flags\n", contacts_csv.f);
+  std::fputs("stamp_ns,theta,gamma,gamma_free,sigma,contact,tap,error_m\n", frames_csv.f);
+
+  const std::string truth_dir = options.log_dir + "/truth";
+  summary->has_truth = options.evaluate && fs::exists(truth_dir + "/antenna.csv", ec);
+  std::unique_ptr<contact::ContactEvaluator> evaluator;
+  std::unordered_map<int64_t, contact::TruthAntennaRow> truth;
+  if (summary->has_truth) {
+    std::string error;
+    if (contact::ReadTruthAntenna(truth_dir + "/antenna.csv", &truth, &error))
+      evaluator = std::make_unique<contact::ContactEvaluator>(truth, options.config.tip.radius_m);
+    else
+      summary->has_truth = false;
+  }
+  std::vector<int64_t> truth_t;
+  std::vector<Eigen::Vector3d> truth_p;
+  if (summary->has_truth) ReadTruthPoses(truth_dir + "/pose.csv", &truth_t, &truth_p);
+  double traj_ss = 0;
+  int64_t traj_n = 0;
+  size_t truth_k = 0;
+
+  mapping::WallMap map;
+  const int64_t offset_ns = static_cast<int64_t>(
+      std::llround((options.config.sensors.ft.latency_s + options.config.contact.time_offset_s) *
+                   1e9));
+  LocaliseLogOptions lo;
+  lo.log_dir = options.log_dir;
+  lo.config = options.config;
+  lo.progress = options.progress;
+  lo.on_frame = [&](const contact::FrameResult& f) {
+    if (f.pose_valid) map.AddRodSample(f.rod);
+    double err = NAN;
+    if (evaluator) {
+      evaluator->Add(f);
+      const auto it = truth.find(f.stamp_ns);
+      if (f.in_contact && f.pose_valid && it != truth.end() && it->second.contact)
+        err = (f.point.p_W - it->second.p_WC).norm();
+    }
+    std::fprintf(frames_csv.f, "%lld,%.6f,%.7g,%.7g,%.5g,%d,%d,%.6g\n",
+                 static_cast<long long>(f.stamp_ns), f.theta, f.gamma, f.gamma_free,
+                 f.residual_sigma, f.in_contact ? 1 : 0, f.in_contact ? f.point.tap : -1, err);
+    if (!f.pose_valid) return;
+    // The trajectory at the frame's sampling instant (TUM: seconds, x y z qx qy qz qw).
+    const int64_t t_ns = f.stamp_ns - offset_ns;
+    const Eigen::Vector3d& p = f.pose.p_WB;
+    const Eigen::Quaterniond& q = f.pose.q_WB;
+    std::fprintf(tum.f, "%.9f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t_ns * 1e-9, p.x(), p.y(),
+                 p.z(), q.x(), q.y(), q.z(), q.w());
+    if (!truth_t.empty()) {
+      while (truth_k + 1 < truth_t.size() && truth_t[truth_k + 1] <= t_ns) ++truth_k;
+      if (truth_k + 1 < truth_t.size() && truth_t[truth_k] <= t_ns) {
+        const double s = double(t_ns - truth_t[truth_k]) / (truth_t[truth_k + 1] - truth_t[truth_k]);
+        const Eigen::Vector3d pt = (1 - s) * truth_p[truth_k] + s * truth_p[truth_k + 1];
+        traj_ss += (p - pt).squaredNorm();
+        ++traj_n;
+      }
+    }
+    if (!f.in_contact) return;
+    map.AddContact(f.point);
+    ++summary->contacts;
+    const Eigen::Matrix3d& c = f.point.cov_W;
+    std::fprintf(contacts_csv.f, "%lld,%.6f,%.6f,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d,%u\n",
+                 static_cast<long long>(f.stamp_ns), f.point.p_W.x(), f.point.p_W.y(),
+                 f.point.p_W.z(), c(0, 0), c(0, 1), c(0, 2), c(1, 1), c(1, 2), c(2, 2), f.point.tap,
+                 f.point.flags);
+  };
+  if (!LocaliseLog(lo, &summary->localise)) {
+    summary->error = summary->localise.error;
+    return false;
+  }
+  summary->taps = summary->localise.counts.taps;
+  summary->log_seconds = summary->localise.log_seconds;
+  std::string error;
+  if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
+  if (!map.Write(options.output_dir, &error)) {
+    summary->error = error;
+    return false;
+  }
+  if (summary->has_truth) {
+    summary->contact_accuracy = evaluator->Result();
+    summary->trajectory_error_rms_m = traj_n ? std::sqrt(traj_ss / traj_n) : NAN;
+    mapping::MetricsOptions mo;
+    if (!mapping::EvaluateMap(map, truth_dir + "/wall.ply", mo, &summary->map_accuracy, &error))
+      summary->report_note += (summary->report_note.empty() ? "" : "; ") + error;
+  }
+  std::fflush(contacts_csv.f);
+  summary->processing_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  // summary.json
+  std::ofstream js(out + "summary.json");
+  const LocaliseLogSummary& l = summary->localise;
+  js << "{\n  \"log\": \"" << options.log_dir << "\",\n";
+  js << "  \"frames\": {\"read\": " << l.frames_read << ", \"decoded\": " << l.decoded
+     << ", \"rejected\": {";
+  bool first = true;
+  for (const auto& [reason, n] : l.rejections.by_reason()) {
+    js << (first ? "" : ", ") << "\"" << reason << "\": " << n;
+    first = false;
+  }
+  js << "}, \"rejected_total\": " << l.rejected << ", \"without_pose\": " << l.counts.pose_unusable
+     << "},\n";
+  js << "  \"mocap_rows\": " << l.mocap_rows << ",\n";
+  js << "  \"contacts\": " << summary->contacts << ",\n  \"taps\": " << summary->taps
+     << ",\n  \"shaft_taps\": " << l.counts.shaft_taps << ",\n";
+  js << "  \"processing_seconds\": " << Json(summary->processing_seconds)
+     << ",\n  \"log_seconds\": " << Json(summary->log_seconds) << ",\n  \"realtime_factor\": "
+     << Json(summary->processing_seconds > 0 ? summary->log_seconds / summary->processing_seconds
+                                             : NAN);
+  const mapping::MapSummary ms = map.Summary();
+  js << ",\n  \"map\": {\"fused_points\": " << ms.fused_points
+     << ", \"surface_triangles\": " << ms.surface_triangles
+     << ", \"occupied_leaves\": " << ms.occupied_leaves << ", \"free_leaves\": " << ms.free_leaves
+     << ", \"octree_bytes\": " << ms.octree_bytes << "}";
+  if (summary->has_truth) {
+    const contact::ContactEvaluation& e = summary->contact_accuracy;
+    const mapping::MapMetrics& m = summary->map_accuracy;
+    js << ",\n  \"accuracy\": {\n    \"contact_error_rms_m\": " << Json(e.error.rms)
+       << ",\n    \"contact_error_p95_m\": " << Json(e.error.p95)
+       << ",\n    \"surface_error_rms_m\": " << Json(m.rms_m)
+       << ",\n    \"surface_error_p95_m\": " << Json(m.p95_m)
+       << ",\n    \"completeness\": " << Json(m.completeness)
+       << ",\n    \"detection_precision\": " << Json(e.precision)
+       << ",\n    \"detection_recall\": " << Json(e.recall)
+       << ",\n    \"trajectory_error_rms_m\": " << Json(summary->trajectory_error_rms_m)
+       << ",\n    \"nees_in_95_bounds\": " << Json(e.nees_in_bounds)
+       << ",\n    \"free_voxels_inside_wall\": " << m.free_inside_wall
+       << ",\n    \"occupied_voxels_off_wall\": " << m.occupied_off_wall << "\n  }";
+  }
+  js << "\n}\n";
+  if (!js) {
+    summary->error = out + "summary.json: cannot write";
+    return false;
+  }
+  js.close();
+
+  if (options.write_report) {
+    const std::string script = std::string(FEELER_DATA_DIR) + "/../scripts/report.py";
+    const char* python = "/usr/bin/python3";
+    if (!fs::exists(script, ec) || !fs::exists(python, ec)) {
+      summary->report_note = "report.html not written: scripts/report.py or /usr/bin/python3 missing";
+    } else {
+      const std::string cmd = std::string(python) + " '" + script + "' '" + options.output_dir +
+                              "' '" + options.log_dir + "' > '" + out + "report.log' 2>&1";
+      if (std::system(cmd.c_str()) != 0)
+        summary->report_note = "report.html not written: see " + out + "report.log";
+    }
+  }
+  return true;
+}
+
+}  // namespace feeler::pipeline
