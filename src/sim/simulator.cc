@@ -15,12 +15,14 @@
 #include "config/yaml_archive.h"
 #include "feeler/ident/excitation.h"
 #include "feeler/io/log_directory.h"
+#include "feeler/model/modal.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/model/rov.h"
 #include "feeler/sensors/encoder.h"
 #include "feeler/sensors/haptic_frame.h"
 #include "feeler/sim/ply_io.h"
+#include "feeler/sim/rod_contact.h"
 
 namespace feeler::sim {
 namespace fs = std::filesystem;
@@ -177,69 +179,74 @@ class MotorReference {
   bool holding_ = false;
 };
 
-// Finds ψ with SignedDistance(p_WT(ψ)) = r, starting from a penetrating ψ0.
-class ContactSolver {
+// The truth rod: the single-mode lumped model, or with the higher_modes
+// effect the modal model (its chord angle and base moment) for the free rod.
+// In contact the state follows the contact solve (the modal model through
+// StepConstrained at the load point, so that it leaves the contact with a
+// consistent shape).
+class TruthRod {
  public:
-  ContactSolver(const Wall* wall, const model::RodStatics* statics, double radius)
-      : wall_(wall), statics_(statics), radius_(radius) {}
-
-  // f(ψ) = SignedDistance(tip) − r.
-  double Residual(const Eigen::Vector3d& p_WA, double angle_W, double psi,
-                  Eigen::Vector3d* p_WT = nullptr) const {
-    const Eigen::Vector3d p_AT = statics_->TipPositionInA(psi);
-    const double c = std::cos(angle_W), s = std::sin(angle_W);
-    const Eigen::Vector3d tip = p_WA + Eigen::Vector3d(c * p_AT.x() - s * p_AT.y(),
-                                                       s * p_AT.x() + c * p_AT.y(), 0);
-    if (p_WT) *p_WT = tip;
-    return wall_->SignedDistance(tip) - radius_;
+  TruthRod(const config::SystemConfig& sys, const config::TipConfig& tip,
+           const config::ModelEffects& fx)
+      : single_(sys.rod, tip, fx, sys.fluid_density()) {
+    if (fx.higher_modes.enabled) {
+      modal_.emplace(sys.rod, tip, fx, sys.fluid_density());
+      model::ModalRodDynamics unit = *modal_;
+      unit.SetStaticTipLoad(1.0);
+      tip_per_newton_ = unit.Deflection(single_.statics().length());
+    }
   }
-
-  // ψ on the constraint nearest to psi_free, on the side where f grows.
-  std::optional<double> Solve(const Eigen::Vector3d& p_WA, double angle_W,
-                              double psi_free) const {
-    double a = psi_free;
-    double fa = Residual(p_WA, angle_W, a);
-    if (fa >= 0) return a;
-    const double h = 1e-5;
-    const double slope =
-        (Residual(p_WA, angle_W, a + h) - Residual(p_WA, angle_W, a - h)) / (2 * h);
-    const double dir = slope >= 0 ? 1.0 : -1.0;
-    // Bracket: march towards growing f.
-    double step = 0.002, b = a, fb = fa;
-    for (int i = 0; i < 60 && fb < 0; ++i) {
-      a = b;
-      fa = fb;
-      b = b + dir * step;
-      step *= 1.6;
-      if (std::abs(b) > 1.4) return std::nullopt;
-      fb = Residual(p_WA, angle_W, b);
+  const model::RodStatics& statics() const { return single_.statics(); }
+  bool modal() const { return modal_.has_value(); }
+  double psi() const { return modal_ ? modal_->ChordAngle() : single_.psi(); }
+  /// Γ of the free rod.
+  double FreeMoment() const {
+    return modal_ ? modal_->BaseMoment() : single_.BaseMoment();
+  }
+  void Reset() {
+    single_.Reset();
+    if (modal_) modal_->Reset();
+  }
+  /// Keeps the state before a step (for Constrain / Restore).
+  void Save() {
+    psi_saved_ = single_.psi();
+    if (modal_) modal_saved_ = *modal_;
+  }
+  void Restore() {
+    single_.SetState(psi_saved_, 0.0);
+    if (modal_) *modal_ = *modal_saved_;
+  }
+  void Step(double dt, const model::RodBaseMotion& base) {
+    if (modal_)
+      modal_->Step(dt, base);
+    else
+      single_.Step(dt, base);
+  }
+  /// A finger holds the tip at the chord ψ (static shape).
+  void Hold(double psi, double psi_dot) {
+    single_.SetState(psi, psi_dot);
+    if (modal_)
+      modal_->SetStaticTipLoad(statics().length() * std::tan(psi) / tip_per_newton_);
+  }
+  /// The step from the saved state with the contact `c` holding the rod.
+  void Constrain(double dt, const model::RodBaseMotion& base, const RodContact& c) {
+    single_.SetState(c.psi, (c.psi - psi_saved_) / dt);
+    if (modal_) {
+      *modal_ = *modal_saved_;
+      const double a = c.load_distance;
+      const double y_a = c.kind == ContactKind::kShaft
+                             ? c.shaft_deflection
+                             : statics().length() * std::tan(c.psi);
+      modal_->StepConstrained(dt, base, a, y_a, (y_a - modal_->Deflection(a)) / dt);
     }
-    if (fb < 0) return std::nullopt;
-    // Illinois regula falsi.
-    int side = 0;
-    for (int i = 0; i < 100; ++i) {
-      const double c = fb != fa ? (a * fb - b * fa) / (fb - fa) : 0.5 * (a + b);
-      const double fc = Residual(p_WA, angle_W, c);
-      if (std::abs(fc) < 1e-10 || std::abs(b - a) < 1e-13) return c;
-      if ((fc < 0) == (fa < 0)) {
-        a = c;
-        fa = fc;
-        if (side == -1) fb *= 0.5;
-        side = -1;
-      } else {
-        b = c;
-        fb = fc;
-        if (side == 1) fa *= 0.5;
-        side = 1;
-      }
-    }
-    return std::abs(fa) < std::abs(fb) ? a : b;
   }
 
  private:
-  const Wall* wall_;
-  const model::RodStatics* statics_;
-  double radius_;
+  model::RodDynamics single_;
+  std::optional<model::ModalRodDynamics> modal_;
+  std::optional<model::ModalRodDynamics> modal_saved_;
+  double tip_per_newton_ = 1.0;
+  double psi_saved_ = 0.0;
 };
 
 Eigen::Quaterniond SmallRotation(const Eigen::Vector3d& v) {
@@ -281,7 +288,7 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     tip.radius_m = 0.0;
   else if (fx.model.tip_sphere_radius.value > 0)
     tip.radius_m = fx.model.tip_sphere_radius.value;
-  model::RodDynamics rod(sys.rod, tip, fx.model, sys.fluid_density());
+  TruthRod rod(sys, tip, fx.model);
   const model::RodStatics& statics = rod.statics();
   const double dt = 1.0 / sc.physics_rate_hz;
   model::MotorModel motor(sys.motor, fx.model, dt);
@@ -295,7 +302,8 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
       return false;
     }
   }
-  ContactSolver solver(wall.get(), &statics, tip.radius_m);
+  const RodContactModel contact_model(wall.get(), &statics, sys.rod, fx.model);
+  RodContact contact_prev, contact_cur;  // The contact after the last step, and now.
 
   MotorReference reference(sc.motor, bench ? 2.0 : 1.5, sc.duration_s);
   if (!reference.error().empty()) {
@@ -379,7 +387,7 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
   rod.Reset();
   const Eigen::Vector3d p_BA = rov.p_BA();
 
-  auto snapshot_now = [&](double t, bool contact) {
+  auto snapshot_now = [&](double t, const RodContact* c) {
     Snapshot s;
     s.t = t;
     s.eta = rov.state().eta;
@@ -388,16 +396,21 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     s.nu_dot = rov.nu_dot();
     s.theta_servo = motor.theta();
     s.theta = motor.output_angle();
-    s.psi = rod.psi();
-    s.gamma = rod.BaseMoment();
-    s.contact = contact;
+    s.contact = c && c->in_contact();
+    s.psi = s.contact ? c->psi : rod.psi();
+    s.gamma = s.contact ? c->gamma : rod.FreeMoment();
     const Eigen::Isometry3d X_WB = PoseOf(s);
     const Eigen::Vector3d p_AT = statics.TipPositionInA(s.psi);
-    s.p_WT = X_WB * (p_BA + Eigen::AngleAxisd(s.theta, Eigen::Vector3d::UnitZ()) * p_AT);
+    s.p_WT =
+        s.contact
+            ? c->p_WT
+            : Eigen::Vector3d(
+                  X_WB *
+                  (p_BA + Eigen::AngleAxisd(s.theta, Eigen::Vector3d::UnitZ()) * p_AT));
     return s;
   };
 
-  Snapshot prev = snapshot_now(0.0, false), cur = prev;
+  Snapshot prev = snapshot_now(0.0, nullptr), cur = prev;
   double z_prev = s0.z;
   double theta_out_prev = motor.output_angle(), theta_out_dot_prev = 0.0;
   double psi_measured = 0.0;  // What the hold regulator sees (noisy Γ / c).
@@ -484,53 +497,50 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     const model::RodBaseMotion base = model::MakeRodBaseMotion(
         st.eta[2], st.nu, rov.nu_dot(), p_BA, theta_out, theta_out_dot, theta_out_ddot);
     const double psi_before = rod.psi();
-    const double psi_dot_before = rod.psi_dot();
-    bool contact = false;
+    rod.Save();
     const bool finger = sc.motor.release_psi_rad != 0.0 && t >= 1.0 && t < 2.0;
     if (finger) {
       // A finger holds the tip: ψ ramps to release_psi over [1, 1.5] s, then holds.
       const double psi = sc.motor.release_psi_rad * std::min(1.0, (t - 1.0) / 0.5);
-      rod.SetState(psi, (psi - psi_before) / dt);
+      rod.Hold(psi, (psi - psi_before) / dt);
     } else {
       rod.Step(dt, base);
     }
+    contact_prev = contact_cur;
+    contact_cur = RodContact();
     if (wall) {
-      const Eigen::Isometry3d X_WB = PoseOf(snapshot_now(t, false));
-      const Eigen::Vector3d p_WA = X_WB * p_BA;
-      const double angle_W = st.eta[2] + theta_out;
-      const double f_free = solver.Residual(p_WA, angle_W, rod.psi());
-      if (f_free < 0) {
-        const std::optional<double> psi_c = solver.Solve(p_WA, angle_W, rod.psi());
-        if (!psi_c) {
-          // No deflection below 1.4 rad keeps the tip out: the rod meets the
-          // surface head-on (it would buckle or slip sideways, which a single
-          // bending mode cannot do). Hold the last deflection and count it.
-          ++summary->unresolved_contacts;
-          rod.SetState(psi_before, 0.0);
-        } else {
-          rod.SetState(*psi_c, (*psi_c - psi_before) / dt);
-        }
-        contact = true;
+      const Eigen::Isometry3d X_WB = PoseOf(snapshot_now(t, nullptr));
+      const RodBase rb{X_WB * p_BA, st.eta[2] + theta_out};
+      contact_cur = contact_model.Resolve(rb, rod.psi(), contact_prev);
+      if (contact_cur.unresolved) {
+        // No deflection below 1.4 rad keeps the tip out: the rod meets the
+        // surface head-on (it would buckle or slip sideways, which a single
+        // bending mode cannot do). Hold the last deflection and count it.
+        ++summary->unresolved_contacts;
+        rod.Restore();
+        contact_cur.psi = psi_before;
+      } else if (contact_cur.in_contact()) {
+        rod.Constrain(dt, base, contact_cur);
       }
     }
-    (void)psi_dot_before;
+    const bool contact = contact_cur.in_contact();
     if (!std::isfinite(rod.psi())) {
       summary->error = "the rod state became non-finite at t = " + std::to_string(t) +
                        " s (contact with the wall could not be resolved)";
       return false;
     }
-    // Reaction on the ROV (quasi-static): the wall force on the tip, Γ/L along
-    // the chord normal, transmitted to the base; moment Γ at A.
+    // Reaction on the ROV (quasi-static): the contact force transmitted to the
+    // base, rotated from A into B; moment Γ at A.
     {
-      const double gamma = rod.BaseMoment();
-      const double chord = theta_out + rod.psi();
-      const Eigen::Vector3d e_perp_B(-std::sin(chord), std::cos(chord), 0.0);
-      f_B_antenna = contact ? Eigen::Vector3d(gamma / sys.rod.length_m * e_perp_B)
-                            : Eigen::Vector3d::Zero();
-      m_z_antenna = contact ? gamma : 0.0;
+      const Eigen::Vector2d f = contact_cur.force_A;
+      const double c = std::cos(theta_out), s = std::sin(theta_out);
+      f_B_antenna = contact
+                        ? Eigen::Vector3d(c * f.x() - s * f.y(), s * f.x() + c * f.y(), 0)
+                        : Eigen::Vector3d::Zero();
+      m_z_antenna = contact ? contact_cur.gamma : 0.0;
     }
     prev = cur;
-    cur = snapshot_now(t, contact);
+    cur = snapshot_now(t, &contact_cur);
     cur.z_dot = (cur.z - z_prev) / dt;
     z_prev = cur.z;
     summary->max_abs_psi_rad = std::max(summary->max_abs_psi_rad, std::abs(cur.psi));
@@ -539,29 +549,36 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     // ---- sensors due in (t − dt, t]
     while (t_haptic <= t) {
       Snapshot s = Lerp(prev, cur, (t_haptic - prev.t) / dt);
+      // The contact at the instant: between steps the constraint is not
+      // linear in time, so it is re-solved for the interpolated base (from
+      // the contact of the step before, as the step itself does).
+      RodContact at;
+      bool solved = false;
       if (wall && (prev.contact || cur.contact)) {
-        // Between steps the constraint is not linear in time: re-solve it for
-        // the interpolated base so that the truth is exact at the instant.
-        const Eigen::Isometry3d X_WB = PoseOf(s);
-        const Eigen::Vector3d p_WA = X_WB * p_BA;
-        const double angle_W = s.eta[2] + s.theta;
-        const double f = solver.Residual(p_WA, angle_W, s.psi);
-        if (f < 0) {
-          if (const std::optional<double> psi_c = solver.Solve(p_WA, angle_W, s.psi)) {
-            s.psi = *psi_c;
-            s.contact = true;
-          }
-        } else if (f > 1e-9) {
-          s.contact = false;
+        const RodBase rb{PoseOf(s) * p_BA, s.eta[2] + s.theta};
+        at = contact_model.Resolve(rb, s.psi, contact_prev);
+        solved = !at.unresolved;
+        if (solved) {
+          s.contact = at.in_contact();
+          s.psi = at.psi;
+          s.p_WT = at.p_WT;
         }
-        solver.Residual(p_WA, angle_W, s.psi, &s.p_WT);
       }
-      s.gamma = statics.MomentFromDeflection(s.psi);
+      if (solved && s.contact)
+        s.gamma = at.gamma;
+      else if (!rod.modal() || s.contact)
+        s.gamma = statics.MomentFromDeflection(s.psi);
+      // else: the modal rod's Γ, interpolated.
       // The wrench the rod applies to the sensor, in A.
       Vector6d w_A = Vector6d::Zero();
       w_A[5] = s.gamma;
-      w_A[0] = -s.gamma / sys.rod.length_m * std::sin(s.psi);
-      w_A[1] = s.gamma / sys.rod.length_m * std::cos(s.psi);
+      if (solved && s.contact) {
+        w_A[0] = at.force_A.x();
+        w_A[1] = at.force_A.y();
+      } else {
+        w_A[0] = -s.gamma / sys.rod.length_m * std::sin(s.psi);
+        w_A[1] = s.gamma / sys.rod.length_m * std::cos(s.psi);
+      }
       Vector6d w_S = R_SA6 * w_A + ft_offset;
       if (fx.ft_bias_drift.enabled) {
         w_S[5] += fx.ft_bias_drift.value * s.t;
@@ -588,7 +605,10 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
       if (options.write_truth) {
         Eigen::Vector3d c = Eigen::Vector3d::Constant(NAN);
         if (s.contact && wall) {
-          wall->SignedDistance(s.p_WT, &c);
+          if (solved)
+            c = at.p_WC;
+          else
+            wall->SignedDistance(s.p_WT, &c);
         }
         std::fprintf(truth_antenna.get(),
                      "%lld,%.10g,%.10g,%.10g,%d,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",

@@ -3,15 +3,19 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <complex>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
 
 #include "feeler/io/log_directory.h"
+#include "feeler/model/modal.h"
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/sensors/haptic_decoder.h"
+#include "feeler/sim/rod_contact.h"
 #include "feeler/sim/scenario.h"
 
 namespace feeler::sim {
@@ -51,8 +55,10 @@ SimRun RunScenario(const std::string& name,
   std::string error;
   EXPECT_TRUE(LoadScenario(ScenarioPath(name), overrides, &r.scenario, &r.system, &error))
       << error;
+  static int run = 0;  // Runs of one scenario in one test must not share a directory.
   r.dir = (fs::temp_directory_path() /
-           ("feeler_sim_" + name + "_" + std::to_string(::getpid())))
+           ("feeler_sim_" + name + "_" + std::to_string(::getpid()) + "_" +
+            std::to_string(run++)))
               .string();
   fs::remove_all(r.dir);
   SimulationOptions o;
@@ -82,6 +88,41 @@ std::vector<std::pair<int64_t, double>> DecodedGamma(const SimRun& r) {
   while (d.Pop(&hs)) out.emplace_back(hs.stamp_ns, hs.gamma());
   EXPECT_EQ(rej.total(), 0);
   return out;
+}
+
+// Decoded wrench per haptic stamp (A frame).
+std::vector<sensors::HapticSample> DecodedSamples(const SimRun& r) {
+  io::LogInfo info;
+  info.directory = r.dir;
+  io::HapticStream s;
+  std::string error;
+  EXPECT_TRUE(s.Open(info, &error)) << error;
+  sensors::HapticDecoder d(sensors::HapticDecoder::Options::FromConfig(r.system));
+  io::RejectionLog rej;
+  io::HapticRow row;
+  std::vector<sensors::HapticSample> out;
+  sensors::HapticSample hs;
+  while (s.Next(&row, &rej)) {
+    d.Push(row.stamp_ns, row.data);
+    while (d.Pop(&hs)) out.push_back(hs);
+  }
+  d.Finish(&error);
+  while (d.Pop(&hs)) out.push_back(hs);
+  return out;
+}
+
+// Truth pose (x, y, yaw) at time t (s), linear between the 100 Hz rows.
+Eigen::Vector3d PoseAt(const std::vector<std::vector<double>>& pose, double t) {
+  size_t i = 1;
+  while (i + 1 < pose.size() && pose[i][0] * 1e-9 < t) ++i;
+  const auto& a = pose[i - 1];
+  const auto& b = pose[i];
+  const double s = std::clamp((t - a[0] * 1e-9) / ((b[0] - a[0]) * 1e-9), 0.0, 1.0);
+  auto yaw = [](const std::vector<double>& r) {
+    return 2.0 * std::atan2(r[6], r[7]);  // Rotation about z only.
+  };
+  return Eigen::Vector3d(a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2]),
+                         yaw(a) + s * std::remainder(yaw(b) - yaw(a), 2 * M_PI));
 }
 
 TEST(Simulator, PoolWallContactsLieOnTheWallAndNeverBehindIt) {
@@ -192,6 +233,210 @@ TEST(Simulator, FreeRodRingsDownAtTheModelsFirstNaturalFrequency) {
   // Damped frequency ω_n √(1 − ζ²) with ζ = 0.01 differs from ω_n by 5e-5;
   // zero crossings interpolated at 77 Hz over ~17 periods: ±1 %.
   EXPECT_NEAR(omega, rod.natural_frequency_rad_s(), 0.01 * rod.natural_frequency_rad_s());
+}
+
+TEST(Simulator, PillarContactsLieOnTheCurvedWallAtTheSphereRadius) {
+  const SimRun r = RunScenario("pillar", {"duration_s=15"});
+  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  ASSERT_GT(r.summary.contact_frames, 30);
+  const double radius = r.system.tip.radius_m;
+  const Eigen::Vector2d centre(1.2, 0.0);
+  const double R = 0.25;
+  for (const auto& row : rows) {
+    const Eigen::Vector2d t(row[8], row[9]);
+    // No tip-sphere centre closer than r to the analytic cylinder (1e-6 m:
+    // the solver's residual is 1e-10 m, the rest interpolation).
+    EXPECT_GE((t - centre).norm() - R, radius - 1e-6) << row[0];
+    if (row[4] != 1.0) continue;
+    const Eigen::Vector3d c(row[5], row[6], row[7]), tc(row[8], row[9], row[10]);
+    EXPECT_NEAR((c.head<2>() - centre).norm(), R, 1e-6);  // On the wall.
+    EXPECT_NEAR((tc - c).norm(), radius, 1e-6);           // Centre at r from it.
+  }
+}
+
+// Shaft contact on a thin pillar inside the rod's reach (shaft_edge).
+TEST(Simulator, ShaftContactIsOnTheWallOnTheRodWithThePointLoadMoment) {
+  const SimRun r = RunScenario("shaft_edge", {"duration_s=10"});
+  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto pose = ReadCsv(r.dir + "/truth/pose.csv");
+  const Eigen::Vector2d centre(0.2009, 0.4951);
+  const double R = 0.03, L = r.system.rod.length_m, radius = r.system.tip.radius_m;
+  const double EI = model::EffectiveEI(r.system.rod, r.scenario.effects.model);
+  const double latency = r.system.sensors.ft.latency_s;
+  int shaft = 0;
+  for (const auto& row : rows) {
+    if (row[4] != 1.0) continue;
+    const Eigen::Vector2d c(row[5], row[6]), tip(row[8], row[9]);
+    // On the wall: the solver's residual is 1e-10 m.
+    EXPECT_NEAR((c - centre).norm(), R, 1e-6) << row[0];
+    // The tip sphere is clear of the pillar: the contact is on the shaft.
+    EXPECT_GT((tip - centre).norm() - R, radius) << row[0];
+    ++shaft;
+    // The contact point in A, from the truth pose at the sampling instant.
+    const Eigen::Vector3d X = PoseAt(pose, row[0] * 1e-9 - latency);
+    const double angle = X[2] + row[1];
+    const Eigen::Vector2d p_WA =
+        X.head<2>() +
+        r.system.joint.offset_m * Eigen::Vector2d(std::cos(X[2]), std::sin(X[2]));
+    const Eigen::Vector2d d = c - p_WA;
+    const double x = std::cos(angle) * d.x() + std::sin(angle) * d.y();
+    const double y = -std::sin(angle) * d.x() + std::cos(angle) * d.y();
+    // On the rod: between the base and the tip, bent the same way as the chord,
+    // less than the tip (the shape is monotonic).
+    EXPECT_GT(x, 0.05);
+    EXPECT_LT(x, L - radius);
+    EXPECT_GT(y * row[2], 0.0);
+    EXPECT_LT(std::abs(y), L * std::abs(std::sin(row[2])));
+    // SYSTEM.md §6: Γ = (3EI/a) Δθ with a = x and Δθ = atan2(y, x), the base's
+    // turn past the touching straight rod. The truth uses the Euler–Bernoulli
+    // point load (Δθ = y/a): the two differ by Δθ²/3 < 1.2 % for Δθ < 0.19;
+    // the pose interpolation adds < 1e-5 relative.
+    const double dtheta = std::atan2(y, x);
+    EXPECT_NEAR(row[3], 3 * EI / x * dtheta, 0.012 * std::abs(row[3]) + 1e-6) << row[0];
+  }
+  EXPECT_GT(shaft, 50);  // 80 frames: about 0.15 s of each 1.6 s sweep period.
+  // Without the effect the rod passes through the pillar: no contact at all.
+  const SimRun off =
+      RunScenario("shaft_edge", {"duration_s=10", "effects.shaft_contact.enabled=false"});
+  EXPECT_EQ(off.summary.contact_frames, 0);
+}
+
+// Coulomb friction at the tip on the pool wall (x = 1, normal −x).
+TEST(Simulator, TipFrictionSticksWithinTheConeAndShortensTheSlide) {
+  const double mu = 0.3;
+  const SimRun free = RunScenario("pool_wall", {"duration_s=20"});
+  const SimRun fric =
+      RunScenario("pool_wall", {"duration_s=20", "effects.contact_friction.enabled=true",
+                                "effects.contact_friction.value=" + std::to_string(mu)});
+  auto slide = [](const SimRun& r) {
+    const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+    double s = 0;
+    for (size_t i = 1; i < rows.size(); ++i)
+      if (rows[i][4] == 1.0 && rows[i - 1][4] == 1.0)
+        s += std::abs(rows[i][9] - rows[i - 1][9]);
+    return s;
+  };
+  ASSERT_GT(free.summary.contact_frames, 100);
+  ASSERT_GT(fric.summary.contact_frames, 100);
+  // The tip slides along the wall less when it sticks and slips (the margin
+  // is far above frame-to-frame differences).
+  EXPECT_LT(slide(fric), 0.9 * slide(free));
+  const double sigma_f = free.system.sensors.ft.noise_std[0];  // 0.005 N.
+  for (const SimRun* r : {&free, &fric}) {
+    const auto rows = ReadCsv(r->dir + "/truth/antenna.csv");
+    const auto pose = ReadCsv(r->dir + "/truth/pose.csv");
+    const auto w = DecodedSamples(*r);
+    ASSERT_EQ(w.size(), rows.size());
+    const double latency = r->system.sensors.ft.latency_s;
+    double sum2_axial = 0, max_cone = -1e9;
+    int n = 0;
+    for (size_t i = 0; i < rows.size(); ++i) {
+      if (rows[i][4] != 1.0) continue;
+      const double psi = rows[i][2];
+      const Eigen::Vector2d f_A = w[i].wrench_A.head<2>();
+      // The part along the chord that the rigid chord's normal force lacks.
+      const double axial = f_A.dot(Eigen::Vector2d(std::cos(psi), std::sin(psi)));
+      sum2_axial += axial * axial;
+      // The wall's force on the tip in W: N = F·(−x), T = F·y.
+      const double angle = PoseAt(pose, rows[i][0] * 1e-9 - latency)[2] + rows[i][1];
+      const Eigen::Vector2d f_W(std::cos(angle) * f_A.x() - std::sin(angle) * f_A.y(),
+                                std::sin(angle) * f_A.x() + std::cos(angle) * f_A.y());
+      max_cone = std::max(max_cone, std::abs(f_W.y()) - mu * (-f_W.x()));
+      ++n;
+    }
+    const double rms_axial = std::sqrt(sum2_axial / n);
+    if (r == &free) {
+      // Frictionless: the force is Γ/L across the chord, no axial part; what
+      // is left is the sensor noise (σ per axis, ±30 % for ~200 frames).
+      EXPECT_LT(rms_axial, 1.3 * sigma_f);
+      EXPECT_GT(max_cone, 0.05);  // Outside any cone of μ = 0.3: it slides freely.
+    } else {
+      // Friction loads the rod axially (Fx in A), far above the noise...
+      EXPECT_GT(rms_axial, 4 * sigma_f);
+      // ...and the wall force stays in the cone |T| <= μ N, up to the noise of
+      // T − μN (σ √(1 + μ²) ≈ 0.0052 N, 5σ over ~200 frames).
+      EXPECT_LT(max_cone, 5 * sigma_f * std::sqrt(1 + mu * mu));
+    }
+  }
+  // Γ differs from the frictionless case (ψ points at the stuck anchor).
+  const auto a = ReadCsv(free.dir + "/truth/antenna.csv");
+  const auto b = ReadCsv(fric.dir + "/truth/antenna.csv");
+  double max_diff = 0;
+  for (size_t i = 0; i < std::min(a.size(), b.size()); ++i)
+    if (a[i][4] == 1.0 && b[i][4] == 1.0)
+      max_diff = std::max(max_diff, std::abs(a[i][3] - b[i][3]));
+  EXPECT_GT(max_diff, 5 * free.system.sensors.ft.noise_std[5]);
+}
+
+TEST(Simulator, HigherModesRingDownShowsTheFirstAndSecondModes) {
+  // The FT sensor read at 2 kHz so that the second mode (~50 Hz) is below the
+  // Nyquist frequency; no frame jitter.
+  const SimRun r =
+      RunScenario("bench_air_chirp",
+                  {"duration_s=3.5", "effects.higher_modes.enabled=true",
+                   "effects.higher_modes.value=3", "config.sensors.ft.rate_hz=2000",
+                   "sensors.haptic_jitter_std_s=0"});
+  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  model::ModalRodDynamics modal(r.system.rod, r.system.tip, r.scenario.effects.model,
+                                r.system.fluid_density());
+  const double latency = r.system.sensors.ft.latency_s;
+  std::vector<double> t, g;
+  for (const auto& row : rows) {
+    const double ti = row[0] * 1e-9 - latency;
+    if (ti >= 2.02 && ti < 3.5) {
+      t.push_back(ti);
+      g.push_back(row[3]);
+    }
+  }
+  ASSERT_GT(t.size(), 2000u);
+  // Amplitude spectrum (Hann window) on a 0.05 Hz grid.
+  auto peak = [&](double f_lo, double f_hi) {
+    double best = 0, f_best = 0;
+    const double T = t.back() - t.front();
+    for (double f = f_lo; f <= f_hi; f += 0.05) {
+      std::complex<double> sum = 0;
+      for (size_t i = 0; i < t.size(); ++i) {
+        const double w = 0.5 - 0.5 * std::cos(2 * M_PI * (t[i] - t.front()) / T);
+        sum += w * g[i] * std::exp(std::complex<double>(0, -2 * M_PI * f * t[i]));
+      }
+      if (std::abs(sum) > best) {
+        best = std::abs(sum);
+        f_best = f;
+      }
+    }
+    return f_best;
+  };
+  const double f1 = modal.omega(0) / (2 * M_PI), f2 = modal.omega(1) / (2 * M_PI);
+  // Resolution 1/1.48 s ≈ 0.7 Hz; the Hann peak is found within a quarter bin:
+  // ±0.2 Hz plus the damping's shift (ζ = 0.01, < 1e-4 relative).
+  EXPECT_NEAR(peak(0.5 * f1, 1.5 * f1), f1, 0.2);
+  EXPECT_NEAR(peak(0.6 * f2, 1.4 * f2), f2, 0.2);
+}
+
+TEST(Simulator, HoldContactRegulatesTheDeflectionNearTheTarget) {
+  const double target = 0.05;
+  // min_angle −1.5 rad: the shipped sweep limit (−1.11) stops the motor short of ψ*.
+  const SimRun r = RunScenario(
+      "pool_wall", {"duration_s=14", "motor.type=hold", "motor.min_angle_rad=-1.5",
+                    "motor.psi_target_rad=" + std::to_string(target)});
+  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  const double latency = r.system.sensors.ft.latency_s;
+  double sum = 0, sum2 = 0;
+  int n = 0, in_contact = 0;
+  for (const auto& row : rows) {
+    if (row[0] * 1e-9 - latency < 8.0) continue;  // Approach and settling.
+    sum += std::abs(row[2]);
+    sum2 += row[2] * row[2];
+    ++n;
+    if (row[4] == 1.0) ++in_contact;
+  }
+  ASSERT_GT(n, 300);
+  const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+  EXPECT_EQ(in_contact, n);  // It keeps touching while the ROV moves along.
+  // The regulator sees Γ/c with the sensor noise (0.001 N·m ↔ 0.002 rad) and
+  // the servo's lag: the mean within 10 % of ψ*, the spread below 0.005 rad.
+  EXPECT_NEAR(mean, target, 0.1 * target);
+  EXPECT_LT(sd, 0.005);
 }
 
 TEST(Simulator, SameSeedGivesIdenticalLogs) {

@@ -4,13 +4,20 @@
 //
 // Physics per step (1 kHz by default): the ROV (planar Fossen, RK4, depth
 // loop) under a velocity loop with thrust allocation; the servo (exact ZOH of
-// G(s), velocity limit, shortfall, backlash); the rod (single-mode lumped
-// dynamics with drag and added mass, RK4). Contact is a unilateral constraint
-// on the tip sphere: when the free step would bring the sphere within its
-// radius of the wall, ψ is projected onto the constraint SignedDistance(p_WT(ψ))
-// = r (regula falsi, |residual| < 1e-10 m) and ψ̇ follows from the projection
-// (an inelastic impact); the rod releases by itself when the free motion moves
-// away from the wall, i.e. when the wall would have to pull.
+// G(s), velocity limit, shortfall, backlash); the rod: single-mode lumped
+// dynamics with drag and added mass (RK4), or with the higher_modes effect the
+// modal model (ModalRodDynamics, effect value = number of modes) for the free
+// rod. Contact (RodContactModel, sim/rod_contact.h) is a unilateral
+// constraint: when the free step would bring the tip sphere within its radius
+// of the wall, ψ is projected onto SignedDistance(p_WT(ψ)) = r (regula falsi,
+// |residual| < 1e-10 m) and ψ̇ follows from the projection (an inelastic
+// impact); the rod releases by itself when the free motion moves away from the
+// wall, i.e. when the wall would have to pull. With shaft_contact the rod's
+// deflected centreline is tested against the wall too and a contact at a < L is
+// solved as an Euler–Bernoulli point load (Γ = 3EI y_a / a²); with
+// contact_friction the tip sticks and slips (Coulomb, μ = effect value). The
+// truth (truth/antenna.csv) holds the contact point (on the shaft for a shaft
+// contact) and the contact's Γ.
 //
 // Sensors sample the state between steps by linear interpolation, at their
 // own (jittered) instants; stamps add the sensor latencies. Deterministic for
@@ -40,7 +47,7 @@ struct SimulationSummary {
   double wall_clock_s = 0.0;
   int64_t steps = 0;
   int64_t haptic_frames = 0;
-  int64_t contact_frames = 0;  ///< Frames sampled in tip contact.
+  int64_t contact_frames = 0;  ///< Frames sampled in contact (tip or shaft).
   int64_t mocap_samples = 0;
   int64_t mocap_dropped = 0;  ///< Samples lost to occlusion intervals.
   int64_t imu_samples = 0;

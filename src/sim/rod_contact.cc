@@ -1,0 +1,348 @@
+#include "feeler/sim/rod_contact.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace feeler::sim {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr int kShaftSegments = 24;     // Polyline for the crossing test.
+constexpr int kClearanceSamples = 40;  // Samples of min_x SignedDistance.
+
+// Illinois regula falsi on [a, b] with f(a) < 0 <= f(b).
+template <typename F>
+double RegulaFalsi(F f, double a, double fa, double b, double fb, double tol_f) {
+  int side = 0;
+  for (int i = 0; i < 100; ++i) {
+    const double c = fb != fa ? (a * fb - b * fa) / (fb - fa) : 0.5 * (a + b);
+    const double fc = f(c);
+    if (std::abs(fc) < tol_f || std::abs(b - a) < 1e-14) return c;
+    if ((fc < 0) == (fa < 0)) {
+      a = c;
+      fa = fc;
+      if (side == -1) fb *= 0.5;
+      side = -1;
+    } else {
+      b = c;
+      fb = fc;
+      if (side == 1) fa *= 0.5;
+      side = 1;
+    }
+  }
+  return std::abs(fa) < std::abs(fb) ? a : b;
+}
+
+}  // namespace
+
+RodContactModel::RodContactModel(const Wall* wall, const model::RodStatics* statics,
+                                 const config::RodConfig& rod,
+                                 const config::ModelEffects& effects)
+    : wall_(wall),
+      statics_(statics),
+      length_(statics->length()),
+      radius_(statics->tip_radius()),
+      EI_(statics->EI()),
+      EA_(16.0 * statics->EI() / (rod.diameter_m * rod.diameter_m)),
+      p_cr_(kPi * kPi * statics->EI() / (4.0 * statics->length() * statics->length())),
+      shaft_(effects.shaft_contact.enabled),
+      friction_(effects.contact_friction.enabled),
+      mu_(effects.contact_friction.enabled ? effects.contact_friction.value : 0.0),
+      shaft_end_(statics->length() * 0.97 - statics->tip_radius()) {}
+
+Eigen::Vector3d RodContactModel::TipPosition(const RodBase& base, double psi) const {
+  const Eigen::Vector3d p_AT = statics_->TipPositionInA(psi);
+  const double c = std::cos(base.angle_W), s = std::sin(base.angle_W);
+  return base.p_WA +
+         Eigen::Vector3d(c * p_AT.x() - s * p_AT.y(), s * p_AT.x() + c * p_AT.y(), 0);
+}
+
+double RodContactModel::TipResidual(const RodBase& base, double psi) const {
+  return wall_->SignedDistance(TipPosition(base, psi)) - radius_;
+}
+
+double RodContactModel::ShaftShape(double x, double a, double y_a) {
+  if (x <= a) return y_a * x * x * (3.0 * a - x) / (2.0 * a * a * a);
+  return y_a + 1.5 * y_a * (x - a) / a;
+}
+
+double RodContactModel::LoadDeflectionForChord(double psi, double a) const {
+  return length_ * std::tan(psi) * 2.0 * a / (3.0 * length_ - a);
+}
+
+Eigen::Vector3d RodContactModel::CentrelinePoint(const RodBase& base, double x, double a,
+                                                 double y_a) const {
+  const double y = ShaftShape(x, a, y_a);
+  const double c = std::cos(base.angle_W), s = std::sin(base.angle_W);
+  return base.p_WA + Eigen::Vector3d(c * x - s * y, s * x + c * y, 0);
+}
+
+bool RodContactModel::FirstShaftCrossing(const RodBase& base, double a, double y_a,
+                                         double* x) const {
+  Eigen::Vector3d prev = CentrelinePoint(base, 0.0, a, y_a);
+  for (int j = 1; j <= kShaftSegments; ++j) {
+    const double x1 = shaft_end_ * j / kShaftSegments;
+    const Eigen::Vector3d next = CentrelinePoint(base, x1, a, y_a);
+    double t = 0.0;
+    if (wall_->FirstContactAlongSegment(prev, next, 0.0, &t)) {
+      // Crossing (not only touching): some point of the segment is inside.
+      // Crossing, not only touching: start from the deepest point.
+      return MinClearance(base, a, y_a, x) < -1e-9;
+    }
+    prev = next;
+  }
+  return false;
+}
+
+double RodContactModel::MinClearance(const RodBase& base, double a, double y_a,
+                                     double* x_min) const {
+  auto d = [&](double x) {
+    return wall_->SignedDistance(CentrelinePoint(base, x, a, y_a));
+  };
+  const double h = shaft_end_ / kClearanceSamples;
+  int best = 1;
+  double best_d = d(h);
+  for (int j = 2; j <= kClearanceSamples; ++j) {
+    const double dj = d(j * h);
+    if (dj < best_d) {
+      best_d = dj;
+      best = j;
+    }
+  }
+  // Golden-section refinement between the neighbours.
+  double lo = (best - 1) * h, hi = std::min(shaft_end_, (best + 1) * h);
+  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
+  double d1 = d(x1), d2 = d(x2);
+  for (int i = 0; i < 44 && hi - lo > 1e-10; ++i) {
+    if (d1 < d2) {
+      hi = x2;
+      x2 = x1;
+      d2 = d1;
+      x1 = hi - g * (hi - lo);
+      d1 = d(x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      d1 = d2;
+      x2 = lo + g * (hi - lo);
+      d2 = d(x2);
+    }
+  }
+  const double xm = 0.5 * (lo + hi);
+  const double dm = d(xm);
+  if (dm < best_d) {
+    *x_min = xm;
+    return dm;
+  }
+  *x_min = best * h;
+  return best_d;
+}
+
+bool RodContactModel::SolveShaft(const RodBase& base, double x_hit, double y0,
+                                 RodContact* out) const {
+  double a = std::clamp(x_hit, 0.02 * length_, shaft_end_);
+  double y = y0;
+  double x_min = a;
+  const Eigen::Vector2d e_perp(-std::sin(base.angle_W), std::cos(base.angle_W));
+  for (int outer = 0; outer < 12; ++outer) {
+    auto g = [&](double ya) {
+      double xm;
+      return MinClearance(base, a, ya, &xm);
+    };
+    double ga = g(y);
+    if (ga < 0) {
+      // Push the rod out along the wall normal's side of y_A.
+      Eigen::Vector3d n;
+      wall_->SignedDistance(CentrelinePoint(base, a, a, y), nullptr, &n);
+      const double dir = n.head<2>().dot(e_perp) >= 0 ? 1.0 : -1.0;
+      double step = 1e-4, yb = y, gb = ga, ylo = y, glo = ga;
+      for (int i = 0; i < 60 && gb < 0; ++i) {
+        ylo = yb;
+        glo = gb;
+        yb += dir * step;
+        step *= 1.6;
+        if (std::abs(yb) > 0.5 * a) return false;
+        gb = g(yb);
+      }
+      if (gb < 0) return false;
+      // Regula falsi wants f(lo) < 0 <= f(hi); g grows from ylo to yb.
+      y = RegulaFalsi(g, ylo, glo, yb, gb, 1e-10);
+    }
+    MinClearance(base, a, y, &x_min);
+    if (std::abs(x_min - a) < 1e-7) break;
+    const double a_new = std::clamp(x_min, 0.02 * length_, shaft_end_);
+    y = ShaftShape(a_new, a, y);
+    a = a_new;
+  }
+  out->kind = ContactKind::kShaft;
+  out->load_distance = a;
+  out->shaft_deflection = y;
+  out->gamma = 3.0 * EI_ * y / (a * a);
+  out->psi = std::atan2(ShaftShape(length_, a, y), length_);
+  out->p_WT = TipPosition(base, out->psi);
+  out->p_WC = CentrelinePoint(base, x_min, a, y);
+  out->force_A = Eigen::Vector2d(0.0, out->gamma / a);
+  out->stuck = false;
+  return true;
+}
+
+bool RodContactModel::SolveTip(const RodBase& base, double psi_free,
+                               RodContact* out) const {
+  double a = psi_free;
+  double fa = TipResidual(base, a);
+  const double h = 1e-5;
+  const double slope = (TipResidual(base, a + h) - TipResidual(base, a - h)) / (2 * h);
+  const double dir = slope >= 0 ? 1.0 : -1.0;
+  double step = 0.002, b = a, fb = fa;
+  for (int i = 0; i < 60 && fb < 0; ++i) {
+    a = b;
+    fa = fb;
+    b = b + dir * step;
+    step *= 1.6;
+    if (std::abs(b) > 1.4) return false;
+    fb = TipResidual(base, b);
+  }
+  if (fb < 0) return false;
+  const double psi =
+      RegulaFalsi([&](double p) { return TipResidual(base, p); }, a, fa, b, fb, 1e-10);
+  out->kind = ContactKind::kTip;
+  out->psi = psi;
+  out->gamma = statics_->MomentFromDeflection(psi);
+  out->load_distance = length_;
+  out->p_WT = TipPosition(base, psi);
+  Eigen::Vector3d c;
+  wall_->SignedDistance(out->p_WT, &c);
+  out->p_WC = c;
+  out->force_A = out->gamma / length_ * Eigen::Vector2d(-std::sin(psi), std::cos(psi));
+  return true;
+}
+
+void RodContactModel::EvaluateAnchor(const RodBase& base, const Eigen::Vector3d& anchor,
+                                     double* psi, double* gamma, Eigen::Vector2d* force_A,
+                                     double* normal, double* tangential,
+                                     Eigen::Vector3d* t_W) const {
+  const double c = std::cos(base.angle_W), s = std::sin(base.angle_W);
+  const Eigen::Vector2d d = (anchor - base.p_WA).head<2>();
+  const Eigen::Vector2d p_A(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
+  const double rho = p_A.norm();
+  *psi = std::atan2(p_A.y(), p_A.x());
+  *gamma = statics_->MomentFromDeflection(*psi);
+  const double rho0 = statics_->TipPositionInA(*psi).head<2>().norm();
+  const double sn = std::sin(*psi);
+  const double compliance = 1.2 * length_ * sn * sn / p_cr_ + length_ / EA_;
+  const double axial = (rho0 - rho) / compliance;  // Compression positive.
+  const Eigen::Vector2d e_par = p_A / rho, e_perp(-e_par.y(), e_par.x());
+  *force_A = (*gamma / rho) * e_perp - axial * e_par;
+  Eigen::Vector3d n_W;
+  wall_->SignedDistance(anchor, nullptr, &n_W);
+  Eigen::Vector2d n_A(c * n_W.x() + s * n_W.y(), -s * n_W.x() + c * n_W.y());
+  n_A.normalize();
+  const Eigen::Vector2d t_A(-n_A.y(), n_A.x());
+  *normal = force_A->dot(n_A);
+  *tangential = force_A->dot(t_A);
+  *t_W = Eigen::Vector3d(c * t_A.x() - s * t_A.y(), s * t_A.x() + c * t_A.y(), 0.0);
+}
+
+void RodContactModel::Friction(const RodBase& base, const Eigen::Vector3d& anchor0,
+                               RodContact* out) const {
+  auto project = [&](const Eigen::Vector3d& p) {
+    Eigen::Vector3d c, n;
+    wall_->SignedDistance(p, &c, &n);
+    return Eigen::Vector3d(c + radius_ * n);
+  };
+  double psi, gamma, N, T;
+  Eigen::Vector2d f;
+  Eigen::Vector3d t_W;
+  const Eigen::Vector3d anchor = project(anchor0);
+  EvaluateAnchor(base, anchor, &psi, &gamma, &f, &N, &T, &t_W);
+  Eigen::Vector3d p = anchor;
+  bool stuck = true;
+  if (N > 0 && std::abs(T) > mu_ * N) {
+    // Slip against T until |T| = μ N.
+    stuck = false;
+    const double sigma = T > 0 ? 1.0 : -1.0;
+    auto h = [&](double sl) {
+      double ps, gs, Ns, Ts;
+      Eigen::Vector2d fs;
+      Eigen::Vector3d ts;
+      EvaluateAnchor(base, project(anchor - sigma * sl * t_W), &ps, &gs, &fs, &Ns, &Ts,
+                     &ts);
+      return mu_ * Ns - sigma * Ts;  // < 0 while still beyond the cone.
+    };
+    double lo = 0.0, flo = mu_ * N - sigma * T, hi = 1e-5, fhi = h(hi);
+    for (int i = 0; i < 60 && fhi < 0; ++i) {
+      lo = hi;
+      flo = fhi;
+      hi *= 1.8;
+      fhi = h(hi);
+    }
+    const double sl = fhi >= 0 ? RegulaFalsi(h, lo, flo, hi, fhi, 1e-12) : hi;
+    p = project(anchor - sigma * sl * t_W);
+    EvaluateAnchor(base, p, &psi, &gamma, &f, &N, &T, &t_W);
+  }
+  if (N < 0) {
+    // The anchor would need the wall to pull: it lets go and the tip takes the
+    // frictionless position (the free rod still crosses the wall).
+    RodContact r = *out;
+    if (SolveTip(base, out->psi, &r)) *out = r;
+    out->stuck = false;
+    return;
+  }
+  out->kind = ContactKind::kTip;
+  out->psi = psi;
+  out->gamma = gamma;
+  out->load_distance = length_;
+  out->p_WT = p;
+  Eigen::Vector3d c;
+  wall_->SignedDistance(p, &c);
+  out->p_WC = c;
+  out->force_A = f;
+  out->stuck = stuck;
+}
+
+RodContact RodContactModel::Resolve(const RodBase& base, double psi_free,
+                                    const RodContact& prev) const {
+  RodContact r;
+  r.kind = ContactKind::kFree;
+  r.psi = psi_free;
+  r.load_distance = length_;
+  r.p_WT = TipPosition(base, psi_free);
+  if (!wall_) return r;
+  // Tip.
+  if (TipResidual(base, psi_free) < 0) {
+    RodContact tip = r;
+    if (friction_ && prev.kind == ContactKind::kTip && !prev.unresolved) {
+      Friction(base, prev.p_WT, &tip);
+    } else if (!SolveTip(base, psi_free, &tip)) {
+      tip.kind = ContactKind::kTip;
+      tip.unresolved = true;
+      tip.psi = prev.psi;
+      tip.gamma = statics_->MomentFromDeflection(prev.psi);
+      tip.p_WT = TipPosition(base, prev.psi);
+      Eigen::Vector3d c;
+      wall_->SignedDistance(tip.p_WT, &c);
+      tip.p_WC = c;
+      tip.force_A =
+          tip.gamma / length_ * Eigen::Vector2d(-std::sin(prev.psi), std::cos(prev.psi));
+    } else if (friction_) {
+      Friction(base, tip.p_WT, &tip);  // First touch: anchored where it touched.
+    }
+    if (tip.kind != ContactKind::kFree) r = tip;
+  }
+  // Shaft: the free rod keeps the shape of its last shaft contact.
+  if (shaft_) {
+    const bool keep = prev.kind == ContactKind::kShaft && r.kind == ContactKind::kFree;
+    const double a = keep ? prev.load_distance : length_;
+    const double y_a = LoadDeflectionForChord(r.psi, a);
+    double x_hit = 0.0;
+    if (FirstShaftCrossing(base, a, y_a, &x_hit)) {
+      RodContact s = r;
+      s.unresolved = false;
+      if (SolveShaft(base, x_hit, ShaftShape(x_hit, a, y_a), &s)) r = s;
+    }
+  }
+  return r;
+}
+
+}  // namespace feeler::sim
