@@ -79,17 +79,27 @@ Eigen::Vector3d RodContactModel::CentrelinePoint(const RodBase& base, double x, 
 
 bool RodContactModel::FirstShaftCrossing(const RodBase& base, double a, double y_a,
                                          double* x) const {
+  // The sampled minimum (refined around the deepest sample) finds crossings
+  // wider than the sample spacing and the current touch point.
+  if (MinClearance(base, a, y_a, x) < -1e-9) return true;
+  // Narrow features between samples: segments that the 1-Lipschitz bound
+  // cannot clear are traced exactly, except where the rod already touches
+  // (there the refined minimum above is the answer).
   Eigen::Vector3d prev = CentrelinePoint(base, 0.0, a, y_a);
+  double d_prev = wall_->SignedDistance(prev);
   for (int j = 1; j <= kShaftSegments; ++j) {
+    const double x0 = shaft_end_ * (j - 1) / kShaftSegments;
     const double x1 = shaft_end_ * j / kShaftSegments;
     const Eigen::Vector3d next = CentrelinePoint(base, x1, a, y_a);
+    const double d_next = wall_->SignedDistance(next);
     double t = 0.0;
-    if (wall_->FirstContactAlongSegment(prev, next, 0.0, &t)) {
-      // Crossing (not only touching): some point of the segment is inside.
-      // Crossing, not only touching: start from the deepest point.
-      return MinClearance(base, a, y_a, x) < -1e-9;
+    if (d_prev + d_next <= (next - prev).norm() && d_prev > 1e-4 && d_next > 1e-4 &&
+        wall_->FirstContactAlongSegment(prev, next, -1e-9, &t)) {
+      *x = x0 + t * (x1 - x0);
+      return true;
     }
     prev = next;
+    d_prev = d_next;
   }
   return false;
 }

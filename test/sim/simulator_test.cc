@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -193,8 +194,8 @@ TEST(Simulator, MocapErrorsMatchTheConfiguredNoiseAndLatency) {
   // Truth is written at the mocap instants, so stamps match exactly.
   std::map<int64_t, const std::vector<double>*> by_stamp;
   for (const auto& t : truth) by_stamp[static_cast<int64_t>(t[0])] = &t;
-  double sum2 = 0;
-  int n = 0;
+  double sum2 = 0, sum2_rad = 0;
+  int n = 0, n_rad = 0;
   for (const auto& m : mocap) {
     const int64_t t_true = static_cast<int64_t>(m[0]) - std::llround(latency * 1e9);
     auto it = by_stamp.lower_bound(t_true - 1000);
@@ -202,13 +203,27 @@ TEST(Simulator, MocapErrorsMatchTheConfiguredNoiseAndLatency) {
     ASSERT_LE(std::abs(it->first - t_true), 1000);
     for (int a = 1; a <= 3; ++a) sum2 += std::pow(m[a] - (*it->second)[a], 2);
     n += 3;
+    // Attitude error q_true⁻¹ q_measured as a rotation vector (small angles).
+    const auto& tr = *it->second;
+    const Eigen::Quaterniond q_true(tr[7], tr[4], tr[5], tr[6]),
+        q_meas(m[7], m[4], m[5], m[6]);
+    const Eigen::AngleAxisd e(q_true.inverse() * q_meas);
+    const Eigen::Vector3d v = e.angle() * e.axis();
+    sum2_rad += v.squaredNorm();
+    n_rad += 3;
     EXPECT_FALSE(m[0] * 1e-9 - latency >= 10.0 && m[0] * 1e-9 - latency < 12.0);
   }
   const double sd = std::sqrt(sum2 / n);
   // ~20000 samples: the sample std is within ±3 % of σ = 1 mm at 99.9 %.
   EXPECT_NEAR(sd, r.system.sensors.mocap.noise_std_m,
               0.03 * r.system.sensors.mocap.noise_std_m);
-  EXPECT_EQ(r.summary.mocap_dropped, 200);  // 2 s at 100 Hz.
+  const double sd_rad = std::sqrt(sum2_rad / n_rad);
+  EXPECT_NEAR(sd_rad, r.system.sensors.mocap.noise_std_rad,
+              0.03 * r.system.sensors.mocap.noise_std_rad);  // Same sample size.
+  EXPECT_EQ(r.summary.mocap_dropped, 200);                   // 2 s at 100 Hz.
+  // The dropout share: 200 of the 7001 instants in 70 s (100 Hz, both ends).
+  EXPECT_NEAR(static_cast<double>(mocap.size()) / truth.size(), 1.0 - 200.0 / 7001.0,
+              1e-12);
 }
 
 TEST(Simulator, FreeRodRingsDownAtTheModelsFirstNaturalFrequency) {
@@ -294,7 +309,7 @@ TEST(Simulator, ShaftContactIsOnTheWallOnTheRodWithThePointLoadMoment) {
     const double dtheta = std::atan2(y, x);
     EXPECT_NEAR(row[3], 3 * EI / x * dtheta, 0.012 * std::abs(row[3]) + 1e-6) << row[0];
   }
-  EXPECT_GT(shaft, 50);  // 80 frames: about 0.15 s of each 1.6 s sweep period.
+  EXPECT_GT(shaft, 80);  // About 0.3 s of each 1.6 s sweep period: ~115 frames.
   // Without the effect the rod passes through the pillar: no contact at all.
   const SimRun off =
       RunScenario("shaft_edge", {"duration_s=10", "effects.shaft_contact.enabled=false"});

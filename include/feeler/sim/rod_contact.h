@@ -21,7 +21,10 @@
 // ψ = atan2(y(L), L). The free rod's shape is the tip-load shape (a = L); a
 // rod that was in shaft contact at a keeps that shape's a for the release test.
 // When the centreline over x in [0, L − r − 0.03 L] (the last part is covered
-// by the tip sphere) crosses the wall (FirstContactAlongSegment), (a, y_a) are
+// by the tip sphere) crosses the wall (the signed distance sampled at 40 points
+// and refined around the deepest; narrow features between samples by
+// FirstContactAlongSegment on the segments the 1-Lipschitz bound cannot clear),
+// (a, y_a) are
 // solved so that the centreline touches the wall at x = a: for a given a, y_a is
 // the root of min_x SignedDistance(centreline(x)) = 0 (regula falsi), then a is
 // moved to the x of that minimum, until it moves less than 1e-7 m. The contact
