@@ -1,7 +1,9 @@
 #include "feeler/sim/rod_contact.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <utility>
 
 namespace feeler::sim {
 namespace {
@@ -81,7 +83,9 @@ bool RodContactModel::FirstShaftCrossing(const RodBase& base, double a, double y
                                          double* x) const {
   // The sampled minimum (refined around the deepest sample) finds crossings
   // wider than the sample spacing and the current touch point.
-  if (MinClearance(base, a, y_a, x) < -1e-9) return true;
+  double lower = 0.0;
+  if (MinClearance(base, a, y_a, x, -1e-9, &lower) < -1e-9) return true;
+  if (lower > 0.0) return false;  // No point of the shaft can reach the wall.
   // Narrow features between samples: segments that the 1-Lipschitz bound
   // cannot clear are traced exactly, except where the rod already touches
   // (there the refined minimum above is the answer).
@@ -105,19 +109,53 @@ bool RodContactModel::FirstShaftCrossing(const RodBase& base, double a, double y
 }
 
 double RodContactModel::MinClearance(const RodBase& base, double a, double y_a,
-                                     double* x_min) const {
+                                     double* x_min, double refine_below,
+                                     double* lower_bound) const {
   auto d = [&](double x) {
     return wall_->SignedDistance(CentrelinePoint(base, x, a, y_a));
   };
+  // Branch and bound: coarse points every kCoarse samples; the distance is
+  // 1-Lipschitz in space and the centreline's arc is < 1.2 × its x-extent
+  // (slope < 0.66), so between two coarse points it is at least
+  // (d_k + d_k+1 − 1.2 Δx) / 2. Only intervals that may hold the minimum are
+  // sampled finely.
+  constexpr int kCoarse = 5;
+  constexpr int kIntervals = kClearanceSamples / kCoarse;
   const double h = shaft_end_ / kClearanceSamples;
-  int best = 1;
-  double best_d = d(h);
-  for (int j = 2; j <= kClearanceSamples; ++j) {
-    const double dj = d(j * h);
-    if (dj < best_d) {
-      best_d = dj;
-      best = j;
+  std::array<double, kIntervals + 1> dc;
+  for (int k = 0; k <= kIntervals; ++k) dc[k] = d(k * kCoarse * h);
+  int best = kCoarse;
+  double best_d = dc[1];
+  for (int k = 2; k <= kIntervals; ++k)
+    if (dc[k] < best_d) {
+      best_d = dc[k];
+      best = k * kCoarse;
     }
+  std::array<std::pair<double, int>, kIntervals> order;
+  for (int k = 0; k < kIntervals; ++k)
+    order[k] = {0.5 * (dc[k] + dc[k + 1] - 1.2 * kCoarse * h), k};
+  std::sort(order.begin(), order.end());
+  double skipped = INFINITY;  // Lower bound over the intervals not sampled.
+  for (const auto& [bound, k] : order) {
+    if (bound >= best_d) {
+      skipped = std::min(skipped, bound);
+      break;
+    }
+    for (int i = 1; i < kCoarse; ++i) {
+      const int j = k * kCoarse + i;
+      const double dj = d(j * h);
+      if (dj < best_d) {
+        best_d = dj;
+        best = j;
+      }
+    }
+  }
+  // Between fine samples the distance is at least best_d − 0.6 h: no
+  // refinement needed when that is above refine_below.
+  if (lower_bound) *lower_bound = std::min(skipped, best_d - 0.6 * h);
+  if (best_d - 0.6 * h > refine_below) {
+    *x_min = best * h;
+    return best_d;
   }
   // Golden-section refinement between the neighbours.
   double lo = (best - 1) * h, hi = std::min(shaft_end_, (best + 1) * h);

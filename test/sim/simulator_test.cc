@@ -226,11 +226,9 @@ TEST(Simulator, MocapErrorsMatchTheConfiguredNoiseAndLatency) {
               1e-12);
 }
 
-TEST(Simulator, FreeRodRingsDownAtTheModelsFirstNaturalFrequency) {
-  const SimRun r = RunScenario("bench_air_chirp", {"duration_s=6"});
+// The ring-down's angular frequency from the zero crossings of the decoded Γ.
+double RingDownFrequency(const SimRun& r) {
   const auto gamma = DecodedGamma(r);
-  model::RodDynamics rod(r.system.rod, r.system.tip, r.scenario.effects.model,
-                         r.system.fluid_density());
   // Released at t = 2 s; zero crossings of Γ from 2.1 s to 5 s.
   const double latency = r.system.sensors.ft.latency_s;
   std::vector<double> crossings;
@@ -241,13 +239,28 @@ TEST(Simulator, FreeRodRingsDownAtTheModelsFirstNaturalFrequency) {
     const double g0 = gamma[i - 1].second, g1 = gamma[i].second;
     if ((g0 < 0) != (g1 < 0)) crossings.push_back(t0 + (t1 - t0) * g0 / (g0 - g1));
   }
-  ASSERT_GT(crossings.size(), 20u);
+  EXPECT_GT(crossings.size(), 20u);
+  if (crossings.size() < 2) return 0.0;
   const double period =
       2.0 * (crossings.back() - crossings.front()) / (crossings.size() - 1);
-  const double omega = 2 * M_PI / period;
+  return 2 * M_PI / period;
+}
+
+TEST(Simulator, FreeRodRingsDownAtTheModelsFirstNaturalFrequency) {
+  const SimRun r = RunScenario("bench_air_chirp", {"duration_s=6"});
+  model::RodDynamics rod(r.system.rod, r.system.tip, r.scenario.effects.model,
+                         r.system.fluid_density());
   // Damped frequency ω_n √(1 − ζ²) with ζ = 0.01 differs from ω_n by 5e-5;
   // zero crossings interpolated at 77 Hz over ~17 periods: ±1 %.
-  EXPECT_NEAR(omega, rod.natural_frequency_rad_s(), 0.01 * rod.natural_frequency_rad_s());
+  const double omega_n = rod.natural_frequency_rad_s();
+  EXPECT_NEAR(RingDownFrequency(r), omega_n, 0.01 * omega_n);
+  // With higher_modes the free rod is the modal model: the ring-down is at its
+  // first mode (the second, ~1 % of Γ, shifts the crossings by < 0.1 %).
+  const SimRun m = RunScenario("bench_air_chirp",
+                               {"duration_s=6", "effects.higher_modes.enabled=true"});
+  model::ModalRodDynamics modal(m.system.rod, m.system.tip, m.scenario.effects.model,
+                                m.system.fluid_density());
+  EXPECT_NEAR(RingDownFrequency(m), modal.omega(0), 0.01 * modal.omega(0));
 }
 
 TEST(Simulator, PillarContactsLieOnTheCurvedWallAtTheSphereRadius) {

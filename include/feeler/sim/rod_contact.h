@@ -111,7 +111,12 @@ class RodContactModel {
   Eigen::Vector3d CentrelinePoint(const RodBase& base, double x, double a,
                                   double y_a) const;
   bool FirstShaftCrossing(const RodBase& base, double a, double y_a, double* x) const;
-  double MinClearance(const RodBase& base, double a, double y_a, double* x_min) const;
+  /// min over the shaft of the centreline's signed distance, and where. Exact
+  /// (refined) when it may be below `refine_below`, else a sampled value above it;
+  /// `lower_bound` (optional): a bound below the minimum from the samples.
+  double MinClearance(const RodBase& base, double a, double y_a, double* x_min,
+                      double refine_below = INFINITY,
+                      double* lower_bound = nullptr) const;
   bool SolveShaft(const RodBase& base, double x_hit, double y0, RodContact* out) const;
   bool SolveTip(const RodBase& base, double psi_free, RodContact* out) const;
   void Friction(const RodBase& base, const Eigen::Vector3d& anchor,
