@@ -163,6 +163,10 @@ struct SensorSettings {
 //   time_offset.value        extra haptic latency (s, + late), unknown to the
 //                            configured latency
 //   mocap_lever_arm          p_BM = lever_arm_m when enabled
+// Contact and rod physics (sim/rod_contact.h, sim/simulator.h):
+//   shaft_contact            contact along the deflected rod (a < L)
+//   contact_friction.value   Coulomb coefficient μ at the tip (stick–slip)
+//   higher_modes.value       modes of the free rod's modal model (1–8)
 struct SimEffects {
   config::ModelEffects model;
   config::EffectSwitch encoder_offset{false, 5.0};
