@@ -277,9 +277,15 @@ void RodContactModel::EvaluateAnchor(const RodBase& base, const Eigen::Vector3d&
   *psi = std::atan2(p_A.y(), p_A.x());
   *gamma = statics_->MomentFromDeflection(*psi);
   const double rho0 = statics_->TipPositionInA(*psi).head<2>().norm();
+  // Beam-column: an axial force P magnifies the bend by 1/(1 − P/P_cr), so the
+  // shortening s0 = 0.6 L sin²ψ grows to s0/(1 − P/P_cr)²; the chord-length
+  // mismatch δ = s − s0 gives P = P_cr (1 − 1/√(1 + δ/s0)) (compression
+  // positive, bounded by P_cr: the rod buckles rather than carry more). The
+  // straight rod's own axial compliance L/EA is in series at small ψ.
   const double sn = std::sin(*psi);
-  const double compliance = 1.2 * length_ * sn * sn / p_cr_ + length_ / EA_;
-  const double axial = (rho0 - rho) / compliance;  // Compression positive.
+  const double s0 = 0.6 * length_ * sn * sn + p_cr_ * length_ / EA_;
+  const double delta = rho0 - rho;
+  const double axial = p_cr_ * (1.0 - 1.0 / std::sqrt(std::max(1.0 + delta / s0, 1e-4)));
   const Eigen::Vector2d e_par = p_A / rho, e_perp(-e_par.y(), e_par.x());
   *force_A = (*gamma / rho) * e_perp - axial * e_par;
   Eigen::Vector3d n_W;

@@ -386,6 +386,26 @@ TEST(Simulator, TipFrictionSticksWithinTheConeAndShortensTheSlide) {
       EXPECT_LT(max_cone, 5 * sigma_f * std::sqrt(1 + mu * mu));
     }
   }
+  // Sticking: with μ = 1 the cone (45°) holds the wall force at the sweep's
+  // angles and the tip stays put while the ROV and the motor move on; without
+  // friction it never does (the base moves 1 mm per frame along the wall).
+  auto still_share = [](const SimRun& r) {
+    const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+    int still = 0, pairs = 0;
+    for (size_t i = 1; i < rows.size(); ++i) {
+      if (rows[i][4] != 1.0 || rows[i - 1][4] != 1.0) continue;
+      ++pairs;
+      const Eigen::Vector3d a(rows[i][8], rows[i][9], rows[i][10]),
+          b(rows[i - 1][8], rows[i - 1][9], rows[i - 1][10]);
+      if ((a - b).norm() < 1e-9) ++still;
+    }
+    return pairs ? static_cast<double>(still) / pairs : 0.0;
+  };
+  const SimRun stick =
+      RunScenario("pool_wall", {"duration_s=20", "effects.contact_friction.enabled=true",
+                                "effects.contact_friction.value=1.0"});
+  EXPECT_GT(still_share(stick), 0.5);
+  EXPECT_EQ(still_share(free), 0.0);
   // Γ differs from the frictionless case (ψ points at the stuck anchor).
   const auto a = ReadCsv(free.dir + "/truth/antenna.csv");
   const auto b = ReadCsv(fric.dir + "/truth/antenna.csv");

@@ -34,10 +34,12 @@
 //
 // Friction (contact_friction on, μ = value): while sticking the tip centre stays
 // at its anchor; the chord points at it and the chord-length mismatch
-// δ = |p_AT(ψ)| − |anchor − A| is taken by the geometric axial compliance of
-// the bent rod, C(ψ) = 1.2 L sin²ψ / P_cr + L/EA (d(0.6 w²/L)/dP of a beam-column,
-// P_cr = π² EI / 4L², w = L sin ψ), i.e. an axial force P = δ / C (compression
-// positive). The wall force on the tip is F = (Γ/ρ) e⊥ − P e∥ (ρ = |anchor − A|);
+// δ = |p_AT(ψ)| − |anchor − A| is taken by the bent rod as a beam-column: an
+// axial force P magnifies the bend by 1/(1 − P/P_cr) (P_cr = π² EI / 4L²), the
+// shortening s0 = 0.6 L sin²ψ (+ P_cr L/EA, the straight rod's compliance) by
+// its square, so P = P_cr (1 − 1/√(1 + δ/s0)) (compression positive, below
+// P_cr; linear stiffness P_cr / 2 s0 for small δ). The wall force on the tip
+// is F = (Γ/ρ) e⊥ − P e∥ (ρ = |anchor − A|);
 // with the wall normal n and tangent t, N = F·n, T = F·t. It sticks while
 // |T| <= μ N; otherwise the anchor slides along the wall (against T) to where
 // |T| = μ N. First touch anchors at the frictionless point. Fx in A is the axial
