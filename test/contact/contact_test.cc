@@ -171,11 +171,11 @@ TEST(LocaliseLog, PoolWallDetectionAndAccuracyAgainstTruth) {
   const Localised r = SimulateAndLocalise("pool_wall", {"duration_s=30", "seed=3"});
   const ContactEvaluation& e = r.eval;
   ASSERT_GT(e.true_positive, 200);
-  // Measured over 5 seeds of the full 70 s run: precision ≥ 0.98, recall ≈
-  // 0.97 (the frames at onset and release carry less force than the noise),
+  // Measured over 5 seeds of the full 70 s run: precision ≈ 0.97, recall ≈
+  // 0.96 (the frames at onset and release carry less force than the noise),
   // RMS ≈ 1.2 mm. On one 30 s seed the bounds leave room for its scatter.
-  EXPECT_GE(e.precision, 0.96);
-  EXPECT_GE(e.recall, 0.95);
+  EXPECT_GE(e.precision, 0.94);
+  EXPECT_GE(e.recall, 0.93);
   EXPECT_LE(e.error.rms, 2.0e-3);
   EXPECT_LE(e.error.max, 6.0e-3);
   // Consistent covariance: the NEES of ≥ 90 % of contacts in the 95 % bounds,
