@@ -68,6 +68,9 @@ file(GLOB FEELER_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/c
 add_executable(feeler_cli ${FEELER_CLI_SOURCES})
 set_target_properties(feeler_cli PROPERTIES OUTPUT_NAME feeler)
 target_link_libraries(feeler_cli PRIVATE feeler::feeler)
+target_compile_definitions(feeler_cli PRIVATE
+  FEELER_SCRIPTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scripts"
+  FEELER_INSTALL_SCRIPTS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/feeler/scripts")
 if(TARGET CLI11::CLI11)
   target_link_libraries(feeler_cli PRIVATE CLI11::CLI11)
 endif()
@@ -79,6 +82,7 @@ install(TARGETS feeler feeler_cli EXPORT feelerTargets
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/feeler DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY data/config DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler)
+install(PROGRAMS scripts/plot_bode.py DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler/scripts)
 install(EXPORT feelerTargets NAMESPACE feeler::
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/feeler)
 include(CMakePackageConfigHelpers)

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   const std::vector<Verb> verbs = {
       AddDecodeVerb(app),
       AddSimulateVerb(app),
+      AddIdentifyVerb(app),
   };
 
   try {

@@ -30,5 +30,6 @@ struct Verb {
 // state owned by the returned `run`.
 Verb AddDecodeVerb(CLI::App& app);
 Verb AddSimulateVerb(CLI::App& app);
+Verb AddIdentifyVerb(CLI::App& app);
 
 }  // namespace feeler::cli

@@ -188,15 +188,32 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
       return Fail(error, p + "haptic stamps not strictly increasing at frame " +
                              std::to_string(k));
 
-  // Haptic frames from the first command on; θ* held at each frame.
-  const auto first = std::lower_bound(streams.stamp_ns.begin(), streams.stamp_ns.end(),
-                                      streams.cmd_stamp_ns.front());
+  // Haptic frames from the first command on (with trim_to_excitation, from the
+  // last command before θ* first changes); θ* held at each frame.
+  int64_t start_ns = streams.cmd_stamp_ns.front();
+  bool trimmed = false;
+  if (options.trim_to_excitation) {
+    const double ref0 = streams.theta_ref_rad.front();
+    for (size_t k = 1; k < streams.theta_ref_rad.size(); ++k)
+      if (streams.theta_ref_rad[k] != ref0) {
+        start_ns = streams.cmd_stamp_ns[k - 1];
+        trimmed = k > 1;
+        break;
+      }
+  }
+  const auto first =
+      std::lower_bound(streams.stamp_ns.begin(), streams.stamp_ns.end(), start_ns);
   const size_t i0 = static_cast<size_t>(first - streams.stamp_ns.begin());
   if (i0 >= n)
-    return Fail(error, p + "the command stream starts after the last haptic frame");
+    return Fail(error, p + (trimmed ? "θ* first changes after the last haptic frame"
+                                    : "the command stream starts after the last "
+                                      "haptic frame"));
   if (i0 > 0)
-    result->warnings.push_back(std::to_string(i0) +
-                               " haptic frames before the first command were dropped");
+    result->warnings.push_back(
+        std::to_string(i0) + " haptic frames (" +
+        Num(1e-9 * static_cast<double>(start_ns - streams.stamp_ns.front())) +
+        " s) before " + (trimmed ? "θ* starts to change" : "the first command") +
+        " were left out");
   const std::vector<int64_t> stamps(streams.stamp_ns.begin() + i0,
                                     streams.stamp_ns.end());
   const std::vector<double> theta(streams.theta_rad.begin() + i0,

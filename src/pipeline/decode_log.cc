@@ -87,16 +87,26 @@ bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary) {
   if (!dopt.IsValid(&summary->error)) return false;
   sensors::HapticDecoder decoder(dopt);
 
-  std::FILE* out = std::fopen(options.output_csv.c_str(), "wb");
-  if (!out) {
-    summary->error = options.output_csv + ": cannot write the output file";
+  if (options.output_csv.empty() && !options.sink) {
+    summary->error = "DecodeLog: no output file and no sink";
     return false;
   }
-  std::fputs("stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset\n", out);
+  std::FILE* out = nullptr;
+  if (!options.output_csv.empty()) {
+    out = std::fopen(options.output_csv.c_str(), "wb");
+    if (!out) {
+      summary->error = options.output_csv + ": cannot write the output file";
+      return false;
+    }
+    std::fputs("stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset\n", out);
+  }
   char line[512];
   auto write_ready = [&]() {
     sensors::HapticSample s;
     while (decoder.Pop(&s)) {
+      ++summary->decoded;
+      if (options.sink) options.sink(s);
+      if (!out) continue;
       char* p = line;
       char* end = line + sizeof(line);
       p = PutInt(p, end, s.stamp_ns);
@@ -112,7 +122,6 @@ bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary) {
       *p++ = s.reset ? '1' : '0';
       *p++ = '\n';
       std::fwrite(line, 1, p - line, out);
-      ++summary->decoded;
     }
   };
 
@@ -135,7 +144,7 @@ bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary) {
   std::string finish_error;
   const bool zeroed = decoder.Finish(&finish_error);
   write_ready();
-  std::fclose(out);
+  if (out) std::fclose(out);
   if (options.progress) options.progress(1.0);
 
   summary->rejected = summary->rejections.total();

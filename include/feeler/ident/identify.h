@@ -8,7 +8,8 @@
 //
 // Pipeline: θ* (the command stream, its own stamps) is sampled at the haptic
 // stamps by zero-order hold (the servo holds the last target), haptic samples
-// before the first command are dropped, then θ*, θ and Γ are resampled
+// before the first command (with trim_to_excitation: before the first command
+// that changes θ*) are dropped, then θ*, θ and Γ are resampled
 // together onto the uniform grid of the longest gap-free segment (resample.h),
 // so the interpolation acts alike on input and output. The band is the
 // requested one, capped at 0.4 × the sample rate (trustworthy band) and
@@ -58,6 +59,10 @@ struct IdentifyOptions {
   ArxOptions arx;  ///< ARX orders and validation fraction (na 2, nb 2, nk 1, 0.3).
   ResampleOptions resample;  ///< Gap factor, minimum samples, trustworthy fraction.
   bool identify_rod = true;  ///< Fit θ → Γ (skipped with a warning if Γ is constant).
+  /// Start the analysis at the first command that changes θ*: what the rod does
+  /// before (a release test, a hand on the rod) is not a response to θ* and
+  /// would dominate the low-frequency end of θ → Γ.
+  bool trim_to_excitation = true;
   /// How θ* is sampled at the haptic stamps: kZeroOrderHold is the target the
   /// servo holds (exact, but its steps alias into the band when the command
   /// rate is not well above the excited band); kLinear treats the commands as

@@ -9,6 +9,7 @@
 #include "feeler/config/system_config.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/rejection_log.h"
+#include "feeler/sensors/haptic_decoder.h"
 
 namespace feeler::pipeline {
 
@@ -21,7 +22,11 @@ bool ResolveConfig(const io::LogInfo& info, const std::string& config_path,
 
 struct DecodeLogOptions {
   std::string log_dir;
-  std::string output_csv;  ///< Columns stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset.
+  /// Columns stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset. May be empty when
+  /// `sink` is set (no file is written then).
+  std::string output_csv;
+  /// Optional: called with every decoded sample, in order (with or without a CSV).
+  std::function<void(const sensors::HapticSample&)> sink;
   config::SystemConfig config;
   /// Called now and then with the fraction of haptic.csv read (0…1).
   std::function<void(double)> progress;
@@ -39,9 +44,10 @@ struct DecodeLogSummary {
   std::string BriefReport() const;
 };
 
-/// Decodes every frame of `haptic.csv`. Returns false (with summary->error) for
-/// a missing/unreadable directory or file, an unwritable output, or no valid
-/// frame. Rejected rows never stop the run.
+/// Decodes every frame of `haptic.csv` to the CSV and/or the sink. Returns false
+/// (with summary->error) for a missing/unreadable directory or file, an
+/// unwritable output, neither an output nor a sink, or no valid frame. Rejected
+/// rows never stop the run.
 bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary);
 
 }  // namespace feeler::pipeline
