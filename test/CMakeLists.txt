@@ -10,6 +10,9 @@ feeler_test(feeler_tests ${FEELER_UNIT_TESTS})
 add_test(NAME cli_decode
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:feeler_cli>
           ${PROJECT_SOURCE_DIR})
+add_test(NAME cli_identify
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_identify_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})
 add_test(NAME find_package_consumer
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
       AddDecodeVerb(app),
       AddSimulateVerb(app),
       AddIdentifyVerb(app),
+      AddExciteVerb(app),
   };
 
   try {

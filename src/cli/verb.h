@@ -31,5 +31,6 @@ struct Verb {
 Verb AddDecodeVerb(CLI::App& app);
 Verb AddSimulateVerb(CLI::App& app);
 Verb AddIdentifyVerb(CLI::App& app);
+Verb AddExciteVerb(CLI::App& app);
 
 }  // namespace feeler::cli
