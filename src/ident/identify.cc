@@ -152,6 +152,9 @@ std::string IdentifyResult::BriefReport() const {
         << Num(m.damping_ratio);
     s << "\n";
   }
+  if (rod_structural_ok)
+    s << "rod (damping-independent): ω_n " << Num(rod_structural.omega_n_rad_s)
+      << " rad/s, c " << Num(rod_structural.stiffness_Nm_rad) << " N·m/rad\n";
   s << "arx(" << arx.model.a.size() << "," << arx.model.b.size() << "," << arx.model.nk
     << "): fit train " << Num(arx.fit_train_percent) << " %, validation "
     << Num(arx.fit_validation_percent) << " %\n";
@@ -314,6 +317,16 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
     result->warnings.push_back("rod not identified: " + e);
     result->rod.identified = false;
   }
+  // The damping-independent ω_n assumes one mode: only for a 2nd-order rod model.
+  if (result->rod.identified && options.rod_denominator_order == 2) {
+    RodFitOptions rf;
+    if (!result->rod.fit.modes.empty())
+      rf.initial_omega_n_rad_s = result->rod.fit.modes[0].natural_frequency_rad_s;
+    result->rod_structural_ok =
+        FitRodNaturalFrequency(result->rod.welch, rf, &result->rod_structural, &e);
+    if (!result->rod_structural_ok)
+      result->warnings.push_back("rod: no damping-independent ω_n: " + e);
+  }
 
   // ARX of the motor.
   if (!FitArx(u, th, grid.sample_time_s, options.arx, &result->arx, &e))
@@ -412,6 +425,19 @@ bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
         << "    \"numerator_order\": " << sys->fit.model.numerator_order() << ",\n"
         << "    \"denominator_order\": " << sys->fit.model.denominator_order() << ",\n"
         << "    \"poles\": " << ComplexList(sys->fit.poles, false) << ",\n";
+      if (sys == &r.rod && r.rod_structural_ok) {
+        const RodFitResult& rs = r.rod_structural;
+        double zmin = 0.0, zmax = 0.0;
+        if (!rs.damping.empty()) {
+          zmin = *std::min_element(rs.damping.begin(), rs.damping.end());
+          zmax = *std::max_element(rs.damping.begin(), rs.damping.end());
+        }
+        j << "    \"damping_independent\": {\"omega_n_rad_s\": " << Num(rs.omega_n_rad_s)
+          << ", \"stiffness_Nm_rad\": " << Num(rs.stiffness_Nm_rad)
+          << ", \"rms_residual\": " << Num(rs.rms_residual)
+          << ", \"num_points\": " << rs.num_points << ", \"damping_range\": ["
+          << Num(zmin) << ", " << Num(zmax) << "]},\n";
+      }
     }
     j << "    \"input\": " << JsonString(sys->input)
       << ",\n    \"output\": " << JsonString(sys->output) << "\n  },\n";

@@ -1,5 +1,6 @@
 #include "feeler/pipeline/identify_log.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -210,6 +211,23 @@ std::string IdentificationReport(const IdentifyLogSummary& sum) {
       << (wn.empty() ? "none" : wn) << " | " << (z.empty() ? "none" : z) << " | "
       << Num(f.fit_percent) << " | " << ComplexList(f.poles) << " | "
       << ComplexList(f.zeros) << " |\n";
+  }
+  if (r.rod_structural_ok) {
+    const auto& rs = r.rod_structural;
+    double zmin = 0.0, zmax = 0.0;
+    if (!rs.damping.empty()) {
+      zmin = *std::min_element(rs.damping.begin(), rs.damping.end());
+      zmax = *std::max_element(rs.damping.begin(), rs.damping.end());
+    }
+    s << "\nRod, damping-independent (Re(H/(c+H)) = ω²/ω_n², see ident/rod_fit.h): "
+         "ω_n "
+      << Num(rs.omega_n_rad_s) << " rad/s, c " << Num(rs.stiffness_Nm_rad)
+      << " N·m/rad from " << rs.num_points << " points (RMS relative residual "
+      << Num(rs.rms_residual) << "); equivalent damping ratio " << Num(zmin) << "–"
+      << Num(zmax)
+      << " across them. For a single-mode rod whose damping depends on the "
+         "amplitude (drag in water) this ω_n holds where the linear fit's does "
+         "not; a wide spread of the equivalent damping says so.\n";
   }
   const auto& a = r.arx;
   s << "\n## ARX model of the motor (θ* → θ)\n\n"

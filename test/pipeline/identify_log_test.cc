@@ -114,6 +114,10 @@ TEST(IdentifyLog, AirChirpFirstModeWithinTwoPercent) {
   EXPECT_NEAR(wn / run.rod_omega_n_rad_s, 1.0, 0.02)
       << wn << " vs " << run.rod_omega_n_rad_s;
   EXPECT_GT(s.result.rod.fit.fit_percent, 80.0);  // measured 87 %
+  // The damping-independent estimate agrees (measured 0.7 % high: the sharp
+  // ζ = 0.01 peak spans few Welch bins).
+  ASSERT_TRUE(s.result.rod_structural_ok);
+  EXPECT_NEAR(s.result.rod_structural.omega_n_rad_s / run.rod_omega_n_rad_s, 1.0, 0.02);
   // The headline figures in summary.json are the rod's.
   const std::string json = Slurp(out + "/summary.json");
   EXPECT_NE(json.find("\"system\": \"rod\""), std::string::npos);
@@ -131,14 +135,16 @@ TEST(IdentifyLog, AirChirpFirstModeWithinTwoPercent) {
 // bench_water_chirp: the same rod in water, where added mass lowers ω_n to
 // ≈ 32 rad/s and quadratic drag on the absolute tip velocity adds a damping
 // that grows with the velocity amplitude (ζ_eq ≈ 0.46 s/rad × |Θ̇|), so it
-// changes along the sweep and no single linear model holds (SYSTEM.md §6).
-// At the scenario's 0.05 rad the linear fit puts ω_n ≈ 27 % low (ζ ≈ 0.43);
-// at 0.005 rad the drag is small enough for a linear model: the fit must be
-// within 5 % of the truth model's ω_n (measured 3.5 % low for seed 12, the
-// residual drag still biasing it low) and lower error than at 0.05 rad.
-TEST(IdentifyLog, WaterChirpFirstModeAtSmallAmplitude) {
-  double error_at[2] = {0, 0};
-  const char* amplitudes[2] = {"0.005", "0.05"};
+// changes along the sweep and no single linear model holds (SYSTEM.md §6): at
+// the scenario's 0.05 rad the linear fit puts ω_n ≈ 27 % low (ζ ≈ 0.43). The
+// damping-independent estimate (rod_fit.h) must be within 2 % of the truth
+// model's ω_n at the shipped amplitude (measured 1.8 % low for seed 12: the
+// describing function of the drag is only the first harmonic) and at
+// 0.005 rad (measured 0.8 % low), where also the linear fit comes within 5 %
+// (measured 3.5 % low) and the equivalent damping is lower.
+TEST(IdentifyLog, WaterChirpFirstMode) {
+  double max_damping[2] = {0, 0};
+  const char* amplitudes[2] = {"0.05", "0.005"};
   for (int i = 0; i < 2; ++i) {
     const BenchRun run = SimulateBench(
         "bench_water_chirp", {std::string("motor.chirp_amplitude_rad=") + amplitudes[i]});
@@ -149,15 +155,23 @@ TEST(IdentifyLog, WaterChirpFirstModeAtSmallAmplitude) {
     IdentifyLogSummary s;
     ASSERT_TRUE(IdentifyLog(o, &s)) << s.error;
     std::cout << "amplitude " << amplitudes[i] << " rad:\n" << s.result.BriefReport();
-    ASSERT_TRUE(s.result.rod.identified);
-    ASSERT_EQ(s.result.rod.fit.modes.size(), 1u);
-    const double wn = s.result.rod.fit.modes[0].natural_frequency_rad_s;
-    error_at[i] = std::abs(wn / run.rod_omega_n_rad_s - 1.0);
+    ASSERT_TRUE(s.result.rod_structural_ok);
+    const auto& rs = s.result.rod_structural;
+    EXPECT_NEAR(rs.omega_n_rad_s / run.rod_omega_n_rad_s, 1.0, 0.02)
+        << amplitudes[i] << ": " << rs.omega_n_rad_s << " vs " << run.rod_omega_n_rad_s;
+    max_damping[i] = *std::max_element(rs.damping.begin(), rs.damping.end());
+    if (i == 1) {
+      ASSERT_EQ(s.result.rod.fit.modes.size(), 1u);
+      EXPECT_NEAR(
+          s.result.rod.fit.modes[0].natural_frequency_rad_s / run.rod_omega_n_rad_s, 1.0,
+          0.05);
+    }
+    EXPECT_NE(Slurp(out + "/summary.json").find("\"damping_independent\""),
+              std::string::npos);
     fs::remove_all(out);
     fs::remove_all(run.dir);
   }
-  EXPECT_LT(error_at[0], 0.05);
-  EXPECT_LT(error_at[0], error_at[1]);
+  EXPECT_GT(max_damping[0], max_damping[1]);
 }
 
 // bench_motor_aprbs (seed 13): 120 s of APRBS references, ±0.3 rad, holds

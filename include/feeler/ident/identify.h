@@ -29,6 +29,7 @@
 #include "feeler/ident/arx.h"
 #include "feeler/ident/frf.h"
 #include "feeler/ident/resample.h"
+#include "feeler/ident/rod_fit.h"
 #include "feeler/ident/tf_fit.h"
 
 namespace feeler::ident {
@@ -92,6 +93,11 @@ struct IdentifyResult {
   size_t welch_segment_length = 0;  ///< Used (may be shorter than requested).
   SystemIdentification motor;
   SystemIdentification rod;
+  /// ω_n and c of the rod from Re(H/(c+H)) (rod_fit.h): independent of an
+  /// amplitude-dependent damping (water); single-mode rod models only
+  /// (rod_denominator_order 2). Valid if rod_structural_ok.
+  RodFitResult rod_structural;
+  bool rod_structural_ok = false;
   ArxResult arx;
   std::vector<std::string> warnings;  ///< Gaps, short log, low coherence, skipped parts.
 
