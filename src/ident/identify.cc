@@ -107,6 +107,13 @@ bool IdentifySystem(const std::vector<double>& u, const std::vector<double>& y,
   to.weighting = o.weighting;
   if (!FitTransferFunction(sys->welch, to, &sys->fit, error)) return false;
   for (const auto& w : sys->fit.warnings) warnings->push_back(sys->name + " fit: " + w);
+  if (!(sys->fit.fit_percent >= 50.0))
+    warnings->push_back(sys->name +
+                        ": the fitted transfer function matches the response "
+                        "only " +
+                        Num(sys->fit.fit_percent) +
+                        " %: other orders, another band or weighting, or a response "
+                        "that is not linear (drag in water)");
   const double coh = MedianCoherence(sys->welch);
   if (coh < 0.5)
     warnings->push_back(sys->name + ": median coherence " + Num(coh) +
