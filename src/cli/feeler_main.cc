@@ -15,6 +15,8 @@ int main(int argc, char** argv) {
       AddDecodeVerb(app),
       AddSimulateVerb(app),
       AddReconstructVerb(app),
+      AddIdentifyVerb(app),
+      AddExciteVerb(app),
   };
 
   try {

@@ -107,6 +107,13 @@ bool IdentifySystem(const std::vector<double>& u, const std::vector<double>& y,
   to.weighting = o.weighting;
   if (!FitTransferFunction(sys->welch, to, &sys->fit, error)) return false;
   for (const auto& w : sys->fit.warnings) warnings->push_back(sys->name + " fit: " + w);
+  if (!(sys->fit.fit_percent >= 50.0))
+    warnings->push_back(sys->name +
+                        ": the fitted transfer function matches the response "
+                        "only " +
+                        Num(sys->fit.fit_percent) +
+                        " %: other orders, another band or weighting, or a response "
+                        "that is not linear (drag in water)");
   const double coh = MedianCoherence(sys->welch);
   if (coh < 0.5)
     warnings->push_back(sys->name + ": median coherence " + Num(coh) +
@@ -152,6 +159,9 @@ std::string IdentifyResult::BriefReport() const {
         << Num(m.damping_ratio);
     s << "\n";
   }
+  if (rod_structural_ok)
+    s << "rod (damping-independent): ω_n " << Num(rod_structural.omega_n_rad_s)
+      << " rad/s, c " << Num(rod_structural.stiffness_Nm_rad) << " N·m/rad\n";
   s << "arx(" << arx.model.a.size() << "," << arx.model.b.size() << "," << arx.model.nk
     << "): fit train " << Num(arx.fit_train_percent) << " %, validation "
     << Num(arx.fit_validation_percent) << " %\n";
@@ -188,15 +198,32 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
       return Fail(error, p + "haptic stamps not strictly increasing at frame " +
                              std::to_string(k));
 
-  // Haptic frames from the first command on; θ* held at each frame.
-  const auto first = std::lower_bound(streams.stamp_ns.begin(), streams.stamp_ns.end(),
-                                      streams.cmd_stamp_ns.front());
+  // Haptic frames from the first command on (with trim_to_excitation, from the
+  // last command before θ* first changes); θ* held at each frame.
+  int64_t start_ns = streams.cmd_stamp_ns.front();
+  bool trimmed = false;
+  if (options.trim_to_excitation) {
+    const double ref0 = streams.theta_ref_rad.front();
+    for (size_t k = 1; k < streams.theta_ref_rad.size(); ++k)
+      if (streams.theta_ref_rad[k] != ref0) {
+        start_ns = streams.cmd_stamp_ns[k - 1];
+        trimmed = k > 1;
+        break;
+      }
+  }
+  const auto first =
+      std::lower_bound(streams.stamp_ns.begin(), streams.stamp_ns.end(), start_ns);
   const size_t i0 = static_cast<size_t>(first - streams.stamp_ns.begin());
   if (i0 >= n)
-    return Fail(error, p + "the command stream starts after the last haptic frame");
+    return Fail(error, p + (trimmed ? "θ* first changes after the last haptic frame"
+                                    : "the command stream starts after the last "
+                                      "haptic frame"));
   if (i0 > 0)
-    result->warnings.push_back(std::to_string(i0) +
-                               " haptic frames before the first command were dropped");
+    result->warnings.push_back(
+        std::to_string(i0) + " haptic frames (" +
+        Num(1e-9 * static_cast<double>(start_ns - streams.stamp_ns.front())) +
+        " s) before " + (trimmed ? "θ* starts to change" : "the first command") +
+        " were left out");
   const std::vector<int64_t> stamps(streams.stamp_ns.begin() + i0,
                                     streams.stamp_ns.end());
   const std::vector<double> theta(streams.theta_rad.begin() + i0,
@@ -297,6 +324,16 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
     result->warnings.push_back("rod not identified: " + e);
     result->rod.identified = false;
   }
+  // The damping-independent ω_n assumes one mode: only for a 2nd-order rod model.
+  if (result->rod.identified && options.rod_denominator_order == 2) {
+    RodFitOptions rf;
+    if (!result->rod.fit.modes.empty())
+      rf.initial_omega_n_rad_s = result->rod.fit.modes[0].natural_frequency_rad_s;
+    result->rod_structural_ok =
+        FitRodNaturalFrequency(result->rod.welch, rf, &result->rod_structural, &e);
+    if (!result->rod_structural_ok)
+      result->warnings.push_back("rod: no damping-independent ω_n: " + e);
+  }
 
   // ARX of the motor.
   if (!FitArx(u, th, grid.sample_time_s, options.arx, &result->arx, &e))
@@ -395,6 +432,19 @@ bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
         << "    \"numerator_order\": " << sys->fit.model.numerator_order() << ",\n"
         << "    \"denominator_order\": " << sys->fit.model.denominator_order() << ",\n"
         << "    \"poles\": " << ComplexList(sys->fit.poles, false) << ",\n";
+      if (sys == &r.rod && r.rod_structural_ok) {
+        const RodFitResult& rs = r.rod_structural;
+        double zmin = 0.0, zmax = 0.0;
+        if (!rs.damping.empty()) {
+          zmin = *std::min_element(rs.damping.begin(), rs.damping.end());
+          zmax = *std::max_element(rs.damping.begin(), rs.damping.end());
+        }
+        j << "    \"damping_independent\": {\"omega_n_rad_s\": " << Num(rs.omega_n_rad_s)
+          << ", \"stiffness_Nm_rad\": " << Num(rs.stiffness_Nm_rad)
+          << ", \"rms_residual\": " << Num(rs.rms_residual)
+          << ", \"num_points\": " << rs.num_points << ", \"damping_range\": ["
+          << Num(zmin) << ", " << Num(zmax) << "]},\n";
+      }
     }
     j << "    \"input\": " << JsonString(sys->input)
       << ",\n    \"output\": " << JsonString(sys->output) << "\n  },\n";
