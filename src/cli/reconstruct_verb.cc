@@ -26,7 +26,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   options.log_dir = args.log;
   options.output_dir = args.output;
   options.write_report = !args.no_report;
-  if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config, &error))
+  if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
+                               &error))
     return Fail(error);
   pipeline::ProgressBar bar("reconstruct");
   options.progress = [&bar](double f) { bar.Update(f); };
@@ -36,7 +37,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (!ok) return Fail(summary.error);
   std::cout << "reconstructed " << args.log << " -> " << args.output << "\n"
             << summary.BriefReport();
-  if (!summary.report_note.empty()) std::cerr << "feeler: " << summary.report_note << "\n";
+  if (!summary.report_note.empty())
+    std::cerr << "feeler: " << summary.report_note << "\n";
   return 0;
 }
 
@@ -45,10 +47,12 @@ int RunReconstruct(const ReconstructArgs& args) {
 Verb AddReconstructVerb(CLI::App& app) {
   auto args = std::make_shared<ReconstructArgs>();
   auto* cmd = app.add_subcommand(
-      "reconstruct", "Reconstruct the touched wall from a log: map, surface, OctoMap, report");
+      "reconstruct",
+      "Reconstruct the touched wall from a log: map, surface, OctoMap, report");
   cmd->add_option("LOG", args->log, "Log directory")->required();
   cmd->add_option("-o,--output", args->output, "Output directory")->required();
-  cmd->add_option("--config", args->config_path, "System config YAML (default: the log's)");
+  cmd->add_option("--config", args->config_path,
+                  "System config YAML (default: the log's)");
   cmd->add_option("--set", args->overrides, "Override a config key: key=value");
   cmd->add_flag("--no-report", args->no_report, "Skip report.html");
   return {cmd, [args] { return RunReconstruct(*args); }};

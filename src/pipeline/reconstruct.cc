@@ -59,13 +59,16 @@ std::string ReconstructSummary::BriefReport() const {
   s << "contacts " << contacts << " in " << taps << " taps";
   if (localise.counts.pose_unusable)
     s << "; " << localise.counts.pose_unusable << " frames without a pose";
-  s << "\n" << log_seconds << " s of log in " << processing_seconds << " s ("
-    << (processing_seconds > 0 ? log_seconds / processing_seconds : 0) << "x real time)\n";
+  s << "\n"
+    << log_seconds << " s of log in " << processing_seconds << " s ("
+    << (processing_seconds > 0 ? log_seconds / processing_seconds : 0)
+    << "x real time)\n";
   if (has_truth) {
     s << "accuracy against truth/:\n";
     s << "  " << contact_accuracy.BriefReport();
-    s << "  map: RMS " << map_accuracy.rms_m * 1e3 << " mm, p95 " << map_accuracy.p95_m * 1e3
-      << " mm, completeness " << map_accuracy.completeness * 100 << " %, free voxels inside the wall "
+    s << "  map: RMS " << map_accuracy.rms_m * 1e3 << " mm, p95 "
+      << map_accuracy.p95_m * 1e3 << " mm, completeness "
+      << map_accuracy.completeness * 100 << " %, free voxels inside the wall "
       << map_accuracy.free_inside_wall << "\n";
     s << "  trajectory RMS " << trajectory_error_rms_m * 1e3 << " mm\n";
   }
@@ -98,7 +101,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   if (summary->has_truth) {
     std::string error;
     if (contact::ReadTruthAntenna(truth_dir + "/antenna.csv", &truth, &error))
-      evaluator = std::make_unique<contact::ContactEvaluator>(truth, options.config.tip.radius_m);
+      evaluator =
+          std::make_unique<contact::ContactEvaluator>(truth, options.config.tip.radius_m);
     else
       summary->has_truth = false;
   }
@@ -110,9 +114,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   size_t truth_k = 0;
 
   mapping::WallMap map;
-  const int64_t offset_ns = static_cast<int64_t>(
-      std::llround((options.config.sensors.ft.latency_s + options.config.contact.time_offset_s) *
-                   1e9));
+  const int64_t offset_ns = static_cast<int64_t>(std::llround(
+      (options.config.sensors.ft.latency_s + options.config.contact.time_offset_s) *
+      1e9));
   LocaliseLogOptions lo;
   lo.log_dir = options.log_dir;
   lo.config = options.config;
@@ -128,18 +132,20 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     }
     std::fprintf(frames_csv.f, "%lld,%.6f,%.7g,%.7g,%.5g,%d,%d,%.6g\n",
                  static_cast<long long>(f.stamp_ns), f.theta, f.gamma, f.gamma_free,
-                 f.residual_sigma, f.in_contact ? 1 : 0, f.in_contact ? f.point.tap : -1, err);
+                 f.residual_sigma, f.in_contact ? 1 : 0, f.in_contact ? f.point.tap : -1,
+                 err);
     if (!f.pose_valid) return;
     // The trajectory at the frame's sampling instant (TUM: seconds, x y z qx qy qz qw).
     const int64_t t_ns = f.stamp_ns - offset_ns;
     const Eigen::Vector3d& p = f.pose.p_WB;
     const Eigen::Quaterniond& q = f.pose.q_WB;
-    std::fprintf(tum.f, "%.9f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t_ns * 1e-9, p.x(), p.y(),
-                 p.z(), q.x(), q.y(), q.z(), q.w());
+    std::fprintf(tum.f, "%.9f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t_ns * 1e-9, p.x(),
+                 p.y(), p.z(), q.x(), q.y(), q.z(), q.w());
     if (!truth_t.empty()) {
       while (truth_k + 1 < truth_t.size() && truth_t[truth_k + 1] <= t_ns) ++truth_k;
       if (truth_k + 1 < truth_t.size() && truth_t[truth_k] <= t_ns) {
-        const double s = double(t_ns - truth_t[truth_k]) / (truth_t[truth_k + 1] - truth_t[truth_k]);
+        const double s =
+            double(t_ns - truth_t[truth_k]) / (truth_t[truth_k + 1] - truth_t[truth_k]);
         const Eigen::Vector3d pt = (1 - s) * truth_p[truth_k] + s * truth_p[truth_k + 1];
         traj_ss += (p - pt).squaredNorm();
         ++traj_n;
@@ -149,10 +155,11 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     map.AddContact(f.point);
     ++summary->contacts;
     const Eigen::Matrix3d& c = f.point.cov_W;
-    std::fprintf(contacts_csv.f, "%lld,%.6f,%.6f,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d,%u\n",
+    std::fprintf(contacts_csv.f,
+                 "%lld,%.6f,%.6f,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d,%u\n",
                  static_cast<long long>(f.stamp_ns), f.point.p_W.x(), f.point.p_W.y(),
-                 f.point.p_W.z(), c(0, 0), c(0, 1), c(0, 2), c(1, 1), c(1, 2), c(2, 2), f.point.tap,
-                 f.point.flags);
+                 f.point.p_W.z(), c(0, 0), c(0, 1), c(0, 2), c(1, 1), c(1, 2), c(2, 2),
+                 f.point.tap, f.point.flags);
   };
   if (!LocaliseLog(lo, &summary->localise)) {
     summary->error = summary->localise.error;
@@ -170,10 +177,13 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     summary->contact_accuracy = evaluator->Result();
     summary->trajectory_error_rms_m = traj_n ? std::sqrt(traj_ss / traj_n) : NAN;
     mapping::MetricsOptions mo;
-    if (!mapping::EvaluateMap(map, truth_dir + "/wall.ply", mo, &summary->map_accuracy, &error))
+    if (!mapping::EvaluateMap(map, truth_dir + "/wall.ply", mo, &summary->map_accuracy,
+                              &error))
       summary->report_note += (summary->report_note.empty() ? "" : "; ") + error;
   }
   std::fflush(contacts_csv.f);
+  std::fflush(frames_csv.f);
+  std::fflush(tum.f);
   summary->processing_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
@@ -188,19 +198,22 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     js << (first ? "" : ", ") << "\"" << reason << "\": " << n;
     first = false;
   }
-  js << "}, \"rejected_total\": " << l.rejected << ", \"without_pose\": " << l.counts.pose_unusable
-     << "},\n";
+  js << "}, \"rejected_total\": " << l.rejected
+     << ", \"without_pose\": " << l.counts.pose_unusable << "},\n";
   js << "  \"mocap_rows\": " << l.mocap_rows << ",\n";
   js << "  \"contacts\": " << summary->contacts << ",\n  \"taps\": " << summary->taps
      << ",\n  \"shaft_taps\": " << l.counts.shaft_taps << ",\n";
   js << "  \"processing_seconds\": " << Json(summary->processing_seconds)
-     << ",\n  \"log_seconds\": " << Json(summary->log_seconds) << ",\n  \"realtime_factor\": "
-     << Json(summary->processing_seconds > 0 ? summary->log_seconds / summary->processing_seconds
-                                             : NAN);
+     << ",\n  \"log_seconds\": " << Json(summary->log_seconds)
+     << ",\n  \"realtime_factor\": "
+     << Json(summary->processing_seconds > 0
+                 ? summary->log_seconds / summary->processing_seconds
+                 : NAN);
   const mapping::MapSummary ms = map.Summary();
   js << ",\n  \"map\": {\"fused_points\": " << ms.fused_points
      << ", \"surface_triangles\": " << ms.surface_triangles
-     << ", \"occupied_leaves\": " << ms.occupied_leaves << ", \"free_leaves\": " << ms.free_leaves
+     << ", \"occupied_leaves\": " << ms.occupied_leaves
+     << ", \"free_leaves\": " << ms.free_leaves
      << ", \"octree_bytes\": " << ms.octree_bytes << "}";
   if (summary->has_truth) {
     const contact::ContactEvaluation& e = summary->contact_accuracy;
@@ -228,10 +241,12 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     const std::string script = std::string(FEELER_DATA_DIR) + "/../scripts/report.py";
     const char* python = "/usr/bin/python3";
     if (!fs::exists(script, ec) || !fs::exists(python, ec)) {
-      summary->report_note = "report.html not written: scripts/report.py or /usr/bin/python3 missing";
+      summary->report_note =
+          "report.html not written: scripts/report.py or /usr/bin/python3 missing";
     } else {
-      const std::string cmd = std::string(python) + " '" + script + "' '" + options.output_dir +
-                              "' '" + options.log_dir + "' > '" + out + "report.log' 2>&1";
+      const std::string cmd = std::string(python) + " '" + script + "' '" +
+                              options.output_dir + "' '" + options.log_dir + "' > '" +
+                              out + "report.log' 2>&1";
       if (std::system(cmd.c_str()) != 0)
         summary->report_note = "report.html not written: see " + out + "report.log";
     }

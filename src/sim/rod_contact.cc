@@ -271,7 +271,8 @@ bool RodContactModel::SolveTip(const RodBase& base, double psi_free,
   const Eigen::Vector2d n_A(ca * n_W.x() + sa * n_W.y(), -sa * n_W.x() + ca * n_W.y());
   const Eigen::Vector3d p_AT = statics_->TipPositionInA(psi);
   const double arm = p_AT.x() * n_A.y() - p_AT.y() * n_A.x();  // (p_AT × n_A)_z
-  if (std::abs(arm) > 0.2 * length_ && n_A.norm() > 0.5) out->force_A = out->gamma / arm * n_A;
+  if (std::abs(arm) > 0.2 * length_ && n_A.norm() > 0.5)
+    out->force_A = out->gamma / arm * n_A;
   return true;
 }
 

@@ -25,7 +25,7 @@ struct ReconstructOptions {
   std::string log_dir;
   std::string output_dir;
   config::SystemConfig config;
-  bool evaluate = true;     ///< Use truth/ if the log has it.
+  bool evaluate = true;      ///< Use truth/ if the log has it.
   bool write_report = true;  ///< report.html through scripts/report.py.
   std::function<void(double)> progress;
 };

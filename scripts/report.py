@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+"""report.html for a `feeler reconstruct` output directory.
+
+Usage: report.py OUTDIR [LOGDIR]
+Reads OUTDIR/summary.json, frames.csv, contacts.csv (and LOGDIR/truth/antenna.csv
+when present) and writes OUTDIR/report.html: a self-contained page (plots inlined
+as PNG) with the map against the true wall, the moment and motor angle over time
+with the detected taps, error histograms and the summary table.
+"""
+import base64
+import io
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def load_csv(path):
+    if not os.path.exists(path) or os.path.getsize(path) == 0:
+        return None
+    d = np.genfromtxt(path, delimiter=",", names=True)
+    return np.atleast_1d(d) if d.size else None
+
+
+def png(fig):
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def main():
+    out = sys.argv[1]
+    log = sys.argv[2] if len(sys.argv) > 2 else None
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    frames = load_csv(os.path.join(out, "frames.csv"))
+    contacts = load_csv(os.path.join(out, "contacts.csv"))
+    truth = load_csv(os.path.join(log, "truth", "antenna.csv")) if log else None
+    figures = []
+
+    # Map against the true wall, top view and wall-normal error over the wall.
+    if contacts is not None:
+        fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+        if truth is not None:
+            tc = truth[truth["contact"] == 1]
+            ax[0].plot(tc["cx"], tc["cy"], ".", ms=2, color="0.6", label="true contact points")
+        ax[0].plot(contacts["x"], contacts["y"], ".", ms=3, color="C0", label="estimated")
+        ax[0].set_xlabel("x (m)")
+        ax[0].set_ylabel("y (m)")
+        ax[0].set_title("top view")
+        ax[0].axis("equal")
+        ax[0].legend(loc="best", fontsize=8)
+        pts = np.c_[contacts["x"], contacts["y"], contacts["z"]]
+        centre = pts.mean(axis=0)
+        _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
+        along = (pts - centre) @ vt[0]
+        if frames is not None and "error_m" in frames.dtype.names:
+            err = frames["error_m"][frames["contact"] == 1]
+            err = err[: len(along)] if len(err) >= len(along) else np.r_[err, np.full(len(along) - len(err), np.nan)]
+        else:
+            err = np.full(len(along), np.nan)
+        sc = ax[1].scatter(along, contacts["z"], c=err * 1e3, s=6, cmap="viridis")
+        fig.colorbar(sc, ax=ax[1], label="contact error (mm)")
+        ax[1].set_xlabel("along the wall (m)")
+        ax[1].set_ylabel("z (m)")
+        ax[1].set_title("contacts over the wall, coloured by error against truth")
+        figures.append(("Map against the true wall", png(fig)))
+
+    # Γ and θ over time with the detected taps.
+    if frames is not None:
+        t = (frames["stamp_ns"] - frames["stamp_ns"][0]) * 1e-9
+        fig, ax = plt.subplots(2, 1, figsize=(12, 5), sharex=True)
+        ax[0].plot(t, frames["gamma"] * 1e3, lw=0.7, label="Γ measured")
+        ax[0].plot(t, frames["gamma_free"] * 1e3, lw=0.7, label="Γ free rod (model)")
+        c = frames["contact"] == 1
+        ax[0].plot(t[c], frames["gamma"][c] * 1e3, ".", ms=2, color="C3", label="in contact")
+        if truth is not None and len(truth) == len(frames):
+            ax[0].fill_between(t, 0, 1, where=truth["contact"] == 1, color="C2", alpha=0.15,
+                               transform=ax[0].get_xaxis_transform(), label="true contact")
+        ax[0].set_ylabel("Γ (mN·m)")
+        ax[0].legend(loc="upper right", fontsize=8)
+        ax[1].plot(t, frames["theta"], lw=0.7)
+        ax[1].plot(t[c], frames["theta"][c], ".", ms=2, color="C3")
+        ax[1].set_ylabel("θ (rad)")
+        ax[1].set_xlabel("time (s)")
+        figures.append(("Bending moment and motor angle, detected taps", png(fig)))
+
+        if "error_m" in frames.dtype.names:
+            err = frames["error_m"][np.isfinite(frames["error_m"])]
+            if err.size:
+                fig, ax = plt.subplots(figsize=(6, 3.5))
+                ax.hist(err * 1e3, bins=40)
+                ax.set_xlabel("contact-point error (mm)")
+                ax.set_ylabel("frames")
+                figures.append(("Contact-point error against truth", png(fig)))
+
+    rows = []
+
+    def flat(prefix, d):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                flat(prefix + k + ".", v)
+            else:
+                rows.append((prefix + k, v))
+
+    flat("", summary)
+    table = "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows)
+    body = "".join(f"<h2>{title}</h2><img src='data:image/png;base64,{data}'/>" for title, data in figures)
+    html = f"""<!doctype html><html><head><meta charset='utf-8'><title>feeler reconstruction</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}td{{padding:2px 10px}}
+tr:nth-child(even){{background:#eee}}img{{max-width:100%}}</style></head><body>
+<h1>feeler reconstruction</h1><p>log: {summary.get('log', '')}</p>
+<h2>Summary</h2><table>{table}</table>{body}</body></html>"""
+    with open(os.path.join(out, "report.html"), "w") as f:
+        f.write(html)
+
+
+if __name__ == "__main__":
+    main()
