@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 
 #include "feeler/model/rod.h"
 #include "feeler/model/rod_dynamics.h"
@@ -31,6 +32,8 @@ double WrapPi(double a) {
 constexpr double kThetaJerkDensity = 4.0e4;
 // Acceleration density of the free-rod filter's model error (rad²/s³).
 constexpr double kRodModelAccelDensity = 0.02;
+// Free samples beyond off_sigma in a row before the filter updates anyway.
+constexpr int kMaxSuspectRun = 8;
 
 }  // namespace
 
@@ -315,7 +318,13 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     s.release = true;
   }
 
-  if (!s.in_contact) {
+  // A free sample whose innovation is beyond off_sigma may be the start of a
+  // contact: it does not update the free rod, so that the filter does not
+  // follow the onset. A run of such samples that never reaches on_sigma is
+  // the model drifting, and updates again.
+  const bool suspect = !s.in_contact && std::abs(r) > options_.off_sigma * sigma;
+  suspect_run_ = suspect ? suspect_run_ + 1 : 0;
+  if (!s.in_contact && (!suspect || suspect_run_ > kMaxSuspectRun)) {
     // Measurement update of the free rod: z = c ψ.
     const Eigen::Vector2d K = f.P.col(0) * f.c / S;
     const double psi = f.rod.psi() + K[0] * r;

@@ -7,7 +7,7 @@ namespace feeler::contact {
 namespace {
 
 // Frames kept before an onset and after a release for the boundary test.
-constexpr size_t kBoundaryFrames = 4;
+constexpr size_t kBoundaryFrames = 6;
 // Longest tap held for refinement; longer contacts (holds) are emitted as
 // they are.
 constexpr size_t kMaxTapFrames = 20000;
@@ -173,11 +173,12 @@ void LogLocaliser::FinalizeTap(size_t end) {
         --first;
     }
     if (unload.ok()) {
-      // The detector holds a tap up to a frame past the release: the released
-      // rod has not reached the free rod's deflection yet. Trim the frames
-      // that leave the unloading line, then extend over those that follow it.
-      while (last > first + 1 && last > end - 2 && !agrees(window_[last - 1], unload))
-        --last;
+      // The detector may hold a tap a frame past the release (the released
+      // rod has not reached the free rod's deflection yet) or end it early.
+      // Trim the last frame if it leaves the unloading line, else extend over
+      // the frames that follow it. (Near the release the contact force tends
+      // to zero: these frames are ambiguous in Γ by nature.)
+      if (last > first + 1 && !agrees(window_[last - 1], unload)) --last;
       if (last == end)
         while (last < window_.size() && last - end < kBoundaryFrames &&
                agrees(window_[last], unload))

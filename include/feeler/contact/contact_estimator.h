@@ -135,7 +135,7 @@ class ContactEstimator {
   std::unique_ptr<Filters> filters_;
   ContactState state_;
   int taps_ = 0;
-  int run_ = 0;  // consecutive samples over the threshold, before a tap starts
+  int suspect_run_ = 0;  // free samples in a row beyond off_sigma
   double tap_sign_ = 0.0;
   Eigen::Vector3d tap_force_W_ = Eigen::Vector3d::Zero();
   double tap_force_info_ = 0.0;
