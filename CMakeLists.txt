@@ -36,6 +36,13 @@ foreach(lib rosbag_storage roscpp_serialization rostime console_bridge)
 endforeach()
 find_path(FEELER_ROSBAG_INCLUDE_DIR rosbag/bag.h REQUIRED)
 set(FEELER_ROSBAG_INCLUDE_DIRS ${FEELER_ROSBAG_INCLUDE_DIR})
+# rosbag/bag.h includes pluginlib (for encryption plugins), whose Debian
+# packages put their headers one folder deeper: /usr/include/<pkg>/<pkg>/.
+foreach(pkg pluginlib class_loader rcpputils rcutils ament_index_cpp)
+  find_path(FEELER_INCLUDE_${pkg} ${pkg} PATH_SUFFIXES ${pkg} REQUIRED NO_CACHE
+            NO_DEFAULT_PATH PATHS ${FEELER_ROSBAG_INCLUDE_DIR}/${pkg})
+  list(APPEND FEELER_ROSBAG_INCLUDE_DIRS ${FEELER_INCLUDE_${pkg}})
+endforeach()
 
 # ---------------------------------------------------------------- library
 # One library; every module is a folder of src/ (see README, "Layout"). Heavy

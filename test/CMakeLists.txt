@@ -13,3 +13,9 @@ add_test(NAME cli_decode
 add_test(NAME find_package_consumer
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})
+# The bag tests write bags with rosbag directly (bags a recorder would make).
+target_include_directories(feeler_tests SYSTEM PRIVATE ${FEELER_ROSBAG_INCLUDE_DIRS})
+target_link_libraries(feeler_tests PRIVATE ${FEELER_ROSBAG_LIBRARIES})
+add_test(NAME cli_bag
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bag_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})

@@ -1,5 +1,6 @@
 // `feeler simulate SCENARIO.yaml -o LOGDIR`: a log with ground truth.
 #include "feeler/config/system_config.h"
+#include "feeler/io/log_convert.h"
 #include "feeler/pipeline/progress.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
@@ -10,6 +11,7 @@ namespace {
 
 struct SimulateArgs {
   std::string scenario_path, output;
+  std::string bag;  ///< Also write the log as this bag (empty: no bag).
   int seed = -1;
   double duration = -1;
   std::vector<std::string> overrides;
@@ -38,6 +40,14 @@ int RunSimulate(const SimulateArgs& args) {
   std::cout << "simulated " << scenario.name << " (seed " << scenario.seed << ") -> "
             << args.output << "\n"
             << summary.BriefReport();
+  if (!args.bag.empty()) {
+    io::LogInfo info;
+    info.directory = args.output;
+    io::ConvertSummary bag_summary;
+    if (!io::WriteBag(info, args.bag, io::BagTopics(), &bag_summary, &error))
+      return Fail(error, kExitFailed);
+    std::cout << "bag " << args.bag << ": " << bag_summary.BriefReport();
+  }
   return 0;
 }
 
@@ -48,6 +58,11 @@ Verb AddSimulateVerb(CLI::App& app) {
   auto* cmd = app.add_subcommand("simulate", "Simulate a scenario into a log directory");
   cmd->add_option("SCENARIO", args->scenario_path, "Scenario YAML")->required();
   cmd->add_option("-o,--output", args->output, "Output log directory")->required();
+  cmd->add_option("--bag", args->bag,
+                  "Also write the log as a ROS 1 bag (default topics of LOG_FORMAT.md)")
+      ->check([](const std::string& s) {
+        return io::IsBagPath(s) ? std::string() : "must end in .bag: " + s;
+      });
   cmd->add_option("--seed", args->seed, "Random seed (overrides the scenario's)");
   cmd->add_option("--duration", args->duration, "Simulated seconds");
   cmd->add_option("--set", args->overrides,

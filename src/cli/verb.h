@@ -28,6 +28,7 @@ struct Verb {
 
 // Each Add*Verb adds its subcommand to `app`; the options it binds live in
 // state owned by the returned `run`.
+Verb AddConvertVerb(CLI::App& app);
 Verb AddDecodeVerb(CLI::App& app);
 Verb AddSimulateVerb(CLI::App& app);
 

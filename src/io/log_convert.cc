@@ -1,0 +1,264 @@
+#include "feeler/io/log_convert.h"
+
+#include <geometry_msgs/PoseStamped.h>
+#include <rosbag/bag.h>
+#include <sensor_msgs/Imu.h>
+#include <std_msgs/Float64.h>
+#include <std_msgs/Int32MultiArray.h>
+#include <std_msgs/String.h>
+
+#include <charconv>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+namespace feeler::io {
+namespace fs = std::filesystem;
+
+namespace {
+
+ros::Time RosTime(int64_t stamp_ns) {
+  ros::Time t;
+  t.fromNSec(static_cast<uint64_t>(stamp_ns));
+  return t;
+}
+
+// Appends the shortest text that parses back to exactly `v`.
+void AppendNumber(std::string* out, double v) {
+  char buf[32];
+  auto [p, ec] = std::to_chars(buf, buf + sizeof(buf), v);
+  out->append(buf, ec == std::errc() ? p - buf : 0);
+}
+void AppendNumber(std::string* out, int64_t v) {
+  char buf[24];
+  auto [p, ec] = std::to_chars(buf, buf + sizeof(buf), v);
+  out->append(buf, ec == std::errc() ? p - buf : 0);
+}
+
+class CsvFile {
+ public:
+  ~CsvFile() {
+    if (file_) std::fclose(file_);
+  }
+  bool Open(const std::string& path, const std::vector<std::string>& columns) {
+    path_ = path;
+    file_ = std::fopen(path.c_str(), "wb");
+    if (!file_) return false;
+    std::string header;
+    for (size_t i = 0; i < columns.size(); ++i) header += (i ? "," : "") + columns[i];
+    header += '\n';
+    return std::fwrite(header.data(), 1, header.size(), file_) == header.size();
+  }
+  bool is_open() const { return file_ != nullptr; }
+  bool Write(const std::string& line) {
+    return std::fwrite(line.data(), 1, line.size(), file_) == line.size();
+  }
+  bool Close() {
+    const bool ok = std::fclose(file_) == 0;
+    file_ = nullptr;
+    return ok;
+  }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::FILE* file_ = nullptr;
+  std::string path_;
+};
+
+}  // namespace
+
+int64_t ConvertSummary::total_written() const {
+  int64_t n = 0;
+  for (int64_t w : written) n += w;
+  return n;
+}
+
+std::string ConvertSummary::BriefReport() const {
+  std::ostringstream s;
+  s << "wrote";
+  for (int i = 0; i < kNumLogStreams; ++i)
+    s << " " << LogStreamName(static_cast<LogStreamId>(i)) << " " << written[i];
+  s << "\n";
+  if (rejections.total() > 0) {
+    s << "rejected " << rejections.total() << ":";
+    for (const auto& [reason, n] : rejections.by_reason()) s << " " << reason << " " << n;
+    s << "\n";
+    for (const std::string& e : rejections.examples()) s << "  " << e << "\n";
+  }
+  return s.str();
+}
+
+bool WriteBag(const LogInfo& log_dir, const std::string& bag_path,
+              const BagTopics& topics, ConvertSummary* summary, std::string* error) {
+  *summary = ConvertSummary();
+  if (!topics.IsValid(error)) return false;
+  std::unique_ptr<LogSource> source = OpenLog(log_dir.directory, topics, error);
+  if (!source) return false;
+  if (source->is_bag()) {
+    *error = log_dir.directory + ": expected a log directory, got a bag";
+    return false;
+  }
+  try {
+    rosbag::Bag bag(bag_path, rosbag::bagmode::Write);
+    bag.setCompression(rosbag::compression::Uncompressed);
+    LogEvent e;
+    std_msgs::String haptic;
+    std_msgs::Int32MultiArray cmd;
+    cmd.data.resize(2);
+    cmd.layout.data_offset = 0;
+    geometry_msgs::PoseStamped pose;
+    pose.header.frame_id = "world";
+    sensor_msgs::Imu imu;
+    imu.header.frame_id = "base_link";
+    imu.orientation_covariance[0] = -1;  // REP 145: no orientation estimate.
+    std_msgs::Float64 depth;
+    uint32_t pose_seq = 0, imu_seq = 0;
+    while (source->Next(&e)) {
+      const int s = static_cast<int>(e.stream);
+      if (e.stamp_ns < 1) {
+        ++summary->not_storable;
+        summary->rejections.Add("stamp_not_storable", LogStreamName(e.stream), 0, "",
+                                "stamp " + std::to_string(e.stamp_ns) +
+                                    " is before the first time a bag can hold (1 ns)");
+        continue;
+      }
+      const ros::Time t = RosTime(e.stamp_ns);
+      switch (e.stream) {
+        case LogStreamId::kHaptic:
+          haptic.data.assign(e.haptic.data.data(), e.haptic.data.size());
+          bag.write(topics.haptic, t, haptic);
+          break;
+        case LogStreamId::kMotorCmd:
+          cmd.data[0] = e.motor_cmd.ticks1;
+          cmd.data[1] = e.motor_cmd.ticks2;
+          bag.write(topics.motor_cmd, t, cmd);
+          break;
+        case LogStreamId::kMocap:
+          pose.header.seq = pose_seq++;
+          pose.header.stamp = t;
+          pose.pose.position.x = e.mocap.p_WM.x();
+          pose.pose.position.y = e.mocap.p_WM.y();
+          pose.pose.position.z = e.mocap.p_WM.z();
+          pose.pose.orientation.x = e.mocap.q_WM.x();
+          pose.pose.orientation.y = e.mocap.q_WM.y();
+          pose.pose.orientation.z = e.mocap.q_WM.z();
+          pose.pose.orientation.w = e.mocap.q_WM.w();
+          bag.write(topics.mocap, t, pose);
+          break;
+        case LogStreamId::kImu:
+          imu.header.seq = imu_seq++;
+          imu.header.stamp = t;
+          imu.angular_velocity.x = e.imu.w_B.x();
+          imu.angular_velocity.y = e.imu.w_B.y();
+          imu.angular_velocity.z = e.imu.w_B.z();
+          imu.linear_acceleration.x = e.imu.a_B.x();
+          imu.linear_acceleration.y = e.imu.a_B.y();
+          imu.linear_acceleration.z = e.imu.a_B.z();
+          bag.write(topics.imu, t, imu);
+          break;
+        case LogStreamId::kDepth:
+          depth.data = e.depth.depth_m;
+          bag.write(topics.depth, t, depth);
+          break;
+      }
+      ++summary->written[s];
+    }
+    bag.close();
+  } catch (const std::exception& ex) {
+    *error = bag_path + ": cannot write the bag: " + ex.what();
+    std::error_code ec;
+    fs::remove(bag_path, ec);
+    return false;
+  }
+  summary->rejections.Merge(source->rejections());
+  return true;
+}
+
+bool WriteLogDirectory(LogSource* source, const std::string& dir, ConvertSummary* summary,
+                       std::string* error) {
+  *summary = ConvertSummary();
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (!fs::is_directory(dir, ec)) {
+    *error = dir + ": cannot create the log directory";
+    return false;
+  }
+  LogInfo info = source->info();
+  info.directory = dir;
+  if (info.description.empty() && source->is_bag())
+    info.description = "converted from " + fs::path(source->path()).filename().string();
+  if (!WriteLogInfo(dir, info, error)) return false;
+  const bool mission = info.setup == "mission";
+
+  CsvFile files[kNumLogStreams];
+  const std::vector<std::string>* columns[] = {
+      &HapticStream::Columns(), &MotorCmdStream::Columns(), &MocapStream::Columns(),
+      &ImuStream::Columns(), &DepthStream::Columns()};
+  const char* names[] = {HapticStream::FileName(), MotorCmdStream::FileName(),
+                         MocapStream::FileName(), ImuStream::FileName(),
+                         DepthStream::FileName()};
+  // Files this conversion does not write must not survive from an earlier log.
+  for (const char* name : names) fs::remove(dir + "/" + name, ec);
+  auto open = [&](int i) {
+    if (files[i].is_open()) return true;
+    if (files[i].Open(dir + "/" + names[i], *columns[i])) return true;
+    *error = dir + "/" + names[i] + ": cannot write";
+    return false;
+  };
+  if (!open(0) || !open(1)) return false;
+  if (mission && (!open(2) || !open(3))) return false;
+
+  LogEvent e;
+  std::string line;
+  while (source->Next(&e)) {
+    const int s = static_cast<int>(e.stream);
+    if (!open(s)) return false;
+    line.clear();
+    AppendNumber(&line, e.stamp_ns);
+    auto add = [&line](double v) {
+      line += ',';
+      AppendNumber(&line, v);
+    };
+    switch (e.stream) {
+      case LogStreamId::kHaptic:
+        line += ',';
+        line.append(e.haptic.data.data(), e.haptic.data.size());
+        break;
+      case LogStreamId::kMotorCmd:
+        line += ',';
+        AppendNumber(&line, static_cast<int64_t>(e.motor_cmd.ticks1));
+        line += ',';
+        AppendNumber(&line, static_cast<int64_t>(e.motor_cmd.ticks2));
+        break;
+      case LogStreamId::kMocap:
+        for (int k = 0; k < 3; ++k) add(e.mocap.p_WM[k]);
+        add(e.mocap.q_WM.x());
+        add(e.mocap.q_WM.y());
+        add(e.mocap.q_WM.z());
+        add(e.mocap.q_WM.w());
+        break;
+      case LogStreamId::kImu:
+        for (int k = 0; k < 3; ++k) add(e.imu.w_B[k]);
+        for (int k = 0; k < 3; ++k) add(e.imu.a_B[k]);
+        break;
+      case LogStreamId::kDepth:
+        add(e.depth.depth_m);
+        break;
+    }
+    line += '\n';
+    if (!files[s].Write(line)) {
+      *error = files[s].path() + ": cannot write";
+      return false;
+    }
+    ++summary->written[s];
+  }
+  for (CsvFile& f : files)
+    if (f.is_open() && !f.Close()) {
+      *error = f.path() + ": cannot write";
+      return false;
+    }
+  summary->rejections.Merge(source->rejections());
+  return true;
+}
+
+}  // namespace feeler::io

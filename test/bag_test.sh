@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# ROS 1 bags as other tools make and read them: the Python rosbag package writes
+# a bag that `feeler convert` reads, and reads a bag that feeler writes.
+set -uo pipefail
+feeler=$1
+source_dir=$2
+py=/usr/bin/python3
+script=$source_dir/test/bag_interop.py
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+
+# Python writes a bag; feeler converts it to a directory; Python checks the rows.
+$py "$script" write-bag "$scratch/py.bag" || fail "python could not write a bag"
+"$feeler" convert "$scratch/py.bag" "$scratch/from_py" >"$scratch/log" 2>&1 ||
+  fail "convert py.bag exited $?: $(cat "$scratch/log")"
+grep -q "wrote haptic 500 motor_cmd 25 mocap 50 imu 100 depth 10" "$scratch/log" ||
+  fail "counts: $(cat "$scratch/log")"
+grep -q "rejected 2: bad_array_length 1 bad_message 1" "$scratch/log" ||
+  fail "rejections: $(cat "$scratch/log")"
+grep -q "py.bag:/bluerov2/imu:101: does not deserialise" "$scratch/log" || fail "location: $(cat "$scratch/log")"
+$py "$script" check-dir "$scratch/from_py" || exit 1
+
+# feeler writes a bag from a directory; Python checks topics, types, counts, values.
+$py "$script" write-dir "$scratch/dir" || fail "python could not write a log directory"
+"$feeler" convert "$scratch/dir" "$scratch/feeler.bag" >"$scratch/log" 2>&1 ||
+  fail "convert to a bag exited $?: $(cat "$scratch/log")"
+$py "$script" check-bag "$scratch/feeler.bag" || exit 1
+
+# A truncated bag: converted up to the cut, the damage reported.
+size=$(stat -c %s "$scratch/py.bag")
+head -c $((size / 2)) "$scratch/py.bag" >"$scratch/cut.bag"
+"$feeler" convert "$scratch/cut.bag" "$scratch/cut" >"$scratch/log" 2>&1 ||
+  fail "truncated bag exited $?: $(cat "$scratch/log")"
+grep -q "bag_truncated 1" "$scratch/log" || fail "truncation not reported: $(cat "$scratch/log")"
+
+# Missing or unreadable input: exit 2 with one line.
+for input in "$scratch/none.bag" "$scratch/none"; do
+  "$feeler" convert "$input" "$scratch/x.bag" 2>"$scratch/err" >/dev/null
+  rc=$?
+  [ $rc = 2 ] || fail "missing $input exit $rc"
+  [ "$(wc -l <"$scratch/err")" = 1 ] || fail "message: $(cat "$scratch/err")"
+done
+head -c 3000 /dev/urandom >"$scratch/random.bag"
+"$feeler" convert "$scratch/random.bag" "$scratch/r" 2>"$scratch/err" >/dev/null
+rc=$?
+[ $rc = 2 ] || fail "random bytes exit $rc: $(cat "$scratch/err")"
+[ "$(wc -l <"$scratch/err")" = 1 ] || fail "message: $(cat "$scratch/err")"
+"$feeler" convert "$scratch/dir" "$scratch/y.bag" --topic-imu bad 2>"$scratch/err" >/dev/null
+[ $? = 2 ] || fail "bad topic accepted"
+echo "bag: all checks passed"
