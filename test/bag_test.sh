@@ -34,6 +34,19 @@ head -c $((size / 2)) "$scratch/py.bag" >"$scratch/cut.bag"
   fail "truncated bag exited $?: $(cat "$scratch/log")"
 grep -q "bag_truncated 1" "$scratch/log" || fail "truncation not reported: $(cat "$scratch/log")"
 
+# simulate --bag: the bag holds the same log as the directory beside it.
+"$feeler" simulate "$source_dir/data/scenarios/pool_wall.yaml" --duration 3 -o "$scratch/sim" \
+  --bag "$scratch/sim/log.bag" >"$scratch/log" 2>&1 || fail "simulate --bag exited $?: $(cat "$scratch/log")"
+"$feeler" convert "$scratch/sim/log.bag" "$scratch/sim_back" >"$scratch/log" 2>&1 ||
+  fail "convert of the simulated bag exited $?: $(cat "$scratch/log")"
+cmp -s "$scratch/sim/haptic.csv" "$scratch/sim_back/haptic.csv" || fail "haptic.csv differs"
+for f in mocap imu; do
+  [ "$(wc -l <"$scratch/sim/$f.csv")" -ge 100 ] || fail "simulated $f.csv is short"
+  # Stamp 0 cannot be stored in a bag (counted as stamp_not_storable); all others are kept.
+  diff <(cut -d, -f1 "$scratch/sim/$f.csv" | grep -vx 0) <(cut -d, -f1 "$scratch/sim_back/$f.csv") \
+    >/dev/null || fail "$f stamps differ"
+done
+
 # Missing or unreadable input: exit 2 with one line.
 for input in "$scratch/none.bag" "$scratch/none"; do
   "$feeler" convert "$input" "$scratch/x.bag" 2>"$scratch/err" >/dev/null
