@@ -1,6 +1,7 @@
 """Bags between feeler and the Python rosbag package (python3-rosbag).
 
-Usage: bag_interop.py write-bag BAG | check-dir DIR | write-dir DIR | check-bag BAG DIR
+Usage: bag_interop.py write-bag BAG | check-dir DIR | write-dir DIR | check-bag BAG
+       bag_interop.py flip IN OUT SEED N   (copy IN with N random bytes replaced)
 Each check exits 1 with a message on the first difference.
 """
 import csv
@@ -141,7 +142,19 @@ def check_bag(path):
             fail("motor 2: %s" % (cmds[2][1].data,))
 
 
+def flip(src, dst, seed, n):
+    import random
+    b = bytearray(open(src, "rb").read())
+    r = random.Random(int(seed))
+    for _ in range(int(n)):
+        b[r.randrange(len(b))] = r.randrange(256)
+    open(dst, "wb").write(b)
+
+
 if __name__ == "__main__":
     cmd, arg = sys.argv[1], sys.argv[2]
+    if cmd == "flip":
+        flip(*sys.argv[2:6])
+        sys.exit(0)
     {"write-bag": write_bag, "check-dir": check_dir, "write-dir": write_dir,
      "check-bag": check_bag}[cmd](arg)

@@ -18,7 +18,7 @@ grep -q "wrote haptic 500 motor_cmd 25 mocap 50 imu 100 depth 10" "$scratch/log"
   fail "counts: $(cat "$scratch/log")"
 grep -q "rejected 2: bad_array_length 1 bad_message 1" "$scratch/log" ||
   fail "rejections: $(cat "$scratch/log")"
-grep -q "py.bag:/bluerov2/imu:101: does not deserialise" "$scratch/log" || fail "location: $(cat "$scratch/log")"
+grep -q "py.bag:/bluerov2/imu:101: length fields do not fit" "$scratch/log" || fail "location: $(cat "$scratch/log")"
 $py "$script" check-dir "$scratch/from_py" || exit 1
 
 # feeler writes a bag from a directory; Python checks topics, types, counts, values.
@@ -46,6 +46,19 @@ for f in mocap imu; do
   diff <(cut -d, -f1 "$scratch/sim/$f.csv" | grep -vx 0) <(cut -d, -f1 "$scratch/sim_back/$f.csv") \
     >/dev/null || fail "$f stamps differ"
 done
+
+# Random bytes replaced all over the simulated bag: never a crash; the damage is
+# reported (not always: a byte of a frame's text or of padding may change unseen).
+reported=0
+for seed in 1 2 3 4 5 6 7 8; do
+  $py "$script" flip "$scratch/sim/log.bag" "$scratch/flip.bag" $seed 20
+  "$feeler" convert "$scratch/flip.bag" "$scratch/flip_$seed" >"$scratch/log" 2>&1
+  rc=$?
+  [ $rc = 0 ] || [ $rc = 2 ] || fail "damaged bag (seed $seed) exit $rc: $(tail -3 "$scratch/log")"
+  grep -q "rejected" "$scratch/log" && reported=$((reported + 1))
+done
+[ $reported -ge 1 ] || fail "damage never reported"
+
 
 # Missing or unreadable input: exit 2 with one line.
 for input in "$scratch/none.bag" "$scratch/none"; do

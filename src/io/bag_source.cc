@@ -11,12 +11,14 @@
 #include <std_msgs/Int32MultiArray.h>
 #include <std_msgs/String.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <map>
 #include <queue>
+#include <set>
 #include <vector>
 
 namespace feeler::io::internal {
@@ -33,6 +35,7 @@ constexpr uint8_t kOpConnection = 0x07;
 // Bound of the reorder buffer (events), for header stamps far ahead of the
 // record time: past it the oldest event is returned anyway.
 constexpr size_t kMaxPending = size_t{1} << 20;
+constexpr int64_t kMaxWatermarkStepNs = kBagReorderWindowNs;
 
 template <typename M>
 std::string DataType() {
@@ -134,6 +137,7 @@ class BagScanner {
           continue;
         }
         chunk_.resize(data_len);
+        chunk_offset_ = offset_;
         const size_t n = Read(chunk_.data(), data_len);
         chunk_.resize(n);
         chunk_pos_ = 0;
@@ -183,38 +187,76 @@ class BagScanner {
     return false;
   }
 
+  // A complete, plausible record at `start` of the chunk: its header parses,
+  // a message has a time and a known connection, a connection record parses.
+  bool RecordAt(size_t start, size_t* data_at, uint32_t* data_len, uint8_t* op) {
+    const size_t n = chunk_.size();
+    uint32_t header_len = 0;
+    if (n - start < 8) return false;
+    std::memcpy(&header_len, &chunk_[start], 4);
+    if (header_len > kMaxHeaderBytes || header_len > n - start - 8) return false;
+    std::memcpy(data_len, &chunk_[start + 4 + header_len], 4);
+    *data_at = start + 8 + header_len;
+    if (*data_len > n - *data_at) return false;
+    uint32_t conn = 0;
+    if (!ParseFields(&chunk_[start + 4], header_len, &fields_) ||
+        !FieldAs(fields_, "op", op) || !FieldAs(fields_, "conn", &conn))
+      return false;
+    if (*op == kOpMessageData) {
+      uint64_t time = 0;
+      return FieldAs(fields_, "time", &time) && connections_.count(conn);
+    }
+    if (*op == kOpConnection) {
+      Fields conn_fields;
+      return ParseFields(&chunk_[*data_at], *data_len, &conn_fields) &&
+             conn_fields.count("type");
+    }
+    return false;
+  }
+
+  // The first offset after `from` where a plausible record starts (n if none).
+  size_t Resync(size_t from) {
+    const size_t n = chunk_.size();
+    size_t data_at;
+    uint32_t data_len;
+    uint8_t op;
+    for (size_t h = from; h + 4 <= n; ++h) {
+      if (std::memcmp(&chunk_[h], "op=", 3) != 0) continue;
+      const size_t lo = h > from + 72 ? h - 72 : from;
+      for (size_t s = lo; s + 8 <= h; ++s) {
+        const Fields saved = fields_;
+        if (RecordAt(s, &data_at, &data_len, &op)) {
+          fields_ = saved;
+          return s;
+        }
+      }
+    }
+    return n;
+  }
+
   bool NextInChunk(RawMessage* msg) {
     const size_t n = chunk_.size();
     while (chunk_pos_ < n) {
-      const size_t start = chunk_pos_;
-      uint32_t header_len = 0, data_len = 0;
-      if (n - start < 4) break;
-      std::memcpy(&header_len, &chunk_[start], 4);
-      if (header_len > n - start - 4 || n - start - 4 - header_len < 4) break;
-      const uint8_t* header = &chunk_[start + 4];
-      std::memcpy(&data_len, header + header_len, 4);
-      const size_t data_at = start + 8 + header_len;
-      if (data_len > n - data_at) break;
-      chunk_pos_ = data_at + data_len;
+      size_t data_at = 0;
+      uint32_t data_len = 0;
       uint8_t op = 0;
-      if (!ParseFields(header, header_len, &fields_) || !FieldAs(fields_, "op", &op)) {
-        chunk_pos_ = n;
-        Stop(offset_ - static_cast<int64_t>(n - start), false);
-        break;
+      if (!RecordAt(chunk_pos_, &data_at, &data_len, &op)) {
+        const size_t bad = chunk_pos_;
+        const int64_t bad_at = chunk_offset_ + static_cast<int64_t>(bad);
+        chunk_pos_ = Resync(bad + 1);
+        if (chunk_pos_ >= n && chunk_cut_) break;  // The cut: counted as truncation.
+        damage_.push_back(
+            "unreadable bytes " + std::to_string(bad_at) + "-" +
+            std::to_string(chunk_offset_ + static_cast<int64_t>(chunk_pos_)) +
+            " inside a chunk skipped");
+        continue;
       }
+      chunk_pos_ = data_at + data_len;
       if (op == kOpConnection) AddConnection(fields_, &chunk_[data_at], data_len);
       if (op == kOpMessageData && MessageFrom(fields_, &chunk_[data_at], data_len, msg))
         return true;
     }
-    // End of this chunk's readable bytes.
-    if (!truncated_ && !corrupt_) {
-      if (chunk_cut_) {
-        truncated_ = true;  // cut_at_ is the chunk's start.
-      } else if (chunk_pos_ < n) {
-        corrupt_ = true;  // Garbage inside a complete chunk: go on after it.
-        cut_at_ = offset_ - static_cast<int64_t>(n - chunk_pos_);
-      }
-    }
+    if (chunk_cut_ && !truncated_ && !corrupt_) truncated_ = true;  // cut_at_: the chunk.
     if (chunk_cut_) stopped_ = true;
     chunk_.clear();
     chunk_pos_ = 0;
@@ -222,6 +264,11 @@ class BagScanner {
     return false;
   }
 
+ public:
+  /// Damage found inside chunks since the last call (skipped byte ranges).
+  std::vector<std::string> TakeDamage() { return std::move(damage_); }
+
+ private:
   void AddConnection(const Fields& header, const uint8_t* data, uint32_t size) {
     uint32_t id = 0;
     if (!FieldAs(header, "conn", &id)) return;
@@ -255,13 +302,237 @@ class BagScanner {
   int64_t file_size_ = 0, offset_ = 0;
   std::vector<uint8_t> header_, data_, chunk_;
   size_t chunk_pos_ = 0;
+  int64_t chunk_offset_ = 0;  ///< File offset of chunk_[0].
   bool chunk_cut_ = false;
+  std::vector<std::string> damage_;
   Fields fields_;
   std::map<uint32_t, Connection> connections_;
   bool stopped_ = false, truncated_ = false, corrupt_ = false;
   int64_t cut_at_ = 0;
   int64_t compressed_chunks_ = 0;
 };
+
+// Checks the whole structure of a bag before rosbag reads it (rosbag trusts
+// lengths and offsets, and corrupted ones make it read out of bounds): every
+// record fits the file, chunks hold only complete connection and message
+// records, index entries point at message records of their chunk, chunk infos
+// at chunks, and the bag header at the index. False with the first problem
+// and its byte offset. Compressed chunks are checked only from outside.
+class BagValidator {
+ public:
+  bool Check(const std::string& path, std::string* problem, int64_t* at) {
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return Fail("cannot open", 0, problem, at);
+    const bool ok = Run(f, problem, at);
+    std::fclose(f);
+    return ok;
+  }
+
+ private:
+  static bool Fail(const std::string& why, int64_t where, std::string* problem,
+                   int64_t* at) {
+    *problem = why;
+    *at = where;
+    return false;
+  }
+
+  bool Run(std::FILE* f, std::string* problem, int64_t* at) {
+    std::error_code ec;
+    int64_t offset = kBagMagicLen;
+    if (std::fseek(f, kBagMagicLen, SEEK_SET) != 0)
+      return Fail("short file", 0, problem, at);
+    std::vector<uint8_t> header, data;
+    Fields fields;
+    uint64_t index_pos = 0;
+    uint32_t conn_count = 0, chunk_count = 0, index_conns = 0, index_chunks = 0;
+    bool have_bag_header = false, in_index = false, last_chunk_checked = false;
+    std::set<uint32_t> connections;
+    std::set<uint64_t> chunk_positions;
+    std::vector<uint32_t> message_offsets;  // Of the last chunk, sorted.
+    fseeko(f, 0, SEEK_END);
+    const int64_t size = ftello(f);
+    fseeko(f, offset, SEEK_SET);
+    while (offset < size) {
+      const int64_t start = offset;
+      if (have_bag_header && static_cast<uint64_t>(start) == index_pos) in_index = true;
+      uint32_t header_len = 0, data_len = 0;
+      if (size - offset < 8 || std::fread(&header_len, 4, 1, f) != 1 ||
+          header_len > kMaxHeaderBytes || header_len > size - offset - 8)
+        return Fail("record header does not fit the file", start, problem, at);
+      header.resize(header_len);
+      if (std::fread(header.data(), 1, header_len, f) != header_len ||
+          std::fread(&data_len, 4, 1, f) != 1 ||
+          data_len > size - offset - 8 - header_len)
+        return Fail("record data does not fit the file", start, problem, at);
+      offset += 8 + int64_t{header_len} + data_len;
+      uint8_t op = 0;
+      if (!ParseFields(header.data(), header_len, &fields) || !FieldAs(fields, "op", &op))
+        return Fail("record header unreadable", start, problem, at);
+      const bool read_data = op != kOpChunk || fields["compression"] == "none";
+      if (read_data) {
+        data.resize(data_len);
+        if (std::fread(data.data(), 1, data_len, f) != data_len)
+          return Fail("read error", start, problem, at);
+      } else if (fseeko(f, data_len, SEEK_CUR) != 0) {
+        return Fail("read error", start, problem, at);
+      }
+      switch (op) {
+        case 0x03:
+          if (have_bag_header || !FieldAs(fields, "index_pos", &index_pos) ||
+              !FieldAs(fields, "conn_count", &conn_count) ||
+              !FieldAs(fields, "chunk_count", &chunk_count) || index_pos == 0 ||
+              index_pos >= static_cast<uint64_t>(size))
+            return Fail("bag header without a valid index position", start, problem, at);
+          have_bag_header = true;
+          break;
+        case kOpChunk: {
+          uint32_t chunk_size = 0;
+          if (!have_bag_header || in_index || !FieldAs(fields, "size", &chunk_size))
+            return Fail("chunk record misplaced or without size", start, problem, at);
+          chunk_positions.insert(static_cast<uint64_t>(start));
+          message_offsets.clear();
+          last_chunk_checked = read_data;
+          if (!read_data) break;
+          if (chunk_size != data_len)
+            return Fail("uncompressed chunk size differs from its data", start, problem,
+                        at);
+          size_t i = 0;
+          while (i < data_len) {
+            uint32_t hl = 0, dl = 0;
+            if (data_len - i < 4)
+              return Fail("chunk ends inside a record", start, problem, at);
+            std::memcpy(&hl, &data[i], 4);
+            if (hl > data_len - i - 4 || data_len - i - 4 - hl < 4)
+              return Fail("chunk record header does not fit", start, problem, at);
+            std::memcpy(&dl, &data[i + 4 + hl], 4);
+            if (dl > data_len - i - 8 - hl)
+              return Fail("chunk record data does not fit", start, problem, at);
+            Fields inner;
+            uint8_t inner_op = 0;
+            uint32_t conn = 0;
+            if (!ParseFields(&data[i + 4], hl, &inner) ||
+                !FieldAs(inner, "op", &inner_op) || !FieldAs(inner, "conn", &conn))
+              return Fail("chunk record header unreadable", start, problem, at);
+            if (inner_op == kOpConnection) {
+              Fields conn_fields;
+              if (!ParseFields(&data[i + 8 + hl], dl, &conn_fields) ||
+                  !conn_fields.count("type") || !conn_fields.count("md5sum"))
+                return Fail("connection record unreadable", start, problem, at);
+              connections.insert(conn);
+            } else if (inner_op == kOpMessageData) {
+              uint64_t time = 0;
+              if (!FieldAs(inner, "time", &time) || !connections.count(conn))
+                return Fail("message record without time or connection", start, problem,
+                            at);
+              message_offsets.push_back(static_cast<uint32_t>(i));
+            } else {
+              return Fail("unexpected record inside a chunk", start, problem, at);
+            }
+            i += 8 + hl + dl;
+          }
+          break;
+        }
+        case 0x04: {
+          uint32_t ver = 0, conn = 0, count = 0;
+          if (!FieldAs(fields, "ver", &ver) || ver != 1 ||
+              !FieldAs(fields, "conn", &conn) || !FieldAs(fields, "count", &count) ||
+              uint64_t{count} * 12 != data_len)
+            return Fail("index record unreadable", start, problem, at);
+          if (!last_chunk_checked) break;
+          for (uint32_t k = 0; k < count; ++k) {
+            uint32_t entry_offset;
+            std::memcpy(&entry_offset, &data[k * 12 + 8], 4);
+            if (!std::binary_search(message_offsets.begin(), message_offsets.end(),
+                                    entry_offset))
+              return Fail("index entry points at no message", start, problem, at);
+          }
+          break;
+        }
+        case 0x06: {
+          uint32_t ver = 0, count = 0;
+          uint64_t chunk_pos = 0;
+          if (!in_index || !FieldAs(fields, "ver", &ver) || ver != 1 ||
+              !FieldAs(fields, "chunk_pos", &chunk_pos) ||
+              !FieldAs(fields, "count", &count) || uint64_t{count} * 8 != data_len ||
+              !chunk_positions.count(chunk_pos))
+            return Fail("chunk info record unreadable", start, problem, at);
+          ++index_chunks;
+          break;
+        }
+        case kOpConnection: {
+          uint32_t conn = 0;
+          Fields conn_fields;
+          if (!FieldAs(fields, "conn", &conn) || !fields.count("topic") ||
+              !ParseFields(data.data(), data_len, &conn_fields) ||
+              !conn_fields.count("type"))
+            return Fail("connection record unreadable", start, problem, at);
+          if (in_index) ++index_conns;
+          break;
+        }
+        default:
+          return Fail("unknown record op " + std::to_string(op), start, problem, at);
+      }
+    }
+    if (!in_index)
+      return Fail("index position is not a record", int64_t(index_pos), problem, at);
+    if (index_conns != conn_count || index_chunks != chunk_count)
+      return Fail("index counts differ from the bag header", int64_t(index_pos), problem,
+                  at);
+    (void)ec;
+    return true;
+  }
+};
+
+// Checks that the length fields inside a serialised message fit the message,
+// so that deserialising cannot allocate more than the message holds.
+class LayoutCheck {
+ public:
+  LayoutCheck(const uint8_t* p, size_t n) : p_(p), n_(n) {}
+  bool Skip(size_t k) {
+    if (k > n_ - i_) return false;
+    i_ += k;
+    return true;
+  }
+  bool U32(uint32_t* v) {
+    if (n_ - i_ < 4) return false;
+    std::memcpy(v, p_ + i_, 4);
+    i_ += 4;
+    return true;
+  }
+  bool String() {
+    uint32_t len = 0;
+    return U32(&len) && Skip(len);
+  }
+  bool Header() { return Skip(12) && String(); }
+  bool Done() const { return i_ == n_; }
+
+ private:
+  const uint8_t* p_;
+  size_t n_, i_ = 0;
+};
+
+bool LayoutFits(LogStreamId stream, const uint8_t* p, size_t n) {
+  LayoutCheck c(p, n);
+  switch (stream) {
+    case LogStreamId::kHaptic:
+      return c.String() && c.Done();
+    case LogStreamId::kMotorCmd: {
+      uint32_t dims = 0, values = 0;
+      if (!c.U32(&dims)) return false;
+      for (uint32_t i = 0; i < dims; ++i)
+        if (!c.String() || !c.Skip(8)) return false;
+      return c.Skip(4) && c.U32(&values) && values <= n / 4 &&
+             c.Skip(4 * size_t{values}) && c.Done();
+    }
+    case LogStreamId::kMocap:
+      return c.Header() && c.Skip(56) && c.Done();
+    case LogStreamId::kImu:
+      return c.Header() && c.Skip(32 + 72 + 24 + 72 + 24 + 72) && c.Done();
+    case LogStreamId::kDepth:
+      return c.Skip(8) && c.Done();
+  }
+  return false;
+}
 
 struct Pending {
   LogEvent event;
@@ -299,6 +570,11 @@ class BagSource final : public LogSource {
       *error = path() + ": not a ROS bag (file too short)";
       return false;
     }
+    int64_t bad_at = 0;
+    if (!BagValidator().Check(path(), &open_error_, &bad_at)) {
+      open_error_ += " at byte " + std::to_string(bad_at);
+      return OpenScanner(error);
+    }
     try {
       bag_.open(path(), rosbag::bagmode::Read);
       view_ = std::make_unique<rosbag::View>(bag_);
@@ -314,6 +590,10 @@ class BagSource final : public LogSource {
       } catch (const std::exception&) {
       }
     }
+    return OpenScanner(error);
+  }
+
+  bool OpenScanner(std::string* error) {
     scanner_ = std::make_unique<BagScanner>();
     return scanner_->Open(path(), error);
   }
@@ -395,7 +675,10 @@ class BagSource final : public LogSource {
       }
       return;
     }
-    if (scanner_->Next(&raw)) {
+    const bool got = scanner_->Next(&raw);
+    for (const std::string& d : scanner_->TakeDamage())
+      rejections_.Add("bag_corrupt", name_, 0, "", d);
+    if (got) {
       Consume(raw);
       return;
     }
@@ -411,7 +694,7 @@ class BagSource final : public LogSource {
                       "unreadable record header" + at + "; stopped there");
     else
       rejections_.Add("bag_unindexed", name_, 0, "",
-                      "no index (" + open_error_ + "); all records were scanned");
+                      "index not usable (" + open_error_ + "); all records were scanned");
     if (scanner_->compressed_chunks() > 0)
       rejections_.Add("bag_compressed_unindexed", name_, 0, "",
                       std::to_string(scanner_->compressed_chunks()) +
@@ -420,6 +703,12 @@ class BagSource final : public LogSource {
 
   template <typename M>
   bool Deserialize(const RawMessage& raw, int s, int64_t index, M* msg) {
+    if (!LayoutFits(static_cast<LogStreamId>(s), raw.data, raw.size)) {
+      rejections_.Add("bad_message", Where(s), index, "",
+                      "length fields do not fit the message's " +
+                          std::to_string(raw.size) + " bytes");
+      return false;
+    }
     try {
       ros::serialization::IStream is(raw.data, raw.size);
       ros::serialization::deserialize(is, *msg);
@@ -448,7 +737,13 @@ class BagSource final : public LogSource {
   }
 
   void Consume(const RawMessage& raw) {
-    watermark_ns_ = std::max(watermark_ns_, raw.record_ns);
+    // A record time far ahead (a corrupted field) moves the watermark by at
+    // most kMaxWatermarkStepNs, so it cannot push every later message out.
+    if (raw.record_ns > watermark_ns_)
+      watermark_ns_ = have_watermark_
+                          ? std::min(raw.record_ns, watermark_ns_ + kMaxWatermarkStepNs)
+                          : raw.record_ns;
+    have_watermark_ = true;
     auto it = topic_stream_.find(*raw.topic);
     if (it == topic_stream_.end()) return;  // Another topic: not part of the log.
     const int s = it->second;
@@ -580,6 +875,7 @@ class BagSource final : public LogSource {
   Pending current_;
   int64_t seq_ = 0;
   int64_t watermark_ns_ = 0;
+  bool have_watermark_ = false;
   bool input_done_ = false;
   bool has_emitted_[kNumLogStreams] = {};
   int64_t last_emitted_ns_[kNumLogStreams] = {};

@@ -404,6 +404,28 @@ TEST(BagSource, TruncatedBagIsReadUpToTheCutAndTheDamageCounted) {
   EXPECT_EQ(rej2.count("bag_truncated"), 1);
 }
 
+TEST(BagSource, GarbageInsideAChunkIsSkippedAndTheRestRead) {
+  TempDir d;
+  const int n = 2000;
+  WriteLongBag(d / "g.bag", n, 0);
+  // Overwrite 200 bytes at 40 % of the file (inside the one chunk).
+  std::fstream f(d / "g.bag", std::ios::in | std::ios::out | std::ios::binary);
+  f.seekp(static_cast<std::streamoff>(fs::file_size(d / "g.bag") * 2 / 5));
+  f << std::string(200, '\x5a');
+  f.close();
+  RejectionLog rej;
+  const auto events = ReadAll(d / "g.bag", &rej);
+  int64_t frames = 0;
+  for (const auto& e : events) frames += e.e.stream == LogStreamId::kHaptic;
+  // A frame's record is about 60 bytes: the 200 bytes destroy 4 or 5 records
+  // (and a pose or none); the rest of the chunk is found again and read.
+  EXPECT_GE(frames, n - 8);
+  EXPECT_LT(frames, n);
+  EXPECT_EQ(rej.count("bag_corrupt"), 1);
+  EXPECT_EQ(rej.count("bag_unindexed"), 1);  // The index no longer matches: scanned.
+  EXPECT_EQ(rej.count("stamp_out_of_order"), 0);
+}
+
 TEST(BagSource, NotABagIsAnErrorAndGarbageAfterTheMagicIsCounted) {
   TempDir d;
   d.Write("junk.bag", std::string(5000, 'x'));

@@ -17,10 +17,17 @@
 // (`wrong_message_type`), that do not deserialise (`bad_message`), or with bad
 // content (`bad_array_length`, `bad_number`, `bad_quaternion`, `bad_frame_text`)
 // are counted with the topic and the message's 1-based index on that topic (in
-// record-time order, as rosbag lists them) and skipped. A bag without a readable index (a
-// recording cut short, a file truncated) is scanned record by record: everything readable
-// is returned and the damage is counted once as `bag_truncated` (the file ends inside a
-// record) or `bag_unindexed` (complete records but no index), with the byte offset.
+// record-time order, as rosbag lists them) and skipped.
+//
+// Damage. A bag without a readable index (a recording cut short, a truncated
+// file) or whose structure does not check out (record lengths, chunk contents,
+// index entries: rosbag itself trusts them) is scanned record by record
+// instead: everything readable is returned, unreadable byte ranges inside
+// chunks are skipped (each counted as `bag_corrupt`; reading resumes at the
+// next valid record), and the scan is counted once as `bag_truncated` (the file
+// ends inside a record) or `bag_unindexed` (the index was not used), with the
+// byte offset. A scan reads in file order (the record-time order of a
+// recording); only uncompressed chunks can be scanned.
 // Memory: rosbag holds the bag's index (about 40 bytes per message).
 //
 // A bag holds no log.yaml. Rule: if the bag's folder has a `log.yaml`, it is
