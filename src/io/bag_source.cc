@@ -337,7 +337,6 @@ class BagValidator {
   }
 
   bool Run(std::FILE* f, std::string* problem, int64_t* at) {
-    std::error_code ec;
     int64_t offset = kBagMagicLen;
     if (std::fseek(f, kBagMagicLen, SEEK_SET) != 0)
       return Fail("short file", 0, problem, at);
@@ -478,7 +477,6 @@ class BagValidator {
     if (index_conns != conn_count || index_chunks != chunk_count)
       return Fail("index counts differ from the bag header", int64_t(index_pos), problem,
                   at);
-    (void)ec;
     return true;
   }
 };
