@@ -23,3 +23,9 @@ target_include_directories(feeler_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${OCT
 target_compile_definitions(feeler_tests PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(feeler_tests PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBRARIES}
                       ${OCTOMAP_LIBRARIES})
+# The bag tests write bags with rosbag directly (bags a recorder would make).
+target_include_directories(feeler_tests SYSTEM PRIVATE ${FEELER_ROSBAG_INCLUDE_DIRS})
+target_link_libraries(feeler_tests PRIVATE ${FEELER_ROSBAG_LIBRARIES})
+add_test(NAME cli_bag
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bag_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})
