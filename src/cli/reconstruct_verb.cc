@@ -1,5 +1,6 @@
 // `feeler reconstruct LOG -o OUTDIR`: the main offline job.
 #include "feeler/io/log_directory.h"
+#include "feeler/io/log_source.h"
 #include "feeler/pipeline/decode_log.h"
 #include "feeler/pipeline/progress.h"
 #include "feeler/pipeline/reconstruct.h"
@@ -17,7 +18,12 @@ struct ReconstructArgs {
 int RunReconstruct(const ReconstructArgs& args) {
   io::LogInfo info;
   std::string error;
-  if (!io::ReadLogInfo(args.log, &info, &error)) {
+  if (io::IsBagPath(args.log)) {
+    // A bag's log.yaml, if any, lies beside it (io::OpenLog).
+    std::unique_ptr<io::LogSource> source = io::OpenLog(args.log, io::BagTopics(), &error);
+    if (!source) return Fail(error);
+    info = source->info();
+  } else if (!io::ReadLogInfo(args.log, &info, &error)) {
     if (error.find("log.yaml: missing") == std::string::npos) return Fail(error);
     std::cerr << "feeler: warning: " << error << "; using the default config\n";
     info.directory = args.log;
@@ -49,7 +55,7 @@ Verb AddReconstructVerb(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "reconstruct",
       "Reconstruct the touched wall from a log: map, surface, OctoMap, report");
-  cmd->add_option("LOG", args->log, "Log directory")->required();
+  cmd->add_option("LOG", args->log, "Log directory or ROS 1 bag (.bag)")->required();
   cmd->add_option("-o,--output", args->output, "Output directory")->required();
   cmd->add_option("--config", args->config_path,
                   "System config YAML (default: the log's)");

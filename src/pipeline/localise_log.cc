@@ -1,33 +1,24 @@
 #include "feeler/pipeline/localise_log.h"
 
 #include <chrono>
-#include <filesystem>
 
-#include "feeler/io/log_directory.h"
+#include "feeler/io/log_source.h"
 #include "feeler/sensors/haptic_decoder.h"
 
 namespace feeler::pipeline {
 
 bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary) {
-  namespace fs = std::filesystem;
   *summary = LocaliseLogSummary();
   const auto t0 = std::chrono::steady_clock::now();
-  std::error_code ec;
-  if (!fs::is_directory(options.log_dir, ec)) {
-    summary->error = options.log_dir + ": no such log directory";
-    return false;
-  }
-  io::LogInfo info;
-  info.directory = options.log_dir;
-  io::HapticStream haptic;
-  io::MocapStream mocap;
-  if (!haptic.Open(info, &summary->error)) return false;
-  if (!mocap.Open(info, &summary->error)) return false;
+  std::unique_ptr<io::LogSource> source =
+      io::OpenLog(options.log_dir, options.topics, &summary->error);
+  if (!source) return false;
   sensors::HapticDecoder::Options dopt =
       sensors::HapticDecoder::Options::FromConfig(options.config);
   if (!dopt.IsValid(&summary->error)) return false;
   sensors::HapticDecoder decoder(dopt);
   contact::LogLocaliser localiser(options.config, options.on_frame);
+  const std::string haptic_name = source->is_bag() ? options.topics.haptic : "haptic.csv";
 
   int64_t first_stamp = 0, last_stamp = 0;
   bool any = false;
@@ -41,52 +32,51 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
       localiser.PushHaptic(s);
     }
   };
-  io::HapticRow hrow;
-  io::MocapRow mrow;
-  io::RejectionLog haptic_rejections, mocap_rejections;
-  bool have_h = haptic.Next(&hrow, &haptic_rejections);
-  bool have_m = mocap.Next(&mrow, &mocap_rejections);
-  int64_t rows = 0;
+  io::RejectionLog frame_rejections;
   const sensors::FrameLimits& limits = dopt.limits;
-  while (have_h || have_m) {
-    if (have_m && (!have_h || mrow.stamp_ns <= hrow.stamp_ns)) {
-      localiser.PushMocap(mrow.stamp_ns, mrow.p_WM, mrow.q_WM);
+  io::LogEvent ev;
+  int64_t events = 0;
+  while (source->Next(&ev)) {
+    if (ev.stream == io::LogStreamId::kMocap) {
+      localiser.PushMocap(ev.mocap.stamp_ns, ev.mocap.p_WM, ev.mocap.q_WM);
       ++summary->mocap_rows;
-      have_m = mocap.Next(&mrow, &mocap_rejections);
-      continue;
+    } else if (ev.stream == io::LogStreamId::kHaptic) {
+      ++summary->frames_read;
+      int bad = -1;
+      const sensors::FrameError e = decoder.Push(ev.haptic.stamp_ns, ev.haptic.data, &bad);
+      if (e != sensors::FrameError::kNone)
+        frame_rejections.Add(sensors::FrameErrorName(e), haptic_name, ev.haptic.line, "data",
+                             sensors::DescribeFrameError(ev.haptic.data, limits, e, bad));
+      drain_decoder();
     }
-    ++rows;
-    int bad = -1;
-    const sensors::FrameError e = decoder.Push(hrow.stamp_ns, hrow.data, &bad);
-    if (e != sensors::FrameError::kNone)
-      haptic_rejections.Add(sensors::FrameErrorName(e), "haptic.csv", hrow.line, "data",
-                            sensors::DescribeFrameError(hrow.data, limits, e, bad));
-    drain_decoder();
-    if (options.progress && (rows & 0x3FF) == 0 && haptic.reader().file_size() > 0)
-      options.progress(double(haptic.reader().bytes_read()) /
-                       haptic.reader().file_size());
-    have_h = haptic.Next(&hrow, &haptic_rejections);
+    if (options.progress && (++events & 0x3FF) == 0) options.progress(source->progress());
   }
   std::string finish_error;
   const bool zeroed = decoder.Finish(&finish_error);
   drain_decoder();
   localiser.Finish();
   if (options.progress) options.progress(1.0);
-  // Rows the CSV layer rejected never reached the decoder.
-  summary->frames_read = rows + (haptic_rejections.total() - decoder.stats().rejected);
-  summary->rejections.Merge(haptic_rejections);
-  summary->rejections.Merge(mocap_rejections);
+  summary->rejections.Merge(source->rejections());
+  summary->rejections.Merge(frame_rejections);
   summary->rejected = summary->rejections.total();
   summary->counts = localiser.counts();
   summary->log_seconds = any ? (last_stamp - first_stamp) * 1e-9 : 0.0;
   summary->processing_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!zeroed) {
-    summary->error = info.path("haptic.csv") + ": " + finish_error;
+  if (summary->frames_read == 0 || !zeroed) {
+    summary->error = options.log_dir + ": " +
+                     (summary->frames_read == 0 ? std::string("no haptic frame")
+                                                : haptic_name + ": " + finish_error);
     return false;
   }
   if (summary->decoded == 0) {
-    summary->error = info.path("haptic.csv") + ": no valid haptic frame";
+    summary->error = options.log_dir + ": " + haptic_name + ": no valid haptic frame";
+    return false;
+  }
+  if (summary->mocap_rows == 0) {
+    summary->error = options.log_dir + ": no motion-capture pose (" +
+                     (source->is_bag() ? options.topics.mocap : std::string("mocap.csv")) +
+                     "): the contacts cannot be placed";
     return false;
   }
   return true;

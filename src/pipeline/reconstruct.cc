@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "feeler/io/log_directory.h"
+#include "feeler/io/log_source.h"
 #include "feeler/mapping/wall_map.h"
 
 namespace feeler::pipeline {
@@ -94,7 +95,11 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::fputs("stamp_ns,x,y,z,cxx,cxy,cxz,cyy,cyz,czz,tap,flags\n", contacts_csv.f);
   std::fputs("stamp_ns,theta,gamma,gamma_free,sigma,contact,tap,error_m\n", frames_csv.f);
 
-  const std::string truth_dir = options.log_dir + "/truth";
+  // truth/ of a log directory, or beside a bag.
+  const std::string truth_dir =
+      (io::IsBagPath(options.log_dir) ? fs::path(options.log_dir).parent_path().string()
+                                       : options.log_dir) +
+      "/truth";
   summary->has_truth = options.evaluate && fs::exists(truth_dir + "/antenna.csv", ec);
   std::unique_ptr<contact::ContactEvaluator> evaluator;
   std::unordered_map<int64_t, contact::TruthAntennaRow> truth;
@@ -119,6 +124,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       1e9));
   LocaliseLogOptions lo;
   lo.log_dir = options.log_dir;
+  lo.topics = options.topics;
   lo.config = options.config;
   lo.progress = options.progress;
   lo.on_frame = [&](const contact::FrameResult& f) {
@@ -168,11 +174,18 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   summary->taps = summary->localise.counts.taps;
   summary->log_seconds = summary->localise.log_seconds;
   std::string error;
+  const auto t_surface = std::chrono::steady_clock::now();
   if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
   if (!map.Write(options.output_dir, &error)) {
     summary->error = error;
     return false;
   }
+  std::fflush(contacts_csv.f);
+  std::fflush(frames_csv.f);
+  std::fflush(tum.f);
+  const auto t_done = std::chrono::steady_clock::now();
+  summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
+  const double surface_seconds = std::chrono::duration<double>(t_done - t_surface).count();
   if (summary->has_truth) {
     summary->contact_accuracy = evaluator->Result();
     summary->trajectory_error_rms_m = traj_n ? std::sqrt(traj_ss / traj_n) : NAN;
@@ -181,11 +194,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
                               &error))
       summary->report_note += (summary->report_note.empty() ? "" : "; ") + error;
   }
-  std::fflush(contacts_csv.f);
-  std::fflush(frames_csv.f);
-  std::fflush(tum.f);
-  summary->processing_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double evaluation_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_done).count();
 
   // summary.json
   std::ofstream js(out + "summary.json");
@@ -210,6 +220,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
                  ? summary->log_seconds / summary->processing_seconds
                  : NAN);
   const mapping::MapSummary ms = map.Summary();
+  js << ",\n  \"seconds\": {\"localisation\": " << Json(summary->localise.processing_seconds)
+     << ", \"surface_and_exports\": " << Json(surface_seconds)
+     << ", \"evaluation\": " << Json(evaluation_seconds) << "}";
   js << ",\n  \"map\": {\"fused_points\": " << ms.fused_points
      << ", \"surface_triangles\": " << ms.surface_triangles
      << ", \"occupied_leaves\": " << ms.occupied_leaves

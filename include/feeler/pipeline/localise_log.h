@@ -1,6 +1,7 @@
-// Contact localisation over a log directory: haptic.csv is decoded, merged in
-// stamp order with mocap.csv and run through contact::LogLocaliser. Streaming:
-// memory is bounded by the longest tap, not by the log.
+// Contact localisation over a log (a log directory or a ROS 1 bag, through
+// io::OpenLog): the haptic frames are decoded, merged in stamp order with the
+// motion capture and run through contact::LogLocaliser. Streaming: memory is
+// bounded by the longest tap, not by the log.
 #pragma once
 
 #include <cstdint>
@@ -9,12 +10,14 @@
 
 #include "feeler/config/system_config.h"
 #include "feeler/contact/log_localiser.h"
+#include "feeler/io/log_source.h"
 #include "feeler/io/rejection_log.h"
 
 namespace feeler::pipeline {
 
 struct LocaliseLogOptions {
-  std::string log_dir;
+  std::string log_dir;  ///< A log directory or a .bag file.
+  io::BagTopics topics;
   config::SystemConfig config;
   contact::LogLocaliser::FrameCallback on_frame;
   std::function<void(double)> progress;  ///< Fraction of haptic.csv read.
@@ -32,8 +35,9 @@ struct LocaliseLogSummary {
   std::string error;
 };
 
-/// False with summary->error for a missing directory or haptic.csv, a missing
-/// mocap.csv (no pose, no contact point), or no valid haptic frame.
+/// False with summary->error for a missing or unreadable log, a log without
+/// any motion-capture pose (no contact could be placed), or no valid haptic
+/// frame.
 bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary);
 
 }  // namespace feeler::pipeline

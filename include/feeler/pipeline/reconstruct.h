@@ -17,12 +17,14 @@
 #include "feeler/config/system_config.h"
 #include "feeler/contact/evaluation.h"
 #include "feeler/mapping/map_metrics.h"
+#include "feeler/io/log_source.h"
 #include "feeler/pipeline/localise_log.h"
 
 namespace feeler::pipeline {
 
 struct ReconstructOptions {
-  std::string log_dir;
+  std::string log_dir;  ///< A log directory or a .bag file.
+  io::BagTopics topics;
   std::string output_dir;
   config::SystemConfig config;
   bool evaluate = true;      ///< Use truth/ if the log has it.
