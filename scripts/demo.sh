@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The main job on the shipped data: simulate the default pool wall (a log in the
-# recorded format, with ground truth), then decode its haptic stream.
+# recorded format, with ground truth), reconstruct the wall from the log alone
+# and print the accuracy against the truth.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p out
 ./build/feeler simulate data/scenarios/pool_wall.yaml -o out/pool_wall
-./build/feeler decode out/pool_wall -o out/pool_wall_decoded.csv
+./build/feeler reconstruct out/pool_wall -o out/pool_wall_map
+echo "map, surface, OctoMap, contacts, trajectory and report: out/pool_wall_map/"

@@ -29,3 +29,6 @@ target_link_libraries(feeler_tests PRIVATE ${FEELER_ROSBAG_LIBRARIES})
 add_test(NAME cli_bag
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bag_test.sh $<TARGET_FILE:feeler_cli>
           ${PROJECT_SOURCE_DIR})
+add_test(NAME cli_reconstruct
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/reconstruct_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})

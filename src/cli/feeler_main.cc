@@ -12,12 +12,8 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "feeler 0.1.0");
 
   const std::vector<Verb> verbs = {
-      AddConvertVerb(app),
-      AddDecodeVerb(app),
-      AddSimulateVerb(app),
-      AddReconstructVerb(app),
-      AddIdentifyVerb(app),
-      AddExciteVerb(app),
+      AddConvertVerb(app),     AddDecodeVerb(app),   AddSimulateVerb(app),
+      AddReconstructVerb(app), AddIdentifyVerb(app), AddExciteVerb(app),
   };
 
   try {

@@ -20,7 +20,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   std::string error;
   if (io::IsBagPath(args.log)) {
     // A bag's log.yaml, if any, lies beside it (io::OpenLog).
-    std::unique_ptr<io::LogSource> source = io::OpenLog(args.log, io::BagTopics(), &error);
+    std::unique_ptr<io::LogSource> source =
+        io::OpenLog(args.log, io::BagTopics(), &error);
     if (!source) return Fail(error);
     info = source->info();
   } else if (!io::ReadLogInfo(args.log, &info, &error)) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace feeler::contact {
 namespace {
@@ -151,9 +152,12 @@ void LogLocaliser::FinalizeTap(size_t end) {
     (sign * r.state.theta_dot < 0 ? load : unload).Add(r.sample.theta1, r.sample.gamma());
   }
   double a = loc.length();
-  if (all.ok()) {
+  bool shaft = false;
+  if (load.ok() || all.ok()) {
+    // The loading phase alone: Γ = (3EI/a)·Δθ as the base turns into the wall.
     const double a_fit = 3.0 * loc.EI() / -(load.ok() ? load.beta() : all.beta());
     if (a_fit < cc.shaft_distance_ratio * loc.length()) {
+      shaft = true;
       a = std::max(a_fit, 0.05 * loc.length());
       ++counts_.shaft_taps;
     }
@@ -205,6 +209,24 @@ void LogLocaliser::FinalizeTap(size_t end) {
   const bool normal_ok = nf > 0 && F_W.norm() > 3.0 * force_std * std::sqrt(nf);
   const double normal_var = normal_ok ? nf * force_std * force_std / F_W.squaredNorm()
                                       : (M_PI / 4) * (M_PI / 4);
+  // A shaft contact's distance per frame from the moment and the lateral
+  // force, a = Γ / F⊥ (a point load at a: Γ = F a); where the force is too
+  // small to tell, the tap's median of those.
+  auto force_distance = [&](const Record& r) {
+    const double f_perp = r.sample.wrench_A[1];
+    if (std::abs(f_perp) > 5.0 * force_std && r.sample.gamma() * f_perp > 0)
+      return std::clamp(r.sample.gamma() / f_perp, 0.05 * loc.length(), loc.length());
+    return -1.0;
+  };
+  if (shaft) {
+    std::vector<double> as;
+    for (size_t i = first; i < last; ++i)
+      if (const double ai = force_distance(window_[i]); ai > 0) as.push_back(ai);
+    if (!as.empty()) {
+      std::nth_element(as.begin(), as.begin() + as.size() / 2, as.end());
+      a = as[as.size() / 2];
+    }
+  }
   for (size_t i = first; i < last; ++i) {
     Record& r = window_[i];
     r.contact = true;
@@ -218,7 +240,10 @@ void LogLocaliser::FinalizeTap(size_t end) {
       n_A = Eigen::Vector2d(n.x(), n.y());
     }
     const double psi = r.sample.gamma() / loc.stiffness();
-    ContactPoint p = loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a);
+    double a_frame = a;
+    if (shaft)
+      if (const double ai = force_distance(r); ai > 0) a_frame = ai;
+    ContactPoint p = loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a_frame);
     p.stamp_ns = r.sample.stamp_ns;
     p.tap = tap;
     if (r.pose.bridged_gap) p.flags |= kPoseInterpolated;

@@ -43,9 +43,11 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
     } else if (ev.stream == io::LogStreamId::kHaptic) {
       ++summary->frames_read;
       int bad = -1;
-      const sensors::FrameError e = decoder.Push(ev.haptic.stamp_ns, ev.haptic.data, &bad);
+      const sensors::FrameError e =
+          decoder.Push(ev.haptic.stamp_ns, ev.haptic.data, &bad);
       if (e != sensors::FrameError::kNone)
-        frame_rejections.Add(sensors::FrameErrorName(e), haptic_name, ev.haptic.line, "data",
+        frame_rejections.Add(sensors::FrameErrorName(e), haptic_name, ev.haptic.line,
+                             "data",
                              sensors::DescribeFrameError(ev.haptic.data, limits, e, bad));
       drain_decoder();
     }
@@ -74,9 +76,10 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
     return false;
   }
   if (summary->mocap_rows == 0) {
-    summary->error = options.log_dir + ": no motion-capture pose (" +
-                     (source->is_bag() ? options.topics.mocap : std::string("mocap.csv")) +
-                     "): the contacts cannot be placed";
+    summary->error =
+        options.log_dir + ": no motion-capture pose (" +
+        (source->is_bag() ? options.topics.mocap : std::string("mocap.csv")) +
+        "): the contacts cannot be placed";
     return false;
   }
   return true;

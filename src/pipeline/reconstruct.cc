@@ -98,7 +98,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   // truth/ of a log directory, or beside a bag.
   const std::string truth_dir =
       (io::IsBagPath(options.log_dir) ? fs::path(options.log_dir).parent_path().string()
-                                       : options.log_dir) +
+                                      : options.log_dir) +
       "/truth";
   summary->has_truth = options.evaluate && fs::exists(truth_dir + "/antenna.csv", ec);
   std::unique_ptr<contact::ContactEvaluator> evaluator;
@@ -185,7 +185,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::fflush(tum.f);
   const auto t_done = std::chrono::steady_clock::now();
   summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
-  const double surface_seconds = std::chrono::duration<double>(t_done - t_surface).count();
+  const double surface_seconds =
+      std::chrono::duration<double>(t_done - t_surface).count();
   if (summary->has_truth) {
     summary->contact_accuracy = evaluator->Result();
     summary->trajectory_error_rms_m = traj_n ? std::sqrt(traj_ss / traj_n) : NAN;
@@ -220,7 +221,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
                  ? summary->log_seconds / summary->processing_seconds
                  : NAN);
   const mapping::MapSummary ms = map.Summary();
-  js << ",\n  \"seconds\": {\"localisation\": " << Json(summary->localise.processing_seconds)
+  js << ",\n  \"seconds\": {\"localisation\": "
+     << Json(summary->localise.processing_seconds)
      << ", \"surface_and_exports\": " << Json(surface_seconds)
      << ", \"evaluation\": " << Json(evaluation_seconds) << "}";
   js << ",\n  \"map\": {\"fused_points\": " << ms.fused_points

@@ -16,8 +16,8 @@
 
 #include "feeler/config/system_config.h"
 #include "feeler/contact/evaluation.h"
-#include "feeler/mapping/map_metrics.h"
 #include "feeler/io/log_source.h"
+#include "feeler/mapping/map_metrics.h"
 #include "feeler/pipeline/localise_log.h"
 
 namespace feeler::pipeline {

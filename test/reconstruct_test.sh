@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# `feeler reconstruct` as a user runs it: a simulated pool_wall from its log
+# directory and from its bag gives the same summary; damaged inputs are
+# processed with the damage counted; missing inputs exit 2 with one line.
+set -uo pipefail
+feeler=$1
+source_dir=$2
+py=/usr/bin/python3
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+
+"$feeler" simulate "$source_dir/data/scenarios/pool_wall.yaml" -o "$scratch/log" --duration 25 \
+  --seed 2 --bag "$scratch/log/log.bag" >"$scratch/sim.txt" 2>&1 || fail "simulate: $(cat "$scratch/sim.txt")"
+
+"$feeler" reconstruct "$scratch/log" -o "$scratch/dir" >"$scratch/dir.txt" 2>&1 ||
+  fail "reconstruct dir: $(cat "$scratch/dir.txt")"
+"$feeler" reconstruct "$scratch/log/log.bag" -o "$scratch/bag" --no-report >"$scratch/bag.txt" 2>&1 ||
+  fail "reconstruct bag: $(cat "$scratch/bag.txt")"
+for f in map.pcd surface.ply map.bt contacts.csv trajectory.tum summary.json report.html; do
+  [ -s "$scratch/dir/$f" ] || fail "missing $f"
+done
+grep -q "<img" "$scratch/dir/report.html" || fail "report.html has no plots"
+[ "$(head -1 "$scratch/dir/contacts.csv")" = "stamp_ns,x,y,z,cxx,cxy,cxz,cyy,cyz,czz,tap,flags" ] ||
+  fail "contacts.csv header"
+
+$py - "$scratch/dir/summary.json" "$scratch/bag/summary.json" <<'PY' || fail "summaries differ"
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:3])
+for d in (a, b):
+    for k in ("log", "processing_seconds", "realtime_factor", "seconds"):
+        d.pop(k, None)
+assert a == b, (a, b)
+acc = a["accuracy"]
+# 25 s of pool_wall, default noise: contact error RMS about 1.2 mm, the fused
+# map within about 0.6 mm of the wall (bounds with margin for one seed).
+assert acc["contact_error_rms_m"] < 0.002, acc
+assert acc["surface_error_rms_m"] < 0.0015, acc
+assert acc["free_voxels_inside_wall"] == 0, acc
+assert acc["detection_precision"] > 0.94 and acc["detection_recall"] > 0.93, acc
+PY
+
+# Corrupted rows: counted in summary.json, the run goes on.
+cp -r "$scratch/log" "$scratch/bad"
+rm "$scratch/bad/log.bag"
+sed -i '100s/.*/garbage,row/;200s/,/;/;300s/^[0-9]*,/12x,/' "$scratch/bad/haptic.csv"
+sed -i '50s/.*/1,2,3/' "$scratch/bad/mocap.csv"
+"$feeler" reconstruct "$scratch/bad" -o "$scratch/badout" --no-report >"$scratch/bad.txt" 2>&1 ||
+  fail "corrupted log: $(cat "$scratch/bad.txt")"
+$py - "$scratch/badout/summary.json" <<'PY' || fail "corrupted rows not counted"
+import json, sys
+s = json.load(open(sys.argv[1]))
+assert s["frames"]["rejected_total"] == 4, s["frames"]
+assert s["contacts"] > 100, s
+PY
+
+# Truncated bag: processed, the damage counted.
+size=$(stat -c %s "$scratch/log/log.bag")
+head -c $((size / 2)) "$scratch/log/log.bag" >"$scratch/cut.bag"
+"$feeler" reconstruct "$scratch/cut.bag" -o "$scratch/cutout" --no-report >"$scratch/cut.txt" 2>&1 ||
+  fail "truncated bag: $(cat "$scratch/cut.txt")"
+$py - "$scratch/cutout/summary.json" <<'PY' || fail "truncated bag damage not counted"
+import json, sys
+s = json.load(open(sys.argv[1]))
+assert s["frames"]["rejected_total"] >= 1, s["frames"]
+assert s["frames"]["decoded"] > 500, s["frames"]
+PY
+
+# Missing or unreadable inputs: exit 2, one line.
+for input in "$scratch/none" "$scratch/none.bag"; do
+  "$feeler" reconstruct "$input" -o "$scratch/x" 2>"$scratch/err" >/dev/null
+  rc=$?
+  [ $rc = 2 ] || fail "$input: exit $rc"
+  [ "$(wc -l <"$scratch/err")" = 1 ] || fail "$input message: $(cat "$scratch/err")"
+done
+echo "reconstruct: ok"
