@@ -32,3 +32,7 @@ add_test(NAME cli_bag
 add_test(NAME cli_reconstruct
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/reconstruct_test.sh $<TARGET_FILE:feeler_cli>
           ${PROJECT_SOURCE_DIR})
+if(FEELER_BUILD_EXAMPLES)
+  add_test(NAME example_wall_following COMMAND wall_following 40)
+  add_test(NAME example_reconstruct_log COMMAND reconstruct_log ${CMAKE_CURRENT_BINARY_DIR}/example_reconstruct)
+endif()

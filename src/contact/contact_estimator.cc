@@ -32,6 +32,8 @@ double WrapPi(double a) {
 constexpr double kThetaJerkDensity = 4.0e4;
 // Acceleration density of the free-rod filter's model error (rad²/s³).
 constexpr double kRodModelAccelDensity = 0.02;
+// Largest standard deviation of the unobserved free rod's deflection (rad).
+constexpr double kMaxFreePsiStd = 0.008;
 // Free samples beyond off_sigma in a row before the filter updates anyway.
 constexpr int kMaxSuspectRun = 8;
 
@@ -271,7 +273,12 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     Eigen::Matrix2d Q;
     const double q = kRodModelAccelDensity;
     Q << q * dt * dt * dt / 3.0, q * dt * dt / 2.0, q * dt * dt / 2.0, q * dt;
+    // In contact the free rod is not observed and its uncertainty grows;
+    // capped, so that a long hold does not widen the release threshold
+    // beyond a deflection of kMaxFreePsiStd.
     f.P = F * f.P * F.transpose() + Q;
+    const double cap = kMaxFreePsiStd * kMaxFreePsiStd;
+    if (f.P(0, 0) > cap) f.P *= cap / f.P(0, 0);
 
     // θ: constant-acceleration predict and update.
     Eigen::Matrix3d A;

@@ -1,0 +1,136 @@
+// The online interface inside a control loop: the wall-following loop of
+// SYSTEM.md §9 against a small planar plant (ROV with a first-order velocity
+// response, the identified servo model, a quasi-static rod on a plane wall).
+// Every haptic frame, the controller gets the contact state, ψ and the wall
+// estimate from feeler::contact::ContactEstimator and commands the ROV's
+// velocity and the motor: yaw follows the wall's direction ξ, the distance
+// loop keeps the wall at d*, and the motor keeps ψ near ψ*.
+//
+//   ./build/examples/wall_following [seconds]
+// Prints the tracking once a second; exits 1 if the loop does not track.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+
+#include "feeler/config/system_config.h"
+#include "feeler/contact/contact_estimator.h"
+#include "feeler/model/motor.h"
+
+using namespace feeler;
+
+int main(int argc, char** argv) {
+  const double duration = argc > 1 ? std::atof(argv[1]) : 40.0;
+  config::SystemConfig cfg;  // the defaults of SYSTEM.md §3
+  const double L = cfg.rod.length_m, h = cfg.joint.offset_m, r_tip = cfg.tip.radius_m;
+  const double c = cfg.rod.stiffness();
+  const double wall_x = 1.0;  // plane wall x = 1 m, normal −x (towards the ROV)
+
+  // Controller gains and set points (§9).
+  const double V = 0.08, d_ref = 0.45, psi_ref = 0.05;
+  const double k_yaw = 1.0, k_dist = 0.5, k_psi = 0.3;
+
+  contact::ContactEstimator estimator(cfg);
+  const double frame_dt = 1.0 / cfg.sensors.ft.rate_hz, step = 0.001;
+  model::MotorModel motor(cfg.motor, cfg.model, step);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> n01(0.0, 1.0);
+
+  double x = 0.55, y = -1.0, yaw = M_PI / 2;  // ROV pose
+  double u = 0, v = 0, r = 0;                 // body velocities
+  double theta_ref = -0.6;
+  motor.Reset(theta_ref);
+  bool found = false;
+  double sum_d = 0, sum_psi = 0;
+  int n_track = 0, contacts = 0;
+  const double tick = 2 * M_PI / cfg.motor.ticks_per_rev;
+  for (int k = 0; k * frame_dt < duration; ++k) {
+    const double t = k * frame_dt;
+    // --- plant: rod on the wall at the frame's instant.
+    const double theta = motor.theta();
+    const double x_A = x + h * std::cos(yaw), alpha = yaw + theta;
+    const double reach = (wall_x - r_tip - x_A) / L;  // cos of the touching chord angle
+    double psi = 0.0;
+    if (L * std::cos(alpha) + x_A > wall_x - r_tip && std::abs(reach) < 1.0)
+      psi = std::acos(reach) - alpha;  // the wall turns the chord back
+    const double gamma = c * psi;
+    // The wall pushes along its normal (−x); in A.
+    const Eigen::Vector2d n_A(-std::cos(alpha), std::sin(alpha));
+    const double arm = L * std::cos(psi) * n_A.y() - L * std::sin(psi) * n_A.x();
+    const Eigen::Vector2d f_A =
+        psi > 0 ? Eigen::Vector2d(gamma / arm * n_A) : Eigen::Vector2d(0, 0);
+
+    // --- sensors: what a real controller gets.
+    sensors::HapticSample s;
+    s.stamp_ns = static_cast<int64_t>(std::llround(t * 1e9)) +
+                 static_cast<int64_t>(std::llround(cfg.sensors.ft.latency_s * 1e9));
+    s.wrench_A << f_A.x() + 0.005 * n01(rng), f_A.y() + 0.005 * n01(rng), 0, 0, 0,
+        gamma + 0.001 * n01(rng);
+    s.theta1 = std::round(theta / tick) * tick;
+    contact::PoseEstimate pose;
+    pose.p_WB = Eigen::Vector3d(x + 0.001 * n01(rng), y + 0.001 * n01(rng), -0.5);
+    pose.q_WB = Eigen::Quaterniond(
+        Eigen::AngleAxisd(yaw + 0.002 * n01(rng), Eigen::Vector3d::UnitZ()));
+    pose.cov_p = Eigen::Matrix3d::Identity() * 1e-6;
+    pose.cov_rot = Eigen::Matrix3d::Identity() * 4e-6;
+    pose.v_WB = Eigen::Vector3d(u * std::cos(yaw) - v * std::sin(yaw),
+                                u * std::sin(yaw) + v * std::cos(yaw), 0);
+    pose.w_WB = Eigen::Vector3d(0, 0, r);
+    const contact::ContactState& st = estimator.Update(s, pose);
+    contacts += st.in_contact;
+
+    // --- controller.
+    double u_cmd = V, v_cmd = 0, r_cmd = 0;
+    if (st.wall.valid) {
+      found = true;
+      // Heading ξ: the wall's tangent closest to the current heading.
+      double xi = st.wall.heading_rad;
+      if (std::cos(xi - yaw) < 0) xi += M_PI;
+      r_cmd = k_yaw * std::remainder(xi - yaw, 2 * M_PI);
+      // Distance loop: move along −n to bring d to d*.
+      const Eigen::Vector3d vel_W =
+          V * Eigen::Vector3d(std::cos(xi), std::sin(xi), 0) -
+          k_dist * (st.wall.distance_m - d_ref) * st.wall.normal_W;
+      u_cmd = std::cos(yaw) * vel_W.x() + std::sin(yaw) * vel_W.y();
+      v_cmd = -std::sin(yaw) * vel_W.x() + std::cos(yaw) * vel_W.y();
+      // Deflection loop: turn further into the wall when ψ is short of ψ*.
+      if (st.in_contact)
+        theta_ref -= k_psi * (psi_ref - st.psi) * frame_dt * 10.0;
+      else
+        theta_ref -= 0.5 * frame_dt;  // lost the wall: search inwards
+    } else if (!found) {
+      theta_ref -= 0.5 * frame_dt;  // sweep towards the wall until the first touch
+    }
+    theta_ref = std::clamp(theta_ref, -1.5, 0.0);
+    if (found && t > 15.0) {
+      sum_d += std::pow((wall_x - x) - d_ref, 2);
+      sum_psi += std::pow(psi - psi_ref, 2);
+      ++n_track;
+    }
+    if (k % static_cast<int>(1.0 / frame_dt) == 0)
+      std::printf(
+          "t %5.1f s  d %.3f m (est %.3f)  psi %.4f rad (est %.4f, target %.3f)  %s\n", t,
+          wall_x - x, st.wall.valid ? st.wall.distance_m : NAN, psi, st.psi, psi_ref,
+          st.in_contact ? "contact" : "free");
+
+    // --- plant: ROV (first-order velocity response, 0.5 s) and servo over the frame.
+    for (double tau = 0; tau < frame_dt; tau += step) {
+      const double a = step / 0.5;
+      u += a * (u_cmd - u);
+      v += a * (v_cmd - v);
+      r += a * (r_cmd - r);
+      x += step * (u * std::cos(yaw) - v * std::sin(yaw));
+      y += step * (u * std::sin(yaw) + v * std::cos(yaw));
+      yaw += step * r;
+      motor.Step(theta_ref);
+    }
+  }
+  const double rms_d = n_track ? std::sqrt(sum_d / n_track) : INFINITY;
+  const double rms_psi = n_track ? std::sqrt(sum_psi / n_track) : INFINITY;
+  std::printf(
+      "tracking after 15 s: distance RMS error %.4f m, deflection RMS error %.4f rad, "
+      "%d contact frames\n",
+      rms_d, rms_psi, contacts);
+  // The loop tracks when the wall stays within 3 cm of d* and ψ within 0.015 rad of ψ*.
+  return rms_d < 0.03 && rms_psi < 0.015 ? 0 : 1;
+}
