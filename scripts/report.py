@@ -59,11 +59,10 @@ def main():
         centre = pts.mean(axis=0)
         _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
         along = (pts - centre) @ vt[0]
+        err = np.full(len(along), np.nan)
         if frames is not None and "error_m" in frames.dtype.names:
-            err = frames["error_m"][frames["contact"] == 1]
-            err = err[: len(along)] if len(err) >= len(along) else np.r_[err, np.full(len(along) - len(err), np.nan)]
-        else:
-            err = np.full(len(along), np.nan)
+            by_stamp = dict(zip(frames["stamp_ns"].astype(np.int64), frames["error_m"]))
+            err = np.array([by_stamp.get(int(t), np.nan) for t in contacts["stamp_ns"].astype(np.int64)])
         sc = ax[1].scatter(along, contacts["z"], c=err * 1e3, s=6, cmap="viridis")
         fig.colorbar(sc, ax=ax[1], label="contact error (mm)")
         ax[1].set_xlabel("along the wall (m)")

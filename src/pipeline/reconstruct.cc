@@ -66,7 +66,8 @@ std::string ReconstructSummary::BriefReport() const {
     << "x real time)\n";
   if (has_truth) {
     s << "accuracy against truth/:\n";
-    s << "  " << contact_accuracy.BriefReport();
+    std::istringstream lines(contact_accuracy.BriefReport());
+    for (std::string line; std::getline(lines, line);) s << "  " << line << "\n";
     s << "  map: RMS " << map_accuracy.rms_m * 1e3 << " mm, p95 "
       << map_accuracy.p95_m * 1e3 << " mm, completeness "
       << map_accuracy.completeness * 100 << " %, free voxels inside the wall "
