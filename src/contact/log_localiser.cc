@@ -9,6 +9,11 @@ namespace {
 
 // Frames kept before an onset and after a release for the boundary test.
 constexpr size_t kBoundaryFrames = 6;
+// Boundary tests, in standard deviations: an onset frame must lie past the
+// touch angle by kTouchMargin residual σ; a release frame must stay within
+// kReleaseBand moment-noise σ of the unloading line.
+constexpr double kTouchMargin = 1.5;
+constexpr double kReleaseBand = 3.0;
 // Longest tap held for refinement; longer contacts (holds) are emitted as
 // they are.
 constexpr size_t kMaxTapFrames = 20000;
@@ -164,16 +169,23 @@ void LogLocaliser::FinalizeTap(size_t end) {
   }
   size_t first = begin, last = end;  // contact frames [first, last)
   if (cc.refine_taps) {
-    // A boundary frame is in contact when its phase's line predicts more push
-    // than the free rod and the measured moment is closer to the line.
+    // A release frame is in contact while the unloading line predicts more
+    // push than the free rod and the measured moment stays on the line.
+    const double moment_std = loc.moment_std();
     auto agrees = [&](const Record& r, const Line& line) {
       const double m = line.at(r.sample.theta1);
       const double g = r.sample.gamma(), gf = r.state.gamma_free;
-      return sign * (m - gf) > 0 && std::abs(g - m) < std::abs(g - gf);
+      return sign * (m - gf) > 0 && std::abs(g - m) < kReleaseBand * moment_std;
+    };
+    // Onset: geometric. The loading line, fitted over the whole tap, crosses
+    // the free rod's moment at the touch angle; frames past it are in contact.
+    auto past_touch = [&](const Record& r, const Line& line) {
+      const double m = line.at(r.sample.theta1);
+      return sign * (m - r.state.gamma_free) > kTouchMargin * r.state.residual_sigma;
     };
     if (load.ok()) {
       while (first > 0 && begin - first < kBoundaryFrames &&
-             agrees(window_[first - 1], load))
+             past_touch(window_[first - 1], load))
         --first;
     }
     if (unload.ok()) {
