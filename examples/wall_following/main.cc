@@ -15,6 +15,7 @@
 
 #include "feeler/config/system_config.h"
 #include "feeler/contact/contact_estimator.h"
+#include "feeler/control/wall_follower.h"
 #include "feeler/model/motor.h"
 
 using namespace feeler;
@@ -26,9 +27,11 @@ int main(int argc, char** argv) {
   const double c = cfg.rod.stiffness();
   const double wall_x = 1.0;  // plane wall x = 1 m, normal −x (towards the ROV)
 
-  // Controller gains and set points (§9).
-  const double V = 0.08, d_ref = 0.45, psi_ref = 0.05;
-  const double k_yaw = 1.0, k_dist = 0.5, k_psi = 0.3;
+  // Controller set points and gains (§9): V = 0.08 m/s, d* = 0.45 m, ψ* = 0.05.
+  control::WallFollowerOptions follow;
+  follow.wall_side = -1;  // the wall is on the rod's right
+  follow.max_angle_rad = 0.0;
+  const double d_ref = follow.distance_m, psi_ref = follow.psi_target_rad;
 
   contact::ContactEstimator estimator(cfg);
   const double frame_dt = 1.0 / cfg.sensors.ft.rate_hz, step = 0.001;
@@ -38,9 +41,8 @@ int main(int argc, char** argv) {
 
   double x = 0.55, y = -1.0, yaw = M_PI / 2;  // ROV pose
   double u = 0, v = 0, r = 0;                 // body velocities
-  double theta_ref = -0.6;
-  motor.Reset(theta_ref);
-  bool found = false;
+  motor.Reset(-0.6);
+  control::WallFollower follower(follow, -0.6);
   double sum_d = 0, sum_psi = 0;
   int n_track = 0, contacts = 0;
   const double tick = 2 * M_PI / cfg.motor.ticks_per_rev;
@@ -79,29 +81,12 @@ int main(int argc, char** argv) {
     const contact::ContactState& st = estimator.Update(s, pose);
     contacts += st.in_contact;
 
-    // --- controller.
-    double u_cmd = V, v_cmd = 0, r_cmd = 0;
-    if (st.wall.valid) {
-      found = true;
-      // Heading ξ: the wall's tangent closest to the current heading.
-      double xi = st.wall.heading_rad;
-      if (std::cos(xi - yaw) < 0) xi += M_PI;
-      r_cmd = k_yaw * std::remainder(xi - yaw, 2 * M_PI);
-      // Distance loop: move along −n to bring d to d*.
-      const Eigen::Vector3d vel_W =
-          V * Eigen::Vector3d(std::cos(xi), std::sin(xi), 0) -
-          k_dist * (st.wall.distance_m - d_ref) * st.wall.normal_W;
-      u_cmd = std::cos(yaw) * vel_W.x() + std::sin(yaw) * vel_W.y();
-      v_cmd = -std::sin(yaw) * vel_W.x() + std::cos(yaw) * vel_W.y();
-      // Deflection loop: turn further into the wall when ψ is short of ψ*.
-      if (st.in_contact)
-        theta_ref -= k_psi * (psi_ref - st.psi) * frame_dt * 10.0;
-      else
-        theta_ref -= 0.5 * frame_dt;  // lost the wall: search inwards
-    } else if (!found) {
-      theta_ref -= 0.5 * frame_dt;  // sweep towards the wall until the first touch
-    }
-    theta_ref = std::clamp(theta_ref, -1.5, 0.0);
+    // --- controller (SYSTEM.md §9), on the estimator's output.
+    const control::WallFollowerCommand& cmd = follower.Update(st, yaw, frame_dt);
+    const double u_cmd = cmd.nu_ref_B[0], v_cmd = cmd.nu_ref_B[1],
+                 r_cmd = cmd.nu_ref_B[2];
+    const double theta_ref = cmd.theta_ref;
+    const bool found = follower.wall_found();
     if (found && t > 15.0) {
       sum_d += std::pow((wall_x - x) - d_ref, 2);
       sum_psi += std::pow(psi - psi_ref, 2);

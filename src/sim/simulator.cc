@@ -13,6 +13,8 @@
 #include <sstream>
 
 #include "config/yaml_archive.h"
+#include "feeler/contact/contact_estimator.h"
+#include "feeler/control/wall_follower.h"
 #include "feeler/ident/excitation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/model/modal.h"
@@ -20,6 +22,7 @@
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/model/rov.h"
 #include "feeler/sensors/encoder.h"
+#include "feeler/sensors/haptic_decoder.h"
 #include "feeler/sensors/haptic_frame.h"
 #include "feeler/sim/ply_io.h"
 #include "feeler/sim/rod_contact.h"
@@ -438,6 +441,22 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
 
   const int64_t steps = static_cast<int64_t>(std::ceil(sc.duration_s / dt));
   double theta_ref = reference.InitialAngle();
+
+  // Closed-loop wall following: the controller sees what a real one would,
+  // the decoded frames and the latest motion-capture pose.
+  const bool follow = !bench && sc.motion.type == "wall_follow";
+  std::unique_ptr<sensors::HapticDecoder> follow_decoder;
+  std::unique_ptr<contact::ContactEstimator> follow_estimator;
+  std::unique_ptr<control::WallFollower> follower;
+  contact::PoseEstimate follow_pose;
+  bool follow_has_pose = false;
+  double follow_pose_t = 0.0;
+  if (follow) {
+    follow_decoder = std::make_unique<sensors::HapticDecoder>(
+        sensors::HapticDecoder::Options::FromConfig(sys));
+    follow_estimator = std::make_unique<contact::ContactEstimator>(sys);
+    follower = std::make_unique<control::WallFollower>(sc.motion.wall_follow, theta_ref);
+  }
   char frame[sensors::kHapticFrameLength + 1];
   frame[sensors::kHapticFrameLength] = '\0';
 
@@ -453,7 +472,9 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     if (!bench) {
       const model::RovState& st = rov.state();
       Eigen::Vector3d nu_ref = Eigen::Vector3d::Zero();
-      if (sc.motion.type == "constant_velocity") {
+      if (follow) {
+        nu_ref = follower->command().nu_ref_B;
+      } else if (sc.motion.type == "constant_velocity") {
         nu_ref = sc.motion.velocity_B;
       } else if (sc.motion.type == "waypoints") {
         const auto& w = sc.motion.waypoints[waypoint];
@@ -484,7 +505,8 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     }
 
     // ---- motor
-    theta_ref = reference.Value(t, dt, psi_measured);
+    theta_ref =
+        follow ? follower->command().theta_ref : reference.Value(t, dt, psi_measured);
     motor.Step(theta_ref);
     const double theta_out = motor.output_angle();
     const double theta_out_dot = (theta_out - theta_out_prev) / dt;
@@ -601,6 +623,17 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
                                  frame);
       const int64_t stamp = ToNs(s.t + haptic_latency);
       std::fprintf(haptic_csv.get(), "%lld,%s\n", static_cast<long long>(stamp), frame);
+      if (follow) {
+        follow_decoder->Push(stamp, frame);
+        sensors::HapticSample sample;
+        while (follow_decoder->Pop(&sample)) {
+          const contact::ContactState& cs =
+              follow_has_pose ? follow_estimator->Update(sample, follow_pose)
+                              : follow_estimator->UpdateWithoutPose(sample);
+          follower->Update(cs, follow_has_pose ? follow_pose.yaw() : sc.start.yaw_rad,
+                           haptic_period);
+        }
+      }
       psi_measured = (s.gamma + ft.noise_std[5] * N01(rng_haptic)) / statics.stiffness();
       if (options.write_truth) {
         Eigen::Vector3d c = Eigen::Vector3d::Constant(NAN);
@@ -658,6 +691,26 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
                        static_cast<long long>(ToNs(t_mocap + mc.latency_s)), p_WM.x(),
                        p_WM.y(), p_WM.z(), q_WM.x(), q_WM.y(), q_WM.z(), q_WM.w());
           ++summary->mocap_samples;
+          if (follow) {
+            // The latest measured body pose (the configured lever arm), and
+            // its rates from the previous sample.
+            const Eigen::Quaterniond q_WB = q_WM;
+            const Eigen::Vector3d p_WB = p_WM - q_WB * mc.p_BM_m;
+            const double dt_pose = t_mocap - follow_pose_t;
+            if (follow_has_pose && dt_pose > 0) {
+              follow_pose.v_WB = (p_WB - follow_pose.p_WB) / dt_pose;
+              const Eigen::AngleAxisd d(follow_pose.q_WB.conjugate() * q_WB);
+              follow_pose.w_WB = follow_pose.q_WB * (d.axis() * d.angle()) / dt_pose;
+            }
+            follow_pose.p_WB = p_WB;
+            follow_pose.q_WB = q_WB;
+            follow_pose.cov_p =
+                Eigen::Matrix3d::Identity() * mc.noise_std_m * mc.noise_std_m;
+            follow_pose.cov_rot =
+                Eigen::Matrix3d::Identity() * mc.noise_std_rad * mc.noise_std_rad;
+            follow_pose_t = t_mocap;
+            follow_has_pose = true;
+          }
         }
       }
       t_mocap = static_cast<double>(++n_mocap) * mocap_period;

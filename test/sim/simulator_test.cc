@@ -525,3 +525,43 @@ TEST(Scenario, InvalidScenarioIsRefusedWithKeyAndReason) {
 
 }  // namespace
 }  // namespace feeler::sim
+
+namespace feeler::sim {
+namespace {
+
+TEST(Simulator, WallFollowingClosesTheLoopOnTheDecodedFrames) {
+  const SimRun r = RunScenario("wall_follow", {"duration_s=30"});
+  const auto antenna = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto pose = ReadCsv(r.dir + "/truth/pose.csv");
+  ASSERT_GT(antenna.size(), 2000u);
+  // After 15 s of settling: ψ held at ψ* = 0.05 (the decoded Γ/c the loop
+  // sees has σ ≈ 1.8 mrad per frame, averaged by the loop's 3 /s gain), the
+  // rod in contact, the body at d* = 0.45 m from the wall x = 1 (the estimate
+  // comes from the contact plane, within a few mm), moving at V along it.
+  double sum = 0, sum2 = 0;
+  int n = 0, in_contact = 0;
+  for (const auto& a : antenna) {
+    if (a[0] * 1e-9 < 15.0) continue;
+    sum += a[2];
+    sum2 += a[2] * a[2];
+    in_contact += a[4] == 1.0;
+    ++n;
+  }
+  const double mean = sum / n, std = std::sqrt(sum2 / n - mean * mean);
+  EXPECT_NEAR(mean, 0.05, 0.003);
+  EXPECT_LT(std, 0.005);
+  EXPECT_GT(static_cast<double>(in_contact) / n, 0.95);
+  double y15 = NAN, y30 = NAN, max_d_err = 0;
+  for (const auto& p : pose) {
+    const double t = p[0] * 1e-9;
+    if (t < 15.0) continue;
+    if (std::isnan(y15)) y15 = p[2];
+    y30 = p[2];
+    max_d_err = std::max(max_d_err, std::abs((1.0 - p[1]) - 0.45));
+  }
+  EXPECT_LT(max_d_err, 0.015);
+  EXPECT_NEAR((y30 - y15) / 15.0, 0.08, 0.01);
+}
+
+}  // namespace
+}  // namespace feeler::sim

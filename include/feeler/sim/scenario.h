@@ -11,6 +11,7 @@
 
 #include "feeler/config/archive.h"
 #include "feeler/config/system_config.h"
+#include "feeler/control/wall_follower.h"
 #include "feeler/sim/wall.h"
 
 namespace feeler::sim {
@@ -34,7 +35,11 @@ struct StartPose {
 // How the ROV moves. A velocity loop (feed-forward of the damping plus a
 // proportional term, thrust allocated and saturated) tracks the reference.
 struct MotionConfig {
-  /// hover | constant_velocity | waypoints
+  /// hover | constant_velocity | waypoints | wall_follow (the closed loop of
+  /// SYSTEM.md §9: the simulator decodes its own haptic frames, runs the
+  /// contact estimator on them and the latest motion-capture pose, and the
+  /// control::WallFollower sets the ROV's velocity and the motor reference;
+  /// the motor pattern is then unused).
   std::string type = "hover";
   /// constant_velocity: (u, v, r) in B (m/s, m/s, rad/s).
   Eigen::Vector3d velocity_B{0.0, 0.0, 0.0};
@@ -44,16 +49,19 @@ struct MotionConfig {
   double arrive_radius_m = 0.02;     ///< A waypoint is reached within this distance.
   double velocity_gain_per_s = 3.0;  ///< Bandwidth of the velocity loop.
   double yaw_gain_per_s = 1.0;       ///< Yaw rate per rad of heading error.
+  control::WallFollowerOptions wall_follow;  ///< For type wall_follow.
 
   template <typename A>
   void Serialize(A* a) {
-    a->Visit("type", &type, config::OneOf({"hover", "constant_velocity", "waypoints"}));
+    a->Visit("type", &type,
+             config::OneOf({"hover", "constant_velocity", "waypoints", "wall_follow"}));
     a->Visit("velocity_B", &velocity_B);
     a->Visit("waypoints", &waypoints);
     a->Visit("speed_m_s", &speed_m_s, config::Positive());
     a->Visit("arrive_radius_m", &arrive_radius_m, config::Positive());
     a->Visit("velocity_gain_per_s", &velocity_gain_per_s, config::Positive());
     a->Visit("yaw_gain_per_s", &yaw_gain_per_s, config::Positive());
+    a->Visit("wall_follow", &wall_follow);
     config::RequireIfValidating(a, type != "waypoints" || !waypoints.empty(), "waypoints",
                                 "type waypoints needs at least one row");
     for (const auto& w : waypoints)

@@ -1,0 +1,33 @@
+name: wall_follow
+description: closed-loop wall following (SYSTEM.md §9) along a planar pool wall at x = 1 m, the wall on the right; the controller runs on the decoded frames and the motion capture
+setup: mission
+medium: water
+duration_s: 40
+seed: 11
+wall:
+  type: plane
+  plane:
+    point_m: [1.0, 0.0, 0.0]
+    normal: [-1.0, 0.0, 0.0]
+  extent:
+    along_m: [-1.6, 2.6]
+    z_m: [-1.4, 0.0]
+start: {x_m: 0.55, y_m: -1.0, depth_m: 0.6, yaw_rad: 1.5707963}
+motion:
+  type: wall_follow
+  wall_follow:
+    speed_m_s: 0.08
+    distance_m: 0.45
+    distance_gain_per_s: 0.5
+    yaw_gain_per_s: 1.0
+    psi_target_rad: 0.05
+    psi_gain_per_s: 3.0
+    search_speed_rad_s: 0.5
+    wall_side: -1
+    min_angle_rad: -1.5
+    max_angle_rad: 0.0
+motor:
+  type: hold
+  min_angle_rad: -1.5
+  max_angle_rad: -0.6
+  speed_rad_s: 0.5
