@@ -77,14 +77,15 @@ double ContactLocaliser::tip_radius() const { return impl_->statics.tip_radius()
 
 ContactPoint ContactLocaliser::Localise(double theta, double psi,
                                         const Eigen::Vector2d& n_A_in, double normal_var,
-                                        const PoseEstimate& pose,
-                                        double contact_distance) const {
+                                        const PoseEstimate& pose, double contact_distance,
+                                        double contact_distance_var) const {
   const model::RodStatics& st = impl_->statics;
   const double L = st.length();
   const bool shaft = contact_distance < 0.999 * L && contact_distance > 0.0;
   Eigen::Vector3d p_AX;   // the loaded point on the rod's axis, in A
   Eigen::Vector3d dp_AX;  // its derivative with respect to ψ
-  double rho;             // offset from the axis to the surface touched
+  Eigen::Vector3d da_AX = Eigen::Vector3d::Zero();  // ... and to a (shaft)
+  double rho;  // offset from the axis to the surface touched
   if (!shaft) {
     p_AX = st.TipPositionInA(psi);
     dp_AX = Eigen::Vector3d(-L * std::sin(psi), L * std::cos(psi), 0.0);
@@ -95,6 +96,7 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
     const double k = st.stiffness() * a * a / (3.0 * st.EI());
     p_AX = Eigen::Vector3d(a, k * psi, 0.0);
     dp_AX = Eigen::Vector3d(0.0, k, 0.0);
+    da_AX = Eigen::Vector3d(1.0, 2.0 * k * psi / a, 0.0);
     rho = impl_->rod_radius;
   }
   Eigen::Vector3d n_A(n_A_in.x(), n_A_in.y(), 0.0);
@@ -131,7 +133,8 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
               psi_var * J_psi * J_psi.transpose() +
               impl_->theta_var * J_theta * J_theta.transpose() +
               normal_var * J_normal * J_normal.transpose() +
-              impl_->time_var * v_C * v_C.transpose();
+              impl_->time_var * v_C * v_C.transpose() +
+              contact_distance_var * (R_WA * da_AX) * (R_WA * da_AX).transpose();
   out.cov_W = 0.5 * (out.cov_W + out.cov_W.transpose());
   return out;
 }

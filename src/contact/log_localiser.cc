@@ -221,22 +221,24 @@ void LogLocaliser::FinalizeTap(size_t end) {
   const bool normal_ok = nf > 0 && F_W.norm() > 3.0 * force_std * std::sqrt(nf);
   const double normal_var = normal_ok ? nf * force_std * force_std / F_W.squaredNorm()
                                       : (M_PI / 4) * (M_PI / 4);
-  // A shaft contact's distance per frame from the moment and the lateral
-  // force, a = Γ / F⊥ (a point load at a: Γ = F a); where the force is too
-  // small to tell, the tap's median of those.
-  auto force_distance = [&](const Record& r) {
-    const double f_perp = r.sample.wrench_A[1];
-    if (std::abs(f_perp) > 5.0 * force_std && r.sample.gamma() * f_perp > 0)
-      return std::clamp(r.sample.gamma() / f_perp, 0.05 * loc.length(), loc.length());
-    return -1.0;
-  };
+  // A shaft contact's distance from the moment and the lateral force: a point
+  // load at a gives Γ = F⊥ a, so a is the least-squares slope of Γ on F⊥ over
+  // the tap (one a per tap: the load point moves little within it), with its
+  // variance σ_F² / ΣF⊥² · (1 + …) from the force noise.
+  double a_var = 0.0;
   if (shaft) {
-    std::vector<double> as;
-    for (size_t i = first; i < last; ++i)
-      if (const double ai = force_distance(window_[i]); ai > 0) as.push_back(ai);
-    if (!as.empty()) {
-      std::nth_element(as.begin(), as.begin() + as.size() / 2, as.end());
-      a = as[as.size() / 2];
+    double sff = 0, sfg = 0;
+    int nff = 0;
+    for (size_t i = first; i < last; ++i) {
+      const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].sample.gamma();
+      if (g * f_perp <= 0) continue;
+      sff += f_perp * f_perp;
+      sfg += f_perp * g;
+      ++nff;
+    }
+    if (nff >= 3 && sff > 25.0 * force_std * force_std) {
+      a = std::clamp(sfg / sff, 0.05 * loc.length(), loc.length());
+      a_var = a * a * force_std * force_std / sff;
     }
   }
   for (size_t i = first; i < last; ++i) {
@@ -252,10 +254,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
       n_A = Eigen::Vector2d(n.x(), n.y());
     }
     const double psi = r.sample.gamma() / loc.stiffness();
-    double a_frame = a;
-    if (shaft)
-      if (const double ai = force_distance(r); ai > 0) a_frame = ai;
-    ContactPoint p = loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a_frame);
+    ContactPoint p =
+        loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a, a_var);
     p.stamp_ns = r.sample.stamp_ns;
     p.tap = tap;
     if (r.pose.bridged_gap) p.flags |= kPoseInterpolated;

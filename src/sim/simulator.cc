@@ -579,6 +579,19 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
       if (wall && (prev.contact || cur.contact)) {
         const RodBase rb{PoseOf(s) * p_BA, s.eta[2] + s.theta};
         at = contact_model.Resolve(rb, s.psi, contact_prev);
+        if (!at.unresolved && !at.in_contact() && prev.contact && cur.contact) {
+          // Both steps around the instant are in contact: the interpolated
+          // rod lies on the surface, within the solver's tolerance on either
+          // side of it. The contact holds; interpolate the two steps' (the
+          // chord of the surface over a step is within 1e-7 m of it).
+          const double w = std::clamp((t_haptic - prev.t) / dt, 0.0, 1.0);
+          at = contact_cur;
+          at.psi = (1 - w) * contact_prev.psi + w * contact_cur.psi;
+          at.gamma = (1 - w) * contact_prev.gamma + w * contact_cur.gamma;
+          at.p_WC = (1 - w) * contact_prev.p_WC + w * contact_cur.p_WC;
+          at.p_WT = (1 - w) * contact_prev.p_WT + w * contact_cur.p_WT;
+          at.force_A = (1 - w) * contact_prev.force_A + w * contact_cur.force_A;
+        }
         solved = !at.unresolved;
         if (solved) {
           s.contact = at.in_contact();

@@ -212,3 +212,23 @@ TEST(LocaliseLog, MissingMotionCaptureIsAClearError) {
 
 }  // namespace
 }  // namespace feeler::contact
+
+namespace feeler::contact {
+namespace {
+
+TEST(LocaliseLog, ShaftContactsAreFlaggedAndPlacedAlongTheRod) {
+  const Localised r = SimulateAndLocalise("shaft_edge", {"seed=6"});
+  const ContactEvaluation& e = r.eval;
+  ASSERT_GT(e.shaft_true, 200);
+  // Measured: every shaft frame flagged, error RMS 2.9 mm, max 8.7 mm; the
+  // issue's bound is 10 mm. The contact distance comes from Γ = F⊥·a over
+  // each tap (force noise 5 mN on F⊥ ≈ 50–300 mN).
+  EXPECT_GE(static_cast<double>(e.shaft_flagged) / e.shaft_true, 0.95);
+  EXPECT_LE(e.shaft_error.rms, 6e-3);
+  EXPECT_LE(e.shaft_error.max, 10e-3);
+  EXPECT_GE(e.precision, 0.95);
+  EXPECT_GE(e.recall, 0.95);
+}
+
+}  // namespace
+}  // namespace feeler::contact

@@ -75,10 +75,11 @@ class ContactLocaliser {
   /// The contact point for deflection ψ at motor angle θ with the ROV at
   /// `pose`, wall normal n_A (unit, in the plane of A; zero: unknown, taken
   /// opposite to the deflection) of angular variance normal_var (rad²). a is
-  /// the contact distance along the rod (L: at the tip).
+  /// the contact distance along the rod (L: at the tip), of variance
+  /// contact_distance_var (m²).
   ContactPoint Localise(double theta, double psi, const Eigen::Vector2d& n_A,
                         double normal_var, const PoseEstimate& pose,
-                        double contact_distance) const;
+                        double contact_distance, double contact_distance_var = 0.0) const;
   /// The rod's swept geometry at (θ, ψ, pose).
   RodSample Rod(double theta, double psi, const PoseEstimate& pose) const;
 
