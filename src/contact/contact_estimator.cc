@@ -32,6 +32,9 @@ double WrapPi(double a) {
 constexpr double kThetaJerkDensity = 4.0e4;
 // Acceleration density of the free-rod filter's model error (rad²/s³).
 constexpr double kRodModelAccelDensity = 0.02;
+// Longest substep of the free rod's RK4 (s): ω_n·dt ≈ 0.16 in water, 0.18 in
+// air, where RK4's phase error per step, (ω dt)⁴/120, is below 1e-5.
+constexpr double kRodSubstep = 0.005;
 // Largest standard deviation of the unobserved free rod's deflection (rad).
 constexpr double kMaxFreePsiStd = 0.008;
 // Free samples beyond off_sigma in a row before the filter updates anyway.
@@ -269,7 +272,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
           model::MakeRodBaseMotion(0.0, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
                                    localiser_.p_BA(), f.th[0], f.th[1], f.th[2]);
     }
-    const int steps = std::max(1, static_cast<int>(std::ceil(dt / 0.002)));
+    const int steps = std::max(1, static_cast<int>(std::ceil(dt / kRodSubstep)));
     for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
     Eigen::Matrix2d F;
     F << 1.0, dt, -f.omega * f.omega * dt, 1.0 - f.damping * dt;
