@@ -202,7 +202,7 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
   double k = 0.0;
   const double dk = 2.4 * step_;  // Δψ ≈ 0.8 step_ at small loads, less beyond
   ElasticaOptions opt;
-  opt.steps = 200;  // RK4: tip error ~1e-11 L, far below the interpolation error
+  opt.steps = 100;  // RK4: tip error ~2e-10 L, far below the interpolation error
   while (psi_s.back() < max_psi + step_) {
     k += dk;
     const ElasticaSolution s = SolveElastica(1.0, 1.0, k, M_PI / 2, opt);
