@@ -15,12 +15,7 @@ struct DecodeArgs {
 int RunDecode(const DecodeArgs& args) {
   io::LogInfo info;
   std::string error;
-  if (!io::ReadLogInfo(args.log_dir, &info, &error)) {
-    // Without log.yaml the haptic stream can still be decoded with the defaults.
-    if (error.find("log.yaml: missing") == std::string::npos) return Fail(error);
-    std::cerr << "feeler: warning: " << error << "; using the default config\n";
-    info.directory = args.log_dir;
-  }
+  if (!ReadLogInfoForVerb(args.log_dir, &info, &error)) return Fail(error);
   pipeline::DecodeLogOptions options;
   options.log_dir = args.log_dir;
   options.output_csv = args.output;

@@ -18,17 +18,7 @@ struct ReconstructArgs {
 int RunReconstruct(const ReconstructArgs& args) {
   io::LogInfo info;
   std::string error;
-  if (io::IsBagPath(args.log)) {
-    // A bag's log.yaml, if any, lies beside it (io::OpenLog).
-    std::unique_ptr<io::LogSource> source =
-        io::OpenLog(args.log, io::BagTopics(), &error);
-    if (!source) return Fail(error);
-    info = source->info();
-  } else if (!io::ReadLogInfo(args.log, &info, &error)) {
-    if (error.find("log.yaml: missing") == std::string::npos) return Fail(error);
-    std::cerr << "feeler: warning: " << error << "; using the default config\n";
-    info.directory = args.log;
-  }
+  if (!ReadLogInfoForVerb(args.log, &info, &error)) return Fail(error);
   pipeline::ReconstructOptions options;
   options.log_dir = args.log;
   options.output_dir = args.output;

@@ -9,6 +9,8 @@
 #include <memory>
 #include <string>
 
+#include "feeler/io/log_directory.h"
+
 namespace feeler::cli {
 
 // Exit codes: 0 success, 1 the job ran but failed, 2 bad input (missing file,
@@ -20,6 +22,11 @@ inline int Fail(const std::string& message, int code = kExitBadInput) {
   std::cerr << "feeler: " << message << "\n";
   return code;
 }
+
+/// The log.yaml of a log directory, or of a bag (beside it, io::OpenLog).
+/// A directory without log.yaml gets the defaults, with a warning on stderr.
+/// False with a one-line error otherwise.
+bool ReadLogInfoForVerb(const std::string& log, io::LogInfo* info, std::string* error);
 
 struct Verb {
   CLI::App* command = nullptr;
