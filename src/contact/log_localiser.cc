@@ -9,11 +9,12 @@ namespace {
 
 // Frames kept before an onset and after a release for the boundary test.
 constexpr size_t kBoundaryFrames = 6;
-// Boundary tests, in standard deviations: an onset frame must lie past the
-// touch angle by kTouchMargin residual σ; a release frame must stay within
-// kReleaseBand moment-noise σ of the unloading line.
+// Boundary tests, in residual standard deviations: a frame next to a tap is in
+// contact when the tap's line (loading before it, unloading after it)
+// predicts more push than the free rod by this margin, i.e. the free rod
+// would lie inside the wall.
 constexpr double kTouchMargin = 1.5;
-constexpr double kReleaseBand = 3.0;
+constexpr double kReleaseMargin = 1.25;
 // Longest tap held for refinement; longer contacts (holds) are emitted as
 // they are.
 constexpr size_t kMaxTapFrames = 20000;
@@ -169,13 +170,11 @@ void LogLocaliser::FinalizeTap(size_t end) {
   }
   size_t first = begin, last = end;  // contact frames [first, last)
   if (cc.refine_taps) {
-    // A release frame is in contact while the unloading line predicts more
-    // push than the free rod and the measured moment stays on the line.
-    const double moment_std = loc.moment_std();
+    // Release: the same test on the unloading line (the drag on the rod
+    // shifts Γ with the sweep's direction, hence a line per phase).
     auto agrees = [&](const Record& r, const Line& line) {
       const double m = line.at(r.sample.theta1);
-      const double g = r.sample.gamma(), gf = r.state.gamma_free;
-      return sign * (m - gf) > 0 && std::abs(g - m) < kReleaseBand * moment_std;
+      return sign * (m - r.state.gamma_free) > kReleaseMargin * r.state.residual_sigma;
     };
     // Onset: geometric. The loading line, fitted over the whole tap, crosses
     // the free rod's moment at the touch angle; frames past it are in contact.
