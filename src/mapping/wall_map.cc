@@ -193,7 +193,9 @@ bool WallMap::AddRodSample(const contact::RodSample& s) {
   for (const octomap::OcTreeKey& k : m.free_keys) {
     const octomap::OcTreeNode* node = m.tree.search(k);
     if (node != nullptr && m.tree.isNodeOccupied(node)) continue;  // Touched: wall.
-    m.tree.updateNode(k, false);
+    // Lazy: the inner nodes are brought up to date (and the tree pruned)
+    // before the map is written; leaf queries do not need them.
+    m.tree.updateNode(k, false, /*lazy_eval=*/true);
   }
   return true;
 }
@@ -233,6 +235,8 @@ bool WallMap::Write(const std::string& dir, std::string* error) {
   sim::PlyWriteOptions ply;
   ply.comment = "feeler wall map surface (W, m)";
   if (!sim::WritePly(dir + "/surface.ply", m.surface, error, ply)) return false;
+  m.tree.updateInnerOccupancy();
+  m.tree.prune();
   if (!m.tree.writeBinaryConst(dir + "/map.bt")) {
     *error = dir + "/map.bt: cannot write the OctoMap file";
     return false;
