@@ -96,6 +96,25 @@ struct WallMap::Impl {
   octomap::OcTree tree;
   octomap::KeyRay ray;
   octomap::KeySet free_keys;
+  // Free keys of the last few rod samples, deduplicated before they reach the
+  // tree: consecutive samples of a sweep cross mostly the same voxels (the
+  // tip moves ≈ 3 mm per frame, the voxels are 1 cm). One miss per batch
+  // already makes an unknown voxel free.
+  octomap::KeySet pending_free;
+  int pending_samples = 0;
+  static constexpr int kCarveBatch = 8;
+
+  void FlushFree() {
+    for (const octomap::OcTreeKey& k : pending_free) {
+      const octomap::OcTreeNode* node = tree.search(k);
+      if (node != nullptr && tree.isNodeOccupied(node)) continue;  // Touched: wall.
+      // Lazy: the inner nodes are brought up to date (and the tree pruned)
+      // before the map is written; leaf queries do not need them.
+      tree.updateNode(k, false, /*lazy_eval=*/true);
+    }
+    pending_free.clear();
+    pending_samples = 0;
+  }
   std::vector<Eigen::Vector3d> tip_path;
   std::unordered_map<int64_t, int> tip_cell;
   double tip_radius = 0.0;
@@ -190,17 +209,13 @@ bool WallMap::AddRodSample(const contact::RodSample& s) {
   } else if (stop < l1 + l2) {
     m.CarveSegment(s.p_WA, s.p_W_mid + (s.p_WA - s.p_W_mid) * ((stop - l2) / l1));
   }
-  for (const octomap::OcTreeKey& k : m.free_keys) {
-    const octomap::OcTreeNode* node = m.tree.search(k);
-    if (node != nullptr && m.tree.isNodeOccupied(node)) continue;  // Touched: wall.
-    // Lazy: the inner nodes are brought up to date (and the tree pruned)
-    // before the map is written; leaf queries do not need them.
-    m.tree.updateNode(k, false, /*lazy_eval=*/true);
-  }
+  m.pending_free.insert(m.free_keys.begin(), m.free_keys.end());
+  if (++m.pending_samples >= Impl::kCarveBatch) m.FlushFree();
   return true;
 }
 
 bool WallMap::BuildSurface(std::string* error) {
+  impl_->FlushFree();
   Impl& m = *impl_;
   std::vector<FusedPoint> points = FusedPoints();
   std::vector<Eigen::Vector3d> prior(points.size());
@@ -222,6 +237,7 @@ bool WallMap::BuildSurface(std::string* error) {
 }
 
 bool WallMap::Write(const std::string& dir, std::string* error) {
+  impl_->FlushFree();
   Impl& m = *impl_;
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
@@ -261,6 +277,7 @@ std::vector<FusedPoint> WallMap::FusedPoints() const {
 const sim::TriangleMesh& WallMap::surface() const { return impl_->surface; }
 
 std::vector<MapVoxel> WallMap::Voxels() const {
+  impl_->FlushFree();
   const octomap::OcTree& tree = impl_->tree;
   std::vector<MapVoxel> out;
   out.reserve(tree.getNumLeafNodes());
@@ -276,6 +293,7 @@ std::vector<MapVoxel> WallMap::Voxels() const {
 }
 
 int WallMap::Occupancy(const Eigen::Vector3d& p_W) const {
+  impl_->FlushFree();
   if (!Finite(p_W)) return -1;
   const octomap::OcTreeNode* node = impl_->tree.search(ToOcto(p_W));
   if (node == nullptr) return -1;
@@ -284,10 +302,14 @@ int WallMap::Occupancy(const Eigen::Vector3d& p_W) const {
 
 std::vector<Eigen::Vector3d> WallMap::TipPath() const { return impl_->tip_path; }
 double WallMap::tip_radius_m() const { return impl_->tip_radius; }
-std::size_t WallMap::octree_memory_bytes() const { return impl_->tree.memoryUsage(); }
+std::size_t WallMap::octree_memory_bytes() const {
+  impl_->FlushFree();
+  return impl_->tree.memoryUsage();
+}
 const MapOptions& WallMap::options() const { return impl_->options; }
 
 MapSummary WallMap::Summary() const {
+  impl_->FlushFree();
   const Impl& m = *impl_;
   MapSummary s = m.counts;
   s.fused_points = static_cast<int64_t>(m.cells.size());

@@ -38,7 +38,9 @@ double EffectiveEI(const config::RodConfig& rod, const config::ModelEffects& eff
 }
 
 const ElasticaTable& SharedElasticaTable() {
-  static const ElasticaTable table(0.8, 640);
+  // 2.5 mrad steps: linear interpolation of the smooth ratios is far below the
+  // approximation ranges tested in rod_test.cc; built in about 30 ms.
+  static const ElasticaTable table(0.8, 320);
   return table;
 }
 
