@@ -54,7 +54,9 @@ class CsvOut {
   std::FILE* f_ = nullptr;
 };
 
-inline int64_t ToNs(double t_s) { return static_cast<int64_t>(std::llround(t_s * 1e9)); }
+inline int64_t ToNs(double t_s) {
+  return kLogEpochNs + static_cast<int64_t>(std::llround(t_s * 1e9));
+}
 
 // The state sampled by the sensors, interpolated between physics steps.
 struct Snapshot {
@@ -436,8 +438,6 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
   int64_t n_mocap = 0, n_imu = 0, n_depth = 0, n_cmd = 0;
   Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero(),
                   accel_bias = Eigen::Vector3d::Zero();
-  const double t0_ns_offset = 0.0;  // Stamps start at 0 ns: simulated logs are relative.
-  (void)t0_ns_offset;
 
   const int64_t steps = static_cast<int64_t>(std::ceil(sc.duration_s / dt));
   double theta_ref = reference.InitialAngle();

@@ -27,6 +27,9 @@ std::string ScenarioPath(const std::string& name) {
   return std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
 }
 
+// Simulated time (s) of a log stamp.
+double SimTime(double stamp_ns) { return (stamp_ns - kLogEpochNs) * 1e-9; }
+
 // Rows of a numeric CSV with a header (NaN allowed).
 std::vector<std::vector<double>> ReadCsv(const std::string& path) {
   std::ifstream in(path);
@@ -211,7 +214,7 @@ TEST(Simulator, MocapErrorsMatchTheConfiguredNoiseAndLatency) {
     const Eigen::Vector3d v = e.angle() * e.axis();
     sum2_rad += v.squaredNorm();
     n_rad += 3;
-    EXPECT_FALSE(m[0] * 1e-9 - latency >= 10.0 && m[0] * 1e-9 - latency < 12.0);
+    EXPECT_FALSE(SimTime(m[0]) - latency >= 10.0 && SimTime(m[0]) - latency < 12.0);
   }
   const double sd = std::sqrt(sum2 / n);
   // ~20000 samples: the sample std is within ±3 % of σ = 1 mm at 99.9 %.
@@ -233,8 +236,8 @@ double RingDownFrequency(const SimRun& r) {
   const double latency = r.system.sensors.ft.latency_s;
   std::vector<double> crossings;
   for (size_t i = 1; i < gamma.size(); ++i) {
-    const double t0 = gamma[i - 1].first * 1e-9 - latency,
-                 t1 = gamma[i].first * 1e-9 - latency;
+    const double t0 = SimTime(gamma[i - 1].first) - latency,
+                 t1 = SimTime(gamma[i].first) - latency;
     if (t0 < 2.1 || t1 > 5.0) continue;
     const double g0 = gamma[i - 1].second, g1 = gamma[i].second;
     if ((g0 < 0) != (g1 < 0)) crossings.push_back(t0 + (t1 - t0) * g0 / (g0 - g1));
@@ -435,7 +438,7 @@ TEST(Simulator, HigherModesRingDownShowsTheFirstAndSecondModes) {
   const double latency = r.system.sensors.ft.latency_s;
   std::vector<double> t, g;
   for (const auto& row : rows) {
-    const double ti = row[0] * 1e-9 - latency;
+    const double ti = SimTime(row[0]) - latency;
     if (ti >= 2.02 && ti < 3.5) {
       t.push_back(ti);
       g.push_back(row[3]);
@@ -477,7 +480,7 @@ TEST(Simulator, HoldContactRegulatesTheDeflectionNearTheTarget) {
   double sum = 0, sum2 = 0;
   int n = 0, in_contact = 0;
   for (const auto& row : rows) {
-    if (row[0] * 1e-9 - latency < 8.0) continue;  // Approach and settling.
+    if (SimTime(row[0]) - latency < 8.0) continue;  // Approach and settling.
     sum += std::abs(row[2]);
     sum2 += row[2] * row[2];
     ++n;
@@ -541,7 +544,7 @@ TEST(Simulator, WallFollowingClosesTheLoopOnTheDecodedFrames) {
   double sum = 0, sum2 = 0;
   int n = 0, in_contact = 0;
   for (const auto& a : antenna) {
-    if (a[0] * 1e-9 < 15.0) continue;
+    if (SimTime(a[0]) < 15.0) continue;
     sum += a[2];
     sum2 += a[2] * a[2];
     in_contact += a[4] == 1.0;
@@ -553,7 +556,7 @@ TEST(Simulator, WallFollowingClosesTheLoopOnTheDecodedFrames) {
   EXPECT_GT(static_cast<double>(in_contact) / n, 0.95);
   double y15 = NAN, y30 = NAN, max_d_err = 0;
   for (const auto& p : pose) {
-    const double t = p[0] * 1e-9;
+    const double t = SimTime(p[0]);
     if (t < 15.0) continue;
     if (std::isnan(y15)) y15 = p[2];
     y30 = p[2];

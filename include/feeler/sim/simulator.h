@@ -33,6 +33,10 @@
 
 namespace feeler::sim {
 
+/// Log stamps are the simulated time plus this epoch (1 s): a ROS bag cannot
+/// hold a record time before 1 ns, and the first rows of a log are at t = 0.
+inline constexpr int64_t kLogEpochNs = 1000000000;
+
 struct SimulationOptions {
   std::string output_dir;    ///< Created if missing; existing log files are replaced.
   std::string scenario_dir;  ///< For relative wall files.
