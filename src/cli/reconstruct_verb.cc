@@ -13,6 +13,7 @@ struct ReconstructArgs {
   std::string log, output, config_path;
   std::vector<std::string> overrides;
   bool no_report = false;
+  io::BagTopics topics;
 };
 
 int RunReconstruct(const ReconstructArgs& args) {
@@ -23,6 +24,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   options.log_dir = args.log;
   options.output_dir = args.output;
   options.write_report = !args.no_report;
+  options.topics = args.topics;
+  if (!options.topics.IsValid(&error)) return Fail(error);
   if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
                                &error))
     return Fail(error);
@@ -52,6 +55,10 @@ Verb AddReconstructVerb(CLI::App& app) {
                   "System config YAML (default: the log's)");
   cmd->add_option("--set", args->overrides, "Override a config key: key=value");
   cmd->add_flag("--no-report", args->no_report, "Skip report.html");
+  cmd->add_option("--topic-haptic", args->topics.haptic, "Bag topic of the haptic frames")
+      ->capture_default_str();
+  cmd->add_option("--topic-mocap", args->topics.mocap, "Bag topic of the motion capture")
+      ->capture_default_str();
   return {cmd, [args] { return RunReconstruct(*args); }};
 }
 
