@@ -238,6 +238,21 @@ void LogLocaliser::FinalizeTap(size_t end) {
     if (nff >= 3 && sff > 25.0 * force_std * force_std) {
       a = std::clamp(sfg / sff, 0.05 * loc.length(), loc.length());
       a_var = a * a * force_std * force_std / sff;
+      // The load point slides along the rod within a tap (on a round
+      // obstacle): the spread of the per-frame Γ/F⊥, where the force is
+      // clearly above its noise, bounds how far one a is off for a frame.
+      double s1 = 0, s2 = 0;
+      int ns = 0;
+      for (size_t i = first; i < last; ++i) {
+        const double f_perp = window_[i].sample.wrench_A[1],
+                     g = window_[i].sample.gamma();
+        if (g * f_perp <= 0 || std::abs(f_perp) < 10.0 * force_std) continue;
+        const double ai = g / f_perp;
+        s1 += ai;
+        s2 += ai * ai;
+        ++ns;
+      }
+      if (ns >= 3) a_var = std::max(a_var, s2 / ns - (s1 / ns) * (s1 / ns));
     }
   }
   for (size_t i = first; i < last; ++i) {
