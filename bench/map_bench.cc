@@ -18,14 +18,14 @@
 #include <string>
 
 #include "../test/mapping/sim_contacts.h"
-#include "feeler/mapping/map_metrics.h"
+#include "feeler/evaluation/map_metrics.h"
 #include "feeler/mapping/wall_map.h"
 
 namespace {
 
-using feeler::mapping::EvaluateMap;
-using feeler::mapping::MapMetrics;
-using feeler::mapping::MetricsOptions;
+using feeler::evaluation::EvaluateMap;
+using feeler::evaluation::MapMetrics;
+using feeler::evaluation::MetricsOptions;
 using feeler::mapping::WallMap;
 using feeler::mapping::testing::MakeSimContacts;
 using feeler::mapping::testing::SimContacts;

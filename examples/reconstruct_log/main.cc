@@ -7,6 +7,7 @@
 #include <string>
 
 #include "feeler/config/yaml_config.h"
+#include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/pipeline/reconstruct.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
@@ -44,6 +45,11 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", error.c_str());
     return 2;
   }
+  // The log is simulated: evaluate the reconstruction against its truth.
+  std::unique_ptr<evaluation::ReconstructionEvaluator> evaluator =
+      evaluation::ReconstructionEvaluator::ForLog(options.log_dir,
+                                                  options.config.tip.radius_m, &error);
+  options.evaluator = evaluator.get();
   pipeline::ReconstructSummary summary;
   if (!pipeline::Reconstruct(options, &summary)) {
     std::fprintf(stderr, "%s\n", summary.error.c_str());
@@ -51,5 +57,5 @@ int main(int argc, char** argv) {
   }
   std::printf("%s", summary.BriefReport().c_str());
   // The contacts lie within 2 mm RMS of the true ones on this log.
-  return summary.has_truth && summary.contact_accuracy.error.rms < 0.002 ? 0 : 1;
+  return summary.evaluated && summary.accuracy.contacts.error.rms < 0.002 ? 0 : 1;
 }

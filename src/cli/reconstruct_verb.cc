@@ -1,4 +1,5 @@
 // `feeler reconstruct LOG -o OUTDIR`: the main offline job.
+#include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
 #include "feeler/pipeline/decode_log.h"
@@ -29,6 +30,12 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
                                &error))
     return Fail(error);
+  // A simulated log is also evaluated against its ground truth.
+  std::unique_ptr<evaluation::ReconstructionEvaluator> evaluator =
+      evaluation::ReconstructionEvaluator::ForLog(args.log, options.config.tip.radius_m,
+                                                  &error);
+  if (!error.empty()) std::cerr << "feeler: warning: not evaluated: " << error << "\n";
+  options.evaluator = evaluator.get();
   pipeline::ProgressBar bar("reconstruct");
   options.progress = [&bar](double f) { bar.Update(f); };
   pipeline::ReconstructSummary summary;

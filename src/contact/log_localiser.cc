@@ -290,6 +290,7 @@ void LogLocaliser::Emit(size_t count) {
     Record& r = window_.front();
     FrameResult f;
     f.stamp_ns = r.sample.stamp_ns;
+    f.sample_time_ns = estimator_.SampleTime(r.sample.stamp_ns);
     f.pose_valid = r.has_pose;
     f.pose = r.pose;
     f.in_contact = r.contact;

@@ -24,21 +24,6 @@ struct File {
   }
 };
 
-// truth/pose.csv as arrays (small: one row per 10 ms).
-bool ReadTruthPoses(const std::string& path, std::vector<int64_t>* t,
-                    std::vector<Eigen::Vector3d>* p) {
-  io::MocapStream s;
-  std::string error;
-  if (!s.Open(path, &error)) return false;
-  io::RejectionLog rej;
-  io::MocapRow row;
-  while (s.Next(&row, &rej)) {
-    t->push_back(row.stamp_ns);
-    p->push_back(row.p_WM);
-  }
-  return !t->empty();
-}
-
 std::string Json(double v) {
   if (!std::isfinite(v)) return "null";
   std::ostringstream s;
@@ -64,15 +49,15 @@ std::string ReconstructSummary::BriefReport() const {
     << log_seconds << " s of log in " << processing_seconds << " s ("
     << (processing_seconds > 0 ? log_seconds / processing_seconds : 0)
     << "x real time)\n";
-  if (has_truth) {
-    s << "accuracy against truth/:\n";
-    std::istringstream lines(contact_accuracy.BriefReport());
+  if (evaluated) {
+    s << "accuracy against the ground truth:\n";
+    std::istringstream lines(accuracy.contacts.BriefReport());
     for (std::string line; std::getline(lines, line);) s << "  " << line << "\n";
-    s << "  map: RMS " << map_accuracy.rms_m * 1e3 << " mm, p95 "
-      << map_accuracy.p95_m * 1e3 << " mm, completeness "
-      << map_accuracy.completeness * 100 << " %, free voxels inside the wall "
-      << map_accuracy.free_inside_wall << "\n";
-    s << "  trajectory RMS " << trajectory_error_rms_m * 1e3 << " mm\n";
+    s << "  map: RMS " << accuracy.map.rms_m * 1e3 << " mm, p95 "
+      << accuracy.map.p95_m * 1e3 << " mm, completeness "
+      << accuracy.map.completeness * 100 << " %, free voxels inside the wall "
+      << accuracy.map.free_inside_wall << "\n";
+    s << "  trajectory RMS " << accuracy.trajectory_error_rms_m * 1e3 << " mm\n";
   }
   return s.str();
 }
@@ -96,33 +81,10 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::fputs("stamp_ns,x,y,z,cxx,cxy,cxz,cyy,cyz,czz,tap,flags\n", contacts_csv.f);
   std::fputs("stamp_ns,theta,gamma,gamma_free,sigma,contact,tap,error_m\n", frames_csv.f);
 
-  // truth/ of a log directory, or beside a bag.
-  const std::string truth_dir =
-      (io::IsBagPath(options.log_dir) ? fs::path(options.log_dir).parent_path().string()
-                                      : options.log_dir) +
-      "/truth";
-  summary->has_truth = options.evaluate && fs::exists(truth_dir + "/antenna.csv", ec);
-  std::unique_ptr<contact::ContactEvaluator> evaluator;
-  std::unordered_map<int64_t, contact::TruthAntennaRow> truth;
-  if (summary->has_truth) {
-    std::string error;
-    if (contact::ReadTruthAntenna(truth_dir + "/antenna.csv", &truth, &error))
-      evaluator =
-          std::make_unique<contact::ContactEvaluator>(truth, options.config.tip.radius_m);
-    else
-      summary->has_truth = false;
-  }
-  std::vector<int64_t> truth_t;
-  std::vector<Eigen::Vector3d> truth_p;
-  if (summary->has_truth) ReadTruthPoses(truth_dir + "/pose.csv", &truth_t, &truth_p);
-  double traj_ss = 0;
-  int64_t traj_n = 0;
-  size_t truth_k = 0;
+  evaluation::ReconstructionEvaluator* evaluator = options.evaluator;
+  summary->evaluated = evaluator != nullptr;
 
   mapping::WallMap map;
-  const int64_t offset_ns = static_cast<int64_t>(std::llround(
-      (options.config.sensors.ft.latency_s + options.config.contact.time_offset_s) *
-      1e9));
   LocaliseLogOptions lo;
   lo.log_dir = options.log_dir;
   lo.topics = options.topics;
@@ -130,34 +92,18 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   lo.progress = options.progress;
   lo.on_frame = [&](const contact::FrameResult& f) {
     if (f.pose_valid) map.AddRodSample(f.rod);
-    double err = NAN;
-    if (evaluator) {
-      evaluator->Add(f);
-      const auto it = truth.find(f.stamp_ns);
-      if (f.in_contact && f.pose_valid && it != truth.end() && it->second.contact)
-        err = (f.point.p_W - it->second.p_WC).norm();
-    }
+    const double err = evaluator ? evaluator->AddFrame(f) : NAN;
     std::fprintf(frames_csv.f, "%lld,%.6f,%.7g,%.7g,%.5g,%d,%d,%.6g\n",
                  static_cast<long long>(f.stamp_ns), f.theta, f.gamma, f.gamma_free,
                  f.residual_sigma, f.in_contact ? 1 : 0, f.in_contact ? f.point.tap : -1,
                  err);
     if (!f.pose_valid) return;
     // The trajectory at the frame's sampling instant (TUM: seconds, x y z qx qy qz qw).
-    const int64_t t_ns = f.stamp_ns - offset_ns;
+    const int64_t t_ns = f.sample_time_ns;
     const Eigen::Vector3d& p = f.pose.p_WB;
     const Eigen::Quaterniond& q = f.pose.q_WB;
     std::fprintf(tum.f, "%.9f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t_ns * 1e-9, p.x(),
                  p.y(), p.z(), q.x(), q.y(), q.z(), q.w());
-    if (!truth_t.empty()) {
-      while (truth_k + 1 < truth_t.size() && truth_t[truth_k + 1] <= t_ns) ++truth_k;
-      if (truth_k + 1 < truth_t.size() && truth_t[truth_k] <= t_ns) {
-        const double s =
-            double(t_ns - truth_t[truth_k]) / (truth_t[truth_k + 1] - truth_t[truth_k]);
-        const Eigen::Vector3d pt = (1 - s) * truth_p[truth_k] + s * truth_p[truth_k + 1];
-        traj_ss += (p - pt).squaredNorm();
-        ++traj_n;
-      }
-    }
     if (!f.in_contact) return;
     map.AddContact(f.point);
     ++summary->contacts;
@@ -188,14 +134,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
   const double surface_seconds =
       std::chrono::duration<double>(t_done - t_surface).count();
-  if (summary->has_truth) {
-    summary->contact_accuracy = evaluator->Result();
-    summary->trajectory_error_rms_m = traj_n ? std::sqrt(traj_ss / traj_n) : NAN;
-    mapping::MetricsOptions mo;
-    if (!mapping::EvaluateMap(map, truth_dir + "/wall.ply", mo, &summary->map_accuracy,
-                              &error))
-      summary->report_note += (summary->report_note.empty() ? "" : "; ") + error;
-  }
+  if (evaluator && !evaluator->Finish(map, &summary->accuracy, &error))
+    summary->report_note += (summary->report_note.empty() ? "" : "; ") + error;
   const double evaluation_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_done).count();
 
@@ -231,9 +171,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
      << ", \"occupied_leaves\": " << ms.occupied_leaves
      << ", \"free_leaves\": " << ms.free_leaves
      << ", \"octree_bytes\": " << ms.octree_bytes << "}";
-  if (summary->has_truth) {
-    const contact::ContactEvaluation& e = summary->contact_accuracy;
-    const mapping::MapMetrics& m = summary->map_accuracy;
+  if (summary->evaluated) {
+    const evaluation::ContactEvaluation& e = summary->accuracy.contacts;
+    const evaluation::MapMetrics& m = summary->accuracy.map;
     js << ",\n  \"accuracy\": {\n    \"contact_error_rms_m\": " << Json(e.error.rms)
        << ",\n    \"contact_error_p95_m\": " << Json(e.error.p95)
        << ",\n    \"surface_error_rms_m\": " << Json(m.rms_m)
@@ -241,7 +181,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
        << ",\n    \"completeness\": " << Json(m.completeness)
        << ",\n    \"detection_precision\": " << Json(e.precision)
        << ",\n    \"detection_recall\": " << Json(e.recall)
-       << ",\n    \"trajectory_error_rms_m\": " << Json(summary->trajectory_error_rms_m)
+       << ",\n    \"trajectory_error_rms_m\": "
+       << Json(summary->accuracy.trajectory_error_rms_m)
        << ",\n    \"nees_in_95_bounds\": " << Json(e.nees_in_bounds)
        << ",\n    \"free_voxels_inside_wall\": " << m.free_inside_wall
        << ",\n    \"occupied_voxels_off_wall\": " << m.occupied_off_wall << "\n  }";

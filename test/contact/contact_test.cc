@@ -10,14 +10,19 @@
 
 #include "feeler/config/yaml_config.h"
 #include "feeler/contact/contact_estimator.h"
-#include "feeler/contact/evaluation.h"
 #include "feeler/contact/pose_buffer.h"
+#include "feeler/evaluation/contact_evaluation.h"
 #include "feeler/pipeline/localise_log.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
 
 namespace feeler::contact {
 namespace {
+
+using evaluation::ContactEvaluation;
+using evaluation::ContactEvaluator;
+using evaluation::ReadTruthAntenna;
+using evaluation::TruthAntennaRow;
 
 namespace fs = std::filesystem;
 
@@ -215,6 +220,11 @@ TEST(LocaliseLog, MissingMotionCaptureIsAClearError) {
 
 namespace feeler::contact {
 namespace {
+
+using evaluation::ContactEvaluation;
+using evaluation::ContactEvaluator;
+using evaluation::ReadTruthAntenna;
+using evaluation::TruthAntennaRow;
 
 TEST(LocaliseLog, ShaftContactsAreFlaggedAndPlacedAlongTheRod) {
   const Localised r = SimulateAndLocalise("shaft_edge", {"seed=6"});

@@ -9,11 +9,15 @@
 #include <filesystem>
 #include <random>
 
-#include "feeler/mapping/map_metrics.h"
+#include "feeler/evaluation/map_metrics.h"
 #include "sim_contacts.h"
 
 namespace feeler::mapping {
 namespace {
+
+using evaluation::EvaluateMap;
+using evaluation::MapMetrics;
+using evaluation::MetricsOptions;
 
 contact::ContactPoint MakeContact(const Eigen::Vector3d& p, const Eigen::Matrix3d& cov) {
   contact::ContactPoint c;

@@ -34,6 +34,7 @@ namespace feeler::contact {
 /// One haptic frame's final result.
 struct FrameResult {
   int64_t stamp_ns = 0;
+  int64_t sample_time_ns = 0;  ///< The true sampling instant (stamp − latency − offset).
   bool pose_valid = false;
   bool in_contact = false;
   ContactPoint point;  ///< Valid when in_contact and pose_valid.

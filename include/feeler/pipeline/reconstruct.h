@@ -4,9 +4,10 @@
 // Streams the log once: haptic frames are decoded and localised
 // (pipeline::LocaliseLog), every frame's rod geometry carves free space and
 // every contact is fused into the mapping::WallMap; memory is bounded by the
-// map. Poses come from the smoothed motion capture. When the log has truth/
-// the accuracy against it is added to summary.json (only the evaluation reads
-// truth/).
+// map. Poses come from the smoothed motion capture. With an evaluator
+// (evaluation::ReconstructionEvaluator, for simulated logs) each result is also
+// handed to it and its accuracy goes into summary.json; the reconstruction
+// itself never reads ground truth.
 #pragma once
 
 #include <cstdint>
@@ -15,9 +16,8 @@
 #include <string>
 
 #include "feeler/config/system_config.h"
-#include "feeler/contact/evaluation.h"
+#include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_source.h"
-#include "feeler/mapping/map_metrics.h"
 #include "feeler/pipeline/localise_log.h"
 
 namespace feeler::pipeline {
@@ -27,7 +27,8 @@ struct ReconstructOptions {
   io::BagTopics topics;
   std::string output_dir;
   config::SystemConfig config;
-  bool evaluate = true;      ///< Use truth/ if the log has it.
+  /// Optional: receives every frame and the map (not owned).
+  evaluation::ReconstructionEvaluator* evaluator = nullptr;
   bool write_report = true;  ///< report.html through scripts/report.py.
   std::function<void(double)> progress;
 };
@@ -38,10 +39,8 @@ struct ReconstructSummary {
   int64_t taps = 0;
   double processing_seconds = 0.0;
   double log_seconds = 0.0;
-  bool has_truth = false;
-  contact::ContactEvaluation contact_accuracy;
-  mapping::MapMetrics map_accuracy;
-  double trajectory_error_rms_m = 0.0;
+  bool evaluated = false;  ///< An evaluator was given: `accuracy` is filled.
+  evaluation::ReconstructionAccuracy accuracy;
   std::string report_note;  ///< Why no report was written, if none was.
   std::string error;
 

@@ -30,7 +30,7 @@
 
 #include "feeler/mapping/wall_map.h"
 
-namespace feeler::mapping {
+namespace feeler::evaluation {
 
 struct MetricsOptions {
   double coverage_tolerance_m = 0.01;  ///< A wall point is covered within this (m).
@@ -68,7 +68,7 @@ struct MapMetrics {
 /// tip path) against the wall in `wall_ply`. False with `*error` for an
 /// unreadable or invalid PLY or a mesh without a proper triangle; an empty map
 /// gives zero figures, not an error.
-bool EvaluateMap(const WallMap& map, const std::string& wall_ply,
+bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error);
 
-}  // namespace feeler::mapping
+}  // namespace feeler::evaluation

@@ -18,7 +18,7 @@
 
 #include "feeler/contact/log_localiser.h"
 
-namespace feeler::contact {
+namespace feeler::evaluation {
 
 struct TruthAntennaRow {
   double theta = 0.0, psi = 0.0, gamma = 0.0;
@@ -64,7 +64,9 @@ class ContactEvaluator {
  public:
   explicit ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
                             double tip_radius);
-  void Add(const FrameResult& frame);
+  void Add(const contact::FrameResult& frame);
+  /// The truth of the frame stamped stamp_ns, or null.
+  const TruthAntennaRow* Truth(int64_t stamp_ns) const;
   ContactEvaluation Result() const;
 
  private:
@@ -75,4 +77,4 @@ class ContactEvaluator {
   std::vector<double> psi_, sweep_, rov_;  // per tip error
 };
 
-}  // namespace feeler::contact
+}  // namespace feeler::evaluation

@@ -1,4 +1,4 @@
-#include "feeler/contact/evaluation.h"
+#include "feeler/evaluation/contact_evaluation.h"
 
 #include <Eigen/Cholesky>
 #include <algorithm>
@@ -7,7 +7,7 @@
 
 #include "feeler/io/csv_reader.h"
 
-namespace feeler::contact {
+namespace feeler::evaluation {
 namespace {
 
 // 95 % two-sided bounds of the chi-square distribution with 3 degrees of
@@ -82,7 +82,12 @@ ContactEvaluator::ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> 
                                    double tip_radius)
     : truth_(std::move(truth)), tip_radius_(tip_radius) {}
 
-void ContactEvaluator::Add(const FrameResult& frame) {
+const TruthAntennaRow* ContactEvaluator::Truth(int64_t stamp_ns) const {
+  const auto it = truth_.find(stamp_ns);
+  return it == truth_.end() ? nullptr : &it->second;
+}
+
+void ContactEvaluator::Add(const contact::FrameResult& frame) {
   ++eval_.frames;
   const auto it = truth_.find(frame.stamp_ns);
   if (it == truth_.end()) return;
@@ -102,7 +107,7 @@ void ContactEvaluator::Add(const FrameResult& frame) {
   const bool shaft = (t.p_WC - t.p_WT).norm() > tip_radius_ + 1e-3;
   if (shaft) {
     ++eval_.shaft_true;
-    if (frame.point.flags & kShaftContact) ++eval_.shaft_flagged;
+    if (frame.point.flags & contact::kShaftContact) ++eval_.shaft_flagged;
     shaft_errors_.push_back(err);
   } else {
     tip_errors_.push_back(err);
@@ -157,4 +162,4 @@ std::string ContactEvaluation::BriefReport() const {
   return s.str();
 }
 
-}  // namespace feeler::contact
+}  // namespace feeler::evaluation

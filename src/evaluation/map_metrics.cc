@@ -1,4 +1,4 @@
-#include "feeler/mapping/map_metrics.h"
+#include "feeler/evaluation/map_metrics.h"
 
 #include <algorithm>
 #include <cmath>
@@ -11,7 +11,7 @@
 #include "feeler/sim/triangle_mesh.h"
 #include "feeler/sim/wall.h"
 
-namespace feeler::mapping {
+namespace feeler::evaluation {
 namespace {
 
 // Points hashed on a grid of cell `radius`: "is any point within radius of q"
@@ -77,7 +77,7 @@ std::string MapMetrics::BriefReport() const {
   return s.str();
 }
 
-bool EvaluateMap(const WallMap& map, const std::string& wall_ply,
+bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error) {
   *metrics = MapMetrics();
   sim::TriangleMesh truth_mesh;
@@ -89,11 +89,11 @@ bool EvaluateMap(const WallMap& map, const std::string& wall_ply,
   }
 
   // Cloud error and normals.
-  const std::vector<FusedPoint> points = map.FusedPoints();
+  const std::vector<mapping::FusedPoint> points = map.FusedPoints();
   std::vector<double> dist, angle_deg;
   std::vector<Eigen::Vector3d> cloud;
   double sum2 = 0.0, sum_signed = 0.0;
-  for (const FusedPoint& p : points) {
+  for (const mapping::FusedPoint& p : points) {
     Eigen::Vector3d n_true;
     const double d = wall->SignedDistance(p.p_W, nullptr, &n_true);
     if (!std::isfinite(d)) continue;
@@ -183,7 +183,7 @@ bool EvaluateMap(const WallMap& map, const std::string& wall_ply,
   }
 
   // Octree classification.
-  for (const MapVoxel& v : map.Voxels()) {
+  for (const mapping::MapVoxel& v : map.Voxels()) {
     const double d = wall->SignedDistance(v.center_W);
     const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
     if (v.occupied) {
@@ -199,4 +199,4 @@ bool EvaluateMap(const WallMap& map, const std::string& wall_ply,
   return true;
 }
 
-}  // namespace feeler::mapping
+}  // namespace feeler::evaluation

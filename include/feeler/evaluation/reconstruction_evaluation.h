@@ -1,0 +1,59 @@
+// Accuracy of a reconstruction against a simulated log's ground truth
+// (LOG_FORMAT.md truth/): the contacts frame by frame (contact_evaluation.h),
+// the trajectory against the true body pose, and the map against the true
+// wall (map_metrics.h). The reconstruction never reads truth/; it hands its
+// results to this evaluator when one is given.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "feeler/contact/log_localiser.h"
+#include "feeler/evaluation/contact_evaluation.h"
+#include "feeler/evaluation/map_metrics.h"
+#include "feeler/mapping/wall_map.h"
+
+namespace feeler::evaluation {
+
+struct ReconstructionAccuracy {
+  ContactEvaluation contacts;
+  MapMetrics map;
+  double trajectory_error_rms_m = NAN;  ///< Body position at the frames' instants.
+};
+
+class ReconstructionEvaluator {
+ public:
+  /// The evaluator for `log` (a log directory, or a bag with its truth/
+  /// beside it). Null when the log has no truth/; null with `*error` set when
+  /// it has one that cannot be read.
+  static std::unique_ptr<ReconstructionEvaluator> ForLog(const std::string& log,
+                                                         double tip_radius_m,
+                                                         std::string* error);
+
+  /// One frame's final result; returns its contact-point error (m), NaN
+  /// unless the frame is a true contact found in contact with a pose.
+  double AddFrame(const contact::FrameResult& frame);
+
+  /// The map against the true wall, and the totals.
+  bool Finish(const mapping::WallMap& map, ReconstructionAccuracy* out,
+              std::string* error);
+
+ private:
+  ReconstructionEvaluator(std::string truth_dir,
+                          std::unordered_map<int64_t, TruthAntennaRow> antenna,
+                          double tip_radius_m);
+
+  std::string truth_dir_;
+  ContactEvaluator contacts_;
+  std::vector<int64_t> pose_t_;
+  std::vector<Eigen::Vector3d> pose_p_;
+  size_t pose_k_ = 0;
+  double trajectory_ss_ = 0.0;
+  int64_t trajectory_n_ = 0;
+};
+
+}  // namespace feeler::evaluation

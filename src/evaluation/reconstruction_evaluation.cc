@@ -1,0 +1,68 @@
+#include "feeler/evaluation/reconstruction_evaluation.h"
+
+#include <filesystem>
+
+#include "feeler/io/log_directory.h"
+#include "feeler/io/log_source.h"
+
+namespace feeler::evaluation {
+
+ReconstructionEvaluator::ReconstructionEvaluator(
+    std::string truth_dir, std::unordered_map<int64_t, TruthAntennaRow> antenna,
+    double tip_radius_m)
+    : truth_dir_(std::move(truth_dir)), contacts_(std::move(antenna), tip_radius_m) {}
+
+std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
+    const std::string& log, double tip_radius_m, std::string* error) {
+  namespace fs = std::filesystem;
+  const fs::path dir = io::IsBagPath(log) ? fs::path(log).parent_path() : fs::path(log);
+  const std::string truth_dir = (dir / "truth").string();
+  std::error_code ec;
+  if (!fs::exists(truth_dir + "/antenna.csv", ec)) return nullptr;
+  std::unordered_map<int64_t, TruthAntennaRow> antenna;
+  if (!ReadTruthAntenna(truth_dir + "/antenna.csv", &antenna, error)) return nullptr;
+  std::unique_ptr<ReconstructionEvaluator> e(
+      new ReconstructionEvaluator(truth_dir, std::move(antenna), tip_radius_m));
+  // truth/pose.csv has the columns of mocap.csv, stamped at the true time.
+  io::MocapStream poses;
+  if (poses.Open(truth_dir + "/pose.csv", error)) {
+    io::RejectionLog rejections;
+    io::MocapRow row;
+    while (poses.Next(&row, &rejections)) {
+      e->pose_t_.push_back(row.stamp_ns);
+      e->pose_p_.push_back(row.p_WM);
+    }
+  }
+  error->clear();
+  return e;
+}
+
+double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
+  contacts_.Add(f);
+  double err = NAN;
+  const TruthAntennaRow* truth = contacts_.Truth(f.stamp_ns);
+  if (f.in_contact && f.pose_valid && truth && truth->contact)
+    err = (f.point.p_W - truth->p_WC).norm();
+  if (f.pose_valid && !pose_t_.empty()) {
+    const int64_t t = f.sample_time_ns;
+    while (pose_k_ + 1 < pose_t_.size() && pose_t_[pose_k_ + 1] <= t) ++pose_k_;
+    if (pose_k_ + 1 < pose_t_.size() && pose_t_[pose_k_] <= t) {
+      const double s =
+          double(t - pose_t_[pose_k_]) / double(pose_t_[pose_k_ + 1] - pose_t_[pose_k_]);
+      const Eigen::Vector3d p = (1 - s) * pose_p_[pose_k_] + s * pose_p_[pose_k_ + 1];
+      trajectory_ss_ += (f.pose.p_WB - p).squaredNorm();
+      ++trajectory_n_;
+    }
+  }
+  return err;
+}
+
+bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
+                                     ReconstructionAccuracy* out, std::string* error) {
+  out->contacts = contacts_.Result();
+  out->trajectory_error_rms_m =
+      trajectory_n_ ? std::sqrt(trajectory_ss_ / trajectory_n_) : NAN;
+  return EvaluateMap(map, truth_dir_ + "/wall.ply", MetricsOptions(), &out->map, error);
+}
+
+}  // namespace feeler::evaluation
