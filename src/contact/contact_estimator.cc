@@ -5,8 +5,10 @@
 #include <cmath>
 #include <limits>
 
+#include "feeler/model/kinematics.h"
 #include "feeler/model/rod.h"
 #include "feeler/model/rod_dynamics.h"
+#include "feeler/sensors/encoder.h"
 
 namespace feeler::contact {
 namespace {
@@ -17,15 +19,7 @@ Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
   return m;
 }
 
-Eigen::Matrix3d RotZ(double a) {
-  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-}
-
-double WrapPi(double a) {
-  a = std::fmod(a + M_PI, 2.0 * M_PI);
-  if (a < 0) a += 2.0 * M_PI;
-  return a - M_PI;
-}
+using model::RotZ;
 
 // Jerk density of the constant-acceleration filter on θ (rad²/s⁵): the servo
 // reverses a 0.5 rad/s sweep in about 50 ms.
@@ -57,7 +51,10 @@ struct ContactLocaliser::Impl {
 ContactLocaliser::ContactLocaliser(const config::SystemConfig& config)
     : impl_(std::make_unique<Impl>(config)),
       p_BA_(config.joint.offset_m, 0.0, config.joint.height_m),
-      moment_std_(config.sensors.ft.noise_std[5]) {
+      moment_std_(config.sensors.ft.noise_std[5]),
+      force_std_(
+          std::hypot(config.sensors.ft.noise_std[0], config.sensors.ft.noise_std[1]) /
+          std::sqrt(2.0)) {
   const double tick = 2.0 * M_PI / config.motor.ticks_per_rev;
   impl_->theta_var = tick * tick / 12.0;
   if (config.model.motor_backlash.enabled)
@@ -142,6 +139,22 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
   return out;
 }
 
+double ContactLocaliser::theta_var() const { return impl_->theta_var; }
+
+double ContactLocaliser::NormalFromForce(const Eigen::Vector3d& force_sum_W, int n,
+                                         const Eigen::Matrix3d& R_WA,
+                                         Eigen::Vector2d* n_A) const {
+  const Eigen::Vector3d f_A = R_WA.transpose() * force_sum_W;
+  *n_A = Eigen::Vector2d(f_A.x(), f_A.y());
+  const double norm = n_A->norm();
+  if (n > 0 && norm > 3.0 * force_std_ * std::sqrt(n)) {
+    *n_A /= norm;
+    return n * force_std_ * force_std_ / (norm * norm);
+  }
+  n_A->setZero();
+  return (M_PI / 4) * (M_PI / 4);
+}
+
 RodSample ContactLocaliser::Rod(double theta, double psi,
                                 const PoseEstimate& pose) const {
   const model::RodStatics& st = impl_->statics;
@@ -165,10 +178,7 @@ struct ContactEstimator::Filters {
       : rod(c.rod, c.tip, c.model, c.fluid_density()),
         c(rod.statics().stiffness()),
         omega(rod.natural_frequency_rad_s()),
-        damping(2.0 * c_rod_damping(c) * rod.natural_frequency_rad_s()) {}
-  static double c_rod_damping(const config::SystemConfig& c) {
-    return c.rod.damping_ratio;
-  }
+        damping(2.0 * c.rod.damping_ratio * rod.natural_frequency_rad_s()) {}
 
   model::RodDynamics rod;
   double c;
@@ -190,13 +200,7 @@ ContactEstimator::ContactEstimator(const config::SystemConfig& config)
       offset_ns_(static_cast<int64_t>(std::llround(
           (config.sensors.ft.latency_s + config.contact.time_offset_s) * 1e9))),
       localiser_(config),
-      filters_(std::make_unique<Filters>(config)) {
-  force_std_ =
-      std::hypot(config.sensors.ft.noise_std[0], config.sensors.ft.noise_std[1]) /
-      std::sqrt(2.0);
-  const double tick = 2.0 * M_PI / config.motor.ticks_per_rev;
-  theta_var_ = tick * tick / 12.0;
-}
+      filters_(std::make_unique<Filters>(config)) {}
 
 ContactEstimator::~ContactEstimator() = default;
 
@@ -213,7 +217,7 @@ void ContactEstimator::Reset() {
   taps_ = 0;
   tap_sign_ = 0.0;
   tap_force_W_.setZero();
-  tap_force_info_ = 0.0;
+  tap_force_count_ = 0;
   wall_weight_ = 0.0;
   wall_normal_sum_.setZero();
   wall_point_sum_.setZero();
@@ -236,7 +240,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   const int64_t t_ns = SampleTime(sample.stamp_ns);
   const double gamma = sample.gamma();
   const double sigma_m = localiser_.moment_std();
-  const double theta_var = theta_var_;
+  const double theta_var = localiser_.theta_var();
   const bool was_in_contact = s.in_contact;
   s.onset = false;
   s.release = false;
@@ -296,11 +300,11 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
         std::pow(dt, 3) / 6, dt * dt / 2, dt;
     f.th = A * f.th;
     f.Pth = A * f.Pth * A.transpose() + j * Qt;
-    const double innov = WrapPi(sample.theta1 - f.th[0]);
+    const double innov = sensors::WrapAngle(sample.theta1 - f.th[0]);
     const double S = f.Pth(0, 0) + theta_var;
     const Eigen::Vector3d K = f.Pth.col(0) / S;
     f.th += K * innov;
-    f.th[0] = WrapPi(f.th[0]);
+    f.th[0] = sensors::WrapAngle(f.th[0]);
     f.Pth -= K * f.Pth.row(0);
   }
 
@@ -324,7 +328,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       s.tap = taps_++;
       tap_sign_ = r > 0 ? 1.0 : -1.0;
       tap_force_W_.setZero();
-      tap_force_info_ = 0.0;
+      tap_force_count_ = 0;
     }
   } else if (tap_sign_ * r < options_.off_sigma * sigma) {
     s.in_contact = false;
@@ -364,20 +368,10 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     const Eigen::Matrix3d R_WA = pose->q_WB.toRotationMatrix() * RotZ(sample.theta1);
     const Eigen::Vector3d F_A(sample.wrench_A[0], sample.wrench_A[1], 0.0);
     tap_force_W_ += R_WA * F_A;
-    tap_force_info_ += 1.0;
-    const Eigen::Matrix3d R_AW = R_WA.transpose();
-    Eigen::Vector3d n_A3 = R_AW * tap_force_W_;
-    Eigen::Vector2d n_A(n_A3.x(), n_A3.y());
-    const double norm = n_A.norm();
-    double normal_var = 0.0;
-    const double force_std = force_std_;
-    if (norm > 3.0 * force_std * std::sqrt(tap_force_info_)) {
-      normal_var = tap_force_info_ * force_std * force_std / (norm * norm);
-      n_A /= norm;
-    } else {
-      n_A.setZero();
-      normal_var = (M_PI / 4) * (M_PI / 4);
-    }
+    ++tap_force_count_;
+    Eigen::Vector2d n_A;
+    const double normal_var =
+        localiser_.NormalFromForce(tap_force_W_, tap_force_count_, R_WA, &n_A);
     s.point = localiser_.Localise(sample.theta1, s.psi, n_A, normal_var, *pose,
                                   localiser_.length());
     s.point.stamp_ns = sample.stamp_ns;

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <vector>
 
+#include "feeler/model/kinematics.h"
+
 namespace feeler::contact {
 namespace {
 
@@ -19,9 +21,7 @@ constexpr double kReleaseMargin = 1.25;
 // they are.
 constexpr size_t kMaxTapFrames = 20000;
 
-Eigen::Matrix3d RotZ(double a) {
-  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-}
+using model::RotZ;
 
 }  // namespace
 
@@ -78,7 +78,6 @@ void LogLocaliser::Process(const sensors::HapticSample& sample) {
   rec.state = rec.has_pose ? estimator_.Update(sample, rec.pose)
                            : estimator_.UpdateWithoutPose(sample);
   rec.contact = rec.state.in_contact;
-  rec.tap = rec.state.in_contact ? rec.state.tap : -1;
   OnRecord(std::move(rec));
 }
 
@@ -214,12 +213,7 @@ void LogLocaliser::FinalizeTap(size_t end) {
     F_W += R_WA * Eigen::Vector3d(r.sample.wrench_A[0], r.sample.wrench_A[1], 0.0);
     ++nf;
   }
-  const double force_std =
-      std::hypot(config_.sensors.ft.noise_std[0], config_.sensors.ft.noise_std[1]) /
-      std::sqrt(2.0);
-  const bool normal_ok = nf > 0 && F_W.norm() > 3.0 * force_std * std::sqrt(nf);
-  const double normal_var = normal_ok ? nf * force_std * force_std / F_W.squaredNorm()
-                                      : (M_PI / 4) * (M_PI / 4);
+  const double force_std = loc.force_std();
   // A shaft contact's distance from the moment and the lateral force: a point
   // load at a gives Γ = F⊥ a, so a is the least-squares slope of Γ on F⊥ over
   // the tap (one a per tap: the load point moves little within it), with its
@@ -258,15 +252,10 @@ void LogLocaliser::FinalizeTap(size_t end) {
   for (size_t i = first; i < last; ++i) {
     Record& r = window_[i];
     r.contact = true;
-    r.tap = tap;
     if (!r.has_pose) continue;
-    Eigen::Vector2d n_A = Eigen::Vector2d::Zero();
-    if (normal_ok) {
-      const Eigen::Matrix3d R_AW =
-          (r.pose.q_WB.toRotationMatrix() * RotZ(r.sample.theta1)).transpose();
-      const Eigen::Vector3d n = R_AW * F_W.normalized();
-      n_A = Eigen::Vector2d(n.x(), n.y());
-    }
+    Eigen::Vector2d n_A;
+    const double normal_var = loc.NormalFromForce(
+        F_W, nf, r.pose.q_WB.toRotationMatrix() * RotZ(r.sample.theta1), &n_A);
     const double psi = r.sample.gamma() / loc.stiffness();
     ContactPoint p =
         loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a, a_var);

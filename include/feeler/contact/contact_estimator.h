@@ -80,6 +80,12 @@ class ContactLocaliser {
   ContactPoint Localise(double theta, double psi, const Eigen::Vector2d& n_A,
                         double normal_var, const PoseEstimate& pose,
                         double contact_distance, double contact_distance_var = 0.0) const;
+  /// The wall normal in the plane of A (unit) from the contact force summed
+  /// over n samples in W (a frictionless contact pushes along the normal);
+  /// returns its angular variance ≈ n σ_F² / |ΣF|². When the sum is within
+  /// 3 σ_F √n of zero the normal is unknown: zero, variance (π/4)².
+  double NormalFromForce(const Eigen::Vector3d& force_sum_W, int n,
+                         const Eigen::Matrix3d& R_WA, Eigen::Vector2d* n_A) const;
   /// The rod's swept geometry at (θ, ψ, pose).
   RodSample Rod(double theta, double psi, const PoseEstimate& pose) const;
 
@@ -88,6 +94,8 @@ class ContactLocaliser {
   double length() const;
   double tip_radius() const;
   double moment_std() const { return moment_std_; }
+  double force_std() const { return force_std_; }  ///< Lateral FT force noise (N).
+  double theta_var() const;                        ///< Encoder variance (rad²).
   const Eigen::Vector3d& p_BA() const { return p_BA_; }
 
   ~ContactLocaliser();
@@ -99,6 +107,7 @@ class ContactLocaliser {
   std::unique_ptr<Impl> impl_;
   Eigen::Vector3d p_BA_;
   double moment_std_;
+  double force_std_;
 };
 
 class ContactEstimator {
@@ -139,9 +148,7 @@ class ContactEstimator {
   int suspect_run_ = 0;  // free samples in a row beyond off_sigma
   double tap_sign_ = 0.0;
   Eigen::Vector3d tap_force_W_ = Eigen::Vector3d::Zero();
-  double tap_force_info_ = 0.0;
-  double force_std_ = 0.005;  // FT lateral force noise (N)
-  double theta_var_ = 0.0;    // encoder quantisation variance (rad²)
+  int tap_force_count_ = 0;
   // Wall estimate: exponentially forgotten sums of contact normals and points.
   double wall_weight_ = 0.0;
   Eigen::Vector3d wall_normal_sum_ = Eigen::Vector3d::Zero();

@@ -78,7 +78,6 @@ class LogLocaliser {
     PoseEstimate pose;
     bool has_pose = false;
     bool contact = false;  // final decision
-    int tap = -1;          // estimator's tap index
   };
   void Drain(bool final);
   void Process(const sensors::HapticSample& sample);
