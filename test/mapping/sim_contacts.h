@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/numeric_csv.h"
 #include "feeler/contact/contact_types.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
@@ -44,21 +45,7 @@ struct SimContacts {
   std::string wall_ply() const { return dir + "/truth/wall.ply"; }
 };
 
-inline std::vector<std::vector<double>> ReadNumericCsv(const std::string& path) {
-  std::ifstream in(path);
-  std::string line;
-  std::getline(in, line);
-  std::vector<std::vector<double>> rows;
-  while (std::getline(in, line)) {
-    std::vector<double> r;
-    std::stringstream ss(line);
-    std::string f;
-    while (std::getline(ss, f, ','))
-      r.push_back(f == "nan" || f == "NaN" ? NAN : std::stod(f));
-    rows.push_back(r);
-  }
-  return rows;
-}
+using feeler::testing::ReadNumericCsv;
 
 /// The covariance of the synthetic measurement model.
 inline Eigen::Matrix3d SyntheticContactCovariance() {

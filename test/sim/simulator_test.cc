@@ -12,6 +12,7 @@
 #include <map>
 #include <sstream>
 
+#include "../common/numeric_csv.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/model/modal.h"
 #include "feeler/model/rod_dynamics.h"
@@ -30,21 +31,7 @@ std::string ScenarioPath(const std::string& name) {
 // Simulated time (s) of a log stamp.
 double SimTime(double stamp_ns) { return (stamp_ns - kLogEpochNs) * 1e-9; }
 
-// Rows of a numeric CSV with a header (NaN allowed).
-std::vector<std::vector<double>> ReadCsv(const std::string& path) {
-  std::ifstream in(path);
-  std::string line;
-  std::getline(in, line);
-  std::vector<std::vector<double>> rows;
-  while (std::getline(in, line)) {
-    std::vector<double> r;
-    std::stringstream ss(line);
-    std::string f;
-    while (std::getline(ss, f, ',')) r.push_back(f == "nan" ? NAN : std::stod(f));
-    rows.push_back(r);
-  }
-  return rows;
-}
+using testing::ReadNumericCsv;
 
 struct SimRun {
   Scenario scenario;
@@ -72,28 +59,6 @@ SimRun RunScenario(const std::string& name,
   return r;
 }
 
-// Decoded Γ per haptic stamp, with the config's decoder.
-std::vector<std::pair<int64_t, double>> DecodedGamma(const SimRun& r) {
-  io::LogInfo info;
-  info.directory = r.dir;
-  io::HapticStream s;
-  std::string error;
-  EXPECT_TRUE(s.Open(info, &error)) << error;
-  sensors::HapticDecoder d(sensors::HapticDecoder::Options::FromConfig(r.system));
-  io::RejectionLog rej;
-  io::HapticRow row;
-  std::vector<std::pair<int64_t, double>> out;
-  sensors::HapticSample hs;
-  while (s.Next(&row, &rej)) {
-    EXPECT_EQ(d.Push(row.stamp_ns, row.data), sensors::FrameError::kNone);
-    while (d.Pop(&hs)) out.emplace_back(hs.stamp_ns, hs.gamma());
-  }
-  EXPECT_TRUE(d.Finish(&error)) << error;
-  while (d.Pop(&hs)) out.emplace_back(hs.stamp_ns, hs.gamma());
-  EXPECT_EQ(rej.total(), 0);
-  return out;
-}
-
 // Decoded wrench per haptic stamp (A frame).
 std::vector<sensors::HapticSample> DecodedSamples(const SimRun& r) {
   io::LogInfo info;
@@ -107,11 +72,20 @@ std::vector<sensors::HapticSample> DecodedSamples(const SimRun& r) {
   std::vector<sensors::HapticSample> out;
   sensors::HapticSample hs;
   while (s.Next(&row, &rej)) {
-    d.Push(row.stamp_ns, row.data);
+    EXPECT_EQ(d.Push(row.stamp_ns, row.data), sensors::FrameError::kNone);
     while (d.Pop(&hs)) out.push_back(hs);
   }
-  d.Finish(&error);
+  EXPECT_TRUE(d.Finish(&error)) << error;
   while (d.Pop(&hs)) out.push_back(hs);
+  EXPECT_EQ(rej.total(), 0);
+  return out;
+}
+
+// Decoded Γ per haptic stamp, with the config's decoder.
+std::vector<std::pair<int64_t, double>> DecodedGamma(const SimRun& r) {
+  std::vector<std::pair<int64_t, double>> out;
+  for (const sensors::HapticSample& hs : DecodedSamples(r))
+    out.emplace_back(hs.stamp_ns, hs.gamma());
   return out;
 }
 
@@ -131,7 +105,7 @@ Eigen::Vector3d PoseAt(const std::vector<std::vector<double>>& pose, double t) {
 
 TEST(Simulator, PoolWallContactsLieOnTheWallAndNeverBehindIt) {
   const SimRun r = RunScenario("pool_wall");
-  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
   ASSERT_GT(r.summary.contact_frames, 200);
   const double radius = r.system.tip.radius_m;
   int contacts = 0;
@@ -163,7 +137,7 @@ TEST(Simulator, PoolWallContactsLieOnTheWallAndNeverBehindIt) {
 
 TEST(Simulator, DecodedGammaMatchesStiffnessTimesPsiWithinSensorNoise) {
   const SimRun r = RunScenario("pool_wall");
-  const auto truth = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto truth = ReadNumericCsv(r.dir + "/truth/antenna.csv");
   const auto gamma = DecodedGamma(r);
   ASSERT_EQ(gamma.size(), truth.size());
   model::RodDynamics rod(r.system.rod, r.system.tip, r.scenario.effects.model,
@@ -191,8 +165,8 @@ TEST(Simulator, DecodedGammaMatchesStiffnessTimesPsiWithinSensorNoise) {
 
 TEST(Simulator, MocapErrorsMatchTheConfiguredNoiseAndLatency) {
   const SimRun r = RunScenario("pool_wall", {"sensors.mocap_dropouts=[[10, 12]]"});
-  const auto truth = ReadCsv(r.dir + "/truth/pose.csv");
-  const auto mocap = ReadCsv(r.dir + "/mocap.csv");
+  const auto truth = ReadNumericCsv(r.dir + "/truth/pose.csv");
+  const auto mocap = ReadNumericCsv(r.dir + "/mocap.csv");
   const double latency = r.system.sensors.mocap.latency_s;
   // Truth is written at the mocap instants, so stamps match exactly.
   std::map<int64_t, const std::vector<double>*> by_stamp;
@@ -268,7 +242,7 @@ TEST(Simulator, FreeRodRingsDownAtTheModelsFirstNaturalFrequency) {
 
 TEST(Simulator, PillarContactsLieOnTheCurvedWallAtTheSphereRadius) {
   const SimRun r = RunScenario("pillar", {"duration_s=15"});
-  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
   ASSERT_GT(r.summary.contact_frames, 30);
   const double radius = r.system.tip.radius_m;
   const Eigen::Vector2d centre(1.2, 0.0);
@@ -288,8 +262,8 @@ TEST(Simulator, PillarContactsLieOnTheCurvedWallAtTheSphereRadius) {
 // Shaft contact on a thin pillar inside the rod's reach (shaft_edge).
 TEST(Simulator, ShaftContactIsOnTheWallOnTheRodWithThePointLoadMoment) {
   const SimRun r = RunScenario("shaft_edge", {"duration_s=10"});
-  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
-  const auto pose = ReadCsv(r.dir + "/truth/pose.csv");
+  const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
+  const auto pose = ReadNumericCsv(r.dir + "/truth/pose.csv");
   const Eigen::Vector2d centre(0.2009, 0.4951);
   const double R = 0.03, L = r.system.rod.length_m, radius = r.system.tip.radius_m;
   const double EI = model::EffectiveEI(r.system.rod, r.scenario.effects.model);
@@ -340,7 +314,7 @@ TEST(Simulator, TipFrictionSticksWithinTheConeAndShortensTheSlide) {
       RunScenario("pool_wall", {"duration_s=20", "effects.contact_friction.enabled=true",
                                 "effects.contact_friction.value=" + std::to_string(mu)});
   auto slide = [](const SimRun& r) {
-    const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+    const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
     double s = 0;
     for (size_t i = 1; i < rows.size(); ++i)
       if (rows[i][4] == 1.0 && rows[i - 1][4] == 1.0)
@@ -354,8 +328,8 @@ TEST(Simulator, TipFrictionSticksWithinTheConeAndShortensTheSlide) {
   EXPECT_LT(slide(fric), 0.9 * slide(free));
   const double sigma_f = free.system.sensors.ft.noise_std[0];  // 0.005 N.
   for (const SimRun* r : {&free, &fric}) {
-    const auto rows = ReadCsv(r->dir + "/truth/antenna.csv");
-    const auto pose = ReadCsv(r->dir + "/truth/pose.csv");
+    const auto rows = ReadNumericCsv(r->dir + "/truth/antenna.csv");
+    const auto pose = ReadNumericCsv(r->dir + "/truth/pose.csv");
     const auto w = DecodedSamples(*r);
     ASSERT_EQ(w.size(), rows.size());
     const double latency = r->system.sensors.ft.latency_s;
@@ -396,7 +370,7 @@ TEST(Simulator, TipFrictionSticksWithinTheConeAndShortensTheSlide) {
   // angles and the tip stays put while the ROV and the motor move on; without
   // friction it never does (the base moves 1 mm per frame along the wall).
   auto still_share = [](const SimRun& r) {
-    const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+    const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
     int still = 0, pairs = 0;
     for (size_t i = 1; i < rows.size(); ++i) {
       if (rows[i][4] != 1.0 || rows[i - 1][4] != 1.0) continue;
@@ -415,8 +389,8 @@ TEST(Simulator, TipFrictionSticksWithinTheConeAndShortensTheSlide) {
   // Γ differs from the frictionless case (ψ points at the stuck anchor); with
   // the frictionless force already along the normal, μ = 0.3 changes Γ by
   // about 4σ of the moment noise at its largest on this run.
-  const auto a = ReadCsv(free.dir + "/truth/antenna.csv");
-  const auto b = ReadCsv(fric.dir + "/truth/antenna.csv");
+  const auto a = ReadNumericCsv(free.dir + "/truth/antenna.csv");
+  const auto b = ReadNumericCsv(fric.dir + "/truth/antenna.csv");
   double max_diff = 0;
   for (size_t i = 0; i < std::min(a.size(), b.size()); ++i)
     if (a[i][4] == 1.0 && b[i][4] == 1.0)
@@ -432,7 +406,7 @@ TEST(Simulator, HigherModesRingDownShowsTheFirstAndSecondModes) {
                   {"duration_s=3.5", "effects.higher_modes.enabled=true",
                    "effects.higher_modes.value=3", "config.sensors.ft.rate_hz=2000",
                    "sensors.haptic_jitter_std_s=0"});
-  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
   model::ModalRodDynamics modal(r.system.rod, r.system.tip, r.scenario.effects.model,
                                 r.system.fluid_density());
   const double latency = r.system.sensors.ft.latency_s;
@@ -475,7 +449,7 @@ TEST(Simulator, HoldContactRegulatesTheDeflectionNearTheTarget) {
   const SimRun r = RunScenario(
       "pool_wall", {"duration_s=14", "motor.type=hold", "motor.min_angle_rad=-1.5",
                     "motor.psi_target_rad=" + std::to_string(target)});
-  const auto rows = ReadCsv(r.dir + "/truth/antenna.csv");
+  const auto rows = ReadNumericCsv(r.dir + "/truth/antenna.csv");
   const double latency = r.system.sensors.ft.latency_s;
   double sum = 0, sum2 = 0;
   int n = 0, in_contact = 0;
@@ -534,8 +508,8 @@ namespace {
 
 TEST(Simulator, WallFollowingClosesTheLoopOnTheDecodedFrames) {
   const SimRun r = RunScenario("wall_follow", {"duration_s=30"});
-  const auto antenna = ReadCsv(r.dir + "/truth/antenna.csv");
-  const auto pose = ReadCsv(r.dir + "/truth/pose.csv");
+  const auto antenna = ReadNumericCsv(r.dir + "/truth/antenna.csv");
+  const auto pose = ReadNumericCsv(r.dir + "/truth/pose.csv");
   ASSERT_GT(antenna.size(), 2000u);
   // After 15 s of settling: ψ held at ψ* = 0.05 (the decoded Γ/c the loop
   // sees has σ ≈ 1.8 mrad per frame, averaged by the loop's 3 /s gain), the
