@@ -14,6 +14,7 @@
 
 #include "config/yaml_archive.h"
 #include "feeler/contact/contact_estimator.h"
+#include "feeler/contact/pose_buffer.h"
 #include "feeler/control/wall_follower.h"
 #include "feeler/ident/excitation.h"
 #include "feeler/io/log_directory.h"
@@ -448,14 +449,15 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
   std::unique_ptr<sensors::HapticDecoder> follow_decoder;
   std::unique_ptr<contact::ContactEstimator> follow_estimator;
   std::unique_ptr<control::WallFollower> follower;
-  contact::PoseEstimate follow_pose;
-  bool follow_has_pose = false;
-  double follow_pose_t = 0.0;
+  std::unique_ptr<contact::PoseBuffer> follow_poses;  // the latest mocap, as received
   if (follow) {
     follow_decoder = std::make_unique<sensors::HapticDecoder>(
         sensors::HapticDecoder::Options::FromConfig(sys));
     follow_estimator = std::make_unique<contact::ContactEstimator>(sys);
     follower = std::make_unique<control::WallFollower>(sc.motion.wall_follow, theta_ref);
+    contact::PoseBuffer::Options po = contact::PoseBuffer::Options::FromConfig(sys);
+    po.half_window_s = 0.0;  // online: the newest pose, no smoothing window
+    follow_poses = std::make_unique<contact::PoseBuffer>(po);
   }
   char frame[sensors::kHapticFrameLength + 1];
   frame[sensors::kHapticFrameLength] = '\0';
@@ -640,11 +642,13 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
         follow_decoder->Push(stamp, frame);
         sensors::HapticSample sample;
         while (follow_decoder->Pop(&sample)) {
+          contact::PoseEstimate pose;
+          const bool has_pose = follow_poses->Query(follow_poses->newest_ns(), &pose) ==
+                                contact::PoseBuffer::Status::kOk;
           const contact::ContactState& cs =
-              follow_has_pose ? follow_estimator->Update(sample, follow_pose)
-                              : follow_estimator->UpdateWithoutPose(sample);
-          follower->Update(cs, follow_has_pose ? follow_pose.yaw() : sc.start.yaw_rad,
-                           haptic_period);
+              has_pose ? follow_estimator->Update(sample, pose)
+                       : follow_estimator->UpdateWithoutPose(sample);
+          follower->Update(cs, has_pose ? pose.yaw() : sc.start.yaw_rad, haptic_period);
         }
       }
       psi_measured = (s.gamma + ft.noise_std[5] * N01(rng_haptic)) / statics.stiffness();
@@ -704,26 +708,7 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
                        static_cast<long long>(ToNs(t_mocap + mc.latency_s)), p_WM.x(),
                        p_WM.y(), p_WM.z(), q_WM.x(), q_WM.y(), q_WM.z(), q_WM.w());
           ++summary->mocap_samples;
-          if (follow) {
-            // The latest measured body pose (the configured lever arm), and
-            // its rates from the previous sample.
-            const Eigen::Quaterniond q_WB = q_WM;
-            const Eigen::Vector3d p_WB = p_WM - q_WB * mc.p_BM_m;
-            const double dt_pose = t_mocap - follow_pose_t;
-            if (follow_has_pose && dt_pose > 0) {
-              follow_pose.v_WB = (p_WB - follow_pose.p_WB) / dt_pose;
-              const Eigen::AngleAxisd d(follow_pose.q_WB.conjugate() * q_WB);
-              follow_pose.w_WB = follow_pose.q_WB * (d.axis() * d.angle()) / dt_pose;
-            }
-            follow_pose.p_WB = p_WB;
-            follow_pose.q_WB = q_WB;
-            follow_pose.cov_p =
-                Eigen::Matrix3d::Identity() * mc.noise_std_m * mc.noise_std_m;
-            follow_pose.cov_rot =
-                Eigen::Matrix3d::Identity() * mc.noise_std_rad * mc.noise_std_rad;
-            follow_pose_t = t_mocap;
-            follow_has_pose = true;
-          }
+          if (follow) follow_poses->Push(ToNs(t_mocap + mc.latency_s), p_WM, q_WM);
         }
       }
       t_mocap = static_cast<double>(++n_mocap) * mocap_period;
