@@ -1,25 +1,15 @@
-#include <memory>
-
 #include "feeler/io/log_source.h"
 #include "verb.h"
 
 namespace feeler::cli {
 
 bool ReadLogInfoForVerb(const std::string& log, io::LogInfo* info, std::string* error) {
-  if (io::IsBagPath(log)) {
-    const std::unique_ptr<io::LogSource> source =
-        io::OpenLog(log, io::BagTopics(), error);
-    if (!source) return false;
-    *info = source->info();
-    return true;
-  }
-  if (io::ReadLogInfo(log, info, error)) return true;
-  // Without log.yaml a log can still be processed with the defaults.
-  if (error->find("log.yaml: missing") == std::string::npos) return false;
-  std::cerr << "feeler: warning: " << *error << "; using the default config\n";
-  *info = io::LogInfo();
-  info->directory = log;
-  error->clear();
+  bool has_log_yaml = false;
+  if (!io::ResolveLogInfo(log, info, &has_log_yaml, error)) return false;
+  // Without log.yaml a log directory can still be processed with the defaults.
+  if (!has_log_yaml && !io::IsBagPath(log))
+    std::cerr << "feeler: warning: " << log
+              << "/log.yaml: missing; using the default config\n";
   return true;
 }
 

@@ -193,44 +193,43 @@ bool IsBagPath(const std::string& path) {
   return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0;
 }
 
-std::unique_ptr<LogSource> OpenLog(const std::string& path, const BagTopics& topics,
-                                   std::string* error) {
+bool ResolveLogInfo(const std::string& path, LogInfo* info, bool* has_log_yaml,
+                    std::string* error) {
   std::error_code ec;
+  *info = LogInfo();
+  fs::path folder = path;
   if (IsBagPath(path)) {
-    if (!topics.IsValid(error)) return nullptr;
     if (!fs::exists(path, ec)) {
       *error = path + ": no such bag file";
-      return nullptr;
+      return false;
     }
     if (fs::is_directory(path, ec)) {
       *error = path + ": is a directory, expected a bag file";
-      return nullptr;
+      return false;
     }
-    fs::path folder = fs::path(path).parent_path();
+    folder = fs::path(path).parent_path();
     if (folder.empty()) folder = ".";
-    LogInfo info;
-    if (fs::exists(folder / "log.yaml", ec)) {
-      if (!ReadLogInfo(folder.string(), &info, error)) return nullptr;
-    } else {
-      info.directory = folder.string();
-    }
-    return internal::OpenBagSource(path, info, topics, error);
-  }
-  if (!fs::exists(path, ec)) {
+  } else if (!fs::exists(path, ec)) {
     *error = path + ": no such log directory or bag";
-    return nullptr;
-  }
-  if (!fs::is_directory(path, ec)) {
+    return false;
+  } else if (!fs::is_directory(path, ec)) {
     *error = path + ": not a log directory (and no .bag extension)";
-    return nullptr;
+    return false;
   }
+  *has_log_yaml = fs::exists(folder / "log.yaml", ec);
+  if (*has_log_yaml) return ReadLogInfo(folder.string(), info, error);
+  info->directory = folder.string();
+  info->has_truth = fs::is_directory(folder / "truth", ec);
+  return true;
+}
+
+std::unique_ptr<LogSource> OpenLog(const std::string& path, const BagTopics& topics,
+                                   std::string* error) {
   LogInfo info;
-  if (fs::exists(path + "/log.yaml", ec)) {
-    if (!ReadLogInfo(path, &info, error)) return nullptr;
-  } else {
-    info.directory = path;
-    info.has_truth = fs::is_directory(path + "/truth", ec);
-  }
+  bool has_log_yaml = false;
+  if (IsBagPath(path) && !topics.IsValid(error)) return nullptr;
+  if (!ResolveLogInfo(path, &info, &has_log_yaml, error)) return nullptr;
+  if (IsBagPath(path)) return internal::OpenBagSource(path, info, topics, error);
   auto source = std::make_unique<DirectorySource>(path);
   if (!source->Open(info, error)) return nullptr;
   return source;

@@ -128,6 +128,13 @@ bool IsBagPath(const std::string& path);
 /// one-line `*error` naming the file for a missing or unreadable input, a
 /// directory without haptic.csv, an invalid log.yaml, invalid `topics`, or a
 /// file that is not a bag at all.
+/// The LogInfo of a log without opening its data: `path`/log.yaml for a log
+/// directory, the log.yaml in the bag's folder for a bag; the defaults (with
+/// `directory` set) when there is none, `*has_log_yaml` false. False with a
+/// one-line error for a missing path or an invalid log.yaml.
+bool ResolveLogInfo(const std::string& path, LogInfo* info, bool* has_log_yaml,
+                    std::string* error);
+
 std::unique_ptr<LogSource> OpenLog(const std::string& path, const BagTopics& topics,
                                    std::string* error);
 
