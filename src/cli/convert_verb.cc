@@ -51,17 +51,7 @@ Verb AddConvertVerb(CLI::App& app) {
       "Convert a log directory to a ROS 1 bag or back (by the .bag extension)");
   cmd->add_option("IN", args->input, "Log directory or .bag file")->required();
   cmd->add_option("OUT", args->output, "Bag file or log directory to write")->required();
-  cmd->add_option("--topic-haptic", args->topics.haptic, "std_msgs/String haptic frames")
-      ->capture_default_str();
-  cmd->add_option("--topic-motor", args->topics.motor_cmd,
-                  "std_msgs/Int32MultiArray motor references")
-      ->capture_default_str();
-  cmd->add_option("--topic-mocap", args->topics.mocap, "geometry_msgs/PoseStamped poses")
-      ->capture_default_str();
-  cmd->add_option("--topic-imu", args->topics.imu, "sensor_msgs/Imu")
-      ->capture_default_str();
-  cmd->add_option("--topic-depth", args->topics.depth, "std_msgs/Float64 depth")
-      ->capture_default_str();
+  AddTopicOptions(cmd, &args->topics);
   return {cmd, [args] { return RunConvert(*args); }};
 }
 

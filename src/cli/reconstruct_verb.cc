@@ -62,10 +62,7 @@ Verb AddReconstructVerb(CLI::App& app) {
                   "System config YAML (default: the log's)");
   cmd->add_option("--set", args->overrides, "Override a config key: key=value");
   cmd->add_flag("--no-report", args->no_report, "Skip report.html");
-  cmd->add_option("--topic-haptic", args->topics.haptic, "Bag topic of the haptic frames")
-      ->capture_default_str();
-  cmd->add_option("--topic-mocap", args->topics.mocap, "Bag topic of the motion capture")
-      ->capture_default_str();
+  AddTopicOptions(cmd, &args->topics);
   return {cmd, [args] { return RunReconstruct(*args); }};
 }
 

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "feeler/io/log_directory.h"
+#include "feeler/io/log_source.h"
 
 namespace feeler::cli {
 
@@ -27,6 +28,10 @@ inline int Fail(const std::string& message, int code = kExitBadInput) {
 /// A directory without log.yaml gets the defaults, with a warning on stderr.
 /// False with a one-line error otherwise.
 bool ReadLogInfoForVerb(const std::string& log, io::LogInfo* info, std::string* error);
+
+/// --topic-haptic, --topic-motor, --topic-mocap, --topic-imu, --topic-depth:
+/// the bag topic names (defaults of LOG_FORMAT.md).
+void AddTopicOptions(CLI::App* command, io::BagTopics* topics);
 
 struct Verb {
   CLI::App* command = nullptr;

@@ -13,4 +13,17 @@ bool ReadLogInfoForVerb(const std::string& log, io::LogInfo* info, std::string* 
   return true;
 }
 
+void AddTopicOptions(CLI::App* cmd, io::BagTopics* topics) {
+  cmd->add_option("--topic-haptic", topics->haptic, "std_msgs/String haptic frames")
+      ->capture_default_str();
+  cmd->add_option("--topic-motor", topics->motor_cmd,
+                  "std_msgs/Int32MultiArray motor references")
+      ->capture_default_str();
+  cmd->add_option("--topic-mocap", topics->mocap, "geometry_msgs/PoseStamped poses")
+      ->capture_default_str();
+  cmd->add_option("--topic-imu", topics->imu, "sensor_msgs/Imu")->capture_default_str();
+  cmd->add_option("--topic-depth", topics->depth, "std_msgs/Float64 depth")
+      ->capture_default_str();
+}
+
 }  // namespace feeler::cli
