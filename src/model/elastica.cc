@@ -73,11 +73,15 @@ ElasticaSolution SolveElastica(double EI, double length, double force, double di
   out.force = force;
   // Residual: tip curvature (must vanish). Secant from the linear guess, with
   // a bracket kept for a bisection fallback.
+  Shot last{};  // the shot of the latest residual evaluation, which is at k1
   auto residual = [&](double kappa0) {
-    return Integrate(kappa0, fx, fy, options.steps).kappa;
+    last = Integrate(kappa0, fx, fy, options.steps);
+    return last.kappa;
   };
-  double k0 = fy;  // small deflection: M(0) = L F_y
-  double k1 = fy * 1.05 + 1e-3;
+  // Small deflection: M(0) = L F_y; a caller's guess is usually far closer.
+  const bool guessed = std::isfinite(options.initial_curvature);
+  double k0 = guessed ? options.initial_curvature : fy;
+  double k1 = guessed ? k0 + 1e-7 * (1.0 + std::abs(k0)) : fy * 1.05 + 1e-3;
   double r0 = residual(k0);
   double r1 = residual(k1);
   double lo = 0, hi = 0, rlo = 0, rhi = 0;
@@ -128,7 +132,7 @@ ElasticaSolution SolveElastica(double EI, double length, double force, double di
     if (!std::isfinite(k1)) break;
   }
   (void)rhi;
-  const Shot s = Integrate(k1, fx, fy, options.steps);
+  const Shot& s = last;
   out.iterations = it;
   out.converged = std::isfinite(s.kappa) && std::abs(s.kappa) < options.tolerance * 10;
   out.p_AT = Eigen::Vector2d(s.x, s.y) * length;
@@ -196,29 +200,50 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
   FEELER_MODEL_CHECK(intervals >= 8, "intervals must be >= 8");
   chord_ratio_.assign(intervals + 1, 1.0);
   moment_ratio_.assign(intervals + 1, 0.0);
-  // Sweep the dimensionless perpendicular load finely and resample on the ψ
-  // grid (the chord angle increases monotonically with the load).
+  // Sweep the dimensionless perpendicular load F L²/EI in steps of 0.03
+  // (Δψ ≈ 0.01 rad at small loads, less beyond) and resample on the ψ grid
+  // by cubic Lagrange interpolation (the chord angle increases monotonically
+  // with the load; the ratios are smooth in ψ, so the resampling error is
+  // ~1e-9, far below that of the table's own linear interpolation).
   std::vector<double> psi_s{0.0}, chord_s{1.0}, moment_s{0.0};
   double k = 0.0;
-  const double dk = 2.4 * step_;  // Δψ ≈ 0.8 step_ at small loads, less beyond
+  constexpr double kLoadStep = 0.03;
   ElasticaOptions opt;
   opt.steps = 100;  // RK4: tip error ~2e-10 L, far below the interpolation error
-  while (psi_s.back() < max_psi + step_) {
-    k += dk;
+  // Warm start: κ(0) extrapolated linearly in the load from the last two
+  // solutions (the shooting then needs two or three secant steps, not ~8).
+  int beyond = 0;  // sweep points past max_psi (the cubic needs two)
+  while (beyond < 2) {
+    k += kLoadStep;
+    const std::size_t n = moment_s.size();
+    opt.initial_curvature = n >= 2 ? 2.0 * moment_s[n - 1] - moment_s[n - 2]
+                                   : std::numeric_limits<double>::quiet_NaN();
     const ElasticaSolution s = SolveElastica(1.0, 1.0, k, M_PI / 2, opt);
     FEELER_MODEL_CHECK(s.converged && s.chord_angle > psi_s.back(),
                        "elastica sweep failed");
     psi_s.push_back(s.chord_angle);
     chord_s.push_back(s.chord_length);
     moment_s.push_back(s.base_moment);
+    beyond += s.chord_angle > max_psi;
   }
-  size_t j = 0;
+  const std::size_t last = psi_s.size() - 1;
+  std::size_t j = 0;
   for (int i = 0; i <= intervals; ++i) {
     const double p = i * step_;
-    while (j + 2 < psi_s.size() && psi_s[j + 1] < p) ++j;
-    const double t = (p - psi_s[j]) / (psi_s[j + 1] - psi_s[j]);
-    chord_ratio_[i] = chord_s[j] + t * (chord_s[j + 1] - chord_s[j]);
-    moment_ratio_[i] = moment_s[j] + t * (moment_s[j + 1] - moment_s[j]);
+    while (j + 1 < last && psi_s[j + 1] < p) ++j;
+    // Four sweep points around [ψ_j, ψ_j+1], shifted inward at the ends.
+    const std::size_t j0 = std::min(j == 0 ? 0 : j - 1, last - 3);
+    double w[4];
+    for (int a = 0; a < 4; ++a) {
+      w[a] = 1.0;
+      for (int b = 0; b < 4; ++b)
+        if (b != a) w[a] *= (p - psi_s[j0 + b]) / (psi_s[j0 + a] - psi_s[j0 + b]);
+    }
+    chord_ratio_[i] = moment_ratio_[i] = 0.0;
+    for (int a = 0; a < 4; ++a) {
+      chord_ratio_[i] += w[a] * chord_s[j0 + a];
+      moment_ratio_[i] += w[a] * moment_s[j0 + a];
+    }
   }
 }
 

@@ -22,6 +22,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,10 @@ struct ElasticaOptions {
   int steps = 400;           ///< RK4 steps along the rod, >= 10.
   double tolerance = 1e-13;  ///< On the tip curvature times L (dimensionless).
   int max_iterations = 100;  ///< Shooting iterations.
+  /// A guess of the dimensionless base curvature κ(0)·L (= Γ L/EI), for
+  /// example extrapolated from neighbouring solutions in a sweep; NaN: the
+  /// small-deflection value F_y L²/EI.
+  double initial_curvature = std::numeric_limits<double>::quiet_NaN();
 
   bool IsValid(std::string* error) const;
 };
