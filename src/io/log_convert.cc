@@ -7,10 +7,11 @@
 #include <std_msgs/Int32MultiArray.h>
 #include <std_msgs/String.h>
 
-#include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
+
+#include "feeler/io/csv_writer.h"
 
 namespace feeler::io {
 namespace fs = std::filesystem;
@@ -22,48 +23,6 @@ ros::Time RosTime(int64_t stamp_ns) {
   t.fromNSec(static_cast<uint64_t>(stamp_ns));
   return t;
 }
-
-// Appends the shortest text that parses back to exactly `v`.
-void AppendNumber(std::string* out, double v) {
-  char buf[32];
-  auto [p, ec] = std::to_chars(buf, buf + sizeof(buf), v);
-  out->append(buf, ec == std::errc() ? p - buf : 0);
-}
-void AppendNumber(std::string* out, int64_t v) {
-  char buf[24];
-  auto [p, ec] = std::to_chars(buf, buf + sizeof(buf), v);
-  out->append(buf, ec == std::errc() ? p - buf : 0);
-}
-
-class CsvFile {
- public:
-  ~CsvFile() {
-    if (file_) std::fclose(file_);
-  }
-  bool Open(const std::string& path, const std::vector<std::string>& columns) {
-    path_ = path;
-    file_ = std::fopen(path.c_str(), "wb");
-    if (!file_) return false;
-    std::string header;
-    for (size_t i = 0; i < columns.size(); ++i) header += (i ? "," : "") + columns[i];
-    header += '\n';
-    return std::fwrite(header.data(), 1, header.size(), file_) == header.size();
-  }
-  bool is_open() const { return file_ != nullptr; }
-  bool Write(const std::string& line) {
-    return std::fwrite(line.data(), 1, line.size(), file_) == line.size();
-  }
-  bool Close() {
-    const bool ok = std::fclose(file_) == 0;
-    file_ = nullptr;
-    return ok;
-  }
-  const std::string& path() const { return path_; }
-
- private:
-  std::FILE* file_ = nullptr;
-  std::string path_;
-};
 
 }  // namespace
 
@@ -190,7 +149,7 @@ bool WriteLogDirectory(LogSource* source, const std::string& dir, ConvertSummary
   if (!WriteLogInfo(dir, info, error)) return false;
   const bool mission = info.setup == "mission";
 
-  CsvFile files[kNumLogStreams];
+  CsvWriter files[kNumLogStreams];
   const std::vector<std::string>* columns[] = {
       &HapticStream::Columns(), &MotorCmdStream::Columns(), &MocapStream::Columns(),
       &ImuStream::Columns(), &DepthStream::Columns()};
@@ -201,62 +160,44 @@ bool WriteLogDirectory(LogSource* source, const std::string& dir, ConvertSummary
   for (const char* name : names) fs::remove(dir + "/" + name, ec);
   auto open = [&](int i) {
     if (files[i].is_open()) return true;
-    if (files[i].Open(dir + "/" + names[i], *columns[i])) return true;
-    *error = dir + "/" + names[i] + ": cannot write";
-    return false;
+    std::string header;
+    for (const std::string& c : *columns[i]) header += (header.empty() ? "" : ",") + c;
+    return files[i].Open(dir + "/" + names[i], header, error);
   };
   if (!open(0) || !open(1)) return false;
   if (mission && (!open(2) || !open(3))) return false;
 
+  // Numbers are written in their shortest exact form: the conversion loses nothing.
   LogEvent e;
-  std::string line;
   while (source->Next(&e)) {
     const int s = static_cast<int>(e.stream);
     if (!open(s)) return false;
-    line.clear();
-    AppendNumber(&line, e.stamp_ns);
-    auto add = [&line](double v) {
-      line += ',';
-      AppendNumber(&line, v);
-    };
+    CsvWriter& f = files[s];
+    f.Int(e.stamp_ns);
     switch (e.stream) {
       case LogStreamId::kHaptic:
-        line += ',';
-        line.append(e.haptic.data.data(), e.haptic.data.size());
+        f.Text(std::string_view(e.haptic.data.data(), e.haptic.data.size()));
         break;
       case LogStreamId::kMotorCmd:
-        line += ',';
-        AppendNumber(&line, static_cast<int64_t>(e.motor_cmd.ticks1));
-        line += ',';
-        AppendNumber(&line, static_cast<int64_t>(e.motor_cmd.ticks2));
+        f.Int(e.motor_cmd.ticks1).Int(e.motor_cmd.ticks2);
         break;
       case LogStreamId::kMocap:
-        for (int k = 0; k < 3; ++k) add(e.mocap.p_WM[k]);
-        add(e.mocap.q_WM.x());
-        add(e.mocap.q_WM.y());
-        add(e.mocap.q_WM.z());
-        add(e.mocap.q_WM.w());
+        for (int k = 0; k < 3; ++k) f.Shortest(e.mocap.p_WM[k]);
+        for (int k = 0; k < 4; ++k) f.Shortest(e.mocap.q_WM.coeffs()[k]);  // x y z w
         break;
       case LogStreamId::kImu:
-        for (int k = 0; k < 3; ++k) add(e.imu.w_B[k]);
-        for (int k = 0; k < 3; ++k) add(e.imu.a_B[k]);
+        for (int k = 0; k < 3; ++k) f.Shortest(e.imu.w_B[k]);
+        for (int k = 0; k < 3; ++k) f.Shortest(e.imu.a_B[k]);
         break;
       case LogStreamId::kDepth:
-        add(e.depth.depth_m);
+        f.Shortest(e.depth.depth_m);
         break;
     }
-    line += '\n';
-    if (!files[s].Write(line)) {
-      *error = files[s].path() + ": cannot write";
-      return false;
-    }
+    f.EndRow();
     ++summary->written[s];
   }
-  for (CsvFile& f : files)
-    if (f.is_open() && !f.Close()) {
-      *error = f.path() + ": cannot write";
-      return false;
-    }
+  for (CsvWriter& f : files)
+    if (f.is_open() && !f.Close(error)) return false;
   summary->rejections.Merge(source->rejections());
   return true;
 }

@@ -1,11 +1,11 @@
 #include "feeler/pipeline/decode_log.h"
 
-#include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
 
 #include "feeler/config/yaml_config.h"
+#include "feeler/io/csv_writer.h"
 #include "feeler/sensors/haptic_decoder.h"
 
 namespace feeler::pipeline {
@@ -55,20 +55,6 @@ std::string DecodeLogSummary::BriefReport() const {
   return s.str();
 }
 
-namespace {
-
-// Appends `v` with 10 significant digits: far below the frame's quantisation.
-inline char* PutDouble(char* p, char* end, double v) {
-  auto r = std::to_chars(p, end, v, std::chars_format::general, 10);
-  return r.ptr;
-}
-inline char* PutInt(char* p, char* end, int64_t v) {
-  auto r = std::to_chars(p, end, v);
-  return r.ptr;
-}
-
-}  // namespace
-
 bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary) {
   *summary = DecodeLogSummary();
   io::LogInfo info;
@@ -91,37 +77,21 @@ bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary) {
     summary->error = "DecodeLog: no output file and no sink";
     return false;
   }
-  std::FILE* out = nullptr;
-  if (!options.output_csv.empty()) {
-    out = std::fopen(options.output_csv.c_str(), "wb");
-    if (!out) {
-      summary->error = options.output_csv + ": cannot write the output file";
-      return false;
-    }
-    std::fputs("stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset\n", out);
-  }
-  char line[512];
+  io::CsvWriter out;
+  if (!options.output_csv.empty() &&
+      !out.Open(options.output_csv, "stamp_ns,fx,fy,fz,mx,my,mz,theta1,theta2,reset",
+                &summary->error))
+    return false;
+  // 10 significant digits: far below the frame's quantisation.
   auto write_ready = [&]() {
     sensors::HapticSample s;
     while (decoder.Pop(&s)) {
       ++summary->decoded;
       if (options.sink) options.sink(s);
-      if (!out) continue;
-      char* p = line;
-      char* end = line + sizeof(line);
-      p = PutInt(p, end, s.stamp_ns);
-      for (int i = 0; i < 6; ++i) {
-        *p++ = ',';
-        p = PutDouble(p, end, s.wrench_A[i]);
-      }
-      *p++ = ',';
-      p = PutDouble(p, end, s.theta1);
-      *p++ = ',';
-      p = PutDouble(p, end, s.theta2);
-      *p++ = ',';
-      *p++ = s.reset ? '1' : '0';
-      *p++ = '\n';
-      std::fwrite(line, 1, p - line, out);
+      if (!out.is_open()) continue;
+      out.Int(s.stamp_ns);
+      for (int i = 0; i < 6; ++i) out.General(s.wrench_A[i], 10);
+      out.General(s.theta1, 10).General(s.theta2, 10).Int(s.reset ? 1 : 0).EndRow();
     }
   };
 
@@ -144,7 +114,7 @@ bool DecodeLog(const DecodeLogOptions& options, DecodeLogSummary* summary) {
   std::string finish_error;
   const bool zeroed = decoder.Finish(&finish_error);
   write_ready();
-  if (out) std::fclose(out);
+  if (out.is_open() && !out.Close(&summary->error)) return false;
   if (options.progress) options.progress(1.0);
 
   summary->rejected = summary->rejections.total();

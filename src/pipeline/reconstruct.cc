@@ -8,6 +8,7 @@
 #include <sstream>
 #include <vector>
 
+#include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
 #include "feeler/mapping/wall_map.h"
@@ -16,13 +17,8 @@ namespace feeler::pipeline {
 namespace fs = std::filesystem;
 namespace {
 
-struct File {
-  std::FILE* f = nullptr;
-  explicit File(const std::string& path) : f(std::fopen(path.c_str(), "wb")) {}
-  ~File() {
-    if (f) std::fclose(f);
-  }
-};
+// cxx, cxy, cxz, cyy, cyz, czz.
+constexpr int kUpperTriangle[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
 
 std::string Json(double v) {
   if (!std::isfinite(v)) return "null";
@@ -72,14 +68,18 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     return false;
   }
   const std::string out = options.output_dir + "/";
-  File contacts_csv(out + "contacts.csv"), tum(out + "trajectory.tum"),
-      frames_csv(out + "frames.csv");
-  if (!contacts_csv.f || !tum.f || !frames_csv.f) {
-    summary->error = options.output_dir + ": cannot write the outputs";
+  io::CsvWriter contacts_csv, frames_csv, tum(' ');
+  std::string open_error;
+  if (!contacts_csv.Open(out + "contacts.csv",
+                         "stamp_ns,x,y,z,cxx,cxy,cxz,cyy,cyz,czz,tap,flags",
+                         &open_error) ||
+      !frames_csv.Open(out + "frames.csv",
+                       "stamp_ns,theta,gamma,gamma_free,sigma,contact,tap,error_m",
+                       &open_error) ||
+      !tum.Open(out + "trajectory.tum", "", &open_error)) {
+    summary->error = open_error;
     return false;
   }
-  std::fputs("stamp_ns,x,y,z,cxx,cxy,cxz,cyy,cyz,czz,tap,flags\n", contacts_csv.f);
-  std::fputs("stamp_ns,theta,gamma,gamma_free,sigma,contact,tap,error_m\n", frames_csv.f);
 
   evaluation::ReconstructionEvaluator* evaluator = options.evaluator;
   summary->evaluated = evaluator != nullptr;
@@ -93,26 +93,32 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   lo.on_frame = [&](const contact::FrameResult& f) {
     if (f.pose_valid) map.AddRodSample(f.rod);
     const double err = evaluator ? evaluator->AddFrame(f) : NAN;
-    std::fprintf(frames_csv.f, "%lld,%.6f,%.7g,%.7g,%.5g,%d,%d,%.6g\n",
-                 static_cast<long long>(f.stamp_ns), f.theta, f.gamma, f.gamma_free,
-                 f.residual_sigma, f.in_contact ? 1 : 0, f.in_contact ? f.point.tap : -1,
-                 err);
+    frames_csv.Int(f.stamp_ns)
+        .Fixed(f.theta, 6)
+        .General(f.gamma, 7)
+        .General(f.gamma_free, 7)
+        .General(f.residual_sigma, 5)
+        .Int(f.in_contact ? 1 : 0)
+        .Int(f.in_contact ? f.point.tap : -1)
+        .General(err, 6)
+        .EndRow();
     if (!f.pose_valid) return;
     // The trajectory at the frame's sampling instant (TUM: seconds, x y z qx qy qz qw).
     const int64_t t_ns = f.sample_time_ns;
     const Eigen::Vector3d& p = f.pose.p_WB;
     const Eigen::Quaterniond& q = f.pose.q_WB;
-    std::fprintf(tum.f, "%.9f %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", t_ns * 1e-9, p.x(),
-                 p.y(), p.z(), q.x(), q.y(), q.z(), q.w());
+    tum.Fixed(t_ns * 1e-9, 9).Fixed(p.x(), 6).Fixed(p.y(), 6).Fixed(p.z(), 6);
+    tum.Fixed(q.x(), 9).Fixed(q.y(), 9).Fixed(q.z(), 9).Fixed(q.w(), 9).EndRow();
     if (!f.in_contact) return;
     map.AddContact(f.point);
     ++summary->contacts;
     const Eigen::Matrix3d& c = f.point.cov_W;
-    std::fprintf(contacts_csv.f,
-                 "%lld,%.6f,%.6f,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d,%u\n",
-                 static_cast<long long>(f.stamp_ns), f.point.p_W.x(), f.point.p_W.y(),
-                 f.point.p_W.z(), c(0, 0), c(0, 1), c(0, 2), c(1, 1), c(1, 2), c(2, 2),
-                 f.point.tap, f.point.flags);
+    contacts_csv.Int(f.stamp_ns)
+        .Fixed(f.point.p_W.x(), 6)
+        .Fixed(f.point.p_W.y(), 6)
+        .Fixed(f.point.p_W.z(), 6);
+    for (const auto& ij : kUpperTriangle) contacts_csv.General(c(ij[0], ij[1]), 6);
+    contacts_csv.Int(f.point.tap).Int(f.point.flags).EndRow();
   };
   if (!LocaliseLog(lo, &summary->localise)) {
     summary->error = summary->localise.error;
@@ -127,9 +133,12 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     summary->error = error;
     return false;
   }
-  std::fflush(contacts_csv.f);
-  std::fflush(frames_csv.f);
-  std::fflush(tum.f);
+  for (io::CsvWriter* w : {&contacts_csv, &frames_csv, &tum}) {
+    if (!w->Close(&error)) {
+      summary->error = error;
+      return false;
+    }
+  }
   const auto t_done = std::chrono::steady_clock::now();
   summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
   const double surface_seconds =

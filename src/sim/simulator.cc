@@ -17,6 +17,7 @@
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/control/wall_follower.h"
 #include "feeler/ident/excitation.h"
+#include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/model/modal.h"
 #include "feeler/model/motor.h"
@@ -34,26 +35,6 @@ namespace {
 
 constexpr double kGravity = 9.81;
 using Vector6d = Eigen::Matrix<double, 6, 1>;
-
-// A CSV file written with a large buffer.
-class CsvOut {
- public:
-  bool Open(const std::string& path, const char* header) {
-    f_ = std::fopen(path.c_str(), "wb");
-    if (!f_) return false;
-    std::setvbuf(f_, nullptr, _IOFBF, 1 << 16);
-    std::fputs(header, f_);
-    std::fputc('\n', f_);
-    return true;
-  }
-  ~CsvOut() {
-    if (f_) std::fclose(f_);
-  }
-  std::FILE* get() { return f_; }
-
- private:
-  std::FILE* f_ = nullptr;
-};
 
 inline int64_t ToNs(double t_s) {
   return kLogEpochNs + static_cast<int64_t>(std::llround(t_s * 1e9));
@@ -326,25 +307,31 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     return false;
   }
   const std::string out = options.output_dir + "/";
-  CsvOut haptic_csv, cmd_csv, mocap_csv, imu_csv, depth_csv, truth_pose, truth_antenna;
-  bool ok = haptic_csv.Open(out + "haptic.csv", "stamp_ns,data") &&
-            cmd_csv.Open(out + "motor_cmd.csv", "stamp_ns,ticks1,ticks2");
+  io::CsvWriter haptic_csv, cmd_csv, mocap_csv, imu_csv, depth_csv, truth_pose,
+      truth_antenna;
+  std::string open_error;
+  bool ok = haptic_csv.Open(out + "haptic.csv", "stamp_ns,data", &open_error) &&
+            cmd_csv.Open(out + "motor_cmd.csv", "stamp_ns,ticks1,ticks2", &open_error);
   if (!bench) {
-    ok = ok && mocap_csv.Open(out + "mocap.csv", "stamp_ns,x,y,z,qx,qy,qz,qw");
+    ok = ok &&
+         mocap_csv.Open(out + "mocap.csv", "stamp_ns,x,y,z,qx,qy,qz,qw", &open_error);
     if (sc.sensors.write_imu)
-      ok = ok && imu_csv.Open(out + "imu.csv", "stamp_ns,wx,wy,wz,ax,ay,az");
+      ok = ok && imu_csv.Open(out + "imu.csv", "stamp_ns,wx,wy,wz,ax,ay,az", &open_error);
     if (sc.sensors.write_depth)
-      ok = ok && depth_csv.Open(out + "depth.csv", "stamp_ns,depth_m");
+      ok = ok && depth_csv.Open(out + "depth.csv", "stamp_ns,depth_m", &open_error);
   } else {
     for (const char* f : {"mocap.csv", "imu.csv", "depth.csv"}) fs::remove(out + f, ec);
   }
   if (options.write_truth) {
-    ok = ok && truth_pose.Open(out + "truth/pose.csv", "stamp_ns,x,y,z,qx,qy,qz,qw") &&
+    ok = ok &&
+         truth_pose.Open(out + "truth/pose.csv", "stamp_ns,x,y,z,qx,qy,qz,qw",
+                         &open_error) &&
          truth_antenna.Open(out + "truth/antenna.csv",
-                            "stamp_ns,theta,psi,gamma,contact,cx,cy,cz,tx,ty,tz");
+                            "stamp_ns,theta,psi,gamma,contact,cx,cy,cz,tx,ty,tz",
+                            &open_error);
   }
   if (!ok) {
-    summary->error = options.output_dir + ": cannot write the log files";
+    summary->error = open_error;
     return false;
   }
   {
@@ -637,7 +624,7 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
       sensors::EncodeHapticFrame(volts, ticks1, sys.motor.zero_ticks, false, limits,
                                  frame);
       const int64_t stamp = ToNs(s.t + haptic_latency);
-      std::fprintf(haptic_csv.get(), "%lld,%s\n", static_cast<long long>(stamp), frame);
+      haptic_csv.Int(stamp).Text(frame).EndRow();
       if (follow) {
         follow_decoder->Push(stamp, frame);
         sensors::HapticSample sample;
@@ -660,11 +647,11 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
           else
             wall->SignedDistance(s.p_WT, &c);
         }
-        std::fprintf(truth_antenna.get(),
-                     "%lld,%.10g,%.10g,%.10g,%d,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",
-                     static_cast<long long>(stamp), s.theta, s.psi, s.gamma,
-                     s.contact ? 1 : 0, c.x(), c.y(), c.z(), s.p_WT.x(), s.p_WT.y(),
-                     s.p_WT.z());
+        truth_antenna.Int(stamp).General(s.theta, 10).General(s.psi, 10);
+        truth_antenna.General(s.gamma, 10).Int(s.contact ? 1 : 0);
+        for (int i = 0; i < 3; ++i) truth_antenna.General(c[i], 10);
+        for (int i = 0; i < 3; ++i) truth_antenna.General(s.p_WT[i], 10);
+        truth_antenna.EndRow();
       }
       ++summary->haptic_frames;
       if (s.contact) ++summary->contact_frames;
@@ -675,8 +662,7 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     while (t_cmd <= t) {
       const int ticks =
           sensors::AngleToTicks(theta_ref, sys.motor.zero_ticks, sys.motor.ticks_per_rev);
-      std::fprintf(cmd_csv.get(), "%lld,%d,%d\n", static_cast<long long>(ToNs(t_cmd)),
-                   ticks, sys.motor.zero_ticks);
+      cmd_csv.Int(ToNs(t_cmd)).Int(ticks).Int(sys.motor.zero_ticks).EndRow();
       t_cmd = static_cast<double>(++n_cmd) * cmd_period;
     }
     while (t_mocap <= t) {
@@ -684,10 +670,10 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
       const Eigen::Isometry3d X_WB = PoseOf(s);
       if (options.write_truth) {
         const Eigen::Quaterniond q(X_WB.linear());
-        std::fprintf(truth_pose.get(), "%lld,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",
-                     static_cast<long long>(ToNs(t_mocap)), X_WB.translation().x(),
-                     X_WB.translation().y(), X_WB.translation().z(), q.x(), q.y(), q.z(),
-                     q.w());
+        truth_pose.Int(ToNs(t_mocap));
+        for (int i = 0; i < 3; ++i) truth_pose.General(X_WB.translation()[i], 10);
+        for (int i = 0; i < 4; ++i) truth_pose.General(q.coeffs()[i], 10);  // x y z w
+        truth_pose.EndRow();
       }
       if (!bench) {
         if (InIntervals(t_mocap, sc.sensors.mocap_dropouts)) {
@@ -704,16 +690,17 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
                                                                 N01(rng_mocap),
                                                                 N01(rng_mocap))))
                   .normalized();
-          std::fprintf(mocap_csv.get(), "%lld,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f\n",
-                       static_cast<long long>(ToNs(t_mocap + mc.latency_s)), p_WM.x(),
-                       p_WM.y(), p_WM.z(), q_WM.x(), q_WM.y(), q_WM.z(), q_WM.w());
+          mocap_csv.Int(ToNs(t_mocap + mc.latency_s));
+          for (int i = 0; i < 3; ++i) mocap_csv.Fixed(p_WM[i], 9);
+          for (int i = 0; i < 4; ++i) mocap_csv.Fixed(q_WM.coeffs()[i], 9);  // x y z w
+          mocap_csv.EndRow();
           ++summary->mocap_samples;
           if (follow) follow_poses->Push(ToNs(t_mocap + mc.latency_s), p_WM, q_WM);
         }
       }
       t_mocap = static_cast<double>(++n_mocap) * mocap_period;
     }
-    if (!bench && imu_csv.get()) {
+    if (!bench && imu_csv.is_open()) {
       while (t_imu <= t) {
         const Snapshot s = Lerp(prev, cur, std::clamp((t_imu - prev.t) / dt, 0.0, 1.0));
         const config::ImuConfig& ic = sys.sensors.imu;
@@ -730,19 +717,19 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
           wn[i] = w_B[i] + gyro_bias[i] + ic.gyro_noise_std_rad_s * N01(rng_imu);
           an[i] = a_B[i] + accel_bias[i] + ic.accel_noise_std_m_s2 * N01(rng_imu);
         }
-        std::fprintf(imu_csv.get(), "%lld,%.7g,%.7g,%.7g,%.7g,%.7g,%.7g\n",
-                     static_cast<long long>(ToNs(t_imu)), wn.x(), wn.y(), wn.z(), an.x(),
-                     an.y(), an.z());
+        imu_csv.Int(ToNs(t_imu));
+        for (int i = 0; i < 3; ++i) imu_csv.General(wn[i], 7);
+        for (int i = 0; i < 3; ++i) imu_csv.General(an[i], 7);
+        imu_csv.EndRow();
         ++summary->imu_samples;
         t_imu = static_cast<double>(++n_imu) * imu_period;
       }
     }
-    if (!bench && depth_csv.get()) {
+    if (!bench && depth_csv.is_open()) {
       while (t_depth <= t) {
         const Snapshot s = Lerp(prev, cur, std::clamp((t_depth - prev.t) / dt, 0.0, 1.0));
         const double d = -s.z + std::sqrt(sys.sensors.depth.variance_m2) * N01(rng_depth);
-        std::fprintf(depth_csv.get(), "%lld,%.6f\n",
-                     static_cast<long long>(ToNs(t_depth)), d);
+        depth_csv.Int(ToNs(t_depth)).Fixed(d, 6).EndRow();
         ++summary->depth_samples;
         t_depth = static_cast<double>(++n_depth) * depth_period;
       }
@@ -750,6 +737,13 @@ bool Simulate(const Scenario& sc, const config::SystemConfig& system_in,
     if (options.progress && (k & 0x3FFF) == 0) options.progress(double(k) / steps);
   }
   if (options.progress) options.progress(1.0);
+  for (io::CsvWriter* w : {&haptic_csv, &cmd_csv, &mocap_csv, &imu_csv, &depth_csv,
+                           &truth_pose, &truth_antenna}) {
+    if (w->is_open() && !w->Close(&error)) {
+      summary->error = error;
+      return false;
+    }
+  }
 
   // ---- truth: wall and effects
   if (options.write_truth) {
