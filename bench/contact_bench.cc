@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "bench_logs.h"
 #include "feeler/config/yaml_config.h"
 #include "feeler/contact/contact_estimator.h"
 #include "feeler/contact/log_localiser.h"
@@ -25,26 +26,7 @@ namespace {
 
 using namespace feeler;
 
-// A simulated pool_wall log, made once per process.
-const std::string& PoolWallLog() {
-  static const std::string dir = [] {
-    const std::string path =
-        std::string(FEELER_SOURCE_DIR) + "/data/scenarios/pool_wall.yaml";
-    sim::Scenario sc;
-    config::SystemConfig sys;
-    std::string error;
-    sim::LoadScenario(path, {}, &sc, &sys, &error);
-    sim::SimulationOptions o;
-    o.output_dir = (std::filesystem::temp_directory_path() /
-                    ("feeler_bench_contact_" + std::to_string(::getpid())))
-                       .string();
-    o.scenario_dir = sim::ScenarioDirectory(path);
-    sim::SimulationSummary s;
-    sim::Simulate(sc, sys, o, &s);
-    return o.output_dir;
-  }();
-  return dir;
-}
+const std::string& PoolWallLog() { return bench::SimulatedLog("pool_wall"); }
 
 config::SystemConfig DefaultConfig() {
   config::SystemConfig c;

@@ -3,12 +3,14 @@
 #include <octomap/OcTree.h>
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <sstream>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 
 #include "feeler/sim/ply_io.h"
@@ -95,22 +97,37 @@ struct WallMap::Impl {
   sim::TriangleMesh surface;
   octomap::OcTree tree;
   octomap::KeyRay ray;
-  octomap::KeySet free_keys;
-  // Free keys of the last few rod samples, deduplicated before they reach the
-  // tree: consecutive samples of a sweep cross mostly the same voxels (the
-  // tip moves ≈ 3 mm per frame, the voxels are 1 cm). One miss per batch
-  // already makes an unknown voxel free.
-  octomap::KeySet pending_free;
+  // Free keys of the last few rod samples (packed, see Pack), deduplicated
+  // (sorted, made unique) before they reach the tree: consecutive samples of a
+  // sweep cross mostly the same voxels (the tip moves ≈ 3 mm per frame, the
+  // voxels are 1 cm). One miss per batch already makes an unknown voxel free.
+  // A vector, not a hash set: no allocation per key once it has grown.
+  std::vector<uint64_t> pending_free;
+  // The voxels a contact touched: occupied for good (AddContact sets them to
+  // at least one hit, and free-space updates skip them), so this set answers
+  // "occupied?" without a tree search.
+  std::unordered_set<uint64_t> touched;
   int pending_samples = 0;
   static constexpr int kCarveBatch = 8;
 
+  static uint64_t Pack(const octomap::OcTreeKey& k) {
+    return (uint64_t{k[0]} << 32) | (uint64_t{k[1]} << 16) | uint64_t{k[2]};
+  }
+  static octomap::OcTreeKey Unpack(uint64_t v) {
+    return octomap::OcTreeKey(static_cast<octomap::key_type>(v >> 32),
+                              static_cast<octomap::key_type>(v >> 16),
+                              static_cast<octomap::key_type>(v));
+  }
+
   void FlushFree() {
-    for (const octomap::OcTreeKey& k : pending_free) {
-      const octomap::OcTreeNode* node = tree.search(k);
-      if (node != nullptr && tree.isNodeOccupied(node)) continue;  // Touched: wall.
+    std::sort(pending_free.begin(), pending_free.end());
+    pending_free.erase(std::unique(pending_free.begin(), pending_free.end()),
+                       pending_free.end());
+    for (const uint64_t k : pending_free) {
+      if (touched.count(k) != 0) continue;  // Touched: wall.
       // Lazy: the inner nodes are brought up to date (and the tree pruned)
       // before the map is written; leaf queries do not need them.
-      tree.updateNode(k, false, /*lazy_eval=*/true);
+      tree.updateNode(Unpack(k), false, /*lazy_eval=*/true);
     }
     pending_free.clear();
     pending_samples = 0;
@@ -123,7 +140,7 @@ struct WallMap::Impl {
   void CarveSegment(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
     if ((b - a).squaredNorm() == 0.0) return;
     if (!tree.computeRayKeys(ToOcto(a), ToOcto(b), ray)) return;  // Outside the tree.
-    for (const octomap::OcTreeKey& k : ray) free_keys.insert(k);
+    for (const octomap::OcTreeKey& k : ray) pending_free.push_back(Pack(k));
   }
 };
 
@@ -179,9 +196,12 @@ bool WallMap::AddContact(const contact::ContactPoint& c) {
   // Occupied at the contact; a voxel that rays made free before is set to
   // one hit's log-odds (a touch is certain evidence of the wall).
   const octomap::point3d p = ToOcto(c.p_W);
-  octomap::OcTreeNode* node = m.tree.updateNode(p, true);
+  octomap::OcTreeKey k;
+  if (!m.tree.coordToKeyChecked(p, k)) return true;  // Outside the tree's range.
+  octomap::OcTreeNode* node = m.tree.updateNode(k, true);
   if (node != nullptr && !m.tree.isNodeOccupied(node))
-    m.tree.setNodeValue(p, m.tree.getProbHitLog());
+    m.tree.setNodeValue(k, m.tree.getProbHitLog());
+  m.touched.insert(Impl::Pack(k));
   return true;
 }
 
@@ -202,14 +222,12 @@ bool WallMap::AddRodSample(const contact::RodSample& s) {
   const double l2 = (s.p_WT - s.p_W_mid).norm();
   const double l1 = (s.p_W_mid - s.p_WA).norm();
   const double stop = m.options.free_stop_m;
-  m.free_keys.clear();
   if (stop < l2) {
     m.CarveSegment(s.p_WA, s.p_W_mid);
     m.CarveSegment(s.p_W_mid, s.p_WT + (s.p_W_mid - s.p_WT) * (stop / l2));
   } else if (stop < l1 + l2) {
     m.CarveSegment(s.p_WA, s.p_W_mid + (s.p_WA - s.p_W_mid) * ((stop - l2) / l1));
   }
-  m.pending_free.insert(m.free_keys.begin(), m.free_keys.end());
   if (++m.pending_samples >= Impl::kCarveBatch) m.FlushFree();
   return true;
 }

@@ -1,0 +1,61 @@
+// The offline job end to end (`feeler reconstruct` without the HTML report and
+// without an evaluator): read the log, decode, smooth the motion capture,
+// detect and localise, refine the taps, fuse the map, carve free space, build
+// the surface and write every output. Reported as simulated seconds of log per
+// wall-clock second (counter `realtime`), on the 70 s pool_wall log and on the
+// same scenario run for 280 s (the fixed costs — tables, surface, exports —
+// weigh less on longer logs).
+//
+//   ./build/bench/feeler_bench --benchmark_filter=Reconstruct \
+//       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+//       --benchmark_out=bench_reconstruct.json --benchmark_out_format=json
+#include <benchmark/benchmark.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "bench_logs.h"
+#include "feeler/config/yaml_config.h"
+#include "feeler/pipeline/reconstruct.h"
+
+namespace {
+
+using namespace feeler;
+
+void BM_Reconstruct(benchmark::State& state, double duration_s) {
+  const std::string& log = bench::SimulatedLog("pool_wall", duration_s);
+  if (log.empty()) {
+    state.SkipWithError("simulation failed");
+    return;
+  }
+  pipeline::ReconstructOptions o;
+  o.log_dir = log;
+  std::string error;
+  if (!config::LoadSystemConfig(config::DefaultConfigPath(), &o.config, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  o.output_dir = log + "_map";
+  o.write_report = false;
+  double log_seconds = 0.0;
+  for (auto _ : state) {
+    pipeline::ReconstructSummary s;
+    if (!pipeline::Reconstruct(o, &s)) {
+      state.SkipWithError(s.error.c_str());
+      return;
+    }
+    log_seconds = s.log_seconds;
+  }
+  std::error_code ec;
+  std::filesystem::remove_all(o.output_dir, ec);
+  state.counters["realtime"] =
+      benchmark::Counter(log_seconds * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_70s, 0.0)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_280s, 280.0)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+}  // namespace
