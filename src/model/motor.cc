@@ -8,41 +8,6 @@
 
 namespace feeler::model {
 
-double WrapAngle(double angle) {
-  if (!std::isfinite(angle)) return angle;
-  double a = std::fmod(angle, 2.0 * M_PI);  // (−2π, 2π)
-  if (a <= -M_PI) a += 2.0 * M_PI;
-  if (a > M_PI) a -= 2.0 * M_PI;
-  return a;
-}
-
-double TicksToAngle(int ticks, const config::MotorConfig& motor) {
-  const long d = static_cast<long>(ticks) - motor.zero_ticks;
-  const long n = motor.ticks_per_rev;
-  long m = d % n;  // exact integer wrap first, then scale
-  if (m < 0) m += n;
-  double a = m * 2.0 * M_PI / n;  // [0, 2π)
-  if (a > M_PI) a -= 2.0 * M_PI;
-  return a;
-}
-
-int AngleToTicks(double angle, const config::MotorConfig& motor) {
-  const long n = motor.ticks_per_rev;
-  if (!std::isfinite(angle)) {
-    long z = motor.zero_ticks % n;
-    return static_cast<int>(z < 0 ? z + n : z);
-  }
-  const long t = static_cast<long>(std::llround(WrapAngle(angle) * n / (2.0 * M_PI))) +
-                 motor.zero_ticks;
-  long m = t % n;
-  if (m < 0) m += n;
-  return static_cast<int>(m);
-}
-
-double QuantizeAngle(double angle, const config::MotorConfig& motor) {
-  return TicksToAngle(AngleToTicks(angle, motor), motor);
-}
-
 MotorModel::MotorModel(const config::MotorConfig& motor,
                        const config::ModelEffects& effects, double dt)
     : config_(motor), dt_(dt) {

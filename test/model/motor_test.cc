@@ -149,27 +149,5 @@ TEST(MotorModel, BacklashLagsTheOutputOnReversal) {
   EXPECT_EQ(plain.output_angle(), plain.theta());
 }
 
-TEST(MotorEncoder, TicksAndAnglesConvertBothWays) {
-  const MotorConfig m;  // 4096 ticks, zero 2048
-  EXPECT_DOUBLE_EQ(TicksToAngle(2048, m), 0.0);
-  EXPECT_DOUBLE_EQ(TicksToAngle(3072, m), M_PI / 2);
-  EXPECT_DOUBLE_EQ(TicksToAngle(1024, m), -M_PI / 2);
-  EXPECT_DOUBLE_EQ(TicksToAngle(0, m), M_PI);  // −π wraps to π
-  EXPECT_DOUBLE_EQ(TicksToAngle(4096, m), M_PI);
-  EXPECT_NEAR(TicksToAngle(2049 + 4096, m), 2 * M_PI / 4096, 1e-15);
-  EXPECT_EQ(AngleToTicks(0.0, m), 2048);
-  EXPECT_EQ(AngleToTicks(M_PI / 2, m), 3072);
-  EXPECT_EQ(AngleToTicks(M_PI, m), 0);
-  EXPECT_EQ(AngleToTicks(-M_PI, m), 0);
-  EXPECT_EQ(AngleToTicks(2 * M_PI + 0.001, m), AngleToTicks(0.001, m));
-  for (int t = 0; t < 4096; ++t) ASSERT_EQ(AngleToTicks(TicksToAngle(t, m), m), t);
-  // Quantisation: within half a tick (π/4096 rad).
-  for (double a = -3.14; a < 3.14; a += 0.0123)
-    ASSERT_LE(std::abs(QuantizeAngle(a, m) - a), M_PI / 4096 + 1e-15) << a;
-  EXPECT_DOUBLE_EQ(WrapAngle(3 * M_PI), M_PI);
-  EXPECT_DOUBLE_EQ(WrapAngle(-M_PI), M_PI);
-  EXPECT_NEAR(WrapAngle(-3 * M_PI / 2), M_PI / 2, 1e-15);
-}
-
 }  // namespace
 }  // namespace feeler::model

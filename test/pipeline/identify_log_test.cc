@@ -17,6 +17,7 @@
 #include "feeler/model/modal.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rod_dynamics.h"
+#include "feeler/sensors/encoder.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
 
@@ -327,7 +328,8 @@ TEST(IdentifyLog, TwoModeRodInAirBothResonances) {
     if (--next_frame == 0) {
       next_frame = steps(gen);
       s.stamp_ns.push_back(t0 + (k + 1) * dt_ns);
-      s.theta_rad.push_back(model::QuantizeAngle(motor.theta(), sys.motor));
+      s.theta_rad.push_back(sensors::QuantizeAngle(motor.theta(), sys.motor.zero_ticks,
+                                                   sys.motor.ticks_per_rev));
       s.gamma_Nm.push_back(rod.BaseMoment() + noise(gen));
     }
   }

@@ -136,6 +136,19 @@ TEST(Encoder, TicksToAngleUsesZeroTicksAndWraps) {
   EXPECT_EQ(AngleToTicks(TicksToAngle(1500, 2048), 2048), 1500);
   EXPECT_EQ(AngleToTicks(0.4 * 2 * M_PI / 4096, 2048), 2048);  // Rounds to nearest.
   EXPECT_EQ(AngleToTicks(0.6 * 2 * M_PI / 4096, 2048), 2049);
+  for (int t = 0; t < 4096; ++t)
+    ASSERT_EQ(AngleToTicks(TicksToAngle(t, 2048), 2048) & 4095, t);
+}
+
+TEST(Encoder, WrapAndQuantise) {
+  EXPECT_DOUBLE_EQ(WrapAngle(3 * M_PI), M_PI);
+  EXPECT_DOUBLE_EQ(WrapAngle(-M_PI), M_PI);
+  EXPECT_NEAR(WrapAngle(-3 * M_PI / 2), M_PI / 2, 1e-15);
+  // Quantisation: within half a tick (π/4096 rad) of the wrapped angle.
+  for (double a = -9.0; a < 9.0; a += 0.0123)
+    ASSERT_LE(std::abs(WrapAngle(QuantizeAngle(a, 2048) - a)), M_PI / 4096 + 1e-12) << a;
+  EXPECT_DOUBLE_EQ(QuantizeAngle(-M_PI, 2048), M_PI);
+  EXPECT_TRUE(std::isnan(QuantizeAngle(NAN, 2048)));
 }
 
 }  // namespace

@@ -32,20 +32,7 @@
 
 namespace feeler::model {
 
-/// Wraps an angle to (−π, π].
-double WrapAngle(double angle);
-
-/// Encoder ticks → angle: θ = (ticks − zero_ticks) · 2π / ticks_per_rev,
-/// wrapped to (−π, π] (rad). Any integer ticks accepted.
-double TicksToAngle(int ticks, const config::MotorConfig& motor);
-
-/// Angle → encoder ticks, the nearest tick, in [0, ticks_per_rev) (angle
-/// wrapped first, so θ = π and θ = −π give the same ticks). Non-finite angles
-/// give zero_ticks.
-int AngleToTicks(double angle, const config::MotorConfig& motor);
-
-/// The encoder's quantisation: TicksToAngle(AngleToTicks(θ)).
-double QuantizeAngle(double angle, const config::MotorConfig& motor);
+// Encoder ticks ↔ angle and the encoder's quantisation: sensors/encoder.h.
 
 class MotorModel {
  public:

@@ -25,4 +25,13 @@ inline int AngleToTicks(double theta, int zero_ticks, int ticks_per_rev = 4096) 
   return zero_ticks + static_cast<int>(std::lround(theta * ticks_per_rev / kTwoPi));
 }
 
+/// The encoder's quantisation of `theta`: the angle of its nearest tick, in
+/// (−π, π] (within half a tick, π/ticks_per_rev, of the wrapped angle).
+/// Non-finite angles are returned unchanged.
+inline double QuantizeAngle(double theta, int zero_ticks, int ticks_per_rev = 4096) {
+  if (!std::isfinite(theta)) return theta;
+  return TicksToAngle(AngleToTicks(WrapAngle(theta), zero_ticks, ticks_per_rev),
+                      zero_ticks, ticks_per_rev);
+}
+
 }  // namespace feeler::sensors
