@@ -67,17 +67,18 @@ target_compile_definitions(feeler PRIVATE ${PCL_DEFINITIONS})
 target_compile_options(feeler PRIVATE -Wall -Wextra)
 set_target_properties(feeler PROPERTIES
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+# Shipped files: the source tree first, then the install tree (config/resources.h).
 target_compile_definitions(feeler PRIVATE
-  FEELER_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  FEELER_SOURCE_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+  FEELER_SOURCE_SCRIPTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scripts"
+  FEELER_INSTALL_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/feeler")
 
 # ---------------------------------------------------------------- CLI
 file(GLOB FEELER_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cc)
 add_executable(feeler_cli ${FEELER_CLI_SOURCES})
 set_target_properties(feeler_cli PROPERTIES OUTPUT_NAME feeler)
 target_link_libraries(feeler_cli PRIVATE feeler::feeler)
-target_compile_definitions(feeler_cli PRIVATE
-  FEELER_SCRIPTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scripts"
-  FEELER_INSTALL_SCRIPTS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/feeler/scripts")
+
 if(TARGET CLI11::CLI11)
   target_link_libraries(feeler_cli PRIVATE CLI11::CLI11)
 endif()
@@ -88,8 +89,10 @@ install(TARGETS feeler feeler_cli EXPORT feelerTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/feeler DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY data/config DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler)
-install(PROGRAMS scripts/plot_bode.py DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler/scripts)
+install(DIRECTORY data/config data/walls data/scenarios
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler)
+install(PROGRAMS scripts/plot_bode.py scripts/report.py
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler/scripts)
 install(EXPORT feelerTargets NAMESPACE feeler::
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/feeler)
 include(CMakePackageConfigHelpers)

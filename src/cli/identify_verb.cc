@@ -2,6 +2,7 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "feeler/config/resources.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
 #include "feeler/pipeline/identify_log.h"
@@ -21,24 +22,6 @@ struct IdentifyArgs {
   std::string weighting = "coherence_relative";
   bool no_rod = false, no_plot = false;
 };
-
-// scripts/plot_bode.py: $FEELER_SCRIPTS_DIR, the source tree, the install tree.
-std::string FindPlotScript() {
-  std::vector<fs::path> dirs;
-  if (const char* env = std::getenv("FEELER_SCRIPTS_DIR")) dirs.emplace_back(env);
-#ifdef FEELER_SCRIPTS_DIR
-  dirs.emplace_back(FEELER_SCRIPTS_DIR);
-#endif
-#ifdef FEELER_INSTALL_SCRIPTS_DIR
-  dirs.emplace_back(FEELER_INSTALL_SCRIPTS_DIR);
-#endif
-  for (const auto& d : dirs) {
-    std::error_code ec;
-    const fs::path p = d / "plot_bode.py";
-    if (fs::exists(p, ec)) return p.string();
-  }
-  return {};
-}
 
 std::string ShellQuote(const std::string& s) {
   std::string q = "'";
@@ -93,7 +76,7 @@ int RunIdentify(const IdentifyArgs& args) {
             << " (frf.csv, tf.yaml, summary.json, report.md)\n"
             << summary.BriefReport();
   if (args.no_plot) return 0;
-  const std::string script = FindPlotScript();
+  const std::string script = config::FindScript("plot_bode.py");
   if (script.empty()) {
     std::cerr << "feeler: warning: scripts/plot_bode.py not found (set "
                  "FEELER_SCRIPTS_DIR); report.md has no bode.png\n";

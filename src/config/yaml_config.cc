@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "config/yaml_archive.h"
+#include "feeler/config/resources.h"
 
 namespace feeler::config {
 namespace fs = std::filesystem;
@@ -69,20 +70,6 @@ bool ApplyOverrides(const std::vector<std::string>& assignments, SystemConfig* c
 
 std::string SystemConfigToYaml(const SystemConfig& config) { return WriteStruct(config); }
 
-std::string DefaultConfigPath() {
-  const char* env = std::getenv("FEELER_DATA_DIR");
-  std::vector<fs::path> candidates;
-  if (env) candidates.emplace_back(env);
-#ifdef FEELER_DATA_DIR
-  candidates.emplace_back(FEELER_DATA_DIR);
-#endif
-  candidates.emplace_back("data");
-  for (const auto& dir : candidates) {
-    const fs::path p = dir / "config" / "bluerov2_antenna.yaml";
-    std::error_code ec;
-    if (fs::exists(p, ec)) return p.string();
-  }
-  return {};
-}
+std::string DefaultConfigPath() { return FindDataFile("config/bluerov2_antenna.yaml"); }
 
 }  // namespace feeler::config

@@ -8,6 +8,7 @@
 #include <sstream>
 #include <vector>
 
+#include "feeler/config/resources.h"
 #include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
@@ -204,9 +205,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   js.close();
 
   if (options.write_report) {
-    const std::string script = std::string(FEELER_DATA_DIR) + "/../scripts/report.py";
+    const std::string script = config::FindScript("report.py");
     const char* python = "/usr/bin/python3";
-    if (!fs::exists(script, ec) || !fs::exists(python, ec)) {
+    if (script.empty() || !fs::exists(python, ec)) {
       summary->report_note =
           "report.html not written: scripts/report.py or /usr/bin/python3 missing";
     } else {

@@ -10,6 +10,7 @@
 #include <limits>
 #include <vector>
 
+#include "feeler/config/resources.h"
 #include "feeler/sim/ply_io.h"
 
 namespace feeler::sim {
@@ -648,19 +649,9 @@ std::string FindWallFile(const std::string& file, const std::string& base_dir) {
   if (file.empty()) return {};
   const fs::path f(file);
   if (f.is_absolute()) return fs::exists(f, ec) ? file : std::string();
-  std::vector<fs::path> candidates;
-  candidates.push_back(base_dir.empty() ? f : fs::path(base_dir) / f);
-  if (const char* env = std::getenv("FEELER_DATA_DIR")) {
-    candidates.push_back(fs::path(env) / "walls" / f);
-  }
-#ifdef FEELER_DATA_DIR
-  candidates.push_back(fs::path(FEELER_DATA_DIR) / "walls" / f);
-#endif
-  candidates.push_back(fs::path("data") / "walls" / f);
-  for (const fs::path& p : candidates) {
-    if (fs::is_regular_file(p, ec)) return p.string();
-  }
-  return {};
+  const fs::path local = base_dir.empty() ? f : fs::path(base_dir) / f;
+  if (fs::is_regular_file(local, ec)) return local.string();
+  return config::FindDataFile((fs::path("walls") / f).string());
 }
 
 std::unique_ptr<Wall> MakeWall(const WallConfig& config, const std::string& base_dir,

@@ -31,8 +31,8 @@ bool ApplyOverrides(const std::vector<std::string>& assignments, SystemConfig* c
 /// The config as YAML text, every field written (round-trips through the loader).
 std::string SystemConfigToYaml(const SystemConfig& config);
 
-/// The shipped default config file, data/config/bluerov2_antenna.yaml, located
-/// next to the installed or source data directory; empty if not found.
+/// The shipped default config file, data/config/bluerov2_antenna.yaml, found
+/// as config/resources.h says; empty if not found.
 std::string DefaultConfigPath();
 
 }  // namespace feeler::config

@@ -92,8 +92,8 @@ std::unique_ptr<Wall> MakeWall(const WallConfig& config, const std::string& base
                                std::string* error);
 
 /// Where MakeWall finds a mesh file: absolute paths as given, else `base_dir`/file
-/// if it exists, else <data>/walls/file (FEELER_DATA_DIR environment variable or
-/// the source tree's data/). Empty if none exists.
+/// if it exists, else walls/file in the data directories (config/resources.h).
+/// Empty if none exists.
 std::string FindWallFile(const std::string& file, const std::string& base_dir);
 
 }  // namespace feeler::sim
