@@ -98,6 +98,27 @@ def main():
                 ax.set_ylabel("frames")
                 figures.append(("Contact-point error against truth", png(fig)))
 
+    # Contact error against deflection, sweep speed and ROV speed (binned).
+    by = summary.get("accuracy", {}).get("contact_error_by")
+    if by:
+        labels = {"psi_rad": "deflection |ψ| (rad)", "sweep_speed_rad_s": "sweep speed |θ̇| (rad/s)",
+                  "rov_speed_m_s": "ROV speed (m/s)"}
+        fig, ax = plt.subplots(1, len(by), figsize=(4 * len(by), 3.5), sharey=True)
+        ax = np.atleast_1d(ax)
+        for a, (var, bins) in zip(ax, by.items()):
+            names = [k for k, b in bins.items() if b["count"] > 0]
+            rms = [bins[k]["rms_m"] * 1e3 for k in names]
+            p95 = [bins[k]["p95_m"] * 1e3 for k in names]
+            x = np.arange(len(names))
+            a.bar(x - 0.2, rms, 0.4, label="RMS")
+            a.bar(x + 0.2, p95, 0.4, label="p95")
+            a.set_xticks(x, [f"{k}\n({bins[k]['count']})" for k in names], fontsize=7)
+            a.set_xlabel(labels.get(var, var))
+        ax[0].set_ylabel("tip contact error (mm)")
+        ax[0].legend(fontsize=8)
+        figures.append(("Contact error against deflection, sweep and ROV speed "
+                        "(bins with their frame counts)", png(fig)))
+
     rows = []
 
     def flat(prefix, d):

@@ -38,6 +38,11 @@ assert acc["contact_error_rms_m"] < 0.002, acc
 assert acc["surface_error_rms_m"] < 0.0015, acc
 assert acc["free_voxels_inside_wall"] == 0, acc
 assert acc["detection_precision"] > 0.94 and acc["detection_recall"] > 0.93, acc
+# The binned errors cover the same tip contacts under each variable.
+counts = {v: sum(b["count"] for b in bins.values())
+          for v, bins in acc["contact_error_by"].items()}
+assert set(counts) == {"psi_rad", "sweep_speed_rad_s", "rov_speed_m_s"}, counts
+assert len(set(counts.values())) == 1 and counts["psi_rad"] > 100, counts
 PY
 
 # Corrupted rows: counted in summary.json, the run goes on.

@@ -195,7 +195,22 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
        << Json(summary->accuracy.trajectory_error_rms_m)
        << ",\n    \"nees_in_95_bounds\": " << Json(e.nees_in_bounds)
        << ",\n    \"free_voxels_inside_wall\": " << m.free_inside_wall
-       << ",\n    \"occupied_voxels_off_wall\": " << m.occupied_off_wall << "\n  }";
+       << ",\n    \"occupied_voxels_off_wall\": " << m.occupied_off_wall;
+    // The tip-contact error against deflection, sweep speed and ROV speed:
+    // per bin [from, to) of the variable, the count, RMS and p95.
+    js << ",\n    \"contact_error_by\": {";
+    for (std::size_t v = 0; v < e.binned.size(); ++v) {
+      const evaluation::BinnedError& b = e.binned[v];
+      js << (v ? ",\n      \"" : "\n      \"") << b.variable << "\": {";
+      for (std::size_t i = 0; i < b.bins.size(); ++i) {
+        js << (i ? ", " : "") << "\"" << b.edges[i] << "-" << b.edges[i + 1]
+           << "\": {\"count\": " << b.bins[i].count
+           << ", \"rms_m\": " << Json(b.bins[i].count ? b.bins[i].rms : NAN)
+           << ", \"p95_m\": " << Json(b.bins[i].count ? b.bins[i].p95 : NAN) << "}";
+      }
+      js << "}";
+    }
+    js << "\n    }\n  }";
   }
   js << "\n}\n";
   if (!js) {
