@@ -17,6 +17,9 @@ constexpr size_t kBoundaryFrames = 6;
 // would lie inside the wall.
 constexpr double kTouchMargin = 1.5;
 constexpr double kReleaseMargin = 1.25;
+// A contact frame's moment has the tap's sign, or lies within this many
+// moment-noise standard deviations of zero.
+constexpr double kPushMargin = 2.0;
 // Longest tap held for refinement; longer contacts (holds) are emitted as
 // they are.
 constexpr size_t kMaxTapFrames = 20000;
@@ -171,6 +174,13 @@ void LogLocaliser::FinalizeTap(size_t end) {
   if (cc.refine_taps) {
     // Release: the same test on the unloading line (the drag on the rod
     // shifts Γ with the sweep's direction, hence a line per phase).
+    // The wall only pushes: a frame whose moment is clearly of the other sign
+    // than the tap's (the released rod swinging back, the drag of the
+    // reversed sweep) is free whatever the lines say.
+    const double moment_std = loc.moment_std();
+    auto pushes = [&](const Record& r) {
+      return sign * r.sample.gamma() > -kPushMargin * moment_std;
+    };
     auto agrees = [&](const Record& r, const Line& line) {
       const double m = line.at(r.sample.theta1);
       return sign * (m - r.state.gamma_free) > kReleaseMargin * r.state.residual_sigma;
@@ -181,11 +191,19 @@ void LogLocaliser::FinalizeTap(size_t end) {
       const double m = line.at(r.sample.theta1);
       return sign * (m - r.state.gamma_free) > kTouchMargin * r.state.residual_sigma;
     };
-    if (load.ok()) {
-      while (first > 0 && begin - first < kBoundaryFrames &&
-             past_touch(window_[first - 1], load))
-        --first;
-    }
+    // Onset, also: the detector's hysteresis run backwards. Frames before the
+    // onset whose residual already exceeds the release threshold belong to
+    // the tap (a tap at the sweep's turnaround has no loading line: it is
+    // detected only once the base turns back).
+    auto above_release = [&](const Record& r) {
+      return sign * (r.sample.gamma() - r.state.gamma_free) >
+             cc.off_sigma * r.state.residual_sigma;
+    };
+    while (first > 0 && begin - first < kBoundaryFrames &&
+           ((load.ok() && past_touch(window_[first - 1], load)) ||
+            above_release(window_[first - 1])) &&
+           pushes(window_[first - 1]))
+      --first;
     if (unload.ok()) {
       // The detector may hold a tap a frame past the release (the released
       // rod has not reached the free rod's deflection yet) or end it early.
@@ -195,9 +213,10 @@ void LogLocaliser::FinalizeTap(size_t end) {
       if (last > first + 1 && !agrees(window_[last - 1], unload)) --last;
       if (last == end)
         while (last < window_.size() && last - end < kBoundaryFrames &&
-               agrees(window_[last], unload))
+               agrees(window_[last], unload) && pushes(window_[last]))
           ++last;
     }
+    while (last > first + 1 && !pushes(window_[last - 1])) --last;
     counts_.refined_frames +=
         static_cast<int64_t>(begin - first) +
         std::abs(static_cast<int64_t>(last) - static_cast<int64_t>(end));
