@@ -127,3 +127,4 @@ contact:                 # detection and localisation
   stiffness_rel_std: 0.01
   shaft_distance_ratio: 0.85
   wall_memory_s: 5.0
+  wall_tilt_std_rad: 0.0 # prior tilt of the wall normal out of the sweep plane

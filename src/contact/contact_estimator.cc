@@ -45,6 +45,7 @@ struct ContactLocaliser::Impl {
   double theta_var = 0.0;
   double psi_var = 0.0;
   double stiffness_rel_var = 0.0;
+  double tilt_var = 0.0;
   double time_var = 0.0;
 };
 
@@ -66,6 +67,7 @@ ContactLocaliser::ContactLocaliser(const config::SystemConfig& config)
       config.contact.stiffness_rel_std * config.contact.stiffness_rel_std;
   impl_->time_var = config.contact.time_offset_std_s * config.contact.time_offset_std_s;
   impl_->rod_radius = 0.5 * config.rod.diameter_m;
+  impl_->tilt_var = config.contact.wall_tilt_std_rad * config.contact.wall_tilt_std_rad;
 }
 
 ContactLocaliser::~ContactLocaliser() = default;
@@ -135,6 +137,10 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
               normal_var * J_normal * J_normal.transpose() +
               impl_->time_var * v_C * v_C.transpose() +
               contact_distance_var * (R_WA * da_AX) * (R_WA * da_AX).transpose();
+  // The wall normal's unobserved tilt out of the sweep plane moves the touched
+  // point by ρ·sin(tilt) along the plane's normal.
+  const Eigen::Vector3d out_of_plane = R_WA * z;
+  out.cov_W += rho * rho * impl_->tilt_var * out_of_plane * out_of_plane.transpose();
   out.cov_W = 0.5 * (out.cov_W + out.cov_W.transpose());
   return out;
 }

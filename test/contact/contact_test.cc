@@ -138,8 +138,11 @@ struct Localised {
   pipeline::LocaliseLogSummary summary;
 };
 
+// `ov`: scenario overrides; `estimator_ov`: overrides of the estimator's
+// config (the shipped default otherwise).
 Localised SimulateAndLocalise(const std::string& scenario,
-                              const std::vector<std::string>& ov) {
+                              const std::vector<std::string>& ov,
+                              const std::vector<std::string>& estimator_ov = {}) {
   sim::Scenario sc;
   config::SystemConfig sys;
   std::string error;
@@ -158,6 +161,7 @@ Localised SimulateAndLocalise(const std::string& scenario,
   EXPECT_TRUE(config::LoadSystemConfig(config::DefaultConfigPath(), &est, &error))
       << error;
   est.medium = sys.medium;
+  EXPECT_TRUE(config::ApplyOverrides(estimator_ov, &est, &error)) << error;
   std::unordered_map<int64_t, TruthAntennaRow> truth;
   EXPECT_TRUE(ReadTruthAntenna(dir + "/truth/antenna.csv", &truth, &error)) << error;
   ContactEvaluator evaluator(truth, est.tip.radius_m);
@@ -233,12 +237,18 @@ TEST(LocaliseLog, TapsAtTheSweepTurnaroundOnARoughWall) {
   // precision 0.906, recall 0.951, RMS 1.55 mm (without the backward
   // hysteresis at the onset and the push-sign test at the release: 0.830 and
   // 0.898). The bounds sit ~2.5 % below; the run is deterministic.
-  const Localised r = SimulateAndLocalise("mesh_wall", {"seed=6"});
+  // Its facets tilt up to ~35° out of the vertical, which the planar contact
+  // model cannot see: with the prior contact.wall_tilt_std_rad = 0.3 the
+  // covariance covers the touched point's offset out of the sweep plane
+  // (NEES in the 95 % bounds 89.2 %; 79.8 % without the prior).
+  const Localised r =
+      SimulateAndLocalise("mesh_wall", {"seed=6"}, {"contact.wall_tilt_std_rad=0.3"});
   const ContactEvaluation& e = r.eval;
   ASSERT_GT(e.true_positive, 150);
   EXPECT_GE(e.precision, 0.88);
   EXPECT_GE(e.recall, 0.93);
   EXPECT_LE(e.error.rms, 2.5e-3);
+  EXPECT_GE(e.nees_in_bounds, 0.87);
 }
 
 TEST(LocaliseLog, ShaftContactsAreFlaggedAndPlacedAlongTheRod) {

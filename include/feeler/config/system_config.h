@@ -371,6 +371,11 @@ struct ContactConfig {
   double shaft_distance_ratio = 0.85;
   /// How long contacts count for the wall estimate of the online interface (s).
   double wall_memory_s = 5.0;
+  /// Prior spread of the wall normal's tilt out of the sweep plane (rad). The
+  /// planar contact model (SYSTEM.md §7) cannot observe it, yet the touched
+  /// point p_WT − r·n lies r·sin(tilt) above or below the tip's plane: the
+  /// covariance gets (r·σ)² along the plane's normal. 0 for vertical walls.
+  double wall_tilt_std_rad = 0.0;
 
   template <typename A>
   void Serialize(A* a) {
@@ -387,6 +392,7 @@ struct ContactConfig {
     a->Visit("stiffness_rel_std", &stiffness_rel_std, NonNegative());
     a->Visit("shaft_distance_ratio", &shaft_distance_ratio, InRange(0.0, 1.0));
     a->Visit("wall_memory_s", &wall_memory_s, Positive());
+    a->Visit("wall_tilt_std_rad", &wall_tilt_std_rad, InRange(0.0, 1.5));
   }
 };
 
