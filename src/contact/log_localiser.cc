@@ -135,9 +135,13 @@ void LogLocaliser::FinalizeTap(size_t end) {
   // Moment–angle lines over the tap: one for the loading phase (the base
   // turning into the wall) and one for the unloading phase, since the drag
   // on the rod shifts Γ with the sweep's direction.
-  double sum_g = 0;
-  for (size_t i = begin; i < end; ++i) sum_g += window_[i].sample.gamma();
-  const double sign = sum_g >= 0 ? 1.0 : -1.0;
+  // The side the wall pushes the rod to: the sign of the summed residual
+  // Γ − Γ_free (the sign of Γ itself can flip within a tap at the sweep's
+  // turnaround, where the released rod swings back).
+  double sum_r = 0;
+  for (size_t i = begin; i < end; ++i)
+    sum_r += window_[i].sample.gamma() - window_[i].state.gamma_free;
+  const double sign = sum_r >= 0 ? 1.0 : -1.0;
   struct Line {
     double n = 0, st = 0, sg = 0, stt = 0, stg = 0, sgg = 0;
     void Add(double t, double g) {
