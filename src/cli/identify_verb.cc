@@ -23,12 +23,6 @@ struct IdentifyArgs {
   bool no_rod = false, no_plot = false;
 };
 
-std::string ShellQuote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
 int RunIdentify(const IdentifyArgs& args) {
   pipeline::IdentifyLogOptions options;
   options.log_dir = args.log_dir;
@@ -76,21 +70,10 @@ int RunIdentify(const IdentifyArgs& args) {
             << " (frf.csv, tf.yaml, summary.json, report.md)\n"
             << summary.BriefReport();
   if (args.no_plot) return 0;
-  const std::string script = config::FindScript("plot_bode.py");
-  if (script.empty()) {
-    std::cerr << "feeler: warning: scripts/plot_bode.py not found (set "
-                 "FEELER_SCRIPTS_DIR); report.md has no bode.png\n";
-    return 0;
-  }
-  const char* py = std::getenv("FEELER_PYTHON");
-  std::error_code ec;
-  const std::string python =
-      py ? py : (fs::exists("/usr/bin/python3", ec) ? "/usr/bin/python3" : "python3");
-  const std::string cmd = ShellQuote(python) + " " + ShellQuote(script) + " " +
-                          ShellQuote(args.output) + " >/dev/null";
-  if (std::system(cmd.c_str()) != 0)
-    std::cerr << "feeler: warning: " << script
-              << " failed (needs matplotlib); report.md has no bode.png\n";
+  std::string plot_error;
+  if (!config::RunScript("plot_bode.py", {args.output}, "", &plot_error))
+    std::cerr << "feeler: warning: " << plot_error
+              << " (needs matplotlib); report.md has no bode.png\n";
   else
     std::cout << "bode plots -> " << (fs::path(args.output) / "bode.png").string()
               << "\n";

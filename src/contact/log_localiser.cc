@@ -180,11 +180,14 @@ void LogLocaliser::FinalizeTap(size_t end) {
     // shifts Γ with the sweep's direction, hence a line per phase).
     // The wall only pushes: a frame whose moment is clearly of the other sign
     // than the tap's (the released rod swinging back, the drag of the
-    // reversed sweep) is free whatever the lines say.
+    // reversed sweep) is free whatever the lines say. "Other sign" counts
+    // from the free rod's moment at the onset when that lies on the other
+    // side already (a steady drag, a current); the free-rod prediction later
+    // in the tap is not used, since it drifts from the held rod.
     const double moment_std = loc.moment_std();
-    auto pushes = [&](const Record& r) {
-      return sign * r.sample.gamma() > -kPushMargin * moment_std;
-    };
+    const double push_floor =
+        std::min(0.0, sign * window_[begin].state.gamma_free) - kPushMargin * moment_std;
+    auto pushes = [&](const Record& r) { return sign * r.sample.gamma() > push_floor; };
     auto agrees = [&](const Record& r, const Line& line) {
       const double m = line.at(r.sample.theta1);
       return sign * (m - r.state.gamma_free) > kReleaseMargin * r.state.residual_sigma;
@@ -225,6 +228,16 @@ void LogLocaliser::FinalizeTap(size_t end) {
         static_cast<int64_t>(begin - first) +
         std::abs(static_cast<int64_t>(last) - static_cast<int64_t>(end));
     for (size_t i = last; i < end; ++i) window_[i].contact = false;
+    if (static_cast<int>(last - first) < cc.min_tap_frames) {
+      // Refined down to fewer frames than a tap has: dropped as noise.
+      for (size_t i = first; i < end; ++i) window_[i].contact = false;
+      --next_tap_;
+      --counts_.taps;
+      if (shaft) --counts_.shaft_taps;
+      ++counts_.dropped_taps;
+      Emit(end);
+      return;
+    }
   }
   // Wall normal from the force summed over the tap.
   Eigen::Vector3d F_W = Eigen::Vector3d::Zero();

@@ -25,11 +25,12 @@ CsvWriter::~CsvWriter() {
 
 bool CsvWriter::Open(const std::string& path, std::string_view header,
                      std::string* error) {
-  if (file_) Close(error);
+  if (file_ && !Close(error)) return false;
   path_ = path;
   used_ = 0;
   row_start_ = true;
   failed_ = false;
+  failed_errno_ = 0;
   file_ = std::fopen(path.c_str(), "wb");
   if (!file_) {
     *error = path + ": cannot create the file (" + std::strerror(errno) + ")";
@@ -81,7 +82,7 @@ CsvWriter& CsvWriter::Text(std::string_view s) {
   if (s.size() + 2 > buffer_.size()) {  // longer than the buffer: write through
     Room(0);
     Flush();
-    if (file_ && std::fwrite(s.data(), 1, s.size(), file_) != s.size()) failed_ = true;
+    if (file_ && std::fwrite(s.data(), 1, s.size(), file_) != s.size()) Fail();
     return *this;
   }
   char* p = Room(s.size());
@@ -97,8 +98,7 @@ void CsvWriter::EndRow() {
 }
 
 bool CsvWriter::Flush() {
-  if (file_ && used_ > 0 && std::fwrite(buffer_.data(), 1, used_, file_) != used_)
-    failed_ = true;
+  if (file_ && used_ > 0 && std::fwrite(buffer_.data(), 1, used_, file_) != used_) Fail();
   used_ = 0;
   return !failed_;
 }
@@ -106,9 +106,9 @@ bool CsvWriter::Flush() {
 bool CsvWriter::Close(std::string* error) {
   if (!file_) return !failed_;
   Flush();
-  if (std::fclose(file_) != 0) failed_ = true;
+  if (std::fclose(file_) != 0) Fail();
   file_ = nullptr;
-  if (failed_) *error = path_ + ": write failed (" + std::strerror(errno) + ")";
+  if (failed_) *error = path_ + ": write failed (" + std::strerror(failed_errno_) + ")";
   return !failed_;
 }
 

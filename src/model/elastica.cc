@@ -213,7 +213,7 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
   // Warm start: κ(0) extrapolated linearly in the load from the last two
   // solutions (the shooting then needs two or three secant steps, not ~8).
   int beyond = 0;  // sweep points past max_psi (the cubic needs two)
-  while (beyond < 2) {
+  while (beyond < 2 || psi_s.size() < 4) {  // ... and four points in all
     k += kLoadStep;
     const std::size_t n = moment_s.size();
     opt.initial_curvature = n >= 2 ? 2.0 * moment_s[n - 1] - moment_s[n - 2]

@@ -220,18 +220,10 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   js.close();
 
   if (options.write_report) {
-    const std::string script = config::FindScript("report.py");
-    const char* python = "/usr/bin/python3";
-    if (script.empty() || !fs::exists(python, ec)) {
-      summary->report_note =
-          "report.html not written: scripts/report.py or /usr/bin/python3 missing";
-    } else {
-      const std::string cmd = std::string(python) + " '" + script + "' '" +
-                              options.output_dir + "' '" + options.log_dir + "' > '" +
-                              out + "report.log' 2>&1";
-      if (std::system(cmd.c_str()) != 0)
-        summary->report_note = "report.html not written: see " + out + "report.log";
-    }
+    std::string report_error;
+    if (!config::RunScript("report.py", {options.output_dir, options.log_dir},
+                           out + "report.log", &report_error))
+      summary->report_note = "report.html not written: " + report_error;
   }
   return true;
 }

@@ -2,8 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -91,8 +93,11 @@ TEST(CsvWriter, ReportsUncreatableFilesAndFailedWrites) {
     w.Fixed(i, 3);
     w.EndRow();
   }
+  EXPECT_EQ(std::fopen("/nonexistent_dir_feeler/y", "r"), nullptr);  // errno: ENOENT
   EXPECT_FALSE(w.Close(&error));
   EXPECT_NE(error.find("/dev/full: write failed"), std::string::npos) << error;
+  // The reason is that of the failed write, not of a later call.
+  EXPECT_NE(error.find(std::strerror(ENOSPC)), std::string::npos) << error;
 }
 
 }  // namespace

@@ -78,5 +78,18 @@ TEST(Elastica, TableMatchesDirectSolves) {
   }
 }
 
+TEST(Elastica, SmallTablesHaveEnoughSweepPoints) {
+  // A table over a range shorter than one sweep step (Δψ ≈ 0.01 rad) still
+  // resamples from four sweep points: finite, and within the table's own
+  // linear-interpolation error (step 6.25e-4 rad: < 1e-7) of direct solves.
+  const ElasticaTable table(0.005, 8);
+  for (double psi : {0.0, 0.001, 0.0025, 0.005}) {
+    const ElasticaSolution s = SolveElasticaForChordAngle(1.0, 1.0, psi);
+    ASSERT_TRUE(s.converged);
+    EXPECT_NEAR(table.ChordLengthRatio(psi), s.chord_length, 1e-7) << psi;
+    EXPECT_NEAR(table.MomentRatio(psi), s.base_moment, 1e-6) << psi;
+  }
+}
+
 }  // namespace
 }  // namespace feeler::model

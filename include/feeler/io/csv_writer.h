@@ -5,6 +5,7 @@
 // first one with the file's path.
 #pragma once
 
+#include <cerrno>
 #include <cstdint>
 #include <cstdio>
 #include <string>
@@ -22,11 +23,14 @@ class CsvWriter {
   CsvWriter& operator=(const CsvWriter&) = delete;
 
   /// Creates (truncates) `path` and writes `header` as its first line unless it
-  /// is empty. False with "PATH: cannot create the file" in `error`.
+  /// is empty. False with "PATH: cannot create the file" in `error`, or with
+  /// the error of closing the file this writer had open.
   bool Open(const std::string& path, std::string_view header, std::string* error);
   bool is_open() const { return file_ != nullptr; }
   const std::string& path() const { return path_; }
 
+  /// Precisions are clamped to 0…17 (17 significant digits already read
+  /// back exactly).
   CsvWriter& Int(int64_t v);                 ///< %lld
   CsvWriter& Fixed(double v, int decimals);  ///< %.{decimals}f
   CsvWriter& General(double v, int digits);  ///< %.{digits}g
@@ -52,6 +56,12 @@ class CsvWriter {
   std::size_t used_ = 0;
   bool row_start_ = true;
   bool failed_ = false;
+  int failed_errno_ = 0;  // errno of the first failed write
+
+  void Fail() {
+    if (!failed_) failed_errno_ = errno;
+    failed_ = true;
+  }
 };
 
 }  // namespace feeler::io
