@@ -411,9 +411,19 @@ class CorrugatedWall final : public Wall {
   double DG(double sigma, double s, double h) const {  // dG/dσ / 2.
     return (sigma - s) + (Profile(sigma) - h) * Slope(sigma);
   }
+  // dG/dσ / 2 and its derivative d²G/dσ² / 2 = 1 + f'² + (f − h) f'', with
+  // one sine and one cosine.
+  void DG2(double sigma, double s, double h, double* dg, double* ddg) const {
+    const double sn = std::sin(k_ * sigma + phase_), cs = std::cos(k_ * sigma + phase_);
+    const double f = amplitude_ * sn, f1 = amplitude_ * k_ * cs,
+                 f2 = -amplitude_ * k_ * k_ * sn;
+    *dg = (sigma - s) + (f - h) * f1;
+    *ddg = 1.0 + f1 * f1 + (f - h) * f2;
+  }
 
   // The σ minimising (σ − s)² + (f(σ) − h)²: dense sampling of the interval that
-  // can hold the minimum, then bisection on the derivative around the best samples.
+  // can hold the minimum, then Newton's method on the derivative, safeguarded
+  // by bisection, within the bracket around each sampled local minimum.
   double ClosestAbscissa(double s, double h) const {
     const double d0 = std::abs(h - Profile(s));  // Distance straight along n: a bound.
     double half = d0;
@@ -431,14 +441,21 @@ class CorrugatedWall final : public Wall {
       double dlo = DG(lo, s, h), dhi = DG(hi, s, h);
       double x;
       if (dlo <= 0 && dhi >= 0) {
-        for (int it = 0; it < 100 && hi - lo > 1e-15 * (1.0 + std::abs(lo)); ++it) {
-          const double mid = 0.5 * (lo + hi);
-          if (DG(mid, s, h) <= 0)
-            lo = mid;
-          else
-            hi = mid;
-        }
         x = 0.5 * (lo + hi);
+        for (int it = 0; it < 100; ++it) {
+          double dg, ddg;
+          DG2(x, s, h, &dg, &ddg);
+          if (dg <= 0)
+            lo = x;
+          else
+            hi = x;
+          double next = ddg > 0 ? x - dg / ddg : 0.5 * (lo + hi);
+          if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+          const bool done = std::abs(next - x) <= 1e-15 * (1.0 + std::abs(x)) ||
+                            hi - lo <= 1e-15 * (1.0 + std::abs(lo));
+          x = next;
+          if (done) break;
+        }
       } else {
         x = 0.5 * (lo + hi);
       }
