@@ -1,5 +1,5 @@
-// Simulated logs shared by the benchmarks: made once per process, in the
-// temporary directory.
+// Inputs shared by the benchmarks: simulated logs (made once per process, in
+// the temporary directory) and the default config.
 #pragma once
 
 #include <unistd.h>
@@ -10,6 +10,7 @@
 #include <system_error>
 #include <utility>
 
+#include "feeler/config/yaml_config.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
 
@@ -46,6 +47,14 @@ inline const std::string& SimulatedLog(const std::string& scenario,
   sim::SimulationSummary s;
   if (sim::Simulate(sc, sys, o, &s)) it->second = o.output_dir;
   return it->second;
+}
+
+/// The shipped default system config (what a user runs with).
+inline config::SystemConfig DefaultConfig() {
+  config::SystemConfig c;
+  std::string error;
+  config::LoadSystemConfig(config::DefaultConfigPath(), &c, &error);
+  return c;
 }
 
 }  // namespace feeler::bench

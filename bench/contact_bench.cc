@@ -28,12 +28,7 @@ using namespace feeler;
 
 const std::string& PoolWallLog() { return bench::SimulatedLog("pool_wall"); }
 
-config::SystemConfig DefaultConfig() {
-  config::SystemConfig c;
-  std::string error;
-  config::LoadSystemConfig(config::DefaultConfigPath(), &c, &error);
-  return c;
-}
+using bench::DefaultConfig;
 
 void BM_ContactEstimatorUpdate(benchmark::State& state) {
   const config::SystemConfig config = DefaultConfig();

@@ -15,7 +15,6 @@
 #include <filesystem>
 
 #include "bench_logs.h"
-#include "feeler/config/yaml_config.h"
 #include "feeler/pipeline/reconstruct.h"
 
 namespace {
@@ -30,11 +29,7 @@ void BM_Reconstruct(benchmark::State& state, double duration_s) {
   }
   pipeline::ReconstructOptions o;
   o.log_dir = log;
-  std::string error;
-  if (!config::LoadSystemConfig(config::DefaultConfigPath(), &o.config, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
+  o.config = bench::DefaultConfig();
   o.output_dir = log + "_map";
   o.write_report = false;
   double log_seconds = 0.0;

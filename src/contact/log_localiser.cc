@@ -124,17 +124,13 @@ void LogLocaliser::FinalizeTap(size_t end) {
   const size_t n = end - begin;
   const config::ContactConfig& cc = config_.contact;
   const ContactLocaliser& loc = estimator_.localiser();
-  if (static_cast<int>(n) < cc.min_tap_frames) {
-    for (size_t i = begin; i < end; ++i) window_[i].contact = false;
+  // Fewer frames than a tap has, as detected or once refined: dropped as noise.
+  auto drop = [&](size_t from) {
+    for (size_t i = from; i < end; ++i) window_[i].contact = false;
     ++counts_.dropped_taps;
     Emit(end);
-    return;
-  }
-  const int tap = next_tap_++;
-  ++counts_.taps;
-  // Moment–angle lines over the tap: one for the loading phase (the base
-  // turning into the wall) and one for the unloading phase, since the drag
-  // on the rod shifts Γ with the sweep's direction.
+  };
+  if (static_cast<int>(n) < cc.min_tap_frames) return drop(begin);
   // The side the wall pushes the rod to: the sign of the summed residual
   // Γ − Γ_free (the sign of Γ itself can flip within a tap at the sweep's
   // turnaround, where the released rod swings back).
@@ -142,6 +138,9 @@ void LogLocaliser::FinalizeTap(size_t end) {
   for (size_t i = begin; i < end; ++i)
     sum_r += window_[i].sample.gamma() - window_[i].state.gamma_free;
   const double sign = sum_r >= 0 ? 1.0 : -1.0;
+  // Moment–angle lines over the tap: one for the loading phase (the base
+  // turning into the wall) and one for the unloading phase, since the drag
+  // on the rod shifts Γ with the sweep's direction.
   struct Line {
     double n = 0, st = 0, sg = 0, stt = 0, stg = 0, sgg = 0;
     void Add(double t, double g) {
@@ -171,7 +170,6 @@ void LogLocaliser::FinalizeTap(size_t end) {
     if (a_fit < cc.shaft_distance_ratio * loc.length()) {
       shaft = true;
       a = std::max(a_fit, 0.05 * loc.length());
-      ++counts_.shaft_taps;
     }
   }
   size_t first = begin, last = end;  // contact frames [first, last)
@@ -228,17 +226,11 @@ void LogLocaliser::FinalizeTap(size_t end) {
         static_cast<int64_t>(begin - first) +
         std::abs(static_cast<int64_t>(last) - static_cast<int64_t>(end));
     for (size_t i = last; i < end; ++i) window_[i].contact = false;
-    if (static_cast<int>(last - first) < cc.min_tap_frames) {
-      // Refined down to fewer frames than a tap has: dropped as noise.
-      for (size_t i = first; i < end; ++i) window_[i].contact = false;
-      --next_tap_;
-      --counts_.taps;
-      if (shaft) --counts_.shaft_taps;
-      ++counts_.dropped_taps;
-      Emit(end);
-      return;
-    }
+    if (static_cast<int>(last - first) < cc.min_tap_frames) return drop(first);
   }
+  const int tap = next_tap_++;
+  ++counts_.taps;
+  if (shaft) ++counts_.shaft_taps;
   // Wall normal from the force summed over the tap.
   Eigen::Vector3d F_W = Eigen::Vector3d::Zero();
   int nf = 0;

@@ -50,33 +50,24 @@ char* CsvWriter::Room(std::size_t n) {
   return buffer_.data() + used_;
 }
 
-CsvWriter& CsvWriter::Int(int64_t v) {
-  char* p = Room(24);
-  Commit(std::to_chars(p, buffer_.data() + buffer_.size(), v).ptr);
+template <typename... Args>
+CsvWriter& CsvWriter::Put(std::size_t room, const Args&... args) {
+  char* p = Room(room);
+  Commit(std::to_chars(p, buffer_.data() + buffer_.size(), args...).ptr);
   return *this;
 }
 
+CsvWriter& CsvWriter::Int(int64_t v) { return Put(24, v); }
+
 CsvWriter& CsvWriter::Fixed(double v, int decimals) {
-  char* p = Room(kMaxNumberChars);
-  Commit(std::to_chars(p, buffer_.data() + buffer_.size(), v, std::chars_format::fixed,
-                       ClampPrecision(decimals))
-             .ptr);
-  return *this;
+  return Put(kMaxNumberChars, v, std::chars_format::fixed, ClampPrecision(decimals));
 }
 
 CsvWriter& CsvWriter::General(double v, int digits) {
-  char* p = Room(kMaxNumberChars);
-  Commit(std::to_chars(p, buffer_.data() + buffer_.size(), v, std::chars_format::general,
-                       ClampPrecision(digits))
-             .ptr);
-  return *this;
+  return Put(kMaxNumberChars, v, std::chars_format::general, ClampPrecision(digits));
 }
 
-CsvWriter& CsvWriter::Shortest(double v) {
-  char* p = Room(kMaxNumberChars);
-  Commit(std::to_chars(p, buffer_.data() + buffer_.size(), v).ptr);
-  return *this;
-}
+CsvWriter& CsvWriter::Shortest(double v) { return Put(kMaxNumberChars, v); }
 
 CsvWriter& CsvWriter::Text(std::string_view s) {
   if (s.size() + 2 > buffer_.size()) {  // longer than the buffer: write through

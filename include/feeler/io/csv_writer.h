@@ -47,6 +47,9 @@ class CsvWriter {
 
  private:
   char* Room(std::size_t n);  // starts a field; flushes if fewer than n bytes free
+  // A number of at most `room` characters, by std::to_chars(…, args...).
+  template <typename... Args>
+  CsvWriter& Put(std::size_t room, const Args&... args);
   void Commit(char* end) { used_ = static_cast<std::size_t>(end - buffer_.data()); }
 
   char separator_;
