@@ -51,7 +51,11 @@ RodStatics::RodStatics(const config::RodConfig& rod, const config::TipConfig& ti
       tip_radius_m_(effects.tip_sphere_radius.enabled ? tip.radius_m : 0.0),
       large_deflection_(effects.large_deflection.enabled),
       options_(options),
-      table_(&SharedElasticaTable()) {
+      // Built (once per process) only when a rod uses it.
+      table_(large_deflection_ &&
+                     options.large_deflection_model == LargeDeflectionModel::kElastica
+                 ? &SharedElasticaTable()
+                 : nullptr) {
   std::string error;
   if (!rod.IsValid(&error) || !(EI_ > 0)) {
     std::fprintf(stderr, "RodStatics: invalid rod config: %s\n", error.c_str());

@@ -110,7 +110,8 @@ class RodStatics {
   double tip_radius_m_;
   bool large_deflection_;
   Options options_;
-  const ElasticaTable* table_;  // shared process-wide table, never null
+  // The shared process-wide table; null unless large deflection uses the elastica.
+  const ElasticaTable* table_;
 };
 
 /// The process-wide perpendicular-load elastica table (built on first use,
