@@ -4,3 +4,5 @@ add_executable(feeler_bench ${FEELER_BENCH_SOURCES})
 target_link_libraries(feeler_bench PRIVATE feeler::feeler benchmark::benchmark
                                             benchmark::benchmark_main)
 target_compile_definitions(feeler_bench PRIVATE FEELER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The map benchmarks share the test helpers (test/common, test/mapping).
+target_include_directories(feeler_bench PRIVATE ${PROJECT_SOURCE_DIR}/test)

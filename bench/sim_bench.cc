@@ -45,4 +45,34 @@ BENCHMARK_CAPTURE(BM_Simulate, pool_wall, "pool_wall")->Unit(benchmark::kMillise
 BENCHMARK_CAPTURE(BM_Simulate, bench_air_chirp, "bench_air_chirp")
     ->Unit(benchmark::kMillisecond);
 
+// The physics and sensors alone: sim::Simulator stepped in process with no
+// listener (nothing formatted or written).
+void BM_SimulatorStep(benchmark::State& state, const char* name) {
+  const std::string path =
+      std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
+  feeler::sim::Scenario scenario;
+  feeler::config::SystemConfig system;
+  std::string error;
+  if (!feeler::sim::LoadScenario(path, {}, &scenario, &system, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  double simulated = 0;
+  for (auto _ : state) {
+    auto sim = feeler::sim::Simulator::Create(
+        scenario, system, feeler::sim::ScenarioDirectory(path), &error);
+    if (!sim) {
+      state.SkipWithError(error.c_str());
+      break;
+    }
+    while (sim->Step()) {
+    }
+    simulated += sim->time_s();
+  }
+  state.counters["sim_s_per_s"] =
+      benchmark::Counter(simulated, benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(BM_SimulatorStep, pool_wall, "pool_wall")
+    ->Unit(benchmark::kMillisecond);
+
 }  // namespace

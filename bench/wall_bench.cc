@@ -10,13 +10,13 @@
 #include <string>
 #include <vector>
 
-#include "feeler/sim/ply_io.h"
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/ply_io.h"
+#include "feeler/geometry/wall.h"
 
 namespace {
 
-using feeler::sim::Wall;
-using feeler::sim::WallConfig;
+using feeler::geometry::Wall;
+using feeler::geometry::WallConfig;
 
 std::vector<Eigen::Vector3d> Queries(const Eigen::Vector3d& lo,
                                      const Eigen::Vector3d& hi) {
@@ -43,8 +43,8 @@ void Run(benchmark::State& state, const Wall& wall,
 
 std::unique_ptr<Wall> Make(const WallConfig& c) {
   std::string error;
-  auto wall =
-      feeler::sim::MakeWall(c, std::string(FEELER_SOURCE_DIR) + "/data/walls", &error);
+  auto wall = feeler::geometry::MakeWall(
+      c, std::string(FEELER_SOURCE_DIR) + "/data/walls", &error);
   if (!wall) std::abort();
   return wall;
 }
@@ -95,13 +95,13 @@ BENCHMARK(BM_WallSignedDistanceShippedMeshNearSurface);
 
 // The same mesh scanned triangle by triangle: what the BVH saves.
 void BM_WallBruteForceShippedMesh(benchmark::State& state) {
-  feeler::sim::TriangleMesh mesh;
+  feeler::geometry::TriangleMesh mesh;
   std::string error;
-  if (!feeler::sim::ReadPly(
+  if (!feeler::geometry::ReadPly(
           std::string(FEELER_SOURCE_DIR) + "/data/walls/rough_quay_wall.ply", &mesh,
           &error))
     std::abort();
-  const feeler::sim::TriangleMeshBvh bvh(mesh);
+  const feeler::geometry::TriangleMeshBvh bvh(mesh);
   const auto q = Queries({-0.3, -1.5, -2.0}, {0.0, 1.5, 0.0});
   double sink = 0.0;
   size_t i = 0;

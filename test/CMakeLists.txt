@@ -6,6 +6,8 @@ include(GoogleTest)
 file(GLOB_RECURSE FEELER_UNIT_TESTS CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 feeler_test(feeler_tests ${FEELER_UNIT_TESTS})
+# Test helpers: #include "common/…".
+target_include_directories(feeler_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_test(NAME cli_decode
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:feeler_cli>
@@ -36,3 +38,5 @@ if(FEELER_BUILD_EXAMPLES)
   add_test(NAME example_wall_following COMMAND wall_following 40)
   add_test(NAME example_reconstruct_log COMMAND reconstruct_log ${CMAKE_CURRENT_BINARY_DIR}/example_reconstruct)
 endif()
+add_test(NAME module_graph
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/module_graph_test.sh ${PROJECT_SOURCE_DIR})

@@ -2,6 +2,7 @@
 #include "feeler/config/system_config.h"
 #include "feeler/io/log_convert.h"
 #include "feeler/pipeline/progress.h"
+#include "feeler/pipeline/simulate_scenario.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
 #include "verb.h"
@@ -34,7 +35,7 @@ int RunSimulate(const SimulateArgs& args) {
   pipeline::ProgressBar bar("simulate " + scenario.name);
   options.progress = [&bar](double f) { bar.Update(f); };
   sim::SimulationSummary summary;
-  const bool ok = sim::Simulate(scenario, system, options, &summary);
+  const bool ok = pipeline::SimulateScenario(scenario, system, options, &summary);
   bar.Done();
   if (!ok) return Fail(summary.error);
   std::cout << "simulated " << scenario.name << " (seed " << scenario.seed << ") -> "

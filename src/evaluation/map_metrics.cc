@@ -7,9 +7,9 @@
 #include <unordered_map>
 #include <vector>
 
-#include "feeler/sim/ply_io.h"
-#include "feeler/sim/triangle_mesh.h"
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/ply_io.h"
+#include "feeler/geometry/triangle_mesh.h"
+#include "feeler/geometry/wall.h"
 
 namespace feeler::evaluation {
 namespace {
@@ -80,9 +80,9 @@ std::string MapMetrics::BriefReport() const {
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error) {
   *metrics = MapMetrics();
-  sim::TriangleMesh truth_mesh;
-  if (!sim::ReadPly(wall_ply, &truth_mesh, error)) return false;
-  const auto wall = sim::MeshWall::Create(truth_mesh, error);
+  geometry::TriangleMesh truth_mesh;
+  if (!geometry::ReadPly(wall_ply, &truth_mesh, error)) return false;
+  const auto wall = geometry::MeshWall::Create(truth_mesh, error);
   if (wall == nullptr) {
     *error = wall_ply + ": " + *error;
     return false;
@@ -121,7 +121,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
   }
 
   // Completeness over the swept region.
-  const sim::TriangleMesh& surface = map.surface();
+  const geometry::TriangleMesh& surface = map.surface();
   for (const Eigen::Vector3i& t : surface.triangles)
     metrics->surface_area_m2 +=
         0.5 * (surface.vertices[t[1]] - surface.vertices[t[0]])
@@ -132,9 +132,9 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     const double reach = map.tip_radius_m() + options.swept_reach_m;
     const PointGrid tip_grid(tips, reach);
     const PointGrid cloud_grid(cloud, options.coverage_tolerance_m);
-    sim::TriangleMeshBvh surface_bvh;
+    geometry::TriangleMeshBvh surface_bvh;
     const bool has_surface = !surface.triangles.empty();
-    if (has_surface) surface_bvh = sim::TriangleMeshBvh(surface);
+    if (has_surface) surface_bvh = geometry::TriangleMeshBvh(surface);
     Eigen::Vector3d lo = tips[0], hi = tips[0];
     for (const auto& t : tips) {
       lo = lo.cwiseMin(t);

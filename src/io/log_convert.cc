@@ -11,7 +11,7 @@
 #include <filesystem>
 #include <sstream>
 
-#include "feeler/io/csv_writer.h"
+#include "feeler/io/log_writer.h"
 
 namespace feeler::io {
 namespace fs = std::filesystem;
@@ -136,68 +136,21 @@ bool WriteBag(const LogInfo& log_dir, const std::string& bag_path,
 bool WriteLogDirectory(LogSource* source, const std::string& dir, ConvertSummary* summary,
                        std::string* error) {
   *summary = ConvertSummary();
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (!fs::is_directory(dir, ec)) {
-    *error = dir + ": cannot create the log directory";
-    return false;
-  }
   LogInfo info = source->info();
   info.directory = dir;
   if (info.description.empty() && source->is_bag())
     info.description = "converted from " + fs::path(source->path()).filename().string();
-  if (!WriteLogInfo(dir, info, error)) return false;
-  const bool mission = info.setup == "mission";
-
-  CsvWriter files[kNumLogStreams];
-  const std::vector<std::string>* columns[] = {
-      &HapticStream::Columns(), &MotorCmdStream::Columns(), &MocapStream::Columns(),
-      &ImuStream::Columns(), &DepthStream::Columns()};
-  const char* names[] = {HapticStream::FileName(), MotorCmdStream::FileName(),
-                         MocapStream::FileName(), ImuStream::FileName(),
-                         DepthStream::FileName()};
-  // Files this conversion does not write must not survive from an earlier log.
-  for (const char* name : names) fs::remove(dir + "/" + name, ec);
-  auto open = [&](int i) {
-    if (files[i].is_open()) return true;
-    std::string header;
-    for (const std::string& c : *columns[i]) header += (header.empty() ? "" : ",") + c;
-    return files[i].Open(dir + "/" + names[i], header, error);
-  };
-  if (!open(0) || !open(1)) return false;
-  if (mission && (!open(2) || !open(3))) return false;
-
+  LogWriter::Streams streams;
+  streams.mocap = streams.imu = info.setup == "mission";
   // Numbers are written in their shortest exact form: the conversion loses nothing.
+  LogWriter writer(LogWriter::Numbers::kShortest);
+  if (!writer.Open(dir, info, streams, error)) return false;
   LogEvent e;
   while (source->Next(&e)) {
-    const int s = static_cast<int>(e.stream);
-    if (!open(s)) return false;
-    CsvWriter& f = files[s];
-    f.Int(e.stamp_ns);
-    switch (e.stream) {
-      case LogStreamId::kHaptic:
-        f.Text(std::string_view(e.haptic.data.data(), e.haptic.data.size()));
-        break;
-      case LogStreamId::kMotorCmd:
-        f.Int(e.motor_cmd.ticks1).Int(e.motor_cmd.ticks2);
-        break;
-      case LogStreamId::kMocap:
-        for (int k = 0; k < 3; ++k) f.Shortest(e.mocap.p_WM[k]);
-        for (int k = 0; k < 4; ++k) f.Shortest(e.mocap.q_WM.coeffs()[k]);  // x y z w
-        break;
-      case LogStreamId::kImu:
-        for (int k = 0; k < 3; ++k) f.Shortest(e.imu.w_B[k]);
-        for (int k = 0; k < 3; ++k) f.Shortest(e.imu.a_B[k]);
-        break;
-      case LogStreamId::kDepth:
-        f.Shortest(e.depth.depth_m);
-        break;
-    }
-    f.EndRow();
-    ++summary->written[s];
+    if (!writer.Write(e)) break;
   }
-  for (CsvWriter& f : files)
-    if (f.is_open() && !f.Close(error)) return false;
+  if (!writer.Close(error)) return false;
+  summary->written = writer.written();
   summary->rejections.Merge(source->rejections());
   return true;
 }

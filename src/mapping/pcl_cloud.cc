@@ -125,7 +125,7 @@ double MedianSpacing(const std::vector<FusedPoint>& points) {
 }
 
 bool Triangulate(const std::vector<FusedPoint>& points, double max_edge_m,
-                 sim::TriangleMesh* mesh, std::string* error) {
+                 geometry::TriangleMesh* mesh, std::string* error) {
   mesh->vertices.clear();
   mesh->triangles.clear();
   pcl::PointCloud<pcl::PointNormal>::Ptr cloud(new pcl::PointCloud<pcl::PointNormal>);

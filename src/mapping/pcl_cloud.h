@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "feeler/geometry/triangle_mesh.h"
 #include "feeler/mapping/wall_map.h"
-#include "feeler/sim/triangle_mesh.h"
 
 namespace feeler::mapping::internal {
 
@@ -32,7 +32,7 @@ double MedianSpacing(const std::vector<FusedPoint>& points);
 /// at most `max_edge_m`; faces wound CCW seen along the normals. False with
 /// `*error` if PCL throws.
 bool Triangulate(const std::vector<FusedPoint>& points, double max_edge_m,
-                 sim::TriangleMesh* mesh, std::string* error);
+                 geometry::TriangleMesh* mesh, std::string* error);
 
 /// Binary PCD with the fields of WallMap::Write.
 bool WritePcd(const std::string& path, const std::vector<FusedPoint>& points,

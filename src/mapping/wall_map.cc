@@ -13,7 +13,7 @@
 #include <unordered_set>
 #include <utility>
 
-#include "feeler/sim/ply_io.h"
+#include "feeler/geometry/ply_io.h"
 #include "mapping/pcl_cloud.h"
 
 namespace feeler::mapping {
@@ -94,7 +94,7 @@ struct WallMap::Impl {
   std::vector<float> curvature;
   bool surface_current = true;
   double surface_edge_m = 0.0;
-  sim::TriangleMesh surface;
+  geometry::TriangleMesh surface;
   octomap::OcTree tree;
   octomap::KeyRay ray;
   // Free keys of the last few rod samples (packed, see Pack), deduplicated
@@ -266,9 +266,9 @@ bool WallMap::Write(const std::string& dir, std::string* error) {
   if (!m.surface_current && !BuildSurface(error)) return false;
   if (!internal::WritePcd(dir + "/map.pcd", FusedPoints(), m.curvature, error))
     return false;
-  sim::PlyWriteOptions ply;
+  geometry::PlyWriteOptions ply;
   ply.comment = "feeler wall map surface (W, m)";
-  if (!sim::WritePly(dir + "/surface.ply", m.surface, error, ply)) return false;
+  if (!geometry::WritePly(dir + "/surface.ply", m.surface, error, ply)) return false;
   m.tree.updateInnerOccupancy();
   m.tree.prune();
   if (!m.tree.writeBinaryConst(dir + "/map.bt")) {
@@ -292,7 +292,7 @@ std::vector<FusedPoint> WallMap::FusedPoints() const {
   return out;
 }
 
-const sim::TriangleMesh& WallMap::surface() const { return impl_->surface; }
+const geometry::TriangleMesh& WallMap::surface() const { return impl_->surface; }
 
 std::vector<MapVoxel> WallMap::Voxels() const {
   impl_->FlushFree();

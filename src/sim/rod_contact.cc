@@ -37,7 +37,8 @@ double RegulaFalsi(F f, double a, double fa, double b, double fb, double tol_f) 
 
 }  // namespace
 
-RodContactModel::RodContactModel(const Wall* wall, const model::RodStatics* statics,
+RodContactModel::RodContactModel(const geometry::Wall* wall,
+                                 const model::RodStatics* statics,
                                  const config::RodConfig& rod,
                                  const config::ModelEffects& effects)
     : wall_(wall),

@@ -8,8 +8,13 @@
 #include <cstdlib>
 #include <new>
 
+#include "common/scenario_run.h"
 #include "feeler/config/system_config.h"
 #include "feeler/contact/contact_estimator.h"
+#include "feeler/contact/pose_buffer.h"
+#include "feeler/control/wall_follower.h"
+#include "feeler/sensors/haptic_decoder.h"
+#include "feeler/sim/simulator.h"
 
 namespace {
 std::atomic<long> g_allocations{0};
@@ -65,3 +70,95 @@ TEST(ContactEstimatorOnline, UpdateDoesNotAllocateInSteadyState) {
 
 }  // namespace
 }  // namespace feeler::contact
+
+namespace feeler {
+namespace {
+
+// The whole online chain of a controller, fed by the simulator's own frames
+// and motion capture in the closed wall-following loop: decoder → pose
+// buffer → contact estimator → wall follower → commands. Allocations are
+// counted around the chain's calls only (the simulator is not the online path).
+class CountingChain : public sim::SimulationListener {
+ public:
+  explicit CountingChain(sim::Simulator* s)
+      : sim_(s),
+        decoder_(sensors::HapticDecoder::Options::FromConfig(s->system())),
+        poses_(PoseOptions(s->system())),
+        estimator_(s->system()),
+        follower_(s->scenario().motion.wall_follow, s->initial_theta_ref_rad()),
+        period_s_(1.0 / s->system().sensors.ft.rate_hz) {
+    Command();
+  }
+  void OnHaptic(int64_t stamp_ns, const char* frame, const sim::AntennaTruth&) override {
+    const long before = g_allocations.load();
+    decoder_.Push(stamp_ns, frame);
+    sensors::HapticSample sample;
+    while (decoder_.Pop(&sample)) {
+      contact::PoseEstimate pose;
+      const bool has_pose =
+          poses_.Query(poses_.newest_ns(), &pose) == contact::PoseBuffer::Status::kOk;
+      const contact::ContactState& cs = has_pose ? estimator_.Update(sample, pose)
+                                                 : estimator_.UpdateWithoutPose(sample);
+      follower_.Update(cs, has_pose ? pose.yaw() : 0.0, period_s_);
+      contacts += cs.in_contact;
+      ++samples;
+    }
+    Command();
+    if (stamp_ns > sim::kLogEpochNs + 5'000'000'000)
+      allocations += g_allocations - before;
+  }
+  void OnMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
+               const Eigen::Quaterniond& q_WM) override {
+    const long before = g_allocations.load();
+    poses_.Push(stamp_ns, p_WM, q_WM);
+    if (stamp_ns > sim::kLogEpochNs + 5'000'000'000)
+      allocations += g_allocations - before;
+  }
+  bool wall_found() const { return follower_.wall_found(); }
+
+  long allocations = 0;
+  int samples = 0, contacts = 0;
+
+ private:
+  static contact::PoseBuffer::Options PoseOptions(const config::SystemConfig& c) {
+    contact::PoseBuffer::Options o = contact::PoseBuffer::Options::FromConfig(c);
+    o.half_window_s = 0.0;
+    return o;
+  }
+  void Command() {
+    sim::ExternalCommand c;
+    c.nu_ref_B = follower_.command().nu_ref_B;
+    c.theta_ref_rad = follower_.command().theta_ref;
+    sim_->SetCommand(c);
+  }
+  sim::Simulator* sim_;
+  sensors::HapticDecoder decoder_;
+  contact::PoseBuffer poses_;
+  contact::ContactEstimator estimator_;
+  control::WallFollower follower_;
+  double period_s_;
+};
+
+TEST(OnlineChain, DecoderPosesEstimatorAndFollowerDoNotAllocateInSteadyState) {
+  sim::Scenario sc;
+  config::SystemConfig sys;
+  std::string error;
+  ASSERT_TRUE(sim::LoadScenario(testing::ScenarioPath("wall_follow"), {"duration_s=25"},
+                                &sc, &sys, &error))
+      << error;
+  auto simulator = sim::Simulator::Create(sc, sys, "", &error);
+  ASSERT_NE(simulator, nullptr) << error;
+  CountingChain chain(simulator.get());
+  simulator->AddListener(&chain);
+  while (simulator->Step()) {
+  }
+  ASSERT_TRUE(simulator->error().empty()) << simulator->error();
+  // The loop ran: ≈ 77 Hz for 25 s, the wall found and touched most of the time.
+  EXPECT_GT(chain.samples, 1800);
+  EXPECT_TRUE(chain.wall_found());
+  EXPECT_GT(chain.contacts, chain.samples / 2);
+  EXPECT_EQ(chain.allocations, 0);
+}
+
+}  // namespace
+}  // namespace feeler

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "common/temp_dir.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
 
@@ -12,23 +13,7 @@ namespace fs = std::filesystem;
 
 constexpr char kZero[] = "250000250000250000250000250000250000304830480";
 
-class TempDir {
- public:
-  TempDir() {
-    path_ = fs::temp_directory_path() / ("feeler_test_" + std::to_string(::getpid()) +
-                                         "_" + std::to_string(counter_++));
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string str() const { return path_.string(); }
-  void Write(const std::string& name, const std::string& text) const {
-    std::ofstream(path_ / name, std::ios::binary) << text;
-  }
-
- private:
-  static inline int counter_ = 0;
-  fs::path path_;
-};
+using testing::TempDir;
 
 TEST(CsvReader, RejectsWrongHeaderWithFileAndExpectedColumns) {
   TempDir d;

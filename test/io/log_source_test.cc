@@ -16,30 +16,14 @@
 #include <random>
 #include <sstream>
 
+#include "common/temp_dir.h"
 #include "feeler/io/log_convert.h"
 
 namespace feeler::io {
 namespace {
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    path_ = fs::temp_directory_path() / ("feeler_bag_test_" + std::to_string(::getpid()) +
-                                         "_" + std::to_string(counter_++));
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string str() const { return path_.string(); }
-  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
-  void Write(const std::string& name, const std::string& text) const {
-    std::ofstream(path_ / name, std::ios::binary) << text;
-  }
-
- private:
-  static inline int counter_ = 0;
-  fs::path path_;
-};
+using testing::TempDir;
 
 // A mission log with all five streams at different rates, fixed seed. Stamps
 // start at 1 ms (a bag cannot hold time 0). Mocap stamps tie with haptic ones

@@ -27,7 +27,8 @@
 #include <string>
 #include <vector>
 
-#include "../common/numeric_csv.h"
+#include "common/numeric_csv.h"
+#include "common/scenario_run.h"
 #include "feeler/contact/contact_types.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
@@ -42,6 +43,7 @@ struct SimContacts {
   std::vector<contact::RodSample> samples;
   std::vector<Eigen::Vector3d> true_contacts;  ///< Noise-free, same order as contacts.
   Eigen::Matrix3d cov_W = Eigen::Matrix3d::Zero();
+  std::shared_ptr<feeler::testing::TempDir> log;  ///< Keeps the log directory.
   std::string wall_ply() const { return dir + "/truth/wall.ply"; }
 };
 
@@ -63,23 +65,14 @@ inline Eigen::Matrix3d SyntheticContactCovariance() {
 inline SimContacts MakeSimContacts(const std::string& scenario_name,
                                    const std::vector<std::string>& overrides,
                                    uint64_t noise_seed) {
-  namespace fs = std::filesystem;
   SimContacts out;
-  const std::string path =
-      std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + scenario_name + ".yaml";
-  sim::Scenario scenario;
-  if (!sim::LoadScenario(path, overrides, &scenario, &out.system, &out.error)) return out;
-  out.dir = (fs::temp_directory_path() /
-             ("feeler_map_" + scenario_name + "_" + std::to_string(noise_seed) + "_" +
-              std::to_string(::getpid())))
-                .string();
-  fs::remove_all(out.dir);
-  sim::SimulationOptions options;
-  options.output_dir = out.dir;
-  options.scenario_dir = sim::ScenarioDirectory(path);
-  sim::SimulationSummary summary;
-  if (!sim::Simulate(scenario, out.system, options, &summary)) {
-    out.error = summary.error;
+  const feeler::testing::ScenarioRun run =
+      feeler::testing::RunScenario(scenario_name, overrides);
+  out.system = run.system;
+  out.dir = run.dir;
+  out.log = run.log;
+  if (!run.ok) {
+    out.error = run.error;
     return out;
   }
   const auto pose = ReadNumericCsv(out.dir + "/truth/pose.csv");

@@ -13,6 +13,7 @@
 #include <random>
 #include <sstream>
 
+#include "common/scenario_run.h"
 #include "feeler/ident/excitation.h"
 #include "feeler/model/modal.h"
 #include "feeler/model/motor.h"
@@ -24,10 +25,6 @@
 namespace feeler::pipeline {
 namespace {
 namespace fs = std::filesystem;
-
-std::string ScenarioPath(const std::string& name) {
-  return std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
-}
 
 std::string Slurp(const std::string& path) {
   std::ifstream f(path);
@@ -41,25 +38,19 @@ struct BenchRun {
   sim::Scenario scenario;
   config::SystemConfig system;
   std::string dir;
-  double rod_omega_n_rad_s = 0.0;  ///< Lumped model the simulator runs.
+  std::shared_ptr<testing::TempDir> log;  // keeps the log directory
+  double rod_omega_n_rad_s = 0.0;         ///< Lumped model the simulator runs.
 };
 
 BenchRun SimulateBench(const std::string& name,
                        const std::vector<std::string>& overrides = {}) {
+  const testing::ScenarioRun run = testing::RunScenario(name, overrides);
+  EXPECT_TRUE(run.ok) << run.error;
   BenchRun r;
-  std::string error;
-  EXPECT_TRUE(
-      sim::LoadScenario(ScenarioPath(name), overrides, &r.scenario, &r.system, &error))
-      << error;
-  r.dir = (fs::temp_directory_path() /
-           ("feeler_ident_" + name + "_" + std::to_string(::getpid())))
-              .string();
-  fs::remove_all(r.dir);
-  sim::SimulationOptions o;
-  o.output_dir = r.dir;
-  o.scenario_dir = sim::ScenarioDirectory(ScenarioPath(name));
-  sim::SimulationSummary summary;
-  EXPECT_TRUE(sim::Simulate(r.scenario, r.system, o, &summary)) << summary.error;
+  r.scenario = run.scenario;
+  r.system = run.system;
+  r.dir = run.dir;
+  r.log = run.log;
   // The truth rod exactly as the simulator builds it (simulator.cc).
   config::SystemConfig sys = r.system;
   sys.medium = r.scenario.medium;

@@ -12,7 +12,8 @@
 #include <map>
 #include <sstream>
 
-#include "../common/numeric_csv.h"
+#include "common/numeric_csv.h"
+#include "common/scenario_run.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/model/modal.h"
 #include "feeler/model/rod_dynamics.h"
@@ -24,38 +25,18 @@ namespace feeler::sim {
 namespace {
 namespace fs = std::filesystem;
 
-std::string ScenarioPath(const std::string& name) {
-  return std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
-}
-
 // Simulated time (s) of a log stamp.
 double SimTime(double stamp_ns) { return (stamp_ns - kLogEpochNs) * 1e-9; }
 
 using testing::ReadNumericCsv;
 
-struct SimRun {
-  Scenario scenario;
-  config::SystemConfig system;
-  std::string dir;
-  SimulationSummary summary;
-};
+using SimRun = testing::ScenarioRun;
+using testing::ScenarioPath;
 
 SimRun RunScenario(const std::string& name,
                    const std::vector<std::string>& overrides = {}) {
-  SimRun r;
-  std::string error;
-  EXPECT_TRUE(LoadScenario(ScenarioPath(name), overrides, &r.scenario, &r.system, &error))
-      << error;
-  static int run = 0;  // Runs of one scenario in one test must not share a directory.
-  r.dir = (fs::temp_directory_path() /
-           ("feeler_sim_" + name + "_" + std::to_string(::getpid()) + "_" +
-            std::to_string(run++)))
-              .string();
-  fs::remove_all(r.dir);
-  SimulationOptions o;
-  o.output_dir = r.dir;
-  o.scenario_dir = ScenarioDirectory(ScenarioPath(name));
-  EXPECT_TRUE(Simulate(r.scenario, r.system, o, &r.summary)) << r.summary.error;
+  SimRun r = testing::RunScenario(name, overrides);
+  EXPECT_TRUE(r.ok) << r.error;
   return r;
 }
 

@@ -2,7 +2,7 @@
 // log): only the evaluation reads truth/.
 //
 // Definitions (all distances to the true mesh are exact closest-point
-// distances through sim::TriangleMeshBvh, signed with the pseudo-normal, +
+// distances through geometry::TriangleMeshBvh, signed with the pseudo-normal, +
 // in the water):
 //  - Cloud error: |distance| of every fused point: RMS, 95th percentile, max;
 //    and the mean signed distance (a bias toward the water is > 0).

@@ -34,7 +34,7 @@
 #include <vector>
 
 #include "feeler/contact/contact_types.h"
-#include "feeler/sim/triangle_mesh.h"
+#include "feeler/geometry/triangle_mesh.h"
 
 namespace feeler::mapping {
 
@@ -136,7 +136,7 @@ class WallMap {
   /// The fused cloud (normals valid after BuildSurface).
   std::vector<FusedPoint> FusedPoints() const;
   /// The surface of the last BuildSurface (W, faces CCW seen from the water).
-  const sim::TriangleMesh& surface() const;
+  const geometry::TriangleMesh& surface() const;
   /// Every known leaf of the octree.
   std::vector<MapVoxel> Voxels() const;
   /// Occupancy of the leaf containing p_W: +1 occupied, 0 free, −1 unknown.

@@ -55,8 +55,8 @@
 #include <Eigen/Core>
 
 #include "feeler/config/system_config.h"
+#include "feeler/geometry/wall.h"
 #include "feeler/model/rod.h"
-#include "feeler/sim/wall.h"
 
 namespace feeler::sim {
 
@@ -91,7 +91,7 @@ class RodContactModel {
  public:
   /// `wall` may be null (no contact ever). Pointers must outlive the model.
   /// effects: shaft_contact, contact_friction (value μ).
-  RodContactModel(const Wall* wall, const model::RodStatics* statics,
+  RodContactModel(const geometry::Wall* wall, const model::RodStatics* statics,
                   const config::RodConfig& rod, const config::ModelEffects& effects);
 
   /// The contact for the base `base` and the free rod's tip chord `psi_free`,
@@ -128,7 +128,7 @@ class RodContactModel {
                       double* tangential, Eigen::Vector3d* t_W) const;
   double TipResidual(const RodBase& base, double psi) const;
 
-  const Wall* wall_;
+  const geometry::Wall* wall_;
   const model::RodStatics* statics_;
   double length_;
   double radius_;

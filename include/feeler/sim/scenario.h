@@ -11,8 +11,8 @@
 
 #include "feeler/config/archive.h"
 #include "feeler/config/system_config.h"
-#include "feeler/control/wall_follower.h"
-#include "feeler/sim/wall.h"
+#include "feeler/config/wall_following_config.h"
+#include "feeler/geometry/wall.h"
 
 namespace feeler::sim {
 
@@ -38,8 +38,8 @@ struct MotionConfig {
   /// hover | constant_velocity | waypoints | wall_follow (the closed loop of
   /// SYSTEM.md §9: the simulator decodes its own haptic frames, runs the
   /// contact estimator on them and the latest motion-capture pose, and the
-  /// control::WallFollower sets the ROV's velocity and the motor reference;
-  /// the motor pattern is then unused).
+  /// control::WallFollower, composed by pipeline::SimulateScenario, sets the ROV's
+  /// velocity and the motor reference; the motor pattern is then unused).
   std::string type = "hover";
   /// constant_velocity: (u, v, r) in B (m/s, m/s, rad/s).
   Eigen::Vector3d velocity_B{0.0, 0.0, 0.0};
@@ -49,7 +49,7 @@ struct MotionConfig {
   double arrive_radius_m = 0.02;     ///< A waypoint is reached within this distance.
   double velocity_gain_per_s = 3.0;  ///< Bandwidth of the velocity loop.
   double yaw_gain_per_s = 1.0;       ///< Yaw rate per rad of heading error.
-  control::WallFollowerOptions wall_follow;  ///< For type wall_follow.
+  config::WallFollowingConfig wall_follow;  ///< For type wall_follow.
 
   template <typename A>
   void Serialize(A* a) {
@@ -204,7 +204,7 @@ struct Scenario {
   double duration_s = 60.0;
   int seed = 1;
   double physics_rate_hz = 1000.0;
-  WallConfig wall;
+  geometry::WallConfig wall;
   bool has_wall = true;  ///< false: free space (bench tests).
   StartPose start;
   MotionConfig motion;

@@ -1,4 +1,4 @@
-#include "feeler/sim/ply_io.h"
+#include "feeler/geometry/ply_io.h"
 
 #include <algorithm>
 #include <cctype>
@@ -13,7 +13,7 @@
 #include <sstream>
 #include <vector>
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 enum class Scalar { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64 };
@@ -467,4 +467,4 @@ bool WritePly(const std::string& path, const TriangleMesh& mesh, std::string* er
   return true;
 }
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

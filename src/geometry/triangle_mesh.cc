@@ -1,4 +1,4 @@
-#include "feeler/sim/triangle_mesh.h"
+#include "feeler/geometry/triangle_mesh.h"
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -8,7 +8,7 @@
 #include <limits>
 #include <sstream>
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 constexpr int kLeafSize = 4;
@@ -272,4 +272,4 @@ TriangleMeshBvh::Hit TriangleMeshBvh::ClosestPointBruteForce(
   return best;
 }
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -1,4 +1,4 @@
-#include "feeler/sim/wall_config.h"
+#include "feeler/geometry/wall_config.h"
 
 #include <Eigen/Geometry>
 #include <cmath>
@@ -8,7 +8,7 @@
 
 #include "config/yaml_archive.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 constexpr double kTwoPi = 6.28318530717958647692;
@@ -157,4 +157,4 @@ std::string WallConfigToYaml(const WallConfig& config) {
   return config::WriteStruct(config);
 }
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

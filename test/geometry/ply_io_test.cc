@@ -1,4 +1,4 @@
-#include "feeler/sim/ply_io.h"
+#include "feeler/geometry/ply_io.h"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 #include <cstring>
 #include <random>
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 TriangleMesh RandomMesh(int seed) {
@@ -177,4 +177,4 @@ TEST(Ply, WritingAnInvalidMeshFails) {
 }
 
 }  // namespace
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

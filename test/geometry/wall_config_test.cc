@@ -1,13 +1,13 @@
-#include "feeler/sim/wall_config.h"
+#include "feeler/geometry/wall_config.h"
 
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <set>
 
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/wall.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 std::string WallsDir() { return std::string(FEELER_SOURCE_DIR) + "/data/walls"; }
@@ -154,4 +154,4 @@ TEST(MakeWall, MeshFileIsFoundInDataWallsAndTransformed) {
 }
 
 }  // namespace
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -5,11 +5,11 @@
 #include <cmath>
 #include <random>
 
-#include "feeler/sim/ply_io.h"
-#include "feeler/sim/triangle_mesh.h"
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/ply_io.h"
+#include "feeler/geometry/triangle_mesh.h"
+#include "feeler/geometry/wall.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 std::string ShippedMeshPath() {
@@ -187,4 +187,4 @@ TEST(MeshWall, SegmentContactOnAMeshedPlaneMatchesThePlane) {
 }
 
 }  // namespace
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

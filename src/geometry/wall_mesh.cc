@@ -6,9 +6,9 @@
 #include <map>
 #include <utility>
 
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/wall.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 constexpr double kOnSurface = 1e-9;  // m; see wall.cc.
@@ -113,4 +113,4 @@ double MeshWall::DoSignedDistance(const Eigen::Vector3d& p_W, Eigen::Vector3d* c
   return d;
 }
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -18,10 +18,10 @@
 #include <memory>
 #include <string>
 
-#include "feeler/sim/triangle_mesh.h"
-#include "feeler/sim/wall_config.h"
+#include "feeler/geometry/triangle_mesh.h"
+#include "feeler/geometry/wall_config.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 
 class Wall {
  public:
@@ -96,4 +96,4 @@ std::unique_ptr<Wall> MakeWall(const WallConfig& config, const std::string& base
 /// Empty if none exists.
 std::string FindWallFile(const std::string& file, const std::string& base_dir);
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -19,9 +19,9 @@
 
 #include <string>
 
-#include "feeler/sim/triangle_mesh.h"
+#include "feeler/geometry/triangle_mesh.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 
 enum class PlyFormat { kAscii, kBinaryLittleEndian };
 
@@ -49,4 +49,4 @@ bool WritePly(const std::string& path, const TriangleMesh& mesh, std::string* er
 std::string PlyToString(const TriangleMesh& mesh,
                         const PlyWriteOptions& options = PlyWriteOptions());
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -1,6 +1,6 @@
 // The analytic walls (plane, polyline, cylinder, corner, corrugated, step), the
 // generic segment query, and MakeWall().
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/wall.h"
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -11,9 +11,9 @@
 #include <vector>
 
 #include "feeler/config/resources.h"
-#include "feeler/sim/ply_io.h"
+#include "feeler/geometry/ply_io.h"
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
@@ -692,4 +692,4 @@ std::unique_ptr<Wall> MakeWall(const WallConfig& config, const std::string& base
   return nullptr;
 }
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

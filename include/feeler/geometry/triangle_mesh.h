@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-namespace feeler::sim {
+namespace feeler::geometry {
 
 struct TriangleMesh {
   std::vector<Eigen::Vector3d> vertices;   ///< Positions, m.
@@ -89,4 +89,4 @@ class TriangleMeshBvh {
   std::vector<Eigen::Vector3d> corners_;  // 3 corners per entry of order_.
 };
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -1,5 +1,5 @@
 // Analytic walls against closed forms, and generic properties of every type.
-#include "feeler/sim/wall.h"
+#include "feeler/geometry/wall.h"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 #include <cmath>
 #include <random>
 
-namespace feeler::sim {
+namespace feeler::geometry {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
@@ -431,4 +431,4 @@ TEST(WallContact, NonFiniteInputGivesNoContactAndNaNDistance) {
 }
 
 }  // namespace
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -79,7 +79,7 @@ namespace YAML {
 class Node;
 }
 
-namespace feeler::sim {
+namespace feeler::geometry {
 
 /// Geometric rules that the field constraints cannot express; each returns an
 /// empty string when the value is acceptable, else the reason.
@@ -284,4 +284,4 @@ bool LoadWallConfig(const std::string& path, WallConfig* config, std::string* er
 /// YAML text of the config (type, its section, extent), readable by the above.
 std::string WallConfigToYaml(const WallConfig& config);
 
-}  // namespace feeler::sim
+}  // namespace feeler::geometry

@@ -1,0 +1,89 @@
+#include "feeler/pipeline/simulate_scenario.h"
+
+#include "feeler/contact/contact_estimator.h"
+#include "feeler/contact/pose_buffer.h"
+#include "feeler/control/wall_follower.h"
+#include "feeler/sensors/haptic_decoder.h"
+
+namespace feeler::pipeline {
+namespace {
+
+contact::PoseBuffer::Options OnlinePoseOptions(const config::SystemConfig& system) {
+  contact::PoseBuffer::Options o = contact::PoseBuffer::Options::FromConfig(system);
+  o.half_window_s = 0.0;  // online: the newest pose, no smoothing window
+  return o;
+}
+
+}  // namespace
+
+struct WallFollowingLoop::Impl {
+  Impl(sim::Simulator* s)
+      : sim(s),
+        decoder(sensors::HapticDecoder::Options::FromConfig(s->system())),
+        estimator(s->system()),
+        follower(s->scenario().motion.wall_follow, s->initial_theta_ref_rad()),
+        poses(OnlinePoseOptions(s->system())),
+        frame_period_s(1.0 / s->system().sensors.ft.rate_hz),
+        start_yaw_rad(s->scenario().start.yaw_rad) {}
+
+  void Command() {
+    sim::ExternalCommand c;
+    c.nu_ref_B = follower.command().nu_ref_B;
+    c.theta_ref_rad = follower.command().theta_ref;
+    sim->SetCommand(c);
+  }
+
+  sim::Simulator* sim;
+  sensors::HapticDecoder decoder;
+  contact::ContactEstimator estimator;
+  control::WallFollower follower;
+  contact::PoseBuffer poses;  // the latest mocap, as received
+  double frame_period_s;
+  double start_yaw_rad;
+};
+
+WallFollowingLoop::WallFollowingLoop(sim::Simulator* simulator)
+    : impl_(std::make_unique<Impl>(simulator)) {
+  simulator->AddListener(this);
+  impl_->Command();
+}
+
+WallFollowingLoop::~WallFollowingLoop() = default;
+
+void WallFollowingLoop::OnHaptic(int64_t stamp_ns, const char* frame,
+                                 const sim::AntennaTruth& /*truth*/) {
+  Impl& m = *impl_;
+  m.decoder.Push(stamp_ns, frame);
+  sensors::HapticSample sample;
+  while (m.decoder.Pop(&sample)) {
+    contact::PoseEstimate pose;
+    const bool has_pose =
+        m.poses.Query(m.poses.newest_ns(), &pose) == contact::PoseBuffer::Status::kOk;
+    const contact::ContactState& cs = has_pose ? m.estimator.Update(sample, pose)
+                                               : m.estimator.UpdateWithoutPose(sample);
+    m.follower.Update(cs, has_pose ? pose.yaw() : m.start_yaw_rad, m.frame_period_s);
+  }
+  m.Command();
+}
+
+void WallFollowingLoop::OnMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
+                                const Eigen::Quaterniond& q_WM) {
+  impl_->poses.Push(stamp_ns, p_WM, q_WM);
+}
+
+bool WallFollowingLoop::wall_found() const { return impl_->follower.wall_found(); }
+
+bool SimulateScenario(const sim::Scenario& scenario, const config::SystemConfig& system,
+                      const sim::SimulationOptions& options,
+                      sim::SimulationSummary* summary) {
+  *summary = sim::SimulationSummary();
+  std::unique_ptr<sim::Simulator> simulator =
+      sim::Simulator::Create(scenario, system, options.scenario_dir, &summary->error);
+  if (!simulator) return false;
+  std::unique_ptr<WallFollowingLoop> loop;
+  if (simulator->externally_commanded())
+    loop = std::make_unique<WallFollowingLoop>(simulator.get());
+  return sim::RecordLog(simulator.get(), options, summary);
+}
+
+}  // namespace feeler::pipeline
