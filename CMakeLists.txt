@@ -20,6 +20,7 @@ include(FeelerHelpers)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 QUIET)
 find_package(Ceres 2.0 REQUIRED)
 # Debian's VTK (an optional dependency of PCL's io and surface) links MPI::MPI_C
@@ -46,7 +47,8 @@ endforeach()
 
 # ---------------------------------------------------------------- library
 # One library; every module is a folder of src/ (see README, "Layout"). Heavy
-# third-party headers (Ceres, PCL, OctoMap, yaml-cpp) stay inside src/.
+# third-party headers (Ceres, PCL, OctoMap, yaml-cpp, nlohmann json) stay inside
+# src/.
 file(GLOB_RECURSE FEELER_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 list(FILTER FEELER_SOURCES EXCLUDE REGEX ".*/src/cli/.*")
@@ -59,8 +61,8 @@ target_include_directories(feeler PUBLIC
 target_include_directories(feeler PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(feeler
   PUBLIC Eigen3::Eigen
-  PRIVATE yaml-cpp Ceres::ceres ${PCL_LIBRARIES} ${OCTOMAP_LIBRARIES}
-          ${FEELER_ROSBAG_LIBRARIES})
+  PRIVATE yaml-cpp nlohmann_json::nlohmann_json Ceres::ceres ${PCL_LIBRARIES}
+          ${OCTOMAP_LIBRARIES} ${FEELER_ROSBAG_LIBRARIES})
 target_include_directories(feeler SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS}
                            ${FEELER_ROSBAG_INCLUDE_DIRS})
 target_compile_definitions(feeler PRIVATE ${PCL_DEFINITIONS})

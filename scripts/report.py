@@ -8,6 +8,7 @@ as PNG) with the map against the true wall, the moment and motor angle over time
 with the detected taps, error histograms and the summary table.
 """
 import base64
+import html
 import io
 import json
 import os
@@ -37,7 +38,7 @@ def png(fig):
 def main():
     out = sys.argv[1]
     log = sys.argv[2] if len(sys.argv) > 2 else None
-    summary = json.load(open(os.path.join(out, "summary.json")))
+    summary = json.load(open(os.path.join(out, "summary.json"), encoding="utf-8"))
     frames = load_csv(os.path.join(out, "frames.csv"))
     contacts = load_csv(os.path.join(out, "contacts.csv"))
     truth = load_csv(os.path.join(log, "truth", "antenna.csv")) if log else None
@@ -130,15 +131,20 @@ def main():
                 rows.append((prefix + k, v))
 
     flat("", summary)
-    table = "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows)
+    # Floats to 10 significant digits (summary.json has them round-trip exact);
+    # null (a non-finite number) as None.
+    def cell(v):
+        return html.escape(f"{v:.10g}" if isinstance(v, float) else str(v))
+
+    table = "".join(f"<tr><td>{html.escape(k)}</td><td>{cell(v)}</td></tr>" for k, v in rows)
     body = "".join(f"<h2>{title}</h2><img src='data:image/png;base64,{data}'/>" for title, data in figures)
-    html = f"""<!doctype html><html><head><meta charset='utf-8'><title>feeler reconstruction</title>
+    page = f"""<!doctype html><html><head><meta charset='utf-8'><title>feeler reconstruction</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}td{{padding:2px 10px}}
 tr:nth-child(even){{background:#eee}}img{{max-width:100%}}</style></head><body>
-<h1>feeler reconstruction</h1><p>log: {summary.get('log', '')}</p>
+<h1>feeler reconstruction</h1><p>log: {html.escape(summary.get('log', ''))}</p>
 <h2>Summary</h2><table>{table}</table>{body}</body></html>"""
-    with open(os.path.join(out, "report.html"), "w") as f:
-        f.write(html)
+    with open(os.path.join(out, "report.html"), "w", encoding="utf-8") as f:
+        f.write(page)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 PACKAGES=(
   build-essential cmake clang-format git
   libeigen3-dev libceres-dev libpcl-dev liboctomap-dev libyaml-cpp-dev libcli11-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev
   librosbag-storage-dev libroscpp-dev libstd-msgs-dev libgeometry-msgs-dev
   libsensor-msgs-dev python3-rosbag python3-geometry-msgs python3-sensor-msgs
   python3 python3-numpy python3-matplotlib python3-yaml

@@ -6,6 +6,8 @@ include(GoogleTest)
 file(GLOB_RECURSE FEELER_UNIT_TESTS CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 feeler_test(feeler_tests ${FEELER_UNIT_TESTS})
+# The summary.json tests parse the files with nlohmann json.
+target_link_libraries(feeler_tests PRIVATE nlohmann_json::nlohmann_json)
 
 add_test(NAME cli_decode
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:feeler_cli>

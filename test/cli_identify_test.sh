@@ -17,8 +17,11 @@ for f in frf.csv tf.yaml summary.json report.md; do
 done
 [ "$(head -1 "$scratch/id/frf.csv")" = "system,method,omega_rad_s,magnitude,phase_rad,coherence" ] ||
   fail "frf.csv header"
-grep -q '"resonances_rad_s": \[36\.' "$scratch/id/summary.json" ||
-  fail "resonance: $(grep resonances "$scratch/id/summary.json")"
+/usr/bin/python3 - "$scratch/id/summary.json" <<'PY' || fail "resonance: $(cat "$scratch/id/summary.json")"
+import json, sys
+s = json.load(open(sys.argv[1], encoding="utf-8"))
+assert s["system"] == "rod" and 36 <= s["resonances_rad_s"][0] < 37, s["resonances_rad_s"]
+PY
 grep -q "rod: fit" "$scratch/log" || fail "summary: $(cat "$scratch/log")"
 if /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
   [ -s "$scratch/id/bode.png" ] || fail "no bode.png: $(cat "$scratch/log")"

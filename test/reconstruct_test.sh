@@ -71,6 +71,21 @@ assert s["frames"]["rejected_total"] >= 1, s["frames"]
 assert s["frames"]["decoded"] > 500, s["frames"]
 PY
 
+# A log path with quotes, a backslash and non-ASCII letters: summary.json is
+# valid JSON holding the path exactly, and report.py gets the path intact.
+odd="$scratch/log \"q\" back\\slash it's ü 東京"
+cp -r "$scratch/log" "$odd"
+rm "$odd/log.bag"
+"$feeler" reconstruct "$odd" -o "$scratch/oddout" >"$scratch/odd.txt" 2>&1 ||
+  fail "odd path: $(cat "$scratch/odd.txt")"
+[ -s "$scratch/oddout/report.html" ] || fail "odd path: no report.html: $(cat "$scratch/odd.txt")"
+$py - "$scratch/oddout/summary.json" "$odd" <<'PY' || fail "odd path summary.json"
+import json, os, sys
+s = json.load(open(sys.argv[1], encoding="utf-8"))
+expected = os.fsencode(sys.argv[2]).decode("utf-8")
+assert s["log"] == expected, (s["log"], expected)
+PY
+
 # Missing or unreadable inputs: exit 2, one line.
 for input in "$scratch/none" "$scratch/none.bag"; do
   "$feeler" reconstruct "$input" -o "$scratch/x" 2>"$scratch/err" >/dev/null

@@ -1,7 +1,7 @@
 // `feeler decode LOGDIR -o OUT.csv`: the haptic stream in SI units.
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
-#include "feeler/pipeline/progress.h"
+#include "progress_bar.h"
 #include "verb.h"
 
 namespace feeler::cli {
@@ -22,7 +22,7 @@ int RunDecode(const DecodeArgs& args) {
   if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
                                &error))
     return Fail(error);
-  pipeline::ProgressBar bar("decode");
+  ProgressBar bar("decode");
   options.progress = [&bar](double f) { bar.Update(f); };
   pipeline::DecodeLogSummary summary;
   const bool ok = pipeline::DecodeLog(options, &summary);

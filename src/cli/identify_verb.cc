@@ -2,11 +2,12 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "feeler/common/run_script.h"
 #include "feeler/config/resources.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
 #include "feeler/pipeline/identify_log.h"
-#include "feeler/pipeline/progress.h"
+#include "progress_bar.h"
 #include "verb.h"
 
 namespace feeler::cli {
@@ -57,7 +58,7 @@ int RunIdentify(const IdentifyArgs& args) {
                                                 : W::kCoherenceInverseMagnitude;
   if (!o.IsValid(&error)) return Fail(error);
 
-  pipeline::ProgressBar bar("identify");
+  ProgressBar bar("identify");
   options.progress = [&bar](double f) { bar.Update(f); };
   pipeline::IdentifyLogSummary summary;
   const bool ok = pipeline::IdentifyLog(options, &summary);
@@ -71,7 +72,10 @@ int RunIdentify(const IdentifyArgs& args) {
             << summary.BriefReport();
   if (args.no_plot) return 0;
   std::string plot_error;
-  if (!config::RunScript("plot_bode.py", {args.output}, "", &plot_error))
+  const std::string script = config::FindScript("plot_bode.py");
+  if (script.empty())
+    plot_error = "scripts/plot_bode.py not found (set FEELER_SCRIPTS_DIR)";
+  if (!plot_error.empty() || !common::RunScript(script, {args.output}, "", &plot_error))
     std::cerr << "feeler: warning: " << plot_error
               << " (needs matplotlib); report.md has no bode.png\n";
   else

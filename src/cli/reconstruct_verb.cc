@@ -3,8 +3,8 @@
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
 #include "feeler/pipeline/decode_log.h"
-#include "feeler/pipeline/progress.h"
 #include "feeler/pipeline/reconstruct.h"
+#include "progress_bar.h"
 #include "verb.h"
 
 namespace feeler::cli {
@@ -36,7 +36,7 @@ int RunReconstruct(const ReconstructArgs& args) {
                                                   &error);
   if (!error.empty()) std::cerr << "feeler: warning: not evaluated: " << error << "\n";
   options.evaluator = evaluator.get();
-  pipeline::ProgressBar bar("reconstruct");
+  ProgressBar bar("reconstruct");
   options.progress = [&bar](double f) { bar.Update(f); };
   pipeline::ReconstructSummary summary;
   const bool ok = pipeline::Reconstruct(options, &summary);

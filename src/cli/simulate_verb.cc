@@ -1,9 +1,9 @@
 // `feeler simulate SCENARIO.yaml -o LOGDIR`: a log with ground truth.
 #include "feeler/config/system_config.h"
 #include "feeler/io/log_convert.h"
-#include "feeler/pipeline/progress.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
+#include "progress_bar.h"
 #include "verb.h"
 
 namespace feeler::cli {
@@ -31,7 +31,7 @@ int RunSimulate(const SimulateArgs& args) {
   options.output_dir = args.output;
   options.scenario_dir = sim::ScenarioDirectory(args.scenario_path);
   options.config_name = scenario.config;
-  pipeline::ProgressBar bar("simulate " + scenario.name);
+  ProgressBar bar("simulate " + scenario.name);
   options.progress = [&bar](double f) { bar.Update(f); };
   sim::SimulationSummary summary;
   const bool ok = sim::Simulate(scenario, system, options, &summary);

@@ -4,24 +4,10 @@
 #include <cmath>
 #include <limits>
 
+#include "feeler/common/so3.h"
+
 namespace feeler::contact {
-namespace {
-
-Eigen::Vector3d LogRotation(const Eigen::Quaterniond& q) {
-  const Eigen::AngleAxisd aa(q);
-  double angle = aa.angle();
-  if (angle > M_PI) angle -= 2.0 * M_PI;
-  return aa.axis() * angle;
-}
-
-Eigen::Quaterniond ExpRotation(const Eigen::Vector3d& v) {
-  const double angle = v.norm();
-  if (angle < 1e-12)
-    return Eigen::Quaterniond(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(angle, v / angle));
-}
-
-}  // namespace
+namespace so3 = common::so3;
 
 Eigen::Isometry3d PoseEstimate::X_WB() const {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
@@ -133,12 +119,12 @@ PoseBuffer::Status PoseBuffer::Query(int64_t t_ns, PoseEstimate* out) const {
     out->cov_rot = Eigen::Matrix3d::Identity() * (s2r * k);
     if (span > 0) {
       out->v_WB = (b.p - a.p) / (span * 1e-9);
-      out->w_WB = a.q * LogRotation(a.q.conjugate() * b.q) / (span * 1e-9);
+      out->w_WB = a.q * so3::Log(a.q.conjugate() * b.q) / (span * 1e-9);
     } else {
       const Sample& p = at(before - 1);
       const double dt = (a.t_ns - p.t_ns) * 1e-9;
       out->v_WB = (a.p - p.p) / dt;
-      out->w_WB = p.q * LogRotation(p.q.conjugate() * a.q) / dt;
+      out->w_WB = p.q * so3::Log(p.q.conjugate() * a.q) / dt;
     }
     return Status::kOk;
   }
@@ -167,7 +153,7 @@ PoseBuffer::Status PoseBuffer::Query(int64_t t_ns, PoseEstimate* out) const {
     const Eigen::Vector3d basis(1.0, tau, order == 2 ? tau * tau : 0.0);
     N += basis * basis.transpose();
     rhs_p += s.p * basis.transpose();
-    rhs_r += LogRotation(q0.conjugate() * s.q) * basis.transpose();
+    rhs_r += so3::Log(q0.conjugate() * s.q) * basis.transpose();
   }
   if (order == 1) N(2, 2) = 1.0;  // decouple the unused quadratic term
   const Eigen::Matrix3d Ninv = N.inverse();
@@ -176,7 +162,7 @@ PoseBuffer::Status PoseBuffer::Query(int64_t t_ns, PoseEstimate* out) const {
   const double k = Ninv(0, 0);
   out->p_WB = coef_p.col(0);
   out->v_WB = coef_p.col(1);
-  out->q_WB = (q0 * ExpRotation(coef_r.col(0))).normalized();
+  out->q_WB = (q0 * so3::Exp<double>(coef_r.col(0))).normalized();
   out->w_WB = q0 * coef_r.col(1);
   out->cov_p = Eigen::Matrix3d::Identity() * (s2p * k);
   out->cov_rot = Eigen::Matrix3d::Identity() * (s2r * k);

@@ -5,15 +5,11 @@
 #include <cmath>
 #include <limits>
 
+#include "feeler/common/error.h"
 #include "feeler/ident/frf.h"
 
 namespace feeler::ident {
 namespace {
-
-bool Fail(std::string* error, const std::string& msg) {
-  if (error) *error = msg;
-  return false;
-}
 
 int InitialSamples(int na, int nb, int nk) { return std::max(na, nk + nb - 1); }
 
@@ -21,11 +17,11 @@ int InitialSamples(int na, int nb, int nk) { return std::max(na, nk + nb - 1); }
 
 bool ArxOptions::IsValid(std::string* error) const {
   const std::string p = "ArxOptions: ";
-  if (na < 0 || na > 50) return Fail(error, p + "na must be in 0..50");
-  if (nb < 1 || nb > 50) return Fail(error, p + "nb must be in 1..50");
-  if (nk < 0 || nk > 1000) return Fail(error, p + "nk must be in 0..1000");
+  if (na < 0 || na > 50) return common::Fail(error, p + "na must be in 0..50");
+  if (nb < 1 || nb > 50) return common::Fail(error, p + "nb must be in 1..50");
+  if (nk < 0 || nk > 1000) return common::Fail(error, p + "nk must be in 0..1000");
   if (!(validation_fraction >= 0.0 && validation_fraction <= 0.9))
-    return Fail(error, p + "validation_fraction must be in [0, 0.9]");
+    return common::Fail(error, p + "validation_fraction must be in [0, 0.9]");
   return true;
 }
 
@@ -85,13 +81,13 @@ bool FitArx(const std::vector<double>& u, const std::vector<double>& y,
   if (!options.IsValid(error)) return false;
   const std::string p = "FitArx: ";
   if (u.size() != y.size())
-    return Fail(error, p + "u has " + std::to_string(u.size()) + " samples, y " +
-                           std::to_string(y.size()));
+    return common::Fail(error, p + "u has " + std::to_string(u.size()) + " samples, y " +
+                                   std::to_string(y.size()));
   if (!(sample_time_s > 0.0) || !std::isfinite(sample_time_s))
-    return Fail(error, p + "sample_time_s must be > 0");
+    return common::Fail(error, p + "sample_time_s must be > 0");
   for (size_t k = 0; k < u.size(); ++k)
     if (!std::isfinite(u[k]) || !std::isfinite(y[k]))
-      return Fail(error, p + "non-finite value at sample " + std::to_string(k));
+      return common::Fail(error, p + "non-finite value at sample " + std::to_string(k));
   const int na = options.na, nb = options.nb, nk = options.nk;
   const int np = na + nb;
   const size_t k0 = static_cast<size_t>(InitialSamples(na, nb, nk));
@@ -99,16 +95,18 @@ bool FitArx(const std::vector<double>& u, const std::vector<double>& y,
   const size_t n_valid = static_cast<size_t>(std::floor(options.validation_fraction * n));
   const size_t n_train = n - n_valid;
   if (n_train < k0 + 10 * static_cast<size_t>(np))
-    return Fail(error, p + "training part has " + std::to_string(n_train) +
-                           " samples, need at least " + std::to_string(k0 + 10 * np) +
-                           " for na=" + std::to_string(na) +
-                           ", nb=" + std::to_string(nb) + ", nk=" + std::to_string(nk));
+    return common::Fail(
+        error, p + "training part has " + std::to_string(n_train) +
+                   " samples, need at least " + std::to_string(k0 + 10 * np) +
+                   " for na=" + std::to_string(na) + ", nb=" + std::to_string(nb) +
+                   ", nk=" + std::to_string(nk));
   if (n_valid > 0 && n_valid < k0 + 10)
-    return Fail(error, p + "validation part has " + std::to_string(n_valid) +
-                           " samples, need at least " + std::to_string(k0 + 10));
+    return common::Fail(error, p + "validation part has " + std::to_string(n_valid) +
+                                   " samples, need at least " + std::to_string(k0 + 10));
   std::vector<double> u_train(u.begin(), u.begin() + n_train);
   if (IsConstant(u_train))
-    return Fail(error, p + "the input is constant over the training part: no excitation");
+    return common::Fail(
+        error, p + "the input is constant over the training part: no excitation");
 
   ArxModel& model = result->model;
   model.nk = nk;
@@ -127,9 +125,10 @@ bool FitArx(const std::vector<double>& u, const std::vector<double>& y,
   }
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Phi);
   if (qr.rank() < cols)
-    return Fail(error, p + "the regression is rank deficient (rank " +
-                           std::to_string(qr.rank()) + " < " + std::to_string(cols) +
-                           "): the input does not excite the model orders");
+    return common::Fail(error, p + "the regression is rank deficient (rank " +
+                                   std::to_string(qr.rank()) + " < " +
+                                   std::to_string(cols) +
+                                   "): the input does not excite the model orders");
   const Eigen::VectorXd theta = qr.solve(Y);
   model.a = theta.head(na);
   model.b = theta.segment(na, nb);

@@ -6,13 +6,10 @@
 #include <random>
 #include <sstream>
 
+#include "feeler/common/error.h"
+
 namespace feeler::ident {
 namespace {
-
-bool Fail(std::string* error, const std::string& msg) {
-  if (error) *error = msg;
-  return false;
-}
 
 bool Finite(double x) { return std::isfinite(x); }
 
@@ -27,18 +24,20 @@ double Uniform01(std::mt19937_64* gen) {
 bool ChirpOptions::IsValid(std::string* error) const {
   const std::string p = "ChirpOptions: ";
   if (!Finite(amplitude_rad) || amplitude_rad <= 0.0)
-    return Fail(error, p + "amplitude_rad must be > 0");
+    return common::Fail(error, p + "amplitude_rad must be > 0");
   if (!Finite(duration_s) || duration_s <= 0.0)
-    return Fail(error, p + "duration_s must be > 0");
-  if (!Finite(offset_rad)) return Fail(error, p + "offset_rad must be finite");
+    return common::Fail(error, p + "duration_s must be > 0");
+  if (!Finite(offset_rad)) return common::Fail(error, p + "offset_rad must be finite");
   if (!Finite(start_hz) || !Finite(end_hz))
-    return Fail(error, p + "frequencies must be finite");
+    return common::Fail(error, p + "frequencies must be finite");
   if (sweep == Sweep::kLogarithmic) {
     if (start_hz <= 0.0 || end_hz <= 0.0)
-      return Fail(error, p + "a logarithmic sweep needs start_hz > 0 and end_hz > 0");
-    if (start_hz == end_hz) return Fail(error, p + "start_hz equals end_hz");
+      return common::Fail(error,
+                          p + "a logarithmic sweep needs start_hz > 0 and end_hz > 0");
+    if (start_hz == end_hz) return common::Fail(error, p + "start_hz equals end_hz");
   } else if (start_hz < 0.0 || end_hz < 0.0 || start_hz == end_hz) {
-    return Fail(error, p + "a linear sweep needs start_hz, end_hz >= 0 and different");
+    return common::Fail(error,
+                        p + "a linear sweep needs start_hz, end_hz >= 0 and different");
   }
   return true;
 }
@@ -74,15 +73,15 @@ double Chirp::Value(double t_s) const {
 bool AprbsOptions::IsValid(std::string* error) const {
   const std::string p = "AprbsOptions: ";
   if (!Finite(min_level_rad) || !Finite(max_level_rad) || max_level_rad <= min_level_rad)
-    return Fail(error, p + "need finite min_level_rad < max_level_rad");
+    return common::Fail(error, p + "need finite min_level_rad < max_level_rad");
   if (!Finite(min_hold_s) || min_hold_s <= 0.0)
-    return Fail(error, p + "min_hold_s must be > 0");
+    return common::Fail(error, p + "min_hold_s must be > 0");
   if (!Finite(max_hold_s) || max_hold_s < min_hold_s)
-    return Fail(error, p + "max_hold_s must be >= min_hold_s");
+    return common::Fail(error, p + "max_hold_s must be >= min_hold_s");
   if (!Finite(duration_s) || duration_s <= 0.0)
-    return Fail(error, p + "duration_s must be > 0");
+    return common::Fail(error, p + "duration_s must be > 0");
   if (duration_s / min_hold_s > 1e7)
-    return Fail(error, p + "duration_s/min_hold_s > 1e7 steps");
+    return common::Fail(error, p + "duration_s/min_hold_s > 1e7 steps");
   return true;
 }
 
@@ -114,10 +113,11 @@ double Aprbs::Value(double t_s) const {
 bool SampleExcitation(const Excitation& excitation, double rate_hz,
                       int64_t start_stamp_ns, SampledSignal* out, std::string* error) {
   if (!Finite(rate_hz) || rate_hz <= 0.0)
-    return Fail(error, "SampleExcitation: rate_hz must be > 0");
+    return common::Fail(error, "SampleExcitation: rate_hz must be > 0");
   const double T = excitation.duration_s();
   const int64_t n = static_cast<int64_t>(std::floor(T * rate_hz + 1e-9)) + 1;
-  if (n > 100000000) return Fail(error, "SampleExcitation: more than 1e8 samples");
+  if (n > 100000000)
+    return common::Fail(error, "SampleExcitation: more than 1e8 samples");
   out->stamp_ns.resize(n);
   out->value.resize(n);
   for (int64_t k = 0; k < n; ++k) {
@@ -132,30 +132,30 @@ bool WriteMotorCommandCsv(const std::string& path, const std::vector<int64_t>& s
                           const std::vector<double>& theta_ref_rad, std::string* error) {
   const std::string p = "WriteMotorCommandCsv(" + path + "): ";
   if (stamp_ns.size() != theta_ref_rad.size())
-    return Fail(error, p + "stamp_ns has " + std::to_string(stamp_ns.size()) +
-                           " samples but theta_ref_rad " +
-                           std::to_string(theta_ref_rad.size()));
-  if (stamp_ns.empty()) return Fail(error, p + "no samples");
+    return common::Fail(error, p + "stamp_ns has " + std::to_string(stamp_ns.size()) +
+                                   " samples but theta_ref_rad " +
+                                   std::to_string(theta_ref_rad.size()));
+  if (stamp_ns.empty()) return common::Fail(error, p + "no samples");
   std::ostringstream body;
   body << "stamp_ns,ticks1,ticks2\n";
   for (size_t k = 0; k < stamp_ns.size(); ++k) {
     if (k > 0 && stamp_ns[k] <= stamp_ns[k - 1])
-      return Fail(error,
-                  p + "stamps not strictly increasing at sample " + std::to_string(k));
+      return common::Fail(
+          error, p + "stamps not strictly increasing at sample " + std::to_string(k));
     const double th = theta_ref_rad[k];
     if (!Finite(th))
-      return Fail(error, p + "non-finite angle at sample " + std::to_string(k));
+      return common::Fail(error, p + "non-finite angle at sample " + std::to_string(k));
     const long long ticks = std::llround(th * 4096.0 / (2.0 * M_PI)) + 2048;
     if (ticks < 0 || ticks > 4095)
-      return Fail(error, p + "angle " + std::to_string(th) + " rad at sample " +
-                             std::to_string(k) + " is outside 0..4095 ticks");
+      return common::Fail(error, p + "angle " + std::to_string(th) + " rad at sample " +
+                                     std::to_string(k) + " is outside 0..4095 ticks");
     body << stamp_ns[k] << ',' << ticks << ",2048\n";
   }
   std::ofstream f(path);
-  if (!f) return Fail(error, p + "cannot open for writing");
+  if (!f) return common::Fail(error, p + "cannot open for writing");
   f << body.str();
   f.close();
-  if (!f) return Fail(error, p + "write failed");
+  if (!f) return common::Fail(error, p + "write failed");
   return true;
 }
 

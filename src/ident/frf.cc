@@ -4,13 +4,10 @@
 #include <cmath>
 #include <unsupported/Eigen/FFT>
 
+#include "feeler/common/error.h"
+
 namespace feeler::ident {
 namespace {
-
-bool Fail(std::string* error, const std::string& msg) {
-  if (error) *error = msg;
-  return false;
-}
 
 // Largest n' ≤ n whose prime factors are 2, 3, 5 (kissfft is fast for them).
 size_t SmoothLength(size_t n) {
@@ -36,14 +33,15 @@ std::vector<double> Demeaned(const double* x, size_t n) {
 
 bool FrfOptions::IsValid(std::string* error) const {
   const std::string p = "FrfOptions: ";
-  if (segment_length < 16) return Fail(error, p + "segment_length must be >= 16");
-  if (!(min_omega_rad_s >= 0.0)) return Fail(error, p + "min_omega_rad_s must be >= 0");
+  if (segment_length < 16) return common::Fail(error, p + "segment_length must be >= 16");
+  if (!(min_omega_rad_s >= 0.0))
+    return common::Fail(error, p + "min_omega_rad_s must be >= 0");
   if (!(max_omega_rad_s > min_omega_rad_s))
-    return Fail(error, p + "max_omega_rad_s must be > min_omega_rad_s");
+    return common::Fail(error, p + "max_omega_rad_s must be > min_omega_rad_s");
   if (!(max_fraction_of_rate > 0.0 && max_fraction_of_rate <= 0.5))
-    return Fail(error, p + "max_fraction_of_rate must be in (0, 0.5]");
+    return common::Fail(error, p + "max_fraction_of_rate must be in (0, 0.5]");
   if (!(input_energy_threshold >= 0.0 && input_energy_threshold < 1.0))
-    return Fail(error, p + "input_energy_threshold must be in [0, 1)");
+    return common::Fail(error, p + "input_energy_threshold must be in [0, 1)");
   return true;
 }
 
@@ -79,23 +77,24 @@ bool EstimateFrf(const std::vector<double>& u, const std::vector<double>& y,
   if (!options.IsValid(error)) return false;
   const std::string p = "EstimateFrf: ";
   if (u.size() != y.size())
-    return Fail(error, p + "input has " + std::to_string(u.size()) + " samples, output " +
-                           std::to_string(y.size()));
+    return common::Fail(error, p + "input has " + std::to_string(u.size()) +
+                                   " samples, output " + std::to_string(y.size()));
   if (!(sample_rate_hz > 0.0) || !std::isfinite(sample_rate_hz))
-    return Fail(error, p + "sample_rate_hz must be > 0");
+    return common::Fail(error, p + "sample_rate_hz must be > 0");
   for (size_t k = 0; k < u.size(); ++k)
     if (!std::isfinite(u[k]) || !std::isfinite(y[k]))
-      return Fail(error, p + "non-finite value at sample " + std::to_string(k));
+      return common::Fail(error, p + "non-finite value at sample " + std::to_string(k));
   if (u.size() < 16)
-    return Fail(error, p + "record too short (" + std::to_string(u.size()) +
-                           " samples, need at least 16)");
+    return common::Fail(error, p + "record too short (" + std::to_string(u.size()) +
+                                   " samples, need at least 16)");
   if (IsConstant(u))
-    return Fail(error, p + "the input is constant: no excitation, no frequency response");
+    return common::Fail(
+        error, p + "the input is constant: no excitation, no frequency response");
   const bool welch = options.method == FrfOptions::Method::kWelch;
   if (welch && u.size() < options.segment_length)
-    return Fail(error, p + "record of " + std::to_string(u.size()) +
-                           " samples is shorter than one Welch segment (" +
-                           std::to_string(options.segment_length) + ")");
+    return common::Fail(error, p + "record of " + std::to_string(u.size()) +
+                                   " samples is shorter than one Welch segment (" +
+                                   std::to_string(options.segment_length) + ")");
 
   Eigen::FFT<double> fft;
   size_t L = 0;
@@ -154,10 +153,10 @@ bool EstimateFrf(const std::vector<double>& u, const std::vector<double>& y,
     max_puu = std::max(max_puu, puu[k]);
   }
   if (band.empty() || !(max_puu > 0.0))
-    return Fail(error, p + "no frequency bin in the band [" +
-                           std::to_string(options.min_omega_rad_s) + ", " +
-                           std::to_string(w_max) + "] rad/s (resolution " +
-                           std::to_string(dw) + " rad/s)");
+    return common::Fail(error, p + "no frequency bin in the band [" +
+                                   std::to_string(options.min_omega_rad_s) + ", " +
+                                   std::to_string(w_max) + "] rad/s (resolution " +
+                                   std::to_string(dw) + " rad/s)");
   std::vector<double> phase;
   for (size_t k : band) {
     if (puu[k] < options.input_energy_threshold * max_puu || !(puu[k] > 0.0)) continue;
@@ -169,7 +168,8 @@ bool EstimateFrf(const std::vector<double>& u, const std::vector<double>& y,
     out->points.push_back(pt);
     phase.push_back(std::arg(pt.response));
   }
-  if (out->points.empty()) return Fail(error, p + "the input has no energy in the band");
+  if (out->points.empty())
+    return common::Fail(error, p + "the input has no energy in the band");
   UnwrapPhase(&phase);
   for (size_t i = 0; i < phase.size(); ++i) out->points[i].phase_rad = phase[i];
   return true;

@@ -5,15 +5,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
+
+#include "feeler/common/error.h"
 
 namespace feeler::ident {
 namespace {
-
-bool Fail(std::string* error, const std::string& msg) {
-  if (error) *error = msg;
-  return false;
-}
 
 std::string Num(double x) {
   if (!std::isfinite(x)) return "null";
@@ -29,35 +27,6 @@ std::string YamlNum(double x) {
   return Num(x);
 }
 
-std::string JsonString(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    switch (c) {
-      case '"':
-        out += "\\\"";
-        break;
-      case '\\':
-        out += "\\\\";
-        break;
-      case '\n':
-        out += "\\n";
-        break;
-      case '\t':
-        out += "\\t";
-        break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char buf[8];
-          std::snprintf(buf, sizeof(buf), "\\u%04x", c);
-          out += buf;
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out + "\"";
-}
-
 template <typename F>
 std::string List(size_t n, F item) {
   std::string s = "[";
@@ -65,16 +34,15 @@ std::string List(size_t n, F item) {
   return s + "]";
 }
 
-std::string ComplexList(const std::vector<std::complex<double>>& v, bool yaml) {
+// YAML flow sequences of numbers (tf.yaml).
+std::string ComplexList(const std::vector<std::complex<double>>& v) {
   return List(v.size(), [&](size_t i) {
-    return "[" + (yaml ? YamlNum(v[i].real()) : Num(v[i].real())) + ", " +
-           (yaml ? YamlNum(v[i].imag()) : Num(v[i].imag())) + "]";
+    return "[" + YamlNum(v[i].real()) + ", " + YamlNum(v[i].imag()) + "]";
   });
 }
 
-std::string VectorList(const Eigen::VectorXd& v, bool yaml) {
-  return List(static_cast<size_t>(v.size()),
-              [&](size_t i) { return yaml ? YamlNum(v[i]) : Num(v[i]); });
+std::string VectorList(const Eigen::VectorXd& v) {
+  return List(static_cast<size_t>(v.size()), [&](size_t i) { return YamlNum(v[i]); });
 }
 
 double MedianCoherence(const FrequencyResponse& frf) {
@@ -130,18 +98,18 @@ bool IdentifyOptions::IsValid(std::string* error) const {
   t.numerator_order = rod_numerator_order;
   t.denominator_order = rod_denominator_order;
   std::string e;
-  if (!t.IsValid(&e)) return Fail(error, p + "rod orders: " + e);
+  if (!t.IsValid(&e)) return common::Fail(error, p + "rod orders: " + e);
   t.numerator_order = motor_numerator_order;
   t.denominator_order = motor_denominator_order;
-  if (!t.IsValid(&e)) return Fail(error, p + "motor orders: " + e);
+  if (!t.IsValid(&e)) return common::Fail(error, p + "motor orders: " + e);
   if (welch_segment_length < 64)
-    return Fail(error, p + "welch_segment_length must be >= 64");
+    return common::Fail(error, p + "welch_segment_length must be >= 64");
   if (!(band_min_rad_s >= 0.0) || !(band_max_rad_s > band_min_rad_s))
-    return Fail(error, p + "need 0 <= band_min_rad_s < band_max_rad_s");
+    return common::Fail(error, p + "need 0 <= band_min_rad_s < band_max_rad_s");
   if (!(input_energy_threshold >= 0.0 && input_energy_threshold < 1.0))
-    return Fail(error, p + "input_energy_threshold must be in [0, 1)");
-  if (!arx.IsValid(&e)) return Fail(error, p + e);
-  if (!resample.IsValid(&e)) return Fail(error, p + e);
+    return common::Fail(error, p + "input_energy_threshold must be in [0, 1)");
+  if (!arx.IsValid(&e)) return common::Fail(error, p + e);
+  if (!resample.IsValid(&e)) return common::Fail(error, p + e);
   return true;
 }
 
@@ -176,27 +144,29 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   const std::string p = "Identify: ";
   const size_t n = streams.stamp_ns.size();
   if (streams.gamma_Nm.size() != n || streams.theta_rad.size() != n)
-    return Fail(error, p + "haptic streams differ in size (stamp_ns " +
-                           std::to_string(n) + ", gamma_Nm " +
-                           std::to_string(streams.gamma_Nm.size()) + ", theta_rad " +
-                           std::to_string(streams.theta_rad.size()) + ")");
+    return common::Fail(
+        error, p + "haptic streams differ in size (stamp_ns " + std::to_string(n) +
+                   ", gamma_Nm " + std::to_string(streams.gamma_Nm.size()) +
+                   ", theta_rad " + std::to_string(streams.theta_rad.size()) + ")");
   if (streams.cmd_stamp_ns.size() != streams.theta_ref_rad.size())
-    return Fail(error, p + "command streams differ in size (cmd_stamp_ns " +
-                           std::to_string(streams.cmd_stamp_ns.size()) +
-                           ", theta_ref_rad " +
-                           std::to_string(streams.theta_ref_rad.size()) + ")");
-  if (streams.cmd_stamp_ns.empty()) return Fail(error, p + "no motor command");
+    return common::Fail(error, p + "command streams differ in size (cmd_stamp_ns " +
+                                   std::to_string(streams.cmd_stamp_ns.size()) +
+                                   ", theta_ref_rad " +
+                                   std::to_string(streams.theta_ref_rad.size()) + ")");
+  if (streams.cmd_stamp_ns.empty()) return common::Fail(error, p + "no motor command");
   for (size_t k = 0; k < streams.cmd_stamp_ns.size(); ++k) {
     if (k > 0 && streams.cmd_stamp_ns[k] <= streams.cmd_stamp_ns[k - 1])
-      return Fail(error, p + "command stamps not strictly increasing at command " +
-                             std::to_string(k));
+      return common::Fail(
+          error,
+          p + "command stamps not strictly increasing at command " + std::to_string(k));
     if (!std::isfinite(streams.theta_ref_rad[k]))
-      return Fail(error, p + "non-finite reference at command " + std::to_string(k));
+      return common::Fail(error,
+                          p + "non-finite reference at command " + std::to_string(k));
   }
   for (size_t k = 1; k < n; ++k)
     if (streams.stamp_ns[k] <= streams.stamp_ns[k - 1])
-      return Fail(error, p + "haptic stamps not strictly increasing at frame " +
-                             std::to_string(k));
+      return common::Fail(error, p + "haptic stamps not strictly increasing at frame " +
+                                     std::to_string(k));
 
   // Haptic frames from the first command on (with trim_to_excitation, from the
   // last command before θ* first changes); θ* held at each frame.
@@ -215,9 +185,10 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
       std::lower_bound(streams.stamp_ns.begin(), streams.stamp_ns.end(), start_ns);
   const size_t i0 = static_cast<size_t>(first - streams.stamp_ns.begin());
   if (i0 >= n)
-    return Fail(error, p + (trimmed ? "θ* first changes after the last haptic frame"
-                                    : "the command stream starts after the last "
-                                      "haptic frame"));
+    return common::Fail(error,
+                        p + (trimmed ? "θ* first changes after the last haptic frame"
+                                     : "the command stream starts after the last "
+                                       "haptic frame"));
   if (i0 > 0)
     result->warnings.push_back(
         std::to_string(i0) + " haptic frames (" +
@@ -242,7 +213,7 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   for (const auto& g : grid.gaps)
     result->warnings.push_back("gap of " + Num(g.duration_s()) + " s after stamp " +
                                std::to_string(g.start_stamp_ns) + " ns");
-  if (!resampled) return Fail(error, p + e);
+  if (!resampled) return common::Fail(error, p + e);
   if (!grid.gaps.empty())
     result->warnings.push_back("kept the longest gap-free segment, frames " +
                                std::to_string(grid.first_input_index + i0) + ".." +
@@ -255,13 +226,13 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   const std::vector<double>& th = grid.channels[1];
   const std::vector<double>& gm = grid.channels[2];
   if (IsConstant(u))
-    return Fail(error,
-                p + "the motor reference θ* is constant over the log: no excitation, "
-                    "nothing to identify");
+    return common::Fail(
+        error, p + "the motor reference θ* is constant over the log: no excitation, "
+                   "nothing to identify");
   if (IsConstant(th))
-    return Fail(error,
-                p + "the measured motor angle θ is constant: the motor did not move "
-                    "(torque off, or wrong channel?)");
+    return common::Fail(
+        error, p + "the measured motor angle θ is constant: the motor did not move "
+                   "(torque off, or wrong channel?)");
   if (options.band_max_rad_s > result->trustworthy_max_rad_s &&
       std::isfinite(options.band_max_rad_s))
     result->warnings.push_back("requested band up to " + Num(options.band_max_rad_s) +
@@ -272,9 +243,9 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   size_t L = options.welch_segment_length;
   while (L > N / 2 && L >= 128) L /= 2;
   if (L > N / 2)
-    return Fail(error, p + "log too short: " + std::to_string(N) + " samples (" +
-                           Num(result->duration_s) + " s) at " + Num(fs) +
-                           " Hz, need at least 128");
+    return common::Fail(error, p + "log too short: " + std::to_string(N) + " samples (" +
+                                   Num(result->duration_s) + " s) at " + Num(fs) +
+                                   " Hz, need at least 128");
   if (L != options.welch_segment_length)
     result->warnings.push_back("log too short for Welch segments of " +
                                std::to_string(options.welch_segment_length) +
@@ -295,7 +266,7 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   if (!IdentifySystem(u, th, fs, options, L, options.motor_numerator_order,
                       options.motor_denominator_order, &result->motor, &result->warnings,
                       &e))
-    return Fail(error, p + "motor: " + e);
+    return common::Fail(error, p + "motor: " + e);
   result->band_min_rad_s = result->motor.welch.points.front().omega_rad_s;
   result->band_max_rad_s = result->motor.welch.points.back().omega_rad_s;
   if (options.band_min_rad_s > 0.0 &&
@@ -337,7 +308,7 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
 
   // ARX of the motor.
   if (!FitArx(u, th, grid.sample_time_s, options.arx, &result->arx, &e))
-    return Fail(error, p + "ARX: " + e);
+    return common::Fail(error, p + "ARX: " + e);
   for (const auto& w : result->arx.warnings) result->warnings.push_back("arx: " + w);
   return true;
 }
@@ -348,15 +319,15 @@ bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
   std::error_code ec;
   fs::create_directories(output_dir, ec);
   if (ec)
-    return Fail(error,
-                "WriteIdentification: cannot create " + output_dir + ": " + ec.message());
+    return common::Fail(
+        error, "WriteIdentification: cannot create " + output_dir + ": " + ec.message());
   auto write = [&](const std::string& name, const std::string& text) {
     const std::string path = (fs::path(output_dir) / name).string();
     std::ofstream f(path);
-    if (!f) return Fail(error, "WriteIdentification: cannot open " + path);
+    if (!f) return common::Fail(error, "WriteIdentification: cannot open " + path);
     f << text;
     f.close();
-    if (!f) return Fail(error, "WriteIdentification: write failed: " + path);
+    if (!f) return common::Fail(error, "WriteIdentification: write failed: " + path);
     return true;
   };
   const std::vector<const SystemIdentification*> systems = {&r.motor, &r.rod};
@@ -381,10 +352,10 @@ bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
     const auto& f = sys->fit;
     y << sys->name << ":\n"
       << "  input: " << sys->input << "\n  output: " << sys->output << "\n"
-      << "  numerator: " << VectorList(f.model.numerator, true) << "\n"
-      << "  denominator: " << VectorList(f.model.denominator, true) << "\n"
-      << "  poles: " << ComplexList(f.poles, true) << "\n"
-      << "  zeros: " << ComplexList(f.zeros, true) << "\n"
+      << "  numerator: " << VectorList(f.model.numerator) << "\n"
+      << "  denominator: " << VectorList(f.model.denominator) << "\n"
+      << "  poles: " << ComplexList(f.poles) << "\n"
+      << "  zeros: " << ComplexList(f.zeros) << "\n"
       << "  natural_frequencies_rad_s: "
       << List(f.modes.size(),
               [&](size_t i) { return YamlNum(f.modes[i].natural_frequency_rad_s); })
@@ -399,39 +370,42 @@ bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
     << "  input: theta_ref_rad\n  output: theta_rad\n"
     << "  na: " << am.a.size() << "\n  nb: " << am.b.size() << "\n  nk: " << am.nk << "\n"
     << "  sample_time_s: " << YamlNum(am.sample_time_s) << "\n"
-    << "  a: " << VectorList(am.a, true) << "\n  b: " << VectorList(am.b, true) << "\n"
+    << "  a: " << VectorList(am.a) << "\n  b: " << VectorList(am.b) << "\n"
     << "  offset: " << YamlNum(am.offset) << "\n"
-    << "  discrete_poles: " << ComplexList(r.arx.discrete_poles, true) << "\n"
-    << "  continuous_poles: " << ComplexList(r.arx.continuous_poles, true) << "\n";
+    << "  discrete_poles: " << ComplexList(r.arx.discrete_poles) << "\n"
+    << "  continuous_poles: " << ComplexList(r.arx.continuous_poles) << "\n";
   if (!write("tf.yaml", y.str())) return false;
 
   // The headline resonances: the rod's, or the motor's if the rod was skipped.
+  // Non-finite numbers are written as null.
+  using Json = nlohmann::ordered_json;
   const SystemIdentification& head = r.rod.identified ? r.rod : r.motor;
-  auto modes_json = [&](const TfFitResult& f, std::ostringstream& j,
-                        const std::string& ind) {
-    j << ind << "\"resonances_rad_s\": "
-      << List(f.modes.size(),
-              [&](size_t i) { return Num(f.modes[i].natural_frequency_rad_s); })
-      << ",\n"
-      << ind << "\"damping\": "
-      << List(f.modes.size(), [&](size_t i) { return Num(f.modes[i].damping_ratio); })
-      << ",\n"
-      << ind << "\"fit_percent\": " << Num(f.fit_percent) << ",\n";
+  auto complex_json = [](const std::vector<std::complex<double>>& v) {
+    Json a = Json::array();
+    for (const auto& z : v) a.push_back({z.real(), z.imag()});
+    return a;
   };
-  std::ostringstream j;
-  j << "{\n";
-  j << "  \"system\": " << JsonString(head.name) << ",\n";
-  modes_json(head.fit, j, "  ");
+  auto modes_json = [](const TfFitResult& f, Json* j) {
+    Json& wn = (*j)["resonances_rad_s"] = Json::array();
+    for (const auto& m : f.modes) wn.push_back(m.natural_frequency_rad_s);
+    Json& zeta = (*j)["damping"] = Json::array();
+    for (const auto& m : f.modes) zeta.push_back(m.damping_ratio);
+    (*j)["fit_percent"] = f.fit_percent;
+  };
+  Json j;
+  if (!r.log_dir.empty()) j["log"] = r.log_dir;
+  j["system"] = head.name;
+  modes_json(head.fit, &j);
   for (const auto* sys : systems) {
-    j << "  " << JsonString(sys->name)
-      << ": {\n    \"identified\": " << (sys->identified ? "true" : "false") << ",\n";
+    Json& s = j[sys->name];
+    s["identified"] = sys->identified;
     if (sys->identified) {
-      modes_json(sys->fit, j, "    ");
-      j << "    \"initial_fit_percent\": " << Num(sys->fit.initial_fit_percent) << ",\n"
-        << "    \"median_coherence\": " << Num(MedianCoherence(sys->welch)) << ",\n"
-        << "    \"numerator_order\": " << sys->fit.model.numerator_order() << ",\n"
-        << "    \"denominator_order\": " << sys->fit.model.denominator_order() << ",\n"
-        << "    \"poles\": " << ComplexList(sys->fit.poles, false) << ",\n";
+      modes_json(sys->fit, &s);
+      s["initial_fit_percent"] = sys->fit.initial_fit_percent;
+      s["median_coherence"] = MedianCoherence(sys->welch);
+      s["numerator_order"] = sys->fit.model.numerator_order();
+      s["denominator_order"] = sys->fit.model.denominator_order();
+      s["poles"] = complex_json(sys->fit.poles);
       if (sys == &r.rod && r.rod_structural_ok) {
         const RodFitResult& rs = r.rod_structural;
         double zmin = 0.0, zmax = 0.0;
@@ -439,55 +413,48 @@ bool WriteIdentification(const IdentifyResult& r, const std::string& output_dir,
           zmin = *std::min_element(rs.damping.begin(), rs.damping.end());
           zmax = *std::max_element(rs.damping.begin(), rs.damping.end());
         }
-        j << "    \"damping_independent\": {\"omega_n_rad_s\": " << Num(rs.omega_n_rad_s)
-          << ", \"stiffness_Nm_rad\": " << Num(rs.stiffness_Nm_rad)
-          << ", \"rms_residual\": " << Num(rs.rms_residual)
-          << ", \"num_points\": " << rs.num_points << ", \"damping_range\": ["
-          << Num(zmin) << ", " << Num(zmax) << "]},\n";
+        s["damping_independent"] = {{"omega_n_rad_s", rs.omega_n_rad_s},
+                                    {"stiffness_Nm_rad", rs.stiffness_Nm_rad},
+                                    {"rms_residual", rs.rms_residual},
+                                    {"num_points", rs.num_points},
+                                    {"damping_range", {zmin, zmax}}};
       }
     }
-    j << "    \"input\": " << JsonString(sys->input)
-      << ",\n    \"output\": " << JsonString(sys->output) << "\n  },\n";
+    s["input"] = sys->input;
+    s["output"] = sys->output;
   }
-  j << "  \"arx\": {\n"
-    << "    \"na\": " << am.a.size() << ",\n    \"nb\": " << am.b.size() << ",\n"
-    << "    \"nk\": " << am.nk << ",\n"
-    << "    \"fit_train_percent\": " << Num(r.arx.fit_train_percent) << ",\n"
-    << "    \"fit_validation_percent\": " << Num(r.arx.fit_validation_percent) << ",\n"
-    << "    \"num_train\": " << r.arx.num_train << ",\n"
-    << "    \"num_validation\": " << r.arx.num_validation << ",\n"
-    << "    \"continuous_poles\": " << ComplexList(r.arx.continuous_poles, false) << ",\n"
-    << "    \"natural_frequencies_rad_s\": "
-    << List(r.arx.continuous_modes.size(),
-            [&](size_t i) {
-              return Num(r.arx.continuous_modes[i].natural_frequency_rad_s);
-            })
-    << ",\n    \"damping\": "
-    << List(r.arx.continuous_modes.size(),
-            [&](size_t i) { return Num(r.arx.continuous_modes[i].damping_ratio); })
-    << ",\n    \"dc_gain\": " << Num(am.DcGain()) << "\n  },\n";
-  j << "  \"sample_rate_hz\": " << Num(r.grid.rate_hz) << ",\n"
-    << "  \"num_samples\": " << r.grid.size() << ",\n"
-    << "  \"duration_s\": " << Num(r.duration_s) << ",\n"
-    << "  \"median_interval_s\": " << Num(r.grid.median_interval_s) << ",\n"
-    << "  \"interval_std_s\": " << Num(r.grid.interval_std_s) << ",\n"
-    << "  \"trustworthy_band_rad_s\": [0, " << Num(r.trustworthy_max_rad_s) << "],\n"
-    << "  \"band_rad_s\": [" << Num(r.band_min_rad_s) << ", " << Num(r.band_max_rad_s)
-    << "],\n"
-    << "  \"welch_segment_length\": " << r.welch_segment_length << ",\n"
-    << "  \"gaps\": "
-    << List(r.grid.gaps.size(),
-            [&](size_t i) {
-              const auto& g = r.grid.gaps[i];
-              return "{\"start_stamp_ns\": " + std::to_string(g.start_stamp_ns) +
-                     ", \"end_stamp_ns\": " + std::to_string(g.end_stamp_ns) +
-                     ", \"duration_s\": " + Num(g.duration_s()) + "}";
-            })
-    << ",\n"
-    << "  \"warnings\": "
-    << List(r.warnings.size(), [&](size_t i) { return JsonString(r.warnings[i]); })
-    << "\n}\n";
-  return write("summary.json", j.str());
+  Json& arx = j["arx"];
+  arx["na"] = am.a.size();
+  arx["nb"] = am.b.size();
+  arx["nk"] = am.nk;
+  arx["fit_train_percent"] = r.arx.fit_train_percent;
+  arx["fit_validation_percent"] = r.arx.fit_validation_percent;
+  arx["num_train"] = r.arx.num_train;
+  arx["num_validation"] = r.arx.num_validation;
+  arx["continuous_poles"] = complex_json(r.arx.continuous_poles);
+  Json& arx_wn = arx["natural_frequencies_rad_s"] = Json::array();
+  for (const auto& m : r.arx.continuous_modes)
+    arx_wn.push_back(m.natural_frequency_rad_s);
+  Json& arx_zeta = arx["damping"] = Json::array();
+  for (const auto& m : r.arx.continuous_modes) arx_zeta.push_back(m.damping_ratio);
+  arx["dc_gain"] = am.DcGain();
+  j["sample_rate_hz"] = r.grid.rate_hz;
+  j["num_samples"] = r.grid.size();
+  j["duration_s"] = r.duration_s;
+  j["median_interval_s"] = r.grid.median_interval_s;
+  j["interval_std_s"] = r.grid.interval_std_s;
+  j["trustworthy_band_rad_s"] = {0, r.trustworthy_max_rad_s};
+  j["band_rad_s"] = {r.band_min_rad_s, r.band_max_rad_s};
+  j["welch_segment_length"] = r.welch_segment_length;
+  Json& gaps = j["gaps"] = Json::array();
+  for (const auto& g : r.grid.gaps)
+    gaps.push_back({{"start_stamp_ns", g.start_stamp_ns},
+                    {"end_stamp_ns", g.end_stamp_ns},
+                    {"duration_s", g.duration_s()}});
+  j["warnings"] = r.warnings;
+  // Bytes that are not UTF-8 (a warning quoting a file name) become U+FFFD.
+  return write("summary.json",
+               j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n");
 }
 
 bool IdentifyBench(const BenchStreams& streams, const IdentifyOptions& options,

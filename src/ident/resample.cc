@@ -3,20 +3,18 @@
 #include <algorithm>
 #include <cmath>
 
+#include "feeler/common/error.h"
+
 namespace feeler::ident {
-namespace {
-bool Fail(std::string* error, const std::string& msg) {
-  if (error) *error = msg;
-  return false;
-}
-}  // namespace
 
 bool ResampleOptions::IsValid(std::string* error) const {
   if (!(gap_factor > 1.0) || !std::isfinite(gap_factor))
-    return Fail(error, "ResampleOptions: gap_factor must be > 1");
-  if (min_samples < 2) return Fail(error, "ResampleOptions: min_samples must be >= 2");
+    return common::Fail(error, "ResampleOptions: gap_factor must be > 1");
+  if (min_samples < 2)
+    return common::Fail(error, "ResampleOptions: min_samples must be >= 2");
   if (!(trustworthy_fraction > 0.0 && trustworthy_fraction <= 0.5))
-    return Fail(error, "ResampleOptions: trustworthy_fraction must be in (0, 0.5]");
+    return common::Fail(error,
+                        "ResampleOptions: trustworthy_fraction must be in (0, 0.5]");
   return true;
 }
 
@@ -31,25 +29,27 @@ bool ResampleUniform(const std::vector<int64_t>& stamp_ns,
   *out = UniformSignal();
   if (!options.IsValid(error)) return false;
   const std::string p = "ResampleUniform: ";
-  if (channels.empty()) return Fail(error, p + "no channels");
+  if (channels.empty()) return common::Fail(error, p + "no channels");
   const size_t n = stamp_ns.size();
   for (size_t c = 0; c < channels.size(); ++c) {
     if (channels[c] == nullptr || channels[c]->size() != n)
-      return Fail(error, p + "channel " + std::to_string(c) + " has " +
-                             std::to_string(channels[c] ? channels[c]->size() : 0) +
-                             " values for " + std::to_string(n) + " stamps");
+      return common::Fail(error,
+                          p + "channel " + std::to_string(c) + " has " +
+                              std::to_string(channels[c] ? channels[c]->size() : 0) +
+                              " values for " + std::to_string(n) + " stamps");
     for (size_t k = 0; k < n; ++k)
       if (!std::isfinite((*channels[c])[k]))
-        return Fail(error, p + "channel " + std::to_string(c) +
-                               " is not finite at sample " + std::to_string(k));
+        return common::Fail(error, p + "channel " + std::to_string(c) +
+                                       " is not finite at sample " + std::to_string(k));
   }
   if (n < options.min_samples)
-    return Fail(error, p + "only " + std::to_string(n) + " samples, need at least " +
-                           std::to_string(options.min_samples));
+    return common::Fail(error, p + "only " + std::to_string(n) +
+                                   " samples, need at least " +
+                                   std::to_string(options.min_samples));
   std::vector<double> dt(n - 1);
   for (size_t k = 0; k + 1 < n; ++k) {
     if (stamp_ns[k + 1] <= stamp_ns[k])
-      return Fail(
+      return common::Fail(
           error, p + "stamps not strictly increasing at sample " + std::to_string(k + 1));
     dt[k] = 1e-9 * static_cast<double>(stamp_ns[k + 1] - stamp_ns[k]);
   }
@@ -79,10 +79,10 @@ bool ResampleUniform(const std::vector<int64_t>& stamp_ns,
   close_segment(n - 1);
   const size_t m = best_end - best_begin + 1;
   if (m < options.min_samples)
-    return Fail(error, p + "the longest gap-free segment has " + std::to_string(m) +
-                           " samples (" + std::to_string(out->gaps.size()) +
-                           " gaps), need at least " +
-                           std::to_string(options.min_samples));
+    return common::Fail(
+        error, p + "the longest gap-free segment has " + std::to_string(m) +
+                   " samples (" + std::to_string(out->gaps.size()) +
+                   " gaps), need at least " + std::to_string(options.min_samples));
 
   const double span_s =
       1e-9 * static_cast<double>(stamp_ns[best_end] - stamp_ns[best_begin]);

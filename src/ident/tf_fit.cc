@@ -6,13 +6,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include "feeler/common/error.h"
+
 namespace feeler::ident {
 namespace {
-
-bool Fail(std::string* error, const std::string& msg) {
-  if (error) *error = msg;
-  return false;
-}
 
 // Real and imaginary parts of j^k.
 inline void JPower(int k, double* re, double* im) {
@@ -106,16 +103,20 @@ TransferFunction Unscale(const Eigen::VectorXd& x, int m, int n, double w0) {
 
 bool TfFitOptions::IsValid(std::string* error) const {
   const std::string p = "TfFitOptions: ";
-  if (numerator_order < 0) return Fail(error, p + "numerator_order must be >= 0");
-  if (denominator_order < 1) return Fail(error, p + "denominator_order must be >= 1");
+  if (numerator_order < 0) return common::Fail(error, p + "numerator_order must be >= 0");
+  if (denominator_order < 1)
+    return common::Fail(error, p + "denominator_order must be >= 1");
   if (numerator_order > denominator_order)
-    return Fail(error, p + "numerator_order must be <= denominator_order (proper model)");
-  if (denominator_order > 20) return Fail(error, p + "denominator_order must be <= 20");
+    return common::Fail(
+        error, p + "numerator_order must be <= denominator_order (proper model)");
+  if (denominator_order > 20)
+    return common::Fail(error, p + "denominator_order must be <= 20");
   if (!(min_omega_rad_s >= 0.0) || !(max_omega_rad_s > min_omega_rad_s))
-    return Fail(error, p + "need 0 <= min_omega_rad_s < max_omega_rad_s");
-  if (linear_iterations < 1) return Fail(error, p + "linear_iterations must be >= 1");
+    return common::Fail(error, p + "need 0 <= min_omega_rad_s < max_omega_rad_s");
+  if (linear_iterations < 1)
+    return common::Fail(error, p + "linear_iterations must be >= 1");
   if (max_solver_iterations < 0)
-    return Fail(error, p + "max_solver_iterations must be >= 0");
+    return common::Fail(error, p + "max_solver_iterations must be >= 0");
   return true;
 }
 
@@ -154,16 +155,18 @@ bool FitTransferFunction(const FrequencyResponse& frf, const TfFitOptions& optio
   }
   const int N = static_cast<int>(used.points.size());
   if (2 * N < num_params + 1)
-    return Fail(error, p + std::to_string(N) + " points in the band, need at least " +
-                           std::to_string(num_params / 2 + 1) + " for orders " +
-                           std::to_string(m) + "/" + std::to_string(n));
+    return common::Fail(error, p + std::to_string(N) +
+                                   " points in the band, need at least " +
+                                   std::to_string(num_params / 2 + 1) + " for orders " +
+                                   std::to_string(m) + "/" + std::to_string(n));
   if (N < num_params)
     result->warnings.push_back("only " + std::to_string(N) + " points for " +
                                std::to_string(num_params) + " parameters");
   double max_mag2 = 0.0;
   for (const auto& pt : used.points)
     max_mag2 = std::max(max_mag2, std::norm(pt.response));
-  if (!(max_mag2 > 0.0)) return Fail(error, p + "the response is zero at every point");
+  if (!(max_mag2 > 0.0))
+    return common::Fail(error, p + "the response is zero at every point");
   std::vector<double> weight(N);
   for (int i = 0; i < N; ++i) {
     const auto& pt = used.points[i];
@@ -264,7 +267,7 @@ bool FitTransferFunction(const FrequencyResponse& frf, const TfFitOptions& optio
     if (converged) break;
   }
   if (x_best.size() == 0)
-    return Fail(error, p + "the linear (Levy/SK) start failed: singular system");
+    return common::Fail(error, p + "the linear (Levy/SK) start failed: singular system");
   result->initial_fit_percent = FrfFitPercent(used, Unscale(x_best, m, n, w0));
 
   // Nonlinear refinement.

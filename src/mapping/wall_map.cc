@@ -5,14 +5,13 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <sstream>
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>
 
+#include "feeler/common/check.h"
 #include "feeler/sim/ply_io.h"
 #include "mapping/pcl_cloud.h"
 
@@ -146,10 +145,7 @@ struct WallMap::Impl {
 
 WallMap::WallMap(const MapOptions& options) {
   std::string error;
-  if (!options.IsValid(&error)) {
-    std::fprintf(stderr, "feeler::mapping::WallMap: %s\n", error.c_str());
-    std::abort();
-  }
+  FEELER_CHECK(options.IsValid(&error)) << "feeler::mapping::WallMap: " << error;
   impl_ = std::make_unique<Impl>(options);
 }
 WallMap::~WallMap() = default;

@@ -2,22 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
+
+#include "feeler/common/check.h"
 
 namespace feeler::model {
 namespace {
-
-// Always-on check for programmer errors.
-#define FEELER_MODEL_CHECK(cond, msg)                                                  \
-  do {                                                                                 \
-    if (!(cond)) {                                                                     \
-      std::fprintf(stderr, "%s:%d: check failed: %s: %s\n", __FILE__, __LINE__, #cond, \
-                   msg);                                                               \
-      std::abort();                                                                    \
-    }                                                                                  \
-  } while (0)
 
 struct Shot {
   double phi, kappa, x, y;
@@ -64,8 +54,8 @@ bool ElasticaOptions::IsValid(std::string* error) const {
 
 ElasticaSolution SolveElastica(double EI, double length, double force, double direction,
                                const ElasticaOptions& options) {
-  FEELER_MODEL_CHECK(EI > 0 && length > 0, "EI and length must be > 0");
-  FEELER_MODEL_CHECK(options.IsValid(nullptr), "invalid ElasticaOptions");
+  FEELER_CHECK(EI > 0 && length > 0) << "EI and length must be > 0";
+  FEELER_CHECK(options.IsValid(nullptr)) << "invalid ElasticaOptions";
   const double k = force * length * length / EI;  // dimensionless load
   const double fx = k * std::cos(direction);
   const double fy = k * std::sin(direction);
@@ -146,7 +136,7 @@ ElasticaSolution SolveElastica(double EI, double length, double force, double di
 ElasticaSolution SolveElasticaForChordAngle(double EI, double length, double psi,
                                             double direction,
                                             const ElasticaOptions& options) {
-  FEELER_MODEL_CHECK(EI > 0 && length > 0, "EI and length must be > 0");
+  FEELER_CHECK(EI > 0 && length > 0) << "EI and length must be > 0";
   if (psi == 0.0) return SolveElastica(EI, length, 0.0, direction, options);
   // Signed load; the linear estimate F ≈ 3 EI ψ / (L² sin(direction)) sets the
   // scale. Bracket the chord-angle error in the load, then bisect.
@@ -196,8 +186,8 @@ ElasticaSolution SolveElasticaForChordAngle(double EI, double length, double psi
 
 ElasticaTable::ElasticaTable(double max_psi, int intervals)
     : max_psi_(max_psi), step_(max_psi / intervals) {
-  FEELER_MODEL_CHECK(max_psi > 0 && max_psi <= 1.2, "max_psi must be in (0, 1.2]");
-  FEELER_MODEL_CHECK(intervals >= 8, "intervals must be >= 8");
+  FEELER_CHECK(max_psi > 0 && max_psi <= 1.2) << "max_psi must be in (0, 1.2]";
+  FEELER_CHECK(intervals >= 8) << "intervals must be >= 8";
   chord_ratio_.assign(intervals + 1, 1.0);
   moment_ratio_.assign(intervals + 1, 0.0);
   // Sweep the dimensionless perpendicular load F L²/EI in steps of 0.03
@@ -219,8 +209,7 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
     opt.initial_curvature = n >= 2 ? 2.0 * moment_s[n - 1] - moment_s[n - 2]
                                    : std::numeric_limits<double>::quiet_NaN();
     const ElasticaSolution s = SolveElastica(1.0, 1.0, k, M_PI / 2, opt);
-    FEELER_MODEL_CHECK(s.converged && s.chord_angle > psi_s.back(),
-                       "elastica sweep failed");
+    FEELER_CHECK(s.converged && s.chord_angle > psi_s.back()) << "elastica sweep failed";
     psi_s.push_back(s.chord_angle);
     chord_s.push_back(s.chord_length);
     moment_s.push_back(s.base_moment);

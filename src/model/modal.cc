@@ -2,29 +2,19 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 
+#include "feeler/common/check.h"
 #include "feeler/model/quadrature.h"
 
 namespace feeler::model {
-namespace {
-
-[[noreturn]] void Fail(const char* what) {
-  std::fprintf(stderr, "feeler::model modal: %s\n", what);
-  std::abort();
-}
-
-}  // namespace
-
 double FrequencyEquation(double x, double mu) {
   return 1.0 / std::cosh(x) + std::cos(x) +
          mu * x * (std::cos(x) * std::tanh(x) - std::sin(x));
 }
 
 std::vector<double> FrequencyEquationRoots(double mu, int n) {
-  if (n < 1) Fail("FrequencyEquationRoots: n must be >= 1");
-  if (!(mu >= 0)) Fail("FrequencyEquationRoots: mu must be >= 0");
+  FEELER_CHECK(n >= 1) << "FrequencyEquationRoots: n must be >= 1";
+  FEELER_CHECK(mu >= 0) << "FrequencyEquationRoots: mu must be >= 0";
   std::vector<double> roots;
   const double step = 0.01;
   double a = 1e-6, fa = FrequencyEquation(a, mu);
@@ -61,8 +51,9 @@ ModalRodDynamics::ModalRodDynamics(const config::RodConfig& rod,
       masses_(ComputeRodMass(rod, tip, effects, fluid_density_kg_m3)),
       zeta_(rod.damping_ratio),
       drag_(effects.quadratic_drag.enabled) {
-  if (n_ < 1 || n_ > kMaxModes) Fail("num_modes must be in [1, 8]");
-  if (!(EI_ > 0) || !(length_m_ > 0)) Fail("EI and L must be > 0");
+  FEELER_CHECK(n_ >= 1 && n_ <= kMaxModes)
+      << "ModalRodDynamics: num_modes must be in [1, " << kMaxModes << "]";
+  FEELER_CHECK(EI_ > 0 && length_m_ > 0) << "ModalRodDynamics: EI and L must be > 0";
   const double L = length_m_;
   const double rhoA = masses_.mass_per_length_kg_m;
   const double M = masses_.tip_mass_kg;

@@ -2,19 +2,17 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <unsupported/Eigen/MatrixFunctions>
+
+#include "feeler/common/check.h"
 
 namespace feeler::model {
 
 MotorModel::MotorModel(const config::MotorConfig& motor,
                        const config::ModelEffects& effects, double dt)
     : config_(motor), dt_(dt) {
-  if (!(dt > 0) || !(motor.a0 > 0) || !(motor.b0 != 0)) {
-    std::fprintf(stderr, "MotorModel: need dt > 0, a0 > 0, b0 != 0 (dt = %g)\n", dt);
-    std::abort();
-  }
+  FEELER_CHECK(dt > 0 && motor.a0 > 0 && motor.b0 != 0)
+      << "MotorModel: need dt > 0, a0 > 0, b0 != 0 (dt = " << dt << ")";
   A_ << 0.0, 1.0, -motor.a0, -motor.a1;
   B_ << 0.0, 1.0;
   C_ << motor.b0, motor.use_zero ? motor.b1 : 0.0;

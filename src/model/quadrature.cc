@@ -1,16 +1,14 @@
 #include "feeler/model/quadrature.h"
 
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
+
+#include "feeler/common/check.h"
 
 namespace feeler::model {
 
 void GaussLegendre(int n, double* nodes, double* weights) {
-  if (n < 1 || n > kMaxGaussPoints) {
-    std::fprintf(stderr, "GaussLegendre: n = %d outside [1, %d]\n", n, kMaxGaussPoints);
-    std::abort();
-  }
+  FEELER_CHECK(n >= 1 && n <= kMaxGaussPoints)
+      << "GaussLegendre: n = " << n << " outside [1, " << kMaxGaussPoints << "]";
   for (int i = 0; i < (n + 1) / 2; ++i) {
     double x = std::cos(M_PI * (i + 0.75) / (n + 0.5));  // Tricomi's guess
     double dp = 1.0;

@@ -1,10 +1,9 @@
 #include "feeler/model/rod.h"
 
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 
+#include "feeler/common/check.h"
 #include "feeler/model/elastica.h"
 #include "feeler/model/kinematics.h"
 
@@ -57,10 +56,8 @@ RodStatics::RodStatics(const config::RodConfig& rod, const config::TipConfig& ti
                  ? &SharedElasticaTable()
                  : nullptr) {
   std::string error;
-  if (!rod.IsValid(&error) || !(EI_ > 0)) {
-    std::fprintf(stderr, "RodStatics: invalid rod config: %s\n", error.c_str());
-    std::abort();
-  }
+  FEELER_CHECK(rod.IsValid(&error) && EI_ > 0)
+      << "RodStatics: invalid rod config: " << error;
 }
 
 double RodStatics::MomentFromDeflection(double psi) const {

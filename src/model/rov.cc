@@ -2,8 +2,8 @@
 
 #include <Eigen/SVD>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
+
+#include "feeler/common/check.h"
 
 namespace feeler::model {
 namespace {
@@ -19,16 +19,11 @@ Eigen::Vector3d EtaDot(double yaw, const Eigen::Vector3d& nu) {
 RovModel::RovModel(const config::RovConfig& rov, const config::JointConfig& joint)
     : config_(rov), p_BA_(joint.offset_m, 0.0, joint.height_m) {
   std::string error;
-  if (!config::ValidateStruct(rov, &error)) {
-    std::fprintf(stderr, "RovModel: invalid config: %s\n", error.c_str());
-    std::abort();
-  }
+  FEELER_CHECK(config::ValidateStruct(rov, &error))
+      << "RovModel: invalid config: " << error;
   mass_ << rov.mass_kg - rov.added_mass_x_kg, rov.mass_kg - rov.added_mass_y_kg,
       rov.inertia_zz_kg_m2 - rov.added_mass_yaw_kg_m2;
-  if (!(mass_.minCoeff() > 0)) {
-    std::fprintf(stderr, "RovModel: total mass/inertia must be > 0\n");
-    std::abort();
-  }
+  FEELER_CHECK(mass_.minCoeff() > 0) << "RovModel: total mass/inertia must be > 0";
   linear_ << -rov.linear_damping_x, -rov.linear_damping_y, -rov.linear_damping_yaw;
   const double k = 0.5 * rov.water_density_kg_m3 * rov.drag_coefficient;
   quadratic_ << k * rov.area_x_m2, k * rov.area_y_m2, k * rov.area_yaw;

@@ -137,6 +137,7 @@ bool IdentifyLog(const IdentifyLogOptions& options, IdentifyLogSummary* summary)
     summary->error = info.directory + ": " + summary->error;
     return false;
   }
+  summary->result.log_dir = options.log_dir;
   if (!ident::WriteIdentification(summary->result, options.output_dir, &summary->error))
     return false;
   const std::string report_path = (fs::path(options.output_dir) / "report.md").string();

@@ -5,9 +5,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <vector>
 
+#include "feeler/common/run_script.h"
 #include "feeler/config/resources.h"
 #include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
@@ -20,14 +22,6 @@ namespace {
 
 // cxx, cxy, cxz, cyy, cyz, czz.
 constexpr int kUpperTriangle[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
-
-std::string Json(double v) {
-  if (!std::isfinite(v)) return "null";
-  std::ostringstream s;
-  s.precision(10);
-  s << v;
-  return s.str();
-}
 
 }  // namespace
 
@@ -149,70 +143,71 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   const double evaluation_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_done).count();
 
-  // summary.json
-  std::ofstream js(out + "summary.json");
+  // summary.json. Non-finite numbers (a ratio without data, an empty bin's
+  // RMS) are written as null.
   const LocaliseLogSummary& l = summary->localise;
-  js << "{\n  \"log\": \"" << options.log_dir << "\",\n";
-  js << "  \"frames\": {\"read\": " << l.frames_read << ", \"decoded\": " << l.decoded
-     << ", \"rejected\": {";
-  bool first = true;
-  for (const auto& [reason, n] : l.rejections.by_reason()) {
-    js << (first ? "" : ", ") << "\"" << reason << "\": " << n;
-    first = false;
-  }
-  js << "}, \"rejected_total\": " << l.rejected
-     << ", \"without_pose\": " << l.counts.pose_unusable << "},\n";
-  js << "  \"mocap_rows\": " << l.mocap_rows << ",\n";
-  js << "  \"contacts\": " << summary->contacts << ",\n  \"taps\": " << summary->taps
-     << ",\n  \"shaft_taps\": " << l.counts.shaft_taps << ",\n";
-  js << "  \"processing_seconds\": " << Json(summary->processing_seconds)
-     << ",\n  \"log_seconds\": " << Json(summary->log_seconds)
-     << ",\n  \"realtime_factor\": "
-     << Json(summary->processing_seconds > 0
-                 ? summary->log_seconds / summary->processing_seconds
-                 : NAN);
+  nlohmann::ordered_json j;
+  j["log"] = options.log_dir;
+  nlohmann::ordered_json& frames = j["frames"];
+  frames["read"] = l.frames_read;
+  frames["decoded"] = l.decoded;
+  frames["rejected"] = nlohmann::ordered_json::object();
+  for (const auto& [reason, n] : l.rejections.by_reason()) frames["rejected"][reason] = n;
+  frames["rejected_total"] = l.rejected;
+  frames["without_pose"] = l.counts.pose_unusable;
+  j["mocap_rows"] = l.mocap_rows;
+  j["contacts"] = summary->contacts;
+  j["taps"] = summary->taps;
+  j["shaft_taps"] = l.counts.shaft_taps;
+  j["processing_seconds"] = summary->processing_seconds;
+  j["log_seconds"] = summary->log_seconds;
+  j["realtime_factor"] = summary->processing_seconds > 0
+                             ? summary->log_seconds / summary->processing_seconds
+                             : NAN;
+  j["seconds"] = {{"localisation", summary->localise.processing_seconds},
+                  {"surface_and_exports", surface_seconds},
+                  {"evaluation", evaluation_seconds}};
   const mapping::MapSummary ms = map.Summary();
-  js << ",\n  \"seconds\": {\"localisation\": "
-     << Json(summary->localise.processing_seconds)
-     << ", \"surface_and_exports\": " << Json(surface_seconds)
-     << ", \"evaluation\": " << Json(evaluation_seconds) << "}";
-  js << ",\n  \"map\": {\"fused_points\": " << ms.fused_points
-     << ", \"surface_triangles\": " << ms.surface_triangles
-     << ", \"occupied_leaves\": " << ms.occupied_leaves
-     << ", \"free_leaves\": " << ms.free_leaves
-     << ", \"octree_bytes\": " << ms.octree_bytes << "}";
+  j["map"] = {{"fused_points", ms.fused_points},
+              {"surface_triangles", ms.surface_triangles},
+              {"occupied_leaves", ms.occupied_leaves},
+              {"free_leaves", ms.free_leaves},
+              {"octree_bytes", ms.octree_bytes}};
   if (summary->evaluated) {
     const evaluation::ContactEvaluation& e = summary->accuracy.contacts;
     const evaluation::MapMetrics& m = summary->accuracy.map;
-    js << ",\n  \"accuracy\": {\n    \"contact_error_rms_m\": " << Json(e.error.rms)
-       << ",\n    \"contact_error_p95_m\": " << Json(e.error.p95)
-       << ",\n    \"surface_error_rms_m\": " << Json(m.rms_m)
-       << ",\n    \"surface_error_p95_m\": " << Json(m.p95_m)
-       << ",\n    \"completeness\": " << Json(m.completeness)
-       << ",\n    \"detection_precision\": " << Json(e.precision)
-       << ",\n    \"detection_recall\": " << Json(e.recall)
-       << ",\n    \"trajectory_error_rms_m\": "
-       << Json(summary->accuracy.trajectory_error_rms_m)
-       << ",\n    \"nees_in_95_bounds\": " << Json(e.nees_in_bounds)
-       << ",\n    \"free_voxels_inside_wall\": " << m.free_inside_wall
-       << ",\n    \"occupied_voxels_off_wall\": " << m.occupied_off_wall;
+    nlohmann::ordered_json& a = j["accuracy"];
+    a["contact_error_rms_m"] = e.error.rms;
+    a["contact_error_p95_m"] = e.error.p95;
+    a["surface_error_rms_m"] = m.rms_m;
+    a["surface_error_p95_m"] = m.p95_m;
+    a["completeness"] = m.completeness;
+    a["detection_precision"] = e.precision;
+    a["detection_recall"] = e.recall;
+    a["trajectory_error_rms_m"] = summary->accuracy.trajectory_error_rms_m;
+    a["nees_in_95_bounds"] = e.nees_in_bounds;
+    a["free_voxels_inside_wall"] = m.free_inside_wall;
+    a["occupied_voxels_off_wall"] = m.occupied_off_wall;
     // The tip-contact error against deflection, sweep speed and ROV speed:
     // per bin [from, to) of the variable, the count, RMS and p95.
-    js << ",\n    \"contact_error_by\": {";
-    for (std::size_t v = 0; v < e.binned.size(); ++v) {
-      const evaluation::BinnedError& b = e.binned[v];
-      js << (v ? ",\n      \"" : "\n      \"") << b.variable << "\": {";
+    nlohmann::ordered_json& by = a["contact_error_by"];
+    by = nlohmann::ordered_json::object();
+    for (const evaluation::BinnedError& b : e.binned) {
+      nlohmann::ordered_json& bins = by[b.variable];
+      bins = nlohmann::ordered_json::object();
       for (std::size_t i = 0; i < b.bins.size(); ++i) {
-        js << (i ? ", " : "") << "\"" << b.edges[i] << "-" << b.edges[i + 1]
-           << "\": {\"count\": " << b.bins[i].count
-           << ", \"rms_m\": " << Json(b.bins[i].count ? b.bins[i].rms : NAN)
-           << ", \"p95_m\": " << Json(b.bins[i].count ? b.bins[i].p95 : NAN) << "}";
+        std::ostringstream range;  // default precision: "0.05-0.1"
+        range << b.edges[i] << "-" << b.edges[i + 1];
+        bins[range.str()] = {{"count", b.bins[i].count},
+                             {"rms_m", b.bins[i].count ? b.bins[i].rms : NAN},
+                             {"p95_m", b.bins[i].count ? b.bins[i].p95 : NAN}};
       }
-      js << "}";
     }
-    js << "\n    }\n  }";
   }
-  js << "\n}\n";
+  std::ofstream js(out + "summary.json");
+  // Bytes of the log path that are not UTF-8 become U+FFFD (the file stays
+  // valid JSON); UTF-8 paths are written as they are.
+  js << j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << "\n";
   if (!js) {
     summary->error = out + "summary.json: cannot write";
     return false;
@@ -221,7 +216,11 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
 
   if (options.write_report) {
     std::string report_error;
-    if (!config::RunScript("report.py", {options.output_dir, options.log_dir},
+    const std::string script = config::FindScript("report.py");
+    if (script.empty())
+      report_error = "scripts/report.py not found (set FEELER_SCRIPTS_DIR)";
+    if (!report_error.empty() ||
+        !common::RunScript(script, {options.output_dir, options.log_dir},
                            out + "report.log", &report_error))
       summary->report_note = "report.html not written: " + report_error;
   }

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 
@@ -34,6 +35,14 @@ std::string Slurp(const std::string& path) {
   std::stringstream ss;
   ss << f.rdbuf();
   return ss.str();
+}
+
+// The parsed file (null, with a test failure, if it is not valid JSON).
+nlohmann::json ReadJson(const std::string& path) {
+  std::ifstream f(path);
+  const nlohmann::json j = nlohmann::json::parse(f, nullptr, /*allow_exceptions=*/false);
+  EXPECT_FALSE(j.is_discarded()) << path << " is not valid JSON";
+  return j;
 }
 
 // A simulated bench log and the truth model's first natural frequency.
@@ -120,11 +129,10 @@ TEST(IdentifyLog, AirChirpFirstModeWithinTwoPercent) {
   ASSERT_TRUE(s.result.rod_structural_ok);
   EXPECT_NEAR(s.result.rod_structural.omega_n_rad_s / run.rod_omega_n_rad_s, 1.0, 0.02);
   // The headline figures in summary.json are the rod's.
-  const std::string json = Slurp(out + "/summary.json");
-  EXPECT_NE(json.find("\"system\": \"rod\""), std::string::npos);
-  EXPECT_NE(json.find("\"resonances_rad_s\": [" + std::to_string(wn).substr(0, 4)),
-            std::string::npos)
-      << json;
+  nlohmann::json json = ReadJson(out + "/summary.json");
+  EXPECT_EQ(json["system"], "rod");
+  ASSERT_EQ(json["resonances_rad_s"].size(), 1u) << json.dump();
+  EXPECT_EQ(json["resonances_rad_s"][0].get<double>(), wn);  // written round-trip exact
   const std::string report = Slurp(out + "/report.md");
   EXPECT_NE(report.find("| rod (theta_rad → gamma_Nm) | 2/2 |"), std::string::npos)
       << report;
@@ -167,8 +175,7 @@ TEST(IdentifyLog, WaterChirpFirstMode) {
           s.result.rod.fit.modes[0].natural_frequency_rad_s / run.rod_omega_n_rad_s, 1.0,
           0.05);
     }
-    EXPECT_NE(Slurp(out + "/summary.json").find("\"damping_independent\""),
-              std::string::npos);
+    EXPECT_TRUE(ReadJson(out + "/summary.json")["rod"].contains("damping_independent"));
     fs::remove_all(out);
     fs::remove_all(run.dir);
   }
@@ -190,8 +197,9 @@ TEST(IdentifyLog, MotorAprbsArxFitAboveNinetyPercentOnValidation) {
   EXPECT_EQ(s.result.arx.model.b.size(), 2);
   EXPECT_GE(s.result.arx.fit_validation_percent, 90.0);
   EXPECT_GT(s.result.arx.num_validation, 0.25 * s.result.grid.size());
-  const std::string json = Slurp(out + "/summary.json");
-  EXPECT_NE(json.find("\"fit_validation_percent\""), std::string::npos);
+  EXPECT_EQ(
+      ReadJson(out + "/summary.json")["arx"]["fit_validation_percent"].get<double>(),
+      s.result.arx.fit_validation_percent);
   fs::remove_all(out);
   fs::remove_all(run.dir);
 }
@@ -257,7 +265,9 @@ TEST(IdentifyLog, GapIsReportedAndTheLongestPartUsed) {
   EXPECT_NEAR(s.result.grid.gaps[0].duration_s(), 2.0, 0.1);
   EXPECT_LT(s.result.duration_s, 27.0);  // the part before the gap
   EXPECT_TRUE(HasWarning(s.result.warnings, "longest gap-free segment"));
-  EXPECT_NE(Slurp(out + "/summary.json").find("\"duration_s\": 2"), std::string::npos);
+  nlohmann::json json = ReadJson(out + "/summary.json");
+  ASSERT_EQ(json["gaps"].size(), 1u);
+  EXPECT_NEAR(json["gaps"][0]["duration_s"].get<double>(), 2.0, 0.1);
   EXPECT_NE(Slurp(out + "/report.md").find("gaps: 1"), std::string::npos);
   fs::remove_all(out);
   fs::remove_all(run.dir);

@@ -6,7 +6,6 @@
 #pragma once
 
 #include <string>
-#include <vector>
 
 namespace feeler::config {
 
@@ -15,15 +14,7 @@ namespace feeler::config {
 std::string FindDataFile(const std::string& relative);
 
 /// The first existing `<scripts dir>/name` (for example "report.py"); empty if
-/// none exists.
+/// none exists (common::RunScript runs it).
 std::string FindScript(const std::string& name);
-
-/// Runs the Python script `name` (found by FindScript) with `args`, its output
-/// going to `log_path` (nothing if empty). The interpreter: $FEELER_PYTHON,
-/// else /usr/bin/python3 (Debian's, with the packages setup.sh installs), else
-/// python3 on the PATH. Arguments are shell-quoted. False, with the reason in
-/// `error`, if the script is missing or exits non-zero.
-bool RunScript(const std::string& name, const std::vector<std::string>& args,
-               const std::string& log_path, std::string* error);
 
 }  // namespace feeler::config

@@ -85,6 +85,9 @@ struct SystemIdentification {
 };
 
 struct IdentifyResult {
+  /// The log the streams were read from (set by pipeline::IdentifyLog; the
+  /// "log" of summary.json when not empty).
+  std::string log_dir;
   UniformSignal grid;       ///< Channels θ*, θ, Γ on the uniform grid, gaps.
   double duration_s = 0.0;  ///< Of the kept segment.
   double trustworthy_max_rad_s = 0.0;  ///< 2π × grid.trustworthy_max_hz.
@@ -118,8 +121,9 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
 //   frf.csv      system,method,omega_rad_s,magnitude,phase_rad,coherence
 //   tf.yaml      per system: numerator, denominator (highest power first),
 //                poles, zeros ([re, im] rad/s), modes, fit_percent; the ARX model
-//   summary.json resonances_rad_s, damping, fit_percent (rod, or motor when the
-//                rod was skipped), motor and rod blocks, arx {na, nb, nk,
+//   summary.json log (result.log_dir, if set), resonances_rad_s, damping,
+//                fit_percent (rod, or motor when the rod was skipped), motor
+//                and rod blocks, arx {na, nb, nk,
 //                fit_train_percent, fit_validation_percent, continuous poles},
 //                sample rate, trustworthy band, band, gaps, warnings
 // Returns false with a message if a file cannot be written.

@@ -1,11 +1,13 @@
 // A progress bar on stderr for long runs, shown only when stderr is a terminal
-// (logs and CI stay clean). Thread-compatible, not thread-safe.
+// (logs and CI stay clean). Thread-compatible, not thread-safe. The library's
+// jobs report progress through a std::function<void(double)>; the verbs draw
+// it with this bar.
 #pragma once
 
 #include <chrono>
 #include <string>
 
-namespace feeler::pipeline {
+namespace feeler::cli {
 
 class ProgressBar {
  public:
@@ -23,4 +25,4 @@ class ProgressBar {
   std::chrono::steady_clock::time_point start_, last_;
 };
 
-}  // namespace feeler::pipeline
+}  // namespace feeler::cli

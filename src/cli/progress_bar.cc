@@ -1,11 +1,11 @@
-#include "feeler/pipeline/progress.h"
+#include "progress_bar.h"
 
 #include <unistd.h>
 
 #include <algorithm>
 #include <cstdio>
 
-namespace feeler::pipeline {
+namespace feeler::cli {
 
 ProgressBar::ProgressBar(std::string label, bool enabled)
     : label_(std::move(label)), enabled_(enabled) {
@@ -38,4 +38,4 @@ void ProgressBar::Done() {
   done_ = true;
 }
 
-}  // namespace feeler::pipeline
+}  // namespace feeler::cli
