@@ -3,10 +3,10 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <sstream>
+
+#include "feeler/common/check.h"
 
 namespace feeler::geometry {
 namespace {
@@ -141,10 +141,7 @@ Eigen::Vector3d ClosestPointOnTriangle(const Eigen::Vector3d& p, const Eigen::Ve
 
 TriangleMeshBvh::TriangleMeshBvh(TriangleMesh mesh) : mesh_(std::move(mesh)) {
   std::string error;
-  if (!mesh_.IsValid(&error)) {
-    std::fprintf(stderr, "TriangleMeshBvh: invalid mesh: %s\n", error.c_str());
-    std::abort();
-  }
+  FEELER_CHECK(mesh_.IsValid(&error)) << "TriangleMeshBvh: invalid mesh: " << error;
   const int n = static_cast<int>(mesh_.triangles.size());
   if (n == 0) return;
   order_.resize(n);

@@ -7,6 +7,7 @@
 #include <random>
 #include <sstream>
 
+#include "feeler/common/so3.h"
 #include "feeler/geometry/wall.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rov.h"
@@ -70,12 +71,6 @@ bool InIntervals(double t, const config::Rows& rows) {
   for (const auto& r : rows)
     if (r.size() == 2 && t >= r[0] && t < r[1]) return true;
   return false;
-}
-
-Eigen::Quaterniond SmallRotation(const Eigen::Vector3d& v) {
-  const double a = v.norm();
-  if (a < 1e-15) return Eigen::Quaterniond::Identity();
-  return Eigen::Quaterniond(Eigen::AngleAxisd(a, v / a));
 }
 
 config::TipConfig TruthTip(const config::TipConfig& configured, const SimEffects& fx) {
@@ -488,7 +483,7 @@ void Simulator::Impl::SampleOthers(double t) {
                                                            N01(rng_mocap));
         const Eigen::Quaterniond q_WM =
             (Eigen::Quaterniond(X_WB.linear()) *
-             SmallRotation(mc.noise_std_rad * Eigen::Vector3d(N01(rng_mocap),
+             common::so3::Exp<double>(mc.noise_std_rad * Eigen::Vector3d(N01(rng_mocap),
                                                               N01(rng_mocap),
                                                               N01(rng_mocap))))
                 .normalized();
