@@ -1,23 +1,19 @@
 #include "feeler/contact/contact_estimator.h"
 
+#include <ceres/jet.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
 
-#include "feeler/model/kinematics.h"
+#include "feeler/model/measurement_model.h"
 #include "feeler/model/rod.h"
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/sensors/encoder.h"
 
 namespace feeler::contact {
 namespace {
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
 
 using model::RotZ;
 
@@ -34,6 +30,37 @@ constexpr double kMaxFreePsiStd = 0.008;
 // Free samples beyond off_sigma in a row before the filter updates anyway.
 constexpr int kMaxSuspectRun = 8;
 
+// The error inputs of a contact point. The localiser's covariance is
+// J Σ Jᵀ with J = ∂p_WC/∂(inputs) at zero error, by automatic
+// differentiation in two stages joined by the chain rule at B: the rod's
+// inputs through the measurement model to p_BC, and the pose's to
+// p_WC = p_WB + R_WB p_BC (two small Jets cost less than one of all twelve).
+enum RodInput {
+  kTheta = 0,     // the motor angle θ
+  kPsi = 1,       // the deflection ψ
+  kNormal = 2,    // the normal's angle in the sweep plane
+  kTilt = 3,      // the wall's tilt out of the sweep plane
+  kDistance = 4,  // the contact distance a
+  kRodInputs = 5
+};
+enum PoseInput {
+  kPosition = 0,  // δp_WB (3, W)
+  kRotation = 3,  // δ in R_WB Exp(δ) (3, B)
+  kTime = 6,      // the pose's time offset
+  kPoseInputs = 7
+};
+using RodJet = ceres::Jet<double, kRodInputs>;
+using PoseJet = ceres::Jet<double, kPoseInputs>;
+
+// With no force direction the wall is taken to push the rod towards its
+// deflection: n_A = side (−sin ψ, cos ψ, 0), side = ±1 the deflection's sign.
+template <typename T>
+model::Vector3<T> NormalFromRod(const T& psi, double side) {
+  using std::cos;
+  using std::sin;
+  return model::Vector3<T>(-sin(psi), cos(psi), T(0.0)) * side;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------- localiser
@@ -41,7 +68,6 @@ constexpr int kMaxSuspectRun = 8;
 struct ContactLocaliser::Impl {
   explicit Impl(const config::SystemConfig& c) : statics(c.rod, c.tip, c.model) {}
   model::RodStatics statics;
-  double rod_radius = 0.0;
   double theta_var = 0.0;
   double psi_var = 0.0;
   double stiffness_rel_var = 0.0;
@@ -66,7 +92,6 @@ ContactLocaliser::ContactLocaliser(const config::SystemConfig& config)
   impl_->stiffness_rel_var =
       config.contact.stiffness_rel_std * config.contact.stiffness_rel_std;
   impl_->time_var = config.contact.time_offset_std_s * config.contact.time_offset_std_s;
-  impl_->rod_radius = 0.5 * config.rod.diameter_m;
   impl_->tilt_var = config.contact.wall_tilt_std_rad * config.contact.wall_tilt_std_rad;
 }
 
@@ -76,71 +101,90 @@ double ContactLocaliser::stiffness() const { return impl_->statics.stiffness(); 
 double ContactLocaliser::EI() const { return impl_->statics.EI(); }
 double ContactLocaliser::length() const { return impl_->statics.length(); }
 double ContactLocaliser::tip_radius() const { return impl_->statics.tip_radius(); }
+const model::MeasurementModel& ContactLocaliser::model() const {
+  return impl_->statics.model();
+}
 
 ContactPoint ContactLocaliser::Localise(double theta, double psi,
                                         const Eigen::Vector2d& n_A_in, double normal_var,
                                         const PoseEstimate& pose, double contact_distance,
                                         double contact_distance_var) const {
-  const model::RodStatics& st = impl_->statics;
-  const double L = st.length();
-  const bool shaft = contact_distance < 0.999 * L && contact_distance > 0.0;
-  Eigen::Vector3d p_AX;   // the loaded point on the rod's axis, in A
-  Eigen::Vector3d dp_AX;  // its derivative with respect to ψ
-  Eigen::Vector3d da_AX = Eigen::Vector3d::Zero();  // ... and to a (shaft)
-  double rho;  // offset from the axis to the surface touched
-  if (!shaft) {
-    p_AX = st.TipPositionInA(psi);
-    dp_AX = Eigen::Vector3d(-L * std::sin(psi), L * std::cos(psi), 0.0);
-    rho = st.tip_radius();
-  } else {
-    // Point load at a: w(a) = Γ a² / (3 EI) with Γ = c ψ.
-    const double a = contact_distance;
-    const double k = st.stiffness() * a * a / (3.0 * st.EI());
-    p_AX = Eigen::Vector3d(a, k * psi, 0.0);
-    dp_AX = Eigen::Vector3d(0.0, k, 0.0);
-    da_AX = Eigen::Vector3d(1.0, 2.0 * k * psi / a, 0.0);
-    rho = impl_->rod_radius;
-  }
-  Eigen::Vector3d n_A(n_A_in.x(), n_A_in.y(), 0.0);
+  const model::MeasurementModel& m = impl_->statics.model();
+  const bool shaft = m.IsShaftContact(contact_distance);
   uint32_t flags = shaft ? kShaftContact : 0u;
-  if (n_A.norm() < 0.5) {
-    // No force direction: the wall pushes the rod towards its deflection.
-    const double s = psi >= 0 ? 1.0 : -1.0;
-    n_A = Eigen::Vector3d(-std::sin(psi), std::cos(psi), 0.0) * s;
+  const bool from_rod = n_A_in.norm() < 0.5;
+  const double side = psi >= 0 ? 1.0 : -1.0;
+  Eigen::Vector3d n_A;
+  if (from_rod) {
+    n_A = NormalFromRod(psi, side);
     flags |= kNormalFromRod;
   } else {
-    n_A.normalize();
+    n_A = Eigen::Vector3d(n_A_in.x(), n_A_in.y(), 0.0).normalized();
   }
   const Eigen::Matrix3d R_WB = pose.q_WB.toRotationMatrix();
-  const Eigen::Matrix3d R_BA = RotZ(theta);
-  const Eigen::Matrix3d R_WA = R_WB * R_BA;
-  const Eigen::Vector3d q_B = p_BA_ + R_BA * (p_AX - rho * n_A);
 
   ContactPoint out;
-  out.p_W = pose.p_WB + R_WB * q_B;
-  out.p_WT = pose.p_WB + R_WB * (p_BA_ + R_BA * st.TipPositionInA(psi));
-  out.normal_W = R_WA * n_A;
+  out.p_W = m.ContactPointInW(R_WB, pose.p_WB, p_BA_, theta, psi, contact_distance, n_A);
+  out.p_WT = m.TipPositionInW(R_WB, pose.p_WB, p_BA_, theta, psi);
+  out.normal_W = R_WB * RotZ(theta) * n_A;
   out.psi = psi;
-  out.contact_distance_m = shaft ? contact_distance : L;
+  out.contact_distance_m = shaft ? contact_distance : m.length();
   out.flags = flags;
 
-  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
-  const Eigen::Vector3d J_psi = R_WA * dp_AX;
-  const Eigen::Vector3d J_theta = R_WA * z.cross(p_AX - rho * n_A);
-  const Eigen::Matrix3d J_rot = -R_WB * Skew(q_B);
-  const Eigen::Vector3d J_normal = -rho * (R_WA * z.cross(n_A));
-  const Eigen::Vector3d v_C = pose.v_WB + pose.w_WB.cross(R_WB * q_B);
+  // The rod's inputs as Jet variables at zero error. The normal is turned
+  // by α in the sweep plane and tilted by τ out of it (the wall's unobserved
+  // tilt moves the touched point by ρ sin τ along z_A); when it comes from
+  // the rod it turns with ψ.
+  using std::cos;
+  using std::sin;
+  using R = RodJet;
+  const R theta_j(theta, kTheta), psi_j(psi, kPsi), a_j(contact_distance, kDistance);
+  const R alpha(0.0, kNormal), tau(0.0, kTilt);
+  const model::Vector3<R> n0 =
+      from_rod ? NormalFromRod(psi_j, side) : model::Vector3<R>(n_A.cast<R>());
+  const model::Vector3<R> n_j =
+      cos(tau) * (RotZ(alpha) * n0) + sin(tau) * Eigen::Vector3d::UnitZ().cast<R>();
+  const model::Vector3<R> p_BC_j =
+      m.ContactPointInB(model::Vector3<R>(p_BA_.cast<R>()), theta_j, psi_j, a_j, n_j);
+  Eigen::Matrix<double, 3, kRodInputs> J_BC;
+  Eigen::Vector3d p_BC;
+  for (int i = 0; i < 3; ++i) {
+    J_BC.row(i) = p_BC_j(i).v.transpose();
+    p_BC(i) = p_BC_j(i).a;
+  }
+  const Eigen::Matrix<double, 3, kRodInputs> J_rod = R_WB * J_BC;
+
+  // The pose's errors, to first order (all that the Jacobian at zero error
+  // needs): R_WB (I + [δ]×), and for a time offset Δt the pose moved along
+  // its motion, p_WB + v Δt and the attitude turned by ω Δt (the contact
+  // point's velocity).
+  using P = PoseJet;
+  model::Vector3<P> dp, dr;
+  for (int i = 0; i < 3; ++i) {
+    dp(i) = P(0.0, kPosition + i);
+    dr(i) = P(0.0, kRotation + i);
+  }
+  const P dt(0.0, kTime);
+  const model::Vector3<P> p_BC_p = p_BC.cast<P>();
+  const model::Vector3<P> r = R_WB.cast<P>() * (p_BC_p + dr.cross(p_BC_p));
+  const model::Vector3<P> p_WC = pose.p_WB.cast<P>() + dp + pose.v_WB.cast<P>() * dt + r +
+                                 (pose.w_WB.cast<P>() * dt).cross(r);
+  Eigen::Matrix<double, 3, kPoseInputs> J_pose;
+  for (int i = 0; i < 3; ++i) J_pose.row(i) = p_WC(i).v.transpose();
+
+  // Σ is block diagonal: the pose's position and attitude blocks, and one
+  // variance per scalar input.
+  const auto J_p = J_pose.middleCols<3>(kPosition);
+  const auto J_r = J_pose.middleCols<3>(kRotation);
   const double psi_var = impl_->psi_var + psi * psi * impl_->stiffness_rel_var;
-  out.cov_W = pose.cov_p + J_rot * pose.cov_rot * J_rot.transpose() +
-              psi_var * J_psi * J_psi.transpose() +
-              impl_->theta_var * J_theta * J_theta.transpose() +
-              normal_var * J_normal * J_normal.transpose() +
-              impl_->time_var * v_C * v_C.transpose() +
-              contact_distance_var * (R_WA * da_AX) * (R_WA * da_AX).transpose();
-  // The wall normal's unobserved tilt out of the sweep plane moves the touched
-  // point by ρ·sin(tilt) along the plane's normal.
-  const Eigen::Vector3d out_of_plane = R_WA * z;
-  out.cov_W += rho * rho * impl_->tilt_var * out_of_plane * out_of_plane.transpose();
+  out.cov_W =
+      J_p * pose.cov_p * J_p.transpose() + J_r * pose.cov_rot * J_r.transpose() +
+      impl_->time_var * J_pose.col(kTime) * J_pose.col(kTime).transpose() +
+      impl_->theta_var * J_rod.col(kTheta) * J_rod.col(kTheta).transpose() +
+      psi_var * J_rod.col(kPsi) * J_rod.col(kPsi).transpose() +
+      normal_var * J_rod.col(kNormal) * J_rod.col(kNormal).transpose() +
+      impl_->tilt_var * J_rod.col(kTilt) * J_rod.col(kTilt).transpose() +
+      contact_distance_var * J_rod.col(kDistance) * J_rod.col(kDistance).transpose();
   out.cov_W = 0.5 * (out.cov_W + out.cov_W.transpose());
   return out;
 }
@@ -163,17 +207,14 @@ double ContactLocaliser::NormalFromForce(const Eigen::Vector3d& force_sum_W, int
 
 RodSample ContactLocaliser::Rod(double theta, double psi,
                                 const PoseEstimate& pose) const {
-  const model::RodStatics& st = impl_->statics;
+  const model::MeasurementModel& m = impl_->statics.model();
   const Eigen::Matrix3d R_WB = pose.q_WB.toRotationMatrix();
-  const Eigen::Matrix3d R_BA = RotZ(theta);
-  const Eigen::Vector3d p_AT = st.TipPositionInA(psi);
+  const Eigen::Matrix3d R_WA = R_WB * RotZ(theta);
   RodSample r;
   r.p_WA = pose.p_WB + R_WB * p_BA_;
-  r.p_WT = r.p_WA + R_WB * R_BA * p_AT;
-  // Tip-loaded cantilever: y(L/2) = 5/16 of the tip's lateral deflection.
-  const Eigen::Vector3d p_Amid(0.5 * p_AT.x(), 5.0 / 16.0 * p_AT.y(), 0.0);
-  r.p_W_mid = r.p_WA + R_WB * R_BA * p_Amid;
-  r.tip_radius_m = st.tip_radius();
+  r.p_WT = m.TipPositionFromA(R_WA, r.p_WA, psi);
+  r.p_W_mid = r.p_WA + R_WA * m.RodMidpointInA(psi);
+  r.tip_radius_m = m.parameters().tip_radius_m;
   return r;
 }
 

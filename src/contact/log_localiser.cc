@@ -4,7 +4,7 @@
 #include <cmath>
 #include <vector>
 
-#include "feeler/model/kinematics.h"
+#include "feeler/model/measurement_model.h"
 
 namespace feeler::contact {
 namespace {

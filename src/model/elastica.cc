@@ -247,21 +247,6 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
   }
 }
 
-double ElasticaTable::Interpolate(const std::vector<double>& table,
-                                  double abs_psi) const {
-  if (!(abs_psi >= 0.0)) return std::numeric_limits<double>::quiet_NaN();  // NaN in.
-  const double u = std::min(abs_psi, max_psi_) / step_;
-  const int n = static_cast<int>(table.size()) - 1;
-  int i = static_cast<int>(u);
-  if (i >= n) i = n - 1;
-  const double t = u - i;
-  return table[i] + t * (table[i + 1] - table[i]);
-}
-
-double ElasticaTable::ChordLengthRatio(double psi) const {
-  return Interpolate(chord_ratio_, std::abs(psi));
-}
-
 double ElasticaTable::MomentRatio(double psi) const {
   const double m = Interpolate(moment_ratio_, std::abs(psi));
   return psi < 0 ? -m : m;

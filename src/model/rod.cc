@@ -6,7 +6,6 @@
 #include <limits>
 
 #include "feeler/model/elastica.h"
-#include "feeler/model/kinematics.h"
 
 namespace feeler::model {
 
@@ -44,6 +43,33 @@ const ElasticaTable& SharedElasticaTable() {
   return table;
 }
 
+namespace {
+
+MeasurementModel::Parameters ModelParameters(const config::RodConfig& rod,
+                                             const config::TipConfig& tip,
+                                             const config::ModelEffects& effects,
+                                             const RodStatics::Options& options) {
+  std::string error;
+  if (!rod.IsValid(&error) || !(EffectiveEI(rod, effects) > 0)) {
+    std::fprintf(stderr, "RodStatics: invalid rod config: %s\n", error.c_str());
+    std::abort();
+  }
+  MeasurementModel::Parameters p;
+  p.length_m = rod.length_m;
+  p.EI_N_m2 = EffectiveEI(rod, effects);
+  p.tip_radius_m = effects.tip_sphere_radius.enabled ? tip.radius_m : 0.0;
+  p.rod_radius_m = 0.5 * rod.diameter_m;
+  using Chord = MeasurementModel::Chord;
+  p.chord =
+      !effects.large_deflection.enabled ? Chord::kNominal
+      : options.large_deflection_model == RodStatics::LargeDeflectionModel::kElastica
+          ? Chord::kElastica
+          : Chord::kQuadratic;
+  return p;
+}
+
+}  // namespace
+
 RodStatics::RodStatics(const config::RodConfig& rod, const config::TipConfig& tip,
                        const config::ModelEffects& effects, const Options& options)
     : length_m_(rod.length_m),
@@ -55,13 +81,9 @@ RodStatics::RodStatics(const config::RodConfig& rod, const config::TipConfig& ti
       table_(large_deflection_ &&
                      options.large_deflection_model == LargeDeflectionModel::kElastica
                  ? &SharedElasticaTable()
-                 : nullptr) {
-  std::string error;
-  if (!rod.IsValid(&error) || !(EI_ > 0)) {
-    std::fprintf(stderr, "RodStatics: invalid rod config: %s\n", error.c_str());
-    std::abort();
-  }
-}
+                 : nullptr),
+      // Aborts on an invalid rod config.
+      model_(ModelParameters(rod, tip, effects, options), table_) {}
 
 double RodStatics::MomentFromDeflection(double psi) const {
   if (large_deflection_ &&
@@ -81,13 +103,11 @@ double RodStatics::ContactDistanceFromSlope(double moment_slope) const {
   return 3.0 * EI_ / moment_slope;
 }
 
-Eigen::Vector3d RodStatics::TipPositionInA(double psi) const {
-  if (large_deflection_ &&
-      options_.large_deflection_model == LargeDeflectionModel::kElastica) {
-    const double l = table_->ChordLengthRatio(psi) * length_m_;
-    return Eigen::Vector3d(l * std::cos(psi), l * std::sin(psi), 0.0);
-  }
-  return model::TipPositionInA(psi, length_m_, large_deflection_);
+Eigen::Vector3d RodStatics::TipPositionInW(const Eigen::Isometry3d& X_WB,
+                                           const Eigen::Vector3d& p_BA, double theta,
+                                           double psi) const {
+  return model_.TipPositionInW(Eigen::Matrix3d(X_WB.linear()),
+                               Eigen::Vector3d(X_WB.translation()), p_BA, theta, psi);
 }
 
 Eigen::Vector3d RodStatics::WallPoint(const Eigen::Vector3d& p_WT,

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <utility>
 
+#include "feeler/model/measurement_model.h"
+
 namespace feeler::sim {
 namespace {
 
@@ -53,10 +55,7 @@ RodContactModel::RodContactModel(const Wall* wall, const model::RodStatics* stat
       shaft_end_(statics->length() * 0.97 - statics->tip_radius()) {}
 
 Eigen::Vector3d RodContactModel::TipPosition(const RodBase& base, double psi) const {
-  const Eigen::Vector3d p_AT = statics_->TipPositionInA(psi);
-  const double c = std::cos(base.angle_W), s = std::sin(base.angle_W);
-  return base.p_WA +
-         Eigen::Vector3d(c * p_AT.x() - s * p_AT.y(), s * p_AT.x() + c * p_AT.y(), 0);
+  return statics_->model().TipPositionFromA(model::RotZ(base.angle_W), base.p_WA, psi);
 }
 
 double RodContactModel::TipResidual(const RodBase& base, double psi) const {
@@ -64,8 +63,7 @@ double RodContactModel::TipResidual(const RodBase& base, double psi) const {
 }
 
 double RodContactModel::ShaftShape(double x, double a, double y_a) {
-  if (x <= a) return y_a * x * x * (3.0 * a - x) / (2.0 * a * a * a);
-  return y_a + 1.5 * y_a * (x - a) / a;
+  return model::MeasurementModel::PointLoadCentreline(x, a, y_a);
 }
 
 double RodContactModel::LoadDeflectionForChord(double psi, double a) const {

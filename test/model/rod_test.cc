@@ -6,7 +6,7 @@
 #include <cstdio>
 
 #include "feeler/model/elastica.h"
-#include "feeler/model/kinematics.h"
+#include "feeler/model/measurement_model.h"
 
 namespace feeler::model {
 namespace {
@@ -107,7 +107,7 @@ TEST(RodStatics, LargeDeflectionShorteningMatchesElastica) {
 TEST(RodStatics, ApproximationRangesAgainstElastica) {
   // Scans ψ and reports where each form stays within 0.1 mm (tip position)
   // and 1 % (x-shortening, moment) of the elastica; asserts the ranges that
-  // the headers state (rod.h, kinematics.h), to the scan's 0.005 rad.
+  // the headers state (rod.h, measurement_model.h), to the scan's 0.005 rad.
   const config::RodConfig rod;
   const double L = rod.length_m, c = 3 * rod.EI() / L;
   double chord_01mm = -1, quad_01mm = -1, quad_1pc = -1, moment_1pc = -1;

@@ -12,13 +12,18 @@
 // its free position. In contact the filter is held at the measured ψ = Γ/c,
 // so that after a release it follows the rod's ring-down.
 //
-// Localisation. ψ = Γ/c; the tip centre p_WT from the kinematics (the
-// configured large-deflection model when enabled); the wall normal from the
-// direction of the contact force measured in A (a frictionless contact pushes
-// along the normal), summed over the tap so far; the contact point p_WC =
-// p_WT − r n_W. Its 3×3 covariance is propagated to first order from the FT
-// noise, the encoder resolution (and backlash if modelled), the pose
-// covariance, the time-offset uncertainty and the normal's direction error.
+// Localisation. ψ = Γ/c; the tip centre p_WT and the contact point
+// p_WC = p_WX − ρ n_W from the measurement model (model/measurement_model.h:
+// the configured large-deflection chord when enabled; X the tip or, for a
+// shaft contact, the load point); the wall normal from the direction of the
+// contact force measured in A (a frictionless contact pushes along the
+// normal), summed over the tap so far. Its 3×3 covariance is propagated to
+// first order, J Σ Jᵀ with J by automatic differentiation of the model, from
+// the FT moment noise and the stiffness's relative error (through ψ), the
+// encoder resolution (and backlash if modelled), the pose's position and
+// attitude covariance, the time-offset uncertainty (through the contact
+// point's velocity), the normal's direction error, the contact distance's
+// (shaft contacts) and the wall's tilt out of the sweep plane.
 //
 // Online use (inside a controller, at the sensor rate): Update() takes each
 // decoded sample and the pose at its instant; no allocation and no exception
@@ -34,6 +39,10 @@
 #include "feeler/contact/contact_types.h"
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/sensors/haptic_decoder.h"
+
+namespace feeler::model {
+class MeasurementModel;
+}  // namespace feeler::model
 
 namespace feeler::contact {
 
@@ -88,6 +97,9 @@ class ContactLocaliser {
                          const Eigen::Matrix3d& R_WA, Eigen::Vector2d* n_A) const;
   /// The rod's swept geometry at (θ, ψ, pose).
   RodSample Rod(double theta, double psi, const PoseEstimate& pose) const;
+  /// The measurement model the localiser uses (the configured rod, its
+  /// large-deflection chord and contact offsets).
+  const model::MeasurementModel& model() const;
 
   double stiffness() const;
   double EI() const;

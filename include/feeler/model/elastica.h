@@ -1,7 +1,7 @@
 // The elastica: a cantilever (clamped at A, free at the tip) of bending
 // stiffness EI and length L under a dead point load at the tip, solved without
 // the small-deflection assumption. Reference for the large-deflection
-// approximations (rod.h, kinematics.h) and source of the ground-truth table
+// approximations (measurement_model.h) and source of the ground-truth table
 // that RodStatics uses when large deflection is enabled.
 //
 // Method: arc length s ∈ [0, L], slope φ(s), curvature κ = φ', position
@@ -25,6 +25,8 @@
 #include <limits>
 #include <string>
 #include <vector>
+
+#include "feeler/model/scalar.h"
 
 namespace feeler::model {
 
@@ -78,13 +80,30 @@ class ElasticaTable {
   explicit ElasticaTable(double max_psi = 0.8, int intervals = 640);
 
   double max_psi() const { return max_psi_; }
-  /// Chord length / L at the chord angle ψ.
-  double ChordLengthRatio(double psi) const;
+  /// Chord length / L at the chord angle ψ. Templated on the scalar for
+  /// automatic differentiation: the segment from the scalar part of ψ, then
+  /// the same linear interpolation (its derivative is the segment's slope,
+  /// zero beyond max_psi); the double instantiation is the plain lookup.
+  template <typename T>
+  T ChordLengthRatio(const T& psi) const {
+    using std::abs;
+    return Interpolate(chord_ratio_, abs(psi));
+  }
   /// Γ L / EI at the chord angle ψ (odd in ψ; ≈ 3ψ for small ψ).
   double MomentRatio(double psi) const;
 
  private:
-  double Interpolate(const std::vector<double>& table, double abs_psi) const;
+  template <typename T>
+  T Interpolate(const std::vector<double>& table, const T& abs_psi) const {
+    const double a = ScalarPart(abs_psi);
+    if (!(a >= 0.0)) return T(std::numeric_limits<double>::quiet_NaN());  // NaN in.
+    const T u = (max_psi_ < a ? T(max_psi_) : abs_psi) / step_;
+    const int n = static_cast<int>(table.size()) - 1;
+    int i = static_cast<int>(ScalarPart(u));
+    if (i >= n) i = n - 1;
+    const T t = u - static_cast<double>(i);
+    return table[i] + t * (table[i + 1] - table[i]);
+  }
 
   double max_psi_;
   double step_;

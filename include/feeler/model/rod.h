@@ -17,13 +17,13 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <string>
 
 #include "feeler/config/system_config.h"
+#include "feeler/model/measurement_model.h"
 
 namespace feeler::model {
-
-class ElasticaTable;
 
 /// The masses of the rod and sphere, in the medium, with the effect switches
 /// applied (added mass only if effects.added_mass.enabled).
@@ -53,7 +53,7 @@ class RodStatics {
  public:
   /// How p_AT is computed when effects.large_deflection is enabled.
   enum class LargeDeflectionModel {
-    kQuadratic,  ///< 0.6 w²/L shortening (the form of kinematics.h).
+    kQuadratic,  ///< 0.6 w²/L shortening (measurement_model.h).
     kElastica,   ///< Tabulated elastica (ground truth for the simulator).
   };
   struct Options {
@@ -93,9 +93,19 @@ class RodStatics {
   /// a = 3 EI / slope (m). Returns NaN if the slope is not > 0.
   double ContactDistanceFromSlope(double moment_slope) const;
 
-  /// p_AT (m, in A) for the deflection ψ (rad): the nominal chord, or the
-  /// large-deflection model if the effect is enabled.
-  Eigen::Vector3d TipPositionInA(double psi) const;
+  /// The measurement model of this rod (measurement_model.h): its chord form
+  /// (nominal, or the large-deflection model if the effect is enabled), the
+  /// tip radius r and the rod's radius for shaft contacts. It gives p_AT,
+  /// p_WT and the wall point touched, in double or ceres::Jet.
+  const MeasurementModel& model() const { return model_; }
+
+  /// p_AT (m, in A) for the deflection ψ (rad): model().TipPositionInA(ψ).
+  Eigen::Vector3d TipPositionInA(double psi) const { return model_.TipPositionInA(psi); }
+  /// p_WT = p_WB + R_WB (p_BA + Rz(θ) p_AT(ψ)) (m) for the ROV pose X_WB, the
+  /// motor axis p_BA in B (m), θ and ψ (rad).
+  Eigen::Vector3d TipPositionInW(const Eigen::Isometry3d& X_WB,
+                                 const Eigen::Vector3d& p_BA, double theta,
+                                 double psi) const;
   /// Tip shortening along x_A, L − x_AT(ψ) (m).
   double Shortening(double psi) const { return length_m_ - TipPositionInA(psi).x(); }
 
@@ -112,6 +122,7 @@ class RodStatics {
   Options options_;
   // The shared process-wide table; null unless large deflection uses the elastica.
   const ElasticaTable* table_;
+  MeasurementModel model_;
 };
 
 /// The process-wide perpendicular-load elastica table (built on first use,
