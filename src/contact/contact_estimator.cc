@@ -246,6 +246,7 @@ ContactEstimator::ContactEstimator(const config::SystemConfig& config)
     : options_(config.contact),
       offset_ns_(static_cast<int64_t>(std::llround(
           (config.sensors.ft.latency_s + config.contact.time_offset_s) * 1e9))),
+      nominal_interval_s_(1.0 / config.sensors.ft.rate_hz),
       localiser_(config),
       filters_(std::make_unique<Filters>(config)) {}
 
@@ -299,6 +300,9 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     f.has_pose = true;
   }
 
+  // The interval since the previous sample (s): the wall estimate forgets by
+  // it, so that wall_memory_s is in seconds at any frame rate.
+  double sample_interval_s = nominal_interval_s_;
   if (!f.started) {
     f.started = true;
     f.th = Eigen::Vector3d(sample.theta1, 0.0, 0.0);
@@ -310,6 +314,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   } else {
     const double dt = std::clamp((t_ns - f.t_prev_ns) * 1e-9, 1e-4, 0.5);
     f.t_prev_ns = t_ns;
+    sample_interval_s = dt;
     // Free rod over [t_prev, t] under the base motion at t_prev.
     model::RodBaseMotion base;
     if (f.has_pose) {
@@ -424,7 +429,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     s.point.stamp_ns = sample.stamp_ns;
     s.point.tap = s.tap;
     if (pose->bridged_gap) s.point.flags |= kPoseInterpolated;
-    UpdateWall(s.point, *pose);
+    UpdateWall(s.point, *pose, sample_interval_s);
   }
   if (pose && state_.wall.valid) {
     // Keep the distance current as the ROV moves.
@@ -433,10 +438,13 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   return s;
 }
 
-void ContactEstimator::UpdateWall(const ContactPoint& p, const PoseEstimate& pose) {
-  // Exponential forgetting with time constant wall_memory_s, per sample.
-  const double dt = 1.0 / 77.0;
-  const double keep = std::exp(-dt / options_.wall_memory_s);
+void ContactEstimator::UpdateWall(const ContactPoint& p, const PoseEstimate& pose,
+                                  double sample_interval_s) {
+  // Exponential forgetting with time constant wall_memory_s over the time in
+  // contact: each contact sample forgets by the interval since the previous
+  // sample (a weighted mean of equally spaced samples does not depend on how
+  // many there are per second, only on their weights' decay in time).
+  const double keep = std::exp(-sample_interval_s / options_.wall_memory_s);
   Eigen::Vector3d n = p.normal_W;
   n.z() = 0.0;
   if (n.norm() < 1e-6) return;

@@ -28,7 +28,8 @@
 // Online use (inside a controller, at the sensor rate): Update() takes each
 // decoded sample and the pose at its instant; no allocation and no exception
 // after construction. The wall estimate for the wall-following loop (§9)
-// comes from the contacts of the last wall_memory_s.
+// comes from the contacts of the last wall_memory_s of contact time, at any
+// frame rate (forgotten by the actual interval between samples).
 #pragma once
 
 #include <Eigen/Core>
@@ -148,11 +149,13 @@ class ContactEstimator {
 
  private:
   const ContactState& Step(const sensors::HapticSample& sample, const PoseEstimate* pose);
-  void UpdateWall(const ContactPoint& p, const PoseEstimate& pose);
+  void UpdateWall(const ContactPoint& p, const PoseEstimate& pose,
+                  double sample_interval_s);
 
   struct Filters;
   config::ContactConfig options_;
   int64_t offset_ns_;
+  double nominal_interval_s_;  // 1 / the FT frame rate, for the first sample
   ContactLocaliser localiser_;
   std::unique_ptr<Filters> filters_;
   ContactState state_;
