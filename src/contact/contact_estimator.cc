@@ -132,18 +132,17 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
   out.flags = flags;
 
   // The rod's inputs as Jet variables at zero error. The normal is turned
-  // by α in the sweep plane and tilted by τ out of it (the wall's unobserved
-  // tilt moves the touched point by ρ sin τ along z_A); when it comes from
-  // the rod it turns with ψ.
-  using std::cos;
-  using std::sin;
+  // by α in the sweep plane and tilted by τ out of it, to first order (all
+  // that the Jacobian at zero error needs): n + α z_A × n + τ z_A (the wall's
+  // unobserved tilt moves the touched point by ρ τ along z_A). When it comes
+  // from the rod it turns with ψ.
   using R = RodJet;
   const R theta_j(theta, kTheta), psi_j(psi, kPsi), a_j(contact_distance, kDistance);
   const R alpha(0.0, kNormal), tau(0.0, kTilt);
   const model::Vector3<R> n0 =
       from_rod ? NormalFromRod(psi_j, side) : model::Vector3<R>(n_A.cast<R>());
-  const model::Vector3<R> n_j =
-      cos(tau) * (RotZ(alpha) * n0) + sin(tau) * Eigen::Vector3d::UnitZ().cast<R>();
+  const model::Vector3<R> n_j(n0.x() - alpha * n0.y(), n0.y() + alpha * n0.x(),
+                              n0.z() + tau);
   const model::Vector3<R> p_BC_j =
       m.ContactPointInB(model::Vector3<R>(p_BA_.cast<R>()), theta_j, psi_j, a_j, n_j);
   Eigen::Matrix<double, 3, kRodInputs> J_BC;
@@ -166,7 +165,7 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
   }
   const P dt(0.0, kTime);
   const model::Vector3<P> p_BC_p = p_BC.cast<P>();
-  const model::Vector3<P> r = R_WB.cast<P>() * (p_BC_p + dr.cross(p_BC_p));
+  const model::Vector3<P> r = R_WB * (p_BC_p + dr.cross(p_BC_p));
   const model::Vector3<P> p_WC = pose.p_WB.cast<P>() + dp + pose.v_WB.cast<P>() * dt + r +
                                  (pose.w_WB.cast<P>() * dt).cross(r);
   Eigen::Matrix<double, 3, kPoseInputs> J_pose;
