@@ -246,13 +246,7 @@ Snapshot Simulator::Impl::SnapshotNow(double t, const RodContact* c) const {
   s.contact = c && c->in_contact();
   s.psi = s.contact ? c->psi : rod.psi();
   s.gamma = s.contact ? c->gamma : rod.FreeMoment();
-  const Eigen::Isometry3d X_WB = PoseOf(s);
-  const Eigen::Vector3d p_AT = statics.TipPositionInA(s.psi);
-  s.p_WT = s.contact
-               ? c->p_WT
-               : Eigen::Vector3d(
-                     X_WB * (p_BA + Eigen::AngleAxisd(s.theta, Eigen::Vector3d::UnitZ()) *
-                                        p_AT));
+  s.p_WT = s.contact ? c->p_WT : statics.TipPositionInW(PoseOf(s), p_BA, s.theta, s.psi);
   return s;
 }
 
