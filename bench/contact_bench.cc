@@ -64,7 +64,7 @@ void BM_ContactEstimatorUpdate(benchmark::State& state) {
   size_t i = 0;
   for (auto _ : state) {
     const contact::ContactState& s = estimator.Update(inputs[i].sample, inputs[i].pose);
-    benchmark::DoNotOptimize(s.point.p_W);
+    benchmark::DoNotOptimize(s.point.p_WC);
     if (++i == inputs.size()) {
       i = 0;
       estimator.Reset();

@@ -118,7 +118,7 @@ contact:                 # detection and localisation
   on_sigma: 5.0          # contact when |Γ − Γ_free| > on_sigma · σ ...
   off_sigma: 2.5         # ... and until it falls below off_sigma · σ
   free_model_rel_std: 0.1      # relative uncertainty of the free-rod moment
-  free_model_abs_std_nm: 0.0005
+  free_model_abs_std_N_m: 0.0005
   min_tap_frames: 2
   time_offset_s: 0.0     # haptic vs mocap, on top of sensors.ft.latency_s
   time_offset_std_s: 0.001

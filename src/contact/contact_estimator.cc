@@ -124,7 +124,7 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
   const Eigen::Matrix3d R_WB = pose.q_WB.toRotationMatrix();
 
   ContactPoint out;
-  out.p_W = m.ContactPointInW(R_WB, pose.p_WB, p_BA_, theta, psi, contact_distance, n_A);
+  out.p_WC = m.ContactPointInW(R_WB, pose.p_WB, p_BA_, theta, psi, contact_distance, n_A);
   out.p_WT = m.TipPositionInW(R_WB, pose.p_WB, p_BA_, theta, psi);
   out.normal_W = R_WB * RotZ(theta) * n_A;
   out.psi = psi;
@@ -362,7 +362,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   // Innovation of the free-rod hypothesis.
   const double gamma_free = f.c * f.rod.psi();
   const double model_std = std::hypot(options_.free_model_rel_std * gamma_free,
-                                      options_.free_model_abs_std_nm);
+                                      options_.free_model_abs_std_N_m);
   const double S = f.c * f.c * f.P(0, 0) + sigma_m * sigma_m + model_std * model_std;
   const double sigma = std::sqrt(S);
   const double r = gamma - gamma_free;
@@ -450,7 +450,7 @@ void ContactEstimator::UpdateWall(const ContactPoint& p, const PoseEstimate& pos
   n.normalize();
   wall_weight_ = keep * wall_weight_ + 1.0;
   wall_normal_sum_ = keep * wall_normal_sum_ + n;
-  wall_point_sum_ = keep * wall_point_sum_ + p.p_W;
+  wall_point_sum_ = keep * wall_point_sum_ + p.p_WC;
   WallEstimate& w = state_.wall;
   w.contacts = std::min(w.contacts + 1, 1 << 30);
   const Eigen::Vector3d nn = wall_normal_sum_.normalized();

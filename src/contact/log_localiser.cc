@@ -294,8 +294,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
     if (shaft) {
       // The rod beyond a shaft contact bends around the obstacle: only the
       // part up to the contact is known to have passed through water.
-      r.state.rod.p_WT = p.p_W;
-      r.state.rod.p_W_mid = 0.5 * (r.state.rod.p_WA + p.p_W);
+      r.state.rod.p_WT = p.p_WC;
+      r.state.rod.p_W_mid = 0.5 * (r.state.rod.p_WA + p.p_WC);
     }
   }
   Emit(last);

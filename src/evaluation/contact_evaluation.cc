@@ -102,7 +102,7 @@ void ContactEvaluator::Add(const contact::FrameResult& frame) {
   else
     ++eval_.true_negative;
   if (!(t.contact && frame.in_contact && frame.pose_valid)) return;
-  const Eigen::Vector3d e = frame.point.p_W - t.p_WC;
+  const Eigen::Vector3d e = frame.point.p_WC - t.p_WC;
   const double err = e.norm();
   const bool shaft = (t.p_WC - t.p_WT).norm() > tip_radius_ + 1e-3;
   if (shaft) {

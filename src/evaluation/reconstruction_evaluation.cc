@@ -42,7 +42,7 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
   double err = NAN;
   const TruthAntennaRow* truth = contacts_.Truth(f.stamp_ns);
   if (f.in_contact && f.pose_valid && truth && truth->contact)
-    err = (f.point.p_W - truth->p_WC).norm();
+    err = (f.point.p_WC - truth->p_WC).norm();
   if (f.pose_valid && !pose_t_.empty()) {
     const int64_t t = f.sample_time_ns;
     while (pose_k_ + 1 < pose_t_.size() && pose_t_[pose_k_ + 1] <= t) ++pose_k_;

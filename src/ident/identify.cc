@@ -143,10 +143,10 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   if (!options.IsValid(error)) return false;
   const std::string p = "Identify: ";
   const size_t n = streams.stamp_ns.size();
-  if (streams.gamma_N_m.size() != n || streams.theta_rad.size() != n)
+  if (streams.gamma_Nm.size() != n || streams.theta_rad.size() != n)
     return common::Fail(
         error, p + "haptic streams differ in size (stamp_ns " + std::to_string(n) +
-                   ", gamma_N_m " + std::to_string(streams.gamma_N_m.size()) +
+                   ", gamma_Nm " + std::to_string(streams.gamma_Nm.size()) +
                    ", theta_rad " + std::to_string(streams.theta_rad.size()) + ")");
   if (streams.cmd_stamp_ns.size() != streams.theta_ref_rad.size())
     return common::Fail(error, p + "command streams differ in size (cmd_stamp_ns " +
@@ -199,7 +199,8 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
                                     streams.stamp_ns.end());
   const std::vector<double> theta(streams.theta_rad.begin() + i0,
                                   streams.theta_rad.end());
-  const std::vector<double> gamma(streams.gamma_N_m.begin() + i0, streams.gamma_N_m.end());
+  const std::vector<double> gamma(streams.gamma_Nm.begin() + i0,
+                                  streams.gamma_Nm.end());
   const std::vector<double> theta_ref =
       InterpolateAt(streams.cmd_stamp_ns, streams.theta_ref_rad, stamps,
                     options.reference_interpolation);
@@ -284,11 +285,11 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
   // Rod θ → Γ.
   result->rod.name = "rod";
   result->rod.input = "theta_rad";
-  result->rod.output = "gamma_N_m";
+  result->rod.output = "gamma_Nm";
   if (!options.identify_rod) {
     result->warnings.push_back("rod identification disabled");
   } else if (IsConstant(gm)) {
-    result->warnings.push_back("gamma_N_m is constant: rod not identified");
+    result->warnings.push_back("gamma_Nm is constant: rod not identified");
   } else if (!IdentifySystem(th, gm, fs, options, L, options.rod_numerator_order,
                              options.rod_denominator_order, &result->rod,
                              &result->warnings, &e)) {

@@ -155,7 +155,7 @@ WallMap& WallMap::operator=(WallMap&&) noexcept = default;
 bool WallMap::AddContact(const contact::ContactPoint& c) {
   Impl& m = *impl_;
   const double max_var = m.options.max_contact_std_m * m.options.max_contact_std_m;
-  bool ok = Finite(c.p_W) && c.cov_W.allFinite() && Finite(c.p_WT) &&
+  bool ok = Finite(c.p_WC) && c.cov_W.allFinite() && Finite(c.p_WT) &&
             (c.cov_W - c.cov_W.transpose()).cwiseAbs().maxCoeff() <=
                 1e-9 * c.cov_W.cwiseAbs().maxCoeff() &&
             c.cov_W.diagonal().maxCoeff() <= max_var;
@@ -173,13 +173,13 @@ bool WallMap::AddContact(const contact::ContactPoint& c) {
     ++m.counts.contacts_rejected;
     return false;
   }
-  const int64_t key = VoxelKey(c.p_W, m.options.fusion_voxel_m);
+  const int64_t key = VoxelKey(c.p_WC, m.options.fusion_voxel_m);
   auto [it, inserted] = m.cell_of.try_emplace(key, static_cast<int>(m.cells.size()));
   if (inserted) m.cells.emplace_back();
   Impl::Cell& cell = m.cells[it->second];
   cell.information += information;
-  cell.eta += information * c.p_W;
-  const Eigen::Vector3d d = c.p_WT - c.p_W;
+  cell.eta += information * c.p_WC;
+  const Eigen::Vector3d d = c.p_WT - c.p_WC;
   if (d.norm() > 1e-9) {
     cell.toward_water += d.normalized();
   } else if (c.normal_W.allFinite() && c.normal_W.norm() > 1e-9) {
@@ -191,7 +191,7 @@ bool WallMap::AddContact(const contact::ContactPoint& c) {
 
   // Occupied at the contact; a voxel that rays made free before is set to
   // one hit's log-odds (a touch is certain evidence of the wall).
-  const octomap::point3d p = ToOcto(c.p_W);
+  const octomap::point3d p = ToOcto(c.p_WC);
   octomap::OcTreeKey k;
   if (!m.tree.coordToKeyChecked(p, k)) return true;  // Outside the tree's range.
   octomap::OcTreeNode* node = m.tree.updateNode(k, true);

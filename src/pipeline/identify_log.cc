@@ -57,7 +57,7 @@ bool ReadBenchStreams(const io::LogInfo& info, const config::SystemConfig& confi
       static_cast<int64_t>(std::llround(1e9 * config.sensors.ft.latency_s));
   d.sink = [streams, latency_ns](const sensors::HapticSample& s) {
     streams->stamp_ns.push_back(s.stamp_ns - latency_ns);
-    streams->gamma_N_m.push_back(s.gamma());
+    streams->gamma_Nm.push_back(s.gamma());
     streams->theta_rad.push_back(s.theta1);
   };
   if (!DecodeLog(d, decode)) {

@@ -109,9 +109,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     ++summary->contacts;
     const Eigen::Matrix3d& c = f.point.cov_W;
     contacts_csv.Int(f.stamp_ns)
-        .Fixed(f.point.p_W.x(), 6)
-        .Fixed(f.point.p_W.y(), 6)
-        .Fixed(f.point.p_W.z(), 6);
+        .Fixed(f.point.p_WC.x(), 6)
+        .Fixed(f.point.p_WC.y(), 6)
+        .Fixed(f.point.p_WC.z(), 6);
     for (const auto& ij : kUpperTriangle) contacts_csv.General(c(ij[0], ij[1]), 6);
     contacts_csv.Int(f.point.tap).Int(f.point.flags).EndRow();
   };

@@ -478,8 +478,8 @@ void Simulator::Impl::SampleOthers(double t) {
         const Eigen::Quaterniond q_WM =
             (Eigen::Quaterniond(X_WB.linear()) *
              common::so3::Exp<double>(mc.noise_std_rad * Eigen::Vector3d(N01(rng_mocap),
-                                                              N01(rng_mocap),
-                                                              N01(rng_mocap))))
+                                                                         N01(rng_mocap),
+                                                                         N01(rng_mocap))))
                 .normalized();
         for (SimulationListener* l : listeners)
           l->OnMocap(ToNs(t_mocap + mc.latency_s), p_WM, q_WM);

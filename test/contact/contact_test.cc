@@ -122,15 +122,15 @@ TEST(ContactLocaliser, CovarianceMatchesFiniteDifferencesOfTheAngle) {
   // Only the encoder contributes: cov = σθ² J Jᵀ with J = ∂p/∂θ.
   const double h = 1e-6;
   const Eigen::Vector3d J =
-      (loc.Localise(theta + h, psi, n_A.normalized(), 0.0, pose, loc.length()).p_W -
-       loc.Localise(theta - h, psi, n_A.normalized(), 0.0, pose, loc.length()).p_W) /
+      (loc.Localise(theta + h, psi, n_A.normalized(), 0.0, pose, loc.length()).p_WC -
+       loc.Localise(theta - h, psi, n_A.normalized(), 0.0, pose, loc.length()).p_WC) /
       (2 * h);
   const double tick = 2 * M_PI / 4096;
   const Eigen::Matrix3d expected = tick * tick / 12.0 * J * J.transpose();
   EXPECT_LT((p.cov_W - expected).norm(), 1e-3 * expected.norm());
   // The contact point lies the sphere radius from the tip centre, along −n.
-  EXPECT_NEAR((p.p_WT - p.p_W).norm(), c.tip.radius_m, 1e-12);
-  EXPECT_GT((p.p_WT - p.p_W).dot(p.normal_W), 0.0);
+  EXPECT_NEAR((p.p_WT - p.p_WC).norm(), c.tip.radius_m, 1e-12);
+  EXPECT_GT((p.p_WT - p.p_WC).dot(p.normal_W), 0.0);
 }
 
 struct Localised {

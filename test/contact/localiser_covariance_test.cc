@@ -105,7 +105,8 @@ Eigen::Matrix3d MonteCarlo(const ContactLocaliser& loc, const config::SystemConf
     const Eigen::Vector3d p_true = m.ContactPointInW(
         R_WB, k.pose.p_WB, loc.p_BA(), k.theta, k.psi, k.contact_distance, n_true);
     const Eigen::Vector3d e =
-        loc.Localise(theta, psi, n_A, k.normal_var, pose, a, k.contact_distance_var).p_W -
+        loc.Localise(theta, psi, n_A, k.normal_var, pose, a, k.contact_distance_var)
+            .p_WC -
         p_true;
     sum += e;
     sum2 += e * e.transpose();

@@ -85,7 +85,7 @@ BenchStreams SimulateBench(const Excitation& ref, double seconds, uint64_t seed,
   for (int64_t v : s.stamp_ns) {
     const size_t i = std::lower_bound(all.begin(), all.end(), v) - all.begin();
     s.theta_rad.push_back(q * std::round(theta_all[i] / q));
-    s.gamma_N_m.push_back(gamma_all[i] + noise(gen));
+    s.gamma_Nm.push_back(gamma_all[i] + noise(gen));
   }
   return s;
 }
@@ -244,7 +244,7 @@ TEST(IdentifyBench, MismatchedStreamsAreRefused) {
   BenchStreams s;
   s.stamp_ns = {1, 2, 3};
   s.theta_rad = {0, 0};
-  s.gamma_N_m = {0, 0, 0};
+  s.gamma_Nm = {0, 0, 0};
   s.cmd_stamp_ns = {1};
   s.theta_ref_rad = {0};
   IdentifyResult r;

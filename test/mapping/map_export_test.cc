@@ -27,13 +27,13 @@ WallMap MakePatchMap() {
     for (int i = 0; i < 15; ++i)
       for (int j = 0; j < 15; ++j) {
         contact::ContactPoint c;
-        c.p_W = Eigen::Vector3d(1.0, 0.0021 + 0.005 * i, -0.3021 - 0.005 * j);
+        c.p_WC = Eigen::Vector3d(1.0, 0.0021 + 0.005 * i, -0.3021 - 0.005 * j);
         c.cov_W = cov;
-        c.p_WT = c.p_W - Eigen::Vector3d(0.004, 0, 0);
+        c.p_WT = c.p_WC - Eigen::Vector3d(0.004, 0, 0);
         EXPECT_TRUE(map.AddContact(c));
         contact::RodSample s;
         s.p_WT = c.p_WT;
-        s.p_WA = Eigen::Vector3d(0.6, c.p_W.y() - 0.2, c.p_W.z());
+        s.p_WA = Eigen::Vector3d(0.6, c.p_WC.y() - 0.2, c.p_WC.z());
         s.p_W_mid = 0.5 * (s.p_WA + s.p_WT);
         s.tip_radius_m = 0.004;
         s.in_contact = true;

@@ -117,7 +117,7 @@ inline SimContacts MakeSimContacts(const std::string& scenario_name,
     if (!c_true.allFinite()) continue;
     contact::ContactPoint c;
     c.stamp_ns = rs.stamp_ns;
-    c.p_W = c_true + L * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+    c.p_WC = c_true + L * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
     c.cov_W = out.cov_W;
     c.p_WT = rs.p_WT;
     c.psi = a[2];

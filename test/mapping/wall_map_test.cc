@@ -21,7 +21,7 @@ using evaluation::MetricsOptions;
 
 contact::ContactPoint MakeContact(const Eigen::Vector3d& p, const Eigen::Matrix3d& cov) {
   contact::ContactPoint c;
-  c.p_W = p;
+  c.p_WC = p;
   c.cov_W = cov;
   c.p_WT = p + Eigen::Vector3d(-0.004, 0, 0);  // Water on −x.
   return c;
@@ -280,7 +280,7 @@ TEST_F(MapPoolWall, FusionReducesDuplicatesAndShrinksCovariance) {
   // The RMS distance of the raw contacts along the wall normal (x) is
   // σ_x ≈ 0.8 mm; the fused points, averaging, are closer.
   double raw2 = 0.0;
-  for (const auto& c : inputs_->contacts) raw2 += std::pow(c.p_W.x() - 1.0, 2);
+  for (const auto& c : inputs_->contacts) raw2 += std::pow(c.p_WC.x() - 1.0, 2);
   const double raw_rms = std::sqrt(raw2 / inputs_->contacts.size());
   EXPECT_LT(metrics_.rms_m, raw_rms);
 }

@@ -125,7 +125,7 @@ TEST(IdentifyLog, AirChirpFirstModeWithinTwoPercent) {
   ASSERT_EQ(json["resonances_rad_s"].size(), 1u) << json.dump();
   EXPECT_EQ(json["resonances_rad_s"][0].get<double>(), wn);  // written round-trip exact
   const std::string report = Slurp(out + "/report.md");
-  EXPECT_NE(report.find("| rod (theta_rad → gamma_N_m) | 2/2 |"), std::string::npos)
+  EXPECT_NE(report.find("| rod (theta_rad → gamma_Nm) | 2/2 |"), std::string::npos)
       << report;
   EXPECT_NE(report.find("bode.png"), std::string::npos);
   fs::remove_all(out);
@@ -331,7 +331,7 @@ TEST(IdentifyLog, TwoModeRodInAirBothResonances) {
       s.stamp_ns.push_back(t0 + (k + 1) * dt_ns);
       s.theta_rad.push_back(sensors::QuantizeAngle(motor.theta(), sys.motor.zero_ticks,
                                                    sys.motor.ticks_per_rev));
-      s.gamma_N_m.push_back(rod.BaseMoment() + noise(gen));
+      s.gamma_Nm.push_back(rod.BaseMoment() + noise(gen));
     }
   }
   ident::IdentifyOptions o;

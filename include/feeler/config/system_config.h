@@ -353,7 +353,7 @@ struct ContactConfig {
   /// Relative uncertainty of the free-rod moment model (drag, inertia).
   double free_model_rel_std = 0.1;
   /// Absolute floor of the free-rod model's uncertainty (N·m).
-  double free_model_abs_std_nm = 0.0005;
+  double free_model_abs_std_N_m = 0.0005;
   int min_tap_frames = 2;  ///< Shorter detections are dropped as noise.
   /// Extra offset of the haptic stream relative to the motion capture (s),
   /// added to the FT latency: t_sample = stamp − ft.latency − time_offset.
@@ -383,7 +383,7 @@ struct ContactConfig {
     a->Visit("off_sigma", &off_sigma, Positive());
     RequireIfValidating(a, off_sigma <= on_sigma, "off_sigma", "must be <= on_sigma");
     a->Visit("free_model_rel_std", &free_model_rel_std, NonNegative());
-    a->Visit("free_model_abs_std_nm", &free_model_abs_std_nm, NonNegative());
+    a->Visit("free_model_abs_std_N_m", &free_model_abs_std_N_m, NonNegative());
     a->Visit("min_tap_frames", &min_tap_frames, InRange(1, 1000));
     a->Visit("time_offset_s", &time_offset_s, InRange(-1.0, 1.0));
     a->Visit("time_offset_std_s", &time_offset_std_s, NonNegative());

@@ -18,8 +18,9 @@ enum ContactFlag : uint32_t {
 
 /// One haptic sample measured in contact, localised.
 struct ContactPoint {
-  int64_t stamp_ns = 0;                             ///< The haptic frame's stamp.
-  Eigen::Vector3d p_W = Eigen::Vector3d::Zero();    ///< Contact point on the wall, W (m).
+  int64_t stamp_ns = 0;  ///< The haptic frame's stamp.
+  Eigen::Vector3d p_WC =
+      Eigen::Vector3d::Zero();  ///< Contact point C on the wall, W (m).
   Eigen::Matrix3d cov_W = Eigen::Matrix3d::Zero();  ///< Its covariance (m²).
   /// Estimated wall normal at the contact, pointing out of the wall (unit), or
   /// zero when unknown.

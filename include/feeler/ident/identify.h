@@ -37,7 +37,7 @@ namespace feeler::ident {
 // The decoded streams of one bench log.
 struct BenchStreams {
   std::vector<int64_t> stamp_ns;  ///< Haptic frames (≈ 77 Hz, jittery), increasing.
-  std::vector<double> gamma_N_m;  ///< Bending moment Γ per frame (zeroed, SYSTEM.md §2).
+  std::vector<double> gamma_Nm;  ///< Bending moment Γ per frame (zeroed, SYSTEM.md §2).
   std::vector<double> theta_rad;      ///< Measured motor angle θ per frame.
   std::vector<int64_t> cmd_stamp_ns;  ///< Motor commands, increasing.
   std::vector<double> theta_ref_rad;  ///< Reference θ* per command.
