@@ -199,8 +199,7 @@ bool Identify(const BenchStreams& streams, const IdentifyOptions& options,
                                     streams.stamp_ns.end());
   const std::vector<double> theta(streams.theta_rad.begin() + i0,
                                   streams.theta_rad.end());
-  const std::vector<double> gamma(streams.gamma_Nm.begin() + i0,
-                                  streams.gamma_Nm.end());
+  const std::vector<double> gamma(streams.gamma_Nm.begin() + i0, streams.gamma_Nm.end());
   const std::vector<double> theta_ref =
       InterpolateAt(streams.cmd_stamp_ns, streams.theta_ref_rad, stamps,
                     options.reference_interpolation);
