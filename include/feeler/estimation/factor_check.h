@@ -1,0 +1,47 @@
+// Jacobian checks of the smoother's residuals (src/estimation/factors.h)
+// against central numeric differences, through ceres::GradientChecker with the
+// quaternion manifold, at given states. For tests and for diagnosing a new
+// configuration; the residuals are defined in estimation/factors.h and
+// documented there and in BatchSmoother.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+
+#include "feeler/estimation/estimation_types.h"
+#include "feeler/estimation/imu_preintegration.h"
+
+namespace feeler::estimation {
+
+struct JacobianCheck {
+  bool ok = false;  ///< Every Jacobian entry within the relative precision.
+  /// Largest difference between the analytic (automatic) and the numeric
+  /// Jacobians, in the manifold's tangent space, per entry relative to the
+  /// larger of |analytic|, |numeric| and 1 (the residuals are whitened).
+  double max_relative_error = 0.0;
+  Eigen::VectorXd residual;  ///< Whitened residual at the probed states.
+  std::string error_log;     ///< GradientChecker's report when !ok.
+};
+
+/// The IMU factor between keyframes i and j for the preintegration `pre`.
+JacobianCheck CheckImuFactor(const ImuPreintegration& pre, const KeyframeState& i,
+                             const KeyframeState& j, double relative_precision);
+
+/// The bias random-walk factor over `dt_s` between i and j.
+JacobianCheck CheckBiasWalkFactor(double dt_s, const ImuNoise& noise,
+                                  const KeyframeState& i, const KeyframeState& j,
+                                  double relative_precision);
+
+/// The motion-capture factor on keyframe i: `to_sample` preintegrates from the
+/// keyframe to the sample's true instant, p_BM the lever arm.
+JacobianCheck CheckMocapFactor(const ImuPreintegration& to_sample,
+                               const MocapSample& sample, const Eigen::Vector3d& p_BM,
+                               double sigma_m, double sigma_rad, const KeyframeState& i,
+                               double relative_precision);
+
+/// The depth factor on keyframe i.
+JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
+                               const DepthSample& sample, double sigma_m,
+                               const KeyframeState& i, double relative_precision);
+
+}  // namespace feeler::estimation

@@ -1,0 +1,112 @@
+#include "feeler/estimation/factor_check.h"
+
+#include <ceres/gradient_checker.h>
+#include <ceres/manifold.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "estimation/factors.h"
+
+namespace feeler::estimation {
+namespace {
+
+// A keyframe's parameter blocks as the smoother lays them out.
+struct Blocks {
+  explicit Blocks(const KeyframeState& s) {
+    const Eigen::Quaterniond q = s.q_WB.normalized();
+    q_xyzw = {q.x(), q.y(), q.z(), q.w()};
+    for (int k = 0; k < 3; ++k) {
+      p[k] = s.p_WB[k];
+      v[k] = s.v_WB[k];
+      b[k] = s.bias.gyro_rad_s[k];
+      b[3 + k] = s.bias.accel_m_s2[k];
+    }
+  }
+  std::array<double, 4> q_xyzw;
+  std::array<double, 3> p, v;
+  std::array<double, 6> b;
+};
+
+JacobianCheck Probe(const ceres::CostFunction& cost,
+                    const std::vector<const ceres::Manifold*>& manifolds,
+                    const std::vector<const double*>& parameters,
+                    double relative_precision) {
+  ceres::NumericDiffOptions options;
+  options.relative_step_size = 1e-6;
+  ceres::GradientChecker checker(&cost, &manifolds, options);
+  ceres::GradientChecker::ProbeResults results;
+  JacobianCheck out;
+  checker.Probe(parameters.data(), relative_precision, &results);
+  // GradientChecker's own verdict compares entry by entry, so an entry that
+  // is zero analytically (1e-15) against its numeric difference (1e-13)
+  // counts as a relative error of 1, and a residual of 1e-14 evaluated with
+  // and without Jacobians differs "relatively". The error here is per entry
+  // relative to the largest of |analytic|, |numeric| and 1 (the residuals are
+  // whitened: their derivatives are of order 1/σ ≫ 1).
+  double worst = 0.0;
+  for (size_t b = 0; b < results.local_jacobians.size(); ++b) {
+    const ceres::Matrix& J = results.local_jacobians[b];
+    const ceres::Matrix& N = results.local_numeric_jacobians[b];
+    for (int r = 0; r < J.rows(); ++r)
+      for (int c = 0; c < J.cols(); ++c)
+        worst =
+            std::max(worst, std::abs(J(r, c) - N(r, c)) /
+                                std::max({std::abs(J(r, c)), std::abs(N(r, c)), 1.0}));
+  }
+  out.ok = results.return_value && worst <= relative_precision;
+  out.max_relative_error = worst;
+  out.residual = results.residuals;
+  if (!out.ok) out.error_log = results.error_log;
+  return out;
+}
+
+}  // namespace
+
+JacobianCheck CheckImuFactor(const ImuPreintegration& pre, const KeyframeState& i,
+                             const KeyframeState& j, double relative_precision) {
+  const std::unique_ptr<ceres::CostFunction> cost(internal::ImuFactor::Create(pre));
+  const ceres::EigenQuaternionManifold quat;
+  const Blocks a(i), b(j);
+  return Probe(*cost, {&quat, nullptr, nullptr, nullptr, &quat, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), b.q_xyzw.data(),
+                b.p.data(), b.v.data()},
+               relative_precision);
+}
+
+JacobianCheck CheckBiasWalkFactor(double dt_s, const ImuNoise& noise,
+                                  const KeyframeState& i, const KeyframeState& j,
+                                  double relative_precision) {
+  const std::unique_ptr<ceres::CostFunction> cost(
+      internal::BiasWalkFactor::Create(dt_s, noise));
+  const Blocks a(i), b(j);
+  return Probe(*cost, {nullptr, nullptr}, {a.b.data(), b.b.data()}, relative_precision);
+}
+
+JacobianCheck CheckMocapFactor(const ImuPreintegration& to_sample,
+                               const MocapSample& sample, const Eigen::Vector3d& p_BM,
+                               double sigma_m, double sigma_rad, const KeyframeState& i,
+                               double relative_precision) {
+  const std::unique_ptr<ceres::CostFunction> cost(internal::MocapFactor::Create(
+      to_sample, sample.q_WM, sample.p_WM, p_BM, sigma_m, sigma_rad));
+  const ceres::EigenQuaternionManifold quat;
+  const Blocks a(i);
+  return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
+}
+
+JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
+                               const DepthSample& sample, double sigma_m,
+                               const KeyframeState& i, double relative_precision) {
+  const std::unique_ptr<ceres::CostFunction> cost(
+      internal::DepthFactor::Create(to_sample, sample.depth_m, sigma_m));
+  const ceres::EigenQuaternionManifold quat;
+  const Blocks a(i);
+  return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
+}
+
+}  // namespace feeler::estimation

@@ -1,0 +1,268 @@
+// Ceres residuals of the body-state smoother (src-private: Ceres stays in src/).
+//
+// Parameter blocks of a keyframe i (estimation_types.h, KeyframeState):
+//   q_i  R_WB as an Eigen quaternion (x, y, z, w), ceres::EigenQuaternionManifold
+//        (Plus: q ⊕ δ = [cos|δ|, sin|δ| δ/|δ|] ⊗ q, a rotation of 2|δ| in W)
+//   p_i  p_WB (m);  v_i  v_WB (m/s);  b_i  (b_g, b_a) (rad/s, m/s²), in B.
+// Every functor is templated on the scalar for ceres::AutoDiffCostFunction,
+// stores its measurement and square-root information, and has a static
+// Create(...). g = (0, 0, −9.81) m/s².
+#pragma once
+
+#include <ceres/autodiff_cost_function.h>
+#include <ceres/rotation.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
+
+#include "estimation/check.h"
+#include "feeler/estimation/imu_preintegration.h"
+
+namespace feeler::estimation::internal {
+
+template <typename T>
+using Vec3 = Eigen::Matrix<T, 3, 1>;
+
+/// Quaternion of the rotation vector φ (templated Exp).
+template <typename T>
+Eigen::Quaternion<T> QuatExp(const Vec3<T>& phi) {
+  const T aa[3] = {phi[0], phi[1], phi[2]};
+  T q[4];  // w, x, y, z
+  ceres::AngleAxisToQuaternion(aa, q);
+  return Eigen::Quaternion<T>(q[0], q[1], q[2], q[3]);
+}
+
+/// Rotation vector of a unit quaternion, |φ| ≤ π (templated Log).
+template <typename T>
+Vec3<T> QuatLog(const Eigen::Quaternion<T>& q) {
+  const T qa[4] = {q.w(), q.x(), q.y(), q.z()};
+  Vec3<T> aa;
+  ceres::QuaternionToAngleAxis(qa, aa.data());
+  return aa;
+}
+
+/// The preintegrated measurements of an interval without their covariance:
+/// what the factors need to correct them for a bias and predict a state.
+struct PreintegratedDelta {
+  explicit PreintegratedDelta(const ImuPreintegration& pre)
+      : dt_s(pre.dt_s()),
+        dq(Eigen::Quaterniond(pre.delta_R()).normalized()),
+        dv(pre.delta_v()),
+        dp(pre.delta_p()),
+        dR_dbg(pre.dR_dbg()),
+        dv_dbg(pre.dv_dbg()),
+        dv_dba(pre.dv_dba()),
+        dp_dbg(pre.dp_dbg()),
+        dp_dba(pre.dp_dba()),
+        bg(pre.linearisation_bias().gyro_rad_s),
+        ba(pre.linearisation_bias().accel_m_s2) {}
+
+  /// First-order bias correction (Forster eq. 44) for the bias block b.
+  template <typename T>
+  void Corrected(const T* b, Eigen::Quaternion<T>* q, Vec3<T>* v, Vec3<T>* p) const {
+    const Vec3<T> dbg(b[0] - T(bg[0]), b[1] - T(bg[1]), b[2] - T(bg[2]));
+    const Vec3<T> dba(b[3] - T(ba[0]), b[4] - T(ba[1]), b[5] - T(ba[2]));
+    *q = dq.cast<T>() * QuatExp<T>(dR_dbg.cast<T>() * dbg);
+    *v = dv.cast<T>() + dv_dbg.cast<T>() * dbg + dv_dba.cast<T>() * dba;
+    *p = dp.cast<T>() + dp_dbg.cast<T>() * dbg + dp_dba.cast<T>() * dba;
+  }
+
+  /// The pose dt_s after keyframe i (eq. 35): R = R_i ΔR(b),
+  /// p = p_i + v_i Δt + ½ g Δt² + R_i Δp(b).
+  template <typename T>
+  void PredictPose(const T* q_i, const T* p_i, const T* v_i, const T* b,
+                   Eigen::Quaternion<T>* q_t, Vec3<T>* p_t) const {
+    Eigen::Quaternion<T> dq_c;
+    Vec3<T> dv_c, dp_c;
+    Corrected(b, &dq_c, &dv_c, &dp_c);
+    const Eigen::Map<const Eigen::Quaternion<T>> qi(q_i);
+    const Eigen::Map<const Vec3<T>> pi(p_i), vi(v_i);
+    const T t(dt_s);
+    const Vec3<T> g(T(0), T(0), T(-kGravity_m_s2));
+    *q_t = qi * dq_c;
+    *p_t = pi + vi * t + T(0.5) * g * t * t + qi * dp_c;
+  }
+
+  double dt_s;
+  Eigen::Quaterniond dq;
+  Eigen::Vector3d dv, dp;
+  Eigen::Matrix3d dR_dbg, dv_dbg, dv_dba, dp_dbg, dp_dba;
+  Eigen::Vector3d bg, ba;
+};
+
+/// Upper-triangular U with Uᵀ U = Σ⁻¹ (so ‖U r‖² = rᵀ Σ⁻¹ r). Aborts when Σ
+/// is not positive definite (zero noise: Options::IsValid refuses it).
+template <int N>
+Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& cov) {
+  const Eigen::Matrix<double, N, N> info =
+      cov.ldlt().solve(Eigen::Matrix<double, N, N>::Identity());
+  const Eigen::LLT<Eigen::Matrix<double, N, N>> llt(0.5 * (info + info.transpose()));
+  FEELER_ESTIMATION_CHECK(llt.info() == Eigen::Success,
+                          "covariance is not positive definite");
+  return llt.matrixU();
+}
+
+// IMU preintegration factor between keyframes i and j (Forster eq. 45):
+//
+//   r_ΔR = Log( ΔR(b_i)ᵀ R_iᵀ R_j )
+//   r_Δv = R_iᵀ (v_j − v_i − g Δt) − Δv(b_i)
+//   r_Δp = R_iᵀ (p_j − p_i − v_i Δt − ½ g Δt²) − Δp(b_i)
+//
+// with the first-order bias corrections, whitened by the square root of the
+// inverse of the preintegrated covariance (δφ, δv, δp). 9 residuals;
+// parameters q_i, p_i, v_i, b_i, q_j, p_j, v_j.
+class ImuFactor {
+ public:
+  explicit ImuFactor(const ImuPreintegration& pre)
+      : delta_(pre), sqrt_information_(SqrtInformation<9>(pre.covariance())) {}
+
+  template <typename T>
+  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i, const T* q_j,
+                  const T* p_j, const T* v_j, T* residual) const {
+    Eigen::Quaternion<T> dq_c;
+    Vec3<T> dv_c, dp_c;
+    delta_.Corrected(b_i, &dq_c, &dv_c, &dp_c);
+    const Eigen::Map<const Eigen::Quaternion<T>> qi(q_i), qj(q_j);
+    const Eigen::Map<const Vec3<T>> pi(p_i), vi(v_i), pj(p_j), vj(v_j);
+    const T t(delta_.dt_s);
+    const Vec3<T> g(T(0), T(0), T(-kGravity_m_s2));
+    const Eigen::Quaternion<T> qi_inv = qi.conjugate();
+    Eigen::Matrix<T, 9, 1> r;
+    r.template segment<3>(0) = QuatLog<T>(dq_c.conjugate() * qi_inv * qj);
+    r.template segment<3>(3) = qi_inv * (vj - vi - g * t) - dv_c;
+    r.template segment<3>(6) = qi_inv * (pj - pi - vi * t - T(0.5) * g * t * t) - dp_c;
+    Eigen::Map<Eigen::Matrix<T, 9, 1>> out(residual);
+    out = sqrt_information_.cast<T>() * r;
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const ImuPreintegration& pre) {
+    return new ceres::AutoDiffCostFunction<ImuFactor, 9, 4, 3, 3, 6, 4, 3, 3>(
+        new ImuFactor(pre));
+  }
+
+ private:
+  PreintegratedDelta delta_;
+  Eigen::Matrix<double, 9, 9> sqrt_information_;
+};
+
+// Bias random walk between keyframes i and j, Δt apart:
+//   r = diag(1/(σ_g √Δt) I₃, 1/(σ_a √Δt) I₃) (b_j − b_i),
+// σ_g, σ_a the walk densities. 6 residuals; parameters b_i, b_j.
+class BiasWalkFactor {
+ public:
+  BiasWalkFactor(double dt_s, const ImuNoise& noise) {
+    FEELER_ESTIMATION_CHECK(dt_s > 0 && noise.gyro_bias_walk_rad_s2_sqrt_s > 0 &&
+                                noise.accel_bias_walk_m_s3_sqrt_s > 0,
+                            "bias walk needs dt > 0 and walk densities > 0");
+    inv_sigma_g_ = 1.0 / (noise.gyro_bias_walk_rad_s2_sqrt_s * std::sqrt(dt_s));
+    inv_sigma_a_ = 1.0 / (noise.accel_bias_walk_m_s3_sqrt_s * std::sqrt(dt_s));
+  }
+
+  template <typename T>
+  bool operator()(const T* b_i, const T* b_j, T* residual) const {
+    for (int k = 0; k < 3; ++k) residual[k] = T(inv_sigma_g_) * (b_j[k] - b_i[k]);
+    for (int k = 3; k < 6; ++k) residual[k] = T(inv_sigma_a_) * (b_j[k] - b_i[k]);
+    return true;
+  }
+
+  static ceres::CostFunction* Create(double dt_s, const ImuNoise& noise) {
+    return new ceres::AutoDiffCostFunction<BiasWalkFactor, 6, 6, 6>(
+        new BiasWalkFactor(dt_s, noise));
+  }
+
+ private:
+  double inv_sigma_g_ = 0.0, inv_sigma_a_ = 0.0;
+};
+
+// Motion-capture pose of M at its true instant t = stamp − latency, which
+// lies Δt = t − t_i after keyframe i; the body pose there is the keyframe's
+// propagated by the IMU preintegrated over [t_i, t] (PreintegratedDelta::
+// PredictPose), and M is B offset by the lever arm p_BM (R_BM = I):
+//
+//   r_R = Log( R̃_WMᵀ R_WB(t) ) / σ_R        (attitude error in B, rad)
+//   r_p = ( p_WB(t) + R_WB(t) p_BM − p̃_WM ) / σ_p
+//
+// 6 residuals; parameters q_i, p_i, v_i, b_i (v_i and b_i enter only through
+// the propagation: their Jacobians are zero when Δt = 0). The IMU noise over
+// Δt ≤ one keyframe interval (≲ 4e-5 m and 6e-5 rad at 0.1 s for the config's
+// IMU) is neglected beside the motion capture's (1e-3 m, 2e-3 rad).
+class MocapFactor {
+ public:
+  MocapFactor(const ImuPreintegration& to_sample, const Eigen::Quaterniond& q_WM,
+              const Eigen::Vector3d& p_WM, const Eigen::Vector3d& p_BM, double sigma_m,
+              double sigma_rad)
+      : delta_(to_sample),
+        q_WM_(q_WM.normalized()),
+        p_WM_(p_WM),
+        p_BM_(p_BM),
+        inv_sigma_m_(1.0 / sigma_m),
+        inv_sigma_rad_(1.0 / sigma_rad) {
+    FEELER_ESTIMATION_CHECK(sigma_m > 0 && sigma_rad > 0, "mocap noise must be > 0");
+  }
+
+  template <typename T>
+  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i,
+                  T* residual) const {
+    Eigen::Quaternion<T> q_t;
+    Vec3<T> p_t;
+    delta_.PredictPose(q_i, p_i, v_i, b_i, &q_t, &p_t);
+    const Vec3<T> r_R = QuatLog<T>(q_WM_.conjugate().cast<T>() * q_t);
+    const Vec3<T> r_p = p_t + q_t * p_BM_.cast<T>() - p_WM_.cast<T>();
+    for (int k = 0; k < 3; ++k) {
+      residual[k] = T(inv_sigma_rad_) * r_R[k];
+      residual[3 + k] = T(inv_sigma_m_) * r_p[k];
+    }
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
+                                     const Eigen::Quaterniond& q_WM,
+                                     const Eigen::Vector3d& p_WM,
+                                     const Eigen::Vector3d& p_BM, double sigma_m,
+                                     double sigma_rad) {
+    return new ceres::AutoDiffCostFunction<MocapFactor, 6, 4, 3, 3, 6>(
+        new MocapFactor(to_sample, q_WM, p_WM, p_BM, sigma_m, sigma_rad));
+  }
+
+ private:
+  PreintegratedDelta delta_;
+  Eigen::Quaterniond q_WM_;
+  Eigen::Vector3d p_WM_, p_BM_;
+  double inv_sigma_m_, inv_sigma_rad_;
+};
+
+// Pressure depth of B's origin at its sampling instant, Δt after keyframe i
+// (propagated as for MocapFactor): r = ( −z_WB(t) − d̃ ) / σ_d. 1 residual;
+// parameters q_i, p_i, v_i, b_i.
+class DepthFactor {
+ public:
+  DepthFactor(const ImuPreintegration& to_sample, double depth_m, double sigma_m)
+      : delta_(to_sample), depth_m_(depth_m), inv_sigma_m_(1.0 / sigma_m) {
+    FEELER_ESTIMATION_CHECK(sigma_m > 0, "depth noise must be > 0");
+  }
+
+  template <typename T>
+  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i,
+                  T* residual) const {
+    Eigen::Quaternion<T> q_t;
+    Vec3<T> p_t;
+    delta_.PredictPose(q_i, p_i, v_i, b_i, &q_t, &p_t);
+    residual[0] = T(inv_sigma_m_) * (-p_t[2] - T(depth_m_));
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const ImuPreintegration& to_sample, double depth_m,
+                                     double sigma_m) {
+    return new ceres::AutoDiffCostFunction<DepthFactor, 1, 4, 3, 3, 6>(
+        new DepthFactor(to_sample, depth_m, sigma_m));
+  }
+
+ private:
+  PreintegratedDelta delta_;
+  double depth_m_, inv_sigma_m_;
+};
+
+}  // namespace feeler::estimation::internal

@@ -1,0 +1,155 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "feeler/estimation/factor_check.h"
+#include "feeler/estimation/so3.h"
+
+namespace feeler::estimation {
+namespace {
+
+// A constant-rate turn with a climb and a sway, sampled at 100 Hz: enough to
+// make every term of the factors non-zero.
+struct Motion {
+  Eigen::Vector3d w_B{0.1, -0.05, 0.3};
+  Eigen::Matrix3d R0 = Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -1, 0.4).normalized())
+                           .toRotationMatrix();
+  Eigen::Matrix3d R(double t) const { return R0 * ExpSO3(w_B * t); }
+  Eigen::Vector3d p(double t) const {
+    return Eigen::Vector3d(0.2 * std::sin(t), 0.1 * t * t, -0.5 - 0.05 * t);
+  }
+  Eigen::Vector3d v(double t) const {
+    return Eigen::Vector3d(0.2 * std::cos(t), 0.2 * t, -0.05);
+  }
+  Eigen::Vector3d a(double t) const {
+    return Eigen::Vector3d(-0.2 * std::sin(t), 0.2, 0.0);
+  }
+  KeyframeState State(double t, const ImuBias& bias) const {
+    KeyframeState s;
+    s.stamp_ns = std::llround(t * 1e9);
+    s.q_WB = Eigen::Quaterniond(R(t));
+    s.p_WB = p(t);
+    s.v_WB = v(t);
+    s.bias = bias;
+    return s;
+  }
+  std::vector<ImuSample> Samples(double t_end, const ImuBias& bias) const {
+    std::vector<ImuSample> out;
+    for (int k = 0; k <= std::lround(t_end * 100); ++k) {
+      const double t = k * 0.01;
+      ImuSample s;
+      s.stamp_ns = k * 10'000'000LL;
+      s.w_B_rad_s = w_B + bias.gyro_rad_s;
+      s.f_B_m_s2 = R(t).transpose() * (a(t) - GravityInW()) + bias.accel_m_s2;
+      out.push_back(s);
+    }
+    return out;
+  }
+};
+
+ImuBias Bias() {
+  ImuBias b;
+  b.gyro_rad_s = Eigen::Vector3d(0.003, -0.002, 0.004);
+  b.accel_m_s2 = Eigen::Vector3d(0.05, -0.03, 0.02);
+  return b;
+}
+
+// Central differences with a relative step of 1e-6 are accurate to ~1e-9
+// relative for these smooth residuals; 1e-6 leaves margin for entries that
+// are sums of larger terms.
+constexpr double kPrecision = 1e-6;
+
+TEST(ImuFactor, JacobiansMatchNumericDifferencesAndResidualIsSmallAtTheTruth) {
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  // Linearised at a bias 5e-3 rad/s, 0.05 m/s² off the truth, so that the
+  // bias correction is exercised.
+  ImuBias bar = bias;
+  bar.gyro_rad_s += Eigen::Vector3d::Constant(5e-3);
+  bar.accel_m_s2 -= Eigen::Vector3d::Constant(0.05);
+  ImuPreintegration pre(ImuNoise(), bar);
+  pre.IntegrateSamples(samples, 200'000'000, 300'000'000);
+  const KeyframeState i = m.State(0.2, bias), j = m.State(0.3, bias);
+  const JacobianCheck c = CheckImuFactor(pre, i, j, kPrecision);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  EXPECT_LT(c.max_relative_error, kPrecision);
+  ASSERT_EQ(c.residual.size(), 9);
+  // Noise-free samples at the true states: what is left is the interpolation
+  // error and the second-order bias correction, well under one standard
+  // deviation of the preintegrated noise (whitened norm < 0.5).
+  EXPECT_LT(c.residual.norm(), 0.5) << c.residual.transpose();
+  // A velocity 1 mm/s off is several standard deviations (the check sees it).
+  KeyframeState j_off = j;
+  j_off.v_WB.x() += 1e-3;
+  EXPECT_GT(CheckImuFactor(pre, i, j_off, kPrecision).residual.norm(), 3.0);
+}
+
+TEST(BiasWalkFactor, JacobiansMatchNumericDifferencesAndWhitenByTheWalk) {
+  const Motion m;
+  const KeyframeState i = m.State(0.2, Bias());
+  KeyframeState j = m.State(0.3, Bias());
+  ImuNoise noise;
+  j.bias.gyro_rad_s.x() += noise.gyro_bias_walk_rad_s2_sqrt_s * std::sqrt(0.1);  // 1σ
+  const JacobianCheck c = CheckBiasWalkFactor(0.1, noise, i, j, kPrecision);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  ASSERT_EQ(c.residual.size(), 6);
+  EXPECT_NEAR(c.residual[0], 1.0, 1e-9);
+  EXPECT_NEAR(c.residual.tail<5>().norm(), 0.0, 1e-12);
+}
+
+TEST(MocapFactor, JacobiansMatchNumericDifferencesThroughPropagationAndLeverArm) {
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  const Eigen::Vector3d p_BM(0.05, -0.02, 0.15);
+  const double t_i = 0.4, t = 0.43;  // the sample 30 ms after the keyframe
+  ImuPreintegration to_sample(ImuNoise(), bias);
+  to_sample.IntegrateSamples(samples, std::llround(t_i * 1e9), std::llround(t * 1e9));
+  MocapSample s;
+  s.q_WM = Eigen::Quaterniond(m.R(t));
+  s.p_WM = m.p(t) + m.R(t) * p_BM;
+  const KeyframeState i = m.State(t_i, bias);
+  const JacobianCheck c = CheckMocapFactor(to_sample, s, p_BM, 1e-3, 2e-3, i, kPrecision);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  ASSERT_EQ(c.residual.size(), 6);
+  // Exact sample of the true pose: residual ≈ 0 (interpolation error of the
+  // 30 ms propagation ≪ 1e-6 m, so whitened < 1e-2).
+  EXPECT_LT(c.residual.norm(), 1e-2) << c.residual.transpose();
+  // The lever arm is applied in B: the wrong sign costs 2 |p_BM| / σ.
+  const JacobianCheck wrong =
+      CheckMocapFactor(to_sample, s, -p_BM, 1e-3, 2e-3, i, kPrecision);
+  EXPECT_NEAR(wrong.residual.tail<3>().norm(), 2 * p_BM.norm() / 1e-3, 1.0);
+  // At the keyframe itself (no propagation) v and b have zero Jacobians and
+  // the check still holds.
+  ImuPreintegration empty(ImuNoise(), bias);
+  MocapSample at_i;
+  at_i.q_WM = i.q_WB;
+  at_i.p_WM = i.p_WB + m.R(t_i) * p_BM;
+  const JacobianCheck c0 = CheckMocapFactor(empty, at_i, p_BM, 1e-3, 2e-3, i, kPrecision);
+  EXPECT_TRUE(c0.ok) << c0.error_log;
+  EXPECT_LT(c0.residual.norm(), 1e-9);
+}
+
+TEST(DepthFactor, JacobiansMatchNumericDifferencesAndDepthIsMinusZ) {
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  ImuPreintegration to_sample(ImuNoise(), bias);
+  to_sample.IntegrateSamples(samples, 500'000'000, 540'000'000);
+  DepthSample d;
+  d.depth_m = -m.p(0.54).z();
+  ASSERT_GT(d.depth_m, 0.5);
+  const KeyframeState i = m.State(0.5, bias);
+  const JacobianCheck c = CheckDepthFactor(to_sample, d, 0.004, i, kPrecision);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  ASSERT_EQ(c.residual.size(), 1);
+  EXPECT_LT(std::abs(c.residual[0]), 1e-3);
+  d.depth_m += 0.004;  // 1σ deeper than the body: residual −1
+  EXPECT_NEAR(CheckDepthFactor(to_sample, d, 0.004, i, kPrecision).residual[0], -1.0,
+              1e-3);
+}
+
+}  // namespace
+}  // namespace feeler::estimation
