@@ -1,0 +1,136 @@
+// Batch smoother of the body trajectory over a whole log: keyframe states
+// X_WB, v_WB and the IMU biases (estimation_types.h), at a fixed interval on
+// the IMU's clock, fused from
+//   - IMU preintegration between consecutive keyframes (Forster et al. 2017,
+//     imu_preintegration.h) and the bias random walk between them;
+//   - every motion-capture pose, at its true instant stamp − latency, through
+//     the lever arm p_BM, on the keyframe before it propagated by the IMU, with
+//     a Huber loss of scale `mocap_huber_scale` on the whitened 6-residual
+//     (‖r‖ in standard deviations; default 4: χ²₆ exceeds 16 with
+//     probability 0.3 %, so inliers are untouched);
+//   - every depth sample (−z_WB), likewise propagated.
+// The residuals are written out in src/estimation/factors.h. Solved by Ceres'
+// Levenberg–Marquardt with SPARSE_NORMAL_CHOLESKY (SuiteSparse); then the
+// marginal covariance of each keyframe pose by ceres::Covariance.
+//
+// Poses between keyframes (PoseAt) are the previous keyframe's propagated by
+// the IMU with its estimated bias. Occlusions of the motion capture are
+// bridged by the IMU (and depth).
+//
+// Usage:
+//   BatchSmoother smoother(BatchSmoother::Options::FromConfig(system));
+//   SmootherInput in;  ReadSmootherInput("log_dir", &in, &error);
+//   BatchSmoother::Summary summary;
+//   if (smoother.Solve(in, &summary)) smoother.PoseAt(stamp_ns, &X_WB);
+//
+// Not thread-safe. Solve allocates (offline use).
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "feeler/config/system_config.h"
+#include "feeler/estimation/estimation_types.h"
+#include "feeler/estimation/imu_preintegration.h"
+
+namespace feeler::estimation {
+
+/// The samples a smoother reads, each sorted by stamp.
+struct SmootherInput {
+  std::vector<ImuSample> imu;
+  std::vector<MocapSample> mocap;
+  std::vector<DepthSample> depth;
+};
+
+/// Reads the IMU, motion-capture and depth streams of a log (directory or bag,
+/// io::OpenLog). False with a one-line `*error` for an unreadable log.
+bool ReadSmootherInput(const std::string& log_path, SmootherInput* input,
+                       std::string* error);
+
+class BatchSmoother {
+ public:
+  struct Options {
+    /// Time between keyframes (s), on the IMU's sample instants.
+    double keyframe_interval_s = 0.05;
+    ImuNoise imu_noise;
+    /// Motion-capture stamp = true instant + latency (s).
+    double mocap_latency_s = 0.0065;
+    /// Lever arm p_BM: position of the tracked body M in B (m); R_BM = I.
+    Eigen::Vector3d p_BM_m = Eigen::Vector3d::Zero();
+    double mocap_position_std_m = 0.001;    ///< Per axis.
+    double mocap_attitude_std_rad = 0.002;  ///< Per axis, in B.
+    /// Huber scale on the mocap factor, in standard deviations of ‖r‖; 0 for
+    /// no robust loss.
+    double mocap_huber_scale = 4.0;
+    /// Depth standard deviation (m); ≤ 0 leaves depth out.
+    double depth_std_m = 0.003873;
+    int max_iterations = 50;
+    int num_threads = 1;
+    /// Compute the marginal pose covariances after the solve.
+    bool compute_covariance = true;
+
+    /// The sensors' values from the system config (sensors.imu, .mocap,
+    /// .depth); the rest at their defaults.
+    static Options FromConfig(const config::SystemConfig& system);
+    /// False with `*error` naming the first field out of range.
+    bool IsValid(std::string* error) const;
+  };
+
+  struct Summary {
+    int keyframes = 0;
+    int imu_samples = 0;
+    int mocap_factors = 0;
+    int depth_factors = 0;
+    int mocap_unused = 0;  ///< Samples before the first keyframe or after the IMU.
+    int depth_unused = 0;
+    int iterations = 0;
+    double initial_cost = 0.0;
+    double final_cost = 0.0;
+    double build_time_s = 0.0;  ///< Preintegration and problem construction.
+    double solve_time_s = 0.0;
+    double covariance_time_s = 0.0;
+    bool converged = false;
+    bool covariance_ok = false;
+    std::string message;  ///< Why Solve failed, or Ceres' termination message.
+
+    std::string BriefReport() const;
+  };
+
+  /// A solved keyframe with the marginal covariance of its pose, over the
+  /// perturbation (φ, δp): R_WB = Exp(φ) R̂_WB (φ in W, rad), p_WB = p̂_WB + δp (m).
+  struct KeyframeEstimate {
+    KeyframeState state;
+    Eigen::Matrix<double, 6, 6> pose_covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  };
+
+  /// Aborts on invalid options (a programmer error: check IsValid first).
+  explicit BatchSmoother(const Options& options);
+  ~BatchSmoother();
+  BatchSmoother(const BatchSmoother&) = delete;
+  BatchSmoother& operator=(const BatchSmoother&) = delete;
+
+  /// Solves over the samples of `input` (each stream sorted by stamp).
+  /// False with summary->message when there are fewer than two IMU samples,
+  /// no motion-capture sample inside the IMU's span, or a non-finite sample;
+  /// a solve that stops without convergence returns true with
+  /// `converged` false.
+  bool Solve(const SmootherInput& input, Summary* summary);
+
+  /// The keyframes of the last successful Solve, in time order.
+  const std::vector<KeyframeEstimate>& keyframes() const;
+
+  /// The body pose at `stamp_ns` (IMU clock = true time): the keyframe at or
+  /// before it, propagated by the IMU. False outside [first keyframe, last
+  /// IMU sample] or before a successful Solve.
+  bool PoseAt(int64_t stamp_ns, Eigen::Isometry3d* X_WB) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace feeler::estimation

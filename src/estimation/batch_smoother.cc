@@ -1,0 +1,425 @@
+#include "feeler/estimation/batch_smoother.h"
+
+#include <ceres/ceres.h>
+#include <ceres/manifold.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <utility>
+
+#include "estimation/check.h"
+#include "estimation/factors.h"
+#include "feeler/estimation/so3.h"
+#include "feeler/io/log_source.h"
+
+namespace feeler::estimation {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double SecondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// A keyframe's parameter blocks, laid out as the factors expect.
+struct KeyframeBlocks {
+  int64_t stamp_ns = 0;
+  double q[4] = {0, 0, 0, 1};  // x, y, z, w
+  double p[3] = {0, 0, 0};
+  double v[3] = {0, 0, 0};
+  double b[6] = {0, 0, 0, 0, 0, 0};
+};
+
+ImuBias BiasOf(const double* b) {
+  ImuBias out;
+  out.gyro_rad_s = Eigen::Vector3d(b[0], b[1], b[2]);
+  out.accel_m_s2 = Eigen::Vector3d(b[3], b[4], b[5]);
+  return out;
+}
+
+// The body pose from the motion capture at true instant t_ns (interpolated:
+// slerp and linear), held outside the samples. `mocap` sorted by true instant.
+void MocapBodyPoseAt(const std::vector<std::pair<int64_t, const MocapSample*>>& mocap,
+                     const Eigen::Vector3d& p_BM, int64_t t_ns, Eigen::Quaterniond* q_WB,
+                     Eigen::Vector3d* p_WB) {
+  auto it = std::lower_bound(mocap.begin(), mocap.end(), t_ns,
+                             [](const std::pair<int64_t, const MocapSample*>& m,
+                                int64_t t) { return m.first < t; });
+  Eigen::Quaterniond q;
+  Eigen::Vector3d p;
+  if (it == mocap.begin()) {
+    q = it->second->q_WM;
+    p = it->second->p_WM;
+  } else if (it == mocap.end()) {
+    q = mocap.back().second->q_WM;
+    p = mocap.back().second->p_WM;
+  } else {
+    const auto& a = *(it - 1);
+    const auto& b = *it;
+    const double s =
+        static_cast<double>(t_ns - a.first) / static_cast<double>(b.first - a.first);
+    q = a.second->q_WM.slerp(s, b.second->q_WM);
+    p = a.second->p_WM + s * (b.second->p_WM - a.second->p_WM);
+  }
+  *q_WB = q.normalized();
+  *p_WB = p - (*q_WB * p_BM);  // R_BM = I
+}
+
+}  // namespace
+
+bool ReadSmootherInput(const std::string& log_path, SmootherInput* input,
+                       std::string* error) {
+  *input = SmootherInput();
+  std::unique_ptr<io::LogSource> log = io::OpenLog(log_path, io::BagTopics(), error);
+  if (!log) return false;
+  io::LogEvent e;
+  while (log->Next(&e)) {
+    switch (e.stream) {
+      case io::LogStreamId::kImu: {
+        ImuSample s;
+        s.stamp_ns = e.stamp_ns;
+        s.w_B_rad_s = e.imu.w_B;
+        s.f_B_m_s2 = e.imu.a_B;
+        input->imu.push_back(s);
+        break;
+      }
+      case io::LogStreamId::kMocap: {
+        MocapSample s;
+        s.stamp_ns = e.stamp_ns;
+        s.p_WM = e.mocap.p_WM;
+        s.q_WM = e.mocap.q_WM;
+        input->mocap.push_back(s);
+        break;
+      }
+      case io::LogStreamId::kDepth: {
+        DepthSample s;
+        s.stamp_ns = e.stamp_ns;
+        s.depth_m = e.depth.depth_m;
+        input->depth.push_back(s);
+        break;
+      }
+      default:
+        break;
+    }
+  }
+  return true;
+}
+
+BatchSmoother::Options BatchSmoother::Options::FromConfig(
+    const config::SystemConfig& system) {
+  Options o;
+  const config::SensorsConfig& s = system.sensors;
+  o.imu_noise = ImuNoise::FromConfig(s.imu);
+  o.mocap_latency_s = s.mocap.latency_s;
+  o.p_BM_m = s.mocap.p_BM_m;
+  o.mocap_position_std_m = s.mocap.noise_std_m;
+  o.mocap_attitude_std_rad = s.mocap.noise_std_rad;
+  o.depth_std_m = std::sqrt(s.depth.variance_m2);
+  return o;
+}
+
+bool BatchSmoother::Options::IsValid(std::string* error) const {
+  auto fail = [&](const char* what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(keyframe_interval_s >= 0.005 && keyframe_interval_s <= 1.0))
+    return fail("keyframe_interval_s: must be in [0.005, 1] s");
+  std::string noise_error;
+  if (!imu_noise.IsValid(&noise_error)) return fail(("imu_noise." + noise_error).c_str());
+  if (!(imu_noise.gyro_density_rad_s_sqrt_s > 0 &&
+        imu_noise.accel_density_m_s2_sqrt_s > 0 &&
+        imu_noise.gyro_bias_walk_rad_s2_sqrt_s > 0 &&
+        imu_noise.accel_bias_walk_m_s3_sqrt_s > 0))
+    return fail("imu_noise: every density must be > 0");
+  if (!(std::isfinite(mocap_latency_s) && std::abs(mocap_latency_s) < 1.0))
+    return fail("mocap_latency_s: must be finite, |latency| < 1 s");
+  if (!p_BM_m.allFinite()) return fail("p_BM_m: must be finite");
+  if (!(mocap_position_std_m > 0 && std::isfinite(mocap_position_std_m)))
+    return fail("mocap_position_std_m: must be > 0");
+  if (!(mocap_attitude_std_rad > 0 && std::isfinite(mocap_attitude_std_rad)))
+    return fail("mocap_attitude_std_rad: must be > 0");
+  if (!(mocap_huber_scale >= 0 && std::isfinite(mocap_huber_scale)))
+    return fail("mocap_huber_scale: must be >= 0");
+  if (!std::isfinite(depth_std_m)) return fail("depth_std_m: must be finite");
+  if (max_iterations < 1) return fail("max_iterations: must be >= 1");
+  if (num_threads < 1) return fail("num_threads: must be >= 1");
+  return true;
+}
+
+std::string BatchSmoother::Summary::BriefReport() const {
+  std::ostringstream s;
+  s << "batch smoother: " << keyframes << " keyframes, " << imu_samples << " imu, "
+    << mocap_factors << " mocap, " << depth_factors << " depth factors; " << iterations
+    << " iterations, cost " << initial_cost << " -> " << final_cost << " ("
+    << (converged ? "converged" : "not converged") << "); build " << build_time_s
+    << " s, solve " << solve_time_s << " s, covariance " << covariance_time_s << " s"
+    << (covariance_ok ? "" : " (no covariance)");
+  if (!message.empty()) s << "; " << message;
+  return s.str();
+}
+
+struct BatchSmoother::Impl {
+  Options options;
+  std::vector<ImuSample> imu;
+  std::vector<KeyframeEstimate> keyframes;
+};
+
+BatchSmoother::BatchSmoother(const Options& options) : impl_(std::make_unique<Impl>()) {
+  std::string error;
+  FEELER_ESTIMATION_CHECK(options.IsValid(&error), error.c_str());
+  impl_->options = options;
+}
+
+BatchSmoother::~BatchSmoother() = default;
+
+const std::vector<BatchSmoother::KeyframeEstimate>& BatchSmoother::keyframes() const {
+  return impl_->keyframes;
+}
+
+bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
+  *summary = Summary();
+  impl_->keyframes.clear();
+  impl_->imu.clear();
+  const Options& o = impl_->options;
+  const auto t_build = Clock::now();
+
+  // ---- inputs
+  if (input.imu.size() < 2) {
+    summary->message = "fewer than two IMU samples";
+    return false;
+  }
+  for (const ImuSample& s : input.imu) {
+    if (!(s.w_B_rad_s.allFinite() && s.f_B_m_s2.allFinite())) {
+      summary->message =
+          "non-finite IMU sample at stamp_ns " + std::to_string(s.stamp_ns);
+      return false;
+    }
+  }
+  std::vector<ImuSample>& imu = impl_->imu;
+  imu = input.imu;
+  std::stable_sort(imu.begin(), imu.end(), [](const ImuSample& a, const ImuSample& b) {
+    return a.stamp_ns < b.stamp_ns;
+  });
+  const int64_t latency_ns = std::llround(o.mocap_latency_s * 1e9);
+  // Motion capture by true instant.
+  std::vector<std::pair<int64_t, const MocapSample*>> mocap;
+  mocap.reserve(input.mocap.size());
+  for (const MocapSample& m : input.mocap) {
+    if (!(m.p_WM.allFinite() && m.q_WM.coeffs().allFinite())) {
+      summary->message =
+          "non-finite mocap sample at stamp_ns " + std::to_string(m.stamp_ns);
+      return false;
+    }
+    mocap.emplace_back(m.stamp_ns - latency_ns, &m);
+  }
+  std::stable_sort(mocap.begin(), mocap.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  const int64_t imu_begin = imu.front().stamp_ns, imu_end = imu.back().stamp_ns;
+  auto first_in = std::lower_bound(mocap.begin(), mocap.end(), imu_begin,
+                                   [](const auto& m, int64_t t) { return m.first < t; });
+  if (first_in == mocap.end() || first_in->first > imu_end) {
+    summary->message = "no motion-capture sample inside the IMU's time span";
+    return false;
+  }
+
+  // ---- keyframes: IMU instants from the first mocap sample on, one per
+  // interval (a sample counts when it is at least 0.5 of a sample period short
+  // of the interval, so jitter does not skip one).
+  const int64_t interval_ns = std::llround(o.keyframe_interval_s * 1e9);
+  const int64_t period_ns = (imu_end - imu_begin) / static_cast<int64_t>(imu.size() - 1);
+  std::vector<KeyframeBlocks> kf;
+  std::vector<size_t> kf_imu_index;
+  for (size_t k = 0; k < imu.size(); ++k) {
+    const int64_t t = imu[k].stamp_ns;
+    if (t < first_in->first) continue;
+    if (kf.empty() || t - kf.back().stamp_ns >= interval_ns - period_ns / 2) {
+      KeyframeBlocks b;
+      b.stamp_ns = t;
+      kf.push_back(b);
+      kf_imu_index.push_back(k);
+    }
+  }
+  if (kf.size() < 2) {
+    summary->message = "the log is shorter than two keyframes";
+    return false;
+  }
+  // Initial states from the motion capture; velocity by central differences.
+  std::vector<Eigen::Vector3d> p0(kf.size());
+  for (size_t k = 0; k < kf.size(); ++k) {
+    Eigen::Quaterniond q;
+    MocapBodyPoseAt(mocap, o.p_BM_m, kf[k].stamp_ns, &q, &p0[k]);
+    kf[k].q[0] = q.x();
+    kf[k].q[1] = q.y();
+    kf[k].q[2] = q.z();
+    kf[k].q[3] = q.w();
+    for (int a = 0; a < 3; ++a) kf[k].p[a] = p0[k][a];
+  }
+  for (size_t k = 0; k < kf.size(); ++k) {
+    const size_t a = k == 0 ? 0 : k - 1, b = k + 1 == kf.size() ? k : k + 1;
+    const Eigen::Vector3d v =
+        (p0[b] - p0[a]) / (static_cast<double>(kf[b].stamp_ns - kf[a].stamp_ns) * 1e-9);
+    for (int c = 0; c < 3; ++c) kf[k].v[c] = v[c];
+  }
+
+  // ---- problem
+  // The manifold and the loss outlive the problem, which does not own them.
+  ceres::EigenQuaternionManifold quaternion_manifold;
+  std::unique_ptr<ceres::LossFunction> mocap_loss;
+  if (o.mocap_huber_scale > 0)
+    mocap_loss = std::make_unique<ceres::HuberLoss>(o.mocap_huber_scale);
+  ceres::Problem::Options problem_options;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  for (KeyframeBlocks& b : kf) {
+    problem.AddParameterBlock(b.q, 4, &quaternion_manifold);
+    problem.AddParameterBlock(b.p, 3);
+    problem.AddParameterBlock(b.v, 3);
+    problem.AddParameterBlock(b.b, 6);
+  }
+  const ImuBias zero_bias;
+  for (size_t k = 0; k + 1 < kf.size(); ++k) {
+    ImuPreintegration pre(o.imu_noise, zero_bias);
+    pre.IntegrateSamples(imu, kf[k].stamp_ns, kf[k + 1].stamp_ns);
+    problem.AddResidualBlock(internal::ImuFactor::Create(pre), nullptr, kf[k].q, kf[k].p,
+                             kf[k].v, kf[k].b, kf[k + 1].q, kf[k + 1].p, kf[k + 1].v);
+    problem.AddResidualBlock(internal::BiasWalkFactor::Create(pre.dt_s(), o.imu_noise),
+                             nullptr, kf[k].b, kf[k + 1].b);
+  }
+  // The keyframe at or before t_ns (t_ns within [first keyframe, IMU end]).
+  auto keyframe_before = [&](int64_t t_ns) -> size_t {
+    auto it = std::upper_bound(
+        kf.begin(), kf.end(), t_ns,
+        [](int64_t t, const KeyframeBlocks& b) { return t < b.stamp_ns; });
+    return static_cast<size_t>(it - kf.begin()) - 1;
+  };
+  const int64_t kf_begin = kf.front().stamp_ns;
+  ImuPreintegration to_sample(o.imu_noise, zero_bias);
+  for (const auto& [t_ns, m] : mocap) {
+    if (t_ns < kf_begin || t_ns > imu_end) {
+      ++summary->mocap_unused;
+      continue;
+    }
+    const size_t k = keyframe_before(t_ns);
+    to_sample.Reset(zero_bias);
+    if (t_ns > kf[k].stamp_ns) to_sample.IntegrateSamples(imu, kf[k].stamp_ns, t_ns);
+    problem.AddResidualBlock(
+        internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
+                                      o.mocap_position_std_m, o.mocap_attitude_std_rad),
+        mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b);
+    ++summary->mocap_factors;
+  }
+  if (o.depth_std_m > 0) {
+    for (const DepthSample& d : input.depth) {
+      if (!std::isfinite(d.depth_m) || d.stamp_ns < kf_begin || d.stamp_ns > imu_end) {
+        ++summary->depth_unused;
+        continue;
+      }
+      const size_t k = keyframe_before(d.stamp_ns);
+      to_sample.Reset(zero_bias);
+      if (d.stamp_ns > kf[k].stamp_ns)
+        to_sample.IntegrateSamples(imu, kf[k].stamp_ns, d.stamp_ns);
+      problem.AddResidualBlock(
+          internal::DepthFactor::Create(to_sample, d.depth_m, o.depth_std_m), nullptr,
+          kf[k].q, kf[k].p, kf[k].v, kf[k].b);
+      ++summary->depth_factors;
+    }
+  }
+  summary->keyframes = static_cast<int>(kf.size());
+  summary->imu_samples = static_cast<int>(imu.size());
+  summary->build_time_s = SecondsSince(t_build);
+
+  // ---- solve
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  solver_options.max_num_iterations = o.max_iterations;
+  solver_options.num_threads = o.num_threads;
+  solver_options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary solver_summary;
+  const auto t_solve = Clock::now();
+  ceres::Solve(solver_options, &problem, &solver_summary);
+  summary->solve_time_s = SecondsSince(t_solve);
+  summary->iterations = static_cast<int>(solver_summary.iterations.size()) - 1;
+  summary->initial_cost = solver_summary.initial_cost;
+  summary->final_cost = solver_summary.final_cost;
+  summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
+  summary->message = solver_summary.message;
+  if (solver_summary.termination_type == ceres::FAILURE) return false;
+
+  // ---- marginal covariances of the poses
+  std::vector<Eigen::Matrix<double, 6, 6>> cov(kf.size(),
+                                               Eigen::Matrix<double, 6, 6>::Zero());
+  if (o.compute_covariance) {
+    const auto t_cov = Clock::now();
+    ceres::Covariance::Options cov_options;
+    cov_options.num_threads = o.num_threads;
+    cov_options.algorithm_type = ceres::SPARSE_QR;
+    ceres::Covariance covariance(cov_options);
+    std::vector<std::pair<const double*, const double*>> blocks;
+    blocks.reserve(3 * kf.size());
+    for (const KeyframeBlocks& b : kf) {
+      blocks.emplace_back(b.q, b.q);
+      blocks.emplace_back(b.q, b.p);
+      blocks.emplace_back(b.p, b.p);
+    }
+    summary->covariance_ok = covariance.Compute(blocks, &problem);
+    if (summary->covariance_ok) {
+      for (size_t k = 0; k < kf.size(); ++k) {
+        // Ceres' quaternion tangent δ is half the rotation vector, in W:
+        // φ = 2δ, so Σ_φφ = 4 Σ_δδ and Σ_φp = 2 Σ_δp.
+        Eigen::Matrix<double, 3, 3, Eigen::RowMajor> qq, qp, pp;
+        covariance.GetCovarianceBlockInTangentSpace(kf[k].q, kf[k].q, qq.data());
+        covariance.GetCovarianceBlockInTangentSpace(kf[k].q, kf[k].p, qp.data());
+        covariance.GetCovarianceBlockInTangentSpace(kf[k].p, kf[k].p, pp.data());
+        cov[k].topLeftCorner<3, 3>() = 4.0 * qq;
+        cov[k].topRightCorner<3, 3>() = 2.0 * qp;
+        cov[k].bottomLeftCorner<3, 3>() = 2.0 * qp.transpose();
+        cov[k].bottomRightCorner<3, 3>() = pp;
+      }
+    } else {
+      summary->message += "; covariance: the problem is rank deficient";
+    }
+    summary->covariance_time_s = SecondsSince(t_cov);
+  }
+
+  impl_->keyframes.resize(kf.size());
+  for (size_t k = 0; k < kf.size(); ++k) {
+    KeyframeEstimate& e = impl_->keyframes[k];
+    e.state.stamp_ns = kf[k].stamp_ns;
+    e.state.q_WB =
+        Eigen::Quaterniond(kf[k].q[3], kf[k].q[0], kf[k].q[1], kf[k].q[2]).normalized();
+    e.state.p_WB = Eigen::Vector3d(kf[k].p[0], kf[k].p[1], kf[k].p[2]);
+    e.state.v_WB = Eigen::Vector3d(kf[k].v[0], kf[k].v[1], kf[k].v[2]);
+    e.state.bias = BiasOf(kf[k].b);
+    e.pose_covariance = cov[k];
+  }
+  return true;
+}
+
+bool BatchSmoother::PoseAt(int64_t stamp_ns, Eigen::Isometry3d* X_WB) const {
+  const std::vector<KeyframeEstimate>& kf = impl_->keyframes;
+  if (kf.empty() || stamp_ns < kf.front().state.stamp_ns ||
+      stamp_ns > impl_->imu.back().stamp_ns)
+    return false;
+  auto it = std::upper_bound(
+      kf.begin(), kf.end(), stamp_ns,
+      [](int64_t t, const KeyframeEstimate& e) { return t < e.state.stamp_ns; });
+  const KeyframeState& s = (it - 1)->state;
+  Eigen::Matrix3d R = s.q_WB.toRotationMatrix();
+  Eigen::Vector3d p = s.p_WB, v = s.v_WB;
+  if (stamp_ns > s.stamp_ns) {
+    ImuPreintegration pre(impl_->options.imu_noise, s.bias);
+    pre.IntegrateSamples(impl_->imu, s.stamp_ns, stamp_ns);
+    pre.Predict(s.q_WB.toRotationMatrix(), s.p_WB, s.v_WB, s.bias, &R, &p, &v);
+  }
+  X_WB->setIdentity();
+  X_WB->linear() = R;
+  X_WB->translation() = p;
+  return true;
+}
+
+}  // namespace feeler::estimation
