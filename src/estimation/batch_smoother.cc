@@ -12,7 +12,7 @@
 
 #include "estimation/check.h"
 #include "estimation/factors.h"
-#include "feeler/estimation/so3.h"
+#include "feeler/common/so3.h"
 #include "feeler/io/log_source.h"
 
 namespace feeler::estimation {

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "estimation/check.h"
-#include "feeler/estimation/so3.h"
+#include "feeler/common/so3.h"
 
 namespace feeler::estimation {
 
@@ -66,15 +66,15 @@ void ImuPreintegration::Integrate(const Eigen::Vector3d& w_B_rad_s,
   const Eigen::Vector3d f = f_B_m_s2 - bias_.accel_m_s2;
   const double dt2 = dt_s * dt_s;
   const Eigen::Vector3d phi = w * dt_s;
-  const Eigen::Matrix3d dR = ExpSO3(phi);  // ΔR_{k,k+1}
-  const Eigen::Matrix3d Jr = RightJacobianSO3(phi);
+  const Eigen::Matrix3d dR = common::so3::ExpMatrix<double>(phi);  // ΔR_{k,k+1}
+  const Eigen::Matrix3d Jr = common::so3::RightJacobian<double>(phi);
   // The force is rotated by the attitude at the middle of the step,
   // R_m = ΔR_k Exp(φ/2), which makes the step second-order accurate (with
   // ΔR_k, Forster's Euler step, it errs by ~½ |f| |ω| δt² per step).
-  const Eigen::Matrix3d E = ExpSO3(0.5 * phi);
-  const Eigen::Matrix3d Jr_half = RightJacobianSO3(0.5 * phi);
+  const Eigen::Matrix3d E = common::so3::ExpMatrix<double>(0.5 * phi);
+  const Eigen::Matrix3d Jr_half = common::so3::RightJacobian<double>(0.5 * phi);
   const Eigen::Matrix3d R_m = delta_R_ * E;
-  const Eigen::Matrix3d R_m_fx = R_m * Hat(f);
+  const Eigen::Matrix3d R_m_fx = R_m * common::so3::Skew<double>(f);
   // ∂(R_m f)/∂δφ_k (ΔR_k → ΔR_k Exp(δφ_k)) and ∂(R_m f)/∂ω̃ (through φ/2).
   const Eigen::Matrix3d Df_dphi = -R_m_fx * E.transpose();
   const Eigen::Matrix3d Df_dw = -R_m_fx * Jr_half * (0.5 * dt_s);
@@ -177,7 +177,8 @@ void ImuPreintegration::IntegrateSamples(const std::vector<ImuSample>& samples,
 }
 
 Eigen::Matrix3d ImuPreintegration::CorrectedDeltaR(const ImuBias& bias) const {
-  return delta_R_ * ExpSO3(dR_dbg_ * (bias.gyro_rad_s - bias_.gyro_rad_s));
+  return delta_R_ *
+         common::so3::ExpMatrix<double>(dR_dbg_ * (bias.gyro_rad_s - bias_.gyro_rad_s));
 }
 
 Eigen::Vector3d ImuPreintegration::CorrectedDeltaV(const ImuBias& bias) const {

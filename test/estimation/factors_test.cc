@@ -3,8 +3,8 @@
 #include <cmath>
 #include <vector>
 
+#include "feeler/common/so3.h"
 #include "feeler/estimation/factor_check.h"
-#include "feeler/estimation/so3.h"
 
 namespace feeler::estimation {
 namespace {
@@ -15,7 +15,9 @@ struct Motion {
   Eigen::Vector3d w_B{0.1, -0.05, 0.3};
   Eigen::Matrix3d R0 = Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -1, 0.4).normalized())
                            .toRotationMatrix();
-  Eigen::Matrix3d R(double t) const { return R0 * ExpSO3(w_B * t); }
+  Eigen::Matrix3d R(double t) const {
+    return R0 * common::so3::ExpMatrix<double>(w_B * t);
+  }
   Eigen::Vector3d p(double t) const {
     return Eigen::Vector3d(0.2 * std::sin(t), 0.1 * t * t, -0.5 - 0.05 * t);
   }

@@ -7,7 +7,7 @@
 #include <random>
 #include <vector>
 
-#include "feeler/estimation/so3.h"
+#include "feeler/common/so3.h"
 
 namespace feeler::estimation {
 namespace {
@@ -20,7 +20,9 @@ struct Trajectory {
   Eigen::Matrix3d R0 =
       Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
 
-  Eigen::Matrix3d R(double t) const { return R0 * ExpSO3(w_B * t); }
+  Eigen::Matrix3d R(double t) const {
+    return R0 * common::so3::ExpMatrix<double>(w_B * t);
+  }
   Eigen::Vector3d p(double t) const {
     const double s = Omega_rad_s * t;
     return Eigen::Vector3d(A_m * std::sin(s), A_m * std::cos(s) - A_m,
@@ -90,7 +92,8 @@ TEST(ImuPreintegration, PredictsTheTrueRelativeMotionOfAnAnalyticTrajectory) {
     Eigen::Matrix3d R_j;
     Eigen::Vector3d p_j, v_j;
     pre.Predict(tr.R(t0), tr.p(t0), tr.v(t0), bias, &R_j, &p_j, &v_j);
-    const double rot_err = LogSO3(tr.R(t1).transpose() * R_j).norm();
+    const double rot_err =
+        common::so3::LogMatrix<double>(tr.R(t1).transpose() * R_j).norm();
     const double v_err = (v_j - tr.v(t1)).norm();
     const double p_err = (p_j - tr.p(t1)).norm();
     // The rate is constant, so the rotation is exact to rounding. Force and
@@ -152,9 +155,10 @@ TEST(ImuPreintegration, BiasJacobiansMatchNumericDifferencesOfRePreintegration) 
     ImuPreintegration pp(ImuNoise(), bp), pm(ImuNoise(), bm);
     pp.IntegrateSamples(samples, t0, t1);
     pm.IntegrateSamples(samples, t0, t1);
-    J_num.block<3, 1>(0, c) = (LogSO3(pre.delta_R().transpose() * pp.delta_R()) -
-                               LogSO3(pre.delta_R().transpose() * pm.delta_R())) /
-                              (2 * h);
+    J_num.block<3, 1>(0, c) =
+        (common::so3::LogMatrix<double>(pre.delta_R().transpose() * pp.delta_R()) -
+         common::so3::LogMatrix<double>(pre.delta_R().transpose() * pm.delta_R())) /
+        (2 * h);
     J_num.block<3, 1>(3, c) = (pp.delta_v() - pm.delta_v()) / (2 * h);
     J_num.block<3, 1>(6, c) = (pp.delta_p() - pm.delta_p()) / (2 * h);
   }
@@ -180,11 +184,14 @@ TEST(ImuPreintegration, BiasJacobiansMatchNumericDifferencesOfRePreintegration) 
   re.IntegrateSamples(samples, t0, t1);
   const double dp_change = (re.delta_p() - pre.delta_p()).norm();
   const double dv_change = (re.delta_v() - pre.delta_v()).norm();
-  const double dR_change = LogSO3(pre.delta_R().transpose() * re.delta_R()).norm();
+  const double dR_change =
+      common::so3::LogMatrix<double>(pre.delta_R().transpose() * re.delta_R()).norm();
   EXPECT_LT((pre.CorrectedDeltaP(b1) - re.delta_p()).norm(), 0.01 * dp_change);
   EXPECT_LT((pre.CorrectedDeltaV(b1) - re.delta_v()).norm(), 0.01 * dv_change);
-  EXPECT_LT(LogSO3(pre.CorrectedDeltaR(b1).transpose() * re.delta_R()).norm(),
-            0.01 * dR_change);
+  EXPECT_LT(
+      common::so3::LogMatrix<double>(pre.CorrectedDeltaR(b1).transpose() * re.delta_R())
+          .norm(),
+      0.01 * dR_change);
 }
 
 TEST(ImuPreintegration, CovarianceMatchesMonteCarloOfNoisyIntegrations) {
@@ -215,7 +222,7 @@ TEST(ImuPreintegration, CovarianceMatchesMonteCarloOfNoisyIntegrations) {
       noisy.Integrate(tr.w_B + sg * ng, tr.f_B(k * dt) + sa * na, dt);
     }
     Eigen::Matrix<double, 9, 1> e;
-    e << LogSO3(clean.delta_R().transpose() * noisy.delta_R()),
+    e << common::so3::LogMatrix<double>(clean.delta_R().transpose() * noisy.delta_R()),
         noisy.delta_v() - clean.delta_v(), noisy.delta_p() - clean.delta_p();
     S += e * e.transpose();
     nees_sum += e.dot(info * e);

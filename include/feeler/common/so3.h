@@ -68,4 +68,29 @@ Vector3<T> LogMatrix(const Matrix3<T>& R) {
   return Log(Eigen::Quaternion<T>(R));
 }
 
+/// The right Jacobian of SO(3) at φ: Exp(φ + δ) ≈ Exp(φ) Exp(J_r(φ) δ)
+/// (Forster et al. 2017, eq. 8). Second-order series below |φ| = 1e-8.
+template <typename T>
+Matrix3<T> RightJacobian(const Vector3<T>& phi) {
+  using std::cos;
+  using std::sin;
+  const T a = phi.norm();
+  const Matrix3<T> W = Skew(phi);
+  if (a < T(1e-8)) return Matrix3<T>::Identity() - T(0.5) * W + W * W / T(6);
+  return Matrix3<T>::Identity() - (T(1) - cos(a)) / (a * a) * W +
+         (a - sin(a)) / (a * a * a) * W * W;
+}
+
+/// The inverse of the right Jacobian at φ (|φ| < 2π).
+template <typename T>
+Matrix3<T> InverseRightJacobian(const Vector3<T>& phi) {
+  using std::cos;
+  using std::sin;
+  const T a = phi.norm();
+  const Matrix3<T> W = Skew(phi);
+  if (a < T(1e-8)) return Matrix3<T>::Identity() + T(0.5) * W + W * W / T(12);
+  return Matrix3<T>::Identity() + T(0.5) * W +
+         (T(1) / (a * a) - (T(1) + cos(a)) / (T(2) * a * sin(a))) * W * W;
+}
+
 }  // namespace feeler::common::so3
