@@ -78,8 +78,15 @@ void RovModel::Step(double dt, const RovInput& input) {
   state_.nu = nu0 + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v);
   state_.eta = eta0 + dt / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e);
   nu_dot_ = k1v;
-  const double tz = config_.depth_time_constant_s;
-  state_.z += (input.z_reference - state_.z) * (1.0 - std::exp(-dt / tz));
+  // Heave: e = z − z_ref, ë + 2ω ė + ω² e = 0, critically damped, exactly:
+  // e(t) = (e0 + (ė0 + ω e0) t) e^{−ωt}, ė(t) = (ė0 − ω (ė0 + ω e0) t) e^{−ωt}.
+  const double w = 2.0 / config_.depth_time_constant_s;
+  const double e0 = state_.z - input.z_reference, v0 = state_.z_dot;
+  const double decay = std::exp(-w * dt), c = v0 + w * e0;
+  const double e = (e0 + c * dt) * decay;
+  state_.z_dot = (v0 - w * c * dt) * decay;
+  state_.z = input.z_reference + e;
+  z_ddot_ = -w * w * e - 2.0 * w * state_.z_dot;
 }
 
 RovModel::Vector6d RovModel::WrenchFromThrust(const Vector6d& thrust) const {

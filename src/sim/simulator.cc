@@ -34,6 +34,7 @@ struct Snapshot {
   Eigen::Vector3d nu = Eigen::Vector3d::Zero();
   Eigen::Vector3d nu_dot = Eigen::Vector3d::Zero();
   double z_dot = 0.0;
+  double z_ddot = 0.0;
   double theta_servo = 0.0;  // encoder angle
   double theta = 0.0;        // antenna base angle (after backlash)
   double psi = 0.0;
@@ -51,6 +52,7 @@ Snapshot Lerp(const Snapshot& a, const Snapshot& b, double s) {
   o.nu = a.nu + s * (b.nu - a.nu);
   o.nu_dot = a.nu_dot + s * (b.nu_dot - a.nu_dot);
   o.z_dot = a.z_dot + s * (b.z_dot - a.z_dot);
+  o.z_ddot = a.z_ddot + s * (b.z_ddot - a.z_ddot);
   o.theta_servo = a.theta_servo + s * (b.theta_servo - a.theta_servo);
   o.theta = a.theta + s * (b.theta - a.theta);
   o.psi = a.psi + s * (b.psi - a.psi);
@@ -173,7 +175,6 @@ struct Simulator::Impl {
   Eigen::Vector3d p_BA;
 
   Snapshot prev, cur;
-  double z_prev = 0.0;
   double theta_out_prev = 0.0, theta_out_dot_prev = 0.0;
   double psi_measured = 0.0;  // What the hold regulator sees (noisy Γ / c).
   Eigen::Vector3d f_B_antenna = Eigen::Vector3d::Zero();
@@ -221,7 +222,6 @@ void Simulator::Impl::Start() {
   p_BA = rov.p_BA();
 
   prev = cur = SnapshotNow(0.0, nullptr);
-  z_prev = s0.z;
   theta_out_prev = motor.output_angle();
   haptic_period = 1.0 / ft.rate_hz;
   t_haptic = 0.5 * haptic_period;
@@ -239,6 +239,8 @@ Snapshot Simulator::Impl::SnapshotNow(double t, const RodContact* c) const {
   s.t = t;
   s.eta = rov.state().eta;
   s.z = rov.state().z;
+  s.z_dot = rov.state().z_dot;
+  s.z_ddot = rov.z_ddot();
   s.nu = rov.state().nu;
   s.nu_dot = rov.nu_dot();
   s.theta_servo = motor.theta();
@@ -356,8 +358,6 @@ bool Simulator::Impl::Step() {
   }
   prev = cur;
   cur = SnapshotNow(t, &contact_cur);
-  cur.z_dot = (cur.z - z_prev) / dt;
-  z_prev = cur.z;
   summary.max_abs_psi_rad = std::max(summary.max_abs_psi_rad, std::abs(cur.psi));
   ++summary.steps;
 
@@ -499,7 +499,7 @@ void Simulator::Impl::SampleOthers(double t) {
       }
       const Eigen::Vector3d w_B(0, 0, s.nu[2]);
       const Eigen::Vector3d a_B(s.nu_dot[0] - s.nu[2] * s.nu[1],
-                                s.nu_dot[1] + s.nu[2] * s.nu[0], kGravity);
+                                s.nu_dot[1] + s.nu[2] * s.nu[0], s.z_ddot + kGravity);
       Eigen::Vector3d wn, an;
       for (int i = 0; i < 3; ++i) {
         wn[i] = w_B[i] + gyro_bias[i] + ic.gyro_noise_std_rad_s * N01(rng_imu);

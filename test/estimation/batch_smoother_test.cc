@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "../common/numeric_csv.h"
-#include "feeler/estimation/so3.h"
+#include "feeler/common/so3.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
 
@@ -146,7 +146,9 @@ Evaluation Evaluate(const std::string& dir, const config::SystemConfig& system,
     Eigen::Vector3d p;
     if (!TruthAt(truth, k.state.stamp_ns, &q, &p)) continue;
     Eigen::Matrix<double, 6, 1> e;
-    e << LogSO3((q * k.state.q_WB.conjugate()).toRotationMatrix()), p - k.state.p_WB;
+    e << common::so3::LogMatrix<double>(
+        (q * k.state.q_WB.conjugate()).toRotationMatrix()),
+        p - k.state.p_WB;
     const double nees = e.dot(k.pose_covariance.ldlt().solve(e));
     ev.nees_mean += nees;
     if (nees <= 12.592) ++within;
@@ -178,24 +180,24 @@ Evaluation Evaluate(const std::string& dir, const config::SystemConfig& system,
   return ev;
 }
 
-// The simulator's IMU is planar: its specific force has no vertical
-// acceleration (a_B.z = 9.81 always) while the depth loop moves the body
-// (first order, so ż even steps at a depth-reference change). The 0.5 -> 0.9 m
-// descent of pool_wall is therefore inconsistent with the IMU, and the
-// smoother's z suffers there; x, y and yaw are consistent.
-TEST(BatchSmoother, BeatsTheRawMotionCaptureInThePlaneOnPoolWall) {
+// pool_wall descends from 0.5 to 0.9 m between its passes; the simulated
+// heave is second order and the IMU's specific force holds its acceleration,
+// so every axis is consistent (the same figures as at constant depth below:
+// with consistent models the error depends on the noise, not the path).
+TEST(BatchSmoother, BeatsTheRawMotionCaptureOnPoolWall) {
   config::SystemConfig system;
   const std::string dir = Simulated("pool_wall", {"seed=1"}, &system);
   const Evaluation ev = Evaluate(dir, system);
   EXPECT_TRUE(ev.summary.converged) << ev.summary.message;
   EXPECT_TRUE(ev.summary.covariance_ok);
   EXPECT_GT(ev.summary.keyframes, 1300);  // 70 s at 0.05 s
-  // Horizontal: 0.18 mm against the motion capture's 1.41 mm (1 mm per
-  // axis); bound at half the motion capture's.
-  EXPECT_LT(ev.smoother.axis_rms_m.head<2>().norm(),
-            0.5 * ev.mocap_delayed.axis_rms_m.head<2>().norm());
+  // 0.22 mm against the motion capture's 1.73 mm (0.13, 0.12, 0.12 mm per
+  // axis); bound at half the motion capture's, in 3-D.
+  EXPECT_LT(ev.smoother.position_rms_m, 0.5 * ev.mocap_delayed.position_rms_m);
   // Yaw: 0.15 mrad against 2.0 mrad; bound at a quarter.
   EXPECT_LT(ev.smoother.yaw_rms_rad, 0.25 * ev.mocap_delayed.yaw_rms_rad);
+  // 94.9 % of the keyframes within the χ²₆ 95 % bound (see below).
+  EXPECT_GE(ev.nees_within_95, 0.90);
 }
 
 // At one depth (both passes at 0.5 m) the simulated IMU is consistent in

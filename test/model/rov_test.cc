@@ -77,13 +77,29 @@ TEST(RovModel, AllocationReproducesFeasibleWrenchesAndSaturates) {
   EXPECT_NEAR(achieved(0), 4 * 0.7071 * cfg.max_thrust_n, 1e-6);
 }
 
-TEST(RovModel, DepthLoopIsFirstOrder) {
-  // ż = (z_ref − z)/τ_d: after one time constant, 1 − e⁻¹ of the way.
+TEST(RovModel, HeaveLoopIsCriticallyDampedWithContinuousVelocity) {
+  // z̈ = ω²(z_ref − z) − 2ω ż, ω = 2/τ_d = 2 /s: a step of −2 m gives
+  // z(t) = −2 (1 − (1 + ωt) e^{−ωt}), ż(t) = −2 ω² t e^{−ωt}.
   RovModel rov{config::RovConfig(), config::JointConfig()};
   RovInput in;
   in.z_reference = -2.0;
-  for (int i = 0; i < 1000; ++i) rov.Step(1e-3, in);
-  EXPECT_NEAR(rov.state().z, -2.0 * (1 - std::exp(-1.0)), 1e-12);
+  const double w = 2.0;
+  rov.Step(1e-3, in);
+  // The velocity starts from 0 (no jump), the acceleration from −ω² · 2.
+  EXPECT_NEAR(rov.state().z_dot, -2.0 * w * w * 1e-3 * std::exp(-w * 1e-3), 1e-12);
+  for (int i = 1; i < 1000; ++i) rov.Step(1e-3, in);
+  EXPECT_NEAR(rov.state().z, -2.0 * (1 - (1 + w) * std::exp(-w)), 1e-12);
+  EXPECT_NEAR(rov.state().z_dot, -2.0 * w * w * std::exp(-w), 1e-12);
+  // z̈ matches the derivative of ż: −2 ω² (1 − ωt) e^{−ωt} at t = 1 s.
+  EXPECT_NEAR(rov.z_ddot(), -2.0 * w * w * (1 - w) * std::exp(-w), 1e-12);
+  // 63 % of the step in about 1.07 τ_d, as the first-order loop it replaces.
+  RovModel r2{config::RovConfig(), config::JointConfig()};
+  double t = 0;
+  while (r2.state().z > -2.0 * (1 - std::exp(-1.0))) {
+    r2.Step(1e-3, in);
+    t += 1e-3;
+  }
+  EXPECT_NEAR(t, 1.07, 0.01);
 }
 
 TEST(RovModel, PoseFollowsHeadingAndDisturbances) {
@@ -100,7 +116,8 @@ TEST(RovModel, PoseFollowsHeadingAndDisturbances) {
   EXPECT_NEAR(rov.state().eta(0), 1.0, 1e-9);
   EXPECT_NEAR(rov.state().eta(1), 2.0 + 0.5e-3, 1e-6);
   const Eigen::Isometry3d X = rov.X_WB();
-  EXPECT_NEAR(X.translation().z(), -1.0 + (0 - -1.0) * (1 - std::exp(-1e-3)), 1e-12);
+  // Heave from rest towards z_ref = 0: e(t) = e0 (1 + ωt) e^{−ωt}, ω = 2 /s.
+  EXPECT_NEAR(X.translation().z(), -1.0 * (1 + 2e-3) * std::exp(-2e-3), 1e-12);
   const Eigen::Matrix3d R = (Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()) *
                              Eigen::AngleAxisd(-0.02, Eigen::Vector3d::UnitY()) *
                              Eigen::AngleAxisd(0.01, Eigen::Vector3d::UnitX()))

@@ -523,3 +523,50 @@ TEST(Simulator, WallFollowingClosesTheLoopOnTheDecodedFrames) {
 
 }  // namespace
 }  // namespace feeler::sim
+
+namespace feeler::sim {
+namespace {
+
+TEST(Simulator, ImuSpecificForceHoldsTheHeaveAcceleration) {
+  // pool_wall descends from 0.5 to 0.9 m between its passes. The IMU's
+  // vertical specific force minus g, integrated, must follow the true heave
+  // velocity (from truth/pose.csv). Noise: σ_a = 0.02 m/s² per 100 Hz sample
+  // gives σ ≈ 0.02 · √(0.01 · 6 s) ≈ 5 mm/s after 6 s, plus the bias walk
+  // (1e-4 m/s³ over 6 s, negligible): bound 0.02 m/s, while the descent
+  // peaks near 0.4 · ω / e ≈ 0.29 m/s (ω = 2 /s).
+  const SimRun r = RunScenario("pool_wall", {"seed=2"});
+  const auto pose = ReadNumericCsv(r.dir + "/truth/pose.csv");
+  const auto imu = ReadNumericCsv(r.dir + "/imu.csv");
+  ASSERT_GT(pose.size(), 1000u);
+  // True heave velocity at the pose instants (central differences).
+  std::vector<double> t, vz;
+  for (size_t i = 1; i + 1 < pose.size(); ++i) {
+    t.push_back(SimTime(pose[i][0]));
+    vz.push_back((pose[i + 1][3] - pose[i - 1][3]) /
+                 (SimTime(pose[i + 1][0]) - SimTime(pose[i - 1][0])));
+  }
+  size_t peak = 0;
+  for (size_t i = 0; i < vz.size(); ++i)
+    if (std::abs(vz[i]) > std::abs(vz[peak])) peak = i;
+  ASSERT_GT(std::abs(vz[peak]), 0.1);
+  const double t0 = t[peak] - 2.0, t1 = t[peak] + 4.0;
+  double v = NAN, max_err = 0;
+  size_t k = 0;
+  for (size_t j = 1; j < imu.size(); ++j) {
+    const double ti = SimTime(imu[j][0]);
+    if (ti < t0) continue;
+    if (ti > t1) break;
+    while (k + 2 < t.size() && t[k + 1] <= ti) ++k;
+    const double w = (ti - t[k]) / (t[k + 1] - t[k]);
+    const double v_true = (1 - w) * vz[k] + w * vz[k + 1];
+    if (std::isnan(v)) v = v_true;  // start from the true velocity
+    // Trapezoidal rule: its error over the descent is O(dt²) (the rectangle
+    // rule's, dt/2 times the change of z̈, would be ≈ 8 mm/s).
+    v += (0.5 * (imu[j][6] + imu[j - 1][6]) - 9.81) * (ti - SimTime(imu[j - 1][0]));
+    max_err = std::max(max_err, std::abs(v - v_true));
+  }
+  EXPECT_LT(max_err, 0.02);
+}
+
+}  // namespace
+}  // namespace feeler::sim

@@ -98,8 +98,10 @@ struct RovConfig {
        0, 0, 0, 0, 0, 0,                                                       //
        -0.1773, 0.1773, -0.1773, 0.1773, 0, 0)
           .finished();
-  double max_thrust_n = 40.0;          ///< Per thruster (T200 at 16 V, forward).
-  double depth_time_constant_s = 1.0;  ///< Regulated depth loop, first order.
+  double max_thrust_n = 40.0;  ///< Per thruster (T200 at 16 V, forward).
+  /// Regulated heave loop: critically damped, ω = 2/τ (a step 63 % done in
+  /// ≈ 1.07 τ).
+  double depth_time_constant_s = 1.0;
 
   template <typename A>
   void Serialize(A* a) {

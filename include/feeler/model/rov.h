@@ -22,7 +22,11 @@
 // yaw moment about the centre of mass through the lever h.
 //
 // Depth: z (W, up; depth = −z) follows its reference through the regulated
-// first-order loop ż = (z_ref − z)/τ_d (exact exponential update). Roll and
+// heave loop, critically damped second order with ω_d = 2/τ_d:
+//   z̈ = ω_d² (z_ref − z) − 2 ω_d ż
+// (a step reaches 63 % in ≈ 1.07 τ_d, as the first-order loop of time
+// constant τ_d would; unlike it, the heave velocity is continuous, so an IMU
+// sees the vertical acceleration). Exact update for z_ref held over the step. Roll and
 // pitch are not simulated: they are inputs (small attitude disturbances) that
 // only enter the output pose X_WB = (x, y, z) · Rz(φ) Ry(pitch) Rx(roll).
 //
@@ -42,6 +46,7 @@ struct RovState {
   Eigen::Vector3d eta = Eigen::Vector3d::Zero();  ///< (x, y, φ) in W (m, m, rad).
   Eigen::Vector3d nu = Eigen::Vector3d::Zero();   ///< (u, v, r) in B (m/s, rad/s).
   double z = 0.0;      ///< Height of B in W (m, up; depth = −z).
+  double z_dot = 0.0;  ///< Heave velocity ż (m/s, up).
   double roll = 0.0;   ///< Attitude disturbance (rad), held.
   double pitch = 0.0;  ///< Attitude disturbance (rad), held.
 };
@@ -63,10 +68,13 @@ class RovModel {
   void Reset(const RovState& state) {
     state_ = state;
     nu_dot_.setZero();
+    z_ddot_ = 0.0;
   }
   const RovState& state() const { return state_; }
   /// ν̇ (in B) evaluated at the start of the last step.
   const Eigen::Vector3d& nu_dot() const { return nu_dot_; }
+  /// Heave acceleration z̈ (m/s², up) at the end of the last step.
+  double z_ddot() const { return z_ddot_; }
   /// The pose of B in W.
   Eigen::Isometry3d X_WB() const;
   Eigen::Vector3d p_BA() const { return p_BA_; }
@@ -106,6 +114,7 @@ class RovModel {
   Eigen::Matrix<double, 6, 6> allocation_pinv_;
   RovState state_;
   Eigen::Vector3d nu_dot_ = Eigen::Vector3d::Zero();
+  double z_ddot_ = 0.0;
 };
 
 }  // namespace feeler::model
