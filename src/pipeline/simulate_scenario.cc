@@ -1,5 +1,8 @@
 #include "feeler/pipeline/simulate_scenario.h"
 
+#include <algorithm>
+#include <cstdint>
+
 #include "feeler/contact/contact_estimator.h"
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/control/wall_follower.h"
@@ -40,6 +43,7 @@ struct WallFollowingLoop::Impl {
   contact::PoseBuffer poses;  // the latest mocap, as received
   double frame_period_s;
   double start_yaw_rad;
+  int64_t last_control_ns = INT64_MIN;  // the sample of the last control step
 };
 
 WallFollowingLoop::WallFollowingLoop(sim::Simulator* simulator)
@@ -54,15 +58,33 @@ void WallFollowingLoop::OnHaptic(int64_t stamp_ns, const char* frame,
                                  const sim::AntennaTruth& /*truth*/) {
   Impl& m = *impl_;
   m.decoder.Push(stamp_ns, frame);
+  // Every decoded sample goes through the estimator, in order; the controller
+  // acts once, on the newest: samples the decoder held back (until its zero
+  // was known) are history, and a command integrated over each of them would
+  // jump by the whole backlog at once.
   sensors::HapticSample sample;
+  bool decoded = false;
+  double yaw = m.start_yaw_rad;
   while (m.decoder.Pop(&sample)) {
     contact::PoseEstimate pose;
     const bool has_pose =
         m.poses.Query(m.poses.newest_ns(), &pose) == contact::PoseBuffer::Status::kOk;
-    const contact::ContactState& cs = has_pose ? m.estimator.Update(sample, pose)
-                                               : m.estimator.UpdateWithoutPose(sample);
-    m.follower.Update(cs, has_pose ? pose.yaw() : m.start_yaw_rad, m.frame_period_s);
+    if (has_pose)
+      m.estimator.Update(sample, pose);
+    else
+      m.estimator.UpdateWithoutPose(sample);
+    yaw = has_pose ? pose.yaw() : m.start_yaw_rad;
+    decoded = true;
   }
+  if (!decoded) return;
+  // The time since the last control step, from the frame stamps (the first
+  // step: one frame period).
+  const double dt = m.last_control_ns == INT64_MIN
+                        ? m.frame_period_s
+                        : std::clamp((sample.stamp_ns - m.last_control_ns) * 1e-9, 0.0,
+                                     10.0 * m.frame_period_s);
+  m.last_control_ns = sample.stamp_ns;
+  m.follower.Update(m.estimator.state(), yaw, dt);
   m.Command();
 }
 
