@@ -50,4 +50,20 @@ grep -q "haptic.csv:200: 3 columns, expected 2" "$scratch/log" || fail "location
 rc=$?
 [ $rc = 2 ] || fail "bad --set exit $rc"
 grep -q "rod.length_m: must be > 0, got -0.4" "$scratch/err" || fail "$(cat "$scratch/err")"
+
+# simulate: a given --duration or --seed out of range is an error, not ignored.
+for bad in "--duration -1" "--duration nan" "--seed -1"; do
+  # shellcheck disable=SC2086
+  "$feeler" simulate "$source_dir/data/scenarios/pool_wall.yaml" -o "$scratch/sim" $bad \
+    >/dev/null 2>"$scratch/err"
+  rc=$?
+  [ $rc = 2 ] || fail "simulate $bad exit $rc: $(cat "$scratch/err")"
+  [ ! -e "$scratch/sim/haptic.csv" ] || fail "simulate $bad wrote a log"
+done
+# --config naming a directory is an error (it used to fall back to the defaults).
+"$feeler" decode "$source_dir/data/logs/sample" -o "$scratch/x.csv" --config "$scratch" \
+  2>"$scratch/err"
+rc=$?
+[ $rc = 2 ] || fail "--config DIR exit $rc"
+grep -q "is a directory, not a config file" "$scratch/err" || fail "$(cat "$scratch/err")"
 echo "cli: all checks passed"

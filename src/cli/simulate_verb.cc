@@ -1,4 +1,7 @@
 // `feeler simulate SCENARIO.yaml -o LOGDIR`: a log with ground truth.
+#include <iomanip>
+#include <sstream>
+
 #include "feeler/config/system_config.h"
 #include "feeler/io/log_convert.h"
 #include "feeler/pipeline/simulate_scenario.h"
@@ -13,16 +16,29 @@ namespace {
 struct SimulateArgs {
   std::string scenario_path, output;
   std::string bag;  ///< Also write the log as this bag (empty: no bag).
-  int seed = -1;
-  double duration = -1;
+  long long seed = 0;
+  double duration = 0;
+  const CLI::Option* seed_option = nullptr;      ///< Given if count() > 0.
+  const CLI::Option* duration_option = nullptr;  ///< Given if count() > 0.
   std::vector<std::string> overrides;
 };
 
+// A double with 17 significant digits, which reads back exactly ("nan", "inf"
+// as such).
+std::string ExactText(double v) {
+  std::ostringstream s;
+  s << std::setprecision(17) << v;
+  return s.str();
+}
+
 int RunSimulate(const SimulateArgs& args) {
   std::vector<std::string> overrides = args.overrides;
-  if (args.seed >= 0) overrides.push_back("seed=" + std::to_string(args.seed));
-  if (args.duration > 0)
-    overrides.push_back("duration_s=" + std::to_string(args.duration));
+  // Given values go to the scenario's own checks (range, finite): a negative
+  // seed or a duration of -1 or nan is an error, not ignored.
+  if (args.seed_option->count() > 0)
+    overrides.push_back("seed=" + std::to_string(args.seed));
+  if (args.duration_option->count() > 0)
+    overrides.push_back("duration_s=" + ExactText(args.duration));
   sim::Scenario scenario;
   config::SystemConfig system;
   std::string error;
@@ -64,8 +80,9 @@ Verb AddSimulateVerb(CLI::App& app) {
       ->check([](const std::string& s) {
         return io::IsBagPath(s) ? std::string() : "must end in .bag: " + s;
       });
-  cmd->add_option("--seed", args->seed, "Random seed (overrides the scenario's)");
-  cmd->add_option("--duration", args->duration, "Simulated seconds");
+  args->seed_option =
+      cmd->add_option("--seed", args->seed, "Random seed (overrides the scenario's)");
+  args->duration_option = cmd->add_option("--duration", args->duration, "Simulated seconds");
   cmd->add_option("--set", args->overrides,
                   "Override a scenario key (config.KEY for the system config)");
   return {cmd, [args] { return RunSimulate(*args); }};

@@ -5,6 +5,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <map>
 #include <set>
 #include <sstream>
 #include <string>
@@ -49,9 +50,20 @@ class YamlReadArchive {
   template <typename... Args>
   void Require(Args&&...) {}
 
-  // Reports the first key of the map that no field matched.
+  // Reports a key that appears twice in the map (yaml-cpp keeps the first one
+  // silently), then the first key that no field matched.
   void Finish() {
     if (!error_.empty() || !node_.IsMap()) return;
+    std::map<std::string, int> line_of;
+    for (const auto& kv : node_) {
+      const std::string k = kv.first.as<std::string>("");
+      const auto [it, inserted] = line_of.emplace(k, kv.first.Mark().line + 1);
+      if (!inserted) {
+        Fail(kv.first, Join(k.c_str()),
+             "duplicate key (first on line " + std::to_string(it->second) + ")");
+        return;
+      }
+    }
     for (const auto& kv : node_) {
       const std::string k = kv.first.as<std::string>("");
       if (!visited_.count(k)) {

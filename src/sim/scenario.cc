@@ -37,17 +37,11 @@ bool ReadYaml(const std::string& text, const std::string& source, Scenario* sc,
 
 bool LoadScenario(const std::string& path, const std::vector<std::string>& overrides,
                   Scenario* sc, config::SystemConfig* system, std::string* error) {
-  std::ifstream in(path);
-  std::error_code ec;
-  if (!in || fs::is_directory(path, ec)) {
-    *error = path + ": cannot open the scenario file";
-    return false;
-  }
-  std::stringstream text;
-  text << in.rdbuf();
+  std::string text;
+  if (!config::ReadConfigText(path, "scenario file", &text, error)) return false;
   *sc = Scenario();
   const std::string name = fs::path(path).filename().string();
-  if (!ReadYaml(text.str(), name, sc, error)) return false;
+  if (!ReadYaml(text, name, sc, error)) return false;
   if (sc->name.empty()) sc->name = fs::path(path).stem().string();
 
   std::vector<std::string> config_overrides, scenario_overrides;
@@ -58,23 +52,8 @@ bool LoadScenario(const std::string& path, const std::vector<std::string>& overr
       scenario_overrides.push_back(o);
   }
   for (const std::string& a : scenario_overrides) {
-    const size_t eq = a.find('=');
-    if (eq == std::string::npos || eq == 0) {
-      *error = "--set " + a + ": expected key=value";
-      return false;
-    }
-    std::string yaml, indent;
-    const std::string key = a.substr(0, eq);
-    size_t start = 0;
-    while (true) {
-      const size_t dot = key.find('.', start);
-      yaml += indent + key.substr(start, dot - start) + ":";
-      if (dot == std::string::npos) break;
-      yaml += "\n";
-      indent += "  ";
-      start = dot + 1;
-    }
-    yaml += " " + a.substr(eq + 1) + "\n";
+    std::string yaml;
+    if (!config::OverrideToYaml(a, &yaml, error)) return false;
     YAML::Node node;
     try {
       node = YAML::Load(yaml);
@@ -87,6 +66,7 @@ bool LoadScenario(const std::string& path, const std::vector<std::string>& overr
 
   // The system config: next to the scenario, then the shipped ones.
   *system = config::SystemConfig();
+  std::error_code ec;
   fs::path cfg = sc->config;
   if (cfg.is_relative()) {
     const fs::path local = fs::path(ScenarioDirectory(path)) / cfg;

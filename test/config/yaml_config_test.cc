@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "common/temp_dir.h"
+
 namespace feeler::config {
 namespace {
 
@@ -131,6 +133,49 @@ TEST(SystemConfig, WrittenYamlRoundTrips) {
   ASSERT_TRUE(Parse(SystemConfigToYaml(c), &d, &error)) << error;
   EXPECT_EQ(SystemConfigToYaml(c), SystemConfigToYaml(d));
   EXPECT_DOUBLE_EQ(d.sensors.ft.calibration(2, 3), 1.25);
+}
+
+TEST(SystemConfig, RejectsDuplicateKeysNamingBothLines) {
+  // yaml-cpp keeps the first of two equal keys silently; the loader refuses.
+  SystemConfig c;
+  std::string error;
+  EXPECT_FALSE(Parse("rod:\n  length_m: 0.5\n  diameter_m: 0.002\n  length_m: 0.4\n", &c,
+                     &error));
+  EXPECT_EQ(error,
+            "bluerov2_antenna.yaml:4: rod.length_m: duplicate key (first on line 2)");
+  EXPECT_FALSE(Parse("rod: {}\ntip: {}\nrod: {}\n", &c, &error));
+  EXPECT_EQ(error, "bluerov2_antenna.yaml:3: rod: duplicate key (first on line 1)");
+}
+
+TEST(SystemConfig, RefusesADirectoryOrASpecialFileAsTheConfig) {
+  testing::TempDir dir("config_dir");
+  SystemConfig c;
+  std::string error;
+  // Before: an ifstream on a directory read nothing and the defaults were used.
+  EXPECT_FALSE(LoadSystemConfig(dir.str(), &c, &error));
+  EXPECT_EQ(error, dir.str() + ": is a directory, not a config file");
+  // Before: /dev/zero was read forever.
+  EXPECT_FALSE(LoadSystemConfig("/dev/zero", &c, &error));
+  EXPECT_EQ(error, "/dev/zero: not a regular file (a device or a pipe), not a config file");
+  EXPECT_FALSE(LoadSystemConfig(dir / "missing.yaml", &c, &error));
+  EXPECT_EQ(error, (dir / "missing.yaml") + ": cannot open the config file");
+  dir.Write("ok.yaml", "rod:\n  length_m: 0.45\n");
+  EXPECT_TRUE(LoadSystemConfig(dir / "ok.yaml", &c, &error)) << error;
+  EXPECT_DOUBLE_EQ(c.rod.length_m, 0.45);
+}
+
+TEST(SystemConfig, OverrideWithALineBreakIsRefused) {
+  // "rod.length_m=0.5\ntip:\n  radius_m: 0.1" would also set tip.radius_m.
+  SystemConfig c;
+  std::string error;
+  EXPECT_FALSE(ApplyOverrides({"rod.length_m=0.5\ntip:\n  radius_m: 0.1"}, &c, &error));
+  EXPECT_EQ(error, "--set rod.length_m: a line break in an override would set further keys");
+  EXPECT_DOUBLE_EQ(c.tip.radius_m, SystemConfig().tip.radius_m);
+  std::string yaml;
+  ASSERT_TRUE(OverrideToYaml("a.b.c=[1, 2]", &yaml, &error)) << error;
+  EXPECT_EQ(yaml, "a:\n  b:\n    c: [1, 2]\n");
+  EXPECT_FALSE(OverrideToYaml("a..b=1", &yaml, &error));
+  EXPECT_EQ(error, "--set a..b=1: empty key component");
 }
 
 }  // namespace

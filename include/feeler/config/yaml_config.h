@@ -28,6 +28,18 @@ bool ParseSystemConfig(const std::string& yaml_text, const std::string& source_n
 bool ApplyOverrides(const std::vector<std::string>& assignments, SystemConfig* config,
                     std::string* error);
 
+/// One `key=value` override (dotted key) as nested YAML text
+/// (`a.b=1` → "a:\n  b: 1\n"). False with *error naming the override when it
+/// has no `=`, an empty key component, or a line break in the value (which
+/// would set further keys).
+bool OverrideToYaml(const std::string& assignment, std::string* yaml, std::string* error);
+
+/// The text of a config or scenario file `path`; `what` names it in messages
+/// ("config file"). Refuses a directory, a special file (a device or a pipe:
+/// /dev/zero would never end) and files over 16 MiB, with a one-line *error.
+bool ReadConfigText(const std::string& path, const std::string& what, std::string* text,
+                    std::string* error);
+
 /// The config as YAML text, every field written (round-trips through the loader).
 std::string SystemConfigToYaml(const SystemConfig& config);
 
