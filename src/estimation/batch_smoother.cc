@@ -67,12 +67,72 @@ void MocapBodyPoseAt(const std::vector<std::pair<int64_t, const MocapSample*>>& 
   *p_WB = p - (*q_WB * p_BM);  // R_BM = I
 }
 
+// Tangent columns per keyframe in the problem's Jacobian: q (3), p, v, b (6).
+constexpr int kKeyframeTangent = 15;
+using Matrix15d = Eigen::Matrix<double, kKeyframeTangent, kKeyframeTangent>;
+
+// The marginal covariances of the keyframes' tangent states (q, p, v, b) from
+// the Jacobian J of a problem whose every residual touches one keyframe or two
+// consecutive ones (columns kKeyframeTangent per keyframe, in time order):
+// H = JᵀJ is block tridiagonal with diagonal blocks D_k and H(k, k+1) = B_k.
+// Forward, D̃_0 = D_0, D̃_k = D_k − B_{k−1}ᵀ D̃_{k−1}⁻¹ B_{k−1}; backward,
+// Σ_{N−1} = D̃_{N−1}⁻¹ and Σ_k = D̃_k⁻¹ + G_k Σ_{k+1} G_kᵀ with G_k = D̃_k⁻¹ B_k
+// (the Rauch–Tung–Striebel recursion). False when a D̃_k is not positive
+// definite (a rank-deficient problem) or J has a wider coupling.
+bool BlockTridiagonalMarginals(const ceres::CRSMatrix& J, size_t num_keyframes,
+                               std::vector<Matrix15d>* sigma) {
+  const size_t n = num_keyframes;
+  std::vector<Matrix15d> D(n, Matrix15d::Zero()), B(n, Matrix15d::Zero());
+  for (int r = 0; r < J.num_rows; ++r) {
+    const int begin = J.rows[r], end = J.rows[r + 1];
+    for (int i = begin; i < end; ++i) {
+      const int ci = J.cols[i];
+      const size_t ki = static_cast<size_t>(ci / kKeyframeTangent);
+      const int oi = ci % kKeyframeTangent;
+      const double vi = J.values[i];
+      for (int j = begin; j < end; ++j) {
+        const int cj = J.cols[j];
+        const size_t kj = static_cast<size_t>(cj / kKeyframeTangent);
+        const int oj = cj % kKeyframeTangent;
+        if (kj == ki)
+          D[ki](oi, oj) += vi * J.values[j];
+        else if (kj == ki + 1)
+          B[ki](oi, oj) += vi * J.values[j];
+        else if (ki != kj + 1)
+          return false;
+      }
+    }
+  }
+  std::vector<Matrix15d> Dt_inv(n);
+  Matrix15d Dt = D[0];
+  for (size_t k = 0; k < n; ++k) {
+    if (k > 0) Dt = D[k] - B[k - 1].transpose() * Dt_inv[k - 1] * B[k - 1];
+    Eigen::LLT<Matrix15d> llt(Dt);
+    if (llt.info() != Eigen::Success) return false;
+    Dt_inv[k] = llt.solve(Matrix15d::Identity());
+  }
+  sigma->assign(n, Matrix15d::Zero());
+  (*sigma)[n - 1] = Dt_inv[n - 1];
+  for (size_t k = n - 1; k-- > 0;) {
+    const Matrix15d G = Dt_inv[k] * B[k];
+    (*sigma)[k] = Dt_inv[k] + G * (*sigma)[k + 1] * G.transpose();
+  }
+  for (const Matrix15d& s : *sigma)
+    if (!s.allFinite()) return false;
+  return true;
+}
+
 }  // namespace
 
 bool ReadSmootherInput(const std::string& log_path, SmootherInput* input,
                        std::string* error) {
+  return ReadSmootherInput(log_path, io::BagTopics(), input, error);
+}
+
+bool ReadSmootherInput(const std::string& log_path, const io::BagTopics& topics,
+                       SmootherInput* input, std::string* error) {
   *input = SmootherInput();
-  std::unique_ptr<io::LogSource> log = io::OpenLog(log_path, io::BagTopics(), error);
+  std::unique_ptr<io::LogSource> log = io::OpenLog(log_path, topics, error);
   if (!log) return false;
   io::LogEvent e;
   while (log->Next(&e)) {
@@ -353,7 +413,33 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   // ---- marginal covariances of the poses
   std::vector<Eigen::Matrix<double, 6, 6>> cov(kf.size(),
                                                Eigen::Matrix<double, 6, 6>::Zero());
-  if (o.compute_covariance) {
+  if (o.compute_covariance &&
+      o.covariance_method == Options::CovarianceMethod::kBlockTridiagonal) {
+    const auto t_cov = Clock::now();
+    ceres::Problem::EvaluateOptions eval_options;
+    eval_options.num_threads = o.num_threads;
+    for (KeyframeBlocks& b : kf)
+      for (double* block : {b.q, b.p, b.v, b.b})
+        eval_options.parameter_blocks.push_back(block);
+    ceres::CRSMatrix J;
+    std::vector<Matrix15d> sigma;
+    summary->covariance_ok =
+        problem.Evaluate(eval_options, nullptr, nullptr, nullptr, &J) &&
+        J.num_cols == static_cast<int>(kKeyframeTangent * kf.size()) &&
+        BlockTridiagonalMarginals(J, kf.size(), &sigma);
+    if (summary->covariance_ok) {
+      for (size_t k = 0; k < kf.size(); ++k) {
+        // φ = 2δ (Ceres' quaternion tangent, see below).
+        cov[k].topLeftCorner<3, 3>() = 4.0 * sigma[k].topLeftCorner<3, 3>();
+        cov[k].topRightCorner<3, 3>() = 2.0 * sigma[k].block<3, 3>(0, 3);
+        cov[k].bottomLeftCorner<3, 3>() = 2.0 * sigma[k].block<3, 3>(3, 0);
+        cov[k].bottomRightCorner<3, 3>() = sigma[k].block<3, 3>(3, 3);
+      }
+    } else {
+      summary->message += "; covariance: the problem is rank deficient";
+    }
+    summary->covariance_time_s = SecondsSince(t_cov);
+  } else if (o.compute_covariance) {
     const auto t_cov = Clock::now();
     ceres::Covariance::Options cov_options;
     cov_options.num_threads = o.num_threads;
@@ -401,6 +487,19 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
 }
 
 bool BatchSmoother::PoseAt(int64_t stamp_ns, Eigen::Isometry3d* X_WB) const {
+  Eigen::Matrix3d R;
+  Eigen::Vector3d p, v;
+  size_t k = 0;
+  if (!Propagate(stamp_ns, &R, &p, &v, &k)) return false;
+  X_WB->setIdentity();
+  X_WB->linear() = R;
+  X_WB->translation() = p;
+  return true;
+}
+
+bool BatchSmoother::Propagate(int64_t stamp_ns, Eigen::Matrix3d* R_WB,
+                              Eigen::Vector3d* p_WB, Eigen::Vector3d* v_WB,
+                              size_t* keyframe) const {
   const std::vector<KeyframeEstimate>& kf = impl_->keyframes;
   if (kf.empty() || stamp_ns < kf.front().state.stamp_ns ||
       stamp_ns > impl_->imu.back().stamp_ns)
@@ -408,17 +507,56 @@ bool BatchSmoother::PoseAt(int64_t stamp_ns, Eigen::Isometry3d* X_WB) const {
   auto it = std::upper_bound(
       kf.begin(), kf.end(), stamp_ns,
       [](int64_t t, const KeyframeEstimate& e) { return t < e.state.stamp_ns; });
+  *keyframe = static_cast<size_t>(it - kf.begin()) - 1;
   const KeyframeState& s = (it - 1)->state;
-  Eigen::Matrix3d R = s.q_WB.toRotationMatrix();
-  Eigen::Vector3d p = s.p_WB, v = s.v_WB;
+  *R_WB = s.q_WB.toRotationMatrix();
+  *p_WB = s.p_WB;
+  *v_WB = s.v_WB;
   if (stamp_ns > s.stamp_ns) {
     ImuPreintegration pre(impl_->options.imu_noise, s.bias);
     pre.IntegrateSamples(impl_->imu, s.stamp_ns, stamp_ns);
-    pre.Predict(s.q_WB.toRotationMatrix(), s.p_WB, s.v_WB, s.bias, &R, &p, &v);
+    pre.Predict(s.q_WB.toRotationMatrix(), s.p_WB, s.v_WB, s.bias, R_WB, p_WB, v_WB);
   }
-  X_WB->setIdentity();
-  X_WB->linear() = R;
-  X_WB->translation() = p;
+  return true;
+}
+
+bool BatchSmoother::PoseEstimateAt(int64_t stamp_ns, contact::PoseEstimate* out) const {
+  Eigen::Matrix3d R;
+  Eigen::Vector3d p, v;
+  size_t k = 0;
+  if (!Propagate(stamp_ns, &R, &p, &v, &k)) return false;
+  const std::vector<KeyframeEstimate>& kf = impl_->keyframes;
+  const std::vector<ImuSample>& imu = impl_->imu;
+  *out = contact::PoseEstimate();
+  out->q_WB = Eigen::Quaterniond(R).normalized();
+  out->p_WB = p;
+  out->v_WB = v;
+  // The gyro at the stamp, linearly interpolated (held at the ends).
+  auto it =
+      std::lower_bound(imu.begin(), imu.end(), stamp_ns,
+                       [](const ImuSample& a, int64_t t) { return a.stamp_ns < t; });
+  Eigen::Vector3d w_B;
+  if (it == imu.begin()) {
+    w_B = it->w_B_rad_s;
+  } else if (it == imu.end()) {
+    w_B = imu.back().w_B_rad_s;
+  } else {
+    const ImuSample& a = *(it - 1);
+    const double s = static_cast<double>(stamp_ns - a.stamp_ns) /
+                     static_cast<double>(it->stamp_ns - a.stamp_ns);
+    w_B = a.w_B_rad_s + s * (it->w_B_rad_s - a.w_B_rad_s);
+  }
+  out->w_WB = R * (w_B - kf[k].state.bias.gyro_rad_s);
+  // Covariance: interpolated between the keyframes either side.
+  Eigen::Matrix<double, 6, 6> cov = kf[k].pose_covariance;
+  if (k + 1 < kf.size()) {
+    const double s = static_cast<double>(stamp_ns - kf[k].state.stamp_ns) /
+                     static_cast<double>(kf[k + 1].state.stamp_ns - kf[k].state.stamp_ns);
+    cov = (1.0 - s) * cov + s * kf[k + 1].pose_covariance;
+  }
+  // φ in W (left) → δ in B (right): R Exp(δ) = Exp(Rδ) R, so δ = Rᵀφ.
+  out->cov_rot = R.transpose() * cov.topLeftCorner<3, 3>() * R;
+  out->cov_p = cov.bottomRightCorner<3, 3>();
   return true;
 }
 

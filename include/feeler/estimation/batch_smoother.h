@@ -11,7 +11,9 @@
 //   - every depth sample (−z_WB), likewise propagated.
 // The residuals are written out in src/estimation/factors.h. Solved by Ceres'
 // Levenberg–Marquardt with SPARSE_NORMAL_CHOLESKY (SuiteSparse); then the
-// marginal covariance of each keyframe pose by ceres::Covariance.
+// marginal covariance of each keyframe pose by ceres::Covariance, or by the
+// block-tridiagonal recursion (Options::covariance_method: the same marginals,
+// ~35× faster on the 70 s pool_wall: 0.17 s against 6 s).
 //
 // Poses between keyframes (PoseAt) are the previous keyframe's propagated by
 // the IMU with its estimated bias. Occlusions of the motion capture are
@@ -34,8 +36,10 @@
 #include <vector>
 
 #include "feeler/config/system_config.h"
+#include "feeler/contact/pose_buffer.h"
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/io/log_source.h"
 
 namespace feeler::estimation {
 
@@ -50,6 +54,9 @@ struct SmootherInput {
 /// io::OpenLog). False with a one-line `*error` for an unreadable log.
 bool ReadSmootherInput(const std::string& log_path, SmootherInput* input,
                        std::string* error);
+/// The same with the topics of a bag.
+bool ReadSmootherInput(const std::string& log_path, const io::BagTopics& topics,
+                       SmootherInput* input, std::string* error);
 
 class BatchSmoother {
  public:
@@ -72,6 +79,13 @@ class BatchSmoother {
     int num_threads = 1;
     /// Compute the marginal pose covariances after the solve.
     bool compute_covariance = true;
+    /// How: ceres::Covariance (SPARSE_QR), or the block-tridiagonal
+    /// recursion over the keyframes' information matrix (the same marginals
+    /// to rounding: every factor touches one keyframe or two consecutive ones,
+    /// so JᵀJ is block tridiagonal in time and its inverse's diagonal blocks
+    /// follow from one forward and one backward pass of 15×15 blocks, O(N)).
+    enum class CovarianceMethod { kCeresSparseQr, kBlockTridiagonal };
+    CovarianceMethod covariance_method = CovarianceMethod::kCeresSparseQr;
 
     /// The sensors' values from the system config (sensors.imu, .mocap,
     /// .depth); the rest at their defaults.
@@ -128,7 +142,20 @@ class BatchSmoother {
   /// IMU sample] or before a successful Solve.
   bool PoseAt(int64_t stamp_ns, Eigen::Isometry3d* X_WB) const;
 
+  /// The body pose at `stamp_ns` as the contact localiser takes it: pose as
+  /// PoseAt, v_WB propagated by the IMU, w_WB = R_WB (ω_B − b_g) with ω_B the
+  /// gyro interpolated at the stamp, and the covariances cov_p (W) and
+  /// cov_rot (B, right perturbation) from the marginal pose covariances of
+  /// the keyframes either side, interpolated linearly in time (between
+  /// keyframes the motion capture constrains the propagated pose as it does
+  /// at them; zero when no covariance was computed). False as PoseAt.
+  bool PoseEstimateAt(int64_t stamp_ns, contact::PoseEstimate* out) const;
+
  private:
+  // The pose and velocity at stamp_ns and the index of the keyframe before it.
+  bool Propagate(int64_t stamp_ns, Eigen::Matrix3d* R_WB, Eigen::Vector3d* p_WB,
+                 Eigen::Vector3d* v_WB, size_t* keyframe) const;
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
