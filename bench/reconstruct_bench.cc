@@ -4,7 +4,8 @@
 // the surface and write every output. Reported as simulated seconds of log per
 // wall-clock second (counter `realtime`), on the 70 s pool_wall log and on the
 // same scenario run for 280 s (the fixed costs — tables, surface, exports —
-// weigh less on longer logs).
+// weigh less on longer logs). The `_batch` variants take the poses from the
+// batch smoother (a first pass over the IMU, motion capture and depth).
 //
 //   ./build/bench/feeler_bench --benchmark_filter=Reconstruct \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
@@ -21,7 +22,8 @@ namespace {
 
 using namespace feeler;
 
-void BM_Reconstruct(benchmark::State& state, double duration_s) {
+void BM_Reconstruct(benchmark::State& state, double duration_s,
+                    pipeline::PoseMode poses) {
   const std::string& log = bench::SimulatedLog("pool_wall", duration_s);
   if (log.empty()) {
     state.SkipWithError("simulation failed");
@@ -32,6 +34,7 @@ void BM_Reconstruct(benchmark::State& state, double duration_s) {
   o.config = bench::DefaultConfig();
   o.output_dir = log + "_map";
   o.write_report = false;
+  o.poses = poses;
   double log_seconds = 0.0;
   for (auto _ : state) {
     pipeline::ReconstructSummary s;
@@ -46,10 +49,16 @@ void BM_Reconstruct(benchmark::State& state, double duration_s) {
   state.counters["realtime"] =
       benchmark::Counter(log_seconds * state.iterations(), benchmark::Counter::kIsRate);
 }
-BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_70s, 0.0)
+BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_70s, 0.0, pipeline::PoseMode::kMocap)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
-BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_280s, 280.0)
+BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_280s, 280.0, pipeline::PoseMode::kMocap)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_70s_batch, 0.0, pipeline::PoseMode::kBatch)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Reconstruct, pool_wall_280s_batch, 280.0, pipeline::PoseMode::kBatch)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

@@ -121,6 +121,30 @@ def main():
         figures.append(("Contact error against deflection, sweep and ROV speed "
                         "(bins with their frame counts)", png(fig)))
 
+    # Trajectory error against the true body position over time.
+    tum_path = os.path.join(out, "trajectory.tum")
+    truth_pose = load_csv(os.path.join(log, "truth", "pose.csv")) if log else None
+    if truth_pose is not None and os.path.exists(tum_path) and os.path.getsize(tum_path) > 0:
+        tum = np.atleast_2d(np.loadtxt(tum_path))
+        tt = truth_pose["stamp_ns"] * 1e-9
+        inside = (tum[:, 0] >= tt[0]) & (tum[:, 0] <= tt[-1])
+        tum = tum[inside]
+        if len(tum):
+            e = np.c_[[tum[:, 1 + a] - np.interp(tum[:, 0], tt, truth_pose[c])
+                       for a, c in enumerate(("x", "y", "z"))]].T
+            mode = summary.get("estimator", {}).get("mode", "mocap")
+            fig, ax = plt.subplots(figsize=(12, 3.5))
+            t0 = tum[0, 0]
+            for a, c in enumerate(("x", "y", "z")):
+                ax.plot(tum[:, 0] - t0, e[:, a] * 1e3, lw=0.6, label=f"{c} error")
+            ax.plot(tum[:, 0] - t0, np.linalg.norm(e, axis=1) * 1e3, lw=0.8, color="k",
+                    label="|error|")
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("body position error (mm)")
+            ax.legend(loc="upper right", fontsize=8)
+            figures.append((f"Trajectory error against truth over time (poses: {mode})",
+                            png(fig)))
+
     rows = []
 
     def flat(prefix, d):

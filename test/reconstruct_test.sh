@@ -86,6 +86,32 @@ expected = os.fsencode(sys.argv[2]).decode("utf-8")
 assert s["log"] == expected, (s["log"], expected)
 PY
 
+# Poses from the batch smoother, from the directory and from the bag.
+"$feeler" reconstruct "$scratch/log" -o "$scratch/batch" --poses batch >"$scratch/batch.txt" 2>&1 ||
+  fail "reconstruct --poses batch: $(cat "$scratch/batch.txt")"
+"$feeler" reconstruct "$scratch/log/log.bag" -o "$scratch/batchbag" --poses batch --no-report \
+  >"$scratch/batchbag.txt" 2>&1 || fail "reconstruct bag --poses batch: $(cat "$scratch/batchbag.txt")"
+grep -q "Trajectory error against truth over time (poses: batch)" "$scratch/batch/report.html" ||
+  fail "report.html has no trajectory error figure"
+$py - "$scratch/batch/summary.json" "$scratch/batchbag/summary.json" "$scratch/dir/summary.json" <<'PY' ||
+import json, sys
+a, b, m = (json.load(open(p)) for p in sys.argv[1:4])
+for d in (a, b):
+    e = d["estimator"]
+    assert e["mode"] == "batch" and e["warning"] is None, e
+    assert e["keyframes"] > 100 and e["iterations"] >= 1, e
+    assert e["trajectory_error_rms_m"] < m["estimator"]["trajectory_error_rms_m"], (e, m["estimator"])
+assert a["contacts"] == b["contacts"], (a["contacts"], b["contacts"])
+assert m["estimator"]["mode"] == "mocap", m["estimator"]
+PY
+  fail "batch summaries"
+# The window estimator is not there yet: exit 2, one line naming it.
+"$feeler" reconstruct "$scratch/log" -o "$scratch/x" --poses window 2>"$scratch/err" >/dev/null
+rc=$?
+[ $rc = 2 ] || fail "--poses window: exit $rc"
+[ "$(wc -l <"$scratch/err")" = 1 ] && grep -q "not there yet" "$scratch/err" ||
+  fail "--poses window message: $(cat "$scratch/err")"
+
 # Missing or unreadable inputs: exit 2, one line.
 for input in "$scratch/none" "$scratch/none.bag"; do
   "$feeler" reconstruct "$input" -o "$scratch/x" 2>"$scratch/err" >/dev/null

@@ -14,6 +14,7 @@ struct ReconstructArgs {
   std::string log, output, config_path;
   std::vector<std::string> overrides;
   bool no_report = false;
+  std::string poses = "mocap";
   io::BagTopics topics;
 };
 
@@ -25,6 +26,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   options.log_dir = args.log;
   options.output_dir = args.output;
   options.write_report = !args.no_report;
+  if (!pipeline::ParsePoseMode(args.poses, &options.poses, &error)) return Fail(error);
   options.topics = args.topics;
   if (!options.topics.IsValid(&error)) return Fail(error);
   if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
@@ -62,6 +64,9 @@ Verb AddReconstructVerb(CLI::App& app) {
                   "System config YAML (default: the log's)");
   cmd->add_option("--set", args->overrides, "Override a config key: key=value");
   cmd->add_flag("--no-report", args->no_report, "Skip report.html");
+  cmd->add_option("--poses", args->poses,
+                  "Poses of the frames: mocap (smoothed motion capture, default) or "
+                  "batch (IMU + motion capture + depth smoother over the log)");
   AddTopicOptions(cmd, &args->topics);
   return {cmd, [args] { return RunReconstruct(*args); }};
 }

@@ -29,8 +29,13 @@ using model::RotZ;
 }  // namespace
 
 LogLocaliser::LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame)
+    : LogLocaliser(config, std::move(on_frame), PoseSource()) {}
+
+LogLocaliser::LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame,
+                           PoseSource pose_source)
     : config_(config),
       on_frame_(std::move(on_frame)),
+      pose_source_(std::move(pose_source)),
       poses_(PoseBuffer::Options::FromConfig(config)),
       estimator_(config) {}
 
@@ -38,6 +43,7 @@ LogLocaliser::~LogLocaliser() = default;
 
 void LogLocaliser::PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
                              const Eigen::Quaterniond& q_WM) {
+  if (pose_source_) return;
   poses_.Push(stamp_ns, p_WM, q_WM);
   Drain(false);
 }
@@ -56,7 +62,7 @@ void LogLocaliser::Finish() {
 void LogLocaliser::Drain(bool final) {
   while (!pending_.empty()) {
     const int64_t t = estimator_.SampleTime(pending_.front().stamp_ns);
-    if (!final && !poses_.Settled(t)) {
+    if (!final && !pose_source_ && !poses_.Settled(t)) {
       // Wait for the smoother's window, unless the mocap has stopped far
       // behind (then the sample has no pose anyway, once the haptic stream
       // is well ahead).
@@ -71,12 +77,17 @@ void LogLocaliser::Drain(bool final) {
 void LogLocaliser::Process(const sensors::HapticSample& sample) {
   Record rec;
   rec.sample = sample;
-  const PoseBuffer::Status st =
-      poses_.Query(estimator_.SampleTime(sample.stamp_ns), &rec.pose);
-  rec.has_pose = st == PoseBuffer::Status::kOk;
-  if (!rec.has_pose) {
-    ++counts_.pose_unusable;
-    if (st == PoseBuffer::Status::kGap) ++counts_.pose_gap;
+  const int64_t t_ns = estimator_.SampleTime(sample.stamp_ns);
+  if (pose_source_) {
+    rec.has_pose = pose_source_(t_ns, &rec.pose);
+    if (!rec.has_pose) ++counts_.pose_unusable;
+  } else {
+    const PoseBuffer::Status st = poses_.Query(t_ns, &rec.pose);
+    rec.has_pose = st == PoseBuffer::Status::kOk;
+    if (!rec.has_pose) {
+      ++counts_.pose_unusable;
+      if (st == PoseBuffer::Status::kGap) ++counts_.pose_gap;
+    }
   }
   rec.state = rec.has_pose ? estimator_.Update(sample, rec.pose)
                            : estimator_.UpdateWithoutPose(sample);

@@ -1,7 +1,9 @@
 #include "feeler/evaluation/reconstruction_evaluation.h"
 
+#include <Eigen/Cholesky>
 #include <filesystem>
 
+#include "feeler/common/so3.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
 
@@ -31,6 +33,7 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
     while (poses.Next(&row, &rejections)) {
       e->pose_t_.push_back(row.stamp_ns);
       e->pose_p_.push_back(row.p_WM);
+      e->pose_q_.push_back(row.q_WM.normalized());
     }
   }
   error->clear();
@@ -52,6 +55,23 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
       const Eigen::Vector3d p = (1 - s) * pose_p_[pose_k_] + s * pose_p_[pose_k_ + 1];
       trajectory_ss_ += (f.pose.p_WB - p).squaredNorm();
       ++trajectory_n_;
+      // NEES: R_true = R̂ Exp(δ), p_true = p̂ + δp.
+      const Eigen::LLT<Eigen::Matrix3d> llt_p(f.pose.cov_p), llt_r(f.pose.cov_rot);
+      if (llt_p.info() == Eigen::Success && llt_r.info() == Eigen::Success &&
+          f.pose.cov_p.trace() > 0 && f.pose.cov_rot.trace() > 0) {
+        const Eigen::Quaterniond q =
+            pose_q_[pose_k_].slerp(s, pose_q_[pose_k_ + 1]).normalized();
+        const Eigen::Vector3d dp = p - f.pose.p_WB;
+        const Eigen::Vector3d dr = common::so3::Log(
+            Eigen::Quaterniond(f.pose.q_WB.normalized().conjugate() * q));
+        const double nees_p = dp.dot(llt_p.solve(dp));
+        const double nees = nees_p + dr.dot(llt_r.solve(dr));
+        nees_sum_ += nees;
+        position_nees_sum_ += nees_p;
+        // Two-sided 95 % bounds of χ² with 6 degrees of freedom.
+        if (nees >= 1.2373 && nees <= 14.4494) ++nees_in_bounds_;
+        ++nees_n_;
+      }
     }
   }
   return err;
@@ -62,6 +82,12 @@ bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
   out->contacts = contacts_.Result();
   out->trajectory_error_rms_m =
       trajectory_n_ ? std::sqrt(trajectory_ss_ / trajectory_n_) : NAN;
+  out->nees_frames = nees_n_;
+  if (nees_n_ > 0) {
+    out->pose_nees_mean = nees_sum_ / nees_n_;
+    out->position_nees_mean = position_nees_sum_ / nees_n_;
+    out->pose_nees_in_95_bounds = static_cast<double>(nees_in_bounds_) / nees_n_;
+  }
   return EvaluateMap(map, truth_dir_ + "/wall.ply", MetricsOptions(), &out->map, error);
 }
 

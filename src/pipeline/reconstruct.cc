@@ -5,12 +5,14 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <vector>
 
 #include "feeler/common/run_script.h"
 #include "feeler/config/resources.h"
+#include "feeler/estimation/batch_smoother.h"
 #include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
@@ -23,7 +25,90 @@ namespace {
 // cxx, cxy, cxz, cyy, cyz, czz.
 constexpr int kUpperTriangle[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
 
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// The batch smoother over the log (a first pass), or null with
+// report->warning when the log has no IMU or the solve fails. False with
+// `*error` only when the log cannot be read.
+bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report,
+                      std::unique_ptr<estimation::BatchSmoother>* smoother,
+                      std::string* error) {
+  const auto t_read = std::chrono::steady_clock::now();
+  estimation::SmootherInput input;
+  if (!estimation::ReadSmootherInput(options.log_dir, options.topics, &input, error))
+    return false;
+  report->read_seconds = SecondsSince(t_read);
+  if (input.imu.size() < 2) {
+    report->warning = "the log has no IMU samples: poses from the motion capture";
+    return true;
+  }
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(options.config);
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  std::string invalid;
+  if (!o.IsValid(&invalid)) {
+    report->warning = "batch smoother: " + invalid + ": poses from the motion capture";
+    return true;
+  }
+  auto s = std::make_unique<estimation::BatchSmoother>(o);
+  estimation::BatchSmoother::Summary ss;
+  const bool ok = s->Solve(input, &ss);
+  report->keyframes = ss.keyframes;
+  report->imu_samples = ss.imu_samples;
+  report->mocap_factors = ss.mocap_factors;
+  report->depth_factors = ss.depth_factors;
+  report->iterations = ss.iterations;
+  report->initial_cost = ss.initial_cost;
+  report->final_cost = ss.final_cost;
+  report->converged = ss.converged;
+  report->covariance_ok = ss.covariance_ok;
+  report->build_seconds = ss.build_time_s;
+  report->solve_seconds = ss.solve_time_s;
+  report->covariance_seconds = ss.covariance_time_s;
+  if (!ok) {
+    report->warning =
+        "batch smoother failed (" + ss.message + "): poses from the motion capture";
+    return true;
+  }
+  if (!ss.covariance_ok)
+    report->warning = "batch smoother: no pose covariance (" + ss.message + ")";
+  report->used = PoseMode::kBatch;
+  *smoother = std::move(s);
+  return true;
+}
+
 }  // namespace
+
+const char* ToString(PoseMode mode) {
+  switch (mode) {
+    case PoseMode::kMocap:
+      return "mocap";
+    case PoseMode::kBatch:
+      return "batch";
+  }
+  return "?";
+}
+
+bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error) {
+  if (name == "mocap") {
+    *mode = PoseMode::kMocap;
+    return true;
+  }
+  if (name == "batch") {
+    *mode = PoseMode::kBatch;
+    return true;
+  }
+  if (name == "window")
+    *error =
+        "--poses window: the sliding-window estimator is not there yet; use batch or "
+        "mocap";
+  else
+    *error = "--poses " + name + ": must be mocap or batch";
+  return false;
+}
 
 std::string ReconstructSummary::BriefReport() const {
   std::ostringstream s;
@@ -33,6 +118,14 @@ std::string ReconstructSummary::BriefReport() const {
   for (const auto& [reason, n] : localise.rejections.by_reason())
     s << "  rejected " << reason << ": " << n << "\n";
   for (const auto& e : localise.rejections.examples()) s << "  " << e << "\n";
+  s << "poses: " << ToString(estimator.used);
+  if (estimator.used == PoseMode::kBatch)
+    s << " (" << estimator.keyframes << " keyframes, " << estimator.iterations
+      << " iterations, "
+      << estimator.build_seconds + estimator.solve_seconds + estimator.covariance_seconds
+      << " s)";
+  if (!estimator.warning.empty()) s << "; warning: " << estimator.warning;
+  s << "\n";
   s << "contacts " << contacts << " in " << taps << " taps";
   if (localise.counts.pose_unusable)
     s << "; " << localise.counts.pose_unusable << " frames without a pose";
@@ -48,7 +141,9 @@ std::string ReconstructSummary::BriefReport() const {
       << accuracy.map.p95_m * 1e3 << " mm, completeness "
       << accuracy.map.completeness * 100 << " %, free voxels inside the wall "
       << accuracy.map.free_inside_wall << "\n";
-    s << "  trajectory RMS " << accuracy.trajectory_error_rms_m * 1e3 << " mm\n";
+    s << "  trajectory RMS " << accuracy.trajectory_error_rms_m * 1e3
+      << " mm, pose NEES mean " << accuracy.pose_nees_mean << " (6 dof), "
+      << accuracy.pose_nees_in_95_bounds * 100 << " % of frames in the 95 % bounds\n";
   }
   return s.str();
 }
@@ -79,8 +174,26 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   evaluation::ReconstructionEvaluator* evaluator = options.evaluator;
   summary->evaluated = evaluator != nullptr;
 
+  summary->estimator.requested = options.poses;
+  std::unique_ptr<estimation::BatchSmoother> smoother;
+  const auto t_estimation = std::chrono::steady_clock::now();
+  if (options.poses == PoseMode::kBatch) {
+    std::string error;
+    if (!RunBatchSmoother(options, &summary->estimator, &smoother, &error)) {
+      summary->error = error;
+      return false;
+    }
+  }
+  const double estimation_seconds = SecondsSince(t_estimation);
+
   mapping::WallMap map;
   LocaliseLogOptions lo;
+  if (smoother) {
+    const estimation::BatchSmoother* s = smoother.get();
+    lo.pose_source = [s](int64_t t_ns, contact::PoseEstimate* pose) {
+      return s->PoseEstimateAt(t_ns, pose);
+    };
+  }
   lo.log_dir = options.log_dir;
   lo.topics = options.topics;
   lo.config = options.config;
@@ -164,9 +277,41 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   j["realtime_factor"] = summary->processing_seconds > 0
                              ? summary->log_seconds / summary->processing_seconds
                              : NAN;
-  j["seconds"] = {{"localisation", summary->localise.processing_seconds},
+  j["seconds"] = {{"estimation", estimation_seconds},
+                  {"localisation", summary->localise.processing_seconds},
                   {"surface_and_exports", surface_seconds},
                   {"evaluation", evaluation_seconds}};
+  {
+    const EstimatorReport& r = summary->estimator;
+    nlohmann::ordered_json& e = j["estimator"];
+    e["mode"] = ToString(r.used);
+    e["requested"] = ToString(r.requested);
+    e["warning"] =
+        r.warning.empty() ? nlohmann::ordered_json() : nlohmann::ordered_json(r.warning);
+    if (r.used == PoseMode::kBatch) {
+      e["keyframes"] = r.keyframes;
+      e["imu_samples"] = r.imu_samples;
+      e["mocap_factors"] = r.mocap_factors;
+      e["depth_factors"] = r.depth_factors;
+      e["iterations"] = r.iterations;
+      e["converged"] = r.converged;
+      e["initial_cost"] = r.initial_cost;
+      e["final_cost"] = r.final_cost;
+      e["covariance"] = r.covariance_ok ? "block_tridiagonal" : "none";
+      e["seconds"] = {{"read", r.read_seconds},
+                      {"build", r.build_seconds},
+                      {"solve", r.solve_seconds},
+                      {"covariance", r.covariance_seconds}};
+    }
+    if (summary->evaluated) {
+      const evaluation::ReconstructionAccuracy& a = summary->accuracy;
+      e["trajectory_error_rms_m"] = a.trajectory_error_rms_m;
+      e["pose_nees_mean"] = a.pose_nees_mean;
+      e["pose_nees_in_95_bounds"] = a.pose_nees_in_95_bounds;
+      e["position_nees_mean"] = a.position_nees_mean;
+      e["nees_frames"] = a.nees_frames;
+    }
+  }
   const mapping::MapSummary ms = map.Summary();
   j["map"] = {{"fused_points", ms.fused_points},
               {"surface_triangles", ms.surface_triangles},

@@ -59,7 +59,15 @@ struct LocaliserCounts {
 class LogLocaliser {
  public:
   using FrameCallback = std::function<void(const FrameResult&)>;
+  /// The body pose at a true instant from another estimator (a smoother over
+  /// the whole log), in place of the smoothed motion capture: false when it
+  /// has none at that instant.
+  using PoseSource = std::function<bool(int64_t t_ns, PoseEstimate* pose)>;
   LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame);
+  /// With `pose_source` (may be empty: the motion capture), PushMocap is
+  /// ignored and every frame is processed as it comes, its pose from the source.
+  LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame,
+               PoseSource pose_source);
   ~LogLocaliser();
 
   /// Streams, each in stamp order; any interleaving.
@@ -87,6 +95,7 @@ class LogLocaliser {
 
   config::SystemConfig config_;
   FrameCallback on_frame_;
+  PoseSource pose_source_;
   PoseBuffer poses_;
   ContactEstimator estimator_;
   std::deque<sensors::HapticSample> pending_;

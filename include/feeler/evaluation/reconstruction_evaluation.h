@@ -23,6 +23,14 @@ struct ReconstructionAccuracy {
   ContactEvaluation contacts;
   MapMetrics map;
   double trajectory_error_rms_m = NAN;  ///< Body position at the frames' instants.
+  /// NEES of the frames' poses against the true body pose, over (δ, δp) with
+  /// the frame's block-diagonal covariance (cov_rot, cov_p; 6 dof): the mean
+  /// and the fraction within the two-sided 95 % bounds of χ²₆ [1.237, 14.45],
+  /// over the frames with a positive-definite covariance (`nees_frames`).
+  double pose_nees_mean = NAN;
+  double pose_nees_in_95_bounds = NAN;
+  double position_nees_mean = NAN;  ///< The position part alone (3 dof).
+  int64_t nees_frames = 0;
 };
 
 class ReconstructionEvaluator {
@@ -51,7 +59,10 @@ class ReconstructionEvaluator {
   ContactEvaluator contacts_;
   std::vector<int64_t> pose_t_;
   std::vector<Eigen::Vector3d> pose_p_;
+  std::vector<Eigen::Quaterniond> pose_q_;
   size_t pose_k_ = 0;
+  double nees_sum_ = 0.0, position_nees_sum_ = 0.0;
+  int64_t nees_in_bounds_ = 0, nees_n_ = 0;
   double trajectory_ss_ = 0.0;
   int64_t trajectory_n_ = 0;
 };

@@ -20,6 +20,9 @@ struct LocaliseLogOptions {
   io::BagTopics topics;
   config::SystemConfig config;
   contact::LogLocaliser::FrameCallback on_frame;
+  /// Optional: the poses from another estimator instead of the smoothed
+  /// motion capture (contact::LogLocaliser).
+  contact::LogLocaliser::PoseSource pose_source;
   std::function<void(double)> progress;  ///< Fraction of haptic.csv read.
 };
 

@@ -4,7 +4,11 @@
 // Streams the log once: haptic frames are decoded and localised
 // (pipeline::LocaliseLog), every frame's rod geometry carves free space and
 // every contact is fused into the mapping::WallMap; memory is bounded by the
-// map. Poses come from the smoothed motion capture. With an evaluator
+// map. Poses come from the smoothed motion capture (PoseMode::kMocap), or from
+// the batch smoother (estimation::BatchSmoother: IMU, motion capture and depth
+// over the whole log, a first pass before the stream) at each frame's true
+// instant with its covariance, velocity and rate (PoseMode::kBatch); a log
+// without IMU falls back to the motion capture with a warning. With an evaluator
 // (evaluation::ReconstructionEvaluator, for simulated logs) each result is also
 // handed to it and its accuracy goes into summary.json; the reconstruction
 // itself never reads ground truth.
@@ -22,10 +26,38 @@
 
 namespace feeler::pipeline {
 
+/// Where the poses of the frames come from.
+enum class PoseMode { kMocap, kBatch };
+const char* ToString(PoseMode mode);
+/// "mocap" or "batch"; false with `*error` otherwise ("window" is named as
+/// not there yet).
+bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error);
+
+/// The pose estimator's run (summary.json `estimator`).
+struct EstimatorReport {
+  PoseMode requested = PoseMode::kMocap;
+  PoseMode used = PoseMode::kMocap;
+  std::string warning;  ///< Why the requested mode was not used, if it was not.
+  int keyframes = 0;
+  int imu_samples = 0;
+  int mocap_factors = 0;
+  int depth_factors = 0;
+  int iterations = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  bool converged = false;
+  bool covariance_ok = false;
+  double read_seconds = 0.0;  ///< Reading the IMU, mocap and depth streams.
+  double build_seconds = 0.0;
+  double solve_seconds = 0.0;
+  double covariance_seconds = 0.0;
+};
+
 struct ReconstructOptions {
   std::string log_dir;  ///< A log directory or a .bag file.
   io::BagTopics topics;
   std::string output_dir;
+  PoseMode poses = PoseMode::kMocap;
   config::SystemConfig config;
   /// Optional: receives every frame and the map (not owned).
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
@@ -35,6 +67,7 @@ struct ReconstructOptions {
 
 struct ReconstructSummary {
   LocaliseLogSummary localise;
+  EstimatorReport estimator;
   int64_t contacts = 0;
   int64_t taps = 0;
   double processing_seconds = 0.0;

@@ -1,0 +1,188 @@
+// `reconstruct` with the poses of the batch smoother against the smoothed
+// motion capture, on simulated logs with their ground truth (fixed seeds: the
+// scenarios' own).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "../common/scenario_run.h"
+#include "common/temp_dir.h"
+#include "feeler/evaluation/reconstruction_evaluation.h"
+#include "feeler/io/log_directory.h"
+#include "feeler/pipeline/decode_log.h"
+#include "feeler/pipeline/reconstruct.h"
+
+namespace feeler::pipeline {
+namespace {
+namespace fs = std::filesystem;
+
+struct Outcome {
+  ReconstructSummary summary;
+  nlohmann::json json;
+};
+
+// Reconstructs `log` with `mode` and its ground truth into a scratch directory.
+Outcome ReconstructWith(const std::string& log, PoseMode mode) {
+  Outcome r;
+  testing::TempDir out("recon_poses");
+  ReconstructOptions o;
+  o.log_dir = log;
+  o.output_dir = out.str();
+  o.write_report = false;
+  o.poses = mode;
+  io::LogInfo info;
+  std::string error;
+  EXPECT_TRUE(io::ReadLogInfo(log, &info, &error)) << error;
+  EXPECT_TRUE(ResolveConfig(info, "", {}, &o.config, &error)) << error;
+  auto evaluator =
+      evaluation::ReconstructionEvaluator::ForLog(log, o.config.tip.radius_m, &error);
+  EXPECT_TRUE(evaluator) << error;
+  o.evaluator = evaluator.get();
+  EXPECT_TRUE(Reconstruct(o, &r.summary)) << r.summary.error;
+  std::ifstream f(out.str() + "/summary.json");
+  r.json = nlohmann::json::parse(f, nullptr, false);
+  std::printf(
+      "%s %s: trajectory RMS %.3f mm, contact RMS %.3f mm, map RMS %.3f mm, "
+      "precision %.4f, recall %.4f, pose NEES %.2f (%.1f %% in bounds), "
+      "without pose %lld, %.0fx real time\n",
+      fs::path(log).filename().c_str(), ToString(mode),
+      r.summary.accuracy.trajectory_error_rms_m * 1e3,
+      r.summary.accuracy.contacts.error.rms * 1e3, r.summary.accuracy.map.rms_m * 1e3,
+      r.summary.accuracy.contacts.precision, r.summary.accuracy.contacts.recall,
+      r.summary.accuracy.pose_nees_mean, r.summary.accuracy.pose_nees_in_95_bounds * 100,
+      static_cast<long long>(r.summary.localise.counts.pose_unusable),
+      r.summary.log_seconds / r.summary.processing_seconds);
+  return r;
+}
+
+// One simulation per scenario and overrides for the whole suite.
+const testing::ScenarioRun& Simulated(const std::string& name,
+                                      const std::vector<std::string>& overrides = {}) {
+  static std::map<std::string, testing::ScenarioRun> runs;
+  std::string key = name;
+  for (const std::string& s : overrides) key += "|" + s;
+  auto it = runs.find(key);
+  if (it == runs.end())
+    it = runs.emplace(key, testing::RunScenario(name, overrides)).first;
+  return it->second;
+}
+
+void ExpectBatchBeatsMocap(const std::string& scenario) {
+  const testing::ScenarioRun& run = Simulated(scenario);
+  ASSERT_TRUE(run.ok) << run.error;
+  const Outcome mocap = ReconstructWith(run.dir, PoseMode::kMocap);
+  const Outcome batch = ReconstructWith(run.dir, PoseMode::kBatch);
+  ASSERT_EQ(batch.summary.estimator.used, PoseMode::kBatch)
+      << batch.summary.estimator.warning;
+  EXPECT_TRUE(batch.summary.estimator.converged);
+  EXPECT_TRUE(batch.summary.estimator.covariance_ok);
+  const evaluation::ReconstructionAccuracy& m = mocap.summary.accuracy;
+  const evaluation::ReconstructionAccuracy& b = batch.summary.accuracy;
+  // The smoother fuses the IMU (100 Hz, with its bias estimated) and depth
+  // with the 100 Hz motion capture, where the quadratic mocap fit averages
+  // ±0.15 s of 1 mm noise. Measured: 0.214 against 0.485 mm on pool_wall,
+  // 0.226 against 0.478 mm on corner (ratio 0.44–0.47); bound 0.6, a margin
+  // that still fails if the smoother's poses were not used (ratio 1).
+  EXPECT_LT(b.trajectory_error_rms_m, 0.6 * m.trajectory_error_rms_m);
+  // The contacts take the pose at the frame's instant: measured 1.009
+  // against 1.224 mm (pool_wall), 0.937 against 1.127 mm (corner), ratio
+  // 0.82–0.83; bound 0.92, since the rod's model and the moment noise, the
+  // same in both runs, dominate the rest of the error.
+  EXPECT_LT(b.contacts.error.rms, 0.92 * m.contacts.error.rms);
+  // The same frames get poses (the smoother spans the motion capture).
+  EXPECT_LE(batch.summary.localise.counts.pose_unusable,
+            mocap.summary.localise.counts.pose_unusable);
+  // Detection does not use the pose: identical to a handful of frames.
+  EXPECT_NEAR(b.contacts.precision, m.contacts.precision, 0.01);
+  EXPECT_NEAR(b.contacts.recall, m.contacts.recall, 0.01);
+  // The estimator block.
+  ASSERT_TRUE(batch.json.is_object());
+  const nlohmann::json& e = batch.json["estimator"];
+  EXPECT_EQ(e["mode"], "batch");
+  EXPECT_TRUE(e["warning"].is_null());
+  EXPECT_EQ(e["keyframes"].get<int>(), batch.summary.estimator.keyframes);
+  EXPECT_GT(e["keyframes"].get<int>(), 0);
+  EXPECT_GE(e["iterations"].get<int>(), 1);
+  EXPECT_TRUE(e["final_cost"].is_number());
+  EXPECT_TRUE(e["seconds"]["solve"].is_number());
+  EXPECT_DOUBLE_EQ(e["trajectory_error_rms_m"].get<double>(), b.trajectory_error_rms_m);
+  EXPECT_TRUE(e["pose_nees_mean"].is_number());
+  EXPECT_EQ(mocap.json["estimator"]["mode"], "mocap");
+}
+
+TEST(ReconstructPoses, BatchBeatsMocapOnPoolWall) {
+  ExpectBatchBeatsMocap("pool_wall");
+  // The figures for pool_wall: trajectory ≤ 0.35 mm (measured 0.214)
+  // and contacts ≤ 1.1 mm (measured 1.009).
+  const Outcome batch = ReconstructWith(Simulated("pool_wall").dir, PoseMode::kBatch);
+  EXPECT_LT(batch.summary.accuracy.trajectory_error_rms_m, 0.35e-3);
+  EXPECT_LT(batch.summary.accuracy.contacts.error.rms, 1.1e-3);
+}
+
+TEST(ReconstructPoses, BatchBeatsMocapOnCorner) { ExpectBatchBeatsMocap("corner"); }
+
+TEST(ReconstructPoses, BatchBridgesATwoSecondMocapOcclusion) {
+  const testing::ScenarioRun& run =
+      Simulated("pool_wall", {"sensors.mocap_dropouts=[[30.0, 32.0]]"});
+  ASSERT_TRUE(run.ok) << run.error;
+  const testing::ScenarioRun& clear = Simulated("pool_wall");
+  ASSERT_TRUE(clear.ok) << clear.error;
+  const Outcome mocap = ReconstructWith(run.dir, PoseMode::kMocap);
+  const Outcome batch = ReconstructWith(run.dir, PoseMode::kBatch);
+  const Outcome batch_clear = ReconstructWith(clear.dir, PoseMode::kBatch);
+  ASSERT_EQ(batch.summary.estimator.used, PoseMode::kBatch);
+  // The occlusion is real: the motion capture leaves the 2 s of frames
+  // (77 Hz: 154 measured) without a pose ...
+  EXPECT_GE(mocap.summary.localise.counts.pose_gap, 140);
+  // ... and the smoother, bridging it by the IMU and depth, none.
+  EXPECT_EQ(batch.summary.localise.counts.pose_unusable, 0);
+  // Contacts in the gap are placed by a pose propagated over 2 s: the
+  // issue's bound, 1.3× the unoccluded run's RMS (measured 1.014 against
+  // 1.009 mm).
+  EXPECT_LT(batch.summary.accuracy.contacts.error.rms,
+            1.3 * batch_clear.summary.accuracy.contacts.error.rms);
+  EXPECT_GE(batch.summary.contacts, mocap.summary.contacts);
+}
+
+TEST(ReconstructPoses, BatchWithoutImuFallsBackToMocapWithAWarning) {
+  const testing::ScenarioRun& run = Simulated("pool_wall", {"duration_s=8"});
+  ASSERT_TRUE(run.ok) << run.error;
+  testing::TempDir copy("no_imu");
+  fs::copy(run.dir, copy.str(), fs::copy_options::recursive);
+  ASSERT_TRUE(fs::remove(copy.str() + "/imu.csv"));
+  const Outcome batch = ReconstructWith(copy.str(), PoseMode::kBatch);
+  const Outcome mocap = ReconstructWith(copy.str(), PoseMode::kMocap);
+  EXPECT_EQ(batch.summary.estimator.used, PoseMode::kMocap);
+  EXPECT_NE(batch.summary.estimator.warning.find("IMU"), std::string::npos)
+      << batch.summary.estimator.warning;
+  ASSERT_TRUE(batch.json.is_object());
+  EXPECT_EQ(batch.json["estimator"]["mode"], "mocap");
+  EXPECT_EQ(batch.json["estimator"]["requested"], "batch");
+  EXPECT_TRUE(batch.json["estimator"]["warning"].is_string());
+  // The fallback is the mocap reconstruction itself.
+  EXPECT_EQ(batch.summary.contacts, mocap.summary.contacts);
+  EXPECT_DOUBLE_EQ(batch.summary.accuracy.trajectory_error_rms_m,
+                   mocap.summary.accuracy.trajectory_error_rms_m);
+}
+
+TEST(ReconstructPoses, ParsePoseModeRejectsWindowAndUnknownNames) {
+  PoseMode mode = PoseMode::kMocap;
+  std::string error;
+  EXPECT_TRUE(ParsePoseMode("batch", &mode, &error));
+  EXPECT_EQ(mode, PoseMode::kBatch);
+  EXPECT_TRUE(ParsePoseMode("mocap", &mode, &error));
+  EXPECT_EQ(mode, PoseMode::kMocap);
+  EXPECT_FALSE(ParsePoseMode("window", &mode, &error));
+  EXPECT_NE(error.find("not there yet"), std::string::npos) << error;
+  EXPECT_FALSE(ParsePoseMode("gps", &mode, &error));
+  EXPECT_NE(error.find("mocap or batch"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace feeler::pipeline
