@@ -139,8 +139,8 @@ TEST(SystemConfig, RejectsDuplicateKeysNamingBothLines) {
   // yaml-cpp keeps the first of two equal keys silently; the loader refuses.
   SystemConfig c;
   std::string error;
-  EXPECT_FALSE(Parse("rod:\n  length_m: 0.5\n  diameter_m: 0.002\n  length_m: 0.4\n", &c,
-                     &error));
+  EXPECT_FALSE(
+      Parse("rod:\n  length_m: 0.5\n  diameter_m: 0.002\n  length_m: 0.4\n", &c, &error));
   EXPECT_EQ(error,
             "bluerov2_antenna.yaml:4: rod.length_m: duplicate key (first on line 2)");
   EXPECT_FALSE(Parse("rod: {}\ntip: {}\nrod: {}\n", &c, &error));
@@ -156,7 +156,8 @@ TEST(SystemConfig, RefusesADirectoryOrASpecialFileAsTheConfig) {
   EXPECT_EQ(error, dir.str() + ": is a directory, not a config file");
   // Before: /dev/zero was read forever.
   EXPECT_FALSE(LoadSystemConfig("/dev/zero", &c, &error));
-  EXPECT_EQ(error, "/dev/zero: not a regular file (a device or a pipe), not a config file");
+  EXPECT_EQ(error,
+            "/dev/zero: not a regular file (a device or a pipe), not a config file");
   EXPECT_FALSE(LoadSystemConfig(dir / "missing.yaml", &c, &error));
   EXPECT_EQ(error, (dir / "missing.yaml") + ": cannot open the config file");
   dir.Write("ok.yaml", "rod:\n  length_m: 0.45\n");
@@ -169,7 +170,8 @@ TEST(SystemConfig, OverrideWithALineBreakIsRefused) {
   SystemConfig c;
   std::string error;
   EXPECT_FALSE(ApplyOverrides({"rod.length_m=0.5\ntip:\n  radius_m: 0.1"}, &c, &error));
-  EXPECT_EQ(error, "--set rod.length_m: a line break in an override would set further keys");
+  EXPECT_EQ(error,
+            "--set rod.length_m: a line break in an override would set further keys");
   EXPECT_DOUBLE_EQ(c.tip.radius_m, SystemConfig().tip.radius_m);
   std::string yaml;
   ASSERT_TRUE(OverrideToYaml("a.b.c=[1, 2]", &yaml, &error)) << error;
