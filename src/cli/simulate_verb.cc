@@ -82,7 +82,8 @@ Verb AddSimulateVerb(CLI::App& app) {
       });
   args->seed_option =
       cmd->add_option("--seed", args->seed, "Random seed (overrides the scenario's)");
-  args->duration_option = cmd->add_option("--duration", args->duration, "Simulated seconds");
+  args->duration_option =
+      cmd->add_option("--duration", args->duration, "Simulated seconds");
   cmd->add_option("--set", args->overrides,
                   "Override a scenario key (config.KEY for the system config)");
   return {cmd, [args] { return RunSimulate(*args); }};
