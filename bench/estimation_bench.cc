@@ -1,16 +1,20 @@
-// Estimation benchmarks: IMU preintegration per sample and the batch smoother
-// over the 70 s pool_wall log.
-//   ./build/bench/feeler_bench --benchmark_filter='Preintegration|BatchSmoother' \
+// Estimation benchmarks: IMU preintegration per sample, the batch smoother
+// over the 70 s pool_wall log and the sliding window replaying it.
+//   ./build/bench/feeler_bench --benchmark_filter='Preintegration|BatchSmoother|Window' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 //       --benchmark_format=json
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "bench_logs.h"
 #include "feeler/estimation/batch_smoother.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/estimation/window_estimator.h"
 
 namespace feeler::bench {
 namespace {
@@ -59,6 +63,71 @@ void BM_BatchSmootherPoolWall(benchmark::State& state) {
   state.counters["covariance_s"] = summary.covariance_time_s;
 }
 BENCHMARK(BM_BatchSmootherPoolWall)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+// The window estimator replaying the 70 s pool_wall log as it would arrive
+// (streams merged by stamp), solving at every keyframe (10 Hz, 10-keyframe
+// window, caps 10 iterations and 4 ms). Counters: the time of each Solve
+// call (median, p99, max, ms; Ceres, the newest keyframe's covariance and
+// the marginalization included) and the replay speed in × real time.
+void BM_WindowReplayPoolWall(benchmark::State& state) {
+  const std::string& dir = SimulatedLog("pool_wall");
+  estimation::SmootherInput in;
+  std::string error;
+  if (dir.empty() || !estimation::ReadSmootherInput(dir, &in, &error) || in.imu.empty()) {
+    state.SkipWithError("no log");
+    return;
+  }
+  estimation::WindowEstimator::Options o =
+      estimation::WindowEstimator::Options::FromConfig(DefaultConfig());
+  o.keyframe_interval_s = 0.1;
+  o.window_keyframes = static_cast<int>(state.range(0));
+  const double log_s =
+      1e-9 * static_cast<double>(in.imu.back().stamp_ns - in.imu.front().stamp_ns);
+  std::vector<double> solve_ms;
+  double replay_s = 0;
+  int capped = 0;
+  for (auto _ : state) {
+    solve_ms.clear();
+    capped = 0;
+    const auto t0 = std::chrono::steady_clock::now();
+    estimation::WindowEstimator estimator(o);
+    estimation::WindowEstimator::Summary summary;
+    size_t i = 0, m = 0, d = 0;
+    while (i < in.imu.size() || m < in.mocap.size() || d < in.depth.size()) {
+      const int64_t ti = i < in.imu.size() ? in.imu[i].stamp_ns : INT64_MAX;
+      const int64_t tm = m < in.mocap.size() ? in.mocap[m].stamp_ns : INT64_MAX;
+      const int64_t td = d < in.depth.size() ? in.depth[d].stamp_ns : INT64_MAX;
+      if (ti <= tm && ti <= td) {
+        estimator.Push(in.imu[i++]);
+      } else if (tm <= td) {
+        estimator.Push(in.mocap[m++]);
+      } else {
+        estimator.Push(in.depth[d++]);
+      }
+      if (estimator.SolveDue()) {
+        if (!estimator.Solve(&summary)) {
+          state.SkipWithError(summary.message.c_str());
+          return;
+        }
+        solve_ms.push_back(1e3 * summary.total_time_s);
+        if (summary.hit_cap) ++capped;
+      }
+    }
+    replay_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    benchmark::DoNotOptimize(estimator.num_keyframes());
+  }
+  std::sort(solve_ms.begin(), solve_ms.end());
+  const size_t n = solve_ms.size();
+  state.counters["solves"] = static_cast<double>(n);
+  state.counters["capped"] = capped;
+  state.counters["solve_median_ms"] = n ? solve_ms[n / 2] : 0.0;
+  state.counters["solve_p99_ms"] =
+      n ? solve_ms[std::min(n - 1, static_cast<size_t>(std::ceil(0.99 * n)) - 1)] : 0.0;
+  state.counters["solve_max_ms"] = n ? solve_ms.back() : 0.0;
+  state.counters["x_real_time"] = replay_s > 0 ? log_s / replay_s : 0.0;
+}
+BENCHMARK(BM_WindowReplayPoolWall)->Arg(10)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace feeler::bench

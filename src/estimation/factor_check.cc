@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "estimation/factors.h"
+#include "estimation/marginalization.h"
 
 namespace feeler::estimation {
 namespace {
@@ -105,6 +106,25 @@ JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
       internal::DepthFactor::Create(to_sample, sample.depth_m, sigma_m));
   const ceres::EigenQuaternionManifold quat;
   const Blocks a(i);
+  return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
+}
+
+JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,
+                                        const Eigen::Matrix<double, 15, 15>& H,
+                                        const Eigen::Matrix<double, 15, 1>& b,
+                                        const KeyframeState& x,
+                                        double relative_precision) {
+  Blocks at0(x0);
+  const std::vector<internal::BlockRef> kept = {{at0.q_xyzw.data(), 4, true},
+                                                {at0.p.data(), 3, false},
+                                                {at0.v.data(), 3, false},
+                                                {at0.b.data(), 6, false}};
+  const std::unique_ptr<ceres::CostFunction> cost(
+      internal::MarginalizeBlocks(kept, 0, H, b));
+  if (!cost) return JacobianCheck();
+  const ceres::EigenQuaternionManifold quat;
+  const Blocks a(x);
   return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
                {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
 }

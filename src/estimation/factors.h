@@ -265,4 +265,43 @@ class DepthFactor {
   double depth_m_, inv_sigma_m_;
 };
 
+// Weak prior on a keyframe's velocity and biases about given values:
+//   r = ( (v − v̄) / σ_v, (b_g − b̄_g) / σ_g, (b_a − b̄_a) / σ_a ),
+// each σ > 0 (a term is left out by not adding the factor). 9 residuals;
+// parameters v_i, b_i.
+class VelocityBiasPrior {
+ public:
+  VelocityBiasPrior(const Eigen::Vector3d& v, const Eigen::Matrix<double, 6, 1>& b,
+                    double sigma_v, double sigma_g, double sigma_a)
+      : v_(v), b_(b) {
+    FEELER_ESTIMATION_CHECK(sigma_v > 0 && sigma_g > 0 && sigma_a > 0,
+                            "velocity and bias prior std must be > 0");
+    inv_sigma_v_ = 1.0 / sigma_v;
+    inv_sigma_g_ = 1.0 / sigma_g;
+    inv_sigma_a_ = 1.0 / sigma_a;
+  }
+
+  template <typename T>
+  bool operator()(const T* v, const T* b, T* residual) const {
+    for (int k = 0; k < 3; ++k) {
+      residual[k] = T(inv_sigma_v_) * (v[k] - T(v_[k]));
+      residual[3 + k] = T(inv_sigma_g_) * (b[k] - T(b_[k]));
+      residual[6 + k] = T(inv_sigma_a_) * (b[3 + k] - T(b_[3 + k]));
+    }
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const Eigen::Vector3d& v,
+                                     const Eigen::Matrix<double, 6, 1>& b, double sigma_v,
+                                     double sigma_g, double sigma_a) {
+    return new ceres::AutoDiffCostFunction<VelocityBiasPrior, 9, 3, 6>(
+        new VelocityBiasPrior(v, b, sigma_v, sigma_g, sigma_a));
+  }
+
+ private:
+  Eigen::Vector3d v_;
+  Eigen::Matrix<double, 6, 1> b_;
+  double inv_sigma_v_ = 0.0, inv_sigma_g_ = 0.0, inv_sigma_a_ = 0.0;
+};
+
 }  // namespace feeler::estimation::internal

@@ -44,4 +44,16 @@ JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
                                const DepthSample& sample, double sigma_m,
                                const KeyframeState& i, double relative_precision);
 
+/// The marginalization prior r = S (x ⊟ x0) + r0 (window_estimator.h) on one
+/// keyframe's blocks (q, p, v, b), made from the Gauss–Newton system
+/// (H, b) over their 15 tangent coordinates (Ceres' quaternion δ = φ/2, p, v,
+/// b_g, b_a) at `x0` with nothing dropped, probed at `x` (away from x0, so
+/// that the J_l⁻¹ of the quaternion difference is exercised). `ok` false too
+/// when H has no positive eigenvalue.
+JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,
+                                        const Eigen::Matrix<double, 15, 15>& H,
+                                        const Eigen::Matrix<double, 15, 1>& b,
+                                        const KeyframeState& x,
+                                        double relative_precision);
+
 }  // namespace feeler::estimation

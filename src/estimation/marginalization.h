@@ -1,0 +1,79 @@
+// Linearisation of Ceres residuals into a dense Gauss–Newton system, the
+// Schur complement that marginalizes parameter blocks out of it, and the
+// Gaussian prior that the result becomes (src-private: Ceres stays in src/).
+//
+// Tangent spaces: a vector block is its own tangent; a quaternion block
+// (Eigen order x, y, z, w, ceres::EigenQuaternionManifold) has the tangent δ
+// of Ceres' Plus, q ⊕ δ = [sin|δ| δ/|δ|, cos|δ|] ⊗ q (a rotation of 2|δ| in
+// W), so that x ⊟ x0 = ½ Log(q q0⁻¹) (common::so3::Log).
+#pragma once
+
+#include <ceres/cost_function.h>
+#include <ceres/loss_function.h>
+
+#include <Eigen/Core>
+#include <vector>
+
+namespace feeler::estimation::internal {
+
+/// A parameter block of the system.
+struct BlockRef {
+  double* x = nullptr;
+  int size = 0;             ///< Ambient size (4 for a quaternion).
+  bool quaternion = false;  ///< Eigen order x, y, z, w.
+  int tangent_size() const { return quaternion ? 3 : size; }
+};
+
+/// A residual over blocks of the system (cost and loss not owned).
+struct FactorRef {
+  const ceres::CostFunction* cost = nullptr;
+  const ceres::LossFunction* loss = nullptr;  ///< May be null.
+  std::vector<double*> blocks;
+};
+
+/// Accumulates H = Σ Jᵀ J and b = Σ Jᵀ r over `factors`, in the tangent
+/// coordinates of `blocks` laid out in order; robust losses scale r and J by
+/// √ρ′(‖r‖²) (Ceres' corrector for a loss with ρ″ ≤ 0, as Huber's). Every
+/// block a factor uses must be in `blocks`. False when a residual fails or is
+/// not finite.
+bool Linearise(const std::vector<FactorRef>& factors, const std::vector<BlockRef>& blocks,
+               Eigen::MatrixXd* H, Eigen::VectorXd* b);
+
+/// The tangent difference x ⊟ x0 of one block.
+void BlockMinus(const BlockRef& block, const double* x, const double* x0, double* delta);
+
+/// The Gaussian prior r = S (x ⊟ x0) + r0 over blocks (laid out in order),
+/// with analytic Jacobians in the ambient coordinates: for a quaternion,
+/// ∂(½ Log(q q0⁻¹))/∂q = J_l⁻¹(φ) Pᵀ(q), P the manifold's Plus Jacobian
+/// (orthonormal columns for a unit q), so that the Jacobian in the tangent
+/// space, times P, is J_l⁻¹(φ), φ = Log(q q0⁻¹).
+class MarginalizationPrior : public ceres::CostFunction {
+ public:
+  /// `blocks` give the layout (their x pointers are not kept); `x0` the
+  /// linearisation point, ambient, concatenated; S is m × n (n the tangent
+  /// size), r0 m.
+  MarginalizationPrior(const std::vector<BlockRef>& blocks, const Eigen::VectorXd& x0,
+                       const Eigen::MatrixXd& S, const Eigen::VectorXd& r0);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  std::vector<BlockRef> layout_;
+  std::vector<int> ambient_offset_, tangent_offset_;
+  Eigen::VectorXd x0_;
+  Eigen::MatrixXd S_;
+  Eigen::VectorXd r0_;
+};
+
+/// The system over `dropped` then `kept` blocks (H, b from Linearise in that
+/// order) with the dropped ones eliminated, as a prior on `kept` at their
+/// current values. Eigenvalues below `relative_eps` of the largest (of H_dd
+/// for its inverse, of H* for S) are dropped. Null when H* has no positive
+/// eigenvalue or is not finite.
+MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
+                                        int dropped_size, const Eigen::MatrixXd& H,
+                                        const Eigen::VectorXd& b,
+                                        double relative_eps = 1e-9);
+
+}  // namespace feeler::estimation::internal
