@@ -10,7 +10,9 @@
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/manifold.h>
 #include <ceres/rotation.h>
+#include <ceres/sized_cost_function.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -18,6 +20,7 @@
 #include <cmath>
 
 #include "estimation/check.h"
+#include "feeler/common/so3.h"
 #include "feeler/estimation/imu_preintegration.h"
 
 namespace feeler::estimation::internal {
@@ -104,6 +107,36 @@ Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& c
   return llt.matrixU();
 }
 
+/// The pose Δt after keyframe i (PreintegratedDelta::PredictPose, in double)
+/// with what the analytic Jacobians need: R_t = R_i ΔR(b), p_t, R_i Δp(b),
+/// M = J_r(∂ΔR/∂b_g δb_g) ∂ΔR/∂b_g (R_t → R_t Exp(M ε) for b_g → b_g + ε) and
+/// P, the 4 × 3 Plus Jacobian of Ceres' quaternion manifold at q_i (the
+/// tangent δ rotates by 2δ in W; P has orthonormal columns, so a tangent
+/// Jacobian J lifts to the ambient J Pᵀ).
+struct PropagatedPose {
+  PropagatedPose(const PreintegratedDelta& d, const double* q_i, const double* p_i,
+                 const double* v_i, const double* b) {
+    const Eigen::Quaterniond qi =
+        Eigen::Quaterniond(q_i[3], q_i[0], q_i[1], q_i[2]).normalized();
+    R_i = qi.toRotationMatrix();
+    const Eigen::Vector3d dbg(b[0] - d.bg[0], b[1] - d.bg[1], b[2] - d.bg[2]);
+    const Eigen::Vector3d dba(b[3] - d.ba[0], b[4] - d.ba[1], b[5] - d.ba[2]);
+    const Eigen::Vector3d phi = d.dR_dbg * dbg;
+    R_t = R_i * d.dq.toRotationMatrix() * common::so3::ExpMatrix<double>(phi);
+    M = common::so3::RightJacobian<double>(phi) * d.dR_dbg;
+    R_i_dp = R_i * (d.dp + d.dp_dbg * dbg + d.dp_dba * dba);
+    const double t = d.dt_s;
+    p_t = Eigen::Vector3d(p_i[0], p_i[1], p_i[2]) +
+          Eigen::Vector3d(v_i[0], v_i[1], v_i[2]) * t +
+          0.5 * t * t * Eigen::Vector3d(0.0, 0.0, -kGravity_m_s2) + R_i_dp;
+    static const ceres::EigenQuaternionManifold manifold;
+    manifold.PlusJacobian(q_i, P.data());
+  }
+  Eigen::Matrix3d R_i, R_t, M;
+  Eigen::Vector3d p_t, R_i_dp;
+  Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
+};
+
 // IMU preintegration factor between keyframes i and j (Forster eq. 45):
 //
 //   r_ΔR = Log( ΔR(b_i)ᵀ R_iᵀ R_j )
@@ -189,13 +222,16 @@ class BiasWalkFactor {
 // the propagation: their Jacobians are zero when Δt = 0). The IMU noise over
 // Δt ≤ one keyframe interval (≲ 4e-5 m and 6e-5 rad at 0.1 s for the config's
 // IMU) is neglected beside the motion capture's (1e-3 m, 2e-3 rad).
-class MocapFactor {
+// The Jacobians are analytic (PropagatedPose above): these factors are the
+// most numerous, and automatic differentiation through the propagation cost
+// ~20× their residual.
+class MocapFactor : public ceres::SizedCostFunction<6, 4, 3, 3, 6> {
  public:
   MocapFactor(const ImuPreintegration& to_sample, const Eigen::Quaterniond& q_WM,
               const Eigen::Vector3d& p_WM, const Eigen::Vector3d& p_BM, double sigma_m,
               double sigma_rad)
       : delta_(to_sample),
-        q_WM_(q_WM.normalized()),
+        R_WM_(q_WM.normalized().toRotationMatrix()),
         p_WM_(p_WM),
         p_BM_(p_BM),
         inv_sigma_m_(1.0 / sigma_m),
@@ -203,17 +239,45 @@ class MocapFactor {
     FEELER_ESTIMATION_CHECK(sigma_m > 0 && sigma_rad > 0, "mocap noise must be > 0");
   }
 
-  template <typename T>
-  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i,
-                  T* residual) const {
-    Eigen::Quaternion<T> q_t;
-    Vec3<T> p_t;
-    delta_.PredictPose(q_i, p_i, v_i, b_i, &q_t, &p_t);
-    const Vec3<T> r_R = QuatLog<T>(q_WM_.conjugate().cast<T>() * q_t);
-    const Vec3<T> r_p = p_t + q_t * p_BM_.cast<T>() - p_WM_.cast<T>();
-    for (int k = 0; k < 3; ++k) {
-      residual[k] = T(inv_sigma_rad_) * r_R[k];
-      residual[3 + k] = T(inv_sigma_m_) * r_p[k];
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
+    const Eigen::Vector3d r_R =
+        common::so3::LogMatrix<double>(R_WM_.transpose() * pose.R_t);
+    const Eigen::Vector3d a = pose.R_i_dp + pose.R_t * p_BM_;
+    const Eigen::Vector3d r_p = pose.p_t + pose.R_t * p_BM_ - p_WM_;
+    Eigen::Map<Eigen::Matrix<double, 6, 1>> r(residual);
+    r << inv_sigma_rad_ * r_R, inv_sigma_m_ * r_p;
+    if (!r.allFinite()) return false;
+    if (jacobians == nullptr) return true;
+    const Eigen::Matrix3d Jr_inv = common::so3::InverseRightJacobian<double>(r_R);
+    if (jacobians[0]) {
+      // Tangent δ of q_i: R_t → Exp(2δ) R_t.
+      Eigen::Matrix<double, 6, 3> J;
+      J.topRows<3>() = inv_sigma_rad_ * 2.0 * Jr_inv * pose.R_t.transpose();
+      J.bottomRows<3>() = inv_sigma_m_ * -2.0 * common::so3::Skew<double>(a);
+      Eigen::Map<Eigen::Matrix<double, 6, 4, Eigen::RowMajor>> J_q(jacobians[0]);
+      J_q = J * pose.P.transpose();
+    }
+    if (jacobians[1]) {
+      Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> J(jacobians[1]);
+      J.setZero();
+      J.bottomRows<3>() = inv_sigma_m_ * Eigen::Matrix3d::Identity();
+    }
+    if (jacobians[2]) {
+      Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> J(jacobians[2]);
+      J.setZero();
+      J.bottomRows<3>() = inv_sigma_m_ * delta_.dt_s * Eigen::Matrix3d::Identity();
+    }
+    if (jacobians[3]) {
+      // b_g: R_t → R_t Exp(M ε), M = J_r(∂ΔR/∂b_g δb_g) ∂ΔR/∂b_g.
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> J(jacobians[3]);
+      J.setZero();
+      J.block<3, 3>(0, 0) = inv_sigma_rad_ * Jr_inv * pose.M;
+      J.block<3, 3>(3, 0) =
+          inv_sigma_m_ * (pose.R_i * delta_.dp_dbg -
+                          pose.R_t * common::so3::Skew<double>(p_BM_) * pose.M);
+      J.block<3, 3>(3, 3) = inv_sigma_m_ * pose.R_i * delta_.dp_dba;
     }
     return true;
   }
@@ -223,41 +287,58 @@ class MocapFactor {
                                      const Eigen::Vector3d& p_WM,
                                      const Eigen::Vector3d& p_BM, double sigma_m,
                                      double sigma_rad) {
-    return new ceres::AutoDiffCostFunction<MocapFactor, 6, 4, 3, 3, 6>(
-        new MocapFactor(to_sample, q_WM, p_WM, p_BM, sigma_m, sigma_rad));
+    return new MocapFactor(to_sample, q_WM, p_WM, p_BM, sigma_m, sigma_rad);
   }
 
  private:
   PreintegratedDelta delta_;
-  Eigen::Quaterniond q_WM_;
+  Eigen::Matrix3d R_WM_;
   Eigen::Vector3d p_WM_, p_BM_;
   double inv_sigma_m_, inv_sigma_rad_;
 };
 
 // Pressure depth of B's origin at its sampling instant, Δt after keyframe i
 // (propagated as for MocapFactor): r = ( −z_WB(t) − d̃ ) / σ_d. 1 residual;
-// parameters q_i, p_i, v_i, b_i.
-class DepthFactor {
+// parameters q_i, p_i, v_i, b_i; analytic Jacobians.
+class DepthFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6> {
  public:
   DepthFactor(const ImuPreintegration& to_sample, double depth_m, double sigma_m)
       : delta_(to_sample), depth_m_(depth_m), inv_sigma_m_(1.0 / sigma_m) {
     FEELER_ESTIMATION_CHECK(sigma_m > 0, "depth noise must be > 0");
   }
 
-  template <typename T>
-  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i,
-                  T* residual) const {
-    Eigen::Quaternion<T> q_t;
-    Vec3<T> p_t;
-    delta_.PredictPose(q_i, p_i, v_i, b_i, &q_t, &p_t);
-    residual[0] = T(inv_sigma_m_) * (-p_t[2] - T(depth_m_));
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
+    residual[0] = inv_sigma_m_ * (-pose.p_t.z() - depth_m_);
+    if (!std::isfinite(residual[0])) return false;
+    if (jacobians == nullptr) return true;
+    const Eigen::RowVector3d minus_ez(0.0, 0.0, -inv_sigma_m_);
+    if (jacobians[0]) {
+      const Eigen::RowVector3d J =
+          minus_ez * (-2.0 * common::so3::Skew<double>(pose.R_i_dp));
+      Eigen::Map<Eigen::Matrix<double, 1, 4>> J_q(jacobians[0]);
+      J_q = J * pose.P.transpose();
+    }
+    if (jacobians[1]) {
+      Eigen::Map<Eigen::RowVector3d> J_p(jacobians[1]);
+      J_p = minus_ez;
+    }
+    if (jacobians[2]) {
+      Eigen::Map<Eigen::RowVector3d> J_v(jacobians[2]);
+      J_v = minus_ez * delta_.dt_s;
+    }
+    if (jacobians[3]) {
+      Eigen::Map<Eigen::Matrix<double, 1, 6>> J(jacobians[3]);
+      J.head<3>() = minus_ez * pose.R_i * delta_.dp_dbg;
+      J.tail<3>() = minus_ez * pose.R_i * delta_.dp_dba;
+    }
     return true;
   }
 
   static ceres::CostFunction* Create(const ImuPreintegration& to_sample, double depth_m,
                                      double sigma_m) {
-    return new ceres::AutoDiffCostFunction<DepthFactor, 1, 4, 3, 3, 6>(
-        new DepthFactor(to_sample, depth_m, sigma_m));
+    return new DepthFactor(to_sample, depth_m, sigma_m);
   }
 
  private:
