@@ -75,6 +75,42 @@ struct Snapshot {
   double q[4], p[3], v[3], b[6];
 };
 
+// The covariance of the state (φ, p, v, b_g, b_a) at the end of `pre` from
+// that of keyframe k at its start (φ in W: R = Exp(φ) R̂), with
+// R = R_i ΔR(b), v = v_i + g Δt + R_i Δv(b), p = p_i + v_i Δt + ½ g Δt² +
+// R_i Δp(b), the preintegration noise (δφ, δv, δp) and the bias walk:
+//   φ  = φ_i + R ∂ΔR/∂b_g δb_g + R δφ
+//   δv = δv_i − [R_i Δv]× φ_i + R_i (∂Δv/∂b_g δb_g + ∂Δv/∂b_a δb_a) + R_i δv_pre
+//   δp = δp_i − [R_i Δp]× φ_i + Δt δv_i + R_i (∂Δp/∂b δb) + R_i δp_pre
+Matrix15d PropagateCovariance(const ImuPreintegration& pre, const Keyframe& k,
+                              const Matrix15d& cov) {
+  const Eigen::Matrix3d R_i = k.quaternion().toRotationMatrix();
+  const ImuBias bias = k.bias();
+  const Eigen::Matrix3d R = R_i * pre.CorrectedDeltaR(bias);
+  Matrix15d F = Matrix15d::Identity();
+  F.block<3, 3>(0, 9) = R * pre.dR_dbg();
+  F.block<3, 3>(3, 0) = -common::so3::Skew<double>(R_i * pre.CorrectedDeltaP(bias));
+  F.block<3, 3>(3, 6) = pre.dt_s() * Eigen::Matrix3d::Identity();
+  F.block<3, 3>(3, 9) = R_i * pre.dp_dbg();
+  F.block<3, 3>(3, 12) = R_i * pre.dp_dba();
+  F.block<3, 3>(6, 0) = -common::so3::Skew<double>(R_i * pre.CorrectedDeltaV(bias));
+  F.block<3, 3>(6, 9) = R_i * pre.dv_dbg();
+  F.block<3, 3>(6, 12) = R_i * pre.dv_dba();
+  Eigen::Matrix<double, 15, 9> G = Eigen::Matrix<double, 15, 9>::Zero();
+  G.block<3, 3>(0, 0) = R;
+  G.block<3, 3>(6, 3) = R_i;
+  G.block<3, 3>(3, 6) = R_i;
+  Matrix15d out = F * cov * F.transpose() + G * pre.covariance() * G.transpose();
+  const ImuNoise& n = pre.noise();
+  for (int a = 0; a < 3; ++a) {
+    out(9 + a, 9 + a) +=
+        n.gyro_bias_walk_rad_s2_sqrt_s * n.gyro_bias_walk_rad_s2_sqrt_s * pre.dt_s();
+    out(12 + a, 12 + a) +=
+        n.accel_bias_walk_m_s3_sqrt_s * n.accel_bias_walk_m_s3_sqrt_s * pre.dt_s();
+  }
+  return 0.5 * (out + out.transpose());
+}
+
 }  // namespace
 
 WindowEstimator::Options WindowEstimator::Options::FromConfig(
@@ -241,6 +277,10 @@ struct WindowEstimator::Impl {
       k->v[a] = v[a];
     }
     std::copy(prev.b, prev.b + 6, k->b);
+    // Until the next Solve, the new keyframe's covariance is the previous
+    // one's propagated.
+    if (newest_covariance_ok)
+      newest_covariance = PropagateCovariance(latest, prev, newest_covariance);
     k->imu_from_previous.reset(internal::ImuFactor::Create(latest));
     k->bias_from_previous.reset(
         internal::BiasWalkFactor::Create(latest.dt_s(), options.imu_noise));
@@ -596,28 +636,8 @@ bool WindowEstimator::LatestPose(Eigen::Isometry3d* X_WB,
   if (stamp_ns) *stamp_ns = m.imu[m.processed - 1].stamp_ns;
   if (cov) {
     cov->setZero();
-    if (m.newest_covariance_ok) {
-      // (φ, δp) at the latest instant from the keyframe's (φ_i, δp_i, δv_i,
-      // δb_g, δb_a) and the preintegration noise (δφ, δv, δp), with
-      // R = R_i ΔR(b), p = p_i + v_i Δt + ½ g Δt² + R_i Δp(b):
-      //   φ  = φ_i + R ∂ΔR/∂b_g δb_g + R δφ
-      //   δp = δp_i − [R_i Δp]× φ_i + Δt δv_i + R_i (∂Δp/∂b_g δb_g + ∂Δp/∂b_a δb_a)
-      //        + R_i δp_pre
-      const ImuPreintegration& pre = m.latest;
-      Eigen::Matrix<double, 6, 15> F = Eigen::Matrix<double, 6, 15>::Zero();
-      F.block<3, 3>(0, 0).setIdentity();
-      F.block<3, 3>(0, 9) = R * pre.dR_dbg();
-      F.block<3, 3>(3, 0) = -common::so3::Skew<double>(R_i * pre.CorrectedDeltaP(bias));
-      F.block<3, 3>(3, 3).setIdentity();
-      F.block<3, 3>(3, 6) = pre.dt_s() * Eigen::Matrix3d::Identity();
-      F.block<3, 3>(3, 9) = R_i * pre.dp_dbg();
-      F.block<3, 3>(3, 12) = R_i * pre.dp_dba();
-      Eigen::Matrix<double, 6, 9> G = Eigen::Matrix<double, 6, 9>::Zero();
-      G.block<3, 3>(0, 0) = R;
-      G.block<3, 3>(3, 6) = R_i;
-      *cov =
-          F * m.newest_covariance * F.transpose() + G * pre.covariance() * G.transpose();
-    }
+    if (m.newest_covariance_ok)
+      *cov = PropagateCovariance(m.latest, k, m.newest_covariance).topLeftCorner<6, 6>();
   }
   return true;
 }

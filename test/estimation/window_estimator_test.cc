@@ -178,9 +178,11 @@ SmootherInput ShortProblem(double duration_s, const ImuNoise& noise) {
 }
 
 // Pushes the streams merged by stamp (IMU first on ties), solving whenever a
-// keyframe is due, and once at the end. Calls `after_solve` after each.
-template <typename F>
-void Replay(const SmootherInput& in, WindowEstimator* estimator, F after_solve) {
+// keyframe is due, and once at the end. Calls `before_solve` before each
+// solve that a keyframe made due and `after_solve` after every solve.
+template <typename B, typename F>
+void Replay(const SmootherInput& in, WindowEstimator* estimator, B before_solve,
+            F after_solve) {
   size_t i = 0, m = 0, d = 0;
   WindowEstimator::Summary summary;
   while (i < in.imu.size() || m < in.mocap.size() || d < in.depth.size()) {
@@ -195,6 +197,7 @@ void Replay(const SmootherInput& in, WindowEstimator* estimator, F after_solve) 
       estimator->Push(in.depth[d++]);
     }
     if (estimator->SolveDue()) {
+      before_solve();
       EXPECT_TRUE(estimator->Solve(&summary)) << summary.message;
       after_solve(summary);
     }
@@ -232,7 +235,8 @@ LastPoseGap CompareWithBatch(int window_keyframes, WindowEstimator::Summary* las
   wo.max_solve_time_s = 10.0;
   wo.compute_covariance = false;
   WindowEstimator window(wo);
-  Replay(in, &window, [&](const WindowEstimator::Summary& s) { *last = s; });
+  Replay(
+      in, &window, [] {}, [&](const WindowEstimator::Summary& s) { *last = s; });
 
   const KeyframeState& b = batch.keyframes().back().state;
   const KeyframeState w = window.keyframe(window.num_keyframes() - 1);
@@ -358,7 +362,25 @@ TEST(WindowEstimator, TracksPoolWallWithAConsistentCovariance) {
   int latest_n = 0;
   std::vector<double> solve_ms;
   std::vector<KeyframeState> lagged;  // the oldest keyframe of each window
-  Replay(in, &estimator, [&](const WindowEstimator::Summary& s) {
+  // Before each solve: the new keyframe, predicted by the IMU over 0.1 s from
+  // the last solved one, with its covariance propagated.
+  int predicted_n = 0, predicted_within = 0;
+  auto before_solve = [&] {
+    Eigen::Isometry3d X;
+    Eigen::Matrix<double, 6, 6> cov;
+    int64_t t_ns = 0;
+    Eigen::Quaterniond q;
+    Eigen::Vector3d p;
+    if (!estimator.LatestPose(&X, &cov, &t_ns) || t_ns < warm_up_ns ||
+        !TruthAt(truth, t_ns, &q, &p))
+      return;
+    Eigen::Matrix<double, 6, 1> e;
+    e << common::so3::Log<double>(q * Eigen::Quaterniond(X.linear()).conjugate()),
+        p - X.translation();
+    ++predicted_n;
+    if (e.dot(cov.ldlt().solve(e)) <= 12.592) ++predicted_within;
+  };
+  Replay(in, &estimator, before_solve, [&](const WindowEstimator::Summary& s) {
     ++solves;
     if (s.hit_cap) ++capped;
     solve_ms.push_back(1e3 * s.total_time_s);
@@ -398,10 +420,11 @@ TEST(WindowEstimator, TracksPoolWallWithAConsistentCovariance) {
       "pool_wall 25 s: %d solves (%d capped), solve median %.2f ms, max %.2f ms\n"
       "latest pose at each keyframe: position RMS %.3f mm (%d), NEES mean %.2f, within "
       "chi2_6 95%%: %.1f %% (%d)\n"
-      "keyframes after 1 s in the window: position RMS %.3f mm (%d)\n",
+      "keyframes after 1 s in the window: position RMS %.3f mm (%d)\n"
+      "new keyframes before their solve: within chi2_6 95%%: %.1f %% (%d)\n",
       solves, capped, solve_ms[solve_ms.size() / 2], solve_ms.back(), 1e3 * latest_rms_m,
       latest_n, nees_sum / std::max(1, nees_n), 100 * within, nees_n, 1e3 * lag_rms_m,
-      lag_n);
+      lag_n, 100.0 * predicted_within / std::max(1, predicted_n), predicted_n);
   EXPECT_GT(latest_n, 200);  // 23 s at 10 Hz
   EXPECT_EQ(nees_n, latest_n);
   EXPECT_EQ(estimator.statistics().mocap_rejected, 0);
@@ -414,6 +437,10 @@ TEST(WindowEstimator, TracksPoolWallWithAConsistentCovariance) {
   EXPECT_LT(lag_rms_m, 0.30e-3);
   EXPECT_GE(within, 0.90);
   EXPECT_NEAR(nees_sum / std::max(1, nees_n), 6.0, 1.5);
+  // The new keyframe before its solve (IMU-predicted over 0.1 s, covariance
+  // propagated): 95.2 % within; bound ≥ 90 %.
+  EXPECT_GT(predicted_n, 200);
+  EXPECT_GE(double(predicted_within) / std::max(1, predicted_n), 0.90);
 }
 
 TEST(WindowEstimator, SolveWithoutAKeyframeFailsWithAMessage) {

@@ -156,8 +156,9 @@ class WindowEstimator {
   /// The newest keyframe propagated by the IMU to the newest IMU sample, and
   /// the covariance of its perturbation (φ, δp): R_WB = Exp(φ) R̂_WB (φ in W,
   /// rad), p_WB = p̂_WB + δp (m) — the keyframe's marginal covariance of the
-  /// last Solve propagated with the preintegration noise (zero before the
-  /// first Solve or without compute_covariance). `cov` may be null. False
+  /// last Solve propagated with the preintegration noise and the bias walk,
+  /// across the keyframes created since too (zero before the first Solve or
+  /// without compute_covariance). `cov` may be null. False
   /// before the first keyframe.
   bool LatestPose(Eigen::Isometry3d* X_WB, Eigen::Matrix<double, 6, 6>* cov,
                   int64_t* stamp_ns = nullptr) const;
