@@ -1,10 +1,12 @@
 #!/usr/bin/python3
 """Bode plot of a feeler bench identification (feeler::ident::WriteIdentification).
 
-Reads frf.csv (system,method,omega_rad_s,magnitude,phase_rad,coherence) and
-tf.yaml (numerator/denominator of the fitted models, highest power first) from
-a result directory and writes bode.png: per system (motor, rod) the FFT and
-Welch estimates, the fitted transfer function and, for Welch, the coherence.
+Reads frf.csv (system,method,omega_rad_s,magnitude,phase_rad,coherence
+[,relative_std]), tf.yaml (numerator/denominator of the fitted models, highest
+power first) and summary.json (trustworthy bands) from a result directory and
+writes bode.png: per system (motor, rod) the FFT and Welch estimates, the
+fitted transfer function, the Welch coherence and the output-error model's
+relative standard error, with the trustworthy band shaded.
 
     python3 scripts/plot_bode.py RESULT_DIR [-o bode.png]
 
@@ -24,11 +26,12 @@ def read_frf(path):
     with open(path, newline="") as f:
         for row in csv.DictReader(f):
             key = (row["system"], row["method"])
-            d = data.setdefault(key, {"w": [], "mag": [], "phase": [], "coh": []})
+            d = data.setdefault(key, {"w": [], "mag": [], "phase": [], "coh": [], "rel": []})
             d["w"].append(float(row["omega_rad_s"]))
             d["mag"].append(float(row["magnitude"]))
             d["phase"].append(float(row["phase_rad"]))
             d["coh"].append(float(row["coherence"]))  # "nan" parses to NaN
+            d["rel"].append(float(row.get("relative_std") or "nan"))
     return data
 
 
@@ -92,6 +95,12 @@ def main():
         sys.exit("plot_bode: no frf.csv in " + args.result_dir)
     frf = read_frf(frf_path)
     tf = read_tf(tf_path) if os.path.exists(tf_path) else {}
+    summary = {}
+    summary_path = os.path.join(args.result_dir, "summary.json")
+    if os.path.exists(summary_path):
+        import json
+        with open(summary_path, encoding="utf-8") as f:
+            summary = json.load(f)
 
     import matplotlib
     matplotlib.use("Agg")
@@ -111,9 +120,21 @@ def main():
                            label=method)
             if method == "welch":
                 ax_coh.semilogx(d["w"], d["coh"], "-", label="welch γ²")
+        d = frf.get((system, "oe"))
+        if d:
+            ax_coh.semilogx(d["w"], [min(r, 1.0) for r in d["rel"]], "g-",
+                            label="model relative std")
+        band = (summary.get(system) or {}).get("trustworthy_band_rad_s")
+        if band and band[1] > band[0]:
+            for ax in (ax_mag, ax_ph, ax_coh):
+                ax.axvspan(band[0], band[1], color="g", alpha=0.06)
+            for lo, hi in (summary.get(system) or {}).get("uncertain_within_band_rad_s", []):
+                for ax in (ax_mag, ax_ph, ax_coh):
+                    ax.axvspan(lo, hi, color="r", alpha=0.06)
         model = tf.get(system) or {}
         if model.get("numerator") and model.get("denominator"):
-            ws = sorted(w for m in ("fft", "welch") for w in frf.get((system, m), {"w": []})["w"])
+            ws = sorted(w for m in ("fft", "welch", "oe")
+                        for w in frf.get((system, m), {"w": []})["w"])
             if ws:
                 lo, hi = math.log10(ws[0]), math.log10(ws[-1])
                 grid = [10 ** (lo + (hi - lo) * i / 400) for i in range(401)]
@@ -133,7 +154,7 @@ def main():
                                           model.get("output", "y")))
         ax_mag.set_ylabel("|H|")
         ax_ph.set_ylabel("phase (deg)")
-        ax_coh.set_ylabel("coherence")
+        ax_coh.set_ylabel("coherence / relative std")
         ax_coh.set_ylim(0, 1.05)
         ax_coh.set_xlabel("ω (rad/s)")
         for ax in (ax_mag, ax_ph, ax_coh):

@@ -15,12 +15,24 @@ fail() { echo "FAIL: $*"; exit 1; }
 for f in frf.csv tf.yaml summary.json report.md; do
   [ -s "$scratch/id/$f" ] || fail "no $f"
 done
-[ "$(head -1 "$scratch/id/frf.csv")" = "system,method,omega_rad_s,magnitude,phase_rad,coherence" ] ||
+[ "$(head -1 "$scratch/id/frf.csv")" = "system,method,omega_rad_s,magnitude,phase_rad,coherence,relative_std" ] ||
   fail "frf.csv header"
 /usr/bin/python3 - "$scratch/id/summary.json" <<'PY' || fail "resonance: $(cat "$scratch/id/summary.json")"
 import json, sys
 s = json.load(open(sys.argv[1], encoding="utf-8"))
 assert s["system"] == "rod" and 36 <= s["resonances_rad_s"][0] < 37, s["resonances_rad_s"]
+assert s["method"] == "output_error", s["method"]
+lo, hi = s["rod"]["trustworthy_band_rad_s"]
+assert lo < 36.3 < hi, (lo, hi)
+assert s["rod"]["order_candidates"], s["rod"]
+PY
+# The previous method and manual orders stay available.
+"$feeler" identify "$scratch/air" -o "$scratch/idw" --method welch --rod-orders 2 2 --segment 1024 \
+  --no-plot >"$scratch/log" 2>&1 || fail "identify --method welch exited $?: $(cat "$scratch/log")"
+/usr/bin/python3 - "$scratch/idw/summary.json" <<'PY' || fail "welch: $(cat "$scratch/idw/summary.json")"
+import json, sys
+s = json.load(open(sys.argv[1], encoding="utf-8"))
+assert s["method"] == "welch_fit" and 36 <= s["resonances_rad_s"][0] < 37, s
 PY
 grep -q "rod: fit" "$scratch/log" || fail "summary: $(cat "$scratch/log")"
 if /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then

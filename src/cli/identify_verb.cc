@@ -21,6 +21,10 @@ struct IdentifyArgs {
   double band_min = 0.0, band_max = -1.0, validation = 0.3;
   size_t segment = 512;
   std::string weighting = "coherence_relative";
+  std::string method = "oe";
+  int max_rod_modes = 3;
+  double command_delay = 0.0, max_rel_std = 0.02;
+  bool manual_rod_orders = false;
   bool no_rod = false, no_plot = false;
 };
 
@@ -39,6 +43,12 @@ int RunIdentify(const IdentifyArgs& args) {
                                &error))
     return Fail(error);
   ident::IdentifyOptions& o = options.identify;
+  o.method = args.method == "welch" ? ident::IdentifyOptions::Method::kWelchFit
+                                    : ident::IdentifyOptions::Method::kOutputError;
+  o.rod_auto_order = !args.manual_rod_orders;
+  o.max_rod_modes = args.max_rod_modes;
+  o.command_delay_s = args.command_delay;
+  o.max_relative_std = args.max_rel_std;
   o.rod_numerator_order = args.rod_orders[0];
   o.rod_denominator_order = args.rod_orders[1];
   o.motor_numerator_order = args.motor_orders[0];
@@ -96,10 +106,26 @@ Verb AddIdentifyVerb(CLI::App& app) {
                   "System config YAML (default: the log's)");
   cmd->add_option("--set", args->overrides, "Override a config key: key=value")
       ->allow_extra_args(false);
+  cmd->add_option("--method", args->method,
+                  "oe: output-error fits on the true stamps with θ* held (default); "
+                  "welch: fits to the Welch responses on the resampled grid")
+      ->check(CLI::IsMember({"oe", "welch"}))
+      ->capture_default_str();
   cmd->add_option("--rod-orders", args->rod_orders,
                   "Numerator and denominator orders of the rod model θ → Γ "
-                  "(2 2: one mode; 4 4: two)")
+                  "(2 2: one mode; 4 4: two); default: chosen by validation BIC "
+                  "(oe), 2 2 (welch)")
       ->expected(2)
+      ->each([args](const std::string&) { args->manual_rod_orders = true; });
+  cmd->add_option("--max-rod-modes", args->max_rod_modes,
+                  "Automatic rod order: compare 1 … this many modes")
+      ->capture_default_str();
+  cmd->add_option("--command-delay", args->command_delay,
+                  "The servo acts on a command this long after its stamp (s; oe)")
+      ->capture_default_str();
+  cmd->add_option("--max-rel-std", args->max_rel_std,
+                  "Trustworthy band: relative standard error of the fitted response "
+                  "at most this (oe)")
       ->capture_default_str();
   cmd->add_option("--motor-orders", args->motor_orders,
                   "Numerator and denominator orders of the motor model θ* → θ")

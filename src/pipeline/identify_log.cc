@@ -183,8 +183,10 @@ std::string IdentificationReport(const IdentifyLogSummary& sum) {
     << Num(1e3 * r.grid.median_interval_s) << " ms, std "
     << Num(1e3 * r.grid.interval_std_s) << " ms\n"
     << "- gaps: " << r.grid.gaps.size() << "\n"
-    << "- trustworthy band (" << Num(sum.options.resample.trustworthy_fraction)
-    << " × rate): 0–" << Num(r.trustworthy_max_rad_s) << " rad/s\n"
+    << (r.motor.output_error
+            ? ""
+            : "- trustworthy band (" + Num(sum.options.resample.trustworthy_fraction) +
+                  " × rate): 0–" + Num(r.trustworthy_max_rad_s) + " rad/s\n")
     << "- band with excitation: " << Num(r.band_min_rad_s) << "–" << Num(r.band_max_rad_s)
     << " rad/s\n"
     << "- Welch: segments of " << r.welch_segment_length
@@ -192,7 +194,57 @@ std::string IdentificationReport(const IdentifyLogSummary& sum) {
     << Num(2.0 * M_PI * r.grid.rate_hz / std::max<size_t>(1, r.welch_segment_length))
     << " rad/s\n\n";
 
-  s << "## Transfer functions (fitted to Welch H1)\n\n"
+  if (r.motor.output_error) {
+    s << "## Output-error fit on the stamps\n\n"
+      << "The grid and the Welch responses above are for display (and the "
+         "damping-independent rod fit). The models below are fitted to the "
+         "samples at their own instants: θ* held from each command as the servo "
+         "holds it (the command delay estimated with the motor model), the "
+         "model simulated exactly between the stamps, nothing interpolated. "
+         "The rod is fitted from θ* through the identified servo. Held-out "
+         "data: every "
+      << Num(1.0 / std::max(1e-9, sum.options.oe.validation_fraction)) << "th block of "
+      << Num(sum.options.oe.block_s) << " s (validation fit below).\n\n"
+      << "Trustworthy band: where the relative standard error of the fitted "
+         "response (from the fit's covariance, σ²(JᵀJ)⁻¹) is at most "
+      << Num(100 * sum.options.max_relative_std)
+      << " %, within the excited band and below Nyquist (" << Num(r.nyquist_rad_s)
+      << " rad/s):\n\n";
+    for (const ident::SystemIdentification* sys : {&r.motor, &r.rod}) {
+      if (!sys->output_error) continue;
+      s << "- " << sys->name << ": " << Num(sys->band_min_rad_s) << "–"
+        << Num(sys->band_max_rad_s) << " rad/s";
+      for (const auto& h : sys->band_holes)
+        s << ", except " << Num(h.first) << "–" << Num(h.second) << " rad/s";
+      s << "; fit " << Num(sys->oe.fit_train_percent) << " % (training), "
+        << Num(sys->oe.fit_validation_percent) << " % (validation), residual RMS "
+        << Num(sys->oe.noise_std);
+      if (sys == &r.motor) s << "; command delay " << Num(1e3 * sys->oe.delay_s) << " ms";
+      s << "\n";
+    }
+    if (!r.rod.candidates.empty()) {
+      s << "\nRod model order (lowest validation BIC among the admissible; "
+           "inadmissible: two modes within one resonance, or a mode above "
+           "Nyquist):\n\n| modes | ω_n (rad/s) | validation fit % | BIC | "
+           "admissible |\n| --- | --- | --- | --- | --- |\n";
+      for (const auto& c : r.rod.candidates) {
+        std::string wn;
+        for (size_t i = 0; i < c.modes.size(); ++i)
+          wn += (i ? ", " : "") + Num(c.modes[i].natural_frequency_rad_s);
+        s << "| " << c.structure.denominator_order / 2 << " | " << wn << " | "
+          << Num(c.fit_validation_percent) << " | " << Num(c.bic_validation, 7) << " | "
+          << (c.admissible ? "yes" : "no")
+          << (c.structure.denominator_order == r.rod.oe.structure.denominator_order
+                  ? " (chosen)"
+                  : "")
+          << " |\n";
+      }
+    }
+    s << "\n";
+  }
+  s << (r.motor.output_error
+            ? "## Transfer functions (output error; fit % on validation)\n\n"
+            : "## Transfer functions (fitted to Welch H1)\n\n")
     << "| system | orders (num/den) | ω_n (rad/s) | ζ | fit % | poles | zeros |\n"
     << "| --- | --- | --- | --- | --- | --- | --- |\n";
   for (const ident::SystemIdentification* sys : {&r.motor, &r.rod}) {

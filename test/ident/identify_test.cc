@@ -111,7 +111,12 @@ TEST(IdentifyBench, ChirpLogRecoversMotorAndRod) {
   std::cout << r.BriefReport();
   EXPECT_NEAR(r.grid.rate_hz, 77.0, 0.2);
   EXPECT_TRUE(r.grid.gaps.empty());
-  EXPECT_NEAR(r.trustworthy_max_rad_s, 0.4 * 2 * M_PI * r.grid.rate_hz, 1e-9);
+  // The band comes from the output-error fit's own error: within the chirp's
+  // 0.2–25 Hz and below Nyquist.
+  EXPECT_GT(r.trustworthy_min_rad_s, 0.0);
+  EXPECT_LT(r.trustworthy_min_rad_s, 2.0);
+  EXPECT_GT(r.trustworthy_max_rad_s, 100.0);
+  EXPECT_LE(r.trustworthy_max_rad_s, r.nyquist_rad_s);
 
   // Rod: ω_n within 1 %, ζ within 10 % (brief's acceptance figures).
   ASSERT_TRUE(r.rod.identified);
@@ -188,12 +193,16 @@ TEST(IdentifyBench, WritesFrfTfAndSummary) {
     return ss.str();
   };
   const std::string csv = slurp("frf.csv");
-  EXPECT_EQ(csv.rfind("system,method,omega_rad_s,magnitude,phase_rad,coherence\n", 0),
+  EXPECT_EQ(csv.rfind("system,method,omega_rad_s,magnitude,phase_rad,coherence,"
+                      "relative_std\n",
+                      0),
             0u);
+  EXPECT_NE(csv.find("\nmotor,oe,"), std::string::npos);
+  EXPECT_NE(csv.find("\nrod,oe,"), std::string::npos);
   EXPECT_NE(csv.find("\nmotor,fft,"), std::string::npos);
   EXPECT_NE(csv.find("\nmotor,welch,"), std::string::npos);
   EXPECT_NE(csv.find("\nrod,welch,"), std::string::npos);
-  EXPECT_NE(csv.find(",nan\n"), std::string::npos);  // FFT coherence
+  EXPECT_NE(csv.find(",nan,nan\n"), std::string::npos);  // FFT coherence
   const std::string yaml = slurp("tf.yaml");
   for (const char* key :
        {"rod:", "motor:", "numerator:", "denominator:", "poles:", "zeros:", "arx:"})

@@ -334,9 +334,9 @@ TEST(IdentifyLog, TwoModeRodInAirBothResonances) {
       s.gamma_Nm.push_back(rod.BaseMoment() + noise(gen));
     }
   }
+  // Default (automatic) rod order: the output-error fit on the stamps
+  // (issue 19: the first mode must not be dropped).
   ident::IdentifyOptions o;
-  o.rod_numerator_order = 4;
-  o.rod_denominator_order = 4;
   o.welch_segment_length = 8192;  // 20 s, 0.31 rad/s bins
   // θ's spectrum falls as |G|²/ω past the servo's bandwidth: at ω_2 it is
   // ~1e-5 of its peak, so the default band cut (1e-3) would stop short of the
@@ -367,6 +367,87 @@ TEST(IdentifyLog, TwoModeRodInAirBothResonances) {
     EXPECT_LT(m.damping_ratio, 0.05);
   }
   EXPECT_GT(r.band_max_rad_s, 1.1 * rod.omega(1));
+}
+
+}  // namespace
+}  // namespace feeler::pipeline
+
+namespace feeler::pipeline {
+namespace {
+
+// Issue 20: bench_air_jitter (log chirp 0.5 Hz → 0.45 × the rate of
+// 0.03 rad, references at 1 kHz, the rod's first three modes) at 77, 200 and
+// 400 Hz, with frame-interval jitter of std 0 and 30 % of the period
+// (Gaussian, clipped at ±50 %: harsher than a uniform ±30 %), 20 s each,
+// default options. Tolerances are issue 20's: motor validation fit ≥ 95 %,
+// ω_n and ζ within 2 % (measured ≤ 0.4 %); each modal frequency of the
+// truth rod that lies in the stated trustworthy band found within 1 %
+// (measured ≤ 0.05 %), and the first mode always in the band; the fitted
+// response within 3 × the band's bound (2 % relative standard error) of the
+// true servo everywhere in the motor's band (the band's own check).
+TEST(IdentifyLog, JitteryStreamsGiveTheServoAndEveryRodModeInTheBand) {
+  for (const double rate : {77.0, 200.0, 400.0}) {
+    for (const double jitter : {0.0, 0.3}) {
+      SCOPED_TRACE(std::to_string(rate) + " Hz, jitter " + std::to_string(jitter));
+      const BenchRun run = SimulateBench(
+          "bench_air_jitter",
+          {"config.sensors.ft.rate_hz=" + std::to_string(rate),
+           "sensors.haptic_jitter_std_s=" + std::to_string(jitter / rate),
+           "motor.chirp_end_hz=" + std::to_string(0.45 * rate), "duration_s=20"});
+      const std::string out = OutDir("jitter");
+      IdentifyLogSummary s;
+      ASSERT_TRUE(IdentifyLog(OptionsFor(run, out), &s)) << s.error;
+      std::cout << s.result.BriefReport();
+      const ident::IdentifyResult& r = s.result;
+
+      ASSERT_TRUE(r.motor.output_error);
+      ASSERT_EQ(r.motor.fit.modes.size(), 1u);
+      const double wn = std::sqrt(1597.0), zeta = 68.11 / (2.0 * wn);
+      EXPECT_GE(r.motor.fit.fit_percent, 95.0);
+      EXPECT_NEAR(r.motor.fit.modes[0].natural_frequency_rad_s / wn, 1.0, 0.02);
+      EXPECT_NEAR(r.motor.fit.modes[0].damping_ratio / zeta, 1.0, 0.02);
+      // The simulated servo: 0.985 G(s), acting on each reference one physics
+      // step (1 ms) before its stamp; the model: Ĝ(s) after the estimated delay.
+      ident::TransferFunction g;
+      g.numerator = Eigen::Vector2d(-8.13 * 0.985, 1597.0 * 0.985);
+      g.denominator = Eigen::Vector3d(1.0, 68.11, 1597.0);
+      ASSERT_GT(r.motor.band_max_rad_s, r.motor.band_min_rad_s);
+      double worst = 0.0;
+      for (int i = 0; i <= 50; ++i) {
+        const double w =
+            r.motor.band_min_rad_s *
+            std::pow(r.motor.band_max_rad_s / r.motor.band_min_rad_s, i / 50.0);
+        const std::complex<double> truth =
+            g.Evaluate(w) * std::exp(std::complex<double>(0.0, w * 1e-3));
+        const std::complex<double> model =
+            r.motor.oe.model.Evaluate(w) *
+            std::exp(std::complex<double>(0.0, -w * r.motor.oe.delay_s));
+        worst = std::max(worst, std::abs(model - truth) / std::abs(truth));
+      }
+      EXPECT_LT(worst, s.options.max_unmodelled + 3.0 * s.options.max_relative_std);
+
+      // The truth rod (simulator.cc builds the modal rod like this).
+      config::SystemConfig sys = run.system;
+      sys.medium = run.scenario.medium;
+      const model::ModalRodDynamics rod(sys.rod, sys.tip, run.scenario.effects.model,
+                                        sys.fluid_density(), 3);
+      ASSERT_TRUE(r.rod.identified);
+      EXPECT_TRUE(ident::InBand(r.rod, rod.omega(0)));
+      for (int i = 0; i < 3; ++i) {
+        if (!ident::InBand(r.rod, rod.omega(i))) continue;
+        double best = std::numeric_limits<double>::infinity();
+        for (const auto& m : r.rod.fit.modes)
+          best = std::min(best, std::abs(m.natural_frequency_rad_s / rod.omega(i) - 1.0));
+        EXPECT_LT(best, 0.01) << "mode " << i << " at " << rod.omega(i) << " rad/s";
+      }
+      // The second mode is reported whether in the band or not (issue 19).
+      if (rate >= 200.0) {
+        ASSERT_EQ(r.rod.fit.modes.size(), 2u);
+        EXPECT_NEAR(r.rod.fit.modes[1].natural_frequency_rad_s / rod.omega(1), 1.0, 0.01);
+      }
+      fs::remove_all(out);
+    }
+  }
 }
 
 }  // namespace
