@@ -180,7 +180,12 @@ bool OutputErrorBand(const HeldSignal& held, const std::vector<int64_t>& t_ns,
     if (good[i]) continue;
     int k = i;
     while (k + 1 <= last && !good[k + 1]) ++k;
-    sys->band_holes.push_back({w[i - 1], w[k + 1]});
+    // Stretches that share an edge (one frequency in between met the
+    // bounds) are one.
+    if (!sys->band_holes.empty() && sys->band_holes.back().second >= w[i - 1])
+      sys->band_holes.back().second = w[k + 1];
+    else
+      sys->band_holes.push_back({w[i - 1], w[k + 1]});
     i = k;
   }
   return true;

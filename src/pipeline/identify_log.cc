@@ -208,8 +208,16 @@ std::string IdentificationReport(const IdentifyLogSummary& sum) {
       << "Trustworthy band: where the relative standard error of the fitted "
          "response (from the fit's covariance, σ²(JᵀJ)⁻¹) is at most "
       << Num(100 * sum.options.max_relative_std)
-      << " %, within the excited band and below Nyquist (" << Num(r.nyquist_rad_s)
-      << " rad/s):\n\n";
+      << " % and the data's correction to the model (the residual's Fourier "
+         "integral on the stamps against the held command's, `stamps` rows of "
+         "frf.csv) is at most "
+      << Num(100 * sum.options.max_unmodelled)
+      << " % of the response, both at ±5 % frequency resolution, within the "
+         "excited band and below Nyquist ("
+      << Num(r.nyquist_rad_s)
+      << " rad/s). Inside the band, the stretches that miss a bound are listed "
+         "(anti-resonances, where |H| is small; the top of a lightly damped "
+         "peak; too little signal):\n\n";
     for (const ident::SystemIdentification* sys : {&r.motor, &r.rod}) {
       if (!sys->output_error) continue;
       s << "- " << sys->name << ": " << Num(sys->band_min_rad_s) << "–"
@@ -224,8 +232,9 @@ std::string IdentificationReport(const IdentifyLogSummary& sum) {
     }
     if (!r.rod.candidates.empty()) {
       s << "\nRod model order (lowest validation BIC among the admissible; "
-           "inadmissible: two modes within one resonance, or a mode above "
-           "Nyquist):\n\n| modes | ω_n (rad/s) | validation fit % | BIC | "
+           "inadmissible: two modes within one resonance, or a mode outside "
+           "the excited range or above Nyquist):\n\n| modes | ω_n (rad/s) | validation "
+           "fit % | BIC | "
            "admissible |\n| --- | --- | --- | --- | --- |\n";
       for (const auto& c : r.rod.candidates) {
         std::string wn;
