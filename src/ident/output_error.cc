@@ -716,7 +716,8 @@ std::vector<std::complex<double>> UnmodelledResponse(const HeldSignal& u, double
         }
         cd piece = 0.0;
         for (int q = 0; q < 3; ++q) {
-          const cd next = reuse ? prev[q] * step[q] : std::exp(cd(0.0, -nu[q] * pe[e + 1]));
+          const cd next =
+              reuse ? prev[q] * step[q] : std::exp(cd(0.0, -nu[q] * pe[e + 1]));
           piece += c[q] * (std::abs(nu[q]) > 1e-12 ? (prev[q] - next) / cd(0.0, nu[q])
                                                    : cd(pe[e + 1] - pe[e], 0.0));
           prev[q] = next;
