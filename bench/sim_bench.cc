@@ -13,16 +13,25 @@
 
 namespace {
 
+std::string ScenarioPath(const char* name) {
+  return std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
+}
+
+// The shipped scenario at `path`; false (the benchmark skipped with the
+// loader's message) if it does not load.
+bool Load(benchmark::State& state, const std::string& path,
+          feeler::sim::Scenario* scenario, feeler::config::SystemConfig* system) {
+  std::string error;
+  if (feeler::sim::LoadScenario(path, {}, scenario, system, &error)) return true;
+  state.SkipWithError(error.c_str());
+  return false;
+}
+
 void BM_Simulate(benchmark::State& state, const char* name) {
-  const std::string path =
-      std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
+  const std::string path = ScenarioPath(name);
   feeler::sim::Scenario scenario;
   feeler::config::SystemConfig system;
-  std::string error;
-  if (!feeler::sim::LoadScenario(path, {}, &scenario, &system, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
+  if (!Load(state, path, &scenario, &system)) return;
   feeler::sim::SimulationOptions options;
   options.output_dir = (std::filesystem::temp_directory_path() /
                         ("feeler_bench_sim_" + std::to_string(::getpid())))
@@ -48,15 +57,11 @@ BENCHMARK_CAPTURE(BM_Simulate, bench_air_chirp, "bench_air_chirp")
 // The physics and sensors alone: sim::Simulator stepped in process with no
 // listener (nothing formatted or written).
 void BM_SimulatorStep(benchmark::State& state, const char* name) {
-  const std::string path =
-      std::string(FEELER_SOURCE_DIR) + "/data/scenarios/" + name + ".yaml";
+  const std::string path = ScenarioPath(name);
   feeler::sim::Scenario scenario;
   feeler::config::SystemConfig system;
   std::string error;
-  if (!feeler::sim::LoadScenario(path, {}, &scenario, &system, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
+  if (!Load(state, path, &scenario, &system)) return;
   double simulated = 0;
   for (auto _ : state) {
     auto sim = feeler::sim::Simulator::Create(
