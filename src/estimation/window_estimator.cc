@@ -116,13 +116,7 @@ Matrix15d PropagateCovariance(const ImuPreintegration& pre, const Keyframe& k,
 WindowEstimator::Options WindowEstimator::Options::FromConfig(
     const config::SystemConfig& system) {
   Options o;
-  const config::SensorsConfig& s = system.sensors;
-  o.imu_noise = ImuNoise::FromConfig(s.imu);
-  o.mocap_latency_s = s.mocap.latency_s;
-  o.p_BM_m = s.mocap.p_BM_m;
-  o.mocap_position_std_m = s.mocap.noise_std_m;
-  o.mocap_attitude_std_rad = s.mocap.noise_std_rad;
-  o.depth_std_m = std::sqrt(s.depth.variance_m2);
+  static_cast<MeasurementNoise&>(o) = MeasurementNoise::FromConfig(system);
   return o;
 }
 
@@ -134,23 +128,7 @@ bool WindowEstimator::Options::IsValid(std::string* error) const {
   if (window_keyframes < 2) return fail("window_keyframes: must be >= 2");
   if (!(keyframe_interval_s >= 0.005 && keyframe_interval_s <= 1.0))
     return fail("keyframe_interval_s: must be in [0.005, 1] s");
-  std::string noise_error;
-  if (!imu_noise.IsValid(&noise_error)) return fail("imu_noise." + noise_error);
-  if (!(imu_noise.gyro_density_rad_s_sqrt_s > 0 &&
-        imu_noise.accel_density_m_s2_sqrt_s > 0 &&
-        imu_noise.gyro_bias_walk_rad_s2_sqrt_s > 0 &&
-        imu_noise.accel_bias_walk_m_s3_sqrt_s > 0))
-    return fail("imu_noise: every density must be > 0");
-  if (!(std::isfinite(mocap_latency_s) && std::abs(mocap_latency_s) < 1.0))
-    return fail("mocap_latency_s: must be finite, |latency| < 1 s");
-  if (!p_BM_m.allFinite()) return fail("p_BM_m: must be finite");
-  if (!(mocap_position_std_m > 0 && std::isfinite(mocap_position_std_m)))
-    return fail("mocap_position_std_m: must be > 0");
-  if (!(mocap_attitude_std_rad > 0 && std::isfinite(mocap_attitude_std_rad)))
-    return fail("mocap_attitude_std_rad: must be > 0");
-  if (!(mocap_huber_scale >= 0 && std::isfinite(mocap_huber_scale)))
-    return fail("mocap_huber_scale: must be >= 0");
-  if (!std::isfinite(depth_std_m)) return fail("depth_std_m: must be finite");
+  if (!MeasurementNoise::IsValid(error)) return false;
   if (!(std::isfinite(initial_velocity_std_m_s) &&
         std::isfinite(initial_gyro_bias_std_rad_s) &&
         std::isfinite(initial_accel_bias_std_m_s2)))

@@ -39,6 +39,7 @@
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/estimation/measurement_noise.h"
 #include "feeler/io/log_source.h"
 
 namespace feeler::estimation {
@@ -60,21 +61,10 @@ bool ReadSmootherInput(const std::string& log_path, const io::BagTopics& topics,
 
 class BatchSmoother {
  public:
-  struct Options {
+  /// The sensors' noise (MeasurementNoise) and the solver's settings.
+  struct Options : MeasurementNoise {
     /// Time between keyframes (s), on the IMU's sample instants.
     double keyframe_interval_s = 0.05;
-    ImuNoise imu_noise;
-    /// Motion-capture stamp = true instant + latency (s).
-    double mocap_latency_s = 0.0065;
-    /// Lever arm p_BM: position of the tracked body M in B (m); R_BM = I.
-    Eigen::Vector3d p_BM_m = Eigen::Vector3d::Zero();
-    double mocap_position_std_m = 0.001;    ///< Per axis.
-    double mocap_attitude_std_rad = 0.002;  ///< Per axis, in B.
-    /// Huber scale on the mocap factor, in standard deviations of ‖r‖; 0 for
-    /// no robust loss.
-    double mocap_huber_scale = 4.0;
-    /// Depth standard deviation (m); ≤ 0 leaves depth out.
-    double depth_std_m = 0.003873;
     int max_iterations = 50;
     int num_threads = 1;
     /// Compute the marginal pose covariances after the solve.

@@ -50,29 +50,19 @@
 #include "feeler/config/system_config.h"
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/estimation/measurement_noise.h"
 
 namespace feeler::estimation {
 
 class WindowEstimator {
  public:
-  struct Options {
+  /// The sensors' noise (MeasurementNoise) and the solver's settings.
+  struct Options : MeasurementNoise {
     /// Keyframes kept in the window (≥ 2); the oldest beyond it are
     /// marginalized.
     int window_keyframes = 10;
     /// Time between keyframes (s), on the IMU's sample instants.
     double keyframe_interval_s = 0.1;
-    ImuNoise imu_noise;
-    /// Motion-capture stamp = true instant + latency (s).
-    double mocap_latency_s = 0.0065;
-    /// Lever arm p_BM: position of the tracked body M in B (m); R_BM = I.
-    Eigen::Vector3d p_BM_m = Eigen::Vector3d::Zero();
-    double mocap_position_std_m = 0.001;    ///< Per axis.
-    double mocap_attitude_std_rad = 0.002;  ///< Per axis, in B.
-    /// Huber scale on the mocap factor, in standard deviations of ‖r‖; 0 for
-    /// no robust loss.
-    double mocap_huber_scale = 4.0;
-    /// Depth standard deviation (m); ≤ 0 leaves depth out.
-    double depth_std_m = 0.003873;
     /// Weak prior on the first keyframe's velocity (about 0) and biases
     /// (about 0), so that the first windows are well posed; added when all
     /// three are > 0 (set one ≤ 0 for none).
