@@ -12,6 +12,9 @@ PACKAGES=(
   librosbag-storage-dev libroscpp-dev libstd-msgs-dev libgeometry-msgs-dev
   libsensor-msgs-dev python3-rosbag python3-geometry-msgs python3-sensor-msgs
   python3 python3-numpy python3-matplotlib python3-yaml
+  ros-core python3-rospy python3-rostopic libdiagnostic-msgs-dev libnav-msgs-dev
+  libvisualization-msgs-dev libstd-srvs-dev
+  parallel slurm-wlm munge clang
 )
 
 missing=()
