@@ -68,16 +68,24 @@ std::string MapMetrics::BriefReport() const {
   s << fused_points << " fused points: distance to the wall RMS " << rms_m * 1e3
     << " mm, p95 " << p95_m * 1e3 << " mm, max " << max_m * 1e3 << " mm, mean signed "
     << mean_signed_m * 1e3 << " mm; normals mean " << normal_mean_deg << " deg, p95 "
-    << normal_p95_deg << " deg; swept " << swept_area_m2 << " m2, completeness "
-    << completeness * 100 << " % (cloud " << cloud_completeness * 100 << " %, surface "
-    << surface_completeness * 100 << " %, surface area " << surface_area_m2
-    << " m2); octree occupied " << occupied_leaves << " (" << occupied_on_wall
-    << " on the wall, " << occupied_off_wall << " off), free " << free_leaves << " ("
-    << free_inside_wall << " inside the wall, " << free_touching_wall << " touching it)";
+    << normal_p95_deg << " deg; touched " << touched_area_m2 << " m2 of " << swept_area_m2
+    << " m2 swept, completeness " << completeness * 100 << " % of the touched (swept "
+    << swept_completeness * 100 << " %; cloud " << cloud_completeness * 100
+    << " %, surface " << surface_completeness * 100 << " %, surface area "
+    << surface_area_m2 << " m2); octree occupied " << occupied_leaves << " ("
+    << occupied_on_wall << " on the wall, " << occupied_off_wall << " off), free "
+    << free_leaves << " (" << free_inside_wall << " inside the wall, "
+    << free_touching_wall << " touching it)";
   return s.str();
 }
 
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
+                 const MetricsOptions& options, MapMetrics* metrics, std::string* error) {
+  return EvaluateMap(map, wall_ply, {}, options, metrics, error);
+}
+
+bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
+                 const std::vector<Eigen::Vector3d>& touched_W,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error) {
   *metrics = MapMetrics();
   geometry::TriangleMesh truth_mesh;
@@ -120,7 +128,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     metrics->normal_p95_deg = Percentile(angle_deg, 0.95);
   }
 
-  // Completeness over the swept region.
+  // Completeness over the touched and the swept region.
   const geometry::TriangleMesh& surface = map.surface();
   for (const Eigen::Vector3i& t : surface.triangles)
     metrics->surface_area_m2 +=
@@ -131,6 +139,8 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
   if (!tips.empty()) {
     const double reach = map.tip_radius_m() + options.swept_reach_m;
     const PointGrid tip_grid(tips, reach);
+    const PointGrid touched_grid(touched_W, options.swept_reach_m);
+    const bool has_touched = !touched_W.empty();
     const PointGrid cloud_grid(cloud, options.coverage_tolerance_m);
     geometry::TriangleMeshBvh surface_bvh;
     const bool has_surface = !surface.triangles.empty();
@@ -146,7 +156,8 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     std::uniform_real_distribution<double> u01(0.0, 1.0);
     const double cell_area = options.sample_spacing_m * options.sample_spacing_m;
     const double tol2 = options.coverage_tolerance_m * options.coverage_tolerance_m;
-    int64_t swept = 0, by_cloud = 0, by_surface = 0, by_map = 0;
+    int64_t swept = 0, swept_by_map = 0, touched = 0, by_cloud = 0, by_surface = 0,
+            by_map = 0;
     for (const Eigen::Vector3i& t : truth_mesh.triangles) {
       const Eigen::Vector3d& a = truth_mesh.vertices[t[0]];
       const Eigen::Vector3d& b = truth_mesh.vertices[t[1]];
@@ -164,21 +175,32 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
           r = 1.0 - r;
         }
         const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
-        if (!tip_grid.AnyWithin(q)) continue;
-        ++swept;
+        const bool in_swept = tip_grid.AnyWithin(q);
+        const bool in_touched = has_touched ? touched_grid.AnyWithin(q) : in_swept;
+        if (!in_swept && !in_touched) continue;
         const bool in_cloud = cloud_grid.AnyWithin(q);
         const bool in_surface =
             has_surface && surface_bvh.ClosestPoint(q).squared_distance <= tol2;
-        by_cloud += in_cloud;
-        by_surface += in_surface;
-        by_map += in_cloud || in_surface;
+        if (in_swept) {
+          ++swept;
+          swept_by_map += in_cloud || in_surface;
+        }
+        if (in_touched) {
+          ++touched;
+          by_cloud += in_cloud;
+          by_surface += in_surface;
+          by_map += in_cloud || in_surface;
+        }
       }
     }
     metrics->swept_area_m2 = swept * cell_area;
-    if (swept > 0) {
-      metrics->completeness = static_cast<double>(by_map) / swept;
-      metrics->cloud_completeness = static_cast<double>(by_cloud) / swept;
-      metrics->surface_completeness = static_cast<double>(by_surface) / swept;
+    metrics->touched_area_m2 = touched * cell_area;
+    if (swept > 0)
+      metrics->swept_completeness = static_cast<double>(swept_by_map) / swept;
+    if (touched > 0) {
+      metrics->completeness = static_cast<double>(by_map) / touched;
+      metrics->cloud_completeness = static_cast<double>(by_cloud) / touched;
+      metrics->surface_completeness = static_cast<double>(by_surface) / touched;
     }
   }
 

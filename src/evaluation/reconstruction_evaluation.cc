@@ -23,8 +23,12 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
   if (!fs::exists(truth_dir + "/antenna.csv", ec)) return nullptr;
   std::unordered_map<int64_t, TruthAntennaRow> antenna;
   if (!ReadTruthAntenna(truth_dir + "/antenna.csv", &antenna, error)) return nullptr;
+  std::vector<Eigen::Vector3d> touched_W;
+  for (const auto& [stamp_ns, row] : antenna)
+    if (row.contact && row.p_WC.allFinite()) touched_W.push_back(row.p_WC);
   std::unique_ptr<ReconstructionEvaluator> e(
       new ReconstructionEvaluator(truth_dir, std::move(antenna), tip_radius_m));
+  e->touched_W_ = std::move(touched_W);
   // truth/pose.csv has the columns of mocap.csv, stamped at the true time.
   io::MocapStream poses;
   if (poses.Open(truth_dir + "/pose.csv", error)) {
@@ -88,7 +92,8 @@ bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
     out->position_nees_mean = position_nees_sum_ / nees_n_;
     out->pose_nees_in_95_bounds = static_cast<double>(nees_in_bounds_) / nees_n_;
   }
-  return EvaluateMap(map, truth_dir_ + "/wall.ply", MetricsOptions(), &out->map, error);
+  return EvaluateMap(map, truth_dir_ + "/wall.ply", touched_W_, MetricsOptions(),
+                     &out->map, error);
 }
 
 }  // namespace feeler::evaluation

@@ -139,8 +139,10 @@ std::string ReconstructSummary::BriefReport() const {
     for (std::string line; std::getline(lines, line);) s << "  " << line << "\n";
     s << "  map: RMS " << accuracy.map.rms_m * 1e3 << " mm, p95 "
       << accuracy.map.p95_m * 1e3 << " mm, completeness "
-      << accuracy.map.completeness * 100 << " %, free voxels inside the wall "
-      << accuracy.map.free_inside_wall << "\n";
+      << accuracy.map.completeness * 100 << " % of the touched wall ("
+      << accuracy.map.swept_completeness * 100
+      << " % of the swept), free voxels inside the wall " << accuracy.map.free_inside_wall
+      << "\n";
     s << "  trajectory RMS " << accuracy.trajectory_error_rms_m * 1e3
       << " mm, pose NEES mean " << accuracy.pose_nees_mean << " (6 dof), "
       << accuracy.pose_nees_in_95_bounds * 100 << " % of frames in the 95 % bounds\n";
@@ -327,6 +329,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     a["surface_error_rms_m"] = m.rms_m;
     a["surface_error_p95_m"] = m.p95_m;
     a["completeness"] = m.completeness;
+    a["swept_completeness"] = m.swept_completeness;
+    a["touched_area_m2"] = m.touched_area_m2;
+    a["swept_area_m2"] = m.swept_area_m2;
     a["detection_precision"] = e.precision;
     a["detection_recall"] = e.recall;
     a["trajectory_error_rms_m"] = summary->accuracy.trajectory_error_rms_m;

@@ -9,7 +9,9 @@
 #include <filesystem>
 #include <random>
 
+#include "common/temp_dir.h"
 #include "feeler/evaluation/map_metrics.h"
+#include "feeler/geometry/ply_io.h"
 #include "sim_contacts.h"
 
 namespace feeler::mapping {
@@ -172,6 +174,59 @@ WallMap TwoPatchMap() {
         EXPECT_TRUE(map.AddContact(MakeContact(p, cov)));
       }
   return map;
+}
+
+// The tip sweeps along y at z = −0.48, 2 mm short of the wall x = 1 (a near
+// miss over the whole sweep), across the two patches and the 6 cm gap between
+// them. The swept region holds the gap, which nothing touched; completeness
+// counts only the touched wall.
+TEST(EvaluateMap, CompletenessCountsTheTouchedWallNotNearMisses) {
+  WallMap map = TwoPatchMap();
+  for (double y = -0.02; y <= 0.16; y += 0.001) {
+    contact::RodSample s;
+    s.p_WA = Eigen::Vector3d(0.5, y, -0.48);
+    s.p_W_mid = Eigen::Vector3d(0.75, y, -0.48);
+    s.p_WT = Eigen::Vector3d(1.0 - 0.004 - 0.002, y, -0.48);
+    s.tip_radius_m = 0.004;
+    ASSERT_TRUE(map.AddRodSample(s));
+  }
+  std::string error;
+  ASSERT_TRUE(map.BuildSurface(&error)) << error;
+  geometry::TriangleMesh wall;  // x = 1, normal −x toward the water.
+  wall.vertices = {{1, -0.2, -0.7}, {1, 0.3, -0.7}, {1, 0.3, -0.3}, {1, -0.2, -0.3}};
+  wall.triangles = {{0, 2, 1}, {0, 3, 2}};
+  feeler::testing::TempDir dir("touched");
+  ASSERT_TRUE(geometry::WritePly(dir / "wall.ply", wall, &error)) << error;
+
+  std::vector<Eigen::Vector3d> on_patches, with_gap;
+  for (const double y0 : {0.0, 0.1})
+    for (int i = 0; i < 16; ++i)
+      for (int j = 0; j < 16; ++j) {
+        on_patches.emplace_back(1.0, y0 + 0.0025 * i + 0.001, -0.5 + 0.0025 * j);
+        with_gap.push_back(on_patches.back());
+      }
+  for (double y = 0.06; y <= 0.08; y += 0.002) with_gap.emplace_back(1.0, y, -0.48);
+
+  MapMetrics m;
+  ASSERT_TRUE(
+      EvaluateMap(map, dir / "wall.ply", on_patches, MetricsOptions(), &m, &error))
+      << error;
+  // The wall within 9 mm (tip radius + reach) of tip centres 6 mm away: a band
+  // 2 × 6.7 mm high over y −26.7…166.7 mm (19.3 cm). The cloud covers it within
+  // 1 cm of the patches, y −9…48.5 and 91…148.5 mm (11.5 cm): 0.60 of the
+  // band, a little more with the surface's rim; ±0.04 is the sampling (one
+  // sample per 4 mm², ≈ 650 samples) and the surface's extent.
+  EXPECT_NEAR(m.swept_completeness, 0.61, 0.04);
+  EXPECT_GT(m.touched_area_m2, 2 * 0.04 * 0.04);  // The two patches and their 5 mm rims.
+  EXPECT_NEAR(m.completeness, 1.0, 1e-9);         // Every touched point is a contact.
+
+  // A touched strip in the gap (y 0.06–0.08, ±5 mm: ≈ 3 cm², all beyond the
+  // patches' 1 cm coverage) that the map lacks, against ≈ 53 cm² of touched
+  // wall (the patches with their 5 mm rims): completeness ≈ 0.94.
+  ASSERT_TRUE(EvaluateMap(map, dir / "wall.ply", with_gap, MetricsOptions(), &m, &error))
+      << error;
+  EXPECT_LT(m.completeness, 0.99);
+  EXPECT_GT(m.completeness, 0.90);
 }
 
 TEST(WallMap, SurfaceCoversPatchesAndLeavesTheGapOpen) {

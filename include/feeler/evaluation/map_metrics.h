@@ -13,10 +13,17 @@
 //    tip radius + swept_reach_m of a tip-sphere centre of some valid rod sample
 //    (WallMap::TipPath). The wall is sampled at random, uniformly by area
 //    (fixed seed), at one sample per sample_spacing_m².
-//  - Completeness: the share of the swept region's area within
+//  - Touched region: the wall points within swept_reach_m of a true contact
+//    point (truth/antenna.csv), i.e. the wall that the tip did touch. The swept
+//    region also holds near misses (the tip passing within swept_reach_m of the
+//    wall without touching it, at the ends of every tap), which no touch map
+//    can cover.
+//  - Completeness: the share of the touched region's area within
 //    coverage_tolerance_m of the map. Reported for the cloud alone (nearest
 //    fused point), for the surface alone (nearest point of the mesh) and for
-//    their union (`completeness`).
+//    their union (`completeness`); `swept_completeness` is the union's share
+//    of the swept region. Without true contact points the touched region is
+//    the swept one.
 //  - OctoMap classification, per leaf (pruned leaves count once, with their
 //    size): occupied leaves "on the wall" when the wall passes through the cube
 //    (|distance of the centre| <= half its diagonal), else off it; free leaves
@@ -25,8 +32,10 @@
 //    diagonal; includes those inside).
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "feeler/mapping/wall_map.h"
 
@@ -49,7 +58,9 @@ struct MapMetrics {
   double normal_p95_deg = 0.0;
 
   double swept_area_m2 = 0.0;
-  double completeness = 0.0;  ///< Cloud or surface, share of swept area.
+  double touched_area_m2 = 0.0;
+  double completeness = 0.0;        ///< Cloud or surface, share of touched area.
+  double swept_completeness = 0.0;  ///< Cloud or surface, share of swept area.
   double cloud_completeness = 0.0;
   double surface_completeness = 0.0;
   double surface_area_m2 = 0.0;  ///< Area of the map's surface mesh.
@@ -65,9 +76,13 @@ struct MapMetrics {
 };
 
 /// Evaluates `map` (its fused points, its surface as last built, its octree and
-/// tip path) against the wall in `wall_ply`. False with `*error` for an
-/// unreadable or invalid PLY or a mesh without a proper triangle; an empty map
-/// gives zero figures, not an error.
+/// tip path) against the wall in `wall_ply`; `touched_W` are the true contact
+/// points (empty: completeness over the swept region). False with `*error` for
+/// an unreadable or invalid PLY or a mesh without a proper triangle; an empty
+/// map gives zero figures, not an error.
+bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
+                 const std::vector<Eigen::Vector3d>& touched_W,
+                 const MetricsOptions& options, MapMetrics* metrics, std::string* error);
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error);
 

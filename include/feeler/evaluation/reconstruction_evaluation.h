@@ -56,6 +56,7 @@ class ReconstructionEvaluator {
                           double tip_radius_m);
 
   std::string truth_dir_;
+  std::vector<Eigen::Vector3d> touched_W_;  ///< True contact points, for completeness.
   ContactEvaluator contacts_;
   std::vector<int64_t> pose_t_;
   std::vector<Eigen::Vector3d> pose_p_;
