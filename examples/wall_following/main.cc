@@ -1,10 +1,12 @@
 // The online interface inside a control loop: the wall-following loop of
 // SYSTEM.md §9 against a small planar plant (ROV with a first-order velocity
 // response, the identified servo model, a quasi-static rod on a plane wall).
-// Every haptic frame, the controller gets the contact state, ψ and the wall
-// estimate from feeler::contact::ContactEstimator and commands the ROV's
-// velocity and the motor: yaw follows the wall's direction ξ, the distance
-// loop keeps the wall at d*, and the motor keeps ψ near ψ*.
+// The plant's motion capture and decoded haptic samples go into
+// feeler::pipeline::Online as they arrive; every haptic frame, the controller
+// reads the contact state, ψ and the wall estimate from it and commands the
+// ROV's velocity and the motor: yaw follows the wall's direction ξ, the
+// distance loop keeps the wall at d*, and the motor keeps ψ near ψ*. Once a
+// second the deferred work (the map) runs on the loop's own thread.
 //
 //   ./build/examples/wall_following [seconds]
 // Prints the tracking once a second; exits 1 if the loop does not track.
@@ -14,9 +16,9 @@
 #include <random>
 
 #include "feeler/config/system_config.h"
-#include "feeler/contact/contact_estimator.h"
 #include "feeler/control/wall_follower.h"
 #include "feeler/model/motor.h"
+#include "feeler/pipeline/online.h"
 
 using namespace feeler;
 
@@ -33,7 +35,9 @@ int main(int argc, char** argv) {
   follow.max_angle_rad = 0.0;
   const double d_ref = follow.distance_m, psi_ref = follow.psi_target_rad;
 
-  contact::ContactEstimator estimator(cfg);
+  pipeline::Online::Options online_options = pipeline::Online::Options::FromConfig(cfg);
+  online_options.use_window = false;  // the plant has no IMU
+  pipeline::Online online(online_options);
   const double frame_dt = 1.0 / cfg.sensors.ft.rate_hz, step = 0.001;
   model::MotorModel motor(cfg.motor, cfg.model, step);
   std::mt19937_64 rng(3);
@@ -69,20 +73,23 @@ int main(int argc, char** argv) {
     s.wrench_A << f_A.x() + 0.005 * n01(rng), f_A.y() + 0.005 * n01(rng), 0, 0, 0,
         gamma + 0.001 * n01(rng);
     s.theta1 = std::round(theta / tick) * tick;
-    contact::PoseEstimate pose;
-    pose.p_WB = Eigen::Vector3d(x + 0.001 * n01(rng), y + 0.001 * n01(rng), -0.5);
-    pose.q_WB = Eigen::Quaterniond(
+    // The motion capture of the body (M = B here), received after its latency.
+    const Eigen::Vector3d p_WM(x + 0.001 * n01(rng), y + 0.001 * n01(rng), -0.5);
+    const Eigen::Quaterniond q_WM(
         Eigen::AngleAxisd(yaw + 0.002 * n01(rng), Eigen::Vector3d::UnitZ()));
-    pose.cov_p = Eigen::Matrix3d::Identity() * 1e-6;
-    pose.cov_rot = Eigen::Matrix3d::Identity() * 4e-6;
-    pose.v_WB = Eigen::Vector3d(u * std::cos(yaw) - v * std::sin(yaw),
-                                u * std::sin(yaw) + v * std::cos(yaw), 0);
-    pose.w_WB = Eigen::Vector3d(0, 0, r);
-    const contact::ContactState& st = estimator.Update(s, pose);
+    online.PushMocap(
+        static_cast<int64_t>(std::llround(t * 1e9)) +
+            static_cast<int64_t>(std::llround(cfg.sensors.mocap.latency_s * 1e9)),
+        p_WM, q_WM);
+    online.PushHapticSample(s);
+    const contact::ContactState& st = online.state();
     contacts += st.in_contact;
+    if (k % static_cast<int>(1.0 / frame_dt) == 0)
+      online.Solve();  // the map, off the frame
 
     // --- controller (SYSTEM.md §9), on the estimator's output.
-    const control::WallFollowerCommand& cmd = follower.Update(st, yaw, frame_dt);
+    const control::WallFollowerCommand& cmd =
+        follower.Update(st, online.yaw(yaw), frame_dt);
     const double u_cmd = cmd.nu_ref_B[0], v_cmd = cmd.nu_ref_B[1],
                  r_cmd = cmd.nu_ref_B[2];
     const double theta_ref = cmd.theta_ref;
@@ -112,10 +119,11 @@ int main(int argc, char** argv) {
   }
   const double rms_d = n_track ? std::sqrt(sum_d / n_track) : INFINITY;
   const double rms_psi = n_track ? std::sqrt(sum_psi / n_track) : INFINITY;
+  online.Solve();
   std::printf(
       "tracking after 15 s: distance RMS error %.4f m, deflection RMS error %.4f rad, "
-      "%d contact frames\n",
-      rms_d, rms_psi, contacts);
+      "%d contact frames, %lld map points\n",
+      rms_d, rms_psi, contacts, static_cast<long long>(online.stats().map_points));
   // The loop tracks when the wall stays within 3 cm of d* and ψ within 0.015 rad of ψ*.
   return rms_d < 0.03 && rms_psi < 0.015 ? 0 : 1;
 }

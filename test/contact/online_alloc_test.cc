@@ -13,8 +13,10 @@
 #include "feeler/contact/contact_estimator.h"
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/control/wall_follower.h"
+#include "feeler/pipeline/online.h"
 #include "feeler/sensors/haptic_decoder.h"
 #include "feeler/sim/simulator.h"
+#include "pipeline/online_feeder.h"
 
 namespace {
 std::atomic<long> g_allocations{0};
@@ -162,3 +164,49 @@ TEST(OnlineChain, DecoderPosesEstimatorAndFollowerDoNotAllocateInSteadyState) {
 
 }  // namespace
 }  // namespace feeler
+
+namespace feeler::pipeline {
+namespace {
+
+// The online object's per-frame path (every Push: haptic frames, motor,
+// mocap, IMU, depth) in steady state, on pool_wall with the window and the
+// map running: the deferred work (Solve) is outside the count.
+TEST(OnlineAllocation, PushCallsDoNotAllocateInSteadyState) {
+  sim::Scenario sc;
+  config::SystemConfig sys;
+  std::string error;
+  ASSERT_TRUE(sim::LoadScenario(testing::ScenarioPath("pool_wall"), {"duration_s=20"},
+                                &sc, &sys, &error))
+      << error;
+  auto simulator = sim::Simulator::Create(sc, sys, "", &error);
+  ASSERT_NE(simulator, nullptr) << error;
+  Online::Options options = Online::Options::FromConfig(sys);
+  Online online(options);
+  testing::OnlineFeeder feeder(&online);
+  long allocations = 0, counted_calls = 0, before = 0;
+  bool steady = false;
+  feeder.bracket = [&](bool start) {
+    if (!steady) return;
+    if (start) {
+      before = g_allocations.load();
+    } else {
+      allocations += g_allocations.load() - before;
+      ++counted_calls;
+    }
+  };
+  simulator->AddListener(&feeder);
+  while (simulator->Step()) {
+    // Steady state after 5 s: the zero, the window's first keyframes and
+    // marginalizations, the pose buffer full.
+    steady = feeder.true_stamp_ns > sim::kLogEpochNs + 5'000'000'000;
+  }
+  ASSERT_TRUE(simulator->error().empty()) << simulator->error();
+  const Online::Stats s = online.stats();
+  EXPECT_GT(s.contacts, 100);      // the taps were localised
+  EXPECT_GT(s.solves, 100);        // and the window solved at 10 Hz
+  EXPECT_GT(counted_calls, 4000);  // ≈ 350 calls per second for 15 s
+  EXPECT_EQ(allocations, 0);
+}
+
+}  // namespace
+}  // namespace feeler::pipeline

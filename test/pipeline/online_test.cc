@@ -1,0 +1,165 @@
+#include "feeler/pipeline/online.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+#include "common/scenario_run.h"
+#include "feeler/sensors/haptic_frame.h"
+#include "feeler/sim/simulator.h"
+#include "pipeline/online_feeder.h"
+
+namespace feeler::pipeline {
+namespace {
+
+struct OnlineRun {
+  std::vector<testing::OnlineFeeder::Pair> pairs;
+  Online::Pose pose;
+  int64_t true_stamp_ns = 0;
+  Eigen::Isometry3d X_WB_true;
+  Online::Stats stats;
+  int64_t map_points = 0;
+};
+
+// pool_wall for `duration_s`, fed to an Online with `options` (system from
+// the scenario).
+OnlineRun RunPoolWall(Online::Options options, double duration_s) {
+  sim::Scenario sc;
+  config::SystemConfig sys;
+  std::string error;
+  OnlineRun run;
+  EXPECT_TRUE(sim::LoadScenario(testing::ScenarioPath("pool_wall"),
+                                {"duration_s=" + std::to_string(duration_s)}, &sc, &sys,
+                                &error))
+      << error;
+  auto simulator = sim::Simulator::Create(sc, sys, "", &error);
+  EXPECT_NE(simulator, nullptr) << error;
+  if (!simulator) return run;
+  options.system = sys;
+  Online online(options);
+  testing::OnlineFeeder feeder(&online);
+  simulator->AddListener(&feeder);
+  while (simulator->Step()) {
+  }
+  EXPECT_TRUE(simulator->error().empty()) << simulator->error();
+  if (!options.solve_thread) {
+    online.Solve();
+  } else {
+    // The worker drains the queue within a few periods.
+    for (int i = 0; i < 200 && online.stats().map_points == 0; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  run.pairs = feeder.pairs;
+  run.pose = online.LatestPose();
+  run.true_stamp_ns = feeder.true_stamp_ns;
+  run.X_WB_true = feeder.X_WB_true;
+  run.stats = online.stats();
+  run.map_points = static_cast<int64_t>(online.MapSnapshot().size());
+  return run;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+TEST(Online, ContactsLieOnTheTouchedPointsOfPoolWall) {
+  const OnlineRun run = RunPoolWall(Online::Options(), 30.0);
+  std::vector<double> errors;
+  int online_only = 0, truth_contacts = 0;
+  for (const auto& p : run.pairs) {
+    truth_contacts += p.truth_contact;
+    if (!p.online_contact) continue;
+    if (!p.truth_contact) {
+      ++online_only;
+      continue;
+    }
+    errors.push_back((p.p_WC - p.p_WC_true).norm());
+  }
+  ASSERT_GT(truth_contacts, 100);
+  const double median_mm = 1e3 * Median(errors);
+  std::printf(
+      "online contacts: %zu of %d true contact frames, %d false, median %.2f mm\n",
+      errors.size(), truth_contacts, online_only, median_mm);
+  // The online detector needs a few frames of load to start a tap (the
+  // offline refinement adds them back): at least 80 % of the true contact
+  // frames are found (86 % measured), almost none in free water. Offline the
+  // error is 1.0 mm median; online the pose is the raw motion capture
+  // interpolated, not smoothed over ±0.15 s (1 mm and 2 mrad noise, ≈ 1.5 mm
+  // per axis at the tip): median within 3 mm (2.6 measured).
+  EXPECT_GT(errors.size(), 0.8 * truth_contacts);
+  EXPECT_LT(online_only, 0.05 * errors.size());
+  EXPECT_LT(median_mm, 3.0);
+  EXPECT_GT(run.map_points, 20);
+  EXPECT_EQ(run.stats.queue_dropped, 0);
+}
+
+TEST(Online, WindowPoseFollowsTheTruePoseWithItsCovariance) {
+  const OnlineRun run = RunPoolWall(Online::Options(), 10.0);
+  ASSERT_TRUE(run.pose.valid);
+  EXPECT_TRUE(run.pose.from_window);
+  EXPECT_GT(run.stats.solves, 50);  // 10 Hz keyframes for 10 s
+  // The newest IMU sample and the newest true pose are within 10 ms; at the
+  // ROV's 0.1 m/s that is 1 mm, on top of the window's 0.2 mm RMS: 5 mm.
+  EXPECT_LT(std::abs(run.pose.stamp_ns - run.true_stamp_ns), 20'000'000);
+  EXPECT_LT((run.pose.X_WB.translation() - run.X_WB_true.translation()).norm(), 5e-3);
+  const double sigma_p = std::sqrt(run.pose.cov.bottomRightCorner<3, 3>().trace());
+  EXPECT_GT(sigma_p, 0.0);
+  EXPECT_LT(sigma_p, 5e-3);
+}
+
+TEST(Online, WorkerThreadGivesTheCallersContactsAndMap) {
+  Online::Options worker;
+  worker.solve_thread = true;
+  const OnlineRun a = RunPoolWall(Online::Options(), 12.0);
+  const OnlineRun b = RunPoolWall(worker, 12.0);
+  // The frame path is the same in both modes: the same contacts, bit for bit.
+  ASSERT_EQ(a.pairs.size(), b.pairs.size());
+  int same = 0, contacts = 0;
+  for (size_t i = 0; i < a.pairs.size(); ++i) {
+    contacts += a.pairs[i].online_contact;
+    same += a.pairs[i].online_contact == b.pairs[i].online_contact &&
+            a.pairs[i].p_WC == b.pairs[i].p_WC;
+  }
+  ASSERT_GT(contacts, 50);
+  EXPECT_EQ(same, static_cast<int>(a.pairs.size()));
+  EXPECT_EQ(a.map_points, b.map_points);
+  EXPECT_GT(b.stats.solves, 0);
+  EXPECT_TRUE(b.pose.valid);
+}
+
+TEST(Online, FramesWithoutMotionCaptureAreCountedAndNotLocalised) {
+  Online online{Online::Options()};
+  const std::string frame = sensors::EncodeHapticFrame(
+      {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, 2048, 2048, false, sensors::FrameLimits());
+  int released = 0;
+  for (int k = 0; k < 60; ++k)
+    released += online.PushHaptic(1'000'000'000 + k * 13'000'000, frame);
+  const Online::Stats s = online.stats();
+  EXPECT_EQ(s.haptic_frames, 60);
+  EXPECT_EQ(s.haptic_rejected + released, 60);
+  EXPECT_EQ(s.no_pose, released);
+  EXPECT_EQ(s.contacts, 0);
+  contact::ContactPoint c;
+  EXPECT_FALSE(online.LatestContact(&c));
+  EXPECT_FALSE(online.LatestPose().valid);
+  EXPECT_EQ(online.PushHaptic(2'000'000'000, "12345"), 0);  // too short
+  EXPECT_EQ(online.stats().haptic_rejected, s.haptic_rejected + 1);
+}
+
+TEST(Online, InvalidOptionsAreNamed) {
+  Online::Options o;
+  o.queue_capacity = 1;
+  std::string error;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("queue_capacity"), std::string::npos) << error;
+  EXPECT_DEATH(Online{o}, "queue_capacity");
+}
+
+}  // namespace
+}  // namespace feeler::pipeline
