@@ -52,6 +52,7 @@ endforeach()
 file(GLOB_RECURSE FEELER_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 list(FILTER FEELER_SOURCES EXCLUDE REGEX ".*/src/cli/.*")
+list(FILTER FEELER_SOURCES EXCLUDE REGEX ".*/src/ros/.*")
 
 add_library(feeler ${FEELER_SOURCES})
 add_library(feeler::feeler ALIAS feeler)
@@ -83,6 +84,48 @@ target_link_libraries(feeler_cli PRIVATE feeler::feeler)
 
 if(TARGET CLI11::CLI11)
   target_link_libraries(feeler_cli PRIVATE CLI11::CLI11)
+endif()
+
+# ---------------------------------------------------------------- ROS node
+# feeler_node (src/ros/) when roscpp and the message headers are there. As for
+# rosbag_storage, Debian's catkin configs are bypassed: libraries found
+# directly.
+option(FEELER_BUILD_ROS_NODE "Build feeler_node when ROS 1 (roscpp) is found" ON)
+set(FEELER_ROS_FOUND FALSE)
+if(FEELER_BUILD_ROS_NODE)
+  set(FEELER_ROS_FOUND TRUE)
+  foreach(lib roscpp rosconsole roscpp_serialization rostime xmlrpcpp cpp_common)
+    find_library(FEELER_ROSLIB_${lib} ${lib})
+    if(NOT FEELER_ROSLIB_${lib})
+      set(FEELER_ROS_FOUND FALSE)
+    endif()
+    list(APPEND FEELER_ROSCPP_LIBRARIES ${FEELER_ROSLIB_${lib}})
+  endforeach()
+  foreach(header ros/ros.h sensor_msgs/PointCloud2.h geometry_msgs/PoseWithCovarianceStamped.h
+          visualization_msgs/MarkerArray.h diagnostic_msgs/DiagnosticArray.h
+          std_srvs/Trigger.h std_msgs/String.h sensor_msgs/Imu.h)
+    string(MAKE_C_IDENTIFIER ${header} header_id)
+    find_path(FEELER_ROSINC_${header_id} ${header})
+    if(NOT FEELER_ROSINC_${header_id})
+      set(FEELER_ROS_FOUND FALSE)
+    endif()
+  endforeach()
+  find_package(Boost QUIET COMPONENTS system thread chrono)
+  if(NOT Boost_FOUND)
+    set(FEELER_ROS_FOUND FALSE)
+  endif()
+  if(FEELER_ROS_FOUND)
+    add_executable(feeler_node src/ros/feeler_node.cc)
+    target_include_directories(feeler_node SYSTEM PRIVATE ${FEELER_ROSINC_ros_ros_h})
+    target_link_libraries(feeler_node PRIVATE feeler::feeler ${FEELER_ROSCPP_LIBRARIES}
+                          Boost::system Boost::thread Boost::chrono pthread)
+    target_compile_options(feeler_node PRIVATE -Wall -Wextra)
+    install(TARGETS feeler_node RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+    install(DIRECTORY launch DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler)
+    message(STATUS "feeler_node: ROS 1 found, building the node")
+  else()
+    message(STATUS "feeler_node: ROS 1 (roscpp and message headers) not found, not built")
+  endif()
 endif()
 
 # ---------------------------------------------------------------- install

@@ -42,3 +42,14 @@ if(FEELER_BUILD_EXAMPLES)
 endif()
 add_test(NAME module_graph
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/module_graph_test.sh ${PROJECT_SOURCE_DIR})
+# feeler_node with a real rosmaster and rosbag play; skipped (exit 77) when
+# ROS or the node is absent.
+if(TARGET feeler_node)
+  set(FEELER_NODE_PATH $<TARGET_FILE:feeler_node>)
+else()
+  set(FEELER_NODE_PATH "")
+endif()
+add_test(NAME ros_node
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ros/ros_node_test.sh $<TARGET_FILE:feeler_cli>
+          "${FEELER_NODE_PATH}" ${PROJECT_SOURCE_DIR})
+set_tests_properties(ros_node PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
