@@ -147,7 +147,12 @@ struct Online::Impl {
       ++counts.solves;
       if (!ok) ++counts.solve_failures;
     }
-    counts.map_points = static_cast<int64_t>(map.Summary().fused_points);
+    // The map's summary walks the octree and flushes its batched rays: once a
+    // second, not on every pass.
+    if (t0 - last_summary >= std::chrono::seconds(1)) {
+      counts.map_points = static_cast<int64_t>(map.Summary().fused_points);
+      last_summary = t0;
+    }
     if (options.solve_thread) CacheWindowPose();
     const double s = Seconds(t0, std::chrono::steady_clock::now());
     counts.last_solve_s = s;
@@ -270,7 +275,8 @@ struct Online::Impl {
   mutable std::mutex state_mu;
 
   mutable std::mutex pose_mu;
-  Pose cached_pose;  // the worker's last window pose
+  Pose cached_pose;                                    // the worker's last window pose
+  std::chrono::steady_clock::time_point last_summary;  // state_mu
 
   std::condition_variable wake;
   bool stop = false;  // queue_mu

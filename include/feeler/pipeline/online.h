@@ -114,7 +114,8 @@ class Online {
     double last_solve_s = 0.0;  ///< Wall time of the last deferred pass.
     double max_solve_s = 0.0;
     double total_solve_s = 0.0;
-    int64_t map_points = 0;  ///< Fused points after the last pass.
+    int64_t map_points =
+        0;  ///< Fused points (updated once a second by the deferred pass).
   };
 
   /// Aborts on invalid options (a programmer error: check IsValid first).
