@@ -123,7 +123,7 @@ int main(int argc, char** argv) {
   std::printf(
       "tracking after 15 s: distance RMS error %.4f m, deflection RMS error %.4f rad, "
       "%d contact frames, %lld map points\n",
-      rms_d, rms_psi, contacts, static_cast<long long>(online.stats().map_points));
+      rms_d, rms_psi, contacts, static_cast<long long>(online.MapSummary().fused_points));
   // The loop tracks when the wall stays within 3 cm of d* and ψ within 0.015 rad of ψ*.
   return rms_d < 0.03 && rms_psi < 0.015 ? 0 : 1;
 }
