@@ -13,7 +13,8 @@ PACKAGES=(
   libsensor-msgs-dev python3-rosbag python3-geometry-msgs python3-sensor-msgs
   python3 python3-numpy python3-matplotlib python3-yaml
   ros-core python3-rospy python3-rostopic libdiagnostic-msgs-dev libnav-msgs-dev
-  libvisualization-msgs-dev libstd-srvs-dev
+  libvisualization-msgs-dev libstd-srvs-dev python3-diagnostic-msgs python3-std-srvs
+  python3-visualization-msgs python3-nav-msgs
   parallel slurm-wlm munge clang
 )
 
