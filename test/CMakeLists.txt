@@ -42,3 +42,13 @@ if(FEELER_BUILD_EXAMPLES)
 endif()
 add_test(NAME module_graph
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/module_graph_test.sh ${PROJECT_SOURCE_DIR})
+# Campaigns: the real verbs through `feeler campaign`, GNU parallel over
+# shards, and the Slurm array (generated scripts; a single-node Slurm when the
+# daemons can run here).
+add_test(NAME cli_campaign
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_cli_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})
+add_test(NAME campaign_parallel
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_parallel_test.sh $<TARGET_FILE:feeler_cli>)
+add_test(NAME campaign_slurm
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_slurm_test.sh $<TARGET_FILE:feeler_cli>)
