@@ -55,13 +55,13 @@ effects:
     scenarios: [pool_wall, bench_water_chirp]
     range: [0.6, 2.0]
     count: 10
-    simulate: [effects.quadratic_drag.enabled=true, config.rod.drag_coefficient={value}]
+    simulate: [effects.quadratic_drag.enabled=true, "config.rod.drag_coefficient={value}"]
     process: [model.quadratic_drag.enabled=false]
   - id: added_mass                 # the rod's added-mass coefficient in the truth
     scenarios: [bench_water_chirp, pool_wall]
     range: [0.5, 1.5]
     count: 10
-    simulate: [effects.added_mass.enabled=true, config.rod.added_mass_coefficient={value}]
+    simulate: [effects.added_mass.enabled=true, "config.rod.added_mass_coefficient={value}"]
     process: [model.added_mass.enabled=false]
 
   # Mechanisms outside the default model.
@@ -83,7 +83,7 @@ effects:
 steps:
   - simulate
   - verb: diagnose
-    args: [--effects, all]
+    args: [--model, default, --effects, all]
 figures:
   top1_effect: diagnose:ranking.0.effect
   top1_closure: diagnose:ranking.0.closure

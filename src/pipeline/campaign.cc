@@ -529,6 +529,8 @@ std::string LastErrorLine(const std::string& log_path) {
     const std::size_t cr = line.find_last_of('\r');
     if (cr != std::string::npos) line = line.substr(cr + 1);
     if (line.find_first_not_of(" \t") == std::string::npos) continue;
+    // CLI11's hint after a usage error says nothing about the error.
+    if (line.rfind("Run with --help", 0) == 0) continue;
     last = line;
     if (line.rfind("feeler:", 0) == 0) last_feeler = line;
   }
