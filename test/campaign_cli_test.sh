@@ -50,6 +50,8 @@ grep -q "runs: 4 planned, 2 ok, 2 failed, 0 missing" "$scratch/merge" || fail "$
 for f in runs.csv runs.json figures.csv figures.json by_parameter.csv report.html; do
   [ -s "$scratch/m/$f" ] || fail "merge wrote no $f"
 done
+grep -q "^figure,effect,scenario,config,n,mean,std,ci_low,ci_high,median,median_ci_low," \
+  "$scratch/m/figures.csv" || fail "figures.csv header: $(head -1 "$scratch/m/figures.csv")"
 grep -q "^contact_rms_m,none,pool_wall,base,2," "$scratch/m/figures.csv" ||
   fail "figures.csv: $(cat "$scratch/m/figures.csv")"
 

@@ -8,6 +8,7 @@
 #include <iomanip>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <set>
 #include <sstream>
 #include <tuple>
@@ -40,6 +41,7 @@ struct Stats {
   int n = 0;
   double mean = NAN, std = NAN, ci_low = NAN, ci_high = NAN;
   double median = NAN, p05 = NAN, p95 = NAN, min = NAN, max = NAN;
+  double median_ci_low = NAN, median_ci_high = NAN;  ///< Bootstrap percentile.
 };
 
 double Quantile(const std::vector<double>& sorted, double q) {
@@ -71,6 +73,20 @@ Stats Describe(std::vector<double> v) {
         TQuantile975(s.n - 1) * s.std / std::sqrt(static_cast<double>(s.n));
     s.ci_low = s.mean - half;
     s.ci_high = s.mean + half;
+    // The median's 95 % percentile-bootstrap interval (2000 resamples, fixed
+    // seed: the same runs merge to the same tables), for heavy-tailed figures
+    // where a few bad runs make the t interval of the mean meaningless.
+    std::mt19937 rng(1);
+    std::uniform_int_distribution<std::size_t> pick(0, v.size() - 1);
+    std::vector<double> medians(2000), sample(v.size());
+    for (double& m : medians) {
+      for (double& x : sample) x = v[pick(rng)];
+      std::sort(sample.begin(), sample.end());
+      m = Quantile(sample, 0.5);
+    }
+    std::sort(medians.begin(), medians.end());
+    s.median_ci_low = Quantile(medians, 0.025);
+    s.median_ci_high = Quantile(medians, 0.975);
   }
   return s;
 }
@@ -94,6 +110,8 @@ Json StatsJson(const Stats& s) {
           {"ci_low", Num(s.ci_low)},
           {"ci_high", Num(s.ci_high)},
           {"median", Num(s.median)},
+          {"median_ci_low", Num(s.median_ci_low)},
+          {"median_ci_high", Num(s.median_ci_high)},
           {"p05", Num(s.p05)},
           {"p95", Num(s.p95)},
           {"min", Num(s.min)},
@@ -409,8 +427,8 @@ bool MergeCampaign(const std::string& dir_text, CampaignMergeSummary* summary) {
   }
   Json figures_json = Json::array();
   std::ostringstream fcsv;
-  fcsv << "figure,effect,scenario,config,n,mean,std,ci_low,ci_high,median,p05,p95,min,"
-          "max\n";
+  fcsv << "figure,effect,scenario,config,n,mean,std,ci_low,ci_high,median,median_ci_low,"
+          "median_ci_high,p05,p95,min,max\n";
   for (const std::string& f : figure_names) {
     for (const auto& [key, v] : values[f]) {
       const Stats st = Describe(v);
@@ -422,17 +440,22 @@ bool MergeCampaign(const std::string& dir_text, CampaignMergeSummary* summary) {
       figures_json.push_back(j);
       fcsv << Csv(f) << "," << Csv(key.effect) << "," << Csv(key.scenario) << ","
            << Csv(key.config);
-      for (const char* k : {"n", "mean", "std", "ci_low", "ci_high", "median", "p05",
-                            "p95", "min", "max"})
+      for (const char* k :
+           {"n", "mean", "std", "ci_low", "ci_high", "median", "median_ci_low",
+            "median_ci_high", "p05", "p95", "min", "max"})
         fcsv << "," << Text(j[k]);
       fcsv << "\n";
     }
   }
   if (!write("figures.csv", fcsv.str()) ||
-      !write("figures.json",
-             Json({{"interval", "95 % Student t on the mean"}, {"figures", figures_json}})
-                     .dump(2) +
-                 "\n"))
+      !write(
+          "figures.json",
+          Json(
+              {{"interval",
+                "95 %: Student t on the mean, percentile bootstrap (2000) on the median"},
+               {"figures", figures_json}})
+                  .dump(2) +
+              "\n"))
     return false;
 
   // Against the effect's parameter: per effect, per value (at most 12
@@ -714,15 +737,17 @@ bool MergeCampaign(const std::string& dir_text, CampaignMergeSummary* summary) {
     h << "<h2>Figures</h2><table><tr><th>figure</th><th>effect</th><th>scenario</"
          "th><th>config</th>"
          "<th>n</th><th>mean</th><th>95 % CI "
-         "(t)</th><th>median</th><th>p05</th><th>p95</th></tr>";
+         "(t)</th><th>median</th><th>95 % CI "
+         "(bootstrap)</th><th>p05</th><th>p95</th></tr>";
     for (const Json& j : figures_json) {
       h << "<tr><td class='l'>" << Html(j["figure"]) << "</td><td class='l'>"
         << Html(j["effect"]) << "</td><td class='l'>" << Html(j["scenario"])
         << "</td><td class='l'>" << Html(j["config"]) << "</td><td>" << j["n"]
         << "</td><td>" << Html(Text(j["mean"])) << "</td><td>[" << Html(Text(j["ci_low"]))
         << ", " << Html(Text(j["ci_high"])) << "]</td><td>" << Html(Text(j["median"]))
-        << "</td><td>" << Html(Text(j["p05"])) << "</td><td>" << Html(Text(j["p95"]))
-        << "</td></tr>";
+        << "</td><td>[" << Html(Text(j["median_ci_low"])) << ", "
+        << Html(Text(j["median_ci_high"])) << "]</td><td>" << Html(Text(j["p05"]))
+        << "</td><td>" << Html(Text(j["p95"])) << "</td></tr>";
     }
     h << "</table><h2>Distributions</h2><p>All ok runs; red line: mean, band: its 95 % t "
          "interval.</p>";

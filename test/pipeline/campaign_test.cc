@@ -272,6 +272,9 @@ TEST(CampaignMerge, ConfusionMatrixAccuracyAndParameterErrorFromTheRuns) {
       found = true;
       EXPECT_EQ(g["n"], 9);
       EXPECT_DOUBLE_EQ(g["mean"].get<double>(), 0.9);
+      // Every resample of nine equal values has the same median.
+      EXPECT_DOUBLE_EQ(g["median_ci_low"].get<double>(), 0.9);
+      EXPECT_DOUBLE_EQ(g["median_ci_high"].get<double>(), 0.9);
     }
   EXPECT_TRUE(found);
   std::ifstream csv(out + "/runs.csv");

@@ -1,7 +1,9 @@
 // Gathers a campaign's runs (DIR/plan.json and DIR/runs/*.json, written by
 // pipeline::RunCampaign on any number of shards and machines) into tables and
 // a report. Confidence intervals are 95 %, two-sided: Student t for means
-// (mean ± t(0.975, n−1)·s/√n) and Wilson score for proportions (accuracy,
+// (mean ± t(0.975, n−1)·s/√n), percentile bootstrap for medians (2000
+// resamples, fixed seed; robust to the few failed reconstructions that make a
+// mean's interval meaningless) and Wilson score for proportions (accuracy,
 // false-alarm rate), so that a proportion of 0 or 1 still gets an interval.
 #pragma once
 
@@ -26,9 +28,9 @@ struct CampaignMergeSummary {
 
 /// Writes into `dir`: runs.csv / runs.json (one row per planned run: its
 /// parameters, status, exit code, error, figures, diagnosis), figures.csv /
-/// figures.json (per figure and group: n, mean, std, t interval, median, 5th
-/// and 95th percentiles, min, max), by_parameter.csv (per effect and
-/// parameter value or bin), and with a diagnose step confusion.csv and
+/// figures.json (per figure and group: n, mean, std, t interval, median with its
+/// bootstrap interval, 5th and 95th percentiles, min, max), by_parameter.csv (per effect
+/// and parameter value or bin), and with a diagnose step confusion.csv and
 /// diagnosis.json; report.html shows them. False (with summary->error) if
 /// dir/plan.json is missing or unreadable; missing or failed runs are counted.
 bool MergeCampaign(const std::string& dir, CampaignMergeSummary* summary);
