@@ -53,3 +53,13 @@ add_test(NAME ros_node
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ros/ros_node_test.sh $<TARGET_FILE:feeler_cli>
           "${FEELER_NODE_PATH}" ${PROJECT_SOURCE_DIR})
 set_tests_properties(ros_node PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+# Campaigns: the real verbs through `feeler campaign`, GNU parallel over
+# shards, and the Slurm array (generated scripts; a single-node Slurm when the
+# daemons can run here).
+add_test(NAME cli_campaign
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_cli_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})
+add_test(NAME campaign_parallel
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_parallel_test.sh $<TARGET_FILE:feeler_cli>)
+add_test(NAME campaign_slurm
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_slurm_test.sh $<TARGET_FILE:feeler_cli>)
