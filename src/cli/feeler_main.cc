@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   const std::vector<Verb> verbs = {
       AddConvertVerb(app),     AddDecodeVerb(app),   AddSimulateVerb(app),
       AddReconstructVerb(app), AddIdentifyVerb(app), AddExciteVerb(app),
+      AddDiagnoseVerb(app),
   };
 
   try {

@@ -46,5 +46,6 @@ Verb AddSimulateVerb(CLI::App& app);
 Verb AddReconstructVerb(CLI::App& app);
 Verb AddIdentifyVerb(CLI::App& app);
 Verb AddExciteVerb(CLI::App& app);
+Verb AddDiagnoseVerb(CLI::App& app);
 
 }  // namespace feeler::cli

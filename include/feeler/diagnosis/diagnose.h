@@ -1,0 +1,98 @@
+// Which effect causes the gap and how far it shrinks once added (tracker
+// issue 15, steps 3 and 4).
+//
+// For every candidate of the catalogue (the ids of SYSTEM.md §10 whose
+// parameter the replay can take, replay.h), its parameter is varied from the
+// model's value over a coarse grid and then a fine grid around the best
+// coarse value; each value is one replay. The log is cut into K blocks of
+// equal duration; per channel the cost of a block is its row count under the
+// model times the mean z² of its rows (so that rows that come and go with the
+// parameter, contact frames, do not move the cost by their number). For each
+// block k the parameter is fitted on the other blocks (parabola through the
+// three best fine values) and the cost of block k is read at that value
+// (quadratic interpolation). Each channel's cost and rows are divided by its
+// residual's integrated autocorrelation time τ under the model (a
+// quasi-likelihood: correlated rows are not independent evidence):
+//   held-out gain  Δ = Σ_k J_k(model) − J_k(p̂_{−k})      (−2 log-likelihood)
+//   penalised gain Δ − ln N_eff                          (BIC, one parameter)
+//   gap            G = Σ_channels max(0, Σ_k J_k − N_eff)  (energy beyond the noise)
+//   closure        (G_model − G_fitted) / G_model
+//   σ              jackknife of the K fold estimates.
+// A candidate is significant when its penalised gain is > 0 and it closes at
+// least min_closure of the held-out gap. The ranking
+// orders the candidates by penalised gain. The log has a significant gap when
+// a cell of the grid is significant or the best candidate is.
+#pragma once
+
+#include <array>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "feeler/config/system_config.h"
+#include "feeler/diagnosis/gap_grid.h"
+#include "feeler/diagnosis/log_data.h"
+#include "feeler/diagnosis/replay.h"
+
+namespace feeler::diagnosis {
+
+struct EffectCandidate {
+  std::string effect;     ///< SYSTEM.md §10 id.
+  std::string parameter;  ///< Its parameter's name.
+  std::string unit;
+  double half_range = 0.0;  ///< Coarse grid: model value ± half_range ...
+  double min_value = -1e300, max_value = 1e300;  ///< ... clamped to these.
+};
+
+/// The candidates: encoder_offset, time_offset, stiffness_scale,
+/// ft_bias_drift, quadratic_drag, added_mass.
+const std::vector<EffectCandidate>& Catalogue();
+
+struct DiagnoseOptions {
+  int folds = 5;                     ///< K ≥ 2 blocks of equal duration.
+  std::vector<std::string> effects;  ///< Candidate ids; empty: all.
+  int coarse_points = 13;            ///< Odd, ≥ 5.
+  int fine_points = 7;               ///< Odd, ≥ 3.
+  /// A candidate must close at least this share of the held-out gap.
+  double min_closure = 0.1;
+  ReplayOptions replay;
+  GapOptions gap;
+  std::function<void(double)> progress;  ///< Fraction done.
+  bool IsValid(std::string* error) const;
+};
+
+struct EffectFit {
+  std::string effect, parameter, unit;
+  double model_value = 0.0;  ///< The parameter in the model diagnosed.
+  double value = 0.0;        ///< Fitted on the whole log.
+  double sigma = 0.0;        ///< Jackknife over the folds.
+  std::vector<double> fold_values;
+  double heldout_gain = 0.0;
+  double penalised_gain = 0.0;
+  double gap_before = 0.0, gap_after = 0.0;  ///< Held-out, in units of z².
+  double closure = 0.0;                      ///< Fraction of the gap closed.
+  /// Held-out gap per channel before and after.
+  std::vector<double> channel_gap_before, channel_gap_after;
+  bool significant = false;
+};
+
+struct DiagnosisResult {
+  ReplayResult baseline;  ///< The model's replay.
+  GapGrid before;         ///< Its grid.
+  GapGrid after;          ///< The grid with the best candidate at its value (in sample).
+  std::vector<EffectFit> ranking;  ///< By penalised gain, best first.
+  bool significant_gap = false;
+  int64_t rows = 0;
+  /// Per channel: the residual's integrated autocorrelation time (rows).
+  std::array<double, kNumChannels> correlation_time{};
+  int replays = 0;
+  double seconds = 0.0;
+};
+
+/// Diagnoses `data` against `model`. False with *error for invalid options
+/// or a log too short to cut into the folds (fewer than 20 rows a fold).
+bool Diagnose(const LogData& data, const config::SystemConfig& model,
+              const DiagnoseOptions& options, DiagnosisResult* result,
+              std::string* error);
+
+}  // namespace feeler::diagnosis

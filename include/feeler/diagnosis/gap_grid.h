@@ -1,0 +1,78 @@
+// Where the gap lies (tracker issue 15, step 2): the normalised residuals of
+// a replay (replay.h) on a grid channel × regime × band.
+//
+// Bands: a decimated Haar transform of each channel's residual sequence (rows
+// in time order, taken as sampled at the mean frame rate): level k's detail
+// coefficients hold the octave [f_s/2^(k+1), f_s/2^k]; the last level's
+// approximation the band from 0 (a constant bias lands there). The transform
+// is orthonormal, so under the model (white unit residuals) every coefficient
+// is N(0, 1) and a cell's energy E over ν coefficients is χ²_ν. A coefficient
+// belongs to the regimes of the row at its centre. The contact channel (rows
+// only in contact, from many taps) has one band, "all".
+//
+// A cell is significant when its channel's mean z² exceeds 1 + min_channel_excess
+// and its E/ν exceeds 1 with p < alpha / (number of cells)
+// (Wilson–Hilferty for χ²_ν, Bonferroni) and its excess E/ν − 1 is above
+// min_excess (a practical floor: a model is not exact at 10⁻³ of the noise).
+// Per channel: the Ljung–Box whiteness statistic over `lags` lags against
+// the χ² 99 % quantile, and the correlation of the residual with each
+// candidate regressor (99 %, two-sided; informative only: the residuals of a
+// wrong model are not independent).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "feeler/diagnosis/replay.h"
+
+namespace feeler::diagnosis {
+
+struct GapOptions {
+  int max_levels = 7;       ///< Octave bands below Nyquist (plus the lowest band).
+  double alpha = 0.01;      ///< Family-wise level of the cell tests.
+  double min_excess = 0.5;  ///< Excess energy ratio below which no cell is a gap.
+  /// A channel whose mean z² is within 1 + this has no gap: its cells are
+  /// located but not significant (a replay is not exact where the log's
+  /// inputs are interpolated, the turnarounds between motor commands).
+  double min_channel_excess = 0.1;
+  int lags = 20;  ///< Ljung–Box lags.
+  bool IsValid(std::string* error) const;
+};
+
+struct GapCell {
+  int channel = 0;
+  int regime = 0;  ///< Index of the Regime bit.
+  int band = 0;    ///< 0: finest (Nyquist octave); -1: all frequencies.
+  double band_low_hz = 0.0, band_high_hz = 0.0;
+  int64_t dof = 0;      ///< Coefficients in the cell.
+  double energy = 0.0;  ///< Σ of their squares.
+  double excess = 0.0;  ///< energy / dof − 1 (0 under the model).
+  double z = 0.0;       ///< Wilson–Hilferty normal score of χ²_dof.
+  bool significant = false;
+};
+
+struct ChannelStats {
+  int channel = 0;
+  int64_t rows = 0;
+  double mean_z2 = 0.0;  ///< 1 under the model.
+  double ljung_box_q = 0.0;
+  double ljung_box_threshold = 0.0;  ///< χ²_lags 99 % quantile.
+  bool white = true;
+  std::array<double, kNumRegressors> correlation{};
+  std::array<bool, kNumRegressors> correlated{};
+};
+
+struct GapGrid {
+  std::vector<GapCell> cells;
+  std::vector<ChannelStats> channels;
+  double z_threshold = 0.0;  ///< Normal score a cell must pass.
+  int significant_cells = 0;
+};
+
+GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& options);
+
+/// Upper-tail normal quantile: Φ⁻¹(1 − p) for p in (0, 1).
+double NormalUpperQuantile(double p);
+
+}  // namespace feeler::diagnosis

@@ -1,0 +1,141 @@
+// The model replayed against a log (tracker issue 15, step 1): driven by the
+// log's own measured inputs, it predicts the measured channels, and each
+// prediction error is normalised by the configured sensor noise:
+//  - kMotor: θ (encoder) against the servo model (model/motor.h) driven by
+//    the commands θ* at their stamps; σ² = q²/12 + motor_model_std², q the
+//    encoder tick;
+//  - kMoment: Γ of the free rod against model/rod_dynamics driven by the
+//    replayed θ, θ̇, θ̈ and, on mission logs, the smoothed motion capture's
+//    base motion; in contact (and while a stationary base holds a deflection,
+//    the bench's release test) the rod is re-started from the measured
+//    deflection, and frames within settle_s after a contact are left out;
+//    σ² = σ_Mz² + moment_model_std²;
+//  - kContactNormal (mission logs): each contact point that contact::
+//    LogLocaliser places, against a plane fitted to the contacts of the other
+//    taps within surface_radius_m (the fused surface, locally); σ from the
+//    localiser's covariance along that normal and the plane's own spread.
+//
+// The candidate effects (EffectValues) enter the replay as SYSTEM.md §10 and
+// the simulator define them: the encoder offset moves the decoded θ, the time
+// offset moves the haptic frames' sampling instants (and
+// contact.time_offset_s), the FT drift is taken off Mz and Fy, the stiffness,
+// drag and added-mass values go into the model's config.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "feeler/config/system_config.h"
+#include "feeler/diagnosis/log_data.h"
+
+namespace feeler::diagnosis {
+
+/// The candidate parameters of one replay, each in its effect's units.
+struct EffectValues {
+  double encoder_offset_ticks = 0.0;  ///< True zero − zero_ticks (ticks).
+  double time_offset_s = 0.0;    ///< Haptic stream late by (s); contact.time_offset_s.
+  double stiffness_scale = 1.0;  ///< EI / EI_configured.
+  double ft_bias_drift_N_m_s = 0.0;  ///< Mz zero drift (N·m/s); Fy by value / L.
+  double drag_scale = 1.0;           ///< × the configured drag coefficients (0: none).
+  double added_mass_scale = 1.0;     ///< × the configured added-mass coefficients.
+};
+
+/// The values the model config itself holds (its switches: an effect that is
+/// off is 0 for drag and added mass, 1 for the stiffness scale).
+EffectValues ModelValues(const config::SystemConfig& model);
+/// The model config with `values` in it.
+config::SystemConfig ApplyEffects(const config::SystemConfig& model,
+                                  const EffectValues& values);
+
+enum Channel { kMotor = 0, kMoment = 1, kContactNormal = 2 };
+inline constexpr int kNumChannels = 3;
+const char* ChannelName(int channel);
+
+/// Regime bits of a row (a row has one motion regime and one ROV regime).
+enum Regime : uint8_t {
+  kFreeSweep = 1,
+  kLoading = 2,
+  kUnloading = 4,
+  kTurnaround = 8,
+  kRovStill = 16,
+  kRovMoving = 32,
+};
+inline constexpr int kNumRegimes = 6;
+const char* RegimeName(int index);  ///< Of bit 1 << index.
+
+/// Candidate regressors of the residual (issue 15, "Where").
+enum Regressor {
+  kThetaDot = 0,  ///< θ̇ (rad/s), replayed servo.
+  kThetaDdot,     ///< θ̈ (rad/s²).
+  kSweepDrag,     ///< θ̇ |θ̇| (rad²/s²).
+  kRovDrag,       ///< |v| v of the base across the rod (m²/s²).
+  kPsi,           ///< ψ = Γ / c (rad).
+  kPsi2,          ///< ψ².
+  kPsi3,          ///< ψ³.
+  kSignThetaDot,  ///< sign θ̇.
+  kTime,          ///< t (s) from the first frame.
+  kTheta,         ///< θ (rad).
+};
+inline constexpr int kNumRegressors = 10;
+const char* RegressorName(int regressor);
+
+struct ResidualRow {
+  double t_s = 0.0;  ///< Sampling instant from the first frame (s).
+  double z = 0.0;    ///< Residual / σ.
+  uint8_t regimes = 0;
+  std::array<double, kNumRegressors> x{};
+};
+
+struct ReplayOptions {
+  /// Servo model uncertainty added to the encoder's quantisation (rad); by
+  /// default the commands' own tick (q/√12): θ* is known to a tick too.
+  double motor_model_std_rad = 6.283185307179586 / 4096 / 3.4641016151377544;
+  /// Free-rod model uncertainty added to the FT's Mz noise (N·m) and relative
+  /// to the predicted moment; FromConfig takes contact.free_model_abs_std_N_m
+  /// and contact.free_model_rel_std, the detector's own allowance.
+  double moment_model_std_N_m = 0.0;
+  double moment_model_rel_std = 0.0;
+  double settle_s = 0.3;  ///< Free frames this soon after a contact are left out.
+  double hold_sigma =
+      10.0;  ///< Bench: |Γ − Γ_pred| beyond this σ with θ* still is a hold.
+  double hold_still_s = 0.3;       ///< ... θ* unchanged this long.
+  double turnaround_ratio = 0.25;  ///< Free frames with |θ̇| below this × p90 |θ̇|.
+  double rov_still_m_s = 0.01;     ///< ROV speed below this: still.
+  double surface_radius_m = 0.25;  ///< Neighbourhood of the local surface fit.
+  int min_neighbours = 8;          ///< Fewer neighbours (other taps): no residual.
+  /// How θ* is held between commands: `auto` holds it when most commands
+  /// repeat the previous one (steps, APRBS) and interpolates it otherwise
+  /// (Catmull–Rom: a sweep or a chirp sampled at the command rate);
+  /// `linear` interpolates linearly. The motor residual's σ gets a quarter
+  /// of the commands' local second difference (the interpolation's error at
+  /// a corner).
+  std::string command_hold = "auto";  ///< auto | hold | linear
+
+  bool IsValid(std::string* error) const;
+  static ReplayOptions FromConfig(const config::SystemConfig& config);
+};
+
+struct ReplayResult {
+  /// Per decoded frame: 1 when this replay took it as a contact (the
+  /// localiser's decision, or a hold); the mask for other replays.
+  std::vector<uint8_t> contact;
+  std::vector<size_t> contact_frame_index;
+  std::array<std::vector<ResidualRow>, kNumChannels> channels;
+  double frame_rate_hz = 0.0;  ///< Mean haptic rate.
+  double duration_s = 0.0;
+  int64_t contact_frames = 0;
+  int64_t taps = 0;
+  double stiffness_N_m_rad = 0.0;  ///< c of the replayed model.
+};
+
+/// Replays `model` with `values` against `data`. Never fails: channels that
+/// the log cannot feed (no motion capture: no contact channel) stay empty.
+/// `contact_mask` (optional, one entry per decoded frame): the contact
+/// decisions to use for the moment channel instead of this replay's own.
+ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
+                    const EffectValues& values, const ReplayOptions& options,
+                    const std::vector<uint8_t>* contact_mask = nullptr);
+
+}  // namespace feeler::diagnosis

@@ -1,0 +1,79 @@
+// `feeler diagnose LOG -o OUTDIR`: where the sim-to-real gap lies, which
+// effect explains it, how far it shrinks once added.
+#include <sstream>
+
+#include "feeler/pipeline/decode_log.h"
+#include "feeler/pipeline/diagnose_log.h"
+#include "progress_bar.h"
+#include "verb.h"
+
+namespace feeler::cli {
+namespace {
+
+struct DiagnoseArgs {
+  std::string log, output, config_path, model = "default", effects = "all";
+  std::vector<std::string> overrides;
+  int folds = 5;
+  double min_excess = 0.5;
+  io::BagTopics topics;
+};
+
+int RunDiagnose(const DiagnoseArgs& args) {
+  io::LogInfo info;
+  std::string error;
+  if (!ReadLogInfoForVerb(args.log, &info, &error)) return Fail(error);
+  pipeline::DiagnoseLogOptions options;
+  options.log = args.log;
+  options.output_dir = args.output;
+  options.model = args.model;
+  options.topics = args.topics;
+  if (!options.topics.IsValid(&error)) return Fail(error);
+  if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
+                               &error))
+    return Fail(error);
+  options.diagnose.folds = args.folds;
+  options.diagnose.gap.min_excess = args.min_excess;
+  if (args.effects != "all") {
+    std::stringstream ss(args.effects);
+    std::string item;
+    while (std::getline(ss, item, ','))
+      if (!item.empty()) options.diagnose.effects.push_back(item);
+  }
+  if (!options.diagnose.IsValid(&error)) return Fail(error);
+  ProgressBar bar("diagnose");
+  options.diagnose.progress = [&bar](double f) { bar.Update(f); };
+  pipeline::DiagnoseLogSummary summary;
+  const bool ok = pipeline::DiagnoseLog(options, &summary);
+  bar.Done();
+  if (!ok) return Fail(summary.error);
+  std::cout << summary.BriefReport() << "wrote " << args.output
+            << "/summary.json and report.md\n";
+  return 0;
+}
+
+}  // namespace
+
+Verb AddDiagnoseVerb(CLI::App& app) {
+  auto args = std::make_shared<DiagnoseArgs>();
+  CLI::App* c = app.add_subcommand(
+      "diagnose",
+      "sim-to-real gap: replays the model against the log, locates the gap on a channel "
+      "× "
+      "regime × band grid, ranks the effects of SYSTEM.md §10 by held-out gain");
+  c->add_option("LOG", args->log, "log directory or .bag")->required();
+  c->add_option("-o,--output", args->output, "output directory")->required();
+  c->add_option("--model", args->model,
+                "model to diagnose: default (the config), nominal (SYSTEM.md §6) or a "
+                "system config file");
+  c->add_option("--effects", args->effects,
+                "candidates: all, or a comma-separated list of effect ids");
+  c->add_option("--folds", args->folds, "K time blocks for the held-out fit (2-50)");
+  c->add_option("--min-excess", args->min_excess,
+                "excess energy ratio below which no cell counts as a gap");
+  c->add_option("--config", args->config_path, "system config (default: the log's)");
+  c->add_option("--set", args->overrides, "config override key=value (repeatable)");
+  AddTopicOptions(c, &args->topics);
+  return {c, [args]() { return RunDiagnose(*args); }};
+}
+
+}  // namespace feeler::cli

@@ -1,0 +1,293 @@
+#include "feeler/diagnosis/diagnose.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "feeler/common/check.h"
+#include "feeler/common/error.h"
+
+namespace feeler::diagnosis {
+namespace {
+
+double* Parameter(EffectValues* v, const std::string& effect) {
+  if (effect == "encoder_offset") return &v->encoder_offset_ticks;
+  if (effect == "time_offset") return &v->time_offset_s;
+  if (effect == "stiffness_scale") return &v->stiffness_scale;
+  if (effect == "ft_bias_drift") return &v->ft_bias_drift_N_m_s;
+  if (effect == "quadratic_drag") return &v->drag_scale;
+  if (effect == "added_mass") return &v->added_mass_scale;
+  FEELER_CHECK(false) << "unknown effect " << effect;
+  return nullptr;
+}
+
+// Per channel and fold: Σ z² and the row count.
+struct FoldSums {
+  std::vector<std::array<double, kNumChannels>> sum, count;
+  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0};
+};
+
+FoldSums Sums(const ReplayResult& r, int folds) {
+  FoldSums s;
+  s.sum.assign(folds, {});
+  s.count.assign(folds, {});
+  const double T = std::max(1e-9, r.duration_s);
+  for (int c = 0; c < kNumChannels; ++c)
+    for (const ResidualRow& row : r.channels[c]) {
+      const int k = std::clamp(static_cast<int>(folds * row.t_s / T), 0, folds - 1);
+      s.sum[k][c] += row.z * row.z;
+      s.count[k][c] += 1.0;
+    }
+  return s;
+}
+
+// The integrated autocorrelation time of a channel's residual (1 + 2 Σ ρ_k
+// over the lags up to the first ρ_k ≤ 0, at most 50): correlated residuals
+// carry fewer independent samples than rows, and every cost of the channel
+// is divided by it (a quasi-likelihood), so that a fit to correlated noise
+// does not pass for a gain.
+double CorrelationTime(const std::vector<ResidualRow>& rows) {
+  const size_t n = rows.size();
+  if (n < 16) return 1.0;
+  double mean = 0.0, var = 0.0;
+  for (const ResidualRow& r : rows) mean += r.z;
+  mean /= n;
+  for (const ResidualRow& r : rows) var += (r.z - mean) * (r.z - mean);
+  if (!(var > 0)) return 1.0;
+  double tau = 1.0;
+  for (size_t k = 1; k <= 50 && k < n / 4; ++k) {
+    double acc = 0.0;
+    for (size_t i = k; i < n; ++i) acc += (rows[i].z - mean) * (rows[i - k].z - mean);
+    const double rho = acc / var;
+    if (rho <= 0) break;
+    tau += 2.0 * rho;
+  }
+  return tau;
+}
+
+// Cost of fold k (and per channel) with the model's row counts, each channel
+// divided by its correlation time.
+double FoldCost(const FoldSums& s, const FoldSums& base, int k, int channel = -1) {
+  double j = 0.0;
+  for (int c = 0; c < kNumChannels; ++c) {
+    if (channel >= 0 && c != channel) continue;
+    const double n0 = base.count[k][c];
+    if (n0 == 0) continue;
+    j += (s.count[k][c] > 0 ? n0 * s.sum[k][c] / s.count[k][c] : n0) / base.tau[c];
+  }
+  return j;
+}
+
+// Rows per fold, each channel divided by its correlation time.
+double FoldRows(const FoldSums& base, int k, int channel = -1) {
+  double n = 0.0;
+  for (int c = 0; c < kNumChannels; ++c)
+    if (channel < 0 || c == channel) n += base.count[k][c] / base.tau[c];
+  return n;
+}
+
+// Quadratic through the three grid points nearest x (sorted grid).
+double Interpolate(const std::vector<double>& x, const std::vector<double>& y,
+                   double at) {
+  const size_t n = x.size();
+  if (n < 3) return y.front();
+  size_t i = std::lower_bound(x.begin(), x.end(), at) - x.begin();
+  i = std::clamp<size_t>(i, 1, n - 2);
+  if (i + 1 < n && i > 1 && std::abs(x[i - 2] - at) < std::abs(x[i + 1] - at)) --i;
+  const double x0 = x[i - 1], x1 = x[i], x2 = x[i + 1];
+  const double l0 = (at - x1) * (at - x2) / ((x0 - x1) * (x0 - x2));
+  const double l1 = (at - x0) * (at - x2) / ((x1 - x0) * (x1 - x2));
+  const double l2 = (at - x0) * (at - x1) / ((x2 - x0) * (x2 - x1));
+  return l0 * y[i - 1] + l1 * y[i] + l2 * y[i + 1];
+}
+
+// Minimum of y over the grid, refined by the parabola through its neighbours.
+double ArgMin(const std::vector<double>& x, const std::vector<double>& y) {
+  const size_t i = std::min_element(y.begin(), y.end()) - y.begin();
+  if (i == 0 || i + 1 == x.size()) return x[i];
+  const double d1 = (y[i + 1] - y[i - 1]) / (x[i + 1] - x[i - 1]);
+  const double d2 =
+      2.0 *
+      ((y[i + 1] - y[i]) / (x[i + 1] - x[i]) - (y[i] - y[i - 1]) / (x[i] - x[i - 1])) /
+      (x[i + 1] - x[i - 1]);
+  if (!(d2 > 0)) return x[i];
+  return std::clamp(x[i] - d1 / d2, x[i - 1], x[i + 1]);
+}
+
+}  // namespace
+
+const std::vector<EffectCandidate>& Catalogue() {
+  static const std::vector<EffectCandidate> c = {
+      {"encoder_offset", "offset", "ticks", 24.0},
+      {"time_offset", "offset", "s", 0.06},
+      {"stiffness_scale", "scale", "EI/EI_model", 0.3, 0.3, 3.0},
+      {"ft_bias_drift", "rate", "N·m/s", 6e-4},
+      {"quadratic_drag", "scale", "C_D/C_D_config", 3.0, 0.0, 5.0},
+      {"added_mass", "scale", "C_A/C_A_config", 3.0, 0.0, 5.0},
+  };
+  return c;
+}
+
+bool DiagnoseOptions::IsValid(std::string* error) const {
+  if (folds < 2 || folds > 50) return common::Fail(error, "folds must be in [2, 50]");
+  if (coarse_points < 5 || coarse_points % 2 == 0)
+    return common::Fail(error, "coarse_points must be odd and >= 5");
+  if (fine_points < 3 || fine_points % 2 == 0)
+    return common::Fail(error, "fine_points must be odd and >= 3");
+  for (const std::string& e : effects) {
+    bool known = false;
+    for (const EffectCandidate& c : Catalogue()) known = known || c.effect == e;
+    if (!known) {
+      std::string list;
+      for (const EffectCandidate& c : Catalogue())
+        list += (list.empty() ? "" : ", ") + c.effect;
+      return common::Fail(error, "unknown effect '" + e + "' (known: " + list + ")");
+    }
+  }
+  return replay.IsValid(error) && gap.IsValid(error);
+}
+
+bool Diagnose(const LogData& data, const config::SystemConfig& model,
+              const DiagnoseOptions& o, DiagnosisResult* result, std::string* error) {
+  *result = DiagnosisResult();
+  if (!o.IsValid(error)) return false;
+  const auto t0 = std::chrono::steady_clock::now();
+  const int K = o.folds;
+  const EffectValues v0 = ModelValues(model);
+  result->baseline = Replay(data, model, v0, o.replay);
+  result->replays = 1;
+  result->before = ComputeGapGrid(result->baseline, o.gap);
+  FoldSums base = Sums(result->baseline, K);
+  for (int c = 0; c < kNumChannels; ++c)
+    base.tau[c] = CorrelationTime(result->baseline.channels[c]);
+  result->correlation_time = {base.tau[0], base.tau[1], base.tau[2]};
+  double n_rows = 0.0, n_eff = 0.0;
+  for (int k = 0; k < K; ++k) {
+    for (int c = 0; c < kNumChannels; ++c) n_rows += base.count[k][c];
+    n_eff += FoldRows(base, k);
+  }
+  for (int k = 0; k < K; ++k) {
+    double nk = 0.0;
+    for (int c = 0; c < kNumChannels; ++c) nk += base.count[k][c];
+    if (nk < 20)
+      return common::Fail(error, "the log is too short for " + std::to_string(K) +
+                                     " folds (fewer than 20 residual rows in fold " +
+                                     std::to_string(k + 1) + ")");
+  }
+  result->rows = static_cast<int64_t>(n_rows);
+
+  std::vector<EffectCandidate> cands;
+  for (const EffectCandidate& c : Catalogue())
+    if (o.effects.empty() ||
+        std::find(o.effects.begin(), o.effects.end(), c.effect) != o.effects.end())
+      cands.push_back(c);
+  const int total = static_cast<int>(cands.size()) * (o.coarse_points + o.fine_points);
+  int done = 0;
+
+  std::vector<double> j0(K);
+  for (int k = 0; k < K; ++k) j0[k] = FoldCost(base, base, k);
+
+  for (const EffectCandidate& cand : cands) {
+    EffectValues v = v0;
+    const double p0 = *Parameter(&v, cand.effect);
+    auto run = [&](double p) {
+      EffectValues w = v0;
+      *Parameter(&w, cand.effect) = p;
+      ++result->replays;
+      if (o.progress) o.progress(static_cast<double>(++done) / std::max(1, total));
+      return Sums(Replay(data, model, w, o.replay, &result->baseline.contact), K);
+    };
+    auto grid = [&](double lo, double hi, int points) {
+      std::vector<double> x(points);
+      for (int i = 0; i < points; ++i) x[i] = lo + (hi - lo) * i / (points - 1);
+      return x;
+    };
+    const double lo = std::max(cand.min_value, p0 - cand.half_range);
+    const double hi = std::min(cand.max_value, p0 + cand.half_range);
+    std::vector<double> xc = grid(lo, hi, o.coarse_points);
+    std::vector<double> yc;
+    for (double p : xc) {
+      const FoldSums s = run(p);
+      double j = 0.0;
+      for (int k = 0; k < K; ++k) j += FoldCost(s, base, k);
+      yc.push_back(j);
+    }
+    const size_t ic = std::min_element(yc.begin(), yc.end()) - yc.begin();
+    const double step = xc[1] - xc[0];
+    const double flo = std::max(lo, xc[ic] - step), fhi = std::min(hi, xc[ic] + step);
+    std::vector<double> xf = grid(flo, fhi, o.fine_points);
+    std::vector<FoldSums> sf;
+    for (double p : xf) sf.push_back(run(p));
+
+    EffectFit fit;
+    fit.effect = cand.effect;
+    fit.parameter = cand.parameter;
+    fit.unit = cand.unit;
+    fit.model_value = p0;
+    std::vector<double> total_cost(xf.size(), 0.0);
+    for (size_t i = 0; i < xf.size(); ++i)
+      for (int k = 0; k < K; ++k) total_cost[i] += FoldCost(sf[i], base, k);
+    fit.value = ArgMin(xf, total_cost);
+    fit.channel_gap_before.assign(kNumChannels, 0.0);
+    fit.channel_gap_after.assign(kNumChannels, 0.0);
+    double heldout_after = 0.0, heldout_before = 0.0;
+    for (int k = 0; k < K; ++k) {
+      std::vector<double> train(xf.size(), 0.0), test(xf.size(), 0.0);
+      for (size_t i = 0; i < xf.size(); ++i) {
+        for (int f = 0; f < K; ++f)
+          if (f != k) train[i] += FoldCost(sf[i], base, f);
+        test[i] = FoldCost(sf[i], base, k);
+      }
+      const double pk = ArgMin(xf, train);
+      fit.fold_values.push_back(pk);
+      heldout_after += Interpolate(xf, test, pk);
+      heldout_before += j0[k];
+      for (int c = 0; c < kNumChannels; ++c) {
+        std::vector<double> tc(xf.size());
+        for (size_t i = 0; i < xf.size(); ++i) tc[i] = FoldCost(sf[i], base, k, c);
+        fit.channel_gap_after[c] += Interpolate(xf, tc, pk) - FoldRows(base, k, c);
+        fit.channel_gap_before[c] += FoldCost(base, base, k, c) - FoldRows(base, k, c);
+      }
+    }
+    double mean = 0.0;
+    for (double p : fit.fold_values) mean += p;
+    mean /= K;
+    double ss = 0.0;
+    for (double p : fit.fold_values) ss += (p - mean) * (p - mean);
+    fit.sigma = std::sqrt((K - 1.0) / K * ss);
+    fit.heldout_gain = heldout_before - heldout_after;
+    fit.penalised_gain = fit.heldout_gain - std::log(std::max(2.0, n_eff));
+    // The gap: per channel the held-out energy beyond the noise, channels
+    // below the noise counting 0.
+    for (int c = 0; c < kNumChannels; ++c) {
+      fit.gap_before += std::max(0.0, fit.channel_gap_before[c]);
+      fit.gap_after += std::max(0.0, fit.channel_gap_after[c]);
+    }
+    fit.closure =
+        fit.gap_before > 0 ? (fit.gap_before - fit.gap_after) / fit.gap_before : 0.0;
+    fit.significant = fit.penalised_gain > 0 && fit.closure >= o.min_closure;
+    result->ranking.push_back(fit);
+  }
+  std::stable_sort(result->ranking.begin(), result->ranking.end(),
+                   [](const EffectFit& a, const EffectFit& b) {
+                     return a.penalised_gain > b.penalised_gain;
+                   });
+  if (!result->ranking.empty() && result->ranking.front().significant) {
+    EffectValues w = v0;
+    *Parameter(&w, result->ranking.front().effect) = result->ranking.front().value;
+    result->after = ComputeGapGrid(
+        Replay(data, model, w, o.replay, &result->baseline.contact), o.gap);
+    ++result->replays;
+  } else {
+    result->after = result->before;
+  }
+  result->significant_gap =
+      result->before.significant_cells > 0 ||
+      (!result->ranking.empty() && result->ranking.front().significant);
+  result->seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (o.progress) o.progress(1.0);
+  return true;
+}
+
+}  // namespace feeler::diagnosis
