@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
       AddConvertVerb(app),     AddDecodeVerb(app),   AddSimulateVerb(app),
       AddReconstructVerb(app), AddIdentifyVerb(app), AddExciteVerb(app),
       AddCampaignVerb(app),
+      AddDiagnoseVerb(app),
   };
 
   try {

@@ -47,5 +47,6 @@ Verb AddReconstructVerb(CLI::App& app);
 Verb AddIdentifyVerb(CLI::App& app);
 Verb AddExciteVerb(CLI::App& app);
 Verb AddCampaignVerb(CLI::App& app);
+Verb AddDiagnoseVerb(CLI::App& app);
 
 }  // namespace feeler::cli
