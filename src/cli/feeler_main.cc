@@ -14,8 +14,7 @@ int main(int argc, char** argv) {
   const std::vector<Verb> verbs = {
       AddConvertVerb(app),     AddDecodeVerb(app),   AddSimulateVerb(app),
       AddReconstructVerb(app), AddIdentifyVerb(app), AddExciteVerb(app),
-      AddCampaignVerb(app),
-      AddDiagnoseVerb(app),
+      AddCampaignVerb(app),    AddDiagnoseVerb(app),
   };
 
   try {

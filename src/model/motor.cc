@@ -31,16 +31,21 @@ void MotorModel::Reset(double theta) {
   // Equilibrium: x₂ = 0, a0 x₁ = u, θ = b0 x₁.
   x_ << theta / config_.b0, 0.0;
   u_ = config_.a0 * x_(0);
+  u_dot_ = 0.0;
   output_angle_ = theta;
   output_velocity_ = 0.0;
 }
 
 double MotorModel::theta_dot() const { return C_ * (A_ * x_ + B_ * u_); }
 
-double MotorModel::theta_ddot() const { return C_ * (A_ * (A_ * x_ + B_ * u_)); }
+double MotorModel::theta_ddot() const {
+  return C_ * (A_ * (A_ * x_ + B_ * u_)) + C_ * B_ * u_dot_;
+}
 
 double MotorModel::Step(double theta_reference) {
-  u_ = input_gain_ * theta_reference;
+  const double u = input_gain_ * theta_reference;
+  u_dot_ = (u - u_) / dt_;
+  u_ = u;
   const Eigen::Vector2d prev = x_;
   x_ = Ad_ * x_ + Bd_ * u_;
   const double vmax = config_.velocity_limit_rad_s / std::abs(config_.b0);

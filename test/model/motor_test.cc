@@ -89,6 +89,32 @@ TEST(MotorModel, HoldsTheSteadyStateShortfall) {
   EXPECT_NEAR(motor.Step(0.1 / 0.985), 0.1, 1e-12);  // Reset is an equilibrium
 }
 
+// A sweep at a constant rate (a ramp reference, unsaturated, with the zero):
+// past the transient θ̇ is the rate and θ̈ is 0; the b1 u̇ term of θ̈ is what
+// cancels C A² x there (without it θ̈ reads −b1 a0 x₂, ≈ −3.5 rad/s² at 1 rad/s).
+// And θ̈ agrees with the second difference of θ over the whole run, transient
+// included (the difference is O(dt) ≈ 1e-3 of the peak).
+TEST(MotorModel, AccelerationOfARampIsZeroAndMatchesTheSecondDifference) {
+  const MotorConfig m = Unsaturated(true);
+  const double dt = 1e-4, rate = 1.0;
+  MotorModel motor(m, ModelEffects::Nominal(), dt);
+  double y_mm = 0.0, y_m = 0.0, acc_m = 0.0, max_dev = 0.0, max_acc = 0.0;
+  for (int k = 1; k <= 20000; ++k) {  // 2 s, > 10 time constants
+    const double y = motor.Step(rate * k * dt);
+    if (k >= 3) {
+      const double second_difference = (y - 2 * y_m + y_mm) / (dt * dt);
+      max_dev = std::max(max_dev, std::abs(second_difference - acc_m));
+    }
+    max_acc = std::max(max_acc, std::abs(motor.theta_ddot()));
+    acc_m = motor.theta_ddot();
+    y_mm = y_m;
+    y_m = y;
+  }
+  EXPECT_NEAR(motor.theta_dot(), rate, 1e-6);
+  EXPECT_NEAR(motor.theta_ddot(), 0.0, 1e-6);
+  EXPECT_LT(max_dev, 2e-2 * max_acc);
+}
+
 TEST(MotorModel, VelocityLimitGivesARamp) {
   // A 2 rad step would reach ~50 rad/s unsaturated; limited to 6 rad/s the
   // servo ramps: between 0.5 and 1.5 rad the average rate is the limit. The

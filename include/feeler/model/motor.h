@@ -53,7 +53,9 @@ class MotorModel {
   double Step(double theta_reference);
 
   /// The servo (encoder) angle θ (rad), its rate (rad/s) and acceleration
-  /// (rad/s², with the input of the last step).
+  /// (rad/s²: C A ẋ with the input of the last step, plus the zero's C B u̇ =
+  /// b1 u̇ with u̇ the input's slope over the last step, so that a constant-
+  /// rate sweep has θ̈ = 0).
   double theta() const { return C_ * x_; }
   double theta_dot() const;
   double theta_ddot() const;
@@ -74,6 +76,7 @@ class MotorModel {
   Eigen::RowVector2d C_;
   Eigen::Vector2d x_ = Eigen::Vector2d::Zero();
   double u_ = 0.0;
+  double u_dot_ = 0.0;  // (u[k] − u[k−1]) / dt
   double output_angle_ = 0.0;
   double output_velocity_ = 0.0;
 };
