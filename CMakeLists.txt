@@ -31,7 +31,7 @@ find_package(octomap REQUIRED)
 # ROS 1 bags through Debian's rosbag_storage. Its catkin CMake config needs
 # catkin and ament at configure time, so the libraries are found directly; the
 # headers (rosbag, roscpp_serialization, message packages) are in /usr/include.
-foreach(lib rosbag_storage roscpp_serialization rostime console_bridge)
+foreach(lib rosbag_storage roscpp_serialization rostime console_bridge roslz4 bz2)
   find_library(FEELER_LIB_${lib} ${lib} REQUIRED)
   list(APPEND FEELER_ROSBAG_LIBRARIES ${FEELER_LIB_${lib}})
 endforeach()

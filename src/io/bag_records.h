@@ -4,6 +4,9 @@
 // (which trusts lengths and offsets) reads it.
 #pragma once
 
+#include <bzlib.h>
+#include <roslz4/lz4s.h>
+
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -63,9 +66,37 @@ bool FieldAs(const Fields& fields, const char* name, T* v) {
   return true;
 }
 
+// Decompresses a chunk's data (`compression` "none", "lz4" or "bz2") into
+// `out`, which must come out exactly `size` bytes (the chunk header's size).
+// False for an unknown compression or damaged data.
+inline bool DecompressChunk(const std::string& compression, const uint8_t* in, uint32_t n,
+                            uint32_t size, std::vector<uint8_t>* out) {
+  if (size > kMaxDataBytes) return false;
+  if (compression == "none") {
+    if (n != size) return false;
+    out->assign(in, in + n);
+    return true;
+  }
+  // One spare byte: data that decompresses to more than `size` is damaged.
+  out->resize(size_t{size} + 1);
+  char* src = reinterpret_cast<char*>(const_cast<uint8_t*>(in));
+  char* dst = reinterpret_cast<char*>(out->data());
+  unsigned int got = size + 1;
+  bool ok = false;
+  if (compression == "lz4")
+    ok = roslz4_buffToBuffDecompress(src, n, dst, &got) == ROSLZ4_OK;
+  else if (compression == "bz2")
+    ok = BZ2_bzBuffToBuffDecompress(dst, &got, src, n, 0, 0) == BZ_OK;
+  if (!ok || got != size) return false;
+  out->resize(size);
+  return true;
+}
+
 // Scans a bag file record by record, without its index (format 2.0: records
 // are `u32 header_len, header, u32 data_len, data`; chunks hold connection and
-// message records). Only uncompressed chunks can be read this way.
+// message records). Compressed chunks are decompressed; one that does not
+// decompress is skipped and reported. After a record header that makes no
+// sense, the scan resynchronises on the next plausible record.
 class BagScanner {
  public:
   ~BagScanner() {
@@ -97,20 +128,42 @@ class BagScanner {
       const int64_t record_start = offset_;
       const size_t got = Read(&header_len, 4);
       if (got == 0) return false;  // Clean end of file.
-      if (got < 4 || header_len > kMaxHeaderBytes) return Stop(record_start, got < 4);
+      if (got < 4) return Stop(record_start, true);
+      if (header_len > kMaxHeaderBytes) {
+        if (ResyncFile(record_start)) continue;
+        return Stop(record_start, false);
+      }
       header_.resize(header_len);
       if (Read(header_.data(), header_len) < header_len) return Stop(record_start, true);
       if (Read(&data_len, 4) < 4) return Stop(record_start, true);
-      if (data_len > kMaxDataBytes) return Stop(record_start, false);
       uint8_t op = 0;
-      if (!ParseFields(header_.data(), header_len, &fields_) ||
-          !FieldAs(fields_, "op", &op))
+      if (data_len > kMaxDataBytes ||
+          !ParseFields(header_.data(), header_len, &fields_) ||
+          !FieldAs(fields_, "op", &op)) {
+        if (ResyncFile(record_start)) continue;
         return Stop(record_start, false);
+      }
       if (op == kOpChunk) {
         std::string compression = fields_["compression"];
         if (compression != "none") {
-          ++compressed_chunks_;
-          if (!Skip(data_len)) return Stop(record_start, true);
+          uint32_t size = 0;
+          const int64_t data_at = offset_;
+          data_.resize(data_len);
+          if (Read(data_.data(), data_len) < data_len) return Stop(record_start, true);
+          if (!FieldAs(fields_, "size", &size) ||
+              !DecompressChunk(compression, data_.data(), data_len, size, &chunk_)) {
+            ++compressed_chunks_;
+            damage_.push_back("compressed chunk (" + compression + ") at byte " +
+                              std::to_string(record_start) +
+                              " does not decompress; its messages were skipped");
+            chunk_.clear();
+            continue;
+          }
+          // Offsets inside a decompressed chunk are not file offsets: damage
+          // found in it is located at the chunk's data.
+          chunk_offset_ = data_at;
+          chunk_pos_ = 0;
+          chunk_cut_ = false;
           continue;
         }
         chunk_.resize(data_len);
@@ -137,6 +190,7 @@ class BagScanner {
   /// A record header that makes no sense (at byte cut_at()).
   bool corrupt() const { return corrupt_; }
   int64_t cut_at() const { return cut_at_; }
+  /// Compressed chunks that did not decompress (their messages are lost).
   int64_t compressed_chunks() const { return compressed_chunks_; }
 
  private:
@@ -155,6 +209,51 @@ class BagScanner {
     offset_ += n;
     return true;
   }
+  // A top-level record at `start` of `buf` whose header parses with a known
+  // op and whose lengths fit the file (`buf` begins at file offset `base`).
+  bool TopRecordAt(const std::vector<uint8_t>& buf, size_t start, int64_t base) {
+    const size_t n = buf.size();
+    uint32_t header_len = 0, data_len = 0;
+    if (n - start < 8) return false;
+    std::memcpy(&header_len, &buf[start], 4);
+    if (header_len > n - start - 8) return false;
+    std::memcpy(&data_len, &buf[start + 4 + header_len], 4);
+    const int64_t end = base + static_cast<int64_t>(start) + 8 + header_len + data_len;
+    Fields fields;
+    uint8_t op = 0;
+    if (data_len > kMaxDataBytes || end > file_size_ ||
+        !ParseFields(&buf[start + 4], header_len, &fields) || !FieldAs(fields, "op", &op))
+      return false;
+    return op >= kOpMessageData && op <= kOpConnection;
+  }
+
+  // After an unreadable record at `bad`, moves to the next plausible record
+  // (a header holding "op=" within 72 bytes of its start) and reports the
+  // skipped bytes. False if none is found (the file offset is then undefined).
+  bool ResyncFile(int64_t bad) {
+    constexpr size_t kWindow = 1 << 20, kLook = 4096;
+    for (int64_t base = bad + 1; base < file_size_; base += kWindow) {
+      std::vector<uint8_t> buf(
+          static_cast<size_t>(std::min<int64_t>(kWindow + kLook, file_size_ - base)));
+      if (std::fseek(file_, base, SEEK_SET) != 0 ||
+          std::fread(buf.data(), 1, buf.size(), file_) != buf.size())
+        return false;
+      const size_t last = std::min(kWindow, buf.size());
+      for (size_t h = 0; h + 3 <= buf.size(); ++h) {
+        if (std::memcmp(&buf[h], "op=", 3) != 0) continue;
+        for (size_t s = h > 72 ? h - 72 : 0; s + 8 <= h && s < last; ++s) {
+          if (!TopRecordAt(buf, s, base)) continue;
+          const int64_t to = base + static_cast<int64_t>(s);
+          damage_.push_back("unreadable bytes " + std::to_string(bad) + "-" +
+                            std::to_string(to) + " skipped (a damaged record)");
+          offset_ = to;
+          return std::fseek(file_, to, SEEK_SET) == 0;
+        }
+      }
+    }
+    return false;
+  }
+
   bool Stop(int64_t at, bool truncated) {
     stopped_ = true;
     if (!truncated_ && !corrupt_) {
@@ -294,7 +393,7 @@ class BagScanner {
 // record fits the file, chunks hold only complete connection and message
 // records, index entries point at message records of their chunk, chunk infos
 // at chunks, and the bag header at the index. False with the first problem
-// and its byte offset. Compressed chunks are checked only from outside.
+// and its byte offset. Compressed chunks are decompressed and checked alike.
 class BagValidator {
  public:
   bool Check(const std::string& path, std::string* problem, int64_t* at) {
@@ -344,13 +443,26 @@ class BagValidator {
       uint8_t op = 0;
       if (!ParseFields(header.data(), header_len, &fields) || !FieldAs(fields, "op", &op))
         return Fail("record header unreadable", start, problem, at);
-      const bool read_data = op != kOpChunk || fields["compression"] == "none";
-      if (read_data) {
-        data.resize(data_len);
-        if (std::fread(data.data(), 1, data_len, f) != data_len)
-          return Fail("read error", start, problem, at);
-      } else if (fseeko(f, data_len, SEEK_CUR) != 0) {
+      data.resize(data_len);
+      if (std::fread(data.data(), 1, data_len, f) != data_len)
         return Fail("read error", start, problem, at);
+      if (op == kOpChunk) {
+        // A compressed chunk is checked as its decompressed records: rosbag
+        // trusts the index offsets into it as much as into a plain one.
+        uint32_t chunk_size = 0;
+        const std::string compression = fields["compression"];
+        if (!FieldAs(fields, "size", &chunk_size) ||
+            (compression != "none" && compression != "lz4" && compression != "bz2"))
+          return Fail("chunk record without size or with an unknown compression", start,
+                      problem, at);
+        if (compression != "none") {
+          std::vector<uint8_t> plain;
+          if (!DecompressChunk(compression, data.data(), data_len, chunk_size, &plain))
+            return Fail("compressed chunk does not decompress to its size", start,
+                        problem, at);
+          data.swap(plain);
+          data_len = chunk_size;
+        }
       }
       switch (op) {
         case 0x03:
@@ -367,8 +479,7 @@ class BagValidator {
             return Fail("chunk record misplaced or without size", start, problem, at);
           chunk_positions.insert(static_cast<uint64_t>(start));
           message_offsets.clear();
-          last_chunk_checked = read_data;
-          if (!read_data) break;
+          last_chunk_checked = true;
           if (chunk_size != data_len)
             return Fail("uncompressed chunk size differs from its data", start, problem,
                         at);
@@ -414,7 +525,8 @@ class BagValidator {
               !FieldAs(fields, "conn", &conn) || !FieldAs(fields, "count", &count) ||
               uint64_t{count} * 12 != data_len)
             return Fail("index record unreadable", start, problem, at);
-          if (!last_chunk_checked) break;
+          if (!last_chunk_checked)
+            return Fail("index record before any chunk", start, problem, at);
           for (uint32_t k = 0; k < count; ++k) {
             uint32_t entry_offset;
             std::memcpy(&entry_offset, &data[k * 12 + 8], 4);

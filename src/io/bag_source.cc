@@ -254,9 +254,10 @@ class BagSource final : public LogSource {
       rejections_.Add("bag_unindexed", name_, 0, "",
                       "index not usable (" + open_error_ + "); all records were scanned");
     if (scanner_->compressed_chunks() > 0)
-      rejections_.Add("bag_compressed_unindexed", name_, 0, "",
-                      std::to_string(scanner_->compressed_chunks()) +
-                          " compressed chunks cannot be read without the index");
+      rejections_.Add(
+          "bag_chunk_lost", name_, 0, "",
+          std::to_string(scanner_->compressed_chunks()) +
+              " compressed chunks do not decompress; their messages are lost");
   }
 
   template <typename M>
