@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include "feeler/common/stamp.h"
 #include "feeler/model/measurement_model.h"
 #include "feeler/model/rod.h"
 #include "feeler/model/rod_dynamics.h"
@@ -252,7 +253,7 @@ ContactEstimator::ContactEstimator(const config::SystemConfig& config)
 ContactEstimator::~ContactEstimator() = default;
 
 int64_t ContactEstimator::SampleTime(int64_t stamp_ns) const {
-  return stamp_ns - offset_ns_;
+  return common::StampSubSaturated(stamp_ns, offset_ns_);
 }
 
 void ContactEstimator::Reset() {
@@ -311,7 +312,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     f.P << psi_var, 0.0, 0.0, 1e-2;
     f.t_prev_ns = t_ns;
   } else {
-    const double dt = std::clamp((t_ns - f.t_prev_ns) * 1e-9, 1e-4, 0.5);
+    const double dt = std::clamp(common::StampDiffSeconds(t_ns, f.t_prev_ns), 1e-4, 0.5);
     f.t_prev_ns = t_ns;
     sample_interval_s = dt;
     // Free rod over [t_prev, t] under the base motion at t_prev.

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "feeler/common/stamp.h"
 #include "feeler/sensors/haptic_decoder.h"
 
 namespace feeler::pipeline {
@@ -56,7 +57,7 @@ bool ReadBenchStreams(const io::LogInfo& info, const config::SystemConfig& confi
   const int64_t latency_ns =
       static_cast<int64_t>(std::llround(1e9 * config.sensors.ft.latency_s));
   d.sink = [streams, latency_ns](const sensors::HapticSample& s) {
-    streams->stamp_ns.push_back(s.stamp_ns - latency_ns);
+    streams->stamp_ns.push_back(common::StampSubSaturated(s.stamp_ns, latency_ns));
     streams->gamma_Nm.push_back(s.gamma());
     streams->theta_rad.push_back(s.theta1);
   };

@@ -2,6 +2,7 @@
 
 #include <chrono>
 
+#include "feeler/common/stamp.h"
 #include "feeler/io/log_source.h"
 #include "feeler/sensors/haptic_decoder.h"
 
@@ -62,7 +63,7 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
   summary->rejections.Merge(frame_rejections);
   summary->rejected = summary->rejections.total();
   summary->counts = localiser.counts();
-  summary->log_seconds = any ? (last_stamp - first_stamp) * 1e-9 : 0.0;
+  summary->log_seconds = any ? common::StampDiffSeconds(last_stamp, first_stamp) : 0.0;
   summary->processing_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (summary->frames_read == 0 || !zeroed) {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "feeler/common/stamp.h"
 #include "feeler/sensors/encoder.h"
 
 namespace feeler::sensors {
@@ -111,7 +112,8 @@ void HapticDecoder::Emit(const Held& h) {
       filter_init_ = true;
     } else {
       // Exact discretisation of dy/dt = ω_c (x − y) with x held over the interval.
-      const double dt = std::max(0.0, (h.stamp_ns - last_stamp_ns_) * 1e-9);
+      const double dt =
+          std::max(0.0, common::StampDiffSeconds(h.stamp_ns, last_stamp_ns_));
       const double alpha = 1.0 - std::exp(-2.0 * M_PI * options_.cutoff_hz * dt);
       filtered_ += alpha * (s.wrench_A - filtered_);
     }
