@@ -28,7 +28,7 @@ int RunConvert(const ConvertArgs& args) {
     io::LogInfo info;
     info.directory = args.input;
     if (!io::WriteBag(info, args.output, args.topics, &summary, &error))
-      return Fail(error);
+      return Fail(error, ExitCodeFor(error, args.output));
   } else {
     std::unique_ptr<io::LogSource> source = io::OpenLog(args.input, args.topics, &error);
     if (!source) return Fail(error);

@@ -29,7 +29,7 @@ int RunDecode(const DecodeArgs& args) {
   bar.Done();
   if (!ok) {
     if (summary.frames_read > 0) std::cerr << summary.BriefReport();
-    return Fail(summary.error);
+    return Fail(summary.error, ExitCodeFor(summary.error, args.output));
   }
   std::cout << "decoded " << args.log_dir << "/haptic.csv -> " << args.output << "\n"
             << summary.BriefReport();

@@ -42,7 +42,7 @@ int Write(const ExciteArgs& args, const ident::Excitation& x, double rest_value,
   stamps.insert(stamps.end(), s.stamp_ns.begin(), s.stamp_ns.end());
   values.insert(values.end(), s.value.begin(), s.value.end());
   if (!ident::WriteMotorCommandCsv(args.output, stamps, values, &error))
-    return Fail("excite: " + error);
+    return Fail("excite: " + error, kExitFailed);  // Only the output can fail here.
   std::cout << "wrote " << what << " to " << args.output << ": " << stamps.size()
             << " commands at " << args.rate_hz << " Hz (" << args.rest_s
             << " s at rest, then " << x.duration_s() << " s)\n";

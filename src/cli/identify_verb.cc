@@ -75,7 +75,7 @@ int RunIdentify(const IdentifyArgs& args) {
   bar.Done();
   if (!ok) {
     std::cerr << summary.BriefReport();
-    return Fail(summary.error);
+    return Fail(summary.error, ExitCodeFor(summary.error, args.output));
   }
   std::cout << "identified " << args.log_dir << " -> " << args.output
             << " (frf.csv, tf.yaml, summary.json, report.md)\n"
@@ -141,8 +141,10 @@ Verb AddIdentifyVerb(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--band-max", args->band_max,
                   "Upper band edge (rad/s; default: the trustworthy 0.4 × rate)");
+  // Checked as a number: "-5" must not wrap to 2^64 − 5 in the size_t.
   cmd->add_option("--segment", args->segment, "Welch segment length (samples)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Range(16.0, 1048576.0));
   cmd->add_option("--weighting", args->weighting,
                   "Transfer-function fit weights: uniform, relative (1/|H|²), "
                   "coherence (γ²) or coherence_relative (γ²/|H|²); coherence suits "

@@ -43,7 +43,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   pipeline::ReconstructSummary summary;
   const bool ok = pipeline::Reconstruct(options, &summary);
   bar.Done();
-  if (!ok) return Fail(summary.error);
+  if (!ok) return Fail(summary.error, summary.output_error ? kExitFailed : kExitBadInput);
   std::cout << "reconstructed " << args.log << " -> " << args.output << "\n"
             << summary.BriefReport();
   if (!summary.report_note.empty())

@@ -1,4 +1,5 @@
 // `feeler simulate SCENARIO.yaml -o LOGDIR`: a log with ground truth.
+#include <filesystem>
 #include <iomanip>
 #include <sstream>
 
@@ -44,6 +45,24 @@ int RunSimulate(const SimulateArgs& args) {
   std::string error;
   if (!sim::LoadScenario(args.scenario_path, overrides, &scenario, &system, &error))
     return Fail(error);
+  // The log's size, estimated from the rates (bytes per row of each file,
+  // the truth's pose and antenna rows at the FT rate), against the free space.
+  const config::SensorsConfig& r = system.sensors;
+  const double log_bytes =
+      scenario.duration_s * (r.ft.rate_hz * 260.0 + r.mocap.rate_hz * 110.0 +
+                             r.imu.rate_hz * 110.0 + r.depth.rate_hz * 30.0 + 100.0);
+  std::error_code ec;
+  std::filesystem::path parent = std::filesystem::absolute(args.output, ec);
+  while (!parent.empty() && !std::filesystem::exists(parent, ec) &&
+         parent != parent.parent_path())
+    parent = parent.parent_path();
+  const std::filesystem::space_info space = std::filesystem::space(parent, ec);
+  if (!ec && log_bytes > static_cast<double>(space.available))
+    return Fail(args.output + ": the log needs about " +
+                    std::to_string(static_cast<int64_t>(log_bytes / 1e6)) + " MB, " +
+                    std::to_string(static_cast<int64_t>(space.available / 1000000)) +
+                    " MB are free",
+                kExitFailed);
   sim::SimulationOptions options;
   options.output_dir = args.output;
   options.scenario_dir = sim::ScenarioDirectory(args.scenario_path);
@@ -53,7 +72,7 @@ int RunSimulate(const SimulateArgs& args) {
   sim::SimulationSummary summary;
   const bool ok = pipeline::SimulateScenario(scenario, system, options, &summary);
   bar.Done();
-  if (!ok) return Fail(summary.error);
+  if (!ok) return Fail(summary.error, ExitCodeFor(summary.error, args.output));
   std::cout << "simulated " << scenario.name << " (seed " << scenario.seed << ") -> "
             << args.output << "\n"
             << summary.BriefReport();

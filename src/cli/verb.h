@@ -14,14 +14,24 @@
 
 namespace feeler::cli {
 
-// Exit codes: 0 success, 1 the job ran but failed, 2 bad input (missing file,
-// invalid config or log).
+// Exit codes, the same for every verb: 0 success (damaged input read in part
+// included: the damage is counted), 1 the job ran but failed (an output that
+// cannot be written, a full disk, an internal error), 2 bad usage or input
+// (an unknown option or out-of-range value, a missing or unreadable file, an
+// invalid config, scenario or log).
 constexpr int kExitFailed = 1;
 constexpr int kExitBadInput = 2;
 
 inline int Fail(const std::string& message, int code = kExitBadInput) {
   std::cerr << "feeler: " << message << "\n";
   return code;
+}
+
+/// The exit code of a failed job: kExitFailed when `error` is about the
+/// output (it names a path under `output`), else kExitBadInput.
+inline int ExitCodeFor(const std::string& error, const std::string& output) {
+  return !output.empty() && error.compare(0, output.size(), output) == 0 ? kExitFailed
+                                                                         : kExitBadInput;
 }
 
 /// The log.yaml of a log directory, or of a bag (beside it, io::OpenLog).

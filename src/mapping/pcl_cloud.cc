@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <filesystem>
 
 namespace feeler::mapping::internal {
 
@@ -226,7 +227,9 @@ bool WritePcd(const std::string& path, const std::vector<FusedPoint>& points,
     // an ASCII PCD with no points, which its readers accept.
     const int rc =
         cloud.empty() ? writer.writeASCII(path, cloud) : writer.writeBinary(path, cloud);
-    if (rc != 0) {
+    // The ASCII writer does not check its stream: an empty file is a failed write.
+    std::error_code ec;
+    if (rc != 0 || std::filesystem::file_size(path, ec) == 0 || ec) {
       *error = path + ": cannot write the PCD file";
       return false;
     }

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <sstream>
 #include <unordered_map>
 #include <unordered_set>
@@ -267,7 +268,11 @@ bool WallMap::Write(const std::string& dir, std::string* error) {
   if (!geometry::WritePly(dir + "/surface.ply", m.surface, error, ply)) return false;
   m.tree.updateInnerOccupancy();
   m.tree.prune();
-  if (!m.tree.writeBinaryConst(dir + "/map.bt")) {
+  // OctoMap's file overload does not check the stream: a full disk would pass.
+  std::ofstream bt(dir + "/map.bt", std::ios::binary | std::ios::trunc);
+  const bool bt_ok = bt && m.tree.writeBinaryConst(bt);
+  bt.close();
+  if (!bt_ok || !bt) {
     *error = dir + "/map.bt: cannot write the OctoMap file";
     return false;
   }

@@ -16,6 +16,7 @@
 #include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
+#include "feeler/io/staged_output.h"
 #include "feeler/mapping/wall_map.h"
 
 namespace feeler::pipeline {
@@ -151,13 +152,14 @@ std::string ReconstructSummary::BriefReport() const {
 bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary) {
   *summary = ReconstructSummary();
   const auto t0 = std::chrono::steady_clock::now();
-  std::error_code ec;
-  fs::create_directories(options.output_dir, ec);
-  if (!fs::is_directory(options.output_dir, ec)) {
-    summary->error = options.output_dir + ": cannot create the output directory";
+  // Everything is written into a staging directory and moved into
+  // output_dir at the end: a failed run leaves the old outputs as they were.
+  io::StagedOutput stage;
+  if (!stage.Begin(options.output_dir, &summary->error)) {
+    summary->output_error = true;
     return false;
   }
-  const std::string out = options.output_dir + "/";
+  const std::string out = stage.dir() + "/";
   io::CsvWriter contacts_csv, frames_csv, tum(' ');
   std::string open_error;
   if (!contacts_csv.Open(out + "contacts.csv",
@@ -167,7 +169,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
                        "stamp_ns,theta,gamma,gamma_free,sigma,contact,tap,error_m",
                        &open_error) ||
       !tum.Open(out + "trajectory.tum", "", &open_error)) {
-    summary->error = open_error;
+    summary->error = stage.InTarget(open_error);
+    summary->output_error = true;
     return false;
   }
 
@@ -237,13 +240,15 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::string error;
   const auto t_surface = std::chrono::steady_clock::now();
   if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
-  if (!map.Write(options.output_dir, &error)) {
-    summary->error = error;
+  if (!map.Write(stage.dir(), &error)) {
+    summary->error = stage.InTarget(error);
+    summary->output_error = true;
     return false;
   }
   for (io::CsvWriter* w : {&contacts_csv, &frames_csv, &tum}) {
     if (!w->Close(&error)) {
-      summary->error = error;
+      summary->error = stage.InTarget(error);
+      summary->output_error = true;
       return false;
     }
   }
@@ -353,11 +358,12 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   // Bytes of the log path that are not UTF-8 become U+FFFD (the file stays
   // valid JSON); UTF-8 paths are written as they are.
   js << j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) << "\n";
+  js.close();  // A full disk shows at the flush: the state is checked after it.
   if (!js) {
-    summary->error = out + "summary.json: cannot write";
+    summary->error = options.output_dir + "/summary.json: cannot write";
+    summary->output_error = true;
     return false;
   }
-  js.close();
 
   if (options.write_report) {
     std::string report_error;
@@ -365,9 +371,18 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     if (script.empty())
       report_error = "scripts/report.py not found (set FEELER_SCRIPTS_DIR)";
     if (!report_error.empty() ||
-        !common::RunScript(script, {options.output_dir, options.log_dir},
-                           out + "report.log", &report_error))
-      summary->report_note = "report.html not written: " + report_error;
+        !common::RunScript(script, {stage.dir(), options.log_dir}, out + "report.log",
+                           &report_error))
+      summary->report_note = "report.html not written: " + stage.InTarget(report_error);
+  }
+  // The files of earlier runs that this one did not write go (report.html
+  // after --no-report); summary.json is moved in last.
+  if (!stage.Commit(
+          {"contacts.csv", "frames.csv", "trajectory.tum", "map.pcd", "surface.ply",
+           "map.bt", "summary.json", "report.html", "report.log"},
+          "summary.json", &summary->error)) {
+    summary->output_error = true;
+    return false;
   }
   return true;
 }

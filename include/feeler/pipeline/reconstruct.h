@@ -76,12 +76,15 @@ struct ReconstructSummary {
   evaluation::ReconstructionAccuracy accuracy;
   std::string report_note;  ///< Why no report was written, if none was.
   std::string error;
+  bool output_error = false;  ///< `error` is about writing the outputs (not the input).
 
   std::string BriefReport() const;
 };
 
 /// False with summary->error when the log cannot be read or the output not
-/// written; corrupt records are counted in the summary, never fatal.
+/// written; corrupt records are counted in the summary, never fatal. The
+/// outputs are moved into output_dir only when all were written (a failed run
+/// leaves its old contents); a rerun removes the outputs it did not write.
 bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary);
 
 }  // namespace feeler::pipeline
