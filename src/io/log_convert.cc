@@ -152,6 +152,28 @@ bool WriteLogDirectory(LogSource* source, const std::string& dir, ConvertSummary
   if (!writer.Close(error)) return false;
   summary->written = writer.written();
   summary->rejections.Merge(source->rejections());
+  // The ground truth of the source (truth/ beside a bag, or in the log
+  // directory) replaces the output's: a truth/ left from another log would
+  // evaluate this one against the wrong wall.
+  std::error_code ec;
+  const fs::path from = (source->is_bag() ? fs::path(source->path()).parent_path()
+                                          : fs::path(source->path())) /
+                        "truth";
+  const fs::path to = fs::path(dir) / "truth";
+  if (fs::exists(from, ec) && fs::exists(to, ec) && fs::equivalent(from, to, ec))
+    return true;
+  fs::remove_all(to, ec);
+  if (ec) {
+    *error = to.string() + ": cannot remove the old ground truth (" + ec.message() + ")";
+    return false;
+  }
+  if (fs::is_directory(from, ec)) {
+    fs::copy(from, to, fs::copy_options::recursive, ec);
+    if (ec) {
+      *error = to.string() + ": cannot copy the ground truth (" + ec.message() + ")";
+      return false;
+    }
+  }
   return true;
 }
 
