@@ -28,22 +28,7 @@ find_package(Ceres 2.0 REQUIRED)
 find_package(MPI QUIET COMPONENTS C)
 find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search features surface io filters)
 find_package(octomap REQUIRED)
-# ROS 1 bags through Debian's rosbag_storage. Its catkin CMake config needs
-# catkin and ament at configure time, so the libraries are found directly; the
-# headers (rosbag, roscpp_serialization, message packages) are in /usr/include.
-foreach(lib rosbag_storage roscpp_serialization rostime console_bridge roslz4 bz2)
-  find_library(FEELER_LIB_${lib} ${lib} REQUIRED)
-  list(APPEND FEELER_ROSBAG_LIBRARIES ${FEELER_LIB_${lib}})
-endforeach()
-find_path(FEELER_ROSBAG_INCLUDE_DIR rosbag/bag.h REQUIRED)
-set(FEELER_ROSBAG_INCLUDE_DIRS ${FEELER_ROSBAG_INCLUDE_DIR})
-# rosbag/bag.h includes pluginlib (for encryption plugins), whose Debian
-# packages put their headers one folder deeper: /usr/include/<pkg>/<pkg>/.
-foreach(pkg pluginlib class_loader rcpputils rcutils ament_index_cpp)
-  find_path(FEELER_INCLUDE_${pkg} ${pkg} PATH_SUFFIXES ${pkg} REQUIRED NO_CACHE
-            NO_DEFAULT_PATH PATHS ${FEELER_ROSBAG_INCLUDE_DIR}/${pkg})
-  list(APPEND FEELER_ROSBAG_INCLUDE_DIRS ${FEELER_INCLUDE_${pkg}})
-endforeach()
+include(FeelerRosbag)  # FEELER_ROSBAG_LIBRARIES, FEELER_ROSBAG_INCLUDE_DIRS
 
 # ---------------------------------------------------------------- library
 # One library; every module is a folder of src/ (see README, "Layout"). Heavy

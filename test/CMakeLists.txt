@@ -42,3 +42,40 @@ if(FEELER_BUILD_EXAMPLES)
 endif()
 add_test(NAME module_graph
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/module_graph_test.sh ${PROJECT_SOURCE_DIR})
+add_test(NAME cli_output
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_output_test.sh $<TARGET_FILE:feeler_cli>
+          ${PROJECT_SOURCE_DIR})
+
+# libFuzzer targets (test/fuzz): ON when clang++ links -fsanitize=fuzzer. They
+# are built in a separate clang build (build/fuzz) by test/fuzz/run_fuzzers.sh;
+# each runs FEELER_FUZZ_SECONDS on its seed corpus. Label `fuzz` (ctest -LE fuzz
+# leaves them out).
+find_program(FEELER_FUZZ_CXX NAMES clang++ clang++-14)
+set(FEELER_FUZZ_DEFAULT OFF)
+if(FEELER_FUZZ_CXX)
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/fuzz_probe.cc
+       "extern \"C\" int LLVMFuzzerTestOneInput(const unsigned char*, unsigned long) "
+       "{ return 0; }\n")
+  execute_process(
+    COMMAND ${FEELER_FUZZ_CXX} -fsanitize=fuzzer,address,undefined fuzz_probe.cc -o fuzz_probe
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} RESULT_VARIABLE FEELER_FUZZ_PROBE
+    OUTPUT_QUIET ERROR_QUIET)
+  if(FEELER_FUZZ_PROBE EQUAL 0)
+    set(FEELER_FUZZ_DEFAULT ON)
+  endif()
+endif()
+option(FEELER_BUILD_FUZZERS "Build and run the libFuzzer targets (needs clang)"
+       ${FEELER_FUZZ_DEFAULT})
+set(FEELER_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz target runs under CTest")
+if(FEELER_BUILD_FUZZERS)
+  set(FEELER_FUZZ_RUN env FEELER_FUZZ_CXX=${FEELER_FUZZ_CXX}
+      bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run_fuzzers.sh --build-dir ${PROJECT_BINARY_DIR}/fuzz)
+  add_test(NAME fuzz_build COMMAND ${FEELER_FUZZ_RUN} --build-only)
+  set_tests_properties(fuzz_build PROPERTIES FIXTURES_SETUP fuzz_targets LABELS fuzz
+                       TIMEOUT 3600)
+  foreach(t haptic_frame haptic_decoder csv_log bag yaml_config ply)
+    add_test(NAME fuzz_${t} COMMAND ${FEELER_FUZZ_RUN} --seconds ${FEELER_FUZZ_SECONDS} ${t})
+    set_tests_properties(fuzz_${t} PROPERTIES FIXTURES_REQUIRED fuzz_targets LABELS fuzz
+                         TIMEOUT 900)
+  endforeach()
+endif()
