@@ -39,7 +39,8 @@ void MotorModel::Reset(double theta) {
 double MotorModel::theta_dot() const { return C_ * (A_ * x_ + B_ * u_); }
 
 double MotorModel::theta_ddot() const {
-  return C_ * (A_ * (A_ * x_ + B_ * u_)) + C_ * B_ * u_dot_;
+  const double cb = C_ * B_;
+  return C_ * (A_ * (A_ * x_ + B_ * u_)) + cb * u_dot_;
 }
 
 double MotorModel::Step(double theta_reference) {
