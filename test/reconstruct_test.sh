@@ -105,12 +105,15 @@ assert a["contacts"] == b["contacts"], (a["contacts"], b["contacts"])
 assert m["estimator"]["mode"] == "mocap", m["estimator"]
 PY
   fail "batch summaries"
-# The window estimator is not there yet: exit 2, one line naming it.
-"$feeler" reconstruct "$scratch/log" -o "$scratch/x" --poses window 2>"$scratch/err" >/dev/null
-rc=$?
-[ $rc = 2 ] || fail "--poses window: exit $rc"
-[ "$(wc -l <"$scratch/err")" = 1 ] && grep -q "not there yet" "$scratch/err" ||
-  fail "--poses window message: $(cat "$scratch/err")"
+# The sliding window replayed over the log: solve times in the summary.
+"$feeler" reconstruct "$scratch/log" -o "$scratch/window" --poses window --no-report \
+  >"$scratch/window.txt" 2>&1 || fail "reconstruct --poses window: $(cat "$scratch/window.txt")"
+"$py" - "$scratch/window/summary.json" <<'PY' || fail "window summary"
+import json, sys
+e = json.load(open(sys.argv[1]))["estimator"]
+assert e["mode"] == "window" and e["solves"] > 10, e
+assert 0 < e["solve_ms"]["median"] <= e["solve_ms"]["p99"] <= e["solve_ms"]["max"], e
+PY
 
 # Missing or unreadable inputs: exit 2, one line.
 for input in "$scratch/none" "$scratch/none.bag"; do

@@ -15,6 +15,7 @@ struct ReconstructArgs {
   std::vector<std::string> overrides;
   bool no_report = false;
   std::string poses = "mocap";
+  double patch_radius_m = 0.1;
   io::BagTopics topics;
 };
 
@@ -26,6 +27,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   options.log_dir = args.log;
   options.output_dir = args.output;
   options.write_report = !args.no_report;
+  if (!(args.patch_radius_m >= 0)) return Fail("--patch-radius: must be >= 0");
+  options.patch_radius_m = args.patch_radius_m;
   if (!pipeline::ParsePoseMode(args.poses, &options.poses, &error)) return Fail(error);
   options.topics = args.topics;
   if (!options.topics.IsValid(&error)) return Fail(error);
@@ -64,9 +67,14 @@ Verb AddReconstructVerb(CLI::App& app) {
                   "System config YAML (default: the log's)");
   cmd->add_option("--set", args->overrides, "Override a config key: key=value");
   cmd->add_flag("--no-report", args->no_report, "Skip report.html");
-  cmd->add_option("--poses", args->poses,
-                  "Poses of the frames: mocap (smoothed motion capture, default) or "
-                  "batch (IMU + motion capture + depth smoother over the log)");
+  cmd->add_option(
+      "--poses", args->poses,
+      "Poses of the frames: mocap (smoothed motion capture, default) or "
+      "batch (IMU + motion capture + depth + contacts on wall patches, smoothed over "
+      "the log) or window (the sliding window replayed over the log)");
+  cmd->add_option("--patch-radius", args->patch_radius_m,
+                  "Batch: size of the wall patches estimated with the poses (m, "
+                  "default 0.1); 0 leaves the contacts out of the smoother");
   AddTopicOptions(cmd, &args->topics);
   return {cmd, [args] { return RunReconstruct(*args); }};
 }

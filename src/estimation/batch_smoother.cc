@@ -2,8 +2,11 @@
 
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
+#include <ceres/sphere_manifold.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -171,6 +174,21 @@ BatchSmoother::Options BatchSmoother::Options::FromConfig(
     const config::SystemConfig& system) {
   Options o;
   static_cast<MeasurementNoise&>(o) = MeasurementNoise::FromConfig(system);
+  o.contact.rod =
+      std::make_shared<const model::RodStatics>(system.rod, system.tip, system.model);
+  o.contact.p_BA_m = Eigen::Vector3d(system.joint.offset_m, 0.0, system.joint.height_m);
+  // As the contact localiser's (contact_estimator.cc).
+  const double tick = 2.0 * M_PI / system.motor.ticks_per_rev;
+  o.contact.theta_var_rad2 = tick * tick / 12.0;
+  if (system.model.motor_backlash.enabled)
+    o.contact.theta_var_rad2 +=
+        system.model.motor_backlash.value * system.model.motor_backlash.value / 12.0;
+  const double psi_std = system.sensors.ft.noise_std[5] / o.contact.rod->stiffness();
+  o.contact.psi_var_rad2 = psi_std * psi_std;
+  o.contact.stiffness_rel_var =
+      system.contact.stiffness_rel_std * system.contact.stiffness_rel_std;
+  o.contact.time_offset_var_s2 =
+      system.contact.time_offset_std_s * system.contact.time_offset_std_s;
   return o;
 }
 
@@ -184,13 +202,19 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
   if (!MeasurementNoise::IsValid(error)) return false;
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
   if (num_threads < 1) return fail("num_threads: must be >= 1");
+  if (!(contact.theta_var_rad2 >= 0 && contact.psi_var_rad2 >= 0 &&
+        contact.stiffness_rel_var >= 0 && contact.time_offset_var_s2 >= 0))
+    return fail("contact: variances must be >= 0");
+  if (!(contact.huber_scale >= 0)) return fail("contact.huber_scale: must be >= 0");
+  if (!contact.patches.IsValid(error)) return false;
   return true;
 }
 
 std::string BatchSmoother::Summary::BriefReport() const {
   std::ostringstream s;
   s << "batch smoother: " << keyframes << " keyframes, " << imu_samples << " imu, "
-    << mocap_factors << " mocap, " << depth_factors << " depth factors; " << iterations
+    << mocap_factors << " mocap, " << depth_factors << " depth, " << contact_factors
+    << " contact factors on " << patches << " patches; " << iterations
     << " iterations, cost " << initial_cost << " -> " << final_cost << " ("
     << (converged ? "converged" : "not converged") << "); build " << build_time_s
     << " s, solve " << solve_time_s << " s, covariance " << covariance_time_s << " s"
@@ -203,6 +227,8 @@ struct BatchSmoother::Impl {
   Options options;
   std::vector<ImuSample> imu;
   std::vector<KeyframeEstimate> keyframes;
+  std::vector<WallPatch> patches;
+  std::vector<int> contact_patches;
 };
 
 BatchSmoother::BatchSmoother(const Options& options) : impl_(std::make_unique<Impl>()) {
@@ -217,10 +243,34 @@ const std::vector<BatchSmoother::KeyframeEstimate>& BatchSmoother::keyframes() c
   return impl_->keyframes;
 }
 
+bool BatchSmoother::SetKeyframes(std::vector<ImuSample> imu,
+                                 std::vector<KeyframeEstimate> keyframes) {
+  impl_->keyframes.clear();
+  impl_->imu.clear();
+  impl_->patches.clear();
+  impl_->contact_patches.clear();
+  if (keyframes.empty() || imu.size() < 2) return false;
+  for (size_t k = 1; k < keyframes.size(); ++k)
+    if (keyframes[k].state.stamp_ns <= keyframes[k - 1].state.stamp_ns) return false;
+  for (size_t k = 1; k < imu.size(); ++k)
+    if (imu[k].stamp_ns < imu[k - 1].stamp_ns) return false;
+  impl_->imu = std::move(imu);
+  impl_->keyframes = std::move(keyframes);
+  return true;
+}
+
+const std::vector<WallPatch>& BatchSmoother::patches() const { return impl_->patches; }
+
+const std::vector<int>& BatchSmoother::contact_patches() const {
+  return impl_->contact_patches;
+}
+
 bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   *summary = Summary();
   impl_->keyframes.clear();
   impl_->imu.clear();
+  impl_->patches.clear();
+  impl_->contact_patches.assign(input.contacts.size(), -1);
   const Options& o = impl_->options;
   const auto t_build = Clock::now();
 
@@ -308,6 +358,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   std::unique_ptr<ceres::LossFunction> mocap_loss;
   if (o.mocap_huber_scale > 0)
     mocap_loss = std::make_unique<ceres::HuberLoss>(o.mocap_huber_scale);
+  ceres::SphereManifold<3> sphere_manifold;
+  std::unique_ptr<ceres::LossFunction> contact_loss;
+  if (o.contact.huber_scale > 0)
+    contact_loss = std::make_unique<ceres::HuberLoss>(o.contact.huber_scale);
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -366,6 +420,100 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       ++summary->depth_factors;
     }
   }
+  // ---- wall patches and contact factors
+  std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
+  std::vector<ceres::ResidualBlockId> contact_residuals;
+  if (!input.contacts.empty() && o.contact.rod) {
+    WallPatchMap patch_map(o.contact.patches);
+    std::vector<size_t> used;
+    int last_tap = input.contacts.front().tap;
+    for (size_t i = 0; i < input.contacts.size(); ++i) {
+      const ContactMeasurement& c = input.contacts[i];
+      if (c.t_ns < kf_begin || c.t_ns > imu_end || !c.p_WC.allFinite() ||
+          !c.cov_W.allFinite() || !c.normal_W.allFinite() || !std::isfinite(c.psi_rad) ||
+          !std::isfinite(c.theta_rad)) {
+        ++summary->contacts_unused;
+        continue;
+      }
+      if (c.tap != last_tap) summary->patch_merges += patch_map.MergeConsistent();
+      last_tap = c.tap;
+      patch_map.Add(c.p_WC, c.cov_W, c.normal_W);
+      used.push_back(i);
+    }
+    summary->patch_merges += patch_map.MergeConsistent();
+    const std::vector<WallPatch>& patches = patch_map.patches();
+    patch_blocks.resize(patches.size());
+    for (size_t j = 0; j < patches.size(); ++j) {
+      std::array<double, 4>& b = patch_blocks[j];
+      // A patch whose contacts do not span it in two directions (one tap's
+      // sweep: the fit's tilt σ above kSpannedTiltStd) is free to turn about
+      // that line up to what pose and model errors pull; with
+      // hold_line_patch_normals its normal is held at the contact normals'
+      // mean (the force direction), only its offset estimated.
+      constexpr double kSpannedTiltStd = 0.03;  // rad; the prior alone: 0.1
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
+          patches[j].covariance.topLeftCorner<2, 2>());
+      const bool spanned =
+          !o.contact.hold_line_patch_normals ||
+          tilt.eigenvalues().maxCoeff() <= kSpannedTiltStd * kSpannedTiltStd;
+      const Eigen::Vector3d n =
+          spanned ? patches[j].n_W : patch_map.PriorNormal(static_cast<int>(j));
+      for (int a = 0; a < 3; ++a) b[a] = n[a];
+      b[3] = n.dot(patches[j].centroid_W);
+      problem.AddParameterBlock(b.data(), 3, &sphere_manifold);
+      problem.AddParameterBlock(b.data() + 3, 1);
+      if (!spanned) {
+        problem.SetParameterBlockConstant(b.data());
+        ++summary->patches_held;
+      }
+      problem.AddResidualBlock(
+          internal::PatchNormalPrior::Create(patch_map.PriorNormal(static_cast<int>(j)),
+                                             o.contact.patches.normal_prior_std_rad),
+          nullptr, b.data());
+    }
+    const model::MeasurementModel& model = o.contact.rod->model();
+    const double radius = o.contact.rod->tip_radius();
+    const double model_var =
+        o.contact.patches.model_std_m * o.contact.patches.model_std_m;
+    using Jet2 = ceres::Jet<double, 2>;
+    for (size_t u = 0; u < used.size(); ++u) {
+      const ContactMeasurement& c = input.contacts[used[u]];
+      const int j = patch_map.assignment()[u];
+      impl_->contact_patches[used[u]] = j;
+      const size_t k = keyframe_before(c.t_ns);
+      // σ_c along the patch normal: θ and ψ through the model at the initial
+      // attitude, and the time offset through the body's velocity.
+      const Eigen::Quaterniond q_k(kf[k].q[3], kf[k].q[0], kf[k].q[1], kf[k].q[2]);
+      const Eigen::Matrix<Jet2, 3, 3> R = q_k.toRotationMatrix().cast<Jet2>();
+      const Eigen::Matrix<Jet2, 3, 1> p_WT = model.TipPositionInW<Jet2>(
+          R, Eigen::Matrix<Jet2, 3, 1>::Zero(), o.contact.p_BA_m.cast<Jet2>(),
+          Jet2(c.theta_rad, 0), Jet2(c.psi_rad, 1));
+      const Eigen::Vector3d& n = patches[j].n_W;
+      double dn_dtheta = 0, dn_dpsi = 0;
+      for (int a = 0; a < 3; ++a) {
+        dn_dtheta += n[a] * p_WT[a].v[0];
+        dn_dpsi += n[a] * p_WT[a].v[1];
+      }
+      const double v_n = n.dot(Eigen::Vector3d(kf[k].v[0], kf[k].v[1], kf[k].v[2]));
+      const double var = dn_dtheta * dn_dtheta * o.contact.theta_var_rad2 +
+                         dn_dpsi * dn_dpsi *
+                             (o.contact.psi_var_rad2 +
+                              c.psi_rad * c.psi_rad * o.contact.stiffness_rel_var) +
+                         v_n * v_n * o.contact.time_offset_var_s2 + model_var;
+      to_sample.Reset(zero_bias);
+      if (c.t_ns > kf[k].stamp_ns)
+        to_sample.IntegrateSamples(imu, kf[k].stamp_ns, c.t_ns);
+      contact_residuals.push_back(problem.AddResidualBlock(
+          internal::ContactFactor::Create(to_sample, &model, o.contact.p_BA_m,
+                                          c.theta_rad, c.psi_rad, radius, std::sqrt(var)),
+          contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
+          patch_blocks[static_cast<size_t>(j)].data(),
+          patch_blocks[static_cast<size_t>(j)].data() + 3));
+      ++summary->contact_factors;
+    }
+    impl_->patches = patches;
+    summary->patches = static_cast<int>(patches.size());
+  }
   summary->keyframes = static_cast<int>(kf.size());
   summary->imu_samples = static_cast<int>(imu.size());
   summary->build_time_s = SecondsSince(t_build);
@@ -387,6 +535,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
   summary->message = solver_summary.message;
   if (solver_summary.termination_type == ceres::FAILURE) return false;
+  for (size_t j = 0; j < patch_blocks.size(); ++j) {
+    WallPatch& P = impl_->patches[j];
+    P.n_W = Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
+                .normalized();
+    P.d_m = patch_blocks[j][3];
+  }
 
   // ---- marginal covariances of the poses
   std::vector<Eigen::Matrix<double, 6, 6>> cov(kf.size(),
@@ -399,6 +553,25 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     for (KeyframeBlocks& b : kf)
       for (double* block : {b.q, b.p, b.v, b.b})
         eval_options.parameter_blocks.push_back(block);
+    // Without the contact factors (their patches couple distant keyframes).
+    if (!contact_residuals.empty()) {
+      std::vector<ceres::ResidualBlockId> all;
+      problem.GetResidualBlocks(&all);
+      std::sort(contact_residuals.begin(), contact_residuals.end());
+      for (ceres::ResidualBlockId id : all) {
+        if (std::binary_search(contact_residuals.begin(), contact_residuals.end(), id))
+          continue;
+        // The patch normal priors touch no keyframe.
+        std::vector<double*> blocks;
+        problem.GetParameterBlocksForResidualBlock(id, &blocks);
+        if (blocks.size() == 1 && blocks[0] != nullptr &&
+            problem.ParameterBlockSize(blocks[0]) == 3 &&
+            problem.HasManifold(blocks[0]) &&
+            problem.GetManifold(blocks[0]) == &sphere_manifold)
+          continue;
+        eval_options.residual_blocks.push_back(id);
+      }
+    }
     ceres::CRSMatrix J;
     std::vector<Matrix15d> sigma;
     summary->covariance_ok =

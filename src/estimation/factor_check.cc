@@ -2,6 +2,7 @@
 
 #include <ceres/gradient_checker.h>
 #include <ceres/manifold.h>
+#include <ceres/sphere_manifold.h>
 
 #include <algorithm>
 #include <array>
@@ -108,6 +109,26 @@ JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
   const Blocks a(i);
   return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
                {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
+}
+
+JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
+                                 const model::MeasurementModel* model,
+                                 const Eigen::Vector3d& p_BA, double theta, double psi,
+                                 double radius_m, double sigma_m, const KeyframeState& i,
+                                 const Eigen::Vector3d& n_W, double d_m,
+                                 double relative_precision) {
+  const std::unique_ptr<ceres::CostFunction> cost(internal::ContactFactor::Create(
+      to_sample, model, p_BA, theta, psi, radius_m, sigma_m));
+  const ceres::EigenQuaternionManifold quat;
+  const ceres::SphereManifold<3> sphere;
+  const Blocks a(i);
+  const Eigen::Vector3d n = n_W.normalized();
+  const std::array<double, 3> n_block = {n.x(), n.y(), n.z()};
+  const double d_block = d_m;
+  return Probe(
+      *cost, {&quat, nullptr, nullptr, nullptr, &sphere, nullptr},
+      {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), n_block.data(), &d_block},
+      relative_precision);
 }
 
 JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,

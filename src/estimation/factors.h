@@ -22,6 +22,7 @@
 #include "estimation/check.h"
 #include "feeler/common/so3.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/model/measurement_model.h"
 
 namespace feeler::estimation::internal {
 
@@ -383,6 +384,86 @@ class VelocityBiasPrior {
   Eigen::Vector3d v_;
   Eigen::Matrix<double, 6, 1> b_;
   double inv_sigma_v_ = 0.0, inv_sigma_g_ = 0.0, inv_sigma_a_ = 0.0;
+};
+
+// Contact of the tip sphere with a wall patch, at the haptic frame's true
+// sampling instant t, Δt = t − t_i after keyframe i (the pose propagated as
+// for MocapFactor): the tip-sphere centre lies at the sphere's radius r
+// outside the patch's plane n·x = d,
+//
+//   p_WT = p_WB(t) + R_WB(t) (p_BA + Rz(θ) p_AT(ψ))   (model::MeasurementModel)
+//   r_c  = ( nᵀ p_WT − d − r ) / σ_c
+//
+// with θ the motor angle, ψ = Γ/c, and σ_c the contact noise along the normal
+// (the caller's: θ, ψ and time-offset noise through the model's Jacobian, and
+// the unmodelled error). Automatic differentiation through the templated
+// measurement model. 1 residual; parameters q_i, p_i, v_i, b_i, n (unit,
+// ceres::SphereManifold<3>), d.
+class ContactFactor {
+ public:
+  ContactFactor(const ImuPreintegration& to_sample, const model::MeasurementModel* model,
+                const Eigen::Vector3d& p_BA, double theta, double psi, double radius_m,
+                double sigma_m)
+      : delta_(to_sample),
+        model_(model),
+        p_BA_(p_BA),
+        theta_(theta),
+        psi_(psi),
+        radius_m_(radius_m),
+        inv_sigma_m_(1.0 / sigma_m) {
+    FEELER_ESTIMATION_CHECK(model != nullptr && sigma_m > 0,
+                            "contact factor needs a model and noise > 0");
+  }
+
+  template <typename T>
+  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i, const T* n,
+                  const T* d, T* residual) const {
+    Eigen::Quaternion<T> q_t;
+    Vec3<T> p_t;
+    delta_.PredictPose(q_i, p_i, v_i, b_i, &q_t, &p_t);
+    const Vec3<T> p_WT = model_->TipPositionInW<T>(q_t.toRotationMatrix(), p_t,
+                                                   p_BA_.cast<T>(), T(theta_), T(psi_));
+    const Eigen::Map<const Vec3<T>> n_W(n);
+    residual[0] = T(inv_sigma_m_) * (n_W.dot(p_WT) - d[0] - T(radius_m_));
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
+                                     const model::MeasurementModel* model,
+                                     const Eigen::Vector3d& p_BA, double theta,
+                                     double psi, double radius_m, double sigma_m) {
+    return new ceres::AutoDiffCostFunction<ContactFactor, 1, 4, 3, 3, 6, 3, 1>(
+        new ContactFactor(to_sample, model, p_BA, theta, psi, radius_m, sigma_m));
+  }
+
+ private:
+  PreintegratedDelta delta_;
+  const model::MeasurementModel* model_;
+  Eigen::Vector3d p_BA_;
+  double theta_, psi_, radius_m_, inv_sigma_m_;
+};
+
+// Prior on a patch's normal from its contacts' force directions:
+// r = (n − n̄) / σ_n, 3 residuals on the unit n (2 effective), parameter n.
+class PatchNormalPrior {
+ public:
+  PatchNormalPrior(const Eigen::Vector3d& n_mean, double sigma_rad)
+      : n_(n_mean.normalized()), inv_sigma_(1.0 / sigma_rad) {
+    FEELER_ESTIMATION_CHECK(sigma_rad > 0, "normal prior std must be > 0");
+  }
+  template <typename T>
+  bool operator()(const T* n, T* residual) const {
+    for (int k = 0; k < 3; ++k) residual[k] = T(inv_sigma_) * (n[k] - T(n_[k]));
+    return true;
+  }
+  static ceres::CostFunction* Create(const Eigen::Vector3d& n_mean, double sigma_rad) {
+    return new ceres::AutoDiffCostFunction<PatchNormalPrior, 3, 3>(
+        new PatchNormalPrior(n_mean, sigma_rad));
+  }
+
+ private:
+  Eigen::Vector3d n_;
+  double inv_sigma_;
 };
 
 }  // namespace feeler::estimation::internal

@@ -1,10 +1,13 @@
 #include "feeler/pipeline/reconstruct.h"
 
+#include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -13,6 +16,7 @@
 #include "feeler/common/run_script.h"
 #include "feeler/config/resources.h"
 #include "feeler/estimation/batch_smoother.h"
+#include "feeler/estimation/window_estimator.h"
 #include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
@@ -29,25 +33,63 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+// Reads the IMU, motion-capture and depth streams into `input`. False with
+// `*error` when the log cannot be read; true with report->warning (and no
+// IMU in `input`) when the log has fewer than two IMU samples.
+bool ReadEstimatorInput(const ReconstructOptions& options, EstimatorReport* report,
+                        estimation::SmootherInput* input, std::string* error) {
+  const auto t_read = std::chrono::steady_clock::now();
+  if (!estimation::ReadSmootherInput(options.log_dir, options.topics, input, error))
+    return false;
+  report->read_seconds = SecondsSince(t_read);
+  if (input->imu.size() < 2)
+    report->warning = "the log has no IMU samples: poses from the motion capture";
+  return true;
+}
+
 // The batch smoother over the log (a first pass), or null with
 // report->warning when the log has no IMU or the solve fails. False with
 // `*error` only when the log cannot be read.
 bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report,
                       std::unique_ptr<estimation::BatchSmoother>* smoother,
                       std::string* error) {
-  const auto t_read = std::chrono::steady_clock::now();
   estimation::SmootherInput input;
-  if (!estimation::ReadSmootherInput(options.log_dir, options.topics, &input, error))
-    return false;
-  report->read_seconds = SecondsSince(t_read);
-  if (input.imu.size() < 2) {
-    report->warning = "the log has no IMU samples: poses from the motion capture";
-    return true;
+  if (!ReadEstimatorInput(options, report, &input, error)) return false;
+  if (input.imu.size() < 2) return true;
+  if (options.patch_radius_m > 0) {
+    // The tip contacts localised with the motion capture: the contact
+    // factors' measurements (θ, ψ, instant) and the association's points.
+    const auto t_contacts = std::chrono::steady_clock::now();
+    LocaliseLogOptions lo;
+    lo.log_dir = options.log_dir;
+    lo.topics = options.topics;
+    lo.config = options.config;
+    lo.on_frame = [&input](const contact::FrameResult& f) {
+      if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
+        return;
+      estimation::ContactMeasurement c;
+      c.t_ns = f.sample_time_ns;
+      c.theta_rad = f.theta;
+      c.psi_rad = f.point.psi;
+      c.tap = f.point.tap;
+      c.p_WC = f.point.p_WC;
+      c.cov_W = f.point.cov_W;
+      c.normal_W = f.point.normal_W;
+      input.contacts.push_back(c);
+    };
+    LocaliseLogSummary ls;
+    if (!LocaliseLog(lo, &ls)) {
+      *error = ls.error;
+      return false;
+    }
+    report->contact_pass_seconds = SecondsSince(t_contacts);
   }
   estimation::BatchSmoother::Options o =
       estimation::BatchSmoother::Options::FromConfig(options.config);
   o.covariance_method =
       estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  if (options.patch_radius_m > 0)
+    o.contact.patches.patch_radius_m = options.patch_radius_m;
   std::string invalid;
   if (!o.IsValid(&invalid)) {
     report->warning = "batch smoother: " + invalid + ": poses from the motion capture";
@@ -68,6 +110,9 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   report->build_seconds = ss.build_time_s;
   report->solve_seconds = ss.solve_time_s;
   report->covariance_seconds = ss.covariance_time_s;
+  report->contact_factors = ss.contact_factors;
+  report->contacts_unused = ss.contacts_unused;
+  report->patch_merges = ss.patch_merges;
   if (!ok) {
     report->warning =
         "batch smoother failed (" + ss.message + "): poses from the motion capture";
@@ -76,6 +121,97 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   if (!ss.covariance_ok)
     report->warning = "batch smoother: no pose covariance (" + ss.message + ")";
   report->used = PoseMode::kBatch;
+  report->patches = s->patches();
+  *smoother = std::move(s);
+  return true;
+}
+
+// The sliding window replayed over the log: the samples of the three streams
+// pushed in stamp order, a Solve at every new keyframe; the poses then served
+// by a BatchSmoother holding the window's keyframes (SetKeyframes). Null
+// smoother with report->warning as RunBatchSmoother.
+bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
+                     std::unique_ptr<estimation::BatchSmoother>* smoother,
+                     std::string* error) {
+  estimation::SmootherInput input;
+  if (!ReadEstimatorInput(options, report, &input, error)) return false;
+  if (input.imu.size() < 2) return true;
+  const estimation::WindowEstimator::Options wo =
+      estimation::WindowEstimator::Options::FromConfig(options.config);
+  std::string invalid;
+  if (!wo.IsValid(&invalid)) {
+    report->warning = "window: " + invalid + ": poses from the motion capture";
+    return true;
+  }
+  auto by_stamp = [](const auto& a, const auto& b) { return a.stamp_ns < b.stamp_ns; };
+  std::stable_sort(input.imu.begin(), input.imu.end(), by_stamp);
+  std::stable_sort(input.mocap.begin(), input.mocap.end(), by_stamp);
+  std::stable_sort(input.depth.begin(), input.depth.end(), by_stamp);
+  const auto t_replay = std::chrono::steady_clock::now();
+  estimation::WindowEstimator window(wo);
+  std::map<int64_t, estimation::BatchSmoother::KeyframeEstimate> keyframes;
+  std::vector<double> solve_ms;
+  solve_ms.reserve(input.imu.size() / 4);
+  size_t im = 0, id = 0;
+  for (const estimation::ImuSample& s : input.imu) {
+    // Everything received up to this IMU sample first.
+    while (im < input.mocap.size() && input.mocap[im].stamp_ns <= s.stamp_ns)
+      window.Push(input.mocap[im++]);
+    while (id < input.depth.size() && input.depth[id].stamp_ns <= s.stamp_ns)
+      window.Push(input.depth[id++]);
+    window.Push(s);
+    if (!window.SolveDue()) continue;
+    estimation::WindowEstimator::Summary ws;
+    const bool ok = window.Solve(&ws);
+    if (!ok) continue;
+    solve_ms.push_back(ws.total_time_s * 1e3);
+    report->iterations += ws.iterations;
+    if (ws.hit_cap) ++report->window_capped;
+    for (int k = 0; k < window.num_keyframes(); ++k) {
+      const estimation::KeyframeState st = window.keyframe(k);
+      keyframes[st.stamp_ns].state = st;
+    }
+    Eigen::Isometry3d X_WB;
+    Eigen::Matrix<double, 6, 6> cov;
+    int64_t stamp = 0;
+    if (window.num_keyframes() > 0 && window.LatestPose(&X_WB, &cov, &stamp)) {
+      const estimation::KeyframeState newest =
+          window.keyframe(window.num_keyframes() - 1);
+      keyframes[newest.stamp_ns].pose_covariance = cov;
+    }
+  }
+  report->replay_seconds = SecondsSince(t_replay);
+  report->window_solves = static_cast<int>(solve_ms.size());
+  report->keyframes = static_cast<int>(keyframes.size());
+  report->imu_samples = static_cast<int>(input.imu.size());
+  report->mocap_factors = window.statistics().mocap_factors;
+  report->depth_factors = window.statistics().depth_factors;
+  report->solve_seconds = 0.0;
+  for (double ms : solve_ms) report->solve_seconds += ms * 1e-3;
+  if (!solve_ms.empty()) {
+    std::vector<double> sorted = solve_ms;
+    std::sort(sorted.begin(), sorted.end());
+    auto at = [&sorted](double q) {
+      return sorted[std::min(
+          sorted.size() - 1,
+          static_cast<size_t>(q * static_cast<double>(sorted.size())))];
+    };
+    report->solve_ms_median = at(0.5);
+    report->solve_ms_p99 = at(0.99);
+    report->solve_ms_max = sorted.back();
+  }
+  std::vector<estimation::BatchSmoother::KeyframeEstimate> kf;
+  kf.reserve(keyframes.size());
+  for (auto& [stamp, e] : keyframes) kf.push_back(e);
+  auto s = std::make_unique<estimation::BatchSmoother>(
+      estimation::BatchSmoother::Options::FromConfig(options.config));
+  if (!s->SetKeyframes(std::move(input.imu), std::move(kf))) {
+    report->warning = "window: no keyframe solved: poses from the motion capture";
+    return true;
+  }
+  report->converged = report->window_capped == 0;
+  report->covariance_ok = wo.compute_covariance;
+  report->used = PoseMode::kWindow;
   *smoother = std::move(s);
   return true;
 }
@@ -88,6 +224,8 @@ const char* ToString(PoseMode mode) {
       return "mocap";
     case PoseMode::kBatch:
       return "batch";
+    case PoseMode::kWindow:
+      return "window";
   }
   return "?";
 }
@@ -101,12 +239,11 @@ bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error) 
     *mode = PoseMode::kBatch;
     return true;
   }
-  if (name == "window")
-    *error =
-        "--poses window: the sliding-window estimator is not there yet; use batch or "
-        "mocap";
-  else
-    *error = "--poses " + name + ": must be mocap or batch";
+  if (name == "window") {
+    *mode = PoseMode::kWindow;
+    return true;
+  }
+  *error = "--poses " + name + ": must be mocap, batch or window";
   return false;
 }
 
@@ -119,11 +256,16 @@ std::string ReconstructSummary::BriefReport() const {
     s << "  rejected " << reason << ": " << n << "\n";
   for (const auto& e : localise.rejections.examples()) s << "  " << e << "\n";
   s << "poses: " << ToString(estimator.used);
+  if (estimator.used == PoseMode::kWindow)
+    s << " (" << estimator.window_solves << " solves, per keyframe median "
+      << estimator.solve_ms_median << " ms, p99 " << estimator.solve_ms_p99 << " ms, max "
+      << estimator.solve_ms_max << " ms; replay " << estimator.replay_seconds << " s)";
   if (estimator.used == PoseMode::kBatch)
     s << " (" << estimator.keyframes << " keyframes, " << estimator.iterations
       << " iterations, "
       << estimator.build_seconds + estimator.solve_seconds + estimator.covariance_seconds
-      << " s)";
+      << " s; " << estimator.contact_factors << " contacts on "
+      << estimator.patches.size() << " wall patches)";
   if (!estimator.warning.empty()) s << "; warning: " << estimator.warning;
   s << "\n";
   s << "contacts " << contacts << " in " << taps << " taps";
@@ -180,6 +322,13 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   if (options.poses == PoseMode::kBatch) {
     std::string error;
     if (!RunBatchSmoother(options, &summary->estimator, &smoother, &error)) {
+      summary->error = error;
+      return false;
+    }
+  }
+  if (options.poses == PoseMode::kWindow) {
+    std::string error;
+    if (!RunWindowReplay(options, &summary->estimator, &smoother, &error)) {
       summary->error = error;
       return false;
     }
@@ -301,7 +450,44 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       e["seconds"] = {{"read", r.read_seconds},
                       {"build", r.build_seconds},
                       {"solve", r.solve_seconds},
-                      {"covariance", r.covariance_seconds}};
+                      {"covariance", r.covariance_seconds},
+                      {"contact_pass", r.contact_pass_seconds}};
+      e["patch_radius_m"] = options.patch_radius_m;
+      e["contact_factors"] = r.contact_factors;
+      e["contacts_unused"] = r.contacts_unused;
+      e["patch_merges"] = r.patch_merges;
+      // Each patch: plane n·x = d (n out of the wall), centroid, touched
+      // radius, contacts, and the fit's standard deviations of the offset at
+      // the centroid (m) and of the normal's tilt (rad, the larger axis).
+      nlohmann::ordered_json patches = nlohmann::ordered_json::array();
+      for (const estimation::WallPatch& p : r.patches) {
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
+            p.covariance.topLeftCorner<2, 2>());
+        patches.push_back(
+            {{"n", {p.n_W.x(), p.n_W.y(), p.n_W.z()}},
+             {"d_m", p.d_m},
+             {"centroid_m", {p.centroid_W.x(), p.centroid_W.y(), p.centroid_W.z()}},
+             {"radius_m", p.radius_m},
+             {"contacts", p.contacts},
+             {"offset_std_m", std::sqrt(p.covariance(2, 2))},
+             {"tilt_std_rad", std::sqrt(std::max(0.0, tilt.eigenvalues()(1)))}});
+      }
+      e["patches"] = std::move(patches);
+    }
+    if (r.used == PoseMode::kWindow) {
+      e["keyframes"] = r.keyframes;
+      e["imu_samples"] = r.imu_samples;
+      e["mocap_factors"] = r.mocap_factors;
+      e["depth_factors"] = r.depth_factors;
+      e["solves"] = r.window_solves;
+      e["capped_solves"] = r.window_capped;
+      e["iterations"] = r.iterations;
+      e["solve_ms"] = {{"median", r.solve_ms_median},
+                       {"p99", r.solve_ms_p99},
+                       {"max", r.solve_ms_max}};
+      e["seconds"] = {{"read", r.read_seconds},
+                      {"replay", r.replay_seconds},
+                      {"solve", r.solve_seconds}};
     }
     if (summary->evaluated) {
       const evaluation::ReconstructionAccuracy& a = summary->accuracy;

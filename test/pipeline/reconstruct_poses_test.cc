@@ -3,6 +3,7 @@
 // scenarios' own).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -27,8 +28,10 @@ struct Outcome {
   nlohmann::json json;
 };
 
-// Reconstructs `log` with `mode` and its ground truth into a scratch directory.
-Outcome ReconstructWith(const std::string& log, PoseMode mode) {
+// Reconstructs `log` with `mode` (batch: wall patches of `patch_radius_m`, 0
+// for none) and its ground truth into a scratch directory.
+Outcome ReconstructWith(const std::string& log, PoseMode mode,
+                        double patch_radius_m = 0.1) {
   Outcome r;
   testing::TempDir out("recon_poses");
   ReconstructOptions o;
@@ -36,6 +39,7 @@ Outcome ReconstructWith(const std::string& log, PoseMode mode) {
   o.output_dir = out.str();
   o.write_report = false;
   o.poses = mode;
+  o.patch_radius_m = patch_radius_m;
   io::LogInfo info;
   std::string error;
   EXPECT_TRUE(io::ReadLogInfo(log, &info, &error)) << error;
@@ -48,11 +52,12 @@ Outcome ReconstructWith(const std::string& log, PoseMode mode) {
   std::ifstream f(out.str() + "/summary.json");
   r.json = nlohmann::json::parse(f, nullptr, false);
   std::printf(
-      "%s %s: trajectory RMS %.3f mm, contact RMS %.3f mm, map RMS %.3f mm, "
+      "%s %s (patches %.2f m: %zu): trajectory RMS %.3f mm, contact RMS %.3f mm, map RMS "
+      "%.3f mm, "
       "precision %.4f, recall %.4f, pose NEES %.2f (%.1f %% in bounds), "
       "without pose %lld, %.0fx real time\n",
-      fs::path(log).filename().c_str(), ToString(mode),
-      r.summary.accuracy.trajectory_error_rms_m * 1e3,
+      fs::path(log).filename().c_str(), ToString(mode), patch_radius_m,
+      r.summary.estimator.patches.size(), r.summary.accuracy.trajectory_error_rms_m * 1e3,
       r.summary.accuracy.contacts.error.rms * 1e3, r.summary.accuracy.map.rms_m * 1e3,
       r.summary.accuracy.contacts.precision, r.summary.accuracy.contacts.recall,
       r.summary.accuracy.pose_nees_mean, r.summary.accuracy.pose_nees_in_95_bounds * 100,
@@ -125,6 +130,58 @@ TEST(ReconstructPoses, BatchBeatsMocapOnPoolWall) {
   EXPECT_LT(batch.summary.accuracy.contacts.error.rms, 1.1e-3);
 }
 
+TEST(ReconstructPoses, BatchWallPatchesFitThePoolWallAndTheContactsDoNotDegrade) {
+  const testing::ScenarioRun& run = Simulated("pool_wall");
+  ASSERT_TRUE(run.ok) << run.error;
+  const Outcome mocap = ReconstructWith(run.dir, PoseMode::kMocap, 0.0);
+  const Outcome poses_only = ReconstructWith(run.dir, PoseMode::kBatch, 0.0);
+  const Outcome joint = ReconstructWith(run.dir, PoseMode::kBatch, 0.1);
+  ASSERT_EQ(joint.summary.estimator.used, PoseMode::kBatch)
+      << joint.summary.estimator.warning;
+  EXPECT_TRUE(joint.summary.estimator.converged);
+  EXPECT_TRUE(joint.summary.estimator.covariance_ok);
+  EXPECT_EQ(poses_only.summary.estimator.contact_factors, 0);
+  // Nearly every tip contact gets a factor (shaft contacts and those outside
+  // the keyframes' span do not).
+  EXPECT_GT(joint.summary.estimator.contact_factors, 0.9 * joint.summary.contacts);
+  // The wall is the plane x = 1 m, normal −x (d = −1): every patch with more
+  // than 20 contacts lies on it within 1 mm at its centroid (the contacts'
+  // 1 mm noise averaged over the patch), and within 0.05 rad in normal where
+  // its contacts span it.
+  const auto& patches = joint.summary.estimator.patches;
+  ASSERT_FALSE(patches.empty());
+  int checked = 0;
+  for (const estimation::WallPatch& p : patches) {
+    if (p.contacts <= 20) continue;
+    ++checked;
+    EXPECT_NEAR(p.centroid_W.x() + p.Distance(p.centroid_W) * -p.n_W.x(), 1.0, 1e-3);
+    // The normal only where the contacts span the patch in two directions
+    // (fit's tilt σ ≤ 0.03 rad): a patch touched along one sweep may turn
+    // about that line (BatchSmoother::Options::Contact::hold_line_patch_normals).
+    const Eigen::Matrix2d tilt = p.covariance.topLeftCorner<2, 2>();
+    if (tilt.trace() > 2 * 0.03 * 0.03) continue;
+    EXPECT_LT(std::acos(std::min(1.0, -p.n_W.x())), 0.05) << p.n_W.transpose();
+  }
+  EXPECT_GT(checked, 0);
+  // The rule: the contacts do not degrade the contact RMS against
+  // the motion capture (1.224 mm), nor against the batch without them
+  // (1.009 mm) by more than 2 % (the pose fits the patches as well as the
+  // motion capture; a tenth of a standard deviation of the RMS over ~5000
+  // contacts).
+  const double rms = joint.summary.accuracy.contacts.error.rms;
+  EXPECT_LT(rms, mocap.summary.accuracy.contacts.error.rms);
+  EXPECT_LT(rms, 1.02 * poses_only.summary.accuracy.contacts.error.rms);
+  EXPECT_LT(joint.summary.accuracy.trajectory_error_rms_m,
+            1.05 * poses_only.summary.accuracy.trajectory_error_rms_m);
+  // summary.json lists the patches.
+  ASSERT_TRUE(joint.json.is_object());
+  const nlohmann::json& e = joint.json["estimator"];
+  EXPECT_EQ(e["contact_factors"].get<int>(), joint.summary.estimator.contact_factors);
+  ASSERT_TRUE(e["patches"].is_array());
+  EXPECT_EQ(e["patches"].size(), patches.size());
+  EXPECT_TRUE(e["patches"][0]["offset_std_m"].is_number());
+}
+
 TEST(ReconstructPoses, BatchBeatsMocapOnCorner) { ExpectBatchBeatsMocap("corner"); }
 
 TEST(ReconstructPoses, BatchBridgesATwoSecondMocapOcclusion) {
@@ -171,17 +228,17 @@ TEST(ReconstructPoses, BatchWithoutImuFallsBackToMocapWithAWarning) {
                    mocap.summary.accuracy.trajectory_error_rms_m);
 }
 
-TEST(ReconstructPoses, ParsePoseModeRejectsWindowAndUnknownNames) {
+TEST(ReconstructPoses, ParsePoseModeTakesTheThreeModesAndRejectsUnknownNames) {
   PoseMode mode = PoseMode::kMocap;
   std::string error;
   EXPECT_TRUE(ParsePoseMode("batch", &mode, &error));
   EXPECT_EQ(mode, PoseMode::kBatch);
   EXPECT_TRUE(ParsePoseMode("mocap", &mode, &error));
   EXPECT_EQ(mode, PoseMode::kMocap);
-  EXPECT_FALSE(ParsePoseMode("window", &mode, &error));
-  EXPECT_NE(error.find("not there yet"), std::string::npos) << error;
+  EXPECT_TRUE(ParsePoseMode("window", &mode, &error));
+  EXPECT_EQ(mode, PoseMode::kWindow);
   EXPECT_FALSE(ParsePoseMode("gps", &mode, &error));
-  EXPECT_NE(error.find("mocap or batch"), std::string::npos) << error;
+  EXPECT_NE(error.find("mocap, batch or window"), std::string::npos) << error;
 }
 
 }  // namespace

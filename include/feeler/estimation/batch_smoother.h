@@ -8,7 +8,16 @@
 //     a Huber loss of scale `mocap_huber_scale` on the whitened 6-residual
 //     (‖r‖ in standard deviations; default 4: χ²₆ exceeds 16 with
 //     probability 0.3 %, so inliers are untouched);
-//   - every depth sample (−z_WB), likewise propagated.
+//   - every depth sample (−z_WB), likewise propagated;
+//   - with contacts (SmootherInput::contacts) and a rod model
+//     (Options::contact.rod): wall patches (wall_patches.h) made from the
+//     contacts by association and merging, each a landmark (n on the unit
+//     sphere, d) with a prior on n from the contact normals, and one contact
+//     factor per tip contact: the tip-sphere centre at the frame's true
+//     instant (keyframe before, propagated by the IMU) at distance r outside
+//     its patch, through the templated measurement model by automatic
+//     differentiation, with a Huber loss of scale contact.huber_scale on the
+//     whitened residual (default 3 σ).
 // The residuals are written out in src/estimation/factors.h. Solved by Ceres'
 // Levenberg–Marquardt with SPARSE_NORMAL_CHOLESKY (SuiteSparse); then the
 // marginal covariance of each keyframe pose by ceres::Covariance, or by the
@@ -40,15 +49,32 @@
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
 #include "feeler/estimation/measurement_noise.h"
+#include "feeler/estimation/wall_patches.h"
 #include "feeler/io/log_source.h"
+#include "feeler/model/rod.h"
 
 namespace feeler::estimation {
+
+/// One tip contact as the contact localiser measured it.
+struct ContactMeasurement {
+  int64_t t_ns = 0;      ///< The haptic frame's true sampling instant (IMU clock).
+  double theta_rad = 0;  ///< Motor angle θ.
+  double psi_rad = 0;    ///< Deflection ψ = Γ / c.
+  int tap = -1;          ///< Tap index (merging runs at each new tap).
+  /// The localised contact point, its covariance and the wall normal (unit or
+  /// zero), for the association with a patch.
+  Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d cov_W = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d normal_W = Eigen::Vector3d::Zero();
+};
 
 /// The samples a smoother reads, each sorted by stamp.
 struct SmootherInput {
   std::vector<ImuSample> imu;
   std::vector<MocapSample> mocap;
   std::vector<DepthSample> depth;
+  /// Optional: tip contacts in time order (estimated jointly with patches).
+  std::vector<ContactMeasurement> contacts;
 };
 
 /// Reads the IMU, motion-capture and depth streams of a log (directory or bag,
@@ -71,14 +97,41 @@ class BatchSmoother {
     bool compute_covariance = true;
     /// How: ceres::Covariance (SPARSE_QR), or the block-tridiagonal
     /// recursion over the keyframes' information matrix (the same marginals
+    /// without contacts; with contacts it uses the IMU, mocap and depth
+    /// factors only, which couple consecutive keyframes: conservative, the
+    /// contacts add information
     /// to rounding: every factor touches one keyframe or two consecutive ones,
     /// so JᵀJ is block tridiagonal in time and its inverse's diagonal blocks
     /// follow from one forward and one backward pass of 15×15 blocks, O(N)).
     enum class CovarianceMethod { kCeresSparseQr, kBlockTridiagonal };
     CovarianceMethod covariance_method = CovarianceMethod::kCeresSparseQr;
 
+    /// The contact factors' model and noise.
+    struct Contact {
+      /// The rod (measurement model, tip radius); null: contacts are ignored.
+      std::shared_ptr<const model::RodStatics> rod;
+      Eigen::Vector3d p_BA_m = Eigen::Vector3d::Zero();  ///< Motor axis in B.
+      double theta_var_rad2 = 0.0;     ///< Encoder (and backlash) variance.
+      double psi_var_rad2 = 0.0;       ///< (σ_Γ / c)².
+      double stiffness_rel_var = 0.0;  ///< Adds ψ² times this to var ψ.
+      double time_offset_var_s2 = 0.0;
+      /// Huber scale on the whitened contact residual (σ); 0: none.
+      double huber_scale = 3.0;
+      /// Association and patch size; model_std_m is also the contact
+      /// factor's unmodelled error.
+      WallPatchMap::Options patches;
+      /// Hold the normal of a patch touched along one line (fit's tilt σ >
+      /// 0.03 rad) at its contact normals' mean. Off by default: on pool_wall
+      /// it brings the iterations from 35 to 6 and every patch normal within
+      /// 1.5° of the wall's, but the force direction's error then pulls the
+      /// poses (trajectory RMS 0.247 against 0.214 mm).
+      bool hold_line_patch_normals = false;
+    };
+    Contact contact;
+
     /// The sensors' values from the system config (sensors.imu, .mocap,
-    /// .depth); the rest at their defaults.
+    /// .depth), the rod and the contact noise (as the contact localiser's);
+    /// the rest at their defaults.
     static Options FromConfig(const config::SystemConfig& system);
     /// False with `*error` naming the first field out of range.
     bool IsValid(std::string* error) const;
@@ -91,6 +144,13 @@ class BatchSmoother {
     int depth_factors = 0;
     int mocap_unused = 0;  ///< Samples before the first keyframe or after the IMU.
     int depth_unused = 0;
+    int contact_factors = 0;
+    int contacts_unused = 0;  ///< Outside the keyframes' span.
+    int patches = 0;
+    int patch_merges = 0;
+    /// Patches touched along one line only: normal held at the contact
+    /// normals' mean (fit's tilt σ > 0.03 rad), offset estimated.
+    int patches_held = 0;
     int iterations = 0;
     double initial_cost = 0.0;
     double final_cost = 0.0;
@@ -124,8 +184,19 @@ class BatchSmoother {
   /// `converged` false.
   bool Solve(const SmootherInput& input, Summary* summary);
 
+  /// Takes keyframes estimated elsewhere (a sliding window's, each as it
+  /// last was in the window) and the IMU samples (sorted) in place of a
+  /// Solve, so that PoseAt and PoseEstimateAt serve them. False, leaving the
+  /// smoother empty, with fewer than one keyframe or unsorted stamps.
+  bool SetKeyframes(std::vector<ImuSample> imu, std::vector<KeyframeEstimate> keyframes);
+
   /// The keyframes of the last successful Solve, in time order.
   const std::vector<KeyframeEstimate>& keyframes() const;
+  /// The wall patches of the last Solve with contacts (planes as solved,
+  /// covariance of the fit to the contacts), and the patch of every input
+  /// contact (−1: unused).
+  const std::vector<WallPatch>& patches() const;
+  const std::vector<int>& contact_patches() const;
 
   /// The body pose at `stamp_ns` (IMU clock = true time): the keyframe at or
   /// before it, propagated by the IMU. False outside [first keyframe, last

@@ -11,6 +11,10 @@
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
 
+namespace feeler::model {
+class MeasurementModel;
+}  // namespace feeler::model
+
 namespace feeler::estimation {
 
 struct JacobianCheck {
@@ -43,6 +47,16 @@ JacobianCheck CheckMocapFactor(const ImuPreintegration& to_sample,
 JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
                                const DepthSample& sample, double sigma_m,
                                const KeyframeState& i, double relative_precision);
+
+/// The contact factor on keyframe i and the patch (n_W unit, d_m): the tip at
+/// (θ, ψ) of `model` (not null), motor axis p_BA, sphere radius r, noise
+/// σ (m), its Jacobians by automatic differentiation through the model.
+JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
+                                 const model::MeasurementModel* model,
+                                 const Eigen::Vector3d& p_BA, double theta, double psi,
+                                 double radius_m, double sigma_m, const KeyframeState& i,
+                                 const Eigen::Vector3d& n_W, double d_m,
+                                 double relative_precision);
 
 /// The marginalization prior r = S (x ⊟ x0) + r0 (window_estimator.h) on one
 /// keyframe's blocks (q, p, v, b), made from the Gauss–Newton system

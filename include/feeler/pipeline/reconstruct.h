@@ -7,11 +7,16 @@
 // map. Poses come from the smoothed motion capture (PoseMode::kMocap), or from
 // the batch smoother (estimation::BatchSmoother: IMU, motion capture and depth
 // over the whole log, a first pass before the stream) at each frame's true
-// instant with its covariance, velocity and rate (PoseMode::kBatch); a log
-// without IMU falls back to the motion capture with a warning. With an evaluator
-// (evaluation::ReconstructionEvaluator, for simulated logs) each result is also
-// handed to it and its accuracy goes into summary.json; the reconstruction
-// itself never reads ground truth.
+// instant with its covariance, velocity and rate (PoseMode::kBatch; with
+// patch_radius_m > 0 a first pass localises the tip contacts with the motion
+// capture and the smoother estimates the poses jointly with wall patches made
+// from them; the stream then re-localises every contact with the estimated
+// poses, and the map is fused from those); a log
+// or from the sliding window replayed over the log (PoseMode::kWindow,
+// IMU, motion capture and depth; no contacts yet); a log without IMU falls back to the
+// motion capture with a warning. With an evaluator (evaluation::ReconstructionEvaluator,
+// for simulated logs) each result is also handed to it and its accuracy goes into
+// summary.json; the reconstruction itself never reads ground truth.
 #pragma once
 
 #include <cstdint>
@@ -20,6 +25,7 @@
 #include <string>
 
 #include "feeler/config/system_config.h"
+#include "feeler/estimation/wall_patches.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_source.h"
 #include "feeler/pipeline/localise_log.h"
@@ -27,10 +33,9 @@
 namespace feeler::pipeline {
 
 /// Where the poses of the frames come from.
-enum class PoseMode { kMocap, kBatch };
+enum class PoseMode { kMocap, kBatch, kWindow };
 const char* ToString(PoseMode mode);
-/// "mocap" or "batch"; false with `*error` otherwise ("window" is named as
-/// not there yet).
+/// "mocap", "batch" or "window"; false with `*error` otherwise.
 bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error);
 
 /// The pose estimator's run (summary.json `estimator`).
@@ -51,6 +56,19 @@ struct EstimatorReport {
   double build_seconds = 0.0;
   double solve_seconds = 0.0;
   double covariance_seconds = 0.0;
+  // Contacts and wall patches in the batch smoother (patch_radius_m > 0):
+  int contact_factors = 0;
+  int contacts_unused = 0;
+  int patch_merges = 0;
+  double contact_pass_seconds = 0.0;  ///< The first localisation, for the factors.
+  std::vector<estimation::WallPatch> patches;
+  // Window (a replay of the log through estimation::WindowEstimator, one
+  // Solve per keyframe; each keyframe's pose as it last was in the window,
+  // its covariance the one it had as the newest keyframe):
+  int window_solves = 0;
+  int window_capped = 0;  ///< Solves stopped by the iteration or time cap.
+  double solve_ms_median = 0.0, solve_ms_p99 = 0.0, solve_ms_max = 0.0;
+  double replay_seconds = 0.0;
 };
 
 struct ReconstructOptions {
@@ -58,6 +76,9 @@ struct ReconstructOptions {
   io::BagTopics topics;
   std::string output_dir;
   PoseMode poses = PoseMode::kMocap;
+  /// Batch: the wall-patch size (estimation::WallPatchMap::Options::
+  /// patch_radius_m); 0 leaves the contacts out of the smoother.
+  double patch_radius_m = 0.1;
   config::SystemConfig config;
   /// Optional: receives every frame and the map (not owned).
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
