@@ -1,6 +1,8 @@
 #include "feeler/io/csv_reader.h"
 
+#include <algorithm>
 #include <charconv>
+#include <climits>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -127,23 +129,140 @@ bool CsvReader::ReadLine(std::string_view* line) {
 }
 
 void CsvReader::Accept(int64_t stamp_ns) {
+  if (have_last_ && stamp_ns > last_stamp_ns_) {
+    steps_ns_[step_head_] = stamp_ns - last_stamp_ns_;
+    step_head_ = (step_head_ + 1) % 5;
+    num_steps_ = std::min(num_steps_ + 1, 5);
+  }
   have_last_ = true;
   last_stamp_ns_ = stamp_ns;
 }
 
-bool CsvReader::Next(int64_t* stamp_ns, std::vector<std::string_view>* fields,
-                     RejectionLog* rejections) {
+int64_t CsvReader::NominalStep() const {
+  if (num_steps_ == 0) return 1;
+  int64_t s[5];
+  std::copy(steps_ns_, steps_ns_ + num_steps_, s);
+  std::nth_element(s, s + num_steps_ / 2, s + num_steps_);
+  return s[num_steps_ / 2];
+}
+
+bool CsvReader::ReadAhead() {
   std::string_view line;
   while (true) {
     long_line_.clear();
     if (!ReadLine(&line)) return false;
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     if (line.empty()) continue;  // Blank lines carry nothing: not an error.
+    Pending& p = pending_[(pending_head_ + pending_size_) % kRing];
+    ++pending_size_;
+    p.line = line_;
+    p.reason = nullptr;
+    p.field = "";
     if (line.size() >= kMaxLineBytes) {
-      rejections->Add("line_too_long", file_name_, line_, "", "line longer than 1 MiB");
+      p.reason = "line_too_long";
+      p.detail = "line longer than 1 MiB";
+      return true;
+    }
+    size_t columns = 1;
+    for (char c : line) columns += c == ',';
+    if (columns != num_columns_) {
+      p.reason = "column_count";
+      p.detail =
+          std::to_string(columns) + " columns, expected " + std::to_string(num_columns_);
+      return true;
+    }
+    const std::string_view first = line.substr(0, line.find(','));
+    if (!ParseInt64(first, &p.stamp)) {
+      p.reason = "bad_stamp";
+      p.field = "stamp_ns";
+      p.detail = "'" + Printable(first) + "' is not an integer";
+      return true;
+    }
+    p.text.assign(line.data(), line.size());
+    ++pending_valid_;
+    return true;
+  }
+}
+
+bool CsvReader::Next(int64_t* stamp_ns, std::vector<std::string_view>* fields,
+                     RejectionLog* rejections) {
+  while (true) {
+    while (pending_size_ < kRing && pending_valid_ <= kLookahead && ReadAhead()) {
+    }
+    if (pending_size_ == 0) return false;
+    Pending& c = pending_[pending_head_];
+    pending_head_ = (pending_head_ + 1) % kRing;
+    --pending_size_;
+    row_line_ = c.line;
+    if (c.reason) {
+      rejections->Add(c.reason, file_name_, c.line, c.field, c.detail);
       continue;
     }
+    --pending_valid_;
+    std::swap(current_, c.text);
+    const int64_t raw = c.stamp;
+    // Stamps with the current re-alignment (saturating: a stamp is user input).
+    auto shifted = [this](int64_t file_stamp) {
+      int64_t out;
+      if (__builtin_add_overflow(file_stamp, offset_ns_, &out))
+        out = offset_ns_ > 0 ? INT64_MAX : INT64_MIN;
+      return out;
+    };
+    int64_t stamp = shifted(raw);
+    // The valid rows read ahead (up to kLookahead), their file stamps.
+    int64_t next_raw[kLookahead];
+    int n = 0;
+    for (int k = 0; k < pending_size_ && n < kLookahead; ++k) {
+      const Pending& p = pending_[(pending_head_ + k) % kRing];
+      if (!p.reason) next_raw[n++] = p.stamp;
+    }
+    auto ahead = [&](int k) { return shifted(next_raw[k]); };
+    if (have_last_ && stamp <= last_stamp_ns_) {
+      const bool dup = stamp == last_stamp_ns_;
+      // A clock jump back: the rows that follow increase from this one and
+      // stay before the last accepted stamp, over more than kLookahead steps.
+      const int64_t step = NominalStep();
+      // In double: stamps are user input, their differences may not fit int64.
+      bool jump = !dup && n == kLookahead &&
+                  double(last_stamp_ns_) - double(stamp) > double(kLookahead) * step;
+      for (int k = 0; jump && k < n; ++k)
+        jump = ahead(k) > (k ? ahead(k - 1) : stamp) && ahead(k) < last_stamp_ns_;
+      int64_t shift = 0, offset = 0;
+      jump = jump && !__builtin_sub_overflow(last_stamp_ns_, stamp, &shift) &&
+             !__builtin_add_overflow(shift, step, &shift) &&
+             !__builtin_add_overflow(offset_ns_, shift, &offset);
+      if (jump) {
+        rejections->Add("clock_jump_realigned", file_name_, row_line_, "stamp_ns",
+                        std::to_string(stamp) + " is " +
+                            std::to_string((shift - step) * 1e-9) +
+                            " s before the previous stamp and the next rows agree: "
+                            "a clock jump; later stamps shifted by +" +
+                            std::to_string(shift * 1e-9) + " s");
+        offset_ns_ = offset;
+        stamp = shifted(raw);
+      } else {
+        rejections->Add(dup ? "duplicate_stamp" : "stamp_out_of_order", file_name_,
+                        row_line_, "stamp_ns",
+                        std::to_string(stamp) + (dup ? " repeats" : " is before") +
+                            " the previous stamp " + std::to_string(last_stamp_ns_));
+        continue;
+      }
+    } else if (n > 0) {
+      // A lone outlier ahead: most of the following rows fit before it (and
+      // after the last accepted stamp).
+      int between = 0;
+      for (int k = 0; k < n; ++k)
+        between += ahead(k) < stamp && (!have_last_ || ahead(k) > last_stamp_ns_);
+      if (2 * between > n) {
+        rejections->Add("stamp_outlier", file_name_, row_line_, "stamp_ns",
+                        std::to_string(stamp) + " is after " + std::to_string(between) +
+                            " of the next " + std::to_string(n) +
+                            " rows' stamps: a lone bad stamp");
+        continue;
+      }
+    }
     fields->clear();
+    const std::string_view line = current_;
     size_t start = 0;
     while (true) {
       const size_t comma = line.find(',', start);
@@ -152,26 +271,6 @@ bool CsvReader::Next(int64_t* stamp_ns, std::vector<std::string_view>* fields,
                                                : comma - start));
       if (comma == std::string_view::npos) break;
       start = comma + 1;
-    }
-    if (fields->size() != num_columns_) {
-      rejections->Add("column_count", file_name_, line_, "",
-                      std::to_string(fields->size()) + " columns, expected " +
-                          std::to_string(num_columns_));
-      continue;
-    }
-    int64_t stamp;
-    if (!ParseInt64((*fields)[0], &stamp)) {
-      rejections->Add("bad_stamp", file_name_, line_, "stamp_ns",
-                      "'" + Printable((*fields)[0]) + "' is not an integer");
-      continue;
-    }
-    if (have_last_ && stamp <= last_stamp_ns_) {
-      const bool dup = stamp == last_stamp_ns_;
-      rejections->Add(dup ? "duplicate_stamp" : "stamp_out_of_order", file_name_, line_,
-                      "stamp_ns",
-                      std::to_string(stamp) + (dup ? " repeats" : " is before") +
-                          " the previous stamp " + std::to_string(last_stamp_ns_));
-      continue;
     }
     *stamp_ns = stamp;
     return true;

@@ -8,6 +8,20 @@
 // accepted one (see Accept) is `duplicate_stamp`, a smaller one `stamp_out_of_order`). A
 // bad row is counted in the RejectionLog with file, line and field and skipped; the rows
 // around it are still returned.
+//
+// Stamps are judged against their neighbours, so that one bad stamp costs one
+// row, not the rest of the file: the reader looks `kLookahead` rows ahead.
+// - A stamp later than the last accepted one but later also than most of the
+//   rows that follow it (which fit between the two) is a lone outlier
+//   (`stamp_outlier`, e.g. a digit appended): rejected.
+// - A stamp before the last accepted one is `stamp_out_of_order`, unless the
+//   rows after it agree with it (they increase from it and stay before the last
+//   accepted stamp, over more than kLookahead nominal steps): then the clock
+//   jumped back. The stream is re-aligned: this stamp and all later ones are
+//   shifted so that the row follows the last accepted one by the stream's
+//   nominal step (the median of its last steps); counted once as
+//   `clock_jump_realigned` (an event, the rows are kept).
+// - A forward jump that the following rows agree with is a gap: kept as it is.
 #pragma once
 
 #include <cstdint>
@@ -44,14 +58,34 @@ class CsvReader {
   void Accept(int64_t stamp_ns);
 
   /// Line number (1-based) of the row last returned.
-  int64_t line() const { return line_; }
+  int64_t line() const { return row_line_; }
+  /// Shift (ns) added to the file's stamps by the clock-jump re-alignments so far.
+  int64_t stamp_offset_ns() const { return offset_ns_; }
+
+  /// Rows looked ahead to judge a stamp.
+  static constexpr int kLookahead = 4;
   const std::string& file_name() const { return file_name_; }
   /// Bytes read so far and the file size (for progress).
   int64_t bytes_read() const { return bytes_read_; }
   int64_t file_size() const { return file_size_; }
 
  private:
+  // A row read ahead: its text (owned), line and parsed file stamp, or why it
+  // is rejected (counted when it reaches the head, so that the rejection log
+  // stays in line order).
+  struct Pending {
+    std::string text;
+    int64_t line = 0;
+    int64_t stamp = 0;
+    const char* reason = nullptr;  ///< Null: a candidate row.
+    const char* field = "";
+    std::string detail;
+  };
+  static constexpr int kRing = 2 * kLookahead + 1;
   bool ReadLine(std::string_view* line);
+  /// Reads the next non-blank line into the lookahead queue. False at the end.
+  bool ReadAhead();
+  int64_t NominalStep() const;
 
   std::FILE* file_ = nullptr;
   std::string file_name_;
@@ -64,6 +98,14 @@ class CsvReader {
   int64_t bytes_read_ = 0, file_size_ = 0;
   bool have_last_ = false;
   int64_t last_stamp_ns_ = 0;
+  // Lookahead ring and the row returned last.
+  Pending pending_[kRing];
+  int pending_head_ = 0, pending_size_ = 0, pending_valid_ = 0;
+  std::string current_;
+  int64_t row_line_ = 0;
+  int64_t offset_ns_ = 0;
+  int64_t steps_ns_[5] = {};  ///< The last accepted positive steps (ring).
+  int num_steps_ = 0, step_head_ = 0;
 };
 
 /// Parses a whole field as int64 / double. False on empty, trailing junk, NaN
