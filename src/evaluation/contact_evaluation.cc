@@ -37,31 +37,47 @@ BinnedError Bin(const std::string& name, std::vector<double> edges,
 
 }  // namespace
 
+// truth/antenna.csv, row by row.
+class TruthAntennaReader {
+ public:
+  bool Open(const std::string& path, std::string* error) {
+    static const std::vector<std::string> kColumns = {"stamp_ns", "theta", "psi", "gamma",
+                                                      "contact",  "cx",    "cy",  "cz",
+                                                      "tx",       "ty",    "tz"};
+    return reader_.Open(path, kColumns, error);
+  }
+  bool Next(int64_t* stamp, TruthAntennaRow* r) {
+    while (reader_.Next(stamp, &f_, &rejections_)) {
+      double v[10];
+      bool ok = true;
+      for (int i = 0; i < 10; ++i) ok = ok && io::ParseDouble(f_[i + 1], &v[i], true);
+      if (!ok) continue;
+      reader_.Accept(*stamp);
+      r->theta = v[0];
+      r->psi = v[1];
+      r->gamma = v[2];
+      r->contact = v[3] > 0.5;
+      r->p_WC = Eigen::Vector3d(v[4], v[5], v[6]);
+      r->p_WT = Eigen::Vector3d(v[7], v[8], v[9]);
+      return true;
+    }
+    return false;
+  }
+
+ private:
+  io::CsvReader reader_;
+  std::vector<std::string_view> f_;
+  io::RejectionLog rejections_;
+};
+
 bool ReadTruthAntenna(const std::string& path,
                       std::unordered_map<int64_t, TruthAntennaRow>* rows,
                       std::string* error) {
-  io::CsvReader reader;
-  static const std::vector<std::string> kColumns = {
-      "stamp_ns", "theta", "psi", "gamma", "contact", "cx", "cy", "cz", "tx", "ty", "tz"};
-  if (!reader.Open(path, kColumns, error)) return false;
-  std::vector<std::string_view> f;
-  io::RejectionLog rejections;
+  TruthAntennaReader reader;
+  if (!reader.Open(path, error)) return false;
   int64_t stamp = 0;
-  while (reader.Next(&stamp, &f, &rejections)) {
-    TruthAntennaRow r;
-    double v[10];
-    bool ok = true;
-    for (int i = 0; i < 10; ++i) ok = ok && io::ParseDouble(f[i + 1], &v[i], true);
-    if (!ok) continue;
-    reader.Accept(stamp);
-    r.theta = v[0];
-    r.psi = v[1];
-    r.gamma = v[2];
-    r.contact = v[3] > 0.5;
-    r.p_WC = Eigen::Vector3d(v[4], v[5], v[6]);
-    r.p_WT = Eigen::Vector3d(v[7], v[8], v[9]);
-    (*rows)[stamp] = r;
-  }
+  TruthAntennaRow r;
+  while (reader.Next(&stamp, &r)) (*rows)[stamp] = r;
   return true;
 }
 
@@ -78,21 +94,58 @@ ErrorStats ComputeErrorStats(std::vector<double> e) {
   return s;
 }
 
+// The streaming reader's position: the first truth row not yet passed.
+struct ContactEvaluator::TruthCursor {
+  TruthAntennaReader reader;
+  bool has_row = false;
+  int64_t stamp = 0;
+  TruthAntennaRow row;
+  void Advance(int64_t* true_contacts) {
+    has_row = reader.Next(&stamp, &row);
+    if (has_row) *true_contacts += row.contact;
+  }
+};
+
 ContactEvaluator::ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
                                    double tip_radius)
-    : truth_(std::move(truth)), tip_radius_(tip_radius) {}
+    : truth_(std::move(truth)), tip_radius_(tip_radius) {
+  for (const auto& [stamp, row] : truth_) true_contacts_ += row.contact;
+}
 
-const TruthAntennaRow* ContactEvaluator::Truth(int64_t stamp_ns) const {
-  const auto it = truth_.find(stamp_ns);
-  return it == truth_.end() ? nullptr : &it->second;
+ContactEvaluator::ContactEvaluator(std::unique_ptr<TruthCursor> cursor, double tip_radius)
+    : cursor_(std::move(cursor)), tip_radius_(tip_radius) {
+  cursor_->Advance(&true_contacts_);
+}
+
+ContactEvaluator::~ContactEvaluator() = default;
+
+std::unique_ptr<ContactEvaluator> ContactEvaluator::Streaming(
+    const std::string& antenna_csv, double tip_radius, std::string* error) {
+  auto cursor = std::make_unique<TruthCursor>();
+  if (!cursor->reader.Open(antenna_csv, error)) return nullptr;
+  return std::unique_ptr<ContactEvaluator>(
+      new ContactEvaluator(std::move(cursor), tip_radius));
+}
+
+const TruthAntennaRow* ContactEvaluator::Truth(int64_t stamp_ns) {
+  if (!cursor_) {
+    const auto it = truth_.find(stamp_ns);
+    return it == truth_.end() ? nullptr : &it->second;
+  }
+  while (cursor_->has_row && cursor_->stamp < stamp_ns) cursor_->Advance(&true_contacts_);
+  return cursor_->has_row && cursor_->stamp == stamp_ns ? &cursor_->row : nullptr;
+}
+
+void ContactEvaluator::Finish() {
+  while (cursor_ && cursor_->has_row) cursor_->Advance(&true_contacts_);
 }
 
 void ContactEvaluator::Add(const contact::FrameResult& frame) {
   ++eval_.frames;
-  const auto it = truth_.find(frame.stamp_ns);
-  if (it == truth_.end()) return;
+  const TruthAntennaRow* found = Truth(frame.stamp_ns);
+  if (!found) return;
   ++eval_.matched;
-  const TruthAntennaRow& t = it->second;
+  const TruthAntennaRow& t = *found;
   if (t.contact && frame.in_contact)
     ++eval_.true_positive;
   else if (!t.contact && frame.in_contact)
@@ -125,7 +178,10 @@ ContactEvaluation ContactEvaluator::Result() const {
   ContactEvaluation r = eval_;
   const double tp = r.true_positive;
   r.precision = tp + r.false_positive > 0 ? tp / (tp + r.false_positive) : 0.0;
-  r.recall = tp + r.false_negative > 0 ? tp / (tp + r.false_negative) : 0.0;
+  // Over every true contact of the log: a frame lost before the filter is missed.
+  r.true_contact_frames = std::max(true_contacts_, r.true_positive + r.false_negative);
+  r.missed_not_decoded = r.true_contact_frames - r.true_positive - r.false_negative;
+  r.recall = r.true_contact_frames > 0 ? tp / r.true_contact_frames : 0.0;
   r.error = ComputeErrorStats(tip_errors_);
   r.shaft_error = ComputeErrorStats(shaft_errors_);
   int64_t in = 0;
@@ -149,7 +205,9 @@ std::string ContactEvaluation::BriefReport() const {
   std::ostringstream s;
   s.precision(4);
   s << "detection: precision " << precision << ", recall " << recall << " (TP "
-    << true_positive << ", FP " << false_positive << ", FN " << false_negative << ")\n";
+    << true_positive << ", FP " << false_positive << ", FN " << false_negative;
+  if (missed_not_decoded) s << " + " << missed_not_decoded << " not decoded";
+  s << ")\n";
   s << "contact error (tip, " << error.count << "): RMS " << error.rms * 1e3
     << " mm, median " << error.median * 1e3 << " mm, p95 " << error.p95 * 1e3
     << " mm, max " << error.max * 1e3 << " mm\n";

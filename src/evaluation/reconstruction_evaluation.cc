@@ -9,10 +9,38 @@
 
 namespace feeler::evaluation {
 
+struct ReconstructionEvaluator::PoseCursor {
+  io::MocapStream stream;
+  io::RejectionLog rejections;
+  io::MocapRow row[2];  ///< row[0].stamp ≤ the last frame's instant < row[1].stamp.
+  int rows = 0;         ///< Valid entries of row (0, 1 or 2).
+  bool more = true;
+
+  /// Advances to the pair around t; false when t is outside the truth.
+  bool Around(int64_t t) {
+    while (rows < 2 && more) Read();
+    while (rows == 2 && row[1].stamp_ns <= t) {
+      row[0] = row[1];
+      rows = 1;
+      Read();
+    }
+    return rows == 2 && row[0].stamp_ns <= t;
+  }
+  void Read() {
+    if (!more || !(more = stream.Next(&row[rows], &rejections))) return;
+    row[rows].q_WM.normalize();
+    ++rows;
+  }
+};
+
 ReconstructionEvaluator::ReconstructionEvaluator(
-    std::string truth_dir, std::unordered_map<int64_t, TruthAntennaRow> antenna,
-    double tip_radius_m)
-    : truth_dir_(std::move(truth_dir)), contacts_(std::move(antenna), tip_radius_m) {}
+    std::string truth_dir, std::unique_ptr<ContactEvaluator> contacts,
+    std::unique_ptr<PoseCursor> poses)
+    : truth_dir_(std::move(truth_dir)),
+      contacts_(std::move(contacts)),
+      poses_(std::move(poses)) {}
+
+ReconstructionEvaluator::~ReconstructionEvaluator() = default;
 
 std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
     const std::string& log, double tip_radius_m, std::string* error) {
@@ -21,46 +49,37 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
   const std::string truth_dir = (dir / "truth").string();
   std::error_code ec;
   if (!fs::exists(truth_dir + "/antenna.csv", ec)) return nullptr;
-  std::unordered_map<int64_t, TruthAntennaRow> antenna;
-  if (!ReadTruthAntenna(truth_dir + "/antenna.csv", &antenna, error)) return nullptr;
-  std::unique_ptr<ReconstructionEvaluator> e(
-      new ReconstructionEvaluator(truth_dir, std::move(antenna), tip_radius_m));
+  std::unique_ptr<ContactEvaluator> contacts =
+      ContactEvaluator::Streaming(truth_dir + "/antenna.csv", tip_radius_m, error);
+  if (!contacts) return nullptr;
   // truth/pose.csv has the columns of mocap.csv, stamped at the true time.
-  io::MocapStream poses;
-  if (poses.Open(truth_dir + "/pose.csv", error)) {
-    io::RejectionLog rejections;
-    io::MocapRow row;
-    while (poses.Next(&row, &rejections)) {
-      e->pose_t_.push_back(row.stamp_ns);
-      e->pose_p_.push_back(row.p_WM);
-      e->pose_q_.push_back(row.q_WM.normalized());
-    }
-  }
+  auto poses = std::make_unique<PoseCursor>();
+  if (!poses->stream.Open(truth_dir + "/pose.csv", error)) poses.reset();
   error->clear();
-  return e;
+  return std::unique_ptr<ReconstructionEvaluator>(
+      new ReconstructionEvaluator(truth_dir, std::move(contacts), std::move(poses)));
 }
 
 double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
-  contacts_.Add(f);
+  contacts_->Add(f);
   double err = NAN;
-  const TruthAntennaRow* truth = contacts_.Truth(f.stamp_ns);
+  const TruthAntennaRow* truth = contacts_->Truth(f.stamp_ns);
   if (f.in_contact && f.pose_valid && truth && truth->contact)
     err = (f.point.p_WC - truth->p_WC).norm();
-  if (f.pose_valid && !pose_t_.empty()) {
+  if (f.pose_valid && poses_ && poses_->Around(f.sample_time_ns)) {
     const int64_t t = f.sample_time_ns;
-    while (pose_k_ + 1 < pose_t_.size() && pose_t_[pose_k_ + 1] <= t) ++pose_k_;
-    if (pose_k_ + 1 < pose_t_.size() && pose_t_[pose_k_] <= t) {
-      const double s =
-          double(t - pose_t_[pose_k_]) / double(pose_t_[pose_k_ + 1] - pose_t_[pose_k_]);
-      const Eigen::Vector3d p = (1 - s) * pose_p_[pose_k_] + s * pose_p_[pose_k_ + 1];
+    const io::MocapRow& a = poses_->row[0];
+    const io::MocapRow& b = poses_->row[1];
+    {
+      const double s = double(t - a.stamp_ns) / double(b.stamp_ns - a.stamp_ns);
+      const Eigen::Vector3d p = (1 - s) * a.p_WM + s * b.p_WM;
       trajectory_ss_ += (f.pose.p_WB - p).squaredNorm();
       ++trajectory_n_;
       // NEES: R_true = R̂ Exp(δ), p_true = p̂ + δp.
       const Eigen::LLT<Eigen::Matrix3d> llt_p(f.pose.cov_p), llt_r(f.pose.cov_rot);
       if (llt_p.info() == Eigen::Success && llt_r.info() == Eigen::Success &&
           f.pose.cov_p.trace() > 0 && f.pose.cov_rot.trace() > 0) {
-        const Eigen::Quaterniond q =
-            pose_q_[pose_k_].slerp(s, pose_q_[pose_k_ + 1]).normalized();
+        const Eigen::Quaterniond q = a.q_WM.slerp(s, b.q_WM).normalized();
         const Eigen::Vector3d dp = p - f.pose.p_WB;
         const Eigen::Vector3d dr = common::so3::Log(
             Eigen::Quaterniond(f.pose.q_WB.normalized().conjugate() * q));
@@ -79,7 +98,8 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
 
 bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
                                      ReconstructionAccuracy* out, std::string* error) {
-  out->contacts = contacts_.Result();
+  contacts_->Finish();
+  out->contacts = contacts_->Result();
   out->trajectory_error_rms_m =
       trajectory_n_ ? std::sqrt(trajectory_ss_ / trajectory_n_) : NAN;
   out->nees_frames = nees_n_;

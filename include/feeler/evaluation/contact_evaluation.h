@@ -12,6 +12,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -47,9 +48,13 @@ struct BinnedError {
 struct ContactEvaluation {
   int64_t frames = 0, matched = 0;
   int64_t true_positive = 0, false_positive = 0, false_negative = 0, true_negative = 0;
+  /// Recall is over every true contact frame of the log (truth/antenna.csv),
+  /// decoded or not: frames lost before the contact filter count as missed.
   double precision = 0.0, recall = 0.0;
-  ErrorStats error;        ///< Tip contacts (true positives with a pose).
-  ErrorStats shaft_error;  ///< True shaft contacts.
+  int64_t true_contact_frames = 0;  ///< True contact rows in truth/antenna.csv.
+  int64_t missed_not_decoded = 0;   ///< Of those, the ones no frame result matched.
+  ErrorStats error;                 ///< Tip contacts (true positives with a pose).
+  ErrorStats shaft_error;           ///< True shaft contacts.
   int64_t shaft_true = 0,
           shaft_flagged = 0;    ///< Shaft contacts and how many were flagged.
   double nees_in_bounds = 0.0;  ///< Share of contacts with NEES in [0.216, 9.35].
@@ -62,16 +67,31 @@ struct ContactEvaluation {
 
 class ContactEvaluator {
  public:
+  /// With the whole truth in memory: frames in any order.
   explicit ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
                             double tip_radius);
+  /// Streaming: truth/antenna.csv is read alongside the frames, which must come
+  /// in increasing stamp order (as the localiser gives them); memory stays flat.
+  /// False with `*error` if the file cannot be opened.
+  static std::unique_ptr<ContactEvaluator> Streaming(const std::string& antenna_csv,
+                                                     double tip_radius,
+                                                     std::string* error);
+  ~ContactEvaluator();
   void Add(const contact::FrameResult& frame);
-  /// The truth of the frame stamped stamp_ns, or null.
-  const TruthAntennaRow* Truth(int64_t stamp_ns) const;
+  /// The truth of the frame stamped stamp_ns, or null. Streaming: stamps not
+  /// before the last one asked.
+  const TruthAntennaRow* Truth(int64_t stamp_ns);
+  /// Streaming: reads the rest of the truth (the true contacts never decoded).
+  void Finish();
   ContactEvaluation Result() const;
 
  private:
+  struct TruthCursor;
+  ContactEvaluator(std::unique_ptr<TruthCursor> cursor, double tip_radius);
+  std::unique_ptr<TruthCursor> cursor_;  ///< Streaming mode.
   std::unordered_map<int64_t, TruthAntennaRow> truth_;
   double tip_radius_;
+  int64_t true_contacts_ = 0;
   ContactEvaluation eval_;
   std::vector<double> tip_errors_, shaft_errors_, nees_;
   std::vector<double> psi_, sweep_, rov_;  // per tip error

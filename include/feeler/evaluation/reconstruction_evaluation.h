@@ -50,17 +50,21 @@ class ReconstructionEvaluator {
   bool Finish(const mapping::WallMap& map, ReconstructionAccuracy* out,
               std::string* error);
 
- private:
-  ReconstructionEvaluator(std::string truth_dir,
-                          std::unordered_map<int64_t, TruthAntennaRow> antenna,
-                          double tip_radius_m);
+  ~ReconstructionEvaluator();
 
+ private:
+  // truth/pose.csv read alongside the frames: the two rows around the latest
+  // frame's instant.
+  struct PoseCursor;
+  ReconstructionEvaluator(std::string truth_dir,
+                          std::unique_ptr<ContactEvaluator> contacts,
+                          std::unique_ptr<PoseCursor> poses);
+
+  // The truth is streamed (the frames come in stamp order): memory does not
+  // grow with the log.
   std::string truth_dir_;
-  ContactEvaluator contacts_;
-  std::vector<int64_t> pose_t_;
-  std::vector<Eigen::Vector3d> pose_p_;
-  std::vector<Eigen::Quaterniond> pose_q_;
-  size_t pose_k_ = 0;
+  std::unique_ptr<ContactEvaluator> contacts_;
+  std::unique_ptr<PoseCursor> poses_;
   double nees_sum_ = 0.0, position_nees_sum_ = 0.0;
   int64_t nees_in_bounds_ = 0, nees_n_ = 0;
   double trajectory_ss_ = 0.0;
