@@ -44,6 +44,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   const bool ok = pipeline::Reconstruct(options, &summary);
   bar.Done();
   if (!ok) return Fail(summary.error);
+  for (const std::string& w : summary.localise.warnings)
+    std::cerr << "feeler: warning: " << w << "\n";
   std::cout << "reconstructed " << args.log << " -> " << args.output << "\n"
             << summary.BriefReport();
   if (!summary.report_note.empty())

@@ -45,6 +45,7 @@ void LogLocaliser::PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
                              const Eigen::Quaterniond& q_WM) {
   if (pose_source_) return;
   poses_.Push(stamp_ns, p_WM, q_WM);
+  counts_.mocap_outliers = poses_.outliers();
   Drain(false);
 }
 

@@ -55,6 +55,37 @@ bool PoseBuffer::Push(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
   s.q = q_WM.normalized();
   s.p = p_WM + s.q * X_MB_.translation();
   if (count_ > 0 && s.q.dot(at(count_ - 1).q) < 0) s.q.coeffs() *= -1.0;
+  if (options_.outlier_sigmas > 0 && count_ >= 2 && since_reseed_ >= 2) {
+    const Sample& a = at(count_ - 2);
+    const Sample& b = at(count_ - 1);
+    const double dt0 = (b.t_ns - a.t_ns) * 1e-9;
+    const double dt = (t_ns - b.t_ns) * 1e-9;
+    const double tau = dt / dt0;
+    const double noise_gain = std::sqrt(1.0 + (1.0 + tau) * (1.0 + tau) + tau * tau);
+    const double dyn = 0.5 * dt * (dt + dt0);
+    const Eigen::Vector3d p_pred = b.p + tau * (b.p - a.p);
+    const Eigen::Quaterniond q_pred =
+        b.q * so3::Exp<double>(tau * so3::Log(a.q.conjugate() * b.q));
+    const double dp = (s.p - p_pred).norm();
+    const double dr = so3::Log(q_pred.conjugate() * s.q).norm();
+    // Norms of 3-vectors: the per-axis bound times √3.
+    const double tol_p =
+        std::sqrt(3.0) * options_.outlier_sigmas * options_.noise_std_m * noise_gain +
+        options_.max_accel_m_s2 * dyn;
+    const double tol_r =
+        std::sqrt(3.0) * options_.outlier_sigmas * options_.noise_std_rad * noise_gain +
+        options_.max_angular_accel_rad_s2 * dyn;
+    if (!(dp <= tol_p) || !(dr <= tol_r)) {
+      if (consecutive_outliers_ + 1 < kReseedAfter) {
+        ++outliers_;
+        ++consecutive_outliers_;
+        return false;
+      }
+      since_reseed_ = 0;  // The stream really moved: start again from here.
+    }
+  }
+  consecutive_outliers_ = 0;
+  if (since_reseed_ < 2) ++since_reseed_;
   if (count_ == ring_.size()) {
     head_ = (head_ + 1) % ring_.size();
     --count_;

@@ -1,6 +1,9 @@
 #include "feeler/pipeline/localise_log.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 
 #include "feeler/io/log_source.h"
 #include "feeler/sensors/haptic_decoder.h"
@@ -15,6 +18,9 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
   if (!source) return false;
   sensors::HapticDecoder::Options dopt =
       sensors::HapticDecoder::Options::FromConfig(options.config);
+  // Offline, a frame can wait for the next: the spike gate is on.
+  dopt.spike_threshold =
+      sensors::HapticDecoder::kSpikeFraction * options.config.sensors.ft.range;
   if (!dopt.IsValid(&summary->error)) return false;
   sensors::HapticDecoder decoder(dopt);
   contact::LogLocaliser localiser(options.config, options.on_frame, options.pose_source);
@@ -36,12 +42,29 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
   const sensors::FrameLimits& limits = dopt.limits;
   io::LogEvent ev;
   int64_t events = 0;
+  int64_t first_ns[io::kNumLogStreams] = {}, last_ns[io::kNumLogStreams] = {};
+  bool seen[io::kNumLogStreams] = {};
+  int64_t previous_haptic_ns = 0;
+  const double ft_rate_hz = options.config.sensors.ft.rate_hz;
   while (source->Next(&ev)) {
+    const int k = static_cast<int>(ev.stream);
+    if (!seen[k]) first_ns[k] = ev.stamp_ns;
+    seen[k] = true;
+    last_ns[k] = ev.stamp_ns;
     if (ev.stream == io::LogStreamId::kMocap) {
       localiser.PushMocap(ev.mocap.stamp_ns, ev.mocap.p_WM, ev.mocap.q_WM);
       ++summary->mocap_rows;
     } else if (ev.stream == io::LogStreamId::kHaptic) {
       ++summary->frames_read;
+      if (summary->frames_read > 1) {
+        // In double: stamps are user input, their difference may not fit int64.
+        const double periods =
+            (double(ev.stamp_ns) - double(previous_haptic_ns)) * 1e-9 * ft_rate_hz;
+        if (periods > 1.5)
+          summary->frames_missing +=
+              static_cast<int64_t>(std::min(periods, 1e12) + 0.5) - 1;
+      }
+      previous_haptic_ns = ev.stamp_ns;
       int bad = -1;
       const sensors::FrameError e =
           decoder.Push(ev.haptic.stamp_ns, ev.haptic.data, &bad);
@@ -62,6 +85,32 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
   summary->rejections.Merge(frame_rejections);
   summary->rejected = summary->rejections.total();
   summary->counts = localiser.counts();
+  summary->ft_spikes = decoder.stats().spikes;
+  summary->resets = decoder.stats().resets;
+  summary->rezeroes = decoder.stats().rezeroes;
+  const int h = static_cast<int>(io::LogStreamId::kHaptic);
+  for (int k = 0; k < io::kNumLogStreams; ++k) {
+    if (k == h || !seen[k] || !seen[h]) continue;
+    const double d_first = (double(first_ns[k]) - double(first_ns[h])) * 1e-9;
+    const double d_last = (double(last_ns[k]) - double(last_ns[h])) * 1e-9;
+    const char* name = io::LogStreamName(static_cast<io::LogStreamId>(k));
+    char text[256];
+    if (std::abs(d_first) > kMaxStreamOffsetS && std::abs(d_last) > kMaxStreamOffsetS &&
+        (d_first > 0) == (d_last > 0)) {
+      std::snprintf(text, sizeof(text),
+                    "%s stamps are offset from the haptic stamps by %+.3f s (start "
+                    "%+.3f s, end %+.3f s): a clock offset between the streams?",
+                    name, 0.5 * (d_first + d_last), d_first, d_last);
+      summary->warnings.push_back(text);
+    } else if (std::abs(d_last - d_first) > kMaxStreamOffsetS &&
+               std::abs(d_first) <= kMaxStreamOffsetS) {
+      std::snprintf(text, sizeof(text),
+                    "%s stamps end %+.3f s from the haptic stamps' end, while they "
+                    "start together: a clock jump in one stream, or one cut short?",
+                    name, d_last);
+      summary->warnings.push_back(text);
+    }
+  }
   summary->log_seconds = any ? (last_stamp - first_stamp) * 1e-9 : 0.0;
   summary->processing_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

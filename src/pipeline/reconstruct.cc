@@ -268,6 +268,12 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   for (const auto& [reason, n] : l.rejections.by_reason()) frames["rejected"][reason] = n;
   frames["rejected_total"] = l.rejected;
   frames["without_pose"] = l.counts.pose_unusable;
+  frames["missing_estimate"] = l.frames_missing;
+  frames["ft_spikes"] = l.ft_spikes;
+  frames["resets"] = l.resets;
+  frames["rezeroes"] = l.rezeroes;
+  j["mocap_outliers"] = l.counts.mocap_outliers;
+  j["warnings"] = l.warnings;
   j["mocap_rows"] = l.mocap_rows;
   j["contacts"] = summary->contacts;
   j["taps"] = summary->taps;
@@ -329,6 +335,13 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     a["completeness"] = m.completeness;
     a["detection_precision"] = e.precision;
     a["detection_recall"] = e.recall;
+    a["true_contact_frames"] = e.true_contact_frames;
+    a["true_contacts_not_decoded"] = e.missed_not_decoded;
+    // Over the decoded frames alone (the former definition of recall).
+    a["detection_recall_decoded"] =
+        e.true_positive + e.false_negative > 0
+            ? double(e.true_positive) / double(e.true_positive + e.false_negative)
+            : NAN;
     a["trajectory_error_rms_m"] = summary->accuracy.trajectory_error_rms_m;
     a["nees_in_95_bounds"] = e.nees_in_bounds;
     a["free_voxels_inside_wall"] = m.free_inside_wall;

@@ -32,6 +32,8 @@ bool HapticDecoder::Options::IsValid(std::string* error) const {
     why = "ticks_per_rev must be >= 2";
   else if (!(cutoff_hz > 0))
     why = "cutoff_hz must be > 0";
+  else if (!(spike_threshold.array() >= 0).all())
+    why = "spike_threshold must be >= 0";
   else if (!calibration.allFinite())
     why = "calibration must be finite";
   else if (std::abs(std::abs(mounting.determinant()) - 1.0) > 1e-6)
@@ -69,7 +71,38 @@ FrameError HapticDecoder::Push(int64_t stamp_ns, std::string_view frame, int* ba
          TicksToAngle(raw.ticks1, options_.zero_ticks, options_.ticks_per_rev),
          TicksToAngle(raw.ticks2, options_.zero_ticks, options_.ticks_per_rev),
          raw.reset};
-  if (raw.reset) {
+  if (!(options_.spike_threshold.array() > 0).any()) {
+    Accept(h);
+    return e;
+  }
+  if (has_waiting_) {
+    if (has_prev_ && IsSpike(prev_, waiting_, h)) {
+      ++stats_.spikes;
+    } else {
+      Accept(waiting_);
+      prev_ = waiting_;
+      has_prev_ = true;
+    }
+  }
+  waiting_ = h;
+  has_waiting_ = true;
+  return e;
+}
+
+bool HapticDecoder::IsSpike(const Held& before, const Held& h, const Held& after) const {
+  if (before.reset || h.reset || after.reset) return false;
+  for (int c = 0; c < 6; ++c) {
+    const double thr = options_.spike_threshold[c];
+    if (!(thr > 0)) continue;
+    const double out =
+        std::min(std::abs(h.raw[c] - before.raw[c]), std::abs(h.raw[c] - after.raw[c]));
+    if (out > thr && std::abs(after.raw[c] - before.raw[c]) < 0.5 * out) return true;
+  }
+  return false;
+}
+
+void HapticDecoder::Accept(const Held& h) {
+  if (h.reset) {
     ++stats_.resets;
     if (options_.rezero_on_reset && has_bias_) {
       ReleaseHeld();  // Anything still held from an earlier rezero keeps its zero.
@@ -78,7 +111,7 @@ FrameError HapticDecoder::Push(int64_t stamp_ns, std::string_view frame, int* ba
   }
   if (!collecting_) {
     Emit(h);
-    return e;
+    return;
   }
   held_.push_back(h);
   if (static_cast<int>(held_.size()) == options_.bias_samples) {
@@ -90,7 +123,6 @@ FrameError HapticDecoder::Push(int64_t stamp_ns, std::string_view frame, int* ba
     collecting_ = false;
     ReleaseHeld();
   }
-  return e;
 }
 
 void HapticDecoder::ReleaseHeld() {
@@ -137,6 +169,10 @@ bool HapticDecoder::Pop(HapticSample* out) {
 }
 
 bool HapticDecoder::Finish(std::string* error) {
+  if (has_waiting_) {  // The last frame has no successor: not judged.
+    Accept(waiting_);
+    has_waiting_ = false;
+  }
   if (!held_.empty() && has_bias_) {
     ReleaseHeld();
     collecting_ = false;

@@ -54,6 +54,7 @@ struct LocaliserCounts {
   int64_t refined_frames = 0;  ///< Added at tap boundaries by the line test.
   int64_t pose_unusable = 0;   ///< Frames without a pose (gap, before/after mocap).
   int64_t pose_gap = 0;        ///< ... of which in a motion-capture gap.
+  int64_t mocap_outliers = 0;  ///< Motion-capture rows dropped by the outlier gate.
 };
 
 class LogLocaliser {

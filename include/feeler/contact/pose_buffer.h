@@ -14,6 +14,16 @@
 // occlusion) is refused (kGap): no pose is invented across a long gap. The
 // buffer holds a bounded number of samples (allocated once); Push() drops the
 // oldest. Neither Push nor Query allocates or throws.
+//
+// Outlier gate: a sample is checked against the constant-velocity
+// extrapolation of the two samples before it. The ROV cannot accelerate by more
+// than max_accel (its thrust over its mass with added mass, SYSTEM.md §3), so
+// the extrapolation holds to ½·a·Δt·(Δt + Δt₀) plus the mocap noise carried
+// through it (outlier_sigmas · σ · √(1 + (1+τ)² + τ²), τ = Δt/Δt₀); likewise
+// the attitude with max_angular_accel. A sample beyond is dropped and counted
+// (outliers()). After kReseedAfter consecutive drops the stream is taken to have
+// really jumped (a re-referenced motion capture): the sample is accepted and
+// the gate starts again from it.
 #pragma once
 
 #include <Eigen/Core>
@@ -61,6 +71,12 @@ class PoseBuffer {
     double noise_std_rad = 0.002;
     double rate_hz = 100.0;  ///< Nominal rate: longer steps count as bridged gaps.
     int capacity = 512;
+    /// Outlier gate (0 sigmas: off). The accelerations are above the
+    /// BlueROV2's reach (SYSTEM.md §3): 4 × 40 N × 0.707 / (10 + 5.5) kg ≈
+    /// 7.3 m/s² in surge; 4 × 40 N × 0.177 m / 0.28 kg·m² ≈ 100 rad/s² in yaw.
+    double outlier_sigmas = 6.0;
+    double max_accel_m_s2 = 10.0;
+    double max_angular_accel_rad_s2 = 150.0;
 
     static Options FromConfig(const config::SystemConfig& config);
   };
@@ -68,7 +84,8 @@ class PoseBuffer {
   explicit PoseBuffer(const Options& options);
 
   /// Adds a mocap sample (stamp as logged, pose of M in W). Samples must come
-  /// in increasing stamp order; an older or equal stamp is ignored (false).
+  /// in increasing stamp order; an older or equal stamp is ignored (false), and
+  /// so is a sample the outlier gate drops (false, counted in outliers()).
   bool Push(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
             const Eigen::Quaterniond& q_WM);
 
@@ -83,6 +100,10 @@ class PoseBuffer {
   size_t size() const { return count_; }
   const Options& options() const { return options_; }
   void Clear() { count_ = 0; }
+  /// Samples dropped by the outlier gate.
+  int64_t outliers() const { return outliers_; }
+  /// Consecutive drops after which the gate accepts the stream's new level.
+  static constexpr int kReseedAfter = 3;
 
  private:
   struct Sample {
@@ -98,6 +119,9 @@ class PoseBuffer {
   Eigen::Isometry3d X_MB_;
   std::vector<Sample> ring_;
   size_t head_ = 0, count_ = 0;
+  int64_t outliers_ = 0;
+  int consecutive_outliers_ = 0;
+  int since_reseed_ = 2;  ///< Accepted samples since the last re-seed (gate needs 2).
 };
 
 const char* ToString(PoseBuffer::Status status);

@@ -15,6 +15,16 @@
 // (the strain-gauge offset is the sensor's, not the board's); with rezero the
 // frames from the reset frame on are held again until `bias_samples` of them
 // give a new zero (if the log ends first, they are released with the old one).
+//
+// Spike gate (Options::spike_threshold; off by default, on in the offline
+// reconstruction): each valid frame is judged once the next one is known, so
+// output lags one frame. A frame whose wrench differs from both neighbours by more
+// than kSpikeFraction of a component's measuring range, while the neighbours
+// agree with each other to within half that excursion, is a single-frame
+// excursion that returns: the rod (a mass on a spring, first mode well below
+// the frame rate) cannot do that, so it is dropped and counted (`spikes`). A
+// step (a tap's onset) is kept: it does not return. Frames with the reset
+// flag are not judged, nor judged against.
 #pragma once
 
 #include <Eigen/Core>
@@ -53,6 +63,10 @@ class HapticDecoder {
     bool rezero_on_reset = false;
     bool filter = false;  ///< First-order low-pass on the zeroed wrench.
     double cutoff_hz = 10.0;
+    /// Spike threshold per wrench component (N, N·m); zero: gate off (the
+    /// default, and FromConfig's: the online path takes each frame at once).
+    /// The offline reconstruction sets kSpikeFraction of sensors.ft.range.
+    Wrench spike_threshold = Wrench::Zero();
 
     static Options FromConfig(const config::SystemConfig& c);
     bool IsValid(std::string* error) const;
@@ -65,13 +79,20 @@ class HapticDecoder {
     int64_t rejected = 0;      ///< Invalid frames (by reason in `by_error`).
     int64_t resets = 0;        ///< Valid frames with the reset flag.
     int64_t rezeroes = 0;      ///< Zeros estimated after the first.
+    int64_t spikes = 0;        ///< Valid frames dropped by the spike gate.
     int64_t by_error[8] = {};  ///< Indexed by FrameError.
   };
+
+  /// The spike threshold as a fraction of each component's measuring range:
+  /// on pool_wall the largest one-frame excursion is 0.56 % of the range (Mz),
+  /// so 5 % leaves a factor 9.
+  static constexpr double kSpikeFraction = 0.05;
 
   explicit HapticDecoder(const Options& options);
 
   /// Parses one frame. Returns kNone if it was accepted (a sample will come out
-  /// of Pop(), now or once the zero is known), else why it was rejected.
+  /// of Pop(), once the next frame has cleared it of being a spike and the zero
+  /// is known, unless the spike gate drops it), else why it was rejected.
   /// `bad_index` as for ParseHapticFrame.
   FrameError Push(int64_t stamp_ns, std::string_view frame, int* bad_index = nullptr);
 
@@ -100,6 +121,8 @@ class HapticDecoder {
   };
   void Emit(const Held& h);
   void ReleaseHeld();
+  void Accept(const Held& h);  ///< After the spike gate: zeroing and output.
+  bool IsSpike(const Held& before, const Held& h, const Held& after) const;
 
   Options options_;
   Eigen::Matrix<double, 6, 6> volts_to_A_;  ///< blkdiag(R, R) · C.
@@ -111,6 +134,9 @@ class HapticDecoder {
   // Output ring (capacity bias_samples + 1).
   std::vector<HapticSample> ready_;
   size_t ready_head_ = 0, ready_size_ = 0;
+  // Spike gate: the last frame passed on and the frame waiting for its successor.
+  bool has_prev_ = false, has_waiting_ = false;
+  Held prev_{}, waiting_{};
   // Filter state.
   bool filter_init_ = false;
   Wrench filtered_ = Wrench::Zero();
