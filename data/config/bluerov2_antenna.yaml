@@ -128,3 +128,11 @@ contact:                 # detection and localisation
   shaft_distance_ratio: 0.85
   wall_memory_s: 5.0
   wall_tilt_std_rad: 0.0 # prior tilt of the wall normal out of the sweep plane
+  # Plausibility gates of the contact filter (contact/contact_estimator.h)
+  theta_gate_sigma: 8.0         # encoder glitch: innovation beyond 8 σ of the θ prediction
+  max_deflection_rad: 0.35      # bounds the moment step: c (ω_n ψ_max + θ̇_max) Δt + 6 σ
+  reinit_after_rejections: 3    # refused samples in a row that restart the filter
+  max_frame_gap_s: 0.5          # an interval ≤ 0 or above this restarts the filter
+  track_ft_bias: true           # the FT moment zero's drift as a filter state
+  ft_bias_rate_prior_N_m_s: 0.002   # prior std of the drift rate
+  ft_bias_rate_walk: 1.0e-5     # random walk of the drift rate (N·m/s per √s)

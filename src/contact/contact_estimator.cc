@@ -224,17 +224,25 @@ struct ContactEstimator::Filters {
       : rod(c.rod, c.tip, c.model, c.fluid_density()),
         c(rod.statics().stiffness()),
         omega(rod.natural_frequency_rad_s()),
-        damping(2.0 * c.rod.damping_ratio * rod.natural_frequency_rad_s()) {}
+        damping(2.0 * c.rod.damping_ratio * rod.natural_frequency_rad_s()),
+        theta_dot_max(c.motor.velocity_limit_rad_s),
+        // The servo's loop θ̈ = a0 (θ* − θ) − a1 θ̇ turning its top speed
+        // round: at most a1 · 2 θ̇_max.
+        theta_ddot_max(2.0 * c.motor.a1 * c.motor.velocity_limit_rad_s) {}
 
   model::RodDynamics rod;
   double c;
   double omega;
   double damping;
+  double theta_dot_max;
+  double theta_ddot_max;
   // θ filter: constant acceleration.
   Eigen::Vector3d th = Eigen::Vector3d::Zero();
   Eigen::Matrix3d Pth = Eigen::Matrix3d::Identity();
-  // Free-rod covariance of (ψ, ψ̇).
-  Eigen::Matrix2d P = Eigen::Matrix2d::Zero();
+  // Free-rod filter: (ψ, ψ̇) of the rod (its mean in `rod`) and the FT zero's
+  // drift (b, ḃ), with their joint covariance.
+  Eigen::Vector2d bias = Eigen::Vector2d::Zero();
+  Eigen::Matrix4d P = Eigen::Matrix4d::Zero();
   bool started = false;
   int64_t t_prev_ns = 0;
   PoseEstimate pose;  // last pose (for the base velocity)
@@ -260,6 +268,7 @@ void ContactEstimator::Reset() {
   f.started = false;
   f.has_pose = false;
   f.rod.Reset();
+  f.bias.setZero();
   state_ = ContactState();
   taps_ = 0;
   tap_sign_ = 0.0;
@@ -268,6 +277,42 @@ void ContactEstimator::Reset() {
   wall_weight_ = 0.0;
   wall_normal_sum_.setZero();
   wall_point_sum_.setZero();
+  gates_ = GateCounts();
+  reject_run_ = 0;
+  suspect_run_ = 0;
+}
+
+void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
+  Filters& f = *filters_;
+  const double sigma_m = localiser_.moment_std();
+  const bool first = !f.started;
+  f.started = true;
+  f.th = Eigen::Vector3d(theta, 0.0, 0.0);
+  f.Pth = Eigen::Vector3d(localiser_.theta_var(), 1.0, 100.0).asDiagonal();
+  if (!f.bias.allFinite()) f.bias.setZero();
+  f.rod.SetState((gamma - f.bias[0]) / f.c, 0.0);
+  const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
+  const Eigen::Matrix2d P_bias = f.P.bottomRightCorner<2, 2>();
+  f.P.setZero();
+  f.P(0, 0) = psi_var;
+  f.P(1, 1) = 1e-2;
+  if (options_.track_ft_bias) {
+    if (first || !P_bias.allFinite()) {
+      // The decoder zeroes on the first frames: b starts at 0 within the
+      // moment noise, its rate unknown within the prior.
+      f.P(2, 2) = sigma_m * sigma_m;
+      f.P(3, 3) = options_.ft_bias_rate_prior_N_m_s * options_.ft_bias_rate_prior_N_m_s;
+    } else {
+      f.P.bottomRightCorner<2, 2>() = P_bias;
+    }
+  }
+  f.t_prev_ns = t_ns;
+  last_gamma_ = gamma;
+  last_gamma_ns_ = t_ns;
+  last_theta_ = theta;
+  last_theta_ns_ = t_ns;
+  reject_run_ = 0;
+  suspect_run_ = 0;
 }
 
 const ContactState& ContactEstimator::Update(const sensors::HapticSample& sample,
@@ -285,15 +330,35 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   Filters& f = *filters_;
   ContactState& s = state_;
   const int64_t t_ns = SampleTime(sample.stamp_ns);
-  const double gamma = sample.gamma();
+  const double gamma_raw = sample.gamma();
   const double sigma_m = localiser_.moment_std();
   const double theta_var = localiser_.theta_var();
   const bool was_in_contact = s.in_contact;
+  ++gates_.samples;
   s.onset = false;
   s.release = false;
+  s.rejected = false;
+  s.wall_push = 0.0;
+  s.wall_push_std = 0.0;
+  s.gamma_quasi_static = 0.0;
   s.stamp_ns = sample.stamp_ns;
   s.sample_time_ns = t_ns;
-  s.gamma = gamma;
+
+  // A frame that cannot be a measurement: refused, the previous decision
+  // stands and the filters do not see it.
+  auto refuse = [&](int64_t* counter) -> const ContactState& {
+    ++*counter;
+    s.rejected = true;
+    s.rod = RodSample();
+    s.rod.stamp_ns = sample.stamp_ns;
+    s.rod.in_contact = s.in_contact;
+    s.rod.pose_valid = false;
+    ++reject_run_;
+    return s;
+  };
+  if (!sample.wrench_A.allFinite() || !std::isfinite(sample.theta1))
+    return refuse(&gates_.non_finite);
+
   if (pose) {
     f.pose = *pose;
     f.has_pose = true;
@@ -302,46 +367,74 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   // The interval since the previous sample (s): the wall estimate forgets by
   // it, so that wall_memory_s is in seconds at any frame rate.
   double sample_interval_s = nominal_interval_s_;
-  if (!f.started) {
-    f.started = true;
-    f.th = Eigen::Vector3d(sample.theta1, 0.0, 0.0);
-    f.Pth = Eigen::Vector3d(theta_var, 1.0, 100.0).asDiagonal();
-    f.rod.SetState(gamma / f.c, 0.0);
-    const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
-    f.P << psi_var, 0.0, 0.0, 1e-2;
-    f.t_prev_ns = t_ns;
+  double theta = sample.theta1;
+  bool restart = !f.started;
+  model::RodBaseMotion base_now;  // at this sample, once θ is filtered
+  if (f.started) {
+    const double dt_raw = (t_ns - f.t_prev_ns) * 1e-9;
+    if (!(dt_raw > 0.0) || dt_raw > options_.max_frame_gap_s) {
+      ++gates_.clock_jumps;
+      restart = true;
+    } else if (reject_run_ >= options_.reinit_after_rejections) {
+      restart = true;  // A run of refusals: the signal has stepped.
+    } else {
+      // The moment: the rod's largest change over the interval since the
+      // last accepted moment.
+      const double since_gamma_s = (t_ns - last_gamma_ns_) * 1e-9;
+      const double max_step =
+          f.c * (f.omega * options_.max_deflection_rad + f.theta_dot_max) *
+              since_gamma_s +
+          6.0 * sigma_m;
+      if (std::abs(gamma_raw - last_gamma_) > max_step)
+        return refuse(&gates_.moment_rejected);
+    }
+  }
+  if (restart) {
+    if (f.started) ++gates_.reinitialisations;
+    if (was_in_contact) {
+      s.in_contact = false;
+      s.release = true;
+    }
+    Initialise(sample.theta1, gamma_raw, t_ns);
   } else {
-    const double dt = std::clamp((t_ns - f.t_prev_ns) * 1e-9, 1e-4, 0.5);
+    const double dt = (t_ns - f.t_prev_ns) * 1e-9;
     f.t_prev_ns = t_ns;
     sample_interval_s = dt;
-    // Free rod over [t_prev, t] under the base motion at t_prev.
-    model::RodBaseMotion base;
-    if (f.has_pose) {
-      const Eigen::Matrix3d R_BW = f.pose.q_WB.conjugate().toRotationMatrix();
-      const Eigen::Vector3d v_B = R_BW * f.pose.v_WB;
-      const Eigen::Vector3d nu(v_B.x(), v_B.y(), f.pose.w_WB.z());
-      base = model::MakeRodBaseMotion(f.pose.yaw(), nu, Eigen::Vector3d::Zero(),
-                                      localiser_.p_BA(), f.th[0], f.th[1], f.th[2]);
-    } else {
-      base =
-          model::MakeRodBaseMotion(0.0, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
-                                   localiser_.p_BA(), f.th[0], f.th[1], f.th[2]);
-    }
+    // Free rod over [t_prev, t] under the base motion at t_prev; the base's
+    // rate and acceleration within the servo's limits.
+    const double th_dot = std::clamp(f.th[1], -f.theta_dot_max, f.theta_dot_max);
+    const double th_ddot = std::clamp(f.th[2], -f.theta_ddot_max, f.theta_ddot_max);
+    const model::RodBaseMotion base = BaseMotion(th_dot, th_ddot);
     const int steps = std::max(1, static_cast<int>(std::ceil(dt / kRodSubstep)));
     for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
-    Eigen::Matrix2d F;
-    F << 1.0, dt, -f.omega * f.omega * dt, 1.0 - f.damping * dt;
-    Eigen::Matrix2d Q;
+    Eigen::Matrix4d F = Eigen::Matrix4d::Identity();
+    F(0, 1) = dt;
+    F(1, 0) = -f.omega * f.omega * dt;
+    F(1, 1) = 1.0 - f.damping * dt;
+    F(2, 3) = dt;
+    Eigen::Matrix4d Q = Eigen::Matrix4d::Zero();
     const double q = kRodModelAccelDensity;
-    Q << q * dt * dt * dt / 3.0, q * dt * dt / 2.0, q * dt * dt / 2.0, q * dt;
+    Q.topLeftCorner<2, 2>() << q * dt * dt * dt / 3.0, q * dt * dt / 2.0,
+        q * dt * dt / 2.0, q * dt;
+    if (options_.track_ft_bias) {
+      const double qb = options_.ft_bias_rate_walk * options_.ft_bias_rate_walk;
+      Q.bottomRightCorner<2, 2>() << qb * dt * dt * dt / 3.0, qb * dt * dt / 2.0,
+          qb * dt * dt / 2.0, qb * dt;
+    }
+    f.bias = Eigen::Vector2d(f.bias[0] + dt * f.bias[1], f.bias[1]);
     // In contact the free rod is not observed and its uncertainty grows;
     // capped, so that a long hold does not widen the release threshold
-    // beyond a deflection of kMaxFreePsiStd.
+    // beyond a deflection of kMaxFreePsiStd (the rod's rows and columns
+    // scaled alike, so that P stays a covariance).
     f.P = F * f.P * F.transpose() + Q;
     const double cap = kMaxFreePsiStd * kMaxFreePsiStd;
-    if (f.P(0, 0) > cap) f.P *= cap / f.P(0, 0);
+    if (f.P(0, 0) > cap) {
+      const double k = std::sqrt(cap / f.P(0, 0));
+      f.P.topRows<2>() *= k;
+      f.P.leftCols<2>() *= k;
+    }
 
-    // θ: constant-acceleration predict and update.
+    // θ: constant-acceleration predict, gate and update.
     Eigen::Matrix3d A;
     A << 1, dt, 0.5 * dt * dt, 0, 1, dt, 0, 0, 1;
     const double j = kThetaJerkDensity;
@@ -353,35 +446,86 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     f.Pth = A * f.Pth * A.transpose() + j * Qt;
     const double innov = sensors::WrapAngle(sample.theta1 - f.th[0]);
     const double S = f.Pth(0, 0) + theta_var;
-    const Eigen::Vector3d K = f.Pth.col(0) / S;
-    f.th += K * innov;
-    f.th[0] = sensors::WrapAngle(f.th[0]);
-    f.Pth -= K * f.Pth.row(0);
+    // The servo cannot turn faster than its velocity limit (plus the encoder's
+    // resolution and backlash, 6 σ of them).
+    const double since_theta_s = (t_ns - last_theta_ns_) * 1e-9;
+    const double max_turn = f.theta_dot_max * since_theta_s + 6.0 * std::sqrt(theta_var);
+    if (std::abs(innov) > options_.theta_gate_sigma * std::sqrt(S) ||
+        std::abs(sensors::WrapAngle(sample.theta1 - last_theta_)) > max_turn) {
+      ++gates_.theta_rejected;
+      ++reject_run_;
+      theta = f.th[0] = sensors::WrapAngle(f.th[0]);
+    } else {
+      const Eigen::Vector3d K = f.Pth.col(0) / S;
+      f.th += K * innov;
+      f.th[0] = sensors::WrapAngle(f.th[0]);
+      f.Pth -= K * f.Pth.row(0);
+      last_theta_ = sample.theta1;
+      last_theta_ns_ = t_ns;
+      reject_run_ = 0;
+    }
+    base_now = BaseMotion(std::clamp(f.th[1], -f.theta_dot_max, f.theta_dot_max),
+                          std::clamp(f.th[2], -f.theta_ddot_max, f.theta_ddot_max));
+    last_gamma_ = gamma_raw;
+    last_gamma_ns_ = t_ns;
+    if (!std::isfinite(f.rod.psi()) || !std::isfinite(f.rod.psi_dot()) ||
+        std::abs(f.rod.psi()) > options_.max_deflection_rad || !f.P.allFinite() ||
+        !f.th.allFinite() || !f.Pth.allFinite()) {
+      // Diverged (an input the gates let through): restart at the sample.
+      ++gates_.filter_divergences;
+      ++gates_.reinitialisations;
+      if (was_in_contact) {
+        s.in_contact = false;
+        s.release = true;
+      }
+      Initialise(sample.theta1, gamma_raw, t_ns);
+      theta = sample.theta1;
+    }
   }
+  if (restart) base_now = BaseMotion(0.0, 0.0);
+  const double gamma = gamma_raw - f.bias[0];
+  s.gamma = gamma;
+  s.ft_bias = f.bias[0];
 
   // Innovation of the free-rod hypothesis.
   const double gamma_free = f.c * f.rod.psi();
   const double model_std = std::hypot(options_.free_model_rel_std * gamma_free,
                                       options_.free_model_abs_std_N_m);
-  const double S = f.c * f.c * f.P(0, 0) + sigma_m * sigma_m + model_std * model_std;
+  Eigen::Vector4d H(f.c, 0.0, 1.0, 0.0);
+  const double S = H.dot(f.P * H) + sigma_m * sigma_m + model_std * model_std;
   const double sigma = std::sqrt(S);
   const double r = gamma - gamma_free;
   s.gamma_free = gamma_free;
   s.residual_sigma = sigma;
-  s.theta = sample.theta1;
+  s.theta = theta;
   s.theta_dot = f.th[1];
   s.psi = gamma / f.c;
 
-  if (!was_in_contact) {
-    if (std::abs(r) > options_.on_sigma * sigma) {
+  // The wall only pushes. With the tip on the wall the chord does not turn
+  // (ψ̇ = −θ̇_abs, ψ̈ = −θ̈_abs), and the wall's force is what holds the rod at
+  // the measured deflection against its stiffness, drag, inertia and damping
+  // (model::RodDynamics::ContactForce): quasi-statically F·L = Γ. A contact
+  // lasts while that push exceeds off_sigma of its noise.
+  const double F_L = f.rod.ContactForce(base_now, s.psi, -base_now.angular_velocity,
+                                        -base_now.angular_acceleration) *
+                     localiser_.length();
+  s.gamma_quasi_static =
+      -f.rod.ContactForce(base_now, 0.0, 0.0, 0.0) * localiser_.length();
+  s.wall_push = (tap_sign_ != 0.0 ? tap_sign_ : 1.0) * F_L;
+  s.wall_push_std =
+      std::hypot(sigma_m, std::hypot(options_.free_model_rel_std * (F_L - gamma),
+                                     options_.free_model_abs_std_N_m));
+  if (!was_in_contact || s.release) {
+    if (!s.release && std::abs(r) > options_.on_sigma * sigma) {
       s.in_contact = true;
       s.onset = true;
       s.tap = taps_++;
       tap_sign_ = r > 0 ? 1.0 : -1.0;
+      s.wall_push = tap_sign_ * F_L;
       tap_force_W_.setZero();
       tap_force_count_ = 0;
     }
-  } else if (tap_sign_ * r < options_.off_sigma * sigma) {
+  } else if (s.wall_push < options_.off_sigma * s.wall_push_std) {
     s.in_contact = false;
     s.release = true;
   }
@@ -392,17 +536,29 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   // the model drifting, and updates again.
   const bool suspect = !s.in_contact && std::abs(r) > options_.off_sigma * sigma;
   suspect_run_ = suspect ? suspect_run_ + 1 : 0;
-  if (!s.in_contact && (!suspect || suspect_run_ > kMaxSuspectRun)) {
-    // Measurement update of the free rod: z = c ψ.
-    const Eigen::Vector2d K = f.P.col(0) * f.c / S;
+  if (s.in_contact) {
+    // Held at the measured contact state, so that after the release the free
+    // rod starts from where the wall left it (a quasi-static release at rest,
+    // a dynamic one ringing down).
+    f.rod.SetState(s.psi, -base_now.angular_velocity);
+    const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
+    f.P.topRows<2>().setZero();
+    f.P.leftCols<2>().setZero();
+    f.P(0, 0) = psi_var;
+    f.P(1, 1) = 2.0 * psi_var / (sample_interval_s * sample_interval_s) + f.Pth(1, 1);
+  } else if (!suspect || suspect_run_ > kMaxSuspectRun) {
+    // Measurement update of the free rod and the zero: z = c ψ + b.
+    const Eigen::Vector4d K = f.P * H / S;
     const double psi = f.rod.psi() + K[0] * r;
     const double psi_dot = f.rod.psi_dot() + K[1] * r;
     f.rod.SetState(psi, psi_dot);
-    f.P -= K * f.c * f.P.row(0);
+    if (options_.track_ft_bias) f.bias += K.tail<2>() * r;
+    f.P -= K * (H.transpose() * f.P);
+    f.P = 0.5 * (f.P + f.P.transpose());
   }
 
   if (f.has_pose && pose) {
-    s.rod = localiser_.Rod(sample.theta1, s.psi, *pose);
+    s.rod = localiser_.Rod(theta, s.psi, *pose);
     s.rod.stamp_ns = sample.stamp_ns;
     s.rod.in_contact = s.in_contact;
     s.rod.pose_valid = true;
@@ -416,15 +572,15 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   if (s.in_contact && pose) {
     // The contact force in W, summed over the tap: its direction is the
     // wall normal; its angular variance ≈ N σ_F² / |ΣF|².
-    const Eigen::Matrix3d R_WA = pose->q_WB.toRotationMatrix() * RotZ(sample.theta1);
+    const Eigen::Matrix3d R_WA = pose->q_WB.toRotationMatrix() * RotZ(theta);
     const Eigen::Vector3d F_A(sample.wrench_A[0], sample.wrench_A[1], 0.0);
     tap_force_W_ += R_WA * F_A;
     ++tap_force_count_;
     Eigen::Vector2d n_A;
     const double normal_var =
         localiser_.NormalFromForce(tap_force_W_, tap_force_count_, R_WA, &n_A);
-    s.point = localiser_.Localise(sample.theta1, s.psi, n_A, normal_var, *pose,
-                                  localiser_.length());
+    s.point =
+        localiser_.Localise(theta, s.psi, n_A, normal_var, *pose, localiser_.length());
     s.point.stamp_ns = sample.stamp_ns;
     s.point.tap = s.tap;
     if (pose->bridged_gap) s.point.flags |= kPoseInterpolated;
@@ -435,6 +591,19 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     s.wall.distance_m = s.wall.normal_W.dot(pose->p_WB - wall_point_);
   }
   return s;
+}
+
+model::RodBaseMotion ContactEstimator::BaseMotion(double theta_dot,
+                                                  double theta_ddot) const {
+  const Filters& f = *filters_;
+  if (!f.has_pose)
+    return model::MakeRodBaseMotion(0.0, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+                                    localiser_.p_BA(), f.th[0], theta_dot, theta_ddot);
+  const Eigen::Matrix3d R_BW = f.pose.q_WB.conjugate().toRotationMatrix();
+  const Eigen::Vector3d v_B = R_BW * f.pose.v_WB;
+  const Eigen::Vector3d nu(v_B.x(), v_B.y(), f.pose.w_WB.z());
+  return model::MakeRodBaseMotion(f.pose.yaw(), nu, Eigen::Vector3d::Zero(),
+                                  localiser_.p_BA(), f.th[0], theta_dot, theta_ddot);
 }
 
 void ContactEstimator::UpdateWall(const ContactPoint& p, const PoseEstimate& pose,

@@ -17,6 +17,12 @@ constexpr size_t kBoundaryFrames = 6;
 // would lie inside the wall.
 constexpr double kTouchMargin = 1.5;
 constexpr double kReleaseMargin = 1.25;
+// A frame is on a tap's moment–angle line within this many of the line's
+// residual standard deviations (at least the moment noise's).
+constexpr double kLineSigma = 3.0;
+// Standard errors by which a tap's loading slope must exceed a tip contact's
+// at shaft_distance_ratio · L to flag a shaft contact.
+constexpr double kShaftSlopeSigma = 2.0;
 // A contact frame's moment has the tap's sign, or lies within this many
 // moment-noise standard deviations of zero.
 constexpr double kPushMargin = 2.0;
@@ -91,13 +97,16 @@ void LogLocaliser::Process(const sensors::HapticSample& sample) {
   }
   rec.state = rec.has_pose ? estimator_.Update(sample, rec.pose)
                            : estimator_.UpdateWithoutPose(sample);
-  rec.contact = rec.state.in_contact;
+  rec.contact = rec.state.in_contact && !rec.state.rejected;
+  counts_.gates = estimator_.gates();
   OnRecord(std::move(rec));
 }
 
 void LogLocaliser::OnRecord(Record&& rec) {
   const bool onset = rec.state.onset;
-  const bool contact = rec.contact;
+  // A refused frame inside a tap keeps the tap open (its own decision is
+  // false).
+  const bool contact = rec.state.in_contact;
   if (onset && tap_open_) {
     // A new tap before the last one's boundary frames were all in.
     FinalizeTap(tap_end_);
@@ -147,7 +156,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
   // turnaround, where the released rod swings back).
   double sum_r = 0;
   for (size_t i = begin; i < end; ++i)
-    sum_r += window_[i].sample.gamma() - window_[i].state.gamma_free;
+    if (!window_[i].state.rejected)
+      sum_r += window_[i].state.gamma - window_[i].state.gamma_free;
   const double sign = sum_r >= 0 ? 1.0 : -1.0;
   // Moment–angle lines over the tap: one for the loading phase (the base
   // turning into the wall) and one for the unloading phase, since the drag
@@ -160,6 +170,9 @@ void LogLocaliser::FinalizeTap(size_t end) {
     double var_t() const { return stt / n - (st / n) * (st / n); }
     double var_g() const { return sgg / n - (sg / n) * (sg / n); }
     double cov() const { return stg / n - (st / n) * (sg / n); }
+    double residual_var() const {
+      return std::max(0.0, var_g() - cov() * cov() / var_t());
+    }
     bool ok() const {
       return n >= 3 && var_t() > 1e-7 && var_g() > 0 && cov() < 0 &&
              cov() * cov() / (var_t() * var_g()) > 0.8;
@@ -170,23 +183,30 @@ void LogLocaliser::FinalizeTap(size_t end) {
   } all, load, unload;
   for (size_t i = begin; i < end; ++i) {
     const Record& r = window_[i];
-    all.Add(r.sample.theta1, r.sample.gamma());
-    (sign * r.state.theta_dot < 0 ? load : unload).Add(r.sample.theta1, r.sample.gamma());
+    if (r.state.rejected) continue;
+    all.Add(r.state.theta, r.state.gamma);
+    (sign * r.state.theta_dot < 0 ? load : unload).Add(r.state.theta, r.state.gamma);
   }
   double a = loc.length();
   bool shaft = false;
   if (load.ok() || all.ok()) {
     // The loading phase alone: Γ = (3EI/a)·Δθ as the base turns into the wall.
-    const double a_fit = 3.0 * loc.EI() / -(load.ok() ? load.beta() : all.beta());
-    if (a_fit < cc.shaft_distance_ratio * loc.length()) {
+    // A shaft contact is flagged only when the slope is steeper than a tip
+    // contact's at shaft_distance_ratio · L by kShaftSlopeSigma of its
+    // standard error (a tap of a few frames at the sweep's turnaround fits a
+    // noisy slope).
+    const Line& fit = load.ok() ? load : all;
+    const double a_fit = 3.0 * loc.EI() / -fit.beta();
+    const double beta_se =
+        std::sqrt(fit.residual_var() / (fit.n - 2) / fit.var_t());  // n ≥ 3
+    const double beta_shaft = 3.0 * loc.EI() / (cc.shaft_distance_ratio * loc.length());
+    if (-fit.beta() - kShaftSlopeSigma * beta_se > beta_shaft) {
       shaft = true;
       a = std::max(a_fit, 0.05 * loc.length());
     }
   }
   size_t first = begin, last = end;  // contact frames [first, last)
   if (cc.refine_taps) {
-    // Release: the same test on the unloading line (the drag on the rod
-    // shifts Γ with the sweep's direction, hence a line per phase).
     // The wall only pushes: a frame whose moment is clearly of the other sign
     // than the tap's (the released rod swinging back, the drag of the
     // reversed sweep) is free whatever the lines say. "Other sign" counts
@@ -196,15 +216,11 @@ void LogLocaliser::FinalizeTap(size_t end) {
     const double moment_std = loc.moment_std();
     const double push_floor =
         std::min(0.0, sign * window_[begin].state.gamma_free) - kPushMargin * moment_std;
-    auto pushes = [&](const Record& r) { return sign * r.sample.gamma() > push_floor; };
-    auto agrees = [&](const Record& r, const Line& line) {
-      const double m = line.at(r.sample.theta1);
-      return sign * (m - r.state.gamma_free) > kReleaseMargin * r.state.residual_sigma;
-    };
+    auto pushes = [&](const Record& r) { return sign * r.state.gamma > push_floor; };
     // Onset: geometric. The loading line, fitted over the whole tap, crosses
     // the free rod's moment at the touch angle; frames past it are in contact.
     auto past_touch = [&](const Record& r, const Line& line) {
-      const double m = line.at(r.sample.theta1);
+      const double m = line.at(r.state.theta);
       return sign * (m - r.state.gamma_free) > kTouchMargin * r.state.residual_sigma;
     };
     // Onset, also: the detector's hysteresis run backwards. Frames before the
@@ -212,7 +228,7 @@ void LogLocaliser::FinalizeTap(size_t end) {
     // the tap (a tap at the sweep's turnaround has no loading line: it is
     // detected only once the base turns back).
     auto above_release = [&](const Record& r) {
-      return sign * (r.sample.gamma() - r.state.gamma_free) >
+      return sign * (r.state.gamma - r.state.gamma_free) >
              cc.off_sigma * r.state.residual_sigma;
     };
     while (first > 0 && begin - first < kBoundaryFrames &&
@@ -221,15 +237,37 @@ void LogLocaliser::FinalizeTap(size_t end) {
            pushes(window_[first - 1]))
       --first;
     if (unload.ok()) {
-      // The detector may hold a tap a frame past the release (the released
-      // rod has not reached the free rod's deflection yet) or end it early.
-      // Trim the last frame if it leaves the unloading line, else extend over
-      // the frames that follow it. (Near the release the contact force tends
-      // to zero: these frames are ambiguous in Γ by nature.)
-      if (last > first + 1 && !agrees(window_[last - 1], unload)) --last;
+      // The detector ends a tap when the wall's push (the force that holds
+      // the rod at the measured ψ with the tip still: stiffness, drag,
+      // inertia, damping) falls below its noise. In contact the moment tracks
+      // the motor angle along the unloading line; free, it does not. So: trim
+      // the last frames that leave the line (the tip left the wall while the
+      // push still read above the noise: a dynamic release); else extend over
+      // the following frames that are on the line unless holding the rod on
+      // it would take the wall pulling, beyond kReleaseMargin of the push's
+      // uncertainty (the line averages the moment noise; the wall only pushes).
+      const double line_std =
+          std::sqrt(std::max(unload.residual_var(), moment_std * moment_std));
+      auto on_line = [&](const Record& r) {
+        return !r.state.rejected && std::abs(r.state.gamma - unload.at(r.state.theta)) <=
+                                        kLineSigma * line_std;
+      };
+      auto not_pulling = [&](const Record& r) {
+        // The push with the line's moment in place of the measured one.
+        const double dynamic = r.state.wall_push - sign * r.state.gamma;
+        const double push = sign * unload.at(r.state.theta) + dynamic;
+        const double std = std::hypot(
+            line_std / std::sqrt(unload.n),
+            std::hypot(cc.free_model_rel_std * dynamic, cc.free_model_abs_std_N_m));
+        return push > -kReleaseMargin * std;
+      };
+      while (last > first + 1 && end - last < kBoundaryFrames &&
+             !on_line(window_[last - 1]))
+        --last;
       if (last == end)
         while (last < window_.size() && last - end < kBoundaryFrames &&
-               agrees(window_[last], unload) && pushes(window_[last]))
+               on_line(window_[last]) && not_pulling(window_[last]) &&
+               pushes(window_[last]))
           ++last;
     }
     while (last > first + 1 && !pushes(window_[last - 1])) --last;
@@ -247,8 +285,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
   int nf = 0;
   for (size_t i = first; i < last; ++i) {
     const Record& r = window_[i];
-    if (!r.has_pose) continue;
-    const Eigen::Matrix3d R_WA = r.pose.q_WB.toRotationMatrix() * RotZ(r.sample.theta1);
+    if (!r.has_pose || r.state.rejected) continue;
+    const Eigen::Matrix3d R_WA = r.pose.q_WB.toRotationMatrix() * RotZ(r.state.theta);
     F_W += R_WA * Eigen::Vector3d(r.sample.wrench_A[0], r.sample.wrench_A[1], 0.0);
     ++nf;
   }
@@ -262,8 +300,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
     double sff = 0, sfg = 0;
     int nff = 0;
     for (size_t i = first; i < last; ++i) {
-      const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].sample.gamma();
-      if (g * f_perp <= 0) continue;
+      const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].state.gamma;
+      if (window_[i].state.rejected || g * f_perp <= 0) continue;
       sff += f_perp * f_perp;
       sfg += f_perp * g;
       ++nff;
@@ -277,9 +315,10 @@ void LogLocaliser::FinalizeTap(size_t end) {
       double s1 = 0, s2 = 0;
       int ns = 0;
       for (size_t i = first; i < last; ++i) {
-        const double f_perp = window_[i].sample.wrench_A[1],
-                     g = window_[i].sample.gamma();
-        if (g * f_perp <= 0 || std::abs(f_perp) < 10.0 * force_std) continue;
+        const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].state.gamma;
+        if (window_[i].state.rejected || g * f_perp <= 0 ||
+            std::abs(f_perp) < 10.0 * force_std)
+          continue;
         const double ai = g / f_perp;
         s1 += ai;
         s2 += ai * ai;
@@ -290,14 +329,13 @@ void LogLocaliser::FinalizeTap(size_t end) {
   }
   for (size_t i = first; i < last; ++i) {
     Record& r = window_[i];
-    r.contact = true;
-    if (!r.has_pose) continue;
+    r.contact = !r.state.rejected;
+    if (!r.has_pose || !r.contact) continue;
     Eigen::Vector2d n_A;
     const double normal_var = loc.NormalFromForce(
-        F_W, nf, r.pose.q_WB.toRotationMatrix() * RotZ(r.sample.theta1), &n_A);
-    const double psi = r.sample.gamma() / loc.stiffness();
-    ContactPoint p =
-        loc.Localise(r.sample.theta1, psi, n_A, normal_var, r.pose, a, a_var);
+        F_W, nf, r.pose.q_WB.toRotationMatrix() * RotZ(r.state.theta), &n_A);
+    const double psi = r.state.gamma / loc.stiffness();
+    ContactPoint p = loc.Localise(r.state.theta, psi, n_A, normal_var, r.pose, a, a_var);
     p.stamp_ns = r.sample.stamp_ns;
     p.tap = tap;
     if (r.pose.bridged_gap) p.flags |= kPoseInterpolated;
@@ -325,9 +363,9 @@ void LogLocaliser::Emit(size_t count) {
     f.rod = r.state.rod;
     f.rod.in_contact = r.contact;
     if (r.contact && r.has_pose) f.point = r.state.point;
-    f.theta = r.sample.theta1;
+    f.theta = r.state.theta;
     f.theta_dot = r.state.theta_dot;
-    f.gamma = r.sample.gamma();
+    f.gamma = r.state.gamma;
     f.gamma_free = r.state.gamma_free;
     f.residual_sigma = r.state.residual_sigma;
     f.rov_speed_m_s = r.has_pose ? r.pose.v_WB.norm() : 0.0;

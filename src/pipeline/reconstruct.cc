@@ -268,6 +268,17 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   for (const auto& [reason, n] : l.rejections.by_reason()) frames["rejected"][reason] = n;
   frames["rejected_total"] = l.rejected;
   frames["without_pose"] = l.counts.pose_unusable;
+  {
+    // What the contact filter's plausibility gates refused, and its restarts.
+    const contact::GateCounts& g = l.counts.gates;
+    j["contact_filter"] = {{"samples", g.samples},
+                           {"non_finite", g.non_finite},
+                           {"theta_rejected", g.theta_rejected},
+                           {"moment_rejected", g.moment_rejected},
+                           {"clock_jumps", g.clock_jumps},
+                           {"reinitialisations", g.reinitialisations},
+                           {"filter_divergences", g.filter_divergences}};
+  }
   j["mocap_rows"] = l.mocap_rows;
   j["contacts"] = summary->contacts;
   j["taps"] = summary->taps;

@@ -378,6 +378,24 @@ struct ContactConfig {
   /// point p_WT − r·n lies r·sin(tilt) above or below the tip's plane: the
   /// covariance gets (r·σ)² along the plane's normal. 0 for vertical walls.
   double wall_tilt_std_rad = 0.0;
+  /// Plausibility gates (contact/contact_estimator.h). An encoder angle whose
+  /// innovation exceeds this many σ of the θ filter's prediction is a glitch.
+  double theta_gate_sigma = 8.0;
+  /// Largest deflection the rod can take (rad): bounds the moment step
+  /// between frames, c (ω_n ψ_max + θ̇_max) Δt + 6 σ_Γ.
+  double max_deflection_rad = 0.35;
+  /// Refused samples in a row after which the filters restart at the
+  /// measurement (a real step rather than a glitch).
+  int reinit_after_rejections = 3;
+  /// A frame interval ≤ 0 or above this (s) is a clock jump or a gap: the
+  /// filters restart.
+  double max_frame_gap_s = 0.5;
+  /// Track the FT moment zero's drift as a state of the free-rod filter.
+  bool track_ft_bias = true;
+  /// Prior standard deviation of the zero's drift rate (N·m/s).
+  double ft_bias_rate_prior_N_m_s = 2.0e-3;
+  /// Random walk of the drift rate (N·m/s per √s).
+  double ft_bias_rate_walk = 1.0e-5;
 
   template <typename A>
   void Serialize(A* a) {
@@ -395,6 +413,13 @@ struct ContactConfig {
     a->Visit("shaft_distance_ratio", &shaft_distance_ratio, InRange(0.0, 1.0));
     a->Visit("wall_memory_s", &wall_memory_s, Positive());
     a->Visit("wall_tilt_std_rad", &wall_tilt_std_rad, InRange(0.0, 1.5));
+    a->Visit("theta_gate_sigma", &theta_gate_sigma, InRange(3.0, 1000.0));
+    a->Visit("max_deflection_rad", &max_deflection_rad, InRange(0.01, 1.5));
+    a->Visit("reinit_after_rejections", &reinit_after_rejections, InRange(1, 1000));
+    a->Visit("max_frame_gap_s", &max_frame_gap_s, InRange(0.01, 10.0));
+    a->Visit("track_ft_bias", &track_ft_bias);
+    a->Visit("ft_bias_rate_prior_N_m_s", &ft_bias_rate_prior_N_m_s, InRange(0.0, 0.1));
+    a->Visit("ft_bias_rate_walk", &ft_bias_rate_walk, InRange(0.0, 0.01));
   }
 };
 

@@ -6,11 +6,36 @@
 // mass, base inertia) driven by the measured motor angle (its rate and
 // acceleration from a constant-acceleration filter on the encoder) and the
 // pose's velocity; it predicts the moment the free rod would feel. The
-// innovation r = Γ − Γ_free is tested against on_sigma·σ to start a contact
-// and off_sigma·σ to end it (hysteresis), σ² = σ_Γ² + c² P_ψψ + model error².
-// A contact also ends when r changes sign: the rod has sprung back through
-// its free position. In contact the filter is held at the measured ψ = Γ/c,
-// so that after a release it follows the rod's ring-down.
+// innovation r = Γ − Γ_free is tested against on_sigma·σ to start a contact,
+// σ² = σ_Γ² + c² P_ψψ + model error². The wall only pushes: a contact ends
+// when the push that holds the rod at the measured ψ with the tip still
+// (model::RodDynamics::ContactForce with ψ̇ = −θ̇_abs: stiffness, drag,
+// inertia, damping; quasi-statically Γ itself) falls below off_sigma of its
+// noise. In contact the filter is held at the measured state (ψ = Γ/c,
+// ψ̇ = −θ̇_abs), so that after a release it starts where the wall left the
+// rod (at rest after a quasi-static release, ringing after a dynamic one).
+//
+// Plausibility (SYSTEM.md §5, §6). Each sample is tested before it enters
+// the filters, and what is refused is counted (GateCounts):
+//  - a non-finite wrench or angle refuses the frame;
+//  - the encoder: an innovation of the constant-acceleration filter beyond
+//    theta_gate_sigma of its prediction's σ, or a step since the last
+//    accepted angle larger than the servo's velocity limit allows over the
+//    interval, is a glitch: the frame is kept with the predicted angle;
+//  - the moment: a step since the last accepted moment larger than the rod
+//    can make in the interval (its free swing ω_n·ψ_max plus the base turning
+//    at the velocity limit, times c, plus 6 σ of noise) refuses the frame;
+//  - the clock: an interval ≤ 0 or beyond max_frame_gap_s.
+// A clock jump, a run of reinit_after_rejections refused samples (a real
+// step, not a glitch) or a non-finite filter state re-initialises the filters
+// at the measurement; the rod model's base rate and acceleration are bounded
+// by the servo's limits, so that no accepted input can make it diverge.
+//
+// FT zero. The moment's zero b drifts (SYSTEM.md §10, ft_bias_drift); it is
+// a state of the free-rod filter with its rate, z = c ψ + b, the rate a
+// random walk (ft_bias_rate_walk), updated only on free frames (a free rod's
+// moment relaxes to its drag equilibrium at ω_n while the zero does not, so
+// the two are separable). Γ below is the measured moment minus b.
 //
 // Localisation. ψ = Γ/c; the tip centre p_WT and the contact point
 // p_WC = p_WX − ρ n_W from the measurement model (model/measurement_model.h:
@@ -43,6 +68,7 @@
 
 namespace feeler::model {
 class MeasurementModel;
+struct RodBaseMotion;
 }  // namespace feeler::model
 
 namespace feeler::contact {
@@ -58,6 +84,17 @@ struct WallEstimate {
   int contacts = 0;          ///< Contacts that made it.
 };
 
+/// What the plausibility gates refused since construction (or Reset()).
+struct GateCounts {
+  int64_t samples = 0;             ///< Samples seen.
+  int64_t non_finite = 0;          ///< Frames refused: a non-finite wrench or angle.
+  int64_t theta_rejected = 0;      ///< Encoder glitches: the predicted angle used.
+  int64_t moment_rejected = 0;     ///< Frames refused: a moment step beyond the rod's.
+  int64_t clock_jumps = 0;         ///< Intervals ≤ 0 or beyond max_frame_gap_s.
+  int64_t reinitialisations = 0;   ///< Filters restarted at the measurement.
+  int64_t filter_divergences = 0;  ///< ... of which the filter's state was non-finite.
+};
+
 /// The result of one Update().
 struct ContactState {
   int64_t stamp_ns = 0;
@@ -66,14 +103,27 @@ struct ContactState {
   bool onset = false;    ///< This sample started a tap.
   bool release = false;  ///< The previous sample was the tap's last.
   int tap = -1;          ///< Index of the current (or last) tap.
-  double theta = 0.0;    ///< Motor angle used (rad).
+  double theta = 0.0;    ///< Motor angle used (rad): the prediction for a glitch.
   double theta_dot = 0.0;
-  double gamma = 0.0;           ///< Measured Γ (N·m).
+  double gamma = 0.0;           ///< Measured Γ minus the FT zero's drift (N·m).
   double gamma_free = 0.0;      ///< Free-rod prediction (N·m).
   double residual_sigma = 0.0;  ///< σ of Γ − Γ_free (N·m).
   double psi = 0.0;             ///< Γ / c (rad).
-  ContactPoint point;           ///< Valid when in_contact.
-  RodSample rod;                ///< Always filled.
+  double ft_bias = 0.0;         ///< The FT moment zero's drift b (N·m).
+  /// The push a wall would give the rod to hold it at the measured ψ with
+  /// the tip still (a moment about A, N·m, > 0 towards the tap's side; the
+  /// last tap's side when free), from the rod's dynamics; and its σ.
+  double wall_push = 0.0;
+  double wall_push_std = 0.0;
+  /// The moment the free rod would settle to in this motion (its drag and
+  /// inertia with the rod turning with the base, N·m): where a tap's
+  /// moment–angle line meets it, the tip is at the wall with no force.
+  double gamma_quasi_static = 0.0;
+  /// The frame was refused (non-finite or implausible moment): the decision
+  /// is the previous frame's, the filters did not see it.
+  bool rejected = false;
+  ContactPoint point;  ///< Valid when in_contact.
+  RodSample rod;       ///< Always filled.
   WallEstimate wall;
 };
 
@@ -145,12 +195,18 @@ class ContactEstimator {
   const ContactState& state() const { return state_; }
   const ContactLocaliser& localiser() const { return localiser_; }
   int taps() const { return taps_; }
+  const GateCounts& gates() const { return gates_; }
   void Reset();
 
  private:
   const ContactState& Step(const sensors::HapticSample& sample, const PoseEstimate* pose);
   void UpdateWall(const ContactPoint& p, const PoseEstimate& pose,
                   double sample_interval_s);
+  // The antenna base's motion at the filtered θ with these rates, from the
+  // last pose (none: the body at rest).
+  model::RodBaseMotion BaseMotion(double theta_dot, double theta_ddot) const;
+  // Restarts the θ and free-rod filters at the sample (the FT zero is kept).
+  void Initialise(double theta, double gamma, int64_t t_ns);
 
   struct Filters;
   config::ContactConfig options_;
@@ -161,6 +217,12 @@ class ContactEstimator {
   ContactState state_;
   int taps_ = 0;
   int suspect_run_ = 0;  // free samples in a row beyond off_sigma
+  GateCounts gates_;
+  int reject_run_ = 0;         // refused samples in a row
+  double last_gamma_ = 0.0;    // last accepted Γ (zero not removed)
+  int64_t last_gamma_ns_ = 0;  // ... and its instant
+  double last_theta_ = 0.0;    // last accepted encoder angle
+  int64_t last_theta_ns_ = 0;  // ... and its instant
   double tap_sign_ = 0.0;
   Eigen::Vector3d tap_force_W_ = Eigen::Vector3d::Zero();
   int tap_force_count_ = 0;

@@ -54,6 +54,7 @@ struct LocaliserCounts {
   int64_t refined_frames = 0;  ///< Added at tap boundaries by the line test.
   int64_t pose_unusable = 0;   ///< Frames without a pose (gap, before/after mocap).
   int64_t pose_gap = 0;        ///< ... of which in a motion-capture gap.
+  GateCounts gates;            ///< The contact filter's plausibility gates.
 };
 
 class LogLocaliser {
