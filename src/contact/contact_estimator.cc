@@ -421,7 +421,9 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       Q.bottomRightCorner<2, 2>() << qb * dt * dt * dt / 3.0, qb * dt * dt / 2.0,
           qb * dt * dt / 2.0, qb * dt;
     }
-    f.bias = Eigen::Vector2d(f.bias[0] + dt * f.bias[1], f.bias[1]);
+    // The zero follows its rate only while free frames observe it: a long
+    // hold (wall following) must not integrate an unobserved rate.
+    if (!was_in_contact) f.bias[0] += dt * f.bias[1];
     // In contact the free rod is not observed and its uncertainty grows;
     // capped, so that a long hold does not widen the release threshold
     // beyond a deflection of kMaxFreePsiStd (the rod's rows and columns
