@@ -430,6 +430,17 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   frames["rezeroes"] = l.rezeroes;
   j["mocap_outliers"] = l.counts.mocap_outliers;
   j["warnings"] = l.warnings;
+  {
+    // What the contact filter's plausibility gates refused, and its restarts.
+    const contact::GateCounts& g = l.counts.gates;
+    j["contact_filter"] = {{"samples", g.samples},
+                           {"non_finite", g.non_finite},
+                           {"theta_rejected", g.theta_rejected},
+                           {"moment_rejected", g.moment_rejected},
+                           {"clock_jumps", g.clock_jumps},
+                           {"reinitialisations", g.reinitialisations},
+                           {"filter_divergences", g.filter_divergences}};
+  }
   j["mocap_rows"] = l.mocap_rows;
   j["contacts"] = summary->contacts;
   j["taps"] = summary->taps;

@@ -32,10 +32,6 @@ namespace feeler::pipeline {
 namespace {
 namespace fs = std::filesystem;
 
-// Faults whose repair lies in the contact filter (its encoder and moment
-// innovation gates): enable them once those gates are merged.
-const std::set<std::string> kNeedsContactFilterGates = {"encoder_glitch"};
-
 // Faults detected and reported but not repaired: a forward clock jump has the
 // stamps of a gap (an occlusion, lost frames), so the stream is kept as
 // stamped; the stream span check reports it (summary.json "warnings"), and the
@@ -105,17 +101,21 @@ std::vector<Fault> Faults() {
                [](const nlohmann::json& j) {
                  return j["frames"]["without_pose"].get<int64_t>() >= 100;
                }});
-  f.push_back(
-      {"encoder_glitch",
-       "haptic.csv",
-       [](Rows* r) {
-         EditFrame(r, r->size() / 2, [](std::string* d) {
-           const int ticks = std::stoi(d->substr(36, 4)) + 100;
-           d->replace(36, 4, std::to_string(ticks));
-         });
-       },
-       {},
-       [](const nlohmann::json& j) { return j["frames"]["rejected_total"] >= 1; }});
+  f.push_back({"encoder_glitch",
+               "haptic.csv",
+               [](Rows* r) {
+                 EditFrame(r, r->size() / 2, [](std::string* d) {
+                   const int ticks = std::stoi(d->substr(36, 4)) + 100;
+                   d->replace(36, 4, std::to_string(ticks));
+                 });
+               },
+               {},
+               // A frame whose checksum still holds: the contact filter's encoder gate
+               // refuses the angle.
+               [](const nlohmann::json& j) {
+                 return j["frames"]["rejected_total"] >= 1 ||
+                        j["contact_filter"]["theta_rejected"] >= 1;
+               }});
   f.push_back({"ft_spikes_20",
                "haptic.csv",
                [](Rows* r) {
@@ -259,9 +259,6 @@ TEST_P(FaultCampaign, DamageIsCountedAndAccuracyStaysNearNominal) {
   for (const Fault& f : Faults())
     if (f.name == GetParam()) fault = f;
   ASSERT_EQ(fault.name, GetParam());
-  if (kNeedsContactFilterGates.count(fault.name))
-    GTEST_SKIP() << fault.name
-                 << ": needs the contact filter's gates (kNeedsContactFilterGates)";
   const fs::path log = run_->dir + "_" + fault.name;
   fs::remove_all(log);
   fs::copy(run_->dir, log, fs::copy_options::recursive);

@@ -55,6 +55,7 @@ struct LocaliserCounts {
   int64_t pose_unusable = 0;   ///< Frames without a pose (gap, before/after mocap).
   int64_t pose_gap = 0;        ///< ... of which in a motion-capture gap.
   int64_t mocap_outliers = 0;  ///< Motion-capture rows dropped by the outlier gate.
+  GateCounts gates;            ///< The contact filter's plausibility gates.
 };
 
 class LogLocaliser {
