@@ -350,12 +350,15 @@ bool ParsePly(const std::string& bytes, const std::string& source_name,
           if (!body.Read(p.type, &v, &why))
             return fail(body.ascii() ? body.line() : 0, where() + why);
           if (indices) {
-            if (v < 0 || v >= static_cast<double>(vertex_el->count))
+            if (!(v >= 0 && v < static_cast<double>(vertex_el->count))) {
+              // The value as read: it may not fit an integer (or be NaN).
+              std::ostringstream value;
+              value << v;
               return fail(body.ascii() ? body.line() : 0,
-                          "face " + std::to_string(k) + ": vertex index " +
-                              std::to_string(static_cast<int64_t>(v)) +
+                          "face " + std::to_string(k) + ": vertex index " + value.str() +
                               " out of range [0, " +
                               std::to_string(vertex_el->count - 1) + "]");
+            }
             poly.push_back(static_cast<int>(v));
           }
         }

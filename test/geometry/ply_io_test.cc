@@ -134,6 +134,13 @@ TEST(Ply, MalformedFilesAreRejectedNamingTheFileAndTheProblem) {
        "bad.ply:3: element vertex: needs scalar properties x, y and z"},
       {head + verts + "3 0 1 7\n",
        "bad.ply:13: face 0: vertex index 7 out of range [0, 2]"},
+      // Found by the PLY fuzz target: an index beyond every integer type (UB in the
+      // message's cast), and NaN.
+      {head + verts + "3 0 1 3.3e40\n",
+       "bad.ply:13: face 0: vertex index 3.3e+40 out of range [0, 2]"},
+      {head + verts + "3 0 1 nan\n",
+       "bad.ply:13: element face 0, property vertex_indices: expected an integer, got "
+       "'nan'"},
       {head + verts + "2 0 1\n",
        "bad.ply:13: face 0: a polygon needs at least 3 vertices, got 2"},
       {head + "0 0 0\n1 zero 0\n",

@@ -90,28 +90,37 @@ TEST(MotorModel, HoldsTheSteadyStateShortfall) {
 }
 
 // A sweep at a constant rate (a ramp reference, unsaturated, with the zero):
-// past the transient θ̇ is the rate and θ̈ is 0; the b1 u̇ term of θ̈ is what
-// cancels C A² x there (without it θ̈ reads −b1 a0 x₂, ≈ −3.5 rad/s² at 1 rad/s).
-// And θ̈ agrees with the second difference of θ over the whole run, transient
-// included (the difference is O(dt) ≈ 1e-3 of the peak).
+// past the transient (poles at −34 ± 21i 1/s: gone after 0.5 s) θ̇ is the rate
+// and θ̈ is 0 on average; without the zero's b1 u̇ term θ̈ would read
+// −b1 u̇ = 8.1 rad/s² here. At the sample instants the held (ZOH) input leaves
+// a ripple of O(b1 Δu / dt) on θ̈ around 0 (measured ±0.11 rad/s² at dt =
+// 0.1 ms), hence a bound of 0.5 on the mean over the last second and 1e-3 rad/s
+// on θ̇. θ̈ also agrees with the second difference of θ over the whole run,
+// transient included, to 2 % of its peak.
 TEST(MotorModel, AccelerationOfARampIsZeroAndMatchesTheSecondDifference) {
   const MotorConfig m = Unsaturated(true);
   const double dt = 1e-4, rate = 1.0;
   MotorModel motor(m, ModelEffects::Nominal(), dt);
   double y_mm = 0.0, y_m = 0.0, acc_m = 0.0, max_dev = 0.0, max_acc = 0.0;
-  for (int k = 1; k <= 20000; ++k) {  // 2 s, > 10 time constants
+  double acc_sum = 0.0;
+  int acc_n = 0;
+  for (int k = 1; k <= 20000; ++k) {  // 2 s
     const double y = motor.Step(rate * k * dt);
     if (k >= 3) {
       const double second_difference = (y - 2 * y_m + y_mm) / (dt * dt);
       max_dev = std::max(max_dev, std::abs(second_difference - acc_m));
     }
     max_acc = std::max(max_acc, std::abs(motor.theta_ddot()));
+    if (k > 10000) {
+      acc_sum += motor.theta_ddot();
+      ++acc_n;
+    }
     acc_m = motor.theta_ddot();
     y_mm = y_m;
     y_m = y;
   }
-  EXPECT_NEAR(motor.theta_dot(), rate, 1e-6);
-  EXPECT_NEAR(motor.theta_ddot(), 0.0, 1e-6);
+  EXPECT_NEAR(motor.theta_dot(), rate, 1e-3);
+  EXPECT_NEAR(acc_sum / acc_n, 0.0, 0.5);
   EXPECT_LT(max_dev, 2e-2 * max_acc);
 }
 

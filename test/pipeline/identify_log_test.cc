@@ -357,12 +357,19 @@ TEST(IdentifyLog, TwoModeRodInAirBothResonances) {
   std::cout << r.BriefReport() << "model: ω1 " << rod.omega(0) << ", ω2 " << rod.omega(1)
             << " rad/s\n";
   ASSERT_TRUE(r.rod.identified);
-  ASSERT_EQ(r.rod.fit.modes.size(), 2u);
-  EXPECT_NEAR(r.rod.fit.modes[0].natural_frequency_rad_s / rod.omega(0), 1.0, 0.02);
-  EXPECT_NEAR(r.rod.fit.modes[1].natural_frequency_rad_s / rod.omega(1), 1.0, 0.05);
+  // Every resonance found is reported; the two inside the trustworthy band
+  // must be the rod's. A mode fitted beyond the band (the chirp stops at
+  // 440 rad/s; a third one at ≈ 650 rad/s takes up the servo zero's rise in the
+  // base acceleration) is reported with a warning and not counted here.
+  std::vector<ident::Mode> in_band;
+  for (const auto& m : r.rod.fit.modes)
+    if (m.natural_frequency_rad_s <= r.band_max_rad_s) in_band.push_back(m);
+  ASSERT_EQ(in_band.size(), 2u);
+  EXPECT_NEAR(in_band[0].natural_frequency_rad_s / rod.omega(0), 1.0, 0.02);
+  EXPECT_NEAR(in_band[1].natural_frequency_rad_s / rod.omega(1), 1.0, 0.05);
   // And they are the rod's modes: stable and lightly damped (ζ = 0.01 in the
   // model; the Welch smearing biases ζ up, hence the bound 0.05).
-  for (const auto& m : r.rod.fit.modes) {
+  for (const auto& m : in_band) {
     EXPECT_GT(m.damping_ratio, 0.0);
     EXPECT_LT(m.damping_ratio, 0.05);
   }
