@@ -277,6 +277,7 @@ bool ParsePly(const std::string& bytes, const std::string& source_name,
   int ix = -1, iy = -1, iz = -1, iface = -1;
   for (const Element& e : elements) {
     if (e.name == "vertex") {
+      if (vertex_el) return fail(e.line, "element vertex: given twice");
       vertex_el = &e;
       for (size_t i = 0; i < e.properties.size(); ++i) {
         const Property& p = e.properties[i];
@@ -288,6 +289,7 @@ bool ParsePly(const std::string& bytes, const std::string& source_name,
       if (ix < 0 || iy < 0 || iz < 0)
         return fail(e.line, "element vertex: needs scalar properties x, y and z");
     } else if (e.name == "face") {
+      if (face_el) return fail(e.line, "element face: given twice");
       face_el = &e;
       for (size_t i = 0; i < e.properties.size(); ++i) {
         const Property& p = e.properties[i];

@@ -5,7 +5,8 @@
 #   test/fuzz/run_fuzzers.sh [--build-only] [--seconds S] [--build-dir DIR] [TARGET ...]
 #
 # Targets: haptic_frame haptic_decoder csv_log bag yaml_config ply (default:
-# all). Each runs S seconds (default 60) with -max_total_time; new inputs go
+# all). Each runs S seconds (default 60) with -max_total_time and the fixed
+# mutation seed FEELER_FUZZ_SEED (default 1, so that a run repeats); new inputs go
 # to DIR/corpus/<target> (the repository's corpus is only read). Exit 1 on a
 # crash, a leak, a sanitizer report or a timeout (the reproducer is left in
 # DIR/artifacts/<target>/); prints the executions per target.
@@ -56,7 +57,8 @@ for t in "${targets[@]}"; do
   # Leak detection off: rosbag and yaml-cpp keep static singletons alive.
   if ASAN_OPTIONS=detect_leaks=0:allocator_may_return_null=1 \
     UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    "$exe" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+    "$exe" -seed="${FEELER_FUZZ_SEED:-1}" -max_total_time="$seconds" -timeout=10 \
+      -rss_limit_mb=2048 -max_len=65536 \
       -print_final_stats=1 -artifact_prefix="$artifacts/" \
       "$work" "$here/corpus/$t" >"$log" 2>&1; then
     runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")

@@ -138,6 +138,12 @@ TEST(Ply, MalformedFilesAreRejectedNamingTheFileAndTheProblem) {
       // message's cast), and NaN.
       {head + verts + "3 0 1 3.3e40\n",
        "bad.ply:13: face 0: vertex index 3.3e+40 out of range [0, 2]"},
+      // Found by the PLY fuzz target: a second face element without indices
+      // read the first one's property index out of its bounds.
+      {"ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\n"
+       "property double z\nelement face 1\nproperty list uchar int vertex_indices\n"
+       "element face 1\nproperty float x\nend_header\n",
+       "bad.ply:9: element face: given twice"},
       {head + verts + "3 0 1 nan\n",
        "bad.ply:13: element face 0, property vertex_indices: expected an integer, got "
        "'nan'"},
