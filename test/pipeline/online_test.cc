@@ -49,9 +49,16 @@ OnlineRun RunPoolWall(Online::Options options, double duration_s) {
   if (!options.solve_thread) {
     online.Solve();
   } else {
-    // The worker drains the queue within a few periods.
-    for (int i = 0; i < 200 && online.stats().map_points == 0; ++i)
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    // The worker drains the queue within a few of its 10 ms periods: wait
+    // until the fused cloud has not changed for 0.5 s (50 periods), at most 20 s.
+    size_t points = online.MapSnapshot().size();
+    int stable = 0;
+    for (int i = 0; i < 1000 && stable < 25; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      const size_t now = online.MapSnapshot().size();
+      stable = now == points && now > 0 ? stable + 1 : 0;
+      points = now;
+    }
   }
   run.pairs = feeder.pairs;
   run.pose = online.LatestPose();
