@@ -3,38 +3,71 @@
 # its own build directory (default build-asan/; FEELER_SANITIZE_BUILD_DIR).
 #
 #   bash scripts/sanitize.sh [ctest arguments, e.g. -R BagSource]
+#   FEELER_SANITIZE_SOURCES=inputs bash scripts/sanitize.sh   # what CI runs
 #
 # Every CTest test runs except the fuzz targets (they have their own clang
-# build, test/fuzz/run_fuzzers.sh). Any sanitizer report fails its test:
-# UBSan halts on the first error, ASan reports leaks at exit.
+# build, test/fuzz/run_fuzzers.sh). FEELER_SANITIZE_SOURCES chooses the code
+# that is instrumented (scripts/sanitize_cc.sh):
+#   all     every source of the build (the default);
+#   inputs  the code that reads and checks what a user gives (common, config,
+#           io, sensors, geometry, contact, evaluation, pipeline, cli): the
+#           parsers, the bag reader, the gates and the reconstruct job, where
+#           every defect of the reliability review was; the numerical modules
+#           (model, estimation, ident, sim, mapping, diagnosis) and the tests
+#           themselves compile as in the Release build, so ccache serves them.
+#   or a list of directories relative to the repository.
+# Every executable links the sanitizer runtimes, so allocations are checked
+# everywhere and the instrumented code's accesses and arithmetic are checked.
+#
+# Any report fails the run: the sanitizers write their reports into
+# BUILD/sanitizer-reports/ (log_path; a test that expects a failing exit code
+# cannot hide one), the script prints them and exits 1. UBSan halts on the
+# first error; ASan reports leaks at exit (scripts/sanitize_lsan.supp: leaks
+# of libraries that keep allocations alive at exit).
 #
 # Debian's PCL, Ceres and OctoMap are not built with ASan. Eigen's aligned
 # allocator must agree between them and feeler, or memory allocated on one
 # side is freed through the other's path: EIGEN_MALLOC_ALREADY_ALIGNED=1 (what
-# glibc's 16-byte aligned malloc gives them on x86-64) is set explicitly. The
-# flags go through CXXFLAGS/LDFLAGS, so the find_package consumer test (a
-# separate CMake project) is built with the same ones.
+# glibc's 16-byte aligned malloc gives them on x86-64, and what Eigen picks
+# itself without ASan) is set for the instrumented sources. The find_package
+# consumer test (a separate CMake project) links with the same LDFLAGS.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${FEELER_SANITIZE_BUILD_DIR:-build-asan}
 jobs=${FEELER_JOBS:-$(nproc)}
+sources=${FEELER_SANITIZE_SOURCES:-all}
+if [ "$sources" = inputs ]; then
+  sources="src/common src/config src/io src/sensors src/geometry src/contact src/evaluation"
+  sources+=" src/pipeline src/cli"
+fi
 san="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
-export CXXFLAGS="$san -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
-export CFLAGS="$san"
+export FEELER_SANITIZE_SOURCES=$sources
+export FEELER_SANITIZE_CXXFLAGS="$san -g1 -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
 export LDFLAGS="-fsanitize=address,undefined"
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=0}
-export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+reports=$PWD/$build/sanitizer-reports
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=0}:log_path=$reports/asan
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}:log_path=$reports/ubsan
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/scripts/sanitize_lsan.supp:print_suppressions=0}
-launcher=()
-command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 start=$(date +%s)
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O2 -g1 -DNDEBUG" \
-  -DFEELER_BUILD_BENCHMARKS=OFF -DFEELER_BUILD_EXAMPLES=OFF -DFEELER_BUILD_FUZZERS=OFF \
-  "${launcher[@]}" >/dev/null
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEELER_BUILD_BENCHMARKS=OFF \
+  -DFEELER_BUILD_EXAMPLES=OFF -DFEELER_BUILD_FUZZERS=OFF \
+  -DCMAKE_CXX_COMPILER_LAUNCHER="$PWD/scripts/sanitize_cc.sh" >/dev/null
 cmake --build "$build" -j"$jobs"
 built=$(date +%s)
+rm -rf "$reports"
+mkdir -p "$reports"
 status=0
 ctest --test-dir "$build" --output-on-failure -j"$jobs" -LE fuzz "$@" || status=$?
 done_at=$(date +%s)
-echo "sanitize: build $((built - start)) s, tests $((done_at - built)) s, exit $status"
+found=$(find "$reports" -type f | sort)
+if [ -n "$found" ]; then
+  echo "sanitize: $(echo "$found" | wc -l) sanitizer report(s):"
+  for f in $found; do
+    echo "---- $f"
+    head -c 20000 "$f"
+  done
+  status=1
+fi
+echo "sanitize: sources '$sources'; build $((built - start)) s, tests $((done_at - built)) s," \
+  "exit $status"
 exit $status
