@@ -129,8 +129,12 @@ bool CsvReader::ReadLine(std::string_view* line) {
 }
 
 void CsvReader::Accept(int64_t stamp_ns) {
-  if (have_last_ && stamp_ns > last_stamp_ns_) {
-    steps_ns_[step_head_] = stamp_ns - last_stamp_ns_;
+  // A step that does not fit int64 (stamps are user input: INT64_MIN, then a
+  // real one) is no nominal step: not recorded.
+  int64_t step = 0;
+  if (have_last_ && stamp_ns > last_stamp_ns_ &&
+      !__builtin_sub_overflow(stamp_ns, last_stamp_ns_, &step)) {
+    steps_ns_[step_head_] = step;
     step_head_ = (step_head_ + 1) % 5;
     num_steps_ = std::min(num_steps_ + 1, 5);
   }

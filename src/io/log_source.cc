@@ -1,7 +1,12 @@
 #include "feeler/io/log_source.h"
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <optional>
+#include <string_view>
+#include <vector>
 
 #include "io/bag_source.h"
 
@@ -22,7 +27,67 @@ bool IsValidGraphName(const std::string& name) {
   return true;
 }
 
+// The first and last stamps of the data rows of the CSV file at `path`, from
+// its head and its tail only (each the median of up to five parseable stamps,
+// so that one bad row does not move it). False for a file that cannot be read
+// or has no parseable row.
+bool StampSpan(const std::string& path, int64_t* first_ns, int64_t* last_ns) {
+  constexpr long kChunk = 1 << 16;
+  constexpr size_t kStamps = 5;
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return false;
+  std::string head(kChunk, '\0'), tail;
+  head.resize(std::fread(head.data(), 1, head.size(), f));
+  long size = -1;
+  if (std::fseek(f, 0, SEEK_END) == 0) size = std::ftell(f);
+  const bool whole = size >= 0 && size <= kChunk;
+  if (!whole && size > kChunk && std::fseek(f, size - kChunk, SEEK_SET) == 0) {
+    tail.assign(kChunk, '\0');
+    tail.resize(std::fread(tail.data(), 1, tail.size(), f));
+  }
+  std::fclose(f);
+  if (whole) tail = head;
+  // The stamps of the lines of `text` after its first line (the header, or a
+  // line cut by the chunk's start).
+  auto stamps = [](std::string_view text) {
+    std::vector<int64_t> out;
+    size_t start = text.find('\n');
+    while (start != std::string_view::npos && start + 1 < text.size()) {
+      const size_t end = text.find('\n', start + 1);
+      const std::string_view line =
+          text.substr(start + 1, end == std::string_view::npos ? std::string_view::npos
+                                                               : end - start - 1);
+      int64_t s;
+      if (ParseInt64(line.substr(0, line.find_first_of(",\r")), &s)) out.push_back(s);
+      start = end;
+    }
+    return out;
+  };
+  auto median = [](std::vector<int64_t> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  std::vector<int64_t> a = stamps(head), b = stamps(tail);
+  if (a.empty() || b.empty()) return false;
+  a.resize(std::min(a.size(), kStamps));
+  b.erase(b.begin(), b.end() - std::min(b.size(), kStamps));
+  *first_ns = median(a);
+  *last_ns = median(b);
+  return true;
+}
+
 // A log directory: one row held per CSV stream; the smallest stamp goes next.
+//
+// Forward clock jumps. A forward jump in one stream has the stamps of a gap
+// (CsvReader keeps it). What tells them apart is the stream's end: a gap loses
+// rows and the stream still ends with the others; after a jump it ends late
+// by the jump. A stream that does not start later than the others but ends
+// more than kMinForwardJumpS after all of them expects a forward jump of that
+// size: its first step that exceeds the nominal step (the median of its last
+// five) by that much, within max(50 ms, 20 %), is taken as the jump, and this
+// row and all later ones are shifted back so that it follows the previous row
+// by the nominal step; counted once as `clock_jump_realigned`. A constant
+// clock offset has no such step and is left as it is (LocaliseLog reports it).
 class DirectorySource final : public LogSource {
  public:
   explicit DirectorySource(const std::string& path) : LogSource(path, false) {}
@@ -42,6 +107,7 @@ class DirectorySource final : public LogSource {
       return false;
     present_[0] = true;
     for (int i = 0; i < kNumLogStreams; ++i) need_refill_[i] = present_[i];
+    ExpectForwardJumps(info);
     return true;
   }
 
@@ -117,6 +183,71 @@ class DirectorySource final : public LogSource {
     }
   };
 
+  static constexpr double kMinForwardJumpS = 0.1;
+
+  void ExpectForwardJumps(const LogInfo& info) {
+    const char* names[kNumLogStreams] = {
+        HapticStream::FileName(), MotorCmdStream::FileName(), MocapStream::FileName(),
+        ImuStream::FileName(), DepthStream::FileName()};
+    int64_t first[kNumLogStreams] = {}, last[kNumLogStreams] = {};
+    bool span[kNumLogStreams] = {};
+    for (int k = 0; k < kNumLogStreams; ++k)
+      span[k] = present_[k] && StampSpan(info.path(names[k]), &first[k], &last[k]);
+    for (int k = 0; k < kNumLogStreams; ++k) {
+      if (!span[k]) continue;
+      double others_first = -HUGE_VAL, others_last = -HUGE_VAL;
+      for (int j = 0; j < kNumLogStreams; ++j) {
+        if (j == k || !span[j]) continue;
+        others_first = std::max(others_first, double(first[j]));
+        others_last = std::max(others_last, double(last[j]));
+      }
+      // In double: stamps are user input, their differences may not fit int64.
+      const double late_end_s = (double(last[k]) - others_last) * 1e-9;
+      const double late_start_s = (double(first[k]) - others_first) * 1e-9;
+      if (late_end_s > kMinForwardJumpS && late_end_s < 1e5 &&
+          late_start_s < kMinForwardJumpS) {
+        jump_[k].expect_ns = std::llround(late_end_s * 1e9);
+        jump_[k].tolerance_ns = std::llround(std::max(0.05, 0.2 * late_end_s) * 1e9);
+      }
+    }
+  }
+
+  // Re-aligns stream i's new head by the forward jump found so far, or finds it.
+  void Realign(int i, int64_t* stamp_ns, const CsvReader& reader) {
+    ForwardJump& j = jump_[i];
+    if (j.expect_ns == 0 && j.offset_ns == 0) return;
+    int64_t stamp = *stamp_ns;
+    if (__builtin_add_overflow(*stamp_ns, j.offset_ns, &stamp)) return;
+    if (j.expect_ns > 0 && j.have_last) {
+      int64_t s[5];
+      std::copy(j.steps_ns, j.steps_ns + j.num_steps, s);
+      std::nth_element(s, s + j.num_steps / 2, s + j.num_steps);
+      const int64_t step = j.num_steps > 0 ? s[j.num_steps / 2] : 0;
+      const double excess = double(stamp) - double(j.last_ns) - double(step);
+      if (j.num_steps > 0 && std::abs(excess - double(j.expect_ns)) <= j.tolerance_ns) {
+        const int64_t shift = std::llround(excess);
+        j.offset_ns -= shift;
+        stamp -= shift;
+        j.expect_ns = 0;
+        rejections_.Add(
+            "clock_jump_realigned", reader.file_name(), reader.line(), "stamp_ns",
+            std::to_string(*stamp_ns) + " is " + std::to_string(excess * 1e-9) +
+                " s later than a step after the previous stamp, and the "
+                "stream ends that much after the others: a forward clock "
+                "jump; later stamps shifted by -" +
+                std::to_string(shift * 1e-9) + " s");
+      }
+    }
+    if (j.have_last && stamp > j.last_ns) {
+      j.steps_ns[j.step_head] = stamp - j.last_ns;
+      j.step_head = (j.step_head + 1) % 5;
+      j.num_steps = std::min(j.num_steps + 1, 5);
+    }
+    j.have_last = true;
+    j.last_ns = stamp;
+    *stamp_ns = stamp;
+  }
+
   void Refill(int i) {
     need_refill_[i] = false;
     switch (i) {
@@ -136,7 +267,30 @@ class DirectorySource final : public LogSource {
         has_head_[i] = depth_.Next(&head_.depth, &rejections_);
         break;
     }
+    if (!has_head_[i]) return;
+    switch (i) {
+      case 0:
+        return Realign(i, &head_.haptic.stamp_ns, haptic_.reader());
+      case 1:
+        return Realign(i, &head_.motor_cmd.stamp_ns, motor_cmd_.reader());
+      case 2:
+        return Realign(i, &head_.mocap.stamp_ns, mocap_.reader());
+      case 3:
+        return Realign(i, &head_.imu.stamp_ns, imu_.reader());
+      default:
+        return Realign(i, &head_.depth.stamp_ns, depth_.reader());
+    }
   }
+
+  struct ForwardJump {
+    int64_t expect_ns = 0, tolerance_ns = 0;  ///< expect 0: none (or found).
+    int64_t offset_ns = 0;                    ///< Added to the stream's stamps.
+    bool have_last = false;
+    int64_t last_ns = 0;
+    int64_t steps_ns[5] = {};
+    int num_steps = 0, step_head = 0;
+  };
+  ForwardJump jump_[kNumLogStreams];
 
   HapticStream haptic_;
   MotorCmdStream motor_cmd_;

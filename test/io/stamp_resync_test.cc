@@ -8,6 +8,7 @@
 
 #include "common/temp_dir.h"
 #include "feeler/io/log_directory.h"
+#include "feeler/io/log_source.h"
 
 namespace feeler::io {
 namespace {
@@ -115,6 +116,70 @@ TEST(StampResync, AForwardGapIsKept) {
   ASSERT_EQ(stamps.size(), 200u);
   EXPECT_EQ(rej.total(), 0);
   EXPECT_EQ(stamps[101] - stamps[100], 2'000'000'000 + kStep);
+}
+
+TEST(StampResync, ExtremeStampsAreJudgedWithoutOverflow) {
+  // The first row at INT64_MIN, a later one at INT64_MAX: the step between
+  // INT64_MIN and the next row does not fit int64 (signed overflow, UBSan in
+  // the bad-input sweep, before the fix). Both are lone outliers or out of
+  // order; the rows between them are kept.
+  TempDir d;
+  d.Write("depth.csv", DepthCsv(50, [](int i, int64_t t) {
+            return i == 0    ? std::string("-9223372036854775808")
+                   : i == 25 ? std::string("9223372036854775807")
+                             : std::to_string(t);
+          }));
+  RejectionLog rej;
+  const std::vector<int64_t> stamps = ReadStamps(d, &rej);
+  EXPECT_GE(stamps.size(), 48u);
+  EXPECT_LE(rej.total(), 2);
+}
+
+// A log directory of haptic.csv and depth.csv, 300 rows each over the same
+// 3 s; `jump_s` added to depth's stamps from row 100 on, and `cut` rows
+// dropped there (an occlusion).
+std::vector<int64_t> DirectoryDepthStamps(double jump_s, int cut, RejectionLog* rej) {
+  constexpr int kRows = 300;
+  TempDir d;
+  std::string haptic = "stamp_ns,data\n";
+  for (int i = 0; i < kRows; ++i)
+    haptic += std::to_string(1'000'000'000 + i * kStep) +
+              ",250000250000250000250000250000250000304830480\n";
+  d.Write("haptic.csv", haptic);
+  std::string depth = "stamp_ns,depth_m\n";
+  for (int i = 0; i < kRows; ++i) {
+    if (i >= 100 && i < 100 + cut) continue;
+    const int64_t t =
+        1'000'000'000 + i * kStep + (i >= 100 ? static_cast<int64_t>(jump_s * 1e9) : 0);
+    depth += std::to_string(t) + ",0.5\n";
+  }
+  d.Write("depth.csv", depth);
+  std::string error;
+  std::unique_ptr<LogSource> source = OpenLog(d.str(), BagTopics(), &error);
+  EXPECT_TRUE(source) << error;
+  std::vector<int64_t> stamps;
+  LogEvent ev;
+  while (source && source->Next(&ev))
+    if (ev.stream == LogStreamId::kDepth) stamps.push_back(ev.stamp_ns);
+  if (source) rej->Merge(source->rejections());
+  return stamps;
+}
+
+TEST(StampResync, AStreamEndingLateByItsGapIsRealignedAnOcclusionIsNot) {
+  // Depth jumps 1 s forward at row 100: it ends 1 s after haptic.csv.
+  RejectionLog jumped;
+  std::vector<int64_t> s = DirectoryDepthStamps(1.0, 0, &jumped);
+  ASSERT_EQ(s.size(), 300u);
+  EXPECT_EQ(jumped.count("clock_jump_realigned"), 1);
+  EXPECT_EQ(jumped.total(), 1);
+  EXPECT_EQ(s[100] - s[99], kStep);  // The steps are exact: undone exactly.
+  EXPECT_EQ(s.back(), 1'000'000'000 + 299 * kStep);
+  // A 1 s occlusion: 100 rows lost, the stream ends with the others: a gap.
+  RejectionLog occluded;
+  s = DirectoryDepthStamps(0.0, 100, &occluded);
+  ASSERT_EQ(s.size(), 200u);
+  EXPECT_EQ(occluded.total(), 0);
+  EXPECT_EQ(s[100] - s[99], 101 * kStep);
 }
 
 }  // namespace
