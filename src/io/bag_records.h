@@ -393,9 +393,14 @@ class BagScanner {
 // record fits the file, chunks hold only complete connection and message
 // records, index entries point at message records of their chunk, chunk infos
 // at chunks, and the bag header at the index. False with the first problem
-// and its byte offset. Compressed chunks are decompressed and checked alike.
+// and its byte offset. It stops at the first compressed chunk (compressed()):
+// such a bag is read by BagScanner, which decompresses each chunk once and
+// does not use the index (rosbag would decompress every chunk again).
 class BagValidator {
  public:
+  /// The check stopped at a compressed chunk.
+  bool compressed() const { return compressed_; }
+
   bool Check(const std::string& path, std::string* problem, int64_t* at) {
     std::FILE* f = std::fopen(path.c_str(), "rb");
     if (!f) return Fail("cannot open", 0, problem, at);
@@ -456,12 +461,8 @@ class BagValidator {
           return Fail("chunk record without size or with an unknown compression", start,
                       problem, at);
         if (compression != "none") {
-          std::vector<uint8_t> plain;
-          if (!DecompressChunk(compression, data.data(), data_len, chunk_size, &plain))
-            return Fail("compressed chunk does not decompress to its size", start,
-                        problem, at);
-          data.swap(plain);
-          data_len = chunk_size;
+          compressed_ = true;
+          return Fail("compressed chunk (read without the index)", start, problem, at);
         }
       }
       switch (op) {
@@ -568,6 +569,8 @@ class BagValidator {
                   at);
     return true;
   }
+
+  bool compressed_ = false;
 };
 
 }  // namespace feeler::io::internal

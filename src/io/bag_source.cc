@@ -129,8 +129,10 @@ class BagSource final : public LogSource {
       return false;
     }
     int64_t bad_at = 0;
-    if (!BagValidator().Check(path(), &open_error_, &bad_at)) {
+    BagValidator validator;
+    if (!validator.Check(path(), &open_error_, &bad_at)) {
       open_error_ += " at byte " + std::to_string(bad_at);
+      scan_compressed_ = validator.compressed();
       return OpenScanner(error);
     }
     try {
@@ -250,7 +252,7 @@ class BagSource final : public LogSource {
     else if (scanner_->corrupt())
       rejections_.Add("bag_corrupt", name_, 0, "",
                       "unreadable record header" + at + "; stopped there");
-    else
+    else if (!scan_compressed_)
       rejections_.Add("bag_unindexed", name_, 0, "",
                       "index not usable (" + open_error_ + "); all records were scanned");
     if (scanner_->compressed_chunks() > 0)
@@ -428,6 +430,7 @@ class BagSource final : public LogSource {
   int64_t read_ = 0;
   std::string open_error_;
   std::unique_ptr<BagScanner> scanner_;
+  bool scan_compressed_ = false;  ///< A compressed bag: scanned by choice, not damage.
   std::vector<uint8_t> buffer_;
   int64_t topic_index_[kNumLogStreams] = {};
   std::priority_queue<Pending, std::vector<Pending>, PendingLater> pending_;

@@ -87,7 +87,7 @@ struct Codec {
 const Codec kCodecs[] = {{rosbag::compression::LZ4, "lz4"},
                          {rosbag::compression::BZ2, "bz2"}};
 
-TEST(BagSourceCompressed, IntactCompressedBagIsReadThroughItsIndex) {
+TEST(BagSourceCompressed, IntactCompressedBagIsReadInOnePassWithNothingCounted) {
   for (const Codec& c : kCodecs) {
     TempDir d;
     WriteCompressedBag(d / "c.bag", 3000, 8192, c.type);
@@ -97,7 +97,7 @@ TEST(BagSourceCompressed, IntactCompressedBagIsReadThroughItsIndex) {
   }
 }
 
-TEST(BagSourceCompressed, IndexOffsetWithTheTopBitSetIsCaughtAndAllFramesScanned) {
+TEST(BagSourceCompressed, IndexOffsetWithTheTopBitSetIsHarmlessTheIndexIsNotRead) {
   for (const Codec& c : kCodecs) {
     TempDir d;
     WriteCompressedBag(d / "c.bag", 3000, 8192, c.type);
@@ -113,11 +113,11 @@ TEST(BagSourceCompressed, IndexOffsetWithTheTopBitSetIsCaughtAndAllFramesScanned
     ASSERT_TRUE(changed) << c.name;
     WriteFile(d / "c.bag", b);
     RejectionLog rej;
-    // rosbag would read at that offset (out of bounds); the records are
-    // intact, so the scan without the index reads every frame.
+    // rosbag would read at that offset (out of bounds, a SEGV); a compressed
+    // bag is scanned without its index, so every frame is read and nothing
+    // was lost.
     EXPECT_EQ(CountFrames(d / "c.bag", &rej), 3000) << c.name;
-    EXPECT_EQ(rej.count("bag_unindexed"), 1) << c.name;
-    EXPECT_EQ(rej.count("bag_chunk_lost"), 0) << c.name;
+    EXPECT_EQ(rej.total(), 0) << c.name;
   }
 }
 
@@ -140,8 +140,7 @@ TEST(BagSourceCompressed, FlippedBitInACompressedChunkLosesOnlyThatChunk) {
     // are lost (a flip that still decompresses loses one or two records).
     EXPECT_GE(frames, n - 200) << c.name;
     EXPECT_LT(frames, n) << c.name;
-    EXPECT_GE(rej.count("bag_corrupt"), 1) << c.name;
-    EXPECT_EQ(rej.count("bag_unindexed"), 1) << c.name;
+    EXPECT_GE(rej.count("bag_corrupt") + rej.count("bag_chunk_lost"), 1) << c.name;
   }
 }
 
