@@ -15,6 +15,7 @@
 
 #include "feeler/common/run_script.h"
 #include "feeler/config/resources.h"
+#include "feeler/contact/pose_buffer.h"
 #include "feeler/estimation/batch_smoother.h"
 #include "feeler/estimation/window_estimator.h"
 #include "feeler/io/csv_writer.h"
@@ -36,13 +37,23 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
 
 // Reads the IMU, motion-capture and depth streams into `input`. False with
 // `*error` when the log cannot be read; true with report->warning (and no
-// IMU in `input`) when the log has fewer than two IMU samples.
+// IMU in `input`) when the log has fewer than two IMU samples. The mocap
+// samples the outlier gate drops are counted in `*mocap_outliers`.
 bool ReadEstimatorInput(const ReconstructOptions& options, EstimatorReport* report,
-                        estimation::SmootherInput* input, std::string* error) {
+                        estimation::SmootherInput* input, int64_t* mocap_outliers,
+                        std::string* error) {
   const auto t_read = std::chrono::steady_clock::now();
   if (!estimation::ReadSmootherInput(options.log_dir, options.topics, input, error))
     return false;
   report->read_seconds = SecondsSince(t_read);
+  // The motion capture's outlier gate of --poses mocap (contact::PoseBuffer)
+  // on the estimator's samples too: a dropped sample never reaches it.
+  contact::PoseBuffer gate(contact::PoseBuffer::Options::FromConfig(options.config));
+  size_t kept = 0;
+  for (const estimation::MocapSample& m : input->mocap)
+    if (gate.Push(m.stamp_ns, m.p_WM, m.q_WM)) input->mocap[kept++] = m;
+  input->mocap.resize(kept);
+  *mocap_outliers = gate.outliers();
   if (input->imu.size() < 2)
     report->warning = "the log has no IMU samples: poses from the motion capture";
   return true;
@@ -53,9 +64,9 @@ bool ReadEstimatorInput(const ReconstructOptions& options, EstimatorReport* repo
 // `*error` only when the log cannot be read.
 bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report,
                       std::unique_ptr<estimation::BatchSmoother>* smoother,
-                      std::string* error) {
+                      int64_t* mocap_outliers, std::string* error) {
   estimation::SmootherInput input;
-  if (!ReadEstimatorInput(options, report, &input, error)) return false;
+  if (!ReadEstimatorInput(options, report, &input, mocap_outliers, error)) return false;
   if (input.imu.size() < 2) return true;
   if (options.patch_radius_m > 0) {
     // The tip contacts localised with the motion capture: the contact
@@ -133,9 +144,9 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
 // smoother with report->warning as RunBatchSmoother.
 bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
                      std::unique_ptr<estimation::BatchSmoother>* smoother,
-                     std::string* error) {
+                     int64_t* mocap_outliers, std::string* error) {
   estimation::SmootherInput input;
-  if (!ReadEstimatorInput(options, report, &input, error)) return false;
+  if (!ReadEstimatorInput(options, report, &input, mocap_outliers, error)) return false;
   if (input.imu.size() < 2) return true;
   const estimation::WindowEstimator::Options wo =
       estimation::WindowEstimator::Options::FromConfig(options.config);
@@ -323,17 +334,20 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
 
   summary->estimator.requested = options.poses;
   std::unique_ptr<estimation::BatchSmoother> smoother;
+  int64_t estimator_mocap_outliers = 0;
   const auto t_estimation = std::chrono::steady_clock::now();
   if (options.poses == PoseMode::kBatch) {
     std::string error;
-    if (!RunBatchSmoother(options, &summary->estimator, &smoother, &error)) {
+    if (!RunBatchSmoother(options, &summary->estimator, &smoother,
+                          &estimator_mocap_outliers, &error)) {
       summary->error = error;
       return false;
     }
   }
   if (options.poses == PoseMode::kWindow) {
     std::string error;
-    if (!RunWindowReplay(options, &summary->estimator, &smoother, &error)) {
+    if (!RunWindowReplay(options, &summary->estimator, &smoother,
+                         &estimator_mocap_outliers, &error)) {
       summary->error = error;
       return false;
     }
@@ -386,6 +400,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     summary->error = summary->localise.error;
     return false;
   }
+  // With the smoother's poses the localiser gates no mocap sample: the count
+  // is the estimator input's gate (summary.json mocap_outliers).
+  if (smoother) summary->localise.counts.mocap_outliers = estimator_mocap_outliers;
   summary->taps = summary->localise.counts.taps;
   summary->log_seconds = summary->localise.log_seconds;
   std::string error;
