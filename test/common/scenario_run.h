@@ -3,6 +3,7 @@
 // closed-loop scenarios run too.
 #pragma once
 
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -50,6 +51,19 @@ inline ScenarioRun RunScenario(const std::string& name,
   r.ok = pipeline::SimulateScenario(r.scenario, r.system, o, &r.summary);
   if (!r.ok) r.error = name + ": " + r.summary.error;
   return r;
+}
+
+/// RunScenario once per scenario and overrides for the whole test executable:
+/// the run is kept (its log directory too) until the executable exits. Tests
+/// must not change the log; copy it first.
+inline const ScenarioRun& Simulated(const std::string& name,
+                                    const std::vector<std::string>& overrides = {}) {
+  static std::map<std::string, ScenarioRun> runs;
+  std::string key = name;
+  for (const std::string& s : overrides) key += "|" + s;
+  auto it = runs.find(key);
+  if (it == runs.end()) it = runs.emplace(key, RunScenario(name, overrides)).first;
+  return it->second;
 }
 
 }  // namespace feeler::testing

@@ -6,10 +6,13 @@
 // precision and recall ≥ 0.95.
 //
 // Recall is over every true contact frame of the log: a fault that removes
-// frames by design (10 % loss, haptic clock jumps) is held to the recall over
-// the frames it kept (detection_recall_decoded).
+// frames by design (10 % loss), or moves their stamps off the truth's (haptic
+// clock jumps, re-aligned to the nominal step), is held to the recall over the
+// frames it kept (detection_recall_decoded).
 //
-// Runtime: one 70 s simulation and 12 reconstructions, about 1.5 s each.
+// Runtime: one 70 s simulation (shared with the other suites through
+// testing::Simulated), 12 reconstructions of about 1.5 s and one with the
+// batch smoother.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -17,27 +20,17 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "common/reconstruct_run.h"
 #include "common/scenario_run.h"
-#include "feeler/evaluation/reconstruction_evaluation.h"
-#include "feeler/io/log_directory.h"
-#include "feeler/pipeline/decode_log.h"
 #include "feeler/pipeline/reconstruct.h"
 
 namespace feeler::pipeline {
 namespace {
 namespace fs = std::filesystem;
-
-// Faults detected and reported but not repaired: a forward clock jump has the
-// stamps of a gap (an occlusion, lost frames), so the stream is kept as
-// stamped; the stream span check reports it (summary.json "warnings"), and the
-// frames after it are placed with poses 1 s off.
-const std::set<std::string> kDetectedNotRepaired = {"mocap_clock_jump_forward",
-                                                    "haptic_clock_jump_forward"};
 
 using Rows = std::vector<std::string>;  // Data rows of a CSV file (no header).
 
@@ -49,6 +42,7 @@ struct Fault {
   // Damage counted in summary.json.
   std::function<bool(const nlohmann::json&)> counted;
   bool loses_frames = false;
+  PoseMode poses = PoseMode::kMocap;
 };
 
 int64_t Stamp(const std::string& row) { return std::stoll(row.substr(0, row.find(','))); }
@@ -153,10 +147,23 @@ std::vector<Fault> Faults() {
        },
        {},
        [](const nlohmann::json& j) { return j["mocap_outliers"].get<int64_t>() == 1; }});
+  // The same row with the batch smoother's poses: the pipeline runs the gate
+  // on the samples before they reach the estimator (the count is the
+  // localisation pass's, the same gate on the same samples).
+  f.push_back(f.back());
+  f.back().name = "mocap_outlier_1m_batch";
+  f.back().poses = PoseMode::kBatch;
+  f.back().counted = [](const nlohmann::json& j) {
+    return j["estimator"]["mode"] == "batch" && j["mocap_outliers"].get<int64_t>() == 1;
+  };
   auto realigned = [](const nlohmann::json& j) {
     return Count(j, "clock_jump_realigned") == 1;
   };
-  auto warned = [](const nlohmann::json& j) { return j["warnings"].size() >= 1; };
+  // A forward jump: the stream ends late by the jump, so it is re-aligned
+  // (io::LogSource) and the stream span check has nothing left to warn of.
+  auto realigned_forward = [](const nlohmann::json& j) {
+    return Count(j, "clock_jump_realigned") == 1 && j["warnings"].empty();
+  };
   f.push_back({"mocap_clock_jump_back",
                "mocap.csv",
                [](Rows* r) { ShiftFrom(r, 35 * kS, -kS); },
@@ -166,7 +173,7 @@ std::vector<Fault> Faults() {
                "mocap.csv",
                [](Rows* r) { ShiftFrom(r, 35 * kS, kS); },
                {},
-               warned});
+               realigned_forward});
   f.push_back({"haptic_clock_jump_back",
                "haptic.csv",
                [](Rows* r) { ShiftFrom(r, 35 * kS, -kS); },
@@ -177,7 +184,7 @@ std::vector<Fault> Faults() {
                "haptic.csv",
                [](Rows* r) { ShiftFrom(r, 35 * kS, kS); },
                {},
-               warned,
+               realigned_forward,
                true});
   f.push_back({"reset_flag_rezero",
                "haptic.csv",
@@ -217,41 +224,29 @@ void WriteRows(const std::string& path, const std::string& header, const Rows& r
 
 // Reconstructs `log` into `out` with the evaluation; summary.json.
 nlohmann::json Reconstructed(const std::string& log, const std::string& out,
-                             const std::vector<std::string>& overrides) {
+                             const std::vector<std::string>& overrides,
+                             PoseMode poses = PoseMode::kMocap) {
   ReconstructOptions o;
-  o.log_dir = log;
-  o.output_dir = out;
-  o.write_report = false;
-  io::LogInfo info;
-  std::string error;
-  EXPECT_TRUE(io::ReadLogInfo(log, &info, &error)) << error;
-  EXPECT_TRUE(ResolveConfig(info, "", overrides, &o.config, &error)) << error;
-  auto evaluator =
-      evaluation::ReconstructionEvaluator::ForLog(log, o.config.tip.radius_m, &error);
-  EXPECT_TRUE(evaluator) << error;
-  o.evaluator = evaluator.get();
-  ReconstructSummary summary;
-  EXPECT_TRUE(Reconstruct(o, &summary)) << summary.error;
-  std::ifstream f(out + "/summary.json");
-  return nlohmann::json::parse(f, nullptr, false);
+  o.poses = poses;
+  testing::ReconstructRun r = testing::ReconstructEvaluated(log, out, overrides, o);
+  EXPECT_TRUE(r.ok) << r.error;
+  return r.json;
 }
 
 class FaultCampaign : public ::testing::TestWithParam<std::string> {
  protected:
   static void SetUpTestSuite() {
-    run_ = new testing::ScenarioRun(testing::RunScenario("pool_wall"));
+    run_ = &testing::Simulated("pool_wall");
     ASSERT_TRUE(run_->ok) << run_->error;
-    nominal_ =
-        new nlohmann::json(Reconstructed(run_->dir, run_->dir + "/out_nominal", {}));
+    const std::string out = run_->dir + "_out_nominal";
+    nominal_ = new nlohmann::json(Reconstructed(run_->dir, out, {}));
+    fs::remove_all(out);
   }
-  static void TearDownTestSuite() {
-    delete nominal_;
-    delete run_;
-  }
-  static testing::ScenarioRun* run_;
+  static void TearDownTestSuite() { delete nominal_; }
+  static const testing::ScenarioRun* run_;
   static nlohmann::json* nominal_;
 };
-testing::ScenarioRun* FaultCampaign::run_ = nullptr;
+const testing::ScenarioRun* FaultCampaign::run_ = nullptr;
 nlohmann::json* FaultCampaign::nominal_ = nullptr;
 
 TEST_P(FaultCampaign, DamageIsCountedAndAccuracyStaysNearNominal) {
@@ -262,18 +257,15 @@ TEST_P(FaultCampaign, DamageIsCountedAndAccuracyStaysNearNominal) {
   const fs::path log = run_->dir + "_" + fault.name;
   fs::remove_all(log);
   fs::copy(run_->dir, log, fs::copy_options::recursive);
-  fs::remove_all(log / "out_nominal");
   std::string header;
   Rows rows = ReadRows((log / fault.file).string(), &header);
   fault.edit(&rows);
   WriteRows((log / fault.file).string(), header, rows);
   const nlohmann::json j =
-      Reconstructed(log.string(), (log / "out").string(), fault.overrides);
+      Reconstructed(log.string(), (log / "out").string(), fault.overrides, fault.poses);
   fs::remove_all(log);
   ASSERT_TRUE(j.is_object());
   EXPECT_TRUE(fault.counted(j)) << "damage not counted: " << j.dump(1);
-  if (kDetectedNotRepaired.count(fault.name))
-    GTEST_SKIP() << fault.name << ": reported (kDetectedNotRepaired), not repaired";
   const nlohmann::json& a = j["accuracy"];
   const nlohmann::json& n = (*nominal_)["accuracy"];
   EXPECT_LE(a["contact_error_rms_m"].get<double>(),

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "common/reconstruct_run.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
@@ -77,21 +78,10 @@ TEST(ReconstructSummaryJson, AwkwardLogPathIsValidJsonAndReadsBackExactly) {
   const std::string out = (fs::path(scratch.path) / "out").string();
   SimulateInto("pool_wall", {"duration_s=12"}, log);
 
-  ReconstructOptions o;
-  o.log_dir = log;
-  o.output_dir = out;
-  o.write_report = false;
-  io::LogInfo info;
-  std::string error;
-  ASSERT_TRUE(io::ReadLogInfo(log, &info, &error)) << error;
-  ASSERT_TRUE(ResolveConfig(info, "", {}, &o.config, &error)) << error;
   // With the evaluation, so that the nested accuracy block is written too.
-  auto evaluator =
-      evaluation::ReconstructionEvaluator::ForLog(log, o.config.tip.radius_m, &error);
-  ASSERT_TRUE(evaluator) << error;
-  o.evaluator = evaluator.get();
-  ReconstructSummary summary;
-  ASSERT_TRUE(Reconstruct(o, &summary)) << summary.error;
+  const testing::ReconstructRun r = testing::ReconstructEvaluated(log, out);
+  ASSERT_TRUE(r.ok) << r.error;
+  const ReconstructSummary& summary = r.summary;
 
   nlohmann::json j = ReadJson(out + "/summary.json");
   ASSERT_TRUE(j.is_object());
