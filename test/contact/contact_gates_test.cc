@@ -73,17 +73,7 @@ Outcome Reconstructed(const std::string& log, const std::vector<std::string>& ov
   return r;
 }
 
-// One simulation per scenario and overrides for the whole suite.
-const testing::ScenarioRun& Simulated(const std::string& name,
-                                      const std::vector<std::string>& overrides = {}) {
-  static std::map<std::string, testing::ScenarioRun> runs;
-  std::string key = name;
-  for (const std::string& s : overrides) key += "|" + s;
-  auto it = runs.find(key);
-  if (it == runs.end())
-    it = runs.emplace(key, testing::RunScenario(name, overrides)).first;
-  return it->second;
-}
+using testing::Simulated;
 
 // A copy of the log directory `from` whose haptic.csv data row `row` (0:
 // the first) has motor 1's ticks moved by `delta_ticks`.

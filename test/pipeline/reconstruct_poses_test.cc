@@ -66,17 +66,7 @@ Outcome ReconstructWith(const std::string& log, PoseMode mode,
   return r;
 }
 
-// One simulation per scenario and overrides for the whole suite.
-const testing::ScenarioRun& Simulated(const std::string& name,
-                                      const std::vector<std::string>& overrides = {}) {
-  static std::map<std::string, testing::ScenarioRun> runs;
-  std::string key = name;
-  for (const std::string& s : overrides) key += "|" + s;
-  auto it = runs.find(key);
-  if (it == runs.end())
-    it = runs.emplace(key, testing::RunScenario(name, overrides)).first;
-  return it->second;
-}
+using testing::Simulated;
 
 void ExpectBatchBeatsMocap(const std::string& scenario) {
   const testing::ScenarioRun& run = Simulated(scenario);
