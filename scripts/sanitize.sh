@@ -3,7 +3,7 @@
 # its own build directory (default build-asan/; FEELER_SANITIZE_BUILD_DIR).
 #
 #   bash scripts/sanitize.sh [ctest arguments, e.g. -R BagSource]
-#   FEELER_SANITIZE_SOURCES=inputs bash scripts/sanitize.sh   # what CI runs
+#   FEELER_SANITIZE_SOURCES=parsers bash scripts/sanitize.sh  # what CI runs
 #
 # Every CTest test runs except the fuzz targets (they have their own clang
 # build, test/fuzz/run_fuzzers.sh). FEELER_SANITIZE_SOURCES chooses the code
@@ -15,6 +15,9 @@
 #           every defect of the reliability review was; the numerical modules
 #           (model, estimation, ident, sim, mapping, diagnosis) and the tests
 #           themselves compile as in the Release build, so ccache serves them.
+#   parsers the readers alone (common, config, io, sensors): what CI runs, so
+#           that the stage (a second build from scratch there) stays near a
+#           quarter of an hour on two cores;
 #   or a list of directories relative to the repository.
 # Every executable links the sanitizer runtimes, so allocations are checked
 # everywhere and the instrumented code's accesses and arithmetic are checked.
@@ -36,7 +39,9 @@ cd "$(dirname "$0")/.."
 build=${FEELER_SANITIZE_BUILD_DIR:-build-asan}
 jobs=${FEELER_JOBS:-$(nproc)}
 sources=${FEELER_SANITIZE_SOURCES:-all}
-if [ "$sources" = inputs ]; then
+if [ "$sources" = parsers ]; then
+  sources="src/common src/config src/io src/sensors"
+elif [ "$sources" = inputs ]; then
   sources="src/common src/config src/io src/sensors src/geometry src/contact src/evaluation"
   sources+=" src/pipeline src/cli"
 fi
