@@ -16,6 +16,7 @@ struct ReconstructArgs {
   bool no_report = false;
   std::string poses = "mocap";
   double patch_radius_m = 0.1;
+  std::string calibrate = "none";
   io::BagTopics topics;
 };
 
@@ -35,6 +36,11 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
                                &error))
     return Fail(error);
+  if (!pipeline::CheckCalibrationStates(args.calibrate, &error))
+    return Fail("--calibrate: " + error);
+  if (options.poses != pipeline::PoseMode::kBatch && args.calibrate != "none")
+    return Fail("--calibrate: needs --poses batch");
+  options.calibrate = args.calibrate;
   // A simulated log is also evaluated against its ground truth.
   std::unique_ptr<evaluation::ReconstructionEvaluator> evaluator =
       evaluation::ReconstructionEvaluator::ForLog(args.log, options.config.tip.radius_m,
@@ -77,6 +83,10 @@ Verb AddReconstructVerb(CLI::App& app) {
   cmd->add_option("--patch-radius", args->patch_radius_m,
                   "Batch: size of the wall patches estimated with the poses (m, "
                   "default 0.1); 0 leaves the contacts out of the smoother");
+  cmd->add_option("--calibrate", args->calibrate,
+                  "Batch: calibration states estimated with the poses: none, all, or a "
+                  "comma list of stiffness_scale, encoder_offset, ft_bias_drift, "
+                  "time_offset, mocap_lever_arm (default none)");
   AddTopicOptions(cmd, &args->topics);
   return {cmd, [args] { return RunReconstruct(*args); }};
 }

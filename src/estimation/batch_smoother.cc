@@ -13,6 +13,7 @@
 #include <sstream>
 #include <utility>
 
+#include "estimation/calibration_factors.h"
 #include "estimation/check.h"
 #include "estimation/factors.h"
 #include "feeler/common/so3.h"
@@ -189,6 +190,7 @@ BatchSmoother::Options BatchSmoother::Options::FromConfig(
       system.contact.stiffness_rel_std * system.contact.stiffness_rel_std;
   o.contact.time_offset_var_s2 =
       system.contact.time_offset_std_s * system.contact.time_offset_std_s;
+  o.calibration = CalibrationOptions::FromConfig(system);
   return o;
 }
 
@@ -207,6 +209,7 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
     return fail("contact: variances must be >= 0");
   if (!(contact.huber_scale >= 0)) return fail("contact.huber_scale: must be >= 0");
   if (!contact.patches.IsValid(error)) return false;
+  if (!calibration.IsValid(error)) return false;
   return true;
 }
 
@@ -390,6 +393,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   };
   const int64_t kf_begin = kf.front().stamp_ns;
   ImuPreintegration to_sample(o.imu_noise, zero_bias);
+  std::unique_ptr<internal::CalibrationProblem> calibration;
+  if (o.calibration.Any()) {
+    calibration = std::make_unique<internal::CalibrationProblem>(o.calibration);
+    calibration->AddTo(&problem, kf_begin, imu_end);
+  }
   for (const auto& [t_ns, m] : mocap) {
     if (t_ns < kf_begin || t_ns > imu_end) {
       ++summary->mocap_unused;
@@ -398,10 +406,17 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     const size_t k = keyframe_before(t_ns);
     to_sample.Reset(zero_bias);
     if (t_ns > kf[k].stamp_ns) to_sample.IntegrateSamples(imu, kf[k].stamp_ns, t_ns);
-    problem.AddResidualBlock(
-        internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
-                                      o.mocap_position_std_m, o.mocap_attitude_std_rad),
-        mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b);
+    if (calibration && o.calibration.lever_arm)
+      problem.AddResidualBlock(new internal::LeverArmMocapFactor(
+                                   to_sample, m->q_WM, m->p_WM, o.mocap_position_std_m,
+                                   o.mocap_attitude_std_rad),
+                               mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
+                               calibration->lever_block());
+    else
+      problem.AddResidualBlock(
+          internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
+                                        o.mocap_position_std_m, o.mocap_attitude_std_rad),
+          mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b);
     ++summary->mocap_factors;
   }
   if (o.depth_std_m > 0) {
@@ -503,6 +518,21 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       to_sample.Reset(zero_bias);
       if (c.t_ns > kf[k].stamp_ns)
         to_sample.IntegrateSamples(imu, kf[k].stamp_ns, c.t_ns);
+      if (calibration && o.calibration.AnyContact()) {
+        double *b_a = nullptr, *b_b = nullptr, w = 0.0;
+        calibration->KnotsAt(c.t_ns, &b_a, &b_b, &w);
+        contact_residuals.push_back(problem.AddResidualBlock(
+            internal::CalibratedContactFactor::Create(
+                to_sample, &model, o.contact.p_BA_m, internal::GyroAt(imu, c.t_ns),
+                c.theta_rad, c.psi_rad, o.contact.rod->stiffness(), w, radius,
+                std::sqrt(var)),
+            contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
+            patch_blocks[static_cast<size_t>(j)].data(),
+            patch_blocks[static_cast<size_t>(j)].data() + 3, calibration->contact_block(),
+            b_a, b_b));
+        ++summary->contact_factors;
+        continue;
+      }
       contact_residuals.push_back(problem.AddResidualBlock(
           internal::ContactFactor::Create(to_sample, &model, o.contact.p_BA_m,
                                           c.theta_rad, c.psi_rad, radius, std::sqrt(var)),
@@ -535,6 +565,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
   summary->message = solver_summary.message;
   if (solver_summary.termination_type == ceres::FAILURE) return false;
+  if (calibration) calibration->Finish(&problem, &summary->calibration);
   for (size_t j = 0; j < patch_blocks.size(); ++j) {
     WallPatch& P = impl_->patches[j];
     P.n_W = Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])

@@ -34,6 +34,32 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+// summary.json estimator.calibration: each estimated state with its marginal
+// σ and prior; a state the log did not observe has value null and status
+// "not observable".
+nlohmann::ordered_json CalibrationJson(const std::string& states,
+                                       const estimation::CalibrationResult& c) {
+  nlohmann::ordered_json j;
+  j["states"] = states;
+  j["covariance"] = c.covariance_ok ? "ok" : c.covariance_message;
+  nlohmann::ordered_json& est = j["estimates"];
+  est = nlohmann::ordered_json::object();
+  for (const estimation::CalibrationEstimate& e : c.estimates) {
+    nlohmann::ordered_json v;
+    v["status"] = e.observable ? "observed" : "not observable";
+    v["value"] =
+        e.observable ? nlohmann::ordered_json(e.value) : nlohmann::ordered_json();
+    v["std"] = c.covariance_ok ? nlohmann::ordered_json(e.std) : nlohmann::ordered_json();
+    v["prior"] = e.prior;
+    v["prior_std"] = e.prior_std;
+    v["std_over_prior"] = c.covariance_ok && e.prior_std > 0
+                              ? nlohmann::ordered_json(e.std / e.prior_std)
+                              : nlohmann::ordered_json();
+    est[e.name] = std::move(v);
+  }
+  return j;
+}
+
 // Reads the IMU, motion-capture and depth streams into `input`. False with
 // `*error` when the log cannot be read; true with report->warning (and no
 // IMU in `input`) when the log has fewer than two IMU samples.
@@ -92,13 +118,50 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   if (options.patch_radius_m > 0)
     o.contact.patches.patch_radius_m = options.patch_radius_m;
   std::string invalid;
+  if (!o.calibration.SetStates(options.calibrate, &invalid)) {
+    *error = invalid;
+    return false;
+  }
   if (!o.IsValid(&invalid)) {
     report->warning = "batch smoother: " + invalid + ": poses from the motion capture";
     return true;
   }
+  // A patch touched along one line turns freely about it and so absorbs a
+  // tip error that grows along the line, as a deflection error (stiffness)
+  // or a chord rotation (encoder zero) does as the sweep loads the rod: with
+  // either state its normal is held at its contacts' force direction.
+  if (o.calibration.stiffness_scale || o.calibration.encoder_offset)
+    o.contact.hold_line_patch_normals = true;
+  // The lever arm from the motion capture and the IMU alone, first: in the
+  // joint solve the contacts' model errors (mm, along the line-touched
+  // patches' free normals) pull the poses through it (calib_wall seed 1:
+  // x −5.5 ± 1.9 mm on a clean log, −0.1 ± 2.6 mm without the contacts).
+  // The contact solve then holds it.
+  std::vector<estimation::CalibrationEstimate> lever_estimates;
+  if (o.calibration.lever_arm && !input.contacts.empty()) {
+    estimation::BatchSmoother::Options lo = o;
+    lo.calibration.SetStates("mocap_lever_arm", nullptr);
+    estimation::SmootherInput no_contacts = input;
+    no_contacts.contacts.clear();
+    estimation::BatchSmoother first(lo);
+    estimation::BatchSmoother::Summary fs;
+    if (first.Solve(no_contacts, &fs) && fs.calibration.covariance_ok) {
+      lever_estimates = fs.calibration.estimates;
+      for (int a = 0; a < 3; ++a)
+        o.p_BM_m[a] = lever_estimates[static_cast<size_t>(a)].value;
+      o.calibration.lever_arm = false;
+      report->build_seconds += fs.build_time_s;
+      report->solve_seconds += fs.solve_time_s;
+    }
+  }
   auto s = std::make_unique<estimation::BatchSmoother>(o);
   estimation::BatchSmoother::Summary ss;
   const bool ok = s->Solve(input, &ss);
+  if (!lever_estimates.empty()) {
+    if (!o.calibration.Any()) ss.calibration.covariance_ok = true;
+    ss.calibration.estimates.insert(ss.calibration.estimates.end(),
+                                    lever_estimates.begin(), lever_estimates.end());
+  }
   report->keyframes = ss.keyframes;
   report->imu_samples = ss.imu_samples;
   report->mocap_factors = ss.mocap_factors;
@@ -108,11 +171,14 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   report->final_cost = ss.final_cost;
   report->converged = ss.converged;
   report->covariance_ok = ss.covariance_ok;
-  report->build_seconds = ss.build_time_s;
-  report->solve_seconds = ss.solve_time_s;
+  report->build_seconds += ss.build_time_s;
+  report->solve_seconds += ss.solve_time_s;
   report->covariance_seconds = ss.covariance_time_s;
   report->contact_factors = ss.contact_factors;
   report->contacts_unused = ss.contacts_unused;
+  if (!lever_estimates.empty()) o.calibration.lever_arm = true;
+  report->calibration_states = o.calibration.StatesString();
+  report->calibration = ss.calibration;
   report->patch_merges = ss.patch_merges;
   if (!ok) {
     report->warning =
@@ -248,6 +314,30 @@ bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error) 
   return false;
 }
 
+bool CheckCalibrationStates(const std::string& states, std::string* error) {
+  estimation::CalibrationOptions o;
+  return o.SetStates(states, error);
+}
+
+void ApplyCalibration(const estimation::CalibrationResult& calibration,
+                      config::SystemConfig* config) {
+  auto observed = [&](const char* name) -> const estimation::CalibrationEstimate* {
+    const estimation::CalibrationEstimate* e = calibration.Find(name);
+    return e && e->observable ? e : nullptr;
+  };
+  if (const auto* e = observed("stiffness_scale")) {
+    config::EffectSwitch& s = config->model.stiffness_scale;
+    s.value = (s.enabled ? s.value : 1.0) * e->value;
+    s.enabled = true;
+  }
+  if (const auto* e = observed("encoder_offset_rad")) {
+    const double tick = 2.0 * M_PI / config->motor.ticks_per_rev;
+    config->motor.zero_ticks += static_cast<int>(std::lround(e->value / tick));
+  }
+  if (const auto* e = observed("time_offset_s"))
+    config->contact.time_offset_s += e->value;
+}
+
 std::string ReconstructSummary::BriefReport() const {
   std::ostringstream s;
   s.precision(4);
@@ -267,6 +357,13 @@ std::string ReconstructSummary::BriefReport() const {
       << estimator.build_seconds + estimator.solve_seconds + estimator.covariance_seconds
       << " s; " << estimator.contact_factors << " contacts on "
       << estimator.patches.size() << " wall patches)";
+  for (const estimation::CalibrationEstimate& e : estimator.calibration.estimates) {
+    s << "\n  calibration " << e.name << ": ";
+    if (e.observable)
+      s << e.value << " ± " << e.std;
+    else
+      s << "not observable (σ " << e.std << " against the prior's " << e.prior_std << ")";
+  }
   if (!estimator.warning.empty()) s << "; warning: " << estimator.warning;
   s << "\n";
   s << "contacts " << contacts << " in " << taps << " taps";
@@ -351,6 +448,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   lo.log_dir = options.log_dir;
   lo.topics = options.topics;
   lo.config = options.config;
+  if (summary->estimator.used == PoseMode::kBatch)
+    ApplyCalibration(summary->estimator.calibration, &lo.config);
   lo.progress = options.progress;
   lo.on_frame = [&](const contact::FrameResult& f) {
     if (f.pose_valid) map.AddRodSample(f.rod);
@@ -497,6 +596,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
              {"tilt_std_rad", std::sqrt(std::max(0.0, tilt.eigenvalues()(1)))}});
       }
       e["patches"] = std::move(patches);
+      if (r.calibration_states != "none")
+        e["calibration"] = CalibrationJson(r.calibration_states, r.calibration);
     }
     if (r.used == PoseMode::kWindow) {
       e["keyframes"] = r.keyframes;

@@ -46,6 +46,7 @@
 
 #include "feeler/config/system_config.h"
 #include "feeler/contact/pose_buffer.h"
+#include "feeler/estimation/calibration.h"
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
 #include "feeler/estimation/measurement_noise.h"
@@ -129,6 +130,12 @@ class BatchSmoother {
     };
     Contact contact;
 
+    /// Self-calibration states (calibration.h); all off by default. With the
+    /// lever arm on, the mocap factors take p_BM from its block (prior mean
+    /// p_BM_m); the contact states replace the contact factor with
+    /// CalibratedContactFactor (src/estimation/calibration_factors.h).
+    CalibrationOptions calibration;
+
     /// The sensors' values from the system config (sensors.imu, .mocap,
     /// .depth), the rod and the contact noise (as the contact localiser's);
     /// the rest at their defaults.
@@ -160,6 +167,9 @@ class BatchSmoother {
     bool converged = false;
     bool covariance_ok = false;
     std::string message;  ///< Why Solve failed, or Ceres' termination message.
+    /// The calibration states' estimates, σ and observability (empty when
+    /// none is on).
+    CalibrationResult calibration;
 
     std::string BriefReport() const;
   };

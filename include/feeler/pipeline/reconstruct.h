@@ -25,6 +25,7 @@
 #include <string>
 
 #include "feeler/config/system_config.h"
+#include "feeler/estimation/calibration.h"
 #include "feeler/estimation/wall_patches.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_source.h"
@@ -62,6 +63,11 @@ struct EstimatorReport {
   int patch_merges = 0;
   double contact_pass_seconds = 0.0;  ///< The first localisation, for the factors.
   std::vector<estimation::WallPatch> patches;
+  /// Calibration states (ReconstructOptions::calibrate): the
+  /// batch's estimates; the observed ones are applied to the config of the
+  /// re-localisation (ApplyCalibration).
+  std::string calibration_states = "none";
+  estimation::CalibrationResult calibration;
   // Window (a replay of the log through estimation::WindowEstimator, one
   // Solve per keyframe; each keyframe's pose as it last was in the window,
   // its covariance the one it had as the newest keyframe):
@@ -79,6 +85,9 @@ struct ReconstructOptions {
   /// Batch: the wall-patch size (estimation::WallPatchMap::Options::
   /// patch_radius_m); 0 leaves the contacts out of the smoother.
   double patch_radius_m = 0.1;
+  /// Batch: the calibration states estimated with the poses
+  /// (estimation::CalibrationOptions::SetStates: none, all or a comma list).
+  std::string calibrate = "none";
   config::SystemConfig config;
   /// Optional: receives every frame and the map (not owned).
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
@@ -101,6 +110,19 @@ struct ReconstructSummary {
 
   std::string BriefReport() const;
 };
+
+/// False with `*error` when `states` (ReconstructOptions::calibrate) names an
+/// unknown state.
+bool CheckCalibrationStates(const std::string& states, std::string* error);
+
+/// The observed calibration estimates applied to a config: stiffness_scale
+/// multiplies model.stiffness_scale (switched on), encoder_offset_rad moves
+/// motor.zero_ticks by the nearest whole tick, time_offset_s adds to
+/// contact.time_offset_s. The lever arm needs no change (the poses come from
+/// the smoother); the Mz zero is the contact filter's to track. Estimates
+/// the log did not observe leave the config as it was.
+void ApplyCalibration(const estimation::CalibrationResult& calibration,
+                      config::SystemConfig* config);
 
 /// False with summary->error when the log cannot be read or the output not
 /// written; corrupt records are counted in the summary, never fatal. The

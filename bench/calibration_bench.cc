@@ -1,0 +1,73 @@
+// The batch smoother's cost with the self-calibration states: the 40 s
+// calib_wall log (IMU, motion capture, depth and its tip contacts on wall
+// patches) solved with no calibration state (Arg 0) and with all five (Arg 1).
+//   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
+//       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include <benchmark/benchmark.h>
+
+#include <string>
+
+#include "bench_logs.h"
+#include "feeler/estimation/batch_smoother.h"
+#include "feeler/pipeline/localise_log.h"
+
+namespace feeler::bench {
+namespace {
+
+// The smoother's input with the contacts localised on the motion capture, as
+// `reconstruct --poses batch` gives it (pipeline/reconstruct.cc).
+const estimation::SmootherInput* CalibWallInput() {
+  static estimation::SmootherInput in;
+  static bool ok = [] {
+    const std::string& dir = SimulatedLog("calib_wall");
+    std::string error;
+    if (dir.empty() || !estimation::ReadSmootherInput(dir, &in, &error)) return false;
+    pipeline::LocaliseLogOptions lo;
+    lo.log_dir = dir;
+    lo.config = DefaultConfig();
+    lo.on_frame = [](const contact::FrameResult& f) {
+      if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
+        return;
+      estimation::ContactMeasurement c;
+      c.t_ns = f.sample_time_ns;
+      c.theta_rad = f.theta;
+      c.psi_rad = f.point.psi;
+      c.tap = f.point.tap;
+      c.p_WC = f.point.p_WC;
+      c.cov_W = f.point.cov_W;
+      c.normal_W = f.point.normal_W;
+      in.contacts.push_back(c);
+    };
+    pipeline::LocaliseLogSummary ls;
+    return pipeline::LocaliseLog(lo, &ls);
+  }();
+  return ok ? &in : nullptr;
+}
+
+void BM_BatchSmootherCalibration(benchmark::State& state) {
+  const estimation::SmootherInput* in = CalibWallInput();
+  if (in == nullptr) {
+    state.SkipWithError("no log");
+    return;
+  }
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(DefaultConfig());
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  o.calibration.SetStates(state.range(0) ? "all" : "none", nullptr);
+  estimation::BatchSmoother smoother(o);
+  estimation::BatchSmoother::Summary summary;
+  for (auto _ : state) {
+    if (!smoother.Solve(*in, &summary)) {
+      state.SkipWithError(summary.message.c_str());
+      return;
+    }
+  }
+  state.counters["contacts"] = summary.contact_factors;
+  state.counters["iterations"] = summary.iterations;
+  state.counters["solve_s"] = summary.solve_time_s;
+}
+BENCHMARK(BM_BatchSmootherCalibration)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace feeler::bench

@@ -1,0 +1,97 @@
+// Self-calibration states of the batch smoother (batch_smoother.h), each
+// switchable, each with a Gaussian prior:
+//   - stiffness scale s = c_true / c: the deflection is ψ = (Γ − b) / (s c);
+//   - encoder zero offset δθ (rad): the motor angle is θ = θ̃ − δθ
+//     (simulator: encoder_offset, true zero − zero_ticks);
+//   - the Mz zero b(t) (N·m) as a random walk on knots, linear between them
+//     (ft_bias_drift; residual to the contact filter's own zero tracking);
+//   - the haptic stream's extra delay τ (s, + late): the frame's true instant
+//     is t − τ, the pose there p(t) − v(t) τ, R(t) Exp(−ω_B τ) (first order;
+//     v through the IMU propagation, ω_B the bias-corrected gyro);
+//   - the motion-capture lever arm p_BM (m, in B).
+// The first four enter the contact factor, the lever arm the mocap factor
+// (src/estimation/calibration_factors.h). Each estimate is reported with its
+// marginal σ (the information matrix of the whole problem, the other states
+// marginalised out) and whether the log observed it: σ ≤ observable_std_ratio
+// × prior σ. A state the log does not observe is reported as such, not as
+// the prior's value.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "feeler/config/system_config.h"
+
+namespace feeler::estimation {
+
+/// The priors' means are what the config already holds: the contact states
+/// are corrections to it (δθ 0, s 1, τ 0, b 0) on the contacts as localised
+/// with it; the lever arm's is sensors.mocap.p_BM_m.
+struct CalibrationOptions {
+  bool stiffness_scale = false;
+  bool encoder_offset = false;
+  bool ft_bias = false;
+  bool time_offset = false;
+  bool lever_arm = false;
+
+  double stiffness_scale_std = 0.1;
+  double encoder_offset_std_rad = 0.005;  ///< A zero set by hand: ~3 ticks.
+  double time_offset_std_s = 0.02;
+  double lever_arm_std_m = 0.1;
+  /// Prior mean of p_BM (the configured lever arm).
+  Eigen::Vector3d lever_arm_prior_m = Eigen::Vector3d::Zero();
+  /// The decoder zeroes Mz on the first frames at rest: a few σ_Γ left.
+  double ft_bias_std_N_m = 0.001;
+  double ft_bias_walk_N_m_sqrt_s = 2e-4;
+  double ft_bias_knot_interval_s = 2.0;
+  double observable_std_ratio = 0.5;
+
+  /// Any state in the contact factor (all but the lever arm).
+  bool AnyContact() const {
+    return stiffness_scale || encoder_offset || ft_bias || time_offset;
+  }
+  bool Any() const { return AnyContact() || lever_arm; }
+
+  /// Sets the switches from `none`, `all` or a comma list of the ids
+  /// stiffness_scale, encoder_offset, ft_bias_drift, time_offset,
+  /// mocap_lever_arm. False with `*error` naming an unknown id.
+  bool SetStates(const std::string& list, std::string* error);
+  /// The switches as the comma list SetStates reads (`none` when all off).
+  std::string StatesString() const;
+  /// Every state off, the priors' σ at their defaults and the lever arm's
+  /// prior mean the config's sensors.mocap.p_BM_m.
+  static CalibrationOptions FromConfig(const config::SystemConfig& system);
+  bool IsValid(std::string* error) const;
+};
+
+/// One calibrated quantity.
+struct CalibrationEstimate {
+  std::string name;  ///< stiffness_scale, encoder_offset_rad, ...
+  bool estimated = false;
+  /// The log observed it (σ ≤ observable_std_ratio × prior σ). False: `value`
+  /// stays the prior's and must not be read as an estimate.
+  bool observable = false;
+  double value = 0.0;
+  double std = 0.0;  ///< Marginal σ (0 without a covariance).
+  double prior = 0.0;
+  double prior_std = 0.0;
+};
+
+struct CalibrationResult {
+  /// In this order, the estimated ones only: stiffness_scale,
+  /// encoder_offset_rad, time_offset_s, lever_arm_x_m, _y_m, _z_m,
+  /// ft_bias_start_N_m, ft_bias_end_N_m, ft_bias_drift_N_m_s (the mean rate
+  /// over the log, from the first and last knots).
+  std::vector<CalibrationEstimate> estimates;
+  bool covariance_ok = false;
+  std::string covariance_message;
+  /// The Mz zero's knots (stamp, value N·m), with ft_bias.
+  std::vector<int64_t> ft_bias_knot_stamps_ns;
+  std::vector<double> ft_bias_knots_N_m;
+
+  /// The estimate named `name`, or null.
+  const CalibrationEstimate* Find(const std::string& name) const;
+};
+
+}  // namespace feeler::estimation

@@ -1,0 +1,323 @@
+#include "feeler/estimation/calibration.h"
+
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "estimation/calibration_factors.h"
+
+namespace feeler::estimation {
+namespace {
+
+constexpr const char* kStateIds[] = {"stiffness_scale", "encoder_offset", "ft_bias_drift",
+                                     "time_offset", "mocap_lever_arm"};
+
+bool* Switch(CalibrationOptions* o, const std::string& id) {
+  if (id == "stiffness_scale") return &o->stiffness_scale;
+  if (id == "encoder_offset") return &o->encoder_offset;
+  if (id == "ft_bias_drift") return &o->ft_bias;
+  if (id == "time_offset") return &o->time_offset;
+  if (id == "mocap_lever_arm") return &o->lever_arm;
+  return nullptr;
+}
+
+}  // namespace
+
+bool CalibrationOptions::SetStates(const std::string& list, std::string* error) {
+  CalibrationOptions o = *this;
+  for (const char* id : kStateIds) *Switch(&o, id) = false;
+  if (list == "all") {
+    for (const char* id : kStateIds) *Switch(&o, id) = true;
+  } else if (list != "none") {
+    std::stringstream s(list);
+    for (std::string id; std::getline(s, id, ',');) {
+      bool* sw = Switch(&o, id);
+      if (sw == nullptr) {
+        if (error)
+          *error = "calibration state '" + id +
+                   "': must be none, all or a comma list of stiffness_scale, "
+                   "encoder_offset, ft_bias_drift, time_offset, mocap_lever_arm";
+        return false;
+      }
+      *sw = true;
+    }
+  }
+  *this = o;
+  return true;
+}
+
+std::string CalibrationOptions::StatesString() const {
+  std::string out;
+  CalibrationOptions copy = *this;
+  for (const char* id : kStateIds) {
+    if (!*Switch(&copy, id)) continue;
+    if (!out.empty()) out += ",";
+    out += id;
+  }
+  return out.empty() ? "none" : out;
+}
+
+CalibrationOptions CalibrationOptions::FromConfig(const config::SystemConfig& system) {
+  CalibrationOptions o;
+  o.lever_arm_prior_m = system.sensors.mocap.p_BM_m;
+  return o;
+}
+
+bool CalibrationOptions::IsValid(std::string* error) const {
+  auto fail = [&](const char* what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(stiffness_scale_std > 0 && encoder_offset_std_rad > 0 && time_offset_std_s > 0 &&
+        lever_arm_std_m > 0 && ft_bias_std_N_m > 0 && ft_bias_walk_N_m_sqrt_s > 0))
+    return fail("calibration: prior std must be > 0");
+  if (!(ft_bias_knot_interval_s >= 0.05))
+    return fail("calibration.ft_bias_knot_interval_s: must be >= 0.05 s");
+  if (!(observable_std_ratio > 0 && observable_std_ratio < 1))
+    return fail("calibration.observable_std_ratio: must be in (0, 1)");
+  if (!lever_arm_prior_m.allFinite()) return fail("calibration: lever arm prior");
+  return true;
+}
+
+const CalibrationEstimate* CalibrationResult::Find(const std::string& name) const {
+  for (const CalibrationEstimate& e : estimates)
+    if (e.name == name) return &e;
+  return nullptr;
+}
+
+namespace internal {
+
+Eigen::Vector3d GyroAt(const std::vector<ImuSample>& imu, int64_t t_ns) {
+  FEELER_ESTIMATION_CHECK(!imu.empty(), "GyroAt needs IMU samples");
+  auto it =
+      std::lower_bound(imu.begin(), imu.end(), t_ns,
+                       [](const ImuSample& a, int64_t t) { return a.stamp_ns < t; });
+  if (it == imu.begin()) return it->w_B_rad_s;
+  if (it == imu.end()) return imu.back().w_B_rad_s;
+  const ImuSample& a = *(it - 1);
+  const double s = static_cast<double>(t_ns - a.stamp_ns) /
+                   static_cast<double>(it->stamp_ns - a.stamp_ns);
+  return a.w_B_rad_s + s * (it->w_B_rad_s - a.w_B_rad_s);
+}
+
+CalibrationProblem::CalibrationProblem(const CalibrationOptions& options)
+    : options_(options) {
+  std::string error;
+  FEELER_ESTIMATION_CHECK(options.IsValid(&error), error.c_str());
+  for (int a = 0; a < 3; ++a) lever_[a] = options.lever_arm_prior_m[a];
+}
+
+void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t1_ns) {
+  const CalibrationOptions& o = options_;
+  // Contact block (δθ, s, τ): the states not estimated held at their prior.
+  problem->AddParameterBlock(contact_, 3);
+  std::vector<int> held;
+  if (!o.encoder_offset) held.push_back(0);
+  if (!o.stiffness_scale) held.push_back(1);
+  if (!o.time_offset) held.push_back(2);
+  if (held.size() == 3) {
+    problem->SetParameterBlockConstant(contact_);
+  } else {
+    if (!held.empty()) {
+      contact_manifold_ = std::make_unique<ceres::SubsetManifold>(3, held);
+      problem->SetManifold(contact_, contact_manifold_.get());
+    }
+    problem->AddResidualBlock(
+        VectorPrior<3>::Create(
+            Eigen::Vector3d(0.0, 1.0, 0.0),
+            Eigen::Vector3d(o.encoder_offset_std_rad, o.stiffness_scale_std,
+                            o.time_offset_std_s)),
+        nullptr, contact_);
+  }
+  // Lever arm.
+  problem->AddParameterBlock(lever_, 3);
+  if (o.lever_arm) {
+    problem->AddResidualBlock(
+        VectorPrior<3>::Create(o.lever_arm_prior_m,
+                               Eigen::Vector3d::Constant(o.lever_arm_std_m)),
+        nullptr, lever_);
+  } else {
+    problem->SetParameterBlockConstant(lever_);
+  }
+  // Mz zero knots: two held at zero without ft_bias.
+  const double span_s = std::max(1e-9, (t1_ns - t0_ns) * 1e-9);
+  const int intervals =
+      o.ft_bias
+          ? std::max(1, static_cast<int>(std::ceil(span_s / o.ft_bias_knot_interval_s)))
+          : 1;
+  knots_.assign(static_cast<size_t>(intervals) + 1, 0.0);
+  knot_stamps_ns_.resize(knots_.size());
+  for (size_t k = 0; k < knots_.size(); ++k)
+    knot_stamps_ns_[k] =
+        t0_ns + static_cast<int64_t>(std::llround(static_cast<double>(t1_ns - t0_ns) *
+                                                  static_cast<double>(k) / intervals));
+  for (double& b : knots_) {
+    problem->AddParameterBlock(&b, 1);
+    if (!o.ft_bias) problem->SetParameterBlockConstant(&b);
+  }
+  if (o.ft_bias) {
+    problem->AddResidualBlock(
+        VectorPrior<1>::Create(Eigen::Matrix<double, 1, 1>::Zero(),
+                               Eigen::Matrix<double, 1, 1>::Constant(o.ft_bias_std_N_m)),
+        nullptr, &knots_[0]);
+    for (size_t k = 0; k + 1 < knots_.size(); ++k)
+      problem->AddResidualBlock(
+          ScalarWalk::Create((knot_stamps_ns_[k + 1] - knot_stamps_ns_[k]) * 1e-9,
+                             o.ft_bias_walk_N_m_sqrt_s),
+          nullptr, &knots_[k], &knots_[k + 1]);
+  }
+  contact_added_ = true;
+}
+
+void CalibrationProblem::KnotsAt(int64_t t_ns, double** b_a, double** b_b, double* w) {
+  FEELER_ESTIMATION_CHECK(contact_added_, "KnotsAt before AddTo");
+  auto it = std::upper_bound(knot_stamps_ns_.begin(), knot_stamps_ns_.end(), t_ns);
+  size_t k = it == knot_stamps_ns_.begin()
+                 ? 0
+                 : static_cast<size_t>(it - knot_stamps_ns_.begin()) - 1;
+  k = std::min(k, knots_.size() - 2);
+  const double s = static_cast<double>(t_ns - knot_stamps_ns_[k]) /
+                   static_cast<double>(knot_stamps_ns_[k + 1] - knot_stamps_ns_[k]);
+  *b_a = &knots_[k];
+  *b_b = &knots_[k + 1];
+  *w = std::clamp(s, 0.0, 1.0);
+}
+
+void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out) const {
+  const CalibrationOptions& o = options_;
+  *out = CalibrationResult();
+  // The estimated scalars, in the order of CalibrationResult::estimates, each
+  // with the tangent column it has among the calibration columns.
+  struct Entry {
+    CalibrationEstimate e;
+    int column = -1;
+  };
+  std::vector<Entry> entries;
+  int column = 0;
+  const double* const cal = contact_;
+  const char* contact_names[3] = {"encoder_offset_rad", "stiffness_scale",
+                                  "time_offset_s"};
+  const bool contact_on[3] = {o.encoder_offset, o.stiffness_scale, o.time_offset};
+  const double contact_prior[3] = {0.0, 1.0, 0.0};
+  const double contact_std[3] = {o.encoder_offset_std_rad, o.stiffness_scale_std,
+                                 o.time_offset_std_s};
+  int contact_columns[3] = {-1, -1, -1};
+  for (int a = 0; a < 3; ++a)
+    if (contact_on[a]) contact_columns[a] = column++;
+  // Report order: stiffness, encoder, time.
+  for (int a : {1, 0, 2}) {
+    if (!contact_on[a]) continue;
+    Entry en;
+    en.e.name = contact_names[a];
+    en.e.estimated = true;
+    en.e.value = cal[a];
+    en.e.prior = contact_prior[a];
+    en.e.prior_std = contact_std[a];
+    en.column = contact_columns[a];
+    entries.push_back(en);
+  }
+  if (o.lever_arm) {
+    const char* names[3] = {"lever_arm_x_m", "lever_arm_y_m", "lever_arm_z_m"};
+    for (int a = 0; a < 3; ++a) {
+      Entry en;
+      en.e.name = names[a];
+      en.e.estimated = true;
+      en.e.value = lever_[a];
+      en.e.prior = o.lever_arm_prior_m[a];
+      en.e.prior_std = o.lever_arm_std_m;
+      en.column = column++;
+      entries.push_back(en);
+    }
+  }
+  const int knot_column0 = column;
+  if (o.ft_bias) column += static_cast<int>(knots_.size());
+  const int num_calibration_columns = column;
+
+  // J over every variable block, the calibration blocks last.
+  std::vector<double*> blocks;
+  problem->GetParameterBlocks(&blocks);
+  std::vector<double*> calibration_blocks;
+  if (contact_on[0] || contact_on[1] || contact_on[2])
+    calibration_blocks.push_back(const_cast<double*>(contact_));
+  if (o.lever_arm) calibration_blocks.push_back(const_cast<double*>(lever_));
+  if (o.ft_bias)
+    for (const double& b : knots_) calibration_blocks.push_back(const_cast<double*>(&b));
+  ceres::Problem::EvaluateOptions eval;
+  for (double* b : blocks) {
+    if (problem->IsParameterBlockConstant(b)) continue;
+    if (std::find(calibration_blocks.begin(), calibration_blocks.end(), b) !=
+        calibration_blocks.end())
+      continue;
+    eval.parameter_blocks.push_back(b);
+  }
+  for (double* b : calibration_blocks) eval.parameter_blocks.push_back(b);
+  ceres::CRSMatrix J;
+  Eigen::MatrixXd sigma;
+  bool ok = problem->Evaluate(eval, nullptr, nullptr, nullptr, &J);
+  if (ok) {
+    std::vector<Eigen::Triplet<double>> triplets;
+    triplets.reserve(J.values.size());
+    for (int r = 0; r < J.num_rows; ++r)
+      for (int i = J.rows[r]; i < J.rows[r + 1]; ++i)
+        triplets.emplace_back(r, J.cols[i], J.values[i]);
+    Eigen::SparseMatrix<double> Js(J.num_rows, J.num_cols);
+    Js.setFromTriplets(triplets.begin(), triplets.end());
+    const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
+    ok = ldlt.info() == Eigen::Success && (ldlt.vectorD().array() > 0).all();
+    if (ok) {
+      const int n = J.num_cols, m = num_calibration_columns;
+      Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, m);
+      for (int c = 0; c < m; ++c) E(n - m + c, c) = 1.0;
+      const Eigen::MatrixXd X = ldlt.solve(E);
+      sigma = X.bottomRows(m);
+      sigma = 0.5 * (sigma + sigma.transpose());
+      ok = sigma.allFinite();
+    }
+    if (!ok) out->covariance_message = "the information matrix is singular";
+  } else {
+    out->covariance_message = "the Jacobian could not be evaluated";
+  }
+  out->covariance_ok = ok;
+  auto finish = [&](CalibrationEstimate* e, double var) {
+    e->std = ok && var > 0 ? std::sqrt(var) : 0.0;
+    e->observable = ok && var > 0 && e->std <= o.observable_std_ratio * e->prior_std;
+  };
+  for (Entry& en : entries) {
+    finish(&en.e, ok ? sigma(en.column, en.column) : 0.0);
+    out->estimates.push_back(en.e);
+  }
+  if (o.ft_bias) {
+    const int first = knot_column0,
+              last = knot_column0 + static_cast<int>(knots_.size()) - 1;
+    const double T = (knot_stamps_ns_.back() - knot_stamps_ns_.front()) * 1e-9;
+    CalibrationEstimate b0, b1, rate;
+    b0.name = "ft_bias_start_N_m";
+    b1.name = "ft_bias_end_N_m";
+    rate.name = "ft_bias_drift_N_m_s";
+    b0.estimated = b1.estimated = rate.estimated = true;
+    b0.value = knots_.front();
+    b1.value = knots_.back();
+    rate.value = (knots_.back() - knots_.front()) / T;
+    b0.prior_std = o.ft_bias_std_N_m;
+    b1.prior_std = std::sqrt(o.ft_bias_std_N_m * o.ft_bias_std_N_m +
+                             o.ft_bias_walk_N_m_sqrt_s * o.ft_bias_walk_N_m_sqrt_s * T);
+    rate.prior_std = o.ft_bias_walk_N_m_sqrt_s / std::sqrt(T);
+    finish(&b0, ok ? sigma(first, first) : 0.0);
+    finish(&b1, ok ? sigma(last, last) : 0.0);
+    finish(
+        &rate,
+        ok ? (sigma(first, first) + sigma(last, last) - 2 * sigma(first, last)) / (T * T)
+           : 0.0);
+    out->estimates.push_back(b0);
+    out->estimates.push_back(b1);
+    out->estimates.push_back(rate);
+    out->ft_bias_knot_stamps_ns = knot_stamps_ns_;
+    out->ft_bias_knots_N_m = knots_;
+  }
+}
+
+}  // namespace internal
+}  // namespace feeler::estimation
