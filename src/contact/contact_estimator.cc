@@ -30,6 +30,8 @@ constexpr double kRodSubstep = 0.005;
 constexpr double kMaxFreePsiStd = 0.008;
 // Free samples beyond off_sigma in a row before the filter updates anyway.
 constexpr int kMaxSuspectRun = 8;
+// Forgetting factor of the online tilt sums per contact frame (≈ 5 frames).
+constexpr double kTiltForget = 0.8;
 
 // The error inputs of a contact point. The localiser's covariance is
 // J Σ Jᵀ with J = ∂p_WC/∂(inputs) at zero error, by automatic
@@ -42,7 +44,8 @@ enum RodInput {
   kNormal = 2,    // the normal's angle in the sweep plane
   kTilt = 3,      // the wall's tilt out of the sweep plane
   kDistance = 4,  // the contact distance a
-  kRodInputs = 5
+  kRatio = 5,     // q = n_z / n_y, the measured out-of-plane tilt
+  kRodInputs = 6
 };
 enum PoseInput {
   kPosition = 0,  // δp_WB (3, W)
@@ -74,6 +77,7 @@ struct ContactLocaliser::Impl {
   double stiffness_rel_var = 0.0;
   double tilt_var = 0.0;
   double time_var = 0.0;
+  double moment_y_var = 0.0;
 };
 
 ContactLocaliser::ContactLocaliser(const config::SystemConfig& config)
@@ -94,6 +98,17 @@ ContactLocaliser::ContactLocaliser(const config::SystemConfig& config)
       config.contact.stiffness_rel_std * config.contact.stiffness_rel_std;
   impl_->time_var = config.contact.time_offset_std_s * config.contact.time_offset_std_s;
   impl_->tilt_var = config.contact.wall_tilt_std_rad * config.contact.wall_tilt_std_rad;
+  impl_->moment_y_var = config.sensors.ft.noise_std[4] * config.sensors.ft.noise_std[4];
+}
+
+OutOfPlane ContactLocaliser::TiltFromMoments(double s_gg, double s_gm, int n) const {
+  OutOfPlane t;
+  if (n <= 0 || !std::isfinite(s_gg) || !std::isfinite(s_gm)) return t;
+  const double d = s_gg + impl_->moment_y_var;  // the prior q ~ N(0, 1)
+  t.valid = true;
+  t.q = s_gm / d;
+  t.q_var = impl_->moment_y_var / d;
+  return t;
 }
 
 ContactLocaliser::~ContactLocaliser() = default;
@@ -110,8 +125,20 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
                                         const Eigen::Vector2d& n_A_in, double normal_var,
                                         const PoseEstimate& pose, double contact_distance,
                                         double contact_distance_var) const {
+  return Localise(theta, psi, n_A_in, normal_var, pose, contact_distance,
+                  contact_distance_var, OutOfPlane());
+}
+
+ContactPoint ContactLocaliser::Localise(double theta, double psi,
+                                        const Eigen::Vector2d& n_A_in, double normal_var,
+                                        const PoseEstimate& pose, double contact_distance,
+                                        double contact_distance_var,
+                                        const OutOfPlane& tilt) const {
   const model::MeasurementModel& m = impl_->statics.model();
   const bool shaft = m.IsShaftContact(contact_distance);
+  // Out of the plane (tip contacts): tan χ = q tan ψ, n = (n_xy, n_y q)/|·|.
+  const bool out_of_plane = tilt.valid && !shaft;
+  const double q = out_of_plane ? tilt.q : 0.0;
   uint32_t flags = shaft ? kShaftContact : 0u;
   const bool from_rod = n_A_in.norm() < 0.5;
   const double side = psi >= 0 ? 1.0 : -1.0;
@@ -125,8 +152,19 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
   const Eigen::Matrix3d R_WB = pose.q_WB.toRotationMatrix();
 
   ContactPoint out;
-  out.p_WC = m.ContactPointInW(R_WB, pose.p_WB, p_BA_, theta, psi, contact_distance, n_A);
-  out.p_WT = m.TipPositionInW(R_WB, pose.p_WB, p_BA_, theta, psi);
+  if (out_of_plane) {
+    n_A.z() = n_A.y() * q;
+    n_A.normalize();
+    out.chi = std::atan(std::tan(psi) * q);
+    out.p_WC = pose.p_WB +
+               R_WB * m.PointInB(p_BA_, theta, m.TipContactPointInA(psi, out.chi, n_A));
+    out.p_WT =
+        pose.p_WB + R_WB * m.PointInB(p_BA_, theta, m.TipPositionInA(psi, out.chi));
+  } else {
+    out.p_WC =
+        m.ContactPointInW(R_WB, pose.p_WB, p_BA_, theta, psi, contact_distance, n_A);
+    out.p_WT = m.TipPositionInW(R_WB, pose.p_WB, p_BA_, theta, psi);
+  }
   out.normal_W = R_WB * RotZ(theta) * n_A;
   out.psi = psi;
   out.contact_distance_m = shaft ? contact_distance : m.length();
@@ -140,12 +178,27 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
   using R = RodJet;
   const R theta_j(theta, kTheta), psi_j(psi, kPsi), a_j(contact_distance, kDistance);
   const R alpha(0.0, kNormal), tau(0.0, kTilt);
-  const model::Vector3<R> n0 =
+  model::Vector3<R> n0 =
       from_rod ? NormalFromRod(psi_j, side) : model::Vector3<R>(n_A.cast<R>());
-  const model::Vector3<R> n_j(n0.x() - alpha * n0.y(), n0.y() + alpha * n0.x(),
-                              n0.z() + tau);
-  const model::Vector3<R> p_BC_j =
-      m.ContactPointInB(model::Vector3<R>(p_BA_.cast<R>()), theta_j, psi_j, a_j, n_j);
+  model::Vector3<R> p_BC_j;
+  if (out_of_plane) {
+    // The in-plane normal turned by α, then lifted by q + δq.
+    const R q_j(q, kRatio);
+    if (!from_rod) n0.z() = R(0.0);
+    model::Vector3<R> n_xy(n0.x() - alpha * n0.y(), n0.y() + alpha * n0.x(), R(0.0));
+    n_xy /= sqrt(n_xy.x() * n_xy.x() + n_xy.y() * n_xy.y());
+    model::Vector3<R> n_j(n_xy.x(), n_xy.y(), n_xy.y() * q_j);
+    n_j /= sqrt(n_j.squaredNorm());
+    n_j.z() += tau;
+    const R chi_j = atan(tan(psi_j) * q_j);
+    p_BC_j = m.PointInB(model::Vector3<R>(p_BA_.cast<R>()), theta_j,
+                        m.TipContactPointInA(psi_j, chi_j, n_j));
+  } else {
+    const model::Vector3<R> n_j(n0.x() - alpha * n0.y(), n0.y() + alpha * n0.x(),
+                                n0.z() + tau);
+    p_BC_j =
+        m.ContactPointInB(model::Vector3<R>(p_BA_.cast<R>()), theta_j, psi_j, a_j, n_j);
+  }
   Eigen::Matrix<double, 3, kRodInputs> J_BC;
   Eigen::Vector3d p_BC;
   for (int i = 0; i < 3; ++i) {
@@ -184,7 +237,9 @@ ContactPoint ContactLocaliser::Localise(double theta, double psi,
       psi_var * J_rod.col(kPsi) * J_rod.col(kPsi).transpose() +
       normal_var * J_rod.col(kNormal) * J_rod.col(kNormal).transpose() +
       impl_->tilt_var * J_rod.col(kTilt) * J_rod.col(kTilt).transpose() +
-      contact_distance_var * J_rod.col(kDistance) * J_rod.col(kDistance).transpose();
+      contact_distance_var * J_rod.col(kDistance) * J_rod.col(kDistance).transpose() +
+      (out_of_plane ? tilt.q_var : 0.0) * J_rod.col(kRatio) *
+          J_rod.col(kRatio).transpose();
   out.cov_W = 0.5 * (out.cov_W + out.cov_W.transpose());
   return out;
 }
@@ -275,6 +330,7 @@ void ContactEstimator::Reset() {
   tap_sign_ = 0.0;
   tap_force_W_.setZero();
   tap_force_count_ = 0;
+  tap_tilt_ = TiltSums();
   wall_weight_ = 0.0;
   wall_normal_sum_.setZero();
   wall_point_sum_.setZero();
@@ -527,6 +583,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       s.wall_push = tap_sign_ * F_L;
       tap_force_W_.setZero();
       tap_force_count_ = 0;
+      tap_tilt_ = TiltSums();
     }
   } else if (s.wall_push < options_.off_sigma * s.wall_push_std) {
     s.in_contact = false;
@@ -582,8 +639,17 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     Eigen::Vector2d n_A;
     const double normal_var =
         localiser_.NormalFromForce(tap_force_W_, tap_force_count_, R_WA, &n_A);
-    s.point =
-        localiser_.Localise(theta, s.psi, n_A, normal_var, *pose, localiser_.length());
+    // The wall's tilt out of the sweep plane from −My against Γ, forgotten
+    // over a few frames (the tilt changes along a rough wall).
+    tap_tilt_.gg = kTiltForget * tap_tilt_.gg + s.gamma * s.gamma;
+    tap_tilt_.gm = kTiltForget * tap_tilt_.gm - s.gamma * sample.wrench_A[4];
+    ++tap_tilt_.n;
+    OutOfPlane tilt = localiser_.TiltFromMoments(tap_tilt_.gg, tap_tilt_.gm, tap_tilt_.n);
+    // Vertical unless the Bayes factor says tilted (as LogLocaliser does).
+    if (tilt.valid && tilt.q * tilt.q <= std::log1p(1.0 / tilt.q_var) * tilt.q_var)
+      tilt.q = 0.0;
+    s.point = localiser_.Localise(theta, s.psi, n_A, normal_var, *pose,
+                                  localiser_.length(), 0.0, tilt);
     s.point.stamp_ns = sample.stamp_ns;
     s.point.tap = s.tap;
     if (pose->bridged_gap) s.point.flags |= kPoseInterpolated;

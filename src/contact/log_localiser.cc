@@ -29,6 +29,48 @@ constexpr double kPushMargin = 2.0;
 // Longest tap held for refinement; longer contacts (holds) are emitted as
 // they are.
 constexpr size_t kMaxTapFrames = 20000;
+// Frames on each side of a contact frame whose moments estimate its wall's
+// tilt out of the sweep plane (ContactLocaliser::TiltFromMoments).
+constexpr size_t kTiltHalfWindow = 5;
+
+// The out-of-plane tilt's sums over frame j of a tap window (skipping a
+// refused frame): Σ Γ², Σ Γ·(−My), n.
+template <typename Window>
+void AddTilt(const Window& window, size_t j, double* s_gg, double* s_gm, int* n) {
+  if (window[j].state.rejected) return;
+  const double g = window[j].state.gamma;
+  *s_gg += g * g;
+  *s_gm += -g * window[j].sample.wrench_A[4];
+  ++*n;
+}
+
+// q from the frames of [first, last) within kTiltHalfWindow of frame i.
+template <typename Window>
+OutOfPlane LocalTilt(const Window& window, const ContactLocaliser& loc, size_t i,
+                     size_t first, size_t last) {
+  double s_gg = 0, s_gm = 0;
+  int n = 0;
+  const size_t j0 = i >= first + kTiltHalfWindow ? i - kTiltHalfWindow : first;
+  const size_t j1 = std::min(last, i + kTiltHalfWindow + 1);
+  for (size_t j = j0; j < j1; ++j) AddTilt(window, j, &s_gg, &s_gm, &n);
+  return loc.TiltFromMoments(s_gg, s_gm, n);
+}
+
+// The frame's q: the tap's, plus the local estimate's departure from it
+// weighted as q_i = q_tap + δ_i, δ_i ~ N(0, spread_var).
+template <typename Window>
+OutOfPlane FrameTilt(const Window& window, const ContactLocaliser& loc, size_t i,
+                     size_t first, size_t last, const OutOfPlane& tap,
+                     double spread_var) {
+  if (!tap.valid || spread_var <= 0.0) return tap;
+  const OutOfPlane w = LocalTilt(window, loc, i, first, last);
+  if (!w.valid) return tap;
+  const double k = spread_var / (spread_var + w.q_var);
+  OutOfPlane t = tap;
+  t.q = tap.q + k * (w.q - tap.q);
+  t.q_var = tap.q_var + k * w.q_var;
+  return t;
+}
 
 using model::RotZ;
 
@@ -328,6 +370,50 @@ void LogLocaliser::FinalizeTap(size_t end) {
       if (ns >= 3) a_var = std::max(a_var, s2 / ns - (s1 / ns) * (s1 / ns));
     }
   }
+  // Out of the sweep plane: q = n_z / n_y from −My against Γ. One q for the
+  // tap, and the frames' local estimates (within kTiltHalfWindow) pulled
+  // towards it by how much the local estimates spread beyond their noise
+  // (the tilt changes along a rough wall; on a plane they spread by noise
+  // alone and the tap's q stands).
+  double s_gg = 0, s_gm = 0;
+  int n_tilt = 0;
+  for (size_t j = first; j < last; ++j) AddTilt(window_, j, &s_gg, &s_gm, &n_tilt);
+  OutOfPlane tap_tilt = loc.TiltFromMoments(s_gg, s_gm, n_tilt);
+  // A tilted wall (q ~ N(0, 1), TiltFromMoments' prior) against a vertical
+  // one (q = 0): the Bayes factor of the moments exceeds 1 when
+  // q² / var > ln((1 + var) / var) (≈ 3σ for a tap); otherwise the wall is
+  // taken as vertical, with the estimate's variance kept in the covariance.
+  if (tap_tilt.valid &&
+      tap_tilt.q * tap_tilt.q <= std::log1p(1.0 / tap_tilt.q_var) * tap_tilt.q_var)
+    tap_tilt.q = 0.0;
+  double spread = 0.0;
+  int n_spread = 0;
+  for (size_t i = first; i < last; ++i) {
+    if (window_[i].state.rejected) continue;
+    const OutOfPlane w = LocalTilt(window_, loc, i, first, last);
+    spread += (w.q - tap_tilt.q) * (w.q - tap_tilt.q) - w.q_var;
+    ++n_spread;
+  }
+  // The local estimates count when their departures from the tap's q, each
+  // with the prior N(0, 1), beat the tap's q alone by the same Bayes factor
+  // over B disjoint blocks of 2 kTiltHalfWindow + 1 frames:
+  // Σ (q_b − q_tap)² / var_b > Σ ln((1 + var_b) / var_b).
+  double chi2_blocks = 0.0, penalty = 0.0;
+  int blocks = 0;
+  for (size_t b0 = first; b0 < last; b0 += 2 * kTiltHalfWindow + 1) {
+    double b_gg = 0, b_gm = 0;
+    int b_n = 0;
+    const size_t b1 = std::min(last, b0 + 2 * kTiltHalfWindow + 1);
+    for (size_t j = b0; j < b1; ++j) AddTilt(window_, j, &b_gg, &b_gm, &b_n);
+    const OutOfPlane b = loc.TiltFromMoments(b_gg, b_gm, b_n);
+    if (!b.valid) continue;
+    chi2_blocks += (b.q - tap_tilt.q) * (b.q - tap_tilt.q) / b.q_var;
+    penalty += std::log1p(1.0 / b.q_var);
+    ++blocks;
+  }
+  const bool local_tilt = blocks > 1 && chi2_blocks > penalty;
+  const double tilt_spread_var =
+      local_tilt && n_spread > 0 ? std::max(0.0, spread / n_spread) : 0.0;
   for (size_t i = first; i < last; ++i) {
     Record& r = window_[i];
     r.contact = !r.state.rejected;
@@ -336,7 +422,9 @@ void LogLocaliser::FinalizeTap(size_t end) {
     const double normal_var = loc.NormalFromForce(
         F_W, nf, r.pose.q_WB.toRotationMatrix() * RotZ(r.state.theta), &n_A);
     const double psi = r.state.gamma / loc.stiffness();
-    ContactPoint p = loc.Localise(r.state.theta, psi, n_A, normal_var, r.pose, a, a_var);
+    ContactPoint p =
+        loc.Localise(r.state.theta, psi, n_A, normal_var, r.pose, a, a_var,
+                     FrameTilt(window_, loc, i, first, last, tap_tilt, tilt_spread_var));
     p.stamp_ns = r.sample.stamp_ns;
     p.tap = tap;
     if (r.pose.bridged_gap) p.flags |= kPoseInterpolated;

@@ -170,6 +170,7 @@ void ContactEvaluator::Add(const contact::FrameResult& frame) {
     shaft_errors_.push_back(err);
   } else {
     tip_errors_.push_back(err);
+    tip_z_sq_sum_ += e.z() * e.z();
     psi_.push_back(std::abs(t.psi));
     sweep_.push_back(std::abs(frame.theta_dot));
     rov_.push_back(frame.rov_speed_m_s);
@@ -190,6 +191,7 @@ ContactEvaluation ContactEvaluator::Result() const {
   r.recall = r.true_contact_frames > 0 ? tp / r.true_contact_frames : 0.0;
   r.error = ComputeErrorStats(tip_errors_);
   r.shaft_error = ComputeErrorStats(shaft_errors_);
+  if (!tip_errors_.empty()) r.error_z_rms = std::sqrt(tip_z_sq_sum_ / tip_errors_.size());
   int64_t in = 0;
   double sum = 0;
   for (double n : nees_) {

@@ -534,6 +534,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     nlohmann::ordered_json& a = j["accuracy"];
     a["contact_error_rms_m"] = e.error.rms;
     a["contact_error_p95_m"] = e.error.p95;
+    a["contact_error_z_rms_m"] = e.error_z_rms;
     a["surface_error_rms_m"] = m.rms_m;
     a["surface_error_p95_m"] = m.p95_m;
     a["completeness"] = m.completeness;

@@ -13,6 +13,9 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kShaftSegments = 24;     // Polyline for the crossing test.
 constexpr int kClearanceSamples = 40;  // Samples of min_x SignedDistance.
+// Largest |n_z / n_y| in A that bends the rod out of the sweep plane (a wall
+// normal within ≈ 63° of the rod's lateral axis).
+constexpr double kMaxTiltRatio = 2.0;
 
 // Illinois regula falsi on [a, b] with f(a) < 0 <= f(b).
 template <typename F>
@@ -59,8 +62,15 @@ Eigen::Vector3d RodContactModel::TipPosition(const RodBase& base, double psi) co
   return statics_->model().TipPositionFromA(model::RotZ(base.angle_W), base.p_WA, psi);
 }
 
-double RodContactModel::TipResidual(const RodBase& base, double psi) const {
-  return wall_->SignedDistance(TipPosition(base, psi)) - radius_;
+Eigen::Vector3d RodContactModel::TipPosition(const RodBase& base, double psi,
+                                             double chi) const {
+  if (chi == 0.0) return TipPosition(base, psi);
+  return base.p_WA +
+         model::RotZ(base.angle_W) * statics_->model().TipPositionInA(psi, chi);
+}
+
+double RodContactModel::TipResidual(const RodBase& base, double psi, double chi) const {
+  return wall_->SignedDistance(TipPosition(base, psi, chi)) - radius_;
 }
 
 double RodContactModel::ShaftShape(double x, double a, double y_a) {
@@ -223,6 +233,7 @@ bool RodContactModel::SolveShaft(const RodBase& base, double x_hit, double y0,
     a = a_new;
   }
   out->kind = ContactKind::kShaft;
+  out->chi = out->force_z = out->moment_x = out->moment_y = 0.0;  // Planar.
   out->load_distance = a;
   out->shaft_deflection = y;
   out->gamma = 3.0 * EI_ * y / (a * a);
@@ -234,25 +245,121 @@ bool RodContactModel::SolveShaft(const RodBase& base, double x_hit, double y0,
   return true;
 }
 
-bool RodContactModel::SolveTip(const RodBase& base, double psi_free,
-                               RodContact* out) const {
-  double a = psi_free;
-  double fa = TipResidual(base, a);
+bool RodContactModel::SolveTipPsi(const RodBase& base, double psi_start, double chi,
+                                  double* psi) const {
+  double a = psi_start;
+  double fa = TipResidual(base, a, chi);
   const double h = 1e-5;
-  const double slope = (TipResidual(base, a + h) - TipResidual(base, a - h)) / (2 * h);
+  const double slope =
+      (TipResidual(base, a + h, chi) - TipResidual(base, a - h, chi)) / (2 * h);
   const double dir = slope >= 0 ? 1.0 : -1.0;
   double step = 0.002, b = a, fb = fa;
+  if (fa >= 0) {
+    // Already off the surface (χ moved the tip away from it): step back in
+    // until the tip is in the wall, then bracket as below.
+    for (int i = 0; i < 60 && fa >= 0; ++i) {
+      b = a;
+      fb = fa;
+      a = a - dir * step;
+      step *= 1.6;
+      if (std::abs(a) > 1.4) return false;
+      fa = TipResidual(base, a, chi);
+    }
+    if (fa >= 0) return false;
+  }
   for (int i = 0; i < 60 && fb < 0; ++i) {
     a = b;
     fa = fb;
     b = b + dir * step;
     step *= 1.6;
     if (std::abs(b) > 1.4) return false;
-    fb = TipResidual(base, b);
+    fb = TipResidual(base, b, chi);
   }
   if (fb < 0) return false;
-  const double psi =
-      RegulaFalsi([&](double p) { return TipResidual(base, p); }, a, fa, b, fb, 1e-10);
+  *psi = RegulaFalsi([&](double p) { return TipResidual(base, p, chi); }, a, fa, b, fb,
+                     1e-10);
+  return true;
+}
+
+bool RodContactModel::SolveTip(const RodBase& base, double psi_free,
+                               RodContact* out) const {
+  double psi = 0.0;
+  if (!SolveTipPsi(base, psi_free, 0.0, &psi)) return false;
+  // Out of the sweep plane: tan χ = tan ψ n_z / n_y at the tip (the header).
+  const double ca = std::cos(base.angle_W), sa = std::sin(base.angle_W);
+  auto normal_in_A = [&](const Eigen::Vector3d& p_WT) {
+    Eigen::Vector3d n_W;
+    wall_->SignedDistance(p_WT, nullptr, &n_W);
+    return Eigen::Vector3d(ca * n_W.x() + sa * n_W.y(), -sa * n_W.x() + ca * n_W.y(),
+                           n_W.z());
+  };
+  // A normal nearly along the rod (|n_y| small) would need an unbounded
+  // bend: the out-of-plane part is capped at kMaxTiltRatio of the in-plane one.
+  auto ratio = [&](double psi_c, double chi_c) {
+    const Eigen::Vector3d n = normal_in_A(TipPosition(base, psi_c, chi_c));
+    return std::abs(n.y()) > 1e-9
+               ? std::clamp(n.z() / n.y(), -kMaxTiltRatio, kMaxTiltRatio)
+               : 0.0;
+  };
+  const double psi_plane = psi;
+  const double target0 = std::tan(psi) * ratio(psi, 0.0);
+  double chi = 0.0;
+  if (target0 != 0.0) {
+    // g(χ) = d (tan χ − tan ψ(χ) ρ(χ)), ψ(χ) on the surface: negative at 0,
+    // ≥ 0 at tan χ = d ρ_max |tan ψ| since |ρ| ≤ ρ_max (when ψ(χ) does not
+    // grow past the plane's ψ; else χ stays there), so a root lies between. Where the
+    // normal jumps (a concave crease of the mesh, the tip touching both
+    // faces) the root is the crease.
+    const double d = target0 > 0 ? 1.0 : -1.0;
+    bool ok = true;
+    auto g = [&](double c) {
+      double p = psi_plane;
+      if (!SolveTipPsi(base, psi_plane, c, &p)) ok = false;
+      return d * (std::tan(c) - std::tan(p) * ratio(p, c));
+    };
+    const double hi = d * std::atan(kMaxTiltRatio * std::abs(std::tan(psi_plane)));
+    const double g_hi = g(hi);
+    if (!ok) return false;
+    chi = g_hi <= 0 ? hi : RegulaFalsi(g, 0.0, -std::abs(target0), hi, g_hi, 1e-12);
+    if (!ok || !SolveTipPsi(base, psi_plane, chi, &psi)) return false;
+  }
+  if (chi != 0.0) {
+    out->kind = ContactKind::kTip;
+    out->psi = psi;
+    out->chi = chi;
+    out->load_distance = length_;
+    out->p_WT = TipPosition(base, psi, chi);
+    Eigen::Vector3d c;
+    wall_->SignedDistance(out->p_WT, &c);
+    out->p_WC = c;
+    // The rod's base moment for the bend β in the plane φ.
+    const double tp = std::tan(psi), tc = std::tan(chi);
+    const double beta = std::atan(std::hypot(tp, tc));
+    const double moment = statics_->MomentFromDeflection(beta);
+    const double phi = std::atan2(tc, tp);
+    const Eigen::Vector3d M(0.0, -moment * std::sin(phi), moment * std::cos(phi));
+    const Eigen::Vector3d p_AT = statics_->model().TipPositionInA(psi, chi);
+    const Eigen::Vector3d e = p_AT.normalized();
+    // The force: the across-chord load M × p / |p|² plus the axial load the
+    // rigid chord carries, chosen (as in the plane) so that the force's
+    // horizontal part is along the wall's; p × F = M either way. A wall met
+    // nearly along the chord keeps the across-chord load.
+    const Eigen::Vector3d n_A = normal_in_A(out->p_WT);
+    const Eigen::Vector3d F_lat = M.cross(p_AT) / p_AT.squaredNorm();
+    const double cross_e = e.x() * n_A.y() - e.y() * n_A.x();
+    const double cross_f = F_lat.x() * n_A.y() - F_lat.y() * n_A.x();
+    const double n_xy = n_A.head<2>().norm();
+    const Eigen::Vector3d F = std::abs(cross_e) > 0.2 && n_xy > 0.5
+                                  ? Eigen::Vector3d(F_lat - cross_f / cross_e * e)
+                                  : F_lat;
+    const Eigen::Vector3d M_F = p_AT.cross(F);
+    out->gamma = M_F.z();
+    out->moment_x = M_F.x();
+    out->moment_y = M_F.y();
+    out->force_A = F.head<2>();
+    out->force_z = F.z();
+    return true;
+  }
   out->kind = ContactKind::kTip;
   out->psi = psi;
   out->gamma = statics_->MomentFromDeflection(psi);
@@ -266,7 +373,6 @@ bool RodContactModel::SolveTip(const RodBase& base, double psi_free,
   // compression. A wall met nearly along the chord would need an unbounded
   // force: there the across-chord load stands (the rod would slip or buckle).
   out->force_A = out->gamma / length_ * Eigen::Vector2d(-std::sin(psi), std::cos(psi));
-  const double ca = std::cos(base.angle_W), sa = std::sin(base.angle_W);
   const Eigen::Vector2d n_A(ca * n_W.x() + sa * n_W.y(), -sa * n_W.x() + ca * n_W.y());
   const Eigen::Vector3d p_AT = statics_->TipPositionInA(psi);
   const double arm = p_AT.x() * n_A.y() - p_AT.y() * n_A.x();  // (p_AT × n_A)_z
@@ -353,6 +459,7 @@ void RodContactModel::Friction(const RodBase& base, const Eigen::Vector3d& ancho
     return;
   }
   out->kind = ContactKind::kTip;
+  out->chi = out->force_z = out->moment_x = out->moment_y = 0.0;  // Planar.
   out->psi = psi;
   out->gamma = gamma;
   out->load_distance = length_;

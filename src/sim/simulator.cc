@@ -390,6 +390,10 @@ void Simulator::Impl::SampleHaptic(double t) {
         at.p_WC = (1 - w) * contact_prev.p_WC + w * contact_cur.p_WC;
         at.p_WT = (1 - w) * contact_prev.p_WT + w * contact_cur.p_WT;
         at.force_A = (1 - w) * contact_prev.force_A + w * contact_cur.force_A;
+        at.chi = (1 - w) * contact_prev.chi + w * contact_cur.chi;
+        at.force_z = (1 - w) * contact_prev.force_z + w * contact_cur.force_z;
+        at.moment_x = (1 - w) * contact_prev.moment_x + w * contact_cur.moment_x;
+        at.moment_y = (1 - w) * contact_prev.moment_y + w * contact_cur.moment_y;
       }
       solved = !at.unresolved;
       if (solved) {
@@ -409,6 +413,10 @@ void Simulator::Impl::SampleHaptic(double t) {
     if (solved && s.contact) {
       w_A[0] = at.force_A.x();
       w_A[1] = at.force_A.y();
+      // Out of the sweep plane (a tilted wall): Fz, Mx, My.
+      w_A[2] = at.force_z;
+      w_A[3] = at.moment_x;
+      w_A[4] = at.moment_y;
     } else {
       w_A[0] = -s.gamma / sys.rod.length_m * std::sin(s.psi);
       w_A[1] = s.gamma / sys.rod.length_m * std::cos(s.psi);

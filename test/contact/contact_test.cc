@@ -233,22 +233,44 @@ using evaluation::TruthAntennaRow;
 TEST(LocaliseLog, TapsAtTheSweepTurnaroundOnARoughWall) {
   // mesh_wall: the rough quay wall sits at the edge of the sweep, so most taps
   // begin while the base decelerates and end as it turns back, where the free
-  // rod's predicted moment swings with the reversal. Measured on this seed:
-  // precision 0.906, recall 0.951, RMS 1.55 mm (without the backward
-  // hysteresis at the onset and the push-sign test at the release: 0.830 and
-  // 0.898). The bounds sit ~2.5 % below; the run is deterministic.
-  // Its facets tilt up to ~35° out of the vertical, which the planar contact
-  // model cannot see: with the prior contact.wall_tilt_std_rad = 0.3 the
-  // covariance covers the touched point's offset out of the sweep plane
-  // (NEES in the 95 % bounds 89.2 %; 79.8 % without the prior).
+  // rod's predicted moment swings with the reversal. Its facets tilt up to
+  // ~35° out of the vertical: the rod bends out of the sweep plane as well
+  // (include/feeler/sim/rod_contact.h), so at the same push the in-plane
+  // moment Mz that the contact filter watches is smaller, and the first
+  // frames of a tap are missed (recall 0.951 with the planar contact model,
+  // 0.815 now; the out-of-plane moment My is not used for detection). The
+  // localiser takes the tilt from My (with the prior
+  // contact.wall_tilt_std_rad = 0.3 on top). Measured on this seed:
+  // precision 0.945, recall 0.815, RMS 1.28 mm, NEES in the 95 % bounds
+  // 91.8 %. The bounds sit ~2.5 % below; the run is deterministic.
   const Localised r =
       SimulateAndLocalise("mesh_wall", {"seed=6"}, {"contact.wall_tilt_std_rad=0.3"});
   const ContactEvaluation& e = r.eval;
+  SCOPED_TRACE(e.BriefReport());
   ASSERT_GT(e.true_positive, 150);
-  EXPECT_GE(e.precision, 0.88);
-  EXPECT_GE(e.recall, 0.93);
-  EXPECT_LE(e.error.rms, 2.5e-3);
-  EXPECT_GE(e.nees_in_bounds, 0.87);
+  EXPECT_GE(e.precision, 0.92);
+  EXPECT_GE(e.recall, 0.79);
+  EXPECT_LE(e.error.rms, 1.6e-3);
+  EXPECT_GE(e.nees_in_bounds, 0.89);
+}
+
+TEST(LocaliseLog, TheTiltOfARoughWallIsSeenInMzAndMy) {
+  // mesh_wall's facets tilt up to ~35° out of the vertical: the tip slides up
+  // or down along them by Lχ (χ = ψ n_z / n_y, up to ≈ 15 mm), and the sensor
+  // reads My / Mz = −n_z / n_y. Localised with the tilt from −My against Γ
+  // (no tilt prior), over seeds 1–3. Measured: z RMS 0.66 / 0.56 / 0.58 mm,
+  // NEES in the 95 % bounds 91.7 / 97.1 / 96.3 % (planar contact model, a
+  // planar wall in the simulator: z 0.95 / 0.93 / 0.72 mm, NEES 81–85 %).
+  for (int seed = 1; seed <= 3; ++seed) {
+    const Localised r =
+        SimulateAndLocalise("mesh_wall", {"seed=" + std::to_string(seed)});
+    const ContactEvaluation& e = r.eval;
+    SCOPED_TRACE(e.BriefReport());
+    ASSERT_GT(e.true_positive, 150) << "seed " << seed;
+    // The targets: z RMS ≤ 1.2 mm, NEES in the 95 % bounds ≥ 90 %.
+    EXPECT_LE(e.error_z_rms, 1.2e-3) << "seed " << seed;
+    EXPECT_GE(e.nees_in_bounds, 0.9) << "seed " << seed;
+  }
 }
 
 TEST(LocaliseLog, ShaftContactsAreFlaggedAndPlacedAlongTheRod) {

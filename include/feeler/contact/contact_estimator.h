@@ -127,10 +127,37 @@ struct ContactState {
   WallEstimate wall;
 };
 
+/// The out-of-plane part of a tip contact (SYSTEM.md §6, a round rod on a
+/// wall tilted out of the vertical): with the wall normal n in A, the tip
+/// slides along the wall until tan χ = q tan ψ, q = n_z / n_y, and the sensor
+/// reads My / Mz = −q. `q` is estimated from frames near the one localised
+/// (ContactLocaliser::TiltFromMoments), with variance q_var; valid false: the
+/// planar model (χ = 0, the normal in the plane of A).
+struct OutOfPlane {
+  bool valid = false;
+  double q = 0.0;
+  double q_var = 0.0;
+};
+
 /// Geometry and noise for localisation, from the system config.
 class ContactLocaliser {
  public:
   explicit ContactLocaliser(const config::SystemConfig& config);
+
+  /// q = n_z / n_y from the moments of n frames, s_gg = Σ Γ², s_gm = Σ Γ·(−My)
+  /// (N²·m²): the least-squares slope of −My on Γ, with the prior q ~ N(0, 1)
+  /// (a wall within ≈ 45° of the vertical) so that a few small moments give
+  /// a small, uncertain tilt: q = s_gm / (s_gg + σ_M²), var σ_M² / (s_gg + σ_M²),
+  /// σ_M the My noise.
+  OutOfPlane TiltFromMoments(double s_gg, double s_gm, int n) const;
+  /// Localise with the out-of-plane part of a tip contact: χ from ψ and q,
+  /// the normal (n_A, n_y q) normalised; q's variance in the covariance.
+  /// With tilt.valid false, or a shaft contact, the same as the planar
+  /// Localise below.
+  ContactPoint Localise(double theta, double psi, const Eigen::Vector2d& n_A,
+                        double normal_var, const PoseEstimate& pose,
+                        double contact_distance, double contact_distance_var,
+                        const OutOfPlane& tilt) const;
 
   /// The contact point for deflection ψ at motor angle θ with the ROV at
   /// `pose`, wall normal n_A (unit, in the plane of A; zero: unknown, taken
@@ -226,6 +253,11 @@ class ContactEstimator {
   double tap_sign_ = 0.0;
   Eigen::Vector3d tap_force_W_ = Eigen::Vector3d::Zero();
   int tap_force_count_ = 0;
+  // Σ Γ², Σ Γ·(−My) over the tap, forgotten (OutOfPlane).
+  struct TiltSums {
+    double gg = 0.0, gm = 0.0;
+    int n = 0;
+  } tap_tilt_;
   // Wall estimate: exponentially forgotten sums of contact normals and points.
   double wall_weight_ = 0.0;
   Eigen::Vector3d wall_normal_sum_ = Eigen::Vector3d::Zero();

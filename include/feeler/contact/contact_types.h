@@ -27,9 +27,11 @@ struct ContactPoint {
   Eigen::Vector3d normal_W = Eigen::Vector3d::Zero();
   Eigen::Vector3d p_WT = Eigen::Vector3d::Zero();  ///< Tip-sphere centre, W (m).
   double psi = 0.0;                                ///< Deflection (rad).
-  double contact_distance_m = 0.0;                 ///< a along the rod (L at the tip).
-  int tap = -1;                                    ///< Tap index in the log, from 0.
-  uint32_t flags = 0;                              ///< ContactFlag bits.
+  /// Deflection out of the sweep plane (rad, tip up positive; 0: planar).
+  double chi = 0.0;
+  double contact_distance_m = 0.0;  ///< a along the rod (L at the tip).
+  int tap = -1;                     ///< Tap index in the log, from 0.
+  uint32_t flags = 0;               ///< ContactFlag bits.
 };
 
 /// The rod's geometry at one haptic sample, in contact or not: the water it

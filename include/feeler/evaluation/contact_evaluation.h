@@ -59,6 +59,9 @@ struct ContactEvaluation {
           shaft_flagged = 0;    ///< Shaft contacts and how many were flagged.
   double nees_in_bounds = 0.0;  ///< Share of contacts with NEES in [0.216, 9.35].
   double nees_mean = 0.0;
+  /// RMS of the tip contacts' vertical error (m, z_W): the part a planar
+  /// contact model misses on a wall tilted out of the vertical.
+  double error_z_rms = 0.0;
   std::vector<BinnedError> binned;
   std::vector<double> errors;  ///< Per contact (tip and shaft), for histograms.
 
@@ -98,6 +101,7 @@ class ContactEvaluator {
   std::vector<Eigen::Vector3d> touched_W_;
   ContactEvaluation eval_;
   std::vector<double> tip_errors_, shaft_errors_, nees_;
+  double tip_z_sq_sum_ = 0.0;
   std::vector<double> psi_, sweep_, rov_;  // per tip error
 };
 

@@ -15,6 +15,13 @@
 //     kElastica   ℓ(ψ) (cos ψ, sin ψ, 0), ℓ/L from the elastica table
 //                 (linear interpolation on its ψ grid: the derivative is the
 //                 slope of the segment ψ falls in, and zero beyond max_psi)
+//   p_AT(ψ, χ)  the tip of a rod bent out of the sweep plane too (a round
+//               rod: the same stiffness in every bending plane). ψ and χ are
+//               the chord's angles projected on the x_A–y_A and x_A–z_A
+//               planes, p_AT = X(β) (1, tan ψ, tan χ), tan²β = tan²ψ + tan²χ,
+//               X(β) the axial coordinate of the chord form above at the
+//               total chord angle β (the form turned into the bending plane).
+//               χ = 0 gives p_AT(ψ) (to rounding).
 //   p_AX(ψ, a)  the loaded point on the rod's axis: the tip p_AT(ψ), or for a
 //               point load at 0 < a < 0.999 L along the shaft (a, w(a), 0)
 //               with w(a) = Γ a²/(3EI), Γ = c ψ (small deflection, whatever
@@ -144,6 +151,38 @@ class MeasurementModel {
     }
   }
 
+  /// p_AT (m, in A) for the chord angles ψ in the sweep plane and χ out of it
+  /// (rad, |ψ|, |χ| < π/2): X(β) (1, tan ψ, tan χ), smooth through χ = 0.
+  template <typename T>
+  Vector3<T> TipPositionInA(const T& psi, const T& chi) const {
+    using std::abs;
+    using std::atan;
+    using std::sqrt;
+    using std::tan;
+    const T tp = tan(psi), tc = tan(chi);
+    const T t2 = tp * tp + tc * tc;
+    T x;
+    switch (p_.chord) {
+      case Chord::kElastica: {
+        // β = atan √t² is not differentiable at 0; X is even in χ, so at
+        // χ = 0 the in-plane β = |ψ| gives the same value and derivatives.
+        const T beta = ScalarPart(tc) == 0.0 ? abs(psi) : atan(sqrt(t2));
+        x = table_->ChordLengthRatio(beta) * p_.length_m / sqrt(T(1.0) + t2);
+        break;
+      }
+      case Chord::kQuadratic: {
+        const T d = T(1.0) + sqrt(T(1.0) + T(2.4) * t2);
+        const T w2 = T(4.0 * p_.length_m * p_.length_m) * t2 / (d * d);
+        x = T(p_.length_m) - T(0.6) * w2 / p_.length_m;
+        break;
+      }
+      case Chord::kNominal:
+      default:
+        x = T(p_.length_m) / sqrt(T(1.0) + t2);
+    }
+    return Vector3<T>(x, x * tp, x * tc);
+  }
+
   /// The load point of a shaft contact at distance a (m) along the rod, in A:
   /// (a, w(a), 0), w(a) = Γ a²/(3EI) with Γ = c ψ.
   template <typename T>
@@ -176,6 +215,13 @@ class MeasurementModel {
   Vector3<T> ContactPointInA(const T& psi, const T& a, const Vector3<T>& n_A) const {
     const double rho = ContactOffset(ScalarPart(a));
     return LoadedPointInA(psi, a) - rho * n_A;
+  }
+
+  /// p_AC = p_AT(ψ, χ) − r n_A: the wall point touched by the tip of a rod
+  /// bent out of the sweep plane by χ (tip contacts only).
+  template <typename T>
+  Vector3<T> TipContactPointInA(const T& psi, const T& chi, const Vector3<T>& n_A) const {
+    return TipPositionInA(psi, chi) - p_.tip_radius_m * n_A;
   }
 
   /// A point p_AX of the rod's frame A in B: p_BA + Rz(θ) p_AX.

@@ -12,6 +12,28 @@
 // force on the tip is Γ/L along the chord normal (the thesis's model, no axial
 // force).
 //
+// Out of the sweep plane (tip contact without friction): the rod is round, so
+// it bends as easily up or down as sideways. A wall normal n with a vertical
+// component pushes the tip out of the plane: the tip slides along the surface
+// until the wall's force, along n, is the bending load of the rod. The tip of
+// a rod bent by (ψ, χ) is X(β) (1, tan ψ, tan χ) in A (MeasurementModel); a
+// tip load F bends both planes alike (w_y : w_z = F_y : F_z, the same EI,
+// whatever the axial load), so the equilibrium is tan χ / tan ψ = n_z / n_y
+// in A (|n_z / n_y| capped at 2). Solved as a root in χ of
+// g(χ) = tan χ − tan ψ(χ) n_z/n_y(χ), ψ(χ) on the contact surface for that χ
+// (regula falsi as above, bracketed from either side): g changes sign between
+// 0 and ±|ψ|; where the normal jumps (a concave crease between two mesh faces:
+// the tip touches both) the root is the crease. The base moment of a round
+// rod bent by β in the plane at angle φ about x_A (tan φ = tan χ / tan ψ) is
+// Γ(β) along (0, −sin φ, cos φ): Mz = Γ(β) cos φ, My = −Γ(β) sin φ, Mx = 0
+// (no torsion). The force is the across-chord load M × p_AT / |p_AT|² plus the
+// axial load of the rigid chord that puts its horizontal part along the
+// wall's normal (as in the plane; along n itself at a smooth equilibrium), so
+// that p_AT × F = M. A vertical normal component of exactly 0 keeps χ = 0 and
+// the planar results bit for bit. Out of plane the rod is
+// quasi-static: it takes χ at once and drops it at release (no vertical
+// mode), and the shaft and friction contacts stay planar.
+//
 // Shaft contact (shaft_contact on): the rod's centreline for a point load F at
 // distance a is the Euler–Bernoulli shape (small deflection, lateral along y_A)
 //   y(x) = y_a x² (3a − x) / (2a³)       x <= a,
@@ -80,6 +102,12 @@ struct RodContact {
   Eigen::Vector3d p_WT = Eigen::Vector3d::Zero();  ///< Tip-sphere centre.
   /// The force the rod applies to the sensor from the contact, (x_A, y_A) (N).
   Eigen::Vector2d force_A = Eigen::Vector2d::Zero();
+  /// Chord angle out of the sweep plane (rad, about −y_A: up is positive);
+  /// 0 for a vertical wall, the shaft and friction contacts.
+  double chi = 0.0;
+  /// The rest of the wrench the rod applies to the sensor, in A: the force
+  /// along z_A (N) and the moments about x_A, y_A (N·m); Mz is `gamma`.
+  double force_z = 0.0, moment_x = 0.0, moment_y = 0.0;
   bool stuck = false;  ///< Friction: the tip sticks at p_WT.
   /// No deflection below 1.4 rad keeps the tip out (head-on contact).
   bool unresolved = false;
@@ -101,6 +129,8 @@ class RodContactModel {
 
   /// p_WT for ψ.
   Eigen::Vector3d TipPosition(const RodBase& base, double psi) const;
+  /// p_WT for ψ in the sweep plane and χ out of it (χ = 0: TipPosition(ψ)).
+  Eigen::Vector3d TipPosition(const RodBase& base, double psi, double chi) const;
   /// The centreline's lateral deflection y(x) for a load at a with y(a) = y_a.
   static double ShaftShape(double x, double a, double y_a);
   /// y_a of the shape with load at a whose tip chord is ψ.
@@ -126,7 +156,9 @@ class RodContactModel {
   void EvaluateAnchor(const RodBase& base, const Eigen::Vector3d& anchor, double* psi,
                       double* gamma, Eigen::Vector2d* force_A, double* normal,
                       double* tangential, Eigen::Vector3d* t_W) const;
-  double TipResidual(const RodBase& base, double psi) const;
+  double TipResidual(const RodBase& base, double psi, double chi = 0.0) const;
+  /// ψ on the contact surface for a given χ, bracketed from `psi_start`.
+  bool SolveTipPsi(const RodBase& base, double psi_start, double chi, double* psi) const;
 
   const geometry::Wall* wall_;
   const model::RodStatics* statics_;
