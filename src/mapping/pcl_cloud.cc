@@ -1,40 +1,25 @@
 // The only translation unit of the mapping module that includes PCL.
 #include "mapping/pcl_cloud.h"
 
-#include <pcl/io/pcd_io.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
 #include <pcl/surface/gp3.h>
-
+// The triangulation's templates are compiled here rather than taken from
+// libpcl_surface: that library depends on VTK, whose loading took about a
+// third of the CLI's start-up.
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <exception>
-#include <filesystem>
-
-namespace feeler::mapping::internal {
-
-/// The point type of map.pcd: position, normal, curvature, the upper triangle
-/// of the covariance (m²) and the number of contacts fused.
-struct EIGEN_ALIGN16 MapPcdPoint {
-  PCL_ADD_POINT4D;
-  PCL_ADD_NORMAL4D;
-  float curvature;
-  float cov_xx, cov_xy, cov_xz, cov_yy, cov_yz, cov_zz;
-  int32_t count;
-  PCL_MAKE_ALIGNED_OPERATOR_NEW
-};
-
-}  // namespace feeler::mapping::internal
-
-POINT_CLOUD_REGISTER_POINT_STRUCT(
-    feeler::mapping::internal::MapPcdPoint,
-    (float, x, x)(float, y, y)(float, z, z)(float, normal_x, normal_x)(float, normal_y,
-                                                                       normal_y)(
-        float, normal_z, normal_z)(float, curvature, curvature)(float, cov_xx, cov_xx)(
-        float, cov_xy, cov_xy)(float, cov_xz, cov_xz)(float, cov_yy, cov_yy)(
-        float, cov_yz, cov_yz)(float, cov_zz, cov_zz)(int32_t, count, count))
+#include <fstream>
+#include <limits>
+#include <locale>
+#include <pcl/surface/impl/gp3.hpp>
+#include <pcl/surface/impl/reconstruction.hpp>
+#include <sstream>
 
 namespace feeler::mapping::internal {
 namespace {
@@ -194,47 +179,57 @@ bool Triangulate(const std::vector<FusedPoint>& points, double max_edge_m,
 
 bool WritePcd(const std::string& path, const std::vector<FusedPoint>& points,
               const std::vector<float>& curvature, std::string* error) {
-  pcl::PointCloud<MapPcdPoint> cloud;
-  cloud.reserve(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) {
+  // map.pcd: per point its position, normal, curvature, the upper triangle
+  // of the covariance (m²) and the number of contacts fused. The PCD v0.7
+  // file PCL's PCDWriter writes for that point type (the same bytes: header,
+  // then each point's fields packed in the order of FIELDS), written
+  // here so that the library does not load PCL's io library and its
+  // dependencies (VTK, OpenNI, libpcap, ...) at every start. An empty map is
+  // written as an ASCII PCD with no points, as PCL's binary writer refuses it.
+  constexpr int kFields = 14;
+  const std::size_t n = points.size();
+  std::ostringstream header;
+  header.imbue(std::locale::classic());
+  header << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z "
+            "normal_x normal_y normal_z curvature cov_xx cov_xy cov_xz cov_yy cov_yz "
+            "cov_zz count\nSIZE";
+  for (int k = 0; k < kFields; ++k) header << " 4";
+  header << "\nTYPE";
+  for (int k = 0; k < kFields; ++k) header << (k + 1 < kFields ? " F" : " I");
+  header << "\nCOUNT";
+  for (int k = 0; k < kFields; ++k) header << " 1";
+  header << "\nWIDTH " << n << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << n
+         << "\nDATA " << (n == 0 ? "ascii" : "binary") << "\n";
+  std::string bytes = header.str();
+  const std::size_t data_idx = bytes.size();
+  bytes.resize(data_idx + n * kFields * 4);
+  char* out = bytes.data() + data_idx;
+  for (std::size_t i = 0; i < n; ++i) {
     const FusedPoint& p = points[i];
-    MapPcdPoint q;
-    q.x = static_cast<float>(p.p_W.x());
-    q.y = static_cast<float>(p.p_W.y());
-    q.z = static_cast<float>(p.p_W.z());
-    q.data[3] = 1.0f;
-    q.normal_x = static_cast<float>(p.normal_W.x());
-    q.normal_y = static_cast<float>(p.normal_W.y());
-    q.normal_z = static_cast<float>(p.normal_W.z());
-    q.data_n[3] = 0.0f;
-    q.curvature =
-        i < curvature.size() ? curvature[i] : std::numeric_limits<float>::quiet_NaN();
-    q.cov_xx = static_cast<float>(p.cov_W(0, 0));
-    q.cov_xy = static_cast<float>(p.cov_W(0, 1));
-    q.cov_xz = static_cast<float>(p.cov_W(0, 2));
-    q.cov_yy = static_cast<float>(p.cov_W(1, 1));
-    q.cov_yz = static_cast<float>(p.cov_W(1, 2));
-    q.cov_zz = static_cast<float>(p.cov_W(2, 2));
-    q.count = p.count;
-    cloud.push_back(q);
+    const float f[kFields - 1] = {
+        static_cast<float>(p.p_W.x()),
+        static_cast<float>(p.p_W.y()),
+        static_cast<float>(p.p_W.z()),
+        static_cast<float>(p.normal_W.x()),
+        static_cast<float>(p.normal_W.y()),
+        static_cast<float>(p.normal_W.z()),
+        i < curvature.size() ? curvature[i] : std::numeric_limits<float>::quiet_NaN(),
+        static_cast<float>(p.cov_W(0, 0)),
+        static_cast<float>(p.cov_W(0, 1)),
+        static_cast<float>(p.cov_W(0, 2)),
+        static_cast<float>(p.cov_W(1, 1)),
+        static_cast<float>(p.cov_W(1, 2)),
+        static_cast<float>(p.cov_W(2, 2))};
+    const std::int32_t count = p.count;
+    std::memcpy(out, f, sizeof(f));
+    std::memcpy(out + sizeof(f), &count, sizeof(count));
+    out += kFields * 4;
   }
-  cloud.width = static_cast<std::uint32_t>(cloud.size());
-  cloud.height = 1;
-  cloud.is_dense = false;
-  pcl::PCDWriter writer;
-  try {
-    // PCL's binary writer refuses an empty cloud; an empty map is written as
-    // an ASCII PCD with no points, which its readers accept.
-    const int rc =
-        cloud.empty() ? writer.writeASCII(path, cloud) : writer.writeBinary(path, cloud);
-    // The ASCII writer does not check its stream: an empty file is a failed write.
-    std::error_code ec;
-    if (rc != 0 || std::filesystem::file_size(path, ec) == 0 || ec) {
-      *error = path + ": cannot write the PCD file";
-      return false;
-    }
-  } catch (const std::exception& e) {
-    *error = path + ": cannot write the PCD file (" + e.what() + ")";
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  file.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  file.close();  // A full disk shows at the flush: the state is checked after it.
+  if (!file) {
+    *error = path + ": cannot write the PCD file";
     return false;
   }
   return true;
