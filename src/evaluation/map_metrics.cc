@@ -5,6 +5,7 @@
 #include <random>
 #include <sstream>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "feeler/geometry/ply_io.h"
@@ -22,10 +23,21 @@ class PointGrid {
       : radius_(radius), points_(points) {
     for (int i = 0; i < static_cast<int>(points_.size()); ++i)
       cells_[Key(Cell(points_[i]))].push_back(i);
+    // The cells with a point in one of their 27: most queries (wall samples
+    // far from the tip path) end at this one look-up.
+    near_.reserve(27 * cells_.size());
+    for (const auto& cell : cells_) {
+      const Eigen::Vector3i c = Cell(points_[cell.second.front()]);
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz)
+            near_.insert(Key(c + Eigen::Vector3i(dx, dy, dz)));
+    }
   }
 
   bool AnyWithin(const Eigen::Vector3d& q) const {
     const Eigen::Vector3i c = Cell(q);
+    if (near_.find(Key(c)) == near_.end()) return false;
     const double r2 = radius_ * radius_;
     for (int dx = -1; dx <= 1; ++dx)
       for (int dy = -1; dy <= 1; ++dy)
@@ -50,6 +62,7 @@ class PointGrid {
   double radius_;
   std::vector<Eigen::Vector3d> points_;
   std::unordered_map<int64_t, std::vector<int>> cells_;
+  std::unordered_set<int64_t> near_;
 };
 
 double Percentile(std::vector<double> v, double q) {

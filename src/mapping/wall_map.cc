@@ -107,6 +107,11 @@ struct WallMap::Impl {
   // at least one hit, and free-space updates skip them), so this set answers
   // "occupied?" without a tree search.
   std::unordered_set<uint64_t> touched;
+  // The voxels whose log-odds reached the lower clamp: a miss leaves them as
+  // they are (OctoMap's updateNode returns early after a search of the tree),
+  // and only a contact raises them (and then they are in `touched`), so the
+  // search is skipped. Most free-space updates of a sweep land here.
+  std::unordered_set<uint64_t> saturated_free;
   int pending_samples = 0;
   static constexpr int kCarveBatch = 8;
 
@@ -123,11 +128,14 @@ struct WallMap::Impl {
     std::sort(pending_free.begin(), pending_free.end());
     pending_free.erase(std::unique(pending_free.begin(), pending_free.end()),
                        pending_free.end());
+    const float clamped_free = tree.getClampingThresMinLog();
     for (const uint64_t k : pending_free) {
       if (touched.count(k) != 0) continue;  // Touched: wall.
       // Lazy: the inner nodes are brought up to date (and the tree pruned)
       // before the map is written; leaf queries do not need them.
-      tree.updateNode(Unpack(k), false, /*lazy_eval=*/true);
+      const octomap::OcTreeNode* leaf =
+          tree.updateNode(Unpack(k), false, /*lazy_eval=*/true);
+      if (leaf != nullptr && leaf->getLogOdds() <= clamped_free) saturated_free.insert(k);
     }
     pending_free.clear();
     pending_samples = 0;
@@ -140,7 +148,12 @@ struct WallMap::Impl {
   void CarveSegment(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
     if ((b - a).squaredNorm() == 0.0) return;
     if (!tree.computeRayKeys(ToOcto(a), ToOcto(b), ray)) return;  // Outside the tree.
-    for (const octomap::OcTreeKey& k : ray) pending_free.push_back(Pack(k));
+    for (const octomap::OcTreeKey& k : ray) {
+      const uint64_t packed = Pack(k);
+      // Skipped at the flush anyway (saturated, or touched since: skipped
+      // then too); filtered here so that the batch sorted is short.
+      if (saturated_free.count(packed) == 0) pending_free.push_back(packed);
+    }
   }
 };
 
