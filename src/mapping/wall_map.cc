@@ -11,6 +11,7 @@
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>
+#include <vector>
 
 #include "feeler/common/check.h"
 #include "feeler/geometry/ply_io.h"
@@ -76,6 +77,55 @@ std::string MapSummary::BriefReport() const {
   return s.str();
 }
 
+namespace {
+
+// A set of packed octree keys (never the all-ones key: the packed keys use
+// 48 bits) in one open-addressed array: a multiply, a shift and a probe or two
+// per look-up, where std::unordered_set divides and follows a pointer. The
+// carving asks it several times per octree voxel crossed.
+class KeySet {
+ public:
+  bool contains(uint64_t key) const {
+    if (slots_.empty()) return false;
+    for (size_t i = Slot(key);; i = (i + 1) & mask_) {
+      if (slots_[i] == key) return true;
+      if (slots_[i] == kEmpty) return false;
+    }
+  }
+  void insert(uint64_t key) {
+    if (2 * (size_ + 1) > slots_.size()) Grow();
+    size_t i = Slot(key);
+    while (slots_[i] != kEmpty) {
+      if (slots_[i] == key) return;
+      i = (i + 1) & mask_;
+    }
+    slots_[i] = key;
+    ++size_;
+  }
+
+ private:
+  static constexpr uint64_t kEmpty = ~uint64_t{0};
+  size_t Slot(uint64_t key) const {
+    return static_cast<size_t>((key * 0x9E3779B97F4A7C15ull) >> shift_) & mask_;
+  }
+  void Grow() {
+    std::vector<uint64_t> old = std::move(slots_);
+    const size_t n = old.empty() ? 1024 : 2 * old.size();
+    slots_.assign(n, kEmpty);
+    mask_ = n - 1;
+    shift_ = 64;
+    for (size_t k = n; k > 1; k >>= 1) --shift_;
+    size_ = 0;
+    for (const uint64_t key : old)
+      if (key != kEmpty) insert(key);
+  }
+  std::vector<uint64_t> slots_;
+  size_t mask_ = 0, size_ = 0;
+  int shift_ = 64;
+};
+
+}  // namespace
+
 struct WallMap::Impl {
   struct Cell {
     Eigen::Matrix3d information = Eigen::Matrix3d::Zero();   // Σ Σᵢ⁻¹.
@@ -111,7 +161,7 @@ struct WallMap::Impl {
   // they are (OctoMap's updateNode returns early after a search of the tree),
   // and only a contact raises them (and then they are in `touched`), so the
   // search is skipped. Most free-space updates of a sweep land here.
-  std::unordered_set<uint64_t> saturated_free;
+  KeySet saturated_free;
   int pending_samples = 0;
   static constexpr int kCarveBatch = 8;
 
@@ -152,7 +202,7 @@ struct WallMap::Impl {
       const uint64_t packed = Pack(k);
       // Skipped at the flush anyway (saturated, or touched since: skipped
       // then too); filtered here so that the batch sorted is short.
-      if (saturated_free.count(packed) == 0) pending_free.push_back(packed);
+      if (!saturated_free.contains(packed)) pending_free.push_back(packed);
     }
   }
 };

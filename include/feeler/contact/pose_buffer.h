@@ -111,7 +111,12 @@ class PoseBuffer {
     Eigen::Vector3d p;
     Eigen::Quaterniond q;
   };
-  const Sample& at(size_t i) const { return ring_[(head_ + i) % ring_.size()]; }
+  // i < count_ ≤ ring_.size() and head_ < ring_.size(): one wrap at most
+  // (a subtraction, not a division: the smoother's window reads ~60 a frame).
+  const Sample& at(size_t i) const {
+    const size_t j = head_ + i;
+    return ring_[j >= ring_.size() ? j - ring_.size() : j];
+  }
   // Index of the first sample with t > t_ns (binary search), in [0, count_].
   size_t UpperBound(int64_t t_ns) const;
 
