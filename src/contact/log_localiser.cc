@@ -196,10 +196,16 @@ void LogLocaliser::FinalizeTap(size_t end) {
     // contact's at shaft_distance_ratio · L by kShaftSlopeSigma of its
     // standard error (a tap of a few frames at the sweep's turnaround fits a
     // noisy slope).
+    // The slope's standard error from the line's scatter about it, but never
+    // below what the moment noise alone gives: a fit over three or four
+    // frames can scatter less than the noise by chance (a turnaround tap
+    // fitted 0.11 mN·m against 1 mN·m of noise, and a tip contact read as a
+    // shaft contact).
     const Line& fit = load.ok() ? load : all;
     const double a_fit = 3.0 * loc.EI() / -fit.beta();
-    const double beta_se =
-        std::sqrt(fit.residual_var() / (fit.n - 2) / fit.var_t());  // n ≥ 3
+    const double scatter_var = std::max(fit.n * fit.residual_var() / (fit.n - 2),
+                                        loc.moment_std() * loc.moment_std());  // n ≥ 3
+    const double beta_se = std::sqrt(scatter_var / (fit.n * fit.var_t()));
     const double beta_shaft = 3.0 * loc.EI() / (cc.shaft_distance_ratio * loc.length());
     if (-fit.beta() - kShaftSlopeSigma * beta_se > beta_shaft) {
       shaft = true;

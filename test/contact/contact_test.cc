@@ -265,5 +265,21 @@ TEST(LocaliseLog, ShaftContactsAreFlaggedAndPlacedAlongTheRod) {
   EXPECT_GE(e.recall, 0.95);
 }
 
+TEST(LocaliseLog, ATurnaroundTapOfAFewFramesIsNotTakenForAShaftContact) {
+  // mesh_wall seed 2: its first tap lies at the sweep's turnaround, four
+  // loading frames over 11 mrad. Their scatter about the loading line was
+  // 0.11 mN·m against 1 mN·m of moment noise (chance, with two degrees of
+  // freedom), so the slope's standard error came out 0.019 N·m/rad and its
+  // slope, 0.65 N·m/rad, passed the shaft test (steeper than the 0.61 of a
+  // tip contact at 0.85 L by two standard errors): the tap was placed along
+  // the rod, contact RMS 5.8 mm and map RMS 6.5 mm from the CLI. With the
+  // moment noise as the floor of the line's scatter (error 0.12 N·m/rad):
+  // no shaft tap. The other bounds are the seed-6 test's.
+  const Localised r = SimulateAndLocalise("mesh_wall", {"seed=2"});
+  EXPECT_EQ(r.summary.counts.shaft_taps, 0);
+  EXPECT_LE(r.eval.error.rms, 2.5e-3);
+  EXPECT_GE(r.eval.precision, 0.88);
+}
+
 }  // namespace
 }  // namespace feeler::contact
