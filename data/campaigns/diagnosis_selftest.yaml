@@ -4,7 +4,7 @@
 # the model that lacks the effect (the default configuration with that
 # effect's switch off where the default has it on). Draw d of an effect uses
 # seed + 1000·d, so the draws have independent noise.
-#   feeler campaign run data/campaigns/diagnosis_selftest.yaml -o out/selftest --jobs 2
+#   feeler campaign run data/campaigns/diagnosis_selftest.yaml -o out/selftest --jobs 1
 #   feeler campaign merge out/selftest     # confusion.csv, diagnosis.json, report.html
 name: diagnosis_selftest
 description: which effect, across parameter draws; false alarms on clean logs

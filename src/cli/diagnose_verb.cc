@@ -47,7 +47,7 @@ int RunDiagnose(const DiagnoseArgs& args) {
   bar.Done();
   if (!ok) return Fail(summary.error);
   std::cout << summary.BriefReport() << "wrote " << args.output
-            << "/summary.json and report.md\n";
+            << "/summary.json, report.md, report.html and residuals.csv\n";
   return 0;
 }
 

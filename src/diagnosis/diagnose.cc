@@ -17,8 +17,19 @@ double* Parameter(EffectValues* v, const std::string& effect) {
   if (effect == "ft_bias_drift") return &v->ft_bias_drift_N_m_s;
   if (effect == "quadratic_drag") return &v->drag_scale;
   if (effect == "added_mass") return &v->added_mass_scale;
+  if (effect == "motor_backlash") return &v->backlash_rad;
+  if (effect == "tip_sphere_radius") return &v->tip_radius_m;
+  if (effect == "mocap_lever_arm") return &v->lever_arm_x_m;
   FEELER_CHECK(false) << "unknown effect " << effect;
   return nullptr;
+}
+
+// The factor from a candidate's internal value (a scale of the configured
+// coefficients) to the value reported (the rod's coefficient); 0: none.
+double ModelValueUnit(const config::SystemConfig& model, const std::string& effect) {
+  if (effect == "quadratic_drag") return model.rod.drag_coefficient;
+  if (effect == "added_mass") return model.rod.added_mass_coefficient;
+  return 0.0;
 }
 
 // Per channel and fold: Σ z² and the row count.
@@ -122,8 +133,11 @@ const std::vector<EffectCandidate>& Catalogue() {
       {"time_offset", "offset", "s", 0.06},
       {"stiffness_scale", "scale", "EI/EI_model", 0.3, 0.3, 3.0},
       {"ft_bias_drift", "rate", "N·m/s", 6e-4},
-      {"quadratic_drag", "scale", "C_D/C_D_config", 3.0, 0.0, 5.0},
-      {"added_mass", "scale", "C_A/C_A_config", 3.0, 0.0, 5.0},
+      {"quadratic_drag", "rod_drag_coefficient", "C_D", 3.0, 0.0, 5.0},
+      {"added_mass", "rod_added_mass_coefficient", "C_A", 3.0, 0.0, 5.0},
+      {"motor_backlash", "dead_band", "rad", 0.03, 0.0, 0.05},
+      {"tip_sphere_radius", "radius", "m", 0.02, 0.0, 0.03},
+      {"mocap_lever_arm", "p_BM_x", "m", 0.3},
   };
   return c;
 }
@@ -132,6 +146,7 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
   if (folds < 2 || folds > 50) return common::Fail(error, "folds must be in [2, 50]");
   if (coarse_points < 5 || coarse_points % 2 == 0)
     return common::Fail(error, "coarse_points must be odd and >= 5");
+  if (max_selected < 1) return common::Fail(error, "max_selected must be >= 1");
   if (fine_points < 3 || fine_points % 2 == 0)
     return common::Fail(error, "fine_points must be odd and >= 3");
   for (const std::string& e : effects) {
@@ -184,17 +199,18 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   const int total = static_cast<int>(cands.size()) * (o.coarse_points + o.fine_points);
   int done = 0;
 
-  std::vector<double> j0(K);
-  for (int k = 0; k < K; ++k) j0[k] = FoldCost(base, base, k);
-
-  for (const EffectCandidate& cand : cands) {
-    EffectValues v = v0;
+  // Fits `cand` with the other parameters at `start` and scores it held
+  // out against `ref` (the replay at `start`); values in internal units.
+  auto fit_candidate = [&](const EffectCandidate& cand, const EffectValues& start,
+                           const FoldSums& ref) {
+    EffectValues v = start;
     const double p0 = *Parameter(&v, cand.effect);
     auto run = [&](double p) {
-      EffectValues w = v0;
+      EffectValues w = start;
       *Parameter(&w, cand.effect) = p;
       ++result->replays;
-      if (o.progress) o.progress(static_cast<double>(++done) / std::max(1, total));
+      if (o.progress)
+        o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
       return Sums(Replay(data, model, w, o.replay, &result->baseline.contact), K);
     };
     auto grid = [&](double lo, double hi, int points) {
@@ -241,12 +257,12 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       const double pk = ArgMin(xf, train);
       fit.fold_values.push_back(pk);
       heldout_after += Interpolate(xf, test, pk);
-      heldout_before += j0[k];
+      heldout_before += FoldCost(ref, base, k);
       for (int c = 0; c < kNumChannels; ++c) {
         std::vector<double> tc(xf.size());
         for (size_t i = 0; i < xf.size(); ++i) tc[i] = FoldCost(sf[i], base, k, c);
         fit.channel_gap_after[c] += Interpolate(xf, tc, pk) - FoldRows(base, k, c);
-        fit.channel_gap_before[c] += FoldCost(base, base, k, c) - FoldRows(base, k, c);
+        fit.channel_gap_before[c] += FoldCost(ref, base, k, c) - FoldRows(base, k, c);
       }
     }
     double mean = 0.0;
@@ -266,21 +282,81 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     fit.closure =
         fit.gap_before > 0 ? (fit.gap_before - fit.gap_after) / fit.gap_before : 0.0;
     fit.significant = fit.penalised_gain > 0 && fit.closure >= o.min_closure;
-    result->ranking.push_back(fit);
-  }
-  std::stable_sort(result->ranking.begin(), result->ranking.end(),
-                   [](const EffectFit& a, const EffectFit& b) {
-                     return a.penalised_gain > b.penalised_gain;
-                   });
+    return fit;
+  };
+  auto by_gain = [](const EffectFit& a, const EffectFit& b) {
+    return a.penalised_gain > b.penalised_gain;
+  };
+
+  for (const EffectCandidate& cand : cands)
+    result->ranking.push_back(fit_candidate(cand, v0, base));
+  std::stable_sort(result->ranking.begin(), result->ranking.end(), by_gain);
+
+  // Forward selection: the best significant effect joins the model at its
+  // value; the candidates that gained alone are refitted on top of it, and
+  // the best of those joins while it is significant against the model so
+  // far (held out, penalised, closing min_closure of what is left). A
+  // candidate whose gain on top of the selected ones falls below a fifth of
+  // its gain alone explains the same residual: it is confounded with them.
+  EffectValues selected_values = v0;
+  FoldSums current = base;
+  std::vector<std::string> selected_ids;
   if (!result->ranking.empty() && result->ranking.front().significant) {
-    EffectValues w = v0;
-    *Parameter(&w, result->ranking.front().effect) = result->ranking.front().value;
+    const EffectFit& best = result->ranking.front();
+    result->selected.push_back(best);
+    selected_ids.push_back(best.effect);
+    *Parameter(&selected_values, best.effect) = best.value;
+    for (int round = 1; round < o.max_selected; ++round) {
+      current = Sums(
+          Replay(data, model, selected_values, o.replay, &result->baseline.contact), K);
+      ++result->replays;
+      std::vector<EffectFit> next;
+      for (const EffectFit& solo : result->ranking) {
+        if (std::find(selected_ids.begin(), selected_ids.end(), solo.effect) !=
+                selected_ids.end() ||
+            !(solo.penalised_gain > 0))
+          continue;
+        const EffectCandidate* cand = nullptr;
+        for (const EffectCandidate& c : cands)
+          if (c.effect == solo.effect) cand = &c;
+        EffectFit f = fit_candidate(*cand, selected_values, current);
+        if (f.heldout_gain < 0.2 * solo.heldout_gain)
+          for (EffectFit& r : result->ranking)
+            if (r.effect == solo.effect &&
+                std::find(r.confounded_with.begin(), r.confounded_with.end(),
+                          selected_ids.back()) == r.confounded_with.end())
+              r.confounded_with.push_back(selected_ids.back());
+        next.push_back(f);
+      }
+      std::stable_sort(next.begin(), next.end(), by_gain);
+      if (next.empty() || !next.front().significant) break;
+      result->selected.push_back(next.front());
+      selected_ids.push_back(next.front().effect);
+      *Parameter(&selected_values, next.front().effect) = next.front().value;
+    }
+  }
+
+  if (!result->selected.empty()) {
     result->after = ComputeGapGrid(
-        Replay(data, model, w, o.replay, &result->baseline.contact), o.gap);
+        Replay(data, model, selected_values, o.replay, &result->baseline.contact), o.gap);
     ++result->replays;
   } else {
     result->after = result->before;
   }
+
+  // Drag and added mass are fitted as scales of the configured coefficients
+  // (rod and tip alike) and reported as the rod's coefficient, the quantity
+  // a bench or a handbook gives (C_D, C_A of the rod's cross-section).
+  auto to_report_units = [&](EffectFit& f) {
+    const double unit = ModelValueUnit(model, f.effect);
+    if (unit == 0.0) return;
+    f.value *= unit;
+    f.sigma *= unit;
+    f.model_value *= unit;
+    for (double& p : f.fold_values) p *= unit;
+  };
+  for (EffectFit& f : result->ranking) to_report_units(f);
+  for (EffectFit& f : result->selected) to_report_units(f);
   result->significant_gap =
       result->before.significant_cells > 0 ||
       (!result->ranking.empty() && result->ranking.front().significant);

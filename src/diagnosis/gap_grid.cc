@@ -20,7 +20,7 @@ double ChiSquareQuantile(double dof, double z) {
 }
 
 int RegimeIndex(uint8_t bits, bool rov) {
-  for (int r = 0; r < kNumRegimes; ++r) {
+  for (int r = 0; r < kNumExclusiveRegimes; ++r) {
     const bool is_rov = r >= 4;
     if (is_rov == rov && (bits & (1 << r))) return r;
   }
@@ -130,7 +130,9 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         std::vector<std::pair<double, int>> sel;
         for (size_t j = 0; j < coef.size(); ++j) {
           const uint8_t bits = rows[centre[j]].regimes;
-          if (RegimeIndex(bits, reg >= 4) == reg) sel.emplace_back(coef[j], reg);
+          const bool in = reg < kNumExclusiveRegimes ? RegimeIndex(bits, reg >= 4) == reg
+                                                     : (bits & (1 << reg)) != 0;
+          if (in) sel.emplace_back(coef[j], reg);
         }
         add(reg, band, lo, hi, sel);
       }

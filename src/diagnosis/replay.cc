@@ -1,8 +1,9 @@
 #include "feeler/diagnosis/replay.h"
 
-#include <Eigen/Eigenvalues>
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
@@ -21,6 +22,9 @@ constexpr double kMotorDt = 1e-3;  // The simulator's and the servo model's step
 struct MotorTrace {
   double t0 = 0.0;
   std::vector<double> theta, theta_dot, theta_ddot, reference;
+  // The antenna base after the gear's dead band (motor_backlash; θ
+  // without it): what drives the rod, while the encoder reads θ.
+  std::vector<double> out, out_dot, out_ddot;
   std::vector<double> bend;  // Local |Δ²θ*| of the commands (rad).
 
   bool Has(double t) const { return t >= t0 && t <= t0 + (theta.size() - 1) * kMotorDt; }
@@ -34,6 +38,9 @@ struct MotorTrace {
   double Theta(double t) const { return Lerp(theta, (t - t0) / kMotorDt); }
   double ThetaDot(double t) const { return Lerp(theta_dot, (t - t0) / kMotorDt); }
   double ThetaDdot(double t) const { return Lerp(theta_ddot, (t - t0) / kMotorDt); }
+  double Out(double t) const { return Lerp(out, (t - t0) / kMotorDt); }
+  double OutDot(double t) const { return Lerp(out_dot, (t - t0) / kMotorDt); }
+  double OutDdot(double t) const { return Lerp(out_ddot, (t - t0) / kMotorDt); }
   double Reference(double t) const { return Lerp(reference, (t - t0) / kMotorDt); }
   double Bend(double t) const { return Lerp(bend, (t - t0) / kMotorDt); }
 };
@@ -59,6 +66,7 @@ MotorTrace ReplayMotor(const LogData& data, const config::SystemConfig& cfg,
   m.theta.resize(n);
   m.theta_dot.resize(n);
   m.theta_ddot.resize(n);
+  m.out.resize(n);
   m.reference.resize(n);
   m.bend.resize(n);
   model::MotorModel motor(cfg.motor, cfg.model, kMotorDt);
@@ -89,79 +97,166 @@ MotorTrace ReplayMotor(const LogData& data, const config::SystemConfig& cfg,
     m.reference[j] = r;
     m.bend[j] = bend;
     m.theta[j] = motor.theta();
+    m.out[j] = motor.output_angle();
     motor.Step(r);
   }
   // Rates by differences of θ on the grid, as the simulator takes them:
   // MotorModel::theta_ddot() leaves out the zero's b1·u̇ term, which a ramp
   // (a sweep) makes −b1 · gain · θ̇* (≈ −4 rad/s² at 0.5 rad/s).
-  for (size_t j = 0; j < n; ++j) {
-    const size_t a = j > 0 ? j - 1 : 0, b = std::min(n - 1, j + 1);
-    m.theta_dot[j] = (m.theta[b] - m.theta[a]) / ((b - a) * kMotorDt);
-  }
-  for (size_t j = 0; j < n; ++j) {
-    const size_t a = j > 0 ? j - 1 : 0, b = std::min(n - 1, j + 1);
-    m.theta_ddot[j] = (m.theta_dot[b] - m.theta_dot[a]) / ((b - a) * kMotorDt);
-  }
+  auto rates = [n](const std::vector<double>& x, std::vector<double>* d) {
+    d->resize(n);
+    for (size_t j = 0; j < n; ++j) {
+      const size_t a = j > 0 ? j - 1 : 0, b = std::min(n - 1, j + 1);
+      (*d)[j] = (x[b] - x[a]) / ((b - a) * kMotorDt);
+    }
+  };
+  rates(m.theta, &m.theta_dot);
+  rates(m.theta_dot, &m.theta_ddot);
+  rates(m.out, &m.out_dot);
+  rates(m.out_dot, &m.out_ddot);
   return m;
 }
 
 // The fused surface, locally: in the sweep plane (the contact model is
-// planar, SYSTEM.md §7; walls are vertical), a line through the contacts of
-// the other taps within the radius and at the same height (±2 cm); the
-// residual is the point's distance to it along the line's normal. Only
-// points with neighbours on both sides along the line are used.
+// planar, SYSTEM.md §7; walls are vertical), a line through the mean
+// contacts of the other taps within the radius and at the same height
+// (±2 cm); the residual is the point's distance to it along the line's
+// normal. Only points with neighbour taps on both sides along the line are
+// used.
+//
+// The wall is sampled once a tap, often 0.2–0.3 m apart, and it need not be
+// flat: a corrugated sheet pile bends by centimetres between two taps, which
+// no fit through the taps' positions can see. Each tap's own contacts trace
+// a short stretch of the wall and give its tangent there; a point is scored
+// only where the neighbour taps' tangents agree with the line between them
+// (within 3 σ of their own spread): there the wall is straight to within the
+// measurement and the line is the surface. Elsewhere the surface between the
+// taps is not resolved and the point carries no evidence.
+struct TapShape {
+  int tap = -1;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  Eigen::Vector2d tangent = Eigen::Vector2d::Zero();
+  double angle_var = -1.0;  ///< Variance of the tangent's angle; < 0: unknown.
+  double normal_var = 0.0;  ///< Mean variance of its points along the normal.
+};
+
+std::vector<TapShape> TapShapes(const std::vector<contact::FrameResult>& frames,
+                                const std::vector<size_t>& contact_idx) {
+  constexpr double kMinSpan_m = 0.005;
+  std::vector<TapShape> shapes;
+  std::vector<std::vector<Eigen::Vector2d>> points;
+  std::vector<std::vector<double>> vars;
+  for (size_t i : contact_idx) {
+    const contact::ContactPoint& p = frames[i].point;
+    size_t k = 0;
+    while (k < shapes.size() && shapes[k].tap != p.tap) ++k;
+    if (k == shapes.size()) {
+      shapes.push_back(TapShape());
+      shapes.back().tap = p.tap;
+      points.emplace_back();
+      vars.emplace_back();
+    }
+    points[k].push_back(p.p_WC.head<2>());
+    vars[k].push_back(p.cov_W.topLeftCorner<2, 2>().trace() / 2.0);
+  }
+  for (size_t k = 0; k < shapes.size(); ++k) {
+    const std::vector<Eigen::Vector2d>& q = points[k];
+    TapShape& t = shapes[k];
+    for (const Eigen::Vector2d& x : q) t.mean += x;
+    t.mean /= q.size();
+    Eigen::Matrix2d S = Eigen::Matrix2d::Zero();
+    for (const Eigen::Vector2d& x : q) S += (x - t.mean) * (x - t.mean).transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(S);
+    t.tangent = es.eigenvectors().col(1);
+    double v = 0.0;
+    for (double x : vars[k]) v += x;
+    t.normal_var = v / vars[k].size();
+    const double suu = es.eigenvalues()[1];
+    if (q.size() < 4 || !(suu > kMinSpan_m * kMinSpan_m)) continue;
+    // Spread about the tap's own line: at least the points' covariance.
+    const double s2 = std::max(t.normal_var, es.eigenvalues()[0] / (q.size() - 2));
+    t.angle_var = s2 / suu;
+  }
+  return shapes;
+}
+
 void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
                       const std::vector<size_t>& contact_idx, const ReplayOptions& o,
                       std::vector<double>* residual, std::vector<double>* sigma,
                       std::vector<bool>* valid) {
   constexpr double kSameHeight_m = 0.02;
+  constexpr double kStraight_sigma = 3.0;
   const size_t n = contact_idx.size();
   residual->assign(n, 0.0);
   sigma->assign(n, 1.0);
   valid->assign(n, false);
   const double r2 = o.surface_radius_m * o.surface_radius_m;
-  std::vector<size_t> nb;
+  const std::vector<TapShape> shapes = TapShapes(frames, contact_idx);
+  std::vector<const TapShape*> nb;
   for (size_t a = 0; a < n; ++a) {
     const contact::ContactPoint& pa = frames[contact_idx[a]].point;
     nb.clear();
-    for (size_t b = 0; b < n; ++b) {
-      const contact::ContactPoint& pb = frames[contact_idx[b]].point;
-      if (pb.tap == pa.tap) continue;
-      const Eigen::Vector3d d = pb.p_WC - pa.p_WC;
-      if (d.head<2>().squaredNorm() <= r2 && std::abs(d.z()) < kSameHeight_m)
-        nb.push_back(b);
+    int frames_near = 0;
+    for (const TapShape& t : shapes) {
+      if (t.tap == pa.tap) continue;
+      const Eigen::Vector2d d = t.mean - pa.p_WC.head<2>();
+      if (d.squaredNorm() > r2) continue;
+      // Same height: the tap's first frame stands for it.
+      bool same = false;
+      for (size_t b = 0; b < n && !same; ++b) {
+        const contact::ContactPoint& pb = frames[contact_idx[b]].point;
+        if (pb.tap != t.tap) continue;
+        same = std::abs(pb.p_WC.z() - pa.p_WC.z()) < kSameHeight_m;
+        break;
+      }
+      if (!same) continue;
+      nb.push_back(&t);
+      for (size_t b = 0; b < n; ++b)
+        frames_near += frames[contact_idx[b]].point.tap == t.tap;
     }
-    if (static_cast<int>(nb.size()) < o.min_neighbours) continue;
+    if (nb.size() < 2 || frames_near < o.min_neighbours) continue;
+    // The line through the neighbour taps' means (weighted by their normal
+    // variance), in the frame of their principal direction.
     Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-    for (size_t b : nb) mean += frames[contact_idx[b]].point.p_WC.head<2>();
+    for (const TapShape* t : nb) mean += t->mean;
     mean /= nb.size();
     Eigen::Matrix2d S = Eigen::Matrix2d::Zero();
-    for (size_t b : nb) {
-      const Eigen::Vector2d d = frames[contact_idx[b]].point.p_WC.head<2>() - mean;
-      S += d * d.transpose();
-    }
+    for (const TapShape* t : nb) S += (t->mean - mean) * (t->mean - mean).transpose();
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(S);
-    // Neighbours bunched in a blob give no direction: skip.
     if (!(es.eigenvalues()[1] > 4.0 * es.eigenvalues()[0])) continue;
     const Eigen::Vector2d normal = es.eigenvectors().col(0);
-    // Interpolate, never extrapolate: neighbours on both sides along the line.
     const Eigen::Vector2d along = es.eigenvectors().col(1);
-    double lo = 0.0, hi = 0.0;
-    for (size_t b : nb) {
-      const double u =
-          along.dot(frames[contact_idx[b]].point.p_WC.head<2>() - pa.p_WC.head<2>());
+    double lo = 0.0, hi = 0.0, sw = 0.0, swu = 0.0, swuu = 0.0, sww = 0.0, swuw = 0.0;
+    bool straight = true;
+    for (const TapShape* t : nb) {
+      const Eigen::Vector2d d = t->mean - pa.p_WC.head<2>();
+      const double u = along.dot(d), w = normal.dot(d);
       lo = std::min(lo, u);
       hi = std::max(hi, u);
+      const double wt = 1.0 / std::max(1e-14, t->normal_var);
+      sw += wt;
+      swu += wt * u;
+      swuu += wt * u * u;
+      sww += wt * w;
+      swuw += wt * u * w;
+      // The tap's own tangent against the line (angle, sign-free).
+      if (t->angle_var < 0) {
+        straight = false;
+        continue;
+      }
+      const double sin_angle = std::abs(normal.dot(t->tangent));
+      if (sin_angle * sin_angle > kStraight_sigma * kStraight_sigma * t->angle_var)
+        straight = false;
     }
-    if (!(lo < 0.0 && hi > 0.0)) continue;
-    double var_sum = 0.0;
-    for (size_t b : nb)
-      var_sum +=
-          normal.dot(frames[contact_idx[b]].point.cov_W.topLeftCorner<2, 2>() * normal);
-    const double var_plane = var_sum / nb.size() / nb.size();
+    if (!(lo < 0.0 && hi > 0.0) || !straight) continue;
+    // Weighted line w = c0 + c1 u; the point sits at u = 0, w = 0.
+    const double det = sw * swuu - swu * swu;
+    if (!(det > 0)) continue;
+    const double c0 = (swuu * sww - swu * swuw) / det;
+    const double var_fit = swuu / det;
     const double var_point = normal.dot(pa.cov_W.topLeftCorner<2, 2>() * normal);
-    (*residual)[a] = normal.dot(pa.p_WC.head<2>() - mean);
-    (*sigma)[a] = std::sqrt(std::max(1e-14, var_point + var_plane));
+    (*residual)[a] = -c0;
+    (*sigma)[a] = std::sqrt(std::max(1e-14, var_point + var_fit));
     (*valid)[a] = true;
   }
 }
@@ -176,9 +271,9 @@ const char* ChannelName(int channel) {
 }
 
 const char* RegimeName(int index) {
-  static const char* names[kNumRegimes] = {"free_sweep",        "contact_loading",
-                                           "contact_unloading", "turnaround",
-                                           "rov_still",         "rov_moving"};
+  static const char* names[kNumRegimes] = {
+      "free_sweep", "contact_loading", "contact_unloading", "turnaround",
+      "rov_still",  "rov_moving",      "deflected",         "fast_sweep"};
   FEELER_CHECK(index >= 0 && index < kNumRegimes) << "regime " << index;
   return names[index];
 }
@@ -198,6 +293,7 @@ bool ReplayOptions::IsValid(std::string* error) const {
     return common::Fail(error, "moment_model_std_N_m must be >= 0");
   if (!(settle_s >= 0)) return common::Fail(error, "settle_s must be >= 0");
   if (!(surface_radius_m > 0)) return common::Fail(error, "surface_radius_m must be > 0");
+  if (!(deflected_rad >= 0)) return common::Fail(error, "deflected_rad must be >= 0");
   if (min_neighbours < 3) return common::Fail(error, "min_neighbours must be >= 3");
   if (command_hold != "auto" && command_hold != "hold" && command_hold != "linear")
     return common::Fail(
@@ -219,6 +315,10 @@ EffectValues ModelValues(const config::SystemConfig& model) {
       model.model.stiffness_scale.enabled ? model.model.stiffness_scale.value : 1.0;
   v.drag_scale = model.model.quadratic_drag.enabled ? 1.0 : 0.0;
   v.added_mass_scale = model.model.added_mass.enabled ? 1.0 : 0.0;
+  v.backlash_rad =
+      model.model.motor_backlash.enabled ? model.model.motor_backlash.value : 0.0;
+  v.tip_radius_m = model.model.tip_sphere_radius.enabled ? model.tip.radius_m : 0.0;
+  v.lever_arm_x_m = model.sensors.mocap.p_BM_m.x();
   return v;
 }
 
@@ -240,6 +340,13 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
       model.rod.added_mass_coefficient * std::max(0.0, v.added_mass_scale);
   c.tip.added_mass_coefficient =
       model.tip.added_mass_coefficient * std::max(0.0, v.added_mass_scale);
+  c.model.motor_backlash.enabled = v.backlash_rad > 0.0;
+  c.model.motor_backlash.value = std::max(0.0, v.backlash_rad);
+  // The tip sphere: its radius in the contact geometry (its mass and drag
+  // stay the configured sphere's).
+  c.model.tip_sphere_radius.enabled = v.tip_radius_m > 0.0;
+  if (v.tip_radius_m > 0.0) c.tip.radius_m = v.tip_radius_m;
+  c.sensors.mocap.p_BM_m.x() = v.lever_arm_x_m;
   (void)base;
   return c;
 }
@@ -284,19 +391,35 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         has_loc[next] = true;
       }
     });
+    // The marker sits at p_BM on the body (mocap_lever_arm): the body's
+    // origin is p_WM − R_WM p_BM (the marker frame is the body's).
+    const Eigen::Vector3d p_BM = cfg.sensors.mocap.p_BM_m;
+    auto body_position = [&p_BM](const auto& row) -> Eigen::Vector3d {
+      return row.p_WM - row.q_WM * p_BM;
+    };
     size_t m = 0;
     for (size_t i = 0; i < n; ++i) {
       while (m < data.mocap.size() && data.mocap[m].stamp_ns <= frames[i].stamp_ns) {
-        localiser.PushMocap(data.mocap[m].stamp_ns, data.mocap[m].p_WM,
+        localiser.PushMocap(data.mocap[m].stamp_ns, body_position(data.mocap[m]),
                             data.mocap[m].q_WM);
         ++m;
       }
       localiser.PushHaptic(frames[i]);
     }
     for (; m < data.mocap.size(); ++m)
-      localiser.PushMocap(data.mocap[m].stamp_ns, data.mocap[m].p_WM, data.mocap[m].q_WM);
+      localiser.PushMocap(data.mocap[m].stamp_ns, body_position(data.mocap[m]),
+                          data.mocap[m].q_WM);
     localiser.Finish();
     out.taps = localiser.counts().taps;
+  }
+  // The side the wall deflects the rod to: the sign of most contact moments.
+  int contact_side = 0;
+  if (mission) {
+    int64_t positive = 0, negative = 0;
+    for (size_t i = 0; i < n; ++i)
+      if (has_loc[i] && loc[i].in_contact)
+        (frames[i].gamma() > 0 ? positive : negative)++;
+    if (positive + negative > 0) contact_side = positive >= negative ? 1 : -1;
   }
 
   model::RodDynamics rod(cfg.rod, cfg.tip, cfg.model, cfg.fluid_density());
@@ -324,12 +447,26 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
 
   double t_rod = motor.t0;
   rod.Reset();
+  // Leaving a contact (or a hold) the rod's state is not measured: the
+  // replay restarts it from the last contact frame's deflection at rest, but
+  // the rod left the surface between frames and moving. Two probe rods, one
+  // with the deflection and one with its rate perturbed, give the moment's
+  // sensitivity to that state over the settle window (whose frames are not
+  // scored); the window's measured moments fix the state by least squares
+  // before the first scored frame. Without it a lightly damped rod (air)
+  // rings at its resonance with a phase error of up to one frame period.
+  constexpr double kProbePsi_rad = 1e-4, kProbePsiDot_rad_s = 1e-2;
+  model::RodDynamics probe_psi = rod, probe_rate = rod;
+  bool fitting_release = false;
+  Eigen::Matrix2d release_normal = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d release_rhs = Eigen::Vector2d::Zero();
   double yaw = 0.0;
   Eigen::Vector3d nu = Eigen::Vector3d::Zero();
   Eigen::Vector2d v_W = Eigen::Vector2d::Zero();
   double last_contact_t = -1e9;
   double prev_abs_gamma = 0.0;
   std::vector<size_t> contact_idx;
+  std::vector<size_t> moment_frame;  // The frame of each moment row.
   std::vector<ResidualRow> contact_rows;
   bool rod_started = false;
   const size_t n_zero = static_cast<size_t>(std::max(1, cfg.decoder.bias_samples));
@@ -352,10 +489,30 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     while (t_rod < ti - 1e-12) {
       const double h = std::min(kMotorDt, ti - t_rod);
       const model::RodBaseMotion base = model::MakeRodBaseMotion(
-          yaw, nu, Eigen::Vector3d::Zero(), p_BA, motor.Theta(t_rod),
-          motor.ThetaDot(t_rod), motor.ThetaDdot(t_rod));
+          yaw, nu, Eigen::Vector3d::Zero(), p_BA, motor.Out(t_rod), motor.OutDot(t_rod),
+          motor.OutDdot(t_rod));
       rod.Step(h, base);
+      if (fitting_release) {
+        probe_psi.Step(h, base);
+        probe_rate.Step(h, base);
+      }
       t_rod += h;
+    }
+    if (fitting_release && ti - last_contact_t > o.settle_s) {
+      // The state that fits the settle window (weak priors: 0.05 rad, 5 rad/s).
+      fitting_release = false;
+      Eigen::Matrix2d a = release_normal;
+      a(0, 0) += 1.0 / (0.05 * 0.05);
+      a(1, 1) += 1.0 / (5.0 * 5.0);
+      const Eigen::Vector2d x = a.ldlt().solve(release_rhs);
+      if (x.allFinite()) {
+        const double d_psi = x[0] * (probe_psi.psi() - rod.psi()) / kProbePsi_rad +
+                             x[1] * (probe_rate.psi() - rod.psi()) / kProbePsiDot_rad_s;
+        const double d_rate =
+            x[0] * (probe_psi.psi_dot() - rod.psi_dot()) / kProbePsi_rad +
+            x[1] * (probe_rate.psi_dot() - rod.psi_dot()) / kProbePsiDot_rad_s;
+        rod.SetState(rod.psi() + d_psi, rod.psi_dot() + d_rate);
+      }
     }
     const double gamma_pred = rod.BaseMoment();
     // The decoder zeroed Γ with the mean of its first frames: the model's
@@ -388,7 +545,28 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         std::abs(motor.Reference(ti) - motor.Reference(ti - o.hold_still_s)) < 1e-9 &&
         std::abs(thd) < 1e-3)
       in_contact = true;
+    // A graze too light or too short for the localiser (a crest of a
+    // corrugated wall touched for one frame): the free rod cannot leave its
+    // model by the detector's margin towards the wall's side by itself.
+    if (!in_contact && contact_side != 0 &&
+        contact_side * (gamma - (gamma_pred - gamma_zero)) > o.hold_sigma * sigma_mz)
+      in_contact = true;
     out.contact[i] = in_contact ? 1 : 0;
+    // A contact (or a hold) is detected once its moment stands out of the
+    // noise by the detector's margin; it began when the moment started to
+    // leave the free rod's. The free frames just before the onset whose
+    // residual already points the same way beyond 2 σ belong to it.
+    if (in_contact && !contact_mask && i > 0 && !out.contact[i - 1]) {
+      const double dev = gamma - (gamma_pred - gamma_zero);
+      std::vector<ResidualRow>& free_rows = out.channels[kMoment];
+      while (!free_rows.empty() && !moment_frame.empty() &&
+             ti - t_frame[moment_frame.back()] < o.hold_still_s &&
+             free_rows.back().z * dev > 0 && std::abs(free_rows.back().z) > 2.0) {
+        out.contact[moment_frame.back()] = 1;
+        free_rows.pop_back();
+        moment_frame.pop_back();
+      }
+    }
     // The frames' decisions of another replay (the model's own), so that a
     // candidate is judged on the same frames.
     if (contact_mask) in_contact = (*contact_mask)[i] != 0;
@@ -417,6 +595,8 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       row.regimes =
           (std::abs(thd) < o.turnaround_ratio * p90 ? kTurnaround : kFreeSweep) | rov;
     prev_abs_gamma = std::abs(gamma);
+    if (std::abs(psi) > o.deflected_rad) row.regimes |= kDeflected;
+    if (std::abs(thd) > 0.5 * p90) row.regimes |= kFastSweep;
 
     // Motor channel: every frame.
     ResidualRow mrow = row;
@@ -430,15 +610,30 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       ++out.contact_frames;
       last_contact_t = ti;
       rod.SetState(rod.statics().DeflectionFromMoment(gamma + gamma_zero), 0.0);
+      probe_psi = rod;
+      probe_psi.SetState(rod.psi() + kProbePsi_rad, 0.0);
+      probe_rate = rod;
+      probe_rate.SetState(rod.psi(), kProbePsiDot_rad_s);
+      fitting_release = true;
+      release_normal.setZero();
+      release_rhs.setZero();
       if (mission && loc[i].pose_valid && loc[i].in_contact) {
         out.contact_frame_index.push_back(i);
         contact_idx.push_back(i);
         contact_rows.push_back(row);
       }
+    } else if (fitting_release) {
+      const Eigen::Vector2d jac(
+          (probe_psi.BaseMoment() - gamma_pred) / kProbePsi_rad,
+          (probe_rate.BaseMoment() - gamma_pred) / kProbePsiDot_rad_s);
+      const double w = 1.0 / (sigma_gamma * sigma_gamma);
+      release_normal += w * jac * jac.transpose();
+      release_rhs += w * jac * (gamma - (gamma_pred - gamma_zero));
     } else if (pose_ok && ti - last_contact_t > o.settle_s) {
       ResidualRow grow = row;
       grow.z = (gamma - (gamma_pred - gamma_zero)) / sigma_gamma;
       out.channels[kMoment].push_back(grow);
+      moment_frame.push_back(i);
     }
   }
 

@@ -1,5 +1,6 @@
 #include "feeler/pipeline/diagnose_log.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -29,6 +30,29 @@ std::string BandName(const diagnosis::GapCell& c) {
   return Fmt("%.3g", c.band_low_hz) + "–" + Fmt("%.3g", c.band_high_hz) + " Hz";
 }
 
+nlohmann::ordered_json FitJson(const diagnosis::EffectFit& f) {
+  nlohmann::ordered_json e;
+  e["effect"] = f.effect;
+  e["parameter"] = f.value;
+  e["sigma"] = f.sigma;
+  e["closure"] = f.closure;
+  e["parameter_name"] = f.parameter;
+  e["unit"] = f.unit;
+  e["model_value"] = f.model_value;
+  e["fold_values"] = f.fold_values;
+  e["heldout_gain"] = f.heldout_gain;
+  e["penalised_gain"] = f.penalised_gain;
+  e["gap_before"] = f.gap_before;
+  e["gap_after"] = f.gap_after;
+  e["significant"] = f.significant;
+  e["confounded_with"] = f.confounded_with;
+  for (int c = 0; c < diagnosis::kNumChannels; ++c) {
+    e["channel_gap_before"][ChannelName(c)] = f.channel_gap_before[c];
+    e["channel_gap_after"][ChannelName(c)] = f.channel_gap_after[c];
+  }
+  return e;
+}
+
 nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
                                    const DiagnoseLogSummary& s) {
   const diagnosis::DiagnosisResult& r = s.result;
@@ -45,27 +69,21 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
   j["clean"] = !r.significant_gap;
   nlohmann::ordered_json& rank = j["ranking"];
   rank = nlohmann::ordered_json::array();
-  for (const diagnosis::EffectFit& f : r.ranking) {
-    nlohmann::ordered_json e;
-    e["effect"] = f.effect;
-    e["parameter"] = f.value;
-    e["sigma"] = f.sigma;
-    e["closure"] = f.closure;
-    e["parameter_name"] = f.parameter;
-    e["unit"] = f.unit;
-    e["model_value"] = f.model_value;
-    e["fold_values"] = f.fold_values;
-    e["heldout_gain"] = f.heldout_gain;
-    e["penalised_gain"] = f.penalised_gain;
-    e["gap_before"] = f.gap_before;
-    e["gap_after"] = f.gap_after;
-    e["significant"] = f.significant;
-    for (int c = 0; c < diagnosis::kNumChannels; ++c) {
-      e["channel_gap_before"][ChannelName(c)] = f.channel_gap_before[c];
-      e["channel_gap_after"][ChannelName(c)] = f.channel_gap_after[c];
-    }
-    rank.push_back(e);
-  }
+  for (const diagnosis::EffectFit& f : r.ranking) rank.push_back(FitJson(f));
+  // Forward selection: each effect on top of those before it (its gain, gap
+  // and closure against the model with the effects before it).
+  nlohmann::ordered_json& sel = j["selected"];
+  sel = nlohmann::ordered_json::array();
+  for (const diagnosis::EffectFit& f : r.selected) sel.push_back(FitJson(f));
+  // What the selected effects leave: the cells still significant.
+  nlohmann::ordered_json& un = j["unexplained"];
+  un = nlohmann::ordered_json::array();
+  for (const diagnosis::GapCell& c : r.after.cells)
+    if (c.significant)
+      un.push_back({{"channel", ChannelName(c.channel)},
+                    {"regime", RegimeName(c.regime)},
+                    {"band_hz", {c.band_low_hz, c.band_high_hz}},
+                    {"excess", c.excess}});
   nlohmann::ordered_json& ch = j["channels"];
   ch = nlohmann::ordered_json::array();
   for (const diagnosis::ChannelStats& c : r.before.channels) {
@@ -108,6 +126,116 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
   return j;
 }
 
+std::string HtmlEscape(const std::string& text) {
+  std::string out;
+  for (char ch : text) {
+    if (ch == '<')
+      out += "&lt;";
+    else if (ch == '>')
+      out += "&gt;";
+    else if (ch == '&')
+      out += "&amp;";
+    else
+      out += ch;
+  }
+  return out;
+}
+
+// A cell's colour: white at no excess, red at an excess of 4 or more
+// (log scale); significant cells framed.
+std::string HeatColour(double excess) {
+  const double x =
+      std::clamp(std::log1p(std::max(0.0, excess)) / std::log1p(4.0), 0.0, 1.0);
+  const int g = static_cast<int>(std::lround(255 * (1.0 - 0.8 * x)));
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "#ff%02x%02x", g, g);
+  return buf;
+}
+
+// The gap grid as a heat map: rows channel × regime, columns bands.
+void HeatMap(const diagnosis::GapGrid& grid, const std::string& title,
+             std::ostringstream* h) {
+  std::vector<std::pair<int, int>> bands;  // (band, index of a cell with it)
+  for (size_t i = 0; i < grid.cells.size(); ++i) {
+    const int b = grid.cells[i].band;
+    bool seen = false;
+    for (const auto& p : bands) seen = seen || p.first == b;
+    if (!seen) bands.emplace_back(b, static_cast<int>(i));
+  }
+  std::sort(bands.begin(), bands.end());
+  *h << "<h3>" << title << "</h3><table class=heat><tr><th>channel</th><th>regime</th>";
+  for (const auto& b : bands) *h << "<th>" << BandName(grid.cells[b.second]) << "</th>";
+  *h << "</tr>\n";
+  for (int c = 0; c < diagnosis::kNumChannels; ++c)
+    for (int r = 0; r < diagnosis::kNumRegimes; ++r) {
+      bool any = false;
+      for (const diagnosis::GapCell& g : grid.cells)
+        any = any || (g.channel == c && g.regime == r && g.dof > 0);
+      if (!any) continue;
+      *h << "<tr><td>" << ChannelName(c) << "</td><td>" << RegimeName(r) << "</td>";
+      for (const auto& b : bands) {
+        const diagnosis::GapCell* cell = nullptr;
+        for (const diagnosis::GapCell& g : grid.cells)
+          if (g.channel == c && g.regime == r && g.band == b.first) cell = &g;
+        if (!cell || cell->dof == 0) {
+          *h << "<td></td>";
+          continue;
+        }
+        *h << "<td style=\"background:" << HeatColour(cell->excess)
+           << (cell->significant ? ";outline:2px solid #000" : "") << "\" title=\"ν "
+           << cell->dof << ", z " << Fmt("%.2f", cell->z) << "\">"
+           << Fmt("%.2f", cell->excess) << "</td>";
+      }
+      *h << "</tr>\n";
+    }
+  *h << "</table>\n";
+}
+
+std::string DiagnosisHtml(const DiagnoseLogSummary& summary) {
+  const diagnosis::DiagnosisResult& r = summary.result;
+  std::ostringstream h;
+  h << "<!doctype html><html><head><meta charset=utf-8><title>Gap diagnosis</title>"
+       "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+       "table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;"
+       "padding:3px 6px;font-size:13px;text-align:right}"
+       ".bar{background:#48c;height:12px;display:inline-block}</style></head><body>"
+       "<h1>Gap diagnosis</h1><pre>"
+    << HtmlEscape(summary.BriefReport()) << "</pre>";
+  h << "<h2>Ranked effects</h2><p>Held out over the folds; closure: the share of "
+       "the held-out gap (energy beyond the noise) removed.</p><table><tr><th>#</th>"
+       "<th>effect</th><th>value ± σ</th><th>model</th><th>penalised gain</th>"
+       "<th>closure</th><th></th><th>confounded with</th></tr>\n";
+  for (size_t i = 0; i < r.ranking.size(); ++i) {
+    const diagnosis::EffectFit& f = r.ranking[i];
+    std::string conf;
+    for (const std::string& e : f.confounded_with) conf += (conf.empty() ? "" : ", ") + e;
+    const double width = 200.0 * std::clamp(f.closure, 0.0, 1.0);
+    h << "<tr><td>" << i + 1 << "</td><td>" << f.effect << (f.significant ? " ★" : "")
+      << "</td><td>" << Fmt("%.5g", f.value) << " ± " << Fmt("%.2g", f.sigma) << " "
+      << HtmlEscape(f.unit) << "</td><td>" << Fmt("%.4g", f.model_value) << "</td><td>"
+      << Fmt("%.1f", f.penalised_gain) << "</td><td>" << Fmt("%.1f", 100.0 * f.closure)
+      << " %</td><td style=\"text-align:left\"><span class=bar style=\"width:"
+      << Fmt("%.0f", width) << "px\"></span></td><td>" << conf << "</td></tr>\n";
+  }
+  h << "</table>";
+  if (!r.selected.empty()) {
+    h << "<h2>Forward selection</h2><table><tr><th>step</th><th>effect</th><th>value</th>"
+         "<th>penalised gain</th><th>closure of what was left</th></tr>\n";
+    for (size_t i = 0; i < r.selected.size(); ++i)
+      h << "<tr><td>" << i + 1 << "</td><td>" << r.selected[i].effect << "</td><td>"
+        << Fmt("%.5g", r.selected[i].value) << " " << HtmlEscape(r.selected[i].unit)
+        << "</td><td>" << Fmt("%.1f", r.selected[i].penalised_gain) << "</td><td>"
+        << Fmt("%.1f", 100.0 * r.selected[i].closure) << " %</td></tr>\n";
+    h << "</table>";
+  }
+  h << "<h2>Gap grid</h2><p>Excess energy over the noise (E/ν − 1) per cell; framed: "
+       "significant.</p>";
+  HeatMap(r.before, "Model", &h);
+  if (!r.selected.empty()) HeatMap(r.after, "With the selected effects", &h);
+  h << "</body></html>\n";
+  return h.str();
+}
+
 }  // namespace
 
 bool ResolveModel(const config::SystemConfig& config, const std::string& model,
@@ -141,6 +269,12 @@ std::string DiagnoseLogSummary::BriefReport() const {
     if (c.rows > 0)
       s << "  " << ChannelName(c.channel) << ": " << c.rows << " rows, mean z² "
         << Fmt("%.3g", c.mean_z2) << (c.white ? ", white" : ", not white") << "\n";
+  if (!r.selected.empty()) {
+    s << "selected:";
+    for (const diagnosis::EffectFit& f : r.selected)
+      s << " " << f.effect << " = " << Fmt("%.5g", f.value) << " " << f.unit;
+    s << "; " << r.after.significant_cells << " cells left significant\n";
+  }
   s << "ranking (held-out, " << r.ranking.size() << " candidates):\n";
   for (size_t i = 0; i < r.ranking.size() && i < 4; ++i) {
     const diagnosis::EffectFit& f = r.ranking[i];
@@ -148,7 +282,9 @@ std::string DiagnoseLogSummary::BriefReport() const {
       << Fmt("%.5g", f.value) << " ± " << Fmt("%.2g", f.sigma) << " " << f.unit
       << " (model " << Fmt("%.4g", f.model_value) << "), closure "
       << Fmt("%.1f", 100.0 * f.closure) << " %, gain " << Fmt("%.1f", f.penalised_gain)
-      << (f.significant ? "" : " (not significant)") << "\n";
+      << (f.significant ? "" : " (not significant)");
+    for (const std::string& other : f.confounded_with) s << ", confounded with " << other;
+    s << "\n";
   }
   return s.str();
 }
@@ -225,7 +361,16 @@ bool DiagnoseLog(const DiagnoseLogOptions& o, DiagnoseLogSummary* summary) {
      << "\n";
   std::ofstream md(o.output_dir + "/report.md");
   md << DiagnosisReport(*summary);
-  if (!js || !md)
+  // The model's residuals row by row (spectra, plots): channel, t_s, z, regimes.
+  std::ofstream rs(o.output_dir + "/residuals.csv");
+  rs << "channel,t_s,z,regimes\n";
+  for (int c = 0; c < diagnosis::kNumChannels; ++c)
+    for (const diagnosis::ResidualRow& row : summary->result.baseline.channels[c])
+      rs << ChannelName(c) << "," << Fmt("%.6f", row.t_s) << "," << Fmt("%.5g", row.z)
+         << "," << static_cast<int>(row.regimes) << "\n";
+  std::ofstream html(o.output_dir + "/report.html");
+  html << DiagnosisHtml(*summary);
+  if (!js || !md || !rs || !html)
     return common::Fail(&summary->error, o.output_dir + ": cannot write the outputs");
   return true;
 }

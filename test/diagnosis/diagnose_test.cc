@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -24,8 +25,9 @@ struct Diagnosed {
 
 // Short logs and a coarser grid than the verb's default keep the suite fast;
 // the grid's fine step is still well below every tolerance below.
-Diagnosed DiagnoseScenario(const std::string& scenario,
-                           const std::vector<std::string>& overrides) {
+Diagnosed DiagnoseScenario(
+    const std::string& scenario, const std::vector<std::string>& overrides,
+    const std::function<void(config::SystemConfig*)>& edit_model = nullptr) {
   Diagnosed d;
   testing::ScenarioRun run = testing::RunScenario(scenario, overrides);
   if (!run.ok) {
@@ -41,7 +43,9 @@ Diagnosed DiagnoseScenario(const std::string& scenario,
   const ReplayOptions from_config = ReplayOptions::FromConfig(run.system);
   o.replay.moment_model_std_N_m = from_config.moment_model_std_N_m;
   o.replay.moment_model_rel_std = from_config.moment_model_rel_std;
-  d.ok = Diagnose(data, run.system, o, &d.result, &d.error);
+  config::SystemConfig model = run.system;
+  if (edit_model) edit_model(&model);
+  d.ok = Diagnose(data, model, o, &d.result, &d.error);
   return d;
 }
 
@@ -125,6 +129,59 @@ TEST(DiagnoseBench, NamesTheStiffnessOfAStifferRod) {
   ASSERT_FALSE(d.result.ranking.empty());
   EXPECT_EQ(d.result.ranking.front().effect, "stiffness_scale");
   EXPECT_NEAR(d.result.ranking.front().value, 1.15, 0.02 * 1.15);
+}
+
+TEST(DiagnoseMission, NamesTheTipSphereAndMarksTheDragAsConfounded) {
+  // pool_wall with an 8 mm tip sphere, diagnosed from a model without one:
+  // the sphere moves the contact point and the lever arm of the contact
+  // force. Measured 0.00802 m on seed 1 (tolerance 5 %); drag and added mass
+  // absorb part of the same residual alone and lose it on top of the sphere.
+  const Diagnosed d = DiagnoseScenario(
+      "pool_wall",
+      {"duration_s=16", "effects.tip_sphere_radius.enabled=true",
+       "effects.tip_sphere_radius.value=0.008"},
+      [](config::SystemConfig* m) { m->model.tip_sphere_radius.enabled = false; });
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "tip_sphere_radius");
+  EXPECT_TRUE(top.significant);
+  EXPECT_NEAR(top.value, 0.008, 0.05 * 0.008);
+  ASSERT_FALSE(d.result.selected.empty());
+  EXPECT_EQ(d.result.selected.front().effect, "tip_sphere_radius");
+  // Forward selection stops at the sphere: nothing else is significant on
+  // top of it.
+  EXPECT_EQ(d.result.selected.size(), 1u);
+  for (const EffectFit& f : d.result.ranking)
+    if (f.effect == "quadratic_drag" && f.significant)
+      EXPECT_EQ(f.confounded_with, std::vector<std::string>{"tip_sphere_radius"});
+}
+
+TEST(DiagnoseMission, CleanCorrugatedWallIsClean) {
+  // The corrugated wall bends by centimetres between taps 0.2–0.3 m apart:
+  // the contact residual is scored only where the taps' own tangents show
+  // the wall straight between them (a line fit there: mean z² 474 before).
+  for (int seed : {1, 2}) {
+    const Diagnosed d =
+        DiagnoseScenario("corrugated", {"duration_s=16", "seed=" + std::to_string(seed)});
+    ASSERT_TRUE(d.ok) << d.error;
+    EXPECT_FALSE(d.result.significant_gap) << "seed " << seed;
+    EXPECT_EQ(d.result.before.significant_cells, 0) << "seed " << seed;
+  }
+}
+
+TEST(DiagnoseBench, CleanAirChirpIsClean) {
+  // The release test (a finger holds the tip 1–2 s) leaves the rod ringing
+  // in air; its state after the hold is fitted on the settle window, and the
+  // frames where the hold's moment was already rising out of the noise
+  // belong to the hold (before: 12–13 significant cells, mean z² 1.2–2.9).
+  for (int seed : {1, 2}) {
+    const Diagnosed d = DiagnoseScenario(
+        "bench_air_chirp", {"duration_s=16", "seed=" + std::to_string(seed)});
+    ASSERT_TRUE(d.ok) << d.error;
+    EXPECT_FALSE(d.result.significant_gap) << "seed " << seed;
+    EXPECT_TRUE(d.result.selected.empty()) << "seed " << seed;
+  }
 }
 
 TEST(DiagnoseOptions, RejectsAnUnknownEffect) {

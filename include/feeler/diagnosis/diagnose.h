@@ -22,6 +22,15 @@
 // least min_closure of the held-out gap. The ranking
 // orders the candidates by penalised gain. The log has a significant gap when
 // a cell of the grid is significant or the best candidate is.
+//
+// Forward selection: the best significant candidate joins the model at its
+// value; the candidates with a positive penalised gain alone are refitted on
+// top of it (gain, gap and closure against the model so far), and the best
+// joins while significant, up to max_selected effects. What the selected
+// effects leave is the `after` grid (its significant cells: the unexplained
+// gap, located). Confounding: a candidate whose held-out gain on top of a
+// selected effect falls below a fifth of its gain alone explains the same
+// residual (EffectFit::confounded_with).
 #pragma once
 
 #include <array>
@@ -45,7 +54,8 @@ struct EffectCandidate {
 };
 
 /// The candidates: encoder_offset, time_offset, stiffness_scale,
-/// ft_bias_drift, quadratic_drag, added_mass.
+/// ft_bias_drift, quadratic_drag (reported as the rod's C_D), added_mass (the
+/// rod's C_A), motor_backlash, tip_sphere_radius, mocap_lever_arm (p_BM x).
 const std::vector<EffectCandidate>& Catalogue();
 
 struct DiagnoseOptions {
@@ -55,6 +65,7 @@ struct DiagnoseOptions {
   int fine_points = 7;               ///< Odd, ≥ 3.
   /// A candidate must close at least this share of the held-out gap.
   double min_closure = 0.1;
+  int max_selected = 3;  ///< Forward selection: at most this many effects.
   ReplayOptions replay;
   GapOptions gap;
   std::function<void(double)> progress;  ///< Fraction done.
@@ -74,13 +85,20 @@ struct EffectFit {
   /// Held-out gap per channel before and after.
   std::vector<double> channel_gap_before, channel_gap_after;
   bool significant = false;
+  /// Selected effects on top of which this one's held-out gain fell below a
+  /// fifth of its gain alone (it explains the same residual).
+  std::vector<std::string> confounded_with;
 };
 
 struct DiagnosisResult {
   ReplayResult baseline;  ///< The model's replay.
   GapGrid before;         ///< Its grid.
-  GapGrid after;          ///< The grid with the best candidate at its value (in sample).
+  GapGrid after;  ///< The grid with the selected effects at their values (in sample).
   std::vector<EffectFit> ranking;  ///< By penalised gain, best first.
+  /// Forward selection: the effects added one at a time, each fitted and
+  /// scored held out on top of those before it (gains and closures relative
+  /// to the model with them). Empty: nothing significant.
+  std::vector<EffectFit> selected;
   bool significant_gap = false;
   int64_t rows = 0;
   /// Per channel: the residual's integrated autocorrelation time (rows).

@@ -7,19 +7,28 @@
 //  - kMoment: Γ of the free rod against model/rod_dynamics driven by the
 //    replayed θ, θ̇, θ̈ and, on mission logs, the smoothed motion capture's
 //    base motion; in contact (and while a stationary base holds a deflection,
-//    the bench's release test) the rod is re-started from the measured
-//    deflection, and frames within settle_s after a contact are left out;
+//    the bench's release test, or the rod leaves the free model by
+//    hold_sigma towards the wall's side, a graze the localiser missed) the
+//    rod is re-started from the measured deflection; the free frames just
+//    before a contact whose residual already rises towards it belong to the
+//    contact; the frames within settle_s after it are not scored but fix the
+//    rod's state (deflection and rate) on leaving it by least squares;
 //    σ² = σ_Mz² + moment_model_std²;
 //  - kContactNormal (mission logs): each contact point that contact::
-//    LogLocaliser places, against a plane fitted to the contacts of the other
-//    taps within surface_radius_m (the fused surface, locally); σ from the
-//    localiser's covariance along that normal and the plane's own spread.
+//    LogLocaliser places, against the line through the mean contacts of the
+//    other taps within surface_radius_m (the fused surface, locally), scored
+//    only where those taps' own tangents show the wall straight between them
+//    (a curved wall sampled once a tap is not resolved); σ from the
+//    localiser's covariance along that normal and the line's own.
 //
 // The candidate effects (EffectValues) enter the replay as SYSTEM.md §10 and
 // the simulator define them: the encoder offset moves the decoded θ, the time
 // offset moves the haptic frames' sampling instants (and
 // contact.time_offset_s), the FT drift is taken off Mz and Fy, the stiffness,
-// drag and added-mass values go into the model's config.
+// drag and added-mass values go into the model's config, the backlash drives
+// the rod through the gear's dead band (the encoder reads the servo before
+// it), the tip radius enters the localiser's contact geometry, and the
+// lever arm takes the marker's offset off the motion capture's positions.
 #pragma once
 
 #include <array>
@@ -40,6 +49,9 @@ struct EffectValues {
   double ft_bias_drift_N_m_s = 0.0;  ///< Mz zero drift (N·m/s); Fy by value / L.
   double drag_scale = 1.0;           ///< × the configured drag coefficients (0: none).
   double added_mass_scale = 1.0;     ///< × the configured added-mass coefficients.
+  double backlash_rad = 0.0;         ///< Gear dead band (rad); the rod follows it.
+  double tip_radius_m = 0.0;         ///< Tip-sphere radius in the contact geometry (m).
+  double lever_arm_x_m = 0.0;        ///< Motion-capture marker at p_BM.x (m).
 };
 
 /// The values the model config itself holds (its switches: an effect that is
@@ -61,9 +73,13 @@ enum Regime : uint8_t {
   kTurnaround = 8,
   kRovStill = 16,
   kRovMoving = 32,
+  // Bins, independent of the regimes above: a row may be in either.
+  kDeflected = 64,   ///< |ψ| = |Γ| / c above deflected_rad.
+  kFastSweep = 128,  ///< |θ̇| above half the log's p90 |θ̇|.
 };
-inline constexpr int kNumRegimes = 6;
-const char* RegimeName(int index);  ///< Of bit 1 << index.
+inline constexpr int kNumRegimes = 8;
+inline constexpr int kNumExclusiveRegimes = 6;  ///< The first six: one motion, one ROV.
+const char* RegimeName(int index);              ///< Of bit 1 << index.
 
 /// Candidate regressors of the residual (issue 15, "Where").
 enum Regressor {
@@ -103,6 +119,7 @@ struct ReplayOptions {
   double hold_still_s = 0.3;       ///< ... θ* unchanged this long.
   double turnaround_ratio = 0.25;  ///< Free frames with |θ̇| below this × p90 |θ̇|.
   double rov_still_m_s = 0.01;     ///< ROV speed below this: still.
+  double deflected_rad = 0.02;     ///< Deflection bin: |ψ| above this.
   double surface_radius_m = 0.25;  ///< Neighbourhood of the local surface fit.
   int min_neighbours = 8;          ///< Fewer neighbours (other taps): no residual.
   /// How θ* is held between commands: `auto` holds it when most commands
