@@ -1,5 +1,7 @@
 // Estimation benchmarks: IMU preintegration per sample, the batch smoother
-// over the 70 s pool_wall log and the sliding window replaying it.
+// over the 70 s pool_wall log and the sliding window replaying it, each
+// without and with the tip contacts on wall patches (localised first with the
+// motion capture, as `reconstruct` does; not timed).
 //   ./build/bench/feeler_bench --benchmark_filter='Preintegration|BatchSmoother|Window' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 //       --benchmark_format=json
@@ -15,6 +17,7 @@
 #include "feeler/estimation/batch_smoother.h"
 #include "feeler/estimation/imu_preintegration.h"
 #include "feeler/estimation/window_estimator.h"
+#include "feeler/pipeline/localise_log.h"
 
 namespace feeler::bench {
 namespace {
@@ -36,19 +39,48 @@ void BM_PreintegrationPerSample(benchmark::State& state) {
 }
 BENCHMARK(BM_PreintegrationPerSample);
 
-// Read the log once, then solve it per iteration (with or without the
-// marginal covariances).
-void BM_BatchSmootherPoolWall(benchmark::State& state) {
+// The streams of the 70 s pool_wall log, with its tip contacts localised on
+// the motion capture when `contacts`. False when the log is missing.
+bool PoolWallInput(bool contacts, estimation::SmootherInput* in) {
   const std::string& dir = SimulatedLog("pool_wall");
-  estimation::SmootherInput in;
   std::string error;
-  if (dir.empty() || !estimation::ReadSmootherInput(dir, &in, &error)) {
+  if (dir.empty() || !estimation::ReadSmootherInput(dir, in, &error) || in->imu.empty())
+    return false;
+  if (!contacts) return true;
+  pipeline::LocaliseLogOptions lo;
+  lo.log_dir = dir;
+  lo.config = DefaultConfig();
+  lo.on_frame = [in](const contact::FrameResult& f) {
+    if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
+      return;
+    estimation::ContactMeasurement c;
+    c.t_ns = f.sample_time_ns;
+    c.theta_rad = f.theta;
+    c.psi_rad = f.point.psi;
+    c.tap = f.point.tap;
+    c.p_WC = f.point.p_WC;
+    c.cov_W = f.point.cov_W;
+    c.normal_W = f.point.normal_W;
+    in->contacts.push_back(c);
+  };
+  pipeline::LocaliseLogSummary ls;
+  return pipeline::LocaliseLog(lo, &ls);
+}
+
+// Read the log once, then solve it per iteration (arguments: marginal
+// covariances, contacts).
+void BM_BatchSmootherPoolWall(benchmark::State& state) {
+  estimation::SmootherInput in;
+  if (!PoolWallInput(state.range(1) != 0, &in)) {
     state.SkipWithError("no log");
     return;
   }
   estimation::BatchSmoother::Options o =
       estimation::BatchSmoother::Options::FromConfig(DefaultConfig());
   o.compute_covariance = state.range(0) != 0;
+  // As `reconstruct`.
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
   estimation::BatchSmoother smoother(o);
   estimation::BatchSmoother::Summary summary;
   for (auto _ : state) {
@@ -61,19 +93,23 @@ void BM_BatchSmootherPoolWall(benchmark::State& state) {
   state.counters["iterations"] = summary.iterations;
   state.counters["solve_s"] = summary.solve_time_s;
   state.counters["covariance_s"] = summary.covariance_time_s;
+  state.counters["contacts"] = summary.contact_factors;
 }
-BENCHMARK(BM_BatchSmootherPoolWall)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BatchSmootherPoolWall)
+    ->Args({0, 0})
+    ->Args({1, 0})
+    ->Args({1, 1})
+    ->Unit(benchmark::kMillisecond);
 
 // The window estimator replaying the 70 s pool_wall log as it would arrive
 // (streams merged by stamp), solving at every keyframe (10 Hz, 10-keyframe
-// window, caps 10 iterations and 4 ms). Counters: the time of each Solve
-// call (median, p99, max, ms; Ceres, the newest keyframe's covariance and
-// the marginalization included) and the replay speed in × real time.
+// window, caps 10 iterations and 4 ms; arguments: window length, contacts).
+// Counters: the time of each Solve call (median, p99, max, ms; Ceres, the
+// covariances and the marginalization included) and the replay speed in ×
+// real time.
 void BM_WindowReplayPoolWall(benchmark::State& state) {
-  const std::string& dir = SimulatedLog("pool_wall");
   estimation::SmootherInput in;
-  std::string error;
-  if (dir.empty() || !estimation::ReadSmootherInput(dir, &in, &error) || in.imu.empty()) {
+  if (!PoolWallInput(state.range(1) != 0, &in)) {
     state.SkipWithError("no log");
     return;
   }
@@ -92,8 +128,12 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
     const auto t0 = std::chrono::steady_clock::now();
     estimation::WindowEstimator estimator(o);
     estimation::WindowEstimator::Summary summary;
-    size_t i = 0, m = 0, d = 0;
+    size_t i = 0, m = 0, d = 0, c = 0;
     while (i < in.imu.size() || m < in.mocap.size() || d < in.depth.size()) {
+      // The contacts at their instant (before the IMU sample that covers it).
+      while (c < in.contacts.size() && i < in.imu.size() &&
+             in.contacts[c].t_ns <= in.imu[i].stamp_ns)
+        estimator.Push(in.contacts[c++]);
       const int64_t ti = i < in.imu.size() ? in.imu[i].stamp_ns : INT64_MAX;
       const int64_t tm = m < in.mocap.size() ? in.mocap[m].stamp_ns : INT64_MAX;
       const int64_t td = d < in.depth.size() ? in.depth[d].stamp_ns : INT64_MAX;
@@ -126,8 +166,12 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
       n ? solve_ms[std::min(n - 1, static_cast<size_t>(std::ceil(0.99 * n)) - 1)] : 0.0;
   state.counters["solve_max_ms"] = n ? solve_ms.back() : 0.0;
   state.counters["x_real_time"] = replay_s > 0 ? log_s / replay_s : 0.0;
+  state.counters["contacts"] = static_cast<double>(in.contacts.size());
 }
-BENCHMARK(BM_WindowReplayPoolWall)->Arg(10)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_WindowReplayPoolWall)
+    ->Args({10, 0})
+    ->Args({10, 1})
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace feeler::bench

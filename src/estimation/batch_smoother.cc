@@ -74,38 +74,95 @@ void MocapBodyPoseAt(const std::vector<std::pair<int64_t, const MocapSample*>>& 
 constexpr int kKeyframeTangent = 15;
 using Matrix15d = Eigen::Matrix<double, kKeyframeTangent, kKeyframeTangent>;
 
-// The marginal covariances of the keyframes' tangent states (q, p, v, b) from
-// the Jacobian J of a problem whose every residual touches one keyframe or two
-// consecutive ones (columns kKeyframeTangent per keyframe, in time order):
-// H = JᵀJ is block tridiagonal with diagonal blocks D_k and H(k, k+1) = B_k.
-// Forward, D̃_0 = D_0, D̃_k = D_k − B_{k−1}ᵀ D̃_{k−1}⁻¹ B_{k−1}; backward,
-// Σ_{N−1} = D̃_{N−1}⁻¹ and Σ_k = D̃_k⁻¹ + G_k Σ_{k+1} G_kᵀ with G_k = D̃_k⁻¹ B_k
-// (the Rauch–Tung–Striebel recursion). False when a D̃_k is not positive
-// definite (a rank-deficient problem) or J has a wider coupling.
-bool BlockTridiagonalMarginals(const ceres::CRSMatrix& J, size_t num_keyframes,
-                               std::vector<Matrix15d>* sigma) {
-  const size_t n = num_keyframes;
-  std::vector<Matrix15d> D(n, Matrix15d::Zero()), B(n, Matrix15d::Zero());
-  for (int r = 0; r < J.num_rows; ++r) {
-    const int begin = J.rows[r], end = J.rows[r + 1];
-    for (int i = begin; i < end; ++i) {
-      const int ci = J.cols[i];
-      const size_t ki = static_cast<size_t>(ci / kKeyframeTangent);
-      const int oi = ci % kKeyframeTangent;
-      const double vi = J.values[i];
-      for (int j = begin; j < end; ++j) {
-        const int cj = J.cols[j];
-        const size_t kj = static_cast<size_t>(cj / kKeyframeTangent);
-        const int oj = cj % kKeyframeTangent;
-        if (kj == ki)
-          D[ki](oi, oj) += vi * J.values[j];
-        else if (kj == ki + 1)
-          B[ki](oi, oj) += vi * J.values[j];
-        else if (ki != kj + 1)
+// The blocks of H = JᵀJ over the keyframes' tangent states (q, p, v, b; in
+// time order) for the residual blocks `ids` of `problem`, each touching one
+// keyframe or two consecutive ones: the diagonal blocks D_k and
+// B_k = H(k, k+1). Evaluated residual block by residual block (tangent
+// Jacobians, robust losses applied as in the solve). False when a residual
+// fails or touches a block that is not a keyframe's, or two keyframes that
+// are not consecutive.
+bool KeyframeInformation(const ceres::Problem& problem,
+                         const std::vector<ceres::ResidualBlockId>& ids,
+                         const std::vector<KeyframeBlocks>& kf, std::vector<Matrix15d>* D,
+                         std::vector<Matrix15d>* B) {
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const size_t n = kf.size();
+  D->assign(n, Matrix15d::Zero());
+  B->assign(n, Matrix15d::Zero());
+  const char* base = reinterpret_cast<const char*>(kf.data());
+  const std::ptrdiff_t span = static_cast<std::ptrdiff_t>(n * sizeof(KeyframeBlocks));
+  // The keyframe of a parameter block and its tangent offset and size.
+  auto locate = [&](const double* x, size_t* k, int* offset, int* size) {
+    const std::ptrdiff_t at = reinterpret_cast<const char*>(x) - base;
+    if (at < 0 || at >= span) return false;
+    *k = static_cast<size_t>(at) / sizeof(KeyframeBlocks);
+    const KeyframeBlocks& b = kf[*k];
+    *size = x == b.b ? 6 : 3;
+    if (x == b.q) {
+      *offset = 0;
+    } else if (x == b.p) {
+      *offset = 3;
+    } else if (x == b.v) {
+      *offset = 6;
+    } else if (x == b.b) {
+      *offset = 9;
+    } else {
+      return false;
+    }
+    return true;
+  };
+  std::vector<double*> blocks;
+  std::vector<RowMajor> J;
+  std::vector<double*> jacobians;
+  std::vector<size_t> key;
+  std::vector<int> offset, size;
+  Eigen::VectorXd r;
+  for (ceres::ResidualBlockId id : ids) {
+    problem.GetParameterBlocksForResidualBlock(id, &blocks);
+    const int m = problem.GetCostFunctionForResidualBlock(id)->num_residuals();
+    const size_t nb = blocks.size();
+    J.resize(nb);
+    jacobians.resize(nb);
+    key.resize(nb);
+    offset.resize(nb);
+    size.resize(nb);
+    for (size_t j = 0; j < nb; ++j) {
+      if (!locate(blocks[j], &key[j], &offset[j], &size[j])) return false;
+      J[j].resize(m, size[j]);
+      jacobians[j] = J[j].data();
+    }
+    r.resize(m);
+    double cost = 0;
+    if (!problem.EvaluateResidualBlock(id, true, &cost, r.data(), jacobians.data()))
+      return false;
+    for (size_t a = 0; a < nb; ++a) {
+      for (size_t c = 0; c < nb; ++c) {
+        if (key[c] == key[a]) {
+          (*D)[key[a]].block(offset[a], offset[c], size[a], size[c]).noalias() +=
+              J[a].transpose() * J[c];
+        } else if (key[c] == key[a] + 1) {
+          (*B)[key[a]].block(offset[a], offset[c], size[a], size[c]).noalias() +=
+              J[a].transpose() * J[c];
+        } else if (key[a] != key[c] + 1) {
           return false;
+        }
       }
     }
   }
+  return true;
+}
+
+// The marginal covariances of the keyframes' tangent states (q, p, v, b) from
+// the blocks of a block-tridiagonal H (KeyframeInformation): diagonal blocks
+// D_k and H(k, k+1) = B_k.
+// Forward, D̃_0 = D_0, D̃_k = D_k − B_{k−1}ᵀ D̃_{k−1}⁻¹ B_{k−1}; backward,
+// Σ_{N−1} = D̃_{N−1}⁻¹ and Σ_k = D̃_k⁻¹ + G_k Σ_{k+1} G_kᵀ with G_k = D̃_k⁻¹ B_k
+// (the Rauch–Tung–Striebel recursion). False when a D̃_k is not positive
+// definite (a rank-deficient problem).
+bool BlockTridiagonalMarginals(const std::vector<Matrix15d>& D,
+                               const std::vector<Matrix15d>& B,
+                               std::vector<Matrix15d>* sigma) {
+  const size_t n = D.size();
   std::vector<Matrix15d> Dt_inv(n);
   Matrix15d Dt = D[0];
   for (size_t k = 0; k < n; ++k) {
@@ -422,7 +479,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   }
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
-  std::vector<ceres::ResidualBlockId> contact_residuals;
+  std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
   if (!input.contacts.empty() && o.contact.rod) {
     WallPatchMap patch_map(o.contact.patches);
     std::vector<size_t> used;
@@ -466,46 +523,33 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         problem.SetParameterBlockConstant(b.data());
         ++summary->patches_held;
       }
-      problem.AddResidualBlock(
+      patch_prior_residuals.push_back(problem.AddResidualBlock(
           internal::PatchNormalPrior::Create(patch_map.PriorNormal(static_cast<int>(j)),
                                              o.contact.patches.normal_prior_std_rad),
-          nullptr, b.data());
+          nullptr, b.data()));
     }
     const model::MeasurementModel& model = o.contact.rod->model();
     const double radius = o.contact.rod->tip_radius();
     const double model_var =
         o.contact.patches.model_std_m * o.contact.patches.model_std_m;
-    using Jet2 = ceres::Jet<double, 2>;
     for (size_t u = 0; u < used.size(); ++u) {
       const ContactMeasurement& c = input.contacts[used[u]];
       const int j = patch_map.assignment()[u];
       impl_->contact_patches[used[u]] = j;
       const size_t k = keyframe_before(c.t_ns);
-      // σ_c along the patch normal: θ and ψ through the model at the initial
-      // attitude, and the time offset through the body's velocity.
+      // σ_c along the patch normal at the initial attitude and velocity.
       const Eigen::Quaterniond q_k(kf[k].q[3], kf[k].q[0], kf[k].q[1], kf[k].q[2]);
-      const Eigen::Matrix<Jet2, 3, 3> R = q_k.toRotationMatrix().cast<Jet2>();
-      const Eigen::Matrix<Jet2, 3, 1> p_WT = model.TipPositionInW<Jet2>(
-          R, Eigen::Matrix<Jet2, 3, 1>::Zero(), o.contact.p_BA_m.cast<Jet2>(),
-          Jet2(c.theta_rad, 0), Jet2(c.psi_rad, 1));
-      const Eigen::Vector3d& n = patches[j].n_W;
-      double dn_dtheta = 0, dn_dpsi = 0;
-      for (int a = 0; a < 3; ++a) {
-        dn_dtheta += n[a] * p_WT[a].v[0];
-        dn_dpsi += n[a] * p_WT[a].v[1];
-      }
-      const double v_n = n.dot(Eigen::Vector3d(kf[k].v[0], kf[k].v[1], kf[k].v[2]));
-      const double var = dn_dtheta * dn_dtheta * o.contact.theta_var_rad2 +
-                         dn_dpsi * dn_dpsi *
-                             (o.contact.psi_var_rad2 +
-                              c.psi_rad * c.psi_rad * o.contact.stiffness_rel_var) +
-                         v_n * v_n * o.contact.time_offset_var_s2 + model_var;
+      const double sigma_m = internal::ContactSigma(
+          model, q_k, Eigen::Vector3d(kf[k].v[0], kf[k].v[1], kf[k].v[2]),
+          o.contact.p_BA_m, c.theta_rad, c.psi_rad, patches[j].n_W,
+          o.contact.theta_var_rad2, o.contact.psi_var_rad2, o.contact.stiffness_rel_var,
+          o.contact.time_offset_var_s2, model_var);
       to_sample.Reset(zero_bias);
       if (c.t_ns > kf[k].stamp_ns)
         to_sample.IntegrateSamples(imu, kf[k].stamp_ns, c.t_ns);
       contact_residuals.push_back(problem.AddResidualBlock(
           internal::ContactFactor::Create(to_sample, &model, o.contact.p_BA_m,
-                                          c.theta_rad, c.psi_rad, radius, std::sqrt(var)),
+                                          c.theta_rad, c.psi_rad, radius, sigma_m),
           contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
           patch_blocks[static_cast<size_t>(j)].data(),
           patch_blocks[static_cast<size_t>(j)].data() + 3));
@@ -523,6 +567,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   solver_options.max_num_iterations = o.max_iterations;
+  // Stop at a relative cost change of 1e-4 in an iteration (Ceres' default
+  // 1e-6). On the 70 s pool_wall (cost 2.2e4 over 5e4 residuals) that is a
+  // change of ~2 in the cost, far below its spread (√(m/2) ≈ 160): the
+  // trajectory moves by < 0.1 µm RMS and the solve stops after 6–8
+  // iterations instead of 18.
+  solver_options.function_tolerance = 1e-4;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
   ceres::Solver::Summary solver_summary;
@@ -548,36 +598,21 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   if (o.compute_covariance &&
       o.covariance_method == Options::CovarianceMethod::kBlockTridiagonal) {
     const auto t_cov = Clock::now();
-    ceres::Problem::EvaluateOptions eval_options;
-    eval_options.num_threads = o.num_threads;
-    for (KeyframeBlocks& b : kf)
-      for (double* block : {b.q, b.p, b.v, b.b})
-        eval_options.parameter_blocks.push_back(block);
-    // Without the contact factors (their patches couple distant keyframes).
-    if (!contact_residuals.empty()) {
-      std::vector<ceres::ResidualBlockId> all;
-      problem.GetResidualBlocks(&all);
-      std::sort(contact_residuals.begin(), contact_residuals.end());
-      for (ceres::ResidualBlockId id : all) {
-        if (std::binary_search(contact_residuals.begin(), contact_residuals.end(), id))
-          continue;
-        // The patch normal priors touch no keyframe.
-        std::vector<double*> blocks;
-        problem.GetParameterBlocksForResidualBlock(id, &blocks);
-        if (blocks.size() == 1 && blocks[0] != nullptr &&
-            problem.ParameterBlockSize(blocks[0]) == 3 &&
-            problem.HasManifold(blocks[0]) &&
-            problem.GetManifold(blocks[0]) == &sphere_manifold)
-          continue;
-        eval_options.residual_blocks.push_back(id);
-      }
-    }
-    ceres::CRSMatrix J;
-    std::vector<Matrix15d> sigma;
-    summary->covariance_ok =
-        problem.Evaluate(eval_options, nullptr, nullptr, nullptr, &J) &&
-        J.num_cols == static_cast<int>(kKeyframeTangent * kf.size()) &&
-        BlockTridiagonalMarginals(J, kf.size(), &sigma);
+    // Every residual but the contact factors (their patches couple distant
+    // keyframes) and the patch normal priors (they touch no keyframe).
+    std::vector<ceres::ResidualBlockId> all, ids;
+    problem.GetResidualBlocks(&all);
+    std::sort(contact_residuals.begin(), contact_residuals.end());
+    std::sort(patch_prior_residuals.begin(), patch_prior_residuals.end());
+    ids.reserve(all.size());
+    for (ceres::ResidualBlockId id : all)
+      if (!std::binary_search(contact_residuals.begin(), contact_residuals.end(), id) &&
+          !std::binary_search(patch_prior_residuals.begin(), patch_prior_residuals.end(),
+                              id))
+        ids.push_back(id);
+    std::vector<Matrix15d> D, B, sigma;
+    summary->covariance_ok = KeyframeInformation(problem, ids, kf, &D, &B) &&
+                             BlockTridiagonalMarginals(D, B, &sigma);
     if (summary->covariance_ok) {
       for (size_t k = 0; k < kf.size(); ++k) {
         // φ = 2δ (Ceres' quaternion tangent, see below).

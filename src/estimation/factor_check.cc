@@ -150,4 +150,21 @@ JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,
                {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
 }
 
+JacobianCheck CheckPatchMarginalizationPrior(const Eigen::Vector3d& n0, double d0,
+                                             const Eigen::Matrix3d& H,
+                                             const Eigen::Vector3d& b,
+                                             const Eigen::Vector3d& n, double d,
+                                             double relative_precision) {
+  double x0[4] = {n0.x(), n0.y(), n0.z(), d0};
+  internal::BlockRef normal{x0, 3, false};
+  normal.sphere = true;
+  const std::vector<internal::BlockRef> kept = {normal, {x0 + 3, 1, false}};
+  const std::unique_ptr<ceres::CostFunction> cost(
+      internal::MarginalizeBlocks(kept, 0, H, b));
+  if (!cost) return JacobianCheck();
+  const ceres::SphereManifold<3> sphere;
+  double x[4] = {n.x(), n.y(), n.z(), d};
+  return Probe(*cost, {&sphere, nullptr}, {x, x + 3}, relative_precision);
+}
+
 }  // namespace feeler::estimation

@@ -443,6 +443,33 @@ class ContactFactor {
   double theta_, psi_, radius_m_, inv_sigma_m_;
 };
 
+// The contact factor's σ_c (m) along the patch normal n: θ and ψ through the
+// model at attitude q_WB, the time offset through the body's velocity v_WB,
+// and the unmodelled error:
+//   σ_c² = (nᵀ ∂p_WT/∂θ)² var_θ + (nᵀ ∂p_WT/∂ψ)² (var_ψ + ψ² var_c/c)
+//          + (nᵀ v_WB)² var_t + var_model.
+inline double ContactSigma(const model::MeasurementModel& model,
+                           const Eigen::Quaterniond& q_WB, const Eigen::Vector3d& v_WB,
+                           const Eigen::Vector3d& p_BA, double theta, double psi,
+                           const Eigen::Vector3d& n_W, double theta_var, double psi_var,
+                           double stiffness_rel_var, double time_offset_var,
+                           double model_var) {
+  using Jet2 = ceres::Jet<double, 2>;
+  const Eigen::Matrix<Jet2, 3, 3> R = q_WB.toRotationMatrix().cast<Jet2>();
+  const Eigen::Matrix<Jet2, 3, 1> p_WT =
+      model.TipPositionInW<Jet2>(R, Eigen::Matrix<Jet2, 3, 1>::Zero(), p_BA.cast<Jet2>(),
+                                 Jet2(theta, 0), Jet2(psi, 1));
+  double dn_dtheta = 0, dn_dpsi = 0;
+  for (int a = 0; a < 3; ++a) {
+    dn_dtheta += n_W[a] * p_WT[a].v[0];
+    dn_dpsi += n_W[a] * p_WT[a].v[1];
+  }
+  const double v_n = n_W.dot(v_WB);
+  return std::sqrt(dn_dtheta * dn_dtheta * theta_var +
+                   dn_dpsi * dn_dpsi * (psi_var + psi * psi * stiffness_rel_var) +
+                   v_n * v_n * time_offset_var + model_var);
+}
+
 // Prior on a patch's normal from its contacts' force directions:
 // r = (n − n̄) / σ_n, 3 residuals on the unit n (2 effective), parameter n.
 class PatchNormalPrior {

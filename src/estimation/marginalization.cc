@@ -1,6 +1,7 @@
 #include "estimation/marginalization.h"
 
 #include <ceres/manifold.h>
+#include <ceres/sphere_manifold.h>
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -26,6 +27,31 @@ Eigen::Matrix<double, 4, 3, Eigen::RowMajor> PlusJacobian(const double* q) {
   return P;
 }
 
+const ceres::SphereManifold<3>& SphereManifold() {
+  static const ceres::SphereManifold<3> manifold;
+  return manifold;
+}
+
+// The tangent Jacobian (size − 1)² of a unit vector's Minus(x, x0) at x, by
+// central differences along x's tangent.
+Eigen::Matrix2d SphereMinusTangentJacobian(const double* x, const double* x0) {
+  constexpr double kStep = 1e-6;
+  Eigen::Matrix2d D;
+  for (int k = 0; k < 2; ++k) {
+    Eigen::Vector2d e = Eigen::Vector2d::Zero();
+    Eigen::Vector3d xp, xm;
+    Eigen::Vector2d dp, dm;
+    e[k] = kStep;
+    SphereManifold().Plus(x, e.data(), xp.data());
+    e[k] = -kStep;
+    SphereManifold().Plus(x, e.data(), xm.data());
+    SphereManifold().Minus(xp.data(), x0, dp.data());
+    SphereManifold().Minus(xm.data(), x0, dm.data());
+    D.col(k) = (dp - dm) / (2.0 * kStep);
+  }
+  return D;
+}
+
 // J_l⁻¹(φ) = J_r⁻¹(−φ).
 Eigen::Matrix3d InverseLeftJacobian(const Eigen::Vector3d& phi) {
   return common::so3::InverseRightJacobian<double>(-phi);
@@ -42,6 +68,11 @@ void BlockMinus(const BlockRef& block, const double* x, const double* x0, double
   if (block.quaternion) {
     const Eigen::Vector3d phi = QuaternionLogDifference(x, x0);
     for (int k = 0; k < 3; ++k) delta[k] = 0.5 * phi[k];
+    return;
+  }
+  if (block.sphere) {
+    FEELER_ESTIMATION_CHECK(block.size == 3, "unit-vector blocks are 3-vectors");
+    SphereManifold().Minus(x, x0, delta);
     return;
   }
   for (int k = 0; k < block.size; ++k) delta[k] = x[k] - x0[k];
@@ -62,44 +93,61 @@ bool Linearise(const std::vector<FactorRef>& factors, const std::vector<BlockRef
       if (blocks[k].x == x) return static_cast<int>(k);
     return -1;
   };
+  // Buffers reused across the factors.
+  std::vector<int> index;
+  std::vector<RowMajor> J_ambient;
+  std::vector<Eigen::MatrixXd> J;
+  std::vector<double*> jacobian_ptrs;
+  Eigen::VectorXd r;
   for (const FactorRef& f : factors) {
     const int m = f.cost->num_residuals();
     const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
-    FEELER_ESTIMATION_CHECK(sizes.size() == f.blocks.size(), "factor block count");
-    std::vector<int> index(f.blocks.size());
-    std::vector<RowMajor> J_ambient(f.blocks.size());
-    std::vector<double*> jacobian_ptrs(f.blocks.size());
-    for (size_t j = 0; j < f.blocks.size(); ++j) {
+    const size_t nb = f.blocks.size();
+    FEELER_ESTIMATION_CHECK(sizes.size() == nb, "factor block count");
+    index.resize(nb);
+    if (J_ambient.size() < nb) {
+      J_ambient.resize(nb);
+      J.resize(nb);
+      jacobian_ptrs.resize(nb);
+    }
+    for (size_t j = 0; j < nb; ++j) {
       index[j] = index_of(f.blocks[j]);
       FEELER_ESTIMATION_CHECK(index[j] >= 0, "factor block not in the system");
       FEELER_ESTIMATION_CHECK(blocks[index[j]].size == sizes[j], "factor block size");
       J_ambient[j].resize(m, sizes[j]);
       jacobian_ptrs[j] = J_ambient[j].data();
     }
-    Eigen::VectorXd r(m);
+    r.resize(m);
     if (!f.cost->Evaluate(f.blocks.data(), r.data(), jacobian_ptrs.data())) return false;
     if (!r.allFinite()) return false;
     // Tangent Jacobians.
-    std::vector<Eigen::MatrixXd> J(f.blocks.size());
-    for (size_t j = 0; j < f.blocks.size(); ++j) {
+    for (size_t j = 0; j < nb; ++j) {
       if (!J_ambient[j].allFinite()) return false;
       const BlockRef& block = blocks[index[j]];
-      J[j] = block.quaternion ? Eigen::MatrixXd(J_ambient[j] * PlusJacobian(block.x))
-                              : Eigen::MatrixXd(J_ambient[j]);
+      if (block.quaternion) {
+        J[j].noalias() = J_ambient[j] * PlusJacobian(block.x);
+      } else if (block.sphere) {
+        FEELER_ESTIMATION_CHECK(block.size == 3, "unit-vector blocks are 3-vectors");
+        Eigen::Matrix<double, 3, 2, Eigen::RowMajor> P;
+        SphereManifold().PlusJacobian(block.x, P.data());
+        J[j].noalias() = J_ambient[j] * P;
+      } else {
+        J[j] = J_ambient[j];
+      }
     }
     if (f.loss != nullptr) {
       double rho[3];
       f.loss->Evaluate(r.squaredNorm(), rho);
       const double scale = std::sqrt(std::max(rho[1], 0.0));
       r *= scale;
-      for (Eigen::MatrixXd& Jj : J) Jj *= scale;
+      for (size_t j = 0; j < nb; ++j) J[j] *= scale;
     }
-    for (size_t a = 0; a < f.blocks.size(); ++a) {
+    for (size_t a = 0; a < nb; ++a) {
       const int oa = offset[index[a]], na = blocks[index[a]].tangent_size();
-      b->segment(oa, na) += J[a].transpose() * r;
-      for (size_t c = 0; c < f.blocks.size(); ++c) {
+      b->segment(oa, na).noalias() += J[a].transpose() * r;
+      for (size_t c = 0; c < nb; ++c) {
         const int oc = offset[index[c]], nc = blocks[index[c]].tangent_size();
-        H->block(oa, oc, na, nc) += J[a].transpose() * J[c];
+        H->block(oa, oc, na, nc).noalias() += J[a].transpose() * J[c];
       }
     }
   }
@@ -151,6 +199,11 @@ bool MarginalizationPrior::Evaluate(double const* const* parameters, double* res
       const Eigen::Matrix<double, 3, 4> D =
           InverseLeftJacobian(phi) * PlusJacobian(parameters[k]).transpose();
       J = S_k * D;
+    } else if (block.sphere) {
+      Eigen::Matrix<double, 2, 3, Eigen::RowMajor> M;
+      SphereManifold().MinusJacobian(parameters[k], M.data());
+      J = S_k *
+          SphereMinusTangentJacobian(parameters[k], x0_.data() + ambient_offset_[k]) * M;
     } else {
       J = S_k;
     }

@@ -5,7 +5,9 @@
 // Tangent spaces: a vector block is its own tangent; a quaternion block
 // (Eigen order x, y, z, w, ceres::EigenQuaternionManifold) has the tangent δ
 // of Ceres' Plus, q ⊕ δ = [sin|δ| δ/|δ|, cos|δ|] ⊗ q (a rotation of 2|δ| in
-// W), so that x ⊟ x0 = ½ Log(q q0⁻¹) (common::so3::Log).
+// W), so that x ⊟ x0 = ½ Log(q q0⁻¹) (common::so3::Log). A unit-vector
+// block (ceres::SphereManifold, a patch normal) has the manifold's tangent
+// (size − 1) and x ⊟ x0 its Minus.
 #pragma once
 
 #include <ceres/cost_function.h>
@@ -21,7 +23,8 @@ struct BlockRef {
   double* x = nullptr;
   int size = 0;             ///< Ambient size (4 for a quaternion).
   bool quaternion = false;  ///< Eigen order x, y, z, w.
-  int tangent_size() const { return quaternion ? 3 : size; }
+  bool sphere = false;      ///< Unit vector, ceres::SphereManifold<size>.
+  int tangent_size() const { return quaternion ? 3 : sphere ? size - 1 : size; }
 };
 
 /// A residual over blocks of the system (cost and loss not owned).

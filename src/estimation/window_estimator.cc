@@ -2,9 +2,12 @@
 
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
+#include <ceres/sphere_manifold.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -27,6 +30,40 @@ double SecondsSince(Clock::time_point t0) {
 using Matrix15d = Eigen::Matrix<double, 15, 15>;
 constexpr int kKeyframeTangent = 15;  // φ/2 (Ceres' δ), p, v, b_g, b_a
 
+// A wall patch: its parameter blocks (n on the unit sphere, d), whether they
+// are in the problem (the window), and its prior not yet folded into the
+// marginalization prior (on n from the contact normals when new; on (n, d)
+// from its marginal covariance when it re-enters the window).
+struct Patch {
+  int index = 0;  // in the WallPatchMap
+  double x[4] = {1, 0, 0, 0};
+  bool active = false;
+  int window_contacts = 0;  // contact factors on keyframes of the window
+  std::unique_ptr<ceres::CostFunction> pending_prior;
+  bool pending_on_d = false;  // the pending prior is on (n, d), not n alone
+  ceres::ResidualBlockId pending_id = nullptr;
+  bool in_system = false;  // scratch: collected for a marginalization
+  // Over (δ of the sphere manifold's tangent at n, δd).
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  bool covariance_ok = false;
+
+  std::vector<internal::BlockRef> Blocks() {
+    internal::BlockRef n{x, 3, false};
+    n.sphere = true;
+    return {n, {x + 3, 1, false}};
+  }
+  internal::FactorRef PendingFactor() {
+    internal::FactorRef f{pending_prior.get(), nullptr, {x}};
+    if (pending_on_d) f.blocks.push_back(x + 3);
+    return f;
+  }
+};
+
+struct ContactRef {
+  std::unique_ptr<ceres::CostFunction> cost;
+  Patch* patch = nullptr;
+};
+
 // A keyframe of the window: its parameter blocks, laid out as the factors
 // expect, and the factors that it owns — the ones to its measurements and
 // those from the previous keyframe (null for the window's oldest, whose link
@@ -40,6 +77,7 @@ struct Keyframe {
   std::unique_ptr<ceres::CostFunction> imu_from_previous, bias_from_previous;
   std::unique_ptr<ceres::CostFunction> initial_prior;
   std::vector<std::unique_ptr<ceres::CostFunction>> mocap, depth;
+  std::vector<ContactRef> contacts;
 
   ImuBias bias() const {
     ImuBias out;
@@ -65,6 +103,7 @@ struct Keyframe {
     initial_prior.reset();
     mocap.clear();
     depth.clear();
+    contacts.clear();
   }
   std::vector<internal::BlockRef> Blocks() {
     return {{q, 4, true}, {p, 3, false}, {v, 3, false}, {b, 6, false}};
@@ -117,6 +156,7 @@ WindowEstimator::Options WindowEstimator::Options::FromConfig(
     const config::SystemConfig& system) {
   Options o;
   static_cast<MeasurementNoise&>(o) = MeasurementNoise::FromConfig(system);
+  o.contact = BatchSmoother::Options::FromConfig(system).contact;
   return o;
 }
 
@@ -136,14 +176,20 @@ bool WindowEstimator::Options::IsValid(std::string* error) const {
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
   if (!(max_solve_time_s > 0 && std::isfinite(max_solve_time_s)))
     return fail("max_solve_time_s: must be > 0");
+  if (!(contact.theta_var_rad2 >= 0 && contact.psi_var_rad2 >= 0 &&
+        contact.stiffness_rel_var >= 0 && contact.time_offset_var_s2 >= 0))
+    return fail("contact: variances must be >= 0");
+  if (!(contact.huber_scale >= 0)) return fail("contact.huber_scale: must be >= 0");
+  if (!contact.patches.IsValid(error)) return false;
   return true;
 }
 
 std::string WindowEstimator::Summary::BriefReport() const {
   std::ostringstream s;
   s << "window: " << keyframes << " keyframes, " << mocap_factors << " mocap, "
-    << depth_factors << " depth factors" << (has_prior ? ", prior" : "") << "; "
-    << iterations << " iterations, cost " << initial_cost << " -> " << final_cost << " ("
+    << depth_factors << " depth, " << contact_factors << " contact factors on " << patches
+    << " patches" << (has_prior ? ", prior" : "") << "; " << iterations
+    << " iterations, cost " << initial_cost << " -> " << final_cost << " ("
     << (converged ? "converged"
         : hit_cap ? "capped"
                   : "not converged")
@@ -159,7 +205,11 @@ struct WindowEstimator::Impl {
   Options options;
   Statistics stats;
   ceres::EigenQuaternionManifold quaternion_manifold;
-  std::unique_ptr<ceres::LossFunction> mocap_loss;
+  ceres::SphereManifold<3> sphere_manifold;
+  std::unique_ptr<ceres::LossFunction> mocap_loss, contact_loss;
+  // The window's problem, kept across solves: it owns none of its costs,
+  // losses or manifolds.
+  std::unique_ptr<ceres::Problem> problem;
 
   // IMU samples from the window's oldest keyframe on; the first `processed`
   // have been walked for keyframes.
@@ -174,6 +224,16 @@ struct WindowEstimator::Impl {
   // Measurements not yet covered by the IMU, in stamp order.
   std::vector<MocapSample> pending_mocap;
   std::vector<DepthSample> pending_depth;
+  std::vector<ContactMeasurement> pending_contacts;
+  int64_t last_contact_ns = 0;
+  bool any_contact = false;
+
+  WallPatchMap patch_map;
+  std::vector<std::unique_ptr<Patch>> patches;  // by WallPatchMap index
+  std::vector<Patch*> prior_patches;            // in the prior, after the keyframe
+  std::vector<BatchSmoother::KeyframeEstimate> retired;  // by the last Solve
+  Matrix15d oldest_covariance = Matrix15d::Zero();
+  bool oldest_covariance_ok = false;
 
   std::vector<std::unique_ptr<Keyframe>> window;          // oldest first
   std::vector<std::unique_ptr<Keyframe>> spare;           // recycled
@@ -190,9 +250,20 @@ struct WindowEstimator::Impl {
   bool solve_due = false;
 
   explicit Impl(const Options& o)
-      : options(o), latest(o.imu_noise), to_sample(o.imu_noise) {
+      : options(o),
+        patch_map(o.contact.patches),
+        latest(o.imu_noise),
+        to_sample(o.imu_noise) {
     if (o.mocap_huber_scale > 0)
       mocap_loss = std::make_unique<ceres::HuberLoss>(o.mocap_huber_scale);
+    if (o.contact.huber_scale > 0)
+      contact_loss = std::make_unique<ceres::HuberLoss>(o.contact.huber_scale);
+    ceres::Problem::Options po;
+    po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.enable_fast_removal = true;
+    problem = std::make_unique<ceres::Problem>(po);
     window.reserve(o.window_keyframes + 2);
     spare.reserve(o.window_keyframes + 2);
   }
@@ -206,6 +277,13 @@ struct WindowEstimator::Impl {
 
   int64_t MeanImuPeriodNs() const {
     return imu_count > 1 ? (last_imu_ns - first_imu_ns) / (imu_count - 1) : 0;
+  }
+
+  void AddBlocks(Keyframe* k) {
+    problem->AddParameterBlock(k->q, 4, &quaternion_manifold);
+    problem->AddParameterBlock(k->p, 3);
+    problem->AddParameterBlock(k->v, 3);
+    problem->AddParameterBlock(k->b, 6);
   }
 
   void CreateFirstKeyframe(int64_t stamp_ns) {
@@ -229,6 +307,9 @@ struct WindowEstimator::Impl {
           options.initial_velocity_std_m_s, options.initial_gyro_bias_std_rad_s,
           options.initial_accel_bias_std_m_s2));
     }
+    AddBlocks(k.get());
+    if (k->initial_prior)
+      problem->AddResidualBlock(k->initial_prior.get(), nullptr, k->v, k->b);
     latest.Reset(k->bias());
     window.push_back(std::move(k));
     ++stats.keyframes;
@@ -262,6 +343,11 @@ struct WindowEstimator::Impl {
     k->imu_from_previous.reset(internal::ImuFactor::Create(latest));
     k->bias_from_previous.reset(
         internal::BiasWalkFactor::Create(latest.dt_s(), options.imu_noise));
+    AddBlocks(k.get());
+    Keyframe& a = *window.back();
+    problem->AddResidualBlock(k->imu_from_previous.get(), nullptr, a.q, a.p, a.v, a.b,
+                              k->q, k->p, k->v);
+    problem->AddResidualBlock(k->bias_from_previous.get(), nullptr, a.b, k->b);
     latest.Reset(k->bias());
     window.push_back(std::move(k));
     ++stats.keyframes;
@@ -324,6 +410,8 @@ struct WindowEstimator::Impl {
       k->mocap.emplace_back(internal::MocapFactor::Create(
           to_sample, m.q_WM, m.p_WM, options.p_BM_m, options.mocap_position_std_m,
           options.mocap_attitude_std_rad));
+      problem->AddResidualBlock(k->mocap.back().get(), mocap_loss.get(), k->q, k->p, k->v,
+                                k->b);
       ++stats.mocap_factors;
     }
     pending_mocap.erase(pending_mocap.begin(), pending_mocap.begin() + n);
@@ -341,9 +429,106 @@ struct WindowEstimator::Impl {
         to_sample.IntegrateSamples(imu, k->stamp_ns, d.stamp_ns);
       k->depth.emplace_back(
           internal::DepthFactor::Create(to_sample, d.depth_m, options.depth_std_m));
+      problem->AddResidualBlock(k->depth.back().get(), nullptr, k->q, k->p, k->v, k->b);
       ++stats.depth_factors;
     }
     pending_depth.erase(pending_depth.begin(), pending_depth.begin() + n);
+    n = 0;
+    for (; n < pending_contacts.size(); ++n) {
+      const ContactMeasurement& c = pending_contacts[n];
+      if (c.t_ns > newest_imu_ns) break;
+      Keyframe* k = options.contact.rod ? KeyframeBefore(c.t_ns) : nullptr;
+      if (k == nullptr) {
+        ++stats.contacts_unused;
+        continue;
+      }
+      AttachContact(c, k);
+    }
+    pending_contacts.erase(pending_contacts.begin(), pending_contacts.begin() + n);
+  }
+
+  // The prior on a patch's normal from its contacts' force directions, as
+  // the patch's pending prior (replacing the one in the problem).
+  void RemakeNormalPrior(Patch* P) {
+    if (P->pending_id != nullptr) problem->RemoveResidualBlock(P->pending_id);
+    P->pending_prior.reset(internal::PatchNormalPrior::Create(
+        patch_map.PriorNormal(P->index), options.contact.patches.normal_prior_std_rad));
+    P->pending_on_d = false;
+    P->pending_id = problem->AddResidualBlock(P->pending_prior.get(), nullptr, P->x);
+  }
+
+  void ActivatePatch(Patch* P) {
+    problem->AddParameterBlock(P->x, 3, &sphere_manifold);
+    problem->AddParameterBlock(P->x + 3, 1);
+    P->active = true;
+    if (!P->covariance_ok) {
+      RemakeNormalPrior(P);
+      return;
+    }
+    // Back in the window: a prior at its estimate with its marginal
+    // covariance.
+    const std::vector<internal::BlockRef> blocks = P->Blocks();
+    const Eigen::Matrix3d H = P->covariance.inverse();
+    internal::MarginalizationPrior* map_prior =
+        H.allFinite() ? internal::MarginalizeBlocks(blocks, 0, H, Eigen::Vector3d::Zero())
+                      : nullptr;
+    if (map_prior == nullptr) {
+      RemakeNormalPrior(P);
+      return;
+    }
+    P->pending_prior.reset(map_prior);
+    P->pending_on_d = true;
+    P->pending_id = problem->AddResidualBlock(map_prior, nullptr, P->x, P->x + 3);
+  }
+
+  // Associates a contact with a patch and adds its factor on keyframe k.
+  void AttachContact(const ContactMeasurement& c, Keyframe* k) {
+    const int j = patch_map.Add(c.p_WC, c.cov_W, c.normal_W);
+    Patch* P = nullptr;
+    if (j == static_cast<int>(patches.size())) {
+      patches.push_back(std::make_unique<Patch>());
+      P = patches.back().get();
+      P->index = j;
+      const WallPatch& fit = patch_map.patches()[static_cast<size_t>(j)];
+      for (int a = 0; a < 3; ++a) P->x[a] = fit.n_W[a];
+      P->x[3] = fit.n_W.dot(fit.centroid_W);
+      ActivatePatch(P);
+      ++stats.patches;
+    } else {
+      P = patches[static_cast<size_t>(j)].get();
+      if (!P->active)
+        ActivatePatch(P);
+      else if (!P->pending_on_d && P->pending_id != nullptr)
+        RemakeNormalPrior(P);  // with this contact's normal
+    }
+    const Eigen::Vector3d n_W(P->x[0], P->x[1], P->x[2]);
+    const double sigma_m = internal::ContactSigma(
+        options.contact.rod->model(), k->quaternion(),
+        Eigen::Vector3d(k->v[0], k->v[1], k->v[2]), options.contact.p_BA_m, c.theta_rad,
+        c.psi_rad, n_W.normalized(), options.contact.theta_var_rad2,
+        options.contact.psi_var_rad2, options.contact.stiffness_rel_var,
+        options.contact.time_offset_var_s2,
+        options.contact.patches.model_std_m * options.contact.patches.model_std_m);
+    to_sample.Reset(k->bias());
+    if (c.t_ns > k->stamp_ns) to_sample.IntegrateSamples(imu, k->stamp_ns, c.t_ns);
+    ContactRef ref;
+    ref.cost.reset(internal::ContactFactor::Create(
+        to_sample, &options.contact.rod->model(), options.contact.p_BA_m, c.theta_rad,
+        c.psi_rad, options.contact.rod->tip_radius(), sigma_m));
+    ref.patch = P;
+    problem->AddResidualBlock(ref.cost.get(), contact_loss.get(), k->q, k->p, k->v, k->b,
+                              P->x, P->x + 3);
+    k->contacts.push_back(std::move(ref));
+    ++P->window_contacts;
+    ++stats.contact_factors;
+  }
+
+  // The patches in the window, in creation order.
+  std::vector<Patch*> ActivePatches() const {
+    std::vector<Patch*> out;
+    for (const auto& P : patches)
+      if (P->active) out.push_back(P.get());
+    return out;
   }
 
   // Every factor of the window with its blocks.
@@ -363,15 +548,32 @@ struct WindowEstimator::Impl {
         factors->push_back({f.get(), mocap_loss.get(), {k.q, k.p, k.v, k.b}});
       for (const auto& f : k.depth)
         factors->push_back({f.get(), nullptr, {k.q, k.p, k.v, k.b}});
+      for (const ContactRef& c : k.contacts)
+        factors->push_back({c.cost.get(),
+                            contact_loss.get(),
+                            {k.q, k.p, k.v, k.b, c.patch->x, c.patch->x + 3}});
     }
-    if (prior) {
-      Keyframe& k = *window.front();
-      factors->push_back({prior.get(), nullptr, {k.q, k.p, k.v, k.b}});
-    }
+    for (const auto& P : patches)
+      if (P->active && P->pending_prior) factors->push_back(P->PendingFactor());
+    if (prior) factors->push_back({prior.get(), nullptr, PriorBlocks()});
   }
 
-  // Folds the oldest keyframe into the prior on the next one. False when the
-  // linearisation fails (the keyframe is dropped without a prior then).
+  // The prior's parameter blocks: the oldest keyframe's, then its patches'.
+  std::vector<double*> PriorBlocks() const {
+    const Keyframe& k = *window.front();
+    std::vector<double*> blocks = {const_cast<double*>(k.q), const_cast<double*>(k.p),
+                                   const_cast<double*>(k.v), const_cast<double*>(k.b)};
+    for (Patch* P : prior_patches) {
+      blocks.push_back(P->x);
+      blocks.push_back(P->x + 3);
+    }
+    return blocks;
+  }
+
+  // Folds the oldest keyframe into the prior on the next one and the patches
+  // that a later keyframe still touches; the patches that none touches leave
+  // the window with it. False when the linearisation fails (the keyframe is
+  // dropped without a prior then).
   bool MarginalizeOldest() {
     Keyframe& k0 = *window[0];
     Keyframe& k1 = *window[1];
@@ -382,35 +584,89 @@ struct WindowEstimator::Impl {
       factors.push_back({f.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
     if (k0.initial_prior)
       factors.push_back({k0.initial_prior.get(), nullptr, {k0.v, k0.b}});
-    if (prior) factors.push_back({prior.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
+    if (prior) factors.push_back({prior.get(), nullptr, PriorBlocks()});
     if (k1.imu_from_previous) {
       factors.push_back({k1.imu_from_previous.get(),
                          nullptr,
                          {k0.q, k0.p, k0.v, k0.b, k1.q, k1.p, k1.v}});
       factors.push_back({k1.bias_from_previous.get(), nullptr, {k0.b, k1.b}});
     }
+    // The patches of the system: the prior's and those k0 touches.
+    std::vector<Patch*> involved = prior_patches;
+    for (Patch* P : involved) P->in_system = true;
+    for (const ContactRef& c : k0.contacts) {
+      factors.push_back({c.cost.get(),
+                         contact_loss.get(),
+                         {k0.q, k0.p, k0.v, k0.b, c.patch->x, c.patch->x + 3}});
+      --c.patch->window_contacts;
+      if (!c.patch->in_system) {
+        c.patch->in_system = true;
+        involved.push_back(c.patch);
+      }
+    }
+    std::vector<Patch*> kept_patches, dropped_patches;
+    for (Patch* P : involved) {
+      P->in_system = false;
+      if (P->pending_prior) factors.push_back(P->PendingFactor());
+      (P->window_contacts > 0 ? kept_patches : dropped_patches).push_back(P);
+    }
     std::vector<internal::BlockRef> blocks = k0.Blocks();
-    const std::vector<internal::BlockRef> kept = k1.Blocks();
+    int dropped_size = kKeyframeTangent;
+    for (Patch* P : dropped_patches) {
+      const std::vector<internal::BlockRef> b = P->Blocks();
+      blocks.insert(blocks.end(), b.begin(), b.end());
+      dropped_size += 3;
+    }
+    std::vector<internal::BlockRef> kept = k1.Blocks();
+    for (Patch* P : kept_patches) {
+      const std::vector<internal::BlockRef> b = P->Blocks();
+      kept.insert(kept.end(), b.begin(), b.end());
+    }
     blocks.insert(blocks.end(), kept.begin(), kept.end());
     Eigen::MatrixXd H;
     Eigen::VectorXd b;
     internal::MarginalizationPrior* next = nullptr;
     if (internal::Linearise(factors, blocks, &H, &b))
-      next = internal::MarginalizeBlocks(kept, kKeyframeTangent, H, b);
+      next = internal::MarginalizeBlocks(kept, dropped_size, H, b);
+
+    // The problem: the patches' folded priors, k0 (with every factor on it:
+    // its measurements, the IMU link to k1, the old prior), the patches that
+    // leave; then the new prior.
+    for (Patch* P : involved) {
+      if (P->pending_id != nullptr) problem->RemoveResidualBlock(P->pending_id);
+      P->pending_id = nullptr;
+      P->pending_prior.reset();
+    }
+    for (double* x : {k0.q, k0.p, k0.v, k0.b}) problem->RemoveParameterBlock(x);
+    for (Patch* P : dropped_patches) {
+      problem->RemoveParameterBlock(P->x);
+      problem->RemoveParameterBlock(P->x + 3);
+      P->active = false;
+    }
     prior.reset(next);
+    prior_patches = next != nullptr ? kept_patches : std::vector<Patch*>();
     k1.imu_from_previous.reset();
     k1.bias_from_previous.reset();
     std::unique_ptr<Keyframe> dropped = std::move(window.front());
     window.erase(window.begin());
     dropped->Clear();
     spare.push_back(std::move(dropped));
+    if (prior) problem->AddResidualBlock(prior.get(), nullptr, PriorBlocks());
     ++stats.marginalized;
     return next != nullptr;
   }
 
-  // The newest keyframe's marginal covariance from the window's Hessian.
-  bool NewestCovariance(const std::vector<internal::FactorRef>& factors) {
+  // The marginal covariances of the newest and the oldest keyframe and of
+  // the patches in the window, from the window's Hessian.
+  bool WindowCovariances() {
+    std::vector<internal::FactorRef> factors;
+    CollectFactors(&factors);
+    const std::vector<Patch*> active = ActivePatches();
     std::vector<internal::BlockRef> blocks;
+    for (Patch* P : active) {
+      const std::vector<internal::BlockRef> b = P->Blocks();
+      blocks.insert(blocks.end(), b.begin(), b.end());
+    }
     for (auto& k : window) {
       const std::vector<internal::BlockRef> b = k->Blocks();
       blocks.insert(blocks.end(), b.begin(), b.end());
@@ -419,19 +675,35 @@ struct WindowEstimator::Impl {
     Eigen::VectorXd g;
     if (!internal::Linearise(factors, blocks, &H, &g)) return false;
     const int n = static_cast<int>(H.rows());
+    const int np = 3 * static_cast<int>(active.size());
     const Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, kKeyframeTangent);
-    E.bottomRows(kKeyframeTangent).setIdentity();
+    // Columns: the patches, the oldest keyframe, the newest.
+    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, np + 2 * kKeyframeTangent);
+    E.topLeftCorner(np + kKeyframeTangent, np + kKeyframeTangent).setIdentity();
+    E.bottomRightCorner(kKeyframeTangent, kKeyframeTangent).setIdentity();
     const Eigen::MatrixXd X = ldlt.solve(E);
-    Matrix15d C = X.bottomRows(kKeyframeTangent);
-    C = 0.5 * (C + C.transpose());
     // Ceres' quaternion tangent δ is half the rotation vector: φ = 2δ.
     Eigen::Matrix<double, 15, 1> t = Eigen::Matrix<double, 15, 1>::Ones();
     t.head<3>().setConstant(2.0);
-    C = t.asDiagonal() * C * t.asDiagonal();
-    if (!C.allFinite() || !(C.diagonal().array() > 0).all()) return false;
-    newest_covariance = C;
+    auto keyframe_block = [&](int row, int col) {
+      Matrix15d C = X.block(row, col, kKeyframeTangent, kKeyframeTangent);
+      C = 0.5 * (C + C.transpose());
+      return Matrix15d(t.asDiagonal() * C * t.asDiagonal());
+    };
+    const Matrix15d newest = keyframe_block(n - kKeyframeTangent, np + kKeyframeTangent);
+    const Matrix15d oldest = keyframe_block(np, np);
+    if (!newest.allFinite() || !(newest.diagonal().array() > 0).all()) return false;
+    newest_covariance = newest;
+    oldest_covariance = oldest;
+    oldest_covariance_ok = oldest.allFinite() && (oldest.diagonal().array() > 0).all();
+    for (size_t i = 0; i < active.size(); ++i) {
+      const int o = 3 * static_cast<int>(i);
+      Eigen::Matrix3d C = X.block(o, o, 3, 3);
+      C = 0.5 * (C + C.transpose());
+      active[i]->covariance = C;
+      active[i]->covariance_ok = C.allFinite() && (C.diagonal().array() > 0).all();
+    }
     return true;
   }
 
@@ -501,6 +773,20 @@ void WindowEstimator::Push(const DepthSample& sample) {
   m.pending_depth.push_back(sample);
 }
 
+void WindowEstimator::Push(const ContactMeasurement& contact) {
+  Impl& m = *impl_;
+  if (!(contact.p_WC.allFinite() && contact.cov_W.allFinite() &&
+        contact.normal_W.allFinite() && std::isfinite(contact.psi_rad) &&
+        std::isfinite(contact.theta_rad)) ||
+      (m.any_contact && contact.t_ns < m.last_contact_ns)) {
+    ++m.stats.contacts_unused;
+    return;
+  }
+  m.any_contact = true;
+  m.last_contact_ns = contact.t_ns;
+  m.pending_contacts.push_back(contact);
+}
+
 bool WindowEstimator::SolveDue() const { return impl_->solve_due; }
 
 bool WindowEstimator::Solve(Summary* summary) {
@@ -515,33 +801,26 @@ bool WindowEstimator::Solve(Summary* summary) {
   ++m.stats.solves;
   m.AttachPending();
 
-  // ---- problem
-  ceres::Problem::Options problem_options;
-  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem problem(problem_options);
+  m.retired.clear();
   std::vector<Snapshot> before(m.window.size());
   for (size_t i = 0; i < m.window.size(); ++i) {
     Keyframe& k = *m.window[i];
-    problem.AddParameterBlock(k.q, 4, &m.quaternion_manifold);
-    problem.AddParameterBlock(k.p, 3);
-    problem.AddParameterBlock(k.v, 3);
-    problem.AddParameterBlock(k.b, 6);
     std::copy(k.q, k.q + 4, before[i].q);
     std::copy(k.p, k.p + 3, before[i].p);
     std::copy(k.v, k.v + 3, before[i].v);
     std::copy(k.b, k.b + 6, before[i].b);
     summary->mocap_factors += static_cast<int>(k.mocap.size());
     summary->depth_factors += static_cast<int>(k.depth.size());
+    summary->contact_factors += static_cast<int>(k.contacts.size());
   }
-  std::vector<internal::FactorRef> factors;
-  m.CollectFactors(&factors);
-  for (internal::FactorRef& f : factors)
-    problem.AddResidualBlock(const_cast<ceres::CostFunction*>(f.cost),
-                             const_cast<ceres::LossFunction*>(f.loss), f.blocks);
+  const std::vector<Patch*> active = m.ActivePatches();
+  std::vector<std::array<double, 4>> patches_before(active.size());
+  for (size_t i = 0; i < active.size(); ++i)
+    std::copy(active[i]->x, active[i]->x + 4, patches_before[i].begin());
   summary->keyframes = static_cast<int>(m.window.size());
+  summary->patches = static_cast<int>(active.size());
   summary->has_prior = m.prior != nullptr;
+  ceres::Problem& problem = *m.problem;
 
   // ---- solve
   ceres::Solver::Options solver_options;
@@ -570,14 +849,17 @@ bool WindowEstimator::Solve(Summary* summary) {
       std::copy(before[i].v, before[i].v + 3, k.v);
       std::copy(before[i].b, before[i].b + 6, k.b);
     }
+    for (size_t i = 0; i < active.size(); ++i)
+      std::copy(patches_before[i].begin(), patches_before[i].end(), active[i]->x);
     summary->total_time_s = SecondsSince(t_total);
     return false;
   }
 
-  // ---- the newest keyframe's covariance
+  // ---- covariances: newest and oldest keyframe, patches
+  m.oldest_covariance_ok = false;
   if (m.options.compute_covariance) {
     const auto t_cov = Clock::now();
-    summary->covariance_ok = m.NewestCovariance(factors);
+    summary->covariance_ok = m.WindowCovariances();
     summary->covariance_time_s = SecondsSince(t_cov);
   }
   m.newest_covariance_ok = summary->covariance_ok;
@@ -585,6 +867,14 @@ bool WindowEstimator::Solve(Summary* summary) {
   // ---- marginalization
   const auto t_marg = Clock::now();
   while (static_cast<int>(m.window.size()) > m.options.window_keyframes) {
+    BatchSmoother::KeyframeEstimate e;
+    e.state = m.window.front()->State();
+    if (m.oldest_covariance_ok) {
+      const Matrix15d& C = m.oldest_covariance;
+      e.pose_covariance = C.topLeftCorner<6, 6>();
+    }
+    m.oldest_covariance_ok = false;  // the next oldest's is not known
+    m.retired.push_back(e);
     if (!m.MarginalizeOldest())
       summary->message += "; marginalization failed: the prior was dropped";
     ++summary->marginalized;
@@ -628,6 +918,38 @@ KeyframeState WindowEstimator::keyframe(int index) const {
   FEELER_ESTIMATION_CHECK(index >= 0 && index < num_keyframes(),
                           "keyframe index out of the window");
   return impl_->window[index]->State();
+}
+
+const std::vector<BatchSmoother::KeyframeEstimate>& WindowEstimator::marginalized()
+    const {
+  return impl_->retired;
+}
+
+std::vector<WallPatch> WindowEstimator::Patches() const {
+  const Impl& m = *impl_;
+  std::vector<WallPatch> out = m.patch_map.patches();
+  for (size_t j = 0; j < out.size() && j < m.patches.size(); ++j) {
+    const Patch& P = *m.patches[j];
+    WallPatch& W = out[j];
+    const Eigen::Vector3d n = Eigen::Vector3d(P.x[0], P.x[1], P.x[2]).normalized();
+    W.n_W = n;
+    W.d_m = P.x[3];
+    if (!P.covariance_ok) continue;
+    // (δ, δd) → (δn₁, δn₂, δd at the centroid): n' = n + B δ (B the sphere
+    // manifold's Plus Jacobian), δn_k = t_kᵀ B δ, and the plane moves at the
+    // centroid c by δd − cᵀ B δ.
+    Eigen::Matrix<double, 3, 2, Eigen::RowMajor> B;
+    m.sphere_manifold.PlusJacobian(P.x, B.data());
+    Eigen::Vector3d t1, t2;
+    TangentBasis(n, &t1, &t2);
+    Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+    M.row(0).head<2>() = t1.transpose() * B;
+    M.row(1).head<2>() = t2.transpose() * B;
+    M.row(2).head<2>() = -W.centroid_W.transpose() * B;
+    M(2, 2) = 1.0;
+    W.covariance = M * P.covariance * M.transpose();
+  }
+  return out;
 }
 
 const WindowEstimator::Statistics& WindowEstimator::statistics() const {

@@ -48,6 +48,38 @@ bool ReadEstimatorInput(const ReconstructOptions& options, EstimatorReport* repo
   return true;
 }
 
+// The tip contacts localised with the motion capture: the contact factors'
+// measurements (θ, ψ, instant) and the association's points. False with
+// `*error` when the log cannot be read.
+bool CollectContacts(const ReconstructOptions& options, EstimatorReport* report,
+                     estimation::SmootherInput* input, std::string* error) {
+  const auto t_contacts = std::chrono::steady_clock::now();
+  LocaliseLogOptions lo;
+  lo.log_dir = options.log_dir;
+  lo.topics = options.topics;
+  lo.config = options.config;
+  lo.on_frame = [input](const contact::FrameResult& f) {
+    if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
+      return;
+    estimation::ContactMeasurement c;
+    c.t_ns = f.sample_time_ns;
+    c.theta_rad = f.theta;
+    c.psi_rad = f.point.psi;
+    c.tap = f.point.tap;
+    c.p_WC = f.point.p_WC;
+    c.cov_W = f.point.cov_W;
+    c.normal_W = f.point.normal_W;
+    input->contacts.push_back(c);
+  };
+  LocaliseLogSummary ls;
+  if (!LocaliseLog(lo, &ls)) {
+    *error = ls.error;
+    return false;
+  }
+  report->contact_pass_seconds = SecondsSince(t_contacts);
+  return true;
+}
+
 // The batch smoother over the log (a first pass), or null with
 // report->warning when the log has no IMU or the solve fails. False with
 // `*error` only when the log cannot be read.
@@ -57,34 +89,8 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   estimation::SmootherInput input;
   if (!ReadEstimatorInput(options, report, &input, error)) return false;
   if (input.imu.size() < 2) return true;
-  if (options.patch_radius_m > 0) {
-    // The tip contacts localised with the motion capture: the contact
-    // factors' measurements (θ, ψ, instant) and the association's points.
-    const auto t_contacts = std::chrono::steady_clock::now();
-    LocaliseLogOptions lo;
-    lo.log_dir = options.log_dir;
-    lo.topics = options.topics;
-    lo.config = options.config;
-    lo.on_frame = [&input](const contact::FrameResult& f) {
-      if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
-        return;
-      estimation::ContactMeasurement c;
-      c.t_ns = f.sample_time_ns;
-      c.theta_rad = f.theta;
-      c.psi_rad = f.point.psi;
-      c.tap = f.point.tap;
-      c.p_WC = f.point.p_WC;
-      c.cov_W = f.point.cov_W;
-      c.normal_W = f.point.normal_W;
-      input.contacts.push_back(c);
-    };
-    LocaliseLogSummary ls;
-    if (!LocaliseLog(lo, &ls)) {
-      *error = ls.error;
-      return false;
-    }
-    report->contact_pass_seconds = SecondsSince(t_contacts);
-  }
+  if (options.patch_radius_m > 0 && !CollectContacts(options, report, &input, error))
+    return false;
   estimation::BatchSmoother::Options o =
       estimation::BatchSmoother::Options::FromConfig(options.config);
   o.covariance_method =
@@ -137,8 +143,14 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
   estimation::SmootherInput input;
   if (!ReadEstimatorInput(options, report, &input, error)) return false;
   if (input.imu.size() < 2) return true;
-  const estimation::WindowEstimator::Options wo =
+  if (options.patch_radius_m > 0 && !CollectContacts(options, report, &input, error))
+    return false;
+  estimation::WindowEstimator::Options wo =
       estimation::WindowEstimator::Options::FromConfig(options.config);
+  if (options.patch_radius_m > 0)
+    wo.contact.patches.patch_radius_m = options.patch_radius_m;
+  else
+    wo.contact.rod.reset();
   std::string invalid;
   if (!wo.IsValid(&invalid)) {
     report->warning = "window: " + invalid + ": poses from the motion capture";
@@ -153,13 +165,15 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
   std::map<int64_t, estimation::BatchSmoother::KeyframeEstimate> keyframes;
   std::vector<double> solve_ms;
   solve_ms.reserve(input.imu.size() / 4);
-  size_t im = 0, id = 0;
+  size_t im = 0, id = 0, ic = 0;
   for (const estimation::ImuSample& s : input.imu) {
     // Everything received up to this IMU sample first.
     while (im < input.mocap.size() && input.mocap[im].stamp_ns <= s.stamp_ns)
       window.Push(input.mocap[im++]);
     while (id < input.depth.size() && input.depth[id].stamp_ns <= s.stamp_ns)
       window.Push(input.depth[id++]);
+    while (ic < input.contacts.size() && input.contacts[ic].t_ns <= s.stamp_ns)
+      window.Push(input.contacts[ic++]);
     window.Push(s);
     if (!window.SolveDue()) continue;
     estimation::WindowEstimator::Summary ws;
@@ -172,6 +186,10 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
       const estimation::KeyframeState st = window.keyframe(k);
       keyframes[st.stamp_ns].state = st;
     }
+    // A keyframe that left the window: its last state and its covariance
+    // then (smoothed by the window after it).
+    for (const estimation::BatchSmoother::KeyframeEstimate& e : window.marginalized())
+      if (e.pose_covariance.trace() > 0) keyframes[e.state.stamp_ns] = e;
     Eigen::Isometry3d X_WB;
     Eigen::Matrix<double, 6, 6> cov;
     int64_t stamp = 0;
@@ -187,6 +205,9 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
   report->imu_samples = static_cast<int>(input.imu.size());
   report->mocap_factors = window.statistics().mocap_factors;
   report->depth_factors = window.statistics().depth_factors;
+  report->contact_factors = window.statistics().contact_factors;
+  report->contacts_unused = window.statistics().contacts_unused;
+  report->patches = window.Patches();
   report->solve_seconds = 0.0;
   for (double ms : solve_ms) report->solve_seconds += ms * 1e-3;
   if (!solve_ms.empty()) {

@@ -114,6 +114,25 @@ TEST(MarginalizationPrior, ReproducesTheQuadraticItWasMadeFrom) {
   EXPECT_GT(std::abs(expected), 1.0);
 }
 
+// A patch's prior (n on the unit sphere, d), probed 0.2 rad and 5 mm away
+// from its linearisation point: the sphere's Minus Jacobian there comes from
+// central differences (step 1e-6, error ~1e-12 relative); bound as the
+// keyframe prior's.
+TEST(MarginalizationPrior, PatchPriorJacobiansMatchNumericDifferences) {
+  Eigen::Matrix3d A;
+  A << 3, 0.5, -0.2, 0.5, 2, 0.3, -0.2, 0.3, 1;
+  const Eigen::Matrix3d H = A * A.transpose() * 1e4;
+  const Eigen::Vector3d b(10, -5, 2);
+  const Eigen::Vector3d n0 = Eigen::Vector3d(1, 0.2, -0.1).normalized();
+  const Eigen::Vector3d n =
+      (Eigen::AngleAxisd(0.2, Eigen::Vector3d(0.3, -1, 0.5).normalized()) * n0)
+          .normalized();
+  const JacobianCheck c = CheckPatchMarginalizationPrior(n0, 0.4, H, b, n, 0.405, 1e-6);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  EXPECT_LT(c.max_relative_error, 1e-6);
+  EXPECT_EQ(c.residual.size(), 3);
+}
+
 // ---------------------------------------------------------------- a short problem
 
 // A constant-rate turn with a climb and a sway (as in factors_test), sampled
@@ -263,12 +282,13 @@ TEST(WindowEstimator, EqualsTheBatchSolutionWhenNothingIsDropped) {
   const LastPoseGap gap = CompareWithBatch(1000, &last);
   EXPECT_EQ(last.keyframes, 40);  // 0.01 s to 3.91 s at 0.1 s
   EXPECT_FALSE(last.has_prior);
-  // Measured 0.4 µm, 2.0 µrad, 4.2 µm/s (both solvers stop at a relative
-  // cost change of 1e-6); bounds 5× that, ~1e-3 of the motion capture's
+  // Measured 1.9 µm, 10.3 µrad, 18.8 µm/s (the batch stops at a relative
+  // cost change of 1e-4, the window at 1e-6; 0.4 µm, 2.0 µrad, 4.2 µm/s
+  // with both at 1e-6); bounds 5× that, ≤ 2.5 % of the motion capture's
   // noise (1 mm, 2 mrad).
-  EXPECT_LT(gap.position_m, 2e-6);
-  EXPECT_LT(gap.attitude_rad, 1e-5);
-  EXPECT_LT(gap.velocity_m_s, 2e-5);
+  EXPECT_LT(gap.position_m, 1e-5);
+  EXPECT_LT(gap.attitude_rad, 5e-5);
+  EXPECT_LT(gap.velocity_m_s, 1e-4);
 }
 
 // With 5 keyframes in the window, 36 of the 41 are folded into the prior.
@@ -280,8 +300,9 @@ TEST(WindowEstimator, MatchesTheBatchLastPoseWithAShortWindow) {
   const LastPoseGap gap = CompareWithBatch(5, &last);
   EXPECT_EQ(last.keyframes, 5);
   EXPECT_TRUE(last.has_prior);
-  // Measured 0.1 µm, 1.4 µrad, 0.9 µm/s: no larger than the solvers'
-  // tolerance above. Bounds: 1 % of the motion capture's noise (1 mm,
+  // Measured 1.6 µm, 9.8 µrad, 16 µm/s (0.1 µm, 1.4 µrad, 0.9 µm/s with
+  // both solvers at a relative cost change of 1e-6): the batch's tolerance
+  // above. Bounds: 1 % of the motion capture's noise (1 mm,
   // 2 mrad).
   EXPECT_LT(gap.position_m, 1e-5);
   EXPECT_LT(gap.attitude_rad, 2e-5);

@@ -70,4 +70,15 @@ JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,
                                         const KeyframeState& x,
                                         double relative_precision);
 
+/// The marginalization prior on a wall patch's blocks (n on the unit sphere,
+/// ceres::SphereManifold<3>; d), made from the Gauss–Newton system (H, b) over
+/// their 3 tangent coordinates (the sphere manifold's 2, d) at (n0, d0) with
+/// nothing dropped, probed at (n, d) (away from n0, so that the Minus
+/// Jacobian off the linearisation point is exercised).
+JacobianCheck CheckPatchMarginalizationPrior(const Eigen::Vector3d& n0, double d0,
+                                             const Eigen::Matrix3d& H,
+                                             const Eigen::Vector3d& b,
+                                             const Eigen::Vector3d& n, double d,
+                                             double relative_precision);
+
 }  // namespace feeler::estimation

@@ -1,31 +1,49 @@
-// Sliding-window estimator of the body state: the online counterpart of the
-// BatchSmoother, with the same keyframes (X_WB, v_WB, IMU biases at a fixed
-// interval on the IMU's sample instants) and the same factors (IMU
-// preintegration, bias random walk, motion capture through the lever arm at
-// stamp − latency with a Huber loss, depth), over the newest
-// `window_keyframes` keyframes only.
+// Sliding-window estimator of the body state and the wall: the online
+// counterpart of the BatchSmoother, with the same keyframes (X_WB, v_WB, IMU
+// biases at a fixed interval on the IMU's sample instants) and the same
+// factors (IMU preintegration, bias random walk, motion capture through the
+// lever arm at stamp − latency with a Huber loss, depth, and with a rod model
+// the tip contacts on wall patches), over the newest `window_keyframes`
+// keyframes only.
+//
+// Wall patches. A contact (Push(ContactMeasurement)) joins a patch of a
+// WallPatchMap (association as in the BatchSmoother, without merging: a
+// patch's parameters live in the window and in the prior) and becomes a
+// contact factor on the keyframe before its instant and the patch (n on the
+// unit sphere, d). A new patch enters with the prior on its normal from its
+// contacts' force directions (re-made as contacts join it, until it is folded
+// into the marginalization prior). A patch is in the window while a keyframe
+// of the window has a contact on it.
 //
 // Marginalization. When the window holds more keyframes than its length, the
-// oldest one and every factor touching it (its motion-capture and depth
-// factors, the IMU and bias-walk factors to the next keyframe, the previous
-// prior) are linearised at the current estimate; the Gauss–Newton system
-// H δx = −b over (dropped, kept) tangent coordinates is reduced by the Schur
-// complement to the kept states, H* = H_kk − H_kd H_dd⁻¹ H_dk and
-// b* = b_k − H_kd H_dd⁻¹ b_d, and written as the Gaussian prior
+// oldest one and every factor touching it (its motion-capture, depth and
+// contact factors, the IMU and bias-walk factors to the next keyframe, the
+// previous prior, and the normal priors of its patches) are linearised at the
+// current estimate; the Gauss–Newton system H δx = −b over (dropped, kept)
+// tangent coordinates is reduced by the Schur complement to the kept states,
+// H* = H_kk − H_kd H_dd⁻¹ H_dk and b* = b_k − H_kd H_dd⁻¹ b_d, and written as
+// the Gaussian prior
 //
 //   r = S (x ⊟ x0) + r0,   Sᵀ S = H*,  Sᵀ r0 = b*
 //
 // (S = Λ^½ Vᵀ from the eigen-decomposition of H*, eigenvalues below 1e-9 of
 // the largest dropped). x0 is the estimate at marginalization, frozen:
-// first-estimate Jacobians. The kept states are those of the next keyframe
-// (only the IMU and bias-walk factors link keyframes), so the prior always
-// sits on the oldest keyframe of the window. Quaternion differences are taken
-// in the tangent space of Ceres' quaternion manifold, ½ Log(q q0⁻¹)
-// (common::so3::Log).
+// first-estimate Jacobians. The kept states are the next keyframe and the
+// patches of the system that a later keyframe still touches; the patches
+// that no keyframe of the window touches any more are marginalized with the
+// keyframe and leave the window: they stay in the map (Patches()) with their
+// marginal covariance of the last Solve. A contact on a patch that left
+// re-activates it with a Gaussian prior at its estimate and that covariance
+// (its correlation with the past poses is lost there). Quaternion
+// differences are taken in the tangent space of Ceres' quaternion manifold,
+// ½ Log(q q0⁻¹) (common::so3::Log); unit normals in the sphere manifold's.
 //
-// Each Solve is Levenberg–Marquardt with SPARSE_NORMAL_CHOLESKY, capped at
-// `max_iterations` and `max_solve_time_s`; then the marginal covariance of the
-// newest keyframe from the window's Hessian.
+// The Ceres problem persists across solves: keyframes, patches and factors
+// are added as they arrive and removed with the states they touch when they
+// are marginalized. Each Solve is Levenberg–Marquardt with
+// SPARSE_NORMAL_CHOLESKY, capped at `max_iterations` and `max_solve_time_s`;
+// then the marginal covariances of the oldest and the newest keyframes and of
+// the patches from the window's Hessian.
 //
 // Usage (a replay or a driver loop):
 //   WindowEstimator estimator(WindowEstimator::Options::FromConfig(system));
@@ -37,8 +55,10 @@
 // Push, Solve and the accessors from one thread (or serialises them with its
 // own mutex). LatestPose never waits for a solve: it is the newest keyframe
 // propagated by the IMU samples pushed since, updated on every Push of an IMU
-// sample. Push does not allocate once the buffers have reached their steady
-// size; Solve builds its Ceres problem, which allocates.
+// sample. Push of an IMU, motion-capture or depth sample allocates only when
+// it creates a keyframe (its IMU factors and blocks) once the buffers have
+// reached their steady size; Solve allocates (factors, Ceres' per-solve
+// structures).
 #pragma once
 
 #include <Eigen/Core>
@@ -46,8 +66,10 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "feeler/config/system_config.h"
+#include "feeler/estimation/batch_smoother.h"
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
 #include "feeler/estimation/measurement_noise.h"
@@ -72,11 +94,16 @@ class WindowEstimator {
     /// Caps of one Solve.
     int max_iterations = 10;
     double max_solve_time_s = 0.004;
-    /// Compute the newest keyframe's marginal covariance after each Solve.
+    /// Compute the marginal covariances (newest and oldest keyframe,
+    /// patches) after each Solve.
     bool compute_covariance = true;
+    /// The contact factors' model and noise and the patches, as the
+    /// BatchSmoother's (no rod: contacts are counted as unused).
+    BatchSmoother::Options::Contact contact;
 
     /// The sensors' values from the system config (sensors.imu, .mocap,
-    /// .depth); the rest at their defaults.
+    /// .depth), the rod and the contact noise (BatchSmoother's); the rest at
+    /// their defaults.
     static Options FromConfig(const config::SystemConfig& system);
     /// False with `*error` naming the first field out of range.
     bool IsValid(std::string* error) const;
@@ -87,6 +114,8 @@ class WindowEstimator {
     int keyframes = 0;  ///< In the window during the solve.
     int mocap_factors = 0;
     int depth_factors = 0;
+    int contact_factors = 0;
+    int patches = 0;         ///< In the window during the solve.
     bool has_prior = false;  ///< A marginalization prior was in the problem.
     int iterations = 0;
     double initial_cost = 0.0;
@@ -118,6 +147,11 @@ class WindowEstimator {
     /// keyframe when they could be attached.
     int mocap_unused = 0;
     int depth_unused = 0;
+    int contact_factors = 0;
+    /// Non-finite, without a rod model, or older than the window's oldest
+    /// keyframe when they could be attached.
+    int contacts_unused = 0;
+    int patches = 0;  ///< Created.
   };
 
   /// Aborts on invalid options (a programmer error: check IsValid first).
@@ -133,6 +167,9 @@ class WindowEstimator {
   void Push(const ImuSample& sample);
   void Push(const MocapSample& sample);
   void Push(const DepthSample& sample);
+  /// A tip contact (t_ns on the IMU clock, in time order); attached when the
+  /// IMU covers its instant. Allocates (the patch map, the factor).
+  void Push(const ContactMeasurement& contact);
 
   /// True when a keyframe was created since the last Solve.
   bool SolveDue() const;
@@ -156,6 +193,18 @@ class WindowEstimator {
   /// The keyframes in the window, 0 the oldest.
   int num_keyframes() const;
   KeyframeState keyframe(int index) const;
+
+  /// The keyframes marginalized by the last Solve, oldest first, each with
+  /// its state at marginalization and the marginal covariance of its pose
+  /// from that Solve's window (smoothed by the keyframes after it; zero
+  /// without compute_covariance or when it failed).
+  const std::vector<BatchSmoother::KeyframeEstimate>& marginalized() const;
+
+  /// Every patch created, in creation order: the plane as estimated (in the
+  /// window, or when it left it), the centroid and extent of its contacts,
+  /// and the covariance over (δn₁, δn₂, δd) as WallPatch's — the marginal of
+  /// the last Solve that held it (the contacts' fit before its first solve).
+  std::vector<WallPatch> Patches() const;
 
   const Statistics& statistics() const;
   const Options& options() const;
