@@ -258,6 +258,8 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
     return fail("keyframe_interval_s: must be in [0.005, 1] s");
   if (!MeasurementNoise::IsValid(error)) return false;
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
+  if (!(function_tolerance > 0 && function_tolerance < 1))
+    return fail("function_tolerance: must be in (0, 1)");
   if (num_threads < 1) return fail("num_threads: must be >= 1");
   if (!(contact.theta_var_rad2 >= 0 && contact.psi_var_rad2 >= 0 &&
         contact.stiffness_rel_var >= 0 && contact.time_offset_var_s2 >= 0))
@@ -567,12 +569,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   solver_options.max_num_iterations = o.max_iterations;
-  // Stop at a relative cost change of 1e-4 in an iteration (Ceres' default
-  // 1e-6). On the 70 s pool_wall (cost 2.2e4 over 5e4 residuals) that is a
-  // change of ~2 in the cost, far below its spread (√(m/2) ≈ 160): the
-  // trajectory moves by < 0.1 µm RMS and the solve stops after 6–8
-  // iterations instead of 18.
-  solver_options.function_tolerance = 1e-4;
+  solver_options.function_tolerance = o.function_tolerance;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
   ceres::Solver::Summary solver_summary;

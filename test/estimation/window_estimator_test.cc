@@ -237,6 +237,7 @@ LastPoseGap CompareWithBatch(int window_keyframes, WindowEstimator::Summary* las
   bo.imu_noise = noise;
   bo.mocap_latency_s = kLatency_s;
   bo.compute_covariance = false;
+  bo.function_tolerance = 1e-6;  // as the window's solves
   BatchSmoother batch(bo);
   BatchSmoother::Summary bs;
   EXPECT_TRUE(batch.Solve(in, &bs)) << bs.message;
@@ -282,13 +283,12 @@ TEST(WindowEstimator, EqualsTheBatchSolutionWhenNothingIsDropped) {
   const LastPoseGap gap = CompareWithBatch(1000, &last);
   EXPECT_EQ(last.keyframes, 40);  // 0.01 s to 3.91 s at 0.1 s
   EXPECT_FALSE(last.has_prior);
-  // Measured 1.9 µm, 10.3 µrad, 18.8 µm/s (the batch stops at a relative
-  // cost change of 1e-4, the window at 1e-6; 0.4 µm, 2.0 µrad, 4.2 µm/s
-  // with both at 1e-6); bounds 5× that, ≤ 2.5 % of the motion capture's
+  // Measured 0.4 µm, 2.0 µrad, 4.2 µm/s (both solvers stop at a relative
+  // cost change of 1e-6); bounds 5× that, ~1e-3 of the motion capture's
   // noise (1 mm, 2 mrad).
-  EXPECT_LT(gap.position_m, 1e-5);
-  EXPECT_LT(gap.attitude_rad, 5e-5);
-  EXPECT_LT(gap.velocity_m_s, 1e-4);
+  EXPECT_LT(gap.position_m, 2e-6);
+  EXPECT_LT(gap.attitude_rad, 1e-5);
+  EXPECT_LT(gap.velocity_m_s, 2e-5);
 }
 
 // With 5 keyframes in the window, 36 of the 41 are folded into the prior.
@@ -300,9 +300,8 @@ TEST(WindowEstimator, MatchesTheBatchLastPoseWithAShortWindow) {
   const LastPoseGap gap = CompareWithBatch(5, &last);
   EXPECT_EQ(last.keyframes, 5);
   EXPECT_TRUE(last.has_prior);
-  // Measured 1.6 µm, 9.8 µrad, 16 µm/s (0.1 µm, 1.4 µrad, 0.9 µm/s with
-  // both solvers at a relative cost change of 1e-6): the batch's tolerance
-  // above. Bounds: 1 % of the motion capture's noise (1 mm,
+  // Measured 0.1 µm, 1.4 µrad, 0.9 µm/s: no larger than the solvers'
+  // tolerance above. Bounds: 1 % of the motion capture's noise (1 mm,
   // 2 mrad).
   EXPECT_LT(gap.position_m, 1e-5);
   EXPECT_LT(gap.attitude_rad, 2e-5);

@@ -92,6 +92,12 @@ class BatchSmoother {
     /// Time between keyframes (s), on the IMU's sample instants.
     double keyframe_interval_s = 0.05;
     int max_iterations = 50;
+    /// The solve stops at this relative cost change in an iteration (Ceres'
+    /// function_tolerance; its default is 1e-6). 1e-4: on the 70 s
+    /// pool_wall (cost 2.2e4 over 5e4 residuals) a change of ~2, far below
+    /// the cost's spread; 6 iterations instead of 18, trajectory, contact
+    /// and map RMS within 0.2 µm, 0.2 µm and 1.2 µm of the converged ones.
+    double function_tolerance = 1e-4;
     int num_threads = 1;
     /// Compute the marginal pose covariances after the solve.
     bool compute_covariance = true;
