@@ -114,6 +114,25 @@ TEST(MarginalizationPrior, ReproducesTheQuadraticItWasMadeFrom) {
   EXPECT_GT(std::abs(expected), 1.0);
 }
 
+// A patch's prior (n on the unit sphere, d), probed 0.2 rad and 5 mm away
+// from its linearisation point: the sphere's Minus Jacobian there comes from
+// central differences (step 1e-6, error ~1e-12 relative); bound as the
+// keyframe prior's.
+TEST(MarginalizationPrior, PatchPriorJacobiansMatchNumericDifferences) {
+  Eigen::Matrix3d A;
+  A << 3, 0.5, -0.2, 0.5, 2, 0.3, -0.2, 0.3, 1;
+  const Eigen::Matrix3d H = A * A.transpose() * 1e4;
+  const Eigen::Vector3d b(10, -5, 2);
+  const Eigen::Vector3d n0 = Eigen::Vector3d(1, 0.2, -0.1).normalized();
+  const Eigen::Vector3d n =
+      (Eigen::AngleAxisd(0.2, Eigen::Vector3d(0.3, -1, 0.5).normalized()) * n0)
+          .normalized();
+  const JacobianCheck c = CheckPatchMarginalizationPrior(n0, 0.4, H, b, n, 0.405, 1e-6);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  EXPECT_LT(c.max_relative_error, 1e-6);
+  EXPECT_EQ(c.residual.size(), 3);
+}
+
 // ---------------------------------------------------------------- a short problem
 
 // A constant-rate turn with a climb and a sway (as in factors_test), sampled
@@ -218,6 +237,7 @@ LastPoseGap CompareWithBatch(int window_keyframes, WindowEstimator::Summary* las
   bo.imu_noise = noise;
   bo.mocap_latency_s = kLatency_s;
   bo.compute_covariance = false;
+  bo.function_tolerance = 1e-6;  // as the window's solves
   BatchSmoother batch(bo);
   BatchSmoother::Summary bs;
   EXPECT_TRUE(batch.Solve(in, &bs)) << bs.message;
