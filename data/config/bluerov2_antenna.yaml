@@ -86,6 +86,9 @@ sensors:
     latency_s: 0.0065
     p_BM_m: [0.0, 0.0, 0.0]
     max_gap_s: 0.05      # no pose is interpolated across longer gaps
+    outlier_sigmas: 6.0  # outlier gate: noise sigmas beyond the constant-velocity extrapolation ...
+    max_accel_m_s2: 10.0           # ... plus what these accelerations allow (above the
+    max_angular_accel_rad_s2: 150.0  # BlueROV2's 7.3 m/s² and 100 rad/s²); 0 sigmas: off
   imu:
     rate_hz: 100.0
     attitude_variance_rad2: 1.5e-5
@@ -96,12 +99,14 @@ sensors:
   depth:
     rate_hz: 20.0
     variance_m2: 1.5e-5
+  max_stream_offset_s: 0.1   # streams starting or ending further apart are reported
 
 decoder:
   bias_samples: 50       # first valid frames averaged for the zero (rod at rest)
   on_reset: keep_bias    # keep_bias | rezero
   filter: none           # none | first_order
   cutoff_hz: 10.0
+  spike_fraction: 0.05   # offline FT spike gate, a fraction of sensors.ft.range; 0: off
 
 model:                   # effect switches (SYSTEM.md §10) the estimator models
   stiffness_scale:   {enabled: false, value: 1.0}

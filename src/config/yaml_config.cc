@@ -13,53 +13,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Physical bounds of the keys that size buffers, spans or rates: a value past
-// them is a typo or a unit error, and would otherwise be taken (max_gap_s =
-// 1e6 sizes the pose buffer at 12 GB; 1e10 overflows its nanoseconds).
-struct Bound {
-  const char* key;
-  double (*get)(const SystemConfig&);
-  double lo, hi;
-};
-const Bound kBounds[] = {
-    {"sensors.ft.rate_hz", [](const SystemConfig& c) { return c.sensors.ft.rate_hz; },
-     1.0, 1e5},
-    {"sensors.ft.latency_s", [](const SystemConfig& c) { return c.sensors.ft.latency_s; },
-     0.0, 1.0},
-    {"sensors.mocap.rate_hz",
-     [](const SystemConfig& c) { return c.sensors.mocap.rate_hz; }, 1.0, 1e4},
-    {"sensors.mocap.latency_s",
-     [](const SystemConfig& c) { return c.sensors.mocap.latency_s; }, 0.0, 1.0},
-    {"sensors.mocap.max_gap_s",
-     [](const SystemConfig& c) { return c.sensors.mocap.max_gap_s; }, 1e-4, 10.0},
-    {"sensors.mocap.noise_std_m",
-     [](const SystemConfig& c) { return c.sensors.mocap.noise_std_m; }, 0.0, 1.0},
-    {"sensors.imu.rate_hz", [](const SystemConfig& c) { return c.sensors.imu.rate_hz; },
-     1.0, 1e5},
-    {"sensors.depth.rate_hz",
-     [](const SystemConfig& c) { return c.sensors.depth.rate_hz; }, 0.01, 1e4},
-    {"decoder.cutoff_hz", [](const SystemConfig& c) { return c.decoder.cutoff_hz; }, 1e-3,
-     1e5},
-    {"contact.time_offset_std_s",
-     [](const SystemConfig& c) { return c.contact.time_offset_std_s; }, 0.0, 1.0},
-    {"contact.wall_memory_s",
-     [](const SystemConfig& c) { return c.contact.wall_memory_s; }, 1e-3, 86400.0},
-};
-
-bool WithinBounds(const SystemConfig& config, const std::string& source_name,
-                  std::string* error) {
-  for (const Bound& b : kBounds) {
-    const double v = b.get(config);
-    if (v >= b.lo && v <= b.hi) continue;
-    std::ostringstream s;
-    s << source_name << ": " << b.key << ": must be in [" << b.lo << ", " << b.hi
-      << "], got " << v;
-    *error = s.str();
-    return false;
-  }
-  return true;
-}
-
 bool ParseSystemConfigText(const std::string& yaml_text, const std::string& source_name,
                            SystemConfig* config, std::string* error) {
   YAML::Node root;
@@ -78,8 +31,7 @@ bool ParseSystemConfigText(const std::string& yaml_text, const std::string& sour
 
 bool ParseSystemConfig(const std::string& yaml_text, const std::string& source_name,
                        SystemConfig* config, std::string* error) {
-  return ParseSystemConfigText(yaml_text, source_name, config, error) &&
-         WithinBounds(*config, source_name, error);
+  return ParseSystemConfigText(yaml_text, source_name, config, error);
 }
 
 bool ReadConfigText(const std::string& path, const std::string& what, std::string* text,

@@ -30,6 +30,9 @@ PoseBuffer::Options PoseBuffer::Options::FromConfig(const config::SystemConfig& 
   o.noise_std_m = m.noise_std_m;
   o.noise_std_rad = m.noise_std_rad;
   o.rate_hz = m.rate_hz;
+  o.outlier_sigmas = m.outlier_sigmas;
+  o.max_accel_m_s2 = m.max_accel_m_s2;
+  o.max_angular_accel_rad_s2 = m.max_angular_accel_rad_s2;
   o.half_window_s = config.contact.pose_half_window_s;
   // Enough for the window and the largest bridged gap at the mocap rate.
   o.capacity = std::max(

@@ -570,8 +570,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         contact_residuals.push_back(problem.AddResidualBlock(
             internal::CalibratedContactFactor::Create(
                 to_sample, &model, o.contact.p_BA_m, internal::GyroAt(imu, c.t_ns),
-                c.theta_rad, c.psi_rad, o.contact.rod->stiffness(), w, radius,
-                std::sqrt(var)),
+                c.theta_rad, c.psi_rad, o.contact.rod->stiffness(), w, radius, sigma_m),
             contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
             patch_blocks[static_cast<size_t>(j)].data(),
             patch_blocks[static_cast<size_t>(j)].data() + 3, calibration->contact_block(),

@@ -21,7 +21,7 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
       sensors::HapticDecoder::Options::FromConfig(options.config);
   // Offline, a frame can wait for the next: the spike gate is on.
   dopt.spike_threshold =
-      sensors::HapticDecoder::kSpikeFraction * options.config.sensors.ft.range;
+      options.config.decoder.spike_fraction * options.config.sensors.ft.range;
   if (!dopt.IsValid(&summary->error)) return false;
   sensors::HapticDecoder decoder(dopt);
   contact::LogLocaliser localiser(options.config, options.on_frame, options.pose_source);
@@ -90,21 +90,22 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
   summary->resets = decoder.stats().resets;
   summary->rezeroes = decoder.stats().rezeroes;
   const int h = static_cast<int>(io::LogStreamId::kHaptic);
+  const double max_offset_s = options.config.sensors.max_stream_offset_s;
   for (int k = 0; k < io::kNumLogStreams; ++k) {
     if (k == h || !seen[k] || !seen[h]) continue;
     const double d_first = (double(first_ns[k]) - double(first_ns[h])) * 1e-9;
     const double d_last = (double(last_ns[k]) - double(last_ns[h])) * 1e-9;
     const char* name = io::LogStreamName(static_cast<io::LogStreamId>(k));
     char text[256];
-    if (std::abs(d_first) > kMaxStreamOffsetS && std::abs(d_last) > kMaxStreamOffsetS &&
+    if (std::abs(d_first) > max_offset_s && std::abs(d_last) > max_offset_s &&
         (d_first > 0) == (d_last > 0)) {
       std::snprintf(text, sizeof(text),
                     "%s stamps are offset from the haptic stamps by %+.3f s (start "
                     "%+.3f s, end %+.3f s): a clock offset between the streams?",
                     name, 0.5 * (d_first + d_last), d_first, d_last);
       summary->warnings.push_back(text);
-    } else if (std::abs(d_last - d_first) > kMaxStreamOffsetS &&
-               std::abs(d_first) <= kMaxStreamOffsetS) {
+    } else if (std::abs(d_last - d_first) > max_offset_s &&
+               std::abs(d_first) <= max_offset_s) {
       std::snprintf(text, sizeof(text),
                     "%s stamps end %+.3f s from the haptic stamps' end, while they "
                     "start together: a clock jump in one stream, or one cut short?",

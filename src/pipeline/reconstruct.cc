@@ -149,6 +149,11 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   // either state its normal is held at its contacts' force direction.
   if (o.calibration.stiffness_scale || o.calibration.encoder_offset)
     o.contact.hold_line_patch_normals = true;
+  // A calibration state lies along a weakly observed direction: stopping at a
+  // relative cost change of 1e-4 (≈ 2 in χ² on pool_wall) can leave it about
+  // its σ short (calib_wall seed 2, lever arm x 6.1 mm off at σ 2.6 mm), so
+  // calibrating solves converge fully.
+  if (o.calibration.Any()) o.function_tolerance = std::min(o.function_tolerance, 1e-6);
   // The lever arm from the motion capture and the IMU alone, first: in the
   // joint solve the contacts' model errors (mm, along the line-touched
   // patches' free normals) pull the poses through it (calib_wall seed 1:

@@ -12,7 +12,7 @@ namespace {
 
 // All channels 0 V, both motors at 2048.
 constexpr char kZero[] = "250000250000250000250000250000250000304830480";
-// Channel 2 at −2 V: Fy = 7.4 N, Mz = 0.087 N·m (more than kSpikeFraction of the
+// Channel 2 at −2 V: Fy = 7.4 N, Mz = 0.087 N·m (more than decoder.spike_fraction of the
 // ±20 N and ±1 N·m ranges), within the ADC range.
 constexpr char kSpike[] = "250000230000250000250000250000250000304830480";
 // 0.02 V from kSpike: 0.074 N, 0.87 mN·m apart (below 5 % of the range).
@@ -21,8 +21,8 @@ constexpr char kNearSpike[] = "250000230200250000250000250000250000304830480";
 HapticDecoder::Options GateOptions() {
   HapticDecoder::Options o = HapticDecoder::Options::FromConfig(config::SystemConfig());
   o.bias_samples = 2;
-  o.spike_threshold =
-      HapticDecoder::kSpikeFraction * config::SystemConfig().sensors.ft.range;
+  const config::SystemConfig c;
+  o.spike_threshold = c.decoder.spike_fraction * c.sensors.ft.range;
   return o;
 }
 

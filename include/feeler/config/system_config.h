@@ -196,8 +196,8 @@ struct FtSensorConfig {
     a->Visit("mounting", &mounting, InRange(-1, 1));
     a->Visit("noise_std", &noise_std, NonNegative());
     a->Visit("range", &range, Positive());
-    a->Visit("rate_hz", &rate_hz, Positive());
-    a->Visit("latency_s", &latency_s, NonNegative());
+    a->Visit("rate_hz", &rate_hz, InRange(1.0, 1e5));
+    a->Visit("latency_s", &latency_s, InRange(0.0, 1.0));
   }
 };
 
@@ -208,15 +208,27 @@ struct MocapConfig {
   double latency_s = 0.0065;                         ///< Stamp = true time + latency.
   Eigen::Vector3d p_BM_m = Eigen::Vector3d::Zero();  ///< Lever arm X_BM (translation).
   double max_gap_s = 0.05;  ///< Longer gaps are not interpolated across.
+  /// Outlier gate (contact/pose_buffer.h): a sample further from the
+  /// constant-velocity extrapolation than outlier_sigmas of its noise plus what
+  /// these accelerations allow is dropped (0 sigmas: gate off). Above the
+  /// BlueROV2's reach (SYSTEM.md §3): 4 × 40 N × 0.707 / (10 + 5.5) kg ≈
+  /// 7.3 m/s² in surge; 4 × 40 N × 0.177 m / 0.28 kg·m² ≈ 100 rad/s² in yaw.
+  double outlier_sigmas = 6.0;
+  double max_accel_m_s2 = 10.0;
+  double max_angular_accel_rad_s2 = 150.0;
 
   template <typename A>
   void Serialize(A* a) {
-    a->Visit("rate_hz", &rate_hz, Positive());
-    a->Visit("noise_std_m", &noise_std_m, NonNegative());
+    a->Visit("rate_hz", &rate_hz, InRange(1.0, 1e4));
+    a->Visit("noise_std_m", &noise_std_m, InRange(0.0, 1.0));
     a->Visit("noise_std_rad", &noise_std_rad, NonNegative());
-    a->Visit("latency_s", &latency_s, NonNegative());
+    a->Visit("latency_s", &latency_s, InRange(0.0, 1.0));
     a->Visit("p_BM_m", &p_BM_m, Any());
-    a->Visit("max_gap_s", &max_gap_s, Positive());
+    // Sizes the pose buffer (1e6 s would take 12 GB; 1e10 overflows its ns).
+    a->Visit("max_gap_s", &max_gap_s, InRange(1e-4, 10.0));
+    a->Visit("outlier_sigmas", &outlier_sigmas, InRange(0.0, 1000.0));
+    a->Visit("max_accel_m_s2", &max_accel_m_s2, InRange(0.1, 1000.0));
+    a->Visit("max_angular_accel_rad_s2", &max_angular_accel_rad_s2, InRange(0.1, 1e4));
   }
 };
 
@@ -230,7 +242,7 @@ struct ImuConfig {
 
   template <typename A>
   void Serialize(A* a) {
-    a->Visit("rate_hz", &rate_hz, Positive());
+    a->Visit("rate_hz", &rate_hz, InRange(1.0, 1e5));
     a->Visit("attitude_variance_rad2", &attitude_variance_rad2, NonNegative());
     a->Visit("gyro_noise_std_rad_s", &gyro_noise_std_rad_s, NonNegative());
     a->Visit("accel_noise_std_m_s2", &accel_noise_std_m_s2, NonNegative());
@@ -245,7 +257,7 @@ struct DepthSensorConfig {
 
   template <typename A>
   void Serialize(A* a) {
-    a->Visit("rate_hz", &rate_hz, Positive());
+    a->Visit("rate_hz", &rate_hz, InRange(0.01, 1e4));
     a->Visit("variance_m2", &variance_m2, NonNegative());
   }
 };
@@ -255,6 +267,12 @@ struct SensorsConfig {
   MocapConfig mocap;
   ImuConfig imu;
   DepthSensorConfig depth;
+  /// The streams of one log start and end together (one recorder, every
+  /// stream at ≥ 20 Hz): a stream whose first and last stamps are both shifted
+  /// by more than this (s) from the haptic stream's, the same way, is reported
+  /// as offset; one whose end alone is shifted, as a clock jump or a stream cut
+  /// short (pipeline::LocaliseLog, summary.json warnings).
+  double max_stream_offset_s = 0.1;
 
   template <typename A>
   void Serialize(A* a) {
@@ -262,6 +280,7 @@ struct SensorsConfig {
     a->Visit("mocap", &mocap);
     a->Visit("imu", &imu);
     a->Visit("depth", &depth);
+    a->Visit("max_stream_offset_s", &max_stream_offset_s, InRange(0.001, 10.0));
   }
 };
 
@@ -275,13 +294,20 @@ struct DecoderConfig {
   /// stamp-aware exponential filter, exact for any frame interval).
   std::string filter = "none";
   double cutoff_hz = 10.0;  ///< -3 dB frequency of the filter.
+  /// Offline FT spike gate (sensors/haptic_decoder.h): a frame whose wrench
+  /// leaves both neighbours by more than this fraction of a component's
+  /// measuring range (sensors.ft.range) is dropped; 0 switches it off. On
+  /// pool_wall the largest one-frame excursion is 0.56 % of the range (Mz), so
+  /// 5 % leaves a factor 9. The online path takes each frame at once (no gate).
+  double spike_fraction = 0.05;
 
   template <typename A>
   void Serialize(A* a) {
     a->Visit("bias_samples", &bias_samples, InRange(1, 100000));
     a->Visit("on_reset", &on_reset, OneOf({"keep_bias", "rezero"}));
     a->Visit("filter", &filter, OneOf({"none", "first_order"}));
-    a->Visit("cutoff_hz", &cutoff_hz, Positive());
+    a->Visit("cutoff_hz", &cutoff_hz, InRange(1e-3, 1e5));
+    a->Visit("spike_fraction", &spike_fraction, InRange(0.0, 1.0));
   }
 };
 
@@ -406,12 +432,12 @@ struct ContactConfig {
     a->Visit("free_model_abs_std_N_m", &free_model_abs_std_N_m, NonNegative());
     a->Visit("min_tap_frames", &min_tap_frames, InRange(1, 1000));
     a->Visit("time_offset_s", &time_offset_s, InRange(-1.0, 1.0));
-    a->Visit("time_offset_std_s", &time_offset_std_s, NonNegative());
+    a->Visit("time_offset_std_s", &time_offset_std_s, InRange(0.0, 1.0));
     a->Visit("pose_half_window_s", &pose_half_window_s, InRange(0.0, 2.0));
     a->Visit("refine_taps", &refine_taps);
     a->Visit("stiffness_rel_std", &stiffness_rel_std, NonNegative());
     a->Visit("shaft_distance_ratio", &shaft_distance_ratio, InRange(0.0, 1.0));
-    a->Visit("wall_memory_s", &wall_memory_s, Positive());
+    a->Visit("wall_memory_s", &wall_memory_s, InRange(1e-3, 86400.0));
     a->Visit("wall_tilt_std_rad", &wall_tilt_std_rad, InRange(0.0, 1.5));
     a->Visit("theta_gate_sigma", &theta_gate_sigma, InRange(3.0, 1000.0));
     a->Visit("max_deflection_rad", &max_deflection_rad, InRange(0.01, 1.5));

@@ -71,9 +71,8 @@ class PoseBuffer {
     double noise_std_rad = 0.002;
     double rate_hz = 100.0;  ///< Nominal rate: longer steps count as bridged gaps.
     int capacity = 512;
-    /// Outlier gate (0 sigmas: off). The accelerations are above the
-    /// BlueROV2's reach (SYSTEM.md §3): 4 × 40 N × 0.707 / (10 + 5.5) kg ≈
-    /// 7.3 m/s² in surge; 4 × 40 N × 0.177 m / 0.28 kg·m² ≈ 100 rad/s² in yaw.
+    /// Outlier gate (0 sigmas: off): sensors.mocap.outlier_sigmas,
+    /// max_accel_m_s2, max_angular_accel_rad_s2 (their defaults).
     double outlier_sigmas = 6.0;
     double max_accel_m_s2 = 10.0;
     double max_angular_accel_rad_s2 = 150.0;

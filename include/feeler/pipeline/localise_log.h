@@ -41,18 +41,13 @@ struct LocaliseLogSummary {
   int64_t frames_missing = 0;
   int64_t resets = 0;    ///< Frames with the board's reset flag.
   int64_t rezeroes = 0;  ///< Zeros re-estimated after a reset (on_reset: rezero).
-  /// Suspected gross clock offsets between streams (see kMaxStreamOffsetS).
+  /// Suspected gross clock offsets between streams (see
+  /// sensors.max_stream_offset_s).
   std::vector<std::string> warnings;
   double log_seconds = 0.0;  ///< Span of the haptic stamps.
   double processing_seconds = 0.0;
   std::string error;
 };
-
-/// The streams of one log start and end together (one recorder, every stream
-/// at ≥ 20 Hz): a stream whose first and last stamps are both shifted by more
-/// than this from the haptic stream's, the same way, is reported as offset; one
-/// whose end alone is shifted, as a clock jump or a stream cut short.
-constexpr double kMaxStreamOffsetS = 0.1;
 
 /// False with summary->error for a missing or unreadable log, a log without
 /// any motion-capture pose (no contact could be placed), or no valid haptic

@@ -19,7 +19,7 @@
 // Spike gate (Options::spike_threshold; off by default, on in the offline
 // reconstruction): each valid frame is judged once the next one is known, so
 // output lags one frame. A frame whose wrench differs from both neighbours by more
-// than kSpikeFraction of a component's measuring range, while the neighbours
+// than decoder.spike_fraction of a component's measuring range, while the neighbours
 // agree with each other to within half that excursion, is a single-frame
 // excursion that returns: the rod (a mass on a spring, first mode well below
 // the frame rate) cannot do that, so it is dropped and counted (`spikes`). A
@@ -65,7 +65,8 @@ class HapticDecoder {
     double cutoff_hz = 10.0;
     /// Spike threshold per wrench component (N, N·m); zero: gate off (the
     /// default, and FromConfig's: the online path takes each frame at once).
-    /// The offline reconstruction sets kSpikeFraction of sensors.ft.range.
+    /// The offline reconstruction sets decoder.spike_fraction of
+    /// sensors.ft.range.
     Wrench spike_threshold = Wrench::Zero();
 
     static Options FromConfig(const config::SystemConfig& c);
@@ -82,11 +83,6 @@ class HapticDecoder {
     int64_t spikes = 0;        ///< Valid frames dropped by the spike gate.
     int64_t by_error[8] = {};  ///< Indexed by FrameError.
   };
-
-  /// The spike threshold as a fraction of each component's measuring range:
-  /// on pool_wall the largest one-frame excursion is 0.56 % of the range (Mz),
-  /// so 5 % leaves a factor 9.
-  static constexpr double kSpikeFraction = 0.05;
 
   explicit HapticDecoder(const Options& options);
 
