@@ -50,7 +50,11 @@ export FEELER_SANITIZE_SOURCES=$sources
 export FEELER_SANITIZE_CXXFLAGS="$san -g1 -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
 export LDFLAGS="-fsanitize=address,undefined"
 reports=$PWD/$build/sanitizer-reports
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=0}:log_path=$reports/asan
+# alloc_dealloc_mismatch=0: in the code compiled as in Release (not
+# instrumented), GCC 12 frees std::stable_sort's temporary buffer (from
+# operator new(nothrow)) with free(); the two are one allocator in libstdc++,
+# and ASan reported it in BatchSmoother::Solve and diagnosis::Diagnose only.
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=0:alloc_dealloc_mismatch=0}:log_path=$reports/asan
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}:log_path=$reports/ubsan
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/scripts/sanitize_lsan.supp:print_suppressions=0}
 start=$(date +%s)
