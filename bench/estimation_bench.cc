@@ -51,17 +51,8 @@ bool PoolWallInput(bool contacts, estimation::SmootherInput* in) {
   lo.log_dir = dir;
   lo.config = DefaultConfig();
   lo.on_frame = [in](const contact::FrameResult& f) {
-    if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
-      return;
     estimation::ContactMeasurement c;
-    c.t_ns = f.sample_time_ns;
-    c.theta_rad = f.theta;
-    c.psi_rad = f.point.psi;
-    c.tap = f.point.tap;
-    c.p_WC = f.point.p_WC;
-    c.cov_W = f.point.cov_W;
-    c.normal_W = f.point.normal_W;
-    in->contacts.push_back(c);
+    if (estimation::ContactFromFrame(f, &c)) in->contacts.push_back(c);
   };
   pipeline::LocaliseLogSummary ls;
   return pipeline::LocaliseLog(lo, &ls);

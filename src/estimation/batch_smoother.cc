@@ -17,6 +17,7 @@
 #include "estimation/check.h"
 #include "estimation/factors.h"
 #include "feeler/common/so3.h"
+#include "feeler/contact/log_localiser.h"
 #include "feeler/io/log_source.h"
 
 namespace feeler::estimation {
@@ -184,6 +185,19 @@ bool BlockTridiagonalMarginals(const std::vector<Matrix15d>& D,
 }
 
 }  // namespace
+
+bool ContactFromFrame(const contact::FrameResult& f, ContactMeasurement* c) {
+  if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
+    return false;
+  c->t_ns = f.sample_time_ns;
+  c->theta_rad = f.theta;
+  c->psi_rad = f.point.psi;
+  c->tap = f.point.tap;
+  c->p_WC = f.point.p_WC;
+  c->cov_W = f.point.cov_W;
+  c->normal_W = f.point.normal_W;
+  return true;
+}
 
 bool ReadSmootherInput(const std::string& log_path, SmootherInput* input,
                        std::string* error) {

@@ -96,17 +96,8 @@ bool CollectContacts(const ReconstructOptions& options, EstimatorReport* report,
   lo.topics = options.topics;
   lo.config = options.config;
   lo.on_frame = [input](const contact::FrameResult& f) {
-    if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
-      return;
     estimation::ContactMeasurement c;
-    c.t_ns = f.sample_time_ns;
-    c.theta_rad = f.theta;
-    c.psi_rad = f.point.psi;
-    c.tap = f.point.tap;
-    c.p_WC = f.point.p_WC;
-    c.cov_W = f.point.cov_W;
-    c.normal_W = f.point.normal_W;
-    input->contacts.push_back(c);
+    if (estimation::ContactFromFrame(f, &c)) input->contacts.push_back(c);
   };
   LocaliseLogSummary ls;
   if (!LocaliseLog(lo, &ls)) {

@@ -54,17 +54,8 @@ SimulatedLog Simulate(const std::string& name,
   lo.log_dir = dir;
   lo.config = log.system;
   lo.on_frame = [&log](const contact::FrameResult& f) {
-    if (!f.in_contact || !f.pose_valid || (f.point.flags & contact::kShaftContact))
-      return;
-    ContactMeasurement c;
-    c.t_ns = f.sample_time_ns;
-    c.theta_rad = f.theta;
-    c.psi_rad = f.point.psi;
-    c.tap = f.point.tap;
-    c.p_WC = f.point.p_WC;
-    c.cov_W = f.point.cov_W;
-    c.normal_W = f.point.normal_W;
-    log.input.contacts.push_back(c);
+    estimation::ContactMeasurement c;
+    if (estimation::ContactFromFrame(f, &c)) log.input.contacts.push_back(c);
   };
   pipeline::LocaliseLogSummary ls;
   EXPECT_TRUE(pipeline::LocaliseLog(lo, &ls)) << ls.error;

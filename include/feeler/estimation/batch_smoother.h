@@ -54,6 +54,10 @@
 #include "feeler/io/log_source.h"
 #include "feeler/model/rod.h"
 
+namespace feeler::contact {
+struct FrameResult;
+}  // namespace feeler::contact
+
 namespace feeler::estimation {
 
 /// One tip contact as the contact localiser measured it.
@@ -68,6 +72,11 @@ struct ContactMeasurement {
   Eigen::Matrix3d cov_W = Eigen::Matrix3d::Zero();
   Eigen::Vector3d normal_W = Eigen::Vector3d::Zero();
 };
+
+/// The tip contact of a localised frame (contact::LogLocaliser's callback):
+/// false, leaving *c alone, for a frame out of contact, without a pose, or a
+/// shaft contact (the contact factor models the tip sphere only).
+bool ContactFromFrame(const contact::FrameResult& f, ContactMeasurement* c);
 
 /// The samples a smoother reads, each sorted by stamp.
 struct SmootherInput {
