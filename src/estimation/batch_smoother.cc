@@ -128,17 +128,29 @@ bool KeyframeInformation(const ceres::Problem& problem,
     key.resize(nb);
     offset.resize(nb);
     size.resize(nb);
+    // A block of no keyframe (a self-calibration state) is held: the
+    // covariances are the poses' given the calibration. A residual on such
+    // blocks alone (their priors) adds nothing.
+    bool any_keyframe = false;
     for (size_t j = 0; j < nb; ++j) {
-      if (!locate(blocks[j], &key[j], &offset[j], &size[j])) return false;
+      if (!locate(blocks[j], &key[j], &offset[j], &size[j])) {
+        key[j] = n;
+        jacobians[j] = nullptr;
+        continue;
+      }
+      any_keyframe = true;
       J[j].resize(m, size[j]);
       jacobians[j] = J[j].data();
     }
+    if (!any_keyframe) continue;
     r.resize(m);
     double cost = 0;
     if (!problem.EvaluateResidualBlock(id, true, &cost, r.data(), jacobians.data()))
       return false;
     for (size_t a = 0; a < nb; ++a) {
+      if (key[a] == n) continue;
       for (size_t c = 0; c < nb; ++c) {
+        if (key[c] == n) continue;
         if (key[c] == key[a]) {
           (*D)[key[a]].block(offset[a], offset[c], size[a], size[c]).noalias() +=
               J[a].transpose() * J[c];
@@ -480,7 +492,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     to_sample.Reset(zero_bias);
     if (t_ns > kf[k].stamp_ns) to_sample.IntegrateSamples(imu, kf[k].stamp_ns, t_ns);
     if (calibration && o.calibration.lever_arm)
-      problem.AddResidualBlock(new internal::LeverArmMocapFactor(
+      problem.AddResidualBlock(internal::MocapFactor::WithLeverArmBlock(
                                    to_sample, m->q_WM, m->p_WM, o.mocap_position_std_m,
                                    o.mocap_attitude_std_rad),
                                mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
@@ -589,6 +601,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
             patch_blocks[static_cast<size_t>(j)].data(),
             patch_blocks[static_cast<size_t>(j)].data() + 3, calibration->contact_block(),
             b_a, b_b));
+        calibration->NoteContact(contact_residuals.back(), c.tap);
         ++summary->contact_factors;
         continue;
       }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+#include <unordered_map>
 
 #include "estimation/calibration_factors.h"
 
@@ -78,6 +79,10 @@ bool CalibrationOptions::IsValid(std::string* error) const {
   if (!(observable_std_ratio > 0 && observable_std_ratio < 1))
     return fail("calibration.observable_std_ratio: must be in (0, 1)");
   if (!lever_arm_prior_m.allFinite()) return fail("calibration: lever arm prior");
+  if (!(stiffness_scale_prior > 0 && std::isfinite(stiffness_scale_prior) &&
+        std::isfinite(encoder_offset_prior_rad) && std::isfinite(time_offset_prior_s) &&
+        std::isfinite(ft_bias_prior_N_m)))
+    return fail("calibration: prior means must be finite (stiffness scale > 0)");
   return true;
 }
 
@@ -107,6 +112,9 @@ CalibrationProblem::CalibrationProblem(const CalibrationOptions& options)
   std::string error;
   FEELER_ESTIMATION_CHECK(options.IsValid(&error), error.c_str());
   for (int a = 0; a < 3; ++a) lever_[a] = options.lever_arm_prior_m[a];
+  contact_[0] = options.encoder_offset_prior_rad;
+  contact_[1] = options.stiffness_scale_prior;
+  contact_[2] = options.time_offset_prior_s;
 }
 
 void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t1_ns) {
@@ -126,7 +134,8 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
     }
     problem->AddResidualBlock(
         VectorPrior<3>::Create(
-            Eigen::Vector3d(0.0, 1.0, 0.0),
+            Eigen::Vector3d(o.encoder_offset_prior_rad, o.stiffness_scale_prior,
+                            o.time_offset_prior_s),
             Eigen::Vector3d(o.encoder_offset_std_rad, o.stiffness_scale_std,
                             o.time_offset_std_s)),
         nullptr, contact_);
@@ -147,7 +156,8 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
       o.ft_bias
           ? std::max(1, static_cast<int>(std::ceil(span_s / o.ft_bias_knot_interval_s)))
           : 1;
-  knots_.assign(static_cast<size_t>(intervals) + 1, 0.0);
+  knots_.assign(static_cast<size_t>(intervals) + 1,
+                o.ft_bias ? o.ft_bias_prior_N_m : 0.0);
   knot_stamps_ns_.resize(knots_.size());
   for (size_t k = 0; k < knots_.size(); ++k)
     knot_stamps_ns_[k] =
@@ -159,7 +169,7 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
   }
   if (o.ft_bias) {
     problem->AddResidualBlock(
-        VectorPrior<1>::Create(Eigen::Matrix<double, 1, 1>::Zero(),
+        VectorPrior<1>::Create(Eigen::Matrix<double, 1, 1>::Constant(o.ft_bias_prior_N_m),
                                Eigen::Matrix<double, 1, 1>::Constant(o.ft_bias_std_N_m)),
         nullptr, &knots_[0]);
     for (size_t k = 0; k + 1 < knots_.size(); ++k)
@@ -185,6 +195,10 @@ void CalibrationProblem::KnotsAt(int64_t t_ns, double** b_a, double** b_b, doubl
   *w = std::clamp(s, 0.0, 1.0);
 }
 
+void CalibrationProblem::NoteContact(ceres::ResidualBlockId id, int tap) {
+  contact_clusters_[id] = tap;
+}
+
 void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out) const {
   const CalibrationOptions& o = options_;
   *out = CalibrationResult();
@@ -200,7 +214,8 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
   const char* contact_names[3] = {"encoder_offset_rad", "stiffness_scale",
                                   "time_offset_s"};
   const bool contact_on[3] = {o.encoder_offset, o.stiffness_scale, o.time_offset};
-  const double contact_prior[3] = {0.0, 1.0, 0.0};
+  const double contact_prior[3] = {o.encoder_offset_prior_rad, o.stiffness_scale_prior,
+                                   o.time_offset_prior_s};
   const double contact_std[3] = {o.encoder_offset_std_rad, o.stiffness_scale_std,
                                  o.time_offset_std_s};
   int contact_columns[3] = {-1, -1, -1};
@@ -253,9 +268,11 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
     eval.parameter_blocks.push_back(b);
   }
   for (double* b : calibration_blocks) eval.parameter_blocks.push_back(b);
+  problem->GetResidualBlocks(&eval.residual_blocks);
   ceres::CRSMatrix J;
-  Eigen::MatrixXd sigma;
-  bool ok = problem->Evaluate(eval, nullptr, nullptr, nullptr, &J);
+  std::vector<double> residuals;
+  Eigen::MatrixXd sigma, sandwich;
+  bool ok = problem->Evaluate(eval, nullptr, &residuals, nullptr, &J);
   if (ok) {
     std::vector<Eigen::Triplet<double>> triplets;
     triplets.reserve(J.values.size());
@@ -275,18 +292,55 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
       sigma = X.bottomRows(m);
       sigma = 0.5 * (sigma + sigma.transpose());
       ok = sigma.allFinite();
+      // The tap-clustered sandwich H⁻¹ (Σ_other JᵀJ + Σ_taps g gᵀ) H⁻¹, g =
+      // J_tapᵀ r_tap: the information matrix counts every contact frame as
+      // independent, but a tap's frames share the localiser's filtered ψ and
+      // θ errors, the pose error of that moment and the model's error at that
+      // deflection, so their residuals are correlated and the model σ can be
+      // too small (calib_wall, stiffness scale 1.1, seeds 1–8: σ 0.0019
+      // against a spread of 0.0032). The other rows keep their model
+      // information. With few taps (7 in 25 s) the sandwich is itself noisy
+      // and mostly below the model's; the larger is reported.
+      const Eigen::MatrixXd Y = Js * X;  // rows × m: ∂(calibration)/∂r
+      sandwich = Eigen::MatrixXd::Zero(m, m);
+      std::unordered_map<int, Eigen::VectorXd> scores;
+      int row = 0;
+      for (ceres::ResidualBlockId id : eval.residual_blocks) {
+        const int rows = problem->GetCostFunctionForResidualBlock(id)->num_residuals();
+        const auto c = contact_clusters_.find(id);
+        if (c == contact_clusters_.end()) {
+          sandwich.noalias() +=
+              Y.middleRows(row, rows).transpose() * Y.middleRows(row, rows);
+        } else {
+          Eigen::VectorXd& g = scores[c->second];
+          if (g.size() == 0) g = Eigen::VectorXd::Zero(m);
+          g.noalias() += Y.middleRows(row, rows).transpose() *
+                         Eigen::Map<const Eigen::VectorXd>(residuals.data() + row, rows);
+        }
+        row += rows;
+      }
+      for (const auto& [tap, g] : scores) sandwich.noalias() += g * g.transpose();
+      sandwich = 0.5 * (sandwich + sandwich.transpose());
+      if (!sandwich.allFinite()) sandwich = sigma;
     }
     if (!ok) out->covariance_message = "the information matrix is singular";
   } else {
     out->covariance_message = "the Jacobian could not be evaluated";
   }
   out->covariance_ok = ok;
-  auto finish = [&](CalibrationEstimate* e, double var) {
+  // The model variance and the larger of it and the sandwich's; observability
+  // is judged on the model's (what the log's geometry allows), the σ reported
+  // is the larger.
+  auto finish = [&](CalibrationEstimate* e, double model_var, double sandwich_var) {
+    const double var = std::max(model_var, sandwich_var);
+    e->model_std = ok && model_var > 0 ? std::sqrt(model_var) : 0.0;
     e->std = ok && var > 0 ? std::sqrt(var) : 0.0;
-    e->observable = ok && var > 0 && e->std <= o.observable_std_ratio * e->prior_std;
+    e->observable =
+        ok && model_var > 0 && e->model_std <= o.observable_std_ratio * e->prior_std;
   };
   for (Entry& en : entries) {
-    finish(&en.e, ok ? sigma(en.column, en.column) : 0.0);
+    finish(&en.e, ok ? sigma(en.column, en.column) : 0.0,
+           ok ? sandwich(en.column, en.column) : 0.0);
     out->estimates.push_back(en.e);
   }
   if (o.ft_bias) {
@@ -305,12 +359,13 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
     b1.prior_std = std::sqrt(o.ft_bias_std_N_m * o.ft_bias_std_N_m +
                              o.ft_bias_walk_N_m_sqrt_s * o.ft_bias_walk_N_m_sqrt_s * T);
     rate.prior_std = o.ft_bias_walk_N_m_sqrt_s / std::sqrt(T);
-    finish(&b0, ok ? sigma(first, first) : 0.0);
-    finish(&b1, ok ? sigma(last, last) : 0.0);
-    finish(
-        &rate,
-        ok ? (sigma(first, first) + sigma(last, last) - 2 * sigma(first, last)) / (T * T)
-           : 0.0);
+    b0.prior = b1.prior = o.ft_bias_prior_N_m;
+    auto rate_var = [&](const Eigen::MatrixXd& S) {
+      return ok ? (S(first, first) + S(last, last) - 2 * S(first, last)) / (T * T) : 0.0;
+    };
+    finish(&b0, ok ? sigma(first, first) : 0.0, ok ? sandwich(first, first) : 0.0);
+    finish(&b1, ok ? sigma(last, last) : 0.0, ok ? sandwich(last, last) : 0.0);
+    finish(&rate, rate_var(sigma), rate_var(sandwich));
     out->estimates.push_back(b0);
     out->estimates.push_back(b1);
     out->estimates.push_back(rate);

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <unordered_map>
 #include <vector>
 
 #include "estimation/factors.h"
@@ -109,76 +110,6 @@ class CalibratedContactFactor {
   double theta_, psi_, inv_c_, w_, radius_m_, inv_sigma_m_;
 };
 
-// The motion-capture factor (MocapFactor, factors.h) with the lever arm p_BM
-// a parameter: r_p = ( p_WB(t) + R_WB(t) p_BM − p̃_WM ) / σ_p, ∂r_p/∂p_BM =
-// R_WB(t) / σ_p. 6 residuals; parameters q_i, p_i, v_i, b_i, p_BM; analytic
-// Jacobians (those of MocapFactor with p_BM read from the block).
-class LeverArmMocapFactor : public ceres::SizedCostFunction<6, 4, 3, 3, 6, 3> {
- public:
-  LeverArmMocapFactor(const ImuPreintegration& to_sample, const Eigen::Quaterniond& q_WM,
-                      const Eigen::Vector3d& p_WM, double sigma_m, double sigma_rad)
-      : delta_(to_sample),
-        R_WM_(q_WM.normalized().toRotationMatrix()),
-        p_WM_(p_WM),
-        inv_sigma_m_(1.0 / sigma_m),
-        inv_sigma_rad_(1.0 / sigma_rad) {
-    FEELER_ESTIMATION_CHECK(sigma_m > 0 && sigma_rad > 0, "mocap noise must be > 0");
-  }
-
-  bool Evaluate(double const* const* x, double* residual,
-                double** jacobians) const override {
-    const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
-    const Eigen::Vector3d p_BM(x[4][0], x[4][1], x[4][2]);
-    const Eigen::Vector3d r_R =
-        common::so3::LogMatrix<double>(R_WM_.transpose() * pose.R_t);
-    const Eigen::Vector3d a = pose.R_i_dp + pose.R_t * p_BM;
-    const Eigen::Vector3d r_p = pose.p_t + pose.R_t * p_BM - p_WM_;
-    Eigen::Map<Eigen::Matrix<double, 6, 1>> r(residual);
-    r << inv_sigma_rad_ * r_R, inv_sigma_m_ * r_p;
-    if (!r.allFinite()) return false;
-    if (jacobians == nullptr) return true;
-    const Eigen::Matrix3d Jr_inv = common::so3::InverseRightJacobian<double>(r_R);
-    if (jacobians[0]) {
-      Eigen::Matrix<double, 6, 3> J;
-      J.topRows<3>() = inv_sigma_rad_ * 2.0 * Jr_inv * pose.R_t.transpose();
-      J.bottomRows<3>() = inv_sigma_m_ * -2.0 * common::so3::Skew<double>(a);
-      Eigen::Map<Eigen::Matrix<double, 6, 4, Eigen::RowMajor>> J_q(jacobians[0]);
-      J_q = J * pose.P.transpose();
-    }
-    if (jacobians[1]) {
-      Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> J(jacobians[1]);
-      J.setZero();
-      J.bottomRows<3>() = inv_sigma_m_ * Eigen::Matrix3d::Identity();
-    }
-    if (jacobians[2]) {
-      Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> J(jacobians[2]);
-      J.setZero();
-      J.bottomRows<3>() = inv_sigma_m_ * delta_.dt_s * Eigen::Matrix3d::Identity();
-    }
-    if (jacobians[3]) {
-      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> J(jacobians[3]);
-      J.setZero();
-      J.block<3, 3>(0, 0) = inv_sigma_rad_ * Jr_inv * pose.M;
-      J.block<3, 3>(3, 0) =
-          inv_sigma_m_ * (pose.R_i * delta_.dp_dbg -
-                          pose.R_t * common::so3::Skew<double>(p_BM) * pose.M);
-      J.block<3, 3>(3, 3) = inv_sigma_m_ * pose.R_i * delta_.dp_dba;
-    }
-    if (jacobians[4]) {
-      Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> J(jacobians[4]);
-      J.setZero();
-      J.bottomRows<3>() = inv_sigma_m_ * pose.R_t;
-    }
-    return true;
-  }
-
- private:
-  PreintegratedDelta delta_;
-  Eigen::Matrix3d R_WM_;
-  Eigen::Vector3d p_WM_;
-  double inv_sigma_m_, inv_sigma_rad_;
-};
-
 // Gaussian prior on an N-vector block: r_k = (x_k − μ_k) / σ_k.
 template <int N>
 class VectorPrior {
@@ -239,6 +170,10 @@ class CalibrationProblem {
   /// The knots either side of t_ns and the weight w of the later one.
   void KnotsAt(int64_t t_ns, double** b_a, double** b_b, double* w);
 
+  /// A contact factor of tap `tap`: its residuals are clustered by tap in
+  /// the sandwich covariance (Finish).
+  void NoteContact(ceres::ResidualBlockId id, int tap);
+
   /// Values, marginal σ and observability into `out`, from the Jacobian of
   /// the whole problem at the solution (H = JᵀJ, the calibration columns last;
   /// Σ_cc from H⁻¹'s columns by a sparse LDLT).
@@ -251,6 +186,7 @@ class CalibrationProblem {
   std::vector<double> knots_;
   std::vector<int64_t> knot_stamps_ns_;
   std::unique_ptr<ceres::Manifold> contact_manifold_;
+  std::unordered_map<ceres::ResidualBlockId, int> contact_clusters_;
   bool contact_added_ = false;
 };
 

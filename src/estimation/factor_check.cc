@@ -100,6 +100,22 @@ JacobianCheck CheckMocapFactor(const ImuPreintegration& to_sample,
                {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
 }
 
+JacobianCheck CheckMocapFactorLeverArmBlock(const ImuPreintegration& to_sample,
+                                            const MocapSample& sample,
+                                            const Eigen::Vector3d& p_BM, double sigma_m,
+                                            double sigma_rad, const KeyframeState& i,
+                                            double relative_precision) {
+  const std::unique_ptr<ceres::CostFunction> cost(
+      internal::MocapFactor::WithLeverArmBlock(to_sample, sample.q_WM, sample.p_WM,
+                                               sigma_m, sigma_rad));
+  const ceres::EigenQuaternionManifold quat;
+  const Blocks a(i);
+  const std::array<double, 3> lever = {p_BM.x(), p_BM.y(), p_BM.z()};
+  return Probe(*cost, {&quat, nullptr, nullptr, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), lever.data()},
+               relative_precision);
+}
+
 JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
                                const DepthSample& sample, double sigma_m,
                                const KeyframeState& i, double relative_precision) {

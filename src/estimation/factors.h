@@ -226,27 +226,25 @@ class BiasWalkFactor {
 // The Jacobians are analytic (PropagatedPose above): these factors are the
 // most numerous, and automatic differentiation through the propagation cost
 // ~20× their residual.
-class MocapFactor : public ceres::SizedCostFunction<6, 4, 3, 3, 6> {
+//
+// With a lever-arm block (WithLeverArmBlock: self-calibration, calibration.h)
+// p_BM is a fifth parameter, ∂r_p/∂p_BM = R_WB(t) / σ_p.
+class MocapFactor : public ceres::CostFunction {
  public:
   MocapFactor(const ImuPreintegration& to_sample, const Eigen::Quaterniond& q_WM,
               const Eigen::Vector3d& p_WM, const Eigen::Vector3d& p_BM, double sigma_m,
               double sigma_rad)
-      : delta_(to_sample),
-        R_WM_(q_WM.normalized().toRotationMatrix()),
-        p_WM_(p_WM),
-        p_BM_(p_BM),
-        inv_sigma_m_(1.0 / sigma_m),
-        inv_sigma_rad_(1.0 / sigma_rad) {
-    FEELER_ESTIMATION_CHECK(sigma_m > 0 && sigma_rad > 0, "mocap noise must be > 0");
-  }
+      : MocapFactor(to_sample, q_WM, p_WM, p_BM, sigma_m, sigma_rad, false) {}
 
   bool Evaluate(double const* const* x, double* residual,
                 double** jacobians) const override {
     const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
+    const Eigen::Vector3d p_BM =
+        lever_block_ ? Eigen::Vector3d(x[4][0], x[4][1], x[4][2]) : p_BM_;
     const Eigen::Vector3d r_R =
         common::so3::LogMatrix<double>(R_WM_.transpose() * pose.R_t);
-    const Eigen::Vector3d a = pose.R_i_dp + pose.R_t * p_BM_;
-    const Eigen::Vector3d r_p = pose.p_t + pose.R_t * p_BM_ - p_WM_;
+    const Eigen::Vector3d a = pose.R_i_dp + pose.R_t * p_BM;
+    const Eigen::Vector3d r_p = pose.p_t + pose.R_t * p_BM - p_WM_;
     Eigen::Map<Eigen::Matrix<double, 6, 1>> r(residual);
     r << inv_sigma_rad_ * r_R, inv_sigma_m_ * r_p;
     if (!r.allFinite()) return false;
@@ -277,8 +275,13 @@ class MocapFactor : public ceres::SizedCostFunction<6, 4, 3, 3, 6> {
       J.block<3, 3>(0, 0) = inv_sigma_rad_ * Jr_inv * pose.M;
       J.block<3, 3>(3, 0) =
           inv_sigma_m_ * (pose.R_i * delta_.dp_dbg -
-                          pose.R_t * common::so3::Skew<double>(p_BM_) * pose.M);
+                          pose.R_t * common::so3::Skew<double>(p_BM) * pose.M);
       J.block<3, 3>(3, 3) = inv_sigma_m_ * pose.R_i * delta_.dp_dba;
+    }
+    if (lever_block_ && jacobians[4]) {
+      Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> J(jacobians[4]);
+      J.setZero();
+      J.bottomRows<3>() = inv_sigma_m_ * pose.R_t;
     }
     return true;
   }
@@ -290,12 +293,37 @@ class MocapFactor : public ceres::SizedCostFunction<6, 4, 3, 3, 6> {
                                      double sigma_rad) {
     return new MocapFactor(to_sample, q_WM, p_WM, p_BM, sigma_m, sigma_rad);
   }
+  /// The lever arm p_BM a parameter block (3, in B) after b_i.
+  static ceres::CostFunction* WithLeverArmBlock(const ImuPreintegration& to_sample,
+                                                const Eigen::Quaterniond& q_WM,
+                                                const Eigen::Vector3d& p_WM,
+                                                double sigma_m, double sigma_rad) {
+    return new MocapFactor(to_sample, q_WM, p_WM, Eigen::Vector3d::Zero(), sigma_m,
+                           sigma_rad, true);
+  }
 
  private:
+  MocapFactor(const ImuPreintegration& to_sample, const Eigen::Quaterniond& q_WM,
+              const Eigen::Vector3d& p_WM, const Eigen::Vector3d& p_BM, double sigma_m,
+              double sigma_rad, bool lever_block)
+      : delta_(to_sample),
+        R_WM_(q_WM.normalized().toRotationMatrix()),
+        p_WM_(p_WM),
+        p_BM_(p_BM),
+        inv_sigma_m_(1.0 / sigma_m),
+        inv_sigma_rad_(1.0 / sigma_rad),
+        lever_block_(lever_block) {
+    FEELER_ESTIMATION_CHECK(sigma_m > 0 && sigma_rad > 0, "mocap noise must be > 0");
+    set_num_residuals(6);
+    *mutable_parameter_block_sizes() = {4, 3, 3, 6};
+    if (lever_block) mutable_parameter_block_sizes()->push_back(3);
+  }
+
   PreintegratedDelta delta_;
   Eigen::Matrix3d R_WM_;
   Eigen::Vector3d p_WM_, p_BM_;
   double inv_sigma_m_, inv_sigma_rad_;
+  bool lever_block_;
 };
 
 // Pressure depth of B's origin at its sampling instant, Δt after keyframe i

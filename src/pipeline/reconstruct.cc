@@ -51,6 +51,8 @@ nlohmann::ordered_json CalibrationJson(const std::string& states,
     v["value"] =
         e.observable ? nlohmann::ordered_json(e.value) : nlohmann::ordered_json();
     v["std"] = c.covariance_ok ? nlohmann::ordered_json(e.std) : nlohmann::ordered_json();
+    v["model_std"] =
+        c.covariance_ok ? nlohmann::ordered_json(e.model_std) : nlohmann::ordered_json();
     v["prior"] = e.prior;
     v["prior_std"] = e.prior_std;
     v["std_over_prior"] = c.covariance_ok && e.prior_std > 0
@@ -59,6 +61,27 @@ nlohmann::ordered_json CalibrationJson(const std::string& states,
     est[e.name] = std::move(v);
   }
   return j;
+}
+
+// summary.json estimator.patches: each patch's plane n·x = d (n out of the
+// wall), centroid, touched radius, contacts, and the fit's standard
+// deviations of the offset at the centroid (m) and of the normal's tilt
+// (rad, the larger axis).
+nlohmann::ordered_json PatchesJson(const std::vector<estimation::WallPatch>& ps) {
+  nlohmann::ordered_json patches = nlohmann::ordered_json::array();
+  for (const estimation::WallPatch& p : ps) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
+        p.covariance.topLeftCorner<2, 2>());
+    patches.push_back(
+        {{"n", {p.n_W.x(), p.n_W.y(), p.n_W.z()}},
+         {"d_m", p.d_m},
+         {"centroid_m", {p.centroid_W.x(), p.centroid_W.y(), p.centroid_W.z()}},
+         {"radius_m", p.radius_m},
+         {"contacts", p.contacts},
+         {"offset_std_m", std::sqrt(p.covariance(2, 2))},
+         {"tilt_std_rad", std::sqrt(std::max(0.0, tilt.eigenvalues()(1)))}});
+  }
+  return patches;
 }
 
 // Reads the IMU, motion-capture and depth streams into `input`. False with
@@ -104,7 +127,7 @@ bool CollectContacts(const ReconstructOptions& options, EstimatorReport* report,
     *error = ls.error;
     return false;
   }
-  report->contact_pass_seconds = SecondsSince(t_contacts);
+  report->contact_pass_seconds += SecondsSince(t_contacts);
   return true;
 }
 
@@ -169,7 +192,67 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   }
   auto s = std::make_unique<estimation::BatchSmoother>(o);
   estimation::BatchSmoother::Summary ss;
-  const bool ok = s->Solve(input, &ss);
+  bool ok = s->Solve(input, &ss);
+  // The contacts were localised with the configured stiffness, encoder zero
+  // and delay, and carry errors that the factor's first-order corrections
+  // (ψ/s, θ − δθ, t − τ) do not undo: on calib_wall with stiffness_scale 1.1
+  // the first pass gave 1.093 (spread 0.004 over seeds 1–8, every seed
+  // short) and the contact error stayed at 1.1–1.6 mm against 1.08 clean. A
+  // stiffness observed re-localises the contacts with the observed states,
+  // and a second solve estimates what is left (the totals are reported).
+  if (ok && options.patch_radius_m > 0 && ss.calibration.covariance_ok) {
+    config::SystemConfig calibrated = options.config;
+    ApplyCalibration(ss.calibration, &calibrated);
+    const estimation::CalibrationResult first = ss.calibration;
+    // Only a stiffness error moves the localised contacts by more than the
+    // factor's linearisation holds (8 mm RMS for 10 %); an 8 ms delay adds
+    // about 1 mm (1.44 against 1.08 mm), and a second pass there only
+    // re-draws the noise (calib_wall seed 1: 8.2 ± 1.5 ms in one pass,
+    // 5.9 ± 1.0 ms after two).
+    const estimation::CalibrationEstimate* stiffness = first.Find("stiffness_scale");
+    const bool again = stiffness && stiffness->observable;
+    ReconstructOptions relocalise = options;
+    relocalise.config = calibrated;
+    estimation::SmootherInput second = input;
+    second.contacts.clear();
+    if (again && CollectContacts(relocalise, report, &second, error)) {
+      estimation::BatchSmoother::Options o2 = o;
+      o2.calibration.stiffness_scale_prior = 1.0;
+      o2.calibration.encoder_offset_prior_rad = 0.0;
+      o2.calibration.time_offset_prior_s = 0.0;
+      auto s2 = std::make_unique<estimation::BatchSmoother>(o2);
+      estimation::BatchSmoother::Summary ss2;
+      if (s2->Solve(second, &ss2) && ss2.calibration.covariance_ok) {
+        report->build_seconds += ss.build_time_s;
+        report->solve_seconds += ss.solve_time_s;
+        // Totals against the configured values: the first pass's applied
+        // correction composed with the second's estimate, σ the second's.
+        const double tick = 2.0 * M_PI / options.config.motor.ticks_per_rev;
+        for (estimation::CalibrationEstimate& e : ss2.calibration.estimates) {
+          const estimation::CalibrationEstimate* f = first.Find(e.name);
+          if (f == nullptr || !f->observable) continue;
+          if (e.name == "stiffness_scale") {
+            const double s1 = f->value;
+            e.value *= s1;
+            e.std *= s1;
+            e.model_std *= s1;
+          } else if (e.name == "encoder_offset_rad") {
+            e.value +=
+                tick * (calibrated.motor.zero_ticks - options.config.motor.zero_ticks);
+          } else if (e.name == "time_offset_s") {
+            e.value += f->value;
+          }
+          e.prior = f->prior;
+          e.observable = true;
+        }
+        s = std::move(s2);
+        ss = ss2;
+        input = std::move(second);
+      }
+    } else if (again) {
+      return false;
+    }
+  }
   if (!lever_estimates.empty()) {
     if (!o.calibration.Any()) ss.calibration.covariance_ok = true;
     ss.calibration.estimates.insert(ss.calibration.estimates.end(),
@@ -274,6 +357,7 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
   }
   report->replay_seconds = SecondsSince(t_replay);
   report->window_solves = static_cast<int>(solve_ms.size());
+  report->window_solve_ms = solve_ms;
   report->keyframes = static_cast<int>(keyframes.size());
   report->imu_samples = static_cast<int>(input.imu.size());
   report->mocap_factors = window.statistics().mocap_factors;
@@ -616,20 +700,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       // Each patch: plane n·x = d (n out of the wall), centroid, touched
       // radius, contacts, and the fit's standard deviations of the offset at
       // the centroid (m) and of the normal's tilt (rad, the larger axis).
-      nlohmann::ordered_json patches = nlohmann::ordered_json::array();
-      for (const estimation::WallPatch& p : r.patches) {
-        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
-            p.covariance.topLeftCorner<2, 2>());
-        patches.push_back(
-            {{"n", {p.n_W.x(), p.n_W.y(), p.n_W.z()}},
-             {"d_m", p.d_m},
-             {"centroid_m", {p.centroid_W.x(), p.centroid_W.y(), p.centroid_W.z()}},
-             {"radius_m", p.radius_m},
-             {"contacts", p.contacts},
-             {"offset_std_m", std::sqrt(p.covariance(2, 2))},
-             {"tilt_std_rad", std::sqrt(std::max(0.0, tilt.eigenvalues()(1)))}});
-      }
-      e["patches"] = std::move(patches);
+      e["patches"] = PatchesJson(r.patches);
       if (r.calibration_states != "none")
         e["calibration"] = CalibrationJson(r.calibration_states, r.calibration);
     }
@@ -647,6 +718,11 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       e["seconds"] = {{"read", r.read_seconds},
                       {"replay", r.replay_seconds},
                       {"solve", r.solve_seconds}};
+      // Each solve's time (ms, µs resolution), for report.html.
+      nlohmann::ordered_json each = nlohmann::ordered_json::array();
+      for (double ms : r.window_solve_ms) each.push_back(std::round(ms * 1e3) * 1e-3);
+      e["solve_ms_each"] = std::move(each);
+      e["patches"] = PatchesJson(r.patches);
     }
     if (summary->evaluated) {
       const evaluation::ReconstructionAccuracy& a = summary->accuracy;

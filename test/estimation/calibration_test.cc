@@ -134,6 +134,10 @@ Recovery ExpectRecovered(const char* states, const std::vector<std::string>& eff
   r.uncalibrated = ReconstructCalibrated(run.dir, "none");
   r.calibrated = ReconstructCalibrated(run.dir, states);
   EXPECT_TRUE(r.calibrated.summary.estimator.calibration.covariance_ok);
+  // The poses keep their covariance with the calibration blocks in the
+  // problem (held in it: the poses' covariance given the calibration).
+  EXPECT_TRUE(r.calibrated.summary.estimator.covariance_ok)
+      << r.calibrated.summary.estimator.warning;
   for (const Expected& x : expected) {
     SCOPED_TRACE(x.estimate);
     const estimation::CalibrationEstimate* e =
@@ -159,25 +163,32 @@ TEST(BatchCalibration, RecoversTheTimeOffset) {
   }
 }
 
-// 1.1: 1.089 ± 0.002 on seed 1, within the 2 % asked but 5σ off: the σ is
-// the white-noise model's, and the contact model's own errors (damping and
-// large deflection in contact) are not in it. The contact error falls from
-// 8.0 to 1.6 mm (clean 1.08 mm): asserted below a quarter of the
-// uncalibrated, not within the 10 % of the clean log.
+// 1.1: one pass on the contacts localised with the configured stiffness gave
+// 1.089 ± 0.002 (seeds 1–8: 1.093, spread 0.004, every seed short) and a
+// contact error of 1.6 mm; with the contacts localised again at the first
+// pass's estimate the second pass gives 1.1025 ± 0.0021, 1.1016 ± 0.0018
+// (seeds 1, 2; within 3σ) and a contact error of 0.95 and 0.98 mm, below the
+// clean log's 1.08 and 1.09 mm (the clean log's own best stiffness is 1.005
+// ± 0.002: the contact model's error, which the calibrated log shares).
+// Asserted: the 2 %, 3σ, and the contact error within 10 % of clean.
 TEST(BatchCalibration, RecoversTheStiffnessScale) {
   for (int seed : {1, 2}) {
     const Recovery r = ExpectRecovered(
         "stiffness_scale",
         {"effects.stiffness_scale.enabled=true", "effects.stiffness_scale.value=1.1"},
-        {{"stiffness_scale", 1.1, 0.022, false}}, seed);
-    EXPECT_LT(r.calibrated.contact_rms_m, 0.25 * r.uncalibrated.contact_rms_m);
+        {{"stiffness_scale", 1.1, 0.022, true}}, seed);
+    EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
   }
 }
 
 // p_BM (0.05, 0.02, 0.03) m from the motion capture and the IMU (the heading
 // turns by ±0.17 rad): (50.1, 23.2, 30.16) ± (2.6, 2.6, 0.17) mm on seed 1.
-// The contact error falls from 62 to 3.2 mm: the lever arm's 2.6 mm σ along
-// x and y moves the poses (asserted below a tenth of the uncalibrated).
+// The contact error falls from 62 to 3.2 mm (seeds 2, 3: 4.2, 2.4 mm), not to
+// within 10 % of the clean 1.08 mm: a lever-arm error δ moves every pose
+// and so every contact by R δ, and x, y are seen only through the heading's
+// turns (z through the depth sensor: 0.17 mm); the 10 % asks for δ ≲ 0.5 mm,
+// five times the σ this log's ±0.17 rad gives. Asserted below a tenth of the
+// uncalibrated.
 TEST(BatchCalibration, RecoversTheLeverArm) {
   for (int seed : {1, 2}) {
     const Recovery r = ExpectRecovered("mocap_lever_arm",
@@ -216,8 +227,9 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
 }
 
 // Without an effect every observed estimate is consistent with its nominal
-// value (3σ): seed 1 stiffness 1.000 ± 0.0027, time −0.6 ± 1.3 ms, lever arm
-// (0.4, 3.2, 0.16) ± (2.6, 2.6, 0.17) mm.
+// value (3σ): seed 1 stiffness 1.005 ± 0.0023, time −1.3 ± 1.9 ms, lever arm
+// (0.4, 3.2, 0.16) ± (2.6, 2.6, 0.17) mm; seed 2 stiffness 1.005 ± 0.0020
+// (2.5σ: the contact model's own stiffness error).
 TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
   for (int seed : {1, 2}) {
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -228,6 +240,8 @@ TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
     ASSERT_TRUE(c.covariance_ok);
     int observed = 0;
     for (const estimation::CalibrationEstimate& e : c.estimates) {
+      // The σ reported is the larger of the model's and the sandwich's.
+      EXPECT_GE(e.std, e.model_std) << e.name;
       if (!e.observable) continue;
       ++observed;
       EXPECT_LT(std::abs(e.value - e.prior), 3 * e.std) << e.name;

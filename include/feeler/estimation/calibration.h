@@ -9,9 +9,10 @@
 //     is t − τ, the pose there p(t) − v(t) τ, R(t) Exp(−ω_B τ) (first order;
 //     v through the IMU propagation, ω_B the bias-corrected gyro);
 //   - the motion-capture lever arm p_BM (m, in B).
-// The first four enter the contact factor, the lever arm the mocap factor
-// (src/estimation/calibration_factors.h). Each estimate is reported with its
-// marginal σ (the information matrix of the whole problem, the other states
+// The first four enter the contact factor (src/estimation/
+// calibration_factors.h), the lever arm the mocap factor as a parameter block
+// (MocapFactor::WithLeverArmBlock, src/estimation/factors.h). Each estimate is reported
+// with its marginal σ (the information matrix of the whole problem, the other states
 // marginalised out) and whether the log observed it: σ ≤ observable_std_ratio
 // × prior σ. A state the log does not observe is reported as such, not as
 // the prior's value.
@@ -35,13 +36,18 @@ struct CalibrationOptions {
   bool time_offset = false;
   bool lever_arm = false;
 
+  /// Prior means (corrections to the config's values) and σ.
+  double stiffness_scale_prior = 1.0;
   double stiffness_scale_std = 0.1;
+  double encoder_offset_prior_rad = 0.0;
   double encoder_offset_std_rad = 0.005;  ///< A zero set by hand: ~3 ticks.
+  double time_offset_prior_s = 0.0;
   double time_offset_std_s = 0.02;
   double lever_arm_std_m = 0.1;
   /// Prior mean of p_BM (the configured lever arm).
   Eigen::Vector3d lever_arm_prior_m = Eigen::Vector3d::Zero();
   /// The decoder zeroes Mz on the first frames at rest: a few σ_Γ left.
+  double ft_bias_prior_N_m = 0.0;
   double ft_bias_std_N_m = 0.001;
   double ft_bias_walk_N_m_sqrt_s = 2e-4;
   double ft_bias_knot_interval_s = 2.0;
@@ -59,7 +65,7 @@ struct CalibrationOptions {
   bool SetStates(const std::string& list, std::string* error);
   /// The switches as the comma list SetStates reads (`none` when all off).
   std::string StatesString() const;
-  /// Every state off, the priors' σ at their defaults and the lever arm's
+  /// Every state off, the priors at their defaults and the lever arm's
   /// prior mean the config's sensors.mocap.p_BM_m.
   static CalibrationOptions FromConfig(const config::SystemConfig& system);
   bool IsValid(std::string* error) const;
@@ -73,7 +79,11 @@ struct CalibrationEstimate {
   /// stays the prior's and must not be read as an estimate.
   bool observable = false;
   double value = 0.0;
-  double std = 0.0;  ///< Marginal σ (0 without a covariance).
+  /// Marginal σ (0 without a covariance): the larger of the model's (the
+  /// information matrix) and the tap-clustered sandwich's (contact errors
+  /// correlated within a tap, model errors).
+  double std = 0.0;
+  double model_std = 0.0;  ///< The information matrix's σ alone.
   double prior = 0.0;
   double prior_std = 0.0;
 };

@@ -43,6 +43,14 @@ JacobianCheck CheckMocapFactor(const ImuPreintegration& to_sample,
                                double sigma_m, double sigma_rad, const KeyframeState& i,
                                double relative_precision);
 
+/// The motion-capture factor with the lever arm p_BM a parameter block
+/// (MocapFactor::WithLeverArmBlock, self-calibration), probed at p_BM.
+JacobianCheck CheckMocapFactorLeverArmBlock(const ImuPreintegration& to_sample,
+                                            const MocapSample& sample,
+                                            const Eigen::Vector3d& p_BM, double sigma_m,
+                                            double sigma_rad, const KeyframeState& i,
+                                            double relative_precision);
+
 /// The depth factor on keyframe i.
 JacobianCheck CheckDepthFactor(const ImuPreintegration& to_sample,
                                const DepthSample& sample, double sigma_m,
