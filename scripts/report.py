@@ -5,7 +5,9 @@ Usage: report.py OUTDIR [LOGDIR]
 Reads OUTDIR/summary.json, frames.csv, contacts.csv (and LOGDIR/truth/antenna.csv
 when present) and writes OUTDIR/report.html: a self-contained page (plots inlined
 as PNG) with the map against the true wall, the moment and motor angle over time
-with the detected taps, error histograms and the summary table.
+with the detected taps, error histograms, the trajectory error over time
+(with truth), the smoother's wall patches, the window's solve times, the
+calibration estimates with their σ and the summary table.
 """
 import base64
 import html
@@ -17,6 +19,9 @@ import sys
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.cm  # noqa: E402
+import matplotlib.colors  # noqa: E402
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -145,12 +150,92 @@ def main():
             figures.append((f"Trajectory error against truth over time (poses: {mode})",
                             png(fig)))
 
+    est = summary.get("estimator", {})
+
+    # The smoother's wall patches over the wall: each a disc of its touched
+    # radius at its centroid, coloured by its offset σ, with its contacts.
+    patches = est.get("patches") or []
+    if patches:
+        cen = np.array([p["centroid_m"] for p in patches], dtype=float)
+        pts = np.c_[contacts["x"], contacts["y"], contacts["z"]] if contacts is not None else cen
+        centre = pts.mean(axis=0)
+        horiz = (pts - centre)[:, :2]
+        if len(horiz) > 1 and np.linalg.norm(horiz) > 0:
+            _, _, vt = np.linalg.svd(horiz, full_matrices=False)
+            u = np.r_[vt[0], 0.0]
+        else:
+            u = np.array([1.0, 0.0, 0.0])
+        fig, ax = plt.subplots(figsize=(12, 4.5))
+        if contacts is not None:
+            ax.plot((pts - centre) @ u, pts[:, 2], ".", ms=2, color="0.6", label="contacts")
+        std_mm = np.array([p.get("offset_std_m") or np.nan for p in patches], dtype=float) * 1e3
+        norm = matplotlib.colors.Normalize(vmin=np.nanmin(std_mm) if np.isfinite(std_mm).any() else 0,
+                                           vmax=np.nanmax(std_mm) if np.isfinite(std_mm).any() else 1)
+        cmap = plt.get_cmap("plasma")
+        for p, sd in zip(patches, std_mm):
+            a = (np.array(p["centroid_m"]) - centre) @ u
+            colour = cmap(norm(sd)) if np.isfinite(sd) else "C0"
+            ax.add_patch(matplotlib.patches.Circle((a, p["centroid_m"][2]), max(p["radius_m"], 0.005),
+                                                   fill=False, lw=1.2, color=colour))
+            ax.annotate(str(p["contacts"]), (a, p["centroid_m"][2]), fontsize=6, ha="center",
+                        va="center", color=colour)
+        fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax,
+                     label="patch offset σ (mm)")
+        ax.set_xlabel("along the wall (m)")
+        ax.set_ylabel("z (m)")
+        ax.axis("equal")
+        ax.legend(loc="upper right", fontsize=8)
+        figures.append((f"Wall patches of the smoother ({len(patches)}; numbers: contacts per patch)",
+                        png(fig)))
+
+    # Window solve times, per keyframe, in replay order.
+    solves = est.get("solve_ms_each") or []
+    if solves:
+        ms = np.array(solves, dtype=float)
+        fig, ax = plt.subplots(1, 2, figsize=(12, 3.5), gridspec_kw={"width_ratios": [3, 1]})
+        ax[0].plot(ms, lw=0.6)
+        for q, style in ((50, "--"), (99, ":")):
+            v = np.percentile(ms, q)
+            ax[0].axhline(v, ls=style, color="k", lw=0.8, label=f"p{q} {v:.2f} ms")
+        ax[0].set_xlabel("solve (one per keyframe)")
+        ax[0].set_ylabel("solve time (ms)")
+        ax[0].legend(loc="upper right", fontsize=8)
+        ax[1].hist(ms, bins=40, orientation="horizontal")
+        ax[1].set_xlabel("solves")
+        figures.append((f"Sliding-window solve times ({len(ms)} solves)", png(fig)))
+
+    # Calibration estimates with their σ.
+    calib_html = ""
+    cal = est.get("calibration")
+    if cal and cal.get("estimates"):
+        def num(v):
+            return "—" if v is None else f"{v:.6g}"
+        cal_rows = []
+        for name, e in cal["estimates"].items():
+            value = ("not observable" if e.get("value") is None
+                     else f"{num(e['value'])} ± {num(e.get('std'))}")
+            cal_rows.append(
+                f"<tr><td>{html.escape(name)}</td><td>{html.escape(e.get('status', ''))}</td>"
+                f"<td>{html.escape(value)}</td><td>{num(e.get('model_std'))}</td>"
+                f"<td>{num(e.get('prior'))} ± {num(e.get('prior_std'))}</td>"
+                f"<td>{num(e.get('std_over_prior'))}</td></tr>")
+        calib_html = (f"<h2>Calibration ({html.escape(str(cal.get('states')))}; covariance "
+                      f"{html.escape(str(cal.get('covariance')))})</h2><table><tr><th>state</th>"
+                      "<th>status</th><th>estimate ± σ</th><th>model σ</th><th>prior ± σ</th>"
+                      "<th>σ / prior σ</th></tr>" + "".join(cal_rows) + "</table>"
+                      "<p>σ: the larger of the information matrix's and the tap-clustered "
+                      "sandwich's; a state whose model σ exceeds half its prior's is not observed "
+                      "by the log and is not applied.</p>")
+
     rows = []
 
     def flat(prefix, d):
         for k, v in d.items():
             if isinstance(v, dict):
                 flat(prefix + k + ".", v)
+            elif isinstance(v, list) and (len(v) > 8 or any(isinstance(x, dict) for x in v)):
+                # The patches and the per-solve times: their panels above.
+                rows.append((prefix + k, f"({len(v)} entries)"))
             else:
                 rows.append((prefix + k, v))
 
@@ -166,7 +251,7 @@ def main():
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}td{{padding:2px 10px}}
 tr:nth-child(even){{background:#eee}}img{{max-width:100%}}</style></head><body>
 <h1>feeler reconstruction</h1><p>log: {html.escape(summary.get('log', ''))}</p>
-<h2>Summary</h2><table>{table}</table>{body}</body></html>"""
+{calib_html}<h2>Summary</h2><table>{table}</table>{body}</body></html>"""
     with open(os.path.join(out, "report.html"), "w", encoding="utf-8") as f:
         f.write(page)
 
