@@ -141,3 +141,19 @@ contact:                 # detection and localisation
   track_ft_bias: true           # the FT moment zero's drift as a filter state
   ft_bias_rate_prior_N_m_s: 0.002   # prior std of the drift rate
   ft_bias_rate_walk: 1.0e-5     # random walk of the drift rate (N·m/s per √s)
+
+estimation:
+  calibration:             # self-calibration of the batch smoother (reconstruct --poses batch)
+    states: none           # none, all or a list: stiffness_scale,encoder_offset,ft_bias_drift,time_offset,mocap_lever_arm
+    stiffness_scale_prior: 1.0       # c_true / c, a correction to model.stiffness_scale
+    stiffness_scale_std: 0.1
+    encoder_offset_prior_rad: 0.0    # a correction to motor.zero_ticks
+    encoder_offset_std_rad: 0.005    # a zero set by hand: ~3 ticks
+    time_offset_prior_s: 0.0         # extra haptic delay, a correction to contact.time_offset_s
+    time_offset_std_s: 0.02
+    lever_arm_std_m: 0.1             # per axis, about sensors.mocap.p_BM_m
+    ft_bias_prior_N_m: 0.0           # Mz zero left at the start
+    ft_bias_std_N_m: 0.001
+    ft_bias_walk_N_m_sqrt_s: 2.0e-4  # random walk of the Mz zero
+    ft_bias_knot_interval_s: 2.0
+    observable_std_ratio: 0.5        # observed when σ ≤ this × prior σ

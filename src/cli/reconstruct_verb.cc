@@ -16,7 +16,7 @@ struct ReconstructArgs {
   bool no_report = false;
   std::string poses = "mocap";
   double patch_radius_m = 0.1;
-  std::string calibrate = "none";
+  std::string calibrate;  ///< Empty: the config's estimation.calibration.states.
   io::BagTopics topics;
 };
 
@@ -36,10 +36,16 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (!pipeline::ResolveConfig(info, args.config_path, args.overrides, &options.config,
                                &error))
     return Fail(error);
-  if (!pipeline::CheckCalibrationStates(args.calibrate, &error))
+  if (!args.calibrate.empty() &&
+      !pipeline::CheckCalibrationStates(args.calibrate, &error))
     return Fail("--calibrate: " + error);
-  if (options.poses != pipeline::PoseMode::kBatch && args.calibrate != "none")
-    return Fail("--calibrate: needs --poses batch");
+  const std::string& states = args.calibrate.empty()
+                                  ? options.config.estimation.calibration.states
+                                  : args.calibrate;
+  if (options.poses != pipeline::PoseMode::kBatch && states != "none")
+    return Fail(std::string(args.calibrate.empty() ? "estimation.calibration.states"
+                                                   : "--calibrate") +
+                ": calibration needs --poses batch");
   options.calibrate = args.calibrate;
   // A simulated log is also evaluated against its ground truth.
   std::unique_ptr<evaluation::ReconstructionEvaluator> evaluator =
@@ -86,7 +92,8 @@ Verb AddReconstructVerb(CLI::App& app) {
   cmd->add_option("--calibrate", args->calibrate,
                   "Batch: calibration states estimated with the poses: none, all, or a "
                   "comma list of stiffness_scale, encoder_offset, ft_bias_drift, "
-                  "time_offset, mocap_lever_arm (default none)");
+                  "time_offset, mocap_lever_arm (default: the config's "
+                  "estimation.calibration.states, none)");
   AddTopicOptions(cmd, &args->topics);
   return {cmd, [args] { return RunReconstruct(*args); }};
 }

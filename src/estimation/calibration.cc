@@ -8,6 +8,7 @@
 #include <unordered_map>
 
 #include "estimation/calibration_factors.h"
+#include "feeler/common/check.h"
 
 namespace feeler::estimation {
 namespace {
@@ -61,8 +62,24 @@ std::string CalibrationOptions::StatesString() const {
 }
 
 CalibrationOptions CalibrationOptions::FromConfig(const config::SystemConfig& system) {
+  const config::CalibrationConfig& c = system.estimation.calibration;
   CalibrationOptions o;
+  // The config's loader checked the list (CalibrationConfig::StatesValid).
+  FEELER_CHECK(o.SetStates(c.states, nullptr))
+      << "estimation.calibration.states: " << c.states;
+  o.stiffness_scale_prior = c.stiffness_scale_prior;
+  o.stiffness_scale_std = c.stiffness_scale_std;
+  o.encoder_offset_prior_rad = c.encoder_offset_prior_rad;
+  o.encoder_offset_std_rad = c.encoder_offset_std_rad;
+  o.time_offset_prior_s = c.time_offset_prior_s;
+  o.time_offset_std_s = c.time_offset_std_s;
+  o.lever_arm_std_m = c.lever_arm_std_m;
   o.lever_arm_prior_m = system.sensors.mocap.p_BM_m;
+  o.ft_bias_prior_N_m = c.ft_bias_prior_N_m;
+  o.ft_bias_std_N_m = c.ft_bias_std_N_m;
+  o.ft_bias_walk_N_m_sqrt_s = c.ft_bias_walk_N_m_sqrt_s;
+  o.ft_bias_knot_interval_s = c.ft_bias_knot_interval_s;
+  o.observable_std_ratio = c.observable_std_ratio;
   return o;
 }
 

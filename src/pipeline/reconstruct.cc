@@ -149,7 +149,8 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   if (options.patch_radius_m > 0)
     o.contact.patches.patch_radius_m = options.patch_radius_m;
   std::string invalid;
-  if (!o.calibration.SetStates(options.calibrate, &invalid)) {
+  if (!options.calibrate.empty() &&
+      !o.calibration.SetStates(options.calibrate, &invalid)) {
     *error = invalid;
     return false;
   }

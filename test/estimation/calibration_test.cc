@@ -17,6 +17,7 @@
 #include "../common/scenario_run.h"
 #include "common/temp_dir.h"
 #include "feeler/config/system_config.h"
+#include "feeler/config/yaml_config.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/model/rod.h"
@@ -43,6 +44,34 @@ TEST(CalibrationOptions, ParsesNoneAllAndListsAndRefusesUnknownIds) {
   ASSERT_TRUE(o.SetStates("none", &error));
   EXPECT_FALSE(o.Any());
   EXPECT_EQ(o.StatesString(), "none");
+}
+
+TEST(CalibrationOptions, FromConfigTakesTheConfigsStatesAndPriors) {
+  config::SystemConfig c;
+  std::string error;
+  ASSERT_TRUE(
+      config::ApplyOverrides({"estimation.calibration.states=time_offset,stiffness_scale",
+                              "estimation.calibration.time_offset_std_s=0.005",
+                              "estimation.calibration.stiffness_scale_prior=1.2",
+                              "sensors.mocap.p_BM_m=[0.01, 0.02, 0.03]"},
+                             &c, &error))
+      << error;
+  const CalibrationOptions o = CalibrationOptions::FromConfig(c);
+  EXPECT_TRUE(o.time_offset && o.stiffness_scale);
+  EXPECT_FALSE(o.encoder_offset || o.ft_bias || o.lever_arm);
+  EXPECT_EQ(o.time_offset_std_s, 0.005);
+  EXPECT_EQ(o.stiffness_scale_prior, 1.2);
+  EXPECT_EQ(o.lever_arm_prior_m, Eigen::Vector3d(0.01, 0.02, 0.03));
+  // A list the smoother cannot read, or a σ of zero, is refused by the loader
+  // naming the key.
+  config::SystemConfig d;
+  EXPECT_FALSE(
+      config::ApplyOverrides({"estimation.calibration.states=stiffnes"}, &d, &error));
+  EXPECT_NE(error.find("estimation.calibration.states"), std::string::npos) << error;
+  EXPECT_FALSE(
+      config::ApplyOverrides({"estimation.calibration.time_offset_std_s=0"}, &d, &error));
+  EXPECT_NE(error.find("estimation.calibration.time_offset_std_s"), std::string::npos)
+      << error;
 }
 
 }  // namespace

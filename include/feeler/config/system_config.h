@@ -7,6 +7,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <string>
 
 #include "feeler/config/archive.h"
@@ -449,6 +450,79 @@ struct ContactConfig {
   }
 };
 
+/// Self-calibration states of the batch smoother (estimation/calibration.h):
+/// which are estimated, and each one's Gaussian prior. The contact states'
+/// means are corrections to the values above (model.stiffness_scale,
+/// motor.zero_ticks, contact.time_offset_s); the lever arm's prior mean is
+/// sensors.mocap.p_BM_m.
+struct CalibrationConfig {
+  /// none, all, or a comma list of stiffness_scale, encoder_offset,
+  /// ft_bias_drift, time_offset, mocap_lever_arm (`reconstruct --calibrate`
+  /// overrides it).
+  std::string states = "none";
+  double stiffness_scale_prior = 1.0;  ///< c_true / c.
+  double stiffness_scale_std = 0.1;
+  double encoder_offset_prior_rad = 0.0;
+  double encoder_offset_std_rad = 0.005;  ///< A zero set by hand: ~3 ticks.
+  double time_offset_prior_s = 0.0;       ///< Extra haptic delay (+ late).
+  double time_offset_std_s = 0.02;
+  double lever_arm_std_m = 0.1;  ///< Per axis, about sensors.mocap.p_BM_m.
+  /// The Mz zero left after the decoder's zeroing, at the log's start.
+  double ft_bias_prior_N_m = 0.0;
+  double ft_bias_std_N_m = 0.001;
+  double ft_bias_walk_N_m_sqrt_s = 2e-4;  ///< Random walk between knots.
+  double ft_bias_knot_interval_s = 2.0;
+  /// A state counts as observed when its σ ≤ this share of its prior σ.
+  double observable_std_ratio = 0.5;
+
+  /// `states` is none, all or a comma list of the ids above.
+  static bool StatesValid(const std::string& list) {
+    if (list == "none" || list == "all") return true;
+    static const char* const kIds[] = {"stiffness_scale", "encoder_offset",
+                                       "ft_bias_drift", "time_offset", "mocap_lever_arm"};
+    size_t begin = 0;
+    while (true) {
+      const size_t end = std::min(list.find(',', begin), list.size());
+      const std::string id = list.substr(begin, end - begin);
+      bool known = false;
+      for (const char* k : kIds) known = known || id == k;
+      if (!known) return false;
+      if (end == list.size()) return true;
+      begin = end + 1;
+    }
+  }
+
+  template <typename A>
+  void Serialize(A* a) {
+    a->Visit("states", &states);
+    RequireIfValidating(a, StatesValid(states), "states",
+                        "must be none, all or a comma list of stiffness_scale, "
+                        "encoder_offset, ft_bias_drift, time_offset, mocap_lever_arm");
+    a->Visit("stiffness_scale_prior", &stiffness_scale_prior, InRange(0.5, 2.0));
+    a->Visit("stiffness_scale_std", &stiffness_scale_std, InRange(1e-6, 1.0));
+    a->Visit("encoder_offset_prior_rad", &encoder_offset_prior_rad, InRange(-0.5, 0.5));
+    a->Visit("encoder_offset_std_rad", &encoder_offset_std_rad, InRange(1e-6, 0.5));
+    a->Visit("time_offset_prior_s", &time_offset_prior_s, InRange(-1.0, 1.0));
+    a->Visit("time_offset_std_s", &time_offset_std_s, InRange(1e-6, 1.0));
+    a->Visit("lever_arm_std_m", &lever_arm_std_m, InRange(1e-6, 1.0));
+    a->Visit("ft_bias_prior_N_m", &ft_bias_prior_N_m, InRange(-1.0, 1.0));
+    a->Visit("ft_bias_std_N_m", &ft_bias_std_N_m, InRange(1e-9, 1.0));
+    a->Visit("ft_bias_walk_N_m_sqrt_s", &ft_bias_walk_N_m_sqrt_s, InRange(1e-9, 0.1));
+    a->Visit("ft_bias_knot_interval_s", &ft_bias_knot_interval_s, InRange(0.05, 3600.0));
+    a->Visit("observable_std_ratio", &observable_std_ratio, InRange(0.01, 0.99));
+  }
+};
+
+/// The estimators (estimation module).
+struct EstimationConfig {
+  CalibrationConfig calibration;
+
+  template <typename A>
+  void Serialize(A* a) {
+    a->Visit("calibration", &calibration);
+  }
+};
+
 struct SystemConfig {
   std::string medium = "water";  ///< `water` or `air`.
   RodConfig rod;
@@ -460,6 +534,7 @@ struct SystemConfig {
   DecoderConfig decoder;
   ModelEffects model;
   ContactConfig contact;
+  EstimationConfig estimation;
 
   template <typename A>
   void Serialize(A* a) {
@@ -473,6 +548,7 @@ struct SystemConfig {
     a->Visit("decoder", &decoder);
     a->Visit("model", &model);
     a->Visit("contact", &contact);
+    a->Visit("estimation", &estimation);
   }
   bool IsValid(std::string* error) const { return ValidateStruct(*this, error); }
 

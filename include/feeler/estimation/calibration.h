@@ -65,8 +65,8 @@ struct CalibrationOptions {
   bool SetStates(const std::string& list, std::string* error);
   /// The switches as the comma list SetStates reads (`none` when all off).
   std::string StatesString() const;
-  /// Every state off, the priors at their defaults and the lever arm's
-  /// prior mean the config's sensors.mocap.p_BM_m.
+  /// The switches and priors of the config's estimation.calibration, the
+  /// lever arm's prior mean its sensors.mocap.p_BM_m.
   static CalibrationOptions FromConfig(const config::SystemConfig& system);
   bool IsValid(std::string* error) const;
 };

@@ -87,8 +87,9 @@ struct ReconstructOptions {
   /// patch_radius_m); 0 leaves the contacts out of the smoother.
   double patch_radius_m = 0.1;
   /// Batch: the calibration states estimated with the poses
-  /// (estimation::CalibrationOptions::SetStates: none, all or a comma list).
-  std::string calibrate = "none";
+  /// (estimation::CalibrationOptions::SetStates: none, all or a comma list);
+  /// empty: the config's estimation.calibration.states.
+  std::string calibrate;
   config::SystemConfig config;
   /// Optional: receives every frame and the map (not owned).
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
