@@ -33,6 +33,16 @@ constexpr int kMaxSuspectRun = 8;
 // Forgetting factor of the online tilt sums per contact frame (≈ 5 frames).
 constexpr double kTiltForget = 0.8;
 
+// The chi-square (2 dof) quantile with the same tail as |N(0, 1)| > k:
+// P(χ²₂ > x) = exp(−x/2) = erfc(k/√2), so x = −2 ln erfc(k/√2) (for large k
+// the asymptotic ln erfc(z) ≈ −z² − ln(z√π), where erfc underflows).
+double Chi2TwoDofLike(double k) {
+  const double z = k / std::sqrt(2.0);
+  const double tail = std::erfc(z);
+  if (tail > 1e-300) return -2.0 * std::log(tail);
+  return 2.0 * (z * z + std::log(z * std::sqrt(M_PI)));
+}
+
 // The error inputs of a contact point. The localiser's covariance is
 // J Σ Jᵀ with J = ∂p_WC/∂(inputs) at zero error, by automatic
 // differentiation in two stages joined by the chain rule at B: the rod's
@@ -284,7 +294,10 @@ struct ContactEstimator::Filters {
         theta_dot_max(c.motor.velocity_limit_rad_s),
         // The servo's loop θ̈ = a0 (θ* − θ) − a1 θ̇ turning its top speed
         // round: at most a1 · 2 θ̇_max.
-        theta_ddot_max(2.0 * c.motor.a1 * c.motor.velocity_limit_rad_s) {}
+        theta_ddot_max(2.0 * c.motor.a1 * c.motor.velocity_limit_rad_s),
+        chi2_on(Chi2TwoDofLike(c.contact.on_sigma)),
+        chi2_off(Chi2TwoDofLike(c.contact.off_sigma)),
+        moment_y_std(c.sensors.ft.noise_std[4]) {}
 
   model::RodDynamics rod;
   double c;
@@ -292,6 +305,10 @@ struct ContactEstimator::Filters {
   double damping;
   double theta_dot_max;
   double theta_ddot_max;
+  // The onset and suspect thresholds of the (Mz, My) innovation's chi-square.
+  double chi2_on;
+  double chi2_off;
+  double moment_y_std;
   // θ filter: constant acceleration.
   Eigen::Vector3d th = Eigen::Vector3d::Zero();
   Eigen::Matrix3d Pth = Eigen::Matrix3d::Identity();
@@ -299,6 +316,9 @@ struct ContactEstimator::Filters {
   // drift (b, ḃ), with their joint covariance.
   Eigen::Vector2d bias = Eigen::Vector2d::Zero();
   Eigen::Matrix4d P = Eigen::Matrix4d::Zero();
+  // My's zero's drift (b_y, ḃ_y) and its covariance.
+  Eigen::Vector2d bias_y = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d P_y = Eigen::Matrix2d::Zero();
   bool started = false;
   int64_t t_prev_ns = 0;
   PoseEstimate pose;  // last pose (for the base velocity)
@@ -325,6 +345,8 @@ void ContactEstimator::Reset() {
   f.has_pose = false;
   f.rod.Reset();
   f.bias.setZero();
+  f.bias_y.setZero();
+  f.P_y.setZero();
   state_ = ContactState();
   taps_ = 0;
   tap_sign_ = 0.0;
@@ -347,6 +369,7 @@ void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
   f.th = Eigen::Vector3d(theta, 0.0, 0.0);
   f.Pth = Eigen::Vector3d(localiser_.theta_var(), 1.0, 100.0).asDiagonal();
   if (!f.bias.allFinite()) f.bias.setZero();
+  if (!f.bias_y.allFinite()) f.bias_y.setZero();
   f.rod.SetState((gamma - f.bias[0]) / f.c, 0.0);
   const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
   const Eigen::Matrix2d P_bias = f.P.bottomRightCorner<2, 2>();
@@ -361,6 +384,11 @@ void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
       f.P(3, 3) = options_.ft_bias_rate_prior_N_m_s * options_.ft_bias_rate_prior_N_m_s;
     } else {
       f.P.bottomRightCorner<2, 2>() = P_bias;
+    }
+    if (first || !f.P_y.allFinite()) {
+      f.P_y.setZero();
+      f.P_y(0, 0) = f.moment_y_std * f.moment_y_std;
+      f.P_y(1, 1) = options_.ft_bias_rate_prior_N_m_s * options_.ft_bias_rate_prior_N_m_s;
     }
   }
   f.t_prev_ns = t_ns;
@@ -397,6 +425,8 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   s.rejected = false;
   s.wall_push = 0.0;
   s.wall_push_std = 0.0;
+  s.wall_push_normal = 0.0;
+  s.wall_push_normal_std = 0.0;
   s.gamma_quasi_static = 0.0;
   s.stamp_ns = sample.stamp_ns;
   s.sample_time_ns = t_ns;
@@ -477,10 +507,17 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       const double qb = options_.ft_bias_rate_walk * options_.ft_bias_rate_walk;
       Q.bottomRightCorner<2, 2>() << qb * dt * dt * dt / 3.0, qb * dt * dt / 2.0,
           qb * dt * dt / 2.0, qb * dt;
+      // My's zero: the same random walk of its rate.
+      Eigen::Matrix2d Fb;
+      Fb << 1.0, dt, 0.0, 1.0;
+      f.P_y = Fb * f.P_y * Fb.transpose() + Q.bottomRightCorner<2, 2>();
     }
     // The zero follows its rate only while free frames observe it: a long
     // hold (wall following) must not integrate an unobserved rate.
-    if (!was_in_contact) f.bias[0] += dt * f.bias[1];
+    if (!was_in_contact) {
+      f.bias[0] += dt * f.bias[1];
+      f.bias_y[0] += dt * f.bias_y[1];
+    }
     // In contact the free rod is not observed and its uncertainty grows;
     // capped, so that a long hold does not widen the release threshold
     // beyond a deflection of kMaxFreePsiStd (the rod's rows and columns
@@ -545,6 +582,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   const double gamma = gamma_raw - f.bias[0];
   s.gamma = gamma;
   s.ft_bias = f.bias[0];
+  s.ft_bias_y = f.bias_y[0];
 
   // Innovation of the free-rod hypothesis.
   const double gamma_free = f.c * f.rod.psi();
@@ -556,6 +594,12 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   const double r = gamma - gamma_free;
   s.gamma_free = gamma_free;
   s.residual_sigma = sigma;
+  // Out of the plane: the free rod gives My = 0.
+  const double S_y = f.P_y(0, 0) + f.moment_y_std * f.moment_y_std;
+  const double r_y = sample.wrench_A[4] - f.bias_y[0];
+  s.moment_y = r_y;
+  s.moment_y_sigma = std::sqrt(S_y);
+  s.onset_chi2 = r * r / S + (S_y > 0.0 ? r_y * r_y / S_y : 0.0);
   s.theta = theta;
   s.theta_dot = f.th[1];
   s.psi = gamma / f.c;
@@ -570,22 +614,37 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
                      localiser_.length();
   s.gamma_quasi_static =
       -f.rod.ContactForce(base_now, 0.0, 0.0, 0.0) * localiser_.length();
-  s.wall_push = (tap_sign_ != 0.0 ? tap_sign_ : 1.0) * F_L;
+  const double push_side = tap_sign_ != 0.0 ? tap_sign_ : 1.0;
+  s.wall_push = push_side * F_L;
   s.wall_push_std =
       std::hypot(sigma_m, std::hypot(options_.free_model_rel_std * (F_L - gamma),
                                      options_.free_model_abs_std_N_m));
+  // The wall pushes along its normal: out of the plane, −My = q Mz (the
+  // tap's q from its moments so far, shrunk towards the vertical by its
+  // prior), so the push is (Mz-push, −My) along (1, q)/√(1 + q²), with that
+  // direction's noise. A vertical wall (q = 0) gives the in-plane push alone.
+  {
+    const OutOfPlane t =
+        localiser_.TiltFromMoments(tap_tilt_.gg, tap_tilt_.gm, tap_tilt_.n);
+    const double q = t.valid ? t.q : 0.0;
+    const double u = 1.0 / std::sqrt(1.0 + q * q);
+    s.wall_push_normal = u * (s.wall_push - q * push_side * r_y);
+    s.wall_push_normal_std = u * std::hypot(s.wall_push_std, q * s.moment_y_sigma);
+  }
   if (!was_in_contact || s.release) {
-    if (!s.release && std::abs(r) > options_.on_sigma * sigma) {
+    if (!s.release && s.onset_chi2 > f.chi2_on) {
       s.in_contact = true;
       s.onset = true;
       s.tap = taps_++;
       tap_sign_ = r > 0 ? 1.0 : -1.0;
       s.wall_push = tap_sign_ * F_L;
+      s.wall_push_normal = s.wall_push;
+      s.wall_push_normal_std = s.wall_push_std;
       tap_force_W_.setZero();
       tap_force_count_ = 0;
       tap_tilt_ = TiltSums();
     }
-  } else if (s.wall_push < options_.off_sigma * s.wall_push_std) {
+  } else if (s.wall_push_normal < options_.off_sigma * s.wall_push_normal_std) {
     s.in_contact = false;
     s.release = true;
   }
@@ -594,7 +653,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   // contact: it does not update the free rod, so that the filter does not
   // follow the onset. A run of such samples that never reaches on_sigma is
   // the model drifting, and updates again.
-  const bool suspect = !s.in_contact && std::abs(r) > options_.off_sigma * sigma;
+  const bool suspect = !s.in_contact && s.onset_chi2 > f.chi2_off;
   suspect_run_ = suspect ? suspect_run_ + 1 : 0;
   if (s.in_contact) {
     // Held at the measured contact state, so that after the release the free
@@ -615,6 +674,13 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     if (options_.track_ft_bias) f.bias += K.tail<2>() * r;
     f.P -= K * (H.transpose() * f.P);
     f.P = 0.5 * (f.P + f.P.transpose());
+    if (options_.track_ft_bias) {
+      // My's zero: z_y = b_y.
+      const Eigen::Vector2d K_y = f.P_y.col(0) / S_y;
+      f.bias_y += K_y * r_y;
+      f.P_y -= K_y * f.P_y.row(0);
+      f.P_y = 0.5 * (f.P_y + f.P_y.transpose());
+    }
   }
 
   if (f.has_pose && pose) {
@@ -642,7 +708,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     // The wall's tilt out of the sweep plane from −My against Γ, forgotten
     // over a few frames (the tilt changes along a rough wall).
     tap_tilt_.gg = kTiltForget * tap_tilt_.gg + s.gamma * s.gamma;
-    tap_tilt_.gm = kTiltForget * tap_tilt_.gm - s.gamma * sample.wrench_A[4];
+    tap_tilt_.gm = kTiltForget * tap_tilt_.gm - s.gamma * s.moment_y;
     ++tap_tilt_.n;
     OutOfPlane tilt = localiser_.TiltFromMoments(tap_tilt_.gg, tap_tilt_.gm, tap_tilt_.n);
     // Vertical unless the Bayes factor says tilted (as LogLocaliser does).

@@ -11,12 +11,20 @@ namespace {
 
 // Frames kept before an onset and after a release for the boundary test.
 constexpr size_t kBoundaryFrames = 6;
-// Boundary tests, in residual standard deviations: a frame next to a tap is in
-// contact when the tap's line (loading before it, unloading after it)
-// predicts more push than the free rod by this margin, i.e. the free rod
-// would lie inside the wall.
-constexpr double kTouchMargin = 1.5;
-constexpr double kReleaseMargin = 1.25;
+// Boundary tests: before a tap a frame is in contact when that is the more
+// probable state given the geometry (the tap's loading line against the free
+// rod's prediction: past the touch, the free rod would lie inside the wall)
+// and its measured moment (on the line, or on the free rod's prediction);
+// after a tap while holding the rod on the unloading line takes the wall
+// pushing (the push is zero at the release).
+
+// ln Φ(x) for the standard normal's distribution function.
+double LogNormalCdf(double x) {
+  return std::log(std::max(0.5 * std::erfc(-x / std::sqrt(2.0)), 1e-300));
+}
+// Frames at the start of a tap through which the touch line (the moment–angle
+// relation of a contact) is drawn.
+constexpr double kTouchLineFrames = 3;
 // A frame is on a tap's moment–angle line within this many of the line's
 // residual standard deviations (at least the moment noise's).
 constexpr double kLineSigma = 3.0;
@@ -40,7 +48,7 @@ void AddTilt(const Window& window, size_t j, double* s_gg, double* s_gm, int* n)
   if (window[j].state.rejected) return;
   const double g = window[j].state.gamma;
   *s_gg += g * g;
-  *s_gm += -g * window[j].sample.wrench_A[4];
+  *s_gm += -g * window[j].state.moment_y;
   ++*n;
 }
 
@@ -268,20 +276,67 @@ void LogLocaliser::FinalizeTap(size_t end) {
     auto pushes = [&](const Record& r) { return sign * r.state.gamma > push_floor; };
     // Onset: geometric. The loading line, fitted over the whole tap, crosses
     // the free rod's moment at the touch angle; frames past it are in contact.
-    auto past_touch = [&](const Record& r, const Line& line) {
-      const double m = line.at(r.state.theta);
-      return sign * (m - r.state.gamma_free) > kTouchMargin * r.state.residual_sigma;
+    // The touch: the moment–angle relation of a contact at a, β = −3EI/a
+    // (SYSTEM.md §6), through the tap's first frames. Local to the touch and
+    // with the physical slope: a line fitted over the whole loading phase
+    // (large deflection bends it) put the touch a frame early on one tap in
+    // two at 0.5 rad/s, and a fast sweep has two or three loading frames (none
+    // when the tap is detected only once the base turns back).
+    const double beta_touch = -3.0 * loc.EI() / a;
+    double alpha_touch = 0.0, line_n = 0.0;
+    {
+      double st = 0, sg = 0;
+      for (size_t i = begin; i < end && line_n < kTouchLineFrames; ++i) {
+        if (window_[i].state.rejected) continue;
+        st += window_[i].state.theta;
+        sg += window_[i].state.gamma;
+        line_n += 1.0;
+      }
+      if (line_n > 0) alpha_touch = (sg - beta_touch * st) / line_n;
+    }
+    const bool touch_line = line_n > 0;
+    // The geometry: d = sign (line − Γ_free) > 0 past the touch, of variance
+    // the line's plus the free prediction's own (its residual σ without the
+    // measurement's noise), so P(contact) = Φ(d / σ_d). The measurement:
+    // contact, Γ on the line within the moment noise and the line's error;
+    // free, Γ on the free prediction within its residual σ. In contact when
+    // the posterior odds exceed 1.
+    auto past_touch = [&](const Record& r) {
+      if (r.state.rejected) return false;
+      const double m = alpha_touch + beta_touch * r.state.theta;
+      const double var_line = moment_std * moment_std / line_n;  // the intercept's
+      const double var_f = r.state.residual_sigma * r.state.residual_sigma;
+      const double var_pred = std::max(var_f - moment_std * moment_std, 0.0);
+      const double sd = std::sqrt(var_line + var_pred);
+      const double x = sign * (m - r.state.gamma_free) / sd;
+      const double var_c = moment_std * moment_std + var_line;
+      const double e_c = r.state.gamma - m, e_f = r.state.gamma - r.state.gamma_free;
+      const double log_odds = LogNormalCdf(x) - LogNormalCdf(-x) +
+                              0.5 * (e_f * e_f / var_f + std::log(var_f) -
+                                     e_c * e_c / var_c - std::log(var_c));
+      return log_odds > 0.0;
     };
     // Onset, also: the detector's hysteresis run backwards. Frames before the
     // onset whose residual already exceeds the release threshold belong to
     // the tap (a tap at the sweep's turnaround has no loading line: it is
     // detected only once the base turns back).
+    // Out of the plane the residual is (r, r_y) with −r_y = q r on the tap's
+    // wall: the push along (1, q)/√(1 + q²), q from the detected frames.
+    double q_gg = 0, q_gm = 0;
+    int q_n = 0;
+    for (size_t j = begin; j < end; ++j) AddTilt(window_, j, &q_gg, &q_gm, &q_n);
+    const OutOfPlane q_tap = loc.TiltFromMoments(q_gg, q_gm, q_n);
+    const double q = q_tap.valid ? q_tap.q : 0.0;
+    const double u = 1.0 / std::sqrt(1.0 + q * q);
     auto above_release = [&](const Record& r) {
-      return sign * (r.state.gamma - r.state.gamma_free) >
-             cc.off_sigma * r.state.residual_sigma;
+      const double push =
+          u * (sign * (r.state.gamma - r.state.gamma_free) - q * sign * r.state.moment_y);
+      const double push_std =
+          u * std::hypot(r.state.residual_sigma, q * r.state.moment_y_sigma);
+      return push > cc.off_sigma * push_std;
     };
     while (first > 0 && begin - first < kBoundaryFrames &&
-           ((load.ok() && past_touch(window_[first - 1], load)) ||
+           ((touch_line && past_touch(window_[first - 1])) ||
             above_release(window_[first - 1])) &&
            pushes(window_[first - 1]))
       --first;
@@ -293,8 +348,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
       // the last frames that leave the line (the tip left the wall while the
       // push still read above the noise: a dynamic release); else extend over
       // the following frames that are on the line unless holding the rod on
-      // it would take the wall pulling, beyond kReleaseMargin of the push's
-      // uncertainty (the line averages the moment noise; the wall only pushes).
+      // it would take the wall pulling (the line averages the moment noise;
+      // the wall only pushes).
       const double line_std =
           std::sqrt(std::max(unload.residual_var(), moment_std * moment_std));
       auto on_line = [&](const Record& r) {
@@ -305,10 +360,7 @@ void LogLocaliser::FinalizeTap(size_t end) {
         // The push with the line's moment in place of the measured one.
         const double dynamic = r.state.wall_push - sign * r.state.gamma;
         const double push = sign * unload.at(r.state.theta) + dynamic;
-        const double std = std::hypot(
-            line_std / std::sqrt(unload.n),
-            std::hypot(cc.free_model_rel_std * dynamic, cc.free_model_abs_std_N_m));
-        return push > -kReleaseMargin * std;
+        return push > 0.0;
       };
       while (last > first + 1 && end - last < kBoundaryFrames &&
              !on_line(window_[last - 1]))

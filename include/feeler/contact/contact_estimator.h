@@ -5,13 +5,20 @@
 // (model::RodDynamics: drag from the sweep and from the ROV's motion, added
 // mass, base inertia) driven by the measured motor angle (its rate and
 // acceleration from a constant-acceleration filter on the encoder) and the
-// pose's velocity; it predicts the moment the free rod would feel. The
-// innovation r = Γ − Γ_free is tested against on_sigma·σ to start a contact,
-// σ² = σ_Γ² + c² P_ψψ + model error². The wall only pushes: a contact ends
-// when the push that holds the rod at the measured ψ with the tip still
+// pose's velocity; it predicts the moment the free rod would feel. A wall
+// tilted out of the vertical bends the rod out of the sweep plane too: the
+// sensor reads Mz = Γ cos φ and My = −Γ sin φ (φ the bend plane's angle), and
+// the free rod, bending in the sweep plane, predicts My = 0. A contact starts
+// when the innovation (r, r_y) = (Mz − Γ_free, My), each with its zero's
+// drift removed, has a chi-square (2 dof) against its covariance diag(σ²,
+// σ_y²) beyond the quantile with the tail of |N(0,1)| > on_sigma (28.7 at
+// 5σ), σ² = σ_Γ² + c² P_ψψ + model error², σ_y² = σ_My² + the zero's
+// variance. The wall only pushes, along its normal: a contact ends when the
+// push that holds the rod at the measured ψ with the tip still
 // (model::RodDynamics::ContactForce with ψ̇ = −θ̇_abs: stiffness, drag,
-// inertia, damping; quasi-statically Γ itself) falls below off_sigma of its
-// noise. In contact the filter is held at the measured state (ψ = Γ/c,
+// inertia, damping; quasi-statically Γ itself), taken with My along the
+// tap's bend plane (My / Mz = −q, q from the tap's moments), falls below
+// off_sigma of its noise. In contact the filter is held at the measured state (ψ = Γ/c,
 // ψ̇ = −θ̇_abs), so that after a release it starts where the wall left the
 // rod (at rest after a quasi-static release, ringing after a dynamic one).
 //
@@ -35,7 +42,9 @@
 // a state of the free-rod filter with its rate, z = c ψ + b, the rate a
 // random walk (ft_bias_rate_walk), updated only on free frames (a free rod's
 // moment relaxes to its drag equilibrium at ω_n while the zero does not, so
-// the two are separable). Γ below is the measured moment minus b.
+// the two are separable). Γ below is the measured moment minus b. My's zero
+// b_y is tracked the same way (z_y = b_y on free frames, the free rod giving
+// no My).
 //
 // Localisation. ψ = Γ/c; the tip centre p_WT and the contact point
 // p_WC = p_WX − ρ n_W from the measurement model (model/measurement_model.h:
@@ -108,13 +117,26 @@ struct ContactState {
   double gamma = 0.0;           ///< Measured Γ minus the FT zero's drift (N·m).
   double gamma_free = 0.0;      ///< Free-rod prediction (N·m).
   double residual_sigma = 0.0;  ///< σ of Γ − Γ_free (N·m).
-  double psi = 0.0;             ///< Γ / c (rad).
-  double ft_bias = 0.0;         ///< The FT moment zero's drift b (N·m).
+  /// The out-of-plane moment My minus its zero's drift (N·m; the free rod
+  /// bends in the sweep plane only, so its prediction is 0), and its σ.
+  double moment_y = 0.0;
+  double moment_y_sigma = 0.0;
+  /// The onset statistic: the chi-square (2 dof) of (Γ − Γ_free, My) against
+  /// their covariance.
+  double onset_chi2 = 0.0;
+  double psi = 0.0;        ///< Γ / c (rad).
+  double ft_bias = 0.0;    ///< The FT moment zero's drift b (N·m).
+  double ft_bias_y = 0.0;  ///< ... and My's zero's drift (N·m).
   /// The push a wall would give the rod to hold it at the measured ψ with
   /// the tip still (a moment about A, N·m, > 0 towards the tap's side; the
   /// last tap's side when free), from the rod's dynamics; and its σ.
   double wall_push = 0.0;
   double wall_push_std = 0.0;
+  /// The push along the wall's normal: (wall_push, −My) taken along the
+  /// tap's bend plane (1, q)/√(1 + q²), My / Mz = −q from the tap's moments
+  /// (wall_push itself on a vertical wall); and its σ. The release test.
+  double wall_push_normal = 0.0;
+  double wall_push_normal_std = 0.0;
   /// The moment the free rod would settle to in this motion (its drag and
   /// inertia with the rod turning with the base, N·m): where a tap's
   /// moment–angle line meets it, the tip is at the wall with no force.
