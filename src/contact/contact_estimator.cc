@@ -653,7 +653,11 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   // contact: it does not update the free rod, so that the filter does not
   // follow the onset. A run of such samples that never reaches on_sigma is
   // the model drifting, and updates again.
-  const bool suspect = !s.in_contact && s.onset_chi2 > f.chi2_off;
+  // Suspect on either test: Mz alone beyond off_sigma, or (Mz, My) beyond its
+  // 2-dof quantile (a push in the plane must not leak into the zero while the
+  // 2-dof statistic, which spreads its threshold over My too, stays below).
+  const bool suspect = !s.in_contact && (std::abs(r) > options_.off_sigma * sigma ||
+                                         s.onset_chi2 > f.chi2_off);
   suspect_run_ = suspect ? suspect_run_ + 1 : 0;
   if (s.in_contact) {
     // Held at the measured contact state, so that after the release the free
@@ -706,9 +710,11 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     const double normal_var =
         localiser_.NormalFromForce(tap_force_W_, tap_force_count_, R_WA, &n_A);
     // The wall's tilt out of the sweep plane from −My against Γ, forgotten
-    // over a few frames (the tilt changes along a rough wall).
+    // over a few frames (the tilt changes along a rough wall). The raw My:
+    // with the tracked zero removed the tilt came out worse (mesh_wall NEES
+    // in bounds 0.917 / 0.955 / 0.951 against 0.921 / 0.967 / 0.951).
     tap_tilt_.gg = kTiltForget * tap_tilt_.gg + s.gamma * s.gamma;
-    tap_tilt_.gm = kTiltForget * tap_tilt_.gm - s.gamma * s.moment_y;
+    tap_tilt_.gm = kTiltForget * tap_tilt_.gm - s.gamma * sample.wrench_A[4];
     ++tap_tilt_.n;
     OutOfPlane tilt = localiser_.TiltFromMoments(tap_tilt_.gg, tap_tilt_.gm, tap_tilt_.n);
     // Vertical unless the Bayes factor says tilted (as LogLocaliser does).

@@ -48,7 +48,7 @@ void AddTilt(const Window& window, size_t j, double* s_gg, double* s_gm, int* n)
   if (window[j].state.rejected) return;
   const double g = window[j].state.gamma;
   *s_gg += g * g;
-  *s_gm += -g * window[j].state.moment_y;
+  *s_gm += -g * window[j].sample.wrench_A[4];
   ++*n;
 }
 
