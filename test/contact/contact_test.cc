@@ -236,9 +236,8 @@ TEST(LocaliseLog, TapsAtTheSweepTurnaroundOnARoughWall) {
   // rod's predicted moment swings with the reversal. Its facets tilt up to
   // ~35° out of the vertical: the rod bends out of the sweep plane as well
   // (include/feeler/sim/rod_contact.h), so at the same push the in-plane
-  // moment Mz that the contact filter watches is smaller, and the first
-  // frames of a tap are missed (recall 0.951 with the planar contact model,
-  // 0.815 now; the out-of-plane moment My is not used for detection). The
+  // moment Mz is smaller; detection tests (Mz, My) together (recall 0.951
+  // with the planar contact model, 0.815 on Mz alone with the tilt). The
   // localiser takes the tilt from My (with the prior
   // contact.wall_tilt_std_rad = 0.3 on top). Measured on this seed:
   // precision 0.945, recall 0.815, RMS 1.28 mm, NEES in the 95 % bounds

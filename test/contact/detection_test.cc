@@ -1,0 +1,169 @@
+// Contact detection on the two moments the sensor reads in the sweep's
+// normal plane, Mz and My (SYSTEM.md §6, a wall tilted out of the vertical
+// bends the rod out of the sweep plane: Mz = Γ cos φ, My = −Γ sin φ), and the
+// tap boundaries at fast and damped sweeps, with latency and on other walls,
+// against the simulator's ground truth (fixed seeds).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "../common/scenario_run.h"
+#include "common/reconstruct_run.h"
+#include "common/temp_dir.h"
+#include "feeler/config/system_config.h"
+#include "feeler/contact/contact_estimator.h"
+#include "feeler/sensors/haptic_decoder.h"
+
+namespace feeler::contact {
+namespace {
+
+struct Detection {
+  double precision = 0, recall = 0, contact_rms_m = 0, map_rms_m = 0;
+};
+
+// `reconstruct` of `log` (its config with `overrides`) against its truth.
+Detection Reconstructed(const std::string& log, const std::vector<std::string>& overrides,
+                        const std::string& label) {
+  Detection r;
+  testing::TempDir out("detection_out");
+  const testing::ReconstructRun run =
+      testing::ReconstructEvaluated(log, out.str(), overrides);
+  EXPECT_TRUE(run.ok) << run.error;
+  const auto& a = run.summary.accuracy;
+  r.precision = a.contacts.precision;
+  r.recall = a.contacts.recall;
+  r.contact_rms_m = a.contacts.error.rms;
+  r.map_rms_m = a.map.rms_m;
+  std::printf("%s: precision %.4f, recall %.4f, contact RMS %.3f mm, map RMS %.3f mm\n",
+              label.c_str(), r.precision, r.recall, r.contact_rms_m * 1e3,
+              r.map_rms_m * 1e3);
+  return r;
+}
+
+// A sample at rest (θ fixed) with moments Mz, My (N·m).
+sensors::HapticSample AtRest(int k, double mz, double my) {
+  sensors::HapticSample s;
+  s.stamp_ns = static_cast<int64_t>(k * 1e9 / 77.0);
+  s.theta1 = -0.8;
+  s.wrench_A[4] = my;
+  s.wrench_A[5] = mz;
+  return s;
+}
+
+TEST(ContactDetection, TheOutOfPlaneMomentCountsAtTheOnsetAndItsZeroIsTracked) {
+  config::SystemConfig c;  // moment noise 1 mN·m on Mz and My
+  ContactEstimator estimator(c);
+  PoseEstimate pose;
+  pose.cov_p = Eigen::Matrix3d::Identity() * 1e-6;
+  pose.cov_rot = Eigen::Matrix3d::Identity() * 4e-6;
+  // 10 s free at rest while My's zero drifts by 0.3 mN·m/s (the FT zero's
+  // drift, SYSTEM.md §10): no contact, and the zero is followed.
+  int k = 0;
+  bool any_contact = false;
+  for (; k < 770; ++k) {
+    const double my = 3e-4 * k / 77.0;
+    any_contact |= estimator.Update(AtRest(k, 0.0, my), pose).in_contact;
+  }
+  EXPECT_FALSE(any_contact);
+  // The zero's filter lags a ramp by its rate's settling: within 0.3 mN·m
+  // (0.3 σ) of the 3 mN·m reached.
+  EXPECT_NEAR(estimator.state().ft_bias_y, 3e-4 * (k - 1) / 77.0, 3e-4);
+  // A wall tilted by q = 1.5 (56°) pushing 7.2 mN·m: Mz = 4 mN·m (4 σ, below
+  // on_sigma = 5 alone), My = −6 mN·m on top of the zero. Chi-square 16 + 36
+  // = 52 > 28.7 (the 2-dof quantile of 5 σ): a contact, on its first frame.
+  const double zero_y = 3e-4 * k / 77.0;
+  const ContactState& s = estimator.Update(AtRest(k, 4e-3, zero_y - 6e-3), pose);
+  EXPECT_TRUE(s.onset);
+  EXPECT_NEAR(s.moment_y, -6e-3, 3e-4);
+  // Mz alone is below the 1-dof threshold: the test on Mz would miss it.
+  EXPECT_LT(std::abs(s.gamma - s.gamma_free), c.contact.on_sigma * s.residual_sigma);
+}
+
+TEST(ContactDetection, TiltedFacetsOfARoughWallAreDetectedOnMzAndMy) {
+  // mesh_wall's facets tilt up to ~35° out of the vertical: part of the bend
+  // goes out of the sweep plane (My), and a test on Mz alone found the taps
+  // late. Measured with the test on Mz alone: recall 0.845 / 0.813 / 0.831,
+  // precision 0.948 / 0.946 / 0.969 (seeds 1–3); on (Mz, My) with the touch
+  // line of the physical slope: recall 0.938 / 0.946 / 0.946, precision
+  // 0.972 / 0.961 / 0.976. The recall bound lies 3.8 points below the lowest
+  // after and 5.5 above the highest before.
+  for (int seed = 1; seed <= 3; ++seed) {
+    const testing::ScenarioRun& run =
+        testing::Simulated("mesh_wall", {"seed=" + std::to_string(seed)});
+    ASSERT_TRUE(run.ok) << run.error;
+    const Detection r =
+        Reconstructed(run.dir, {}, "mesh_wall seed " + std::to_string(seed));
+    EXPECT_GE(r.recall, 0.90) << "seed " << seed;
+    EXPECT_GE(r.precision, 0.94) << "seed " << seed;
+  }
+}
+
+struct BoundaryCase {
+  const char* label;
+  const char* scenario;
+  int seed;
+  double speed_rad_s;
+  double damping_ratio;
+  std::vector<std::string> extra;  // system-config keys, both sides
+  double min_precision, min_recall;
+};
+
+TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
+  // The tap boundaries against truth, before → after (the touch from the
+  // moment–angle line of the physical slope through the tap's first frames,
+  // decided by the posterior odds of contact; the release where the push on
+  // the unloading line falls to zero):
+  //  - 1 rad/s, seed 2: a tap has two or three loading frames, too few for a
+  //    fitted line, and the onset frames were lost: recall 0.823 → 0.981,
+  //    precision 0.971 → 0.972;
+  //  - ζ 0.7 at 0.5 rad/s, seed 1: precision 0.967 → 0.991, recall 0.974 →
+  //    0.990 (the release ran on while the line's push was within 1.25 σ of
+  //    pulling);
+  //  - the shipped sweep, seed 3: recall 0.973 → 0.987, precision 0.991 →
+  //    0.993; the same with the FT stamped 30 ms and the mocap 20 ms late (and
+  //    configured so): the same figures, the alignment removes known latency;
+  //  - corner seed 2: recall 0.970 → 0.983; pillar seed 3: precision 0.957 →
+  //    0.989.
+  // Each case fails its "before" on at least one bound.
+  const std::vector<BoundaryCase> cases = {
+      {"1 rad/s", "pool_wall", 2, 1.0, 0.01, {}, 0.96, 0.96},
+      {"damped, 0.5 rad/s", "pool_wall", 1, 0.5, 0.7, {}, 0.98, 0.98},
+      {"shipped", "pool_wall", 3, 0.5, 0.01, {}, 0.98, 0.98},
+      {"latency",
+       "pool_wall",
+       3,
+       0.5,
+       0.01,
+       {"sensors.ft.latency_s=0.03", "sensors.mocap.latency_s=0.02"},
+       0.98,
+       0.98},
+      {"corner", "corner", 2, 0.5, 0.01, {}, 0.98, 0.975},
+      {"pillar", "pillar", 3, 0.5, 0.01, {}, 0.975, 0.975},
+  };
+  for (const BoundaryCase& k : cases) {
+    std::vector<std::string> sim = {"seed=" + std::to_string(k.seed)};
+    std::vector<std::string> rec;
+    if (std::string(k.scenario) == "pool_wall") {
+      sim.push_back("motor.speed_rad_s=" + std::to_string(k.speed_rad_s));
+      const std::string damping = "rod.damping_ratio=" + std::to_string(k.damping_ratio);
+      sim.push_back("config." + damping);
+      rec.push_back(damping);
+    }
+    for (const std::string& e : k.extra) {
+      sim.push_back("config." + e);
+      rec.push_back(e);
+    }
+    const testing::ScenarioRun& run = testing::Simulated(k.scenario, sim);
+    ASSERT_TRUE(run.ok) << run.error;
+    const Detection r = Reconstructed(run.dir, rec, k.label);
+    EXPECT_GE(r.precision, k.min_precision) << k.label;
+    EXPECT_GE(r.recall, k.min_recall) << k.label;
+  }
+}
+
+}  // namespace
+}  // namespace feeler::contact
