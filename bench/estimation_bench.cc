@@ -1,16 +1,20 @@
 // Estimation benchmarks: IMU preintegration per sample, the batch smoother
 // over the 70 s pool_wall log and the sliding window replaying it, each
 // without and with the tip contacts on wall patches (localised first with the
-// motion capture, as `reconstruct` does; not timed).
+// motion capture, as `reconstruct` does; not timed), and the window's own
+// heap over a 70 s and a 1 h replay (BM_WindowReplayMemory; run it with
+// --benchmark_repetitions=1: the 1 h log takes ~1 min to make).
 //   ./build/bench/feeler_bench --benchmark_filter='Preintegration|BatchSmoother|Window' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 //       --benchmark_format=json
 #include <benchmark/benchmark.h>
+#include <malloc.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "bench_logs.h"
@@ -41,8 +45,9 @@ BENCHMARK(BM_PreintegrationPerSample);
 
 // The streams of the 70 s pool_wall log, with its tip contacts localised on
 // the motion capture when `contacts`. False when the log is missing.
-bool PoolWallInput(bool contacts, estimation::SmootherInput* in) {
-  const std::string& dir = SimulatedLog("pool_wall");
+bool PoolWallInput(bool contacts, estimation::SmootherInput* in,
+                   double duration_s = 0.0) {
+  const std::string& dir = SimulatedLog("pool_wall", duration_s);
   std::string error;
   if (dir.empty() || !estimation::ReadSmootherInput(dir, in, &error) || in->imu.empty())
     return false;
@@ -92,12 +97,46 @@ BENCHMARK(BM_BatchSmootherPoolWall)
     ->Args({1, 1})
     ->Unit(benchmark::kMillisecond);
 
+// Replays `in` through `estimator` as it would arrive (streams merged by
+// stamp), solving at every keyframe; `on_solve` after each Solve. False
+// with `*error` when a Solve fails.
+template <typename OnSolve>
+bool Replay(const estimation::SmootherInput& in, estimation::WindowEstimator* estimator,
+            OnSolve on_solve, std::string* error) {
+  estimation::WindowEstimator::Summary summary;
+  size_t i = 0, m = 0, d = 0, c = 0;
+  while (i < in.imu.size() || m < in.mocap.size() || d < in.depth.size()) {
+    // The contacts at their instant (before the IMU sample that covers it).
+    while (c < in.contacts.size() && i < in.imu.size() &&
+           in.contacts[c].t_ns <= in.imu[i].stamp_ns)
+      estimator->Push(in.contacts[c++]);
+    const int64_t ti = i < in.imu.size() ? in.imu[i].stamp_ns : INT64_MAX;
+    const int64_t tm = m < in.mocap.size() ? in.mocap[m].stamp_ns : INT64_MAX;
+    const int64_t td = d < in.depth.size() ? in.depth[d].stamp_ns : INT64_MAX;
+    if (ti <= tm && ti <= td) {
+      estimator->Push(in.imu[i++]);
+    } else if (tm <= td) {
+      estimator->Push(in.mocap[m++]);
+    } else {
+      estimator->Push(in.depth[d++]);
+    }
+    if (estimator->SolveDue()) {
+      if (!estimator->Solve(&summary)) {
+        *error = summary.message;
+        return false;
+      }
+      on_solve(summary);
+    }
+  }
+  return true;
+}
+
 // The window estimator replaying the 70 s pool_wall log as it would arrive
 // (streams merged by stamp), solving at every keyframe (10 Hz, 10-keyframe
 // window, caps 10 iterations and 4 ms; arguments: window length, contacts).
 // Counters: the time of each Solve call (median, p99, max, ms; Ceres, the
-// covariances and the marginalization included) and the replay speed in ×
-// real time.
+// covariances and the marginalization included), its parts (median, ms:
+// Ceres, covariances, marginalization) and the replay speed in × real time.
 void BM_WindowReplayPoolWall(benchmark::State& state) {
   estimation::SmootherInput in;
   if (!PoolWallInput(state.range(1) != 0, &in)) {
@@ -110,44 +149,43 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
   o.window_keyframes = static_cast<int>(state.range(0));
   const double log_s =
       1e-9 * static_cast<double>(in.imu.back().stamp_ns - in.imu.front().stamp_ns);
-  std::vector<double> solve_ms;
+  std::vector<double> solve_ms, ceres_ms, covariance_ms, marginalization_ms;
   double replay_s = 0;
   int capped = 0;
   for (auto _ : state) {
     solve_ms.clear();
+    ceres_ms.clear();
+    covariance_ms.clear();
+    marginalization_ms.clear();
     capped = 0;
     const auto t0 = std::chrono::steady_clock::now();
     estimation::WindowEstimator estimator(o);
-    estimation::WindowEstimator::Summary summary;
-    size_t i = 0, m = 0, d = 0, c = 0;
-    while (i < in.imu.size() || m < in.mocap.size() || d < in.depth.size()) {
-      // The contacts at their instant (before the IMU sample that covers it).
-      while (c < in.contacts.size() && i < in.imu.size() &&
-             in.contacts[c].t_ns <= in.imu[i].stamp_ns)
-        estimator.Push(in.contacts[c++]);
-      const int64_t ti = i < in.imu.size() ? in.imu[i].stamp_ns : INT64_MAX;
-      const int64_t tm = m < in.mocap.size() ? in.mocap[m].stamp_ns : INT64_MAX;
-      const int64_t td = d < in.depth.size() ? in.depth[d].stamp_ns : INT64_MAX;
-      if (ti <= tm && ti <= td) {
-        estimator.Push(in.imu[i++]);
-      } else if (tm <= td) {
-        estimator.Push(in.mocap[m++]);
-      } else {
-        estimator.Push(in.depth[d++]);
-      }
-      if (estimator.SolveDue()) {
-        if (!estimator.Solve(&summary)) {
-          state.SkipWithError(summary.message.c_str());
-          return;
-        }
-        solve_ms.push_back(1e3 * summary.total_time_s);
-        if (summary.hit_cap) ++capped;
-      }
+    std::string error;
+    if (!Replay(
+            in, &estimator,
+            [&](const estimation::WindowEstimator::Summary& s) {
+              solve_ms.push_back(1e3 * s.total_time_s);
+              ceres_ms.push_back(1e3 * s.solve_time_s);
+              covariance_ms.push_back(1e3 * s.covariance_time_s);
+              marginalization_ms.push_back(1e3 * s.marginalization_time_s);
+              if (s.hit_cap) ++capped;
+            },
+            &error)) {
+      state.SkipWithError(error.c_str());
+      return;
     }
     replay_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     benchmark::DoNotOptimize(estimator.num_keyframes());
   }
+  auto median = [](std::vector<double> v) {
+    if (v.empty()) return 0.0;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  state.counters["ceres_median_ms"] = median(ceres_ms);
+  state.counters["covariance_median_ms"] = median(covariance_ms);
+  state.counters["marginalization_median_ms"] = median(marginalization_ms);
   std::sort(solve_ms.begin(), solve_ms.end());
   const size_t n = solve_ms.size();
   state.counters["solves"] = static_cast<double>(n);
@@ -162,6 +200,60 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
 BENCHMARK(BM_WindowReplayPoolWall)
     ->Args({10, 0})
     ->Args({10, 1})
+    ->Unit(benchmark::kMillisecond);
+
+// The window estimator's own heap over a replay of pool_wall with its
+// contacts, 70 s and 1 h long (the simulated log's duration is the argument,
+// s): the heap in use (glibc mallinfo2: arena and mmapped blocks) after each
+// Solve less the heap before the estimator was made, its maximum and its
+// value at the end (MB), and the replay speed. The inputs (read before) are
+// not counted. One replay (the 1 h log takes ~1 min to simulate and localise).
+void BM_WindowReplayMemory(benchmark::State& state) {
+  estimation::SmootherInput in;
+  if (!PoolWallInput(true, &in, static_cast<double>(state.range(0)))) {
+    state.SkipWithError("no log");
+    return;
+  }
+  estimation::WindowEstimator::Options o =
+      estimation::WindowEstimator::Options::FromConfig(DefaultConfig());
+  o.keyframe_interval_s = 0.1;
+  const double log_s =
+      1e-9 * static_cast<double>(in.imu.back().stamp_ns - in.imu.front().stamp_ns);
+  auto heap_bytes = [] {
+    const struct mallinfo2 mi = mallinfo2();
+    return static_cast<double>(mi.uordblks + mi.hblkhd);
+  };
+  double peak = 0, end = 0, replay_s = 0;
+  for (auto _ : state) {
+    const double base = heap_bytes();
+    peak = 0;
+    const auto t0 = std::chrono::steady_clock::now();
+    {
+      estimation::WindowEstimator estimator(o);
+      std::string error;
+      if (!Replay(
+              in, &estimator,
+              [&](const estimation::WindowEstimator::Summary&) {
+                peak = std::max(peak, heap_bytes() - base);
+              },
+              &error)) {
+        state.SkipWithError(error.c_str());
+        return;
+      }
+      end = heap_bytes() - base;
+    }
+    replay_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  state.counters["heap_peak_MB"] = peak * 1e-6;
+  state.counters["heap_end_MB"] = end * 1e-6;
+  state.counters["x_real_time"] = replay_s > 0 ? log_s / replay_s : 0.0;
+  state.counters["contacts"] = static_cast<double>(in.contacts.size());
+}
+BENCHMARK(BM_WindowReplayMemory)
+    ->Arg(70)
+    ->Arg(3600)
+    ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

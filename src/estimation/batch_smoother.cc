@@ -477,7 +477,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       continue;
     }
     const size_t k = keyframe_before(t_ns);
-    to_sample.Reset(zero_bias);
+    to_sample.Reset(zero_bias, false);
     if (t_ns > kf[k].stamp_ns) to_sample.IntegrateSamples(imu, kf[k].stamp_ns, t_ns);
     if (calibration && o.calibration.lever_arm)
       problem.AddResidualBlock(new internal::LeverArmMocapFactor(
@@ -499,7 +499,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         continue;
       }
       const size_t k = keyframe_before(d.stamp_ns);
-      to_sample.Reset(zero_bias);
+      to_sample.Reset(zero_bias, false);
       if (d.stamp_ns > kf[k].stamp_ns)
         to_sample.IntegrateSamples(imu, kf[k].stamp_ns, d.stamp_ns);
       problem.AddResidualBlock(
@@ -575,7 +575,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
           o.contact.p_BA_m, c.theta_rad, c.psi_rad, patches[j].n_W,
           o.contact.theta_var_rad2, o.contact.psi_var_rad2, o.contact.stiffness_rel_var,
           o.contact.time_offset_var_s2, model_var);
-      to_sample.Reset(zero_bias);
+      to_sample.Reset(zero_bias, false);
       if (c.t_ns > kf[k].stamp_ns)
         to_sample.IntegrateSamples(imu, kf[k].stamp_ns, c.t_ns);
       if (calibration && o.calibration.AnyContact()) {
@@ -741,6 +741,7 @@ bool BatchSmoother::Propagate(int64_t stamp_ns, Eigen::Matrix3d* R_WB,
   *v_WB = s.v_WB;
   if (stamp_ns > s.stamp_ns) {
     ImuPreintegration pre(impl_->options.imu_noise, s.bias);
+    pre.Reset(s.bias, false);  // the pose only
     pre.IntegrateSamples(impl_->imu, s.stamp_ns, stamp_ns);
     pre.Predict(s.q_WB.toRotationMatrix(), s.p_WB, s.v_WB, s.bias, R_WB, p_WB, v_WB);
   }

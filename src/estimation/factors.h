@@ -147,45 +147,124 @@ struct PropagatedPose {
 // with the first-order bias corrections, whitened by the square root of the
 // inverse of the preintegrated covariance (δφ, δv, δp). 9 residuals;
 // parameters q_i, p_i, v_i, b_i, q_j, p_j, v_j.
-class ImuFactor {
+//
+// Analytic Jacobians (automatic differentiation through the 26 parameters
+// cost ~15 % of a batch solve). With E = ΔR(b_i)ᵀ R_iᵀ R_j = Exp(r_ΔR),
+// a_v = v_j − v_i − g Δt, a_p = p_j − p_i − v_i Δt − ½ g Δt², the rotations
+// perturbed in W (R → Exp(φ) R) and J_r⁻¹ = J_r⁻¹(r_ΔR):
+//   ∂r_ΔR/∂φ_i = −J_r⁻¹ R_jᵀ,  ∂r_ΔR/∂φ_j = J_r⁻¹ R_jᵀ,
+//   ∂r_ΔR/∂b_g = −J_r⁻¹ Eᵀ J_r(∂ΔR/∂b_g δb_g) ∂ΔR/∂b_g,
+//   ∂r_Δv/∂φ_i = R_iᵀ [a_v]×,  ∂r_Δp/∂φ_i = R_iᵀ [a_p]×,
+// the rest linear; Ceres' quaternion tangent δ is φ/2 (PropagatedPose).
+class ImuFactor : public ceres::SizedCostFunction<9, 4, 3, 3, 6, 4, 3, 3> {
  public:
   explicit ImuFactor(const ImuPreintegration& pre)
       : delta_(pre), sqrt_information_(SqrtInformation<9>(pre.covariance())) {}
 
-  template <typename T>
-  bool operator()(const T* q_i, const T* p_i, const T* v_i, const T* b_i, const T* q_j,
-                  const T* p_j, const T* v_j, T* residual) const {
-    Eigen::Quaternion<T> dq_c;
-    Vec3<T> dv_c, dp_c;
-    delta_.Corrected(b_i, &dq_c, &dv_c, &dp_c);
-    const Eigen::Map<const Eigen::Quaternion<T>> qi(q_i), qj(q_j);
-    const Eigen::Map<const Vec3<T>> pi(p_i), vi(v_i), pj(p_j), vj(v_j);
-    const T t(delta_.dt_s);
-    const Vec3<T> g(T(0), T(0), T(-kGravity_m_s2));
-    const Eigen::Quaternion<T> qi_inv = qi.conjugate();
-    Eigen::Matrix<T, 9, 1> r;
-    r.template segment<3>(0) = QuatLog<T>(dq_c.conjugate() * qi_inv * qj);
-    r.template segment<3>(3) = qi_inv * (vj - vi - g * t) - dv_c;
-    r.template segment<3>(6) = qi_inv * (pj - pi - vi * t - T(0.5) * g * t * t) - dp_c;
-    Eigen::Map<Eigen::Matrix<T, 9, 1>> out(residual);
-    out = sqrt_information_.cast<T>() * r;
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    using Eigen::Matrix3d;
+    using Eigen::Vector3d;
+    const double *q_i = x[0], *p_i = x[1], *v_i = x[2], *b = x[3], *q_j = x[4],
+                 *p_j = x[5], *v_j = x[6];
+    const Matrix3d R_i = Eigen::Quaterniond(q_i[3], q_i[0], q_i[1], q_i[2])
+                             .normalized()
+                             .toRotationMatrix();
+    const Matrix3d R_j = Eigen::Quaterniond(q_j[3], q_j[0], q_j[1], q_j[2])
+                             .normalized()
+                             .toRotationMatrix();
+    const Vector3d dbg(b[0] - delta_.bg[0], b[1] - delta_.bg[1], b[2] - delta_.bg[2]);
+    const Vector3d dba(b[3] - delta_.ba[0], b[4] - delta_.ba[1], b[5] - delta_.ba[2]);
+    const Vector3d phi_b = delta_.dR_dbg * dbg;
+    const Matrix3d dR_c = dR_ * common::so3::ExpMatrix<double>(phi_b);
+    const Matrix3d E = dR_c.transpose() * R_i.transpose() * R_j;
+    const double t = delta_.dt_s;
+    const Vector3d g(0.0, 0.0, -kGravity_m_s2);
+    const Vector3d a_v =
+        Vector3d(v_j[0] - v_i[0], v_j[1] - v_i[1], v_j[2] - v_i[2]) - g * t;
+    const Vector3d a_p = Vector3d(p_j[0] - p_i[0], p_j[1] - p_i[1], p_j[2] - p_i[2]) -
+                         Vector3d(v_i[0], v_i[1], v_i[2]) * t - 0.5 * g * t * t;
+    Eigen::Matrix<double, 9, 1> r;
+    r.segment<3>(0) = common::so3::LogMatrix<double>(E);
+    r.segment<3>(3) =
+        R_i.transpose() * a_v - (delta_.dv + delta_.dv_dbg * dbg + delta_.dv_dba * dba);
+    r.segment<3>(6) =
+        R_i.transpose() * a_p - (delta_.dp + delta_.dp_dbg * dbg + delta_.dp_dba * dba);
+    Eigen::Map<Eigen::Matrix<double, 9, 1>> out(residual);
+    out = sqrt_information_ * r;
+    if (!out.allFinite()) return false;
+    if (jacobians == nullptr) return true;
+    const Matrix3d Jr_inv =
+        common::so3::InverseRightJacobian<double>(Vector3d(r.segment<3>(0)));
+    const Matrix3d R_iT = R_i.transpose();
+    using Mat93 = Eigen::Matrix<double, 9, 3>;
+    using Map94 = Eigen::Map<Eigen::Matrix<double, 9, 4, Eigen::RowMajor>>;
+    using Map93 = Eigen::Map<Eigen::Matrix<double, 9, 3, Eigen::RowMajor>>;
+    using Map96 = Eigen::Map<Eigen::Matrix<double, 9, 6, Eigen::RowMajor>>;
+    Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
+    if (jacobians[0]) {
+      Mat93 J;
+      J.topRows<3>() = -2.0 * Jr_inv * R_j.transpose();
+      J.middleRows<3>(3) = 2.0 * R_iT * common::so3::Skew<double>(a_v);
+      J.bottomRows<3>() = 2.0 * R_iT * common::so3::Skew<double>(a_p);
+      manifold_.PlusJacobian(q_i, P.data());
+      Map94 J0(jacobians[0]);
+      J0 = (sqrt_information_ * J) * P.transpose();
+    }
+    if (jacobians[1]) {  // p_i: r_Δp only
+      Map93 J1(jacobians[1]);
+      J1 = -sqrt_information_.rightCols<3>() * R_iT;
+    }
+    if (jacobians[2]) {  // v_i: r_Δv and r_Δp
+      Map93 J2(jacobians[2]);
+      J2 = -sqrt_information_.middleCols<3>(3) * R_iT -
+           t * sqrt_information_.rightCols<3>() * R_iT;
+    }
+    if (jacobians[3]) {
+      Eigen::Matrix<double, 9, 6> J;
+      J.block<3, 3>(0, 0) = -Jr_inv * E.transpose() *
+                            common::so3::RightJacobian<double>(phi_b) * delta_.dR_dbg;
+      J.block<3, 3>(0, 3).setZero();
+      J.block<3, 3>(3, 0) = -delta_.dv_dbg;
+      J.block<3, 3>(3, 3) = -delta_.dv_dba;
+      J.block<3, 3>(6, 0) = -delta_.dp_dbg;
+      J.block<3, 3>(6, 3) = -delta_.dp_dba;
+      Map96 J3(jacobians[3]);
+      J3 = sqrt_information_ * J;
+    }
+    if (jacobians[4]) {
+      manifold_.PlusJacobian(q_j, P.data());
+      Map94 J4(jacobians[4]);
+      J4 = (sqrt_information_.leftCols<3>() * (2.0 * Jr_inv * R_j.transpose())) *
+           P.transpose();
+    }
+    if (jacobians[5]) {
+      Map93 J5(jacobians[5]);
+      J5 = sqrt_information_.rightCols<3>() * R_iT;
+    }
+    if (jacobians[6]) {
+      Map93 J6(jacobians[6]);
+      J6 = sqrt_information_.middleCols<3>(3) * R_iT;
+    }
     return true;
   }
 
   static ceres::CostFunction* Create(const ImuPreintegration& pre) {
-    return new ceres::AutoDiffCostFunction<ImuFactor, 9, 4, 3, 3, 6, 4, 3, 3>(
-        new ImuFactor(pre));
+    return new ImuFactor(pre);
   }
 
  private:
   PreintegratedDelta delta_;
+  Eigen::Matrix3d dR_ = delta_.dq.toRotationMatrix();
   Eigen::Matrix<double, 9, 9> sqrt_information_;
+  ceres::EigenQuaternionManifold manifold_;
 };
 
 // Bias random walk between keyframes i and j, Δt apart:
 //   r = diag(1/(σ_g √Δt) I₃, 1/(σ_a √Δt) I₃) (b_j − b_i),
-// σ_g, σ_a the walk densities. 6 residuals; parameters b_i, b_j.
-class BiasWalkFactor {
+// σ_g, σ_a the walk densities. 6 residuals; parameters b_i, b_j; analytic
+// (constant) Jacobians.
+class BiasWalkFactor : public ceres::SizedCostFunction<6, 6, 6> {
  public:
   BiasWalkFactor(double dt_s, const ImuNoise& noise) {
     FEELER_ESTIMATION_CHECK(dt_s > 0 && noise.gyro_bias_walk_rad_s2_sqrt_s > 0 &&
@@ -195,16 +274,24 @@ class BiasWalkFactor {
     inv_sigma_a_ = 1.0 / (noise.accel_bias_walk_m_s3_sqrt_s * std::sqrt(dt_s));
   }
 
-  template <typename T>
-  bool operator()(const T* b_i, const T* b_j, T* residual) const {
-    for (int k = 0; k < 3; ++k) residual[k] = T(inv_sigma_g_) * (b_j[k] - b_i[k]);
-    for (int k = 3; k < 6; ++k) residual[k] = T(inv_sigma_a_) * (b_j[k] - b_i[k]);
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    const double *b_i = x[0], *b_j = x[1];
+    for (int k = 0; k < 6; ++k)
+      residual[k] = (k < 3 ? inv_sigma_g_ : inv_sigma_a_) * (b_j[k] - b_i[k]);
+    if (jacobians == nullptr) return true;
+    for (int side = 0; side < 2; ++side) {
+      if (!jacobians[side]) continue;
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> J(jacobians[side]);
+      J.setZero();
+      const double sign = side == 0 ? -1.0 : 1.0;
+      for (int k = 0; k < 6; ++k) J(k, k) = sign * (k < 3 ? inv_sigma_g_ : inv_sigma_a_);
+    }
     return true;
   }
 
   static ceres::CostFunction* Create(double dt_s, const ImuNoise& noise) {
-    return new ceres::AutoDiffCostFunction<BiasWalkFactor, 6, 6, 6>(
-        new BiasWalkFactor(dt_s, noise));
+    return new BiasWalkFactor(dt_s, noise);
   }
 
  private:

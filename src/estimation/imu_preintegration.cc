@@ -42,8 +42,11 @@ ImuPreintegration::ImuPreintegration(const ImuNoise& noise, const ImuBias& bias)
   Reset(bias);
 }
 
-void ImuPreintegration::Reset(const ImuBias& bias) {
+void ImuPreintegration::Reset(const ImuBias& bias) { Reset(bias, true); }
+
+void ImuPreintegration::Reset(const ImuBias& bias, bool with_covariance) {
   bias_ = bias;
+  with_covariance_ = with_covariance;
   dt_s_ = 0.0;
   num_steps_ = 0;
   delta_R_.setIdentity();
@@ -55,6 +58,32 @@ void ImuPreintegration::Reset(const ImuBias& bias) {
   dv_dba_.setZero();
   dp_dbg_.setZero();
   dp_dba_.setZero();
+}
+
+void ImuPreintegration::PropagateCovariance(const Eigen::Matrix3d& dR,
+                                            const Eigen::Matrix3d& Jr,
+                                            const Eigen::Matrix3d& R_m,
+                                            const Eigen::Matrix3d& Df_dphi,
+                                            const Eigen::Matrix3d& Df_dw, double dt_s) {
+  const double dt2 = dt_s * dt_s;
+  Matrix9d A = Matrix9d::Identity();
+  A.block<3, 3>(0, 0) = dR.transpose();
+  A.block<3, 3>(3, 0) = Df_dphi * dt_s;
+  A.block<3, 3>(6, 0) = 0.5 * Df_dphi * dt2;
+  A.block<3, 3>(6, 3) = Eigen::Matrix3d::Identity() * dt_s;
+  Eigen::Matrix<double, 9, 3> Bg, Ba;
+  Bg.block<3, 3>(0, 0) = Jr * dt_s;
+  Bg.block<3, 3>(3, 0) = Df_dw * dt_s;
+  Bg.block<3, 3>(6, 0) = 0.5 * Df_dw * dt2;
+  Ba.block<3, 3>(0, 0).setZero();
+  Ba.block<3, 3>(3, 0) = R_m * dt_s;
+  Ba.block<3, 3>(6, 0) = 0.5 * R_m * dt2;
+  const double var_g =
+      noise_.gyro_density_rad_s_sqrt_s * noise_.gyro_density_rad_s_sqrt_s / dt_s;
+  const double var_a =
+      noise_.accel_density_m_s2_sqrt_s * noise_.accel_density_m_s2_sqrt_s / dt_s;
+  covariance_ = A * covariance_ * A.transpose() + var_g * Bg * Bg.transpose() +
+                var_a * Ba * Ba.transpose();
 }
 
 void ImuPreintegration::Integrate(const Eigen::Vector3d& w_B_rad_s,
@@ -81,24 +110,7 @@ void ImuPreintegration::Integrate(const Eigen::Vector3d& w_B_rad_s,
 
   // Covariance (Forster eq. 63 with the midpoint attitude): A Σ Aᵀ +
   // B_g Σ_g B_gᵀ + B_a Σ_a B_aᵀ, the discrete noise covariance density² / δt.
-  Matrix9d A = Matrix9d::Identity();
-  A.block<3, 3>(0, 0) = dR.transpose();
-  A.block<3, 3>(3, 0) = Df_dphi * dt_s;
-  A.block<3, 3>(6, 0) = 0.5 * Df_dphi * dt2;
-  A.block<3, 3>(6, 3) = Eigen::Matrix3d::Identity() * dt_s;
-  Eigen::Matrix<double, 9, 3> Bg, Ba;
-  Bg.block<3, 3>(0, 0) = Jr * dt_s;
-  Bg.block<3, 3>(3, 0) = Df_dw * dt_s;
-  Bg.block<3, 3>(6, 0) = 0.5 * Df_dw * dt2;
-  Ba.block<3, 3>(0, 0).setZero();
-  Ba.block<3, 3>(3, 0) = R_m * dt_s;
-  Ba.block<3, 3>(6, 0) = 0.5 * R_m * dt2;
-  const double var_g =
-      noise_.gyro_density_rad_s_sqrt_s * noise_.gyro_density_rad_s_sqrt_s / dt_s;
-  const double var_a =
-      noise_.accel_density_m_s2_sqrt_s * noise_.accel_density_m_s2_sqrt_s / dt_s;
-  covariance_ = A * covariance_ * A.transpose() + var_g * Bg * Bg.transpose() +
-                var_a * Ba * Ba.transpose();
+  if (with_covariance_) PropagateCovariance(dR, Jr, R_m, Df_dphi, Df_dw, dt_s);
 
   // Bias Jacobians (Forster Appendix B, midpoint attitude), p before v before
   // R: each uses the values at step k. A gyro bias δb_g moves δφ_k by

@@ -405,7 +405,7 @@ struct WindowEstimator::Impl {
         ++stats.mocap_unused;
         continue;
       }
-      to_sample.Reset(k->bias());
+      to_sample.Reset(k->bias(), false);
       if (t_ns > k->stamp_ns) to_sample.IntegrateSamples(imu, k->stamp_ns, t_ns);
       k->mocap.emplace_back(internal::MocapFactor::Create(
           to_sample, m.q_WM, m.p_WM, options.p_BM_m, options.mocap_position_std_m,
@@ -424,7 +424,7 @@ struct WindowEstimator::Impl {
         ++stats.depth_unused;
         continue;
       }
-      to_sample.Reset(k->bias());
+      to_sample.Reset(k->bias(), false);
       if (d.stamp_ns > k->stamp_ns)
         to_sample.IntegrateSamples(imu, k->stamp_ns, d.stamp_ns);
       k->depth.emplace_back(
@@ -509,7 +509,7 @@ struct WindowEstimator::Impl {
         options.contact.psi_var_rad2, options.contact.stiffness_rel_var,
         options.contact.time_offset_var_s2,
         options.contact.patches.model_std_m * options.contact.patches.model_std_m);
-    to_sample.Reset(k->bias());
+    to_sample.Reset(k->bias(), false);
     if (c.t_ns > k->stamp_ns) to_sample.IntegrateSamples(imu, k->stamp_ns, c.t_ns);
     ContactRef ref;
     ref.cost.reset(internal::ContactFactor::Create(
@@ -657,48 +657,52 @@ struct WindowEstimator::Impl {
   }
 
   // The marginal covariances of the newest and the oldest keyframe and of
-  // the patches in the window, from the window's Hessian.
+  // the patches in the window, from the window's Hessian H. The blocks are
+  // ordered with the wanted ones last, t = (oldest, patches, newest), after
+  // the keyframes between, u: with H = L Lᵀ (Cholesky), the marginal
+  // covariance of t is (L_tt L_ttᵀ)⁻¹, the inverse of the Schur complement
+  // H_tt − H_tu H_uu⁻¹ H_ut, from the factor alone (no solve with H).
   bool WindowCovariances() {
     std::vector<internal::FactorRef> factors;
     CollectFactors(&factors);
     const std::vector<Patch*> active = ActivePatches();
     std::vector<internal::BlockRef> blocks;
-    for (Patch* P : active) {
-      const std::vector<internal::BlockRef> b = P->Blocks();
+    auto append = [&blocks](const std::vector<internal::BlockRef>& b) {
       blocks.insert(blocks.end(), b.begin(), b.end());
-    }
-    for (auto& k : window) {
-      const std::vector<internal::BlockRef> b = k->Blocks();
-      blocks.insert(blocks.end(), b.begin(), b.end());
-    }
+    };
+    for (size_t i = 1; i + 1 < window.size(); ++i) append(window[i]->Blocks());
+    append(window.front()->Blocks());
+    for (Patch* P : active) append(P->Blocks());
+    if (window.size() > 1) append(window.back()->Blocks());
     Eigen::MatrixXd H;
     Eigen::VectorXd g;
     if (!internal::Linearise(factors, blocks, &H, &g)) return false;
-    const int n = static_cast<int>(H.rows());
     const int np = 3 * static_cast<int>(active.size());
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
-    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-    // Columns: the patches, the oldest keyframe, the newest.
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, np + 2 * kKeyframeTangent);
-    E.topLeftCorner(np + kKeyframeTangent, np + kKeyframeTangent).setIdentity();
-    E.bottomRightCorner(kKeyframeTangent, kKeyframeTangent).setIdentity();
-    const Eigen::MatrixXd X = ldlt.solve(E);
+    const int nk = window.size() > 1 ? 2 * kKeyframeTangent : kKeyframeTangent;
+    const int m = nk + np;  // the trailing block t
+    const Eigen::LLT<Eigen::MatrixXd> llt(H);
+    if (llt.info() != Eigen::Success) return false;
+    // X = (L_tt L_ttᵀ)⁻¹ = L_tt⁻ᵀ L_tt⁻¹.
+    const Eigen::MatrixXd L_inv =
+        llt.matrixLLT().bottomRightCorner(m, m).triangularView<Eigen::Lower>().solve(
+            Eigen::MatrixXd::Identity(m, m));
+    const Eigen::MatrixXd X = L_inv.transpose() * L_inv;
     // Ceres' quaternion tangent δ is half the rotation vector: φ = 2δ.
     Eigen::Matrix<double, 15, 1> t = Eigen::Matrix<double, 15, 1>::Ones();
     t.head<3>().setConstant(2.0);
-    auto keyframe_block = [&](int row, int col) {
-      Matrix15d C = X.block(row, col, kKeyframeTangent, kKeyframeTangent);
+    auto keyframe_block = [&](int offset) {
+      Matrix15d C = X.block(offset, offset, kKeyframeTangent, kKeyframeTangent);
       C = 0.5 * (C + C.transpose());
       return Matrix15d(t.asDiagonal() * C * t.asDiagonal());
     };
-    const Matrix15d newest = keyframe_block(n - kKeyframeTangent, np + kKeyframeTangent);
-    const Matrix15d oldest = keyframe_block(np, np);
+    const Matrix15d oldest = keyframe_block(0);
+    const Matrix15d newest = keyframe_block(window.size() > 1 ? m - kKeyframeTangent : 0);
     if (!newest.allFinite() || !(newest.diagonal().array() > 0).all()) return false;
     newest_covariance = newest;
     oldest_covariance = oldest;
     oldest_covariance_ok = oldest.allFinite() && (oldest.diagonal().array() > 0).all();
     for (size_t i = 0; i < active.size(); ++i) {
-      const int o = 3 * static_cast<int>(i);
+      const int o = kKeyframeTangent + 3 * static_cast<int>(i);
       Eigen::Matrix3d C = X.block(o, o, 3, 3);
       C = 0.5 * (C + C.transpose());
       active[i]->covariance = C;

@@ -88,6 +88,33 @@ TEST(ImuFactor, JacobiansMatchNumericDifferencesAndResidualIsSmallAtTheTruth) {
   EXPECT_GT(CheckImuFactor(pre, i, j_off, kPrecision).residual.norm(), 3.0);
 }
 
+// The analytic Jacobians away from the truth, where J_r⁻¹(r_ΔR) and the bias
+// correction's J_r are far from the identity: both keyframes turned by 0.3
+// rad, the biases off by 0.02 rad/s and 0.2 m/s², the velocities and the
+// positions off by 0.1 m/s and 0.05 m.
+TEST(ImuFactor, JacobiansMatchNumericDifferencesAwayFromTheTruth) {
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  ImuPreintegration pre(ImuNoise(), bias);
+  pre.IntegrateSamples(samples, 200'000'000, 300'000'000);
+  KeyframeState i = m.State(0.2, bias), j = m.State(0.3, bias);
+  i.q_WB = common::so3::Exp<double>(Eigen::Vector3d(0.3, -0.1, 0.2)) * i.q_WB;
+  j.q_WB = common::so3::Exp<double>(Eigen::Vector3d(-0.2, 0.25, 0.1)) * j.q_WB;
+  i.bias.gyro_rad_s += Eigen::Vector3d(0.02, -0.01, 0.015);
+  i.bias.accel_m_s2 += Eigen::Vector3d(-0.2, 0.1, 0.15);
+  i.v_WB += Eigen::Vector3d(0.1, -0.05, 0.02);
+  j.v_WB -= Eigen::Vector3d(0.03, 0.1, -0.04);
+  i.p_WB += Eigen::Vector3d(0.05, 0.02, -0.03);
+  j.p_WB -= Eigen::Vector3d(-0.01, 0.05, 0.02);
+  const JacobianCheck c = CheckImuFactor(pre, i, j, kPrecision);
+  EXPECT_TRUE(c.ok) << c.error_log;
+  EXPECT_LT(c.max_relative_error, kPrecision);
+  // Far from the truth indeed: the rotation residual alone is 0.3 rad over a
+  // σ of ~2e-5 rad.
+  EXPECT_GT(c.residual.norm(), 1e3);
+}
+
 TEST(BiasWalkFactor, JacobiansMatchNumericDifferencesAndWhitenByTheWalk) {
   const Motion m;
   const KeyframeState i = m.State(0.2, Bias());

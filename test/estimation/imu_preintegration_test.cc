@@ -129,6 +129,28 @@ TEST(ImuPreintegration, RestGivesIdentityAndCancelsGravity) {
   EXPECT_EQ(pre.num_steps(), 100);
 }
 
+TEST(ImuPreintegration, WithoutCovarianceGivesTheSameMeasurementsAndBiasJacobians) {
+  const Trajectory tr;
+  const std::vector<ImuSample> samples = tr.Samples(1.0, 100.0, ImuBias());
+  ImuPreintegration with(ImuNoise(), SomeBias()), without(ImuNoise(), SomeBias());
+  without.Reset(SomeBias(), false);
+  with.IntegrateSamples(samples, 100'000'000, 600'000'000);
+  without.IntegrateSamples(samples, 100'000'000, 600'000'000);
+  EXPECT_FALSE(without.with_covariance());
+  // The same arithmetic, bit for bit: the covariance feeds nothing else.
+  EXPECT_EQ(with.delta_R(), without.delta_R());
+  EXPECT_EQ(with.delta_v(), without.delta_v());
+  EXPECT_EQ(with.delta_p(), without.delta_p());
+  EXPECT_EQ(with.dR_dbg(), without.dR_dbg());
+  EXPECT_EQ(with.dp_dba(), without.dp_dba());
+  EXPECT_EQ(without.covariance(), ImuPreintegration::Matrix9d::Zero());
+  EXPECT_GT(with.covariance().trace(), 0.0);
+  // Reset(bias) turns it back on.
+  without.Reset(SomeBias());
+  without.IntegrateSamples(samples, 100'000'000, 600'000'000);
+  EXPECT_EQ(with.covariance(), without.covariance());
+}
+
 TEST(ImuPreintegration, BiasJacobiansMatchNumericDifferencesOfRePreintegration) {
   const Trajectory tr;
   const ImuBias b0 = SomeBias();

@@ -95,6 +95,11 @@ class ImuPreintegration {
 
   /// Back to empty, linearised at `bias`.
   void Reset(const ImuBias& bias);
+  /// Likewise; without the covariance when `with_covariance` is false (the
+  /// measurements and the bias Jacobians only, ~40 % of a step's cost: for
+  /// the propagation of a keyframe to a sample instant, whose noise the
+  /// factors neglect). covariance() is then zero until the next Reset.
+  void Reset(const ImuBias& bias, bool with_covariance);
 
   /// Integrates one step: the rate `w_B_rad_s` and specific force `f_B_m_s2`
   /// (raw measurements, bias included) held over `dt_s`. Aborts on dt_s ≤ 0
@@ -119,8 +124,10 @@ class ImuPreintegration {
   const Eigen::Matrix3d& delta_R() const { return delta_R_; }
   const Eigen::Vector3d& delta_v() const { return delta_v_; }
   const Eigen::Vector3d& delta_p() const { return delta_p_; }
-  /// Covariance of (δφ, δv, δp) (rad², (m/s)², m²; blocks in that order).
+  /// Covariance of (δφ, δv, δp) (rad², (m/s)², m²; blocks in that order);
+  /// zero when the last Reset left it out.
   const Matrix9d& covariance() const { return covariance_; }
+  bool with_covariance() const { return with_covariance_; }
 
   /// Jacobians of the preintegrated measurements with respect to the biases,
   /// at the linearisation bias (∂ΔR/∂b_g is of Log(ΔR̄ᵀ ΔR(b))).
@@ -142,8 +149,13 @@ class ImuPreintegration {
                Eigen::Vector3d* p_WBj, Eigen::Vector3d* v_WBj) const;
 
  private:
+  void PropagateCovariance(const Eigen::Matrix3d& dR, const Eigen::Matrix3d& Jr,
+                           const Eigen::Matrix3d& R_m, const Eigen::Matrix3d& Df_dphi,
+                           const Eigen::Matrix3d& Df_dw, double dt_s);
+
   ImuNoise noise_;
   ImuBias bias_;
+  bool with_covariance_ = true;
   double dt_s_ = 0.0;
   int num_steps_ = 0;
   Eigen::Matrix3d delta_R_;
