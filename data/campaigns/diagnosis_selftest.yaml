@@ -3,7 +3,13 @@
 # effects: 10 seeds), plus 24 logs with no effect; each log is diagnosed from
 # the model that lacks the effect (the default configuration with that
 # effect's switch off where the default has it on). Draw d of an effect uses
-# seed + 1000·d, so the draws have independent noise.
+# seed + 1000·d, so the draws have independent noise. The diagnosis's
+# candidates are the §10 effects it can replay plus two parameters that
+# compete with the stiffness on the bench (tip_mass, in air only, and
+# rod_length): those two are not §10 ids, so they enter as losers only
+# (test/diagnosis: a heavier tip on the air chirp is named tip_mass).
+# higher_modes, shaft_contact and contact_friction have no candidate
+# (docs/diagnosis.md says why); their runs show what they are taken for.
 #   feeler campaign run data/campaigns/diagnosis_selftest.yaml -o out/selftest --jobs 1
 #   feeler campaign merge out/selftest     # confusion.csv, diagnosis.json, report.html
 name: diagnosis_selftest

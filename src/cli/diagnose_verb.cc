@@ -15,6 +15,7 @@ struct DiagnoseArgs {
   std::vector<std::string> overrides;
   int folds = 5;
   double min_excess = 0.5;
+  std::string noise = "log";
   io::BagTopics topics;
 };
 
@@ -33,6 +34,9 @@ int RunDiagnose(const DiagnoseArgs& args) {
     return Fail(error);
   options.diagnose.folds = args.folds;
   options.diagnose.gap.min_excess = args.min_excess;
+  if (args.noise != "log" && args.noise != "configured")
+    return Fail("--noise must be log or configured, got '" + args.noise + "'");
+  options.diagnose.calibrate_noise = args.noise == "log";
   if (args.effects != "all") {
     std::stringstream ss(args.effects);
     std::string item;
@@ -70,6 +74,9 @@ Verb AddDiagnoseVerb(CLI::App& app) {
   c->add_option("--folds", args->folds, "K time blocks for the held-out fit (2-50)");
   c->add_option("--min-excess", args->min_excess,
                 "excess energy ratio below which no cell counts as a gap");
+  c->add_option("--noise", args->noise,
+                "noise floor of the gap: log (the moment's finest octave, at most "
+                "the configured σ; default) or configured");
   c->add_option("--config", args->config_path, "system config (default: the log's)");
   c->add_option("--set", args->overrides, "config override key=value (repeatable)");
   AddTopicOptions(c, &args->topics);

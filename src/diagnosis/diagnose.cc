@@ -20,6 +20,9 @@ double* Parameter(EffectValues* v, const std::string& effect) {
   if (effect == "motor_backlash") return &v->backlash_rad;
   if (effect == "tip_sphere_radius") return &v->tip_radius_m;
   if (effect == "mocap_lever_arm") return &v->lever_arm_x_m;
+  if (effect == "tip_mass") return &v->tip_mass_kg;
+  if (effect == "rod_length") return &v->rod_length_m;
+  if (effect == "large_deflection") return &v->large_deflection;
   FEELER_CHECK(false) << "unknown effect " << effect;
   return nullptr;
 }
@@ -36,6 +39,7 @@ double ModelValueUnit(const config::SystemConfig& model, const std::string& effe
 struct FoldSums {
   std::vector<std::array<double, kNumChannels>> sum, count;
   std::array<double, kNumChannels> tau{1.0, 1.0, 1.0};
+  double prior_cost = 0.0;  ///< The FT zero's prior (moment channel, whole log).
 };
 
 FoldSums Sums(const ReplayResult& r, int folds) {
@@ -49,6 +53,7 @@ FoldSums Sums(const ReplayResult& r, int folds) {
       s.sum[k][c] += row.z * row.z;
       s.count[k][c] += 1.0;
     }
+  s.prior_cost = r.zero_offset_cost;
   return s;
 }
 
@@ -76,6 +81,31 @@ double CorrelationTime(const std::vector<ResidualRow>& rows) {
   return tau;
 }
 
+// The moment channel's noise level from the log itself, as a scale of the
+// configured σ: the finest Haar octave of the residual (pairs of consecutive
+// frames, d = (z_a − z_b)/√2) holds the stream's white noise and little of a
+// model error, whose residual is smooth at the frame rate. The median of d²
+// over 0.4549 (the median of χ²₁) resists the few pairs that straddle a step.
+double NoiseScale(const std::vector<ResidualRow>& rows, double frame_rate_hz,
+                  double min_scale) {
+  if (!(frame_rate_hz > 0)) return 1.0;
+  const double max_gap_s = 1.5 / frame_rate_hz;
+  std::vector<double> d2;
+  for (size_t i = 0; i + 1 < rows.size(); i += 2) {
+    if (rows[i + 1].t_s - rows[i].t_s > max_gap_s) {
+      --i;  // Start the next pair at i + 1.
+      continue;
+    }
+    const double d = rows[i].z - rows[i + 1].z;
+    d2.push_back(0.5 * d * d);
+  }
+  if (d2.size() < 50) return 1.0;
+  const size_t mid = d2.size() / 2;
+  std::nth_element(d2.begin(), d2.begin() + mid, d2.end());
+  const double s = std::sqrt(d2[mid] / 0.4549);
+  return std::isfinite(s) ? std::clamp(s, min_scale, 1.0) : 1.0;
+}
+
 // Cost of fold k (and per channel) with the model's row counts, each channel
 // divided by its correlation time.
 double FoldCost(const FoldSums& s, const FoldSums& base, int k, int channel = -1) {
@@ -85,6 +115,12 @@ double FoldCost(const FoldSums& s, const FoldSums& base, int k, int channel = -1
     const double n0 = base.count[k][c];
     if (n0 == 0) continue;
     j += (s.count[k][c] > 0 ? n0 * s.sum[k][c] / s.count[k][c] : n0) / base.tau[c];
+    // The zero offset's prior cost, shared among the folds by their rows.
+    if (c == kMoment && s.prior_cost > 0) {
+      double all = 0.0;
+      for (const auto& count : base.count) all += count[kMoment];
+      j += s.prior_cost * n0 / all;
+    }
   }
   return j;
 }
@@ -138,6 +174,9 @@ const std::vector<EffectCandidate>& Catalogue() {
       {"motor_backlash", "dead_band", "rad", 0.03, 0.0, 0.05},
       {"tip_sphere_radius", "radius", "m", 0.02, 0.0, 0.03},
       {"mocap_lever_arm", "p_BM_x", "m", 0.3},
+      {"tip_mass", "mass", "kg", 0.0012, 0.0001, 0.01},
+      {"rod_length", "length", "m", 0.08, 0.2, 1.0},
+      {"large_deflection", "on", "switch", 1.0, 0.0, 1.0, true},
   };
   return c;
 }
@@ -147,6 +186,8 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
   if (coarse_points < 5 || coarse_points % 2 == 0)
     return common::Fail(error, "coarse_points must be odd and >= 5");
   if (max_selected < 1) return common::Fail(error, "max_selected must be >= 1");
+  if (!(min_noise_scale > 0 && min_noise_scale <= 1))
+    return common::Fail(error, "min_noise_scale must be in (0, 1]");
   if (fine_points < 3 || fine_points % 2 == 0)
     return common::Fail(error, "fine_points must be odd and >= 3");
   for (const std::string& e : effects) {
@@ -171,6 +212,20 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   const EffectValues v0 = ModelValues(model);
   result->baseline = Replay(data, model, v0, o.replay);
   result->replays = 1;
+  result->noise_scale = {1.0, 1.0, 1.0};
+  if (o.calibrate_noise)
+    result->noise_scale[kMoment] =
+        NoiseScale(result->baseline.channels[kMoment], result->baseline.frame_rate_hz,
+                   o.min_noise_scale);
+  // The noise floor measures the gap (energy beyond the noise) and so the
+  // closures; the likelihood gains and the cells keep the configured σ.
+  const std::array<double, kNumChannels> floor2 = {
+      result->noise_scale[0] * result->noise_scale[0],
+      result->noise_scale[1] * result->noise_scale[1],
+      result->noise_scale[2] * result->noise_scale[2]};
+  auto replay = [&](const EffectValues& w) {
+    return Replay(data, model, w, o.replay, &result->baseline.contact);
+  };
   result->before = ComputeGapGrid(result->baseline, o.gap);
   FoldSums base = Sums(result->baseline, K);
   for (int c = 0; c < kNumChannels; ++c)
@@ -191,12 +246,19 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   }
   result->rows = static_cast<int64_t>(n_rows);
 
+  // In water the single-mode rod's lumped mass is the tip's plus the added
+  // mass: one number, whose change the added mass (SYSTEM.md §10) names; the
+  // tip mass is a candidate in air, where the added mass is 0.1 % of it.
+  const bool in_water = model.medium == "water";
   std::vector<EffectCandidate> cands;
   for (const EffectCandidate& c : Catalogue())
-    if (o.effects.empty() ||
-        std::find(o.effects.begin(), o.effects.end(), c.effect) != o.effects.end())
+    if ((o.effects.empty() ||
+         std::find(o.effects.begin(), o.effects.end(), c.effect) != o.effects.end()) &&
+        !(in_water && c.effect == "tip_mass"))
       cands.push_back(c);
-  const int total = static_cast<int>(cands.size()) * (o.coarse_points + o.fine_points);
+  int total = 0;
+  for (const EffectCandidate& c : cands)
+    total += c.discrete ? 1 : o.coarse_points + o.fine_points;
   int done = 0;
 
   // Fits `cand` with the other parameters at `start` and scores it held
@@ -211,29 +273,46 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      return Sums(Replay(data, model, w, o.replay, &result->baseline.contact), K);
+      return Sums(replay(w), K);
     };
     auto grid = [&](double lo, double hi, int points) {
       std::vector<double> x(points);
       for (int i = 0; i < points; ++i) x[i] = lo + (hi - lo) * i / (points - 1);
       return x;
     };
-    const double lo = std::max(cand.min_value, p0 - cand.half_range);
-    const double hi = std::min(cand.max_value, p0 + cand.half_range);
-    std::vector<double> xc = grid(lo, hi, o.coarse_points);
-    std::vector<double> yc;
-    for (double p : xc) {
-      const FoldSums s = run(p);
-      double j = 0.0;
-      for (int k = 0; k < K; ++k) j += FoldCost(s, base, k);
-      yc.push_back(j);
-    }
-    const size_t ic = std::min_element(yc.begin(), yc.end()) - yc.begin();
-    const double step = xc[1] - xc[0];
-    const double flo = std::max(lo, xc[ic] - step), fhi = std::min(hi, xc[ic] + step);
-    std::vector<double> xf = grid(flo, fhi, o.fine_points);
+    std::vector<double> xf;
     std::vector<FoldSums> sf;
-    for (double p : xf) sf.push_back(run(p));
+    if (cand.discrete) {
+      // A switch: the model's setting and the other one.
+      xf = {0.0, 1.0};
+      for (double p : xf) sf.push_back(p == p0 ? ref : run(p));
+    } else {
+      const double lo = std::max(cand.min_value, p0 - cand.half_range);
+      const double hi = std::min(cand.max_value, p0 + cand.half_range);
+      std::vector<double> xc = grid(lo, hi, o.coarse_points);
+      std::vector<double> yc;
+      for (double p : xc) {
+        const FoldSums s = run(p);
+        double j = 0.0;
+        for (int k = 0; k < K; ++k) j += FoldCost(s, base, k);
+        yc.push_back(j);
+      }
+      const size_t ic = std::min_element(yc.begin(), yc.end()) - yc.begin();
+      const double step = xc[1] - xc[0];
+      const double flo = std::max(lo, xc[ic] - step), fhi = std::min(hi, xc[ic] + step);
+      xf = grid(flo, fhi, o.fine_points);
+      for (double p : xf) sf.push_back(run(p));
+    }
+    // A switch takes the better of its two settings; a parameter the
+    // parabola's minimum.
+    auto argmin = [&](const std::vector<double>& y) {
+      if (!cand.discrete) return ArgMin(xf, y);
+      return xf[std::min_element(y.begin(), y.end()) - y.begin()];
+    };
+    auto at = [&](const std::vector<double>& y, double p) {
+      if (!cand.discrete) return Interpolate(xf, y, p);
+      return y[p == xf[0] ? 0 : 1];
+    };
 
     EffectFit fit;
     fit.effect = cand.effect;
@@ -243,7 +322,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     std::vector<double> total_cost(xf.size(), 0.0);
     for (size_t i = 0; i < xf.size(); ++i)
       for (int k = 0; k < K; ++k) total_cost[i] += FoldCost(sf[i], base, k);
-    fit.value = ArgMin(xf, total_cost);
+    fit.value = argmin(total_cost);
     fit.channel_gap_before.assign(kNumChannels, 0.0);
     fit.channel_gap_after.assign(kNumChannels, 0.0);
     double heldout_after = 0.0, heldout_before = 0.0;
@@ -254,15 +333,16 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
           if (f != k) train[i] += FoldCost(sf[i], base, f);
         test[i] = FoldCost(sf[i], base, k);
       }
-      const double pk = ArgMin(xf, train);
+      const double pk = argmin(train);
       fit.fold_values.push_back(pk);
-      heldout_after += Interpolate(xf, test, pk);
+      heldout_after += at(test, pk);
       heldout_before += FoldCost(ref, base, k);
       for (int c = 0; c < kNumChannels; ++c) {
         std::vector<double> tc(xf.size());
         for (size_t i = 0; i < xf.size(); ++i) tc[i] = FoldCost(sf[i], base, k, c);
-        fit.channel_gap_after[c] += Interpolate(xf, tc, pk) - FoldRows(base, k, c);
-        fit.channel_gap_before[c] += FoldCost(ref, base, k, c) - FoldRows(base, k, c);
+        fit.channel_gap_after[c] += at(tc, pk) / floor2[c] - FoldRows(base, k, c);
+        fit.channel_gap_before[c] +=
+            FoldCost(ref, base, k, c) / floor2[c] - FoldRows(base, k, c);
       }
     }
     double mean = 0.0;
@@ -307,8 +387,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     selected_ids.push_back(best.effect);
     *Parameter(&selected_values, best.effect) = best.value;
     for (int round = 1; round < o.max_selected; ++round) {
-      current = Sums(
-          Replay(data, model, selected_values, o.replay, &result->baseline.contact), K);
+      current = Sums(replay(selected_values), K);
       ++result->replays;
       std::vector<EffectFit> next;
       for (const EffectFit& solo : result->ranking) {
@@ -337,8 +416,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   }
 
   if (!result->selected.empty()) {
-    result->after = ComputeGapGrid(
-        Replay(data, model, selected_values, o.replay, &result->baseline.contact), o.gap);
+    result->after = ComputeGapGrid(replay(selected_values), o.gap);
     ++result->replays;
   } else {
     result->after = result->before;

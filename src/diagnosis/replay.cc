@@ -294,6 +294,7 @@ bool ReplayOptions::IsValid(std::string* error) const {
   if (!(settle_s >= 0)) return common::Fail(error, "settle_s must be >= 0");
   if (!(surface_radius_m > 0)) return common::Fail(error, "surface_radius_m must be > 0");
   if (!(deflected_rad >= 0)) return common::Fail(error, "deflected_rad must be >= 0");
+  if (!(nu_dot_window_s >= 0)) return common::Fail(error, "nu_dot_window_s must be >= 0");
   if (min_neighbours < 3) return common::Fail(error, "min_neighbours must be >= 3");
   if (command_hold != "auto" && command_hold != "hold" && command_hold != "linear")
     return common::Fail(
@@ -319,6 +320,9 @@ EffectValues ModelValues(const config::SystemConfig& model) {
       model.model.motor_backlash.enabled ? model.model.motor_backlash.value : 0.0;
   v.tip_radius_m = model.model.tip_sphere_radius.enabled ? model.tip.radius_m : 0.0;
   v.lever_arm_x_m = model.sensors.mocap.p_BM_m.x();
+  v.tip_mass_kg = model.tip.mass_kg;
+  v.rod_length_m = model.rod.length_m;
+  v.large_deflection = model.model.large_deflection.enabled ? 1.0 : 0.0;
   return v;
 }
 
@@ -347,6 +351,9 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
   c.model.tip_sphere_radius.enabled = v.tip_radius_m > 0.0;
   if (v.tip_radius_m > 0.0) c.tip.radius_m = v.tip_radius_m;
   c.sensors.mocap.p_BM_m.x() = v.lever_arm_x_m;
+  if (v.tip_mass_kg > 0.0) c.tip.mass_kg = v.tip_mass_kg;
+  if (v.rod_length_m > 0.0) c.rod.length_m = v.rod_length_m;
+  c.model.large_deflection.enabled = v.large_deflection > 0.5;
   (void)base;
   return c;
 }
@@ -412,6 +419,33 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     localiser.Finish();
     out.taps = localiser.counts().taps;
   }
+  // The ROV's acceleration in B (u̇, v̇, ṙ): central differences of the
+  // localiser's body velocities over ±nu_dot_window_s (the simulator's rod
+  // is driven with it: τ_inertial = −m L e⊥·a_WA).
+  std::vector<Eigen::Vector3d> nu_frame(n, Eigen::Vector3d::Zero());
+  std::vector<Eigen::Vector3d> nu_dot_frame(n, Eigen::Vector3d::Zero());
+  if (mission && o.nu_dot_window_s > 0) {
+    std::vector<double> t_valid;
+    std::vector<size_t> idx;
+    for (size_t i = 0; i < n; ++i) {
+      if (!has_loc[i] || !loc[i].pose_valid) continue;
+      const contact::FrameResult& r = loc[i];
+      const Eigen::Matrix3d R_BW = r.pose.q_WB.conjugate().toRotationMatrix();
+      const Eigen::Vector3d v_B = R_BW * r.pose.v_WB;
+      nu_frame[i] = Eigen::Vector3d(v_B.x(), v_B.y(), r.pose.w_WB.z());
+      t_valid.push_back(frames[i].stamp_ns * 1e-9);
+      idx.push_back(i);
+    }
+    size_t lo = 0, hi = 0;
+    for (size_t a = 0; a < idx.size(); ++a) {
+      while (lo < a && t_valid[a] - t_valid[lo] > o.nu_dot_window_s) ++lo;
+      while (hi + 1 < idx.size() && t_valid[hi + 1] - t_valid[a] <= o.nu_dot_window_s)
+        ++hi;
+      const double dt = t_valid[hi] - t_valid[lo];
+      if (dt > 0.5 * o.nu_dot_window_s)
+        nu_dot_frame[idx[a]] = (nu_frame[idx[hi]] - nu_frame[idx[lo]]) / dt;
+    }
+  }
   // The side the wall deflects the rod to: the sign of most contact moments.
   int contact_side = 0;
   if (mission) {
@@ -462,11 +496,13 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   Eigen::Vector2d release_rhs = Eigen::Vector2d::Zero();
   double yaw = 0.0;
   Eigen::Vector3d nu = Eigen::Vector3d::Zero();
+  Eigen::Vector3d nu_dot = Eigen::Vector3d::Zero();
   Eigen::Vector2d v_W = Eigen::Vector2d::Zero();
   double last_contact_t = -1e9;
   double prev_abs_gamma = 0.0;
   std::vector<size_t> contact_idx;
   std::vector<size_t> moment_frame;  // The frame of each moment row.
+  std::vector<double> moment_sigma;  // Its σ (N·m).
   std::vector<ResidualRow> contact_rows;
   bool rod_started = false;
   const size_t n_zero = static_cast<size_t>(std::max(1, cfg.decoder.bias_samples));
@@ -488,9 +524,9 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     }
     while (t_rod < ti - 1e-12) {
       const double h = std::min(kMotorDt, ti - t_rod);
-      const model::RodBaseMotion base = model::MakeRodBaseMotion(
-          yaw, nu, Eigen::Vector3d::Zero(), p_BA, motor.Out(t_rod), motor.OutDot(t_rod),
-          motor.OutDdot(t_rod));
+      const model::RodBaseMotion base =
+          model::MakeRodBaseMotion(yaw, nu, nu_dot, p_BA, motor.Out(t_rod),
+                                   motor.OutDot(t_rod), motor.OutDdot(t_rod));
       rod.Step(h, base);
       if (fitting_release) {
         probe_psi.Step(h, base);
@@ -534,6 +570,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         const Eigen::Matrix3d R_BW = r.pose.q_WB.conjugate().toRotationMatrix();
         const Eigen::Vector3d v_B = R_BW * r.pose.v_WB;
         nu = Eigen::Vector3d(v_B.x(), v_B.y(), r.pose.w_WB.z());
+        nu_dot = nu_dot_frame[i];
         v_W = r.pose.v_WB.head<2>();
       }
     }
@@ -565,6 +602,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         out.contact[moment_frame.back()] = 1;
         free_rows.pop_back();
         moment_frame.pop_back();
+        moment_sigma.pop_back();
       }
     }
     // The frames' decisions of another replay (the model's own), so that a
@@ -634,7 +672,30 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       grow.z = (gamma - (gamma_pred - gamma_zero)) / sigma_gamma;
       out.channels[kMoment].push_back(grow);
       moment_frame.push_back(i);
+      moment_sigma.push_back(sigma_gamma);
     }
+  }
+
+  // The decoder's zero is the mean of its first bias_samples frames, noise
+  // included: every later moment carries that mean's error, a constant of
+  // σ_Mz / √bias_samples (0.14 σ at 50 frames), which a drift or a drag
+  // would otherwise fit. It is profiled out: the free rows' weighted mean
+  // residual, shrunk by its prior N(0, σ_Mz² / bias_samples); the prior's
+  // cost (offset² / prior variance) is the replay's, so that an effect whose
+  // mean the offset absorbs (a drift) still pays for it.
+  if (!moment_sigma.empty()) {
+    const double prior_var =
+        cfg.sensors.ft.noise_std[5] * cfg.sensors.ft.noise_std[5] / n_zero;
+    double num = 0.0, den = prior_var > 0 ? 1.0 / prior_var : 0.0;
+    std::vector<ResidualRow>& rows = out.channels[kMoment];
+    for (size_t a = 0; a < rows.size(); ++a) {
+      num += rows[a].z / moment_sigma[a];
+      den += 1.0 / (moment_sigma[a] * moment_sigma[a]);
+    }
+    const double offset = den > 0 ? num / den : 0.0;
+    for (size_t a = 0; a < rows.size(); ++a) rows[a].z -= offset / moment_sigma[a];
+    out.zero_offset_N_m = offset;
+    out.zero_offset_cost = prior_var > 0 ? offset * offset / prior_var : 0.0;
   }
 
   if (mission && !contact_idx.empty()) {

@@ -91,6 +91,7 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
     e["channel"] = ChannelName(c.channel);
     e["rows"] = c.rows;
     e["mean_z2"] = c.mean_z2;
+    e["noise_scale"] = r.noise_scale[c.channel];
     e["ljung_box_q"] = c.ljung_box_q;
     e["ljung_box_threshold"] = c.ljung_box_threshold;
     e["white"] = c.white;
@@ -268,7 +269,12 @@ std::string DiagnoseLogSummary::BriefReport() const {
   for (const diagnosis::ChannelStats& c : r.before.channels)
     if (c.rows > 0)
       s << "  " << ChannelName(c.channel) << ": " << c.rows << " rows, mean z² "
-        << Fmt("%.3g", c.mean_z2) << (c.white ? ", white" : ", not white") << "\n";
+        << Fmt("%.3g", c.mean_z2) << (c.white ? ", white" : ", not white")
+        << (r.noise_scale[c.channel] != 1.0
+                ? ", noise floor " + Fmt("%.3g", r.noise_scale[c.channel]) +
+                      " × configured σ"
+                : std::string())
+        << "\n";
   if (!r.selected.empty()) {
     s << "selected:";
     for (const diagnosis::EffectFit& f : r.selected)

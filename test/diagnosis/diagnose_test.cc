@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <string>
@@ -27,7 +28,8 @@ struct Diagnosed {
 // the grid's fine step is still well below every tolerance below.
 Diagnosed DiagnoseScenario(
     const std::string& scenario, const std::vector<std::string>& overrides,
-    const std::function<void(config::SystemConfig*)>& edit_model = nullptr) {
+    const std::function<void(config::SystemConfig*)>& edit_model = nullptr,
+    bool verb_grid = false) {
   Diagnosed d;
   testing::ScenarioRun run = testing::RunScenario(scenario, overrides);
   if (!run.ok) {
@@ -37,13 +39,16 @@ Diagnosed DiagnoseScenario(
   LogData data;
   if (!LoadLogData(run.dir, io::BagTopics(), run.system, &data, &d.error)) return d;
   DiagnoseOptions o;
-  o.folds = 4;
-  o.coarse_points = 9;
-  o.fine_points = 5;
+  if (!verb_grid) {
+    o.folds = 4;
+    o.coarse_points = 9;
+    o.fine_points = 5;
+  }
   const ReplayOptions from_config = ReplayOptions::FromConfig(run.system);
   o.replay.moment_model_std_N_m = from_config.moment_model_std_N_m;
   o.replay.moment_model_rel_std = from_config.moment_model_rel_std;
   config::SystemConfig model = run.system;
+  model.medium = run.scenario.medium;
   if (edit_model) edit_model(&model);
   d.ok = Diagnose(data, model, o, &d.result, &d.error);
   return d;
@@ -84,8 +89,11 @@ void ExpectFirst(const Diagnosed& d, const Case& c, const std::string& label) {
   EXPECT_TRUE(top.significant) << label;
   EXPECT_TRUE(d.result.significant_gap) << label;
   EXPECT_NEAR(top.value, c.value, c.tolerance * std::abs(c.value)) << label;
-  // Closing the gap: at least half of the held-out gap goes (measured ≥ 99 %).
-  EXPECT_GT(top.closure, 0.5) << label;
+  // Closing the gap, measured against the log's noise floor (which leaves the
+  // replay's own residual mismatch in the gap): at least the significance
+  // rule's 25 % (measured 44 % for the stiffness on seed 1, the offsets and
+  // the drift higher).
+  EXPECT_GE(top.closure, 0.25) << label;
 }
 
 TEST(DiagnoseMission, RanksTheInjectedEffectFirstAndRecoversItsParameter) {
@@ -113,10 +121,34 @@ TEST(DiagnoseMission, CleanLogsHaveNoSignificantGap) {
     ASSERT_TRUE(d.ok) << d.error;
     EXPECT_FALSE(d.result.significant_gap) << "seed " << seed;
     EXPECT_EQ(d.result.before.significant_cells, 0) << "seed " << seed;
-    for (const EffectFit& f : d.result.ranking)
+    for (const EffectFit& f : d.result.ranking) {
       EXPECT_FALSE(f.significant)
           << "seed " << seed << ": " << f.effect << " " << f.value;
+      // The FT zero's own error (σ/√50, a constant) is profiled out: the
+      // drift no longer fits it (penalised gain 10–29 before, −5.8 on a
+      // 20 s log after; a gain below 0 is the BIC's "not worth a parameter").
+      if (f.effect == "ft_bias_drift")
+        EXPECT_LT(f.penalised_gain, 0.0) << "seed " << seed;
+    }
   }
+}
+
+TEST(DiagnoseMission, NamesABacklashBelowTheConfiguredNoise) {
+  // pool_wall with a 10 mrad dead band: the moment's mean z² stays below 1
+  // under the configured σ (0.92), which holds the free-rod model's allowance;
+  // against the log's own noise floor the backlash closes most of the gap
+  // (63 % on a 20 s log; bound 25 %, the significance rule). Its value within
+  // 10 % (measured 0.2 %).
+  const Diagnosed d = DiagnoseScenario(
+      "pool_wall", {"duration_s=20", "effects.motor_backlash.enabled=true",
+                    "effects.motor_backlash.value=0.01"});
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "motor_backlash");
+  EXPECT_TRUE(top.significant);
+  EXPECT_NEAR(top.value, 0.01, 0.001);
+  EXPECT_LT(d.result.noise_scale[kMoment], 1.0);
 }
 
 TEST(DiagnoseBench, NamesTheStiffnessOfAStifferRod) {
@@ -129,6 +161,32 @@ TEST(DiagnoseBench, NamesTheStiffnessOfAStifferRod) {
   ASSERT_FALSE(d.result.ranking.empty());
   EXPECT_EQ(d.result.ranking.front().effect, "stiffness_scale");
   EXPECT_NEAR(d.result.ranking.front().value, 1.15, 0.02 * 1.15);
+  // The tip mass and the length move the resonance too, but also the
+  // moment's gain below it (Γ ≈ −m L² θ̈ there, whatever the stiffness): both
+  // are candidates and both lose.
+  for (const char* other : {"tip_mass", "rod_length"}) {
+    const auto it =
+        std::find_if(d.result.ranking.begin(), d.result.ranking.end(),
+                     [other](const EffectFit& f) { return f.effect == other; });
+    ASSERT_NE(it, d.result.ranking.end()) << other;
+    EXPECT_LT(it->penalised_gain, d.result.ranking.front().penalised_gain) << other;
+  }
+}
+
+TEST(DiagnoseBench, NamesAHeavierTipAndNotTheStiffness) {
+  // Bench air chirp whose tip sphere weighs 1.5 g, configured 1.17 g: the
+  // resonance moves down by 8 % as with a softer rod, the gain below it up
+  // by 19 %. Tolerance 10 % (the goal of issue 15). The verb's grid (13 + 7
+  // points, 5 folds): on the suite's coarser grid the length, which moves
+  // both too, gains more (0.52 m).
+  const Diagnosed d = DiagnoseScenario(
+      "bench_air_chirp", {"duration_s=20", "config.tip.mass_kg=0.0015"},
+      [](config::SystemConfig* model) { model->tip.mass_kg = 0.00117; }, true);
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  EXPECT_EQ(d.result.ranking.front().effect, "tip_mass");
+  EXPECT_NEAR(d.result.ranking.front().value, 0.0015, 0.1 * 0.0015);
+  EXPECT_TRUE(d.result.significant_gap);
 }
 
 TEST(DiagnoseMission, NamesTheTipSphereAndMarksTheDragAsConfounded) {

@@ -1,6 +1,15 @@
 // Which effect causes the gap and how far it shrinks once added (tracker
 // issue 15, steps 3 and 4).
 //
+// Noise: the likelihood (gains) and the cells use the configured σ, which
+// holds the free-rod model's allowance (contact.free_model_*) besides the
+// FT's noise. The gap, the energy beyond the noise, is measured against the
+// noise floor the log itself shows in the moment channel's finest octave (at
+// most the configured σ): an effect below the allowance still leaves a gap
+// to close. The other channels keep the configured σ as their floor (the
+// encoder's quantisation error is correlated from frame to frame on a slow
+// sweep; a tap's contact points share its pose error).
+//
 // For every candidate of the catalogue (the ids of SYSTEM.md §10 whose
 // parameter the replay can take, replay.h), its parameter is varied from the
 // model's value over a coarse grid and then a fine grid around the best
@@ -51,11 +60,14 @@ struct EffectCandidate {
   std::string unit;
   double half_range = 0.0;  ///< Coarse grid: model value ± half_range ...
   double min_value = -1e300, max_value = 1e300;  ///< ... clamped to these.
+  /// A switch (0 or 1): scored at the model's setting and the other one.
+  bool discrete = false;
 };
 
 /// The candidates: encoder_offset, time_offset, stiffness_scale,
 /// ft_bias_drift, quadratic_drag (reported as the rod's C_D), added_mass (the
-/// rod's C_A), motor_backlash, tip_sphere_radius, mocap_lever_arm (p_BM x).
+/// rod's C_A), motor_backlash, tip_sphere_radius, mocap_lever_arm (p_BM x),
+/// tip_mass (the sphere's, kg), rod_length (L, m), large_deflection (a switch).
 const std::vector<EffectCandidate>& Catalogue();
 
 struct DiagnoseOptions {
@@ -64,8 +76,15 @@ struct DiagnoseOptions {
   int coarse_points = 13;            ///< Odd, ≥ 5.
   int fine_points = 7;               ///< Odd, ≥ 3.
   /// A candidate must close at least this share of the held-out gap.
-  double min_closure = 0.1;
+  double min_closure = 0.25;
   int max_selected = 3;  ///< Forward selection: at most this many effects.
+  /// The moment channel's noise floor from the log itself (its finest
+  /// octave), as a scale of the configured σ in [min_noise_scale, 1]: the gap
+  /// (energy beyond the noise) and the closures are measured against it. The
+  /// configured σ holds the model's allowance besides the sensor's noise, and
+  /// an effect below it would close "0 % of a gap of 0".
+  bool calibrate_noise = true;
+  double min_noise_scale = 0.5;
   ReplayOptions replay;
   GapOptions gap;
   std::function<void(double)> progress;  ///< Fraction done.
@@ -103,6 +122,9 @@ struct DiagnosisResult {
   int64_t rows = 0;
   /// Per channel: the residual's integrated autocorrelation time (rows).
   std::array<double, kNumChannels> correlation_time{};
+  /// Per channel: the noise floor over the configured σ (DiagnoseOptions::
+  /// calibrate_noise; 1: the configured σ).
+  std::array<double, kNumChannels> noise_scale{1.0, 1.0, 1.0};
   int replays = 0;
   double seconds = 0.0;
 };

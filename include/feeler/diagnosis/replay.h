@@ -13,7 +13,10 @@
 //    before a contact whose residual already rises towards it belong to the
 //    contact; the frames within settle_s after it are not scored but fix the
 //    rod's state (deflection and rate) on leaving it by least squares;
-//    σ² = σ_Mz² + moment_model_std²;
+//    σ² = σ_Mz² + moment_model_std²; the decoder's zero (the mean of its
+//    first bias_samples frames) is off by its noise, a constant that is
+//    profiled out of the rows (their weighted mean, shrunk by its prior σ_Mz²
+//    / bias_samples);
 //  - kContactNormal (mission logs): each contact point that contact::
 //    LogLocaliser places, against the line through the mean contacts of the
 //    other taps within surface_radius_m (the fused surface, locally), scored
@@ -28,7 +31,13 @@
 // drag and added-mass values go into the model's config, the backlash drives
 // the rod through the gear's dead band (the encoder reads the servo before
 // it), the tip radius enters the localiser's contact geometry, and the
-// lever arm takes the marker's offset off the motion capture's positions.
+// lever arm takes the marker's offset off the motion capture's positions;
+// the tip mass and the rod length go into the model's rod (both move the
+// resonance as the stiffness does, but also the moment's gain below it) and
+// large_deflection switches the elastica's statics on or off. The base
+// motion includes the ROV's acceleration (nu_dot, by central differences of
+// the localiser's body velocities over ±nu_dot_window_s), as the simulator's
+// rod sees it.
 #pragma once
 
 #include <array>
@@ -52,6 +61,9 @@ struct EffectValues {
   double backlash_rad = 0.0;         ///< Gear dead band (rad); the rod follows it.
   double tip_radius_m = 0.0;         ///< Tip-sphere radius in the contact geometry (m).
   double lever_arm_x_m = 0.0;        ///< Motion-capture marker at p_BM.x (m).
+  double tip_mass_kg = 0.0;          ///< The tip sphere's mass (m of the lumped rod).
+  double rod_length_m = 0.0;      ///< L (c = 3EI/L, the lumped m L², the contact chord).
+  double large_deflection = 0.0;  ///< 1: the elastica's statics; 0: the linear rod.
 };
 
 /// The values the model config itself holds (its switches: an effect that is
@@ -129,6 +141,9 @@ struct ReplayOptions {
   /// of the commands' local second difference (the interpolation's error at
   /// a corner).
   std::string command_hold = "auto";  ///< auto | hold | linear
+  /// Half-width of the central difference that gives the ROV's acceleration
+  /// from the localiser's velocities (s); 0 leaves the acceleration out.
+  double nu_dot_window_s = 0.1;
 
   bool IsValid(std::string* error) const;
   static ReplayOptions FromConfig(const config::SystemConfig& config);
@@ -145,6 +160,9 @@ struct ReplayResult {
   int64_t contact_frames = 0;
   int64_t taps = 0;
   double stiffness_N_m_rad = 0.0;  ///< c of the replayed model.
+  /// The FT zero's error profiled out of the moment rows (N·m).
+  double zero_offset_N_m = 0.0;
+  double zero_offset_cost = 0.0;  ///< Its prior's −2 log-likelihood.
 };
 
 /// Replays `model` with `values` against `data`. Never fails: channels that
