@@ -38,6 +38,18 @@ file(GLOB_RECURSE FEELER_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 list(FILTER FEELER_SOURCES EXCLUDE REGEX ".*/src/cli/.*")
 list(FILTER FEELER_SOURCES EXCLUDE REGEX ".*/src/ros/.*")
+# The ROS bag reader and writer (src/io/bag_module.h): in a shared build a
+# module of their own, loaded on the first bag, so that a process that reads
+# no bag does not load rosbag and its dependencies.
+set(FEELER_BAG_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/io/bag_entry.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/io/bag_source.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/io/bag_writer.cc)
+list(REMOVE_ITEM FEELER_SOURCES ${FEELER_BAG_SOURCES})
+# Likewise the PCL side of the wall map (src/mapping/surface_module.h), loaded
+# on first use or in the background.
+set(FEELER_SURFACE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/mapping/pcl_cloud.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/mapping/surface_entry.cc)
+list(REMOVE_ITEM FEELER_SOURCES ${FEELER_SURFACE_SOURCES})
 
 add_library(feeler ${FEELER_SOURCES})
 add_library(feeler::feeler ALIAS feeler)
@@ -49,6 +61,10 @@ target_link_libraries(feeler
   PUBLIC Eigen3::Eigen
   PRIVATE yaml-cpp nlohmann_json::nlohmann_json Ceres::ceres ${PCL_LIBRARIES}
           ${OCTOMAP_LIBRARIES} ${FEELER_ROSBAG_LIBRARIES})
+# PCL and rosbag are linked for their usage requirements (flags, include
+# directories) only: their code is in the modules below, and --as-needed keeps
+# their libraries out of libfeeler's dependencies.
+target_link_options(feeler PRIVATE LINKER:--as-needed)
 target_include_directories(feeler SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS}
                            ${FEELER_ROSBAG_INCLUDE_DIRS})
 target_compile_definitions(feeler PRIVATE ${PCL_DEFINITIONS})
@@ -61,11 +77,51 @@ target_compile_definitions(feeler PRIVATE
   FEELER_SOURCE_SCRIPTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scripts"
   FEELER_INSTALL_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/feeler")
 
+# The modules: libfeeler_<name>.so beside libfeeler, loaded through
+# src/common/load_module.h by their loader (which gets the file name as
+# FEELER_<NAME>_MODULE_FILE). A static build compiles their sources into the
+# library.
+set(FEELER_bag_MODULE_SOURCES ${FEELER_BAG_SOURCES})
+set(FEELER_bag_MODULE_LOADER io/bag_module.cc)
+set(FEELER_bag_MODULE_LIBRARIES ${FEELER_ROSBAG_LIBRARIES})
+set(FEELER_bag_MODULE_INCLUDE_DIRS ${FEELER_ROSBAG_INCLUDE_DIRS})
+set(FEELER_surface_MODULE_SOURCES ${FEELER_SURFACE_SOURCES})
+set(FEELER_surface_MODULE_LOADER mapping/surface_module.cc)
+set(FEELER_surface_MODULE_LIBRARIES ${PCL_LIBRARIES})
+set(FEELER_surface_MODULE_INCLUDE_DIRS ${PCL_INCLUDE_DIRS})
+set(FEELER_surface_MODULE_DEFINITIONS ${PCL_DEFINITIONS})
+set(FEELER_MODULE_TARGETS)
+foreach(module bag surface)
+  string(TOUPPER ${module} MODULE)
+  if(BUILD_SHARED_LIBS)
+    set(target feeler_${module})
+    add_library(${target} MODULE ${FEELER_${module}_MODULE_SOURCES})
+    target_link_libraries(${target} PRIVATE feeler ${FEELER_${module}_MODULE_LIBRARIES})
+    target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+    target_compile_options(${target} PRIVATE -Wall -Wextra)
+    set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/${FEELER_${module}_MODULE_LOADER}
+      APPEND PROPERTY COMPILE_DEFINITIONS
+      FEELER_${MODULE}_MODULE_FILE="$<TARGET_FILE_NAME:${target}>")
+    install(TARGETS ${target} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+    list(APPEND FEELER_MODULE_TARGETS ${target})
+  else()
+    set(target feeler)
+    target_sources(feeler PRIVATE ${FEELER_${module}_MODULE_SOURCES})
+    target_link_libraries(feeler PRIVATE ${FEELER_${module}_MODULE_LIBRARIES})
+  endif()
+  target_include_directories(${target} SYSTEM PRIVATE ${FEELER_${module}_MODULE_INCLUDE_DIRS})
+  target_compile_definitions(${target} PRIVATE ${FEELER_${module}_MODULE_DEFINITIONS})
+endforeach()
+target_link_libraries(feeler PRIVATE ${CMAKE_DL_LIBS})
+
 # ---------------------------------------------------------------- CLI
 file(GLOB FEELER_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cc)
 add_executable(feeler_cli ${FEELER_CLI_SOURCES})
 set_target_properties(feeler_cli PROPERTIES OUTPUT_NAME feeler)
 target_link_libraries(feeler_cli PRIVATE feeler::feeler)
+if(FEELER_MODULE_TARGETS)
+  add_dependencies(feeler_cli ${FEELER_MODULE_TARGETS})
+endif()
 
 if(TARGET CLI11::CLI11)
   target_link_libraries(feeler_cli PRIVATE CLI11::CLI11)

@@ -30,6 +30,9 @@ target_link_libraries(feeler_tests PRIVATE ${PCL_IO_LIBRARIES} ${PCL_COMMON_LIBR
 # The bag tests write bags with rosbag directly (bags a recorder would make).
 target_include_directories(feeler_tests SYSTEM PRIVATE ${FEELER_ROSBAG_INCLUDE_DIRS})
 target_link_libraries(feeler_tests PRIVATE ${FEELER_ROSBAG_LIBRARIES})
+if(FEELER_MODULE_TARGETS)
+  add_dependencies(feeler_tests ${FEELER_MODULE_TARGETS})  # Loaded by the tests.
+endif()
 add_test(NAME cli_bag
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bag_test.sh $<TARGET_FILE:feeler_cli>
           ${PROJECT_SOURCE_DIR})

@@ -1,5 +1,6 @@
 #include "feeler/evaluation/map_metrics.h"
 
+#include <Eigen/Geometry>  // cross(): without it the call links to another library's copy.
 #include <algorithm>
 #include <cmath>
 #include <random>

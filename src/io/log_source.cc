@@ -8,7 +8,7 @@
 #include <string_view>
 #include <vector>
 
-#include "io/bag_source.h"
+#include "io/bag_module.h"
 
 namespace feeler::io {
 namespace fs = std::filesystem;
@@ -383,7 +383,15 @@ std::unique_ptr<LogSource> OpenLog(const std::string& path, const BagTopics& top
   bool has_log_yaml = false;
   if (IsBagPath(path) && !topics.IsValid(error)) return nullptr;
   if (!ResolveLogInfo(path, &info, &has_log_yaml, error)) return nullptr;
-  if (IsBagPath(path)) return internal::OpenBagSource(path, info, topics, error);
+  if (IsBagPath(path)) {
+    std::string load_error;
+    const internal::BagFunctions* bag = internal::LoadBagFunctions(&load_error);
+    if (bag == nullptr) {
+      *error = path + ": " + load_error;
+      return nullptr;
+    }
+    return bag->open(path, info, topics, error);
+  }
   auto source = std::make_unique<DirectorySource>(path);
   if (!source->Open(info, error)) return nullptr;
   return source;

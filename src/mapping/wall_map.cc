@@ -15,7 +15,7 @@
 
 #include "feeler/common/check.h"
 #include "feeler/geometry/ply_io.h"
-#include "mapping/pcl_cloud.h"
+#include "mapping/surface_module.h"
 
 namespace feeler::mapping {
 namespace {
@@ -164,6 +164,8 @@ struct WallMap::Impl {
   KeySet saturated_free;
   int pending_samples = 0;
   static constexpr int kCarveBatch = 8;
+  // The inner nodes are up to date and the tree pruned (no update since).
+  bool inner_current = false;
 
   static uint64_t Pack(const octomap::OcTreeKey& k) {
     return (uint64_t{k[0]} << 32) | (uint64_t{k[1]} << 16) | uint64_t{k[2]};
@@ -175,6 +177,9 @@ struct WallMap::Impl {
   }
 
   void FlushFree() {
+    // Nothing pending: no write at all (the const queries call this).
+    if (pending_free.empty() && pending_samples == 0) return;
+    if (!pending_free.empty()) inner_current = false;
     std::sort(pending_free.begin(), pending_free.end());
     pending_free.erase(std::unique(pending_free.begin(), pending_free.end()),
                        pending_free.end());
@@ -261,6 +266,7 @@ bool WallMap::AddContact(const contact::ContactPoint& c) {
   octomap::OcTreeNode* node = m.tree.updateNode(k, true);
   if (node != nullptr && !m.tree.isNodeOccupied(node))
     m.tree.setNodeValue(k, m.tree.getProbHitLog());
+  m.inner_current = false;
   m.touched.insert(Impl::Pack(k));
   return true;
 }
@@ -292,7 +298,11 @@ bool WallMap::AddRodSample(const contact::RodSample& s) {
   return true;
 }
 
+void WallMap::PreloadSurfaceModule() { internal::PreloadSurfaceFunctions(); }
+
 bool WallMap::BuildSurface(std::string* error) {
+  const internal::SurfaceFunctions* pcl = internal::LoadSurfaceFunctions(error);
+  if (pcl == nullptr) return false;
   impl_->FlushFree();
   Impl& m = *impl_;
   std::vector<FusedPoint> points = FusedPoints();
@@ -302,14 +312,14 @@ bool WallMap::BuildSurface(std::string* error) {
     prior[i] =
         t.norm() > 1e-9 ? Eigen::Vector3d(t.normalized()) : Eigen::Vector3d::Zero();
   }
-  internal::EstimateNormals(prior, m.options.normal_radius_m,
-                            m.options.planar_extent_sigmas, &points, &m.curvature);
+  pcl->estimate_normals(prior, m.options.normal_radius_m, m.options.planar_extent_sigmas,
+                        &points, &m.curvature);
   m.normals.resize(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) m.normals[i] = points[i].normal_W;
   m.surface_edge_m =
       std::min(m.options.surface_max_edge_m,
-               m.options.surface_edge_factor * internal::MedianSpacing(points));
-  if (!internal::Triangulate(points, m.surface_edge_m, &m.surface, error)) return false;
+               m.options.surface_edge_factor * pcl->median_spacing(points));
+  if (!pcl->triangulate(points, m.surface_edge_m, &m.surface, error)) return false;
   m.surface_current = true;
   return true;
 }
@@ -324,13 +334,14 @@ bool WallMap::Write(const std::string& dir, std::string* error) {
     return false;
   }
   if (!m.surface_current && !BuildSurface(error)) return false;
-  if (!internal::WritePcd(dir + "/map.pcd", FusedPoints(), m.curvature, error))
+  const internal::SurfaceFunctions* pcl = internal::LoadSurfaceFunctions(error);
+  if (pcl == nullptr ||
+      !pcl->write_pcd(dir + "/map.pcd", FusedPoints(), m.curvature, error))
     return false;
   geometry::PlyWriteOptions ply;
   ply.comment = "feeler wall map surface (W, m)";
   if (!geometry::WritePly(dir + "/surface.ply", m.surface, error, ply)) return false;
-  m.tree.updateInnerOccupancy();
-  m.tree.prune();
+  Finalize();
   // OctoMap's file overload does not check the stream: a full disk would pass.
   std::ofstream bt(dir + "/map.bt", std::ios::binary | std::ios::trunc);
   const bool bt_ok = bt && m.tree.writeBinaryConst(bt);
@@ -340,6 +351,15 @@ bool WallMap::Write(const std::string& dir, std::string* error) {
     return false;
   }
   return true;
+}
+
+void WallMap::Finalize() {
+  Impl& m = *impl_;
+  m.FlushFree();
+  if (m.inner_current) return;
+  m.tree.updateInnerOccupancy();
+  m.tree.prune();
+  m.inner_current = true;
 }
 
 std::vector<FusedPoint> WallMap::FusedPoints() const {

@@ -28,7 +28,10 @@ add_library(feeler_fuzz_core STATIC
   ${FEELER_ROOT}/src/config/yaml_config.cc
   ${FEELER_ROOT}/src/geometry/ply_io.cc
   ${FEELER_ROOT}/src/geometry/triangle_mesh.cc
+  ${FEELER_ROOT}/src/io/bag_entry.cc
+  ${FEELER_ROOT}/src/io/bag_module.cc
   ${FEELER_ROOT}/src/io/bag_source.cc
+  ${FEELER_ROOT}/src/io/bag_writer.cc
   ${FEELER_ROOT}/src/io/csv_reader.cc
   ${FEELER_ROOT}/src/io/log_directory.cc
   ${FEELER_ROOT}/src/io/log_source.cc

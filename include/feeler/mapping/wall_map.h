@@ -121,9 +121,14 @@ class WallMap {
   /// point is not finite.
   bool AddRodSample(const contact::RodSample& sample);
 
+  /// Starts loading the surface's module (PCL) in a second thread, so that
+  /// the first BuildSurface or Write finds it loaded; they load it otherwise.
+  static void PreloadSurfaceModule();
+
   /// Estimates the normals and triangulates the surface from the current
   /// cloud (may be called again after more contacts). An empty or tiny cloud
-  /// gives an empty surface, not an error; false only when PCL fails.
+  /// gives an empty surface, not an error; false only when PCL fails (or its
+  /// module cannot be loaded).
   bool BuildSurface(std::string* error);
 
   /// Writes `dir`/map.pcd (binary PCD: x y z, normal_x normal_y normal_z,
@@ -132,6 +137,12 @@ class WallMap {
   /// `dir`. Calls BuildSurface first if it has not run since the last
   /// contact. False with `*error` on an unwritable directory or file.
   bool Write(const std::string& dir, std::string* error);
+
+  /// Applies the pending free-space updates, brings the octree's inner nodes
+  /// up to date and prunes it, as Write does. After it (and BuildSurface),
+  /// Write and the const queries change nothing, so that they may run in
+  /// several threads at once until the next Add.
+  void Finalize();
 
   /// The fused cloud (normals valid after BuildSurface).
   std::vector<FusedPoint> FusedPoints() const;

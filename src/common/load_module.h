@@ -1,0 +1,16 @@
+// Internal: the library's own modules, shared objects built and installed
+// beside it (libfeeler_bag.so, libfeeler_surface.so) and loaded on first use,
+// so that a process that does not need their dependencies does not pay for
+// loading them.
+#pragma once
+
+#include <string>
+
+namespace feeler::common::internal {
+
+/// Loads `file` (found beside the library, else on the loader's search path;
+/// never unloaded) and returns the address of its function `entry`; null
+/// with `*error` naming the file and the reason.
+void* LoadModuleEntry(const char* file, const char* entry, std::string* error);
+
+}  // namespace feeler::common::internal
