@@ -11,6 +11,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 #include <vector>
 
 #include "feeler/common/run_script.h"
@@ -23,6 +24,7 @@
 #include "feeler/io/log_source.h"
 #include "feeler/io/staged_output.h"
 #include "feeler/mapping/wall_map.h"
+#include "pipeline/frame_pipe.h"
 
 namespace feeler::pipeline {
 namespace fs = std::filesystem;
@@ -469,6 +471,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   const double estimation_seconds = SecondsSince(t_estimation);
 
   mapping::WallMap map;
+  mapping::WallMap::PreloadSurfaceModule();  // While the log is read.
   LocaliseLogOptions lo;
   if (smoother) {
     const estimation::BatchSmoother* s = smoother.get();
@@ -482,7 +485,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   if (summary->estimator.used == PoseMode::kBatch)
     ApplyCalibration(summary->estimator.calibration, &lo.config);
   lo.progress = options.progress;
-  lo.on_frame = [&](const contact::FrameResult& f) {
+  const auto consume = [&](const contact::FrameResult& f) {
     if (f.pose_valid) map.AddRodSample(f.rod);
     const double err = evaluator ? evaluator->AddFrame(f) : NAN;
     frames_csv.Int(f.stamp_ns)
@@ -512,7 +515,13 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     for (const auto& ij : kUpperTriangle) contacts_csv.General(c(ij[0], ij[1]), 6);
     contacts_csv.Int(f.point.tap).Int(f.point.flags).EndRow();
   };
-  if (!LocaliseLog(lo, &summary->localise)) {
+  // The map, the evaluation and the files take the frames in a second
+  // thread while the localiser goes on.
+  internal::FramePipe pipe(consume);
+  lo.on_frame = [&pipe](const contact::FrameResult& f) { pipe.Push(f); };
+  const bool localised = LocaliseLog(lo, &summary->localise);
+  pipe.Finish();
+  if (!localised) {
     summary->error = summary->localise.error;
     return false;
   }
@@ -524,6 +533,25 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::string error;
   const auto t_surface = std::chrono::steady_clock::now();
   if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
+  // The evaluation reads the finished map in a second thread while the
+  // files are written.
+  map.Finalize();
+  bool evaluation_ok = true;
+  std::string evaluation_error;
+  double evaluation_seconds = 0.0;
+  std::thread evaluation;
+  if (evaluator)
+    evaluation = std::thread([&] {
+      const auto t_evaluation = std::chrono::steady_clock::now();
+      evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error);
+      evaluation_seconds = SecondsSince(t_evaluation);
+    });
+  struct Join {
+    std::thread& thread;
+    ~Join() {
+      if (thread.joinable()) thread.join();
+    }
+  } join_evaluation{evaluation};
   if (!map.Write(stage.dir(), &error)) {
     summary->error = stage.InTarget(error);
     summary->output_error = true;
@@ -540,10 +568,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
   const double surface_seconds =
       std::chrono::duration<double>(t_done - t_surface).count();
-  if (evaluator && !evaluator->Finish(map, &summary->accuracy, &error))
-    summary->report_note += (summary->report_note.empty() ? "" : "; ") + error;
-  const double evaluation_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_done).count();
+  if (evaluation.joinable()) evaluation.join();
+  if (!evaluation_ok)
+    summary->report_note += (summary->report_note.empty() ? "" : "; ") + evaluation_error;
 
   // summary.json. Non-finite numbers (a ratio without data, an empty bin's
   // RMS) are written as null.

@@ -1,0 +1,48 @@
+// Internal: hands the localised frames to their consumers (the map, the
+// evaluation, the output files) in a second thread, in frame order, while the
+// localiser goes on with the next frames.
+#pragma once
+
+#include <condition_variable>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "feeler/contact/log_localiser.h"
+
+namespace feeler::pipeline::internal {
+
+class FramePipe {
+ public:
+  using Consumer = std::function<void(const contact::FrameResult&)>;
+  /// `consume` gets every pushed frame once, in push order, in one thread
+  /// (this one when the machine has a single core).
+  explicit FramePipe(Consumer consume);
+  /// Finish().
+  ~FramePipe();
+  FramePipe(const FramePipe&) = delete;
+  FramePipe& operator=(const FramePipe&) = delete;
+
+  void Push(const contact::FrameResult& frame);
+  /// Returns when every pushed frame has been consumed.
+  void Finish();
+
+ private:
+  // Frames go over in batches: one lock per batch, not per frame.
+  static constexpr size_t kBatch = 256;
+  void HandOver();
+  void Run();
+
+  Consumer consume_;
+  bool threaded_ = false;
+  std::vector<contact::FrameResult> filling_;  // The producer's.
+  std::vector<contact::FrameResult> ready_;    // Handed over, not yet taken.
+  std::vector<contact::FrameResult> working_;  // The consumer's.
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  bool ready_full_ = false, done_ = false;
+  std::thread thread_;
+};
+
+}  // namespace feeler::pipeline::internal
