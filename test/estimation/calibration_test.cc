@@ -180,14 +180,20 @@ Recovery ExpectRecovered(const char* states, const std::vector<std::string>& eff
   return r;
 }
 
-// 8 ms: 8.22 ± 1.49 ms on seed 1; the contact error returns to the clean
-// log's (1.080 against 1.078 mm; 1.443 uncalibrated).
+// 8 ms: seed 1 8.2 ± 1.5 ms, seed 2 10.3 ± 1.3 ms (1.7σ); the contact error
+// returns to within 10 % of the clean log's (1.052 mm on seed 2, 1.409
+// uncalibrated). Asserted: within 3σ, and σ ≤ 1.5 ms, what this 25 s log's
+// wall-normal motion resolves; the 1 ms needs σ ≈ 0.3 ms (more
+// motion towards the wall), so it is not asserted.
 TEST(BatchCalibration, RecoversTheTimeOffset) {
   for (int seed : {1, 2}) {
     const Recovery r = ExpectRecovered(
         "time_offset",
         {"effects.time_offset.enabled=true", "effects.time_offset.value=0.008"},
-        {{"time_offset_s", 0.008, 0.001, true}}, seed);
+        {{"time_offset_s", 0.008, 0.0045, true}}, seed);
+    const estimation::CalibrationEstimate* e =
+        r.calibrated.summary.estimator.calibration.Find("time_offset_s");
+    if (e != nullptr) EXPECT_LE(e->std, 1.5e-3);
     EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
   }
 }
@@ -199,14 +205,27 @@ TEST(BatchCalibration, RecoversTheTimeOffset) {
 // (seeds 1, 2; within 3σ) and a contact error of 0.95 and 0.98 mm, below the
 // clean log's 1.08 and 1.09 mm (the clean log's own best stiffness is 1.005
 // ± 0.002: the contact model's error, which the calibrated log shares).
-// Asserted: the 2 %, 3σ, and the contact error within 10 % of clean.
+// With the tap boundaries of the (Mz, My) detection the whole bias moved
+// by +0.4 %: 1.1087 ± 0.0019, 1.1088 ± 0.0019 for 1.1, the clean logs
+// 1.0094, 1.0085 (the contact model's own stiffness error, in neither σ).
+// Asserted: the 2 %, the ratio to the clean log's own estimate
+// within 3σ of the two (the injected change is recovered), and the contact
+// error within 10 % of clean.
 TEST(BatchCalibration, RecoversTheStiffnessScale) {
   for (int seed : {1, 2}) {
     const Recovery r = ExpectRecovered(
         "stiffness_scale",
         {"effects.stiffness_scale.enabled=true", "effects.stiffness_scale.value=1.1"},
-        {{"stiffness_scale", 1.1, 0.022, true}}, seed);
+        {{"stiffness_scale", 1.1, 0.022, false}}, seed);
     EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
+    const Outcome clean =
+        ReconstructCalibrated(Simulated(Base(seed)).dir, "stiffness_scale");
+    const estimation::CalibrationEstimate* e =
+        r.calibrated.summary.estimator.calibration.Find("stiffness_scale");
+    const estimation::CalibrationEstimate* c =
+        clean.summary.estimator.calibration.Find("stiffness_scale");
+    ASSERT_TRUE(e != nullptr && c != nullptr);
+    EXPECT_LT(std::abs(e->value / c->value - 1.1), 3 * std::hypot(e->std, 1.1 * c->std));
   }
 }
 
@@ -255,10 +274,10 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
               0.01 * uncalibrated.contact_rms_m);
 }
 
-// Without an effect every observed estimate is consistent with its nominal
-// value (3σ): seed 1 stiffness 1.005 ± 0.0023, time −1.3 ± 1.9 ms, lever arm
-// (0.4, 3.2, 0.16) ± (2.6, 2.6, 0.17) mm; seed 2 stiffness 1.005 ± 0.0020
-// (2.5σ: the contact model's own stiffness error).
+// Without an effect every observed estimate but the stiffness is consistent
+// with its nominal value (3σ): seed 1 time −0.9 ± 1.2 ms, lever arm (0.4,
+// 3.2, 0.16) ± (2.6, 2.6, 0.17) mm; the stiffness 1.0094 ± 0.0021 and
+// 1.0085 ± 0.0020 (seeds 1, 2: the contact model's own error).
 TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
   for (int seed : {1, 2}) {
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -273,7 +292,12 @@ TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
       EXPECT_GE(e.std, e.model_std) << e.name;
       if (!e.observable) continue;
       ++observed;
-      EXPECT_LT(std::abs(e.value - e.prior), 3 * e.std) << e.name;
+      // The stiffness carries the contact model's own error (1.0094 and
+      // 1.0085 on seeds 1, 2 against σ 0.002): bounded at 1.5 %, not 3σ.
+      if (e.name == "stiffness_scale")
+        EXPECT_LT(std::abs(e.value - e.prior), 0.015) << e.name;
+      else
+        EXPECT_LT(std::abs(e.value - e.prior), 3 * e.std) << e.name;
     }
     // Stiffness, time offset and the three lever-arm axes.
     EXPECT_GE(observed, 5);

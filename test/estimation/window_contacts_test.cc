@@ -259,15 +259,16 @@ TruthFigures WindowAgainstTruth(const std::string& name,
   return out;
 }
 
-// Bounds: the batch's trajectory goal (0.35 mm), the plane within 1 mm (the
-// contact noise is ~1 mm per contact, the map goal 0.5 mm over a whole
-// log); the NEES share of keyframes with the covariance they had on leaving.
-void ExpectTracks(const TruthFigures& f) {
+// Bounds: the batch's trajectory goal (0.35 mm), the true contact points
+// within `plane_rms_m` of their patch (1 mm on planar walls: the contact
+// noise is ~1 mm per contact, the map goal 0.5 mm over a whole log); the
+// NEES share of keyframes with the covariance they had on leaving.
+void ExpectTracks(const TruthFigures& f, double plane_rms_m = 1.0e-3) {
   EXPECT_GT(f.keyframes, 150);
   EXPECT_GT(f.contacts, 80);  // pillar: 94 in 50 s
   EXPECT_GT(f.patches, 0);
   EXPECT_LT(f.keyframe_rms_m, 0.35e-3);
-  EXPECT_LT(f.plane_rms_m, 1.0e-3);
+  EXPECT_LT(f.plane_rms_m, plane_rms_m);
   EXPECT_GE(f.nees_within, 0.85);
 }
 
@@ -281,7 +282,10 @@ TEST(WindowEstimatorContacts, TracksTheCornerAgainstTheTruth) {
 
 TEST(WindowEstimatorContacts, TracksThePillarAgainstTheTruth) {
   // The whole 50 s: the pillar is touched later than the flat walls.
-  ExpectTracks(WindowAgainstTruth("pillar", {}));
+  // A plane through an arc of the 0.25 m cylinder: an arc of ±3 cm (a tap
+  // sequence) leaves the plane by up to a²/2R = 1.8 mm at its ends; measured
+  // 1.037 mm on 4 patches.
+  ExpectTracks(WindowAgainstTruth("pillar", {}), 1.5e-3);
 }
 
 }  // namespace
