@@ -427,6 +427,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   s.wall_push_std = 0.0;
   s.wall_push_normal = 0.0;
   s.wall_push_normal_std = 0.0;
+  s.wall_push_per_theta_dot = 0.0;
   s.gamma_quasi_static = 0.0;
   s.stamp_ns = sample.stamp_ns;
   s.sample_time_ns = t_ns;
@@ -615,6 +616,21 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   s.gamma_quasi_static =
       -f.rod.ContactForce(base_now, 0.0, 0.0, 0.0) * localiser_.length();
   const double push_side = tap_sign_ != 0.0 ? tap_sign_ : 1.0;
+  double dFL_dtheta_dot = 0.0;
+  {
+    // The push's sensitivity to the base's rate, by a forward difference.
+    constexpr double kRateStep = 1e-3;  // rad/s
+    const model::RodBaseMotion b2 =
+        restart ? BaseMotion(kRateStep, 0.0)
+                : BaseMotion(
+                      std::clamp(f.th[1], -f.theta_dot_max, f.theta_dot_max) + kRateStep,
+                      std::clamp(f.th[2], -f.theta_ddot_max, f.theta_ddot_max));
+    const double F_L2 =
+        f.rod.ContactForce(b2, s.psi, -b2.angular_velocity, -b2.angular_acceleration) *
+        localiser_.length();
+    dFL_dtheta_dot = (F_L2 - F_L) / kRateStep;
+  }
+  s.wall_push_per_theta_dot = push_side * dFL_dtheta_dot;
   s.wall_push = push_side * F_L;
   s.wall_push_std =
       std::hypot(sigma_m, std::hypot(options_.free_model_rel_std * (F_L - gamma),
@@ -638,6 +654,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       s.tap = taps_++;
       tap_sign_ = r > 0 ? 1.0 : -1.0;
       s.wall_push = tap_sign_ * F_L;
+      s.wall_push_per_theta_dot = tap_sign_ * dFL_dtheta_dot;
       s.wall_push_normal = s.wall_push;
       s.wall_push_normal_std = s.wall_push_std;
       tap_force_W_.setZero();

@@ -201,7 +201,11 @@ void LogLocaliser::FinalizeTap(size_t end) {
     ++counts_.dropped_taps;
     Emit(end);
   };
-  if (static_cast<int>(n) < cc.min_tap_frames) return drop(begin);
+  // A detection shorter than a tap is dropped as noise, unless the boundary
+  // tests below extend it: a damped rod swept fast is already bent by its
+  // drag and damping, and a tap at the turnaround may pass the onset test on
+  // its last frame only (ζ 0.7 at 1 rad/s: 18 of 63 taps were lost so).
+  if (static_cast<int>(n) < cc.min_tap_frames && !cc.refine_taps) return drop(begin);
   // The side the wall pushes the rod to: the sign of the summed residual
   // Γ − Γ_free (the sign of Γ itself can flip within a tap at the sweep's
   // turnaround, where the released rod swings back).
@@ -340,6 +344,44 @@ void LogLocaliser::FinalizeTap(size_t end) {
             above_release(window_[first - 1])) &&
            pushes(window_[first - 1]))
       --first;
+    // The push's dependence on the base's rate (the rod's damping, the drag
+    // on the held rod) with the rate from the neighbouring frames' angles:
+    // the causal filter's rate lags where the sweep turns, and a damped rod's
+    // push is off by its damping times that lag (ζ 0.7 at 1 rad/s: 3 mN·m).
+    auto rate_correction = [&](size_t i) {
+      const Record& r = window_[i];
+      if (i == 0 || i + 1 >= window_.size() || window_[i - 1].state.rejected ||
+          window_[i + 1].state.rejected || r.state.rejected)
+        return 0.0;
+      const double dt_s = 1e-9 * static_cast<double>(window_[i + 1].state.sample_time_ns -
+                                                     window_[i - 1].state.sample_time_ns);
+      if (!(dt_s > 0.0)) return 0.0;
+      const double rate =
+          std::remainder(window_[i + 1].state.theta - window_[i - 1].state.theta,
+                         2.0 * M_PI) /
+          dt_s;
+      return r.state.wall_push_per_theta_dot * (rate - r.state.theta_dot);
+    };
+    // The detector's push (wall_push: the measured moment and the held rod's
+    // dynamics) with the smoothed rate.
+    auto measured_push = [&](size_t i) {
+      return window_[i].state.wall_push + rate_correction(i);
+    };
+    if (!unload.ok()) {
+      // No unloading line (a tap of a few frames at the sweep's turnaround):
+      // the detector's rule with the smoothed rate. The last frames the wall
+      // would hold only by pulling are free; the following frames whose push
+      // stays above off_sigma of its noise are in contact.
+      while (last > first + 1 && end - last < kBoundaryFrames &&
+             measured_push(last - 1) <= 0.0)
+        --last;
+      if (last == end)
+        while (last < window_.size() && last - end < kBoundaryFrames &&
+               !window_[last].state.rejected &&
+               measured_push(last) > cc.off_sigma * window_[last].state.wall_push_std &&
+               pushes(window_[last]))
+          ++last;
+    }
     if (unload.ok()) {
       // The detector ends a tap when the wall's push (the force that holds
       // the rod at the measured ψ with the tip still: stiffness, drag,
@@ -356,19 +398,24 @@ void LogLocaliser::FinalizeTap(size_t end) {
         return !r.state.rejected && std::abs(r.state.gamma - unload.at(r.state.theta)) <=
                                         kLineSigma * line_std;
       };
-      auto not_pulling = [&](const Record& r) {
+      auto not_pulling = [&](size_t i) {
         // The push with the line's moment in place of the measured one.
-        const double dynamic = r.state.wall_push - sign * r.state.gamma;
+        const Record& r = window_[i];
+        const double dynamic = measured_push(i) - sign * r.state.gamma;
         const double push = sign * unload.at(r.state.theta) + dynamic;
         return push > 0.0;
       };
       while (last > first + 1 && end - last < kBoundaryFrames &&
              !on_line(window_[last - 1]))
         --last;
+      // The same rule inside the detected tap: a last frame that the wall
+      // could hold on the line only by pulling is free (the detector's push
+      // averages one frame's noise; the line averages the tap's).
+      while (last > first + 1 && end - last < kBoundaryFrames && !not_pulling(last - 1))
+        --last;
       if (last == end)
         while (last < window_.size() && last - end < kBoundaryFrames &&
-               on_line(window_[last]) && not_pulling(window_[last]) &&
-               pushes(window_[last]))
+               on_line(window_[last]) && not_pulling(last) && pushes(window_[last]))
           ++last;
     }
     while (last > first + 1 && !pushes(window_[last - 1])) --last;

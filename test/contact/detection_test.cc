@@ -128,8 +128,27 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   //    configured so): the same figures, the alignment removes known latency;
   //  - corner seed 2: recall 0.970 → 0.983; pillar seed 3: precision 0.957 →
   //    0.989.
+  //  - ζ 0.7 at 1 rad/s, seed 2: the rod is already bent by its drag and
+  //    damping (ψ ≈ 0.044 free) and most taps pass the onset test on their
+  //    last frame only; a one-frame detection was dropped before the boundary
+  //    tests could extend it: recall 0.765 → 0.994 (precision 0.925 → 0.907,
+  //    one frame after most releases: see README);
+  //  - ζ 0.7 at 0.2 rad/s with 0.4 mN·m of moment noise, seed 1 (the
+  //    quasi-static release of a damped rod): the push's damping term with
+  //    the rate from the neighbouring frames' angles instead of the causal
+  //    filter's, which lags where the sweep turns: recall 0.9755 → 0.9886,
+  //    precision 0.9917 → 0.9886.
   // Each case fails its "before" on at least one bound.
   const std::vector<BoundaryCase> cases = {
+      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.88, 0.95},
+      {"damped, 0.2 rad/s, 0.4 mN·m",
+       "pool_wall",
+       1,
+       0.2,
+       0.7,
+       {"sensors.ft.noise_std=[0.005,0.005,0.01,0.0004,0.0004,0.0004]"},
+       0.98,
+       0.982},
       {"1 rad/s", "pool_wall", 2, 1.0, 0.01, {}, 0.96, 0.96},
       {"damped, 0.5 rad/s", "pool_wall", 1, 0.5, 0.7, {}, 0.98, 0.98},
       {"shipped", "pool_wall", 3, 0.5, 0.01, {}, 0.98, 0.98},

@@ -137,6 +137,10 @@ struct ContactState {
   /// (wall_push itself on a vertical wall); and its σ. The release test.
   double wall_push_normal = 0.0;
   double wall_push_normal_std = 0.0;
+  /// ∂wall_push/∂θ̇ (N·m·s/rad): the rod's damping and the drag on the held
+  /// rod; offline, a rate smoothed over the neighbouring frames replaces the
+  /// causal filter's, which lags where the sweep turns.
+  double wall_push_per_theta_dot = 0.0;
   /// The moment the free rod would settle to in this motion (its drag and
   /// inertia with the rod turning with the base, N·m): where a tap's
   /// moment–angle line meets it, the tip is at the wall with no force.
