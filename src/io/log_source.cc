@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <string_view>
+#include <thread>
 #include <vector>
 
 #include "io/bag_module.h"
@@ -111,7 +114,32 @@ class DirectorySource final : public LogSource {
     return true;
   }
 
+  ~DirectorySource() override { StopReadAhead(); }
+
+  // Parses the files in a second thread, a batch of events ahead of Next():
+  // the events, their order and the rejections are those of reading in this
+  // thread (the rejections of a batch are counted when Next() reaches it).
+  void StartReadAhead() {
+    ahead_ = true;
+    sink_ = &filling_.rejections;
+    for (Batch* b : {&filling_, &ready_, &current_}) {
+      b->events.reserve(kBatchEvents);
+      b->text_at.reserve(kBatchEvents);
+    }
+    thread_ = std::thread([this] { ReadAhead(); });
+  }
+
   bool Next(LogEvent* event) override {
+    const bool got = ahead_ ? NextAhead(event) : ReadNext(event);
+    if (got) ++counts_[static_cast<int>(event->stream)];
+    return got;
+  }
+
+  double progress() const override { return ahead_ ? current_.progress : ReadProgress(); }
+
+ private:
+  // The next event of the merged files.
+  bool ReadNext(LogEvent* event) {
     // Refill the streams whose row was returned last time (only now, so that
     // the haptic text returned before stayed valid until this call).
     for (int i = 0; i < kNumLogStreams; ++i)
@@ -141,11 +169,10 @@ class DirectorySource final : public LogSource {
     }
     has_head_[best] = false;
     need_refill_[best] = true;
-    ++counts_[best];
     return true;
   }
 
-  double progress() const override {
+  double ReadProgress() const {
     int64_t read = 0, size = 0;
     auto add = [&](const CsvReader& r, bool present) {
       if (!present) return;
@@ -160,7 +187,101 @@ class DirectorySource final : public LogSource {
     return size > 0 ? std::min(1.0, static_cast<double>(read) / size) : 1.0;
   }
 
- private:
+  // Read-ahead: events go over in batches (~0.8 MB each, three in all), one
+  // lock and one wake-up per batch: on a loaded machine a wake-up can wait
+  // for a time slice. A haptic event's text is copied into the batch
+  // (text_at: its offset there).
+  static constexpr size_t kBatchEvents = 4096;
+  struct Batch {
+    std::vector<LogEvent> events;
+    std::vector<size_t> text_at;
+    std::string text;
+    RejectionLog rejections;
+    double progress = 0.0;
+    bool last = false;  ///< No event after this batch.
+    void Clear() {
+      events.clear();
+      text_at.clear();
+      text.clear();
+      rejections = RejectionLog();
+      last = false;
+    }
+  };
+
+  void ReadAhead() {
+    LogEvent e;
+    for (;;) {
+      const bool got = ReadNext(&e);
+      if (got) {
+        filling_.text_at.push_back(filling_.text.size());
+        if (e.stream == LogStreamId::kHaptic) filling_.text.append(e.haptic.data);
+        filling_.events.push_back(e);
+      }
+      if (got && filling_.events.size() < kBatchEvents) continue;
+      filling_.progress = ReadProgress();
+      filling_.last = !got;
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [this] { return !ready_full_ || stop_; });
+      if (stop_) return;
+      std::swap(filling_, ready_);
+      ready_full_ = true;
+      changed_.notify_all();
+      lock.unlock();
+      filling_.Clear();
+      if (!got) return;
+    }
+  }
+
+  bool NextAhead(LogEvent* event) {
+    while (next_ == current_.events.size()) {
+      if (current_.last) return false;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        changed_.wait(lock, [this] { return ready_full_; });
+        std::swap(ready_, current_);
+        ready_full_ = false;
+      }
+      changed_.notify_all();
+      next_ = 0;
+      rejections_.Merge(current_.rejections);
+    }
+    // As ReadNext(): the stream's row only, the others left as they were.
+    const LogEvent& e = current_.events[next_];
+    event->stream = e.stream;
+    event->stamp_ns = e.stamp_ns;
+    switch (e.stream) {
+      case LogStreamId::kHaptic:
+        event->haptic = e.haptic;
+        event->haptic.data = std::string_view(current_.text)
+                                 .substr(current_.text_at[next_], e.haptic.data.size());
+        break;
+      case LogStreamId::kMotorCmd:
+        event->motor_cmd = e.motor_cmd;
+        break;
+      case LogStreamId::kMocap:
+        event->mocap = e.mocap;
+        break;
+      case LogStreamId::kImu:
+        event->imu = e.imu;
+        break;
+      case LogStreamId::kDepth:
+        event->depth = e.depth;
+        break;
+    }
+    ++next_;
+    return true;
+  }
+
+  void StopReadAhead() {
+    if (!thread_.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    changed_.notify_all();
+    thread_.join();
+  }
+
   struct Heads {
     HapticRow haptic;
     MotorCmdRow motor_cmd;
@@ -229,13 +350,12 @@ class DirectorySource final : public LogSource {
         j.offset_ns -= shift;
         stamp -= shift;
         j.expect_ns = 0;
-        rejections_.Add(
-            "clock_jump_realigned", reader.file_name(), reader.line(), "stamp_ns",
-            std::to_string(*stamp_ns) + " is " + std::to_string(excess * 1e-9) +
-                " s later than a step after the previous stamp, and the "
-                "stream ends that much after the others: a forward clock "
-                "jump; later stamps shifted by -" +
-                std::to_string(shift * 1e-9) + " s");
+        sink_->Add("clock_jump_realigned", reader.file_name(), reader.line(), "stamp_ns",
+                   std::to_string(*stamp_ns) + " is " + std::to_string(excess * 1e-9) +
+                       " s later than a step after the previous stamp, and the "
+                       "stream ends that much after the others: a forward clock "
+                       "jump; later stamps shifted by -" +
+                       std::to_string(shift * 1e-9) + " s");
       }
     }
     if (j.have_last && stamp > j.last_ns) {
@@ -252,19 +372,19 @@ class DirectorySource final : public LogSource {
     need_refill_[i] = false;
     switch (i) {
       case 0:
-        has_head_[i] = haptic_.Next(&head_.haptic, &rejections_);
+        has_head_[i] = haptic_.Next(&head_.haptic, sink_);
         break;
       case 1:
-        has_head_[i] = motor_cmd_.Next(&head_.motor_cmd, &rejections_);
+        has_head_[i] = motor_cmd_.Next(&head_.motor_cmd, sink_);
         break;
       case 2:
-        has_head_[i] = mocap_.Next(&head_.mocap, &rejections_);
+        has_head_[i] = mocap_.Next(&head_.mocap, sink_);
         break;
       case 3:
-        has_head_[i] = imu_.Next(&head_.imu, &rejections_);
+        has_head_[i] = imu_.Next(&head_.imu, sink_);
         break;
       case 4:
-        has_head_[i] = depth_.Next(&head_.depth, &rejections_);
+        has_head_[i] = depth_.Next(&head_.depth, sink_);
         break;
     }
     if (!has_head_[i]) return;
@@ -301,6 +421,17 @@ class DirectorySource final : public LogSource {
   bool present_[kNumLogStreams] = {};
   bool has_head_[kNumLogStreams] = {};
   bool need_refill_[kNumLogStreams] = {};
+
+  // Where the reading counts its rejections: rejections_, or with read-ahead
+  // the batch being filled.
+  RejectionLog* sink_ = &rejections_;
+  bool ahead_ = false;
+  Batch filling_, ready_, current_;  // The reader's, handed over, Next()'s.
+  size_t next_ = 0;                  // current_'s next event.
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  bool ready_full_ = false, stop_ = false;
+  std::thread thread_;
 };
 
 }  // namespace
@@ -394,6 +525,7 @@ std::unique_ptr<LogSource> OpenLog(const std::string& path, const BagTopics& top
   }
   auto source = std::make_unique<DirectorySource>(path);
   if (!source->Open(info, error)) return nullptr;
+  if (std::thread::hardware_concurrency() > 1) source->StartReadAhead();
   return source;
 }
 

@@ -161,6 +161,57 @@ TEST(LogSource, DirectoryMergesAllStreamsInStampOrder) {
   EXPECT_EQ(source->rejections().total(), 0);
 }
 
+TEST(LogSource, DirectoryReadAheadKeepsTextsOrderAndRejectionsOverManyBatches) {
+  // Several thousand events (batches of 4096 go between the threads), with a
+  // stamp out of order every 700 rows: every frame's text is its own row's,
+  // the rejections are counted once each with their lines in order.
+  TempDir d;
+  std::ostringstream haptic, mocap;
+  haptic << "stamp_ns,data\n";
+  mocap << "stamp_ns,x,y,z,qx,qy,qz,qw\n";
+  std::vector<std::string> expected_text;
+  std::vector<int64_t> bad_lines;
+  for (int i = 0; i < 12000; ++i) {
+    const int64_t t = 1'000'000 + int64_t{i} * 1'000'000;
+    const bool bad = i % 700 == 350;
+    haptic << (bad ? int64_t{5} : t) << ",frame" << i << "\n";
+    if (bad)
+      bad_lines.push_back(i + 2);  // 1-based, after the header
+    else
+      expected_text.push_back("frame" + std::to_string(i));
+    if (i % 2 == 0) mocap << t + 1 << ",0.1,0.2,-0.5,0,0,0,1\n";
+  }
+  d.Write("haptic.csv", haptic.str());
+  d.Write("mocap.csv", mocap.str());
+  RejectionLog rejections;
+  const auto events = ReadAll(d.str(), &rejections);
+  std::vector<std::string> text;
+  int64_t mocap_events = 0, last_stamp = 0;
+  for (const Event& e : events) {
+    EXPECT_GE(e.e.stamp_ns, last_stamp);
+    last_stamp = e.e.stamp_ns;
+    if (e.e.stream == LogStreamId::kHaptic) text.push_back(e.text);
+    if (e.e.stream == LogStreamId::kMocap) ++mocap_events;
+  }
+  EXPECT_EQ(text, expected_text);
+  EXPECT_EQ(mocap_events, 6000);
+  ASSERT_EQ(rejections.count("stamp_out_of_order"),
+            static_cast<int64_t>(bad_lines.size()));
+  ASSERT_EQ(rejections.examples().size(), bad_lines.size());
+  for (size_t k = 0; k < bad_lines.size(); ++k)
+    EXPECT_NE(
+        rejections.examples()[k].find("haptic.csv:" + std::to_string(bad_lines[k]) + ":"),
+        std::string::npos)
+        << rejections.examples()[k];
+  // A source left after a few events stops its reading at once.
+  std::string error;
+  auto source = OpenLog(d.str(), BagTopics(), &error);
+  ASSERT_TRUE(source) << error;
+  LogEvent e;
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(source->Next(&e));
+  source.reset();
+}
+
 TEST(LogSource, DirectoryNeedsHapticOnlyAndReportsMissingInput) {
   TempDir d;
   std::string error;
