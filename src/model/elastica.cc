@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <limits>
 
 #include "feeler/common/check.h"
+#include "model/elastica_table_data.h"
 
 namespace feeler::model {
 namespace {
@@ -188,6 +190,17 @@ ElasticaTable::ElasticaTable(double max_psi, int intervals)
     : max_psi_(max_psi), step_(max_psi / intervals) {
   FEELER_CHECK(max_psi > 0 && max_psi <= 1.2) << "max_psi must be in (0, 1.2]";
   FEELER_CHECK(intervals >= 8) << "intervals must be >= 8";
+  if (max_psi == 0.8 && intervals == 320) {
+    // SharedElasticaTable's grid: the sweep's numbers, compiled in (the sweep
+    // took 16–24 ms of every process that localises, on a loaded machine).
+    chord_ratio_.assign(std::begin(internal::kDefaultChordRatio),
+                        std::end(internal::kDefaultChordRatio));
+    moment_ratio_.assign(std::begin(internal::kDefaultMomentRatio),
+                         std::end(internal::kDefaultMomentRatio));
+    FEELER_CHECK(chord_ratio_.size() == 321 && moment_ratio_.size() == 321)
+        << "the compiled-in elastica table has 321 points";
+    return;
+  }
   chord_ratio_.assign(intervals + 1, 1.0);
   moment_ratio_.assign(intervals + 1, 0.0);
   // Sweep the dimensionless perpendicular load F L²/EI in steps of 0.03

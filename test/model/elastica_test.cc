@@ -91,5 +91,21 @@ TEST(Elastica, SmallTablesHaveEnoughSweepPoints) {
   }
 }
 
+TEST(Elastica, CompiledInTableHoldsTheSweepsNumbers) {
+  // ElasticaTable(0.8, 320) (SharedElasticaTable) is compiled in. The sweep
+  // of the 640-interval grid has its points at every other node: ψ = 2k ·
+  // (0.8/640) is k · (0.8/320) to the bit (halving is exact), so the same
+  // resampling gives the same doubles there. At a node the lookup returns the
+  // node's number; 1e-15 allows for the last bit of ψ/step and still fails
+  // at any change of the sweep (its own resampling error is ~1e-9).
+  const ElasticaTable compiled(0.8, 320);
+  const ElasticaTable swept(0.8, 640);
+  for (int k = 0; k <= 320; ++k) {
+    const double psi = k * (0.8 / 320);
+    EXPECT_NEAR(compiled.ChordLengthRatio(psi), swept.ChordLengthRatio(psi), 1e-15) << k;
+    EXPECT_NEAR(compiled.MomentRatio(psi), swept.MomentRatio(psi), 1e-15) << k;
+  }
+}
+
 }  // namespace
 }  // namespace feeler::model
