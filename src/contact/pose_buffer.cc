@@ -178,17 +178,31 @@ PoseBuffer::Status PoseBuffer::Query(int64_t t_ns, PoseEstimate* out) const {
                                                                                : after;
   const Eigen::Quaterniond q0 = at(nearest).q;
   const int order = n >= 5 ? 2 : 1;
-  Eigen::Matrix3d N = Eigen::Matrix3d::Zero();
-  Eigen::Matrix3d rhs_p = Eigen::Matrix3d::Zero();  // columns: basis, rows: xyz
-  Eigen::Matrix3d rhs_r = Eigen::Matrix3d::Zero();
+  // The sums in plain arrays, element by element: the same products and sums
+  // as the outer products N += b bᵀ etc., without Eigen's mixed scalar and
+  // packet stores and reloads of the accumulators (stalls; this loop is most
+  // of the offline job's localiser thread).
+  double n_sum[3][3] = {}, p_sum[3][3] = {}, r_sum[3][3] = {};
+  const Eigen::Quaterniond q0_inverse = q0.conjugate();
   for (size_t i = lo; i <= hi; ++i) {
     const Sample& s = at(i);
     const double tau = (s.t_ns - t_ns) * 1e-9;
-    const Eigen::Vector3d basis(1.0, tau, order == 2 ? tau * tau : 0.0);
-    N += basis * basis.transpose();
-    rhs_p += s.p * basis.transpose();
-    rhs_r += so3::Log(q0.conjugate() * s.q) * basis.transpose();
+    const double basis[3] = {1.0, tau, order == 2 ? tau * tau : 0.0};
+    const Eigen::Vector3d r = so3::Log(q0_inverse * s.q);
+    for (int a = 0; a < 3; ++a)
+      for (int c = 0; c < 3; ++c) {
+        n_sum[a][c] += basis[a] * basis[c];
+        p_sum[a][c] += s.p[a] * basis[c];
+        r_sum[a][c] += r[a] * basis[c];
+      }
   }
+  Eigen::Matrix3d N, rhs_p, rhs_r;  // rhs: columns basis, rows xyz
+  for (int a = 0; a < 3; ++a)
+    for (int c = 0; c < 3; ++c) {
+      N(a, c) = n_sum[a][c];
+      rhs_p(a, c) = p_sum[a][c];
+      rhs_r(a, c) = r_sum[a][c];
+    }
   if (order == 1) N(2, 2) = 1.0;  // decouple the unused quadratic term
   const Eigen::Matrix3d Ninv = N.inverse();
   const Eigen::Matrix3d coef_p = rhs_p * Ninv;  // xyz × basis
