@@ -5,6 +5,7 @@
 #include <cmath>
 #include <random>
 #include <sstream>
+#include <thread>
 #include <unordered_map>
 #include <unordered_set>
 #include <vector>
@@ -25,20 +26,57 @@ class PointGrid {
     for (int i = 0; i < static_cast<int>(points_.size()); ++i)
       cells_[Key(Cell(points_[i]))].push_back(i);
     // The cells with a point in one of their 27: most queries (wall samples
-    // far from the tip path) end at this one look-up.
-    near_.reserve(27 * cells_.size());
+    // far from the tip path) end at this one look-up, a bit of a dense box
+    // around the points (a hash set when the box would be large).
+    if (points_.empty()) return;
+    Eigen::Vector3i lo = Cell(points_[0]), hi = lo;
+    for (const auto& cell : cells_) {
+      const Eigen::Vector3i c = Cell(points_[cell.second.front()]);
+      lo = lo.cwiseMin(c);
+      hi = hi.cwiseMax(c);
+    }
+    // In double: the cell indices of far-apart points may span most of int.
+    double box_cells = 1.0;
+    for (int a = 0; a < 3; ++a) box_cells *= double(hi[a]) - double(lo[a]) + 3.0;
+    dense_ = box_cells <= double(kMaxDenseCells);
+    if (dense_) {
+      box_lo_ = lo.array() - 1;
+      box_size_ = (hi - lo).array() + 3;
+      // The box in metres, half a cell wider: a point outside it is outside
+      // the box of cells whatever the rounding of p / radius.
+      box_lo_m_ = (box_lo_.cast<double>().array() - 0.5) * radius_;
+      box_hi_m_ = ((box_lo_ + box_size_).cast<double>().array() + 0.5) * radius_;
+      near_bits_.assign(static_cast<size_t>(box_cells), false);
+    } else {
+      near_.reserve(27 * cells_.size());
+    }
     for (const auto& cell : cells_) {
       const Eigen::Vector3i c = Cell(points_[cell.second.front()]);
       for (int dx = -1; dx <= 1; ++dx)
         for (int dy = -1; dy <= 1; ++dy)
-          for (int dz = -1; dz <= 1; ++dz)
-            near_.insert(Key(c + Eigen::Vector3i(dx, dy, dz)));
+          for (int dz = -1; dz <= 1; ++dz) {
+            const Eigen::Vector3i n = c + Eigen::Vector3i(dx, dy, dz);
+            if (dense_)
+              near_bits_[static_cast<size_t>(BoxIndex(n))] = true;
+            else
+              near_.insert(Key(n));
+          }
     }
   }
 
   bool AnyWithin(const Eigen::Vector3d& q) const {
+    if (points_.empty()) return false;
+    if (dense_ &&
+        ((q.array() < box_lo_m_.array()).any() || (q.array() > box_hi_m_.array()).any()))
+      return false;  // Most wall samples: far from every point.
     const Eigen::Vector3i c = Cell(q);
-    if (near_.find(Key(c)) == near_.end()) return false;
+    if (dense_) {
+      const Eigen::Vector3i b = c - box_lo_;
+      if ((b.array() < 0).any() || (b.array() >= box_size_.array()).any()) return false;
+      if (!near_bits_[static_cast<size_t>(BoxIndex(c))]) return false;
+    } else if (near_.find(Key(c)) == near_.end()) {
+      return false;
+    }
     const double r2 = radius_ * radius_;
     for (int dx = -1; dx <= 1; ++dx)
       for (int dy = -1; dy <= 1; ++dy)
@@ -55,6 +93,11 @@ class PointGrid {
   Eigen::Vector3i Cell(const Eigen::Vector3d& p) const {
     return (p / radius_).array().floor().cast<int>();
   }
+  // Inside the box only.
+  int64_t BoxIndex(const Eigen::Vector3i& c) const {
+    const Eigen::Vector3i b = c - box_lo_;
+    return (int64_t{b.z()} * box_size_.y() + b.y()) * box_size_.x() + b.x();
+  }
   static int64_t Key(const Eigen::Vector3i& c) {
     return ((int64_t{c.x()} & 0x1FFFFF) << 42) | ((int64_t{c.y()} & 0x1FFFFF) << 21) |
            (int64_t{c.z()} & 0x1FFFFF);
@@ -63,8 +106,19 @@ class PointGrid {
   double radius_;
   std::vector<Eigen::Vector3d> points_;
   std::unordered_map<int64_t, std::vector<int>> cells_;
+  // 2 MB of bits at most: the tip path's box of 1 cm cells is ~10⁵.
+  static constexpr int64_t kMaxDenseCells = int64_t{1} << 24;
+  bool dense_ = false;
+  Eigen::Vector3i box_lo_ = Eigen::Vector3i::Zero(), box_size_ = Eigen::Vector3i::Zero();
+  Eigen::Vector3d box_lo_m_ = Eigen::Vector3d::Zero(),
+                  box_hi_m_ = Eigen::Vector3d::Zero();
+  std::vector<bool> near_bits_;
   std::unordered_set<int64_t> near_;
 };
+
+// Wall samples worth a second thread (its start and the skipped draws cost
+// ~1 ms).
+constexpr double kParallelSamples = 2e5;
 
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -109,6 +163,29 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     *error = wall_ply + ": " + *error;
     return false;
   }
+
+  // Octree classification, in a second thread while the wall is sampled (it
+  // writes the voxel counts of *metrics only, this thread the others).
+  const auto classify = [&map, &wall, metrics] {
+    for (const mapping::MapVoxel& v : map.Voxels()) {
+      const double d = wall->SignedDistance(v.center_W);
+      const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
+      if (v.occupied) {
+        ++metrics->occupied_leaves;
+        (std::abs(d) <= half_diagonal ? metrics->occupied_on_wall
+                                      : metrics->occupied_off_wall)++;
+      } else {
+        ++metrics->free_leaves;
+        if (d < 0.0) ++metrics->free_inside_wall;
+        if (d < half_diagonal) ++metrics->free_touching_wall;
+      }
+    }
+  };
+  std::thread classifier;
+  if (std::thread::hardware_concurrency() > 1)
+    classifier = std::thread(classify);
+  else
+    classify();
 
   // Cloud error and normals.
   const std::vector<mapping::FusedPoint> points = map.FusedPoints();
@@ -166,47 +243,95 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     }
     lo.array() -= reach;
     hi.array() += reach;
-    std::mt19937_64 rng(options.seed);
-    std::uniform_real_distribution<double> u01(0.0, 1.0);
     const double cell_area = options.sample_spacing_m * options.sample_spacing_m;
     const double tol2 = options.coverage_tolerance_m * options.coverage_tolerance_m;
-    int64_t swept = 0, swept_by_map = 0, touched = 0, by_cloud = 0, by_surface = 0,
-            by_map = 0;
-    for (const Eigen::Vector3i& t : truth_mesh.triangles) {
-      const Eigen::Vector3d& a = truth_mesh.vertices[t[0]];
-      const Eigen::Vector3d& b = truth_mesh.vertices[t[1]];
-      const Eigen::Vector3d& c = truth_mesh.vertices[t[2]];
+    const std::vector<Eigen::Vector3i>& triangles = truth_mesh.triangles;
+    const std::vector<Eigen::Vector3d>& vertices = truth_mesh.vertices;
+    // Triangles outside the tip path's box draw no sample.
+    const auto sampled = [&](const Eigen::Vector3i& t) {
+      const Eigen::Vector3d& a = vertices[t[0]];
+      const Eigen::Vector3d& b = vertices[t[1]];
+      const Eigen::Vector3d& c = vertices[t[2]];
       const Eigen::Vector3d tlo = a.cwiseMin(b).cwiseMin(c),
                             thi = a.cwiseMax(b).cwiseMax(c);
-      if ((tlo.array() > hi.array()).any() || (thi.array() < lo.array()).any()) continue;
-      const double expected = 0.5 * (b - a).cross(c - a).norm() / cell_area;
-      int n = static_cast<int>(std::floor(expected));
-      if (u01(rng) < expected - n) ++n;  // Stochastic rounding: unbiased area.
-      for (int i = 0; i < n; ++i) {
-        double s = u01(rng), r = u01(rng);
-        if (s + r > 1.0) {
-          s = 1.0 - s;
-          r = 1.0 - r;
+      return !((tlo.array() > hi.array()).any() || (thi.array() < lo.array()).any());
+    };
+    const auto expected_samples = [&](const Eigen::Vector3i& t) {
+      const Eigen::Vector3d& a = vertices[t[0]];
+      return 0.5 * (vertices[t[1]] - a).cross(vertices[t[2]] - a).norm() / cell_area;
+    };
+    struct Counts {
+      int64_t swept = 0, swept_by_map = 0, touched = 0, by_cloud = 0, by_surface = 0,
+              by_map = 0;
+    };
+    // The samples of triangles [from, to), counted. One random stream over
+    // all triangles in order: the draws of the triangles before `from` are
+    // skipped, not made (each uniform double takes one number of the
+    // engine), so two ranges in two threads count what one pass counts.
+    const auto sample = [&](size_t from, size_t to, Counts* out) {
+      std::mt19937_64 rng(options.seed);
+      std::uniform_real_distribution<double> u01(0.0, 1.0);
+      for (size_t k = 0; k < to; ++k) {
+        const Eigen::Vector3i& t = triangles[k];
+        if (!sampled(t)) continue;
+        const double expected = expected_samples(t);
+        int n = static_cast<int>(std::floor(expected));
+        if (u01(rng) < expected - n) ++n;  // Stochastic rounding: unbiased area.
+        if (k < from) {
+          rng.discard(2 * static_cast<unsigned long long>(n));
+          continue;
         }
-        const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
-        const bool in_swept = tip_grid.AnyWithin(q);
-        const bool in_touched = has_touched ? touched_grid.AnyWithin(q) : in_swept;
-        if (!in_swept && !in_touched) continue;
-        const bool in_cloud = cloud_grid.AnyWithin(q);
-        const bool in_surface =
-            has_surface && surface_bvh.ClosestPoint(q).squared_distance <= tol2;
-        if (in_swept) {
-          ++swept;
-          swept_by_map += in_cloud || in_surface;
-        }
-        if (in_touched) {
-          ++touched;
-          by_cloud += in_cloud;
-          by_surface += in_surface;
-          by_map += in_cloud || in_surface;
+        const Eigen::Vector3d& a = vertices[t[0]];
+        const Eigen::Vector3d& b = vertices[t[1]];
+        const Eigen::Vector3d& c = vertices[t[2]];
+        for (int i = 0; i < n; ++i) {
+          double s = u01(rng), r = u01(rng);
+          if (s + r > 1.0) {
+            s = 1.0 - s;
+            r = 1.0 - r;
+          }
+          const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
+          const bool in_swept = tip_grid.AnyWithin(q);
+          const bool in_touched = has_touched ? touched_grid.AnyWithin(q) : in_swept;
+          if (!in_swept && !in_touched) continue;
+          const bool in_cloud = cloud_grid.AnyWithin(q);
+          const bool in_surface =
+              has_surface && surface_bvh.ClosestPoint(q).squared_distance <= tol2;
+          if (in_swept) {
+            ++out->swept;
+            out->swept_by_map += in_cloud || in_surface;
+          }
+          if (in_touched) {
+            ++out->touched;
+            out->by_cloud += in_cloud;
+            out->by_surface += in_surface;
+            out->by_map += in_cloud || in_surface;
+          }
         }
       }
+    };
+    // Split at half the expected samples; the second half in a second thread.
+    double total = 0.0;
+    for (const Eigen::Vector3i& t : triangles)
+      if (sampled(t)) total += expected_samples(t);
+    size_t split = triangles.size();
+    if (std::thread::hardware_concurrency() > 1 && total > kParallelSamples) {
+      double sum = 0.0;
+      for (split = 0; split < triangles.size() && sum < 0.5 * total; ++split)
+        if (sampled(triangles[split])) sum += expected_samples(triangles[split]);
     }
+    Counts first, second;
+    std::thread second_half;
+    if (split < triangles.size())
+      second_half = std::thread([&] { sample(split, triangles.size(), &second); });
+    sample(0, split, &first);
+    if (second_half.joinable()) second_half.join();
+    const int64_t swept = first.swept + second.swept;
+    const int64_t swept_by_map = first.swept_by_map + second.swept_by_map;
+    const int64_t touched = first.touched + second.touched;
+    const int64_t by_cloud = first.by_cloud + second.by_cloud;
+    const int64_t by_surface = first.by_surface + second.by_surface;
+    const int64_t by_map = first.by_map + second.by_map;
     metrics->swept_area_m2 = swept * cell_area;
     metrics->touched_area_m2 = touched * cell_area;
     if (swept > 0)
@@ -218,20 +343,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     }
   }
 
-  // Octree classification.
-  for (const mapping::MapVoxel& v : map.Voxels()) {
-    const double d = wall->SignedDistance(v.center_W);
-    const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
-    if (v.occupied) {
-      ++metrics->occupied_leaves;
-      (std::abs(d) <= half_diagonal ? metrics->occupied_on_wall
-                                    : metrics->occupied_off_wall)++;
-    } else {
-      ++metrics->free_leaves;
-      if (d < 0.0) ++metrics->free_inside_wall;
-      if (d < half_diagonal) ++metrics->free_touching_wall;
-    }
-  }
+  if (classifier.joinable()) classifier.join();
   return true;
 }
 
