@@ -47,6 +47,7 @@ bool CalibrationOptions::SetStates(const std::string& list, std::string* error) 
     }
   }
   *this = o;
+  priors.states = StatesString();
   return true;
 }
 
@@ -67,19 +68,9 @@ CalibrationOptions CalibrationOptions::FromConfig(const config::SystemConfig& sy
   // The config's loader checked the list (CalibrationConfig::StatesValid).
   FEELER_CHECK(o.SetStates(c.states, nullptr))
       << "estimation.calibration.states: " << c.states;
-  o.stiffness_scale_prior = c.stiffness_scale_prior;
-  o.stiffness_scale_std = c.stiffness_scale_std;
-  o.encoder_offset_prior_rad = c.encoder_offset_prior_rad;
-  o.encoder_offset_std_rad = c.encoder_offset_std_rad;
-  o.time_offset_prior_s = c.time_offset_prior_s;
-  o.time_offset_std_s = c.time_offset_std_s;
-  o.lever_arm_std_m = c.lever_arm_std_m;
+  o.priors = c;
+  o.priors.states = o.StatesString();
   o.lever_arm_prior_m = system.sensors.mocap.p_BM_m;
-  o.ft_bias_prior_N_m = c.ft_bias_prior_N_m;
-  o.ft_bias_std_N_m = c.ft_bias_std_N_m;
-  o.ft_bias_walk_N_m_sqrt_s = c.ft_bias_walk_N_m_sqrt_s;
-  o.ft_bias_knot_interval_s = c.ft_bias_knot_interval_s;
-  o.observable_std_ratio = c.observable_std_ratio;
   return o;
 }
 
@@ -88,17 +79,19 @@ bool CalibrationOptions::IsValid(std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!(stiffness_scale_std > 0 && encoder_offset_std_rad > 0 && time_offset_std_s > 0 &&
-        lever_arm_std_m > 0 && ft_bias_std_N_m > 0 && ft_bias_walk_N_m_sqrt_s > 0))
+  if (!(priors.stiffness_scale_std > 0 && priors.encoder_offset_std_rad > 0 &&
+        priors.time_offset_std_s > 0 && priors.lever_arm_std_m > 0 &&
+        priors.ft_bias_std_N_m > 0 && priors.ft_bias_walk_N_m_sqrt_s > 0))
     return fail("calibration: prior std must be > 0");
-  if (!(ft_bias_knot_interval_s >= 0.05))
+  if (!(priors.ft_bias_knot_interval_s >= 0.05))
     return fail("calibration.ft_bias_knot_interval_s: must be >= 0.05 s");
-  if (!(observable_std_ratio > 0 && observable_std_ratio < 1))
+  if (!(priors.observable_std_ratio > 0 && priors.observable_std_ratio < 1))
     return fail("calibration.observable_std_ratio: must be in (0, 1)");
   if (!lever_arm_prior_m.allFinite()) return fail("calibration: lever arm prior");
-  if (!(stiffness_scale_prior > 0 && std::isfinite(stiffness_scale_prior) &&
-        std::isfinite(encoder_offset_prior_rad) && std::isfinite(time_offset_prior_s) &&
-        std::isfinite(ft_bias_prior_N_m)))
+  if (!(priors.stiffness_scale_prior > 0 && std::isfinite(priors.stiffness_scale_prior) &&
+        std::isfinite(priors.encoder_offset_prior_rad) &&
+        std::isfinite(priors.time_offset_prior_s) &&
+        std::isfinite(priors.ft_bias_prior_N_m)))
     return fail("calibration: prior means must be finite (stiffness scale > 0)");
   return true;
 }
@@ -129,9 +122,9 @@ CalibrationProblem::CalibrationProblem(const CalibrationOptions& options)
   std::string error;
   FEELER_ESTIMATION_CHECK(options.IsValid(&error), error.c_str());
   for (int a = 0; a < 3; ++a) lever_[a] = options.lever_arm_prior_m[a];
-  contact_[0] = options.encoder_offset_prior_rad;
-  contact_[1] = options.stiffness_scale_prior;
-  contact_[2] = options.time_offset_prior_s;
+  contact_[0] = options.priors.encoder_offset_prior_rad;
+  contact_[1] = options.priors.stiffness_scale_prior;
+  contact_[2] = options.priors.time_offset_prior_s;
 }
 
 void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t1_ns) {
@@ -151,10 +144,10 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
     }
     problem->AddResidualBlock(
         VectorPrior<3>::Create(
-            Eigen::Vector3d(o.encoder_offset_prior_rad, o.stiffness_scale_prior,
-                            o.time_offset_prior_s),
-            Eigen::Vector3d(o.encoder_offset_std_rad, o.stiffness_scale_std,
-                            o.time_offset_std_s)),
+            Eigen::Vector3d(o.priors.encoder_offset_prior_rad,
+                            o.priors.stiffness_scale_prior, o.priors.time_offset_prior_s),
+            Eigen::Vector3d(o.priors.encoder_offset_std_rad, o.priors.stiffness_scale_std,
+                            o.priors.time_offset_std_s)),
         nullptr, contact_);
   }
   // Lever arm.
@@ -162,7 +155,7 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
   if (o.lever_arm) {
     problem->AddResidualBlock(
         VectorPrior<3>::Create(o.lever_arm_prior_m,
-                               Eigen::Vector3d::Constant(o.lever_arm_std_m)),
+                               Eigen::Vector3d::Constant(o.priors.lever_arm_std_m)),
         nullptr, lever_);
   } else {
     problem->SetParameterBlockConstant(lever_);
@@ -171,10 +164,11 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
   const double span_s = std::max(1e-9, (t1_ns - t0_ns) * 1e-9);
   const int intervals =
       o.ft_bias
-          ? std::max(1, static_cast<int>(std::ceil(span_s / o.ft_bias_knot_interval_s)))
+          ? std::max(
+                1, static_cast<int>(std::ceil(span_s / o.priors.ft_bias_knot_interval_s)))
           : 1;
   knots_.assign(static_cast<size_t>(intervals) + 1,
-                o.ft_bias ? o.ft_bias_prior_N_m : 0.0);
+                o.ft_bias ? o.priors.ft_bias_prior_N_m : 0.0);
   knot_stamps_ns_.resize(knots_.size());
   for (size_t k = 0; k < knots_.size(); ++k)
     knot_stamps_ns_[k] =
@@ -186,13 +180,14 @@ void CalibrationProblem::AddTo(ceres::Problem* problem, int64_t t0_ns, int64_t t
   }
   if (o.ft_bias) {
     problem->AddResidualBlock(
-        VectorPrior<1>::Create(Eigen::Matrix<double, 1, 1>::Constant(o.ft_bias_prior_N_m),
-                               Eigen::Matrix<double, 1, 1>::Constant(o.ft_bias_std_N_m)),
+        VectorPrior<1>::Create(
+            Eigen::Matrix<double, 1, 1>::Constant(o.priors.ft_bias_prior_N_m),
+            Eigen::Matrix<double, 1, 1>::Constant(o.priors.ft_bias_std_N_m)),
         nullptr, &knots_[0]);
     for (size_t k = 0; k + 1 < knots_.size(); ++k)
       problem->AddResidualBlock(
           ScalarWalk::Create((knot_stamps_ns_[k + 1] - knot_stamps_ns_[k]) * 1e-9,
-                             o.ft_bias_walk_N_m_sqrt_s),
+                             o.priors.ft_bias_walk_N_m_sqrt_s),
           nullptr, &knots_[k], &knots_[k + 1]);
   }
   contact_added_ = true;
@@ -231,10 +226,12 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
   const char* contact_names[3] = {"encoder_offset_rad", "stiffness_scale",
                                   "time_offset_s"};
   const bool contact_on[3] = {o.encoder_offset, o.stiffness_scale, o.time_offset};
-  const double contact_prior[3] = {o.encoder_offset_prior_rad, o.stiffness_scale_prior,
-                                   o.time_offset_prior_s};
-  const double contact_std[3] = {o.encoder_offset_std_rad, o.stiffness_scale_std,
-                                 o.time_offset_std_s};
+  const double contact_prior[3] = {o.priors.encoder_offset_prior_rad,
+                                   o.priors.stiffness_scale_prior,
+                                   o.priors.time_offset_prior_s};
+  const double contact_std[3] = {o.priors.encoder_offset_std_rad,
+                                 o.priors.stiffness_scale_std,
+                                 o.priors.time_offset_std_s};
   int contact_columns[3] = {-1, -1, -1};
   for (int a = 0; a < 3; ++a)
     if (contact_on[a]) contact_columns[a] = column++;
@@ -258,7 +255,7 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
       en.e.estimated = true;
       en.e.value = lever_[a];
       en.e.prior = o.lever_arm_prior_m[a];
-      en.e.prior_std = o.lever_arm_std_m;
+      en.e.prior_std = o.priors.lever_arm_std_m;
       en.column = column++;
       entries.push_back(en);
     }
@@ -352,8 +349,8 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
     const double var = std::max(model_var, sandwich_var);
     e->model_std = ok && model_var > 0 ? std::sqrt(model_var) : 0.0;
     e->std = ok && var > 0 ? std::sqrt(var) : 0.0;
-    e->observable =
-        ok && model_var > 0 && e->model_std <= o.observable_std_ratio * e->prior_std;
+    e->observable = ok && model_var > 0 &&
+                    e->model_std <= o.priors.observable_std_ratio * e->prior_std;
   };
   for (Entry& en : entries) {
     finish(&en.e, ok ? sigma(en.column, en.column) : 0.0,
@@ -372,11 +369,12 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
     b0.value = knots_.front();
     b1.value = knots_.back();
     rate.value = (knots_.back() - knots_.front()) / T;
-    b0.prior_std = o.ft_bias_std_N_m;
-    b1.prior_std = std::sqrt(o.ft_bias_std_N_m * o.ft_bias_std_N_m +
-                             o.ft_bias_walk_N_m_sqrt_s * o.ft_bias_walk_N_m_sqrt_s * T);
-    rate.prior_std = o.ft_bias_walk_N_m_sqrt_s / std::sqrt(T);
-    b0.prior = b1.prior = o.ft_bias_prior_N_m;
+    b0.prior_std = o.priors.ft_bias_std_N_m;
+    b1.prior_std = std::sqrt(o.priors.ft_bias_std_N_m * o.priors.ft_bias_std_N_m +
+                             o.priors.ft_bias_walk_N_m_sqrt_s *
+                                 o.priors.ft_bias_walk_N_m_sqrt_s * T);
+    rate.prior_std = o.priors.ft_bias_walk_N_m_sqrt_s / std::sqrt(T);
+    b0.prior = b1.prior = o.priors.ft_bias_prior_N_m;
     auto rate_var = [&](const Eigen::MatrixXd& S) {
       return ok ? (S(first, first) + S(last, last) - 2 * S(first, last)) / (T * T) : 0.0;
     };

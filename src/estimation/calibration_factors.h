@@ -23,9 +23,37 @@
 #include "estimation/factors.h"
 #include "feeler/estimation/calibration.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/model/elastica.h"
 #include "feeler/model/measurement_model.h"
+#include "feeler/model/rod.h"
+#include "feeler/model/scalar.h"
 
 namespace feeler::estimation::internal {
+
+// The chord angle ψ whose elastica base moment is c ψ_lin (Γ L / EI = 3 ψ_lin):
+// the inverse of model::RodStatics::MomentFromDeflection with the elastica,
+// which the configured rod (large_deflection, chord kElastica) and the
+// simulator's share. The localiser's ψ̃ = Γ / c is the linear inverse; the
+// elastica stiffens, Γ / (c ψ) ≈ 1 + 0.15 ψ² (calib_wall's truth: +0.26 % at
+// ψ 0.1–0.15 rad, +0.9 % at 0.2–0.3), which a stiffness scale absorbed as
+// +0.9 % on clean logs. Newton on the table at the scalar part; a Jet's
+// derivative through the table's local slope. |ψ_lin| beyond the table's
+// range is returned as it is.
+template <typename T>
+T ElasticaChordFromLinear(const model::ElasticaTable& table, const T& psi_lin) {
+  const double y = model::ScalarPart(psi_lin);
+  if (!(std::abs(y) < 0.9 * table.max_psi())) return psi_lin;
+  constexpr double kStep = 1e-5;  // finite-difference step (rad), inside a segment
+  double x = y, slope = 1.0;
+  for (int i = 0; i < 12; ++i) {
+    slope = (table.MomentRatio(x + kStep) - table.MomentRatio(x - kStep)) / (6.0 * kStep);
+    if (!(slope > 0.5)) return psi_lin;
+    const double dx = (table.MomentRatio(x) / 3.0 - y) / slope;
+    x -= dx;
+    if (std::abs(dx) < 1e-14) break;
+  }
+  return T(x) + (psi_lin - T(y)) / slope;
+}
 
 // Contact of the tip sphere with a wall patch (as ContactFactor, factors.h)
 // with the calibration states: at the frame's stamped instant t, Δt after
@@ -33,13 +61,14 @@ namespace feeler::estimation::internal {
 // instant is t − τ, so
 //
 //   R = R_t Exp(−ω_B τ),  p = p_t − v_t τ        (first order in τ)
-//   θ = θ̃ − δθ,  ψ = (ψ̃ − b(t) / c) / s,  b(t) = (1 − w) b_a + w b_b
+//   θ = θ̃ − δθ,  ψ = g⁻¹((ψ̃ − b(t) / c) / s),  b(t) = (1 − w) b_a + w b_b
 //   p_WT = p + R (p_BA + Rz(θ) p_AT(ψ))          (model::MeasurementModel)
 //   r_c  = ( nᵀ p_WT − d − r ) / σ_c
 //
 // with ω_B the gyro at t less b_g, c the configured stiffness (N·m/rad), ψ̃ =
-// Γ̃ / c. Automatic differentiation. 1 residual; parameters q_i, p_i, v_i,
-// b_i, n, d, contact (3), b_a, b_b.
+// Γ̃ / c, g(ψ) = Γ(ψ) / c the model's moment (the elastica's with its chord,
+// ElasticaChordFromLinear; ψ itself otherwise). Automatic differentiation. 1 residual;
+// parameters q_i, p_i, v_i, b_i, n, d, contact (3), b_a, b_b.
 class CalibratedContactFactor {
  public:
   CalibratedContactFactor(const ImuPreintegration& to_sample,
@@ -56,7 +85,11 @@ class CalibratedContactFactor {
         inv_c_(1.0 / stiffness_N_m_rad),
         w_(knot_weight),
         radius_m_(radius_m),
-        inv_sigma_m_(1.0 / sigma_m) {
+        inv_sigma_m_(1.0 / sigma_m),
+        elastica_(model != nullptr && model->parameters().chord ==
+                                          model::MeasurementModel::Chord::kElastica
+                      ? &model::SharedElasticaTable()
+                      : nullptr) {
     FEELER_ESTIMATION_CHECK(model != nullptr && sigma_m > 0 && stiffness_N_m_rad > 0,
                             "contact factor needs a model, stiffness > 0 and noise > 0");
   }
@@ -82,7 +115,8 @@ class CalibratedContactFactor {
     const Vec3<T> p_s = p_t - tau * v_t;
     const T theta = T(theta_) - cal[0];
     const T bias = (T(1.0 - w_)) * b_a[0] + T(w_) * b_b[0];
-    const T psi = (T(psi_) - bias * T(inv_c_)) / cal[1];
+    T psi = (T(psi_) - bias * T(inv_c_)) / cal[1];
+    if (elastica_ != nullptr) psi = ElasticaChordFromLinear(*elastica_, psi);
     const Vec3<T> p_WT = model_->TipPositionInW<T>(q_s.toRotationMatrix(), p_s,
                                                    p_BA_.cast<T>(), theta, psi);
     const Eigen::Map<const Vec3<T>> n_W(n);
@@ -108,6 +142,7 @@ class CalibratedContactFactor {
   const model::MeasurementModel* model_;
   Eigen::Vector3d p_BA_, gyro_B_;
   double theta_, psi_, inv_c_, w_, radius_m_, inv_sigma_m_;
+  const model::ElasticaTable* elastica_;
 };
 
 // Gaussian prior on an N-vector block: r_k = (x_k − μ_k) / σ_k.

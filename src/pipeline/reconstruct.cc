@@ -220,9 +220,9 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     second.contacts.clear();
     if (again && CollectContacts(relocalise, report, &second, error)) {
       estimation::BatchSmoother::Options o2 = o;
-      o2.calibration.stiffness_scale_prior = 1.0;
-      o2.calibration.encoder_offset_prior_rad = 0.0;
-      o2.calibration.time_offset_prior_s = 0.0;
+      o2.calibration.priors.stiffness_scale_prior = 1.0;
+      o2.calibration.priors.encoder_offset_prior_rad = 0.0;
+      o2.calibration.priors.time_offset_prior_s = 0.0;
       auto s2 = std::make_unique<estimation::BatchSmoother>(o2);
       estimation::BatchSmoother::Summary ss2;
       if (s2->Solve(second, &ss2) && ss2.calibration.covariance_ok) {

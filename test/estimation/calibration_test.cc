@@ -59,8 +59,9 @@ TEST(CalibrationOptions, FromConfigTakesTheConfigsStatesAndPriors) {
   const CalibrationOptions o = CalibrationOptions::FromConfig(c);
   EXPECT_TRUE(o.time_offset && o.stiffness_scale);
   EXPECT_FALSE(o.encoder_offset || o.ft_bias || o.lever_arm);
-  EXPECT_EQ(o.time_offset_std_s, 0.005);
-  EXPECT_EQ(o.stiffness_scale_prior, 1.2);
+  EXPECT_EQ(o.priors.time_offset_std_s, 0.005);
+  EXPECT_EQ(o.priors.stiffness_scale_prior, 1.2);
+  EXPECT_EQ(o.priors.states, "stiffness_scale,time_offset");
   EXPECT_EQ(o.lever_arm_prior_m, Eigen::Vector3d(0.01, 0.02, 0.03));
   // A list the smoother cannot read, or a σ of zero, is refused by the loader
   // naming the key.
@@ -129,8 +130,8 @@ const testing::ScenarioRun& Simulated(const std::vector<std::string>& overrides,
   return it->second;
 }
 
-// 25 s of calib_wall (two passes of the weave would take 40 s; 25 s holds
-// about 900 contact frames), for a seed.
+// 25 s of calib_wall or calib_yaw (two passes of the weave would take 40 s;
+// 25 s holds 450–550 contact frames), for a seed.
 std::vector<std::string> Base(int seed) {
   return {"duration_s=25", "seed=" + std::to_string(seed)};
 }
@@ -150,13 +151,14 @@ struct Recovery {
 // without calibration, the other without and with the calibration
 // `states`, and checks each expected estimate.
 Recovery ExpectRecovered(const char* states, const std::vector<std::string>& effect,
-                         const std::vector<Expected>& expected, int seed) {
+                         const std::vector<Expected>& expected, int seed,
+                         const std::string& scenario = "calib_wall") {
   Recovery r;
-  SCOPED_TRACE(std::string(states) + " seed " + std::to_string(seed));
-  const testing::ScenarioRun& clean = Simulated(Base(seed));
+  SCOPED_TRACE(scenario + " " + states + " seed " + std::to_string(seed));
+  const testing::ScenarioRun& clean = Simulated(Base(seed), scenario);
   std::vector<std::string> overrides = Base(seed);
   overrides.insert(overrides.end(), effect.begin(), effect.end());
-  const testing::ScenarioRun& run = Simulated(overrides);
+  const testing::ScenarioRun& run = Simulated(overrides, scenario);
   EXPECT_TRUE(clean.ok && run.ok) << clean.error << run.error;
   if (!clean.ok || !run.ok) return r;
   r.clean = ReconstructCalibrated(clean.dir, "none");
@@ -180,63 +182,52 @@ Recovery ExpectRecovered(const char* states, const std::vector<std::string>& eff
   return r;
 }
 
-// 8 ms: seed 1 8.2 ± 1.5 ms, seed 2 10.3 ± 1.3 ms (1.7σ); the contact error
-// returns to within 10 % of the clean log's (1.052 mm on seed 2, 1.409
-// uncalibrated). Asserted: within 3σ, and σ ≤ 1.5 ms, what this 25 s log's
-// wall-normal motion resolves; the 1 ms needs σ ≈ 0.3 ms (more
-// motion towards the wall), so it is not asserted.
+// 8 ms on calib_yaw (the heading turns every 0.1 m along the wall: the tip
+// moves along the wall normal at up to 0.3 m/s at a fixed motor angle):
+// seeds 1–3 7.13 ± 0.56, 7.06 ± 0.76, 7.89 ± 0.63 ms; the contact error
+// returns to 1.41, 1.49, 1.63 mm against the clean logs' 1.34, 1.41, 1.58
+// (2.0 mm uncalibrated). calib_wall's slower turns gave σ 1.2–1.4 ms.
+// Asserted: the 1 ms (seed 2 is 0.94 ms off), within 3σ, σ ≤ 1 ms
+// and the contact error within 10 % of clean.
 TEST(BatchCalibration, RecoversTheTimeOffset) {
-  for (int seed : {1, 2}) {
+  for (int seed : {1, 2, 3}) {
     const Recovery r = ExpectRecovered(
         "time_offset",
         {"effects.time_offset.enabled=true", "effects.time_offset.value=0.008"},
-        {{"time_offset_s", 0.008, 0.0045, true}}, seed);
+        {{"time_offset_s", 0.008, 0.001, true}}, seed, "calib_yaw");
     const estimation::CalibrationEstimate* e =
         r.calibrated.summary.estimator.calibration.Find("time_offset_s");
-    if (e != nullptr) EXPECT_LE(e->std, 1.5e-3);
+    if (e != nullptr) EXPECT_LE(e->std, 1e-3);
     EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
   }
 }
 
-// 1.1: one pass on the contacts localised with the configured stiffness gave
-// 1.089 ± 0.002 (seeds 1–8: 1.093, spread 0.004, every seed short) and a
-// contact error of 1.6 mm; with the contacts localised again at the first
-// pass's estimate the second pass gives 1.1025 ± 0.0021, 1.1016 ± 0.0018
-// (seeds 1, 2; within 3σ) and a contact error of 0.95 and 0.98 mm, below the
-// clean log's 1.08 and 1.09 mm (the clean log's own best stiffness is 1.005
-// ± 0.002: the contact model's error, which the calibrated log shares).
-// With the tap boundaries of the (Mz, My) detection the whole bias moved
-// by +0.4 %: 1.1087 ± 0.0019, 1.1088 ± 0.0019 for 1.1, the clean logs
-// 1.0094, 1.0085 (the contact model's own stiffness error, in neither σ).
-// Asserted: the 2 %, the ratio to the clean log's own estimate
-// within 3σ of the two (the injected change is recovered), and the contact
-// error within 10 % of clean.
+// 1.1 on calib_wall. The contacts are localised with ψ̃ = Γ / c while the
+// rod's elastica stiffens (Γ / (c ψ) ≈ 1 + 0.15 ψ², +0.9 % at ψ 0.25): the
+// calibrated contact factor takes ψ through the elastica's moment
+// (ElasticaChordFromLinear), without which the clean logs' stiffness came out
+// 1.0094, 1.0085 (outside σ 0.002) and 1.1 gave 1.1087, 1.1088. Now seeds 1,
+// 2: 1.0981, 1.0990 ± 0.0019 and a contact error of 1.10, 1.06 mm against the
+// clean logs' 1.06, 1.08 (7.9 mm uncalibrated). Asserted: the 2 %,
+// within 3σ, and the contact error within 10 % of clean.
 TEST(BatchCalibration, RecoversTheStiffnessScale) {
   for (int seed : {1, 2}) {
     const Recovery r = ExpectRecovered(
         "stiffness_scale",
         {"effects.stiffness_scale.enabled=true", "effects.stiffness_scale.value=1.1"},
-        {{"stiffness_scale", 1.1, 0.022, false}}, seed);
+        {{"stiffness_scale", 1.1, 0.022, true}}, seed);
     EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
-    const Outcome clean =
-        ReconstructCalibrated(Simulated(Base(seed)).dir, "stiffness_scale");
-    const estimation::CalibrationEstimate* e =
-        r.calibrated.summary.estimator.calibration.Find("stiffness_scale");
-    const estimation::CalibrationEstimate* c =
-        clean.summary.estimator.calibration.Find("stiffness_scale");
-    ASSERT_TRUE(e != nullptr && c != nullptr);
-    EXPECT_LT(std::abs(e->value / c->value - 1.1), 3 * std::hypot(e->std, 1.1 * c->std));
   }
 }
 
-// p_BM (0.05, 0.02, 0.03) m from the motion capture and the IMU (the heading
-// turns by ±0.17 rad): (50.1, 23.2, 30.16) ± (2.6, 2.6, 0.17) mm on seed 1.
-// The contact error falls from 62 to 3.2 mm (seeds 2, 3: 4.2, 2.4 mm), not to
-// within 10 % of the clean 1.08 mm: a lever-arm error δ moves every pose
-// and so every contact by R δ, and x, y are seen only through the heading's
-// turns (z through the depth sensor: 0.17 mm); the 10 % asks for δ ≲ 0.5 mm,
-// five times the σ this log's ±0.17 rad gives. Asserted below a tenth of the
-// uncalibrated.
+// p_BM (0.05, 0.02, 0.03) m from the motion capture and the IMU on calib_yaw
+// (the heading turns by ±0.17 rad every 0.1 m): (49.75, 20.73, 30.17) and
+// (49.82, 19.33, 29.90) ± (0.78, 0.78, 0.17) mm on seeds 1, 2 (calib_wall's
+// slower turns: σ 2.6 mm in x, y). The contact error falls from 62 to 1.43
+// and 1.83 mm against the clean logs' 1.34 and 1.41: a lever-arm error δ
+// moves every contact by R δ, and 10 % of clean asks for δ ≲ 0.3 mm, below
+// this log's σ. Asserted: 5 mm, 3σ, a tenth of the uncalibrated error and
+// within 40 % of the clean log's.
 TEST(BatchCalibration, RecoversTheLeverArm) {
   for (int seed : {1, 2}) {
     const Recovery r = ExpectRecovered("mocap_lever_arm",
@@ -245,17 +236,19 @@ TEST(BatchCalibration, RecoversTheLeverArm) {
                                        {{"lever_arm_x_m", 0.05, 0.005, true},
                                         {"lever_arm_y_m", 0.02, 0.005, true},
                                         {"lever_arm_z_m", 0.03, 0.005, true}},
-                                       seed);
+                                       seed, "calib_yaw");
     EXPECT_LT(r.calibrated.contact_rms_m, 0.1 * r.uncalibrated.contact_rms_m);
+    EXPECT_LT(r.calibrated.contact_rms_m, 1.4 * r.clean.contact_rms_m);
   }
 }
 
 // 3 ticks (4.602 mrad, the simulator's offsets are whole ticks; the nearest
 // to 5 mrad). On one plane over a narrow sweep the encoder zero turns the chord: nearly a
 // translation of every tip along the normal, which the patches' offsets take
-// (σ 2.8 mrad against the prior's 5). It is reported as not observable and
-// the re-localisation keeps the configured zero (contact error as without
-// calibration, to 1 %).
+// (σ 3.2 mrad against the prior's 5). It is reported as not observable and
+// the re-localisation keeps the configured zero: the contact error as
+// without calibration to 3 % (2.82 against 2.78 mm: the calibrated factor
+// takes ψ through the elastica, the plain one as Γ / c).
 TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
   const std::vector<std::string> effect = {"effects.encoder_offset.enabled=true",
                                            "effects.encoder_offset.value=3"};
@@ -271,13 +264,13 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
   EXPECT_FALSE(e->observable);
   EXPECT_GT(e->std, 0.5 * e->prior_std);
   EXPECT_NEAR(calibrated.contact_rms_m, uncalibrated.contact_rms_m,
-              0.01 * uncalibrated.contact_rms_m);
+              0.03 * uncalibrated.contact_rms_m);
 }
 
-// Without an effect every observed estimate but the stiffness is consistent
-// with its nominal value (3σ): seed 1 time −0.9 ± 1.2 ms, lever arm (0.4,
-// 3.2, 0.16) ± (2.6, 2.6, 0.17) mm; the stiffness 1.0094 ± 0.0021 and
-// 1.0085 ± 0.0020 (seeds 1, 2: the contact model's own error).
+// Without an effect every observed estimate is consistent with its nominal
+// value (3σ): seeds 1, 2 stiffness 0.9958, 0.9983 ± 0.0020, time 0.8, 1.5 ±
+// 1.2 ms, lever arm (0.4, 3.2, 0.16), (−3.1, 1.4, −0.10) ± (2.6, 2.6, 0.17)
+// mm.
 TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
   for (int seed : {1, 2}) {
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -292,12 +285,7 @@ TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
       EXPECT_GE(e.std, e.model_std) << e.name;
       if (!e.observable) continue;
       ++observed;
-      // The stiffness carries the contact model's own error (1.0094 and
-      // 1.0085 on seeds 1, 2 against σ 0.002): bounded at 1.5 %, not 3σ.
-      if (e.name == "stiffness_scale")
-        EXPECT_LT(std::abs(e.value - e.prior), 0.015) << e.name;
-      else
-        EXPECT_LT(std::abs(e.value - e.prior), 3 * e.std) << e.name;
+      EXPECT_LT(std::abs(e.value - e.prior), 3 * e.std) << e.name;
     }
     // Stiffness, time offset and the three lever-arm axes.
     EXPECT_GE(observed, 5);

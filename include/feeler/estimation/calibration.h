@@ -36,22 +36,12 @@ struct CalibrationOptions {
   bool time_offset = false;
   bool lever_arm = false;
 
-  /// Prior means (corrections to the config's values) and σ.
-  double stiffness_scale_prior = 1.0;
-  double stiffness_scale_std = 0.1;
-  double encoder_offset_prior_rad = 0.0;
-  double encoder_offset_std_rad = 0.005;  ///< A zero set by hand: ~3 ticks.
-  double time_offset_prior_s = 0.0;
-  double time_offset_std_s = 0.02;
-  double lever_arm_std_m = 0.1;
+  /// Prior means (corrections to the config's values), σ, the Mz knots and
+  /// the observability ratio: the config's estimation.calibration (its
+  /// `states` is what SetStates last read).
+  config::CalibrationConfig priors;
   /// Prior mean of p_BM (the configured lever arm).
   Eigen::Vector3d lever_arm_prior_m = Eigen::Vector3d::Zero();
-  /// The decoder zeroes Mz on the first frames at rest: a few σ_Γ left.
-  double ft_bias_prior_N_m = 0.0;
-  double ft_bias_std_N_m = 0.001;
-  double ft_bias_walk_N_m_sqrt_s = 2e-4;
-  double ft_bias_knot_interval_s = 2.0;
-  double observable_std_ratio = 0.5;
 
   /// Any state in the contact factor (all but the lever arm).
   bool AnyContact() const {
