@@ -288,13 +288,12 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
   Eigen::MatrixXd sigma, sandwich;
   bool ok = problem->Evaluate(eval, nullptr, &residuals, nullptr, &J);
   if (ok) {
-    std::vector<Eigen::Triplet<double>> triplets;
-    triplets.reserve(J.values.size());
-    for (int r = 0; r < J.num_rows; ++r)
-      for (int i = J.rows[r]; i < J.rows[r + 1]; ++i)
-        triplets.emplace_back(r, J.cols[i], J.values[i]);
-    Eigen::SparseMatrix<double> Js(J.num_rows, J.num_cols);
-    Js.setFromTriplets(triplets.begin(), triplets.end());
+    // Ceres's CRS read in place, copied column-major (the copy sorts each
+    // column's rows; the triplet route's sort cost as much as JᵀJ).
+    const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor, int>> Jr(
+        J.num_rows, J.num_cols, static_cast<int>(J.values.size()), J.rows.data(),
+        J.cols.data(), J.values.data());
+    const Eigen::SparseMatrix<double> Js = Jr;
     const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
     ok = ldlt.info() == Eigen::Success && (ldlt.vectorD().array() > 0).all();
