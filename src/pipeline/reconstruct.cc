@@ -2,13 +2,18 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
+#include <deque>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -292,18 +297,342 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   return true;
 }
 
-// The sliding window replayed over the log: the samples of the three streams
-// pushed in stamp order, a Solve at every new keyframe; the poses then served
-// by a BatchSmoother holding the window's keyframes (SetKeyframes). Null
-// smoother with report->warning as RunBatchSmoother.
+// The sliding window streamed over the log while the frames are localised
+// with its poses. A producer thread reads the IMU, motion-capture and depth
+// streams (their own LogSource) and, with contacts, localises the frames with
+// the motion capture (a LocaliseLog pass) for the contact factors; each
+// frame moves the window on to the IMU samples before its instant, so that
+// every sample is pushed in the order of a whole-log replay (per IMU sample:
+// the motion capture and depth up to its stamp, the contacts up to it, then
+// the sample) with a Solve at every new keyframe. A keyframe is final when it
+// leaves the window (its state and smoothed covariance, marginalized()); the
+// keyframes still in the window at the end of the log are final as they last
+// were. The caller's localisation asks PoseEstimateAt for each sample's pose:
+// it waits until the keyframe after the instant is final and serves it as a
+// BatchSmoother over the final keyframes held (SetKeyframes), dropping the
+// ones before. The producer waits when kMaxHeldKeyframes are held, so memory
+// stays bounded whatever the log's length.
+class WindowReplay {
+ public:
+  WindowReplay(const ReconstructOptions& options,
+               const estimation::WindowEstimator::Options& window_options)
+      : options_(options),
+        window_(window_options),
+        gate_(contact::PoseBuffer::Options::FromConfig(options.config)),
+        segment_(estimation::BatchSmoother::Options::FromConfig(options.config)),
+        compute_covariance_(window_options.compute_covariance) {}
+  ~WindowReplay() {
+    abort_flag_.store(true, std::memory_order_relaxed);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      abort_ = true;
+    }
+    changed_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+  WindowReplay(const WindowReplay&) = delete;
+  WindowReplay& operator=(const WindowReplay&) = delete;
+
+  // False with `*error` when the log cannot be opened.
+  bool Start(std::string* error) {
+    source_ = io::OpenLog(options_.log_dir, options_.topics, error);
+    if (!source_) return false;
+    t_start_ = std::chrono::steady_clock::now();
+    ReadUntilImu();
+    thread_ = std::thread([this] { Run(); });
+    return true;
+  }
+
+  // The pose at `t_ns` (the localisation's thread; instants non-decreasing
+  // but for small steps back): as BatchSmoother::PoseEstimateAt over every
+  // final keyframe.
+  bool PoseEstimateAt(int64_t t_ns, contact::PoseEstimate* pose) {
+    if (segment_ok_ && t_ns >= segment_begin_ns_ && t_ns < segment_end_ns_)
+      return segment_.PoseEstimateAt(t_ns, pose);
+    if (t_ns < first_keyframe_ns_) return false;
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      changed_.wait(lock, [&] {
+        return done_ || abort_ || final_.size() >= kMaxHeldKeyframes ||
+               (!final_.empty() && final_.back().state.stamp_ns > t_ns);
+      });
+      if (done_ || abort_ || final_.back().state.stamp_ns > t_ns) break;
+      // Every keyframe held is before the instant (a gap in the frames):
+      // room for the producer.
+      DropBefore(t_ns);
+      changed_.notify_all();
+    }
+    segment_ok_ = false;
+    if (final_.empty()) return false;
+    if (first_keyframe_ns_ == std::numeric_limits<int64_t>::min())
+      first_keyframe_ns_ = final_.front().state.stamp_ns;
+    DropBefore(t_ns);
+    const int64_t begin_ns = final_.front().state.stamp_ns;
+    std::vector<estimation::ImuSample> imu(imu_.begin(), imu_.end());
+    std::vector<estimation::BatchSmoother::KeyframeEstimate> kf(final_.begin(),
+                                                                final_.end());
+    segment_begin_ns_ = begin_ns;
+    segment_end_ns_ =
+        done_ ? std::numeric_limits<int64_t>::max() : final_.back().state.stamp_ns;
+    lock.unlock();
+    changed_.notify_all();
+    segment_ok_ = segment_.SetKeyframes(std::move(imu), std::move(kf));
+    return segment_ok_ && segment_.PoseEstimateAt(t_ns, pose);
+  }
+
+  // Waits for the end of the replay and fills `report` as the whole-log
+  // replay did. False with `*error` when the contact pass failed.
+  bool Finish(EstimatorReport* report, int64_t* mocap_outliers, std::string* error) {
+    {
+      // No more poses asked for: the producer need not hold its keyframes.
+      std::lock_guard<std::mutex> lock(mutex_);
+      localised_ = true;
+    }
+    changed_.notify_all();
+    if (thread_.joinable()) thread_.join();
+    if (!error_.empty()) {
+      *error = error_;
+      return false;
+    }
+    report->read_seconds = read_seconds_;
+    report->replay_seconds = replay_seconds_;
+    report->window_solves = static_cast<int>(solve_ms_.size());
+    report->keyframes = static_cast<int>(keyframes_);
+    report->imu_samples = static_cast<int>(imu_samples_);
+    report->mocap_factors = window_.statistics().mocap_factors;
+    report->depth_factors = window_.statistics().depth_factors;
+    report->contact_factors = window_.statistics().contact_factors;
+    report->contacts_unused = window_.statistics().contacts_unused;
+    report->patches = window_.Patches();
+    report->solve_seconds = 0.0;
+    for (double ms : solve_ms_) report->solve_seconds += ms * 1e-3;
+    if (!solve_ms_.empty()) {
+      std::vector<double> sorted = solve_ms_;
+      std::sort(sorted.begin(), sorted.end());
+      auto at = [&sorted](double q) {
+        return sorted[std::min(
+            sorted.size() - 1,
+            static_cast<size_t>(q * static_cast<double>(sorted.size())))];
+      };
+      report->solve_ms_median = at(0.5);
+      report->solve_ms_p99 = at(0.99);
+      report->solve_ms_max = sorted.back();
+    }
+    report->window_solve_ms = std::move(solve_ms_);
+    *mocap_outliers = gate_.outliers();
+    if (keyframes_ == 0)
+      report->warning = "window: no keyframe solved: frames without a pose";
+    report->iterations = iterations_;
+    report->window_capped = capped_;
+    report->converged = capped_ == 0;
+    report->covariance_ok = compute_covariance_;
+    report->used = PoseMode::kWindow;
+    return true;
+  }
+
+ private:
+  static constexpr size_t kMaxHeldKeyframes = 400;  // 40 s at 10 Hz.
+
+  // Drops the final keyframes before the one at or before `t_ns` but two
+  // (for a step back), and the IMU samples before them. Under mutex_.
+  void DropBefore(int64_t t_ns) {
+    size_t k = 0;
+    while (k + 1 < final_.size() && final_[k + 1].state.stamp_ns <= t_ns) ++k;
+    const size_t drop = k >= 2 ? k - 2 : 0;
+    final_.erase(final_.begin(), final_.begin() + static_cast<std::ptrdiff_t>(drop));
+    if (final_.empty()) return;
+    const int64_t begin_ns = final_.front().state.stamp_ns;
+    while (!imu_.empty() && imu_.front().stamp_ns < begin_ns) imu_.pop_front();
+  }
+
+  // The producer thread.
+  void Run() {
+    if (options_.patch_radius_m > 0) {
+      LocaliseLogOptions lo;
+      lo.log_dir = options_.log_dir;
+      lo.topics = options_.topics;
+      lo.config = options_.config;
+      lo.on_frame = [this](const contact::FrameResult& f) {
+        estimation::ContactMeasurement c;
+        if (estimation::ContactFromFrame(f, &c)) contacts_.push_back(c);
+        Advance(f.sample_time_ns);
+      };
+      LocaliseLogSummary ls;
+      if (!LocaliseLog(lo, &ls)) error_ = ls.error;
+    }
+    if (error_.empty()) Advance(std::numeric_limits<int64_t>::max());
+    // The keyframes still in the window, as they last were.
+    std::vector<estimation::BatchSmoother::KeyframeEstimate> rest;
+    for (auto& [stamp, e] : pending_) rest.push_back(e);
+    pending_.clear();
+    Publish(&rest);
+    replay_seconds_ = SecondsSince(t_start_);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      done_ = true;
+    }
+    changed_.notify_all();
+  }
+
+  // Reads the streams up to the next IMU sample (next_imu_, have_next_imu_),
+  // queueing the motion capture (through the outlier gate of --poses mocap)
+  // and the depth on the way.
+  void ReadUntilImu() {
+    const auto t0 = std::chrono::steady_clock::now();
+    have_next_imu_ = false;
+    io::LogEvent e;
+    while (source_->Next(&e)) {
+      if (e.stream == io::LogStreamId::kImu) {
+        next_imu_.stamp_ns = e.stamp_ns;
+        next_imu_.w_B_rad_s = e.imu.w_B;
+        next_imu_.f_B_m_s2 = e.imu.a_B;
+        have_next_imu_ = true;
+        break;
+      }
+      if (e.stream == io::LogStreamId::kMocap) {
+        if (!gate_.Push(e.stamp_ns, e.mocap.p_WM, e.mocap.q_WM)) continue;
+        estimation::MocapSample m;
+        m.stamp_ns = e.stamp_ns;
+        m.p_WM = e.mocap.p_WM;
+        m.q_WM = e.mocap.q_WM;
+        mocap_.push_back(m);
+      } else if (e.stream == io::LogStreamId::kDepth) {
+        estimation::DepthSample d;
+        d.stamp_ns = e.stamp_ns;
+        d.depth_m = e.depth.depth_m;
+        depth_.push_back(d);
+      }
+    }
+    read_seconds_ += SecondsSince(t0);
+  }
+
+  // Pushes every IMU sample before `until_ns`, each after the motion capture,
+  // depth and contacts up to its stamp, and solves at each new keyframe.
+  void Advance(int64_t until_ns) {
+    while (have_next_imu_ && next_imu_.stamp_ns < until_ns) {
+      if (abort_flag_.load(std::memory_order_relaxed)) return;
+      const estimation::ImuSample s = next_imu_;
+      ReadUntilImu();  // The samples at s's stamp that follow it in the log too.
+      while (!mocap_.empty() && mocap_.front().stamp_ns <= s.stamp_ns) {
+        window_.Push(mocap_.front());
+        mocap_.pop_front();
+      }
+      while (!depth_.empty() && depth_.front().stamp_ns <= s.stamp_ns) {
+        window_.Push(depth_.front());
+        depth_.pop_front();
+      }
+      while (!contacts_.empty() && contacts_.front().t_ns <= s.stamp_ns) {
+        window_.Push(contacts_.front());
+        contacts_.pop_front();
+      }
+      window_.Push(s);
+      imu_pushed_.push_back(s);
+      ++imu_samples_;
+      if (window_.SolveDue()) Solve();
+    }
+  }
+
+  void Solve() {
+    estimation::WindowEstimator::Summary ws;
+    if (!window_.Solve(&ws)) return;
+    solve_ms_.push_back(ws.total_time_s * 1e3);
+    iterations_ += ws.iterations;
+    if (ws.hit_cap) ++capped_;
+    for (int k = 0; k < window_.num_keyframes(); ++k) {
+      const estimation::KeyframeState st = window_.keyframe(k);
+      pending_[st.stamp_ns].state = st;
+    }
+    // A keyframe that left the window: its last state and its covariance
+    // then (smoothed by the window after it).
+    std::vector<estimation::BatchSmoother::KeyframeEstimate> left;
+    for (const estimation::BatchSmoother::KeyframeEstimate& e : window_.marginalized()) {
+      auto it = pending_.find(e.state.stamp_ns);
+      if (e.pose_covariance.trace() > 0) {
+        left.push_back(e);
+      } else if (it != pending_.end()) {
+        left.push_back(it->second);
+      }
+      if (it != pending_.end()) pending_.erase(it);
+    }
+    Eigen::Isometry3d X_WB;
+    Eigen::Matrix<double, 6, 6> cov;
+    int64_t stamp = 0;
+    if (window_.num_keyframes() > 0 && window_.LatestPose(&X_WB, &cov, &stamp)) {
+      const estimation::KeyframeState newest =
+          window_.keyframe(window_.num_keyframes() - 1);
+      pending_[newest.stamp_ns].pose_covariance = cov;
+    }
+    Publish(&left);
+  }
+
+  // Hands the final keyframes (oldest first) and the IMU samples pushed so
+  // far to the localisation; waits while it holds kMaxHeldKeyframes.
+  void Publish(std::vector<estimation::BatchSmoother::KeyframeEstimate>* keyframes) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(
+        lock, [&] { return abort_ || localised_ || final_.size() < kMaxHeldKeyframes; });
+    if (abort_) {
+      abort_flag_.store(true, std::memory_order_relaxed);
+      return;
+    }
+    for (estimation::BatchSmoother::KeyframeEstimate& e : *keyframes) {
+      if (e.state.stamp_ns <= last_final_ns_) continue;
+      last_final_ns_ = e.state.stamp_ns;
+      ++keyframes_;
+      if (!localised_) final_.push_back(e);
+    }
+    if (localised_) {
+      imu_pushed_.clear();
+      return;
+    }
+    for (const estimation::ImuSample& s : imu_pushed_) imu_.push_back(s);
+    imu_pushed_.clear();
+    lock.unlock();
+    changed_.notify_all();
+  }
+
+  const ReconstructOptions& options_;
+  estimation::WindowEstimator window_;
+  contact::PoseBuffer gate_;
+  std::unique_ptr<io::LogSource> source_;
+  std::thread thread_;
+  std::chrono::steady_clock::time_point t_start_;
+  // Producer state.
+  estimation::ImuSample next_imu_;
+  bool have_next_imu_ = false;
+  std::deque<estimation::MocapSample> mocap_;
+  std::deque<estimation::DepthSample> depth_;
+  std::deque<estimation::ContactMeasurement> contacts_;
+  std::vector<estimation::ImuSample> imu_pushed_;  // Since the last Publish.
+  std::map<int64_t, estimation::BatchSmoother::KeyframeEstimate> pending_;
+  std::vector<double> solve_ms_;
+  int iterations_ = 0, capped_ = 0;
+  int64_t imu_samples_ = 0;
+  double read_seconds_ = 0.0, replay_seconds_ = 0.0;
+  std::string error_;
+  std::atomic<bool> abort_flag_{false};
+  // Shared, under mutex_.
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<estimation::BatchSmoother::KeyframeEstimate> final_;
+  std::deque<estimation::ImuSample> imu_;
+  int64_t keyframes_ = 0;
+  int64_t last_final_ns_ = std::numeric_limits<int64_t>::min();
+  bool done_ = false, abort_ = false;
+  bool localised_ = false;  // Finish: the localisation is over.
+  // The localisation's segment.
+  estimation::BatchSmoother segment_;
+  bool segment_ok_ = false;
+  int64_t segment_begin_ns_ = 0, segment_end_ns_ = 0;
+  int64_t first_keyframe_ns_ = std::numeric_limits<int64_t>::min();
+  const bool compute_covariance_;
+};
+
+// Starts the window replay over the log (WindowReplay), or leaves `*replay`
+// null with report->warning when the log has no IMU or the window's options
+// are invalid. False with `*error` when the log cannot be read.
 bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
-                     std::unique_ptr<estimation::BatchSmoother>* smoother,
-                     int64_t* mocap_outliers, std::string* error) {
-  estimation::SmootherInput input;
-  if (!ReadEstimatorInput(options, report, &input, mocap_outliers, error)) return false;
-  if (input.imu.size() < 2) return true;
-  if (options.patch_radius_m > 0 && !CollectContacts(options, report, &input, error))
-    return false;
+                     std::unique_ptr<WindowReplay>* replay, std::string* error) {
   estimation::WindowEstimator::Options wo =
       estimation::WindowEstimator::Options::FromConfig(options.config);
   if (options.patch_radius_m > 0)
@@ -315,86 +644,23 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
     report->warning = "window: " + invalid + ": poses from the motion capture";
     return true;
   }
-  auto by_stamp = [](const auto& a, const auto& b) { return a.stamp_ns < b.stamp_ns; };
-  std::stable_sort(input.imu.begin(), input.imu.end(), by_stamp);
-  std::stable_sort(input.mocap.begin(), input.mocap.end(), by_stamp);
-  std::stable_sort(input.depth.begin(), input.depth.end(), by_stamp);
-  const auto t_replay = std::chrono::steady_clock::now();
-  estimation::WindowEstimator window(wo);
-  std::map<int64_t, estimation::BatchSmoother::KeyframeEstimate> keyframes;
-  std::vector<double> solve_ms;
-  solve_ms.reserve(input.imu.size() / 4);
-  size_t im = 0, id = 0, ic = 0;
-  for (const estimation::ImuSample& s : input.imu) {
-    // Everything received up to this IMU sample first.
-    while (im < input.mocap.size() && input.mocap[im].stamp_ns <= s.stamp_ns)
-      window.Push(input.mocap[im++]);
-    while (id < input.depth.size() && input.depth[id].stamp_ns <= s.stamp_ns)
-      window.Push(input.depth[id++]);
-    while (ic < input.contacts.size() && input.contacts[ic].t_ns <= s.stamp_ns)
-      window.Push(input.contacts[ic++]);
-    window.Push(s);
-    if (!window.SolveDue()) continue;
-    estimation::WindowEstimator::Summary ws;
-    const bool ok = window.Solve(&ws);
-    if (!ok) continue;
-    solve_ms.push_back(ws.total_time_s * 1e3);
-    report->iterations += ws.iterations;
-    if (ws.hit_cap) ++report->window_capped;
-    for (int k = 0; k < window.num_keyframes(); ++k) {
-      const estimation::KeyframeState st = window.keyframe(k);
-      keyframes[st.stamp_ns].state = st;
-    }
-    // A keyframe that left the window: its last state and its covariance
-    // then (smoothed by the window after it).
-    for (const estimation::BatchSmoother::KeyframeEstimate& e : window.marginalized())
-      if (e.pose_covariance.trace() > 0) keyframes[e.state.stamp_ns] = e;
-    Eigen::Isometry3d X_WB;
-    Eigen::Matrix<double, 6, 6> cov;
-    int64_t stamp = 0;
-    if (window.num_keyframes() > 0 && window.LatestPose(&X_WB, &cov, &stamp)) {
-      const estimation::KeyframeState newest =
-          window.keyframe(window.num_keyframes() - 1);
-      keyframes[newest.stamp_ns].pose_covariance = cov;
+  {
+    // Two IMU samples, else the motion capture (a log without IMU is read to
+    // its end here).
+    std::unique_ptr<io::LogSource> probe =
+        io::OpenLog(options.log_dir, options.topics, error);
+    if (!probe) return false;
+    io::LogEvent e;
+    int imu = 0;
+    while (imu < 2 && probe->Next(&e)) imu += e.stream == io::LogStreamId::kImu;
+    if (imu < 2) {
+      report->warning = "the log has no IMU samples: poses from the motion capture";
+      return true;
     }
   }
-  report->replay_seconds = SecondsSince(t_replay);
-  report->window_solves = static_cast<int>(solve_ms.size());
-  report->window_solve_ms = solve_ms;
-  report->keyframes = static_cast<int>(keyframes.size());
-  report->imu_samples = static_cast<int>(input.imu.size());
-  report->mocap_factors = window.statistics().mocap_factors;
-  report->depth_factors = window.statistics().depth_factors;
-  report->contact_factors = window.statistics().contact_factors;
-  report->contacts_unused = window.statistics().contacts_unused;
-  report->patches = window.Patches();
-  report->solve_seconds = 0.0;
-  for (double ms : solve_ms) report->solve_seconds += ms * 1e-3;
-  if (!solve_ms.empty()) {
-    std::vector<double> sorted = solve_ms;
-    std::sort(sorted.begin(), sorted.end());
-    auto at = [&sorted](double q) {
-      return sorted[std::min(
-          sorted.size() - 1,
-          static_cast<size_t>(q * static_cast<double>(sorted.size())))];
-    };
-    report->solve_ms_median = at(0.5);
-    report->solve_ms_p99 = at(0.99);
-    report->solve_ms_max = sorted.back();
-  }
-  std::vector<estimation::BatchSmoother::KeyframeEstimate> kf;
-  kf.reserve(keyframes.size());
-  for (auto& [stamp, e] : keyframes) kf.push_back(e);
-  auto s = std::make_unique<estimation::BatchSmoother>(
-      estimation::BatchSmoother::Options::FromConfig(options.config));
-  if (!s->SetKeyframes(std::move(input.imu), std::move(kf))) {
-    report->warning = "window: no keyframe solved: poses from the motion capture";
-    return true;
-  }
-  report->converged = report->window_capped == 0;
-  report->covariance_ok = wo.compute_covariance;
-  report->used = PoseMode::kWindow;
-  *smoother = std::move(s);
+  auto r = std::make_unique<WindowReplay>(options, wo);
+  if (!r->Start(error)) return false;
+  *replay = std::move(r);
   return true;
 }
 
@@ -535,6 +801,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
 
   summary->estimator.requested = options.poses;
   std::unique_ptr<estimation::BatchSmoother> smoother;
+  std::unique_ptr<WindowReplay> window_replay;
   int64_t estimator_mocap_outliers = 0;
   const auto t_estimation = std::chrono::steady_clock::now();
   if (options.poses == PoseMode::kBatch) {
@@ -547,8 +814,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   }
   if (options.poses == PoseMode::kWindow) {
     std::string error;
-    if (!RunWindowReplay(options, &summary->estimator, &smoother,
-                         &estimator_mocap_outliers, &error)) {
+    if (!RunWindowReplay(options, &summary->estimator, &window_replay, &error)) {
       summary->error = error;
       return false;
     }
@@ -562,6 +828,13 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     const estimation::BatchSmoother* s = smoother.get();
     lo.pose_source = [s](int64_t t_ns, contact::PoseEstimate* pose) {
       return s->PoseEstimateAt(t_ns, pose);
+    };
+  }
+  if (window_replay) {
+    // The window runs alongside: each pose once its keyframes are final.
+    WindowReplay* r = window_replay.get();
+    lo.pose_source = [r](int64_t t_ns, contact::PoseEstimate* pose) {
+      return r->PoseEstimateAt(t_ns, pose);
     };
   }
   lo.log_dir = options.log_dir;
@@ -610,9 +883,17 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     summary->error = summary->localise.error;
     return false;
   }
+  if (window_replay) {
+    std::string error;
+    if (!window_replay->Finish(&summary->estimator, &estimator_mocap_outliers, &error)) {
+      summary->error = error;
+      return false;
+    }
+  }
   // With the smoother's poses the localiser gates no mocap sample: the count
   // is the estimator input's gate (summary.json mocap_outliers).
-  if (smoother) summary->localise.counts.mocap_outliers = estimator_mocap_outliers;
+  if (smoother || window_replay)
+    summary->localise.counts.mocap_outliers = estimator_mocap_outliers;
   summary->taps = summary->localise.counts.taps;
   summary->log_seconds = summary->localise.log_seconds;
   std::string error;
