@@ -10,7 +10,9 @@
 
 #include "feeler/common/check.h"
 #include "feeler/common/so3.h"
+#include "feeler/contact/log_localiser.h"
 #include "feeler/contact/pose_buffer.h"
+#include "feeler/estimation/batch_smoother.h"
 #include "feeler/estimation/window_estimator.h"
 
 namespace feeler::pipeline {
@@ -29,8 +31,9 @@ double Seconds(std::chrono::steady_clock::time_point a,
 
 // One entry of the deferred-work queue.
 struct Event {
-  enum Kind { kContact, kRod, kImu, kMocap, kDepth } kind = kContact;
+  enum Kind { kContact, kRod, kImu, kMocap, kDepth, kWindowContact } kind = kContact;
   contact::ContactPoint contact;
+  estimation::ContactMeasurement measurement;  // kWindowContact
   contact::RodSample rod;
   estimation::ImuSample imu;
   estimation::MocapSample mocap;
@@ -58,6 +61,10 @@ bool Online::Options::IsValid(std::string* error) const {
   }
   if (queue_capacity < 16) {
     *error = "queue_capacity: must be >= 16";
+    return false;
+  }
+  if (!(window_contact_max_age_s >= 0.0 && window_contact_max_age_s <= 10.0)) {
+    *error = "window_contact_max_age_s: must be in [0, 10] s";
     return false;
   }
   if (!(solve_period_s > 0.0 && solve_period_s <= 1.0)) {
@@ -123,6 +130,9 @@ struct Online::Impl {
         break;
       case Event::kDepth:
         if (window) window->Push(e.depth);
+        break;
+      case Event::kWindowContact:
+        if (window) window->Push(e.measurement);
         break;
     }
   }
@@ -231,10 +241,45 @@ struct Online::Impl {
     return true;
   }
 
+  // The window's pose at the frame path (no wait for a solve; without its
+  // covariance): the cached one with the worker, else the window's own (the
+  // caller's thread).
+  bool FrameWindowPose(Pose* out) {
+    if (options.solve_thread) {
+      std::lock_guard<std::mutex> lock(pose_mu);
+      *out = cached_pose;
+      return out->valid;
+    }
+    return window->LatestPose(&out->X_WB, nullptr, &out->stamp_ns);
+  }
+  // `c`, placed with the motion-capture pose `pose` at t_ns, placed again
+  // with the window's: its newest pose moved to t_ns by the motion capture's
+  // velocity and rate, the contact rigid with the body.
+  void PlaceWithWindow(int64_t t_ns, const contact::PoseEstimate& pose,
+                       const contact::ContactPoint& c) {
+    Pose w;
+    if (!FrameWindowPose(&w)) return;
+    const double dt = (t_ns - w.stamp_ns) * 1e-9;
+    if (!(std::abs(dt) <= options.window_contact_max_age_s)) return;
+    Eigen::Isometry3d X_WB = Eigen::Isometry3d::Identity();
+    X_WB.linear() = common::so3::Exp(Eigen::Vector3d(pose.w_WB * dt)).toRotationMatrix() *
+                    w.X_WB.linear();
+    X_WB.translation() = w.X_WB.translation() + pose.v_WB * dt;
+    const Eigen::Isometry3d D = X_WB * pose.X_WB().inverse();
+    const Eigen::Matrix3d R = D.linear();
+    window_contact = c;
+    window_contact.p_WC = D * c.p_WC;
+    window_contact.p_WT = D * c.p_WT;
+    window_contact.normal_W = R * c.normal_W;
+    window_contact.cov_W = R * c.cov_W * R.transpose();
+    ++counts.window_contacts;
+  }
+
   void Process(const sensors::HapticSample& sample) {
     ++counts.samples;
     contact::PoseEstimate pose;
-    const bool has_pose = PoseAt(estimator.SampleTime(sample.stamp_ns), &pose);
+    const int64_t t_ns = estimator.SampleTime(sample.stamp_ns);
+    const bool has_pose = PoseAt(t_ns, &pose);
     const contact::ContactState& st =
         has_pose ? estimator.Update(sample, pose) : estimator.UpdateWithoutPose(sample);
     if (has_pose) last_yaw = pose.yaw(), has_yaw = true;
@@ -243,10 +288,25 @@ struct Online::Impl {
     if (localised) {
       latest_contact = st.point;
       ++counts.contacts;
+      if (window) PlaceWithWindow(t_ns, pose, st.point);
     }
     if (!localised && !(options.carve_free_space && has_pose)) return;
+    // The window's contact factor (θ, ψ at the sample's true instant; the tip
+    // contacts only, as estimation::ContactFromFrame).
+    estimation::ContactMeasurement measurement;
+    bool to_window = false;
+    if (localised && window && options.window_contacts) {
+      contact::FrameResult f;
+      f.sample_time_ns = t_ns;
+      f.pose_valid = true;
+      f.in_contact = true;
+      f.point = st.point;
+      f.theta = st.theta;
+      to_window = estimation::ContactFromFrame(f, &measurement);
+    }
     std::lock_guard<std::mutex> lock(queue_mu);
     if (localised) Enqueue(Event::kContact)->contact = st.point;
+    if (to_window) Enqueue(Event::kWindowContact)->measurement = measurement;
     if (options.carve_free_space && has_pose) Enqueue(Event::kRod)->rod = st.rod;
   }
 
@@ -259,6 +319,7 @@ struct Online::Impl {
 
   // Frame-path results and counters (the Push thread).
   contact::ContactPoint latest_contact;
+  contact::ContactPoint window_contact;  // latest_contact placed with the window
   double last_yaw = 0.0;
   bool has_yaw = false;
   Stats counts;  // the frame path's counters (its thread), the deferred ones (state_mu)
@@ -401,6 +462,14 @@ bool Online::LatestContact(contact::ContactPoint* out) const {
 
 int64_t Online::contact_count() const { return impl_->counts.contacts; }
 
+bool Online::LatestWindowContact(contact::ContactPoint* out) const {
+  if (impl_->counts.window_contacts == 0) return false;
+  *out = impl_->window_contact;
+  return true;
+}
+
+int64_t Online::window_contact_count() const { return impl_->counts.window_contacts; }
+
 contact::WallEstimate Online::Wall() const { return impl_->estimator.state().wall; }
 
 double Online::yaw(double fallback) const {
@@ -430,6 +499,12 @@ Online::Pose Online::LatestPose() const {
   p.cov.topLeftCorner<3, 3>() = R_WB * e.cov_rot * R_WB.transpose();  // δ in B → φ in W
   p.cov.bottomRightCorner<3, 3>() = e.cov_p;
   return p;
+}
+
+std::vector<estimation::WallPatch> Online::WallPatches() const {
+  std::lock_guard<std::mutex> lock(impl_->state_mu);
+  if (!impl_->window) return {};
+  return impl_->window->Patches();
 }
 
 std::vector<mapping::FusedPoint> Online::MapSnapshot() const {

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -27,17 +29,24 @@ struct OnlineRun {
 
 // pool_wall for `duration_s`, fed to an Online with `options` (system from
 // the scenario).
-OnlineRun RunPoolWall(Online::Options options, double duration_s) {
+// The pool_wall simulator for `duration_s`, its system in `*sys` (null with
+// a test failure when it cannot be made).
+std::unique_ptr<sim::Simulator> PoolWall(double duration_s, config::SystemConfig* sys) {
   sim::Scenario sc;
-  config::SystemConfig sys;
   std::string error;
-  OnlineRun run;
   EXPECT_TRUE(sim::LoadScenario(testing::ScenarioPath("pool_wall"),
-                                {"duration_s=" + std::to_string(duration_s)}, &sc, &sys,
+                                {"duration_s=" + std::to_string(duration_s)}, &sc, sys,
                                 &error))
       << error;
-  auto simulator = sim::Simulator::Create(sc, sys, "", &error);
+  auto simulator = sim::Simulator::Create(sc, *sys, "", &error);
   EXPECT_NE(simulator, nullptr) << error;
+  return simulator;
+}
+
+OnlineRun RunPoolWall(Online::Options options, double duration_s) {
+  config::SystemConfig sys;
+  OnlineRun run;
+  auto simulator = PoolWall(duration_s, &sys);
   if (!simulator) return run;
   options.system = sys;
   Online online(options);
@@ -118,6 +127,120 @@ TEST(Online, WindowPoseFollowsTheTruePoseWithItsCovariance) {
   const double sigma_p = std::sqrt(run.pose.cov.bottomRightCorner<3, 3>().trace());
   EXPECT_GT(sigma_p, 0.0);
   EXPECT_LT(sigma_p, 5e-3);
+}
+
+// The online window pose after every Solve against the true pose at its
+// instant (the newest IMU sample's, a simulator step), on pool_wall.
+struct PoseTrack {
+  double rms_m = NAN;  // position error over the poses after 2 s
+  double nees = NAN;   // mean position NEES (3 dof) over the same
+  int poses = 0;
+  size_t patches = 0;
+  int64_t contacts = 0;
+  // The true contacts' errors, placed with the motion capture and with the
+  // window (LatestWindowContact): medians (m) and count.
+  double mocap_contact_median_m = NAN, window_contact_median_m = NAN;
+  int64_t window_contacts = 0;
+};
+
+struct TruthLog : sim::SimulationListener {
+  std::map<int64_t, Eigen::Isometry3d> X_WB;
+  void OnTruePose(int64_t stamp_ns, const Eigen::Isometry3d& pose) override {
+    X_WB[stamp_ns] = pose;
+  }
+};
+
+PoseTrack TrackPoolWall(Online::Options options, double duration_s) {
+  PoseTrack track;
+  config::SystemConfig sys;
+  auto simulator = PoolWall(duration_s, &sys);
+  if (!simulator) return track;
+  options.system = sys;
+  Online online(options);
+  testing::OnlineFeeder feeder(&online);
+  feeder.solve = false;
+  TruthLog truth;
+  simulator->AddListener(&feeder);
+  simulator->AddListener(&truth);
+  double sum2 = 0.0, nees = 0.0;
+  int64_t first_ns = -1;
+  int64_t window_count = 0;
+  std::vector<double> mocap_errors, window_errors;
+  while (simulator->Step()) {
+    contact::ContactPoint c;
+    if (online.window_contact_count() > window_count && online.LatestWindowContact(&c) &&
+        !feeder.pairs.empty()) {
+      window_count = online.window_contact_count();
+      const testing::OnlineFeeder::Pair& p = feeder.pairs.back();
+      if (p.stamp_ns == c.stamp_ns && p.truth_contact && p.online_contact) {
+        mocap_errors.push_back((p.p_WC - p.p_WC_true).norm());
+        window_errors.push_back((c.p_WC - p.p_WC_true).norm());
+      }
+    }
+    if (!online.SolveDue()) continue;
+    const int64_t solves = online.stats().solves;
+    online.Solve();
+    if (online.stats().solves == solves) continue;  // no keyframe solved
+    const Online::Pose pose = online.LatestPose();
+    if (!pose.valid || !pose.from_window) continue;
+    if (first_ns < 0) first_ns = pose.stamp_ns;
+    if (pose.stamp_ns - first_ns < 2'000'000'000) continue;  // the start-up
+    auto it = truth.X_WB.find(pose.stamp_ns);
+    if (it == truth.X_WB.end()) continue;
+    const Eigen::Vector3d e = pose.X_WB.translation() - it->second.translation();
+    sum2 += e.squaredNorm();
+    const Eigen::Matrix3d P = pose.cov.bottomRightCorner<3, 3>();
+    if (P.trace() > 0) nees += e.dot(P.ldlt().solve(e));
+    ++track.poses;
+    truth.X_WB.erase(truth.X_WB.begin(), it);
+  }
+  if (track.poses > 0) {
+    track.rms_m = std::sqrt(sum2 / track.poses);
+    track.nees = nees / track.poses;
+  }
+  track.patches = online.WallPatches().size();
+  track.contacts = online.stats().contacts;
+  track.window_contacts = online.window_contact_count();
+  track.mocap_contact_median_m = Median(mocap_errors);
+  track.window_contact_median_m = Median(window_errors);
+  return track;
+}
+
+TEST(Online, WindowFusesTheContactsIntoItsPoseAndPatches) {
+  Online::Options without;
+  without.window_contacts = false;
+  const PoseTrack a = TrackPoolWall(without, 30.0);
+  const PoseTrack b = TrackPoolWall(Online::Options(), 30.0);
+  std::printf(
+      "online window pose, pool_wall 30 s: without contacts %.3f mm RMS, NEES %.2f "
+      "(%d poses); with %.3f mm, NEES %.2f (%d poses, %zu patches, %lld contacts)\n",
+      a.rms_m * 1e3, a.nees, a.poses, b.rms_m * 1e3, b.nees, b.poses, b.patches,
+      static_cast<long long>(b.contacts));
+  std::printf(
+      "online contacts against the truth: median %.3f mm with the motion capture's pose, "
+      "%.3f mm with the window's (%lld of %lld placed)\n",
+      b.mocap_contact_median_m * 1e3, b.window_contact_median_m * 1e3,
+      static_cast<long long>(b.window_contacts), static_cast<long long>(b.contacts));
+  ASSERT_GT(a.poses, 200);  // 10 Hz keyframes over 28 s
+  ASSERT_GT(b.poses, 200);
+  EXPECT_EQ(a.patches, 0u);
+  EXPECT_GT(b.patches, 0u);
+  // The newest pose is a filter's (no later keyframe smooths it). The
+  // solve's 4 ms time cap makes the runs depend on the machine's load:
+  // measured without/with the contacts 0.432/0.438 mm (NEES 2.82/2.89) and
+  // 0.439/0.422 mm (2.91/2.68). The contacts must not degrade it: within
+  // 10 % (a contact factor on the wrong keyframe or instant would add
+  // millimetres), NEES under 3² (3 for a consistent estimate).
+  EXPECT_LT(b.rms_m, 1.1 * a.rms_m);
+  EXPECT_LT(b.nees, 3.0 * 3.0);
+  // Every contact after the window's first keyframes is placed with its pose
+  // too (the first tap comes after them).
+  EXPECT_GT(b.window_contacts, 0.95 * b.contacts);
+  // The window's pose (IMU, motion capture and contacts fused) against the
+  // raw motion capture interpolated: median 0.868 against 2.599 mm measured
+  // (ratio 0.33); bound 0.6, still failing for a placement that kept the
+  // motion capture's noise (ratio ≈ 1).
+  EXPECT_LT(b.window_contact_median_m, 0.6 * b.mocap_contact_median_m);
 }
 
 TEST(Online, WorkerThreadGivesTheCallersContactsAndMap) {

@@ -36,8 +36,11 @@
 // Solve() must not be called then.
 //
 // The contact path does not wait for the window: contacts are placed with the
-// motion-capture pose, as a controller needs them within the frame. The
-// window's pose (with its covariance) is an output of its own.
+// motion-capture pose, as a controller needs them within the frame. Each
+// localised tip contact (θ, ψ at its true instant, estimation::ContactFromFrame)
+// is also queued for the window, which fuses it as a contact factor on a wall
+// patch: the window's pose (with its covariance) and its patches
+// (WallPatches()) are outputs of their own.
 #pragma once
 
 #include <Eigen/Core>
@@ -53,6 +56,7 @@
 #include "feeler/contact/contact_types.h"
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/estimation/wall_patches.h"
 #include "feeler/mapping/wall_map.h"
 #include "feeler/sensors/haptic_decoder.h"
 
@@ -66,6 +70,14 @@ class Online {
     /// Run the sliding-window estimator (it needs the IMU; without IMU samples
     /// it never creates a keyframe and LatestPose falls back to the mocap).
     bool use_window = true;
+    /// Push the localised tip contacts into the window as contact factors
+    /// (its pose and wall patches fuse them); false: IMU, motion capture and
+    /// depth only.
+    bool window_contacts = true;
+    /// LatestWindowContact: the longest time between the window's newest pose
+    /// and the contact's instant (s); beyond it the contact is not placed
+    /// with the window.
+    double window_contact_max_age_s = 0.5;
     /// Carve the free space along the rod of every sample into the octree
     /// (≈ 3 µs per sample in Solve); contacts are mapped either way.
     bool carve_free_space = true;
@@ -103,6 +115,7 @@ class Online {
     int64_t haptic_rejected = 0;  ///< Refused by the decoder (any reason).
     int64_t samples = 0;          ///< Decoded samples run through the detector.
     int64_t contacts = 0;         ///< Samples in contact with a pose (localised).
+    int64_t window_contacts = 0;  ///< ... of which placed with the window's pose.
     int64_t no_pose = 0;          ///< Samples without a usable pose.
     int64_t extrapolated = 0;     ///< Samples placed with an extrapolated pose.
     int64_t motor_commands = 0;
@@ -153,6 +166,17 @@ class Online {
   bool LatestContact(contact::ContactPoint* out) const;
   /// Localised contacts since construction (their index + 1 is the count).
   int64_t contact_count() const;
+  /// The newest localised contact placed with the window's pose instead of
+  /// the motion capture's: the window's newest pose (LatestPose: the newest
+  /// keyframe propagated by the IMU, as of the last deferred pass) moved to
+  /// the contact's instant by the motion capture's velocity and rate, the
+  /// body-frame contact of the motion-capture placement kept (point, tip,
+  /// normal and covariance moved rigidly). Set by the PushHaptic that
+  /// localised the contact when the window has a pose within
+  /// window_contact_max_age_s of its instant (window_contact_count() then
+  /// grows with contact_count()); false before the first.
+  bool LatestWindowContact(contact::ContactPoint* out) const;
+  int64_t window_contact_count() const;
   /// The wall estimate for the wall-following loop (distance, normal, heading).
   contact::WallEstimate Wall() const;
   /// The yaw of the pose used for the newest sample (rad); `fallback` before any.
@@ -161,6 +185,10 @@ class Online {
   /// window has one, else the newest motion-capture pose.
   Pose LatestPose() const;
 
+  /// The window's wall patches (estimation::WindowEstimator::Patches) as of
+  /// its last Solve; empty without the window. Allocates; takes the deferred
+  /// state's lock.
+  std::vector<estimation::WallPatch> WallPatches() const;
   /// A copy of the fused cloud (allocates; takes the map's lock).
   std::vector<mapping::FusedPoint> MapSnapshot() const;
   mapping::MapSummary MapSummary() const;
