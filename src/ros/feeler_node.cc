@@ -7,7 +7,11 @@
 //   ~topic_imu     sensor_msgs/Imu            header.stamp
 //   ~topic_depth   std_msgs/Float64           arrival time
 // Publishes (in the node's namespace):
-//   ~contacts  sensor_msgs/PointCloud2, one point per localised frame: x y z,
+//   ~contacts  sensor_msgs/PointCloud2, one point per localised frame (placed
+//              with the window's pose when ~use_window, Online::
+//              LatestWindowContact, the motion capture's until the window has
+//              a pose; diagnostics contacts_window_placed and
+//              contacts_mocap_placed count them): x y z,
 //              cov_xx cov_xy cov_xz cov_yy cov_yz cov_zz (m²), normal_x/y/z,
 //              tap, flags (FLOAT64 but tap INT32, flags UINT32); header.stamp
 //              is the haptic frame's stamp
@@ -258,10 +262,21 @@ class FeelerNode {
     const int64_t stamp_ns = HapticStamp(ToNs(ros::Time::now()));
     CheckTime(stamp_ns);
     const int64_t before = online_->contact_count();
+    const int64_t window_before = online_->window_contact_count();
     if (online_->PushHaptic(stamp_ns, msg->data) == 0) return;
     const contact::ContactState& st = online_->state();
     contact::ContactPoint c;
     if (online_->contact_count() > before && online_->LatestContact(&c)) {
+      // With the window, the contact placed with its pose; the motion
+      // capture's until the window has one.
+      contact::ContactPoint cw;
+      if (online_->options().use_window) {
+        if (online_->window_contact_count() > window_before &&
+            online_->LatestWindowContact(&cw))
+          c = cw;
+        else
+          ++contacts_mocap_placed_;
+      }
       PublishContact(c);
       const int64_t latency_ns =
           std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - arrival)
@@ -502,6 +517,8 @@ class FeelerNode {
     kv("samples_without_pose", std::to_string(o.no_pose));
     kv("samples_extrapolated", std::to_string(o.extrapolated));
     kv("contacts", std::to_string(o.contacts));
+    kv("contacts_window_placed", std::to_string(o.window_contacts));
+    kv("contacts_mocap_placed", std::to_string(contacts_mocap_placed_));
     kv("mocap_rejected", std::to_string(o.mocap_rejected));
     kv("bad_messages", std::to_string(bad_messages_));
     kv("queue_dropped", std::to_string(o.queue_dropped));
@@ -567,6 +584,8 @@ class FeelerNode {
   std::vector<int64_t> latencies_ns_, window_latencies_ns_;
   std::FILE* latency_file_ = nullptr;
   Clock::time_point last_diagnostics_;
+  // Contacts published with the motion-capture pose while the window had none.
+  int64_t contacts_mocap_placed_ = 0;
 };
 
 }  // namespace

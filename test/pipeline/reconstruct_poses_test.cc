@@ -231,5 +231,58 @@ TEST(ReconstructPoses, ParsePoseModeTakesTheThreeModesAndRejectsUnknownNames) {
   EXPECT_NE(error.find("mocap, batch or window"), std::string::npos) << error;
 }
 
+// The window streamed over the log (the frames localised alongside, each once
+// the keyframes around it have left the window) against the smoothed motion
+// capture, on pool_wall.
+TEST(ReconstructPoses, StreamedWindowBeatsMocapOnPoolWall) {
+  const testing::ScenarioRun& run = Simulated("pool_wall");
+  ASSERT_TRUE(run.ok) << run.error;
+  const Outcome mocap = ReconstructWith(run.dir, PoseMode::kMocap);
+  const Outcome window = ReconstructWith(run.dir, PoseMode::kWindow);
+  ASSERT_EQ(window.summary.estimator.used, PoseMode::kWindow)
+      << window.summary.estimator.warning;
+  const evaluation::ReconstructionAccuracy& m = mocap.summary.accuracy;
+  const evaluation::ReconstructionAccuracy& w = window.summary.accuracy;
+  // Measured 0.219 against 0.485 mm (seed 1), as the whole-log replay
+  // before it; bound 0.6 of the motion capture's, as the batch's test.
+  EXPECT_LT(w.trajectory_error_rms_m, 0.6 * m.trajectory_error_rms_m);
+  // Contacts 0.973 against 1.224 mm; bound 0.92 as the batch's.
+  EXPECT_LT(w.contacts.error.rms, 0.92 * m.contacts.error.rms);
+  // The smoothed covariances of the keyframes that left the window: 94.9 %
+  // of the frames in the 95 % bounds (a newest-keyframe covariance gave 71 %).
+  EXPECT_GT(w.pose_nees_in_95_bounds, 0.9);
+  // Every frame that the motion capture places gets a window pose but the
+  // first (before the first keyframe, at the first motion-capture sample's
+  // instant), as in the whole-log replay.
+  EXPECT_LE(window.summary.localise.counts.pose_unusable,
+            mocap.summary.localise.counts.pose_unusable + 1);
+  ASSERT_TRUE(window.json.is_object());
+  const nlohmann::json& e = window.json["estimator"];
+  EXPECT_EQ(e["mode"], "window");
+  EXPECT_TRUE(e["warning"].is_null());
+  // 10 Hz keyframes over the 70 s log, a Solve at each.
+  EXPECT_GT(e["keyframes"].get<int>(), 600);
+  EXPECT_EQ(e["solves"].get<int>(), window.summary.estimator.window_solves);
+  EXPECT_GT(e["solves"].get<int>(), 600);
+  EXPECT_GT(window.summary.estimator.contact_factors, 100);
+  EXPECT_FALSE(window.summary.estimator.patches.empty());
+}
+
+TEST(ReconstructPoses, WindowWithoutImuFallsBackToMocapWithAWarning) {
+  const testing::ScenarioRun& run = Simulated("pool_wall", {"duration_s=8"});
+  ASSERT_TRUE(run.ok) << run.error;
+  testing::TempDir copy("no_imu_window");
+  fs::copy(run.dir, copy.str(), fs::copy_options::recursive);
+  ASSERT_TRUE(fs::remove(copy.str() + "/imu.csv"));
+  const Outcome window = ReconstructWith(copy.str(), PoseMode::kWindow);
+  const Outcome mocap = ReconstructWith(copy.str(), PoseMode::kMocap);
+  EXPECT_EQ(window.summary.estimator.used, PoseMode::kMocap);
+  EXPECT_NE(window.summary.estimator.warning.find("IMU"), std::string::npos)
+      << window.summary.estimator.warning;
+  EXPECT_EQ(window.summary.contacts, mocap.summary.contacts);
+  EXPECT_DOUBLE_EQ(window.summary.accuracy.trajectory_error_rms_m,
+                   mocap.summary.accuracy.trajectory_error_rms_m);
+}
+
 }  // namespace
 }  // namespace feeler::pipeline

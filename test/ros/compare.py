@@ -84,4 +84,14 @@ check(int(last.get("haptic.lost", 0)) >= 1 and int(last.get("haptic.recovered", 
       "the haptic stream lost and recovered")
 check(int(last.get("time_resets", 0)) >= 1, "the replay (time back) reset the online state")
 check(float(last.get("solves", 0)) > 50, "window solves ran")
+# ~use_window (on by default): the contacts are placed with the window's pose
+# once it has one (the first keyframes come with the first IMU and motion
+# capture, before the first tap).
+placed = int(last.get("contacts_window_placed", 0))
+check(placed > 0.9 * len(on), f"contacts placed with the window's pose ({placed})")
+# With the window's pose (IMU, motion capture and contacts fused) the online
+# contacts come within a millimetre of the offline window's (0.59 mm median
+# measured; 2.6 mm against the truth with the raw motion capture): < 1.5 mm.
+check(len(err) > 0 and np.median(err) < 1.5e-3,
+      "median position difference < 1.5 mm with the window's pose")
 sys.exit(1 if failures else 0)
