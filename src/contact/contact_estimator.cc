@@ -124,6 +124,9 @@ OutOfPlane ContactLocaliser::TiltFromMoments(double s_gg, double s_gm, int n) co
 ContactLocaliser::~ContactLocaliser() = default;
 
 double ContactLocaliser::stiffness() const { return impl_->statics.stiffness(); }
+double ContactLocaliser::DeflectionFromMoment(double gamma) const {
+  return impl_->statics.DeflectionFromMoment(gamma);
+}
 double ContactLocaliser::EI() const { return impl_->statics.EI(); }
 double ContactLocaliser::length() const { return impl_->statics.length(); }
 double ContactLocaliser::tip_radius() const { return impl_->statics.tip_radius(); }
@@ -370,7 +373,7 @@ void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
   f.Pth = Eigen::Vector3d(localiser_.theta_var(), 1.0, 100.0).asDiagonal();
   if (!f.bias.allFinite()) f.bias.setZero();
   if (!f.bias_y.allFinite()) f.bias_y.setZero();
-  f.rod.SetState((gamma - f.bias[0]) / f.c, 0.0);
+  f.rod.SetState(localiser_.DeflectionFromMoment(gamma - f.bias[0]), 0.0);
   const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
   const Eigen::Matrix2d P_bias = f.P.bottomRightCorner<2, 2>();
   f.P.setZero();
@@ -603,7 +606,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   s.onset_chi2 = r * r / S + (S_y > 0.0 ? r_y * r_y / S_y : 0.0);
   s.theta = theta;
   s.theta_dot = f.th[1];
-  s.psi = gamma / f.c;
+  s.psi = localiser_.DeflectionFromMoment(gamma);
 
   // The wall only pushes. With the tip on the wall the chord does not turn
   // (ψ̇ = −θ̇_abs, ψ̈ = −θ̈_abs), and the wall's force is what holds the rod at

@@ -526,7 +526,7 @@ void LogLocaliser::FinalizeTap(size_t end) {
     Eigen::Vector2d n_A;
     const double normal_var = loc.NormalFromForce(
         F_W, nf, r.pose.q_WB.toRotationMatrix() * RotZ(r.state.theta), &n_A);
-    const double psi = r.state.gamma / loc.stiffness();
+    const double psi = loc.DeflectionFromMoment(r.state.gamma);
     ContactPoint p =
         loc.Localise(r.state.theta, psi, n_A, normal_var, r.pose, a, a_var,
                      FrameTilt(window_, loc, i, first, last, tap_tilt, tilt_spread_var));

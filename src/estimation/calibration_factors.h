@@ -33,25 +33,20 @@ namespace feeler::estimation::internal {
 // The chord angle ψ whose elastica base moment is c ψ_lin (Γ L / EI = 3 ψ_lin):
 // the inverse of model::RodStatics::MomentFromDeflection with the elastica,
 // which the configured rod (large_deflection, chord kElastica) and the
-// simulator's share. The localiser's ψ̃ = Γ / c is the linear inverse; the
-// elastica stiffens, Γ / (c ψ) ≈ 1 + 0.15 ψ² (calib_wall's truth: +0.26 % at
-// ψ 0.1–0.15 rad, +0.9 % at 0.2–0.3), which a stiffness scale absorbed as
-// +0.9 % on clean logs. Newton on the table at the scalar part; a Jet's
-// derivative through the table's local slope. |ψ_lin| beyond the table's
-// range is returned as it is.
+// simulator's share. The elastica stiffens, Γ / (c ψ) ≈ 1 + 0.15 ψ²
+// (calib_wall's truth: +0.26 % at ψ 0.1–0.15 rad, +0.9 % at 0.2–0.3), which a
+// stiffness scale taking ψ = Γ / c absorbed as +0.9 % on clean logs. The
+// table's exact inverse at the scalar part; a Jet's derivative through the
+// table's local slope. |ψ_lin| beyond the table's range is returned as it is.
 template <typename T>
 T ElasticaChordFromLinear(const model::ElasticaTable& table, const T& psi_lin) {
   const double y = model::ScalarPart(psi_lin);
   if (!(std::abs(y) < 0.9 * table.max_psi())) return psi_lin;
+  const double x = table.ChordAngleFromMomentRatio(3.0 * y);
   constexpr double kStep = 1e-5;  // finite-difference step (rad), inside a segment
-  double x = y, slope = 1.0;
-  for (int i = 0; i < 12; ++i) {
-    slope = (table.MomentRatio(x + kStep) - table.MomentRatio(x - kStep)) / (6.0 * kStep);
-    if (!(slope > 0.5)) return psi_lin;
-    const double dx = (table.MomentRatio(x) / 3.0 - y) / slope;
-    x -= dx;
-    if (std::abs(dx) < 1e-14) break;
-  }
+  const double slope =
+      (table.MomentRatio(x + kStep) - table.MomentRatio(x - kStep)) / (6.0 * kStep);
+  if (!(slope > 0.5)) return psi_lin;
   return T(x) + (psi_lin - T(y)) / slope;
 }
 
@@ -92,6 +87,9 @@ class CalibratedContactFactor {
                       : nullptr) {
     FEELER_ESTIMATION_CHECK(model != nullptr && sigma_m > 0 && stiffness_N_m_rad > 0,
                             "contact factor needs a model, stiffness > 0 and noise > 0");
+    // psi is the frame's chord angle (model::RodStatics::DeflectionFromMoment);
+    // the calibration acts on the moment, ψ̃ = Γ̃ / c.
+    if (elastica_ != nullptr) psi_ = elastica_->MomentRatio(psi) / 3.0;
   }
 
   template <typename T>

@@ -254,4 +254,17 @@ double ElasticaTable::MomentRatio(double psi) const {
   return psi < 0 ? -m : m;
 }
 
+double ElasticaTable::ChordAngleFromMomentRatio(double m) const {
+  if (!std::isfinite(m)) return std::numeric_limits<double>::quiet_NaN();
+  const double a = std::abs(m);
+  const std::size_t n = moment_ratio_.size();
+  // The segment [k, k + 1] holding a (the last one beyond the table).
+  std::size_t k = static_cast<std::size_t>(
+      std::upper_bound(moment_ratio_.begin(), moment_ratio_.end(), a) - moment_ratio_.begin());
+  k = k == 0 ? 0 : std::min(k - 1, n - 2);
+  const double m0 = moment_ratio_[k], m1 = moment_ratio_[k + 1];
+  const double psi = (static_cast<double>(k) + (a - m0) / (m1 - m0)) * step_;
+  return m < 0 ? -psi : psi;
+}
+
 }  // namespace feeler::model

@@ -90,6 +90,11 @@ double RodStatics::MomentFromDeflection(double psi) const {
   return stiffness() * psi;
 }
 
+double RodStatics::DeflectionFromMoment(double moment) const {
+  if (table_ != nullptr) return table_->ChordAngleFromMomentRatio(moment * length_m_ / EI_);
+  return moment / stiffness();
+}
+
 double RodStatics::ContactMoment(double delta_theta, double contact_distance) const {
   if (!(contact_distance > 0)) return std::numeric_limits<double>::quiet_NaN();
   return 3.0 * EI_ * delta_theta / contact_distance;

@@ -182,16 +182,19 @@ TEST(WindowEstimatorContacts, EqualsTheBatchSolutionWhenNothingIsDropped) {
       "rad; patches within %.3g rad, %.3g m; %s\n",
       bs.contact_factors, wp.size(), max_p, max_q, max_n, max_d,
       last.BriefReport().c_str());
-  // Measured 0.14 mm, 34 µrad on the keyframes, 5.7 mrad and 0.41 mm on the
-  // patches (the batch at Options::function_tolerance 1e-4 instead: patch
-  // normals 40 mrad apart, its line patches not converged). Larger than
-  // without contacts (0.4 µm): the contact σ is evaluated with the patch
-  // normal when the contact arrives (the batch: the fit over all contacts),
-  // which weights a line patch's contacts differently. Bounds 2× the
-  // measured: within a third of the motion capture's noise (1 mm).
+  // Measured 0.14 mm, 30 µrad on the keyframes, 14.4 mrad and 0.41 mm on the
+  // patches (5.7 mrad before the contacts took ψ through the elastica; the
+  // batch at Options::function_tolerance 1e-4 instead: patch normals 40 mrad
+  // apart, its line patches not converged). Larger than without contacts
+  // (0.4 µm): the contact σ is evaluated with the patch normal when the
+  // contact arrives (the batch: the fit over all contacts), which weights a
+  // line patch's contacts differently, and a line patch's normal is held
+  // about its line only by the 0.1 rad force prior. Bounds 2× the measured
+  // on the keyframes and the offsets (within a third of the motion capture's
+  // noise, 1 mm); 0.03 rad, 0.3 of the prior σ, on the normals.
   EXPECT_LT(max_p, 3e-4);
   EXPECT_LT(max_q, 1e-4);
-  EXPECT_LT(max_n, 0.012);
+  EXPECT_LT(max_n, 0.03);
   EXPECT_LT(max_d, 1e-3);
 }
 

@@ -78,6 +78,25 @@ TEST(Elastica, TableMatchesDirectSolves) {
   }
 }
 
+TEST(Elastica, ChordAngleFromMomentRatioInvertsTheTable) {
+  // The inverse of the table's piecewise-linear moment is exact up to
+  // rounding (1e-12 rad); against the elastica solve it inherits the
+  // moment's interpolation error (1e-6 in Γ L / EI, slope ≥ 3: 1e-6 rad).
+  const ElasticaTable table;
+  for (double psi : {0.0, 0.004, 0.1, 0.2, 0.37, 0.79}) {
+    EXPECT_NEAR(table.ChordAngleFromMomentRatio(table.MomentRatio(psi)), psi, 1e-12) << psi;
+    EXPECT_NEAR(table.ChordAngleFromMomentRatio(-table.MomentRatio(psi)), -psi, 1e-12) << psi;
+    const ElasticaSolution s = SolveElasticaForChordAngle(1.0, 1.0, psi);
+    ASSERT_TRUE(s.converged);
+    EXPECT_NEAR(table.ChordAngleFromMomentRatio(s.base_moment), psi, 1e-6) << psi;
+  }
+  // The elastica stiffens: the chord angle of a moment is below the linear
+  // law's Γ L / (3 EI) by ≈ 0.15 ψ³ (0.2 rad: 1.2 mrad; SYSTEM.md §6).
+  const double m = table.MomentRatio(0.2);
+  EXPECT_GT(m / 3.0 - 0.2, 0.8e-3);
+  EXPECT_LT(m / 3.0 - 0.2, 1.6e-3);
+}
+
 TEST(Elastica, SmallTablesHaveEnoughSweepPoints) {
   // A table over a range shorter than one sweep step (Δψ ≈ 0.01 rad) still
   // resamples from four sweep points: finite, and within the table's own

@@ -27,6 +27,21 @@ TEST(RodStatics, StiffnessIsThreeEIOverL) {
               1e-12);
 }
 
+TEST(RodStatics, DeflectionFromMomentInvertsTheElastica) {
+  // With large deflection and the elastica, Γ → ψ is the inverse of the
+  // elastica's ψ → Γ (to the table's rounding, 1e-12 rad), not Γ / c.
+  const config::SystemConfig cfg;
+  ModelEffects effects = ModelEffects::Nominal();
+  effects.large_deflection.enabled = true;
+  RodStatics::Options options;
+  options.large_deflection_model = RodStatics::LargeDeflectionModel::kElastica;
+  const RodStatics rod(cfg.rod, cfg.tip, effects, options);
+  for (double psi : {-0.3, -0.05, 0.0, 0.1, 0.25})
+    EXPECT_NEAR(rod.DeflectionFromMoment(rod.MomentFromDeflection(psi)), psi, 1e-12) << psi;
+  EXPECT_LT(rod.DeflectionFromMoment(rod.MomentFromDeflection(0.25)),
+            rod.MomentFromDeflection(0.25) / rod.stiffness() - 1e-3);
+}
+
 TEST(RodStatics, StaticDeflectionMatchesCantileverFormula) {
   // Tip force F: w = F L³/(3EI) and Γ = F L, so ψ ≈ w/L = Γ/c. The rod model
   // maps Γ → ψ → p_AT; at F = 0.01 N, ψ ≈ 0.009 rad the chord/arc difference

@@ -206,6 +206,10 @@ class ContactLocaliser {
   const model::MeasurementModel& model() const;
 
   double stiffness() const;
+  /// The chord angle ψ (rad) of the base moment Γ (N·m) under the configured
+  /// rod law (model::RodStatics::DeflectionFromMoment: the elastica's with
+  /// large deflection, Γ / c otherwise).
+  double DeflectionFromMoment(double gamma) const;
   double EI() const;
   double length() const;
   double tip_radius() const;

@@ -91,6 +91,10 @@ class ElasticaTable {
   }
   /// Γ L / EI at the chord angle ψ (odd in ψ; ≈ 3ψ for small ψ).
   double MomentRatio(double psi) const;
+  /// The chord angle ψ (rad) whose MomentRatio is m: the exact inverse of the
+  /// table's piecewise-linear MomentRatio (it increases with ψ), odd in m;
+  /// beyond the table's last moment, the last segment extended.
+  double ChordAngleFromMomentRatio(double m) const;
 
  private:
   template <typename T>

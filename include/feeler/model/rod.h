@@ -82,9 +82,11 @@ class RodStatics {
   /// Γ = c ψ (N·m) for ψ in rad. With large deflection and the elastica model,
   /// the elastica's moment at the chord angle ψ (|ψ| clamped to 0.8 rad).
   double MomentFromDeflection(double psi) const;
-  /// ψ = Γ / c (rad), the inverse of the linear law (always linear: the
-  /// estimator's measurement model).
-  double DeflectionFromMoment(double moment) const { return moment / stiffness(); }
+  /// The chord angle ψ (rad) of the base moment Γ (N·m): the inverse of
+  /// MomentFromDeflection. Γ / c, or with large deflection and the elastica
+  /// model the elastica's chord angle (it stiffens, Γ / (c ψ) ≈ 1 + 0.15 ψ²:
+  /// Γ / c is 1.2 mrad long at ψ = 0.2 rad, 0.6 mm at the tip).
+  double DeflectionFromMoment(double moment) const;
 
   /// Contact at distance a (m, 0 < a ≤ L) along the rod, the base turned Δθ
   /// (rad) past first touch: Γ = 3 EI Δθ / a (N·m). Returns NaN if a ≤ 0.
