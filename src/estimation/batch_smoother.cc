@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <sstream>
 #include <utility>
 
@@ -166,33 +167,40 @@ bool KeyframeInformation(const ceres::Problem& problem,
   return true;
 }
 
-// The marginal covariances of the keyframes' tangent states (q, p, v, b) from
-// the blocks of a block-tridiagonal H (KeyframeInformation): diagonal blocks
-// D_k and H(k, k+1) = B_k.
+// The marginal covariances of the keyframes' poses (the tangent q, p block of
+// each 15 × 15 (q, p, v, b) marginal) from the blocks of a block-tridiagonal
+// H (KeyframeInformation): diagonal blocks D_k and H(k, k+1) = B_k.
 // Forward, D̃_0 = D_0, D̃_k = D_k − B_{k−1}ᵀ D̃_{k−1}⁻¹ B_{k−1}; backward,
 // Σ_{N−1} = D̃_{N−1}⁻¹ and Σ_k = D̃_k⁻¹ + G_k Σ_{k+1} G_kᵀ with G_k = D̃_k⁻¹ B_k
-// (the Rauch–Tung–Striebel recursion). False when a D̃_k is not positive
-// definite (a rank-deficient problem).
-bool BlockTridiagonalMarginals(const std::vector<Matrix15d>& D,
-                               const std::vector<Matrix15d>& B,
-                               std::vector<Matrix15d>* sigma) {
-  const size_t n = D.size();
-  std::vector<Matrix15d> Dt_inv(n);
-  Matrix15d Dt = D[0];
+// (the Rauch–Tung–Striebel recursion). In place: D becomes D̃⁻¹ and B
+// becomes G, and only Σ_{k+1} is held (the 1 h log has 72 000 keyframes:
+// 1.8 KB each per array). False when a D̃_k is not positive definite (a
+// rank-deficient problem).
+bool BlockTridiagonalMarginals(std::vector<Matrix15d>* D, std::vector<Matrix15d>* B,
+                               std::vector<Eigen::Matrix<double, 6, 6>>* pose_sigma) {
+  const size_t n = D->size();
+  std::vector<Matrix15d>& Dt_inv = *D;
+  std::vector<Matrix15d>& G = *B;
   for (size_t k = 0; k < n; ++k) {
-    if (k > 0) Dt = D[k] - B[k - 1].transpose() * Dt_inv[k - 1] * B[k - 1];
-    Eigen::LLT<Matrix15d> llt(Dt);
+    Eigen::LLT<Matrix15d> llt(Dt_inv[k]);
     if (llt.info() != Eigen::Success) return false;
     Dt_inv[k] = llt.solve(Matrix15d::Identity());
+    // D̃_{k+1} = D_{k+1} − B_kᵀ D̃_k⁻¹ B_k, then B_k → G_k.
+    if (k + 1 < n) {
+      const Matrix15d Bk = G[k];
+      Dt_inv[k + 1] -= Bk.transpose() * Dt_inv[k] * Bk;
+      G[k] = Dt_inv[k] * Bk;
+    }
   }
-  sigma->assign(n, Matrix15d::Zero());
-  (*sigma)[n - 1] = Dt_inv[n - 1];
+  pose_sigma->assign(n, Eigen::Matrix<double, 6, 6>::Zero());
+  Matrix15d sigma = Dt_inv[n - 1];
+  (*pose_sigma)[n - 1] = sigma.topLeftCorner<6, 6>();
+  if (!sigma.allFinite()) return false;
   for (size_t k = n - 1; k-- > 0;) {
-    const Matrix15d G = Dt_inv[k] * B[k];
-    (*sigma)[k] = Dt_inv[k] + G * (*sigma)[k + 1] * G.transpose();
+    sigma = Dt_inv[k] + G[k] * sigma * G[k].transpose();
+    if (!sigma.allFinite()) return false;
+    (*pose_sigma)[k] = sigma.topLeftCorner<6, 6>();
   }
-  for (const Matrix15d& s : *sigma)
-    if (!s.allFinite()) return false;
   return true;
 }
 
@@ -258,6 +266,10 @@ BatchSmoother::Options BatchSmoother::Options::FromConfig(
     const config::SystemConfig& system) {
   Options o;
   static_cast<MeasurementNoise&>(o) = MeasurementNoise::FromConfig(system);
+  // Keyframes every 0.1 s: on pool_wall (seeds 1–3), corner and pillar the
+  // trajectory, contact and map RMS stay within 0.1, 0.4 and 2.5 µm of those
+  // at 0.05 s, with half the states and 4 iterations instead of 4–6.
+  o.keyframe_interval_s = 0.1;
   o.contact.rod =
       std::make_shared<const model::RodStatics>(system.rod, system.tip, system.model);
   o.contact.p_BA_m = Eigen::Vector3d(system.joint.offset_m, 0.0, system.joint.height_m);
@@ -483,6 +495,17 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     calibration = std::make_unique<internal::CalibrationProblem>(o.calibration);
     calibration->AddTo(&problem, kf_begin, imu_end);
   }
+  // The motion-capture and depth samples of each keyframe, stacked into one
+  // residual block per keyframe (KeyframeMeasurementsFactor); with the lever
+  // arm calibrated, one block per sample.
+  const bool stack = !(calibration && o.calibration.lever_arm);
+  std::vector<std::unique_ptr<internal::KeyframeMeasurementsFactor>> stacked(
+      stack ? kf.size() : 0);
+  auto stacked_at = [&](size_t k) {
+    if (!stacked[k])
+      stacked[k] = std::make_unique<internal::KeyframeMeasurementsFactor>();
+    return stacked[k].get();
+  };
   for (const auto& [t_ns, m] : mocap) {
     if (t_ns < kf_begin || t_ns > imu_end) {
       ++summary->mocap_unused;
@@ -497,6 +520,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                    o.mocap_attitude_std_rad),
                                mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
                                calibration->lever_block());
+    else if (stack)
+      stacked_at(k)->Add(
+          internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
+                                        o.mocap_position_std_m, o.mocap_attitude_std_rad),
+          o.mocap_huber_scale);
     else
       problem.AddResidualBlock(
           internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
@@ -514,12 +542,19 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       to_sample.Reset(zero_bias, false);
       if (d.stamp_ns > kf[k].stamp_ns)
         to_sample.IntegrateSamples(imu, kf[k].stamp_ns, d.stamp_ns);
-      problem.AddResidualBlock(
-          internal::DepthFactor::Create(to_sample, d.depth_m, o.depth_std_m), nullptr,
-          kf[k].q, kf[k].p, kf[k].v, kf[k].b);
+      ceres::CostFunction* depth =
+          internal::DepthFactor::Create(to_sample, d.depth_m, o.depth_std_m);
+      if (stack)
+        stacked_at(k)->Add(depth, 0.0);
+      else
+        problem.AddResidualBlock(depth, nullptr, kf[k].q, kf[k].p, kf[k].v, kf[k].b);
       ++summary->depth_factors;
     }
   }
+  for (size_t k = 0; k < stacked.size(); ++k)
+    if (stacked[k])
+      problem.AddResidualBlock(stacked[k].release(), nullptr, kf[k].q, kf[k].p, kf[k].v,
+                               kf[k].b);
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
@@ -606,8 +641,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         continue;
       }
       contact_residuals.push_back(problem.AddResidualBlock(
-          internal::ContactFactor::Create(to_sample, &model, o.contact.p_BA_m,
-                                          c.theta_rad, c.psi_rad, radius, sigma_m),
+          internal::PlaneContactFactor::Create(to_sample, model, o.contact.p_BA_m,
+                                               c.theta_rad, c.psi_rad, radius, sigma_m),
           contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
           patch_blocks[static_cast<size_t>(j)].data(),
           patch_blocks[static_cast<size_t>(j)].data() + 3));
@@ -664,9 +699,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
           !std::binary_search(patch_prior_residuals.begin(), patch_prior_residuals.end(),
                               id))
         ids.push_back(id);
-    std::vector<Matrix15d> D, B, sigma;
+    std::vector<Matrix15d> D, B;
+    std::vector<Eigen::Matrix<double, 6, 6>> sigma;
     summary->covariance_ok = KeyframeInformation(problem, ids, kf, &D, &B) &&
-                             BlockTridiagonalMarginals(D, B, &sigma);
+                             BlockTridiagonalMarginals(&D, &B, &sigma);
     if (summary->covariance_ok) {
       for (size_t k = 0; k < kf.size(); ++k) {
         // φ = 2δ (Ceres' quaternion tangent, see below).

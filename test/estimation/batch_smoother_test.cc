@@ -190,7 +190,7 @@ TEST(BatchSmoother, BeatsTheRawMotionCaptureOnPoolWall) {
   const Evaluation ev = Evaluate(dir, system);
   EXPECT_TRUE(ev.summary.converged) << ev.summary.message;
   EXPECT_TRUE(ev.summary.covariance_ok);
-  EXPECT_GT(ev.summary.keyframes, 1300);  // 70 s at 0.05 s
+  EXPECT_GT(ev.summary.keyframes, 650);  // 70 s at 0.1 s
   // 0.22 mm against the motion capture's 1.73 mm (0.13, 0.12, 0.12 mm per
   // axis); bound at half the motion capture's, in 3-D.
   EXPECT_LT(ev.smoother.position_rms_m, 0.5 * ev.mocap_delayed.position_rms_m);
