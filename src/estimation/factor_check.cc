@@ -10,7 +10,6 @@
 #include <memory>
 #include <vector>
 
-#include "estimation/check.h"
 #include "estimation/factors.h"
 #include "estimation/marginalization.h"
 
@@ -65,23 +64,6 @@ JacobianCheck Probe(const ceres::CostFunction& cost,
   out.residual = results.residuals;
   if (!out.ok) out.error_log = results.error_log;
   return out;
-}
-
-// A contact factor (parameters q_i, p_i, v_i, b_i, n, d) at keyframe i and
-// the patch (n_W normalised, d_m).
-JacobianCheck ProbeContact(const ceres::CostFunction& cost, const KeyframeState& i,
-                           const Eigen::Vector3d& n_W, double d_m,
-                           double relative_precision) {
-  const ceres::EigenQuaternionManifold quat;
-  const ceres::SphereManifold<3> sphere;
-  const Blocks a(i);
-  const Eigen::Vector3d n = n_W.normalized();
-  const std::array<double, 3> n_block = {n.x(), n.y(), n.z()};
-  const double d_block = d_m;
-  return Probe(
-      cost, {&quat, nullptr, nullptr, nullptr, &sphere, nullptr},
-      {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), n_block.data(), &d_block},
-      relative_precision);
 }
 
 }  // namespace
@@ -153,37 +135,16 @@ JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
                                  double relative_precision) {
   const std::unique_ptr<ceres::CostFunction> cost(internal::ContactFactor::Create(
       to_sample, model, p_BA, theta, psi, radius_m, sigma_m));
-  return ProbeContact(*cost, i, n_W, d_m, relative_precision);
-}
-
-JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
-                                      const model::MeasurementModel* model,
-                                      const Eigen::Vector3d& p_BA, double theta,
-                                      double psi, double radius_m, double sigma_m,
-                                      const KeyframeState& i, const Eigen::Vector3d& n_W,
-                                      double d_m, double relative_precision) {
-  FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
-  const std::unique_ptr<ceres::CostFunction> cost(internal::PlaneContactFactor::Create(
-      to_sample, *model, p_BA, theta, psi, radius_m, sigma_m));
-  return ProbeContact(*cost, i, n_W, d_m, relative_precision);
-}
-
-JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_sample,
-                                      const std::vector<MocapSample>& samples,
-                                      const Eigen::Vector3d& p_BM, double sigma_m,
-                                      double sigma_rad, double huber_scale,
-                                      const KeyframeState& i, double relative_precision) {
-  FEELER_ESTIMATION_CHECK(to_sample.size() == samples.size() && !samples.empty(),
-                          "one preintegration per motion-capture sample");
-  auto cost = std::make_unique<internal::KeyframeMeasurementsFactor>();
-  for (size_t s = 0; s < samples.size(); ++s)
-    cost->Add(internal::MocapFactor::Create(to_sample[s], samples[s].q_WM,
-                                            samples[s].p_WM, p_BM, sigma_m, sigma_rad),
-              huber_scale);
   const ceres::EigenQuaternionManifold quat;
+  const ceres::SphereManifold<3> sphere;
   const Blocks a(i);
-  return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
-               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
+  const Eigen::Vector3d n = n_W.normalized();
+  const std::array<double, 3> n_block = {n.x(), n.y(), n.z()};
+  const double d_block = d_m;
+  return Probe(
+      *cost, {&quat, nullptr, nullptr, nullptr, &sphere, nullptr},
+      {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), n_block.data(), &d_block},
+      relative_precision);
 }
 
 JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,

@@ -30,7 +30,7 @@ TEST(BatchSmoother, BlockTridiagonalCovarianceEqualsCeresCovariance) {
   ASSERT_TRUE(fast.Solve(input, &s_fast)) << s_fast.message;
   ASSERT_TRUE(s_ref.covariance_ok && s_fast.covariance_ok) << s_fast.message;
   ASSERT_EQ(reference.keyframes().size(), fast.keyframes().size());
-  ASSERT_GT(fast.keyframes().size(), 100u);
+  ASSERT_GT(fast.keyframes().size(), 50u);  // keyframes every 0.1 s
   // Both are the exact marginals of the same JᵀJ (same solve, same
   // Jacobian); they differ by the rounding of QR against Cholesky on a
   // problem whose condition number is ~1e8 (mocap at 1 mm against bias walks):

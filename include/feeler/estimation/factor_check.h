@@ -7,7 +7,6 @@
 
 #include <Eigen/Core>
 #include <string>
-#include <vector>
 
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
@@ -66,25 +65,6 @@ JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
                                  double radius_m, double sigma_m, const KeyframeState& i,
                                  const Eigen::Vector3d& n_W, double d_m,
                                  double relative_precision);
-
-/// The analytic point-to-plane contact factor that the smoother uses when no
-/// calibration state is estimated (θ and ψ fixed: the tip centre is a
-/// constant point of B), with the arguments of CheckContactFactor.
-JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
-                                      const model::MeasurementModel* model,
-                                      const Eigen::Vector3d& p_BA, double theta,
-                                      double psi, double radius_m, double sigma_m,
-                                      const KeyframeState& i, const Eigen::Vector3d& n_W,
-                                      double d_m, double relative_precision);
-
-/// Motion-capture samples of keyframe i stacked into one residual block, each
-/// sample's 6 residuals robust above `huber_scale` (0: not): to_sample[s]
-/// preintegrates from the keyframe to samples[s]' true instant (equal sizes).
-JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_sample,
-                                      const std::vector<MocapSample>& samples,
-                                      const Eigen::Vector3d& p_BM, double sigma_m,
-                                      double sigma_rad, double huber_scale,
-                                      const KeyframeState& i, double relative_precision);
 
 /// The marginalization prior r = S (x ⊟ x0) + r0 (window_estimator.h) on one
 /// keyframe's blocks (q, p, v, b), made from the Gauss–Newton system
