@@ -91,7 +91,8 @@ double RodStatics::MomentFromDeflection(double psi) const {
 }
 
 double RodStatics::DeflectionFromMoment(double moment) const {
-  if (table_ != nullptr) return table_->ChordAngleFromMomentRatio(moment * length_m_ / EI_);
+  if (table_ != nullptr)
+    return table_->ChordAngleFromMomentRatio(moment * length_m_ / EI_);
   return moment / stiffness();
 }
 

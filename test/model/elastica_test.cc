@@ -84,8 +84,10 @@ TEST(Elastica, ChordAngleFromMomentRatioInvertsTheTable) {
   // moment's interpolation error (1e-6 in Γ L / EI, slope ≥ 3: 1e-6 rad).
   const ElasticaTable table;
   for (double psi : {0.0, 0.004, 0.1, 0.2, 0.37, 0.79}) {
-    EXPECT_NEAR(table.ChordAngleFromMomentRatio(table.MomentRatio(psi)), psi, 1e-12) << psi;
-    EXPECT_NEAR(table.ChordAngleFromMomentRatio(-table.MomentRatio(psi)), -psi, 1e-12) << psi;
+    EXPECT_NEAR(table.ChordAngleFromMomentRatio(table.MomentRatio(psi)), psi, 1e-12)
+        << psi;
+    EXPECT_NEAR(table.ChordAngleFromMomentRatio(-table.MomentRatio(psi)), -psi, 1e-12)
+        << psi;
     const ElasticaSolution s = SolveElasticaForChordAngle(1.0, 1.0, psi);
     ASSERT_TRUE(s.converged);
     EXPECT_NEAR(table.ChordAngleFromMomentRatio(s.base_moment), psi, 1e-6) << psi;

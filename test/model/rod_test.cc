@@ -37,7 +37,8 @@ TEST(RodStatics, DeflectionFromMomentInvertsTheElastica) {
   options.large_deflection_model = RodStatics::LargeDeflectionModel::kElastica;
   const RodStatics rod(cfg.rod, cfg.tip, effects, options);
   for (double psi : {-0.3, -0.05, 0.0, 0.1, 0.25})
-    EXPECT_NEAR(rod.DeflectionFromMoment(rod.MomentFromDeflection(psi)), psi, 1e-12) << psi;
+    EXPECT_NEAR(rod.DeflectionFromMoment(rod.MomentFromDeflection(psi)), psi, 1e-12)
+        << psi;
   EXPECT_LT(rod.DeflectionFromMoment(rod.MomentFromDeflection(0.25)),
             rod.MomentFromDeflection(0.25) / rod.stiffness() - 1e-3);
 }
