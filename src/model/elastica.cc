@@ -260,7 +260,8 @@ double ElasticaTable::ChordAngleFromMomentRatio(double m) const {
   const std::size_t n = moment_ratio_.size();
   // The segment [k, k + 1] holding a (the last one beyond the table).
   std::size_t k = static_cast<std::size_t>(
-      std::upper_bound(moment_ratio_.begin(), moment_ratio_.end(), a) - moment_ratio_.begin());
+      std::upper_bound(moment_ratio_.begin(), moment_ratio_.end(), a) -
+      moment_ratio_.begin());
   k = k == 0 ? 0 : std::min(k - 1, n - 2);
   const double m0 = moment_ratio_[k], m1 = moment_ratio_[k + 1];
   const double psi = (static_cast<double>(k) + (a - m0) / (m1 - m0)) * step_;
