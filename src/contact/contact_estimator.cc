@@ -16,6 +16,17 @@
 namespace feeler::contact {
 namespace {
 
+// dΓ/dψ (N·m/rad) of the rod law at ψ: c, or the elastica's local slope
+// (Γ / (c ψ) ≈ 1 + 0.15 ψ²: 1.4 % above c at 0.3 rad). A central difference
+// inside one segment of the elastica table (step 1.25 mrad).
+double MomentSlope(const model::RodStatics& statics, double psi) {
+  if (!statics.large_deflection()) return statics.stiffness();
+  constexpr double kStep = 1e-5;  // rad
+  return (statics.MomentFromDeflection(psi + kStep) -
+          statics.MomentFromDeflection(psi - kStep)) /
+         (2.0 * kStep);
+}
+
 using model::RotZ;
 
 // Jerk density of the constant-acceleration filter on θ (rad²/s⁵): the servo
@@ -374,7 +385,8 @@ void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
   if (!f.bias.allFinite()) f.bias.setZero();
   if (!f.bias_y.allFinite()) f.bias_y.setZero();
   f.rod.SetState(localiser_.DeflectionFromMoment(gamma - f.bias[0]), 0.0);
-  const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
+  const double slope = MomentSlope(f.rod.statics(), f.rod.psi());
+  const double psi_var = (sigma_m / slope) * (sigma_m / slope);
   const Eigen::Matrix2d P_bias = f.P.bottomRightCorner<2, 2>();
   f.P.setZero();
   f.P(0, 0) = psi_var;
@@ -588,11 +600,13 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   s.ft_bias = f.bias[0];
   s.ft_bias_y = f.bias_y[0];
 
-  // Innovation of the free-rod hypothesis.
-  const double gamma_free = f.c * f.rod.psi();
+  // Innovation of the free-rod hypothesis: z = Γ(ψ) + b, the rod law's
+  // moment (the elastica's with large deflection, as the filter's dynamics
+  // and DeflectionFromMoment), linearised at the predicted ψ.
+  const double gamma_free = f.rod.statics().MomentFromDeflection(f.rod.psi());
   const double model_std = std::hypot(options_.free_model_rel_std * gamma_free,
                                       options_.free_model_abs_std_N_m);
-  Eigen::Vector4d H(f.c, 0.0, 1.0, 0.0);
+  Eigen::Vector4d H(MomentSlope(f.rod.statics(), f.rod.psi()), 0.0, 1.0, 0.0);
   const double S = H.dot(f.P * H) + sigma_m * sigma_m + model_std * model_std;
   const double sigma = std::sqrt(S);
   const double r = gamma - gamma_free;
@@ -684,13 +698,14 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     // rod starts from where the wall left it (a quasi-static release at rest,
     // a dynamic one ringing down).
     f.rod.SetState(s.psi, -base_now.angular_velocity);
-    const double psi_var = (sigma_m / f.c) * (sigma_m / f.c);
+    const double slope = MomentSlope(f.rod.statics(), s.psi);
+    const double psi_var = (sigma_m / slope) * (sigma_m / slope);
     f.P.topRows<2>().setZero();
     f.P.leftCols<2>().setZero();
     f.P(0, 0) = psi_var;
     f.P(1, 1) = 2.0 * psi_var / (sample_interval_s * sample_interval_s) + f.Pth(1, 1);
   } else if (!suspect || suspect_run_ > kMaxSuspectRun) {
-    // Measurement update of the free rod and the zero: z = c ψ + b.
+    // Measurement update of the free rod and the zero: z = Γ(ψ) + b.
     const Eigen::Vector4d K = f.P * H / S;
     const double psi = f.rod.psi() + K[0] * r;
     const double psi_dot = f.rod.psi_dot() + K[1] * r;

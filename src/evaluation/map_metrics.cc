@@ -165,9 +165,12 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
   }
 
   // Octree classification, in a second thread while the wall is sampled (it
-  // writes the voxel counts of *metrics only, this thread the others).
-  const auto classify = [&map, &wall, metrics] {
-    for (const mapping::MapVoxel& v : map.Voxels()) {
+  // writes the voxel counts of *metrics only, this thread the others). The
+  // voxels are taken here: WallMap::Voxels() flushes pending free space into
+  // the octree, which must not run beside this thread's other map reads.
+  const std::vector<mapping::MapVoxel> voxels = map.Voxels();
+  const auto classify = [&voxels, &wall, metrics] {
+    for (const mapping::MapVoxel& v : voxels) {
       const double d = wall->SignedDistance(v.center_W);
       const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
       if (v.occupied) {

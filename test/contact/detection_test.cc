@@ -138,16 +138,18 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   //    the rate from the neighbouring frames' angles instead of the causal
   //    filter's, which lags where the sweep turns: recall 0.9755 → 0.9886,
   //    precision 0.9917 → 0.9886.
-  // Each case fails its "before" on at least one bound.
+  // Each case fails its "before" on at least one bound; the two damped cases’
+  // precision bounds sit just below the measured 0.907 and 0.9886, so that a
+  // further loss at the release fails.
   const std::vector<BoundaryCase> cases = {
-      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.88, 0.95},
+      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.90, 0.95},
       {"damped, 0.2 rad/s, 0.4 mN·m",
        "pool_wall",
        1,
        0.2,
        0.7,
        {"sensors.ft.noise_std=[0.005,0.005,0.01,0.0004,0.0004,0.0004]"},
-       0.98,
+       0.985,
        0.982},
       {"1 rad/s", "pool_wall", 2, 1.0, 0.01, {}, 0.96, 0.96},
       {"damped, 0.5 rad/s", "pool_wall", 1, 0.5, 0.7, {}, 0.98, 0.98},
