@@ -115,16 +115,23 @@ bool ReadEstimatorInput(const ReconstructOptions& options, EstimatorReport* repo
   return true;
 }
 
+// The localisation pass that places the contacts for the contact factors:
+// the job's log, topics and config, the motion capture's poses.
+LocaliseLogOptions ContactPassOptions(const ReconstructOptions& options) {
+  LocaliseLogOptions lo;
+  lo.log_dir = options.log_dir;
+  lo.topics = options.topics;
+  lo.config = options.config;
+  return lo;
+}
+
 // The tip contacts localised with the motion capture: the contact factors'
 // measurements (θ, ψ, instant) and the association's points. False with
 // `*error` when the log cannot be read.
 bool CollectContacts(const ReconstructOptions& options, EstimatorReport* report,
                      estimation::SmootherInput* input, std::string* error) {
   const auto t_contacts = std::chrono::steady_clock::now();
-  LocaliseLogOptions lo;
-  lo.log_dir = options.log_dir;
-  lo.topics = options.topics;
-  lo.config = options.config;
+  LocaliseLogOptions lo = ContactPassOptions(options);
   lo.on_frame = [input](const contact::FrameResult& f) {
     estimation::ContactMeasurement c;
     if (estimation::ContactFromFrame(f, &c)) input->contacts.push_back(c);
@@ -448,10 +455,7 @@ class WindowReplay {
   // The producer thread.
   void Run() {
     if (options_.patch_radius_m > 0) {
-      LocaliseLogOptions lo;
-      lo.log_dir = options_.log_dir;
-      lo.topics = options_.topics;
-      lo.config = options_.config;
+      LocaliseLogOptions lo = ContactPassOptions(options_);
       lo.on_frame = [this](const contact::FrameResult& f) {
         estimation::ContactMeasurement c;
         if (estimation::ContactFromFrame(f, &c)) contacts_.push_back(c);
