@@ -11,12 +11,14 @@
 // patch_radius_m > 0 a first pass localises the tip contacts with the motion
 // capture and the smoother estimates the poses jointly with wall patches made
 // from them; the stream then re-localises every contact with the estimated
-// poses, and the map is fused from those); a log
-// or from the sliding window replayed over the log (PoseMode::kWindow,
-// IMU, motion capture and depth; no contacts yet); a log without IMU falls back to the
-// motion capture with a warning. With an evaluator (evaluation::ReconstructionEvaluator,
-// for simulated logs) each result is also handed to it and its accuracy goes into
-// summary.json; the reconstruction itself never reads ground truth.
+// poses, and the map is fused from those), or from the sliding window
+// streamed over the log (PoseMode::kWindow: IMU, motion capture, depth and,
+// with patch_radius_m > 0, the contacts localised with the motion capture on
+// wall patches; each keyframe final when it leaves the window). A log without
+// IMU falls back to the motion capture with a warning. With an evaluator
+// (evaluation::ReconstructionEvaluator, for simulated logs) each result is also handed to
+// it and its accuracy goes into summary.json; the reconstruction itself never reads
+// ground truth.
 #pragma once
 
 #include <cstdint>
@@ -68,9 +70,10 @@ struct EstimatorReport {
   /// re-localisation (ApplyCalibration).
   std::string calibration_states = "none";
   estimation::CalibrationResult calibration;
-  // Window (a replay of the log through estimation::WindowEstimator, one
-  // Solve per keyframe; each keyframe's pose as it last was in the window,
-  // its covariance the one it had as the newest keyframe):
+  // Window (the log streamed through estimation::WindowEstimator, one Solve
+  // per keyframe; each keyframe's pose and covariance as they were when it
+  // left the window, smoothed by the keyframes after it; the ones still in
+  // the window at the end as they last were):
   int window_solves = 0;
   int window_capped = 0;  ///< Solves stopped by the iteration or time cap.
   double solve_ms_median = 0.0, solve_ms_p99 = 0.0, solve_ms_max = 0.0;
