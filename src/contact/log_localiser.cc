@@ -10,7 +10,12 @@ namespace feeler::contact {
 namespace {
 
 // Frames kept before an onset and after a release for the boundary test.
-constexpr size_t kBoundaryFrames = 6;
+// They must hold the detector's lag: the onset fires once the moment has
+// climbed on_sigma σ, on_sigma σ / (c |θ̇| Δt) frames after the touch, ≈ 7
+// at a 0.2 rad/s sweep with 2 mN·m of noise (plus the noise's scatter);
+// with 6 every such tap lost its first frames (recall 0.90). The boundary
+// tests, not this window, end the extension (24 gives the same taps).
+constexpr size_t kBoundaryFrames = 16;
 // Boundary tests: before a tap a frame is in contact when that is the more
 // probable state given the geometry (the tap's loading line against the free
 // rod's prediction: past the touch, the free rod would lie inside the wall)

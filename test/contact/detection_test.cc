@@ -112,6 +112,30 @@ struct BoundaryCase {
   double min_precision, min_recall;
 };
 
+// Each case's log simulated and reconstructed (pool_wall with its sweep
+// speed and damping; `extra` on both sides) against the truth's contacts.
+void CheckBoundaries(const std::vector<BoundaryCase>& cases) {
+  for (const BoundaryCase& k : cases) {
+    std::vector<std::string> sim = {"seed=" + std::to_string(k.seed)};
+    std::vector<std::string> rec;
+    if (std::string(k.scenario) == "pool_wall") {
+      sim.push_back("motor.speed_rad_s=" + std::to_string(k.speed_rad_s));
+      const std::string damping = "rod.damping_ratio=" + std::to_string(k.damping_ratio);
+      sim.push_back("config." + damping);
+      rec.push_back(damping);
+    }
+    for (const std::string& e : k.extra) {
+      sim.push_back("config." + e);
+      rec.push_back(e);
+    }
+    const testing::ScenarioRun& run = testing::Simulated(k.scenario, sim);
+    ASSERT_TRUE(run.ok) << run.error;
+    const Detection r = Reconstructed(run.dir, rec, k.label);
+    EXPECT_GE(r.precision, k.min_precision) << k.label;
+    EXPECT_GE(r.recall, k.min_recall) << k.label;
+  }
+}
+
 TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   // The tap boundaries against truth, before → after (the touch from the
   // moment–angle line of the physical slope through the tap's first frames,
@@ -165,25 +189,47 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
       {"corner", "corner", 2, 0.5, 0.01, {}, 0.98, 0.975},
       {"pillar", "pillar", 3, 0.5, 0.01, {}, 0.975, 0.975},
   };
-  for (const BoundaryCase& k : cases) {
-    std::vector<std::string> sim = {"seed=" + std::to_string(k.seed)};
-    std::vector<std::string> rec;
-    if (std::string(k.scenario) == "pool_wall") {
-      sim.push_back("motor.speed_rad_s=" + std::to_string(k.speed_rad_s));
-      const std::string damping = "rod.damping_ratio=" + std::to_string(k.damping_ratio);
-      sim.push_back("config." + damping);
-      rec.push_back(damping);
-    }
-    for (const std::string& e : k.extra) {
-      sim.push_back("config." + e);
-      rec.push_back(e);
-    }
-    const testing::ScenarioRun& run = testing::Simulated(k.scenario, sim);
-    ASSERT_TRUE(run.ok) << run.error;
-    const Detection r = Reconstructed(run.dir, rec, k.label);
-    EXPECT_GE(r.precision, k.min_precision) << k.label;
-    EXPECT_GE(r.recall, k.min_recall) << k.label;
-  }
+  CheckBoundaries(cases);
+}
+
+TEST(ContactRelease, SlowNoisyOnsetsAreFoundAndEverySweepNoiseAndDampingVariationHolds) {
+  // The detector's onset lags the touch by the frames the moment takes to
+  // climb to on_sigma σ: on_sigma σ / (c |θ̇| Δt) ≈ 5 · 2 mN·m / (0.55 N·m/rad
+  // · 0.2 rad/s / 77 Hz) ≈ 7 frames at a 0.2 rad/s sweep with 2 mN·m of
+  // moment noise, plus the noise's scatter. The boundary tests could look
+  // back 6 frames only, and every tap lost its first frames (recall
+  // 0.903 / 0.906 / 0.904, seeds 1–3); the window now holds 16 (24 gives
+  // the same figures on every case below: the posterior-odds test, not the
+  // window, ends the extension). Before → after:
+  //  - 0.2 rad/s, 2 mN·m, seed 1: precision 0.997 → 0.991, recall 0.903 →
+  //    0.979;
+  //  - the same with ζ 0.7, seed 2: precision 0.988 → 0.983, recall 0.947 →
+  //    0.977.
+  // The other variations did not change (1 rad/s at ζ 0.3 and 2 mN·m still
+  // miss the 0.98: README); their bounds sit below the measured
+  // figure by about one frame per ten taps (0.005–0.009), so that a loss at
+  // the boundaries fails:
+  //  - ζ 0.3 at 0.5 rad/s, seed 1: 0.995 / 0.989; at 0.2 rad/s with
+  //    0.4 mN·m: 0.994 / 0.994; at 1 rad/s: 0.953 / 0.953;
+  //  - 1 rad/s with 0.4 mN·m, seed 1: 0.974 / 0.996; with 2 mN·m, seed 2:
+  //    0.975 / 0.944;
+  //  - the shipped sweep with 2 mN·m, seed 1: 0.988 / 0.971;
+  //  - corrugated, seed 1: 0.978 / 0.969.
+  const std::string noise_low =
+      "sensors.ft.noise_std=[0.005,0.005,0.01,0.0004,0.0004,0.0004]";
+  const std::string noise_2x = "sensors.ft.noise_std=[0.01,0.01,0.02,0.002,0.002,0.002]";
+  const std::vector<BoundaryCase> cases = {
+      {"0.2 rad/s, 2 mN·m", "pool_wall", 1, 0.2, 0.01, {noise_2x}, 0.985, 0.97},
+      {"0.2 rad/s, 2 mN·m, damped", "pool_wall", 2, 0.2, 0.7, {noise_2x}, 0.975, 0.97},
+      {"ζ 0.3, 0.5 rad/s", "pool_wall", 1, 0.5, 0.3, {}, 0.988, 0.982},
+      {"ζ 0.3, 0.2 rad/s, 0.4 mN·m", "pool_wall", 1, 0.2, 0.3, {noise_low}, 0.988, 0.988},
+      {"ζ 0.3, 1 rad/s", "pool_wall", 1, 1.0, 0.3, {}, 0.945, 0.945},
+      {"1 rad/s, 0.4 mN·m", "pool_wall", 1, 1.0, 0.01, {noise_low}, 0.967, 0.988},
+      {"1 rad/s, 2 mN·m", "pool_wall", 2, 1.0, 0.01, {noise_2x}, 0.967, 0.936},
+      {"2 mN·m", "pool_wall", 1, 0.5, 0.01, {noise_2x}, 0.98, 0.963},
+      {"corrugated", "corrugated", 1, 0.5, 0.01, {}, 0.97, 0.962},
+  };
+  CheckBoundaries(cases);
 }
 
 }  // namespace
