@@ -9,6 +9,7 @@
 //       --benchmark_format=json
 #include <benchmark/benchmark.h>
 #include <malloc.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -98,8 +99,17 @@ BENCHMARK(BM_BatchSmootherPoolWall)
     ->Unit(benchmark::kMillisecond);
 
 // Replays `in` through `estimator` as it would arrive (streams merged by
-// stamp), solving at every keyframe; `on_solve` after each Solve. False
+// stamp), solving at every keyframe; `on_solve(summary, cpu_s)` after each
+// Solve, with the thread's CPU time of the call. False
 // with `*error` when a Solve fails.
+// The calling thread's CPU time (s): solve times that a loaded machine's
+// preemption does not inflate.
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 template <typename OnSolve>
 bool Replay(const estimation::SmootherInput& in, estimation::WindowEstimator* estimator,
             OnSolve on_solve, std::string* error) {
@@ -121,11 +131,12 @@ bool Replay(const estimation::SmootherInput& in, estimation::WindowEstimator* es
       estimator->Push(in.depth[d++]);
     }
     if (estimator->SolveDue()) {
+      const double cpu0_s = ThreadCpuSeconds();
       if (!estimator->Solve(&summary)) {
         *error = summary.message;
         return false;
       }
-      on_solve(summary);
+      on_solve(summary, ThreadCpuSeconds() - cpu0_s);
     }
   }
   return true;
@@ -135,8 +146,10 @@ bool Replay(const estimation::SmootherInput& in, estimation::WindowEstimator* es
 // (streams merged by stamp), solving at every keyframe (10 Hz, 10-keyframe
 // window, caps 10 iterations and 4 ms; arguments: window length, contacts).
 // Counters: the time of each Solve call (median, p99, max, ms; Ceres, the
-// covariances and the marginalization included), its parts (median, ms:
-// Ceres, covariances, marginalization) and the replay speed in × real time.
+// covariances and the marginalization included), in wall-clock time and in
+// the thread's CPU time (solve_cpu_*: not inflated by preemption on a loaded
+// machine), its parts (median, ms: Ceres, covariances, marginalization) and
+// the replay speed in × real time.
 void BM_WindowReplayPoolWall(benchmark::State& state) {
   estimation::SmootherInput in;
   if (!PoolWallInput(state.range(1) != 0, &in)) {
@@ -149,11 +162,12 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
   o.window_keyframes = static_cast<int>(state.range(0));
   const double log_s =
       1e-9 * static_cast<double>(in.imu.back().stamp_ns - in.imu.front().stamp_ns);
-  std::vector<double> solve_ms, ceres_ms, covariance_ms, marginalization_ms;
+  std::vector<double> solve_ms, solve_cpu_ms, ceres_ms, covariance_ms, marginalization_ms;
   double replay_s = 0;
   int capped = 0;
   for (auto _ : state) {
     solve_ms.clear();
+    solve_cpu_ms.clear();
     ceres_ms.clear();
     covariance_ms.clear();
     marginalization_ms.clear();
@@ -163,8 +177,9 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
     std::string error;
     if (!Replay(
             in, &estimator,
-            [&](const estimation::WindowEstimator::Summary& s) {
+            [&](const estimation::WindowEstimator::Summary& s, double cpu_s) {
               solve_ms.push_back(1e3 * s.total_time_s);
+              solve_cpu_ms.push_back(1e3 * cpu_s);
               ceres_ms.push_back(1e3 * s.solve_time_s);
               covariance_ms.push_back(1e3 * s.covariance_time_s);
               marginalization_ms.push_back(1e3 * s.marginalization_time_s);
@@ -194,6 +209,12 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
   state.counters["solve_p99_ms"] =
       n ? solve_ms[std::min(n - 1, static_cast<size_t>(std::ceil(0.99 * n)) - 1)] : 0.0;
   state.counters["solve_max_ms"] = n ? solve_ms.back() : 0.0;
+  std::sort(solve_cpu_ms.begin(), solve_cpu_ms.end());
+  state.counters["solve_cpu_median_ms"] = n ? solve_cpu_ms[n / 2] : 0.0;
+  state.counters["solve_cpu_p99_ms"] =
+      n ? solve_cpu_ms[std::min(n - 1, static_cast<size_t>(std::ceil(0.99 * n)) - 1)]
+        : 0.0;
+  state.counters["solve_cpu_max_ms"] = n ? solve_cpu_ms.back() : 0.0;
   state.counters["x_real_time"] = replay_s > 0 ? log_s / replay_s : 0.0;
   state.counters["contacts"] = static_cast<double>(in.contacts.size());
 }
@@ -233,7 +254,7 @@ void BM_WindowReplayMemory(benchmark::State& state) {
       std::string error;
       if (!Replay(
               in, &estimator,
-              [&](const estimation::WindowEstimator::Summary&) {
+              [&](const estimation::WindowEstimator::Summary&, double) {
                 peak = std::max(peak, heap_bytes() - base);
               },
               &error)) {

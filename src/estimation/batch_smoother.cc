@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <sstream>
 #include <utility>
 
@@ -494,6 +495,17 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     calibration = std::make_unique<internal::CalibrationProblem>(o.calibration);
     calibration->AddTo(&problem, kf_begin, imu_end);
   }
+  // The motion-capture and depth samples of each keyframe, stacked into one
+  // residual block per keyframe (KeyframeMeasurementsFactor); with the lever
+  // arm calibrated, one block per sample.
+  const bool stack = !(calibration && o.calibration.lever_arm);
+  std::vector<std::unique_ptr<internal::KeyframeMeasurementsFactor>> stacked(
+      stack ? kf.size() : 0);
+  auto stacked_at = [&](size_t k) {
+    if (!stacked[k])
+      stacked[k] = std::make_unique<internal::KeyframeMeasurementsFactor>();
+    return stacked[k].get();
+  };
   for (const auto& [t_ns, m] : mocap) {
     if (t_ns < kf_begin || t_ns > imu_end) {
       ++summary->mocap_unused;
@@ -508,6 +520,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                    o.mocap_attitude_std_rad),
                                mocap_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
                                calibration->lever_block());
+    else if (stack)
+      stacked_at(k)->Add(
+          internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
+                                        o.mocap_position_std_m, o.mocap_attitude_std_rad),
+          o.mocap_huber_scale);
     else
       problem.AddResidualBlock(
           internal::MocapFactor::Create(to_sample, m->q_WM, m->p_WM, o.p_BM_m,
@@ -525,12 +542,19 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       to_sample.Reset(zero_bias, false);
       if (d.stamp_ns > kf[k].stamp_ns)
         to_sample.IntegrateSamples(imu, kf[k].stamp_ns, d.stamp_ns);
-      problem.AddResidualBlock(
-          internal::DepthFactor::Create(to_sample, d.depth_m, o.depth_std_m), nullptr,
-          kf[k].q, kf[k].p, kf[k].v, kf[k].b);
+      ceres::CostFunction* depth =
+          internal::DepthFactor::Create(to_sample, d.depth_m, o.depth_std_m);
+      if (stack)
+        stacked_at(k)->Add(depth, 0.0);
+      else
+        problem.AddResidualBlock(depth, nullptr, kf[k].q, kf[k].p, kf[k].v, kf[k].b);
       ++summary->depth_factors;
     }
   }
+  for (size_t k = 0; k < stacked.size(); ++k)
+    if (stacked[k])
+      problem.AddResidualBlock(stacked[k].release(), nullptr, kf[k].q, kf[k].p, kf[k].v,
+                               kf[k].b);
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
@@ -617,8 +641,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         continue;
       }
       contact_residuals.push_back(problem.AddResidualBlock(
-          internal::ContactFactor::Create(to_sample, &model, o.contact.p_BA_m,
-                                          c.theta_rad, c.psi_rad, radius, sigma_m),
+          internal::PlaneContactFactor::Create(to_sample, model, o.contact.p_BA_m,
+                                               c.theta_rad, c.psi_rad, radius, sigma_m),
           contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
           patch_blocks[static_cast<size_t>(j)].data(),
           patch_blocks[static_cast<size_t>(j)].data() + 3));

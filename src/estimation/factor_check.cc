@@ -1,6 +1,5 @@
 #include "feeler/estimation/factor_check.h"
 
-#include <ceres/gradient_checker.h>
 #include <ceres/manifold.h>
 #include <ceres/sphere_manifold.h>
 
@@ -8,8 +7,11 @@
 #include <array>
 #include <cmath>
 #include <memory>
+#include <sstream>
+#include <utility>
 #include <vector>
 
+#include "estimation/check.h"
 #include "estimation/factors.h"
 #include "estimation/marginalization.h"
 
@@ -33,37 +35,143 @@ struct Blocks {
   std::array<double, 6> b;
 };
 
+// The numeric tangent Jacobian, column k of block b: the fourth-order
+// central difference
+//   (8 (f(x ⊕ h e_k) − f(x ⊕ −h e_k)) − (f(x ⊕ 2h e_k) − f(x ⊕ −2h e_k))) / 12h
+// through the block's manifold Plus (the solver's own perturbation; x + h e_k
+// for a vector block), with h = kStep for a manifold block and kStep ·
+// max(|x_k|, 1) for a vector block. The residuals are whitened (σ ≳ 1e-5 of
+// the parameters' units, |r| ≲ 1e4 in the tests): the truncation error
+// (h⁴ f⁽⁵⁾/30) is negligible and the rounding (ε |r| / h ≲ 2e-8) far below
+// the tests' 1e-6. A step of 2e-4 (m or rad) moves a residual whitened by
+// 1 mm by ≲ 0.2 σ per metre of lever, so a robust residual crosses its Huber
+// scale (where ρ is only C¹) within the stencil only when it lies that close
+// to it.
+//
+// Ceres' GradientChecker is not used: it differentiates by Ridders'
+// extrapolation from a first step of 1e-2 |x_k|
+// (NumericDiffOptions::ridders_relative_initial_step_size; relative_step_size
+// does not apply to RIDDERS), which moves a residual whitened by 1 mm by
+// tens of σ. The stacked motion-capture factor's Huber-weighted samples then
+// cross the scale within the step, also those below it, and the
+// extrapolation (which assumes a smooth Taylor series) was off by up to 14×;
+// on the point-to-plane contact factor at 615 σ from its plane it was off by
+// 3e-5 of the row's largest entry, 5.6e-4 of a small entry, while the
+// analytic Jacobians equal the automatic ones to 1e-9 (factors_test.cc).
+constexpr double kStep = 1e-4;
+
 JacobianCheck Probe(const ceres::CostFunction& cost,
                     const std::vector<const ceres::Manifold*>& manifolds,
                     const std::vector<const double*>& parameters,
                     double relative_precision) {
-  ceres::NumericDiffOptions options;
-  options.relative_step_size = 1e-6;
-  ceres::GradientChecker checker(&cost, &manifolds, options);
-  ceres::GradientChecker::ProbeResults results;
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const std::vector<int32_t>& sizes = cost.parameter_block_sizes();
+  const size_t nb = sizes.size();
+  FEELER_ESTIMATION_CHECK(manifolds.size() == nb && parameters.size() == nb,
+                          "one manifold (or null) and one block per parameter");
+  const int m = cost.num_residuals();
   JacobianCheck out;
-  checker.Probe(parameters.data(), relative_precision, &results);
-  // GradientChecker's own verdict compares entry by entry, so an entry that
-  // is zero analytically (1e-15) against its numeric difference (1e-13)
-  // counts as a relative error of 1, and a residual of 1e-14 evaluated with
-  // and without Jacobians differs "relatively". The error here is per entry
-  // relative to the largest of |analytic|, |numeric| and 1 (the residuals are
-  // whitened: their derivatives are of order 1/σ ≫ 1).
-  double worst = 0.0;
-  for (size_t b = 0; b < results.local_jacobians.size(); ++b) {
-    const ceres::Matrix& J = results.local_jacobians[b];
-    const ceres::Matrix& N = results.local_numeric_jacobians[b];
-    for (int r = 0; r < J.rows(); ++r)
-      for (int c = 0; c < J.cols(); ++c)
-        worst =
-            std::max(worst, std::abs(J(r, c) - N(r, c)) /
-                                std::max({std::abs(J(r, c)), std::abs(N(r, c)), 1.0}));
+  out.residual.resize(m);
+  std::vector<RowMajor> J_ambient(nb);
+  std::vector<double*> J_ptrs(nb);
+  for (size_t b = 0; b < nb; ++b) {
+    J_ambient[b].setZero(m, sizes[b]);
+    J_ptrs[b] = J_ambient[b].data();
   }
-  out.ok = results.return_value && worst <= relative_precision;
+  if (!cost.Evaluate(parameters.data(), out.residual.data(), J_ptrs.data())) {
+    out.error_log = "evaluation with Jacobians failed";
+    return out;
+  }
+  // Evaluates the residual with block b replaced by `x_b`.
+  std::vector<const double*> at = parameters;
+  Eigen::VectorXd r0(m);
+  auto evaluate = [&](size_t b, const double* x_b, Eigen::VectorXd* r) {
+    at[b] = x_b;
+    const bool ok = cost.Evaluate(at.data(), r->data(), nullptr);
+    at[b] = parameters[b];
+    return ok;
+  };
+  if (!cost.Evaluate(parameters.data(), r0.data(), nullptr) ||
+      (r0 - out.residual).cwiseAbs().maxCoeff() >
+          1e-12 * std::max(1.0, out.residual.cwiseAbs().maxCoeff())) {
+    out.error_log = "evaluation without Jacobians failed or differs";
+    return out;
+  }
+  std::ostringstream log;
+  double worst = 0.0;
+  for (size_t b = 0; b < nb; ++b) {
+    const ceres::Manifold* manifold = manifolds[b];
+    const int ambient = sizes[b];
+    const int tangent = manifold ? manifold->TangentSize() : ambient;
+    RowMajor J(m, tangent), N(m, tangent);
+    if (manifold) {
+      RowMajor P(ambient, tangent);
+      manifold->PlusJacobian(parameters[b], P.data());
+      J.noalias() = J_ambient[b] * P;
+    } else {
+      J = J_ambient[b];
+    }
+    // The residual at x ⊕ t e_k (the manifold's Plus; x + t e_k for a vector).
+    std::vector<double> x_t(ambient), delta(tangent, 0.0);
+    Eigen::VectorXd r_t(m);
+    auto at_step = [&](int k, double t, Eigen::VectorXd* r) {
+      if (manifold) {
+        std::fill(delta.begin(), delta.end(), 0.0);
+        delta[k] = t;
+        manifold->Plus(parameters[b], delta.data(), x_t.data());
+      } else {
+        std::copy(parameters[b], parameters[b] + ambient, x_t.begin());
+        x_t[k] += t;
+      }
+      return evaluate(b, x_t.data(), r);
+    };
+    for (int k = 0; k < tangent; ++k) {
+      const double h =
+          manifold ? kStep : kStep * std::max(std::abs(parameters[b][k]), 1.0);
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(m);
+      // f′ ≈ (8 (f(h) − f(−h)) − (f(2h) − f(−2h))) / 12h.
+      for (const auto& [t, w] : {std::pair{h, 8.0}, std::pair{-h, -8.0},
+                                 std::pair{2 * h, -1.0}, std::pair{-2 * h, 1.0}}) {
+        if (!at_step(k, t, &r_t)) {
+          out.error_log = "evaluation at a numeric step failed";
+          return out;
+        }
+        d += w * r_t;
+      }
+      N.col(k) = d / (12.0 * h);
+    }
+    out.jacobians.emplace_back(J);
+    for (int r = 0; r < m; ++r)
+      for (int c = 0; c < tangent; ++c) {
+        const double e = std::abs(J(r, c) - N(r, c)) /
+                         std::max({std::abs(J(r, c)), std::abs(N(r, c)), 1.0});
+        worst = std::max(worst, e);
+        if (e > relative_precision)
+          log << "block " << b << " row " << r << " col " << c << ": analytic " << J(r, c)
+              << ", numeric " << N(r, c) << ", relative error " << e << "\n";
+      }
+  }
   out.max_relative_error = worst;
-  out.residual = results.residuals;
-  if (!out.ok) out.error_log = results.error_log;
+  out.ok = std::isfinite(worst) && worst <= relative_precision;
+  if (!out.ok) out.error_log = log.str();
   return out;
+}
+
+// A contact factor (parameters q_i, p_i, v_i, b_i, n, d) at keyframe i and
+// the patch (n_W normalised, d_m).
+JacobianCheck ProbeContact(const ceres::CostFunction& cost, const KeyframeState& i,
+                           const Eigen::Vector3d& n_W, double d_m,
+                           double relative_precision) {
+  const ceres::EigenQuaternionManifold quat;
+  const ceres::SphereManifold<3> sphere;
+  const Blocks a(i);
+  const Eigen::Vector3d n = n_W.normalized();
+  const std::array<double, 3> n_block = {n.x(), n.y(), n.z()};
+  const double d_block = d_m;
+  return Probe(
+      cost, {&quat, nullptr, nullptr, nullptr, &sphere, nullptr},
+      {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), n_block.data(), &d_block},
+      relative_precision);
 }
 
 }  // namespace
@@ -135,16 +243,37 @@ JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
                                  double relative_precision) {
   const std::unique_ptr<ceres::CostFunction> cost(internal::ContactFactor::Create(
       to_sample, model, p_BA, theta, psi, radius_m, sigma_m));
+  return ProbeContact(*cost, i, n_W, d_m, relative_precision);
+}
+
+JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
+                                      const model::MeasurementModel* model,
+                                      const Eigen::Vector3d& p_BA, double theta,
+                                      double psi, double radius_m, double sigma_m,
+                                      const KeyframeState& i, const Eigen::Vector3d& n_W,
+                                      double d_m, double relative_precision) {
+  FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
+  const std::unique_ptr<ceres::CostFunction> cost(internal::PlaneContactFactor::Create(
+      to_sample, *model, p_BA, theta, psi, radius_m, sigma_m));
+  return ProbeContact(*cost, i, n_W, d_m, relative_precision);
+}
+
+JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_sample,
+                                      const std::vector<MocapSample>& samples,
+                                      const Eigen::Vector3d& p_BM, double sigma_m,
+                                      double sigma_rad, double huber_scale,
+                                      const KeyframeState& i, double relative_precision) {
+  FEELER_ESTIMATION_CHECK(to_sample.size() == samples.size() && !samples.empty(),
+                          "one preintegration per motion-capture sample");
+  auto cost = std::make_unique<internal::KeyframeMeasurementsFactor>();
+  for (size_t s = 0; s < samples.size(); ++s)
+    cost->Add(internal::MocapFactor::Create(to_sample[s], samples[s].q_WM,
+                                            samples[s].p_WM, p_BM, sigma_m, sigma_rad),
+              huber_scale);
   const ceres::EigenQuaternionManifold quat;
-  const ceres::SphereManifold<3> sphere;
   const Blocks a(i);
-  const Eigen::Vector3d n = n_W.normalized();
-  const std::array<double, 3> n_block = {n.x(), n.y(), n.z()};
-  const double d_block = d_m;
-  return Probe(
-      *cost, {&quat, nullptr, nullptr, nullptr, &sphere, nullptr},
-      {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), n_block.data(), &d_block},
-      relative_precision);
+  return Probe(*cost, {&quat, nullptr, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
 }
 
 JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,

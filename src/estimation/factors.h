@@ -18,6 +18,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <memory>
+#include <vector>
 
 #include "estimation/check.h"
 #include "feeler/common/so3.h"
@@ -556,6 +558,149 @@ class ContactFactor {
   const model::MeasurementModel* model_;
   Eigen::Vector3d p_BA_;
   double theta_, psi_, radius_m_, inv_sigma_m_;
+};
+
+// The measurements of one keyframe stacked into one residual block: parts
+// (MocapFactor, DepthFactor, ...) on the keyframe's q_i, p_i, v_i, b_i, each
+// with its own Huber scale (0: none), so that Ceres handles one block per
+// keyframe instead of one per sample (its per-block costs of building,
+// evaluating and forming JᵀJ dominated the batch solve with 7000
+// motion-capture blocks on the 70 s pool_wall). The cost is that of the
+// parts with their losses applied one by one, as when each is its own block:
+// a part with ‖r‖² = s above the scale b² is scaled to
+//
+//   r' = w(s) r,  w = √(ρ(s)/s),  ρ(s) = 2 b √s − b²  (Huber),
+//
+// so that ‖r'‖² = ρ(s), with the exact Jacobian J' = w J + 2 w'(s) r rᵀ J
+// (Ceres' corrector for the same ρ takes another Gauss–Newton approximation
+// of the same cost; below the scale both are r and J). Parts own nothing of
+// the problem; the factor owns its parts. Residuals: the parts' in order.
+class KeyframeMeasurementsFactor : public ceres::CostFunction {
+ public:
+  KeyframeMeasurementsFactor() { *mutable_parameter_block_sizes() = {4, 3, 3, 6}; }
+
+  /// Appends a part (parameter blocks 4, 3, 3, 6; not null), robust above
+  /// `huber_scale` (0: not robust).
+  void Add(ceres::CostFunction* part, double huber_scale) {
+    FEELER_ESTIMATION_CHECK(
+        part != nullptr && part->parameter_block_sizes() == parameter_block_sizes(),
+        "a keyframe part takes the blocks q, p, v, b");
+    FEELER_ESTIMATION_CHECK(huber_scale >= 0, "Huber scale must be >= 0");
+    parts_.emplace_back(part);
+    scales_.push_back(huber_scale);
+    offsets_.push_back(num_residuals());
+    set_num_residuals(num_residuals() + part->num_residuals());
+  }
+  bool empty() const { return parts_.empty(); }
+  size_t size() const { return parts_.size(); }
+
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    static constexpr int kSizes[4] = {4, 3, 3, 6};
+    for (size_t i = 0; i < parts_.size(); ++i) {
+      const int row = offsets_[i], m = parts_[i]->num_residuals();
+      double* J[4] = {nullptr, nullptr, nullptr, nullptr};
+      if (jacobians != nullptr)
+        for (int b = 0; b < 4; ++b)
+          if (jacobians[b]) J[b] = jacobians[b] + row * kSizes[b];
+      if (!parts_[i]->Evaluate(x, residual + row, jacobians ? J : nullptr)) return false;
+      const double scale = scales_[i];
+      if (scale <= 0) continue;
+      Eigen::Map<Eigen::VectorXd> r(residual + row, m);
+      const double s = r.squaredNorm(), b2 = scale * scale;
+      if (s <= b2) continue;
+      const double sqrt_s = std::sqrt(s);
+      const double rho = 2.0 * scale * sqrt_s - b2;
+      const double w = std::sqrt(rho / s);
+      // dw/ds = (ρ'(s) s − ρ) / (2 w s²), ρ' = b/√s.
+      const double dw_ds = (scale * sqrt_s - rho) / (2.0 * w * s * s);
+      if (jacobians != nullptr) {
+        for (int b = 0; b < 4; ++b) {
+          if (!J[b]) continue;
+          Eigen::Map<
+              Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
+              Jb(J[b], m, kSizes[b]);
+          const Eigen::RowVectorXd g = r.transpose() * Jb;  // ½ ds/dx
+          Jb = w * Jb + (2.0 * dw_ds) * r * g;
+        }
+      }
+      r *= w;
+    }
+    return true;
+  }
+
+ private:
+  std::vector<std::unique_ptr<ceres::CostFunction>> parts_;
+  std::vector<double> scales_;
+  std::vector<int> offsets_;
+};
+
+// The contact factor without calibration states, analytic: θ and ψ are
+// measurements, so the tip-sphere centre in B,
+//   p_BT = p_BA + Rz(θ) p_AT(ψ)   (model::MeasurementModel, once),
+// is a constant and the residual of ContactFactor is a point-to-plane one,
+//   r_c = ( nᵀ (p_WB(t) + R_WB(t) p_BT) − d − r ) / σ_c,
+// with the pose propagated as for MocapFactor. With a = R_i Δp(b) + R_t p_BT
+// and the rotations perturbed in W (Ceres' quaternion tangent δ = φ/2):
+//   ∂r/∂δ_i = −2 nᵀ [a]× / σ,  ∂r/∂p_i = nᵀ / σ,  ∂r/∂v_i = Δt nᵀ / σ,
+//   ∂r/∂b_g = nᵀ (R_i ∂Δp/∂b_g − R_t [p_BT]× M) / σ,
+//   ∂r/∂b_a = nᵀ R_i ∂Δp/∂b_a / σ,  ∂r/∂n = p_WTᵀ / σ,  ∂r/∂d = −1 / σ
+// (M as in PropagatedPose). Equal to ContactFactor (factors_test.cc), ~10×
+// cheaper to evaluate. 1 residual; parameters q_i, p_i, v_i, b_i, n, d.
+class PlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1> {
+ public:
+  PlaneContactFactor(const ImuPreintegration& to_sample,
+                     const model::MeasurementModel& model, const Eigen::Vector3d& p_BA,
+                     double theta, double psi, double radius_m, double sigma_m)
+      : delta_(to_sample),
+        p_BT_(model.TipPositionInW<double>(Eigen::Matrix3d::Identity(),
+                                           Eigen::Vector3d::Zero(), p_BA, theta, psi)),
+        radius_m_(radius_m),
+        inv_sigma_m_(1.0 / sigma_m) {
+    FEELER_ESTIMATION_CHECK(sigma_m > 0, "contact noise must be > 0");
+  }
+
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
+    const Eigen::Map<const Eigen::Vector3d> n(x[4]);
+    const Eigen::Vector3d R_t_p_BT = pose.R_t * p_BT_;
+    const Eigen::Vector3d p_WT = pose.p_t + R_t_p_BT;
+    residual[0] = inv_sigma_m_ * (n.dot(p_WT) - x[5][0] - radius_m_);
+    if (!std::isfinite(residual[0])) return false;
+    if (jacobians == nullptr) return true;
+    const Eigen::RowVector3d n_s = inv_sigma_m_ * n.transpose();
+    if (jacobians[0]) {
+      const Eigen::RowVector3d J =
+          n_s * (-2.0 * common::so3::Skew<double>(pose.R_i_dp + R_t_p_BT));
+      Eigen::Map<Eigen::Matrix<double, 1, 4>> J_q(jacobians[0]);
+      J_q = J * pose.P.transpose();
+    }
+    using MapRow3 = Eigen::Map<Eigen::RowVector3d>;
+    if (jacobians[1]) MapRow3{jacobians[1]} = n_s;
+    if (jacobians[2]) MapRow3{jacobians[2]} = n_s * delta_.dt_s;
+    if (jacobians[3]) {
+      Eigen::Map<Eigen::Matrix<double, 1, 6>> J(jacobians[3]);
+      J.head<3>() = n_s * (pose.R_i * delta_.dp_dbg -
+                           pose.R_t * common::so3::Skew<double>(p_BT_) * pose.M);
+      J.tail<3>() = n_s * pose.R_i * delta_.dp_dba;
+    }
+    if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_WT.transpose();
+    if (jacobians[5]) jacobians[5][0] = -inv_sigma_m_;
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
+                                     const model::MeasurementModel& model,
+                                     const Eigen::Vector3d& p_BA, double theta,
+                                     double psi, double radius_m, double sigma_m) {
+    return new PlaneContactFactor(to_sample, model, p_BA, theta, psi, radius_m, sigma_m);
+  }
+
+ private:
+  PreintegratedDelta delta_;
+  Eigen::Vector3d p_BT_;
+  double radius_m_, inv_sigma_m_;
 };
 
 // The contact factor's σ_c (m) along the patch normal n: θ and ψ through the

@@ -1,10 +1,13 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
 #include "feeler/common/so3.h"
+#include "feeler/config/system_config.h"
 #include "feeler/estimation/factor_check.h"
+#include "feeler/model/rod.h"
 
 namespace feeler::estimation {
 namespace {
@@ -57,9 +60,9 @@ ImuBias Bias() {
   return b;
 }
 
-// Central differences with a relative step of 1e-6 are accurate to ~1e-9
-// relative for these smooth residuals; 1e-6 leaves margin for entries that
-// are sums of larger terms.
+// Fourth-order central differences with steps of 1e-4 (factor_check.cc) are
+// accurate to ~1e-8 relative for these residuals; 1e-6 leaves margin for
+// entries that are sums of larger terms.
 constexpr double kPrecision = 1e-6;
 
 TEST(ImuFactor, JacobiansMatchNumericDifferencesAndResidualIsSmallAtTheTruth) {
@@ -178,6 +181,108 @@ TEST(DepthFactor, JacobiansMatchNumericDifferencesAndDepthIsMinusZ) {
   d.depth_m += 0.004;  // 1σ deeper than the body: residual −1
   EXPECT_NEAR(CheckDepthFactor(to_sample, d, 0.004, i, kPrecision).residual[0], -1.0,
               1e-3);
+}
+
+TEST(KeyframeMeasurementsFactor, StackedMocapSamplesEqualOneBlockPerSampleAndTheirLoss) {
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  const Eigen::Vector3d p_BM(0.05, -0.02, 0.15);
+  const double t_i = 0.4;
+  const KeyframeState i = m.State(t_i, bias);
+  std::vector<ImuPreintegration> to_sample;
+  std::vector<MocapSample> mocap;
+  for (double dt : {0.0, 0.01, 0.02, 0.03}) {
+    const double t = t_i + dt;
+    to_sample.emplace_back(ImuNoise(), bias);
+    to_sample.back().IntegrateSamples(samples, std::llround(t_i * 1e9),
+                                      std::llround(t * 1e9));
+    MocapSample s;
+    // Off the truth by ~1–3 σ, so that every residual is non-zero.
+    s.q_WM = Eigen::Quaterniond(
+        m.R(t) * common::so3::ExpMatrix<double>(Eigen::Vector3d(2e-3, -3e-3, 1e-3 * dt)));
+    s.p_WM = m.p(t) + m.R(t) * p_BM + Eigen::Vector3d(1e-3, -2e-3, 3e-3 * dt);
+    mocap.push_back(s);
+  }
+  // One sample 20 σ off along x: above the Huber scale 4 (‖r‖² ≈ 400 > 16).
+  mocap[2].p_WM.x() += 20e-3;
+  const double kScale = 4.0;
+  const JacobianCheck plain =
+      CheckStackedMocapFactor(to_sample, mocap, p_BM, 1e-3, 2e-3, 0.0, i, kPrecision);
+  EXPECT_TRUE(plain.ok) << plain.error_log;
+  const JacobianCheck robust =
+      CheckStackedMocapFactor(to_sample, mocap, p_BM, 1e-3, 2e-3, kScale, i, kPrecision);
+  EXPECT_TRUE(robust.ok) << robust.error_log;
+  ASSERT_EQ(plain.residual.size(), 24);
+  ASSERT_EQ(robust.residual.size(), 24);
+  for (int s = 0; s < 4; ++s) {
+    const JacobianCheck one =
+        CheckMocapFactor(to_sample[static_cast<size_t>(s)], mocap[static_cast<size_t>(s)],
+                         p_BM, 1e-3, 2e-3, i, kPrecision);
+    // Stacking evaluates the same code on the same inputs: equal to rounding.
+    EXPECT_LT((plain.residual.segment<6>(6 * s) - one.residual).norm(), 1e-9) << s;
+    // Each sample's squared residual is its Huber ρ(‖r‖²), as with one
+    // robust block per sample: ρ(x) = x below 16, 2·4·√x − 16 above.
+    const double x = one.residual.squaredNorm();
+    const double rho =
+        x <= kScale * kScale ? x : 2.0 * kScale * std::sqrt(x) - kScale * kScale;
+    EXPECT_NEAR(robust.residual.segment<6>(6 * s).squaredNorm(), rho, 1e-9 * rho) << s;
+    if (s == 2) EXPECT_GT(x, 100.0);  // the outlier is above the scale
+    if (s != 2) EXPECT_LT(x, kScale * kScale) << s;
+  }
+}
+
+TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobians) {
+  config::SystemConfig c;
+  c.model.large_deflection.enabled = true;
+  c.model.tip_sphere_radius.enabled = true;
+  const model::RodStatics rod(c.rod, c.tip, c.model);
+  const Eigen::Vector3d p_BA(0.25, 0.0, -0.1);
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  ImuPreintegration to_sample(ImuNoise(), bias);
+  to_sample.IntegrateSamples(samples, 400'000'000, 430'000'000);
+  // At the truth and away from it (bias and velocity off), at a small and a
+  // large deflection.
+  KeyframeState off = m.State(0.4, bias);
+  off.v_WB += Eigen::Vector3d(0.02, -0.01, 0.03);
+  off.bias.gyro_rad_s += Eigen::Vector3d(2e-3, 1e-3, -3e-3);
+  off.bias.accel_m_s2 += Eigen::Vector3d(0.05, -0.02, 0.01);
+  for (const KeyframeState& i : {m.State(0.4, bias), off}) {
+    for (double psi : {0.02, 0.3}) {
+      const Eigen::Vector3d n(0.3, -0.9, 0.2);
+      const JacobianCheck plane =
+          CheckPlaneContactFactor(to_sample, &rod.model(), p_BA, -0.7, psi,
+                                  rod.tip_radius(), 1e-3, i, n, -0.4, kPrecision);
+      const JacobianCheck model =
+          CheckContactFactor(to_sample, &rod.model(), p_BA, -0.7, psi, rod.tip_radius(),
+                             1e-3, i, n, -0.4, kPrecision);
+      EXPECT_TRUE(plane.ok) << plane.error_log;
+      EXPECT_LT(plane.max_relative_error, kPrecision);
+      ASSERT_EQ(plane.residual.size(), 1);
+      ASSERT_EQ(model.residual.size(), 1);
+      // The same point and plane in another order of operations: equal to
+      // rounding of a residual ~1e3 (whitened by 1 mm).
+      EXPECT_NEAR(plane.residual[0], model.residual[0],
+                  1e-9 * std::abs(model.residual[0]))
+          << psi;
+      EXPECT_GT(std::abs(plane.residual[0]), 1.0);  // a non-trivial probe
+      // Its analytic Jacobians equal those of automatic differentiation
+      // through the model, in the same tangent spaces (Ceres' quaternion and
+      // sphere manifolds): to rounding of entries up to ~1e3.
+      ASSERT_EQ(plane.jacobians.size(), 6u);
+      ASSERT_EQ(model.jacobians.size(), 6u);
+      for (size_t b = 0; b < 6; ++b) {
+        const double scale = std::max(1.0, model.jacobians[b].cwiseAbs().maxCoeff());
+        EXPECT_LT((plane.jacobians[b] - model.jacobians[b]).cwiseAbs().maxCoeff(),
+                  1e-9 * scale)
+            << "block " << b << "\n"
+            << plane.jacobians[b] << "\n"
+            << model.jacobians[b];
+      }
+    }
+  }
 }
 
 }  // namespace

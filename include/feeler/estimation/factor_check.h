@@ -1,12 +1,15 @@
 // Jacobian checks of the smoother's residuals (src/estimation/factors.h)
-// against central numeric differences, through ceres::GradientChecker with the
-// quaternion manifold, at given states. For tests and for diagnosing a new
+// against fourth-order central differences taken through each block's
+// manifold (Ceres' quaternion and sphere Plus, steps 1e-4; factor_check.cc
+// says why not ceres::GradientChecker), in the tangent spaces, at given
+// states. For tests and for diagnosing a new
 // configuration; the residuals are defined in estimation/factors.h and
 // documented there and in BatchSmoother.
 #pragma once
 
 #include <Eigen/Core>
 #include <string>
+#include <vector>
 
 #include "feeler/estimation/estimation_types.h"
 #include "feeler/estimation/imu_preintegration.h"
@@ -24,7 +27,10 @@ struct JacobianCheck {
   /// larger of |analytic|, |numeric| and 1 (the residuals are whitened).
   double max_relative_error = 0.0;
   Eigen::VectorXd residual;  ///< Whitened residual at the probed states.
-  std::string error_log;     ///< GradientChecker's report when !ok.
+  /// The factor's Jacobians in the tangent spaces, one per parameter block
+  /// (residuals × tangent size).
+  std::vector<Eigen::MatrixXd> jacobians;
+  std::string error_log;  ///< The entries beyond the precision when !ok.
 };
 
 /// The IMU factor between keyframes i and j for the preintegration `pre`.
@@ -65,6 +71,25 @@ JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
                                  double radius_m, double sigma_m, const KeyframeState& i,
                                  const Eigen::Vector3d& n_W, double d_m,
                                  double relative_precision);
+
+/// The analytic point-to-plane contact factor that the smoother uses when no
+/// calibration state is estimated (θ and ψ fixed: the tip centre is a
+/// constant point of B), with the arguments of CheckContactFactor.
+JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
+                                      const model::MeasurementModel* model,
+                                      const Eigen::Vector3d& p_BA, double theta,
+                                      double psi, double radius_m, double sigma_m,
+                                      const KeyframeState& i, const Eigen::Vector3d& n_W,
+                                      double d_m, double relative_precision);
+
+/// Motion-capture samples of keyframe i stacked into one residual block, each
+/// sample's 6 residuals robust above `huber_scale` (0: not): to_sample[s]
+/// preintegrates from the keyframe to samples[s]' true instant (equal sizes).
+JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_sample,
+                                      const std::vector<MocapSample>& samples,
+                                      const Eigen::Vector3d& p_BM, double sigma_m,
+                                      double sigma_rad, double huber_scale,
+                                      const KeyframeState& i, double relative_precision);
 
 /// The marginalization prior r = S (x ⊟ x0) + r0 (window_estimator.h) on one
 /// keyframe's blocks (q, p, v, b), made from the Gauss–Newton system
