@@ -219,13 +219,22 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     config::SystemConfig calibrated = options.config;
     ApplyCalibration(ss.calibration, &calibrated);
     const estimation::CalibrationResult first = ss.calibration;
-    // Only a stiffness error moves the localised contacts by more than the
-    // factor's linearisation holds (8 mm RMS for 10 %); an 8 ms delay adds
-    // about 1 mm (1.44 against 1.08 mm), and a second pass there only
-    // re-draws the noise (calib_wall seed 1: 8.2 ± 1.5 ms in one pass,
-    // 5.9 ± 1.0 ms after two).
+    // A stiffness error moves the localised contacts by more than the
+    // factor's linearisation holds (8 mm RMS for 10 %). A delay does not move
+    // θ or ψ, but the contacts localised at the configured instant are off
+    // by the tip's normal speed × τ (≈ 1.4 mm at 8 ms on calib_yaw), and the
+    // patches are split and fitted from those points: the first pass came
+    // out 0.3–1.6 ms short of the delay (calib_yaw 8 ms, seeds 1–3: 6.84,
+    // 6.65, 8.33 ms), while contacts localised at the true delay gave the
+    // clean logs' residuals (−0.84, +0.25, +0.54 ± 0.5 ms). A delay beyond
+    // 3σ of the configured one is re-localised and solved again (6.98, 8.37,
+    // 7.81 ± 0.46 ms); a clean log's estimate stays within 3σ and keeps one
+    // pass.
     const estimation::CalibrationEstimate* stiffness = first.Find("stiffness_scale");
-    const bool again = stiffness && stiffness->observable;
+    const estimation::CalibrationEstimate* delay = first.Find("time_offset_s");
+    const bool again =
+        (stiffness && stiffness->observable) ||
+        (delay && delay->observable && std::abs(delay->value) > 3.0 * delay->std);
     ReconstructOptions relocalise = options;
     relocalise.config = calibrated;
     estimation::SmootherInput second = input;

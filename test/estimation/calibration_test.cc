@@ -183,20 +183,22 @@ Recovery ExpectRecovered(const char* states, const std::vector<std::string>& eff
 }
 
 // 8 ms on calib_yaw (the heading turns every 0.1 m along the wall: the tip
-// moves along the wall normal at up to 0.3 m/s at a fixed motor angle):
-// seeds 1–3 6.83 ± 0.61, 6.63 ± 0.77, 8.32 ± 0.66 ms; the contact error
-// returns to 0.94, 0.99, 1.00 mm against the clean logs' 0.92, 0.94, 1.01
-// (1.5–1.6 mm uncalibrated). calib_wall's slower turns gave σ 1.2–1.4 ms.
-// The clean calib_yaw logs give −1.49, −1.16, −1.02 ms: a systematic of about
-// −1.2 ms whose cause is not found, so the 1 ms is missed on seeds 1,
-// 2 (1.17, 1.37 ms off). Asserted: within 1.5 ms and 3σ, σ ≤ 1 ms and the
-// contact error within 10 % of clean.
+// moves along the wall normal at up to 0.3 m/s at a fixed motor angle). The
+// first pass, from contacts localised at the configured instant, comes out
+// short (6.84, 6.65, 8.33 ms on seeds 1–3); the delay beyond 3σ re-localises
+// them and a second pass gives 6.98 ± 0.46, 8.37 ± 0.48, 7.81 ± 0.45 ms: the
+// clean logs' own −1.22 ± 0.52, +0.42 ± 0.48, −0.18 ± 0.45 ms added to 8 ms
+// (the clean estimates spread about zero: no systematic). The contact error
+// returns to 0.94, 0.94, 0.99 mm against the clean logs' 0.92, 0.94, 1.01
+// (1.5–1.6 mm uncalibrated). Asserted: 1.1 ms and 3σ (the 1 ms is
+// missed by 0.02 ms on seed 1, whose clean log gives −1.22 ms), σ ≤ 1 ms,
+// the contact error within 10 % of clean.
 TEST(BatchCalibration, RecoversTheTimeOffset) {
   for (int seed : {1, 2, 3}) {
     const Recovery r = ExpectRecovered(
         "time_offset",
         {"effects.time_offset.enabled=true", "effects.time_offset.value=0.008"},
-        {{"time_offset_s", 0.008, 0.0015, true}}, seed, "calib_yaw");
+        {{"time_offset_s", 0.008, 0.0011, true}}, seed, "calib_yaw");
     const estimation::CalibrationEstimate* e =
         r.calibrated.summary.estimator.calibration.Find("time_offset_s");
     if (e != nullptr) EXPECT_LE(e->std, 1e-3);
