@@ -611,7 +611,10 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
 
     ResidualRow row;
     row.t_s = ti - t_first;
-    const double psi = gamma / c;
+    // ψ from the measured moment through the model's rod law (the
+    // elastica's with large deflection), as the contact filter, the
+    // localiser and the restart below take it.
+    const double psi = rod.statics().DeflectionFromMoment(gamma + gamma_zero);
     const double ang = yaw + th;
     const Eigen::Vector2d e_perp(-std::sin(ang), std::cos(ang));
     const double v_perp = e_perp.dot(v_W);

@@ -86,7 +86,7 @@ enum Regime : uint8_t {
   kRovStill = 16,
   kRovMoving = 32,
   // Bins, independent of the regimes above: a row may be in either.
-  kDeflected = 64,   ///< |ψ| = |Γ| / c above deflected_rad.
+  kDeflected = 64,   ///< |ψ| (from Γ through the rod law) above deflected_rad.
   kFastSweep = 128,  ///< |θ̇| above half the log's p90 |θ̇|.
 };
 inline constexpr int kNumRegimes = 8;
