@@ -314,6 +314,34 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       return y[p == xf[0] ? 0 : 1];
     };
 
+    // The held-out cost of fold k at p: per channel the interpolated cost,
+    // floored at the channel's noise (its rows at the log's noise floor). A
+    // model is not better for fitting a channel below its noise, and a
+    // candidate that moves the contact points changes which of them are
+    // scored (the straightness test), so a channel's cost could fall below
+    // its noise, or an interpolated one below zero, without any closure:
+    // pool_wall with the drag withheld (C_D 1.22) named the tip sphere at
+    // 17.7 mm by a contact-channel cost interpolated to −5 400 below its
+    // noise, while the drag closed both channels.
+    auto floored = [&](double cost, int k, int c) {
+      return std::max(cost, floor2[c] * FoldRows(base, k, c));
+    };
+    auto heldout_at = [&](const std::vector<FoldSums>& sums, int k, double p) {
+      double j = 0.0;
+      for (int c = 0; c < kNumChannels; ++c) {
+        std::vector<double> tc(xf.size());
+        for (size_t i = 0; i < xf.size(); ++i) tc[i] = FoldCost(sums[i], base, k, c);
+        j += floored(at(tc, p), k, c);
+      }
+      return j;
+    };
+    auto heldout_ref = [&](int k) {
+      double j = 0.0;
+      for (int c = 0; c < kNumChannels; ++c)
+        j += floored(FoldCost(ref, base, k, c), k, c);
+      return j;
+    };
+
     EffectFit fit;
     fit.effect = cand.effect;
     fit.parameter = cand.parameter;
@@ -327,16 +355,14 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     fit.channel_gap_after.assign(kNumChannels, 0.0);
     double heldout_after = 0.0, heldout_before = 0.0;
     for (int k = 0; k < K; ++k) {
-      std::vector<double> train(xf.size(), 0.0), test(xf.size(), 0.0);
-      for (size_t i = 0; i < xf.size(); ++i) {
+      std::vector<double> train(xf.size(), 0.0);
+      for (size_t i = 0; i < xf.size(); ++i)
         for (int f = 0; f < K; ++f)
           if (f != k) train[i] += FoldCost(sf[i], base, f);
-        test[i] = FoldCost(sf[i], base, k);
-      }
       const double pk = argmin(train);
       fit.fold_values.push_back(pk);
-      heldout_after += at(test, pk);
-      heldout_before += FoldCost(ref, base, k);
+      heldout_after += heldout_at(sf, k, pk);
+      heldout_before += heldout_ref(k);
       for (int c = 0; c < kNumChannels; ++c) {
         std::vector<double> tc(xf.size());
         for (size_t i = 0; i < xf.size(); ++i) tc[i] = FoldCost(sf[i], base, k, c);

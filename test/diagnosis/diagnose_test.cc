@@ -215,6 +215,35 @@ TEST(DiagnoseMission, NamesTheTipSphereAndMarksTheDragAsConfounded) {
       EXPECT_EQ(f.confounded_with, std::vector<std::string>{"tip_sphere_radius"});
 }
 
+TEST(DiagnoseMission, NamesTheDragWithheldFromAMissionLog) {
+  // pool_wall with the rod's drag at C_D 1.222 (the self-test's draw 4, seed
+  // 4001), diagnosed from the default model (C_D 1.2) with the drag switched
+  // off. The drag bends the swept rod: the free moment (mean z² 5.9) and the
+  // contact points, placed by a rod without drag (mean z² 1.1e4), both show
+  // it. Before each channel's held-out cost was floored at its noise, the
+  // tip sphere (17.7 mm) ranked first by a contact cost interpolated below
+  // zero, and the forward selection left 20 cells significant. Measured on
+  // the verb's grid: C_D 1.299 (+6.3 %: the candidate scales the tip's drag
+  // with the rod's, the draw only the rod's); tolerance 10 %, the goal.
+  const Diagnosed d = DiagnoseScenario(
+      "pool_wall",
+      {"duration_s=20", "seed=4001", "effects.quadratic_drag.enabled=true",
+       "config.rod.drag_coefficient=1.2222222"},
+      [](config::SystemConfig* m) {
+        m->model.quadratic_drag.enabled = false;
+        m->rod.drag_coefficient = 1.2;  // The configured value.
+      },
+      /*verb_grid=*/true);
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "quadratic_drag");
+  EXPECT_TRUE(top.significant);
+  EXPECT_NEAR(top.value, 1.2222, 0.1 * 1.2222);
+  ASSERT_FALSE(d.result.selected.empty());
+  EXPECT_EQ(d.result.selected.front().effect, "quadratic_drag");
+}
+
 TEST(DiagnoseMission, CleanCorrugatedWallIsClean) {
   // The corrugated wall bends by centimetres between taps 0.2–0.3 m apart:
   // the contact residual is scored only where the taps' own tangents show
