@@ -190,6 +190,9 @@ def main():
 
     # Window solve times, per keyframe, in replay order.
     solves = est.get("solve_ms_each") or []
+    if not solves and est.get("solve_ms_file"):  # solve_ms.csv beside summary.json
+        rows = load_csv(os.path.join(out, est["solve_ms_file"]))
+        solves = list(rows["solve_ms"]) if rows is not None else []
     if solves:
         ms = np.array(solves, dtype=float)
         fig, ax = plt.subplots(1, 2, figsize=(12, 3.5), gridspec_kw={"width_ratios": [3, 1]})

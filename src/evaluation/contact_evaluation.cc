@@ -22,17 +22,13 @@ double Quantile(std::vector<double>& v, double q) {
   return v[k];
 }
 
-BinnedError Bin(const std::string& name, std::vector<double> edges,
-                const std::vector<double>& x, const std::vector<double>& err) {
-  BinnedError b;
-  b.variable = name;
-  b.edges = edges;
-  std::vector<std::vector<double>> per(edges.size() - 1);
-  for (size_t i = 0; i < x.size(); ++i)
-    for (size_t k = 0; k + 1 < edges.size(); ++k)
-      if (x[i] >= edges[k] && x[i] < edges[k + 1]) per[k].push_back(err[i]);
-  for (auto& v : per) b.bins.push_back(ComputeErrorStats(v));
-  return b;
+// The bins of ContactEvaluation::binned.
+const std::vector<std::pair<const char*, std::vector<double>>>& BinEdges() {
+  static const std::vector<std::pair<const char*, std::vector<double>>> kEdges = {
+      {"psi_rad", {0, 0.01, 0.02, 0.04, 0.08, 0.16, 1.0}},
+      {"sweep_speed_rad_s", {0, 0.05, 0.2, 0.4, 0.8, 10.0}},
+      {"rov_speed_m_s", {0, 0.02, 0.05, 0.1, 0.2, 10.0}}};
+  return kEdges;
 }
 
 }  // namespace
@@ -94,32 +90,67 @@ ErrorStats ComputeErrorStats(std::vector<double> e) {
   return s;
 }
 
+ErrorStats ComputeErrorStats(const ErrorAccumulator& e) {
+  ErrorStats s;
+  s.count = e.count();
+  if (s.count == 0) return s;
+  s.rms = e.rms();
+  s.max = e.max();
+  s.median = e.Quantile(0.5);
+  s.p95 = e.Quantile(0.95);
+  return s;
+}
+
+void ContactEvaluator::Bins::Add(double x, double error) {
+  for (size_t k = 0; k + 1 < edges.size(); ++k)
+    if (x >= edges[k] && x < edges[k + 1]) errors[k].Add(error);
+}
+
 // The streaming reader's position: the first truth row not yet passed.
 struct ContactEvaluator::TruthCursor {
   TruthAntennaReader reader;
   bool has_row = false;
   int64_t stamp = 0;
   TruthAntennaRow row;
-  void Advance(int64_t* true_contacts, std::vector<Eigen::Vector3d>* touched_W) {
-    has_row = reader.Next(&stamp, &row);
-    if (!has_row) return;
-    *true_contacts += row.contact;
-    if (row.contact && row.p_WC.allFinite()) touched_W->push_back(row.p_WC);
-  }
+  void Advance() { has_row = reader.Next(&stamp, &row); }
 };
 
 ContactEvaluator::ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
                                    double tip_radius)
     : truth_(std::move(truth)), tip_radius_(tip_radius) {
-  for (const auto& [stamp, row] : truth_) {
-    true_contacts_ += row.contact;
-    if (row.contact && row.p_WC.allFinite()) touched_W_.push_back(row.p_WC);
-  }
+  for (const auto& [name, edges] : BinEdges())
+    bins_.push_back({name, edges, std::vector<ErrorAccumulator>(edges.size() - 1)});
+  for (const auto& [stamp, row] : truth_) CountTruth(row);
 }
 
 ContactEvaluator::ContactEvaluator(std::unique_ptr<TruthCursor> cursor, double tip_radius)
     : cursor_(std::move(cursor)), tip_radius_(tip_radius) {
-  cursor_->Advance(&true_contacts_, &touched_W_);
+  for (const auto& [name, edges] : BinEdges())
+    bins_.push_back({name, edges, std::vector<ErrorAccumulator>(edges.size() - 1)});
+  NextTruth();
+}
+
+void ContactEvaluator::NextTruth() {
+  cursor_->Advance();
+  if (cursor_->has_row) CountTruth(cursor_->row);
+}
+
+void ContactEvaluator::CountTruth(const TruthAntennaRow& row) {
+  true_contacts_ += row.contact;
+  if (!row.contact || !row.p_WC.allFinite()) return;
+  // One point per cell of kTouchedCell_m.
+  const Eigen::Vector3d c = (row.p_WC / kTouchedCell_m).array().floor();
+  if (c.cwiseAbs().maxCoeff() > 1e15) return;  // Beyond any wall.
+  const std::array<int64_t, 3> key = {static_cast<int64_t>(c.x()),
+                                      static_cast<int64_t>(c.y()),
+                                      static_cast<int64_t>(c.z())};
+  if (touched_cells_.insert(key).second) touched_W_.push_back(row.p_WC);
+}
+
+size_t ContactEvaluator::CellHash::operator()(const std::array<int64_t, 3>& k) const {
+  uint64_t h = 1469598103934665603ull;
+  for (int64_t v : k) h = (h ^ static_cast<uint64_t>(v)) * 1099511628211ull;
+  return static_cast<size_t>(h ^ (h >> 29));
 }
 
 ContactEvaluator::~ContactEvaluator() = default;
@@ -137,13 +168,12 @@ const TruthAntennaRow* ContactEvaluator::Truth(int64_t stamp_ns) {
     const auto it = truth_.find(stamp_ns);
     return it == truth_.end() ? nullptr : &it->second;
   }
-  while (cursor_->has_row && cursor_->stamp < stamp_ns)
-    cursor_->Advance(&true_contacts_, &touched_W_);
+  while (cursor_->has_row && cursor_->stamp < stamp_ns) NextTruth();
   return cursor_->has_row && cursor_->stamp == stamp_ns ? &cursor_->row : nullptr;
 }
 
 void ContactEvaluator::Finish() {
-  while (cursor_ && cursor_->has_row) cursor_->Advance(&true_contacts_, &touched_W_);
+  while (cursor_ && cursor_->has_row) NextTruth();
 }
 
 void ContactEvaluator::Add(const contact::FrameResult& frame) {
@@ -167,18 +197,21 @@ void ContactEvaluator::Add(const contact::FrameResult& frame) {
   if (shaft) {
     ++eval_.shaft_true;
     if (frame.point.flags & contact::kShaftContact) ++eval_.shaft_flagged;
-    shaft_errors_.push_back(err);
+    shaft_errors_.Add(err);
   } else {
-    tip_errors_.push_back(err);
+    tip_errors_.Add(err);
     tip_z_sq_sum_ += e.z() * e.z();
-    psi_.push_back(std::abs(t.psi));
-    sweep_.push_back(std::abs(frame.theta_dot));
-    rov_.push_back(frame.rov_speed_m_s);
+    bins_[0].Add(std::abs(t.psi), err);
+    bins_[1].Add(std::abs(frame.theta_dot), err);
+    bins_[2].Add(frame.rov_speed_m_s, err);
   }
-  eval_.errors.push_back(err);
   const Eigen::LDLT<Eigen::Matrix3d> ldlt(frame.point.cov_W);
-  if (ldlt.info() == Eigen::Success && ldlt.isPositive())
-    nees_.push_back(e.dot(ldlt.solve(e)));
+  if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
+    const double n = e.dot(ldlt.solve(e));
+    nees_in_ += n >= kChi2Low && n <= kChi2High;
+    nees_sum_ += n;
+    ++nees_n_;
+  }
 }
 
 ContactEvaluation ContactEvaluator::Result() const {
@@ -191,21 +224,17 @@ ContactEvaluation ContactEvaluator::Result() const {
   r.recall = r.true_contact_frames > 0 ? tp / r.true_contact_frames : 0.0;
   r.error = ComputeErrorStats(tip_errors_);
   r.shaft_error = ComputeErrorStats(shaft_errors_);
-  if (!tip_errors_.empty()) r.error_z_rms = std::sqrt(tip_z_sq_sum_ / tip_errors_.size());
-  int64_t in = 0;
-  double sum = 0;
-  for (double n : nees_) {
-    in += n >= kChi2Low && n <= kChi2High;
-    sum += n;
+  if (tip_errors_.count() > 0)
+    r.error_z_rms = std::sqrt(tip_z_sq_sum_ / static_cast<double>(tip_errors_.count()));
+  r.nees_in_bounds = nees_n_ ? double(nees_in_) / double(nees_n_) : 0.0;
+  r.nees_mean = nees_n_ ? nees_sum_ / double(nees_n_) : 0.0;
+  for (const Bins& b : bins_) {
+    BinnedError out;
+    out.variable = b.variable;
+    out.edges = b.edges;
+    for (const ErrorAccumulator& e : b.errors) out.bins.push_back(ComputeErrorStats(e));
+    r.binned.push_back(std::move(out));
   }
-  r.nees_in_bounds = nees_.empty() ? 0.0 : double(in) / nees_.size();
-  r.nees_mean = nees_.empty() ? 0.0 : sum / nees_.size();
-  r.binned.push_back(
-      Bin("psi_rad", {0, 0.01, 0.02, 0.04, 0.08, 0.16, 1.0}, psi_, tip_errors_));
-  r.binned.push_back(
-      Bin("sweep_speed_rad_s", {0, 0.05, 0.2, 0.4, 0.8, 10.0}, sweep_, tip_errors_));
-  r.binned.push_back(
-      Bin("rov_speed_m_s", {0, 0.02, 0.05, 0.1, 0.2, 10.0}, rov_, tip_errors_));
   return r;
 }
 

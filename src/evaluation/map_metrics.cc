@@ -3,11 +3,14 @@
 #include <Eigen/Geometry>  // cross(): without it the call links to another library's copy.
 #include <algorithm>
 #include <cmath>
+#include <exception>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <thread>
 #include <unordered_map>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include "feeler/geometry/ply_io.h"
@@ -21,8 +24,8 @@ namespace {
 // visits the 27 cells around q.
 class PointGrid {
  public:
-  PointGrid(const std::vector<Eigen::Vector3d>& points, double radius)
-      : radius_(radius), points_(points) {
+  PointGrid(std::vector<Eigen::Vector3d> points, double radius)
+      : radius_(radius), points_(std::move(points)) {
     for (int i = 0; i < static_cast<int>(points_.size()); ++i)
       cells_[Key(Cell(points_[i]))].push_back(i);
     // The cells with a point in one of their 27: most queries (wall samples
@@ -120,6 +123,35 @@ class PointGrid {
 // ~1 ms).
 constexpr double kParallelSamples = 2e5;
 
+// A second thread that keeps what it throws for the caller's thread: Join()
+// waits for it and rethrows there. Joined on destruction too (an exception
+// of the caller's thread must not meet a running thread).
+class Worker {
+ public:
+  template <typename F>
+  explicit Worker(F f)
+      : thread_([this, f = std::move(f)] {
+          try {
+            f();
+          } catch (...) {
+            failure_ = std::current_exception();
+          }
+        }) {}
+  ~Worker() {
+    if (thread_.joinable()) thread_.join();
+  }
+  Worker(const Worker&) = delete;
+  Worker& operator=(const Worker&) = delete;
+  void Join() {
+    if (thread_.joinable()) thread_.join();
+    if (failure_) std::rethrow_exception(std::exchange(failure_, nullptr));
+  }
+
+ private:
+  std::exception_ptr failure_;
+  std::thread thread_;  // Last: started once failure_ exists.
+};
+
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
   const std::size_t k =
@@ -153,8 +185,8 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
 }
 
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
-                 const std::vector<Eigen::Vector3d>& touched_W,
-                 const MetricsOptions& options, MapMetrics* metrics, std::string* error) {
+                 std::vector<Eigen::Vector3d> touched_W, const MetricsOptions& options,
+                 MapMetrics* metrics, std::string* error) {
   *metrics = MapMetrics();
   geometry::TriangleMesh truth_mesh;
   if (!geometry::ReadPly(wall_ply, &truth_mesh, error)) return false;
@@ -184,9 +216,9 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
       }
     }
   };
-  std::thread classifier;
+  std::optional<Worker> classifier;
   if (std::thread::hardware_concurrency() > 1)
-    classifier = std::thread(classify);
+    classifier.emplace(classify);
   else
     classify();
 
@@ -233,9 +265,9 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
   if (!tips.empty()) {
     const double reach = map.tip_radius_m() + options.swept_reach_m;
     const PointGrid tip_grid(tips, reach);
-    const PointGrid touched_grid(touched_W, options.swept_reach_m);
     const bool has_touched = !touched_W.empty();
-    const PointGrid cloud_grid(cloud, options.coverage_tolerance_m);
+    const PointGrid touched_grid(std::move(touched_W), options.swept_reach_m);
+    const PointGrid cloud_grid(std::move(cloud), options.coverage_tolerance_m);
     geometry::TriangleMeshBvh surface_bvh;
     const bool has_surface = !surface.triangles.empty();
     if (has_surface) surface_bvh = geometry::TriangleMeshBvh(surface);
@@ -324,11 +356,11 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
         if (sampled(triangles[split])) sum += expected_samples(triangles[split]);
     }
     Counts first, second;
-    std::thread second_half;
+    std::optional<Worker> second_half;
     if (split < triangles.size())
-      second_half = std::thread([&] { sample(split, triangles.size(), &second); });
+      second_half.emplace([&] { sample(split, triangles.size(), &second); });
     sample(0, split, &first);
-    if (second_half.joinable()) second_half.join();
+    if (second_half) second_half->Join();
     const int64_t swept = first.swept + second.swept;
     const int64_t swept_by_map = first.swept_by_map + second.swept_by_map;
     const int64_t touched = first.touched + second.touched;
@@ -346,7 +378,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     }
   }
 
-  if (classifier.joinable()) classifier.join();
+  if (classifier) classifier->Join();
   return true;
 }
 

@@ -108,7 +108,7 @@ bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
     out->position_nees_mean = position_nees_sum_ / nees_n_;
     out->pose_nees_in_95_bounds = static_cast<double>(nees_in_bounds_) / nees_n_;
   }
-  return EvaluateMap(map, truth_dir_ + "/wall.ply", contacts_->touched_W(),
+  return EvaluateMap(map, truth_dir_ + "/wall.ply", contacts_->TakeTouched(),
                      MetricsOptions(), &out->map, error);
 }
 

@@ -4,7 +4,9 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
+#include <functional>
 #include <mutex>
 #include <optional>
 #include <string_view>
@@ -15,6 +17,15 @@
 
 namespace feeler::io {
 namespace fs = std::filesystem;
+
+namespace internal {
+// Tests only: called by the read-ahead thread before each event it reads
+// (it may throw, as a failing read would). Set before the log is opened.
+std::function<void()>& ReadAheadFaultForTesting() {
+  static std::function<void()> fault;
+  return fault;
+}
+}  // namespace internal
 
 namespace {
 
@@ -198,20 +209,33 @@ class DirectorySource final : public LogSource {
     std::string text;
     RejectionLog rejections;
     double progress = 0.0;
-    bool last = false;  ///< No event after this batch.
+    bool last = false;           ///< No event after this batch.
+    std::exception_ptr failure;  ///< What ended the reading (last batch only).
     void Clear() {
       events.clear();
       text_at.clear();
       text.clear();
       rejections = RejectionLog();
       last = false;
+      failure = nullptr;
     }
   };
 
+  // An exception of the reading (it would have left ReadNext() in the
+  // caller's thread) ends the batch being filled: it is handed over as the
+  // last one, with the exception, which NextAhead() rethrows in the caller's
+  // thread after the events read before it.
   void ReadAhead() {
+    const std::function<void()> fault = internal::ReadAheadFaultForTesting();
     LogEvent e;
     for (;;) {
-      const bool got = ReadNext(&e);
+      bool got = false;
+      try {
+        if (fault) fault();
+        got = ReadNext(&e);
+      } catch (...) {
+        filling_.failure = std::current_exception();
+      }
       if (got) {
         filling_.text_at.push_back(filling_.text.size());
         if (e.stream == LogStreamId::kHaptic) filling_.text.append(e.haptic.data);
@@ -234,6 +258,7 @@ class DirectorySource final : public LogSource {
 
   bool NextAhead(LogEvent* event) {
     while (next_ == current_.events.size()) {
+      if (current_.failure) std::rethrow_exception(current_.failure);
       if (current_.last) return false;
       {
         std::unique_lock<std::mutex> lock(mutex_);

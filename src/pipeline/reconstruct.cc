@@ -8,6 +8,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <deque>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -24,6 +25,7 @@
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/estimation/batch_smoother.h"
 #include "feeler/estimation/window_estimator.h"
+#include "feeler/evaluation/error_accumulator.h"
 #include "feeler/io/csv_writer.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
@@ -340,8 +342,12 @@ class WindowReplay {
   WindowReplay(const WindowReplay&) = delete;
   WindowReplay& operator=(const WindowReplay&) = delete;
 
-  // False with `*error` when the log cannot be opened.
-  bool Start(std::string* error) {
+  // False with `*error` when the log cannot be opened or `solve_csv` (each
+  // solve's time, written as the replay goes) cannot be created.
+  bool Start(const std::string& solve_csv, std::string* error) {
+    if (!solve_csv_.Open(solve_csv, "keyframe_stamp_ns,solve_ms,iterations,capped",
+                         error))
+      return false;
     source_ = io::OpenLog(options_.log_dir, options_.topics, error);
     if (!source_) return false;
     t_start_ = std::chrono::steady_clock::now();
@@ -363,6 +369,7 @@ class WindowReplay {
         return done_ || abort_ || final_.size() >= kMaxHeldKeyframes ||
                (!final_.empty() && final_.back().state.stamp_ns > t_ns);
       });
+      if (failure_) std::rethrow_exception(failure_);
       if (done_ || abort_ || final_.back().state.stamp_ns > t_ns) break;
       // Every keyframe held is before the instant (a gap in the frames):
       // room for the producer.
@@ -388,7 +395,9 @@ class WindowReplay {
   }
 
   // Waits for the end of the replay and fills `report` as the whole-log
-  // replay did. False with `*error` when the contact pass failed.
+  // replay did. False with `*error` when the contact pass failed or the solve
+  // times could not be written; an exception of the producer thread is
+  // rethrown here (or by PoseEstimateAt, if that comes first).
   bool Finish(EstimatorReport* report, int64_t* mocap_outliers, std::string* error) {
     {
       // No more poses asked for: the producer need not hold its keyframes.
@@ -397,13 +406,15 @@ class WindowReplay {
     }
     changed_.notify_all();
     if (thread_.joinable()) thread_.join();
+    if (failure_) std::rethrow_exception(failure_);
     if (!error_.empty()) {
       *error = error_;
       return false;
     }
+    if (!solve_csv_.Close(error)) return false;
     report->read_seconds = read_seconds_;
     report->replay_seconds = replay_seconds_;
-    report->window_solves = static_cast<int>(solve_ms_.size());
+    report->window_solves = static_cast<int>(solve_ms_.count());
     report->keyframes = static_cast<int>(keyframes_);
     report->imu_samples = static_cast<int>(imu_samples_);
     report->mocap_factors = window_.statistics().mocap_factors;
@@ -411,21 +422,18 @@ class WindowReplay {
     report->contact_factors = window_.statistics().contact_factors;
     report->contacts_unused = window_.statistics().contacts_unused;
     report->patches = window_.Patches();
-    report->solve_seconds = 0.0;
-    for (double ms : solve_ms_) report->solve_seconds += ms * 1e-3;
-    if (!solve_ms_.empty()) {
-      std::vector<double> sorted = solve_ms_;
-      std::sort(sorted.begin(), sorted.end());
-      auto at = [&sorted](double q) {
-        return sorted[std::min(
-            sorted.size() - 1,
-            static_cast<size_t>(q * static_cast<double>(sorted.size())))];
+    report->solve_seconds = solve_seconds_;
+    if (solve_ms_.count() > 0) {
+      // The value of rank ⌊q n⌋ (exact up to 8192 solves, then within 1/2048
+      // relative: ErrorAccumulator).
+      auto at = [this](double q) {
+        return solve_ms_.AtRank(
+            static_cast<int64_t>(q * static_cast<double>(solve_ms_.count())));
       };
       report->solve_ms_median = at(0.5);
       report->solve_ms_p99 = at(0.99);
-      report->solve_ms_max = sorted.back();
+      report->solve_ms_max = solve_ms_.max();
     }
-    report->window_solve_ms = std::move(solve_ms_);
     *mocap_outliers = gate_.outliers();
     if (keyframes_ == 0)
       report->warning = "window: no keyframe solved: frames without a pose";
@@ -452,8 +460,20 @@ class WindowReplay {
     while (!imu_.empty() && imu_.front().stamp_ns < begin_ns) imu_.pop_front();
   }
 
-  // The producer thread.
+  // The producer thread. An exception ends the replay: it is kept for the
+  // caller's thread (failure_), never left to escape this one.
   void Run() {
+    try {
+      Replay();
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      failure_ = std::current_exception();
+      done_ = true;
+    }
+    changed_.notify_all();
+  }
+
+  void Replay() {
     if (options_.patch_radius_m > 0) {
       LocaliseLogOptions lo = ContactPassOptions(options_);
       lo.on_frame = [this](const contact::FrameResult& f) {
@@ -539,9 +559,19 @@ class WindowReplay {
   void Solve() {
     estimation::WindowEstimator::Summary ws;
     if (!window_.Solve(&ws)) return;
-    solve_ms_.push_back(ws.total_time_s * 1e3);
+    solve_ms_.Add(ws.total_time_s * 1e3);
+    solve_seconds_ += ws.total_time_s * 1e3 * 1e-3;
     iterations_ += ws.iterations;
     if (ws.hit_cap) ++capped_;
+    // µs resolution.
+    const int64_t newest_ns = window_.num_keyframes() > 0
+                                  ? window_.keyframe(window_.num_keyframes() - 1).stamp_ns
+                                  : int64_t{-1};
+    solve_csv_.Int(newest_ns)
+        .Fixed(ws.total_time_s * 1e3, 3)
+        .Int(ws.iterations)
+        .Int(ws.hit_cap ? 1 : 0)
+        .EndRow();
     for (int k = 0; k < window_.num_keyframes(); ++k) {
       const estimation::KeyframeState st = window_.keyframe(k);
       pending_[st.stamp_ns].state = st;
@@ -609,7 +639,10 @@ class WindowReplay {
   std::deque<estimation::ContactMeasurement> contacts_;
   std::vector<estimation::ImuSample> imu_pushed_;  // Since the last Publish.
   std::map<int64_t, estimation::BatchSmoother::KeyframeEstimate> pending_;
-  std::vector<double> solve_ms_;
+  // Each solve's time (ms): the quantiles, and solve_ms.csv.
+  evaluation::ErrorAccumulator solve_ms_;
+  double solve_seconds_ = 0.0;
+  io::CsvWriter solve_csv_;
   int iterations_ = 0, capped_ = 0;
   int64_t imu_samples_ = 0;
   double read_seconds_ = 0.0, replay_seconds_ = 0.0;
@@ -623,7 +656,8 @@ class WindowReplay {
   int64_t keyframes_ = 0;
   int64_t last_final_ns_ = std::numeric_limits<int64_t>::min();
   bool done_ = false, abort_ = false;
-  bool localised_ = false;  // Finish: the localisation is over.
+  bool localised_ = false;      // Finish: the localisation is over.
+  std::exception_ptr failure_;  // What ended the producer thread, if it threw.
   // The localisation's segment.
   estimation::BatchSmoother segment_;
   bool segment_ok_ = false;
@@ -635,8 +669,9 @@ class WindowReplay {
 // Starts the window replay over the log (WindowReplay), or leaves `*replay`
 // null with report->warning when the log has no IMU or the window's options
 // are invalid. False with `*error` when the log cannot be read.
-bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
-                     std::unique_ptr<WindowReplay>* replay, std::string* error) {
+bool RunWindowReplay(const ReconstructOptions& options, const std::string& solve_csv,
+                     EstimatorReport* report, std::unique_ptr<WindowReplay>* replay,
+                     std::string* error) {
   estimation::WindowEstimator::Options wo =
       estimation::WindowEstimator::Options::FromConfig(options.config);
   if (options.patch_radius_m > 0)
@@ -663,7 +698,7 @@ bool RunWindowReplay(const ReconstructOptions& options, EstimatorReport* report,
     }
   }
   auto r = std::make_unique<WindowReplay>(options, wo);
-  if (!r->Start(error)) return false;
+  if (!r->Start(solve_csv, error)) return false;
   *replay = std::move(r);
   return true;
 }
@@ -818,7 +853,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   }
   if (options.poses == PoseMode::kWindow) {
     std::string error;
-    if (!RunWindowReplay(options, &summary->estimator, &window_replay, &error)) {
+    if (!RunWindowReplay(options, out + "solve_ms.csv", &summary->estimator,
+                         &window_replay, &error)) {
       summary->error = error;
       return false;
     }
@@ -910,11 +946,16 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::string evaluation_error;
   double evaluation_seconds = 0.0;
   std::thread evaluation;
+  std::exception_ptr evaluation_failure;  // Rethrown in this thread.
   if (evaluator)
     evaluation = std::thread([&] {
-      const auto t_evaluation = std::chrono::steady_clock::now();
-      evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error);
-      evaluation_seconds = SecondsSince(t_evaluation);
+      try {
+        const auto t_evaluation = std::chrono::steady_clock::now();
+        evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error);
+        evaluation_seconds = SecondsSince(t_evaluation);
+      } catch (...) {
+        evaluation_failure = std::current_exception();
+      }
     });
   struct Join {
     std::thread& thread;
@@ -939,6 +980,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   const double surface_seconds =
       std::chrono::duration<double>(t_done - t_surface).count();
   if (evaluation.joinable()) evaluation.join();
+  if (evaluation_failure) std::rethrow_exception(evaluation_failure);
   if (!evaluation_ok)
     summary->report_note += (summary->report_note.empty() ? "" : "; ") + evaluation_error;
 
@@ -1031,10 +1073,9 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       e["seconds"] = {{"read", r.read_seconds},
                       {"replay", r.replay_seconds},
                       {"solve", r.solve_seconds}};
-      // Each solve's time (ms, µs resolution), for report.html.
-      nlohmann::ordered_json each = nlohmann::ordered_json::array();
-      for (double ms : r.window_solve_ms) each.push_back(std::round(ms * 1e3) * 1e-3);
-      e["solve_ms_each"] = std::move(each);
+      // Each solve's time (ms, µs resolution), for report.html: a file
+      // beside this one, written as the replay went.
+      e["solve_ms_file"] = "solve_ms.csv";
       e["patches"] = PatchesJson(r.patches);
     }
     if (summary->evaluated) {
@@ -1119,7 +1160,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   // after --no-report); summary.json is moved in last.
   if (!stage.Commit(
           {"contacts.csv", "frames.csv", "trajectory.tum", "map.pcd", "surface.ply",
-           "map.bt", "summary.json", "report.html", "report.log"},
+           "map.bt", "summary.json", "report.html", "report.log", "solve_ms.csv"},
           "summary.json", &summary->error)) {
     summary->output_error = true;
     return false;

@@ -11,13 +11,16 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "feeler/contact/log_localiser.h"
+#include "feeler/evaluation/error_accumulator.h"
 
 namespace feeler::evaluation {
 
@@ -38,6 +41,9 @@ struct ErrorStats {
   double rms = 0.0, median = 0.0, p95 = 0.0, max = 0.0;
 };
 ErrorStats ComputeErrorStats(std::vector<double> errors);
+/// The same from an accumulator (exact while it holds every value, else the
+/// median and p95 within its relative bound of 1/2048).
+ErrorStats ComputeErrorStats(const ErrorAccumulator& errors);
 
 struct BinnedError {
   std::string variable;       ///< "psi_rad", "sweep_speed_rad_s", "rov_speed_m_s".
@@ -63,7 +69,6 @@ struct ContactEvaluation {
   /// contact model misses on a wall tilted out of the vertical.
   double error_z_rms = 0.0;
   std::vector<BinnedError> binned;
-  std::vector<double> errors;  ///< Per contact (tip and shaft), for histograms.
 
   std::string BriefReport() const;
 };
@@ -87,9 +92,15 @@ class ContactEvaluator {
   /// Streaming: reads the rest of the truth (the true contacts never decoded).
   void Finish();
   ContactEvaluation Result() const;
-  /// The true contact points of every truth row passed so far (all of them
+  /// The true contact points of the truth rows passed so far (all of them
   /// after Finish()): the touched wall that completeness is measured over.
+  /// One point per cube of kTouchedCell_m (the first in it): a long log that
+  /// repeats its taps holds no more points than a short one, and the region
+  /// within r of these points is within √3 kTouchedCell_m (1.7 µm) of the
+  /// region within r of all of them.
   const std::vector<Eigen::Vector3d>& touched_W() const { return touched_W_; }
+  /// The same, moved out (the evaluator keeps none).
+  std::vector<Eigen::Vector3d> TakeTouched() { return std::move(touched_W_); }
 
  private:
   struct TruthCursor;
@@ -98,11 +109,28 @@ class ContactEvaluator {
   std::unordered_map<int64_t, TruthAntennaRow> truth_;
   double tip_radius_;
   int64_t true_contacts_ = 0;
+  static constexpr double kTouchedCell_m = 1e-6;
+  struct CellHash {
+    size_t operator()(const std::array<int64_t, 3>& k) const;
+  };
+  void NextTruth();  // Streaming: moves the cursor on a row and counts it.
+  void CountTruth(const TruthAntennaRow& row);
   std::vector<Eigen::Vector3d> touched_W_;
+  std::unordered_set<std::array<int64_t, 3>, CellHash> touched_cells_;
   ContactEvaluation eval_;
-  std::vector<double> tip_errors_, shaft_errors_, nees_;
+  // Streamed: memory does not grow with the contacts (ErrorAccumulator).
+  ErrorAccumulator tip_errors_, shaft_errors_;
+  int64_t nees_n_ = 0, nees_in_ = 0;
+  double nees_sum_ = 0.0;
   double tip_z_sq_sum_ = 0.0;
-  std::vector<double> psi_, sweep_, rov_;  // per tip error
+  // The tip errors binned by deflection, sweep speed and ROV speed.
+  struct Bins {
+    std::string variable;
+    std::vector<double> edges;
+    std::vector<ErrorAccumulator> errors;  // One per bin.
+    void Add(double x, double error);
+  };
+  std::vector<Bins> bins_;
 };
 
 }  // namespace feeler::evaluation

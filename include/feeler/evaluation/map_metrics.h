@@ -81,8 +81,8 @@ struct MapMetrics {
 /// an unreadable or invalid PLY or a mesh without a proper triangle; an empty
 /// map gives zero figures, not an error.
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
-                 const std::vector<Eigen::Vector3d>& touched_W,
-                 const MetricsOptions& options, MapMetrics* metrics, std::string* error);
+                 std::vector<Eigen::Vector3d> touched_W, const MetricsOptions& options,
+                 MapMetrics* metrics, std::string* error);
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error);
 

@@ -74,7 +74,6 @@ struct EstimatorReport {
   int window_solves = 0;
   int window_capped = 0;  ///< Solves stopped by the iteration or time cap.
   double solve_ms_median = 0.0, solve_ms_p99 = 0.0, solve_ms_max = 0.0;
-  std::vector<double> window_solve_ms;  ///< Each solve's time (ms), in replay order.
   double replay_seconds = 0.0;
 };
 
