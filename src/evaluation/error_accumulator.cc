@@ -71,6 +71,8 @@ double ErrorAccumulator::AtRank(int64_t k) const {
     std::nth_element(values_.begin(), at, values_.end());
     return *at;
   }
+  if (k == 0) return min_;  // The extremes are held exactly.
+  if (k == finite_ - 1) return max_;
   int64_t seen = below_;
   if (k < seen) return min_;
   for (int o = 0; o < kOctaves; ++o) {

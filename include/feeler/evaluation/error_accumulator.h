@@ -7,7 +7,8 @@
 // binary exponent and the top kMantissaBits bits of their mantissa (1024
 // bins per octave, each octave's bins allocated when first hit). The counts
 // stay exact, so the bin holding the value of any rank is known, and
-// Quantile returns that bin's midpoint clamped to [min, max]: its relative
+// Quantile returns that bin's midpoint clamped to [min, max] (the first and
+// last ranks: min and max themselves, held exactly): its relative
 // error against the exact value is at most 2^-(kMantissaBits + 1) = 1/2048
 // (< 0.05 %) for values in [2^-40, 2^23); the count, RMS and maximum stay
 // exact. Values below 2^-40 (or zero) fall in one bin and come out as the
