@@ -46,8 +46,10 @@ class FreeSmoother {
     /// Motion capture used from its first sample for this long (s, true
     /// time); later samples are dropped.
     double mocap_start_s = 5.0;
-    /// The horizon grows by this much per solve (s).
-    double step_s = 10.0;
+    /// The horizon grows by this much per solve (s). 10 s lets the IMU's
+    /// prediction drift past the association gate (pool_wall_long, 60 s:
+    /// four planes and 5.8° of yaw, against one plane at 5 s).
+    double step_s = 5.0;
     /// Added isotropically to a contact's covariance for the association
     /// (m): the pose's error at the newest part of the horizon.
     double association_std_m = 0.02;
