@@ -3,6 +3,7 @@
 #include <ceres/manifold.h>
 #include <ceres/sphere_manifold.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
@@ -142,15 +143,19 @@ bool Linearise(const std::vector<FactorRef>& factors, const std::vector<BlockRef
       r *= scale;
       for (size_t j = 0; j < nb; ++j) J[j] *= scale;
     }
+    // The upper triangle only (H is symmetric): the block of the smaller
+    // offset first.
     for (size_t a = 0; a < nb; ++a) {
       const int oa = offset[index[a]], na = blocks[index[a]].tangent_size();
       b->segment(oa, na).noalias() += J[a].transpose() * r;
       for (size_t c = 0; c < nb; ++c) {
         const int oc = offset[index[c]], nc = blocks[index[c]].tangent_size();
-        H->block(oa, oc, na, nc).noalias() += J[a].transpose() * J[c];
+        if (oc >= oa) H->block(oa, oc, na, nc).noalias() += J[a].transpose() * J[c];
       }
     }
   }
+  for (int j = 0; j + 1 < n; ++j)
+    H->col(j).tail(n - j - 1) = H->row(j).tail(n - j - 1).transpose();
   return true;
 }
 
@@ -264,6 +269,92 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
   }
   if (!S.allFinite() || !r0.allFinite()) return nullptr;
   return new MarginalizationPrior(kept, x0, S, r0);
+}
+
+namespace {
+
+// True when the leading k × k blocks (b × b) of H couple only neighbours:
+// every block below the first subdiagonal is exactly zero (Linearise leaves
+// the blocks no factor touches at zero; H is symmetric).
+bool LeadingBlockTridiagonal(const Eigen::MatrixXd& H, int k, int b) {
+  for (int j = 0; j < k; ++j)
+    for (int i = j + 2; i < k; ++i)
+      if ((H.block(i * b, j * b, b, b).array() != 0.0).any()) return false;
+  return true;
+}
+
+// S = H_tt − Σ W_iᵀ W_i, W = L_uu⁻¹ H_ut, by the block Cholesky of the
+// block-tridiagonal H_uu: L_ii L_iiᵀ = H_ii − E_i E_iᵀ with E_i = L(i, i−1) =
+// H(i, i−1) L_{i−1,i−1}⁻ᵀ, and W_i = L_ii⁻¹ (H_ut(i) − E_i W_{i−1}). B is b
+// when fixed at compile time, else Eigen::Dynamic.
+template <int B>
+bool ChainSchurComplement(const Eigen::MatrixXd& H, int k, int b, int m,
+                          Eigen::MatrixXd* S) {
+  using Square = Eigen::Matrix<double, B, B>;
+  using Rows = Eigen::Matrix<double, B, Eigen::Dynamic>;
+  const int nu = k * b;
+  *S = H.bottomRightCorner(m, m);
+  Square E(b, b), D(b, b);
+  Rows W(b, m);
+  for (int i = 0; i < k; ++i) {
+    const int o = i * b;
+    D = H.block(o, o, b, b);
+    Rows R = H.block(o, nu, b, m);
+    if (i > 0) {
+      D.noalias() -= E * E.transpose();
+      R.noalias() -= E * W;
+    }
+    const Eigen::LLT<Square> llt(D);
+    if (llt.info() != Eigen::Success) return false;
+    llt.matrixL().solveInPlace(R);
+    W = R;
+    S->noalias() -= W.transpose() * W;
+    if (i + 1 < k) {
+      // E_{i+1}ᵀ = L_ii⁻¹ H(i, i+1).
+      Square Et = H.block(o, o + b, b, b);
+      llt.matrixL().solveInPlace(Et);
+      E = Et.transpose();
+    }
+  }
+  return true;
+}
+
+// X = S⁻¹ = L⁻ᵀ L⁻¹ from S's Cholesky factor L.
+bool InverseFromCholesky(const Eigen::MatrixXd& L, Eigen::MatrixXd* X) {
+  const int m = static_cast<int>(L.rows());
+  const Eigen::MatrixXd L_inv =
+      L.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(m, m));
+  *X = L_inv.transpose() * L_inv;
+  return X->allFinite();
+}
+
+}  // namespace
+
+bool TrailingMarginalCovarianceDense(const Eigen::MatrixXd& H, int trailing,
+                                     Eigen::MatrixXd* X) {
+  const int n = static_cast<int>(H.rows()), m = trailing;
+  FEELER_ESTIMATION_CHECK(H.cols() == n && m > 0 && m <= n,
+                          "marginal covariance: system sizes");
+  const Eigen::LLT<Eigen::MatrixXd> llt(H);
+  if (llt.info() != Eigen::Success) return false;
+  return InverseFromCholesky(llt.matrixLLT().bottomRightCorner(m, m), X);
+}
+
+bool TrailingMarginalCovariance(const Eigen::MatrixXd& H, int trailing, int chain_block,
+                                Eigen::MatrixXd* X) {
+  const int n = static_cast<int>(H.rows()), m = trailing, b = chain_block;
+  FEELER_ESTIMATION_CHECK(H.cols() == n && m > 0 && m <= n && b > 0,
+                          "marginal covariance: system sizes");
+  const int nu = n - m, k = nu / b;
+  if (nu % b != 0 || !LeadingBlockTridiagonal(H, k, b))
+    return TrailingMarginalCovarianceDense(H, trailing, X);
+  Eigen::MatrixXd S;
+  const bool ok = b == 15 ? ChainSchurComplement<15>(H, k, b, m, &S)
+                          : ChainSchurComplement<Eigen::Dynamic>(H, k, b, m, &S);
+  if (!ok) return false;
+  const Eigen::LLT<Eigen::MatrixXd> llt(S);
+  if (llt.info() != Eigen::Success) return false;
+  return InverseFromCholesky(llt.matrixL(), X);
 }
 
 }  // namespace feeler::estimation::internal

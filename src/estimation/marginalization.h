@@ -79,4 +79,21 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
                                         const Eigen::VectorXd& b,
                                         double relative_eps = 1e-9);
 
+/// The marginal covariance X = S⁻¹ of the trailing `trailing` coordinates
+/// t of the symmetric positive-definite H, S = H_tt − H_tu H_uu⁻¹ H_ut the
+/// Schur complement of the leading coordinates u. When u is a chain of
+/// blocks of `chain_block` coordinates with H_uu block-tridiagonal (only
+/// neighbours coupled, as keyframes linked by the IMU; checked on H's exact
+/// zeros), u is eliminated block by block, O(k b³ + k b² m + k b m²) for k
+/// blocks of b and m trailing coordinates; else by a dense Cholesky of H. Both
+/// factor H's leading part (S is the trailing block of H's Cholesky factor
+/// times its transpose), so they agree to round-off. False when H is not
+/// positive definite (a pivot fails) or X is not finite.
+bool TrailingMarginalCovariance(const Eigen::MatrixXd& H, int trailing, int chain_block,
+                                Eigen::MatrixXd* X);
+
+/// The same by a dense Cholesky of the whole H (the reference).
+bool TrailingMarginalCovarianceDense(const Eigen::MatrixXd& H, int trailing,
+                                     Eigen::MatrixXd* X);
+
 }  // namespace feeler::estimation::internal

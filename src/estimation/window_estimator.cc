@@ -687,7 +687,8 @@ struct WindowEstimator::Impl {
   // ordered with the wanted ones last, t = (oldest, patches, newest), after
   // the keyframes between, u: with H = L Lᵀ (Cholesky), the marginal
   // covariance of t is (L_tt L_ttᵀ)⁻¹, the inverse of the Schur complement
-  // H_tt − H_tu H_uu⁻¹ H_ut, from the factor alone (no solve with H).
+  // H_tt − H_tu H_uu⁻¹ H_ut, from the factor alone (no solve with H); the
+  // chain u is eliminated block by block (internal::TrailingMarginalCovariance).
   bool WindowCovariances() {
     std::vector<internal::FactorRef> factors;
     CollectFactors(&factors);
@@ -706,13 +707,10 @@ struct WindowEstimator::Impl {
     const int np = 3 * static_cast<int>(active.size());
     const int nk = window.size() > 1 ? 2 * kKeyframeTangent : kKeyframeTangent;
     const int m = nk + np;  // the trailing block t
-    const Eigen::LLT<Eigen::MatrixXd> llt(H);
-    if (llt.info() != Eigen::Success) return false;
-    // X = (L_tt L_ttᵀ)⁻¹ = L_tt⁻ᵀ L_tt⁻¹.
-    const Eigen::MatrixXd L_inv =
-        llt.matrixLLT().bottomRightCorner(m, m).triangularView<Eigen::Lower>().solve(
-            Eigen::MatrixXd::Identity(m, m));
-    const Eigen::MatrixXd X = L_inv.transpose() * L_inv;
+    // The keyframes between are a chain (only the IMU factors link them, to
+    // their neighbours): they are eliminated block by block.
+    Eigen::MatrixXd X;
+    if (!internal::TrailingMarginalCovariance(H, m, kKeyframeTangent, &X)) return false;
     // Ceres' quaternion tangent δ is half the rotation vector: φ = 2δ.
     Eigen::Matrix<double, 15, 1> t = Eigen::Matrix<double, 15, 1>::Ones();
     t.head<3>().setConstant(2.0);

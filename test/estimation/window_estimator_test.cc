@@ -3,12 +3,14 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "../common/numeric_csv.h"
@@ -17,6 +19,15 @@
 #include "feeler/estimation/factor_check.h"
 #include "feeler/sim/scenario.h"
 #include "feeler/sim/simulator.h"
+
+// From src/estimation/marginalization.h (src-private: it carries Ceres'
+// headers), exported by the library.
+namespace feeler::estimation::internal {
+bool TrailingMarginalCovariance(const Eigen::MatrixXd& H, int trailing, int chain_block,
+                                Eigen::MatrixXd* X);
+bool TrailingMarginalCovarianceDense(const Eigen::MatrixXd& H, int trailing,
+                                     Eigen::MatrixXd* X);
+}  // namespace feeler::estimation::internal
 
 namespace feeler::estimation {
 namespace {
@@ -493,6 +504,102 @@ TEST(WindowEstimator, OptionsNameTheFieldOutOfRange) {
   o.max_solve_time_s = 0;
   EXPECT_FALSE(o.IsValid(&error));
   EXPECT_NE(error.find("max_solve_time_s"), std::string::npos);
+}
+
+// ---------------------------------------------------------------- covariance
+
+// A window-like H = JᵀJ: `k` chain blocks of 15 (unary rows on each, rows
+// linking neighbours), then `m` trailing coordinates whose rows touch the
+// chain's ends and, like patches, random chain blocks. Columns are scaled by
+// 10^[−1.5, 1.5] (the units' spread of a keyframe's tangent). With
+// `far_link`, one row also links chain blocks 0 and 2.
+Eigen::MatrixXd ChainSystem(int k, int m, bool far_link, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::uniform_real_distribution<double> u(-1.5, 1.5);
+  std::uniform_int_distribution<int> pick(0, k - 1);
+  const int nu = 15 * k, size = nu + m;
+  std::vector<Eigen::RowVectorXd> rows;
+  auto add_rows = [&](int count, const std::vector<std::pair<int, int>>& ranges) {
+    for (int r = 0; r < count; ++r) {
+      Eigen::RowVectorXd row = Eigen::RowVectorXd::Zero(size);
+      for (const auto& [o, len] : ranges)
+        for (int c = o; c < o + len; ++c) row[c] = n(rng);
+      rows.push_back(row);
+    }
+  };
+  for (int i = 0; i < k; ++i) {
+    add_rows(6, {{15 * i, 15}});
+    if (i + 1 < k) add_rows(15, {{15 * i, 30}});
+  }
+  add_rows(15, {{nu, 15}, {0, 15}});                   // oldest to the chain
+  add_rows(15, {{size - 15, 15}, {nu - 15, 15}});      // newest to the chain
+  for (int p = nu + 15; p + 3 <= size - 15; p += 3) {  // patches
+    add_rows(3, {{p, 3}, {15 * pick(rng), 15}});
+    add_rows(3, {{p, 3}, {15 * pick(rng), 15}});
+  }
+  add_rows(m, {{nu, m}});  // the prior, the trailing block's own rows
+  if (far_link) add_rows(1, {{0, 15}, {30, 15}});
+  Eigen::MatrixXd J(rows.size(), size);
+  for (size_t r = 0; r < rows.size(); ++r) J.row(r) = rows[r];
+  Eigen::VectorXd scale(size);
+  for (int c = 0; c < size; ++c) scale[c] = std::pow(10.0, u(rng));
+  J = J * scale.asDiagonal();
+  return J.transpose() * J;
+}
+
+// The block elimination of the chain equals the dense Cholesky on systems of
+// the window's shape (8 keyframes between, oldest + 10 patches + newest).
+// κ(H) ≈ 1e7 here; both are backward-stable Cholesky factorisations, so
+// they differ by ~κ ε ≈ 1e-9 of the largest entry: 1e-7 relative bounds it
+// with margin, far below the 0.2 % a NEES figure would notice.
+TEST(TrailingMarginalCovariance, EqualsTheDenseCholeskyOnAChain) {
+  for (uint32_t seed : {1u, 2u, 3u}) {
+    const int m = 15 + 30 + 15;
+    const Eigen::MatrixXd H = ChainSystem(8, m, false, seed);
+    Eigen::MatrixXd X, X_dense;
+    ASSERT_TRUE(internal::TrailingMarginalCovariance(H, m, 15, &X));
+    ASSERT_TRUE(internal::TrailingMarginalCovarianceDense(H, m, &X_dense));
+    ASSERT_EQ(X.rows(), m);
+    const double max = X_dense.cwiseAbs().maxCoeff();
+    EXPECT_GT(max, 0.0);
+    EXPECT_LT((X - X_dense).cwiseAbs().maxCoeff(), 1e-7 * max) << "seed " << seed;
+    // And it is the marginal covariance: the trailing block of H⁻¹.
+    const Eigen::MatrixXd H_inv =
+        H.llt().solve(Eigen::MatrixXd::Identity(H.rows(), H.cols()));
+    EXPECT_LT((X - H_inv.bottomRightCorner(m, m)).cwiseAbs().maxCoeff(), 1e-7 * max);
+  }
+}
+
+// Without the chain structure (a link over a neighbour) the dense path is
+// taken: the result is the dense one exactly; with no chain (everything
+// trailing) or a trailing size that leaves no whole chain block as well.
+TEST(TrailingMarginalCovariance, FallsBackToTheDenseCholeskyOffAChain) {
+  const int m = 60;
+  const Eigen::MatrixXd far = ChainSystem(5, m, true, 4);
+  const Eigen::MatrixXd chain = ChainSystem(4, m, false, 5);
+  const std::vector<std::pair<const Eigen::MatrixXd*, int>> cases = {
+      {&far, m}, {&chain, static_cast<int>(chain.rows())}, {&chain, m + 7}};
+  for (const auto& [H, trailing] : cases) {
+    Eigen::MatrixXd X, X_dense;
+    ASSERT_TRUE(internal::TrailingMarginalCovariance(*H, trailing, 15, &X));
+    ASSERT_TRUE(internal::TrailingMarginalCovarianceDense(*H, trailing, &X_dense));
+    ASSERT_EQ(X.rows(), trailing);
+    EXPECT_EQ(X, X_dense) << "trailing " << trailing;
+  }
+}
+
+// A singular chain block (a keyframe no row constrains in one direction)
+// makes a pivot fail: false, as the dense Cholesky.
+TEST(TrailingMarginalCovariance, FailsOnASingularChain) {
+  const int m = 60;
+  Eigen::MatrixXd H = ChainSystem(6, m, false, 6);
+  const int c = 15 * 3 + 4;  // a coordinate of chain block 3
+  H.row(c).setZero();
+  H.col(c).setZero();
+  Eigen::MatrixXd X;
+  EXPECT_FALSE(internal::TrailingMarginalCovarianceDense(H, m, &X));
+  EXPECT_FALSE(internal::TrailingMarginalCovariance(H, m, 15, &X));
 }
 
 }  // namespace
