@@ -16,7 +16,6 @@ struct ReconstructArgs {
   bool no_report = false;
   std::string poses = "mocap";
   double patch_radius_m = 0.1;
-  double mocap_start_s = 5.0;
   std::string calibrate;  ///< Empty: the config's estimation.calibration.states.
   io::BagTopics topics;
 };
@@ -31,8 +30,6 @@ int RunReconstruct(const ReconstructArgs& args) {
   options.write_report = !args.no_report;
   if (!(args.patch_radius_m >= 0)) return Fail("--patch-radius: must be >= 0");
   options.patch_radius_m = args.patch_radius_m;
-  if (!(args.mocap_start_s > 0)) return Fail("--mocap-start: must be > 0");
-  options.mocap_start_s = args.mocap_start_s;
   if (!pipeline::ParsePoseMode(args.poses, &options.poses, &error)) return Fail(error);
   options.topics = args.topics;
   if (!options.topics.IsValid(&error)) return Fail(error);
@@ -88,11 +85,7 @@ Verb AddReconstructVerb(CLI::App& app) {
       "--poses", args->poses,
       "Poses of the frames: mocap (smoothed motion capture, default) or "
       "batch (IMU + motion capture + depth + contacts on wall patches, smoothed over "
-      "the log) or window (the sliding window replayed over the log) or free "
-      "(mocap-free: the batch over IMU, depth and contacts on one plane per wall, "
-      "the motion capture of the start only)");
-  cmd->add_option("--mocap-start", args->mocap_start_s,
-                  "Free: seconds of motion capture used for the start pose (default 5)");
+      "the log) or window (the sliding window replayed over the log)");
   cmd->add_option("--patch-radius", args->patch_radius_m,
                   "Batch: size of the wall patches estimated with the poses (m, "
                   "default 0.1); 0 leaves the contacts out of the smoother");

@@ -17,7 +17,6 @@
 #include "estimation/calibration_factors.h"
 #include "estimation/check.h"
 #include "estimation/factors.h"
-#include "estimation/free_factors.h"
 #include "feeler/common/so3.h"
 #include "feeler/contact/log_localiser.h"
 #include "feeler/io/log_source.h"
@@ -308,11 +307,6 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
   if (!(contact.huber_scale >= 0)) return fail("contact.huber_scale: must be >= 0");
   if (!contact.patches.IsValid(error)) return false;
   if (!calibration.IsValid(error)) return false;
-  if (!(std::isfinite(velocity_gauss_markov_std_m_s) &&
-        velocity_gauss_markov_time_s > 0 && std::isfinite(velocity_gauss_markov_time_s)))
-    return fail("velocity_gauss_markov: std must be finite, time > 0");
-  if (!std::isfinite(patch_vertical_std_rad))
-    return fail("patch_vertical_std_rad: must be finite");
   return true;
 }
 
@@ -457,23 +451,6 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         (p0[b] - p0[a]) / (static_cast<double>(kf[b].stamp_ns - kf[a].stamp_ns) * 1e-9);
     for (int c = 0; c < 3; ++c) kf[k].v[c] = v[c];
   }
-  if (o.initial_state) {
-    for (KeyframeBlocks& b : kf) {
-      KeyframeState s;
-      if (!o.initial_state(b.stamp_ns, &s)) continue;
-      const Eigen::Quaterniond q = s.q_WB.normalized();
-      b.q[0] = q.x();
-      b.q[1] = q.y();
-      b.q[2] = q.z();
-      b.q[3] = q.w();
-      for (int a = 0; a < 3; ++a) {
-        b.p[a] = s.p_WB[a];
-        b.v[a] = s.v_WB[a];
-        b.b[a] = s.bias.gyro_rad_s[a];
-        b.b[3 + a] = s.bias.accel_m_s2[a];
-      }
-    }
-  }
 
   // ---- problem
   // The manifold and the loss outlive the problem, which does not own them.
@@ -503,11 +480,6 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                              kf[k].v, kf[k].b, kf[k + 1].q, kf[k + 1].p, kf[k + 1].v);
     problem.AddResidualBlock(internal::BiasWalkFactor::Create(pre.dt_s(), o.imu_noise),
                              nullptr, kf[k].b, kf[k + 1].b);
-    if (o.velocity_gauss_markov_std_m_s > 0)
-      problem.AddResidualBlock(internal::VelocityGaussMarkovFactor::Create(
-                                   pre.dt_s(), o.velocity_gauss_markov_std_m_s,
-                                   o.velocity_gauss_markov_time_s),
-                               nullptr, kf[k].v, kf[k + 1].v);
   }
   // The keyframe at or before t_ns (t_ns within [first keyframe, IMU end]).
   auto keyframe_before = [&](int64_t t_ns) -> size_t {
@@ -633,10 +605,6 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
           internal::PatchNormalPrior::Create(patch_map.PriorNormal(static_cast<int>(j)),
                                              o.contact.patches.normal_prior_std_rad),
           nullptr, b.data()));
-      if (o.patch_vertical_std_rad > 0)
-        patch_prior_residuals.push_back(problem.AddResidualBlock(
-            internal::VerticalPlanePrior::Create(o.patch_vertical_std_rad), nullptr,
-            b.data()));
     }
     const model::MeasurementModel& model = o.contact.rod->model();
     const double radius = o.contact.rod->tip_radius();

@@ -32,7 +32,6 @@
 #include "feeler/io/staged_output.h"
 #include "feeler/mapping/wall_map.h"
 #include "pipeline/frame_pipe.h"
-#include "pipeline/reconstruct_free.h"
 
 namespace feeler::pipeline {
 namespace fs = std::filesystem;
@@ -723,8 +722,6 @@ const char* ToString(PoseMode mode) {
       return "batch";
     case PoseMode::kWindow:
       return "window";
-    case PoseMode::kFree:
-      return "free";
   }
   return "?";
 }
@@ -742,11 +739,7 @@ bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error) 
     *mode = PoseMode::kWindow;
     return true;
   }
-  if (name == "free") {
-    *mode = PoseMode::kFree;
-    return true;
-  }
-  *error = "--poses " + name + ": must be mocap, batch, window or free";
+  *error = "--poses " + name + ": must be mocap, batch or window";
   return false;
 }
 
@@ -787,7 +780,7 @@ std::string ReconstructSummary::BriefReport() const {
     s << " (" << estimator.window_solves << " solves, per keyframe median "
       << estimator.solve_ms_median << " ms, p99 " << estimator.solve_ms_p99 << " ms, max "
       << estimator.solve_ms_max << " ms; replay " << estimator.replay_seconds << " s)";
-  if (estimator.used == PoseMode::kBatch || estimator.used == PoseMode::kFree)
+  if (estimator.used == PoseMode::kBatch)
     s << " (" << estimator.keyframes << " keyframes, " << estimator.iterations
       << " iterations, "
       << estimator.build_seconds + estimator.solve_seconds + estimator.covariance_seconds
@@ -822,7 +815,6 @@ std::string ReconstructSummary::BriefReport() const {
     s << "  trajectory RMS " << accuracy.trajectory_error_rms_m * 1e3
       << " mm, pose NEES mean " << accuracy.pose_nees_mean << " (6 dof), "
       << accuracy.pose_nees_in_95_bounds * 100 << " % of frames in the 95 % bounds\n";
-    if (estimator.used == PoseMode::kFree) s << internal::FreeBriefReport(*this);
   }
   return s.str();
 }
@@ -868,14 +860,6 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       return false;
     }
   }
-  if (options.poses == PoseMode::kFree) {
-    std::string error;
-    if (!internal::RunFreeSmoother(options, &summary->estimator, &smoother,
-                                   &estimator_mocap_outliers, &error)) {
-      summary->error = error;
-      return false;
-    }
-  }
   if (options.poses == PoseMode::kWindow) {
     std::string error;
     if (!RunWindowReplay(options, out + "solve_ms.csv", &summary->estimator,
@@ -894,14 +878,6 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     lo.pose_source = [s](int64_t t_ns, contact::PoseEstimate* pose) {
       return s->PoseEstimateAt(t_ns, pose);
     };
-    // Mocap-free: without the velocity, which along the wall is not
-    // observed (the rod's drag takes the base as still).
-    if (summary->estimator.used == PoseMode::kFree)
-      lo.pose_source = [s](int64_t t_ns, contact::PoseEstimate* pose) {
-        if (!s->PoseEstimateAt(t_ns, pose)) return false;
-        pose->v_WB.setZero();
-        return true;
-      };
   }
   if (window_replay) {
     // The window runs alongside: each pose once its keyframes are final.
@@ -1091,22 +1067,6 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       e["patches"] = PatchesJson(r.patches);
       if (r.calibration_states != "none")
         e["calibration"] = CalibrationJson(r.calibration_states, r.calibration);
-    }
-    if (r.used == PoseMode::kFree) {
-      e["keyframes"] = r.keyframes;
-      e["imu_samples"] = r.imu_samples;
-      e["mocap_factors"] = r.mocap_factors;
-      e["depth_factors"] = r.depth_factors;
-      e["iterations"] = r.iterations;
-      e["converged"] = r.converged;
-      e["seconds"] = {{"read", r.read_seconds},
-                      {"solve", r.solve_seconds},
-                      {"covariance", r.covariance_seconds},
-                      {"contact_pass", r.contact_pass_seconds}};
-      e["contact_factors"] = r.contact_factors;
-      e["contacts_unused"] = r.contacts_unused;
-      e["patches"] = PatchesJson(r.patches);
-      e["mocap_free"] = internal::FreeJson(options, *summary);
     }
     if (r.used == PoseMode::kWindow) {
       e["keyframes"] = r.keyframes;

@@ -227,10 +227,8 @@ TEST(ReconstructPoses, ParsePoseModeTakesTheThreeModesAndRejectsUnknownNames) {
   EXPECT_EQ(mode, PoseMode::kMocap);
   EXPECT_TRUE(ParsePoseMode("window", &mode, &error));
   EXPECT_EQ(mode, PoseMode::kWindow);
-  EXPECT_TRUE(ParsePoseMode("free", &mode, &error));
-  EXPECT_EQ(mode, PoseMode::kFree);
   EXPECT_FALSE(ParsePoseMode("gps", &mode, &error));
-  EXPECT_NE(error.find("mocap, batch, window or free"), std::string::npos) << error;
+  EXPECT_NE(error.find("mocap, batch or window"), std::string::npos) << error;
 }
 
 // The window streamed over the log (the frames localised alongside, each once

@@ -40,7 +40,6 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -151,22 +150,6 @@ class BatchSmoother {
     /// p_BM_m); the contact states replace the contact factor with
     /// CalibratedContactFactor (src/estimation/calibration_factors.h).
     CalibrationOptions calibration;
-
-    /// Optional: each keyframe's initial state (true when it gives one)
-    /// instead of the motion capture's pose and finite-difference velocity
-    /// (zero bias). For a log whose motion capture covers only part of it
-    /// (mocap-free operation, estimation/free_smoother.h): a previous solve's
-    /// states, propagated by the IMU past its end.
-    std::function<bool(int64_t stamp_ns, KeyframeState* state)> initial_state;
-    /// Optional: a Gauss–Markov prior on the velocity between consecutive
-    /// keyframes (src/estimation/free_factors.h), stationary σ (m/s) per
-    /// axis and correlation time (s); σ ≤ 0 leaves it out (the default).
-    /// Without motion capture it bounds the along-wall drift.
-    double velocity_gauss_markov_std_m_s = 0.0;
-    double velocity_gauss_markov_time_s = 10.0;
-    /// Optional: σ (rad) of a prior that every wall patch is vertical
-    /// (n_z = 0); ≤ 0 leaves it out (the default).
-    double patch_vertical_std_rad = 0.0;
 
     /// The sensors' values from the system config (sensors.imu, .mocap,
     /// .depth), the rod and the contact noise (as the contact localiser's);

@@ -21,7 +21,6 @@
 // ground truth.
 #pragma once
 
-#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -37,11 +36,9 @@
 namespace feeler::pipeline {
 
 /// Where the poses of the frames come from.
-/// kFree: mocap-free, the batch smoother over IMU, depth and the contacts
-/// with the motion capture of the start only (estimation::FreeSmoother).
-enum class PoseMode { kMocap, kBatch, kWindow, kFree };
+enum class PoseMode { kMocap, kBatch, kWindow };
 const char* ToString(PoseMode mode);
-/// "mocap", "batch", "window" or "free"; false with `*error` otherwise.
+/// "mocap", "batch" or "window"; false with `*error` otherwise.
 bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error);
 
 /// The pose estimator's run (summary.json `estimator`).
@@ -81,13 +78,6 @@ struct EstimatorReport {
   int window_capped = 0;  ///< Solves stopped by the iteration or time cap.
   double solve_ms_median = 0.0, solve_ms_p99 = 0.0, solve_ms_max = 0.0;
   double replay_seconds = 0.0;
-  // Mocap-free (PoseMode::kFree): the motion capture's samples used (the
-  // start) and dropped, the smoother's growing solves, and the last
-  // keyframe's marginal pose covariance (φ in W, then p; rad², m²).
-  int mocap_used = 0;
-  int mocap_dropped = 0;
-  int free_solves = 0;
-  Eigen::Matrix<double, 6, 6> final_pose_covariance = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
 struct ReconstructOptions {
@@ -102,8 +92,6 @@ struct ReconstructOptions {
   /// (estimation::CalibrationOptions::SetStates: none, all or a comma list);
   /// empty: the config's estimation.calibration.states.
   std::string calibrate;
-  /// Free: the motion capture used from its first sample for this long (s).
-  double mocap_start_s = 5.0;
   config::SystemConfig config;
   /// Optional: receives every frame and the map (not owned).
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
