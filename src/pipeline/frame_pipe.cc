@@ -11,7 +11,7 @@ FramePipe::FramePipe(Consumer consume)
   thread_ = std::thread([this] { Run(); });
 }
 
-FramePipe::~FramePipe() { Finish(); }
+FramePipe::~FramePipe() { Stop(); }
 
 void FramePipe::Push(const contact::FrameResult& frame) {
   if (!threaded_) {
@@ -19,7 +19,10 @@ void FramePipe::Push(const contact::FrameResult& frame) {
     return;
   }
   filling_.push_back(frame);
-  if (filling_.size() >= kBatch) HandOver();
+  if (filling_.size() >= kBatch) {
+    HandOver();
+    RethrowConsumerError();
+  }
 }
 
 void FramePipe::HandOver() {
@@ -33,6 +36,20 @@ void FramePipe::HandOver() {
 }
 
 void FramePipe::Finish() {
+  Stop();
+  RethrowConsumerError();
+}
+
+void FramePipe::RethrowConsumerError() {
+  std::exception_ptr error;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::swap(error, consumer_error_);
+  }
+  if (error) std::rethrow_exception(error);
+}
+
+void FramePipe::Stop() {
   if (!thread_.joinable()) return;
   if (!filling_.empty()) HandOver();
   {
@@ -53,7 +70,22 @@ void FramePipe::Run() {
       ready_full_ = false;
     }
     changed_.notify_all();
-    for (const contact::FrameResult& f : working_) consume_(f);
+    // After an exception the rest is drained unconsumed, so that the
+    // producer never waits on a stopped consumer; Push or Finish rethrows it.
+    bool failed;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      failed = consumer_failed_;
+    }
+    if (!failed) {
+      try {
+        for (const contact::FrameResult& f : working_) consume_(f);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        consumer_error_ = std::current_exception();
+        consumer_failed_ = true;
+      }
+    }
     working_.clear();
   }
 }

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <condition_variable>
+#include <exception>
 #include <functional>
 #include <mutex>
 #include <thread>
@@ -19,20 +20,25 @@ class FramePipe {
   /// `consume` gets every pushed frame once, in push order, in one thread
   /// (this one when the machine has a single core).
   explicit FramePipe(Consumer consume);
-  /// Finish().
+  /// Waits for the consumer like Finish(), without rethrowing its error.
   ~FramePipe();
   FramePipe(const FramePipe&) = delete;
   FramePipe& operator=(const FramePipe&) = delete;
 
+  /// Rethrows, on this thread, an exception the consumer threw (the frames
+  /// handed over after it are dropped).
   void Push(const contact::FrameResult& frame);
-  /// Returns when every pushed frame has been consumed.
+  /// Returns when every pushed frame has been consumed; rethrows an exception
+  /// the consumer threw and Push has not yet rethrown.
   void Finish();
 
  private:
   // Frames go over in batches: one lock per batch, not per frame.
   static constexpr size_t kBatch = 256;
   void HandOver();
+  void Stop();  // Hands over the rest and joins the consumer.
   void Run();
+  void RethrowConsumerError();
 
   Consumer consume_;
   bool threaded_ = false;
@@ -42,6 +48,8 @@ class FramePipe {
   std::mutex mutex_;
   std::condition_variable changed_;
   bool ready_full_ = false, done_ = false;
+  std::exception_ptr consumer_error_;  // Under mutex_, until rethrown.
+  bool consumer_failed_ = false;       // Under mutex_.
   std::thread thread_;
 };
 

@@ -569,7 +569,7 @@ class WindowReplay {
     estimation::WindowEstimator::Summary ws;
     if (!window_.Solve(&ws)) return;
     solve_ms_.Add(ws.total_time_s * 1e3);
-    solve_seconds_ += ws.total_time_s * 1e3 * 1e-3;
+    solve_seconds_ += ws.total_time_s;
     iterations_ += ws.iterations;
     if (ws.hit_cap) ++capped_;
     // µs resolution.

@@ -571,9 +571,11 @@ TEST(TrailingMarginalCovariance, EqualsTheDenseCholeskyOnAChain) {
   }
 }
 
-// Without the chain structure (a link over a neighbour) the dense path is
-// taken: the result is the dense one exactly; with no chain (everything
-// trailing) or a trailing size that leaves no whole chain block as well.
+// Without the chain structure (a link over a neighbour), or with a trailing
+// size that leaves no whole chain block, the dense path is taken: the result
+// is the dense one exactly. With everything trailing (no chain block) the
+// chain path runs with nothing to eliminate, S = H, and does the same
+// operations as the dense one, so the result is again equal exactly.
 TEST(TrailingMarginalCovariance, FallsBackToTheDenseCholeskyOffAChain) {
   const int m = 60;
   const Eigen::MatrixXd far = ChainSystem(5, m, true, 4);

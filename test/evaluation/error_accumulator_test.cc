@@ -82,6 +82,20 @@ TEST(ErrorAccumulator, ValuesOutsideTheOctavesComeOutAsTheExtremes) {
   EXPECT_NEAR(a.Quantile(0.5), 1e-3, 1e-3 / 2048);
 }
 
+TEST(ErrorAccumulator, RanksBelowAndAboveTheOctavesComeOutAsTheExtremes) {
+  // Two values under 2^-40 and two at or over 2^23, after the spill: ranks 1
+  // and n − 2 fall in the counts below and above the histogram (ranks 0 and
+  // n − 1 are the exact extremes and do not reach them).
+  ErrorAccumulator a;
+  for (size_t i = 0; i <= ErrorAccumulator::kExactValues; ++i) a.Add(1e-3);
+  ASSERT_FALSE(a.exact());
+  for (double v : {0.0, 1e-15, 1e9, 2e9}) a.Add(v);
+  EXPECT_EQ(a.AtRank(1), 0.0);
+  EXPECT_EQ(a.AtRank(a.count() - 2), 2e9);
+  EXPECT_NEAR(a.AtRank(2), 1e-3, 1e-3 / 2048);
+  EXPECT_NEAR(a.AtRank(a.count() - 3), 1e-3, 1e-3 / 2048);
+}
+
 TEST(ErrorAccumulator, EmptyGivesZeros) {
   const ErrorAccumulator a;
   EXPECT_EQ(a.count(), 0);

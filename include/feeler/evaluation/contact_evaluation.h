@@ -94,10 +94,12 @@ class ContactEvaluator {
   ContactEvaluation Result() const;
   /// The true contact points of the truth rows passed so far (all of them
   /// after Finish()): the touched wall that completeness is measured over.
-  /// One point per cube of kTouchedCell_m (the first in it): a long log that
-  /// repeats its taps holds no more points than a short one, and the region
-  /// within r of these points is within √3 kTouchedCell_m (1.7 µm) of the
-  /// region within r of all of them.
+  /// One point per cube of kTouchedCell_m (the first in it): a log whose
+  /// taps land on the same points again (the simulator's repeated passes)
+  /// holds no more points than a short one, but in general the set grows with
+  /// the distinct contact points (one Vector3d and one hash node each); the
+  /// region within r of these points is within √3 kTouchedCell_m (1.7 µm) of
+  /// the region within r of all of them.
   const std::vector<Eigen::Vector3d>& touched_W() const { return touched_W_; }
   /// The same, moved out (the evaluator keeps none).
   std::vector<Eigen::Vector3d> TakeTouched() { return std::move(touched_W_); }
