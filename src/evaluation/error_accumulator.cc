@@ -67,8 +67,11 @@ double ErrorAccumulator::AtRank(int64_t k) const {
   if (finite_ == 0) return 0.0;
   k = std::clamp<int64_t>(k, 0, finite_ - 1);
   if (!spilled_) {
-    const auto at = values_.begin() + static_cast<std::ptrdiff_t>(k);
-    std::nth_element(values_.begin(), at, values_.end());
+    // On a copy (at most kExactValues): a const query never writes the
+    // object, so evaluators can be read from several threads.
+    std::vector<double> v = values_;
+    const auto at = v.begin() + static_cast<std::ptrdiff_t>(k);
+    std::nth_element(v.begin(), at, v.end());
     return *at;
   }
   if (k == 0) return min_;  // The extremes are held exactly.

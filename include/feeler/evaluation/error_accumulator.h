@@ -54,8 +54,8 @@ class ErrorAccumulator {
   double sum_ = 0.0, sum_sq_ = 0.0;
   double min_ = 0.0, max_ = 0.0;  // Of the finite values.
   int64_t finite_ = 0;
-  // Exact mode: the finite values. Mutable: quantiles partially sort it.
-  mutable std::vector<double> values_;
+  // Exact mode: the finite values (quantiles select on a copy).
+  std::vector<double> values_;
   // Histogram mode: bins_[octave][bin], an octave's bins empty until hit;
   // below_ and above_ the values under and over the octaves' range.
   bool spilled_ = false;
