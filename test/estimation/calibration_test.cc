@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -130,10 +131,10 @@ const testing::ScenarioRun& Simulated(const std::vector<std::string>& overrides,
   return it->second;
 }
 
-// 25 s of calib_wall or calib_yaw (two passes of the weave would take 40 s;
-// 25 s holds 450–550 contact frames), for a seed.
-std::vector<std::string> Base(int seed) {
-  return {"duration_s=25", "seed=" + std::to_string(seed)};
+// 25 s of calib_wall or calib_yaw (25 s holds 450–550 contact frames), or
+// `duration_s`, for a seed.
+std::vector<std::string> Base(int seed, int duration_s = 25) {
+  return {"duration_s=" + std::to_string(duration_s), "seed=" + std::to_string(seed)};
 }
 
 struct Expected {
@@ -147,16 +148,17 @@ struct Recovery {
   Outcome clean, uncalibrated, calibrated;
 };
 
-// Simulates calib_wall with `effect` and without; reconstructs the clean log
-// without calibration, the other without and with the calibration
-// `states`, and checks each expected estimate.
+// Simulates `duration_s` of calib_wall with `effect` and without;
+// reconstructs the clean log without calibration, the other without and with
+// the calibration `states`, and checks each expected estimate.
 Recovery ExpectRecovered(const char* states, const std::vector<std::string>& effect,
                          const std::vector<Expected>& expected, int seed,
-                         const std::string& scenario = "calib_wall") {
+                         const std::string& scenario = "calib_wall",
+                         int duration_s = 25) {
   Recovery r;
   SCOPED_TRACE(scenario + " " + states + " seed " + std::to_string(seed));
-  const testing::ScenarioRun& clean = Simulated(Base(seed), scenario);
-  std::vector<std::string> overrides = Base(seed);
+  const testing::ScenarioRun& clean = Simulated(Base(seed, duration_s), scenario);
+  std::vector<std::string> overrides = Base(seed, duration_s);
   overrides.insert(overrides.end(), effect.begin(), effect.end());
   const testing::ScenarioRun& run = Simulated(overrides, scenario);
   EXPECT_TRUE(clean.ok && run.ok) << clean.error << run.error;
@@ -182,26 +184,28 @@ Recovery ExpectRecovered(const char* states, const std::vector<std::string>& eff
   return r;
 }
 
-// 8 ms on calib_yaw (the heading turns every 0.1 m along the wall: the tip
-// moves along the wall normal at up to 0.3 m/s at a fixed motor angle). The
-// first pass, from contacts localised at the configured instant, comes out
-// short (6.84, 6.65, 8.33 ms on seeds 1–3); the delay beyond 3σ re-localises
-// them and a second pass gives 6.98 ± 0.46, 8.37 ± 0.48, 7.81 ± 0.45 ms: the
-// clean logs' own −1.22 ± 0.52, +0.42 ± 0.48, −0.18 ± 0.45 ms added to 8 ms
-// (the clean estimates spread about zero: no systematic). The contact error
-// returns to 0.94, 0.94, 0.99 mm against the clean logs' 0.92, 0.94, 1.01
-// (1.5–1.6 mm uncalibrated). Asserted: 1.1 ms and 3σ (the 1 ms is
-// missed by 0.02 ms on seed 1, whose clean log gives −1.22 ms), σ ≤ 1 ms,
-// the contact error within 10 % of clean.
+// 8 ms on 40 s of calib_yaw (the heading turns every 0.1 m along the wall:
+// the tip moves along the wall normal at up to 0.3 m/s at a fixed motor
+// angle). The first pass, from contacts localised at the configured instant,
+// comes out short; the delay beyond 3σ re-localises them and a second pass
+// gives 7.40 ± 0.31, 8.52 ± 0.31, 7.97 ± 0.31 ms on seeds 1–3: the clean
+// logs' own −0.71 ± 0.34, +0.55 ± 0.30, −0.24 ± 0.31 ms added to 8 ms. On
+// seeds 1–16 the estimates scatter by 0.37 ms against σ 0.29–0.41 ms about
+// 7.95 ms (−0.05 ± 0.08 ms): noise, not a bias. With 25 s (σ 0.40–0.59 ms,
+// scatter 0.48 ms on seeds 1–8) seed 1 gave 6.98 ms, outside 1 ms; 40 s is
+// what 1 ms = 3σ asks (calib_yaw.yaml says why not faster motion). The
+// contact error returns to 0.93, 0.93, 0.96 mm against the clean logs' 0.92,
+// 0.93, 0.96. Asserted: the 1 ms and 3σ, σ ≤ 0.45 ms (the largest of
+// 16 seeds 0.41 ms), the contact error within 10 % of clean.
 TEST(BatchCalibration, RecoversTheTimeOffset) {
   for (int seed : {1, 2, 3}) {
     const Recovery r = ExpectRecovered(
         "time_offset",
         {"effects.time_offset.enabled=true", "effects.time_offset.value=0.008"},
-        {{"time_offset_s", 0.008, 0.0011, true}}, seed, "calib_yaw");
+        {{"time_offset_s", 0.008, 0.001, true}}, seed, "calib_yaw", 40);
     const estimation::CalibrationEstimate* e =
         r.calibrated.summary.estimator.calibration.Find("time_offset_s");
-    if (e != nullptr) EXPECT_LE(e->std, 1e-3);
+    if (e != nullptr) EXPECT_LE(e->std, 0.45e-3);
     EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
   }
 }
@@ -225,25 +229,39 @@ TEST(BatchCalibration, RecoversTheStiffnessScale) {
   }
 }
 
-// p_BM (0.05, 0.02, 0.03) m from the motion capture and the IMU on calib_yaw
-// (the heading turns by ±0.17 rad every 0.1 m): (49.75, 20.73, 30.17) and
-// (49.82, 19.33, 29.90) ± (0.78, 0.78, 0.17) mm on seeds 1, 2 (calib_wall's
-// slower turns: σ 2.6 mm in x, y). The contact error falls from 62 to 1.43
-// and 1.83 mm against the clean logs' 1.34 and 1.41: a lever-arm error δ
-// moves every contact by R δ, and 10 % of clean asks for δ ≲ 0.3 mm, below
-// this log's σ. Asserted: 5 mm, 3σ, a tenth of the uncalibrated error and
-// within 40 % of the clean log's.
+// p_BM (0.05, 0.02, 0.03) m from the motion capture and the IMU on 80 s of
+// calib_yaw (both depths; the heading turns by ±0.17 rad every 0.1 m):
+// (49.999, 19.956, 30.008), (49.648, 19.815, 29.862), (49.942, 19.951,
+// 30.074) ± (0.46, 0.46, 0.10) mm on seeds 1–3 (25 s: σ 0.79 mm in x, y). A
+// lever-arm error δ moves every pose by R δ, and nothing else is lost: on
+// seeds 1–6 the contact error is √(clean² + |δ|²) to 2 % (0.932, 1.021,
+// 0.947 mm against the clean logs' 0.932, 0.947, 0.943 and |δ| 0.05, 0.42,
+// 0.11 mm; 62 mm uncalibrated). Within 10 % of clean needs |δ| ≲ 0.44 mm:
+// seeds 1–4 and 6 (1.00–1.08), not seed 5 (δx −0.77 mm, 1.7σ: 1.26); at 25 s
+// none of seeds 1–3 (1.15–1.87). Asserted: 5 mm and 3σ, the contact error
+// within 3 % of √(clean² + |δ|²), and within 10 % of clean.
 TEST(BatchCalibration, RecoversTheLeverArm) {
-  for (int seed : {1, 2}) {
+  const Eigen::Vector3d truth_m(0.05, 0.02, 0.03);
+  for (int seed : {1, 2, 3}) {
     const Recovery r = ExpectRecovered("mocap_lever_arm",
                                        {"effects.mocap_lever_arm.enabled=true",
                                         "effects.lever_arm_m=[0.05, 0.02, 0.03]"},
                                        {{"lever_arm_x_m", 0.05, 0.005, true},
                                         {"lever_arm_y_m", 0.02, 0.005, true},
                                         {"lever_arm_z_m", 0.03, 0.005, true}},
-                                       seed, "calib_yaw");
+                                       seed, "calib_yaw", 80);
+    const estimation::CalibrationResult& c = r.calibrated.summary.estimator.calibration;
+    Eigen::Vector3d delta_m = Eigen::Vector3d::Constant(NAN);
+    int a = 0;
+    for (const char* name : {"lever_arm_x_m", "lever_arm_y_m", "lever_arm_z_m"}) {
+      const estimation::CalibrationEstimate* e = c.Find(name);
+      if (e != nullptr) delta_m[a] = e->value - truth_m[a];
+      ++a;
+    }
     EXPECT_LT(r.calibrated.contact_rms_m, 0.1 * r.uncalibrated.contact_rms_m);
-    EXPECT_LT(r.calibrated.contact_rms_m, 1.4 * r.clean.contact_rms_m);
+    EXPECT_LT(r.calibrated.contact_rms_m,
+              1.03 * std::hypot(r.clean.contact_rms_m, delta_m.norm()));
+    EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
   }
 }
 
