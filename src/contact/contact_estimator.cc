@@ -297,6 +297,21 @@ RodSample ContactLocaliser::Rod(double theta, double psi,
   return r;
 }
 
+namespace {
+
+// The antenna base's motion with the body at `pose` turning at yaw_accel
+// (the planar body rates u, v, r and ṙ, SYSTEM.md §8).
+model::RodBaseMotion BaseMotionOf(const PoseEstimate& pose, double yaw_accel,
+                                  const Eigen::Vector3d& p_BA, double theta,
+                                  double theta_dot, double theta_ddot) {
+  const Eigen::Vector3d v_B = pose.q_WB.conjugate() * pose.v_WB;
+  const Eigen::Vector3d nu(v_B.x(), v_B.y(), pose.w_WB.z());
+  return model::MakeRodBaseMotion(pose.yaw(), nu, Eigen::Vector3d(0.0, 0.0, yaw_accel),
+                                  p_BA, theta, theta_dot, theta_ddot);
+}
+
+}  // namespace
+
 // ---------------------------------------------------------------- estimator
 
 struct ContactEstimator::Filters {
@@ -311,7 +326,8 @@ struct ContactEstimator::Filters {
         theta_ddot_max(2.0 * c.motor.a1 * c.motor.velocity_limit_rad_s),
         chi2_on(Chi2TwoDofLike(c.contact.on_sigma)),
         chi2_off(Chi2TwoDofLike(c.contact.off_sigma)),
-        moment_y_std(c.sensors.ft.noise_std[4]) {}
+        moment_y_std(c.sensors.ft.noise_std[4]),
+        max_angular_accel(c.sensors.mocap.max_angular_accel_rad_s2) {}
 
   model::RodDynamics rod;
   double c;
@@ -323,6 +339,9 @@ struct ContactEstimator::Filters {
   double chi2_on;
   double chi2_off;
   double moment_y_std;
+  // The ROV's largest angular acceleration (SYSTEM.md §3): bounds the yaw
+  // acceleration taken from differenced rates.
+  double max_angular_accel;
   // θ filter: constant acceleration.
   Eigen::Vector3d th = Eigen::Vector3d::Zero();
   Eigen::Matrix3d Pth = Eigen::Matrix3d::Identity();
@@ -337,6 +356,10 @@ struct ContactEstimator::Filters {
   int64_t t_prev_ns = 0;
   PoseEstimate pose;  // last pose (for the base velocity)
   bool has_pose = false;
+  int64_t pose_ns = 0;       // its instant
+  double yaw_accel = 0.0;    // ṙ between the last two poses (rad/s²)
+  PoseEstimate pose_before;  // the pose before `pose` (the interval's start)
+  bool has_pose_before = false;
 };
 
 ContactEstimator::ContactEstimator(const config::SystemConfig& config)
@@ -357,6 +380,8 @@ void ContactEstimator::Reset() {
   Filters& f = *filters_;
   f.started = false;
   f.has_pose = false;
+  f.yaw_accel = 0.0;
+  f.has_pose_before = false;
   f.rod.Reset();
   f.bias.setZero();
   f.bias_y.setZero();
@@ -463,7 +488,21 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     return refuse(&gates_.non_finite);
 
   if (pose) {
+    // The yaw acceleration from the change of the yaw rate since the last
+    // pose: a rate step (a controller turning the ROV) kicks the rod through
+    // its inertia a few frames before the drag builds up. Bounded by what
+    // the ROV can do.
+    f.yaw_accel = 0.0;
+    f.has_pose_before = false;
+    const double dt_pose = common::StampDiffSeconds(t_ns, f.pose_ns);
+    if (f.has_pose && dt_pose > 0.0 && dt_pose <= options_.max_frame_gap_s) {
+      f.yaw_accel = std::clamp((pose->w_WB.z() - f.pose.w_WB.z()) / dt_pose,
+                               -f.max_angular_accel, f.max_angular_accel);
+      f.pose_before = f.pose;
+      f.has_pose_before = true;
+    }
     f.pose = *pose;
+    f.pose_ns = t_ns;
     f.has_pose = true;
   }
 
@@ -507,7 +546,13 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     // rate and acceleration within the servo's limits.
     const double th_dot = std::clamp(f.th[1], -f.theta_dot_max, f.theta_dot_max);
     const double th_ddot = std::clamp(f.th[2], -f.theta_ddot_max, f.theta_ddot_max);
-    const model::RodBaseMotion base = BaseMotion(th_dot, th_ddot);
+    // The base's rate at the interval's start, turning at ṙ over it (the
+    // rate at its end held over the interval would lead the rod by a frame
+    // at a rate step).
+    const model::RodBaseMotion base =
+        f.has_pose_before ? BaseMotionOf(f.pose_before, f.yaw_accel, localiser_.p_BA(),
+                                         f.th[0], th_dot, th_ddot)
+                          : BaseMotion(th_dot, th_ddot);
     const int steps = std::max(1, static_cast<int>(std::ceil(dt / kRodSubstep)));
     for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
     Eigen::Matrix4d F = Eigen::Matrix4d::Identity();
@@ -775,11 +820,8 @@ model::RodBaseMotion ContactEstimator::BaseMotion(double theta_dot,
   if (!f.has_pose)
     return model::MakeRodBaseMotion(0.0, Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
                                     localiser_.p_BA(), f.th[0], theta_dot, theta_ddot);
-  const Eigen::Matrix3d R_BW = f.pose.q_WB.conjugate().toRotationMatrix();
-  const Eigen::Vector3d v_B = R_BW * f.pose.v_WB;
-  const Eigen::Vector3d nu(v_B.x(), v_B.y(), f.pose.w_WB.z());
-  return model::MakeRodBaseMotion(f.pose.yaw(), nu, Eigen::Vector3d::Zero(),
-                                  localiser_.p_BA(), f.th[0], theta_dot, theta_ddot);
+  return BaseMotionOf(f.pose, f.yaw_accel, localiser_.p_BA(), f.th[0], theta_dot,
+                      theta_ddot);
 }
 
 void ContactEstimator::UpdateWall(const ContactPoint& p, const PoseEstimate& pose,

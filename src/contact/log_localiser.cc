@@ -16,6 +16,9 @@ namespace {
 // with 6 every such tap lost its first frames (recall 0.90). The boundary
 // tests, not this window, end the extension (24 gives the same taps).
 constexpr size_t kBoundaryFrames = 16;
+// Gyro samples further apart than this (an IMU dropout) are not interpolated
+// across: the frame keeps the motion capture's rate.
+constexpr int64_t kMaxGyroGap = 100'000'000;
 // Boundary tests: before a tap a frame is in contact when that is the more
 // probable state given the geometry (the tap's loading line against the free
 // rod's prediction: past the touch, the free rod would lie inside the wall)
@@ -115,6 +118,33 @@ void LogLocaliser::PushHaptic(const sensors::HapticSample& sample) {
   Drain(false);
 }
 
+void LogLocaliser::PushGyro(int64_t stamp_ns, const Eigen::Vector3d& w_B) {
+  if (!w_B.allFinite()) return;
+  if (!gyro_.empty() && stamp_ns <= gyro_.back().t_ns) return;  // out of order
+  gyro_.push_back({stamp_ns, w_B});
+  gyro_active_ = true;
+  Drain(false);
+}
+
+bool LogLocaliser::GyroAt(int64_t t_ns, Eigen::Vector3d* w_B) const {
+  // The first sample after t (the deque holds a few samples: trimmed per frame).
+  size_t i = 0;
+  while (i < gyro_.size() && gyro_[i].t_ns <= t_ns) ++i;
+  if (i == 0 || i == gyro_.size()) {
+    if (i > 0 && gyro_[i - 1].t_ns == t_ns) {
+      *w_B = gyro_[i - 1].w_B;
+      return true;
+    }
+    return false;
+  }
+  const GyroSample& a = gyro_[i - 1];
+  const GyroSample& b = gyro_[i];
+  if (b.t_ns - a.t_ns > kMaxGyroGap) return false;
+  const double u = double(t_ns - a.t_ns) / double(b.t_ns - a.t_ns);
+  *w_B = (1.0 - u) * a.w_B + u * b.w_B;
+  return true;
+}
+
 void LogLocaliser::Finish() {
   Drain(true);
   if (tap_open_) FinalizeTap(tap_released_ ? tap_end_ : window_.size());
@@ -128,6 +158,11 @@ void LogLocaliser::Drain(bool final) {
       // Wait for the smoother's window, unless the mocap has stopped far
       // behind (then the sample has no pose anyway, once the haptic stream
       // is well ahead).
+      const int64_t lead = estimator_.SampleTime(pending_.back().stamp_ns) - t;
+      if (lead < static_cast<int64_t>(2e9)) break;
+    }
+    if (!final && gyro_active_ && gyro_.back().t_ns < t) {
+      // Wait for the gyro sample after t, unless the gyro has stopped.
       const int64_t lead = estimator_.SampleTime(pending_.back().stamp_ns) - t;
       if (lead < static_cast<int64_t>(2e9)) break;
     }
@@ -150,6 +185,12 @@ void LogLocaliser::Process(const sensors::HapticSample& sample) {
       ++counts_.pose_unusable;
       if (st == PoseBuffer::Status::kGap) ++counts_.pose_gap;
     }
+  }
+  if (rec.has_pose && gyro_active_) {
+    Eigen::Vector3d w_B;
+    if (GyroAt(t_ns, &w_B)) rec.pose.w_WB = rec.pose.q_WB * w_B;
+    // Samples before the one at or before t are not needed again.
+    while (gyro_.size() > 2 && gyro_[1].t_ns <= t_ns) gyro_.pop_front();
   }
   rec.state = rec.has_pose ? estimator_.Update(sample, rec.pose)
                            : estimator_.UpdateWithoutPose(sample);

@@ -55,6 +55,8 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
     if (ev.stream == io::LogStreamId::kMocap) {
       localiser.PushMocap(ev.mocap.stamp_ns, ev.mocap.p_WM, ev.mocap.q_WM);
       ++summary->mocap_rows;
+    } else if (ev.stream == io::LogStreamId::kImu) {
+      localiser.PushGyro(ev.imu.stamp_ns, ev.imu.w_B);
     } else if (ev.stream == io::LogStreamId::kHaptic) {
       ++summary->frames_read;
       if (summary->frames_read > 1) {

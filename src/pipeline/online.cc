@@ -24,6 +24,10 @@ contact::PoseBuffer::Options OnlinePoseOptions(const config::SystemConfig& syste
   return o;
 }
 
+// A gyro sample older (or newer) than this is not the rate at a frame's
+// instant: two IMU periods at 100 Hz, half a mocap smoother's window.
+constexpr double kGyroMaxAge_s = 0.02;
+
 double Seconds(std::chrono::steady_clock::time_point a,
                std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
@@ -231,6 +235,11 @@ struct Online::Impl {
           before.q_WB *
           common::so3::Log(Eigen::Quaterniond(before.q_WB.conjugate() * pose->q_WB)) / dt;
     }
+    // The body rate from the gyro when its newest sample is near t: the
+    // mocap difference lags by half its baseline, and the free-rod model
+    // answers a yaw-rate step within a frame or two.
+    if (has_gyro && std::abs(t_ns - gyro.stamp_ns) * 1e-9 <= kGyroMaxAge_s)
+      pose->w_WB = pose->q_WB * gyro.w_B_rad_s;
     if (extrapolate) {
       const double dt = (t_ns - at_ns) * 1e-9;
       pose->p_WB += pose->v_WB * dt;
@@ -322,6 +331,8 @@ struct Online::Impl {
   contact::ContactPoint window_contact;  // latest_contact placed with the window
   double last_yaw = 0.0;
   bool has_yaw = false;
+  estimation::ImuSample gyro;  // the newest IMU sample (its rate used)
+  bool has_gyro = false;
   Stats counts;  // the frame path's counters (its thread), the deferred ones (state_mu)
   int64_t last_motor_ns = 0;
   int last_ticks1 = 0, last_ticks2 = 0;
@@ -414,6 +425,10 @@ bool Online::PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
 void Online::PushImu(const estimation::ImuSample& sample) {
   Impl& m = *impl_;
   ++m.counts.imu;
+  if (sample.w_B_rad_s.allFinite()) {
+    m.gyro = sample;
+    m.has_gyro = true;
+  }
   if (!m.window) return;
   {
     std::lock_guard<std::mutex> lock(m.queue_mu);

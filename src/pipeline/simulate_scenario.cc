@@ -44,6 +44,8 @@ struct WallFollowingLoop::Impl {
   double frame_period_s;
   double start_yaw_rad;
   int64_t last_control_ns = INT64_MIN;  // the sample of the last control step
+  Eigen::Vector3d gyro_B = Eigen::Vector3d::Zero();  // the newest gyro sample
+  bool has_gyro = false;
 };
 
 WallFollowingLoop::WallFollowingLoop(sim::Simulator* simulator)
@@ -69,6 +71,7 @@ void WallFollowingLoop::OnHaptic(int64_t stamp_ns, const char* frame,
     contact::PoseEstimate pose;
     const bool has_pose =
         m.poses.Query(m.poses.newest_ns(), &pose) == contact::PoseBuffer::Status::kOk;
+    if (has_pose && m.has_gyro) pose.w_WB = pose.q_WB * m.gyro_B;
     if (has_pose)
       m.estimator.Update(sample, pose);
     else
@@ -91,6 +94,13 @@ void WallFollowingLoop::OnHaptic(int64_t stamp_ns, const char* frame,
 void WallFollowingLoop::OnMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
                                 const Eigen::Quaterniond& q_WM) {
   impl_->poses.Push(stamp_ns, p_WM, q_WM);
+}
+
+void WallFollowingLoop::OnImu(int64_t /*stamp_ns*/, const Eigen::Vector3d& w_B,
+                              const Eigen::Vector3d& /*f_B*/) {
+  if (!w_B.allFinite()) return;
+  impl_->gyro_B = w_B;
+  impl_->has_gyro = true;
 }
 
 bool WallFollowingLoop::wall_found() const { return impl_->follower.wall_found(); }

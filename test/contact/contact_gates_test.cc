@@ -235,5 +235,35 @@ TEST(ContactRelease, QuasiStaticAndDynamicUnloadingAreBothCaught) {
   }
 }
 
+// calib_yaw turns the heading by ±0.17 rad every 0.1 m with a yaw gain of
+// 3 /s: the yaw rate steps from 0 to ≈ 0.9 rad/s within two IMU samples, and
+// the rod, dragged through the water and kicked through its inertia, bends by
+// up to 20 mN·m (12σ) without a wall. The free-rod model is driven by the
+// gyro's rate and its change; the smoothed motion capture's rate (a quadratic
+// over ±0.15 s) rounds the step off and lags it by 2–3 frames.
+TEST(ContactDetection, YawRateStepsAreReadFromTheGyroNotTakenForTaps) {
+  for (const char* seed : {"seed=21", "seed=2"}) {
+    const testing::ScenarioRun& run = Simulated("calib_yaw", {seed});
+    ASSERT_TRUE(run.ok) << run.error;
+    const Outcome with_gyro = Reconstructed(run.dir, {}, std::string(seed) + " gyro");
+    testing::TempDir copy("yaw_no_imu");
+    const std::string no_imu = copy.str() + "/log";
+    fs::copy(run.dir, no_imu, fs::copy_options::recursive);
+    fs::remove(no_imu + "/imu.csv");
+    const Outcome mocap_only =
+        Reconstructed(no_imu, {}, std::string(seed) + " mocap rate");
+    // Measured with the gyro on seeds 1–3 and 21: precision 0.993–0.996, map
+    // RMS 1.24–1.29 mm (the plane's own, as on calib_wall); with the mocap's
+    // rate 0.93–0.96 and 33–47 mm (the false taps' points 0.1–0.2 m off the
+    // wall). Bounds: 0.985 (a tap's boundary frame per 120 frames) and 2 mm.
+    EXPECT_GE(with_gyro.precision, 0.985) << seed;
+    EXPECT_GE(with_gyro.recall, 0.96) << seed;
+    EXPECT_LT(with_gyro.map_rms_m, 2e-3) << seed;
+    // The test sees the effect: without the gyro the same log has false taps.
+    EXPECT_LT(mocap_only.precision, with_gyro.precision - 0.02) << seed;
+    EXPECT_GT(mocap_only.map_rms_m, 5.0 * with_gyro.map_rms_m) << seed;
+  }
+}
+
 }  // namespace
 }  // namespace feeler::contact

@@ -5,7 +5,10 @@
 // (model::RodDynamics: drag from the sweep and from the ROV's motion, added
 // mass, base inertia) driven by the measured motor angle (its rate and
 // acceleration from a constant-acceleration filter on the encoder) and the
-// pose's velocity; it predicts the moment the free rod would feel. A wall
+// pose's velocity and yaw rate (the yaw acceleration from the rate's change
+// since the previous pose, bounded by the ROV's; the offline localiser and the
+// online pipeline put the gyro's rate in the pose); it predicts the moment the
+// free rod would feel. A wall
 // tilted out of the vertical bends the rod out of the sweep plane too: the
 // sensor reads Mz = Γ cos φ and My = −Γ sin φ (φ the bend plane's angle), and
 // the free rod, bending in the sweep plane, predicts My = 0. A contact starts

@@ -13,6 +13,14 @@
 //  - the wall normal is the direction of the contact force summed over the
 //    whole tap.
 //
+// The body's angular rate comes from the gyro when the log has one (PushImu):
+// the free-rod model is driven by the base's rate and angular acceleration,
+// and the smoothed motion capture's rate (a quadratic over ±half_window)
+// rounds off a yaw-rate step, which a rod dragged through water answers
+// within a frame or two. The gyro's bias (its random walk, SYSTEM.md §3) is
+// not removed: at ≈ 1e-3 rad/s it changes the drag on the rod by far less
+// than the moment noise.
+//
 // Memory is bounded by the longest tap (capped), not by the log. Frames come
 // out in stamp order through the callback, each with its final decision.
 #pragma once
@@ -76,6 +84,11 @@ class LogLocaliser {
   void PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
                  const Eigen::Quaterniond& q_WM);
   void PushHaptic(const sensors::HapticSample& sample);
+  /// A gyro sample (rad/s, in B, at its true instant): from the first one on,
+  /// each frame's angular rate is the gyro's, interpolated at the frame's
+  /// instant and rotated into W (the frame waits for the gyro sample after
+  /// its instant, unless the gyro stream has stopped).
+  void PushGyro(int64_t stamp_ns, const Eigen::Vector3d& w_B);
   /// End of the log: everything pending comes out.
   void Finish();
 
@@ -94,6 +107,9 @@ class LogLocaliser {
   void OnRecord(Record&& rec);
   void FinalizeTap(size_t end);
   void Emit(size_t count);
+  // The gyro's rate at t (in B), interpolated between the samples around it;
+  // false when they are missing or further apart than kMaxGyroGap.
+  bool GyroAt(int64_t t_ns, Eigen::Vector3d* w_B) const;
 
   config::SystemConfig config_;
   FrameCallback on_frame_;
@@ -101,6 +117,12 @@ class LogLocaliser {
   PoseBuffer poses_;
   ContactEstimator estimator_;
   std::deque<sensors::HapticSample> pending_;
+  struct GyroSample {
+    int64_t t_ns;
+    Eigen::Vector3d w_B;
+  };
+  std::deque<GyroSample> gyro_;  // since just before the oldest pending frame
+  bool gyro_active_ = false;     // a gyro sample has come
   std::deque<Record> window_;
   // The open tap in window_: [tap_begin_, tap_end_) once released.
   bool tap_open_ = false;

@@ -11,7 +11,8 @@
 // sampling instant from the motion capture (contact::PoseBuffer, interpolated
 // between the two samples around it; when the instant is newer than the
 // newest motion-capture sample, the newest pose moved on by its velocity, for
-// at most max_extrapolation_s; the velocity over velocity_baseline_s). The latest
+// at most max_extrapolation_s; the velocity over velocity_baseline_s; the
+// angular rate the gyro's, when an IMU sample is within 20 ms). The latest
 // contact, the wall estimate and the rod's geometry are updated at once; the contact and
 // the rod sample are queued for the map, the IMU, motion-capture and depth samples for
 // the window. The frame path and the other Push calls do not allocate and do not throw
@@ -150,6 +151,9 @@ class Online {
   /// is not after the previous one (ignored, counted).
   bool PushMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
                  const Eigen::Quaterniond& q_WM);
+  /// An IMU sample (stamped at its true instant). Its rate is the body rate
+  /// of the frames within 20 ms of it (the free-rod model answers a yaw-rate
+  /// step faster than a mocap difference shows it), and it goes to the window.
   void PushImu(const estimation::ImuSample& sample);
   void PushDepth(int64_t stamp_ns, double depth_m);
 

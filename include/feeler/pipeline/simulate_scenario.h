@@ -32,6 +32,10 @@ class WallFollowingLoop : public sim::SimulationListener {
                 const sim::AntennaTruth& truth) override;
   void OnMocap(int64_t stamp_ns, const Eigen::Vector3d& p_WM,
                const Eigen::Quaterniond& q_WM) override;
+  /// The gyro: the body rate the contact detector's free-rod model is driven
+  /// by (the newest pose's rate is a difference of two mocap samples).
+  void OnImu(int64_t stamp_ns, const Eigen::Vector3d& w_B,
+             const Eigen::Vector3d& f_B) override;
 
   /// Whether the controller has found the wall.
   bool wall_found() const;
