@@ -7,6 +7,8 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <utility>
 
 #include "estimation/check.h"
 #include "feeler/common/so3.h"
@@ -79,6 +81,31 @@ void BlockMinus(const BlockRef& block, const double* x, const double* x0, double
   for (int k = 0; k < block.size; ++k) delta[k] = x[k] - x0[k];
 }
 
+namespace {
+
+// Adds a factor's JᵀJ (its lower triangle read: block (a, c) with a ≥ c) and
+// Jᵀr, over its blocks `index` (columns `column` of JᵀJ), into H's lower
+// triangle and b (`offset`: the blocks' rows in H).
+void Scatter(const std::vector<int>& index, const std::vector<int>& column,
+             const std::vector<int>& offset, const Eigen::MatrixXd& JtJ,
+             const Eigen::VectorXd& Jtr, Eigen::MatrixXd* H, Eigen::VectorXd* b) {
+  for (size_t a = 0; a < index.size(); ++a) {
+    const int oa = offset[index[a]], na = column[a + 1] - column[a];
+    b->segment(oa, na) += Jtr.segment(column[a], na);
+    for (size_t c = 0; c <= a; ++c) {
+      const int oc = offset[index[c]], nc = column[c + 1] - column[c];
+      const auto JtJ_ac = JtJ.block(column[a], column[c], na, nc);
+      if (oa >= oc) {
+        H->block(oa, oc, na, nc) += JtJ_ac;
+      } else {
+        H->block(oc, oa, nc, na) += JtJ_ac.transpose();
+      }
+    }
+  }
+}
+
+}  // namespace
+
 bool Linearise(const std::vector<FactorRef>& factors, const std::vector<BlockRef>& blocks,
                Eigen::MatrixXd* H, Eigen::VectorXd* b) {
   std::vector<int> offset(blocks.size());
@@ -89,51 +116,75 @@ bool Linearise(const std::vector<FactorRef>& factors, const std::vector<BlockRef
   }
   H->setZero(n, n);
   b->setZero(n);
+  // The blocks by address, for a binary search.
+  std::vector<std::pair<const double*, int>> by_address(blocks.size());
+  for (size_t k = 0; k < blocks.size(); ++k)
+    by_address[k] = {blocks[k].x, static_cast<int>(k)};
+  std::sort(by_address.begin(), by_address.end());
   auto index_of = [&](const double* x) -> int {
-    for (size_t k = 0; k < blocks.size(); ++k)
-      if (blocks[k].x == x) return static_cast<int>(k);
-    return -1;
+    const auto it = std::lower_bound(by_address.begin(), by_address.end(),
+                                     std::make_pair(x, std::numeric_limits<int>::min()));
+    return it != by_address.end() && it->first == x ? it->second : -1;
   };
-  // Buffers reused across the factors.
-  std::vector<int> index;
-  std::vector<RowMajor> J_ambient;
-  std::vector<Eigen::MatrixXd> J;
+  // Buffers reused across the factors: the ambient Jacobians (row-major, one
+  // after the other), the factor's tangent Jacobian J (m × its tangent size)
+  // and JᵀJ, Jᵀr.
+  std::vector<int> index, column;
+  std::vector<double> ambient;
   std::vector<double*> jacobian_ptrs;
-  Eigen::VectorXd r;
+  Eigen::MatrixXd J, JtJ;
+  Eigen::VectorXd r, Jtr;
   for (const FactorRef& f : factors) {
     const int m = f.cost->num_residuals();
     const std::vector<int32_t>& sizes = f.cost->parameter_block_sizes();
     const size_t nb = f.blocks.size();
     FEELER_ESTIMATION_CHECK(sizes.size() == nb, "factor block count");
     index.resize(nb);
-    if (J_ambient.size() < nb) {
-      J_ambient.resize(nb);
-      J.resize(nb);
-      jacobian_ptrs.resize(nb);
-    }
+    column.resize(nb + 1);
+    jacobian_ptrs.resize(nb);
+    size_t ambient_size = 0;
+    column[0] = 0;
     for (size_t j = 0; j < nb; ++j) {
       index[j] = index_of(f.blocks[j]);
       FEELER_ESTIMATION_CHECK(index[j] >= 0, "factor block not in the system");
       FEELER_ESTIMATION_CHECK(blocks[index[j]].size == sizes[j], "factor block size");
-      J_ambient[j].resize(m, sizes[j]);
-      jacobian_ptrs[j] = J_ambient[j].data();
+      ambient_size += static_cast<size_t>(m) * static_cast<size_t>(sizes[j]);
+      column[j + 1] = column[j] + blocks[index[j]].tangent_size();
+    }
+    if (ambient.size() < ambient_size) ambient.resize(ambient_size);
+    size_t o = 0;
+    for (size_t j = 0; j < nb; ++j) {
+      jacobian_ptrs[j] = ambient.data() + o;
+      o += static_cast<size_t>(m) * static_cast<size_t>(sizes[j]);
+    }
+    const int nt = column[nb];
+    if (const auto* prior = dynamic_cast<const MarginalizationPrior*>(f.cost);
+        prior != nullptr && f.loss == nullptr) {
+      if (!prior->TangentSystem(f.blocks.data(), &JtJ, &Jtr) || !JtJ.allFinite() ||
+          !Jtr.allFinite())
+        return false;
+      Scatter(index, column, offset, JtJ, Jtr, H, b);
+      continue;
     }
     r.resize(m);
     if (!f.cost->Evaluate(f.blocks.data(), r.data(), jacobian_ptrs.data())) return false;
     if (!r.allFinite()) return false;
-    // Tangent Jacobians.
+    // The tangent Jacobian.
+    J.resize(m, nt);
     for (size_t j = 0; j < nb; ++j) {
-      if (!J_ambient[j].allFinite()) return false;
       const BlockRef& block = blocks[index[j]];
+      const Eigen::Map<const RowMajor> A(jacobian_ptrs[j], m, sizes[j]);
+      if (!A.allFinite()) return false;
+      auto Jj = J.middleCols(column[j], block.tangent_size());
       if (block.quaternion) {
-        J[j].noalias() = J_ambient[j] * PlusJacobian(block.x);
+        Jj.noalias() = A * PlusJacobian(block.x);
       } else if (block.sphere) {
         FEELER_ESTIMATION_CHECK(block.size == 3, "unit-vector blocks are 3-vectors");
         Eigen::Matrix<double, 3, 2, Eigen::RowMajor> P;
         SphereManifold().PlusJacobian(block.x, P.data());
-        J[j].noalias() = J_ambient[j] * P;
+        Jj.noalias() = A * P;
       } else {
-        J[j] = J_ambient[j];
+        Jj = A;
       }
     }
     if (f.loss != nullptr) {
@@ -141,21 +192,16 @@ bool Linearise(const std::vector<FactorRef>& factors, const std::vector<BlockRef
       f.loss->Evaluate(r.squaredNorm(), rho);
       const double scale = std::sqrt(std::max(rho[1], 0.0));
       r *= scale;
-      for (size_t j = 0; j < nb; ++j) J[j] *= scale;
+      J *= scale;
     }
-    // The upper triangle only (H is symmetric): the block of the smaller
-    // offset first.
-    for (size_t a = 0; a < nb; ++a) {
-      const int oa = offset[index[a]], na = blocks[index[a]].tangent_size();
-      b->segment(oa, na).noalias() += J[a].transpose() * r;
-      for (size_t c = 0; c < nb; ++c) {
-        const int oc = offset[index[c]], nc = blocks[index[c]].tangent_size();
-        if (oc >= oa) H->block(oa, oc, na, nc).noalias() += J[a].transpose() * J[c];
-      }
-    }
+    JtJ.resize(nt, nt);
+    JtJ.setZero();
+    JtJ.selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());
+    Jtr.noalias() = J.transpose() * r;
+    Scatter(index, column, offset, JtJ, Jtr, H, b);
   }
   for (int j = 0; j + 1 < n; ++j)
-    H->col(j).tail(n - j - 1) = H->row(j).tail(n - j - 1).transpose();
+    H->row(j).tail(n - j - 1) = H->col(j).tail(n - j - 1).transpose();
   return true;
 }
 
@@ -177,6 +223,62 @@ MarginalizationPrior::MarginalizationPrior(const std::vector<BlockRef>& blocks,
   FEELER_ESTIMATION_CHECK(S_.cols() == tangent && S_.rows() == r0_.size(),
                           "prior: S and r0 sizes");
   set_num_residuals(static_cast<int>(r0_.size()));
+  StS_.setZero(tangent, tangent);
+  StS_.selfadjointView<Eigen::Lower>().rankUpdate(S_.transpose());
+  StS_ = StS_.selfadjointView<Eigen::Lower>();
+}
+
+bool MarginalizationPrior::TangentSystem(double const* const* parameters,
+                                         Eigen::MatrixXd* JtJ,
+                                         Eigen::VectorXd* Jtr) const {
+  const int n = static_cast<int>(S_.cols()), m = static_cast<int>(S_.rows());
+  Eigen::VectorXd dx(n);
+  for (size_t k = 0; k < layout_.size(); ++k)
+    BlockMinus(layout_[k], parameters[k], x0_.data() + ambient_offset_[k],
+               dx.data() + tangent_offset_[k]);
+  Eigen::VectorXd r(m);
+  r.noalias() = S_ * dx;
+  r += r0_;
+  if (!r.allFinite()) return false;
+  // D's blocks (tangent of x ⊟ x0 by the tangent of x's Plus), null for the
+  // identity.
+  std::vector<Eigen::MatrixXd> D(layout_.size());
+  std::vector<bool> identity(layout_.size(), true);
+  for (size_t k = 0; k < layout_.size(); ++k) {
+    const BlockRef& block = layout_[k];
+    if (block.quaternion) {
+      const Eigen::Vector3d phi =
+          QuaternionLogDifference(parameters[k], x0_.data() + ambient_offset_[k]);
+      const Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P = PlusJacobian(parameters[k]);
+      D[k] = InverseLeftJacobian(phi) * (P.transpose() * P);
+      identity[k] = false;
+    } else if (block.sphere) {
+      Eigen::Matrix<double, 2, 3, Eigen::RowMajor> M;
+      SphereManifold().MinusJacobian(parameters[k], M.data());
+      Eigen::Matrix<double, 3, 2, Eigen::RowMajor> P;
+      SphereManifold().PlusJacobian(parameters[k], P.data());
+      D[k] = SphereMinusTangentJacobian(parameters[k], x0_.data() + ambient_offset_[k]) *
+             (M * P);
+      identity[k] = false;
+    }
+  }
+  // Sᵀr, then Dᵀ on both.
+  Eigen::VectorXd g(n);
+  g.noalias() = S_.transpose() * r;
+  *JtJ = StS_;
+  Jtr->resize(n);
+  for (size_t i = 0; i < layout_.size(); ++i) {
+    const int oi = tangent_offset_[i], ni = layout_[i].tangent_size();
+    if (identity[i]) {
+      Jtr->segment(oi, ni) = g.segment(oi, ni);
+      continue;
+    }
+    Jtr->segment(oi, ni).noalias() = D[i].transpose() * g.segment(oi, ni);
+    // Row block i and column block i by D_iᵀ and D_i.
+    JtJ->middleRows(oi, ni) = D[i].transpose() * JtJ->middleRows(oi, ni);
+    JtJ->middleCols(oi, ni) = JtJ->middleCols(oi, ni) * D[i];
+  }
+  return true;
 }
 
 bool MarginalizationPrior::Evaluate(double const* const* parameters, double* residuals,
@@ -308,7 +410,8 @@ bool ChainSchurComplement(const Eigen::MatrixXd& H, int k, int b, int m,
     if (llt.info() != Eigen::Success) return false;
     llt.matrixL().solveInPlace(R);
     W = R;
-    S->noalias() -= W.transpose() * W;
+    // The lower triangle only (what the LLT of S reads).
+    S->selfadjointView<Eigen::Lower>().rankUpdate(W.transpose(), -1.0);
     if (i + 1 < k) {
       // E_{i+1}ᵀ = L_ii⁻¹ H(i, i+1).
       Square Et = H.block(o, o + b, b, b);
@@ -324,7 +427,9 @@ bool InverseFromCholesky(const Eigen::MatrixXd& L, Eigen::MatrixXd* X) {
   const int m = static_cast<int>(L.rows());
   const Eigen::MatrixXd L_inv =
       L.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(m, m));
-  *X = L_inv.transpose() * L_inv;
+  X->setZero(m, m);
+  X->selfadjointView<Eigen::Lower>().rankUpdate(L_inv.transpose());
+  *X = X->selfadjointView<Eigen::Lower>();
   return X->allFinite();
 }
 

@@ -61,12 +61,21 @@ class MarginalizationPrior : public ceres::CostFunction {
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
 
+  /// The Gauss–Newton system of the prior in the tangent coordinates of its
+  /// blocks (as Linearise: J = J_ambient P): JᵀJ = Dᵀ (SᵀS) D and Jᵀr, D
+  /// the block-diagonal tangent Jacobian of x ⊟ x0 (identity for vector
+  /// blocks), from SᵀS kept at construction: O(n²) instead of the m n² of
+  /// forming JᵀJ. False when r is not finite.
+  bool TangentSystem(double const* const* parameters, Eigen::MatrixXd* JtJ,
+                     Eigen::VectorXd* Jtr) const;
+
  private:
   std::vector<BlockRef> layout_;
   std::vector<int> ambient_offset_, tangent_offset_;
   Eigen::VectorXd x0_;
   Eigen::MatrixXd S_;
   Eigen::VectorXd r0_;
+  Eigen::MatrixXd StS_;  // SᵀS
 };
 
 /// The system over `dropped` then `kept` blocks (H, b from Linearise in that
