@@ -9,7 +9,6 @@
 #include <fstream>
 #include <sstream>
 #include <unordered_map>
-#include <unordered_set>
 #include <utility>
 #include <vector>
 
@@ -79,49 +78,75 @@ std::string MapSummary::BriefReport() const {
 
 namespace {
 
-// A set of packed octree keys (never the all-ones key: the packed keys use
-// 48 bits) in one open-addressed array: a multiply, a shift and a probe or two
-// per look-up, where std::unordered_set divides and follows a pointer. The
-// carving asks it several times per octree voxel crossed.
-class KeySet {
+// The voxels the map has updated, each in 64 bits: the packed octree key
+// (48 bits) and its state (the top 16 bits), in one open-addressed array: a
+// multiply, a shift and a probe or two per look-up. The carving asks it once
+// per octree voxel crossed.
+//
+// A voxel's free-space history is the number of misses it took (OctoMap's
+// log-odds after n misses from unknown is a fixed sequence of float sums,
+// clamped), so the table holds the free voxels' log-odds exactly without the
+// tree: they are written into the octree once, when it is read (Sync), not
+// once per miss. The touched voxels (a contact's) are in the tree from the
+// contact on and keep their value there.
+class VoxelTable {
  public:
-  bool contains(uint64_t key) const {
-    if (slots_.empty()) return false;
-    for (size_t i = Slot(key);; i = (i + 1) & mask_) {
-      if (slots_[i] == key) return true;
-      if (slots_[i] == kEmpty) return false;
-    }
-  }
-  void insert(uint64_t key) {
-    if (2 * (size_ + 1) > slots_.size()) Grow();
+  static constexpr uint64_t kKeyMask = (uint64_t{1} << 48) - 1;
+  static constexpr uint64_t kTouched = uint64_t{1} << 48;  // A contact's voxel.
+  static constexpr uint64_t kPending = uint64_t{1} << 49;  // In the current batch.
+  static constexpr uint64_t kDirty = uint64_t{1} << 50;    // Misses not in the tree.
+  static constexpr int kMissShift = 56;                    // Misses taken (0…127).
+  static constexpr uint64_t kMissMask = uint64_t{0x7F} << kMissShift;
+  static constexpr uint64_t kEmpty = ~uint64_t{0};  // Bit 63 is never set otherwise.
+
+  static uint64_t Misses(uint64_t e) { return (e & kMissMask) >> kMissShift; }
+
+  // The slot of `key`, inserted (state zero) if absent.
+  // Grown at 3/4 full: linear probing stays short for the look-ups that
+  // find their key (most: the rays cross the same voxels again), and each
+  // slot array is fresh memory (page faults).
+  size_t FindOrInsert(uint64_t key) {
+    if (4 * (size_ + 1) > 3 * slots_.size()) Grow();
     size_t i = Slot(key);
     while (slots_[i] != kEmpty) {
-      if (slots_[i] == key) return;
+      if ((slots_[i] & kKeyMask) == key) return i;
       i = (i + 1) & mask_;
     }
     slots_[i] = key;
     ++size_;
+    return i;
   }
+  uint64_t& operator[](size_t slot) { return slots_[slot]; }
+  const std::vector<uint64_t>& slots() const { return slots_; }
+  std::vector<uint64_t>& slots() { return slots_; }
+  size_t size() const { return size_; }
+  // Called after Grow(): slot indices held outside are stale.
+  bool grew() const { return grew_; }
+  void clear_grew() { grew_ = false; }
 
  private:
-  static constexpr uint64_t kEmpty = ~uint64_t{0};
   size_t Slot(uint64_t key) const {
     return static_cast<size_t>((key * 0x9E3779B97F4A7C15ull) >> shift_) & mask_;
   }
   void Grow() {
     std::vector<uint64_t> old = std::move(slots_);
-    const size_t n = old.empty() ? 1024 : 2 * old.size();
+    const size_t n = old.empty() ? 4096 : 2 * old.size();
     slots_.assign(n, kEmpty);
     mask_ = n - 1;
     shift_ = 64;
     for (size_t k = n; k > 1; k >>= 1) --shift_;
-    size_ = 0;
-    for (const uint64_t key : old)
-      if (key != kEmpty) insert(key);
+    for (const uint64_t e : old) {
+      if (e == kEmpty) continue;
+      size_t i = Slot(e & kKeyMask);
+      while (slots_[i] != kEmpty) i = (i + 1) & mask_;
+      slots_[i] = e;
+    }
+    grew_ = true;
   }
   std::vector<uint64_t> slots_;
   size_t mask_ = 0, size_ = 0;
   int shift_ = 64;
+  bool grew_ = false;
 };
 
 }  // namespace
@@ -134,7 +159,25 @@ struct WallMap::Impl {
     int count = 0;
   };
 
-  explicit Impl(const MapOptions& o) : options(o), tree(o.octree_resolution_m) {}
+  explicit Impl(const MapOptions& o) : options(o), tree(o.octree_resolution_m) {
+    // OctoMap's updateNode for a miss: no change at or below the lower clamp
+    // (it returns early), else add the miss and clamp to the range.
+    const float miss = tree.getProbMissLog();
+    const float lo = tree.getClampingThresMinLog(), hi = tree.getClampingThresMaxLog();
+    float v = 0.0f;
+    miss_log_odds.push_back(v);
+    while (!(v <= lo) && miss_log_odds.size() < kMaxMisses) {
+      v += miss;
+      if (v < lo)
+        v = lo;
+      else if (v > hi)
+        v = hi;
+      miss_log_odds.push_back(v);
+    }
+    saturated_misses = miss_log_odds.size() - 1;
+    FEELER_CHECK(miss_log_odds.back() <= lo)
+        << "feeler::mapping::WallMap: the octree's miss does not reach its lower clamp";
+  }
 
   MapOptions options;
   std::vector<Cell> cells;
@@ -147,23 +190,23 @@ struct WallMap::Impl {
   geometry::TriangleMesh surface;
   octomap::OcTree tree;
   octomap::KeyRay ray;
-  // Free keys of the last few rod samples (packed, see Pack), deduplicated
-  // (sorted, made unique) before they reach the tree: consecutive samples of a
-  // sweep cross mostly the same voxels (the tip moves ≈ 3 mm per frame, the
-  // voxels are 1 cm). One miss per batch already makes an unknown voxel free.
-  // A vector, not a hash set: no allocation per key once it has grown.
-  std::vector<uint64_t> pending_free;
-  // The voxels a contact touched: occupied for good (AddContact sets them to
-  // at least one hit, and free-space updates skip them), so this set answers
-  // "occupied?" without a tree search.
-  std::unordered_set<uint64_t> touched;
-  // The voxels whose log-odds reached the lower clamp: a miss leaves them as
-  // they are (OctoMap's updateNode returns early after a search of the tree),
-  // and only a contact raises them (and then they are in `touched`), so the
-  // search is skipped. Most free-space updates of a sweep land here.
-  KeySet saturated_free;
+  // Every voxel a ray crossed or a contact touched (see VoxelTable).
+  VoxelTable voxels;
+  // The log-odds after n misses from unknown, up to the lower clamp
+  // (saturated_misses: further misses change nothing).
+  static constexpr size_t kMaxMisses = 127;
+  std::vector<float> miss_log_odds;
+  uint64_t saturated_misses = 0;
+  // The slots of the voxels crossed by the last few rod samples, once each:
+  // consecutive samples of a sweep cross mostly the same voxels (the tip
+  // moves ≈ 3 mm per frame, the voxels are 1 cm), and one miss per batch
+  // already makes an unknown voxel free. A touched voxel is skipped, also
+  // when the contact comes later in the batch.
+  std::vector<size_t> pending_free;
   int pending_samples = 0;
   static constexpr int kCarveBatch = 8;
+  // Voxels with misses not yet written into the tree.
+  bool tree_behind = false;
   // The inner nodes are up to date and the tree pruned (no update since).
   bool inner_current = false;
 
@@ -176,25 +219,58 @@ struct WallMap::Impl {
                               static_cast<octomap::key_type>(v));
   }
 
+  // Applies the batch's misses to the table.
   void FlushFree() {
-    // Nothing pending: no write at all (the const queries call this).
-    if (pending_free.empty() && pending_samples == 0) return;
-    if (!pending_free.empty()) inner_current = false;
-    std::sort(pending_free.begin(), pending_free.end());
-    pending_free.erase(std::unique(pending_free.begin(), pending_free.end()),
-                       pending_free.end());
-    const float clamped_free = tree.getClampingThresMinLog();
-    for (const uint64_t k : pending_free) {
-      if (touched.count(k) != 0) continue;  // Touched: wall.
-      // Lazy: the inner nodes are brought up to date (and the tree pruned)
-      // before the map is written; leaf queries do not need them.
-      const octomap::OcTreeNode* leaf =
-          tree.updateNode(Unpack(k), false, /*lazy_eval=*/true);
-      if (leaf != nullptr && leaf->getLogOdds() <= clamped_free) saturated_free.insert(k);
+    if (voxels.grew()) {
+      // The slots moved: the pending ones are found again by their flag.
+      pending_free.clear();
+      const std::vector<uint64_t>& s = voxels.slots();
+      for (size_t i = 0; i < s.size(); ++i)
+        if (s[i] != VoxelTable::kEmpty && (s[i] & VoxelTable::kPending))
+          pending_free.push_back(i);
+      voxels.clear_grew();
+    }
+    for (const size_t i : pending_free) {
+      uint64_t& e = voxels[i];
+      e &= ~VoxelTable::kPending;
+      if (e & VoxelTable::kTouched) continue;  // Touched: wall.
+      const uint64_t n = VoxelTable::Misses(e) + 1;
+      if (n > saturated_misses) continue;
+      e = (e & ~VoxelTable::kMissMask) | (n << VoxelTable::kMissShift);
+      inner_current = false;
+      if (n == saturated_misses) {
+        // Final (it changes no more unless touched): into the tree now, in
+        // the thread that adds the samples, so that Sync (after the log, on
+        // the critical path) has only the voxels that did not saturate left.
+        e &= ~VoxelTable::kDirty;
+        tree.setNodeValue(Unpack(e & VoxelTable::kKeyMask), miss_log_odds[n],
+                          /*lazy_eval=*/true);
+      } else {
+        e |= VoxelTable::kDirty;
+        tree_behind = true;
+      }
     }
     pending_free.clear();
     pending_samples = 0;
   }
+
+  // FlushFree, then the free voxels' log-odds written into the tree (lazily:
+  // the inner nodes are brought up to date, and the tree pruned, by Finalize;
+  // leaf queries do not need them). Nothing pending: no write at all (the
+  // const queries call this).
+  void Sync() {
+    if (!pending_free.empty() || pending_samples != 0) FlushFree();
+    if (!tree_behind) return;
+    for (uint64_t& e : voxels.slots()) {
+      if (e == VoxelTable::kEmpty || !(e & VoxelTable::kDirty)) continue;
+      e &= ~VoxelTable::kDirty;
+      if (e & VoxelTable::kTouched) continue;
+      tree.setNodeValue(Unpack(e & VoxelTable::kKeyMask),
+                        miss_log_odds[VoxelTable::Misses(e)], /*lazy_eval=*/true);
+    }
+    tree_behind = false;
+  }
+
   std::vector<Eigen::Vector3d> tip_path;
   std::unordered_map<int64_t, int> tip_cell;
   double tip_radius = 0.0;
@@ -204,10 +280,15 @@ struct WallMap::Impl {
     if ((b - a).squaredNorm() == 0.0) return;
     if (!tree.computeRayKeys(ToOcto(a), ToOcto(b), ray)) return;  // Outside the tree.
     for (const octomap::OcTreeKey& k : ray) {
-      const uint64_t packed = Pack(k);
-      // Skipped at the flush anyway (saturated, or touched since: skipped
-      // then too); filtered here so that the batch sorted is short.
-      if (!saturated_free.contains(packed)) pending_free.push_back(packed);
+      const size_t i = voxels.FindOrInsert(Pack(k));
+      uint64_t& e = voxels[i];
+      // Touched (wall), saturated (a miss changes nothing) or already in
+      // the batch.
+      if ((e & (VoxelTable::kTouched | VoxelTable::kPending)) ||
+          VoxelTable::Misses(e) >= saturated_misses)
+        continue;
+      e |= VoxelTable::kPending;
+      pending_free.push_back(i);
     }
   }
 };
@@ -263,11 +344,18 @@ bool WallMap::AddContact(const contact::ContactPoint& c) {
   const octomap::point3d p = ToOcto(c.p_WC);
   octomap::OcTreeKey k;
   if (!m.tree.coordToKeyChecked(p, k)) return true;  // Outside the tree's range.
+  const size_t slot = m.voxels.FindOrInsert(Impl::Pack(k));
+  uint64_t& e = m.voxels[slot];
+  if (!(e & VoxelTable::kTouched)) {
+    // Its free-space history into the tree first: the hit adds to it.
+    const uint64_t n = VoxelTable::Misses(e);
+    if (n > 0) m.tree.setNodeValue(k, m.miss_log_odds[n], /*lazy_eval=*/true);
+    e = (e & ~VoxelTable::kDirty) | VoxelTable::kTouched;
+  }
   octomap::OcTreeNode* node = m.tree.updateNode(k, true);
   if (node != nullptr && !m.tree.isNodeOccupied(node))
     m.tree.setNodeValue(k, m.tree.getProbHitLog());
   m.inner_current = false;
-  m.touched.insert(Impl::Pack(k));
   return true;
 }
 
@@ -303,7 +391,7 @@ void WallMap::PreloadSurfaceModule() { internal::PreloadSurfaceFunctions(); }
 bool WallMap::BuildSurface(std::string* error) {
   const internal::SurfaceFunctions* pcl = internal::LoadSurfaceFunctions(error);
   if (pcl == nullptr) return false;
-  impl_->FlushFree();
+  // The cloud only: the octree is not read or written here (see Finalize).
   Impl& m = *impl_;
   std::vector<FusedPoint> points = FusedPoints();
   std::vector<Eigen::Vector3d> prior(points.size());
@@ -325,7 +413,7 @@ bool WallMap::BuildSurface(std::string* error) {
 }
 
 bool WallMap::Write(const std::string& dir, std::string* error) {
-  impl_->FlushFree();
+  impl_->Sync();
   Impl& m = *impl_;
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
@@ -353,9 +441,13 @@ bool WallMap::Write(const std::string& dir, std::string* error) {
   return true;
 }
 
+// Finalize and BuildSurface write disjoint members (the octree's side: tree,
+// voxels, pending_free, the flags; the cloud's: normals, curvature, surface,
+// surface_current, surface_edge_m), and BuildSurface reads only the cells:
+// pipeline::Reconstruct runs them at once.
 void WallMap::Finalize() {
   Impl& m = *impl_;
-  m.FlushFree();
+  m.Sync();
   if (m.inner_current) return;
   m.tree.updateInnerOccupancy();
   m.tree.prune();
@@ -379,23 +471,28 @@ std::vector<FusedPoint> WallMap::FusedPoints() const {
 const geometry::TriangleMesh& WallMap::surface() const { return impl_->surface; }
 
 std::vector<MapVoxel> WallMap::Voxels() const {
-  impl_->FlushFree();
-  const octomap::OcTree& tree = impl_->tree;
+  impl_->Sync();
   std::vector<MapVoxel> out;
-  out.reserve(tree.getNumLeafNodes());
+  out.reserve(impl_->tree.getNumLeafNodes());
+  VisitVoxels([&out](const MapVoxel& v) { out.push_back(v); });
+  return out;
+}
+
+void WallMap::VisitVoxels(const std::function<void(const MapVoxel&)>& visit) const {
+  impl_->Sync();
+  const octomap::OcTree& tree = impl_->tree;
   for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
     MapVoxel v;
     const octomap::point3d c = it.getCoordinate();
     v.center_W = Eigen::Vector3d(c.x(), c.y(), c.z());
     v.size_m = it.getSize();
     v.occupied = tree.isNodeOccupied(*it);
-    out.push_back(v);
+    visit(v);
   }
-  return out;
 }
 
 int WallMap::Occupancy(const Eigen::Vector3d& p_W) const {
-  impl_->FlushFree();
+  impl_->Sync();
   if (!Finite(p_W)) return -1;
   const octomap::OcTreeNode* node = impl_->tree.search(ToOcto(p_W));
   if (node == nullptr) return -1;
@@ -405,13 +502,13 @@ int WallMap::Occupancy(const Eigen::Vector3d& p_W) const {
 std::vector<Eigen::Vector3d> WallMap::TipPath() const { return impl_->tip_path; }
 double WallMap::tip_radius_m() const { return impl_->tip_radius; }
 std::size_t WallMap::octree_memory_bytes() const {
-  impl_->FlushFree();
+  impl_->Sync();
   return impl_->tree.memoryUsage();
 }
 const MapOptions& WallMap::options() const { return impl_->options; }
 
 MapSummary WallMap::Summary() const {
-  impl_->FlushFree();
+  impl_->Sync();
   const Impl& m = *impl_;
   MapSummary s = m.counts;
   s.fused_points = static_cast<int64_t>(m.cells.size());

@@ -29,6 +29,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -150,6 +151,9 @@ class WallMap {
   const geometry::TriangleMesh& surface() const;
   /// Every known leaf of the octree.
   std::vector<MapVoxel> Voxels() const;
+  /// Calls `visit` on every known leaf of the octree, in the order of
+  /// Voxels(), without building the vector.
+  void VisitVoxels(const std::function<void(const MapVoxel&)>& visit) const;
   /// Occupancy of the leaf containing p_W: +1 occupied, 0 free, −1 unknown.
   int Occupancy(const Eigen::Vector3d& p_W) const;
   /// Tip-sphere centres visited by valid rod samples, one per 2 mm cell (the
