@@ -119,6 +119,83 @@ class PointGrid {
   std::unordered_set<int64_t> near_;
 };
 
+// The cells of a coarse grid that hold a point within reach of some tip or
+// some touched point: a wall sample in no such cell counts nowhere, and is
+// dropped after a look-up of one bit instead of the grids' exact queries.
+// Conservative by construction: a point p marks the cells of the box
+// p ± (1.001 r + 1 nm), and the cell index floor((x − lo) / h) never
+// decreases with x, so a sample within r of p (in the grids' rounding) lies
+// in a marked cell.
+class NearMask {
+ public:
+  // `cell_m` > 0; at most kMaxCells cells, else everything is near.
+  void Build(
+      const std::vector<std::pair<const std::vector<Eigen::Vector3d>*, double>>& sets,
+      double cell_m) {
+    bool any = false;
+    for (const auto& [points, r] : sets) {
+      for (const Eigen::Vector3d& p : *points) {
+        const Eigen::Vector3d m = Eigen::Vector3d::Constant(Margin(r));
+        lo_ = any ? Eigen::Vector3d(lo_.cwiseMin(p - m)) : Eigen::Vector3d(p - m);
+        hi_ = any ? Eigen::Vector3d(hi_.cwiseMax(p + m)) : Eigen::Vector3d(p + m);
+        any = true;
+      }
+    }
+    if (!any) {
+      all_near_ = false;
+      empty_ = true;
+      return;
+    }
+    inv_cell_ = 1.0 / cell_m;
+    double cells = 1.0;
+    for (int a = 0; a < 3; ++a) {
+      size_[a] = static_cast<int64_t>(std::floor((hi_[a] - lo_[a]) * inv_cell_)) + 1;
+      cells *= double(size_[a]);
+    }
+    if (!(cells <= double(kMaxCells))) {
+      all_near_ = true;
+      return;
+    }
+    bits_.assign(static_cast<size_t>(cells), false);
+    for (const auto& [points, r] : sets) {
+      const double margin = Margin(r);
+      for (const Eigen::Vector3d& p : *points) {
+        int64_t from[3], to[3];
+        for (int a = 0; a < 3; ++a) {
+          from[a] = Index(p[a] - margin, a);
+          to[a] = Index(p[a] + margin, a);
+        }
+        for (int64_t z = from[2]; z <= to[2]; ++z)
+          for (int64_t y = from[1]; y <= to[1]; ++y)
+            for (int64_t x = from[0]; x <= to[0]; ++x)
+              bits_[static_cast<size_t>((z * size_[1] + y) * size_[0] + x)] = true;
+      }
+    }
+  }
+
+  bool MaybeNear(const Eigen::Vector3d& q) const {
+    if (all_near_) return true;
+    if (empty_ || (q.array() < lo_.array()).any() || (q.array() > hi_.array()).any())
+      return false;
+    const int64_t x = Index(q[0], 0), y = Index(q[1], 1), z = Index(q[2], 2);
+    return bits_[static_cast<size_t>((z * size_[1] + y) * size_[0] + x)];
+  }
+
+ private:
+  static double Margin(double r) { return 1.001 * r + 1e-9; }
+  // Within [lo, hi] only; clamped against the rounding at hi.
+  int64_t Index(double x, int a) const {
+    const int64_t i = static_cast<int64_t>(std::floor((x - lo_[a]) * inv_cell_));
+    return std::clamp<int64_t>(i, 0, size_[a] - 1);
+  }
+  static constexpr int64_t kMaxCells = int64_t{1} << 24;  // 2 MB of bits.
+  bool all_near_ = false, empty_ = false;
+  Eigen::Vector3d lo_ = Eigen::Vector3d::Zero(), hi_ = Eigen::Vector3d::Zero();
+  double inv_cell_ = 1.0;
+  int64_t size_[3] = {1, 1, 1};
+  std::vector<bool> bits_;
+};
+
 // Wall samples worth a second thread (its start and the skipped draws cost
 // ~1 ms).
 constexpr double kParallelSamples = 2e5;
@@ -196,31 +273,44 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     return false;
   }
 
-  // Octree classification, in a second thread while the wall is sampled (it
-  // writes the voxel counts of *metrics only, this thread the others). The
-  // voxels are taken here: WallMap::Voxels() flushes pending free space into
-  // the octree, which must not run beside this thread's other map reads.
-  const std::vector<mapping::MapVoxel> voxels = map.Voxels();
-  const auto classify = [&voxels, &wall, metrics] {
-    for (const mapping::MapVoxel& v : voxels) {
+  // Octree classification, in two more threads while the wall is sampled
+  // (every other leaf each: the wall's signed distance per leaf is the most
+  // of the evaluation; each counts in its own VoxelCounts, summed into
+  // *metrics after the joins). The leaves are visited in place (not copied
+  // out: 29 000 leaves on pool_wall are 1.4 MB of fresh pages). Occupancy()
+  // applies pending free space to the octree (as the visits would) here,
+  // once: the visits then only read it, and beside them this thread reads
+  // only the cloud, the surface and the tip path.
+  struct VoxelCounts {
+    int64_t occupied = 0, occupied_on_wall = 0, occupied_off_wall = 0, free = 0,
+            free_inside_wall = 0, free_touching_wall = 0;
+  };
+  VoxelCounts voxel_counts[2];
+  (void)map.Occupancy(Eigen::Vector3d::Zero());
+  const auto classify = [&map, &wall](int part, VoxelCounts* c) {
+    int64_t i = 0;
+    map.VisitVoxels([&](const mapping::MapVoxel& v) {
+      if ((i++ & 1) != part) return;
       const double d = wall->SignedDistance(v.center_W);
       const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
       if (v.occupied) {
-        ++metrics->occupied_leaves;
-        (std::abs(d) <= half_diagonal ? metrics->occupied_on_wall
-                                      : metrics->occupied_off_wall)++;
+        ++c->occupied;
+        (std::abs(d) <= half_diagonal ? c->occupied_on_wall : c->occupied_off_wall)++;
       } else {
-        ++metrics->free_leaves;
-        if (d < 0.0) ++metrics->free_inside_wall;
-        if (d < half_diagonal) ++metrics->free_touching_wall;
+        ++c->free;
+        if (d < 0.0) ++c->free_inside_wall;
+        if (d < half_diagonal) ++c->free_touching_wall;
       }
-    }
+    });
   };
-  std::optional<Worker> classifier;
-  if (std::thread::hardware_concurrency() > 1)
-    classifier.emplace(classify);
-  else
-    classify();
+  std::optional<Worker> classifiers[2];
+  if (std::thread::hardware_concurrency() > 1) {
+    classifiers[0].emplace([&] { classify(0, &voxel_counts[0]); });
+    classifiers[1].emplace([&] { classify(1, &voxel_counts[1]); });
+  } else {
+    classify(0, &voxel_counts[0]);
+    classify(1, &voxel_counts[1]);
+  }
 
   // Cloud error and normals.
   const std::vector<mapping::FusedPoint> points = map.FusedPoints();
@@ -266,6 +356,15 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     const double reach = map.tip_radius_m() + options.swept_reach_m;
     const PointGrid tip_grid(tips, reach);
     const bool has_touched = !touched_W.empty();
+    // A sample in no cell of this mask is within reach of no tip and of no
+    // touched point: it counts nowhere, and only its draws are made.
+    NearMask near;
+    {
+      std::vector<std::pair<const std::vector<Eigen::Vector3d>*, double>> sets = {
+          {&tips, reach}};
+      if (has_touched) sets.push_back({&touched_W, options.swept_reach_m});
+      near.Build(sets, 2.0 * reach);
+    }
     const PointGrid touched_grid(std::move(touched_W), options.swept_reach_m);
     const PointGrid cloud_grid(std::move(cloud), options.coverage_tolerance_m);
     geometry::TriangleMeshBvh surface_bvh;
@@ -312,13 +411,13 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
         const double expected = expected_samples(t);
         int n = static_cast<int>(std::floor(expected));
         if (u01(rng) < expected - n) ++n;  // Stochastic rounding: unbiased area.
+        const Eigen::Vector3d& a = vertices[t[0]];
+        const Eigen::Vector3d& b = vertices[t[1]];
+        const Eigen::Vector3d& c = vertices[t[2]];
         if (k < from) {
           rng.discard(2 * static_cast<unsigned long long>(n));
           continue;
         }
-        const Eigen::Vector3d& a = vertices[t[0]];
-        const Eigen::Vector3d& b = vertices[t[1]];
-        const Eigen::Vector3d& c = vertices[t[2]];
         for (int i = 0; i < n; ++i) {
           double s = u01(rng), r = u01(rng);
           if (s + r > 1.0) {
@@ -326,6 +425,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
             r = 1.0 - r;
           }
           const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
+          if (!near.MaybeNear(q)) continue;
           const bool in_swept = tip_grid.AnyWithin(q);
           const bool in_touched = has_touched ? touched_grid.AnyWithin(q) : in_swept;
           if (!in_swept && !in_touched) continue;
@@ -378,7 +478,16 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     }
   }
 
-  if (classifier) classifier->Join();
+  for (std::optional<Worker>& c : classifiers)
+    if (c) c->Join();
+  for (const VoxelCounts& c : voxel_counts) {
+    metrics->occupied_leaves += c.occupied;
+    metrics->occupied_on_wall += c.occupied_on_wall;
+    metrics->occupied_off_wall += c.occupied_off_wall;
+    metrics->free_leaves += c.free;
+    metrics->free_inside_wall += c.free_inside_wall;
+    metrics->free_touching_wall += c.free_touching_wall;
+  }
   return true;
 }
 
