@@ -113,6 +113,11 @@ foreach(module bag surface)
   target_compile_definitions(${target} PRIVATE ${FEELER_${module}_MODULE_DEFINITIONS})
 endforeach()
 target_link_libraries(feeler PRIVATE ${CMAKE_DL_LIBS})
+# The surface module compiles PCL's kd-tree templates itself: --as-needed
+# leaves out the PCL libraries it then does not call (their loading cost).
+if(TARGET feeler_surface)
+  target_link_options(feeler_surface PRIVATE LINKER:--as-needed)
+endif()
 
 # ---------------------------------------------------------------- CLI
 file(GLOB FEELER_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cc)

@@ -19,6 +19,13 @@
 #include <locale>
 #include <pcl/surface/impl/gp3.hpp>
 #include <pcl/surface/impl/reconstruction.hpp>
+// Likewise the kd-tree's (pcl::search::KdTree over pcl::KdTreeFLANN): from
+// libpcl_search they brought libpcl_octree and libpcl_kdtree along, ≈ 8 000
+// symbol relocations and 15–20 ms of the module's loading.
+#include <pcl/kdtree/impl/kdtree_flann.hpp>
+#include <pcl/search/impl/kdtree.hpp>
+#include <pcl/search/impl/organized.hpp>
+#include <pcl/search/impl/search.hpp>
 #include <sstream>
 
 namespace feeler::mapping::internal {
