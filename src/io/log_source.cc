@@ -198,11 +198,13 @@ class DirectorySource final : public LogSource {
     return size > 0 ? std::min(1.0, static_cast<double>(read) / size) : 1.0;
   }
 
-  // Read-ahead: events go over in batches (~0.8 MB each, three in all), one
+  // Read-ahead: events go over in batches (~0.2 MB each, three in all), one
   // lock and one wake-up per batch: on a loaded machine a wake-up can wait
   // for a time slice. A haptic event's text is copied into the batch
-  // (text_at: its offset there).
-  static constexpr size_t kBatchEvents = 4096;
+  // (text_at: its offset there). Each batch's pages are written for the first
+  // time once, and a first write costs a page fault (≈ 13 µs of system time
+  // here): 4096 events a batch were 2.5 MB, 620 faults, for a 70 s log.
+  static constexpr size_t kBatchEvents = 1024;
   struct Batch {
     std::vector<LogEvent> events;
     std::vector<size_t> text_at;

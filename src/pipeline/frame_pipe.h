@@ -33,8 +33,10 @@ class FramePipe {
   void Finish();
 
  private:
-  // Frames go over in batches: one lock per batch, not per frame.
-  static constexpr size_t kBatch = 256;
+  // Frames go over in batches: one lock per batch, not per frame. Three
+  // batches of 64 frames are 120 KB of pages written for the first time (a
+  // page fault each), where 256 were 470 KB.
+  static constexpr size_t kBatch = 64;
   void HandOver();
   void Stop();  // Hands over the rest and joins the consumer.
   void Run();

@@ -30,7 +30,7 @@ TEST(FramePipe, HandsEveryFrameOverOnceInOrder) {
 }
 
 TEST(FramePipe, AnExceptionOfTheConsumerReachesTheProducer) {
-  // The consumer throws at frame 300; with the 256-frame batches (or on the
+  // The consumer throws at frame 300; with the 64-frame batches (or on the
   // calling thread on a single core) Push or Finish rethrows it, and the
   // frames after it are not consumed.
   int consumed = 0;
