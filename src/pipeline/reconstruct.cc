@@ -40,6 +40,15 @@ namespace {
 // cxx, cxy, cxz, cyy, cyz, czz.
 constexpr int kUpperTriangle[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
 
+// Joins `thread` when the scope ends: an exception of this thread must not
+// meet a running one.
+struct JoinOnExit {
+  std::thread& thread;
+  ~JoinOnExit() {
+    if (thread.joinable()) thread.join();
+  }
+};
+
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -947,7 +956,26 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   summary->log_seconds = summary->localise.log_seconds;
   std::string error;
   const auto t_surface = std::chrono::steady_clock::now();
-  if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
+  {
+    // The octree's finish (the free space not yet in the tree, the inner
+    // nodes, the pruning) in a second thread while this one builds the
+    // surface: they write disjoint parts of the map (BuildSurface reads and
+    // writes the cloud's side only, Finalize the octree's).
+    std::exception_ptr finalize_failure;
+    std::thread finalize;
+    if (std::thread::hardware_concurrency() > 1)
+      finalize = std::thread([&map, &finalize_failure] {
+        try {
+          map.Finalize();
+        } catch (...) {
+          finalize_failure = std::current_exception();
+        }
+      });
+    const JoinOnExit join_finalize{finalize};
+    if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
+    if (finalize.joinable()) finalize.join();
+    if (finalize_failure) std::rethrow_exception(finalize_failure);
+  }
   // The evaluation reads the finished map in a second thread while the
   // files are written.
   map.Finalize();
@@ -966,12 +994,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
         evaluation_failure = std::current_exception();
       }
     });
-  struct Join {
-    std::thread& thread;
-    ~Join() {
-      if (thread.joinable()) thread.join();
-    }
-  } join_evaluation{evaluation};
+  const JoinOnExit join_evaluation{evaluation};
   if (!map.Write(stage.dir(), &error)) {
     summary->error = stage.InTarget(error);
     summary->output_error = true;
