@@ -6,11 +6,12 @@
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
+#include "feeler/io/log_directory.h"
 
 namespace feeler::diagnosis {
 namespace {
 
-double* Parameter(EffectValues* v, const std::string& effect) {
+double* Parameter(EffectValues* v, const std::string& effect, int component = 0) {
   if (effect == "encoder_offset") return &v->encoder_offset_ticks;
   if (effect == "time_offset") return &v->time_offset_s;
   if (effect == "stiffness_scale") return &v->stiffness_scale;
@@ -19,7 +20,9 @@ double* Parameter(EffectValues* v, const std::string& effect) {
   if (effect == "added_mass") return &v->added_mass_scale;
   if (effect == "motor_backlash") return &v->backlash_rad;
   if (effect == "tip_sphere_radius") return &v->tip_radius_m;
-  if (effect == "mocap_lever_arm") return &v->lever_arm_x_m;
+  if (effect == "mocap_lever_arm")
+    return component == 0 ? &v->lever_arm_x_m
+                          : (component == 1 ? &v->lever_arm_y_m : &v->lever_arm_z_m);
   if (effect == "tip_mass") return &v->tip_mass_kg;
   if (effect == "rod_length") return &v->rod_length_m;
   if (effect == "large_deflection") return &v->large_deflection;
@@ -38,7 +41,7 @@ double ModelValueUnit(const config::SystemConfig& model, const std::string& effe
 // Per channel and fold: Σ z² and the row count.
 struct FoldSums {
   std::vector<std::array<double, kNumChannels>> sum, count;
-  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0};
+  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0, 1.0, 1.0};
   double prior_cost = 0.0;  ///< The FT zero's prior (moment channel, whole log).
 };
 
@@ -161,6 +164,27 @@ double ArgMin(const std::vector<double>& x, const std::vector<double>& y) {
   return std::clamp(x[i] - d1 / d2, x[i - 1], x[i + 1]);
 }
 
+// Whether the motion capture shows the body tilting (roll or pitch) beyond
+// its attitude noise: the RMS of the tilt angle of R_WM e_z about its mean
+// above 3 σ_rad. Without it the lever arm's z enters no channel (the
+// accelerometer sees p_BM through ω̇×p + ω×(ω×p), which for a rotation
+// about z_B is blind to p_z; positions shift by R p_z e_z = p_z e_z, a
+// constant), only through the attitude noise R̃ p_BM, which would pull it
+// towards 0.
+bool TiltObserved(const LogData& data, const config::SystemConfig& model) {
+  if (data.mocap.size() < 16) return false;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const io::MocapRow& r : data.mocap) mean += r.q_WM * Eigen::Vector3d::UnitZ();
+  mean.normalize();
+  double ss = 0.0;
+  for (const io::MocapRow& r : data.mocap) {
+    const double c = std::clamp(mean.dot(r.q_WM * Eigen::Vector3d::UnitZ()), -1.0, 1.0);
+    ss += std::acos(c) * std::acos(c);
+  }
+  const double rms = std::sqrt(ss / data.mocap.size());
+  return rms > 3.0 * std::sqrt(2.0) * model.sensors.mocap.noise_std_rad;
+}
+
 }  // namespace
 
 const std::vector<EffectCandidate>& Catalogue() {
@@ -173,7 +197,7 @@ const std::vector<EffectCandidate>& Catalogue() {
       {"added_mass", "rod_added_mass_coefficient", "C_A", 3.0, 0.0, 5.0},
       {"motor_backlash", "dead_band", "rad", 0.03, 0.0, 0.05},
       {"tip_sphere_radius", "radius", "m", 0.02, 0.0, 0.03},
-      {"mocap_lever_arm", "p_BM_x", "m", 0.3},
+      {"mocap_lever_arm", "p_BM", "m", 0.3, -1e300, 1e300, false, 3},
       {"tip_mass", "mass", "kg", 0.0012, 0.0001, 0.01},
       {"rod_length", "length", "m", 0.08, 0.2, 1.0},
       {"large_deflection", "on", "switch", 1.0, 0.0, 1.0, true},
@@ -212,17 +236,16 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   const EffectValues v0 = ModelValues(model);
   result->baseline = Replay(data, model, v0, o.replay);
   result->replays = 1;
-  result->noise_scale = {1.0, 1.0, 1.0};
+  result->noise_scale.fill(1.0);
   if (o.calibrate_noise)
     result->noise_scale[kMoment] =
         NoiseScale(result->baseline.channels[kMoment], result->baseline.frame_rate_hz,
                    o.min_noise_scale);
   // The noise floor measures the gap (energy beyond the noise) and so the
   // closures; the likelihood gains and the cells keep the configured σ.
-  const std::array<double, kNumChannels> floor2 = {
-      result->noise_scale[0] * result->noise_scale[0],
-      result->noise_scale[1] * result->noise_scale[1],
-      result->noise_scale[2] * result->noise_scale[2]};
+  std::array<double, kNumChannels> floor2;
+  for (int c = 0; c < kNumChannels; ++c)
+    floor2[c] = result->noise_scale[c] * result->noise_scale[c];
   auto replay = [&](const EffectValues& w) {
     return Replay(data, model, w, o.replay, &result->baseline.contact);
   };
@@ -230,7 +253,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   FoldSums base = Sums(result->baseline, K);
   for (int c = 0; c < kNumChannels; ++c)
     base.tau[c] = CorrelationTime(result->baseline.channels[c]);
-  result->correlation_time = {base.tau[0], base.tau[1], base.tau[2]};
+  result->correlation_time = base.tau;
   double n_rows = 0.0, n_eff = 0.0;
   for (int k = 0; k < K; ++k) {
     for (int c = 0; c < kNumChannels; ++c) n_rows += base.count[k][c];
@@ -258,18 +281,28 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       cands.push_back(c);
   int total = 0;
   for (const EffectCandidate& c : cands)
-    total += c.discrete ? 1 : o.coarse_points + o.fine_points;
+    total += c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
   int done = 0;
 
   // Fits `cand` with the other parameters at `start` and scores it held
   // out against `ref` (the replay at `start`); values in internal units.
   auto fit_candidate = [&](const EffectCandidate& cand, const EffectValues& start,
-                           const FoldSums& ref) {
+                           const FoldSums& ref, int component = 0,
+                           double* coarse_range = nullptr, int fit_mask = -1) {
+    // The cost the parameter is fitted to: the channels of fit_mask (bit c:
+    // channel c; -1: all); the held-out scores below take every channel.
+    auto fit_cost = [&](const FoldSums& s, int k) {
+      if (fit_mask < 0) return FoldCost(s, base, k);
+      double j = 0.0;
+      for (int c = 0; c < kNumChannels; ++c)
+        if (fit_mask & (1 << c)) j += FoldCost(s, base, k, c);
+      return j;
+    };
     EffectValues v = start;
-    const double p0 = *Parameter(&v, cand.effect);
+    const double p0 = *Parameter(&v, cand.effect, component);
     auto run = [&](double p) {
       EffectValues w = start;
-      *Parameter(&w, cand.effect) = p;
+      *Parameter(&w, cand.effect, component) = p;
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
@@ -294,10 +327,11 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       for (double p : xc) {
         const FoldSums s = run(p);
         double j = 0.0;
-        for (int k = 0; k < K; ++k) j += FoldCost(s, base, k);
+        for (int k = 0; k < K; ++k) j += fit_cost(s, k);
         yc.push_back(j);
       }
       const size_t ic = std::min_element(yc.begin(), yc.end()) - yc.begin();
+      if (coarse_range) *coarse_range = *std::max_element(yc.begin(), yc.end()) - yc[ic];
       const double step = xc[1] - xc[0];
       const double flo = std::max(lo, xc[ic] - step), fhi = std::min(hi, xc[ic] + step);
       xf = grid(flo, fhi, o.fine_points);
@@ -349,7 +383,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     fit.model_value = p0;
     std::vector<double> total_cost(xf.size(), 0.0);
     for (size_t i = 0; i < xf.size(); ++i)
-      for (int k = 0; k < K; ++k) total_cost[i] += FoldCost(sf[i], base, k);
+      for (int k = 0; k < K; ++k) total_cost[i] += fit_cost(sf[i], k);
     fit.value = argmin(total_cost);
     fit.channel_gap_before.assign(kNumChannels, 0.0);
     fit.channel_gap_after.assign(kNumChannels, 0.0);
@@ -358,7 +392,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       std::vector<double> train(xf.size(), 0.0);
       for (size_t i = 0; i < xf.size(); ++i)
         for (int f = 0; f < K; ++f)
-          if (f != k) train[i] += FoldCost(sf[i], base, f);
+          if (f != k) train[i] += fit_cost(sf[i], f);
       const double pk = argmin(train);
       fit.fold_values.push_back(pk);
       heldout_after += heldout_at(sf, k, pk);
@@ -390,12 +424,117 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     fit.significant = fit.penalised_gain > 0 && fit.closure >= o.min_closure;
     return fit;
   };
+  // A vector candidate: its components fitted one after the other, each
+  // with those before it at their whole-log values (a component whose cost
+  // varies over the coarse grid by less than one parameter's BIC penalty is
+  // not observed and stays at the model's value); then the folds' vectors
+  // are replayed and each fold is scored at its own vector, held out
+  // exactly (no interpolation), against `ref`.
+  auto fit_vector = [&](const EffectCandidate& cand, const EffectValues& start,
+                        const FoldSums& ref) {
+    EffectFit fit;
+    fit.effect = cand.effect;
+    fit.parameter = cand.parameter;
+    fit.unit = cand.unit;
+    EffectValues cur = start;
+    std::vector<EffectValues> fold_values(K, start);
+    static const char* kAxis[3] = {"_x", "_y", "_z"};
+    const bool tilt = TiltObserved(data, model);
+    // The lever arm is fitted through the IMU channels when the log has
+    // them: the accelerometer sees it without bias, while the contact
+    // points' scatter, which it also moves when the ROV turns, carries the
+    // localiser's own yaw-dependent errors (on calib_yaw with p_BM = (50,
+    // 20, 30) mm the contact channel alone put p_x at 75–92 mm on two seeds
+    // of six, the IMU at 49–51 mm) and a jumpy cost (the scored points
+    // change with p).
+    int fit_mask = -1;
+    if (cand.effect == "mocap_lever_arm") {
+      double imu_rows = 0.0;
+      for (int k = 0; k < K; ++k)
+        imu_rows += base.count[k][kImuGyro] + base.count[k][kImuAccel];
+      if (imu_rows > 0) fit_mask = (1 << kImuGyro) | (1 << kImuAccel);
+    }
+    for (int comp = 0; comp < cand.components; ++comp) {
+      double range = 0.0;
+      const double p0 = *Parameter(&cur, cand.effect, comp);
+      // The lever arm's z needs the body to tilt (TiltObserved): not fitted.
+      const bool blind = cand.effect == "mocap_lever_arm" && comp == 2 && !tilt;
+      EffectFit f;
+      if (!blind) {
+        f = fit_candidate(cand, cur, ref, comp, &range, fit_mask);
+      } else {
+        done += o.coarse_points + o.fine_points;
+      }
+      const bool observed = !blind && range > std::log(std::max(2.0, n_eff));
+      fit.component_names.push_back(cand.parameter + (comp < 3 ? kAxis[comp] : ""));
+      fit.component_model_values.push_back(p0);
+      fit.component_observable.push_back(observed);
+      fit.component_values.push_back(observed ? f.value : p0);
+      fit.component_sigmas.push_back(observed ? f.sigma : 0.0);
+      fit.component_fold_values.push_back(observed ? f.fold_values
+                                                   : std::vector<double>(K, p0));
+      *Parameter(&cur, cand.effect, comp) = fit.component_values.back();
+      for (int k = 0; k < K; ++k)
+        *Parameter(&fold_values[k], cand.effect, comp) =
+            fit.component_fold_values.back()[k];
+    }
+    fit.model_value = fit.component_model_values[0];
+    fit.value = fit.component_values[0];
+    fit.sigma = fit.component_sigmas[0];
+    fit.fold_values = fit.component_fold_values[0];
+    fit.channel_gap_before.assign(kNumChannels, 0.0);
+    fit.channel_gap_after.assign(kNumChannels, 0.0);
+    double heldout_after = 0.0, heldout_before = 0.0;
+    for (int k = 0; k < K; ++k) {
+      ++result->replays;
+      if (o.progress)
+        o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
+      const FoldSums sk = Sums(replay(fold_values[k]), K);
+      for (int c = 0; c < kNumChannels; ++c) {
+        const double after = FoldCost(sk, base, k, c), before = FoldCost(ref, base, k, c);
+        const double floor_rows = floor2[c] * FoldRows(base, k, c);
+        heldout_after += std::max(after, floor_rows);
+        heldout_before += std::max(before, floor_rows);
+        fit.channel_gap_after[c] += after / floor2[c] - FoldRows(base, k, c);
+        fit.channel_gap_before[c] += before / floor2[c] - FoldRows(base, k, c);
+      }
+    }
+    fit.heldout_gain = heldout_before - heldout_after;
+    // BIC: one ln N_eff per observed component.
+    int observed = 0;
+    for (bool b : fit.component_observable) observed += b;
+    fit.penalised_gain =
+        fit.heldout_gain - std::max(1, observed) * std::log(std::max(2.0, n_eff));
+    for (int c = 0; c < kNumChannels; ++c) {
+      fit.gap_before += std::max(0.0, fit.channel_gap_before[c]);
+      fit.gap_after += std::max(0.0, fit.channel_gap_after[c]);
+    }
+    fit.closure =
+        fit.gap_before > 0 ? (fit.gap_before - fit.gap_after) / fit.gap_before : 0.0;
+    fit.significant =
+        observed > 0 && fit.penalised_gain > 0 && fit.closure >= o.min_closure;
+    return fit;
+  };
+  auto fit_any = [&](const EffectCandidate& cand, const EffectValues& start,
+                     const FoldSums& ref) {
+    return cand.components > 1 ? fit_vector(cand, start, ref)
+                               : fit_candidate(cand, start, ref);
+  };
+  // The fitted values into `values` (every component of a vector).
+  auto set_fit = [&](EffectValues* values, const EffectFit& f) {
+    if (f.component_values.empty()) {
+      *Parameter(values, f.effect) = f.value;
+      return;
+    }
+    for (size_t comp = 0; comp < f.component_values.size(); ++comp)
+      *Parameter(values, f.effect, static_cast<int>(comp)) = f.component_values[comp];
+  };
   auto by_gain = [](const EffectFit& a, const EffectFit& b) {
     return a.penalised_gain > b.penalised_gain;
   };
 
   for (const EffectCandidate& cand : cands)
-    result->ranking.push_back(fit_candidate(cand, v0, base));
+    result->ranking.push_back(fit_any(cand, v0, base));
   std::stable_sort(result->ranking.begin(), result->ranking.end(), by_gain);
 
   // Forward selection: the best significant effect joins the model at its
@@ -411,7 +550,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     const EffectFit& best = result->ranking.front();
     result->selected.push_back(best);
     selected_ids.push_back(best.effect);
-    *Parameter(&selected_values, best.effect) = best.value;
+    set_fit(&selected_values, best);
     for (int round = 1; round < o.max_selected; ++round) {
       current = Sums(replay(selected_values), K);
       ++result->replays;
@@ -424,7 +563,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
         const EffectCandidate* cand = nullptr;
         for (const EffectCandidate& c : cands)
           if (c.effect == solo.effect) cand = &c;
-        EffectFit f = fit_candidate(*cand, selected_values, current);
+        EffectFit f = fit_any(*cand, selected_values, current);
         if (f.heldout_gain < 0.2 * solo.heldout_gain)
           for (EffectFit& r : result->ranking)
             if (r.effect == solo.effect &&
@@ -437,15 +576,18 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       if (next.empty() || !next.front().significant) break;
       result->selected.push_back(next.front());
       selected_ids.push_back(next.front().effect);
-      *Parameter(&selected_values, next.front().effect) = next.front().value;
+      set_fit(&selected_values, next.front());
     }
   }
 
   if (!result->selected.empty()) {
-    result->after = ComputeGapGrid(replay(selected_values), o.gap);
+    ReplayResult after = replay(selected_values);
+    result->after = ComputeGapGrid(after, o.gap);
+    result->moment_after = std::move(after.moment_pred);
     ++result->replays;
   } else {
     result->after = result->before;
+    result->moment_after = result->baseline.moment_pred;
   }
 
   // Drag and added mass are fitted as scales of the configured coefficients

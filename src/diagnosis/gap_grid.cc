@@ -56,8 +56,11 @@ double NormalUpperQuantile(double p) {
 GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
   GapGrid g;
   const double z99 = NormalUpperQuantile(0.01);
-  const double fs = replay.frame_rate_hz;
   for (int c = 0; c < kNumChannels; ++c) {
+    // The IMU channels' rows come at their own rate.
+    const bool imu = c == kImuGyro || c == kImuAccel;
+    const double fs =
+        imu && replay.imu_row_rate_hz > 0 ? replay.imu_row_rate_hz : replay.frame_rate_hz;
     const std::vector<ResidualRow>& rows = replay.channels[c];
     const size_t n = rows.size();
     ChannelStats st;

@@ -45,6 +45,9 @@ bool LoadLogData(const std::string& path, const io::BagTopics& topics,
       case io::LogStreamId::kMocap:
         data->mocap.push_back(ev.mocap);
         break;
+      case io::LogStreamId::kImu:
+        data->imu.push_back(ev.imu);
+        break;
       default:
         break;
     }

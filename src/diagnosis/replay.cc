@@ -4,10 +4,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
+#include "feeler/common/so3.h"
 #include "feeler/contact/log_localiser.h"
+#include "feeler/contact/pose_buffer.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/sensors/encoder.h"
@@ -261,11 +264,217 @@ void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
   }
 }
 
+// ---------------------------------------------------------------- IMU channels
+constexpr double kGravity_m_s2 = 9.81;  // The simulator's (SYSTEM.md's IMU model).
+
+// The operator of the IMU channels on a PoseBuffer: at t, the angular
+// velocity of the attitude fit (B) and the central difference of the
+// velocity fits at t ± w (W). False when a query fails or bridges a gap.
+struct Derivatives {
+  Eigen::Quaterniond q_WB = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d w_B = Eigen::Vector3d::Zero();
+  Eigen::Vector3d a_W = Eigen::Vector3d::Zero();
+  double att_var = 0.0;  ///< Roll/pitch variance of the attitude fit (rad²).
+};
+
+bool Differentiate(const contact::PoseBuffer& buffer, double t_s, double w,
+                   Derivatives* d) {
+  contact::PoseEstimate lo, mid, hi;
+  auto query = [&](double t, contact::PoseEstimate* e) {
+    return buffer.Query(static_cast<int64_t>(std::llround(t * 1e9)), e) ==
+               contact::PoseBuffer::Status::kOk &&
+           !e->bridged_gap;
+  };
+  if (!query(t_s - w, &lo) || !query(t_s, &mid) || !query(t_s + w, &hi)) return false;
+  d->q_WB = mid.q_WB;
+  d->w_B = mid.q_WB.conjugate() * mid.w_WB;
+  d->a_W = (hi.v_WB - lo.v_WB) / (2.0 * w);
+  d->att_var = 0.5 * (mid.cov_rot(0, 0) + mid.cov_rot(1, 1));
+  return true;
+}
+
+// Σ of the squared weights with which the operator at t = 0 takes the
+// samples of a stream at `rate_hz`: each sample in turn carries a unit
+// impulse (all others zero) and the operator's output is its weight.
+// kind 0: a position sample (→ acceleration); 1: an attitude sample about x
+// (→ angular rate); 2: an accelerometer sample, integrated twice as the IMU
+// is (→ acceleration); 3: a gyro sample, integrated once (→ angular rate).
+double OperatorGain(contact::PoseBuffer::Options opt, double rate_hz, double w,
+                    int kind) {
+  opt.latency_s = 0.0;
+  opt.p_BM.setZero();
+  opt.outlier_sigmas = 0.0;
+  opt.rate_hz = rate_hz;
+  const double h = 1.0 / rate_hz;
+  const int m = static_cast<int>(std::ceil((w + opt.half_window_s) * rate_hz)) + 2;
+  opt.capacity = 2 * m + 4;
+  constexpr double kEps = 1e-4;  // Attitude impulses: small, the fit is linear.
+  double sum = 0.0;
+  for (int i = -m; i <= m; ++i) {
+    contact::PoseBuffer b(opt);
+    for (int k = -m; k <= m; ++k) {
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      Eigen::Vector3d rot = Eigen::Vector3d::Zero();
+      if (kind == 0 && k == i) p.x() = 1.0;
+      if (kind == 1 && k == i) rot.x() = kEps;
+      if (kind == 2 && k > i) p.x() = (k - i) * h * h;
+      if (kind == 3 && k > i) rot.x() = kEps * h;
+      b.Push(static_cast<int64_t>(std::llround(k * h * 1e9)), p,
+             Eigen::Quaterniond(common::so3::Exp<double>(rot)));
+    }
+    Derivatives d;
+    if (!Differentiate(b, 0.0, w, &d)) continue;
+    const double y = kind == 0 || kind == 2 ? d.a_W.x() : d.w_B.x() / kEps;
+    sum += y * y;
+  }
+  return sum;
+}
+
+void ImuChannels(const LogData& data, const config::SystemConfig& cfg,
+                 const ReplayOptions& o, double t_first,
+                 const std::vector<ResidualRow>& frame_row,
+                 const std::vector<uint8_t>& frame_has_row, ReplayResult* out) {
+  if (data.imu.size() < 16 || data.mocap.size() < 16) return;
+  const config::ImuConfig& ic = cfg.sensors.imu;
+  const double w = o.imu_diff_window_s;
+  contact::PoseBuffer::Options ao = contact::PoseBuffer::Options::FromConfig(cfg);
+  ao.capacity = static_cast<int>(data.mocap.size()) + 8;
+  contact::PoseBuffer mocap(ao);
+  for (const io::MocapRow& r : data.mocap) mocap.Push(r.stamp_ns, r.p_WM, r.q_WM);
+
+  // The IMU's pseudo-trajectory goes through the same smoother, at its rate.
+  contact::PoseBuffer::Options bo = ao;
+  bo.latency_s = 0.0;
+  bo.p_BM.setZero();
+  bo.outlier_sigmas = 0.0;
+  bo.rate_hz = ic.rate_hz;
+  bo.noise_std_m = ic.accel_noise_std_m_s2;
+  bo.noise_std_rad = ic.gyro_noise_std_rad_s;
+  bo.capacity = static_cast<int>(data.imu.size()) + 8;
+  out->imu_noise_gain = {OperatorGain(ao, cfg.sensors.mocap.rate_hz, w, 1),
+                         OperatorGain(bo, ic.rate_hz, w, 3),
+                         OperatorGain(ao, cfg.sensors.mocap.rate_hz, w, 0),
+                         OperatorGain(bo, ic.rate_hz, w, 2)};
+  const std::array<double, 4>& g = out->imu_noise_gain;
+  const double var_gyro =
+      g[0] * cfg.sensors.mocap.noise_std_rad * cfg.sensors.mocap.noise_std_rad +
+      g[1] * ic.gyro_noise_std_rad_s * ic.gyro_noise_std_rad_s;
+  const double var_accel =
+      g[2] * cfg.sensors.mocap.noise_std_m * cfg.sensors.mocap.noise_std_m +
+      g[3] * ic.accel_noise_std_m_s2 * ic.accel_noise_std_m_s2;
+
+  // Frames' instants, for the nearest frame of an IMU row.
+  std::vector<double> t_row;
+  std::vector<size_t> row_frame;
+  for (size_t i = 0; i < frame_row.size(); ++i)
+    if (frame_has_row[i]) {
+      t_row.push_back(frame_row[i].t_s);
+      row_frame.push_back(i);
+    }
+  if (t_row.empty()) return;
+
+  struct Sample {
+    double t_s;
+    Eigen::Vector3d r;  // Residual, B.
+    double var_xy_extra;
+  };
+  std::array<std::vector<Sample>, 2> samples;  // gyro, accel
+  const double max_step = 1.5 / ic.rate_hz;
+  const double margin = w + ao.half_window_s + 1.5 / ic.rate_hz;
+  const double row_period = 1.0 / o.imu_row_rate_hz;
+  out->imu_row_rate_hz = o.imu_row_rate_hz;
+  const size_t n = data.imu.size();
+  size_t a = 0;
+  while (a < n) {
+    // A segment: consecutive IMU samples (no gap) with a mocap attitude.
+    contact::PoseBuffer imu(bo);
+    Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+    Eigen::Vector3d p = Eigen::Vector3d::Zero(), v = Eigen::Vector3d::Zero();
+    Eigen::Vector3d a_prev = Eigen::Vector3d::Zero(), w_prev = Eigen::Vector3d::Zero();
+    size_t b = a;
+    double t_prev = 0.0;
+    for (; b < n; ++b) {
+      const double t = data.imu[b].stamp_ns * 1e-9;
+      contact::PoseEstimate pose;
+      if (mocap.Query(data.imu[b].stamp_ns, &pose) != contact::PoseBuffer::Status::kOk)
+        break;
+      const Eigen::Vector3d a_W =
+          pose.q_WB * data.imu[b].a_B - Eigen::Vector3d(0.0, 0.0, kGravity_m_s2);
+      const Eigen::Vector3d w_B = data.imu[b].w_B;
+      if (b == a) {
+        q = pose.q_WB;
+      } else {
+        const double h = t - t_prev;
+        if (!(h > 0) || h > max_step) break;
+        const Eigen::Vector3d v_next = v + 0.5 * h * (a_prev + a_W);
+        p += 0.5 * h * (v + v_next);
+        v = v_next;
+        q = (q * Eigen::Quaterniond(
+                     common::so3::Exp<double>(Eigen::Vector3d(0.5 * h * (w_prev + w_B)))))
+                .normalized();
+      }
+      imu.Push(data.imu[b].stamp_ns, p, q);
+      a_prev = a_W;
+      w_prev = w_B;
+      t_prev = t;
+    }
+    if (b == a) {  // No pose at this sample.
+      ++a;
+      continue;
+    }
+    const double t_lo = data.imu[a].stamp_ns * 1e-9 + margin;
+    const double t_hi = data.imu[b - 1].stamp_ns * 1e-9 - margin;
+    double next_row = t_lo;
+    for (size_t j = a; j < b; ++j) {
+      const double t = data.imu[j].stamp_ns * 1e-9;
+      if (t < next_row || t > t_hi) continue;
+      next_row = t + row_period - 0.5 / ic.rate_hz;
+      Derivatives dm, di;
+      if (!Differentiate(mocap, t, w, &dm) || !Differentiate(imu, t, w, &di)) continue;
+      samples[0].push_back({t, di.w_B - dm.w_B, 0.0});
+      samples[1].push_back({t, dm.q_WB.conjugate() * (di.a_W - dm.a_W),
+                            kGravity_m_s2 * kGravity_m_s2 * dm.att_var});
+    }
+    a = b;
+  }
+
+  for (int ch = 0; ch < 2; ++ch) {
+    const std::vector<Sample>& s = samples[ch];
+    if (s.size() < 8) continue;
+    const int channel = ch == 0 ? kImuGyro : kImuAccel;
+    const double var = ch == 0 ? var_gyro : var_accel;
+    std::array<double, 3>& bias = ch == 0 ? out->imu_gyro_bias : out->imu_accel_bias;
+    for (int axis = 0; axis < 3; ++axis) {
+      auto sigma2 = [&](const Sample& x) {
+        return var + (axis < 2 ? x.var_xy_extra : 0.0);
+      };
+      // The constant bias of the axis: the weighted mean residual.
+      double num = 0.0, den = 0.0;
+      for (const Sample& x : s) {
+        num += x.r[axis] / sigma2(x);
+        den += 1.0 / sigma2(x);
+      }
+      bias[axis] = num / den;
+      size_t k = 0;
+      for (const Sample& x : s) {
+        const double ts = x.t_s - t_first;
+        while (k + 1 < t_row.size() &&
+               std::abs(t_row[k + 1] - ts) <= std::abs(t_row[k] - ts))
+          ++k;
+        ResidualRow row = frame_row[row_frame[k]];
+        row.t_s = ts;
+        row.z = (x.r[axis] - bias[axis]) / std::sqrt(sigma2(x));
+        out->channels[channel].push_back(row);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 const char* ChannelName(int channel) {
   static const char* names[kNumChannels] = {"motor_theta", "moment_free",
-                                            "contact_normal"};
+                                            "contact_normal", "imu_gyro", "imu_accel"};
   FEELER_CHECK(channel >= 0 && channel < kNumChannels) << "channel " << channel;
   return names[channel];
 }
@@ -295,6 +504,9 @@ bool ReplayOptions::IsValid(std::string* error) const {
   if (!(surface_radius_m > 0)) return common::Fail(error, "surface_radius_m must be > 0");
   if (!(deflected_rad >= 0)) return common::Fail(error, "deflected_rad must be >= 0");
   if (!(nu_dot_window_s >= 0)) return common::Fail(error, "nu_dot_window_s must be >= 0");
+  if (!(imu_diff_window_s > 0))
+    return common::Fail(error, "imu_diff_window_s must be > 0");
+  if (!(imu_row_rate_hz > 0)) return common::Fail(error, "imu_row_rate_hz must be > 0");
   if (min_neighbours < 3) return common::Fail(error, "min_neighbours must be >= 3");
   if (command_hold != "auto" && command_hold != "hold" && command_hold != "linear")
     return common::Fail(
@@ -320,6 +532,8 @@ EffectValues ModelValues(const config::SystemConfig& model) {
       model.model.motor_backlash.enabled ? model.model.motor_backlash.value : 0.0;
   v.tip_radius_m = model.model.tip_sphere_radius.enabled ? model.tip.radius_m : 0.0;
   v.lever_arm_x_m = model.sensors.mocap.p_BM_m.x();
+  v.lever_arm_y_m = model.sensors.mocap.p_BM_m.y();
+  v.lever_arm_z_m = model.sensors.mocap.p_BM_m.z();
   v.tip_mass_kg = model.tip.mass_kg;
   v.rod_length_m = model.rod.length_m;
   v.large_deflection = model.model.large_deflection.enabled ? 1.0 : 0.0;
@@ -350,7 +564,8 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
   // stay the configured sphere's).
   c.model.tip_sphere_radius.enabled = v.tip_radius_m > 0.0;
   if (v.tip_radius_m > 0.0) c.tip.radius_m = v.tip_radius_m;
-  c.sensors.mocap.p_BM_m.x() = v.lever_arm_x_m;
+  c.sensors.mocap.p_BM_m =
+      Eigen::Vector3d(v.lever_arm_x_m, v.lever_arm_y_m, v.lever_arm_z_m);
   if (v.tip_mass_kg > 0.0) c.tip.mass_kg = v.tip_mass_kg;
   if (v.rod_length_m > 0.0) c.rod.length_m = v.rod_length_m;
   c.model.large_deflection.enabled = v.large_deflection > 0.5;
@@ -398,24 +613,20 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         has_loc[next] = true;
       }
     });
-    // The marker sits at p_BM on the body (mocap_lever_arm): the body's
-    // origin is p_WM − R_WM p_BM (the marker frame is the body's).
-    const Eigen::Vector3d p_BM = cfg.sensors.mocap.p_BM_m;
-    auto body_position = [&p_BM](const auto& row) -> Eigen::Vector3d {
-      return row.p_WM - row.q_WM * p_BM;
-    };
+    // The marker sits at p_BM on the body (mocap_lever_arm): the
+    // localiser's PoseBuffer moves it to the body's origin with cfg's p_BM
+    // (X_WB = X_WM X_BM⁻¹), so the marker's pose goes in as logged.
     size_t m = 0;
     for (size_t i = 0; i < n; ++i) {
       while (m < data.mocap.size() && data.mocap[m].stamp_ns <= frames[i].stamp_ns) {
-        localiser.PushMocap(data.mocap[m].stamp_ns, body_position(data.mocap[m]),
+        localiser.PushMocap(data.mocap[m].stamp_ns, data.mocap[m].p_WM,
                             data.mocap[m].q_WM);
         ++m;
       }
       localiser.PushHaptic(frames[i]);
     }
     for (; m < data.mocap.size(); ++m)
-      localiser.PushMocap(data.mocap[m].stamp_ns, body_position(data.mocap[m]),
-                          data.mocap[m].q_WM);
+      localiser.PushMocap(data.mocap[m].stamp_ns, data.mocap[m].p_WM, data.mocap[m].q_WM);
     localiser.Finish();
     out.taps = localiser.counts().taps;
   }
@@ -466,6 +677,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   const double rel = o.moment_model_rel_std;
   FEELER_CHECK(!contact_mask || contact_mask->size() == n) << "Replay: contact mask size";
   out.contact.assign(n, 0);
+  out.moment_pred.assign(n, std::numeric_limits<double>::quiet_NaN());
 
   // |θ̇| scale for the turnaround regime.
   std::vector<double> speeds;
@@ -504,6 +716,9 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   std::vector<size_t> moment_frame;  // The frame of each moment row.
   std::vector<double> moment_sigma;  // Its σ (N·m).
   std::vector<ResidualRow> contact_rows;
+  // Each frame's regimes and regressors (t_s < 0: no row), for the IMU rows.
+  std::vector<ResidualRow> frame_row(n);
+  std::vector<uint8_t> frame_has_row(n, 0);
   bool rod_started = false;
   const size_t n_zero = static_cast<size_t>(std::max(1, cfg.decoder.bias_samples));
   double zero_sum = 0.0;
@@ -558,6 +773,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       ++zero_count;
     }
     const double gamma_zero = zero_count > 0 ? zero_sum / zero_count : 0.0;
+    out.moment_pred[i] = gamma_pred - gamma_zero;
 
     bool in_contact = false;
     bool pose_ok = !mission;
@@ -638,6 +854,8 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     prev_abs_gamma = std::abs(gamma);
     if (std::abs(psi) > o.deflected_rad) row.regimes |= kDeflected;
     if (std::abs(thd) > 0.5 * p90) row.regimes |= kFastSweep;
+    frame_row[i] = row;
+    frame_has_row[i] = 1;
 
     // Motor channel: every frame.
     ResidualRow mrow = row;
@@ -712,6 +930,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       out.channels[kContactNormal].push_back(row);
     }
   }
+  if (mission) ImuChannels(data, cfg, o, t_first, frame_row, frame_has_row, &out);
   return out;
 }
 

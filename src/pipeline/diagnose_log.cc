@@ -10,6 +10,8 @@
 
 #include "feeler/common/error.h"
 #include "feeler/config/yaml_config.h"
+#include "feeler/ident/frf.h"
+#include "feeler/ident/resample.h"
 
 namespace feeler::pipeline {
 namespace {
@@ -30,6 +32,20 @@ std::string BandName(const diagnosis::GapCell& c) {
   return Fmt("%.3g", c.band_low_hz) + "–" + Fmt("%.3g", c.band_high_hz) + " Hz";
 }
 
+// "value ± σ": a vector candidate as (x, y, z) ± (σx, σy, σz), "n/o" for a
+// component the log does not observe.
+std::string ValueText(const diagnosis::EffectFit& f) {
+  if (f.component_values.empty())
+    return Fmt("%.5g", f.value) + " ± " + Fmt("%.2g", f.sigma);
+  std::string v = "(", e = "(";
+  for (size_t i = 0; i < f.component_values.size(); ++i) {
+    v += (i ? ", " : "") + Fmt("%.4g", f.component_values[i]);
+    e += (i ? ", " : "") +
+         (f.component_observable[i] ? Fmt("%.2g", f.component_sigmas[i]) : "n/o");
+  }
+  return v + ") ± " + e + ")";
+}
+
 nlohmann::ordered_json FitJson(const diagnosis::EffectFit& f) {
   nlohmann::ordered_json e;
   e["effect"] = f.effect;
@@ -46,6 +62,20 @@ nlohmann::ordered_json FitJson(const diagnosis::EffectFit& f) {
   e["gap_after"] = f.gap_after;
   e["significant"] = f.significant;
   e["confounded_with"] = f.confounded_with;
+  // A vector candidate: each component (sigma null where not observed).
+  if (!f.component_values.empty()) {
+    nlohmann::ordered_json& comps = e["components"];
+    comps = nlohmann::ordered_json::array();
+    for (size_t i = 0; i < f.component_values.size(); ++i)
+      comps.push_back({{"name", f.component_names[i]},
+                       {"value", f.component_values[i]},
+                       {"sigma", f.component_observable[i]
+                                     ? nlohmann::ordered_json(f.component_sigmas[i])
+                                     : nlohmann::ordered_json()},
+                       {"model_value", f.component_model_values[i]},
+                       {"observable", static_cast<bool>(f.component_observable[i])},
+                       {"fold_values", f.component_fold_values[i]}});
+  }
   for (int c = 0; c < diagnosis::kNumChannels; ++c) {
     e["channel_gap_before"][ChannelName(c)] = f.channel_gap_before[c];
     e["channel_gap_after"][ChannelName(c)] = f.channel_gap_after[c];
@@ -124,6 +154,12 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
   j["significant_cells"] = r.before.significant_cells;
   j["significant_cells_after"] = r.after.significant_cells;
   j["cell_z_threshold"] = r.before.z_threshold;
+  if (!s.bode.omega_rad_s.empty())
+    j["bode"] = {
+        {"omega_rad_s", s.bode.omega_rad_s},   {"measured_db", s.bode.measured_db},
+        {"model_db", s.bode.model_db},         {"selected_db", s.bode.selected_db},
+        {"measured_deg", s.bode.measured_deg}, {"model_deg", s.bode.model_deg},
+        {"selected_deg", s.bode.selected_deg}, {"coherence", s.bode.coherence}};
   return j;
 }
 
@@ -192,6 +228,135 @@ void HeatMap(const diagnosis::GapGrid& grid, const std::string& title,
   *h << "</table>\n";
 }
 
+// Bench logs: θ → Γ measured and replayed (ident's Welch estimate on the
+// uniformly resampled frames). False leaves `bode` empty.
+bool ComputeBode(const diagnosis::LogData& data, const diagnosis::DiagnosisResult& r,
+                 BodeOverlay* bode) {
+  *bode = BodeOverlay();
+  const size_t n = data.haptic.size();
+  if (!data.bench || n < 64 || r.baseline.moment_pred.size() != n ||
+      r.moment_after.size() != n)
+    return false;
+  std::vector<int64_t> stamps(n);
+  std::vector<double> theta(n), gamma(n);
+  for (size_t i = 0; i < n; ++i) {
+    stamps[i] = data.haptic[i].stamp_ns;
+    theta[i] = data.haptic[i].theta1;
+    gamma[i] = data.haptic[i].gamma();
+  }
+  // A prediction where the replay made one, interpolated across the rest.
+  auto filled = [&](const std::vector<double>& pred) {
+    std::vector<int64_t> t;
+    std::vector<double> v;
+    for (size_t i = 0; i < n; ++i)
+      if (std::isfinite(pred[i]) && (t.empty() || stamps[i] > t.back())) {
+        t.push_back(stamps[i]);
+        v.push_back(pred[i]);
+      }
+    if (t.size() < 2) return std::vector<double>();
+    return ident::InterpolateAt(t, v, stamps, ident::Interpolation::kLinear);
+  };
+  const std::vector<double> before = filled(r.baseline.moment_pred);
+  const std::vector<double> after = filled(r.moment_after);
+  if (before.size() != n || after.size() != n) return false;
+  ident::UniformSignal u;
+  std::string error;
+  if (!ident::ResampleUniform(stamps, {&theta, &gamma, &before, &after},
+                              ident::ResampleOptions(), &u, &error))
+    return false;
+  ident::FrfOptions fo;
+  fo.segment_length = std::min<size_t>(512, u.size() / 4);
+  if (fo.segment_length < 16) return false;
+  ident::FrequencyResponse fm, fb, fa;
+  if (!ident::EstimateFrf(u.channels[0], u.channels[1], u.rate_hz, fo, &fm, &error) ||
+      !ident::EstimateFrf(u.channels[0], u.channels[2], u.rate_hz, fo, &fb, &error) ||
+      !ident::EstimateFrf(u.channels[0], u.channels[3], u.rate_hz, fo, &fa, &error) ||
+      fm.points.size() != fb.points.size() || fm.points.size() != fa.points.size())
+    return false;
+  constexpr double kDeg = 57.29577951308232;
+  for (size_t k = 0; k < fm.points.size(); ++k) {
+    bode->omega_rad_s.push_back(fm.points[k].omega_rad_s);
+    bode->measured_db.push_back(20.0 *
+                                std::log10(std::max(1e-12, fm.points[k].magnitude)));
+    bode->model_db.push_back(20.0 * std::log10(std::max(1e-12, fb.points[k].magnitude)));
+    bode->selected_db.push_back(20.0 *
+                                std::log10(std::max(1e-12, fa.points[k].magnitude)));
+    bode->measured_deg.push_back(kDeg * fm.points[k].phase_rad);
+    bode->model_deg.push_back(kDeg * fb.points[k].phase_rad);
+    bode->selected_deg.push_back(kDeg * fa.points[k].phase_rad);
+    bode->coherence.push_back(fm.points[k].coherence);
+  }
+  return !bode->omega_rad_s.empty();
+}
+
+// One inline SVG panel: the series against log10 f.
+void SvgPanel(
+    const std::vector<double>& f_hz,
+    const std::vector<std::pair<const std::vector<double>*, std::string>>& series,
+    const std::string& y_label, std::ostringstream* h) {
+  constexpr double W = 720, H = 220, L = 60, R = 10, T = 10, B = 30;
+  double lo = 1e300, hi = -1e300;
+  for (const auto& s : series)
+    for (double v : *s.first) {
+      lo = std::min(lo, v);
+      hi = std::max(hi, v);
+    }
+  if (!(hi > lo)) hi = lo + 1.0;
+  const double pad = 0.05 * (hi - lo);
+  lo -= pad;
+  hi += pad;
+  const double x0 = std::log10(f_hz.front()), x1 = std::log10(f_hz.back());
+  auto X = [&](double f) {
+    return L + (W - L - R) * (std::log10(f) - x0) / std::max(1e-9, x1 - x0);
+  };
+  auto Y = [&](double v) { return T + (H - T - B) * (hi - v) / (hi - lo); };
+  *h << "<svg width=" << W << " height=" << H
+     << " style=\"font-size:11px;font-family:sans-serif\"><rect x=" << L << " y=" << T
+     << " width=" << W - L - R << " height=" << H - T - B << " fill=none stroke=#999 />";
+  for (int d = static_cast<int>(std::floor(x0)); d <= static_cast<int>(std::ceil(x1));
+       ++d)
+    for (int m = 1; m < 10; ++m) {
+      const double f = m * std::pow(10.0, d);
+      if (std::log10(f) < x0 || std::log10(f) > x1) continue;
+      *h << "<line x1=" << Fmt("%.1f", X(f)) << " x2=" << Fmt("%.1f", X(f)) << " y1=" << T
+         << " y2=" << H - B << " stroke=#eee />";
+      if (m == 1 || m == 2 || m == 5)
+        *h << "<text x=" << Fmt("%.1f", X(f)) << " y=" << H - B + 14
+           << " text-anchor=middle>" << Fmt("%g", f) << "</text>";
+    }
+  for (int k = 0; k <= 4; ++k) {
+    const double v = lo + (hi - lo) * k / 4.0;
+    *h << "<text x=" << L - 4 << " y=" << Fmt("%.1f", Y(v) + 4) << " text-anchor=end>"
+       << Fmt("%.3g", v) << "</text>";
+  }
+  *h << "<text x=12 y=" << (T + H - B) / 2 << " transform=\"rotate(-90 12 "
+     << (T + H - B) / 2 << ")\" text-anchor=middle>" << y_label << "</text>";
+  *h << "<text x=" << W - R << " y=" << H - 2 << " text-anchor=end>f (Hz)</text>";
+  for (const auto& s : series) {
+    *h << "<polyline fill=none " << s.second << " points=\"";
+    for (size_t k = 0; k < f_hz.size(); ++k)
+      *h << Fmt("%.1f", X(f_hz[k])) << "," << Fmt("%.1f", Y((*s.first)[k])) << " ";
+    *h << "\" />";
+  }
+  *h << "</svg>\n";
+}
+
+void BodeSvg(const BodeOverlay& b, std::ostringstream* h) {
+  if (b.omega_rad_s.size() < 2) return;
+  std::vector<double> f(b.omega_rad_s.size());
+  for (size_t k = 0; k < f.size(); ++k) f[k] = b.omega_rad_s[k] / 6.283185307179586;
+  *h << "<h2>Bode overlay (θ → Γ)</h2><p>Welch estimate (ident) of the measured "
+        "frequency response (black), of the model's replay (blue, dashed) and of the "
+        "replay with the selected effects (red), all from the measured θ.</p>";
+  const std::string meas = "stroke=#000 stroke-width=1.5";
+  const std::string model = "stroke=#36c stroke-width=1.2 stroke-dasharray=\"5,3\"";
+  const std::string sel = "stroke=#c33 stroke-width=1.2";
+  SvgPanel(f, {{&b.measured_db, meas}, {&b.model_db, model}, {&b.selected_db, sel}},
+           "|Γ/θ| (dB N·m/rad)", h);
+  SvgPanel(f, {{&b.measured_deg, meas}, {&b.model_deg, model}, {&b.selected_deg, sel}},
+           "phase (°)", h);
+}
+
 std::string DiagnosisHtml(const DiagnoseLogSummary& summary) {
   const diagnosis::DiagnosisResult& r = summary.result;
   std::ostringstream h;
@@ -212,9 +377,9 @@ std::string DiagnosisHtml(const DiagnoseLogSummary& summary) {
     for (const std::string& e : f.confounded_with) conf += (conf.empty() ? "" : ", ") + e;
     const double width = 200.0 * std::clamp(f.closure, 0.0, 1.0);
     h << "<tr><td>" << i + 1 << "</td><td>" << f.effect << (f.significant ? " ★" : "")
-      << "</td><td>" << Fmt("%.5g", f.value) << " ± " << Fmt("%.2g", f.sigma) << " "
-      << HtmlEscape(f.unit) << "</td><td>" << Fmt("%.4g", f.model_value) << "</td><td>"
-      << Fmt("%.1f", f.penalised_gain) << "</td><td>" << Fmt("%.1f", 100.0 * f.closure)
+      << "</td><td>" << ValueText(f) << " " << HtmlEscape(f.unit) << "</td><td>"
+      << Fmt("%.4g", f.model_value) << "</td><td>" << Fmt("%.1f", f.penalised_gain)
+      << "</td><td>" << Fmt("%.1f", 100.0 * f.closure)
       << " %</td><td style=\"text-align:left\"><span class=bar style=\"width:"
       << Fmt("%.0f", width) << "px\"></span></td><td>" << conf << "</td></tr>\n";
   }
@@ -233,6 +398,7 @@ std::string DiagnosisHtml(const DiagnoseLogSummary& summary) {
        "significant.</p>";
   HeatMap(r.before, "Model", &h);
   if (!r.selected.empty()) HeatMap(r.after, "With the selected effects", &h);
+  BodeSvg(summary.bode, &h);
   h << "</body></html>\n";
   return h.str();
 }
@@ -278,15 +444,14 @@ std::string DiagnoseLogSummary::BriefReport() const {
   if (!r.selected.empty()) {
     s << "selected:";
     for (const diagnosis::EffectFit& f : r.selected)
-      s << " " << f.effect << " = " << Fmt("%.5g", f.value) << " " << f.unit;
+      s << " " << f.effect << " = " << ValueText(f) << " " << f.unit;
     s << "; " << r.after.significant_cells << " cells left significant\n";
   }
   s << "ranking (held-out, " << r.ranking.size() << " candidates):\n";
   for (size_t i = 0; i < r.ranking.size() && i < 4; ++i) {
     const diagnosis::EffectFit& f = r.ranking[i];
-    s << "  " << i + 1 << ". " << f.effect << " " << f.parameter << " = "
-      << Fmt("%.5g", f.value) << " ± " << Fmt("%.2g", f.sigma) << " " << f.unit
-      << " (model " << Fmt("%.4g", f.model_value) << "), closure "
+    s << "  " << i + 1 << ". " << f.effect << " " << f.parameter << " = " << ValueText(f)
+      << " " << f.unit << " (model " << Fmt("%.4g", f.model_value) << "), closure "
       << Fmt("%.1f", 100.0 * f.closure) << " %, gain " << Fmt("%.1f", f.penalised_gain)
       << (f.significant ? "" : " (not significant)");
     for (const std::string& other : f.confounded_with) s << ", confounded with " << other;
@@ -308,10 +473,9 @@ std::string DiagnosisReport(const DiagnoseLogSummary& summary) {
     const diagnosis::EffectFit& f = r.ranking[i];
     const int bar = std::clamp(static_cast<int>(std::lround(20.0 * f.closure)), 0, 20);
     s << "| " << i + 1 << " | " << f.effect << " | " << f.parameter << " (" << f.unit
-      << ") | " << Fmt("%.5g", f.value) << " ± " << Fmt("%.2g", f.sigma) << " | "
-      << Fmt("%.4g", f.model_value) << " | " << Fmt("%.1f", f.penalised_gain) << " | "
-      << Fmt("%.1f", 100.0 * f.closure) << " % | `" << std::string(bar, '#')
-      << std::string(20 - bar, '.') << "` |\n";
+      << ") | " << ValueText(f) << " | " << Fmt("%.4g", f.model_value) << " | "
+      << Fmt("%.1f", f.penalised_gain) << " | " << Fmt("%.1f", 100.0 * f.closure)
+      << " % | `" << std::string(bar, '#') << std::string(20 - bar, '.') << "` |\n";
   }
   s << "\n## Channels\n\n| channel | rows | mean z² | Ljung–Box Q (99 % bound) | "
        "correlated with |\n|---|---|---|---|---|\n";
@@ -356,9 +520,11 @@ bool DiagnoseLog(const DiagnoseLogOptions& o, DiagnoseLogSummary* summary) {
   dopt.replay.moment_model_rel_std = from_config.moment_model_rel_std;
   if (!diagnosis::Diagnose(summary->data, model, dopt, &summary->result, &summary->error))
     return false;
+  ComputeBode(summary->data, summary->result, &summary->bode);
   summary->data.haptic.clear();
   summary->data.commands.clear();
   summary->data.mocap.clear();
+  summary->data.imu.clear();
   std::error_code ec;
   fs::create_directories(o.output_dir, ec);
   std::ofstream js(o.output_dir + "/summary.json");

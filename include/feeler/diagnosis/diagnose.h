@@ -62,11 +62,14 @@ struct EffectCandidate {
   double min_value = -1e300, max_value = 1e300;  ///< ... clamped to these.
   /// A switch (0 or 1): scored at the model's setting and the other one.
   bool discrete = false;
+  /// A vector (the lever arm's x, y, z): fitted component by component,
+  /// each over the same grid, then scored held out at the folds' vectors.
+  int components = 1;
 };
 
 /// The candidates: encoder_offset, time_offset, stiffness_scale,
 /// ft_bias_drift, quadratic_drag (reported as the rod's C_D), added_mass (the
-/// rod's C_A), motor_backlash, tip_sphere_radius, mocap_lever_arm (p_BM x),
+/// rod's C_A), motor_backlash, tip_sphere_radius, mocap_lever_arm (p_BM x, y, z),
 /// tip_mass (the sphere's, kg), rod_length (L, m), large_deflection (a switch).
 const std::vector<EffectCandidate>& Catalogue();
 
@@ -97,6 +100,16 @@ struct EffectFit {
   double value = 0.0;        ///< Fitted on the whole log.
   double sigma = 0.0;        ///< Jackknife over the folds.
   std::vector<double> fold_values;
+  /// A vector candidate (EffectCandidate::components > 1): per component
+  /// its name, model value, fitted value, σ and whether the log observes
+  /// it (its cost over the coarse grid varies by more than the BIC
+  /// penalty of one parameter; else it stays at the model's value and its
+  /// σ is reported as not observed). value, sigma, model_value and
+  /// fold_values above hold the first component.
+  std::vector<std::string> component_names;
+  std::vector<double> component_model_values, component_values, component_sigmas;
+  std::vector<std::vector<double>> component_fold_values;
+  std::vector<bool> component_observable;
   double heldout_gain = 0.0;
   double penalised_gain = 0.0;
   double gap_before = 0.0, gap_after = 0.0;  ///< Held-out, in units of z².
@@ -113,6 +126,9 @@ struct DiagnosisResult {
   ReplayResult baseline;  ///< The model's replay.
   GapGrid before;         ///< Its grid.
   GapGrid after;  ///< The grid with the selected effects at their values (in sample).
+  /// ReplayResult::moment_pred of the replay with the selected effects (the
+  /// model's when none is selected).
+  std::vector<double> moment_after;
   std::vector<EffectFit> ranking;  ///< By penalised gain, best first.
   /// Forward selection: the effects added one at a time, each fitted and
   /// scored held out on top of those before it (gains and closures relative
@@ -124,7 +140,7 @@ struct DiagnosisResult {
   std::array<double, kNumChannels> correlation_time{};
   /// Per channel: the noise floor over the configured σ (DiagnoseOptions::
   /// calibrate_noise; 1: the configured σ).
-  std::array<double, kNumChannels> noise_scale{1.0, 1.0, 1.0};
+  std::array<double, kNumChannels> noise_scale{1.0, 1.0, 1.0, 1.0, 1.0};
   int replays = 0;
   double seconds = 0.0;
 };

@@ -1,5 +1,5 @@
 // A log held in memory for the gap diagnosis: the decoded haptic frames, the
-// motor commands and the motion capture, read once (io::OpenLog: a log
+// motor commands, the motion capture and the IMU, read once (io::OpenLog: a log
 // directory or a ROS 1 bag) so that the model can be replayed against them
 // many times. truth/ is never read.
 #pragma once
@@ -23,6 +23,7 @@ struct LogData {
   std::vector<sensors::HapticSample> haptic;
   std::vector<io::MotorCmdRow> commands;  ///< Stamp order.
   std::vector<io::MocapRow> mocap;        ///< Stamp order.
+  std::vector<io::ImuRow> imu;            ///< Stamp order (mission logs).
   /// Mean stamp of the frames that set the FT zero (s): an FT drift is zero there.
   double zero_stamp_s = 0.0;
   io::RejectionLog rejections;

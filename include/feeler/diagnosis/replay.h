@@ -22,7 +22,29 @@
 //    other taps within surface_radius_m (the fused surface, locally), scored
 //    only where those taps' own tangents show the wall straight between them
 //    (a curved wall sampled once a tap is not resolved); σ from the
-//    localiser's covariance along that normal and the line's own.
+//    localiser's covariance along that normal and the line's own;
+//  - kImuGyro, kImuAccel (mission logs with imu.csv): the IMU against the
+//    motion capture. The body's trajectory is the marker's moved through the
+//    lever arm sample by sample (X_WB = X_WM X_BM⁻¹, so its second derivative
+//    is a_WM − R_WB(ω̇×p_BM + ω×(ω×p_BM))) and smoothed by the localiser's own
+//    contact::PoseBuffer: ω from its attitude fit, the acceleration from the
+//    central difference of its velocities at t ± imu_diff_window_s. The IMU
+//    goes through the same operator, so that the smoothing's lag and
+//    attenuation cancel: its specific force is rotated into W with the
+//    motion capture's smoothed attitude, gravity (9.81 m/s², the simulator's)
+//    taken off, integrated twice (trapezoids) and the gyro integrated to an
+//    attitude, and that pseudo-trajectory is pushed through a PoseBuffer
+//    with the same window. The residual IMU − motion capture is rotated into
+//    B (the IMU's frame: SYSTEM.md's IMU sits at the body's origin with its
+//    axes) and a constant bias per axis is profiled out (its weighted mean).
+//    σ² = σ_imu² Σ K_j² + σ_mocap² Σ c_i² (+ g² σ_att² on x, y for the
+//    accelerometer): c_i and K_j are the weights with which the operator
+//    takes a mocap sample and an IMU sample, found by pushing unit impulses
+//    through the same PoseBuffer (ReplayResult::imu_noise_gain), σ_att² the
+//    smoothed attitude's roll/pitch variance (PoseBuffer's covariance), the
+//    gravity its error leaks. One row per axis every 1/imu_row_rate_hz s,
+//    axis after axis (x, y, z), each in time order; a row takes the regimes
+//    and regressors of the nearest haptic frame.
 //
 // The candidate effects (EffectValues) enter the replay as SYSTEM.md §10 and
 // the simulator define them: the encoder offset moves the decoded θ, the time
@@ -31,7 +53,8 @@
 // drag and added-mass values go into the model's config, the backlash drives
 // the rod through the gear's dead band (the encoder reads the servo before
 // it), the tip radius enters the localiser's contact geometry, and the
-// lever arm takes the marker's offset off the motion capture's positions;
+// lever arm (all three components) is the localiser's and the IMU
+// channels' p_BM;
 // the tip mass and the rod length go into the model's rod (both move the
 // resonance as the stiffness does, but also the moment's gain below it) and
 // large_deflection switches the elastica's statics on or off. The base
@@ -60,8 +83,10 @@ struct EffectValues {
   double added_mass_scale = 1.0;     ///< × the configured added-mass coefficients.
   double backlash_rad = 0.0;         ///< Gear dead band (rad); the rod follows it.
   double tip_radius_m = 0.0;         ///< Tip-sphere radius in the contact geometry (m).
-  double lever_arm_x_m = 0.0;        ///< Motion-capture marker at p_BM.x (m).
-  double tip_mass_kg = 0.0;          ///< The tip sphere's mass (m of the lumped rod).
+  double lever_arm_x_m = 0.0;        ///< Motion-capture marker at p_BM (m) ...
+  double lever_arm_y_m = 0.0;
+  double lever_arm_z_m = 0.0;
+  double tip_mass_kg = 0.0;       ///< The tip sphere's mass (m of the lumped rod).
   double rod_length_m = 0.0;      ///< L (c = 3EI/L, the lumped m L², the contact chord).
   double large_deflection = 0.0;  ///< 1: the elastica's statics; 0: the linear rod.
 };
@@ -73,8 +98,8 @@ EffectValues ModelValues(const config::SystemConfig& model);
 config::SystemConfig ApplyEffects(const config::SystemConfig& model,
                                   const EffectValues& values);
 
-enum Channel { kMotor = 0, kMoment = 1, kContactNormal = 2 };
-inline constexpr int kNumChannels = 3;
+enum Channel { kMotor = 0, kMoment = 1, kContactNormal = 2, kImuGyro = 3, kImuAccel = 4 };
+inline constexpr int kNumChannels = 5;
 const char* ChannelName(int channel);
 
 /// Regime bits of a row (a row has one motion regime and one ROV regime).
@@ -144,6 +169,14 @@ struct ReplayOptions {
   /// Half-width of the central difference that gives the ROV's acceleration
   /// from the localiser's velocities (s); 0 leaves the acceleration out.
   double nu_dot_window_s = 0.1;
+  /// IMU channels: half-width of the central difference of the smoothed
+  /// velocities that gives the acceleration (s), and the rows' rate (Hz).
+  /// The smoothing window (±0.25 s) makes faster rows redundant: at 10 Hz
+  /// consecutive rows are nearly independent (lag-1 correlation ≈ 0.1), so
+  /// the octave bands see white residuals; at 20 Hz it was 0.6 and the
+  /// coloured residual's energy sat in the middle octaves.
+  double imu_diff_window_s = 0.1;
+  double imu_row_rate_hz = 10.0;
 
   bool IsValid(std::string* error) const;
   static ReplayOptions FromConfig(const config::SystemConfig& config);
@@ -163,6 +196,16 @@ struct ReplayResult {
   /// The FT zero's error profiled out of the moment rows (N·m).
   double zero_offset_N_m = 0.0;
   double zero_offset_cost = 0.0;  ///< Its prior's −2 log-likelihood.
+  /// The IMU biases profiled out of the IMU rows (B; rad/s, m/s²).
+  std::array<double, 3> imu_gyro_bias{}, imu_accel_bias{};
+  /// Σ of the squared weights of the IMU channels' operator: gyro on a
+  /// mocap attitude sample, on a gyro sample; acceleration on a mocap
+  /// position sample, on an accelerometer sample (σ² = Σ gain · noise²).
+  std::array<double, 4> imu_noise_gain{};
+  double imu_row_rate_hz = 0.0;  ///< The IMU rows' rate (their bands' scale).
+  /// Per decoded frame: the predicted Γ with the zero's share taken off
+  /// (N·m; NaN where the replay predicts none), for the Bode overlay.
+  std::vector<double> moment_pred;
 };
 
 /// Replays `model` with `values` against `data`. Never fails: channels that

@@ -23,6 +23,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "feeler/config/system_config.h"
 #include "feeler/diagnosis/diagnose.h"
@@ -39,8 +40,21 @@ struct DiagnoseLogOptions {
   diagnosis::DiagnoseOptions diagnose;
 };
 
+/// Bench logs: the frequency response θ → Γ of the log, of the model's
+/// replay and of the replay with the selected effects, each estimated by
+/// ident::EstimateFrf (Welch H1) from the measured θ on the haptic frames
+/// resampled uniformly (ident::ResampleUniform). Empty: not a bench log, or
+/// no estimate (too short, no excitation).
+struct BodeOverlay {
+  std::vector<double> omega_rad_s;
+  std::vector<double> measured_db, model_db, selected_db;  ///< 20 log10 |H| (N·m/rad).
+  std::vector<double> measured_deg, model_deg, selected_deg;
+  std::vector<double> coherence;  ///< Of the measured estimate.
+};
+
 struct DiagnoseLogSummary {
   std::string model_name;
+  BodeOverlay bode;
   diagnosis::LogData data;  ///< Its frames are cleared after the run.
   diagnosis::DiagnosisResult result;
   std::string error;

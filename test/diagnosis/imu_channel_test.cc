@@ -1,0 +1,136 @@
+// The replay's IMU channels (motion capture against the IMU) and the lever
+// arm they make observable when the ROV turns (tracker issue 15).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "common/scenario_run.h"
+#include "feeler/diagnosis/diagnose.h"
+#include "feeler/diagnosis/gap_grid.h"
+#include "feeler/diagnosis/replay.h"
+
+namespace feeler::diagnosis {
+namespace {
+
+struct Loaded {
+  testing::ScenarioRun run;
+  LogData data;
+  config::SystemConfig model;
+  bool ok = false;
+  std::string error;
+};
+
+Loaded Load(const std::string& scenario, const std::vector<std::string>& overrides) {
+  Loaded l;
+  l.run = testing::RunScenario(scenario, overrides);
+  if (!l.run.ok) {
+    l.error = l.run.error;
+    return l;
+  }
+  if (!LoadLogData(l.run.dir, io::BagTopics(), l.run.system, &l.data, &l.error)) return l;
+  l.model = l.run.system;
+  l.model.medium = l.run.scenario.medium;
+  l.ok = true;
+  return l;
+}
+
+double MeanZ2(const std::vector<ResidualRow>& rows) {
+  double s = 0.0;
+  for (const ResidualRow& r : rows) s += r.z * r.z;
+  return rows.empty() ? 0.0 : s / rows.size();
+}
+
+// calib_yaw turns the ROV by ±0.17 rad every 0.1 m (rates up to 0.5 rad/s):
+// the accelerometer sees the lever arm through ω̇×p + ω×(ω×p).
+const std::vector<std::string> kLeverArm = {"duration_s=20", "seed=1",
+                                            "effects.mocap_lever_arm.enabled=true",
+                                            "effects.lever_arm_m=[0.05, 0.02, 0.03]"};
+
+TEST(ReplayImu, CleanTurningLogHasImuResidualsWithinTheNoise) {
+  const Loaded l = Load("calib_yaw", {"duration_s=20", "seed=1"});
+  ASSERT_TRUE(l.ok) << l.error;
+  ReplayOptions o = ReplayOptions::FromConfig(l.model);
+  const ReplayResult r = Replay(l.data, l.model, ModelValues(l.model), o);
+  const std::vector<ResidualRow>& gyro = r.channels[kImuGyro];
+  const std::vector<ResidualRow>& accel = r.channels[kImuAccel];
+  // 10 rows/s × 3 axes over the ≈ 19 s the smoother's margins leave.
+  ASSERT_GT(gyro.size(), 450u);
+  ASSERT_EQ(gyro.size(), accel.size());
+  // Under the model mean z² is 1. At 10 rows/s consecutive rows are nearly
+  // independent (lag-1 correlation ≈ 0.1, τ ≲ 1.5 rows), so ≈ 560 rows give
+  // the mean of z² a σ of ≈ √(2 · 1.5 / 560) ≈ 0.075: ±0.3 is 4 σ. A σ off
+  // by √2 (the mocap's or the IMU's noise left out) moves it by ≥ 0.3.
+  EXPECT_NEAR(MeanZ2(gyro), 1.0, 0.3);
+  EXPECT_NEAR(MeanZ2(accel), 1.0, 0.3);
+  // The IMU is simulated without an initial bias; its walk over 20 s is
+  // 1e-4 m/s²·√20 ≈ 4.5e-4 m/s² and 4.5e-5 rad/s; the profiled biases
+  // also hold the mean of the residual's noise over ≈ 190 rows per axis
+  // (σ ≈ 1 mm/s² and 0.3 mrad/s for a row σ of ≈ 15 mm/s², 4 mrad/s):
+  // 0.01 m/s² and 0.002 rad/s are ≥ 6 σ of that.
+  for (int axis = 0; axis < 3; ++axis) {
+    EXPECT_LT(std::abs(r.imu_accel_bias[axis]), 0.01) << axis;
+    EXPECT_LT(std::abs(r.imu_gyro_bias[axis]), 0.002) << axis;
+  }
+  // No IMU cell of the gap grid is significant.
+  const GapGrid grid = ComputeGapGrid(r, GapOptions());
+  for (const GapCell& c : grid.cells)
+    if (c.channel == kImuGyro || c.channel == kImuAccel)
+      EXPECT_FALSE(c.significant) << ChannelName(c.channel) << " " << RegimeName(c.regime)
+                                  << " band " << c.band << " excess " << c.excess;
+}
+
+TEST(ReplayImu, TheTrueLeverArmClosesTheAccelerometerResidual) {
+  const Loaded l = Load("calib_yaw", kLeverArm);
+  ASSERT_TRUE(l.ok) << l.error;
+  const ReplayOptions o = ReplayOptions::FromConfig(l.model);
+  EffectValues v = ModelValues(l.model);
+  const double without = MeanZ2(Replay(l.data, l.model, v, o).channels[kImuAccel]);
+  v.lever_arm_x_m = 0.05;
+  v.lever_arm_y_m = 0.02;
+  v.lever_arm_z_m = 0.03;
+  const double with = MeanZ2(Replay(l.data, l.model, v, o).channels[kImuAccel]);
+  // Without the lever arm the turns leave ṙ p (≈ 1 rad/s² × 5 cm) in the
+  // accelerometer, several σ (measured 3.6 on the 40 s log); with it the
+  // residual is back at the noise (the clean test's ±0.3). The gyro does
+  // not see the lever arm.
+  EXPECT_GT(without, 2.0);
+  EXPECT_NEAR(with, 1.0, 0.3);
+}
+
+TEST(DiagnoseImu, NamesTheLeverArmFirstWhenTheRovTurns) {
+  const Loaded l = Load("calib_yaw", kLeverArm);
+  ASSERT_TRUE(l.ok) << l.error;
+  DiagnoseOptions o;
+  o.folds = 4;
+  o.coarse_points = 9;
+  o.fine_points = 5;
+  const ReplayOptions from_config = ReplayOptions::FromConfig(l.model);
+  o.replay.moment_model_std_N_m = from_config.moment_model_std_N_m;
+  o.replay.moment_model_rel_std = from_config.moment_model_rel_std;
+  DiagnosisResult d;
+  std::string error;
+  ASSERT_TRUE(Diagnose(l.data, l.model, o, &d, &error)) << error;
+  ASSERT_FALSE(d.ranking.empty());
+  const EffectFit& top = d.ranking.front();
+  EXPECT_EQ(top.effect, "mocap_lever_arm");
+  EXPECT_TRUE(top.significant);
+  ASSERT_EQ(top.component_values.size(), 3u);
+  // x and y: the issue's 10 % (5 mm and 2 mm; the jackknife σ on the 40 s
+  // log is 0.9 mm for both, so 2 mm is ≈ 2 σ on this 20 s log's ≈ 1.3 mm).
+  EXPECT_TRUE(top.component_observable[0]);
+  EXPECT_TRUE(top.component_observable[1]);
+  EXPECT_NEAR(top.component_values[0], 0.05, 0.005);
+  EXPECT_NEAR(top.component_values[1], 0.02, 0.002);
+  // z: the ROV is planar (no roll or pitch), so p_z enters no channel (the
+  // accelerometer sees ω̇×p + ω×(ω×p), blind to p_z for ω along z; the
+  // positions shift by the constant p_z): it is reported as not observed
+  // and kept at the model's 0, not fitted to the attitude noise.
+  EXPECT_FALSE(top.component_observable[2]);
+  EXPECT_EQ(top.component_values[2], 0.0);
+  EXPECT_GE(top.closure, 0.25);
+}
+
+}  // namespace
+}  // namespace feeler::diagnosis
