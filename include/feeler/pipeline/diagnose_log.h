@@ -13,12 +13,17 @@
 //   ranking: [{effect, parameter (fitted value), sigma, closure (fraction of
 //             the held-out gap closed), parameter_name, unit, model_value,
 //             fold_values, heldout_gain, penalised_gain, gap_before, gap_after,
-//             significant, channel_gap_before{…}, channel_gap_after{…}}] best first,
+//             significant, channel_gap_before{…}, channel_gap_after{…},
+//             components (vector candidates: [{name, value, sigma (null: not
+//             observed), model_value, observable, fold_values}])}] best first,
 //   channels: [{channel, rows, mean_z2, ljung_box_q, ljung_box_threshold, white,
 //              correlations{regressor: r}, correlated[regressor…]}],
 //   cells: [{channel, regime, band_hz [lo, hi], dof, excess, z, significant,
 //            excess_after}] (the grid; after = with the best candidate),
-//   significant_cells, significant_cells_after, cell_z_threshold.
+//   significant_cells, significant_cells_after, cell_z_threshold,
+//   bode (bench logs: omega_rad_s, measured_db, model_db, selected_db,
+//         measured_deg, model_deg, selected_deg, coherence; BodeOverlay).
+// report.html also draws the Bode overlay (inline SVG) on bench logs.
 #pragma once
 
 #include <functional>
