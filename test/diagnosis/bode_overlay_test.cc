@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "common/scenario_run.h"
 #include "common/temp_dir.h"
@@ -20,6 +21,21 @@ double PeakHz(const BodeOverlay& b, const std::vector<double>& db) {
   return b.omega_rad_s[k] / 6.283185307179586;
 }
 
+// DiagnoseLog on `run` with a small grid over `effects`.
+bool Diagnose(const testing::ScenarioRun& run, const testing::TempDir& out,
+              const std::vector<std::string>& effects, int folds, DiagnoseLogSummary* s) {
+  DiagnoseLogOptions o;
+  o.log = run.dir;
+  o.output_dir = out.str();
+  o.config = run.system;
+  o.config.medium = run.scenario.medium;
+  o.diagnose.folds = folds;
+  o.diagnose.coarse_points = folds > 2 ? 9 : 5;
+  o.diagnose.fine_points = folds > 2 ? 5 : 3;
+  o.diagnose.effects = effects;
+  return DiagnoseLog(o, s);
+}
+
 TEST(DiagnoseLogBode, BenchChirpOverlaysTheResonanceMovedByTheSelectedStiffness) {
   testing::ScenarioRun run =
       testing::RunScenario("bench_air_chirp", {"duration_s=20", "seed=1",
@@ -27,17 +43,8 @@ TEST(DiagnoseLogBode, BenchChirpOverlaysTheResonanceMovedByTheSelectedStiffness)
                                                "effects.stiffness_scale.value=1.15"});
   ASSERT_TRUE(run.ok) << run.error;
   testing::TempDir out("bode");
-  DiagnoseLogOptions o;
-  o.log = run.dir;
-  o.output_dir = out.str();
-  o.config = run.system;
-  o.config.medium = run.scenario.medium;
-  o.diagnose.folds = 4;
-  o.diagnose.coarse_points = 9;
-  o.diagnose.fine_points = 5;
-  o.diagnose.effects = {"stiffness_scale", "tip_mass"};
   DiagnoseLogSummary s;
-  ASSERT_TRUE(DiagnoseLog(o, &s)) << s.error;
+  ASSERT_TRUE(Diagnose(run, out, {"stiffness_scale", "tip_mass"}, 4, &s)) << s.error;
   ASSERT_FALSE(s.result.selected.empty());
   EXPECT_EQ(s.result.selected.front().effect, "stiffness_scale");
   const BodeOverlay& b = s.bode;
@@ -64,17 +71,8 @@ TEST(DiagnoseLogBode, MissionLogsHaveNoOverlay) {
       testing::RunScenario("pool_wall", {"duration_s=10", "seed=1"});
   ASSERT_TRUE(run.ok) << run.error;
   testing::TempDir out("bode_mission");
-  DiagnoseLogOptions o;
-  o.log = run.dir;
-  o.output_dir = out.str();
-  o.config = run.system;
-  o.config.medium = run.scenario.medium;
-  o.diagnose.folds = 2;
-  o.diagnose.coarse_points = 5;
-  o.diagnose.fine_points = 3;
-  o.diagnose.effects = {"encoder_offset"};
   DiagnoseLogSummary s;
-  ASSERT_TRUE(DiagnoseLog(o, &s)) << s.error;
+  ASSERT_TRUE(Diagnose(run, out, {"encoder_offset"}, 2, &s)) << s.error;
   EXPECT_TRUE(s.bode.omega_rad_s.empty());
 }
 
