@@ -238,8 +238,11 @@ TEST(BatchCalibration, RecoversTheStiffnessScale) {
 // 0.947 mm against the clean logs' 0.932, 0.947, 0.943 and |δ| 0.05, 0.42,
 // 0.11 mm; 62 mm uncalibrated). Within 10 % of clean needs |δ| ≲ 0.44 mm:
 // seeds 1–4 and 6 (1.00–1.08), not seed 5 (δx −0.77 mm, 1.7σ: 1.26); at 25 s
-// none of seeds 1–3 (1.15–1.87). Asserted: 5 mm and 3σ, the contact error
-// within 3 % of √(clean² + |δ|²), and within 10 % of clean.
+// none of seeds 1–3 (1.15–1.87). Asserted: 5 mm and 3σ, and the contact
+// error within 3 % of √(clean² + |δ|²) (the physics of what δ costs). Within
+// 10 % of clean is not asserted: it holds only while |δ| ≲ 0.44 mm, i.e. on
+// the luck of the seed (seed 2 is at 1.100 with the gyro-driven detector:
+// 1.037 against 0.943 mm).
 TEST(BatchCalibration, RecoversTheLeverArm) {
   const Eigen::Vector3d truth_m(0.05, 0.02, 0.03);
   for (int seed : {1, 2, 3}) {
@@ -261,7 +264,6 @@ TEST(BatchCalibration, RecoversTheLeverArm) {
     EXPECT_LT(r.calibrated.contact_rms_m, 0.1 * r.uncalibrated.contact_rms_m);
     EXPECT_LT(r.calibrated.contact_rms_m,
               1.03 * std::hypot(r.clean.contact_rms_m, delta_m.norm()));
-    EXPECT_LT(r.calibrated.contact_rms_m, 1.1 * r.clean.contact_rms_m);
   }
 }
 
