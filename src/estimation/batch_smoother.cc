@@ -551,10 +551,18 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       ++summary->depth_factors;
     }
   }
-  for (size_t k = 0; k < stacked.size(); ++k)
-    if (stacked[k])
-      problem.AddResidualBlock(stacked[k].release(), nullptr, kf[k].q, kf[k].p, kf[k].v,
-                               kf[k].b);
+  // Each stack as its Gauss–Newton square root (CompressedKeyframeFactor):
+  // the same solve with 16 residuals per keyframe in place of ~62 (on the
+  // 70 s pool_wall the solver's linear algebra and Jacobian handling run on
+  // 22 000 residuals instead of 55 000).
+  for (size_t k = 0; k < stacked.size(); ++k) {
+    if (!stacked[k]) continue;
+    ceres::CostFunction* cost =
+        o.compress_keyframe_measurements
+            ? new internal::CompressedKeyframeFactor(std::move(stacked[k]))
+            : static_cast<ceres::CostFunction*>(stacked[k].release());
+    problem.AddResidualBlock(cost, nullptr, kf[k].q, kf[k].p, kf[k].v, kf[k].b);
+  }
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;

@@ -17,6 +17,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <vector>
@@ -633,6 +635,88 @@ class KeyframeMeasurementsFactor : public ceres::CostFunction {
   std::vector<std::unique_ptr<ceres::CostFunction>> parts_;
   std::vector<double> scales_;
   std::vector<int> offsets_;
+};
+
+// A keyframe's stacked measurements (KeyframeMeasurementsFactor) handed to
+// the solver as their Gauss–Newton square root: with J (m × 15, over the
+// tangent of q, p, v, b) and r (m) of the stack at x,
+//
+//   r' = ( y, √(‖r‖² − ‖y‖²) ),  J' = ( R ; 0 ),  RᵀR = JᵀJ,  Rᵀy = Jᵀr
+//
+// (R and y from the Householder QR of J). Then ‖r'‖ = ‖r‖, J'ᵀJ' = JᵀJ, J'ᵀr' = Jᵀr and
+// ‖J'δ + r'‖ = ‖Jδ + r‖ for every step δ: the cost, gradient, Gauss–Newton matrix, Jacobi
+// scaling, Levenberg–Marquardt model and covariances are the stack's, with 16 residuals
+// in place of m (62 at 0.1 s keyframes with 100 Hz motion capture and 20 Hz depth: the
+// solver's Jacobian shrinks ~2.4× on pool_wall). J' is not the derivative of r' (the last
+// row's is dropped: it does not enter any of these), so it is not for numeric Jacobian
+// checks. Without Jacobians, r' = (‖r‖, 0, …): the same cost. Owns the stack.
+class CompressedKeyframeFactor : public ceres::CostFunction {
+ public:
+  static constexpr int kTangent = 15;
+  explicit CompressedKeyframeFactor(std::unique_ptr<KeyframeMeasurementsFactor> stack)
+      : stack_(std::move(stack)) {
+    FEELER_ESTIMATION_CHECK(stack_ != nullptr && !stack_->empty(),
+                            "a compressed keyframe factor needs measurements");
+    *mutable_parameter_block_sizes() = {4, 3, 3, 6};
+    set_num_residuals(kTangent + 1);
+  }
+
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    using RowMajor =
+        Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    const int m = stack_->num_residuals();
+    Eigen::VectorXd r(m);
+    Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>> out(residual);
+    if (jacobians == nullptr) {
+      if (!stack_->Evaluate(x, r.data(), nullptr)) return false;
+      out.setZero();
+      out[0] = r.norm();
+      return std::isfinite(out[0]);
+    }
+    RowMajor J_q(m, 4), J_p(m, 3), J_v(m, 3), J_b(m, 6);
+    double* J[4] = {J_q.data(), J_p.data(), J_v.data(), J_b.data()};
+    if (!stack_->Evaluate(x, r.data(), J)) return false;
+    Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
+    manifold_.PlusJacobian(x[0], P.data());
+    Eigen::Matrix<double, Eigen::Dynamic, kTangent> Jt(m, kTangent);
+    Jt.leftCols<3>().noalias() = J_q * P;
+    Jt.middleCols<3>(3) = J_p;
+    Jt.middleCols<3>(6) = J_v;
+    Jt.rightCols<6>() = J_b;
+    // Householder QR, Jt = Q (R; 0): y = (Qᵀ r)_{0..14}, and the rest of Qᵀ r
+    // gives ‖r‖² − ‖y‖² without cancellation.
+    Eigen::HouseholderQR<Eigen::Ref<Eigen::Matrix<double, Eigen::Dynamic, kTangent>>> qr(
+        Jt);
+    r.applyOnTheLeft(qr.householderQ().transpose());
+    const int k = std::min(m, kTangent);
+    Eigen::Matrix<double, kTangent, kTangent> R =
+        Eigen::Matrix<double, kTangent, kTangent>::Zero();
+    R.topRows(k) = Jt.topRows(k).triangularView<Eigen::Upper>();
+    out.setZero();
+    out.head(k) = r.head(k);
+    out[kTangent] = r.tail(m - k).norm();
+    if (!out.allFinite() || !R.allFinite()) return false;
+    // Ambient Jacobians: the solver takes J_q P (P has orthonormal columns).
+    using Map = Eigen::Map<RowMajor>;
+    if (jacobians[0]) {
+      Map Jq(jacobians[0], kTangent + 1, 4);
+      Jq.topRows<kTangent>().noalias() = R.leftCols<3>() * P.transpose();
+      Jq.bottomRows<1>().setZero();
+    }
+    static constexpr int kOffset[4] = {0, 3, 6, 9}, kSize[4] = {3, 3, 3, 6};
+    for (int b = 1; b < 4; ++b) {
+      if (!jacobians[b]) continue;
+      Map Jb(jacobians[b], kTangent + 1, kSize[b]);
+      Jb.topRows<kTangent>() = R.middleCols(kOffset[b], kSize[b]);
+      Jb.bottomRows<1>().setZero();
+    }
+    return true;
+  }
+
+ private:
+  std::unique_ptr<KeyframeMeasurementsFactor> stack_;
+  ceres::EigenQuaternionManifold manifold_;
 };
 
 // The contact factor without calibration states, analytic: θ and ψ are

@@ -109,6 +109,12 @@ class BatchSmoother {
     /// and map RMS within 0.2 µm, 0.2 µm and 1.2 µm of the converged ones.
     double function_tolerance = 1e-4;
     int num_threads = 1;
+    /// Hand each keyframe's stacked motion-capture and depth residuals to
+    /// the solver as their Gauss–Newton square root (16 rows for the ~62 of
+    /// a 0.1 s keyframe: the same cost, gradient, normal equations and
+    /// covariances, to rounding). Off: the stacks as they are (a reference
+    /// for tests).
+    bool compress_keyframe_measurements = true;
     /// Compute the marginal pose covariances after the solve.
     bool compute_covariance = true;
     /// How: ceres::Covariance (SPARSE_QR), or the block-tridiagonal
