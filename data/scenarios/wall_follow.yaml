@@ -10,7 +10,11 @@ wall:
     point_m: [1.0, 0.0, 0.0]
     normal: [-1.0, 0.0, 0.0]
   extent:
-    along_m: [-1.6, 2.6]
+    # The simulator's plane is unbounded; the extent bounds truth/wall.ply and
+    # the evaluation. Following at 0.08 m/s from y = -1 for 40 s the ROV ends
+    # near y = 2.7 and its rod touches up to y = 3.1: at 2.6 those contacts
+    # were scored against the mesh's edge (map RMS 124 mm on seed 6).
+    along_m: [-1.6, 3.6]
     z_m: [-1.4, 0.0]
 start: {x_m: 0.55, y_m: -1.0, depth_m: 0.6, yaw_rad: 1.5707963}
 motion:
