@@ -20,7 +20,8 @@ medium: water
 # yaw swings of ±0.3–0.6 rad away from the wall before tapping (lever arm σ
 # 0.34–0.44 mm at 45 s, but the rod's drag in the fast turns is detected as
 # contacts: precision 0.18–0.35). The rod's own dynamics and drag grow
-# with the body's rates; the contact model does not follow them. A faster
+# with the body's rates (these trials predate the contact filter's gyro rate
+# and yaw acceleration, which removed calib_yaw's own false taps). A faster
 # velocity loop (velocity_gain_per_s 6 or 10 with the doubled heading
 # changes) leaves the yaw acceleration at 3.7 rad/s² RMS and the lever arm's
 # σ at 0.66 mm in 25 s: the turns are as sharp as the vehicle makes them.

@@ -487,7 +487,12 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   if (!sample.wrench_A.allFinite() || !std::isfinite(sample.theta1))
     return refuse(&gates_.non_finite);
 
-  if (pose) {
+  if (!pose) {
+    // No pose: the rod is driven by the last pose's rates, not turning (a
+    // yaw acceleration is the difference of two poses' rates).
+    f.yaw_accel = 0.0;
+    f.has_pose_before = false;
+  } else {
     // The yaw acceleration from the change of the yaw rate since the last
     // pose: a rate step (a controller turning the ROV) kicks the rod through
     // its inertia a few frames before the drag builds up. Bounded by what

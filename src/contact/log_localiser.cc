@@ -189,9 +189,10 @@ void LogLocaliser::Process(const sensors::HapticSample& sample) {
   if (rec.has_pose && gyro_active_) {
     Eigen::Vector3d w_B;
     if (GyroAt(t_ns, &w_B)) rec.pose.w_WB = rec.pose.q_WB * w_B;
-    // Samples before the one at or before t are not needed again.
-    while (gyro_.size() > 2 && gyro_[1].t_ns <= t_ns) gyro_.pop_front();
   }
+  // Samples before the one at or before t are not needed again (trimmed on
+  // frames without a pose too: memory bounded through a mocap outage).
+  while (gyro_.size() > 2 && gyro_[1].t_ns <= t_ns) gyro_.pop_front();
   rec.state = rec.has_pose ? estimator_.Update(sample, rec.pose)
                            : estimator_.UpdateWithoutPose(sample);
   rec.contact = rec.state.in_contact && !rec.state.rejected;

@@ -616,17 +616,25 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     // The marker sits at p_BM on the body (mocap_lever_arm): the
     // localiser's PoseBuffer moves it to the body's origin with cfg's p_BM
     // (X_WB = X_WM X_BM⁻¹), so the marker's pose goes in as logged.
-    size_t m = 0;
+    // The gyro drives the detector's free rod as in `reconstruct`
+    // (LocaliseLog): the streams go in by stamp.
+    size_t m = 0, g = 0;
     for (size_t i = 0; i < n; ++i) {
       while (m < data.mocap.size() && data.mocap[m].stamp_ns <= frames[i].stamp_ns) {
         localiser.PushMocap(data.mocap[m].stamp_ns, data.mocap[m].p_WM,
                             data.mocap[m].q_WM);
         ++m;
       }
+      while (g < data.imu.size() && data.imu[g].stamp_ns <= frames[i].stamp_ns) {
+        localiser.PushGyro(data.imu[g].stamp_ns, data.imu[g].w_B);
+        ++g;
+      }
       localiser.PushHaptic(frames[i]);
     }
     for (; m < data.mocap.size(); ++m)
       localiser.PushMocap(data.mocap[m].stamp_ns, data.mocap[m].p_WM, data.mocap[m].q_WM);
+    for (; g < data.imu.size(); ++g)
+      localiser.PushGyro(data.imu[g].stamp_ns, data.imu[g].w_B);
     localiser.Finish();
     out.taps = localiser.counts().taps;
   }

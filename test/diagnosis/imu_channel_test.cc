@@ -42,7 +42,7 @@ double MeanZ2(const std::vector<ResidualRow>& rows) {
   return rows.empty() ? 0.0 : s / rows.size();
 }
 
-// calib_yaw turns the ROV by ±0.17 rad every 0.1 m (rates up to 0.5 rad/s):
+// calib_yaw turns the ROV by ±0.17 rad every 0.1 m (rate steps up to ≈ 0.9 rad/s):
 // the accelerometer sees the lever arm through ω̇×p + ω×(ω×p).
 const std::vector<std::string> kLeverArm = {"duration_s=20", "seed=1",
                                             "effects.mocap_lever_arm.enabled=true",

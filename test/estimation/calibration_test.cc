@@ -188,8 +188,9 @@ Recovery ExpectRecovered(const char* states, const std::vector<std::string>& eff
 // the tip moves along the wall normal at up to 0.3 m/s at a fixed motor
 // angle). The first pass, from contacts localised at the configured instant,
 // comes out short; the delay beyond 3σ re-localises them and a second pass
-// gives 7.40 ± 0.31, 8.52 ± 0.31, 7.97 ± 0.31 ms on seeds 1–3: the clean
-// logs' own −0.71 ± 0.34, +0.55 ± 0.30, −0.24 ± 0.31 ms added to 8 ms. On
+// gives 7.29 ± 0.30, 8.51 ± 0.31, 7.86 ± 0.32 ms on seeds 1–3 (7.40, 8.52,
+// 7.97 before the gyro-driven detector: the clean logs' own −0.71 ± 0.34,
+// +0.55 ± 0.30, −0.24 ± 0.31 ms added to 8 ms). On
 // seeds 1–16 the estimates scatter by 0.37 ms against σ 0.29–0.41 ms about
 // 7.95 ms (−0.05 ± 0.08 ms): noise, not a bias. With 25 s (σ 0.40–0.59 ms,
 // scatter 0.48 ms on seeds 1–8) seed 1 gave 6.98 ms, outside 1 ms; 40 s is
