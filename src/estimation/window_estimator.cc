@@ -864,15 +864,12 @@ bool WindowEstimator::Solve(Summary* summary) {
   // (trajectory, contact and map RMS within 1 µm of Levenberg–Marquardt's on
   // pool_wall, corner and pillar).
   solver_options.trust_region_strategy_type = ceres::DOGLEG;
-  // A relative cost change of 1e-4 (Ceres' default 1e-6) and an initial trust
-  // region of 100 in Jacobi-scaled units (Ceres' default 1e4, which a
-  // rejected step halves, so that a dogleg step rejected at the start was
-  // retried up to the iteration cap with the same Gauss–Newton step): on the
-  // 70 s pool_wall replay (seeds 1–3, no time cap) the iterations drop from
-  // ~1600 to ~1080 and the solves stopped by the iteration cap from ~75 to
-  // ≤ 9, trajectory RMS within 0.3 µm and NEES within 0.5 % of the defaults'.
-  solver_options.function_tolerance = 1e-4;
-  solver_options.initial_trust_region_radius = 100.0;
+  // Ceres' default function tolerance (1e-6) and initial trust region (1e4).
+  // A tolerance of 1e-4 with an initial region of 100 saved ≈ 5 % CPU but,
+  // with solves cut by the time cap on a loaded machine, the window diverged
+  // (pool_wall replay, 3 of 4 runs under load: trajectory error ~1 km; the
+  // likely mechanism: a small first region needs steps to grow that a capped
+  // solve does not get, and each solve starts from it again).
   ceres::Solver::Summary solver_summary;
   const auto t_solve = Clock::now();
   ceres::Solve(solver_options, &problem, &solver_summary);
