@@ -11,6 +11,7 @@
 #include "feeler/common/so3.h"
 #include "feeler/contact/log_localiser.h"
 #include "feeler/contact/pose_buffer.h"
+#include "feeler/estimation/imu_preintegration.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/sensors/encoder.h"
@@ -265,7 +266,6 @@ void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
 }
 
 // ---------------------------------------------------------------- IMU channels
-constexpr double kGravity_m_s2 = 9.81;  // The simulator's (SYSTEM.md's IMU model).
 
 // The operator of the IMU channels on a PoseBuffer: at t, the angular
 // velocity of the attitude fit (B) and the central difference of the
@@ -398,8 +398,8 @@ void ImuChannels(const LogData& data, const config::SystemConfig& cfg,
       contact::PoseEstimate pose;
       if (mocap.Query(data.imu[b].stamp_ns, &pose) != contact::PoseBuffer::Status::kOk)
         break;
-      const Eigen::Vector3d a_W =
-          pose.q_WB * data.imu[b].a_B - Eigen::Vector3d(0.0, 0.0, kGravity_m_s2);
+      const Eigen::Vector3d a_W = pose.q_WB * data.imu[b].a_B -
+                                  Eigen::Vector3d(0.0, 0.0, estimation::kGravity_m_s2);
       const Eigen::Vector3d w_B = data.imu[b].w_B;
       if (b == a) {
         q = pose.q_WB;
@@ -432,8 +432,9 @@ void ImuChannels(const LogData& data, const config::SystemConfig& cfg,
       Derivatives dm, di;
       if (!Differentiate(mocap, t, w, &dm) || !Differentiate(imu, t, w, &di)) continue;
       samples[0].push_back({t, di.w_B - dm.w_B, 0.0});
-      samples[1].push_back({t, dm.q_WB.conjugate() * (di.a_W - dm.a_W),
-                            kGravity_m_s2 * kGravity_m_s2 * dm.att_var});
+      samples[1].push_back(
+          {t, dm.q_WB.conjugate() * (di.a_W - dm.a_W),
+           estimation::kGravity_m_s2 * estimation::kGravity_m_s2 * dm.att_var});
     }
     a = b;
   }
