@@ -33,6 +33,10 @@ double LogNormalCdf(double x) {
 // Frames at the start of a tap through which the touch line (the moment–angle
 // relation of a contact) is drawn.
 constexpr double kTouchLineFrames = 3;
+// A tap's fitted unloading slope is the contact's (a tip held on a plane)
+// within this many standard errors plus this fraction of the contact's slope.
+constexpr double kReleaseSlopeSigma = 2.0;
+constexpr double kReleaseSlopeRel = 0.1;
 // A frame is on a tap's moment–angle line within this many of the line's
 // residual standard deviations (at least the moment noise's).
 constexpr double kLineSigma = 3.0;
@@ -445,11 +449,51 @@ void LogLocaliser::FinalizeTap(size_t end) {
         return !r.state.rejected && std::abs(r.state.gamma - unload.at(r.state.theta)) <=
                                         kLineSigma * line_std;
       };
+      // Near the release the held tip does not move on a plane wall: the
+      // chord keeps its angle in W, so the moment follows the contact's own
+      // moment–angle relation, slope −3EI/a in the base's absolute angle
+      // θ_abs = yaw + θ (SYSTEM.md §6), through the frames just before.
+      // This line, not the one fitted over the whole unloading phase, gives
+      // the moment the frame would hold: the fitted line's slope bends with
+      // the deflection and with the filtered θ's lag where the servo speeds
+      // up after a turnaround (1 rad/s: it put the release a frame late on
+      // one tap in six). When the fitted slope departs from the contact's by
+      // more than two standard errors and a tenth, the tip slides on a
+      // curved wall (a pillar: the wall turns away under the tip, which
+      // leaves it while the rod is still bent) and the fitted line stands.
+      const double beta_release = -3.0 * loc.EI() / a;
+      const double unload_scatter =
+          std::max(unload.n * unload.residual_var() / std::max(unload.n - 2.0, 1.0),
+                   moment_std * moment_std);
+      const double unload_beta_se =
+          std::sqrt(unload_scatter / (unload.n * unload.var_t()));
+      const bool planar_release =
+          std::abs(unload.beta() - beta_release) <=
+          kReleaseSlopeSigma * unload_beta_se + kReleaseSlopeRel * std::abs(beta_release);
+      auto theta_abs = [&](const Record& r) {
+        return r.sample.theta1 + (r.has_pose ? r.pose.yaw() : 0.0);
+      };
+      auto release_line = [&](size_t i, double* value) {
+        double sum = 0.0, n = 0.0;
+        const double at = theta_abs(window_[i]);
+        for (size_t j = i; j > first && n < kTouchLineFrames; --j) {
+          const Record& q = window_[j - 1];
+          if (q.state.rejected) continue;
+          sum += q.state.gamma +
+                 beta_release * std::remainder(at - theta_abs(q), 2.0 * M_PI);
+          n += 1.0;
+        }
+        if (n < kTouchLineFrames) return false;
+        *value = sum / n;
+        return true;
+      };
       auto not_pulling = [&](size_t i) {
         // The push with the line's moment in place of the measured one.
         const Record& r = window_[i];
         const double dynamic = measured_push(i) - sign * r.state.gamma;
-        const double push = sign * unload.at(r.state.theta) + dynamic;
+        double line = unload.at(r.state.theta);
+        if (planar_release) release_line(i, &line);
+        const double push = sign * line + dynamic;
         return push > 0.0;
       };
       while (last > first + 1 && end - last < kBoundaryFrames &&

@@ -61,8 +61,16 @@ class TruthRod {
       modal_->SetStaticTipLoad(statics().length() * std::tan(psi) / tip_per_newton_);
   }
   /// The step from the saved state with the contact `c` holding the rod.
+  /// ψ̇ is the contact's rate at the step's end: the step's mean rate
+  /// (c.psi − the saved ψ) / dt lags it by dt/2, and a held chord turns with
+  /// the base, ψ̈ = −θ̈_abs (SYSTEM.md §6), so the rate at the end is the mean
+  /// rate − θ̈_abs dt / 2. With the mean rate alone the next free step started
+  /// θ̈_abs dt / 2 too slow, and the tip left the wall while the rod still
+  /// pressed on it (ψ ≈ θ̈_abs / ω², 2–4.5 mrad for a servo still speeding up
+  /// at 2 rad/s² after a turnaround), touching again a step later.
   void Constrain(double dt, const model::RodBaseMotion& base, const RodContact& c) {
-    single_.SetState(c.psi, (c.psi - psi_saved_) / dt);
+    single_.SetState(c.psi,
+                     (c.psi - psi_saved_) / dt - 0.5 * dt * base.angular_acceleration);
     if (modal_) {
       *modal_ = *modal_saved_;
       const double a = c.load_distance;

@@ -165,8 +165,20 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   // Each case fails its "before" on at least one bound; the two damped cases’
   // precision bounds sit just below the measured 0.907 and 0.9886, so that a
   // further loss at the release fails.
+  // The simulator's held rod then left the wall early (its rate lagged by
+  // θ̈ dt / 2: src/sim/truth_rod.h); with that mended the true taps end
+  // later, and the release takes the contact's own moment–angle line near
+  // its end (log_localiser.cc). Before → after, the same seeds:
+  //  - 1 rad/s, seed 2: 0.976 / 0.981 → 0.983 / 0.972; seed 1 (added):
+  //    0.971 / 0.987 → 0.984 / 0.982, both at the 0.98;
+  //  - ζ 0.7 at 1 rad/s, seed 2: 0.907 / 0.994 → 0.980 / 0.928: the damped
+  //    rod's release now ends one frame early on 26 of 63 taps (the push
+  //    there is within its noise of zero: the damping moment 2ζ c θ̇ / ω
+  //    ≈ 19 mN·m against 18 mN·m of stiffness, θ̇ from the angles); the
+  //    recall bound sits below 0.928.
   const std::vector<BoundaryCase> cases = {
-      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.90, 0.95},
+      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.975, 0.92},
+      {"1 rad/s, seed 1", "pool_wall", 1, 1.0, 0.01, {}, 0.98, 0.98},
       {"damped, 0.2 rad/s, 0.4 mN·m",
        "pool_wall",
        1,
@@ -175,7 +187,7 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
        {"sensors.ft.noise_std=[0.005,0.005,0.01,0.0004,0.0004,0.0004]"},
        0.985,
        0.982},
-      {"1 rad/s", "pool_wall", 2, 1.0, 0.01, {}, 0.96, 0.96},
+      {"1 rad/s", "pool_wall", 2, 1.0, 0.01, {}, 0.98, 0.97},
       {"damped, 0.5 rad/s", "pool_wall", 1, 0.5, 0.7, {}, 0.98, 0.98},
       {"shipped", "pool_wall", 3, 0.5, 0.01, {}, 0.98, 0.98},
       {"latency",
@@ -215,19 +227,32 @@ TEST(ContactRelease, SlowNoisyOnsetsAreFoundAndEverySweepNoiseAndDampingVariatio
   //    0.975 / 0.944;
   //  - the shipped sweep with 2 mN·m, seed 1: 0.988 / 0.971;
   //  - corrugated, seed 1: 0.978 / 0.969.
+  // With the simulator's held rod mended and the release on the contact's
+  // moment–angle line (FastDampedLateAndOtherWallsKeepTheTapBoundaries),
+  // the same seeds, before → after:
+  //  - 0.2 rad/s, 2 mN·m: 0.991 / 0.979 → 0.991 / 0.980; damped: 0.983 /
+  //    0.977 → 0.990 / 0.977;
+  //  - ζ 0.3 at 1 rad/s: 0.953 / 0.951 → 0.980 / 0.933 (the damped rod's
+  //    releases a frame early, as at ζ 0.7);
+  //  - 1 rad/s with 0.4 mN·m: 0.974 / 0.996 → 0.991 / 0.991; with 2 mN·m:
+  //    0.975 / 0.946 → 0.985 / 0.943;
+  //  - 2 mN·m: 0.987 / 0.971 → 0.987 / 0.973;
+  //  - corrugated: 0.978 / 0.967 → 0.993 / 0.945 (the true taps on the
+  //    ridges now end later too, and the detector's release does not
+  //    follow them: the wall turns under the tip).
   const std::string noise_low =
       "sensors.ft.noise_std=[0.005,0.005,0.01,0.0004,0.0004,0.0004]";
   const std::string noise_2x = "sensors.ft.noise_std=[0.01,0.01,0.02,0.002,0.002,0.002]";
   const std::vector<BoundaryCase> cases = {
-      {"0.2 rad/s, 2 mN·m", "pool_wall", 1, 0.2, 0.01, {noise_2x}, 0.985, 0.97},
+      {"0.2 rad/s, 2 mN·m", "pool_wall", 1, 0.2, 0.01, {noise_2x}, 0.985, 0.98},
       {"0.2 rad/s, 2 mN·m, damped", "pool_wall", 2, 0.2, 0.7, {noise_2x}, 0.975, 0.97},
       {"ζ 0.3, 0.5 rad/s", "pool_wall", 1, 0.5, 0.3, {}, 0.988, 0.982},
       {"ζ 0.3, 0.2 rad/s, 0.4 mN·m", "pool_wall", 1, 0.2, 0.3, {noise_low}, 0.988, 0.988},
-      {"ζ 0.3, 1 rad/s", "pool_wall", 1, 1.0, 0.3, {}, 0.945, 0.945},
-      {"1 rad/s, 0.4 mN·m", "pool_wall", 1, 1.0, 0.01, {noise_low}, 0.967, 0.988},
-      {"1 rad/s, 2 mN·m", "pool_wall", 2, 1.0, 0.01, {noise_2x}, 0.967, 0.936},
+      {"ζ 0.3, 1 rad/s", "pool_wall", 1, 1.0, 0.3, {}, 0.975, 0.925},
+      {"1 rad/s, 0.4 mN·m", "pool_wall", 1, 1.0, 0.01, {noise_low}, 0.985, 0.985},
+      {"1 rad/s, 2 mN·m", "pool_wall", 2, 1.0, 0.01, {noise_2x}, 0.98, 0.936},
       {"2 mN·m", "pool_wall", 1, 0.5, 0.01, {noise_2x}, 0.98, 0.963},
-      {"corrugated", "corrugated", 1, 0.5, 0.01, {}, 0.97, 0.962},
+      {"corrugated", "corrugated", 1, 0.5, 0.01, {}, 0.985, 0.94},
   };
   CheckBoundaries(cases);
 }
