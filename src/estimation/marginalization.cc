@@ -389,6 +389,11 @@ bool LeadingBlockTridiagonal(const Eigen::MatrixXd& H, int k, int b) {
 // block-tridiagonal H_uu: L_ii L_iiᵀ = H_ii − E_i E_iᵀ with E_i = L(i, i−1) =
 // H(i, i−1) L_{i−1,i−1}⁻ᵀ, and W_i = L_ii⁻¹ (H_ut(i) − E_i W_{i−1}). B is b
 // when fixed at compile time, else Eigen::Dynamic.
+//
+// W_i is zero in the trailing columns that no block up to i couples to
+// (H_ut's exact zeros: the newest keyframe's until the last block, a patch's
+// until the first keyframe that touches it), so the products run over the
+// leading `width` columns only, those up to the last one coupled so far.
 template <int B>
 bool ChainSchurComplement(const Eigen::MatrixXd& H, int k, int b, int m,
                           Eigen::MatrixXd* S) {
@@ -397,21 +402,30 @@ bool ChainSchurComplement(const Eigen::MatrixXd& H, int k, int b, int m,
   const int nu = k * b;
   *S = H.bottomRightCorner(m, m);
   Square E(b, b), D(b, b);
-  Rows W(b, m);
+  Rows W = Rows::Zero(b, m);
+  int width = 0;
   for (int i = 0; i < k; ++i) {
     const int o = i * b;
+    for (int c = m; c > width; --c) {
+      if ((H.block(o, nu + c - 1, b, 1).array() != 0.0).any()) {
+        width = c;
+        break;
+      }
+    }
     D = H.block(o, o, b, b);
-    Rows R = H.block(o, nu, b, m);
+    Rows R = H.block(o, nu, b, width);
     if (i > 0) {
       D.noalias() -= E * E.transpose();
-      R.noalias() -= E * W;
+      R.noalias() -= E * W.leftCols(width);
     }
     const Eigen::LLT<Square> llt(D);
     if (llt.info() != Eigen::Success) return false;
     llt.matrixL().solveInPlace(R);
-    W = R;
+    W.leftCols(width) = R;
     // The lower triangle only (what the LLT of S reads).
-    S->selfadjointView<Eigen::Lower>().rankUpdate(W.transpose(), -1.0);
+    S->topLeftCorner(width, width)
+        .selfadjointView<Eigen::Lower>()
+        .rankUpdate(W.leftCols(width).transpose(), -1.0);
     if (i + 1 < k) {
       // E_{i+1}ᵀ = L_ii⁻¹ H(i, i+1).
       Square Et = H.block(o, o + b, b, b);

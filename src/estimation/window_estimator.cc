@@ -28,6 +28,27 @@ double SecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
+// A solve's time cap, checked after each iteration from the first step on.
+// Ceres' own cap (max_solver_time_in_seconds) also stops a solve before its
+// first step when the set-up and the first evaluation alone exceed it (a
+// loaded machine's preemption, or a cap below one iteration's time): then no
+// solve moves the window, which runs on the IMU alone (pool_wall with a
+// 0.1 ms cap: 20 m RMS off; window_time_cap_test.cc).
+class TimeCapAfterFirstStep : public ceres::IterationCallback {
+ public:
+  TimeCapAfterFirstStep(Clock::time_point start, double cap_s)
+      : start_(start), cap_s_(cap_s) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    return s.iteration >= 1 && SecondsSince(start_) >= cap_s_
+               ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
+               : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  Clock::time_point start_;
+  double cap_s_;
+};
+
 using Matrix15d = Eigen::Matrix<double, 15, 15>;
 constexpr int kKeyframeTangent = 15;  // φ/2 (Ceres' δ), p, v, b_g, b_a
 
@@ -77,8 +98,9 @@ struct Keyframe {
   double b[6] = {0, 0, 0, 0, 0, 0};
   std::unique_ptr<ceres::CostFunction> imu_from_previous, bias_from_previous;
   std::unique_ptr<ceres::CostFunction> initial_prior;
-  std::vector<std::unique_ptr<ceres::CostFunction>> mocap, depth;
-  int mocap_samples = 0, depth_samples = 0;  // in `mocap` and `depth`
+  // Stacks of motion-capture and depth samples (KeyframeMeasurementsFactor).
+  std::vector<std::unique_ptr<ceres::CostFunction>> measurements;
+  int mocap_samples = 0, depth_samples = 0;  // in `measurements`
   std::vector<ContactRef> contacts;
 
   ImuBias bias() const {
@@ -103,8 +125,7 @@ struct Keyframe {
     imu_from_previous.reset();
     bias_from_previous.reset();
     initial_prior.reset();
-    mocap.clear();
-    depth.clear();
+    measurements.clear();
     mocap_samples = 0;
     depth_samples = 0;
     contacts.clear();
@@ -397,15 +418,20 @@ struct WindowEstimator::Impl {
   void AttachPending() {
     const int64_t newest_imu_ns = imu.back().stamp_ns;
     const int64_t latency_ns = std::llround(options.mocap_latency_s * 1e9);
-    // The samples of one keyframe attached by this call are stacked into one
-    // residual block (KeyframeMeasurementsFactor: the motion capture robust
-    // per sample as with its own block), a fraction of Ceres' per-block cost.
-    Keyframe* open = nullptr;
-    std::unique_ptr<internal::KeyframeMeasurementsFactor> stack;
-    auto flush = [&](std::vector<std::unique_ptr<ceres::CostFunction>>* into) {
-      if (!stack || stack->empty()) return;
-      problem->AddResidualBlock(stack.get(), nullptr, open->q, open->p, open->v, open->b);
-      into->emplace_back(stack.release());
+    // The motion-capture and depth samples of one keyframe attached by this
+    // call are stacked into one residual block (KeyframeMeasurementsFactor:
+    // the motion capture robust per sample as with its own block), a
+    // fraction of Ceres' per-block cost. (As its Gauss–Newton square root,
+    // CompressedKeyframeFactor, a stack costs more here: its QR at every
+    // Jacobian evaluation outweighs the rows it saves Ceres on a window.)
+    std::vector<
+        std::pair<Keyframe*, std::unique_ptr<internal::KeyframeMeasurementsFactor>>>
+        stacks;
+    auto stack_of = [&stacks](Keyframe* k) {
+      for (auto& [owner, stack] : stacks)
+        if (owner == k) return stack.get();
+      stacks.emplace_back(k, std::make_unique<internal::KeyframeMeasurementsFactor>());
+      return stacks.back().second.get();
     };
     size_t n = 0;
     for (; n < pending_mocap.size(); ++n) {
@@ -419,20 +445,14 @@ struct WindowEstimator::Impl {
       }
       to_sample.Reset(k->bias(), false);
       if (t_ns > k->stamp_ns) to_sample.IntegrateSamples(imu, k->stamp_ns, t_ns);
-      ceres::CostFunction* f = internal::MocapFactor::Create(
-          to_sample, m.q_WM, m.p_WM, options.p_BM_m, options.mocap_position_std_m,
-          options.mocap_attitude_std_rad);
-      if (k != open) {
-        if (open) flush(&open->mocap);
-        open = k;
-        stack = std::make_unique<internal::KeyframeMeasurementsFactor>();
-      }
-      stack->Add(f, options.mocap_huber_scale);
+      internal::KeyframeMeasurementsFactor* stack = stack_of(k);
+      stack->Add(internal::MocapFactor::Create(to_sample, m.q_WM, m.p_WM, options.p_BM_m,
+                                               options.mocap_position_std_m,
+                                               options.mocap_attitude_std_rad),
+                 options.mocap_huber_scale);
       ++k->mocap_samples;
       ++stats.mocap_factors;
     }
-    if (open) flush(&open->mocap);
-    open = nullptr;
     pending_mocap.erase(pending_mocap.begin(), pending_mocap.begin() + n);
     n = 0;
     for (; n < pending_depth.size(); ++n) {
@@ -446,19 +466,17 @@ struct WindowEstimator::Impl {
       to_sample.Reset(k->bias(), false);
       if (d.stamp_ns > k->stamp_ns)
         to_sample.IntegrateSamples(imu, k->stamp_ns, d.stamp_ns);
-      ceres::CostFunction* f =
-          internal::DepthFactor::Create(to_sample, d.depth_m, options.depth_std_m);
-      if (k != open) {
-        if (open) flush(&open->depth);
-        open = k;
-        stack = std::make_unique<internal::KeyframeMeasurementsFactor>();
-      }
-      stack->Add(f, 0.0);
+      internal::KeyframeMeasurementsFactor* stack = stack_of(k);
+      stack->Add(internal::DepthFactor::Create(to_sample, d.depth_m, options.depth_std_m),
+                 0.0);
       ++k->depth_samples;
       ++stats.depth_factors;
     }
-    if (open) flush(&open->depth);
     pending_depth.erase(pending_depth.begin(), pending_depth.begin() + n);
+    for (auto& [k, stack] : stacks) {
+      problem->AddResidualBlock(stack.get(), nullptr, k->q, k->p, k->v, k->b);
+      k->measurements.emplace_back(stack.release());
+    }
     n = 0;
     for (; n < pending_contacts.size(); ++n) {
       const ContactMeasurement& c = pending_contacts[n];
@@ -570,9 +588,7 @@ struct WindowEstimator::Impl {
       }
       if (k.initial_prior)
         factors->push_back({k.initial_prior.get(), nullptr, {k.v, k.b}});
-      for (const auto& f : k.mocap)  // stacks: their loss inside
-        factors->push_back({f.get(), nullptr, {k.q, k.p, k.v, k.b}});
-      for (const auto& f : k.depth)
+      for (const auto& f : k.measurements)  // stacks: their loss inside
         factors->push_back({f.get(), nullptr, {k.q, k.p, k.v, k.b}});
       for (const ContactRef& c : k.contacts)
         factors->push_back({c.cost.get(),
@@ -604,9 +620,7 @@ struct WindowEstimator::Impl {
     Keyframe& k0 = *window[0];
     Keyframe& k1 = *window[1];
     std::vector<internal::FactorRef> factors;
-    for (const auto& f : k0.mocap)  // stacks: their loss inside
-      factors.push_back({f.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
-    for (const auto& f : k0.depth)
+    for (const auto& f : k0.measurements)  // stacks: their loss inside
       factors.push_back({f.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
     if (k0.initial_prior)
       factors.push_back({k0.initial_prior.get(), nullptr, {k0.v, k0.b}});
@@ -855,7 +869,11 @@ bool WindowEstimator::Solve(Summary* summary) {
   solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   solver_options.max_num_iterations = m.options.max_iterations;
-  solver_options.max_solver_time_in_seconds = m.options.max_solve_time_s;
+  const auto t_solve = Clock::now();
+  // The time cap from the first step on (TimeCapAfterFirstStep); Ceres' own
+  // stays at its default.
+  TimeCapAfterFirstStep time_cap(t_solve, m.options.max_solve_time_s);
+  solver_options.callbacks.push_back(&time_cap);
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
   // Dogleg: a rejected step shrinks the trust region without a new
@@ -871,14 +889,14 @@ bool WindowEstimator::Solve(Summary* summary) {
   // likely mechanism: a small first region needs steps to grow that a capped
   // solve does not get, and each solve starts from it again).
   ceres::Solver::Summary solver_summary;
-  const auto t_solve = Clock::now();
   ceres::Solve(solver_options, &problem, &solver_summary);
   summary->solve_time_s = SecondsSince(t_solve);
   summary->iterations = static_cast<int>(solver_summary.iterations.size()) - 1;
   summary->initial_cost = solver_summary.initial_cost;
   summary->final_cost = solver_summary.final_cost;
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
-  summary->hit_cap = solver_summary.termination_type == ceres::NO_CONVERGENCE;
+  summary->hit_cap = solver_summary.termination_type == ceres::NO_CONVERGENCE ||
+                     solver_summary.termination_type == ceres::USER_SUCCESS;
   summary->message = solver_summary.message;
   if (solver_summary.termination_type == ceres::FAILURE ||
       solver_summary.termination_type == ceres::USER_FAILURE) {
