@@ -214,6 +214,7 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
     return common::Fail(error, "min_noise_scale must be in (0, 1]");
   if (fine_points < 3 || fine_points % 2 == 0)
     return common::Fail(error, "fine_points must be odd and >= 3");
+  if (!spectrum.IsValid(error)) return false;
   for (const std::string& e : effects) {
     bool known = false;
     for (const EffectCandidate& c : Catalogue()) known = known || c.effect == e;
@@ -583,10 +584,18 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   if (!result->selected.empty()) {
     ReplayResult after = replay(selected_values);
     result->after = ComputeGapGrid(after, o.gap);
+    result->spectra =
+        ResidualSpectra(result->baseline, after, o.spectrum, o.gap.max_levels);
     result->moment_after = std::move(after.moment_pred);
     ++result->replays;
   } else {
     result->after = result->before;
+    result->spectra =
+        ResidualSpectra(result->baseline, result->baseline, o.spectrum, o.gap.max_levels);
+    for (ResidualSpectrum& s : result->spectra) {
+      s.psd_after.clear();
+      s.segments_after = 0;
+    }
     result->moment_after = result->baseline.moment_pred;
   }
 

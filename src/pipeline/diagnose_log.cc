@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "diagnosis/svg_plot.h"
 #include "feeler/common/error.h"
 #include "feeler/config/yaml_config.h"
 #include "feeler/ident/frf.h"
@@ -294,7 +295,8 @@ void SvgPanel(
     const std::vector<double>& f_hz,
     const std::vector<std::pair<const std::vector<double>*, std::string>>& series,
     const std::string& y_label, std::ostringstream* h) {
-  constexpr double W = 720, H = 220, L = 60, R = 10, T = 10, B = 30;
+  diagnosis::LogFrequencyPlot plot;  // 720 × 220 px
+  const double L = plot.left, T = plot.top, H = plot.height, B = plot.bottom;
   double lo = 1e300, hi = -1e300;
   for (const auto& s : series)
     for (double v : *s.first) {
@@ -305,25 +307,13 @@ void SvgPanel(
   const double pad = 0.05 * (hi - lo);
   lo -= pad;
   hi += pad;
-  const double x0 = std::log10(f_hz.front()), x1 = std::log10(f_hz.back());
-  auto X = [&](double f) {
-    return L + (W - L - R) * (std::log10(f) - x0) / std::max(1e-9, x1 - x0);
-  };
-  auto Y = [&](double v) { return T + (H - T - B) * (hi - v) / (hi - lo); };
-  *h << "<svg width=" << W << " height=" << H
-     << " style=\"font-size:11px;font-family:sans-serif\"><rect x=" << L << " y=" << T
-     << " width=" << W - L - R << " height=" << H - T - B << " fill=none stroke=#999 />";
-  for (int d = static_cast<int>(std::floor(x0)); d <= static_cast<int>(std::ceil(x1));
-       ++d)
-    for (int m = 1; m < 10; ++m) {
-      const double f = m * std::pow(10.0, d);
-      if (std::log10(f) < x0 || std::log10(f) > x1) continue;
-      *h << "<line x1=" << Fmt("%.1f", X(f)) << " x2=" << Fmt("%.1f", X(f)) << " y1=" << T
-         << " y2=" << H - B << " stroke=#eee />";
-      if (m == 1 || m == 2 || m == 5)
-        *h << "<text x=" << Fmt("%.1f", X(f)) << " y=" << H - B + 14
-           << " text-anchor=middle>" << Fmt("%g", f) << "</text>";
-    }
+  plot.log_f0 = std::log10(f_hz.front());
+  plot.log_f1 = std::log10(f_hz.back());
+  plot.lo = lo;
+  plot.hi = hi;
+  auto X = [&](double f) { return plot.X(f); };
+  auto Y = [&](double v) { return plot.Y(v); };
+  plot.Open(h);
   for (int k = 0; k <= 4; ++k) {
     const double v = lo + (hi - lo) * k / 4.0;
     *h << "<text x=" << L - 4 << " y=" << Fmt("%.1f", Y(v) + 4) << " text-anchor=end>"
@@ -331,7 +321,6 @@ void SvgPanel(
   }
   *h << "<text x=12 y=" << (T + H - B) / 2 << " transform=\"rotate(-90 12 "
      << (T + H - B) / 2 << ")\" text-anchor=middle>" << y_label << "</text>";
-  *h << "<text x=" << W - R << " y=" << H - 2 << " text-anchor=end>f (Hz)</text>";
   for (const auto& s : series) {
     *h << "<polyline fill=none " << s.second << " points=\"";
     for (size_t k = 0; k < f_hz.size(); ++k)
@@ -398,6 +387,7 @@ std::string DiagnosisHtml(const DiagnoseLogSummary& summary) {
        "significant.</p>";
   HeatMap(r.before, "Model", &h);
   if (!r.selected.empty()) HeatMap(r.after, "With the selected effects", &h);
+  h << diagnosis::ResidualSpectraHtml(r.spectra);
   BodeSvg(summary.bode, &h);
   h << "</body></html>\n";
   return h.str();

@@ -51,6 +51,7 @@
 #include "feeler/diagnosis/gap_grid.h"
 #include "feeler/diagnosis/log_data.h"
 #include "feeler/diagnosis/replay.h"
+#include "feeler/diagnosis/spectra.h"
 
 namespace feeler::diagnosis {
 
@@ -90,6 +91,7 @@ struct DiagnoseOptions {
   double min_noise_scale = 0.5;
   ReplayOptions replay;
   GapOptions gap;
+  SpectrumOptions spectrum;              ///< The residual spectra (report.html).
   std::function<void(double)> progress;  ///< Fraction done.
   bool IsValid(std::string* error) const;
 };
@@ -129,6 +131,10 @@ struct DiagnosisResult {
   /// ReplayResult::moment_pred of the replay with the selected effects (the
   /// model's when none is selected).
   std::vector<double> moment_after;
+  /// Per channel with enough rows: the Welch PSD of the model's residual and,
+  /// when an effect is selected, of the residual with the selected effects
+  /// (spectra.h; psd_after empty when none is).
+  std::vector<ResidualSpectrum> spectra;
   std::vector<EffectFit> ranking;  ///< By penalised gain, best first.
   /// Forward selection: the effects added one at a time, each fitted and
   /// scored held out on top of those before it (gains and closures relative
