@@ -1,6 +1,6 @@
 # The diagnosis self-test: every effect of SYSTEM.md §10 injected into the
 # scenarios whose excitation shows it, at ≥ 10 parameter draws (switch-only
-# effects: 10 seeds), plus 24 logs with no effect; each log is diagnosed from
+# effects: 10 seeds), plus 29 logs with no effect; each log is diagnosed from
 # the model that lacks the effect (the default configuration with that
 # effect's switch off where the default has it on). Draw d of an effect uses
 # seed + 1000·d, so the draws have independent noise. The diagnosis's
@@ -51,6 +51,19 @@ effects:
     range: [0.02, 0.20]
     count: 10
     simulate: [effects.mocap_lever_arm.enabled=true, "effects.lever_arm_m=[{value},0.0,0.15]"]
+  # The lever arm where the ROV turns (calib_yaw: heading steps of ±0.17 rad
+  # at up to 0.9 rad/s), seen through the IMU channels: p_BM = (value, 0.02,
+  # 0.03) m. pool_wall and corner above hold the yaw, so there it is not
+  # observable; z is not observable anywhere (the simulated ROV never rolls
+  # or pitches) and is reported "n/o".
+  - id: mocap_lever_arm
+    scenarios: [calib_yaw]
+    range: [0.04, 0.13]
+    count: 10
+    simulate: [effects.mocap_lever_arm.enabled=true, "effects.lever_arm_m=[{value},0.02,0.03]"]
+  - id: none                       # the turning scenario without an effect
+    scenarios: [calib_yaw]
+    seeds: {first: 101, count: 5}
 
   # Mechanisms the default model contains: diagnosed with it switched off.
   - id: large_deflection           # no parameter: 10 seeds
