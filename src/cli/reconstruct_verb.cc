@@ -17,6 +17,7 @@ struct ReconstructArgs {
   std::string poses = "mocap";
   double patch_radius_m = 0.1;
   std::string calibrate;  ///< Empty: the config's estimation.calibration.states.
+  double mocap_start_s = 20.0;
   io::BagTopics topics;
 };
 
@@ -47,6 +48,9 @@ int RunReconstruct(const ReconstructArgs& args) {
                                                    : "--calibrate") +
                 ": calibration needs --poses batch");
   options.calibrate = args.calibrate;
+  if (!(args.mocap_start_s > 0 && args.mocap_start_s < 1e9))
+    return Fail("--mocap-start: must be > 0 (s)");
+  options.mocap_start_s = args.mocap_start_s;
   // A simulated log is also evaluated against its ground truth.
   std::unique_ptr<evaluation::ReconstructionEvaluator> evaluator =
       evaluation::ReconstructionEvaluator::ForLog(args.log, options.config.tip.radius_m,
@@ -85,7 +89,12 @@ Verb AddReconstructVerb(CLI::App& app) {
       "--poses", args->poses,
       "Poses of the frames: mocap (smoothed motion capture, default) or "
       "batch (IMU + motion capture + depth + contacts on wall patches, smoothed over "
-      "the log) or window (the sliding window replayed over the log)");
+      "the log) or window (the sliding window replayed over the log) or free "
+      "(mocap-free: the window over IMU, depth and contacts on the walls touched in "
+      "the first --mocap-start seconds, the only motion capture used)");
+  cmd->add_option("--mocap-start", args->mocap_start_s,
+                  "Free: seconds of motion capture at the start; it must cover a few "
+                  "sweeps on every wall (default 20)");
   cmd->add_option("--patch-radius", args->patch_radius_m,
                   "Batch: size of the wall patches estimated with the poses (m, "
                   "default 0.1); 0 leaves the contacts out of the smoother");

@@ -18,6 +18,7 @@
 #include "estimation/check.h"
 #include "estimation/factors.h"
 #include "estimation/marginalization.h"
+#include "estimation/mocap_free_factors.h"
 #include "feeler/common/so3.h"
 
 namespace feeler::estimation {
@@ -80,6 +81,10 @@ struct Keyframe {
   std::vector<std::unique_ptr<ceres::CostFunction>> mocap, depth;
   int mocap_samples = 0, depth_samples = 0;  // in `mocap` and `depth`
   std::vector<ContactRef> contacts;
+  // Mocap-free: the contacts on fixed walls (stacks: their loss inside) and
+  // the Gauss–Markov velocity link from the previous keyframe (null: off).
+  std::vector<std::unique_ptr<ceres::CostFunction>> plane_contacts;
+  std::unique_ptr<ceres::CostFunction> velocity_from_previous;
 
   ImuBias bias() const {
     ImuBias out;
@@ -108,6 +113,8 @@ struct Keyframe {
     mocap_samples = 0;
     depth_samples = 0;
     contacts.clear();
+    plane_contacts.clear();
+    velocity_from_previous.reset();
   }
   std::vector<internal::BlockRef> Blocks() {
     return {{q, 4, true}, {p, 3, false}, {v, 3, false}, {b, 6, false}};
@@ -185,6 +192,15 @@ bool WindowEstimator::Options::IsValid(std::string* error) const {
     return fail("contact: variances must be >= 0");
   if (!(contact.huber_scale >= 0)) return fail("contact.huber_scale: must be >= 0");
   if (!contact.patches.IsValid(error)) return false;
+  for (const FixedPlane& w : fixed_planes)
+    if (!(w.n_W.allFinite() && std::abs(w.n_W.norm() - 1.0) < 1e-6 &&
+          std::isfinite(w.d_m)))
+      return fail("fixed_planes: normals must be unit, offsets finite");
+  if (!(fixed_plane_gate_m > 0)) return fail("fixed_plane_gate_m: must be > 0");
+  if (!(velocity_gauss_markov_std_m_s >= 0 &&
+        std::isfinite(velocity_gauss_markov_std_m_s) &&
+        velocity_gauss_markov_time_s > 0 && std::isfinite(velocity_gauss_markov_time_s)))
+    return fail("velocity_gauss_markov_*: std must be >= 0, time > 0");
   return true;
 }
 
@@ -350,6 +366,12 @@ struct WindowEstimator::Impl {
     problem->AddResidualBlock(k->imu_from_previous.get(), nullptr, a.q, a.p, a.v, a.b,
                               k->q, k->p, k->v);
     problem->AddResidualBlock(k->bias_from_previous.get(), nullptr, a.b, k->b);
+    if (options.velocity_gauss_markov_std_m_s > 0) {
+      k->velocity_from_previous = std::make_unique<internal::VelocityGaussMarkovFactor>(
+          latest.dt_s(), options.velocity_gauss_markov_std_m_s,
+          options.velocity_gauss_markov_time_s);
+      problem->AddResidualBlock(k->velocity_from_previous.get(), nullptr, a.v, k->v);
+    }
     latest.Reset(k->bias());
     window.push_back(std::move(k));
     ++stats.keyframes;
@@ -509,6 +531,10 @@ struct WindowEstimator::Impl {
 
   // Associates a contact with a patch and adds its factor on keyframe k.
   void AttachContact(const ContactMeasurement& c, Keyframe* k) {
+    if (!options.fixed_planes.empty()) {
+      AttachFixedPlaneContact(c, k);
+      return;
+    }
     const int j = patch_map.Add(c.p_WC, c.cov_W, c.normal_W);
     Patch* P = nullptr;
     if (j == static_cast<int>(patches.size())) {
@@ -549,6 +575,56 @@ struct WindowEstimator::Impl {
     ++stats.contact_factors;
   }
 
+  // Mocap-free: places a contact localised in B with keyframe k's pose
+  // propagated to its instant and adds its factor against the nearest fixed
+  // wall in the gates (none: unused).
+  void AttachFixedPlaneContact(const ContactMeasurement& c, Keyframe* k) {
+    to_sample.Reset(k->bias(), false);
+    if (c.t_ns > k->stamp_ns) to_sample.IntegrateSamples(imu, k->stamp_ns, c.t_ns);
+    Eigen::Matrix3d R_WB;
+    Eigen::Vector3d p_WB, v_WB;
+    to_sample.Predict(
+        k->quaternion().toRotationMatrix(), Eigen::Vector3d(k->p[0], k->p[1], k->p[2]),
+        Eigen::Vector3d(k->v[0], k->v[1], k->v[2]), k->bias(), &R_WB, &p_WB, &v_WB);
+    const Eigen::Vector3d p_WC = p_WB + R_WB * c.p_WC;
+    const bool has_normal = c.normal_W.squaredNorm() > 1e-12;
+    const Eigen::Vector3d normal_W =
+        has_normal ? Eigen::Vector3d(R_WB * c.normal_W.normalized()) : Eigen::Vector3d();
+    const double cos_gate = std::cos(options.contact.patches.normal_gate_rad);
+    const Options::FixedPlane* best = nullptr;
+    double best_m = options.fixed_plane_gate_m;
+    for (const Options::FixedPlane& w : options.fixed_planes) {
+      if (has_normal && normal_W.dot(w.n_W) < cos_gate) continue;
+      const double e = std::abs(w.n_W.dot(p_WC) - w.d_m);
+      if (e <= best_m) {
+        best_m = e;
+        best = &w;
+      }
+    }
+    if (best == nullptr) {
+      ++stats.contacts_unused;
+      return;
+    }
+    const double sigma_m = internal::ContactSigma(
+        options.contact.rod->model(), k->quaternion(),
+        Eigen::Vector3d(k->v[0], k->v[1], k->v[2]), options.contact.p_BA_m, c.theta_rad,
+        c.psi_rad, best->n_W, options.contact.theta_var_rad2,
+        options.contact.psi_var_rad2, options.contact.stiffness_rel_var,
+        options.contact.time_offset_var_s2,
+        options.contact.patches.model_std_m * options.contact.patches.model_std_m);
+    auto stack = std::make_unique<internal::KeyframeMeasurementsFactor>();
+    stack->Add(
+        new internal::FixedPlaneContactFactor(
+            internal::PlaneContactFactor::Create(
+                to_sample, options.contact.rod->model(), options.contact.p_BA_m,
+                c.theta_rad, c.psi_rad, options.contact.rod->tip_radius(), sigma_m),
+            best->n_W, best->d_m),
+        options.contact.huber_scale);
+    problem->AddResidualBlock(stack.get(), nullptr, k->q, k->p, k->v, k->b);
+    k->plane_contacts.push_back(std::move(stack));
+    ++stats.contact_factors;
+  }
+
   // The patches in the window, in creation order.
   std::vector<Patch*> ActivePatches() const {
     std::vector<Patch*> out;
@@ -567,12 +643,16 @@ struct WindowEstimator::Impl {
         factors->push_back(
             {k.imu_from_previous.get(), nullptr, {a.q, a.p, a.v, a.b, k.q, k.p, k.v}});
         factors->push_back({k.bias_from_previous.get(), nullptr, {a.b, k.b}});
+        if (k.velocity_from_previous)
+          factors->push_back({k.velocity_from_previous.get(), nullptr, {a.v, k.v}});
       }
       if (k.initial_prior)
         factors->push_back({k.initial_prior.get(), nullptr, {k.v, k.b}});
       for (const auto& f : k.mocap)  // stacks: their loss inside
         factors->push_back({f.get(), nullptr, {k.q, k.p, k.v, k.b}});
       for (const auto& f : k.depth)
+        factors->push_back({f.get(), nullptr, {k.q, k.p, k.v, k.b}});
+      for (const auto& f : k.plane_contacts)  // stacks: their loss inside
         factors->push_back({f.get(), nullptr, {k.q, k.p, k.v, k.b}});
       for (const ContactRef& c : k.contacts)
         factors->push_back({c.cost.get(),
@@ -608,6 +688,8 @@ struct WindowEstimator::Impl {
       factors.push_back({f.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
     for (const auto& f : k0.depth)
       factors.push_back({f.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
+    for (const auto& f : k0.plane_contacts)  // stacks: their loss inside
+      factors.push_back({f.get(), nullptr, {k0.q, k0.p, k0.v, k0.b}});
     if (k0.initial_prior)
       factors.push_back({k0.initial_prior.get(), nullptr, {k0.v, k0.b}});
     if (prior) factors.push_back({prior.get(), nullptr, PriorBlocks()});
@@ -616,6 +698,8 @@ struct WindowEstimator::Impl {
                          nullptr,
                          {k0.q, k0.p, k0.v, k0.b, k1.q, k1.p, k1.v}});
       factors.push_back({k1.bias_from_previous.get(), nullptr, {k0.b, k1.b}});
+      if (k1.velocity_from_previous)
+        factors.push_back({k1.velocity_from_previous.get(), nullptr, {k0.v, k1.v}});
     }
     // The patches of the system: the prior's and those k0 touches.
     std::vector<Patch*> involved = prior_patches;
@@ -673,6 +757,7 @@ struct WindowEstimator::Impl {
     prior_patches = next != nullptr ? kept_patches : std::vector<Patch*>();
     k1.imu_from_previous.reset();
     k1.bias_from_previous.reset();
+    k1.velocity_from_previous.reset();
     std::unique_ptr<Keyframe> dropped = std::move(window.front());
     window.erase(window.begin());
     dropped->Clear();

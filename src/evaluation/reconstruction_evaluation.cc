@@ -1,9 +1,11 @@
 #include "feeler/evaluation/reconstruction_evaluation.h"
 
 #include <Eigen/Cholesky>
+#include <cmath>
 #include <filesystem>
 
 #include "feeler/common/so3.h"
+#include "feeler/geometry/wall_config.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/io/log_source.h"
 
@@ -33,6 +35,43 @@ struct ReconstructionEvaluator::PoseCursor {
   }
 };
 
+namespace {
+constexpr int64_t kPoseSeriesIntervalNs = 60'000'000'000LL;  // 60 s
+constexpr int64_t kLateWindowNs = 60'000'000'000LL;          // 60 s
+
+double Yaw(const Eigen::Quaterniond& q) {
+  const Eigen::Matrix3d R = q.toRotationMatrix();
+  return std::atan2(R(1, 0), R(0, 0));
+}
+}  // namespace
+
+PoseErrorSample ReconstructionEvaluator::PoseError(const contact::FrameResult& f,
+                                                   const Eigen::Vector3d& p_true,
+                                                   const Eigen::Quaterniond& q_true,
+                                                   int64_t t_ns) const {
+  PoseErrorSample e;
+  e.t_s = static_cast<double>(t_ns - first_pose_ns_) * 1e-9;
+  e.error_W = f.pose.p_WB - p_true;
+  e.std_W = f.pose.cov_p.diagonal().cwiseMax(0.0).cwiseSqrt();
+  e.yaw_error_rad = std::remainder(Yaw(f.pose.q_WB) - Yaw(q_true), 2.0 * M_PI);
+  // The attitude error is in B (R_WB Exp(δ)); yaw is about W's z.
+  const Eigen::Vector3d z_B = f.pose.q_WB.conjugate() * Eigen::Vector3d::UnitZ();
+  e.yaw_std_rad = std::sqrt(std::max(0.0, z_B.dot(f.pose.cov_rot * z_B)));
+  if (!wall_) return e;
+  Eigen::Vector3d closest, n;
+  if (!std::isfinite(wall_->SignedDistance(p_true, &closest, &n))) return e;
+  n.z() = 0.0;  // the horizontal normal: depth is measured
+  if (n.norm() < 1e-6) return e;
+  n.normalize();
+  const Eigen::Vector3d along = Eigen::Vector3d::UnitZ().cross(n);
+  e.wall_normal_W = n;
+  e.wall_normal_error_m = n.dot(e.error_W);
+  e.wall_normal_std_m = std::sqrt(std::max(0.0, n.dot(f.pose.cov_p * n)));
+  e.along_wall_error_m = along.dot(e.error_W);
+  e.along_wall_std_m = std::sqrt(std::max(0.0, along.dot(f.pose.cov_p * along)));
+  return e;
+}
+
 ReconstructionEvaluator::ReconstructionEvaluator(
     std::string truth_dir, std::unique_ptr<ContactEvaluator> contacts,
     std::unique_ptr<PoseCursor> poses)
@@ -56,8 +95,15 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
   auto poses = std::make_unique<PoseCursor>();
   if (!poses->stream.Open(truth_dir + "/pose.csv", error)) poses.reset();
   error->clear();
-  return std::unique_ptr<ReconstructionEvaluator>(
+  std::unique_ptr<ReconstructionEvaluator> out(
       new ReconstructionEvaluator(truth_dir, std::move(contacts), std::move(poses)));
+  // The true wall for the wall-normal figures; without it they stay NaN.
+  geometry::WallConfig wall_config;
+  std::string wall_error;
+  if (fs::exists(truth_dir + "/wall.yaml", ec) &&
+      geometry::LoadWallConfig(truth_dir + "/wall.yaml", &wall_config, &wall_error))
+    out->wall_ = geometry::MakeWall(wall_config, truth_dir, &wall_error);
+  return out;
 }
 
 double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
@@ -91,7 +137,20 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
         if (nees >= 1.2373 && nees <= 14.4494) ++nees_in_bounds_;
         ++nees_n_;
       }
+      const Eigen::Quaterniond q = a.q_WM.slerp(s, b.q_WM).normalized();
+      if (!any_pose_) first_pose_ns_ = t;
+      const bool sample_due =
+          !any_pose_ || t - first_pose_ns_ >= static_cast<int64_t>(pose_series_.size()) *
+                                                  kPoseSeriesIntervalNs;
+      any_pose_ = true;
+      last_pose_ = PoseError(f, p, q, t);
+      if (sample_due) pose_series_.push_back(last_pose_);
     }
+  }
+  if (wall_ && f.in_contact && f.pose_valid) {
+    late_offsets_.emplace_back(f.stamp_ns, wall_->SignedDistance(f.point.p_WC));
+    while (late_offsets_.front().first < f.stamp_ns - kLateWindowNs)
+      late_offsets_.pop_front();
   }
   return err;
 }
@@ -107,6 +166,19 @@ bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
     out->pose_nees_mean = nees_sum_ / nees_n_;
     out->position_nees_mean = position_nees_sum_ / nees_n_;
     out->pose_nees_in_95_bounds = static_cast<double>(nees_in_bounds_) / nees_n_;
+  }
+  out->final_pose = last_pose_;
+  out->pose_series = pose_series_;
+  if (!late_offsets_.empty()) {
+    double sum = 0.0, ss = 0.0;
+    for (const auto& [t, d] : late_offsets_) {
+      sum += d;
+      ss += d * d;
+    }
+    const double n = static_cast<double>(late_offsets_.size());
+    out->late_contacts = static_cast<int64_t>(late_offsets_.size());
+    out->late_contact_offset_mean_m = sum / n;
+    out->late_contact_offset_rms_m = std::sqrt(ss / n);
   }
   return EvaluateMap(map, truth_dir_ + "/wall.ply", contacts_->TakeTouched(),
                      MetricsOptions(), &out->map, error);

@@ -49,6 +49,21 @@ struct JoinOnExit {
   }
 };
 
+// Mocap-free: one plane per wall in the start phase (the association by
+// normal and point-to-plane gate only), a wall with at least this many
+// contacts (a few sweeps), and the ROV's velocity through still water as
+// Gauss–Markov of σ and τ (the along-wall motion's only bound).
+constexpr double kFreeWallRadiusM = 1e3;
+constexpr int kFreeMinWallContacts = 30;
+// The association gate to a fixed wall (m): the walls are told apart by their
+// normals; the distance only keeps the far-off detections out (the position
+// along one wall drifts by decimetres while the other is not touched).
+constexpr double kFreeWallGateM = 0.3;
+constexpr double kFreeVelocityStdMS = 0.1;
+constexpr double kFreeVelocityTimeS = 10.0;
+constexpr double kFreeMaxSolveTimeS = 0.1;
+constexpr int kFreeMaxIterations = 50;
+
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -339,11 +354,21 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
 // BatchSmoother over the final keyframes held (SetKeyframes), dropping the
 // ones before. The producer waits when kMaxHeldKeyframes are held, so memory
 // stays bounded whatever the log's length.
+// Mocap-free (PoseMode::kFree): the replay's motion capture ends at
+// mocap_end_ns (stamps), and its contacts are these, localised in the body
+// frame, instead of a contact pass with the motion capture.
+struct MocapFreeInput {
+  int64_t mocap_end_ns = 0;
+  std::vector<estimation::ContactMeasurement> contacts_B;  // in time order
+};
+
 class WindowReplay {
  public:
   WindowReplay(const ReconstructOptions& options,
-               const estimation::WindowEstimator::Options& window_options)
+               const estimation::WindowEstimator::Options& window_options,
+               std::unique_ptr<MocapFreeInput> free = nullptr)
       : options_(options),
+        free_(std::move(free)),
         window_(window_options),
         gate_(contact::PoseBuffer::Options::FromConfig(options.config)),
         segment_(estimation::BatchSmoother::Options::FromConfig(options.config)),
@@ -378,6 +403,15 @@ class WindowReplay {
   // but for small steps back): as BatchSmoother::PoseEstimateAt over every
   // final keyframe.
   bool PoseEstimateAt(int64_t t_ns, contact::PoseEstimate* pose) {
+    if (!free_) return WindowPoseAt(t_ns, pose);
+    // Mocap-free: without the velocity, which along a wall is not observed
+    // (the window's contacts were localised with the base at rest too).
+    if (!WindowPoseAt(t_ns, pose)) return false;
+    pose->v_WB.setZero();
+    return true;
+  }
+
+  bool WindowPoseAt(int64_t t_ns, contact::PoseEstimate* pose) {
     if (segment_ok_ && t_ns >= segment_begin_ns_ && t_ns < segment_end_ns_)
       return segment_.PoseEstimateAt(t_ns, pose);
     if (t_ns < first_keyframe_ns_) return false;
@@ -459,7 +493,9 @@ class WindowReplay {
     report->window_capped = capped_;
     report->converged = capped_ == 0;
     report->covariance_ok = compute_covariance_;
-    report->used = PoseMode::kWindow;
+    report->used = free_ ? PoseMode::kFree : PoseMode::kWindow;
+    report->final_pose_covariance = final_pose_covariance_;
+    report->mocap_ignored = mocap_ignored_;
     return true;
   }
 
@@ -492,7 +528,12 @@ class WindowReplay {
   }
 
   void Replay() {
-    if (options_.patch_radius_m > 0) {
+    if (free_) {
+      for (const estimation::ContactMeasurement& c : free_->contacts_B) {
+        contacts_.push_back(c);
+        Advance(c.t_ns);
+      }
+    } else if (options_.patch_radius_m > 0) {
       LocaliseLogOptions lo = ContactPassOptions(options_);
       lo.on_frame = [this](const contact::FrameResult& f) {
         estimation::ContactMeasurement c;
@@ -532,6 +573,10 @@ class WindowReplay {
         break;
       }
       if (e.stream == io::LogStreamId::kMocap) {
+        if (free_ && e.stamp_ns > free_->mocap_end_ns) {
+          ++mocap_ignored_;
+          continue;
+        }
         if (!gate_.Push(e.stamp_ns, e.mocap.p_WM, e.mocap.q_WM)) continue;
         estimation::MocapSample m;
         m.stamp_ns = e.stamp_ns;
@@ -613,6 +658,7 @@ class WindowReplay {
       const estimation::KeyframeState newest =
           window_.keyframe(window_.num_keyframes() - 1);
       pending_[newest.stamp_ns].pose_covariance = cov;
+      final_pose_covariance_ = cov;
     }
     Publish(&left);
   }
@@ -644,6 +690,10 @@ class WindowReplay {
   }
 
   const ReconstructOptions& options_;
+  std::unique_ptr<MocapFreeInput> free_;  // null: not mocap-free
+  int mocap_ignored_ = 0;
+  Eigen::Matrix<double, 6, 6> final_pose_covariance_ =
+      Eigen::Matrix<double, 6, 6>::Zero();
   estimation::WindowEstimator window_;
   contact::PoseBuffer gate_;
   std::unique_ptr<io::LogSource> source_;
@@ -721,6 +771,150 @@ bool RunWindowReplay(const ReconstructOptions& options, const std::string& solve
   return true;
 }
 
+// Mocap-free (PoseMode::kFree): the contacts localised in the body frame (the
+// identity pose, the gyro's rate, the base at rest: its velocity along a wall
+// is not observed); the walls touched in the first options.mocap_start_s of
+// motion capture fitted with its poses; then the window replayed over IMU,
+// depth, that motion capture and the contacts on those walls, held fixed.
+// Leaves `*replay` null with report->warning when the log has no IMU or no
+// motion capture or no wall was touched in the start phase. False with
+// `*error` when the log cannot be read.
+bool RunMocapFree(const ReconstructOptions& options, const std::string& solve_csv,
+                  EstimatorReport* report, std::unique_ptr<WindowReplay>* replay,
+                  std::string* error) {
+  estimation::SmootherInput input;
+  int64_t outliers = 0;
+  if (!ReadEstimatorInput(options, report, &input, &outliers, error)) return false;
+  if (input.imu.size() < 2) return true;  // warning set
+  if (input.mocap.empty()) {
+    report->warning = "mocap-free: no motion capture for the start: poses from it";
+    return true;
+  }
+  auto by_stamp = [](const auto& a, const auto& b) { return a.stamp_ns < b.stamp_ns; };
+  std::stable_sort(input.imu.begin(), input.imu.end(), by_stamp);
+  std::stable_sort(input.mocap.begin(), input.mocap.end(), by_stamp);
+  auto free = std::make_unique<MocapFreeInput>();
+  free->mocap_end_ns =
+      input.mocap.front().stamp_ns + std::llround(options.mocap_start_s * 1e9);
+  size_t kept = 0;
+  while (kept < input.mocap.size() && input.mocap[kept].stamp_ns <= free->mocap_end_ns)
+    ++kept;
+  input.mocap.resize(kept);
+
+  const auto t_contacts = std::chrono::steady_clock::now();
+  LocaliseLogOptions lo = ContactPassOptions(options);
+  lo.pose_source = [](int64_t, contact::PoseEstimate* pose) {
+    *pose = contact::PoseEstimate();  // B; the localiser adds the gyro's rate
+    return true;
+  };
+  std::vector<estimation::ContactMeasurement>& contacts = free->contacts_B;
+  lo.on_frame = [&contacts](const contact::FrameResult& f) {
+    estimation::ContactMeasurement c;
+    if (estimation::ContactFromFrame(f, &c)) contacts.push_back(c);
+  };
+  LocaliseLogSummary ls;
+  if (!LocaliseLog(lo, &ls)) {
+    *error = ls.error;
+    return false;
+  }
+  report->contact_pass_seconds += SecondsSince(t_contacts);
+  {
+    // The body-frame contacts, beside solve_ms.csv: what the window placed.
+    io::CsvWriter csv;
+    const std::string path =
+        std::filesystem::path(solve_csv).replace_filename("contacts_body.csv").string();
+    if (!csv.Open(path, "t_ns,theta,psi,x,y,z,nx,ny,nz", error)) return false;
+    for (const estimation::ContactMeasurement& c : contacts) {
+      csv.Int(c.t_ns).Fixed(c.theta_rad, 6).General(c.psi_rad, 7);
+      for (int a = 0; a < 3; ++a) csv.Fixed(c.p_WC[a], 6);
+      for (int a = 0; a < 3; ++a) csv.Fixed(c.normal_W[a], 6);
+      csv.EndRow();
+    }
+    if (!csv.Close(error)) return false;
+  }
+
+  estimation::WindowEstimator::Options wo =
+      estimation::WindowEstimator::Options::FromConfig(options.config);
+  estimation::WallPatchMap::Options walls = wo.contact.patches;
+  walls.patch_radius_m = kFreeWallRadiusM;
+  report->free_walls = estimation::WallsFromStart(
+      contacts, input.mocap, wo.mocap_latency_s, wo.p_BM_m, walls, kFreeMinWallContacts);
+  if (report->free_walls.empty()) {
+    report->warning =
+        "mocap-free: no wall touched in the first --mocap-start seconds: poses from "
+        "the motion capture";
+    return true;
+  }
+  for (const estimation::StartWall& w : report->free_walls)
+    wo.fixed_planes.push_back({w.n_W, w.d_m});
+  wo.fixed_plane_gate_m = kFreeWallGateM;
+  wo.velocity_gauss_markov_std_m_s = kFreeVelocityStdMS;
+  wo.velocity_gauss_markov_time_s = kFreeVelocityTimeS;
+  // Offline: each solve converges (the online caps are for the robot).
+  wo.max_solve_time_s = kFreeMaxSolveTimeS;
+  wo.max_iterations = kFreeMaxIterations;
+  std::string invalid;
+  if (!wo.IsValid(&invalid)) {
+    report->warning = "window: " + invalid + ": poses from the motion capture";
+    return true;
+  }
+  auto r = std::make_unique<WindowReplay>(options, wo, std::move(free));
+  if (!r->Start(solve_csv, error)) return false;
+  *replay = std::move(r);
+  return true;
+}
+
+// summary.json estimator.mocap_free: the start phase, its walls (held fixed),
+// the estimator's own σ at the end (φ_z and the position in W), and with a
+// ground truth the final pose's wall-normal / along-wall / yaw errors with
+// their σ (from the estimator's covariance) and one sample a minute.
+nlohmann::ordered_json MocapFreeJson(const ReconstructOptions& options,
+                                     const ReconstructSummary& summary) {
+  const EstimatorReport& r = summary.estimator;
+  nlohmann::ordered_json f;
+  f["mocap_start_s"] = options.mocap_start_s;
+  f["mocap_ignored"] = r.mocap_ignored;
+  f["contact_factors"] = r.contact_factors;
+  f["contacts_unused"] = r.contacts_unused;
+  nlohmann::ordered_json walls = nlohmann::ordered_json::array();
+  for (const estimation::StartWall& w : r.free_walls)
+    walls.push_back({{"n", {w.n_W.x(), w.n_W.y(), w.n_W.z()}},
+                     {"d_m", w.d_m},
+                     {"contacts", w.contacts},
+                     {"offset_std_m", w.offset_std_m},
+                     {"yaw_std_rad", w.yaw_std_rad}});
+  f["walls"] = std::move(walls);
+  const Eigen::Matrix<double, 6, 6>& C = r.final_pose_covariance;
+  f["final_position_std_m"] = {std::sqrt(std::max(0.0, C(3, 3))),
+                               std::sqrt(std::max(0.0, C(4, 4))),
+                               std::sqrt(std::max(0.0, C(5, 5)))};
+  f["final_yaw_std_rad"] = std::sqrt(std::max(0.0, C(2, 2)));
+  if (!summary.evaluated) return f;
+  auto sample = [](const evaluation::PoseErrorSample& p) {
+    nlohmann::ordered_json o;
+    o["t_s"] = p.t_s;
+    o["position_error_m"] = {p.error_W.x(), p.error_W.y(), p.error_W.z()};
+    o["position_std_m"] = {p.std_W.x(), p.std_W.y(), p.std_W.z()};
+    o["yaw_error_rad"] = p.yaw_error_rad;
+    o["yaw_std_rad"] = p.yaw_std_rad;
+    o["wall_normal"] = {p.wall_normal_W.x(), p.wall_normal_W.y(), p.wall_normal_W.z()};
+    o["wall_normal_error_m"] = p.wall_normal_error_m;
+    o["wall_normal_std_m"] = p.wall_normal_std_m;
+    o["along_wall_error_m"] = p.along_wall_error_m;
+    o["along_wall_std_m"] = p.along_wall_std_m;
+    return o;
+  };
+  const evaluation::ReconstructionAccuracy& a = summary.accuracy;
+  f["final"] = sample(a.final_pose);
+  f["late_contacts"] = a.late_contacts;
+  f["late_contact_wall_offset_mean_m"] = a.late_contact_offset_mean_m;
+  f["late_contact_wall_offset_rms_m"] = a.late_contact_offset_rms_m;
+  nlohmann::ordered_json series = nlohmann::ordered_json::array();
+  for (const evaluation::PoseErrorSample& p : a.pose_series) series.push_back(sample(p));
+  f["series"] = std::move(series);
+  return f;
+}
+
 }  // namespace
 
 const char* ToString(PoseMode mode) {
@@ -731,6 +925,8 @@ const char* ToString(PoseMode mode) {
       return "batch";
     case PoseMode::kWindow:
       return "window";
+    case PoseMode::kFree:
+      return "free";
   }
   return "?";
 }
@@ -748,7 +944,11 @@ bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error) 
     *mode = PoseMode::kWindow;
     return true;
   }
-  *error = "--poses " + name + ": must be mocap, batch or window";
+  if (name == "free") {
+    *mode = PoseMode::kFree;
+    return true;
+  }
+  *error = "--poses " + name + ": must be mocap, batch or window, or free";
   return false;
 }
 
@@ -785,7 +985,7 @@ std::string ReconstructSummary::BriefReport() const {
     s << "  rejected " << reason << ": " << n << "\n";
   for (const auto& e : localise.rejections.examples()) s << "  " << e << "\n";
   s << "poses: " << ToString(estimator.used);
-  if (estimator.used == PoseMode::kWindow)
+  if (estimator.used == PoseMode::kWindow || estimator.used == PoseMode::kFree)
     s << " (" << estimator.window_solves << " solves, per keyframe median "
       << estimator.solve_ms_median << " ms, p99 " << estimator.solve_ms_p99 << " ms, max "
       << estimator.solve_ms_max << " ms; replay " << estimator.replay_seconds << " s)";
@@ -824,6 +1024,18 @@ std::string ReconstructSummary::BriefReport() const {
     s << "  trajectory RMS " << accuracy.trajectory_error_rms_m * 1e3
       << " mm, pose NEES mean " << accuracy.pose_nees_mean << " (6 dof), "
       << accuracy.pose_nees_in_95_bounds * 100 << " % of frames in the 95 % bounds\n";
+    if (estimator.used == PoseMode::kFree) {
+      const evaluation::PoseErrorSample& f = accuracy.final_pose;
+      s << "  mocap-free, at " << f.t_s << " s: wall-normal error "
+        << f.wall_normal_error_m * 1e3 << " ± " << f.wall_normal_std_m * 1e3
+        << " mm, along-wall " << f.along_wall_error_m * 1e3 << " ± "
+        << f.along_wall_std_m * 1e3 << " mm, x/y/z " << f.error_W.x() * 1e3 << " / "
+        << f.error_W.y() * 1e3 << " / " << f.error_W.z() * 1e3 << " mm, yaw "
+        << f.yaw_error_rad * 180 / M_PI << " ± " << f.yaw_std_rad * 180 / M_PI
+        << " deg; last 60 s of contacts off the wall by "
+        << accuracy.late_contact_offset_mean_m * 1e3 << " mm (mean), "
+        << accuracy.late_contact_offset_rms_m * 1e3 << " mm RMS\n";
+    }
   }
   return s.str();
 }
@@ -873,6 +1085,14 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     std::string error;
     if (!RunWindowReplay(options, out + "solve_ms.csv", &summary->estimator,
                          &window_replay, &error)) {
+      summary->error = error;
+      return false;
+    }
+  }
+  if (options.poses == PoseMode::kFree) {
+    std::string error;
+    if (!RunMocapFree(options, out + "solve_ms.csv", &summary->estimator, &window_replay,
+                      &error)) {
       summary->error = error;
       return false;
     }
@@ -1091,7 +1311,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       if (r.calibration_states != "none")
         e["calibration"] = CalibrationJson(r.calibration_states, r.calibration);
     }
-    if (r.used == PoseMode::kWindow) {
+    if (r.used == PoseMode::kWindow || r.used == PoseMode::kFree) {
       e["keyframes"] = r.keyframes;
       e["imu_samples"] = r.imu_samples;
       e["mocap_factors"] = r.mocap_factors;
@@ -1110,6 +1330,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       e["solve_ms_file"] = "solve_ms.csv";
       e["patches"] = PatchesJson(r.patches);
     }
+    if (r.used == PoseMode::kFree) e["mocap_free"] = MocapFreeJson(options, *summary);
     if (summary->evaluated) {
       const evaluation::ReconstructionAccuracy& a = summary->accuracy;
       e["trajectory_error_rms_m"] = a.trajectory_error_rms_m;

@@ -101,6 +101,29 @@ class WindowEstimator {
     /// BatchSmoother's (no rod: contacts are counted as unused).
     BatchSmoother::Options::Contact contact;
 
+    /// Mocap-free operation (reconstruct --poses free). A wall n_W·x = d_m
+    /// (n_W unit, out of the wall, in W; x a point of its surface, m).
+    struct FixedPlane {
+      Eigen::Vector3d n_W = Eigen::Vector3d::UnitX();
+      double d_m = 0.0;
+    };
+    /// When not empty, every contact is in the body frame B at its instant
+    /// (p_WC and normal_W localised with the identity pose): it is placed in
+    /// W with its keyframe's pose propagated to that instant and gets a
+    /// point-to-plane factor on that keyframe (robust as the contacts are)
+    /// against the nearest of these walls whose normal is within
+    /// contact.patches.normal_gate_rad of the contact's and whose distance is
+    /// within fixed_plane_gate_m. The walls are constants and no patch is
+    /// made; a contact near none is counted as unused.
+    std::vector<FixedPlane> fixed_planes;
+    double fixed_plane_gate_m = 0.05;
+    /// The velocity in W as a first-order Gauss–Markov process between
+    /// consecutive keyframes, of stationary σ (m/s; 0: off) and time constant
+    /// (s): a motion prior that bounds the velocity where nothing measures it
+    /// (mocap-free, along a wall).
+    double velocity_gauss_markov_std_m_s = 0.0;
+    double velocity_gauss_markov_time_s = 10.0;
+
     /// The sensors' values from the system config (sensors.imu, .mocap,
     /// .depth), the rod and the contact noise (BatchSmoother's); the rest at
     /// their defaults.

@@ -21,6 +21,7 @@
 // ground truth.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -28,6 +29,7 @@
 
 #include "feeler/config/system_config.h"
 #include "feeler/estimation/calibration.h"
+#include "feeler/estimation/mocap_free.h"
 #include "feeler/estimation/wall_patches.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_source.h"
@@ -36,7 +38,9 @@
 namespace feeler::pipeline {
 
 /// Where the poses of the frames come from.
-enum class PoseMode { kMocap, kBatch, kWindow };
+/// kFree: mocap-free, the window over IMU, depth and contacts with the motion
+/// capture of the first ReconstructOptions::mocap_start_s only.
+enum class PoseMode { kMocap, kBatch, kWindow, kFree };
 const char* ToString(PoseMode mode);
 /// "mocap", "batch" or "window"; false with `*error` otherwise.
 bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error);
@@ -78,6 +82,13 @@ struct EstimatorReport {
   int window_capped = 0;  ///< Solves stopped by the iteration or time cap.
   double solve_ms_median = 0.0, solve_ms_p99 = 0.0, solve_ms_max = 0.0;
   double replay_seconds = 0.0;
+  /// The newest keyframe's pose covariance after the last solve, over
+  /// (φ in W, p; rad², m²) (window and free).
+  Eigen::Matrix<double, 6, 6> final_pose_covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  /// Free: the motion-capture samples after the start phase (ignored) and the
+  /// walls fitted in it, held fixed after.
+  int mocap_ignored = 0;
+  std::vector<estimation::StartWall> free_walls;
 };
 
 struct ReconstructOptions {
@@ -92,6 +103,10 @@ struct ReconstructOptions {
   /// (estimation::CalibrationOptions::SetStates: none, all or a comma list);
   /// empty: the config's estimation.calibration.states.
   std::string calibrate;
+  /// Free: the motion capture used from its first sample (s); the rest is
+  /// ignored. The walls touched in it are fitted with its poses and then held
+  /// fixed: it must cover a few sweeps on every wall the log touches.
+  double mocap_start_s = 20.0;
   config::SystemConfig config;
   /// Optional: receives every frame and the map (not owned).
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
