@@ -7,7 +7,8 @@
 // the start of the job to the outputs written, without the process start and
 // the evaluation). On the 70 s pool_wall log and the same scenario run for
 // 3600 s; both with truth/ (the evaluation on), as `feeler simulate` writes
-// them.
+// them, and the 70 s log without truth/ (a copy beside it: the evaluation
+// off).
 //
 //   ./build/bench/feeler_bench --benchmark_filter=Cli \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
@@ -54,10 +55,29 @@ int RunCli(const std::vector<std::string>& args) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-void BM_ReconstructCli(benchmark::State& state, double duration_s) {
-  const std::string& log = bench::SimulatedLog("pool_wall", duration_s);
+// A copy of `log` without truth/ (the evaluation off), made once; empty when
+// it cannot be made.
+std::string WithoutTruth(const std::string& log) {
+  namespace fs = std::filesystem;
+  const std::string copy = log + "_no_truth";
+  std::error_code ec;
+  fs::remove_all(copy, ec);
+  fs::create_directories(copy, ec);
+  if (ec) return "";
+  for (const fs::directory_entry& e : fs::directory_iterator(log, ec)) {
+    if (!e.is_regular_file()) continue;
+    fs::copy_file(e.path(), fs::path(copy) / e.path().filename(), ec);
+    if (ec) return "";
+  }
+  return ec ? "" : copy;
+}
+
+void BM_ReconstructCli(benchmark::State& state, double duration_s, bool truth) {
+  const std::string& simulated = bench::SimulatedLog("pool_wall", duration_s);
+  const std::string log =
+      truth || simulated.empty() ? simulated : WithoutTruth(simulated);
   if (log.empty()) {
-    state.SkipWithError("simulation failed");
+    state.SkipWithError(truth ? "simulation failed" : "simulation or the copy failed");
     return;
   }
   const std::string out = log + "_cli";
@@ -85,10 +105,13 @@ void BM_ReconstructCli(benchmark::State& state, double duration_s) {
   state.counters["reported_realtime"] =
       processing_seconds > 0 ? log_seconds * state.iterations() / processing_seconds : 0;
 }
-BENCHMARK_CAPTURE(BM_ReconstructCli, pool_wall_70s, 0.0)
+BENCHMARK_CAPTURE(BM_ReconstructCli, pool_wall_70s, 0.0, true)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
-BENCHMARK_CAPTURE(BM_ReconstructCli, pool_wall_3600s, 3600.0)
+BENCHMARK_CAPTURE(BM_ReconstructCli, pool_wall_70s_no_truth, 0.0, false)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_ReconstructCli, pool_wall_3600s, 3600.0, true)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(3);

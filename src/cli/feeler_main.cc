@@ -1,9 +1,34 @@
 // `feeler <verb>`: thin front ends over the library; each verb is in its own
 // file (verb.h lists them).
+#include <cstdio>
+#include <cstdlib>
 #include <exception>
+#include <iostream>
 #include <vector>
 
 #include "verb.h"
+
+namespace {
+
+// Ends the process after a verb: the output flushed, the memory still held
+// (the verb's maps, the libraries' static objects) left to the OS instead of
+// freed object by object. With AddressSanitizer the exit is the normal one:
+// its leak check runs there.
+int Exit(int code) {
+#if defined(__SANITIZE_ADDRESS__)
+  return code;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  return code;
+#endif
+#endif
+  std::cout.flush();
+  std::cerr.flush();
+  std::fflush(nullptr);
+  std::_Exit(code);
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace feeler::cli;
@@ -25,7 +50,7 @@ int main(int argc, char** argv) {
   }
   try {
     for (const Verb& verb : verbs)
-      if (verb.command->parsed()) return verb.run();
+      if (verb.command->parsed()) return Exit(verb.run());
   } catch (const std::exception& e) {
     return Fail(std::string("internal error: ") + e.what(), kExitFailed);
   }

@@ -28,6 +28,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   options.log_dir = args.log;
   options.output_dir = args.output;
   options.write_report = !args.no_report;
+  options.keep_map_until_exit = true;  // main() ends the process after the verb.
   if (!(args.patch_radius_m >= 0)) return Fail("--patch-radius: must be >= 0");
   options.patch_radius_m = args.patch_radius_m;
   if (!pipeline::ParsePoseMode(args.poses, &options.poses, &error)) return Fail(error);

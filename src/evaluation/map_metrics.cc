@@ -264,6 +264,13 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  std::vector<Eigen::Vector3d> touched_W, const MetricsOptions& options,
                  MapMetrics* metrics, std::string* error) {
+  return EvaluateMap(map, wall_ply, std::move(touched_W), options, metrics, error, {});
+}
+
+bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
+                 std::vector<Eigen::Vector3d> touched_W, const MetricsOptions& options,
+                 MapMetrics* metrics, std::string* error,
+                 const std::function<void()>& octree_ready) {
   *metrics = MapMetrics();
   geometry::TriangleMesh truth_mesh;
   if (!geometry::ReadPly(wall_ply, &truth_mesh, error)) return false;
@@ -277,16 +284,17 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
   // (every other leaf each: the wall's signed distance per leaf is the most
   // of the evaluation; each counts in its own VoxelCounts, summed into
   // *metrics after the joins). The leaves are visited in place (not copied
-  // out: 29 000 leaves on pool_wall are 1.4 MB of fresh pages). Occupancy()
-  // applies pending free space to the octree (as the visits would) here,
-  // once: the visits then only read it, and beside them this thread reads
-  // only the cloud, the surface and the tip path.
+  // out: 29 000 leaves on pool_wall are 1.4 MB of fresh pages). The first
+  // of the two waits for octree_ready, then Occupancy() applies pending free
+  // space to the octree (as the visits would), once: the visits then only
+  // read it, and beside them this thread reads only the cloud, the surface
+  // and the tip path (the octree's and the cloud's sides of the map are
+  // disjoint).
   struct VoxelCounts {
     int64_t occupied = 0, occupied_on_wall = 0, occupied_off_wall = 0, free = 0,
             free_inside_wall = 0, free_touching_wall = 0;
   };
   VoxelCounts voxel_counts[2];
-  (void)map.Occupancy(Eigen::Vector3d::Zero());
   const auto classify = [&map, &wall](int part, VoxelCounts* c) {
     int64_t i = 0;
     map.VisitVoxels([&](const mapping::MapVoxel& v) {
@@ -303,14 +311,22 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
       }
     });
   };
-  std::optional<Worker> classifiers[2];
-  if (std::thread::hardware_concurrency() > 1) {
-    classifiers[0].emplace([&] { classify(0, &voxel_counts[0]); });
-    classifiers[1].emplace([&] { classify(1, &voxel_counts[1]); });
-  } else {
+  std::optional<Worker> classifier;
+  const auto classify_all = [&] {
+    if (octree_ready) octree_ready();
+    (void)map.Occupancy(Eigen::Vector3d::Zero());
+    std::optional<Worker> other;
+    if (std::thread::hardware_concurrency() > 1)
+      other.emplace([&] { classify(1, &voxel_counts[1]); });
+    else
+      classify(1, &voxel_counts[1]);
     classify(0, &voxel_counts[0]);
-    classify(1, &voxel_counts[1]);
-  }
+    if (other) other->Join();
+  };
+  if (std::thread::hardware_concurrency() > 1)
+    classifier.emplace(classify_all);
+  else
+    classify_all();
 
   // Cloud error and normals.
   const std::vector<mapping::FusedPoint> points = map.FusedPoints();
@@ -478,8 +494,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     }
   }
 
-  for (std::optional<Worker>& c : classifiers)
-    if (c) c->Join();
+  if (classifier) classifier->Join();
   for (const VoxelCounts& c : voxel_counts) {
     metrics->occupied_leaves += c.occupied;
     metrics->occupied_on_wall += c.occupied_on_wall;

@@ -98,6 +98,12 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
 
 bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
                                      ReconstructionAccuracy* out, std::string* error) {
+  return Finish(map, out, error, {});
+}
+
+bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
+                                     ReconstructionAccuracy* out, std::string* error,
+                                     const std::function<void()>& octree_ready) {
   contacts_->Finish();
   out->contacts = contacts_->Result();
   out->trajectory_error_rms_m =
@@ -109,7 +115,7 @@ bool ReconstructionEvaluator::Finish(const mapping::WallMap& map,
     out->pose_nees_in_95_bounds = static_cast<double>(nees_in_bounds_) / nees_n_;
   }
   return EvaluateMap(map, truth_dir_ + "/wall.ply", contacts_->TakeTouched(),
-                     MetricsOptions(), &out->map, error);
+                     MetricsOptions(), &out->map, error, octree_ready);
 }
 
 }  // namespace feeler::evaluation

@@ -11,6 +11,7 @@
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <limits>
 #include <map>
 #include <memory>
@@ -48,6 +49,16 @@ struct JoinOnExit {
     if (thread.joinable()) thread.join();
   }
 };
+
+// ReconstructOptions::keep_map_until_exit: the maps kept until the process
+// exits (freed by the static destructors of a normal exit; a process that
+// ends with std::_Exit leaves them to the OS).
+void KeepUntilExit(mapping::WallMap map) {
+  static std::mutex mutex;
+  static std::vector<mapping::WallMap> kept;
+  const std::lock_guard<std::mutex> lock(mutex);
+  kept.push_back(std::move(map));
+}
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -956,11 +967,24 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   summary->log_seconds = summary->localise.log_seconds;
   std::string error;
   const auto t_surface = std::chrono::steady_clock::now();
+  // The octree's finish (the free space not yet in the tree, the inner
+  // nodes, the pruning) in a second thread while this one builds the
+  // surface: they write disjoint parts of the map (BuildSurface reads and
+  // writes the cloud's side only, Finalize the octree's). The evaluation
+  // starts on the cloud, the surface and the tip path as soon as the surface
+  // is built, in a third thread, and reads the octree once `octree_done` is
+  // set (this thread sets it after the finish is joined; a failure on the
+  // way breaks the promise, which releases the evaluation too).
+  bool evaluation_ok = true;
+  std::string evaluation_error;
+  double evaluation_seconds = 0.0;
+  std::thread evaluation;
+  std::exception_ptr evaluation_failure;  // Rethrown in this thread.
+  const JoinOnExit join_evaluation{evaluation};
+  std::promise<void> octree_done;  // Destroyed before the join: never waits forever.
+  // The evaluation's copy outlives this one.
+  const std::shared_future<void> octree_final = octree_done.get_future().share();
   {
-    // The octree's finish (the free space not yet in the tree, the inner
-    // nodes, the pruning) in a second thread while this one builds the
-    // surface: they write disjoint parts of the map (BuildSurface reads and
-    // writes the cloud's side only, Finalize the octree's).
     std::exception_ptr finalize_failure;
     std::thread finalize;
     if (std::thread::hardware_concurrency() > 1)
@@ -973,28 +997,22 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       });
     const JoinOnExit join_finalize{finalize};
     if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
+    if (evaluator)
+      evaluation = std::thread([&, octree_final] {
+        try {
+          const auto t_evaluation = std::chrono::steady_clock::now();
+          evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error,
+                                            [&octree_final] { octree_final.wait(); });
+          evaluation_seconds = SecondsSince(t_evaluation);
+        } catch (...) {
+          evaluation_failure = std::current_exception();
+        }
+      });
     if (finalize.joinable()) finalize.join();
     if (finalize_failure) std::rethrow_exception(finalize_failure);
   }
-  // The evaluation reads the finished map in a second thread while the
-  // files are written.
   map.Finalize();
-  bool evaluation_ok = true;
-  std::string evaluation_error;
-  double evaluation_seconds = 0.0;
-  std::thread evaluation;
-  std::exception_ptr evaluation_failure;  // Rethrown in this thread.
-  if (evaluator)
-    evaluation = std::thread([&] {
-      try {
-        const auto t_evaluation = std::chrono::steady_clock::now();
-        evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error);
-        evaluation_seconds = SecondsSince(t_evaluation);
-      } catch (...) {
-        evaluation_failure = std::current_exception();
-      }
-    });
-  const JoinOnExit join_evaluation{evaluation};
+  octree_done.set_value();
   if (!map.Write(stage.dir(), &error)) {
     summary->error = stage.InTarget(error);
     summary->output_error = true;
@@ -1011,6 +1029,8 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
   const double surface_seconds =
       std::chrono::duration<double>(t_done - t_surface).count();
+  // While the evaluation goes on (both only read the finished octree).
+  const mapping::MapSummary ms = map.Summary();
   if (evaluation.joinable()) evaluation.join();
   if (evaluation_failure) std::rethrow_exception(evaluation_failure);
   if (!evaluation_ok)
@@ -1119,7 +1139,6 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       e["nees_frames"] = a.nees_frames;
     }
   }
-  const mapping::MapSummary ms = map.Summary();
   j["map"] = {{"fused_points", ms.fused_points},
               {"surface_triangles", ms.surface_triangles},
               {"occupied_leaves", ms.occupied_leaves},
@@ -1197,6 +1216,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     summary->output_error = true;
     return false;
   }
+  if (options.keep_map_until_exit) KeepUntilExit(std::move(map));
   return true;
 }
 

@@ -34,6 +34,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -85,5 +86,12 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  MapMetrics* metrics, std::string* error);
 bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
                  const MetricsOptions& options, MapMetrics* metrics, std::string* error);
+/// As above, with the octree read only once `octree_ready()` has returned:
+/// the caller may still be finishing it (WallMap::Finalize in another thread)
+/// while the cloud, the surface and the tip path are evaluated.
+bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
+                 std::vector<Eigen::Vector3d> touched_W, const MetricsOptions& options,
+                 MapMetrics* metrics, std::string* error,
+                 const std::function<void()>& octree_ready);
 
 }  // namespace feeler::evaluation

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <unordered_map>
@@ -49,6 +50,10 @@ class ReconstructionEvaluator {
   /// The map against the true wall, and the totals.
   bool Finish(const mapping::WallMap& map, ReconstructionAccuracy* out,
               std::string* error);
+  /// As above, with the map's octree read only once `octree_ready()` has
+  /// returned (evaluation::EvaluateMap).
+  bool Finish(const mapping::WallMap& map, ReconstructionAccuracy* out,
+              std::string* error, const std::function<void()>& octree_ready);
 
   ~ReconstructionEvaluator();
 

@@ -97,6 +97,10 @@ struct ReconstructOptions {
   evaluation::ReconstructionEvaluator* evaluator = nullptr;
   bool write_report = true;  ///< report.html through scripts/report.py.
   std::function<void(double)> progress;
+  /// The caller ends the process after the job (the CLI): the map is kept
+  /// until the exit (a static holder), not freed node by node at the end of
+  /// the job.
+  bool keep_map_until_exit = false;
 };
 
 struct ReconstructSummary {
