@@ -717,6 +717,9 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   Eigen::Vector2d release_rhs = Eigen::Vector2d::Zero();
   double yaw = 0.0;
   Eigen::Vector3d nu = Eigen::Vector3d::Zero();
+  double prev_rate = 0.0, prev_rate_t = 0.0;  // the last posed frame's yaw rate
+  bool has_prev_rate = false;
+  const double max_yaw_accel = cfg.sensors.mocap.max_angular_accel_rad_s2;
   Eigen::Vector3d nu_dot = Eigen::Vector3d::Zero();
   Eigen::Vector2d v_W = Eigen::Vector2d::Zero();
   double last_contact_t = -1e9;
@@ -740,6 +743,25 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     const double th = motor.Theta(ti), thd = motor.ThetaDot(ti),
                  thdd = motor.ThetaDdot(ti);
 
+    // The yaw acceleration over the interval to this frame, as the detector
+    // takes it (contact::ContactEstimator): the change of the yaw rate (the
+    // gyro's, in the localiser's pose) since the last posed frame, bounded by
+    // what the ROV can do; none across a frame without a pose. The central
+    // difference over ±nu_dot_window_s spread a controller's rate step (0 to
+    // ≈ 0.9 rad/s within two IMU samples) over 0.2 s and missed the kick it
+    // gives the rod (calib_yaw's clean logs: the free rod's Γ residual at
+    // the turns, mean z² 1.77 on the tenth of the frames with the largest
+    // yaw acceleration).
+    if (mission) {
+      double yaw_accel = 0.0;
+      if (has_loc[i] && loc[i].pose_valid && has_prev_rate) {
+        const double dt = ti - prev_rate_t;
+        if (dt > 0.0 && dt <= cfg.contact.max_frame_gap_s)
+          yaw_accel = std::clamp((loc[i].pose.w_WB.z() - prev_rate) / dt, -max_yaw_accel,
+                                 max_yaw_accel);
+      }
+      nu_dot.z() = yaw_accel;
+    }
     // Advance the free rod to ti under the latest base motion.
     if (!rod_started) {  // At rest at the start, as the log's FT zero assumes.
       rod.Reset();
@@ -797,6 +819,9 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         nu = Eigen::Vector3d(v_B.x(), v_B.y(), r.pose.w_WB.z());
         nu_dot = nu_dot_frame[i];
         v_W = r.pose.v_WB.head<2>();
+        prev_rate = r.pose.w_WB.z();
+        prev_rate_t = ti;
+        has_prev_rate = true;
       }
     }
     // A stationary reference cannot hold a deflection: something holds the rod.
