@@ -57,6 +57,9 @@ int RunReconstruct(const ReconstructArgs& args) {
       evaluation::ReconstructionEvaluator::ForLog(args.log, options.config.tip.radius_m,
                                                   &error);
   if (!error.empty()) std::cerr << "feeler: warning: not evaluated: " << error << "\n";
+  if (evaluator && options.poses == pipeline::PoseMode::kFree &&
+      !evaluator->EnableWallFigures(&error))
+    std::cerr << "feeler: warning: no wall-normal figures: " << error << "\n";
   options.evaluator = evaluator.get();
   ProgressBar bar("reconstruct");
   options.progress = [&bar](double f) { bar.Update(f); };

@@ -115,13 +115,4 @@ std::vector<StartWall> WallsFromStart(const std::vector<ContactMeasurement>& con
   return out;
 }
 
-Eigen::Vector3d GyroAt(const std::vector<ImuSample>& imu, int64_t t_ns) {
-  FEELER_ESTIMATION_CHECK(!imu.empty(), "GyroAt needs IMU samples");
-  auto it =
-      std::upper_bound(imu.begin(), imu.end(), t_ns,
-                       [](int64_t t, const ImuSample& s) { return t < s.stamp_ns; });
-  if (it != imu.begin()) --it;
-  return it->w_B_rad_s;
-}
-
 }  // namespace feeler::estimation

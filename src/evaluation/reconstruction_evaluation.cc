@@ -95,15 +95,18 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
   auto poses = std::make_unique<PoseCursor>();
   if (!poses->stream.Open(truth_dir + "/pose.csv", error)) poses.reset();
   error->clear();
-  std::unique_ptr<ReconstructionEvaluator> out(
+  return std::unique_ptr<ReconstructionEvaluator>(
       new ReconstructionEvaluator(truth_dir, std::move(contacts), std::move(poses)));
-  // The true wall for the wall-normal figures; without it they stay NaN.
+}
+
+bool ReconstructionEvaluator::EnableWallFigures(std::string* error) {
+  // Only on request: a mesh wall's distance per frame is not free, and the
+  // other modes report the map against the wall (EvaluateMap) instead.
   geometry::WallConfig wall_config;
-  std::string wall_error;
-  if (fs::exists(truth_dir + "/wall.yaml", ec) &&
-      geometry::LoadWallConfig(truth_dir + "/wall.yaml", &wall_config, &wall_error))
-    out->wall_ = geometry::MakeWall(wall_config, truth_dir, &wall_error);
-  return out;
+  if (!geometry::LoadWallConfig(truth_dir_ + "/wall.yaml", &wall_config, error))
+    return false;
+  wall_ = geometry::MakeWall(wall_config, truth_dir_, error);
+  return wall_ != nullptr;
 }
 
 double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {

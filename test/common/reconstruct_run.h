@@ -40,6 +40,9 @@ inline ReconstructRun ReconstructEvaluated(const std::string& log, const std::st
   auto evaluator = evaluation::ReconstructionEvaluator::ForLog(
       log, options.config.tip.radius_m, &r.error);
   if (!evaluator) return r;
+  if (options.poses == pipeline::PoseMode::kFree &&
+      !evaluator->EnableWallFigures(&r.error))
+    return r;
   options.evaluator = evaluator.get();
   if (!pipeline::Reconstruct(options, &r.summary)) {
     r.error = r.summary.error;

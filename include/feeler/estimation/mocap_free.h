@@ -49,8 +49,4 @@ std::vector<StartWall> WallsFromStart(const std::vector<ContactMeasurement>& con
                                       const WallPatchMap::Options& patches,
                                       int min_contacts);
 
-/// The IMU's angular rate (B, rad/s) at t_ns: the sample at or before it (the
-/// first one before the stream starts). `imu` sorted by stamp, not empty.
-Eigen::Vector3d GyroAt(const std::vector<ImuSample>& imu, int64_t t_ns);
-
 }  // namespace feeler::estimation

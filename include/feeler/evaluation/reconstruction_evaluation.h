@@ -71,6 +71,11 @@ class ReconstructionEvaluator {
                                                          double tip_radius_m,
                                                          std::string* error);
 
+  /// Reads truth/wall.yaml for the pose errors' wall-normal and along-wall
+  /// parts and the late contacts' offsets (the mocap-free figures); without
+  /// it they stay NaN. False when the wall cannot be read.
+  bool EnableWallFigures(std::string* error);
+
   /// One frame's final result; returns its contact-point error (m), NaN
   /// unless the frame is a true contact found in contact with a pose.
   double AddFrame(const contact::FrameResult& frame);
