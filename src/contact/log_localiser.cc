@@ -479,6 +479,8 @@ void LogLocaliser::FinalizeTap(size_t end) {
         for (size_t j = i; j > first && n < kTouchLineFrames; --j) {
           const Record& q = window_[j - 1];
           if (q.state.rejected) continue;
+          // Yaw on one side only (a pose gap): the angles do not compare.
+          if (q.has_pose != window_[i].has_pose) return false;
           sum += q.state.gamma +
                  beta_release * std::remainder(at - theta_abs(q), 2.0 * M_PI);
           n += 1.0;

@@ -668,8 +668,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   // norm ≫ 1 here) leaves the steps as they are: without it the same
   // iterations and estimates (pool_wall seeds 1–3 and corner: the same
   // trajectory.tum, final costs within 2e-15 relative) without the column norms
-  // and the scaling of the Jacobian at every iteration.
-  solver_options.jacobi_scaling = false;
+  // and the scaling of the Jacobian at every iteration. The calibration
+  // states' columns (seconds, metres, a scale) need not have norms ≫ 1 and
+  // keep the scaling: not checked without it.
+  solver_options.jacobi_scaling = o.calibration.Any();
   solver_options.max_num_iterations = o.max_iterations;
   solver_options.function_tolerance = o.function_tolerance;
   solver_options.num_threads = o.num_threads;

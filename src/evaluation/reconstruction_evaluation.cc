@@ -150,10 +150,13 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
       if (sample_due) pose_series_.push_back(last_pose_);
     }
   }
-  if (wall_ && f.in_contact && f.pose_valid) {
-    late_offsets_.emplace_back(f.stamp_ns, wall_->SignedDistance(f.point.p_WC));
-    while (late_offsets_.front().first < f.stamp_ns - kLateWindowNs)
-      late_offsets_.pop_front();
+  if (wall_ && f.in_contact && f.pose_valid && f.point.p_WC.allFinite()) {
+    const double offset = wall_->SignedDistance(f.point.p_WC);
+    if (std::isfinite(offset)) {
+      late_offsets_.emplace_back(f.stamp_ns, offset);
+      while (late_offsets_.front().first < f.stamp_ns - kLateWindowNs)
+        late_offsets_.pop_front();
+    }
   }
   return err;
 }

@@ -1204,6 +1204,20 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   std::promise<void> octree_done;  // Destroyed before the join: never waits forever.
   // The evaluation's copy outlives this one.
   const std::shared_future<void> octree_final = octree_done.get_future().share();
+  bool surface_built = false;
+  auto start_evaluation = [&] {
+    if (!evaluator) return;
+    evaluation = std::thread([&, octree_final] {
+      try {
+        const auto t_evaluation = std::chrono::steady_clock::now();
+        evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error,
+                                          [&octree_final] { octree_final.wait(); });
+        evaluation_seconds = SecondsSince(t_evaluation);
+      } catch (...) {
+        evaluation_failure = std::current_exception();
+      }
+    });
+  };
   {
     std::exception_ptr finalize_failure;
     std::thread finalize;
@@ -1216,18 +1230,11 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
         }
       });
     const JoinOnExit join_finalize{finalize};
-    if (!map.BuildSurface(&error)) summary->report_note = "surface: " + error;
-    if (evaluator)
-      evaluation = std::thread([&, octree_final] {
-        try {
-          const auto t_evaluation = std::chrono::steady_clock::now();
-          evaluation_ok = evaluator->Finish(map, &summary->accuracy, &evaluation_error,
-                                            [&octree_final] { octree_final.wait(); });
-          evaluation_seconds = SecondsSince(t_evaluation);
-        } catch (...) {
-          evaluation_failure = std::current_exception();
-        }
-      });
+    surface_built = map.BuildSurface(&error);
+    if (!surface_built) summary->report_note = "surface: " + error;
+    // A surface that failed is built again by map.Write, which rewrites what
+    // the evaluation reads: then the evaluation starts after the write.
+    if (surface_built) start_evaluation();
     if (finalize.joinable()) finalize.join();
     if (finalize_failure) std::rethrow_exception(finalize_failure);
   }
@@ -1238,6 +1245,7 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     summary->output_error = true;
     return false;
   }
+  if (!surface_built) start_evaluation();
   for (io::CsvWriter* w : {&contacts_csv, &frames_csv, &tum}) {
     if (!w->Close(&error)) {
       summary->error = stage.InTarget(error);
@@ -1430,10 +1438,10 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   }
   // The files of earlier runs that this one did not write go (report.html
   // after --no-report); summary.json is moved in last.
-  if (!stage.Commit(
-          {"contacts.csv", "frames.csv", "trajectory.tum", "map.pcd", "surface.ply",
-           "map.bt", "summary.json", "report.html", "report.log", "solve_ms.csv"},
-          "summary.json", &summary->error)) {
+  if (!stage.Commit({"contacts.csv", "frames.csv", "trajectory.tum", "map.pcd",
+                     "surface.ply", "map.bt", "summary.json", "report.html", "report.log",
+                     "solve_ms.csv", "contacts_body.csv"},
+                    "summary.json", &summary->error)) {
     summary->output_error = true;
     return false;
   }

@@ -1,6 +1,7 @@
 // The simulator's truth rod (src-private to sim).
 #pragma once
 
+#include <cmath>
 #include <optional>
 
 #include "feeler/config/system_config.h"
@@ -77,7 +78,15 @@ class TruthRod {
       const double y_a = c.kind == ContactKind::kShaft
                              ? c.shaft_deflection
                              : statics().length() * std::tan(c.psi);
-      modal_->StepConstrained(dt, base, a, y_a, (y_a - modal_->Deflection(a)) / dt);
+      // The same end-of-step rate for a tip held on the wall: y = L tan ψ,
+      // ẏ = L ψ̇ / cos² ψ.
+      const double y_rate_lag = c.kind == ContactKind::kShaft
+                                    ? 0.0
+                                    : -0.5 * dt * base.angular_acceleration *
+                                          statics().length() /
+                                          (std::cos(c.psi) * std::cos(c.psi));
+      modal_->StepConstrained(dt, base, a, y_a,
+                              (y_a - modal_->Deflection(a)) / dt + y_rate_lag);
     }
   }
 

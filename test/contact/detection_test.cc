@@ -162,9 +162,7 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   //    the rate from the neighbouring frames' angles instead of the causal
   //    filter's, which lags where the sweep turns: recall 0.9755 → 0.9886,
   //    precision 0.9917 → 0.9886.
-  // Each case fails its "before" on at least one bound; the two damped cases’
-  // precision bounds sit just below the measured 0.907 and 0.9886, so that a
-  // further loss at the release fails.
+  // Each case failed its "before" on at least one bound.
   // The simulator's held rod then left the wall early (its rate lagged by
   // θ̈ dt / 2: src/sim/truth_rod.h); with that mended the true taps end
   // later, and the release takes the contact's own moment–angle line near
@@ -174,8 +172,10 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   //  - ζ 0.7 at 1 rad/s, seed 2: 0.907 / 0.994 → 0.980 / 0.928: the damped
   //    rod's release now ends one frame early on 26 of 63 taps (the push
   //    there is within its noise of zero: the damping moment 2ζ c θ̇ / ω
-  //    ≈ 19 mN·m against 18 mN·m of stiffness, θ̇ from the angles); the
-  //    recall bound sits below 0.928.
+  //    ≈ 19 mN·m against 18 mN·m of stiffness, θ̇ from the angles). A known
+  //    shortfall against the 0.98 (README), not a target: the
+  //    bounds sit below the measured 0.980 / 0.928 by about a frame in a
+  //    hundred, so that a further loss fails.
   const std::vector<BoundaryCase> cases = {
       {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.975, 0.92},
       {"1 rad/s, seed 1", "pool_wall", 1, 1.0, 0.01, {}, 0.98, 0.98},

@@ -91,7 +91,9 @@ class WindowEstimator {
     double initial_velocity_std_m_s = 1.0;
     double initial_gyro_bias_std_rad_s = 0.05;
     double initial_accel_bias_std_m_s2 = 0.5;
-    /// Caps of one Solve.
+    /// Caps of one Solve. The time cap is checked after each iteration, the
+    /// first included, so a solve always takes its first step and can run
+    /// past the cap by one iteration (≈ 0.6 ms median on pool_wall).
     int max_iterations = 10;
     double max_solve_time_s = 0.004;
     /// Compute the marginal covariances (newest and oldest keyframe,

@@ -42,7 +42,7 @@ namespace feeler::pipeline {
 /// capture of the first ReconstructOptions::mocap_start_s only.
 enum class PoseMode { kMocap, kBatch, kWindow, kFree };
 const char* ToString(PoseMode mode);
-/// "mocap", "batch" or "window"; false with `*error` otherwise.
+/// "mocap", "batch", "window" or "free"; false with `*error` otherwise.
 bool ParsePoseMode(const std::string& name, PoseMode* mode, std::string* error);
 
 /// The pose estimator's run (summary.json `estimator`).
