@@ -498,7 +498,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   }
   // The motion-capture and depth samples of each keyframe, stacked into one
   // residual block per keyframe (KeyframeMeasurementsFactor); with the lever
-  // arm calibrated, one block per sample.
+  // arm calibrated, with it (LeverArmKeyframeFactor; one block per sample
+  // without compress_keyframe_measurements).
   const bool stack = !(calibration && o.calibration.lever_arm);
   std::vector<std::unique_ptr<internal::KeyframeMeasurementsFactor>> stacked(
       stack ? kf.size() : 0);
@@ -507,6 +508,16 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       stacked[k] = std::make_unique<internal::KeyframeMeasurementsFactor>();
     return stacked[k].get();
   };
+  // With the lever arm: one compressed block per keyframe on q, p, v, b and
+  // p_BM (internal::LeverArmKeyframeFactor, calibration_factors.h).
+  const bool lever_stack = !stack && o.compress_keyframe_measurements;
+  std::vector<std::unique_ptr<internal::LeverArmKeyframeFactor>> lever_stacked(
+      lever_stack ? kf.size() : 0);
+  auto lever_stacked_at = [&](size_t k) {
+    if (!lever_stacked[k])
+      lever_stacked[k] = std::make_unique<internal::LeverArmKeyframeFactor>();
+    return lever_stacked[k].get();
+  };
   for (const auto& [t_ns, m] : mocap) {
     if (t_ns < kf_begin || t_ns > imu_end) {
       ++summary->mocap_unused;
@@ -514,7 +525,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     }
     const size_t k = keyframe_before(t_ns);
     const ImuPreintegration& to_sample = to_sample_of.To(k, kf[k].stamp_ns, t_ns);
-    if (calibration && o.calibration.lever_arm)
+    if (lever_stack)
+      lever_stacked_at(k)->Add(internal::MocapFactor::WithLeverArmBlock(
+                                   to_sample, m->q_WM, m->p_WM, o.mocap_position_std_m,
+                                   o.mocap_attitude_std_rad),
+                               o.mocap_huber_scale);
+    else if (calibration && o.calibration.lever_arm)
       problem.AddResidualBlock(internal::MocapFactor::WithLeverArmBlock(
                                    to_sample, m->q_WM, m->p_WM, o.mocap_position_std_m,
                                    o.mocap_attitude_std_rad),
@@ -544,6 +560,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
           internal::DepthFactor::Create(to_sample, d.depth_m, o.depth_std_m);
       if (stack)
         stacked_at(k)->Add(depth, 0.0);
+      else if (lever_stack)
+        lever_stacked_at(k)->Add(depth, 0.0);
       else
         problem.AddResidualBlock(depth, nullptr, kf[k].q, kf[k].p, kf[k].v, kf[k].b);
       ++summary->depth_factors;
@@ -561,6 +579,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
             : static_cast<ceres::CostFunction*>(stacked[k].release());
     problem.AddResidualBlock(cost, nullptr, kf[k].q, kf[k].p, kf[k].v, kf[k].b);
   }
+  for (size_t k = 0; k < lever_stacked.size(); ++k)
+    if (lever_stacked[k])
+      problem.AddResidualBlock(lever_stacked[k].release(), nullptr, kf[k].q, kf[k].p,
+                               kf[k].v, kf[k].b, calibration->lever_block());
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;

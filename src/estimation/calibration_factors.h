@@ -50,6 +50,22 @@ T ElasticaChordFromLinear(const model::ElasticaTable& table, const T& psi_lin) {
   return T(x) + (psi_lin - T(y)) / slope;
 }
 
+// The chord angle ψ of ElasticaChordFromLinear at a double ψ_lin and its
+// derivative dψ/dψ_lin (1 / the table's local slope; 1 where the template
+// returns ψ_lin as it is): the same numbers as the Jet's parts.
+inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
+                                         double psi_lin, double* dpsi_dlin) {
+  *dpsi_dlin = 1.0;
+  if (!(std::abs(psi_lin) < 0.9 * table.max_psi())) return psi_lin;
+  const double x = table.ChordAngleFromMomentRatio(3.0 * psi_lin);
+  constexpr double kStep = 1e-5;  // as ElasticaChordFromLinear
+  const double slope =
+      (table.MomentRatio(x + kStep) - table.MomentRatio(x - kStep)) / (6.0 * kStep);
+  if (!(slope > 0.5)) return psi_lin;
+  *dpsi_dlin = 1.0 / slope;
+  return x;
+}
+
 // Contact of the tip sphere with a wall patch (as ContactFactor, factors.h)
 // with the calibration states: at the frame's stamped instant t, Δt after
 // keyframe i, the pose propagated by the IMU (R_t, p_t, v_t); the true
@@ -62,15 +78,34 @@ T ElasticaChordFromLinear(const model::ElasticaTable& table, const T& psi_lin) {
 //
 // with ω_B the gyro at t less b_g, c the configured stiffness (N·m/rad), ψ̃ =
 // Γ̃ / c, g(ψ) = Γ(ψ) / c the model's moment (the elastica's with its chord,
-// ElasticaChordFromLinear; ψ itself otherwise). Automatic differentiation. 1 residual;
-// parameters q_i, p_i, v_i, b_i, n, d, contact (3), b_a, b_b.
-class CalibratedContactFactor {
+// ElasticaChordFromLinear; ψ itself otherwise). 1 residual; parameters q_i,
+// p_i, v_i, b_i, n, d, contact (3), b_a, b_b.
+//
+// CalibratedContactResidual is the templated functor (automatic
+// differentiation: the reference); CalibratedContactFactor the same residual
+// with analytic Jacobians (the solver's: the Jet of the 25 parameters cost
+// ~20 % of a calibrating solve). With p_BT = p_BA + Rz(θ) p_AT(ψ) and its
+// derivatives ∂p_BT/∂θ, ∂p_BT/∂ψ (the model's templated code on a Jet of θ
+// and ψ), E = Exp(u), u = −τ ω_B, R_iΔv the velocity's preintegrated part and
+// the rotations perturbed in W (Ceres' quaternion tangent δ = φ/2; M and P as
+// in PropagatedPose, factors.h):
+//   ∂r/∂δ_i = −2 nᵀ [R_iΔp − τ R_iΔv + R p_BT]× / σ,  ∂r/∂p_i = nᵀ / σ,
+//   ∂r/∂v_i = (Δt − τ) nᵀ / σ,
+//   ∂r/∂b_g = nᵀ (R_i ∂Δp/∂b_g − τ R_i ∂Δv/∂b_g − R_t [E p_BT]× M
+//                 − τ R [p_BT]× J_r(u)) / σ      (ω_B = ω̃ − b_g),
+//   ∂r/∂b_a = nᵀ R_i (∂Δp/∂b_a − τ ∂Δv/∂b_a) / σ,  ∂r/∂n = p_WTᵀ / σ,
+//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,
+//   ∂r/∂s = −nᵀ R ∂p_BT/∂ψ ψ' ψ_lin / (s σ),  ∂r/∂τ = −nᵀ (v_t + R [ω_B]× p_BT) / σ,
+//   ∂r/∂b_a,b = −nᵀ R ∂p_BT/∂ψ ψ' (1 − w, w) / (c s σ),
+// ψ' = dψ/dψ_lin (ElasticaChordAndDerivative). Equal to the functor's
+// (calibration_factors_test.cc).
+class CalibratedContactResidual {
  public:
-  CalibratedContactFactor(const ImuPreintegration& to_sample,
-                          const model::MeasurementModel* model,
-                          const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
-                          double theta, double psi, double stiffness_N_m_rad,
-                          double knot_weight, double radius_m, double sigma_m)
+  CalibratedContactResidual(const ImuPreintegration& to_sample,
+                            const model::MeasurementModel* model,
+                            const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
+                            double theta, double psi, double stiffness_N_m_rad,
+                            double knot_weight, double radius_m, double sigma_m)
       : delta_(to_sample),
         model_(model),
         p_BA_(p_BA),
@@ -122,6 +157,45 @@ class CalibratedContactFactor {
     return true;
   }
 
+  /// The functor under automatic differentiation (the reference of the
+  /// analytic CalibratedContactFactor).
+  static ceres::CostFunction* CreateAutoDiff(const ImuPreintegration& to_sample,
+                                             const model::MeasurementModel* model,
+                                             const Eigen::Vector3d& p_BA,
+                                             const Eigen::Vector3d& gyro_B, double theta,
+                                             double psi, double stiffness_N_m_rad,
+                                             double knot_weight, double radius_m,
+                                             double sigma_m) {
+    return new ceres::AutoDiffCostFunction<CalibratedContactResidual, 1, 4, 3, 3, 6, 3, 1,
+                                           3, 1, 1>(
+        new CalibratedContactResidual(to_sample, model, p_BA, gyro_B, theta, psi,
+                                      stiffness_N_m_rad, knot_weight, radius_m, sigma_m));
+  }
+
+ protected:
+  PreintegratedDelta delta_;
+  const model::MeasurementModel* model_;
+  Eigen::Vector3d p_BA_, gyro_B_;
+  double theta_, psi_, inv_c_, w_, radius_m_, inv_sigma_m_;
+  const model::ElasticaTable* elastica_;
+};
+
+class CalibratedContactFactor
+    : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1, 3, 1, 1> {
+ public:
+  CalibratedContactFactor(const ImuPreintegration& to_sample,
+                          const model::MeasurementModel* model,
+                          const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
+                          double theta, double psi, double stiffness_N_m_rad,
+                          double knot_weight, double radius_m, double sigma_m)
+      : r_(to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad, knot_weight,
+           radius_m, sigma_m) {}
+
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    return r_.Evaluate(x, residual, jacobians);
+  }
+
   static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
                                      const model::MeasurementModel* model,
                                      const Eigen::Vector3d& p_BA,
@@ -129,18 +203,228 @@ class CalibratedContactFactor {
                                      double psi, double stiffness_N_m_rad,
                                      double knot_weight, double radius_m,
                                      double sigma_m) {
-    return new ceres::AutoDiffCostFunction<CalibratedContactFactor, 1, 4, 3, 3, 6, 3, 1,
-                                           3, 1, 1>(
-        new CalibratedContactFactor(to_sample, model, p_BA, gyro_B, theta, psi,
-                                    stiffness_N_m_rad, knot_weight, radius_m, sigma_m));
+    return new CalibratedContactFactor(to_sample, model, p_BA, gyro_B, theta, psi,
+                                       stiffness_N_m_rad, knot_weight, radius_m, sigma_m);
   }
 
  private:
-  PreintegratedDelta delta_;
-  const model::MeasurementModel* model_;
-  Eigen::Vector3d p_BA_, gyro_B_;
-  double theta_, psi_, inv_c_, w_, radius_m_, inv_sigma_m_;
-  const model::ElasticaTable* elastica_;
+  // The functor's members with the analytic evaluation.
+  struct Analytic : CalibratedContactResidual {
+    using CalibratedContactResidual::CalibratedContactResidual;
+    bool Evaluate(double const* const* x, double* residual, double** jacobians) const {
+      using common::so3::Skew;
+      using Eigen::Matrix3d;
+      using Eigen::Vector3d;
+      const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
+      const double* b = x[3];
+      const double* cal = x[6];
+      const Vector3d dbg(b[0] - delta_.bg[0], b[1] - delta_.bg[1], b[2] - delta_.bg[2]);
+      const Vector3d dba(b[3] - delta_.ba[0], b[4] - delta_.ba[1], b[5] - delta_.ba[2]);
+      const double t = delta_.dt_s, tau = cal[2], s = cal[1];
+      const Vector3d R_i_dv =
+          pose.R_i * (delta_.dv + delta_.dv_dbg * dbg + delta_.dv_dba * dba);
+      const Vector3d v_t = Vector3d(x[2][0], x[2][1], x[2][2]) +
+                           Vector3d(0.0, 0.0, -kGravity_m_s2) * t + R_i_dv;
+      const Vector3d w_B = gyro_B_ - Vector3d(b[0], b[1], b[2]);
+      const Vector3d u = -tau * w_B;
+      const Matrix3d E = common::so3::ExpMatrix<double>(u);
+      const Matrix3d R = pose.R_t * E;
+      const double theta = theta_ - cal[0];
+      const double bias = (1.0 - w_) * x[7][0] + w_ * x[8][0];
+      const double psi_lin = (psi_ - bias * inv_c_) / s;
+      double dpsi = 1.0;
+      const double psi = elastica_ != nullptr
+                             ? ElasticaChordAndDerivative(*elastica_, psi_lin, &dpsi)
+                             : psi_lin;
+      // p_BT and its derivatives in θ and ψ.
+      using Jet2 = ceres::Jet<double, 2>;
+      const Eigen::Matrix<Jet2, 3, 1> p_BT_j = model_->TipPositionInW<Jet2>(
+          Eigen::Matrix<Jet2, 3, 3>::Identity(), Eigen::Matrix<Jet2, 3, 1>::Zero(),
+          p_BA_.cast<Jet2>(), Jet2(theta, 0), Jet2(psi, 1));
+      Vector3d p_BT, dp_dtheta, dp_dpsi;
+      for (int a = 0; a < 3; ++a) {
+        p_BT[a] = p_BT_j[a].a;
+        dp_dtheta[a] = p_BT_j[a].v[0];
+        dp_dpsi[a] = p_BT_j[a].v[1];
+      }
+      const Vector3d R_p_BT = R * p_BT;
+      const Vector3d p_WT = pose.p_t - tau * v_t + R_p_BT;
+      const Eigen::Map<const Vector3d> n(x[4]);
+      residual[0] = inv_sigma_m_ * (n.dot(p_WT) - x[5][0] - radius_m_);
+      if (!std::isfinite(residual[0])) return false;
+      if (jacobians == nullptr) return true;
+      const Eigen::RowVector3d n_s = inv_sigma_m_ * n.transpose();
+      if (jacobians[0]) {
+        const Eigen::RowVector3d J =
+            n_s * (-2.0 * Skew<double>(pose.R_i_dp - tau * R_i_dv + R_p_BT));
+        Eigen::Map<Eigen::Matrix<double, 1, 4>> J_q(jacobians[0]);
+        J_q = J * pose.P.transpose();
+      }
+      using MapRow3 = Eigen::Map<Eigen::RowVector3d>;
+      if (jacobians[1]) MapRow3{jacobians[1]} = n_s;
+      if (jacobians[2]) MapRow3{jacobians[2]} = n_s * (t - tau);
+      if (jacobians[3]) {
+        Eigen::Map<Eigen::Matrix<double, 1, 6>> J(jacobians[3]);
+        J.head<3>() =
+            n_s * (pose.R_i * (delta_.dp_dbg - tau * delta_.dv_dbg) -
+                   pose.R_t * Skew<double>(E * p_BT) * pose.M -
+                   tau * R * Skew<double>(p_BT) * common::so3::RightJacobian<double>(u));
+        J.tail<3>() = n_s * pose.R_i * (delta_.dp_dba - tau * delta_.dv_dba);
+      }
+      if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_WT.transpose();
+      if (jacobians[5]) jacobians[5][0] = -inv_sigma_m_;
+      const double r_psi = (n_s * (R * dp_dpsi)).value() * dpsi;  // ∂r/∂ψ_lin
+      if (jacobians[6]) {
+        jacobians[6][0] = -(n_s * (R * dp_dtheta)).value();
+        jacobians[6][1] = -r_psi * psi_lin / s;
+        jacobians[6][2] = -(n_s * (v_t + R * w_B.cross(p_BT))).value();
+      }
+      if (jacobians[7]) jacobians[7][0] = -r_psi * inv_c_ / s * (1.0 - w_);
+      if (jacobians[8]) jacobians[8][0] = -r_psi * inv_c_ / s * w_;
+      return true;
+    }
+  };
+  Analytic r_;
+};
+
+// A keyframe's motion-capture samples with the lever arm a parameter block
+// (MocapFactor::WithLeverArmBlock) and its depth samples, stacked into one
+// residual block and handed to the solver as their Gauss–Newton square root,
+// as KeyframeMeasurementsFactor and CompressedKeyframeFactor (factors.h) do
+// without the lever arm: parameters q_i, p_i, v_i, b_i, p_BM; the stack's
+// Jacobian J (m × 18 over the tangents of q, p, v, b and p_BM; the depth
+// parts' lever-arm columns zero) and residual r (each part robust above its
+// Huber scale, the exact r' = w(s) r and J' = w J + 2 w'(s) r rᵀ J of
+// KeyframeMeasurementsFactor) give
+//
+//   r' = ( y, √(‖r‖² − ‖y‖²) ),  J' = ( R ; 0 ),  RᵀR = JᵀJ,  Rᵀy = Jᵀr,
+//
+// so the cost, gradient, Gauss–Newton matrix, Jacobi scaling, the
+// Levenberg–Marquardt model and the covariances are those of the samples as
+// their own blocks, with 19 residuals per keyframe in place of 6 per sample
+// (40 s of calib_wall: 400 blocks in place of 4800). J' is not the derivative
+// of r' (not for numeric Jacobian checks); without Jacobians r' = (‖r‖, 0, …).
+// Owns its parts.
+class LeverArmKeyframeFactor : public ceres::CostFunction {
+ public:
+  static constexpr int kTangent = 18;
+  LeverArmKeyframeFactor() {
+    *mutable_parameter_block_sizes() = {4, 3, 3, 6, 3};
+    set_num_residuals(kTangent + 1);
+  }
+
+  /// Appends a part on (q, p, v, b) or (q, p, v, b, p_BM); not null; robust
+  /// above `huber_scale` (0: not robust).
+  void Add(ceres::CostFunction* part, double huber_scale) {
+    FEELER_ESTIMATION_CHECK(part != nullptr, "a keyframe part must not be null");
+    const std::vector<int32_t>& sizes = part->parameter_block_sizes();
+    const bool lever = sizes.size() == 5;
+    FEELER_ESTIMATION_CHECK((sizes.size() == 4 || lever) && sizes[0] == 4 &&
+                                sizes[1] == 3 && sizes[2] == 3 && sizes[3] == 6 &&
+                                (!lever || sizes[4] == 3),
+                            "a keyframe part takes the blocks q, p, v, b [, p_BM]");
+    FEELER_ESTIMATION_CHECK(huber_scale >= 0, "Huber scale must be >= 0");
+    parts_.emplace_back(part);
+    lever_.push_back(lever);
+    scales_.push_back(huber_scale);
+    offsets_.push_back(rows_);
+    rows_ += part->num_residuals();
+  }
+  bool empty() const { return parts_.empty(); }
+
+  bool Evaluate(double const* const* x, double* residual,
+                double** jacobians) const override {
+    using RowMajor =
+        Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    const int m = rows_;
+    Eigen::VectorXd r(m);
+    Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>> out(residual);
+    const bool jac = jacobians != nullptr;
+    Eigen::Matrix<double, Eigen::Dynamic, kTangent> Jt(jac ? m : 0, kTangent);
+    Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
+    if (jac) manifold_.PlusJacobian(x[0], P.data());
+    static constexpr int kSizes[5] = {4, 3, 3, 6, 3};
+    RowMajor J[5];
+    for (size_t i = 0; i < parts_.size(); ++i) {
+      const int row = offsets_[i], mi = parts_[i]->num_residuals();
+      const int nb = lever_[i] ? 5 : 4;
+      double* Jp[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
+      if (jac)
+        for (int b = 0; b < nb; ++b) {
+          J[b].resize(mi, kSizes[b]);
+          Jp[b] = J[b].data();
+        }
+      if (!parts_[i]->Evaluate(x, r.data() + row, jac ? Jp : nullptr)) return false;
+      if (jac) {
+        auto rows = Jt.middleRows(row, mi);
+        rows.leftCols<3>().noalias() = J[0] * P;
+        rows.middleCols<3>(3) = J[1];
+        rows.middleCols<3>(6) = J[2];
+        rows.middleCols<6>(9) = J[3];
+        if (nb == 5)
+          rows.rightCols<3>() = J[4];
+        else
+          rows.rightCols<3>().setZero();
+      }
+      const double scale = scales_[i];
+      if (scale <= 0) continue;
+      auto ri = r.segment(row, mi);
+      const double sq = ri.squaredNorm(), b2 = scale * scale;
+      if (sq <= b2) continue;
+      const double sqrt_s = std::sqrt(sq);
+      const double rho = 2.0 * scale * sqrt_s - b2;
+      const double w = std::sqrt(rho / sq);
+      // dw/ds = (ρ'(s) s − ρ) / (2 w s²), ρ' = b/√s.
+      const double dw_ds = (scale * sqrt_s - rho) / (2.0 * w * sq * sq);
+      if (jac) {
+        auto rows = Jt.middleRows(row, mi);
+        const Eigen::Matrix<double, 1, kTangent> g = ri.transpose() * rows;  // ½ ds/dx
+        rows = (w * rows + (2.0 * dw_ds) * ri * g).eval();
+      }
+      ri *= w;
+    }
+    if (!jac) {
+      out.setZero();
+      out[0] = r.norm();
+      return std::isfinite(out[0]);
+    }
+    // Householder QR, Jt = Q (R; 0): y = (Qᵀ r)_{0..17}, and the rest of Qᵀ r
+    // gives ‖r‖² − ‖y‖² without cancellation.
+    Eigen::HouseholderQR<Eigen::Ref<Eigen::Matrix<double, Eigen::Dynamic, kTangent>>> qr(
+        Jt);
+    r.applyOnTheLeft(qr.householderQ().transpose());
+    const int k = std::min(m, kTangent);
+    Eigen::Matrix<double, kTangent, kTangent> R =
+        Eigen::Matrix<double, kTangent, kTangent>::Zero();
+    R.topRows(k) = Jt.topRows(k).triangularView<Eigen::Upper>();
+    out.setZero();
+    out.head(k) = r.head(k);
+    out[kTangent] = r.tail(m - k).norm();
+    if (!out.allFinite() || !R.allFinite()) return false;
+    // Ambient Jacobians: the solver takes J_q P (P has orthonormal columns).
+    using Map = Eigen::Map<RowMajor>;
+    if (jacobians[0]) {
+      Map Jq(jacobians[0], kTangent + 1, 4);
+      Jq.topRows<kTangent>().noalias() = R.leftCols<3>() * P.transpose();
+      Jq.bottomRows<1>().setZero();
+    }
+    static constexpr int kOffset[5] = {0, 3, 6, 9, 15}, kSize[5] = {3, 3, 3, 6, 3};
+    for (int b = 1; b < 5; ++b) {
+      if (!jacobians[b]) continue;
+      Map Jb(jacobians[b], kTangent + 1, kSize[b]);
+      Jb.topRows<kTangent>() = R.middleCols(kOffset[b], kSize[b]);
+      Jb.bottomRows<1>().setZero();
+    }
+    return true;
+  }
+
+ private:
+  std::vector<std::unique_ptr<ceres::CostFunction>> parts_;
+  std::vector<bool> lever_;
+  std::vector<double> scales_;
+  std::vector<int> offsets_;
+  int rows_ = 0;
+  ceres::EigenQuaternionManifold manifold_;
 };
 
 // Gaussian prior on an N-vector block: r_k = (x_k − μ_k) / σ_k.

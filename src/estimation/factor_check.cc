@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "estimation/calibration_factors.h"
 #include "estimation/check.h"
 #include "estimation/factors.h"
 #include "estimation/marginalization.h"
@@ -310,6 +311,115 @@ JacobianCheck CheckPatchMarginalizationPrior(const Eigen::Vector3d& n0, double d
   const ceres::SphereManifold<3> sphere;
   double x[4] = {n.x(), n.y(), n.z(), d};
   return Probe(*cost, {&sphere, nullptr}, {x, x + 3}, relative_precision);
+}
+
+JacobianCheck CheckCalibratedContactFactor(
+    const ImuPreintegration& to_sample, const model::MeasurementModel* model,
+    const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B, double theta, double psi,
+    double stiffness_N_m_rad, double knot_weight, double radius_m, double sigma_m,
+    const KeyframeState& i, const Eigen::Vector3d& n_W, double d_m,
+    const Eigen::Vector3d& calibration, double b_a, double b_b, bool automatic,
+    double relative_precision) {
+  FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
+  const std::unique_ptr<ceres::CostFunction> cost(
+      automatic ? internal::CalibratedContactResidual::CreateAutoDiff(
+                      to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad,
+                      knot_weight, radius_m, sigma_m)
+                : internal::CalibratedContactFactor::Create(
+                      to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad,
+                      knot_weight, radius_m, sigma_m));
+  const ceres::EigenQuaternionManifold quat;
+  const ceres::SphereManifold<3> sphere;
+  const Blocks a(i);
+  const Eigen::Vector3d n = n_W.normalized();
+  const std::array<double, 3> n_block = {n.x(), n.y(), n.z()};
+  const std::array<double, 3> cal = {calibration[0], calibration[1], calibration[2]};
+  return Probe(
+      *cost,
+      {&quat, nullptr, nullptr, nullptr, &sphere, nullptr, nullptr, nullptr, nullptr},
+      {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(), n_block.data(), &d_m,
+       cal.data(), &b_a, &b_b},
+      relative_precision);
+}
+
+bool LeverArmKeyframeStackNormalEquations(
+    const std::vector<ImuPreintegration>& mocap_to_sample,
+    const std::vector<MocapSample>& mocap,
+    const std::vector<ImuPreintegration>& depth_to_sample,
+    const std::vector<DepthSample>& depth, const Eigen::Vector3d& p_BM, double sigma_m,
+    double sigma_rad, double depth_sigma_m, double huber_scale, const KeyframeState& i,
+    NormalEquations* stack, NormalEquations* parts) {
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  FEELER_ESTIMATION_CHECK(mocap_to_sample.size() == mocap.size() &&
+                              depth_to_sample.size() == depth.size() &&
+                              !(mocap.empty() && depth.empty()),
+                          "one preintegration per sample, and a sample");
+  constexpr int kTangent = internal::LeverArmKeyframeFactor::kTangent;
+  const Blocks a(i);
+  const std::array<double, 3> lever = {p_BM.x(), p_BM.y(), p_BM.z()};
+  const double* x[5] = {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data(),
+                        lever.data()};
+  Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
+  ceres::EigenQuaternionManifold().PlusJacobian(x[0], P.data());
+  // The tangent Jacobian (m × 18) and residual of `cost` (4 or 5 blocks).
+  auto evaluate = [&](const ceres::CostFunction& cost, Eigen::VectorXd* r,
+                      Eigen::MatrixXd* J) {
+    static constexpr int kSizes[5] = {4, 3, 3, 6, 3}, kOffset[5] = {0, 3, 6, 9, 15};
+    const int m = cost.num_residuals();
+    const size_t nb = cost.parameter_block_sizes().size();
+    std::vector<RowMajor> Jb(nb);
+    std::vector<double*> ptr(nb);
+    for (size_t b = 0; b < nb; ++b) {
+      Jb[b].setZero(m, kSizes[b]);
+      ptr[b] = Jb[b].data();
+    }
+    r->resize(m);
+    if (!cost.Evaluate(x, r->data(), ptr.data())) return false;
+    J->setZero(m, kTangent);
+    J->leftCols<3>() = Jb[0] * P;
+    for (size_t b = 1; b < nb; ++b) J->middleCols(kOffset[b], kSizes[b]) = Jb[b];
+    return true;
+  };
+  internal::LeverArmKeyframeFactor factor;
+  std::vector<std::unique_ptr<ceres::CostFunction>> own;
+  std::vector<double> scales;
+  for (size_t s = 0; s < mocap.size(); ++s) {
+    factor.Add(internal::MocapFactor::WithLeverArmBlock(
+                   mocap_to_sample[s], mocap[s].q_WM, mocap[s].p_WM, sigma_m, sigma_rad),
+               huber_scale);
+    own.emplace_back(internal::MocapFactor::WithLeverArmBlock(
+        mocap_to_sample[s], mocap[s].q_WM, mocap[s].p_WM, sigma_m, sigma_rad));
+    scales.push_back(huber_scale);
+  }
+  for (size_t s = 0; s < depth.size(); ++s) {
+    factor.Add(internal::DepthFactor::Create(depth_to_sample[s], depth[s].depth_m,
+                                             depth_sigma_m),
+               0.0);
+    own.emplace_back(internal::DepthFactor::Create(depth_to_sample[s], depth[s].depth_m,
+                                                   depth_sigma_m));
+    scales.push_back(0.0);
+  }
+  Eigen::VectorXd r;
+  Eigen::MatrixXd J;
+  if (!evaluate(factor, &r, &J)) return false;
+  stack->H = J.transpose() * J;
+  stack->g = J.transpose() * r;
+  // Without Jacobians the compressed block's residual is (‖r‖, 0, …).
+  Eigen::VectorXd r0(factor.num_residuals());
+  if (!factor.Evaluate(x, r0.data(), nullptr)) return false;
+  stack->cost = r0.squaredNorm();
+  parts->H = Eigen::MatrixXd::Zero(kTangent, kTangent);
+  parts->g = Eigen::VectorXd::Zero(kTangent);
+  parts->cost = 0.0;
+  for (size_t k = 0; k < own.size(); ++k) {
+    if (!evaluate(*own[k], &r, &J)) return false;
+    const double s = r.squaredNorm(), b = scales[k];
+    const bool robust = b > 0 && s > b * b;
+    parts->cost += robust ? 2.0 * b * std::sqrt(s) - b * b : s;
+    parts->g += (robust ? b / std::sqrt(s) : 1.0) * J.transpose() * r;
+    parts->H += J.transpose() * J;
+  }
+  return true;
 }
 
 }  // namespace feeler::estimation

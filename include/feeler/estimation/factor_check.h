@@ -114,4 +114,45 @@ JacobianCheck CheckPatchMarginalizationPrior(const Eigen::Vector3d& n0, double d
                                              const Eigen::Vector3d& n, double d,
                                              double relative_precision);
 
+/// The self-calibrating contact factor (src/estimation/calibration_factors.h)
+/// on keyframe i and the patch (n_W unit, d_m) with the contact block
+/// `calibration` (δθ rad, s, τ s) and the Mz zero's knots b_a, b_b (N·m):
+/// the frame's (θ, ψ) of `model` (not null), the gyro ω̃ at the frame,
+/// stiffness c (N·m/rad), the later knot's weight w. `automatic`: the functor
+/// under automatic differentiation (the reference), else the analytic factor
+/// the smoother solves with.
+JacobianCheck CheckCalibratedContactFactor(
+    const ImuPreintegration& to_sample, const model::MeasurementModel* model,
+    const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B, double theta, double psi,
+    double stiffness_N_m_rad, double knot_weight, double radius_m, double sigma_m,
+    const KeyframeState& i, const Eigen::Vector3d& n_W, double d_m,
+    const Eigen::Vector3d& calibration, double b_a, double b_b, bool automatic,
+    double relative_precision);
+
+/// Gauss–Newton quantities of a set of residuals over the tangents of a
+/// keyframe's q, p, v, b and the lever arm p_BM (18): H = JᵀJ, g = Jᵀr and
+/// the cost Σρ(‖r‖²) (ρ the Huber loss, or ‖r‖²), robust parts weighted as
+/// the solver does (g is ½ the cost's gradient).
+struct NormalEquations {
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  double cost = 0.0;
+};
+
+/// Motion-capture samples with the lever arm a parameter block and depth
+/// samples of keyframe i, as the one compressed block of the lever-arm
+/// calibration (LeverArmKeyframeFactor, src/estimation/calibration_factors.h)
+/// into `stack`, and as their own factors into `parts` (H from the parts'
+/// Jacobians, g = ρ'(s) Jᵀr, the cost Σρ: H is the solver's only for parts
+/// within their Huber scale). mocap_to_sample[s] preintegrates to mocap[s]'
+/// true instant, depth_to_sample[s] to depth[s]'s. False when an evaluation
+/// fails.
+bool LeverArmKeyframeStackNormalEquations(
+    const std::vector<ImuPreintegration>& mocap_to_sample,
+    const std::vector<MocapSample>& mocap,
+    const std::vector<ImuPreintegration>& depth_to_sample,
+    const std::vector<DepthSample>& depth, const Eigen::Vector3d& p_BM, double sigma_m,
+    double sigma_rad, double depth_sigma_m, double huber_scale, const KeyframeState& i,
+    NormalEquations* stack, NormalEquations* parts);
+
 }  // namespace feeler::estimation
