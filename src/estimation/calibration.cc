@@ -314,21 +314,28 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
       // against a spread of 0.0032). The other rows keep their model
       // information. With few taps (7 in 25 s) the sandwich is itself noisy
       // and mostly below the model's; the larger is reported.
-      const Eigen::MatrixXd Y = Js * X;  // rows × m: ∂(calibration)/∂r
-      sandwich = Eigen::MatrixXd::Zero(m, m);
+      // Xᵀ H X = Σ_cc, so the sandwich's middle is Σ_cc less the contact
+      // rows' Y_iᵀ Y_i (Y_i = J_i X, ∂(calibration)/∂r_i), plus the taps'
+      // scores Σ_tap Y_iᵀ r_i: only the contact rows are multiplied out. The
+      // difference loses the digits of the contacts' share of the information
+      // (the stiffness: prior σ 0.1 against σ 0.002, ~4 of 16 digits).
+      sandwich = sigma;
       std::unordered_map<int, Eigen::VectorXd> scores;
+      Eigen::RowVectorXd y(m);
       int row = 0;
       for (ceres::ResidualBlockId id : eval.residual_blocks) {
         const int rows = problem->GetCostFunctionForResidualBlock(id)->num_residuals();
         const auto c = contact_clusters_.find(id);
-        if (c == contact_clusters_.end()) {
-          sandwich.noalias() +=
-              Y.middleRows(row, rows).transpose() * Y.middleRows(row, rows);
-        } else {
+        if (c != contact_clusters_.end()) {
           Eigen::VectorXd& g = scores[c->second];
           if (g.size() == 0) g = Eigen::VectorXd::Zero(m);
-          g.noalias() += Y.middleRows(row, rows).transpose() *
-                         Eigen::Map<const Eigen::VectorXd>(residuals.data() + row, rows);
+          for (int i = row; i < row + rows; ++i) {
+            y.setZero();
+            for (int p = J.rows[i]; p < J.rows[i + 1]; ++p)
+              y.noalias() += J.values[p] * X.row(J.cols[p]);
+            sandwich.noalias() -= y.transpose() * y;
+            g.noalias() += residuals[i] * y.transpose();
+          }
         }
         row += rows;
       }
