@@ -1,6 +1,9 @@
 // The batch smoother's cost with the self-calibration states: the 40 s
 // calib_wall log (IMU, motion capture, depth and its tip contacts on wall
-// patches) solved with no calibration state (Arg 0) and with all five (Arg 1).
+// patches) solved with no calibration state (Arg 0) and with all five (Arg 1),
+// in one solve (reconstruct solves the lever arm first without the contacts).
+// Counters: the build, the solve and the poses' covariance (s); the rest of
+// an iteration is the calibration's covariance (CalibrationProblem::Finish).
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -56,7 +59,9 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   }
   state.counters["contacts"] = summary.contact_factors;
   state.counters["iterations"] = summary.iterations;
+  state.counters["build_s"] = summary.build_time_s;
   state.counters["solve_s"] = summary.solve_time_s;
+  state.counters["pose_cov_s"] = summary.covariance_time_s;
 }
 BENCHMARK(BM_BatchSmootherCalibration)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
