@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
@@ -264,6 +265,97 @@ void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
     (*valid)[a] = true;
   }
 }
+
+// ------------------------------------------------------- gyro-aided poses
+
+// The body's pose at a frame's instant from the motion capture with the gyro
+// between its samples. The localiser's PoseBuffer fits a quadratic to the
+// mocap attitude over ±contact.pose_half_window_s; a yaw step of the ROV
+// (its rate from 0 to ≈ 0.9 rad/s within two IMU samples) is a kink in the
+// yaw that no quadratic over 0.3 s follows: at the kink the fit is off by
+// ≈ 0.09 Δω h (12 mrad at 0.9 rad/s, h = 0.15 s), which the rod's 0.6 m
+// lever turns into millimetres at the contact point, against a covariance
+// that holds the fit's noise only. The gyro follows the kink: the attitude
+// is R_WB(t) = D(t) G(t), with G the gyro's body rates integrated
+// (trapezoids, the rate linear between samples) and D = R_WB G⁻¹ slowly
+// varying (the gyro's bias and noise only), fitted by the same PoseBuffer
+// (same window, noise and outlier gate) to D_i = R_WM,i G(t_i)⁻¹ at the
+// mocap samples' true instants. The position is the marker's moved through
+// the lever arm sample by sample and fitted as before.
+class GyroAidedPoses {
+ public:
+  GyroAidedPoses(const LogData& data, const config::SystemConfig& cfg) {
+    for (const io::ImuRow& r : data.imu) {
+      if (!r.w_B.allFinite()) continue;
+      if (!t_.empty() && r.stamp_ns <= t_.back()) continue;
+      if (!t_.empty() && r.stamp_ns - t_.back() > kMaxGyroGap_ns) return;  // a dropout
+      if (t_.empty()) {
+        g_.push_back(Eigen::Quaterniond::Identity());
+      } else {
+        const double dt = (r.stamp_ns - t_.back()) * 1e-9;
+        g_.push_back((g_.back() * Eigen::Quaterniond(common::so3::Exp<double>(
+                                      0.5 * dt * (w_.back() + r.w_B))))
+                         .normalized());
+      }
+      t_.push_back(r.stamp_ns);
+      w_.push_back(r.w_B);
+    }
+    if (t_.size() < 2) return;
+    contact::PoseBuffer::Options bo = contact::PoseBuffer::Options::FromConfig(cfg);
+    const int64_t latency_ns =
+        static_cast<int64_t>(std::llround(cfg.sensors.mocap.latency_s * 1e9));
+    const Eigen::Vector3d p_BM = cfg.sensors.mocap.p_BM_m;
+    bo.latency_s = 0.0;
+    bo.p_BM.setZero();
+    bo.capacity = static_cast<int>(data.mocap.size()) + 8;
+    buffer_ = std::make_unique<contact::PoseBuffer>(bo);
+    for (const io::MocapRow& r : data.mocap) {
+      const int64_t t = r.stamp_ns - latency_ns;
+      Eigen::Quaterniond g;
+      Eigen::Vector3d w;
+      if (!Gyro(t, &g, &w)) continue;
+      // X_WB = X_WM X_BM⁻¹ (X_BM: the translation p_BM).
+      const Eigen::Quaterniond q = r.q_WM.normalized();
+      buffer_->Push(t, r.p_WM - (q * p_BM), q * g.conjugate());
+    }
+  }
+  bool ok() const { return buffer_ != nullptr && buffer_->size() >= 2; }
+
+  bool Query(int64_t t_ns, contact::PoseEstimate* pose) const {
+    Eigen::Quaterniond g;
+    Eigen::Vector3d w;
+    if (!ok() || !Gyro(t_ns, &g, &w)) return false;
+    if (buffer_->Query(t_ns, pose) != contact::PoseBuffer::Status::kOk) return false;
+    // R_WB Exp(δ) = D Exp(δ_D) G: δ = G⁻¹ δ_D, and the fit's attitude
+    // covariance is isotropic, so it holds for δ as it is.
+    pose->q_WB = (pose->q_WB * g).normalized();
+    pose->w_WB = pose->q_WB * w;
+    return true;
+  }
+
+ private:
+  static constexpr int64_t kMaxGyroGap_ns = 100'000'000;  // as the localiser's
+  // G and the rate at t (the rate linear between the samples around t).
+  bool Gyro(int64_t t_ns, Eigen::Quaterniond* g, Eigen::Vector3d* w) const {
+    if (t_.size() < 2 || t_ns < t_.front() || t_ns > t_.back()) return false;
+    const size_t b = std::max<size_t>(
+        1,
+        static_cast<size_t>(std::upper_bound(t_.begin(), t_.end(), t_ns) - t_.begin()));
+    const size_t i = std::min(b, t_.size() - 1) - 1;
+    const double h = (t_[i + 1] - t_[i]) * 1e-9, tau = (t_ns - t_[i]) * 1e-9;
+    const Eigen::Vector3d dw =
+        h > 0 ? Eigen::Vector3d((w_[i + 1] - w_[i]) / h) : Eigen::Vector3d::Zero();
+    *w = w_[i] + dw * tau;
+    *g = (g_[i] * Eigen::Quaterniond(
+                      common::so3::Exp<double>(w_[i] * tau + 0.5 * dw * tau * tau)))
+             .normalized();
+    return true;
+  }
+  std::vector<int64_t> t_;
+  std::vector<Eigen::Quaterniond> g_;
+  std::vector<Eigen::Vector3d> w_;
+  std::unique_ptr<contact::PoseBuffer> buffer_;
+};
 
 // ---------------------------------------------------------------- IMU channels
 
@@ -607,16 +699,29 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   const bool mission = !data.bench && !data.mocap.empty();
   if (mission) {
     size_t next = 0;
-    contact::LogLocaliser localiser(cfg, [&](const contact::FrameResult& r) {
+    auto on_frame = [&](const contact::FrameResult& r) {
       while (next < n && frames[next].stamp_ns < r.stamp_ns) ++next;
       if (next < n && frames[next].stamp_ns == r.stamp_ns) {
         loc[next] = r;
         has_loc[next] = true;
       }
-    });
+    };
+    std::unique_ptr<GyroAidedPoses> aided;
+    if (o.gyro_aided_poses) {
+      aided = std::make_unique<GyroAidedPoses>(data, cfg);
+      if (!aided->ok()) aided.reset();
+    }
+    contact::LogLocaliser::PoseSource source;
+    if (aided)
+      source = [&aided](int64_t t_ns, contact::PoseEstimate* pose) {
+        return aided->Query(t_ns, pose);
+      };
+    contact::LogLocaliser localiser(cfg, on_frame, source);
     // The marker sits at p_BM on the body (mocap_lever_arm): the
-    // localiser's PoseBuffer moves it to the body's origin with cfg's p_BM
-    // (X_WB = X_WM X_BM⁻¹), so the marker's pose goes in as logged.
+    // localiser's PoseBuffer (or GyroAidedPoses) moves it to the body's
+    // origin with cfg's p_BM (X_WB = X_WM X_BM⁻¹), so the marker's pose goes
+    // in as logged. The IMU channels below keep the mocap's own smoother:
+    // they compare the two sensors, so the gyro must not be in the pose.
     // The gyro drives the detector's free rod as in `reconstruct`
     // (LocaliseLog): the streams go in by stamp.
     size_t m = 0, g = 0;
@@ -768,10 +873,21 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       t_rod = ti;
       rod_started = true;
     }
+    // Within the interval the yaw rate goes linearly from the last posed
+    // frame's to this frame's (the yaw acceleration above), and the yaw
+    // with it: held at the last frame's, the rate lagged by up to a frame
+    // (0.36 rad/s a frame in calib_yaw's yaw steps) in the rod's drag and
+    // inertia, and the free rod's Γ left the model by up to 4 σ for 50 ms
+    // after every step (noise-free truth against the replay, seed 102).
+    const double t_interval = has_prev_rate ? prev_rate_t : t_rod;
     while (t_rod < ti - 1e-12) {
       const double h = std::min(kMotorDt, ti - t_rod);
+      const double tau = std::max(0.0, t_rod - t_interval);
+      Eigen::Vector3d nu_t = nu;
+      nu_t.z() += nu_dot.z() * tau;
+      const double yaw_t = yaw + nu.z() * tau + 0.5 * nu_dot.z() * tau * tau;
       const model::RodBaseMotion base =
-          model::MakeRodBaseMotion(yaw, nu, nu_dot, p_BA, motor.Out(t_rod),
+          model::MakeRodBaseMotion(yaw_t, nu_t, nu_dot, p_BA, motor.Out(t_rod),
                                    motor.OutDot(t_rod), motor.OutDdot(t_rod));
       rod.Step(h, base);
       if (fitting_release) {

@@ -81,6 +81,53 @@ TEST(ReplayImu, CleanTurningLogHasImuResidualsWithinTheNoise) {
                                   << " band " << c.band << " excess " << c.excess;
 }
 
+// The turning log's contact points and free rod (clean calib_yaw, seeds
+// 101 and 102, 20 s: 4 and 11 significant cells before).
+int SignificantCells(const ReplayResult& r, int channel) {
+  int n = 0;
+  for (const GapCell& c : ComputeGapGrid(r, GapOptions()).cells)
+    n += c.channel == channel && c.significant;
+  return n;
+}
+
+TEST(ReplayContacts, GyroAidedPosesFollowTheYawStepsOfATurningLog) {
+  const Loaded l = Load("calib_yaw", {"duration_s=20", "seed=101"});
+  ASSERT_TRUE(l.ok) << l.error;
+  ReplayOptions o = ReplayOptions::FromConfig(l.model);
+  const EffectValues v = ModelValues(l.model);
+  const ReplayResult aided = Replay(l.data, l.model, v, o);
+  o.gyro_aided_poses = false;
+  const ReplayResult plain = Replay(l.data, l.model, v, o);
+  // The mocap's quadratic fit over ±0.15 s rounds the yaw steps off by up
+  // to 11 mrad (0.6 m from the contact: millimetres against σ ≈ 1 mm):
+  // measured mean z² 1.91 over 99 scored points and 4 significant cells.
+  // With the gyro between the mocap samples the yaw error is 0.6 mrad RMS
+  // (the fit's noise) and the points pass the straightness test: 368
+  // points, mean z² 0.56. Bounds: the χ² mean of ≥ 300 points whose frames
+  // share a tap's pose (≈ 40 taps, so ≈ 40 independent values: σ of the
+  // mean ≈ 0.2) below 1 + 2 σ; the plain fit above 1.5.
+  EXPECT_GT(MeanZ2(plain.channels[kContactNormal]), 1.5);
+  EXPECT_GT(SignificantCells(plain, kContactNormal), 0);
+  ASSERT_GE(aided.channels[kContactNormal].size(), 300u);
+  EXPECT_LT(MeanZ2(aided.channels[kContactNormal]), 1.0);
+  EXPECT_EQ(SignificantCells(aided, kContactNormal), 0);
+}
+
+TEST(ReplayFreeRod, FollowsTheYawRateWithinAFrameAtTheTurns) {
+  const Loaded l = Load("calib_yaw", {"duration_s=20", "seed=102"});
+  ASSERT_TRUE(l.ok) << l.error;
+  const ReplayOptions o = ReplayOptions::FromConfig(l.model);
+  const ReplayResult r = Replay(l.data, l.model, ModelValues(l.model), o);
+  // The yaw rate steps from 0 to 0.9 rad/s within ≈ 35 ms; held at the last
+  // frame's value over each 13 ms interval, the rod's drag and inertia saw
+  // it up to 0.36 rad/s late and the free rod's Γ left the model by up to
+  // 4 σ after every step (10 significant moment cells at 0–4.8 Hz). With
+  // the rate linear across the interval none is left (the grid's own
+  // Bonferroni level, 1 %).
+  EXPECT_EQ(SignificantCells(r, kMoment), 0);
+  EXPECT_LT(MeanZ2(r.channels[kMoment]), 1.1);
+}
+
 TEST(ReplayImu, TheTrueLeverArmClosesTheAccelerometerResidual) {
   const Loaded l = Load("calib_yaw", kLeverArm);
   ASSERT_TRUE(l.ok) << l.error;

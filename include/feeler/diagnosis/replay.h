@@ -177,6 +177,11 @@ struct ReplayOptions {
   /// coloured residual's energy sat in the middle octaves.
   double imu_diff_window_s = 0.1;
   double imu_row_rate_hz = 10.0;
+  /// Mission logs with a gyro: the localiser's poses from the motion capture
+  /// with the gyro between its samples (replay.cc, GyroAidedPoses), which
+  /// follows the ROV's yaw steps that the mocap's quadratic fit rounds off;
+  /// false: the localiser's own PoseBuffer.
+  bool gyro_aided_poses = true;
 
   bool IsValid(std::string* error) const;
   static ReplayOptions FromConfig(const config::SystemConfig& config);
