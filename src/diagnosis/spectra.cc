@@ -4,6 +4,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <limits>
 #include <sstream>
 #include <unsupported/Eigen/FFT>
 
@@ -22,18 +23,38 @@ std::string Fmt(const char* format, double v) {
 
 bool IsPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
 
-// The first index of each run of rows whose t_s does not go back.
-std::vector<size_t> RunStarts(const std::vector<ResidualRow>& rows) {
+}  // namespace
+
+std::vector<size_t> ResidualRunStarts(const std::vector<ResidualRow>& rows,
+                                      double rate_hz, bool split_at_gaps) {
+  // A row more than kMaxStep sampling periods after the one before it starts
+  // a new run: one missing row (2 periods) is a gap, the frames' jitter
+  // (a few % of a period) is not.
+  constexpr double kMaxStep = 1.5;
+  const double max_step_s = split_at_gaps && rate_hz > 0
+                                ? kMaxStep / rate_hz
+                                : std::numeric_limits<double>::infinity();
   std::vector<size_t> starts;
   for (size_t i = 0; i < rows.size(); ++i)
-    if (i == 0 || rows[i].t_s < rows[i - 1].t_s) starts.push_back(i);
+    if (i == 0 || rows[i].t_s < rows[i - 1].t_s ||
+        rows[i].t_s - rows[i - 1].t_s > max_step_s)
+      starts.push_back(i);
   return starts;
 }
 
-size_t LongestRun(const std::vector<size_t>& starts, size_t n) {
+namespace {
+
+// The longest stretch of finite values inside one run.
+size_t LongestRun(const std::vector<size_t>& starts, const std::vector<double>& z) {
   size_t longest = 0;
-  for (size_t r = 0; r < starts.size(); ++r)
-    longest = std::max(longest, (r + 1 < starts.size() ? starts[r + 1] : n) - starts[r]);
+  for (size_t r = 0; r < starts.size(); ++r) {
+    const size_t end = r + 1 < starts.size() ? starts[r + 1] : z.size();
+    size_t len = 0;
+    for (size_t i = starts[r]; i < end; ++i) {
+      len = std::isfinite(z[i]) ? len + 1 : 0;
+      longest = std::max(longest, len);
+    }
+  }
   return longest;
 }
 
@@ -106,17 +127,25 @@ bool WelchPsd(const std::vector<double>& z, const std::vector<size_t>& run_start
   std::vector<std::complex<double>> spec;
   Eigen::FFT<double> fft;
   for (size_t r = 0; r < run_starts.size(); ++r) {
-    const size_t begin = run_starts[r];
-    const size_t end = r + 1 < run_starts.size() ? run_starts[r + 1] : z.size();
-    FEELER_CHECK(begin <= end && end <= z.size()) << "WelchPsd: run_starts out of order";
-    for (size_t s = begin; s + L <= end; s += hop) {
-      for (size_t k = 0; k < L; ++k) {
-        if (!std::isfinite(z[s + k])) return false;
-        buf[k] = w[k] * z[s + k];
+    const size_t run_begin = run_starts[r];
+    const size_t run_end = r + 1 < run_starts.size() ? run_starts[r + 1] : z.size();
+    FEELER_CHECK(run_begin <= run_end && run_end <= z.size())
+        << "WelchPsd: run_starts out of order";
+    // A non-finite value ends a stretch: segments lie within the finite
+    // stretches of a run (a value skipped would join samples that are not
+    // neighbours).
+    size_t begin = run_begin;
+    while (begin < run_end) {
+      while (begin < run_end && !std::isfinite(z[begin])) ++begin;
+      size_t end = begin;
+      while (end < run_end && std::isfinite(z[end])) ++end;
+      for (size_t s = begin; s + L <= end; s += hop) {
+        for (size_t k = 0; k < L; ++k) buf[k] = w[k] * z[s + k];
+        fft.fwd(spec, buf);
+        for (size_t k = 0; k <= L / 2; ++k) acc[k] += std::norm(spec[k]);
+        ++*segments;
       }
-      fft.fwd(spec, buf);
-      for (size_t k = 0; k <= L / 2; ++k) acc[k] += std::norm(spec[k]);
-      ++*segments;
+      begin = end;
     }
   }
   if (*segments == 0) return false;
@@ -139,8 +168,13 @@ std::vector<ResidualSpectrum> ResidualSpectra(const ReplayResult& before,
         imu && before.imu_row_rate_hz > 0 ? before.imu_row_rate_hz : before.frame_rate_hz;
     const std::vector<ResidualRow>& rows = before.channels[c];
     if (!(fs > 0) || rows.empty()) continue;
-    const std::vector<size_t> starts = RunStarts(rows);
-    const size_t longest = LongestRun(starts, rows.size());
+    // The contact channel's rows are a sequence of points from many taps
+    // (one band in the grid): its order is its time. Every other channel is
+    // cut where rows are missing (contacts, settle windows, pose gaps).
+    const bool gaps = c != kContactNormal;
+    const std::vector<size_t> starts = ResidualRunStarts(rows, fs, gaps);
+    const std::vector<double> z = Zs(rows);
+    const size_t longest = LongestRun(starts, z);
     int L = o.min_segment_length;
     if (longest < static_cast<size_t>(L)) continue;
     while (2 * L <= o.max_segment_length && static_cast<size_t>(8 * L) <= longest) L *= 2;
@@ -148,12 +182,11 @@ std::vector<ResidualSpectrum> ResidualSpectra(const ReplayResult& before,
     s.channel = c;
     s.rate_hz = fs;
     s.segment_length = L;
-    if (!WelchPsd(Zs(rows), starts, L, fs, &s.f_hz, &s.psd_before, &s.segments_before))
-      continue;
+    if (!WelchPsd(z, starts, L, fs, &s.f_hz, &s.psd_before, &s.segments_before)) continue;
     const std::vector<ResidualRow>& rows_after = after.channels[c];
     std::vector<double> f_after;
-    if (!WelchPsd(Zs(rows_after), RunStarts(rows_after), L, fs, &f_after, &s.psd_after,
-                  &s.segments_after))
+    if (!WelchPsd(Zs(rows_after), ResidualRunStarts(rows_after, fs, gaps), L, fs,
+                  &f_after, &s.psd_after, &s.segments_after))
       s.psd_after.clear();
     // The gap grid's octaves (gap_grid.cc: as many levels as the rows allow).
     if (c != kContactNormal) {

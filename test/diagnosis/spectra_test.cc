@@ -111,9 +111,56 @@ TEST(WelchPsd, SegmentsStayInsideTheirRuns) {
   EXPECT_EQ(segments, 3 * 8);
   // A run shorter than a segment gives none.
   EXPECT_FALSE(WelchPsd(z, {0}, 1024, 10.0, &f, &psd, &segments));
-  std::vector<double> bad = z;
-  bad[5] = NAN;
+}
+
+TEST(WelchPsd, NonFiniteSamplesAreSkippedNotTheChannel) {
+  // One NaN at 305 (in the second run) splits that run into stretches of 5
+  // and 294 samples: the first holds no segment of 64, the second 8
+  // (294 − 64 = 230 ≥ 7 hops of 32), so 8 + 8 + 8 segments as without it,
+  // and none of them holds the NaN (the estimate stays finite, the noise
+  // floor within the white-noise test's 1 ± 0.4 per bin over 24 segments:
+  // relative σ per bin ≈ 1/√(0.9 · 24) ≈ 0.22, mean over 31 inner bins
+  // within 1 ± 0.15).
+  std::vector<double> z = WhiteNoise(900, 4);
+  z[305] = NAN;
+  z[700] = INFINITY;  // the third run: 100 + 199 samples, 2 + 5 segments
+  std::vector<double> f, psd;
+  int segments = 0;
+  ASSERT_TRUE(WelchPsd(z, {0, 300, 600}, 64, 10.0, &f, &psd, &segments));
+  EXPECT_EQ(segments, 8 + 8 + (2 + 5));
+  double mean = 0.0;
+  for (size_t k = 1; k + 1 < psd.size(); ++k) {
+    ASSERT_TRUE(std::isfinite(psd[k])) << k;
+    mean += psd[k];
+  }
+  EXPECT_NEAR(mean / (psd.size() - 2), 1.0, 0.15);
+  // Only non-finite values: no segment.
+  std::vector<double> bad(200, NAN);
   EXPECT_FALSE(WelchPsd(bad, {0}, 64, 10.0, &f, &psd, &segments));
+}
+
+TEST(ResidualRunStarts, RunsSplitWhereTimeGoesBackOrRowsAreMissing) {
+  // 77 Hz rows: 0–99, then a contact leaves out 40 rows, then 100 more; an
+  // axis restart (t back to 0) after them; one missing row (2 periods)
+  // splits, the frames' jitter (±20 % of a period) does not.
+  const double rate = 77.0;
+  std::vector<ResidualRow> rows;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> jitter(-0.2, 0.2);
+  auto add = [&](double k) {
+    ResidualRow r;
+    r.t_s = (k + jitter(rng)) / rate;
+    rows.push_back(r);
+  };
+  for (int k = 0; k < 100; ++k) add(k);
+  for (int k = 140; k < 240; ++k) add(k);
+  for (int k = 0; k < 50; ++k) add(k);
+  for (int k = 51; k < 80; ++k) add(k);  // row 50 missing
+  const std::vector<size_t> starts = ResidualRunStarts(rows, rate, true);
+  EXPECT_EQ(starts, (std::vector<size_t>{0, 100, 200, 250}));
+  // Without the gaps (the contact channel: its points' order is its time),
+  // only where t goes back.
+  EXPECT_EQ(ResidualRunStarts(rows, rate, false), (std::vector<size_t>{0, 200}));
 }
 
 // A replay's channel rows from a sequence of z (t at `rate`, `runs` runs).

@@ -36,11 +36,20 @@ struct SpectrumOptions {
 
 /// Welch PSD of one sequence cut into runs (`run_starts`: first index of each
 /// run, increasing, the first 0) with segments of `segment_length` samples.
-/// Bins k = 0 … L/2 at f_k = k · rate_hz / L. False when no run holds a
-/// segment or a value is not finite.
+/// A non-finite value is skipped and ends its stretch: segments lie inside
+/// the finite stretches of a run. Bins k = 0 … L/2 at f_k = k · rate_hz / L.
+/// False when no stretch holds a segment.
+
 bool WelchPsd(const std::vector<double>& z, const std::vector<size_t>& run_starts,
               int segment_length, double rate_hz, std::vector<double>* f_hz,
               std::vector<double>* psd, int* segments);
+
+/// The first index of each run of a channel's rows: a run ends where t_s
+/// goes back (the IMU channels' axes one after the other) and, with
+/// `split_at_gaps`, where the next row comes more than 1.5 sampling periods
+/// (1 / rate_hz) later (rows left out: contacts, settle windows, pose gaps).
+std::vector<size_t> ResidualRunStarts(const std::vector<ResidualRow>& rows,
+                                      double rate_hz, bool split_at_gaps);
 
 struct ResidualSpectrum {
   int channel = 0;
