@@ -50,6 +50,21 @@ list(REMOVE_ITEM FEELER_SOURCES ${FEELER_BAG_SOURCES})
 set(FEELER_SURFACE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/mapping/pcl_cloud.cc
     ${CMAKE_CURRENT_SOURCE_DIR}/src/mapping/surface_entry.cc)
 list(REMOVE_ITEM FEELER_SOURCES ${FEELER_SURFACE_SOURCES})
+# And the sources that call Ceres' solver (src/estimation/solver_module.cc):
+# on x86-64 a module that libfeeler's generated stubs load on the first call,
+# so that a process that solves nothing does not load Ceres and its chain.
+set(FEELER_SOLVER_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/batch_smoother.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/calibration.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/factor_check.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/marginalization.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/window_estimator.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/ident/rod_fit.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/src/ident/tf_fit.cc)
+list(REMOVE_ITEM FEELER_SOURCES ${FEELER_SOLVER_SOURCES})
+set(FEELER_SOLVER_STUBS OFF)
+if(BUILD_SHARED_LIBS AND CMAKE_NM AND CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  set(FEELER_SOLVER_STUBS ON)
+endif()
 
 add_library(feeler ${FEELER_SOURCES})
 add_library(feeler::feeler ALIAS feeler)
@@ -113,6 +128,43 @@ foreach(module bag surface)
   target_compile_definitions(${target} PRIVATE ${FEELER_${module}_MODULE_DEFINITIONS})
 endforeach()
 target_link_libraries(feeler PRIVATE ${CMAKE_DL_LIBS})
+
+# The solver module: its objects are compiled once, the stubs generated from
+# them go into libfeeler, and the module links them with Ceres. libfeeler
+# keeps Ceres for its headers (ceres::Jet), and --as-needed leaves the
+# library out of its dependencies.
+if(FEELER_SOLVER_STUBS)
+  add_library(feeler_solver_objects OBJECT ${FEELER_SOLVER_SOURCES})
+  set_target_properties(feeler_solver_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_include_directories(feeler_solver_objects PRIVATE
+    ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(feeler_solver_objects PRIVATE Eigen3::Eigen yaml-cpp
+                        nlohmann_json::nlohmann_json Ceres::ceres)
+  # The same flags as libfeeler's own sources (-fPIC twice, as PCL adds it): the
+  # objects are the same and ccache finds them.
+  target_compile_options(feeler_solver_objects PRIVATE -Wall -Wextra -fPIC)
+  set(FEELER_SOLVER_STUBS_FILE ${CMAKE_CURRENT_BINARY_DIR}/solver_stubs.c)
+  add_custom_command(OUTPUT ${FEELER_SOLVER_STUBS_FILE}
+    COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM} -DOUT=${FEELER_SOLVER_STUBS_FILE}
+            "-DOBJECTS=$<TARGET_OBJECTS:feeler_solver_objects>"
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/FeelerSolverStubs.cmake
+    DEPENDS $<TARGET_OBJECTS:feeler_solver_objects>
+            ${CMAKE_CURRENT_SOURCE_DIR}/cmake/FeelerSolverStubs.cmake
+    COMMENT "Generating the solver module's stubs" VERBATIM)
+  target_sources(feeler PRIVATE ${FEELER_SOLVER_STUBS_FILE})
+  add_dependencies(feeler feeler_solver_objects)
+  add_library(feeler_solver MODULE $<TARGET_OBJECTS:feeler_solver_objects>)
+  target_link_libraries(feeler_solver PRIVATE feeler Ceres::ceres)
+  # The module's calls to its own functions stay in it (not through the stubs).
+  target_link_options(feeler_solver PRIVATE LINKER:-Bsymbolic-functions)
+  set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/solver_module.cc
+    APPEND PROPERTY COMPILE_DEFINITIONS
+    FEELER_SOLVER_MODULE_FILE="$<TARGET_FILE_NAME:feeler_solver>")
+  install(TARGETS feeler_solver LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  list(APPEND FEELER_MODULE_TARGETS feeler_solver)
+else()
+  target_sources(feeler PRIVATE ${FEELER_SOLVER_SOURCES})
+endif()
 # The surface module compiles PCL's kd-tree templates itself: --as-needed
 # leaves out the PCL libraries it then does not call (their loading cost).
 if(TARGET feeler_surface)
@@ -166,6 +218,9 @@ if(FEELER_BUILD_ROS_NODE)
     target_link_libraries(feeler_node PRIVATE feeler::feeler ${FEELER_ROSCPP_LIBRARIES}
                           Boost::system Boost::thread Boost::chrono pthread)
     target_compile_options(feeler_node PRIVATE -Wall -Wextra)
+    if(FEELER_MODULE_TARGETS)
+      add_dependencies(feeler_node ${FEELER_MODULE_TARGETS})  # Loaded at run time.
+    endif()
     install(TARGETS feeler_node RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
     install(DIRECTORY launch DESTINATION ${CMAKE_INSTALL_DATADIR}/feeler)
     message(STATUS "feeler_node: ROS 1 found, building the node")

@@ -6,7 +6,7 @@
 
 namespace feeler::common::internal {
 
-void* LoadModuleEntry(const char* file, const char* entry, std::string* error) {
+void* LoadModule(const char* file, std::string* error) {
   // The build tree and the install tree both keep the modules beside the
   // library that holds this function.
   std::string path = file;
@@ -22,10 +22,15 @@ void* LoadModuleEntry(const char* file, const char* entry, std::string* error) {
   if (handle == nullptr) {
     const char* reason = dlerror();
     *error = "cannot load " + path + ": " + (reason ? reason : "unknown reason");
-    return nullptr;
   }
+  return handle;
+}
+
+void* LoadModuleEntry(const char* file, const char* entry, std::string* error) {
+  void* handle = LoadModule(file, error);
+  if (handle == nullptr) return nullptr;
   void* address = dlsym(handle, entry);
-  if (address == nullptr) *error = "cannot load " + path + ": no " + entry;
+  if (address == nullptr) *error = std::string("cannot load ") + file + ": no " + entry;
   return address;
 }
 

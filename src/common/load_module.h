@@ -1,5 +1,6 @@
 // Internal: the library's own modules, shared objects built and installed
-// beside it (libfeeler_bag.so, libfeeler_surface.so) and loaded on first use,
+// beside it (libfeeler_bag.so, libfeeler_surface.so, libfeeler_solver.so) and
+// loaded on first use,
 // so that a process that does not need their dependencies does not pay for
 // loading them.
 #pragma once
@@ -12,5 +13,9 @@ namespace feeler::common::internal {
 /// never unloaded) and returns the address of its function `entry`; null
 /// with `*error` naming the file and the reason.
 void* LoadModuleEntry(const char* file, const char* entry, std::string* error);
+
+/// Loads `file` as above and returns its handle (for dlsym); null with
+/// `*error` naming the file and the reason.
+void* LoadModule(const char* file, std::string* error);
 
 }  // namespace feeler::common::internal
