@@ -17,6 +17,8 @@ struct ReconstructionEvaluator::PoseCursor {
   io::MocapRow row[2];  ///< row[0].stamp ≤ the last frame's instant < row[1].stamp.
   int rows = 0;         ///< Valid entries of row (0, 1 or 2).
   bool more = true;
+  /// The frames' pose errors (PoseError) are wanted: EnableWallFigures.
+  bool pose_errors = false;
 
   /// Advances to the pair around t; false when t is outside the truth.
   bool Around(int64_t t) {
@@ -101,7 +103,10 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
 
 bool ReconstructionEvaluator::EnableWallFigures(std::string* error) {
   // Only on request: a mesh wall's distance per frame is not free, and the
-  // other modes report the map against the wall (EvaluateMap) instead.
+  // other modes report the map against the wall (EvaluateMap) instead. The
+  // pose errors are kept from here on even when the wall cannot be read
+  // (its parts then stay NaN).
+  if (poses_) poses_->pose_errors = true;
   geometry::WallConfig wall_config;
   if (!geometry::LoadWallConfig(truth_dir_ + "/wall.yaml", &wall_config, error))
     return false;
@@ -140,14 +145,17 @@ double ReconstructionEvaluator::AddFrame(const contact::FrameResult& f) {
         if (nees >= 1.2373 && nees <= 14.4494) ++nees_in_bounds_;
         ++nees_n_;
       }
-      const Eigen::Quaterniond q = a.q_WM.slerp(s, b.q_WM).normalized();
-      if (!any_pose_) first_pose_ns_ = t;
-      const bool sample_due =
-          !any_pose_ || t - first_pose_ns_ >= static_cast<int64_t>(pose_series_.size()) *
-                                                  kPoseSeriesIntervalNs;
-      any_pose_ = true;
-      last_pose_ = PoseError(f, p, q, t);
-      if (sample_due) pose_series_.push_back(last_pose_);
+      if (poses_->pose_errors) {
+        const Eigen::Quaterniond q = a.q_WM.slerp(s, b.q_WM).normalized();
+        if (!any_pose_) first_pose_ns_ = t;
+        const bool sample_due =
+            !any_pose_ ||
+            t - first_pose_ns_ >=
+                static_cast<int64_t>(pose_series_.size()) * kPoseSeriesIntervalNs;
+        any_pose_ = true;
+        last_pose_ = PoseError(f, p, q, t);
+        if (sample_due) pose_series_.push_back(last_pose_);
+      }
     }
   }
   if (wall_ && f.in_contact && f.pose_valid && f.point.p_WC.allFinite()) {

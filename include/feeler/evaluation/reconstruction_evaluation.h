@@ -71,9 +71,12 @@ class ReconstructionEvaluator {
                                                          double tip_radius_m,
                                                          std::string* error);
 
-  /// Reads truth/wall.yaml for the pose errors' wall-normal and along-wall
-  /// parts and the late contacts' offsets (the mocap-free figures); without
-  /// it they stay NaN. False when the wall cannot be read.
+  /// Turns on the mocap-free figures: the frames' pose errors
+  /// (ReconstructionAccuracy::final_pose, pose_series; NaN without this
+  /// call), with their wall-normal and along-wall parts, and the late
+  /// contacts' offsets, from truth/wall.yaml. False when the wall cannot be
+  /// read (the pose errors are kept, their wall parts and the offsets stay
+  /// NaN).
   bool EnableWallFigures(std::string* error);
 
   /// One frame's final result; returns its contact-point error (m), NaN
