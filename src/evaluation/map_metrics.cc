@@ -5,7 +5,6 @@
 #include <cmath>
 #include <exception>
 #include <optional>
-#include <random>
 #include <sstream>
 #include <thread>
 #include <unordered_map>
@@ -13,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "evaluation/random_stream.h"
 #include "feeler/geometry/ply_io.h"
 #include "feeler/geometry/triangle_mesh.h"
 #include "feeler/geometry/wall.h"
@@ -171,6 +171,24 @@ class NearMask {
               bits_[static_cast<size_t>((z * size_[1] + y) * size_[0] + x)] = true;
       }
     }
+  }
+
+  // Whether some point of the box [blo, bhi] may be near (false: no point
+  // of it is in a marked cell).
+  bool MaybeNearBox(const Eigen::Vector3d& blo, const Eigen::Vector3d& bhi) const {
+    if (all_near_) return true;
+    if (empty_ || (bhi.array() < lo_.array()).any() || (blo.array() > hi_.array()).any())
+      return false;
+    int64_t from[3], to[3];
+    for (int a = 0; a < 3; ++a) {
+      from[a] = Index(std::max(blo[a], lo_[a]), a);
+      to[a] = Index(std::min(bhi[a], hi_[a]), a);
+    }
+    for (int64_t z = from[2]; z <= to[2]; ++z)
+      for (int64_t y = from[1]; y <= to[1]; ++y)
+        for (int64_t x = from[0]; x <= to[0]; ++x)
+          if (bits_[static_cast<size_t>((z * size_[1] + y) * size_[0] + x)]) return true;
+    return false;
   }
 
   bool MaybeNear(const Eigen::Vector3d& q) const {
@@ -418,24 +436,30 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
     // all triangles in order: the draws of the triangles before `from` are
     // skipped, not made (each uniform double takes one number of the
     // engine), so two ranges in two threads count what one pass counts.
+    // A triangle none of whose points is in a cell of the near mask (its
+    // box, 1 nm wider than the rounding of a sample can take it, in no
+    // marked cell) only makes its draws.
+    const Eigen::Vector3d rounding = Eigen::Vector3d::Constant(1e-9);
     const auto sample = [&](size_t from, size_t to, Counts* out) {
-      std::mt19937_64 rng(options.seed);
-      std::uniform_real_distribution<double> u01(0.0, 1.0);
+      // std::mt19937_64(seed) and uniform_real_distribution(0, 1), the
+      // skipped draws not tempered.
+      internal::RandomStream rng(options.seed);
       for (size_t k = 0; k < to; ++k) {
         const Eigen::Vector3i& t = triangles[k];
         if (!sampled(t)) continue;
         const double expected = expected_samples(t);
         int n = static_cast<int>(std::floor(expected));
-        if (u01(rng) < expected - n) ++n;  // Stochastic rounding: unbiased area.
+        if (rng.Uniform01() < expected - n) ++n;  // Stochastic rounding: unbiased area.
         const Eigen::Vector3d& a = vertices[t[0]];
         const Eigen::Vector3d& b = vertices[t[1]];
         const Eigen::Vector3d& c = vertices[t[2]];
-        if (k < from) {
-          rng.discard(2 * static_cast<unsigned long long>(n));
+        if (k < from || !near.MaybeNearBox(a.cwiseMin(b).cwiseMin(c) - rounding,
+                                           a.cwiseMax(b).cwiseMax(c) + rounding)) {
+          rng.Discard(2 * static_cast<uint64_t>(n));
           continue;
         }
         for (int i = 0; i < n; ++i) {
-          double s = u01(rng), r = u01(rng);
+          double s = rng.Uniform01(), r = rng.Uniform01();
           if (s + r > 1.0) {
             s = 1.0 - s;
             r = 1.0 - r;

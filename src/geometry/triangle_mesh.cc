@@ -12,6 +12,7 @@ namespace feeler::geometry {
 namespace {
 
 constexpr int kLeafSize = 4;
+constexpr int kCornerStride = 6;  // Vectors per entry of TriangleMeshBvh::corners_.
 constexpr int kMaxDepth = 64;
 
 // Closest point on segment [a, b]; `*at_a` / `*at_b` tell whether it is an end.
@@ -70,37 +71,20 @@ Eigen::Vector3d TriangleMesh::FaceNormal(int i) const {
   return len > 0.0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero();
 }
 
-Eigen::Vector3d ClosestPointOnTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
-                                       const Eigen::Vector3d& b, const Eigen::Vector3d& c,
-                                       TriangleFeature* feature) {
-  TriangleFeature dummy;
-  TriangleFeature* f = feature ? feature : &dummy;
-  const Eigen::Vector3d ab = b - a, ac = c - a;
+namespace {
+
+// ClosestPointOnTriangle's test for a segment or a point.
+bool IsDegenerate(const Eigen::Vector3d& ab, const Eigen::Vector3d& ac) {
   const double scale2 = std::max({ab.squaredNorm(), ac.squaredNorm(), 1e-300});
-  if (ab.cross(ac).squaredNorm() <= 1e-24 * scale2 * scale2) {
-    // Degenerate (a segment or a point): the best of the three edges.
-    const Eigen::Vector3d* v[3] = {&a, &b, &c};
-    const TriangleFeature edges[3] = {TriangleFeature::kEdge01, TriangleFeature::kEdge12,
-                                      TriangleFeature::kEdge20};
-    const TriangleFeature ends[3][2] = {
-        {TriangleFeature::kVertex0, TriangleFeature::kVertex1},
-        {TriangleFeature::kVertex1, TriangleFeature::kVertex2},
-        {TriangleFeature::kVertex2, TriangleFeature::kVertex0}};
-    double best = std::numeric_limits<double>::infinity();
-    Eigen::Vector3d out = a;
-    for (int e = 0; e < 3; ++e) {
-      double t;
-      const Eigen::Vector3d q = ClosestOnSegment(p, *v[e], *v[(e + 1) % 3], &t);
-      const double d2 = (p - q).squaredNorm();
-      if (d2 < best) {
-        best = d2;
-        out = q;
-        *f = t <= 0.0 ? ends[e][0] : (t >= 1.0 ? ends[e][1] : edges[e]);
-      }
-    }
-    return out;
-  }
-  // Ericson, Real-Time Collision Detection, ClosestPtPointTriangle.
+  return ab.cross(ac).squaredNorm() <= 1e-24 * scale2 * scale2;
+}
+
+// Ericson, Real-Time Collision Detection, ClosestPtPointTriangle, for a
+// triangle that is not degenerate, with its edges ab = b − a and ac = c − a.
+inline Eigen::Vector3d ClosestOnProperTriangle(
+    const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+    const Eigen::Vector3d& c, const Eigen::Vector3d& ab, const Eigen::Vector3d& ac,
+    TriangleFeature* f) {
   const Eigen::Vector3d ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
   if (d1 <= 0.0 && d2 <= 0.0) {
@@ -139,6 +123,40 @@ Eigen::Vector3d ClosestPointOnTriangle(const Eigen::Vector3d& p, const Eigen::Ve
   return a + ab * (vb * denom) + ac * (vc * denom);
 }
 
+}  // namespace
+
+Eigen::Vector3d ClosestPointOnTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                                       const Eigen::Vector3d& b, const Eigen::Vector3d& c,
+                                       TriangleFeature* feature) {
+  TriangleFeature dummy;
+  TriangleFeature* f = feature ? feature : &dummy;
+  const Eigen::Vector3d ab = b - a, ac = c - a;
+  if (IsDegenerate(ab, ac)) {
+    // Degenerate (a segment or a point): the best of the three edges.
+    const Eigen::Vector3d* v[3] = {&a, &b, &c};
+    const TriangleFeature edges[3] = {TriangleFeature::kEdge01, TriangleFeature::kEdge12,
+                                      TriangleFeature::kEdge20};
+    const TriangleFeature ends[3][2] = {
+        {TriangleFeature::kVertex0, TriangleFeature::kVertex1},
+        {TriangleFeature::kVertex1, TriangleFeature::kVertex2},
+        {TriangleFeature::kVertex2, TriangleFeature::kVertex0}};
+    double best = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d out = a;
+    for (int e = 0; e < 3; ++e) {
+      double t;
+      const Eigen::Vector3d q = ClosestOnSegment(p, *v[e], *v[(e + 1) % 3], &t);
+      const double d2 = (p - q).squaredNorm();
+      if (d2 < best) {
+        best = d2;
+        out = q;
+        *f = t <= 0.0 ? ends[e][0] : (t >= 1.0 ? ends[e][1] : edges[e]);
+      }
+    }
+    return out;
+  }
+  return ClosestOnProperTriangle(p, a, b, c, ab, ac, f);
+}
+
 TriangleMeshBvh::TriangleMeshBvh(TriangleMesh mesh) : mesh_(std::move(mesh)) {
   std::string error;
   FEELER_CHECK(mesh_.IsValid(&error)) << "TriangleMeshBvh: invalid mesh: " << error;
@@ -154,10 +172,16 @@ TriangleMeshBvh::TriangleMeshBvh(TriangleMesh mesh) : mesh_(std::move(mesh)) {
   }
   nodes_.reserve(2 * (n / kLeafSize + 1));
   Build(0, n, &centroids);
-  corners_.resize(3 * n);
+  // Each entry's corners, its two edges from a (as ClosestPointOnTriangle
+  // computes them) and whether it is degenerate (x of the sixth: 1).
+  corners_.resize(kCornerStride * n);
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector3i& t = mesh_.triangles[order_[i]];
-    for (int k = 0; k < 3; ++k) corners_[3 * i + k] = mesh_.vertices[t[k]];
+    Eigen::Vector3d* e = &corners_[kCornerStride * i];
+    for (int k = 0; k < 3; ++k) e[k] = mesh_.vertices[t[k]];
+    e[3] = e[1] - e[0];
+    e[4] = e[2] - e[0];
+    e[5] = Eigen::Vector3d(IsDegenerate(e[3], e[4]) ? 1.0 : 0.0, 0.0, 0.0);
   }
 }
 
@@ -197,9 +221,14 @@ int TriangleMeshBvh::Build(int begin, int end, std::vector<Eigen::Vector3d>* cen
 }
 
 void TriangleMeshBvh::TestTriangle(int entry, const Eigen::Vector3d& p, Hit* best) const {
+  // The same point as ClosestPointOnTriangle, without recomputing the
+  // edges and the degeneracy test of every triangle at every query.
+  const Eigen::Vector3d* e = &corners_[kCornerStride * entry];
   TriangleFeature feature;
-  const Eigen::Vector3d q = ClosestPointOnTriangle(
-      p, corners_[3 * entry], corners_[3 * entry + 1], corners_[3 * entry + 2], &feature);
+  const Eigen::Vector3d q =
+      e[5].x() != 0.0
+          ? ClosestPointOnTriangle(p, e[0], e[1], e[2], &feature)
+          : ClosestOnProperTriangle(p, e[0], e[1], e[2], e[3], e[4], &feature);
   const double d2 = (p - q).squaredNorm();
   if (d2 < best->squared_distance) {
     best->squared_distance = d2;

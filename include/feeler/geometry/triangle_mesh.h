@@ -86,7 +86,7 @@ class TriangleMeshBvh {
   TriangleMesh mesh_;
   std::vector<Node> nodes_;
   std::vector<int> order_;  // Triangle indices, leaves hold contiguous ranges.
-  std::vector<Eigen::Vector3d> corners_;  // 3 corners per entry of order_.
+  std::vector<Eigen::Vector3d> corners_;  // 6 per entry of order_ (triangle_mesh.cc).
 };
 
 }  // namespace feeler::geometry
