@@ -3,7 +3,10 @@
 #include <Eigen/Geometry>  // cross(): without it the call links to another library's copy.
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
+#include <deque>
 #include <exception>
+#include <mutex>
 #include <optional>
 #include <sstream>
 #include <thread>
@@ -201,9 +204,11 @@ class NearMask {
 
  private:
   static double Margin(double r) { return 1.001 * r + 1e-9; }
-  // Within [lo, hi] only; clamped against the rounding at hi.
+  // Within [lo, hi] only; clamped against the rounding at hi. The cast
+  // truncates where floor would round down, which differs only below 0,
+  // where the clamp gives 0 either way (and it is no call into libm).
   int64_t Index(double x, int a) const {
-    const int64_t i = static_cast<int64_t>(std::floor((x - lo_[a]) * inv_cell_));
+    const int64_t i = static_cast<int64_t>((x - lo_[a]) * inv_cell_);
     return std::clamp<int64_t>(i, 0, size_[a] - 1);
   }
   static constexpr int64_t kMaxCells = int64_t{1} << 24;  // 2 MB of bits.
@@ -213,6 +218,10 @@ class NearMask {
   int64_t size_[3] = {1, 1, 1};
   std::vector<bool> bits_;
 };
+
+// The (s, r) grid of a triangle's near-mask prefilter (EvaluateMap), for
+// triangles of 4 G² samples or more.
+constexpr int kPatchGrid = 32;
 
 // Wall samples worth a second thread (its start and the skipped draws cost
 // ~1 ms).
@@ -313,33 +322,78 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
             free_inside_wall = 0, free_touching_wall = 0;
   };
   VoxelCounts voxel_counts[2];
-  const auto classify = [&map, &wall](int part, VoxelCounts* c) {
-    int64_t i = 0;
-    map.VisitVoxels([&](const mapping::MapVoxel& v) {
-      if ((i++ & 1) != part) return;
-      const double d = wall->SignedDistance(v.center_W);
-      const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
-      if (v.occupied) {
-        ++c->occupied;
-        (std::abs(d) <= half_diagonal ? c->occupied_on_wall : c->occupied_off_wall)++;
-      } else {
-        ++c->free;
-        if (d < 0.0) ++c->free_inside_wall;
-        if (d < half_diagonal) ++c->free_touching_wall;
-      }
-    });
+  const auto classify_voxel = [&wall](const mapping::MapVoxel& v, VoxelCounts* c) {
+    const double d = wall->SignedDistance(v.center_W);
+    const double half_diagonal = 0.5 * std::sqrt(3.0) * v.size_m;
+    if (v.occupied) {
+      ++c->occupied;
+      (std::abs(d) <= half_diagonal ? c->occupied_on_wall : c->occupied_off_wall)++;
+    } else {
+      ++c->free;
+      if (d < 0.0) ++c->free_inside_wall;
+      if (d < half_diagonal) ++c->free_touching_wall;
+    }
   };
   std::optional<Worker> classifier;
   const auto classify_all = [&] {
     if (octree_ready) octree_ready();
     (void)map.Occupancy(Eigen::Vector3d::Zero());
-    std::optional<Worker> other;
-    if (std::thread::hardware_concurrency() > 1)
-      other.emplace([&] { classify(1, &voxel_counts[1]); });
-    else
-      classify(1, &voxel_counts[1]);
-    classify(0, &voxel_counts[0]);
-    if (other) other->Join();
+    if (std::thread::hardware_concurrency() <= 1) {
+      map.VisitVoxels(
+          [&](const mapping::MapVoxel& v) { classify_voxel(v, &voxel_counts[0]); });
+      return;
+    }
+    // One walk of the leaves (OctoMap's leaf iterator costs about what the
+    // distance does): this thread classifies every other leaf and hands the
+    // rest, 1024 at a time, to a second thread that classifies them as they
+    // come.
+    constexpr size_t kChunk = 1024;
+    std::mutex mutex;
+    std::condition_variable ready;
+    std::deque<std::vector<mapping::MapVoxel>> chunks;
+    bool walked = false;
+    Worker other([&] {
+      for (;;) {
+        std::vector<mapping::MapVoxel> chunk;
+        {
+          std::unique_lock<std::mutex> lock(mutex);
+          ready.wait(lock, [&] { return walked || !chunks.empty(); });
+          if (chunks.empty()) return;
+          chunk = std::move(chunks.front());
+          chunks.pop_front();
+        }
+        for (const mapping::MapVoxel& v : chunk) classify_voxel(v, &voxel_counts[1]);
+      }
+    });
+    const auto hand_over = [&](std::vector<mapping::MapVoxel>* chunk, bool last) {
+      {
+        const std::lock_guard<std::mutex> lock(mutex);
+        if (!chunk->empty()) chunks.push_back(std::move(*chunk));
+        walked = walked || last;
+      }
+      ready.notify_one();
+      chunk->clear();
+      chunk->reserve(kChunk);
+    };
+    std::vector<mapping::MapVoxel> chunk;
+    chunk.reserve(kChunk);
+    // Released on the way out whatever happens (a throw of the walk too).
+    struct Release {
+      const decltype(hand_over)& f;
+      std::vector<mapping::MapVoxel>* chunk;
+      ~Release() { f(chunk, true); }
+    } release{hand_over, &chunk};
+    int64_t i = 0;
+    map.VisitVoxels([&](const mapping::MapVoxel& v) {
+      if ((i++ & 1) == 0) {
+        classify_voxel(v, &voxel_counts[0]);
+        return;
+      }
+      chunk.push_back(v);
+      if (chunk.size() == kChunk) hand_over(&chunk, false);
+    });
+    hand_over(&chunk, true);
+    other.Join();
   };
   if (std::thread::hardware_concurrency() > 1)
     classifier.emplace(classify_all);
@@ -444,6 +498,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
       // std::mt19937_64(seed) and uniform_real_distribution(0, 1), the
       // skipped draws not tempered.
       internal::RandomStream rng(options.seed);
+      std::vector<char> patch_near(kPatchGrid * kPatchGrid);
       for (size_t k = 0; k < to; ++k) {
         const Eigen::Vector3i& t = triangles[k];
         if (!sampled(t)) continue;
@@ -458,12 +513,39 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
           rng.Discard(2 * static_cast<uint64_t>(n));
           continue;
         }
+        // A triangle with many samples: the near mask on a grid of its
+        // (s, r) parameters first. Cell (i, j) stands for the points
+        // a + s (b − a) + r (c − a) with s in [(i − ½)/G, (i + 3/2)/G], r
+        // likewise (wider than the rounding of s G can move a sample), whose
+        // box (1 nm wider) is tested; a sample in a cell without a near
+        // point is not near, and only its draws are made.
+        const bool patches = n >= 4 * kPatchGrid * kPatchGrid;
+        if (patches) {
+          const Eigen::Vector3d ab = b - a, ac = c - a;
+          for (int i = 0; i < kPatchGrid; ++i)
+            for (int j = 0; j < kPatchGrid; ++j) {
+              const double s0 = (i - 0.5) / kPatchGrid, s1 = (i + 1.5) / kPatchGrid;
+              const double r0 = (j - 0.5) / kPatchGrid, r1 = (j + 1.5) / kPatchGrid;
+              const Eigen::Vector3d p00 = a + s0 * ab + r0 * ac,
+                                    p10 = a + s1 * ab + r0 * ac,
+                                    p01 = a + s0 * ab + r1 * ac,
+                                    p11 = a + s1 * ab + r1 * ac;
+              patch_near[i * kPatchGrid + j] = near.MaybeNearBox(
+                  p00.cwiseMin(p10).cwiseMin(p01).cwiseMin(p11) - rounding,
+                  p00.cwiseMax(p10).cwiseMax(p01).cwiseMax(p11) + rounding);
+            }
+        }
         for (int i = 0; i < n; ++i) {
           double s = rng.Uniform01(), r = rng.Uniform01();
           if (s + r > 1.0) {
             s = 1.0 - s;
             r = 1.0 - r;
           }
+          if (patches &&
+              !patch_near[std::min(static_cast<int>(s * kPatchGrid), kPatchGrid - 1) *
+                              kPatchGrid +
+                          std::min(static_cast<int>(r * kPatchGrid), kPatchGrid - 1)])
+            continue;
           const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
           if (!near.MaybeNear(q)) continue;
           const bool in_swept = tip_grid.AnyWithin(q);

@@ -38,7 +38,8 @@ class RandomStream {
   /// libstdc++ computes it (std::generate_canonical: one 64-bit number
   /// divided by 2⁶⁴, and the largest double below 1 for what rounds to 1).
   double Uniform01() {
-    const double u = static_cast<double>(Next()) / 18446744073709551616.0;
+    // × 2⁻⁶⁴ is the division by 2⁶⁴ exactly (a power of two: no rounding).
+    const double u = static_cast<double>(Next()) * 0x1p-64;
     return u < 1.0 ? u : std::nextafter(1.0, 0.0);
   }
 
