@@ -49,8 +49,11 @@ TEST(SolverModule, TheCliStartsWithoutCeres) {
     GTEST_SKIP() << "the feeler executable is not built";
   const std::string out = LoadedBy("--version");
   ASSERT_NE(out.find("libfeeler.so"), std::string::npos) << out;  // LD_DEBUG worked.
-  EXPECT_EQ(out.find("libceres"), std::string::npos) << out;
+  // Ceres is linked into the module (Debian's CMake config takes libceres.a):
+  // its shared dependencies stand for it.
   EXPECT_EQ(out.find("libfeeler_solver"), std::string::npos) << out;
+  EXPECT_EQ(out.find("libglog"), std::string::npos) << out;
+  EXPECT_EQ(out.find("libcholmod"), std::string::npos) << out;
 }
 
 TEST(SolverModule, TheFirstCallLoadsTheModule) {
@@ -65,7 +68,7 @@ TEST(SolverModule, TheFirstCallLoadsTheModule) {
   }
   if (std::filesystem::exists(std::string(FEELER_BINARY_DIR) + "/libfeeler_solver.so")) {
     EXPECT_TRUE(Loaded("libfeeler_solver.so"));
-    EXPECT_TRUE(Loaded("libceres"));
+    EXPECT_TRUE(Loaded("libglog"));
   }
 }
 
