@@ -7,7 +7,8 @@
 # the same name: `jmp *slot`. A slot first points at a resolver that loads the
 # module, fills every slot with the module's own definitions (dlsym) and
 # jumps on with the caller's registers and stack as they were, so a stub
-# needs no signature and leaves no frame. x86-64 (System V) only; elsewhere
+# needs no signature and leaves no frame (endbr64, a no-op without CET, marks
+# the indirect jumps' targets). x86-64 (System V) only; elsewhere
 # the sources are compiled into libfeeler (CMakeLists.txt).
 cmake_minimum_required(VERSION 3.16)
 set(symbols)
@@ -49,9 +50,9 @@ foreach(s IN LISTS symbols)
   string(APPEND names "    \"${s}\",\n")
   string(APPEND slots "    \"  .quad .Lfeeler_solver_resolve_${i}\\n\"\n")
   string(APPEND stubs
-    "    \"  .globl ${s}\\n  .type ${s}, @function\\n${s}:\\n\"\n"
+    "    \"  .globl ${s}\\n  .type ${s}, @function\\n${s}:\\n  endbr64\\n\"\n"
     "    \"  jmp *feeler_solver_slots+${offset}(%rip)\\n\"\n"
-    "    \".Lfeeler_solver_resolve_${i}:\\n  pushq $${i}\\n  jmp .Lfeeler_solver_trampoline\\n\"\n"
+    "    \".Lfeeler_solver_resolve_${i}:\\n  endbr64\\n  pushq $${i}\\n  jmp .Lfeeler_solver_trampoline\\n\"\n"
     "    \"  .size ${s}, .-${s}\\n\"\n")
   math(EXPR i "${i} + 1")
 endforeach()
@@ -90,5 +91,5 @@ ${stubs}
 ")
 # Rewritten only when the symbols change: libfeeler is not relinked for a
 # change inside a function.
-file(COPY_FILE ${OUT}.tmp ${OUT} ONLY_IF_DIFFERENT)
+execute_process(COMMAND ${CMAKE_COMMAND} -E copy_if_different ${OUT}.tmp ${OUT})
 file(REMOVE ${OUT}.tmp)
