@@ -276,6 +276,69 @@ JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_s
                {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
 }
 
+CompressionCheck CheckCompressedMocapStack(
+    const std::vector<ImuPreintegration>& to_sample,
+    const std::vector<MocapSample>& samples, const Eigen::Vector3d& p_BM, double sigma_m,
+    double sigma_rad, double huber_scale, const KeyframeState& i) {
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using Compressed = internal::CompressedKeyframeFactor;
+  constexpr int n = Compressed::kTangent;
+  FEELER_ESTIMATION_CHECK(to_sample.size() == samples.size() && !samples.empty(),
+                          "one preintegration per motion-capture sample");
+  auto make_stack = [&] {
+    auto stack = std::make_unique<internal::KeyframeMeasurementsFactor>();
+    for (size_t s = 0; s < samples.size(); ++s)
+      stack->Add(internal::MocapFactor::Create(to_sample[s], samples[s].q_WM,
+                                               samples[s].p_WM, p_BM, sigma_m, sigma_rad),
+                 huber_scale);
+    return stack;
+  };
+  const Blocks a(i);
+  const double* x[4] = {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()};
+  const ceres::EigenQuaternionManifold quat;
+  Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
+  quat.PlusJacobian(a.q_xyzw.data(), P.data());
+  // The tangent Jacobian of a cost with the blocks q, p, v, b and m rows.
+  auto tangent = [&](const ceres::CostFunction& cost, Eigen::VectorXd* r) {
+    const int m = cost.num_residuals();
+    RowMajor J_q(m, 4), J_p(m, 3), J_v(m, 3), J_b(m, 6);
+    double* J[4] = {J_q.data(), J_p.data(), J_v.data(), J_b.data()};
+    r->resize(m);
+    FEELER_ESTIMATION_CHECK(cost.Evaluate(x, r->data(), J),
+                            "the stack does not evaluate");
+    Compressed::TangentJacobian Jt(m, n);
+    Jt << J_q * P, J_p, J_v, J_b;
+    return Jt;
+  };
+  CompressionCheck out;
+  const std::unique_ptr<internal::KeyframeMeasurementsFactor> stack = make_stack();
+  Eigen::VectorXd r;
+  Compressed::TangentJacobian Jt = tangent(*stack, &r);
+  out.rows = static_cast<int>(r.size());
+  out.JtJ_stack = Jt.transpose() * Jt;
+  out.Jtr_stack = Jt.transpose() * r;
+  out.cost_stack = 0.5 * r.squaredNorm();
+  Compressed::Matrix15 R;
+  Eigen::Matrix<double, n + 1, 1> y_storage;
+  Eigen::Map<Eigen::Matrix<double, n + 1, 1>> y(y_storage.data());
+  out.by_cholesky = Compressed::SquareRootByCholesky(Jt, r, &R, &y);
+  Compressed::SquareRootByQr(&Jt, &r, &R, &y);
+  out.JtJ_qr = R.transpose() * R;
+  out.Jtr_qr = R.transpose() * y.head<n>();
+
+  const Compressed compressed(make_stack());
+  Eigen::VectorXd rc;
+  const Compressed::TangentJacobian Jc = tangent(compressed, &rc);
+  out.JtJ_compressed = Jc.transpose() * Jc;
+  out.Jtr_compressed = Jc.transpose() * rc;
+  out.cost_compressed = 0.5 * rc.squaredNorm();
+  Eigen::VectorXd r_only(n + 1);
+  FEELER_ESTIMATION_CHECK(compressed.Evaluate(x, r_only.data(), nullptr),
+                          "the compressed stack does not evaluate");
+  out.cost_compressed_residual_only = 0.5 * r_only.squaredNorm();
+  return out;
+}
+
 JacobianCheck CheckMarginalizationPrior(const KeyframeState& x0,
                                         const Eigen::Matrix<double, 15, 15>& H,
                                         const Eigen::Matrix<double, 15, 1>& b,

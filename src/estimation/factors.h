@@ -643,13 +643,15 @@ class KeyframeMeasurementsFactor : public ceres::CostFunction {
 //
 //   r' = ( y, √(‖r‖² − ‖y‖²) ),  J' = ( R ; 0 ),  RᵀR = JᵀJ,  Rᵀy = Jᵀr
 //
-// (R and y from the Householder QR of J). Then ‖r'‖ = ‖r‖, J'ᵀJ' = JᵀJ, J'ᵀr' = Jᵀr and
-// ‖J'δ + r'‖ = ‖Jδ + r‖ for every step δ: the cost, gradient, Gauss–Newton matrix, Jacobi
-// scaling, Levenberg–Marquardt model and covariances are the stack's, with 16 residuals
-// in place of m (62 at 0.1 s keyframes with 100 Hz motion capture and 20 Hz depth: the
-// solver's Jacobian shrinks ~2.4× on pool_wall). J' is not the derivative of r' (the last
-// row's is dropped: it does not enter any of these), so it is not for numeric Jacobian
-// checks. Without Jacobians, r' = (‖r‖, 0, …): the same cost. Owns the stack.
+// (R and y from the Cholesky factor of JᵀJ, or from the Householder QR of J when a
+// column is all but dependent on those before it). Then ‖r'‖ = ‖r‖, J'ᵀJ' = JᵀJ, J'ᵀr' =
+// Jᵀr and ‖J'δ + r'‖ = ‖Jδ + r‖ for every step δ: the cost, gradient, Gauss–Newton
+// matrix, Jacobi scaling, Levenberg–Marquardt model and covariances are the stack's, with
+// 16 residuals in place of m (62 at 0.1 s keyframes with 100 Hz motion capture and 20 Hz
+// depth: the solver's Jacobian shrinks ~2.4× on pool_wall). J' is not the derivative of
+// r' (the last row's is dropped: it does not enter any of these), so it is not for
+// numeric Jacobian checks. Without Jacobians, r' = (‖r‖, 0, …): the same cost. Owns the
+// stack.
 class CompressedKeyframeFactor : public ceres::CostFunction {
  public:
   static constexpr int kTangent = 15;
@@ -680,22 +682,13 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
     Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
     manifold_.PlusJacobian(x[0], P.data());
     Eigen::Matrix<double, Eigen::Dynamic, kTangent> Jt(m, kTangent);
-    Jt.leftCols<3>().noalias() = J_q * P;
+    Jt.leftCols<3>().noalias() = J_q.lazyProduct(P);  // not the general product's packing
     Jt.middleCols<3>(3) = J_p;
     Jt.middleCols<3>(6) = J_v;
     Jt.rightCols<6>() = J_b;
-    // Householder QR, Jt = Q (R; 0): y = (Qᵀ r)_{0..14}, and the rest of Qᵀ r
-    // gives ‖r‖² − ‖y‖² without cancellation.
-    Eigen::HouseholderQR<Eigen::Ref<Eigen::Matrix<double, Eigen::Dynamic, kTangent>>> qr(
-        Jt);
-    r.applyOnTheLeft(qr.householderQ().transpose());
-    const int k = std::min(m, kTangent);
-    Eigen::Matrix<double, kTangent, kTangent> R =
-        Eigen::Matrix<double, kTangent, kTangent>::Zero();
-    R.topRows(k) = Jt.topRows(k).triangularView<Eigen::Upper>();
+    Eigen::Matrix<double, kTangent, kTangent> R;
     out.setZero();
-    out.head(k) = r.head(k);
-    out[kTangent] = r.tail(m - k).norm();
+    if (!SquareRootByCholesky(Jt, r, &R, &out)) SquareRootByQr(&Jt, &r, &R, &out);
     if (!out.allFinite() || !R.allFinite()) return false;
     // Ambient Jacobians: the solver takes J_q P (P has orthonormal columns).
     using Map = Eigen::Map<RowMajor>;
@@ -712,6 +705,61 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
       Jb.bottomRows<1>().setZero();
     }
     return true;
+  }
+
+  // The two ways to the square root (public for the tests' checks).
+  using TangentJacobian = Eigen::Matrix<double, Eigen::Dynamic, kTangent>;
+  using Matrix15 = Eigen::Matrix<double, kTangent, kTangent>;
+
+  // From the normal equations, H = JᵀJ = LLᵀ: R = Lᵀ, y = L⁻¹ Jᵀ r, and the
+  // last entry √(‖r‖² − ‖y‖²) (‖y‖² = rᵀ J H⁻¹ Jᵀ r ≤ ‖r‖², its projection on
+  // the columns of J). RᵀR = H and Rᵀy = Jᵀr to rounding, as the solver's
+  // own normal equations are formed (it squares J' into J'ᵀJ' = H), with
+  // 120 dot products of the stack's columns in place of 15 Householder
+  // reflections of the m × 15 stack. The cancellation in the last entry
+  // costs nothing: ‖r'‖² = ‖y‖² + (‖r‖² − ‖y‖²) = ‖r‖² to rounding. False (leaving *R,
+  // *out to the QR) when a pivot L_ii² is below 1e-8 of H_ii: column i all but in the
+  // span of the columns before it (a stack of fewer than 15 rows, or motion-capture
+  // samples that do not reach v and b), where rounding in H would show in y.
+  static bool SquareRootByCholesky(
+      const TangentJacobian& Jt, const Eigen::VectorXd& r, Matrix15* R,
+      Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>>* out) {
+    if (Jt.rows() < kTangent) return false;
+    constexpr double kMinPivot = 1e-8;
+    // The lower triangle of H by the columns' dot products (contiguous in
+    // the column-major stack): Eigen's rank update goes through its general
+    // matrix product, whose packing costs more than the product at m ≈ 60.
+    Matrix15 H;
+    for (int j = 0; j < kTangent; ++j)
+      for (int i = j; i < kTangent; ++i) H(i, j) = Jt.col(i).dot(Jt.col(j));
+    const Eigen::Matrix<double, kTangent, 1> diag = H.diagonal();
+    Eigen::LLT<Eigen::Ref<Matrix15>, Eigen::Lower> llt(H);  // in place
+    if (llt.info() != Eigen::Success) return false;
+    for (int i = 0; i < kTangent; ++i)
+      if (!(H(i, i) * H(i, i) >= kMinPivot * diag[i])) return false;
+    Eigen::Matrix<double, kTangent, 1> y = Jt.transpose() * r;
+    H.triangularView<Eigen::Lower>().solveInPlace(y);
+    const double rest = r.squaredNorm() - y.squaredNorm();
+    *R = H.transpose().triangularView<Eigen::Upper>();
+    out->head<kTangent>() = y;
+    (*out)[kTangent] = std::sqrt(std::max(0.0, rest));
+    return true;
+  }
+
+  // Householder QR, Jt = Q (R; 0): y = (Qᵀ r)_{0..14}, and the rest of Qᵀ r
+  // gives ‖r‖² − ‖y‖² without cancellation; any rank and any m. Overwrites
+  // Jt and r.
+  static void SquareRootByQr(TangentJacobian* Jt, Eigen::VectorXd* r, Matrix15* R,
+                             Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>>* out) {
+    const int m = static_cast<int>(Jt->rows());
+    Eigen::HouseholderQR<Eigen::Ref<TangentJacobian>> qr(*Jt);
+    r->applyOnTheLeft(qr.householderQ().transpose());
+    const int k = std::min(m, kTangent);
+    R->setZero();
+    R->topRows(k) = Jt->topRows(k).triangularView<Eigen::Upper>();
+    out->setZero();
+    out->head(k) = r->head(k);
+    (*out)[kTangent] = r->tail(m - k).norm();
   }
 
  private:

@@ -91,6 +91,28 @@ JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_s
                                       double sigma_rad, double huber_scale,
                                       const KeyframeState& i, double relative_precision);
 
+/// A keyframe's stacked motion-capture samples (as CheckStackedMocapFactor)
+/// against their Gauss–Newton square root (CompressedKeyframeFactor), at
+/// keyframe i, in the tangent space (q as Ceres' quaternion tangent δ, then
+/// p, v, b): the normal equations, gradient and cost of both, and which
+/// factorisation the square root took.
+struct CompressionCheck {
+  Eigen::MatrixXd JtJ_stack, JtJ_compressed;  ///< 15 × 15.
+  Eigen::VectorXd Jtr_stack, Jtr_compressed;  ///< 15.
+  double cost_stack = 0.0;       ///< ½‖r‖² of the stack (its losses applied).
+  double cost_compressed = 0.0;  ///< ½‖r'‖² with Jacobians requested.
+  double cost_compressed_residual_only = 0.0;  ///< ½‖r'‖² without.
+  int rows = 0;                                ///< Of the stack.
+  bool by_cholesky = false;  ///< From JᵀJ's Cholesky factor (else the QR).
+  /// The square root from the QR alone (RᵀR and Rᵀy), for comparison.
+  Eigen::MatrixXd JtJ_qr;
+  Eigen::VectorXd Jtr_qr;
+};
+CompressionCheck CheckCompressedMocapStack(
+    const std::vector<ImuPreintegration>& to_sample,
+    const std::vector<MocapSample>& samples, const Eigen::Vector3d& p_BM, double sigma_m,
+    double sigma_rad, double huber_scale, const KeyframeState& i);
+
 /// The marginalization prior r = S (x ⊟ x0) + r0 (window_estimator.h) on one
 /// keyframe's blocks (q, p, v, b), made from the Gauss–Newton system
 /// (H, b) over their 15 tangent coordinates (Ceres' quaternion δ = φ/2, p, v,
