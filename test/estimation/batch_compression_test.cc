@@ -73,8 +73,10 @@ Stack MakeStack(const std::vector<double>& offsets_s) {
       Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -1, 0.4).normalized())
           .toRotationMatrix();
   const Eigen::Vector3d p0(0.6, -0.4, -0.5), v0(0.08, 0.03, -0.01);
-  auto R = [&](double t) { return R0 * common::so3::ExpMatrix<double>(w_B * t); };
-  auto p = [&](double t) { return Eigen::Vector3d(p0 + v0 * t + 0.5 * a_W * t * t); };
+  auto R = [&](double t) -> Eigen::Matrix3d {
+    return R0 * common::so3::ExpMatrix<double>(w_B * t);
+  };
+  auto p = [&](double t) -> Eigen::Vector3d { return p0 + v0 * t + 0.5 * a_W * t * t; };
   ImuBias bias;
   bias.gyro_rad_s = Eigen::Vector3d(0.003, -0.002, 0.004);
   bias.accel_m_s2 = Eigen::Vector3d(0.05, -0.03, 0.02);
