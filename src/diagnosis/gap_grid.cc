@@ -29,6 +29,21 @@ int RegimeIndex(uint8_t bits, bool rov) {
 
 }  // namespace
 
+double HaarExpectedEnergy(const std::vector<double>& acf, int level, bool detail) {
+  if (acf.size() < 2 || level < 1) return 1.0;
+  const size_t len = size_t{1} << level;
+  std::vector<double> wv(len, std::pow(2.0, -0.5 * level));
+  if (detail)
+    for (size_t a = len / 2; a < len; ++a) wv[a] = -wv[a];
+  double e = 0.0;
+  for (size_t a = 0; a < len; ++a)
+    for (size_t b = 0; b < len; ++b) {
+      const size_t d = a > b ? a - b : b - a;
+      if (d < acf.size()) e += wv[a] * wv[b] * acf[d];
+    }
+  return e;
+}
+
 bool GapOptions::IsValid(std::string* error) const {
   if (max_levels < 1 || max_levels > 20)
     return common::Fail(error, "gap max_levels must be in [1, 20]");
@@ -109,6 +124,13 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
     g.channels.push_back(st);
 
     // Cells.
+    // Energy per coefficient under the model: 1 for white rows; the IMU
+    // rows' noise is coloured by the smoothing operator (replay.h).
+    const std::vector<double> no_acf;
+    const std::vector<double>& acf =
+        c == kImuGyro ? replay.imu_row_acf[0]
+                      : (c == kImuAccel ? replay.imu_row_acf[1] : no_acf);
+    double expected = 1.0;
     auto add = [&](int regime, int band, double lo, double hi,
                    const std::vector<std::pair<double, int>>& coef) {
       GapCell cell;
@@ -123,8 +145,9 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         ++cell.dof;
       }
       if (cell.dof == 0) return;
-      cell.excess = cell.energy / cell.dof - 1.0;
-      cell.z = WilsonHilfertyZ(cell.energy, static_cast<double>(cell.dof));
+      cell.expected = expected;
+      cell.excess = cell.energy / (cell.dof * expected) - 1.0;
+      cell.z = WilsonHilfertyZ(cell.energy / expected, static_cast<double>(cell.dof));
       g.cells.push_back(cell);
     };
     auto split = [&](const std::vector<double>& coef, const std::vector<size_t>& centre,
@@ -170,6 +193,7 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         nwidth[j] = width[2 * j] * 2;
         centre[j] = std::min(n - 1, nstart[j] + nwidth[j] / 2);
       }
+      expected = HaarExpectedEnergy(acf, k, true);
       split(det, centre, k - 1, fs / std::pow(2.0, k + 1), fs / std::pow(2.0, k));
       a.swap(next);
       start.swap(nstart);
@@ -178,6 +202,7 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         std::vector<size_t> ac(a.size());
         for (size_t j = 0; j < a.size(); ++j)
           ac[j] = std::min(n - 1, start[j] + width[j] / 2);
+        expected = HaarExpectedEnergy(acf, k, false);
         split(a, ac, k, 0.0, fs / std::pow(2.0, k + 1));
       }
     }

@@ -385,14 +385,15 @@ bool Differentiate(const contact::PoseBuffer& buffer, double t_s, double w,
   return true;
 }
 
-// Σ of the squared weights with which the operator at t = 0 takes the
-// samples of a stream at `rate_hz`: each sample in turn carries a unit
-// impulse (all others zero) and the operator's output is its weight.
-// kind 0: a position sample (→ acceleration); 1: an attitude sample about x
-// (→ angular rate); 2: an accelerometer sample, integrated twice as the IMU
-// is (→ acceleration); 3: a gyro sample, integrated once (→ angular rate).
-double OperatorGain(contact::PoseBuffer::Options opt, double rate_hz, double w,
-                    int kind) {
+// The weights with which the operator at t = 0 takes the samples of a
+// stream at `rate_hz` (sample i at i / rate_hz, i = -m … m): each sample in
+// turn carries a unit impulse (all others zero) and the operator's output is
+// its weight. kind 0: a position sample (→ acceleration); 1: an attitude
+// sample about x (→ angular rate); 2: an accelerometer sample, integrated
+// twice as the IMU is (→ acceleration); 3: a gyro sample, integrated once
+// (→ angular rate).
+std::vector<double> OperatorWeights(contact::PoseBuffer::Options opt, double rate_hz,
+                                    double w, int kind) {
   opt.latency_s = 0.0;
   opt.p_BM.setZero();
   opt.outlier_sigmas = 0.0;
@@ -401,7 +402,7 @@ double OperatorGain(contact::PoseBuffer::Options opt, double rate_hz, double w,
   const int m = static_cast<int>(std::ceil((w + opt.half_window_s) * rate_hz)) + 2;
   opt.capacity = 2 * m + 4;
   constexpr double kEps = 1e-4;  // Attitude impulses: small, the fit is linear.
-  double sum = 0.0;
+  std::vector<double> c(2 * m + 1, 0.0);
   for (int i = -m; i <= m; ++i) {
     contact::PoseBuffer b(opt);
     for (int k = -m; k <= m; ++k) {
@@ -416,9 +417,16 @@ double OperatorGain(contact::PoseBuffer::Options opt, double rate_hz, double w,
     }
     Derivatives d;
     if (!Differentiate(b, 0.0, w, &d)) continue;
-    const double y = kind == 0 || kind == 2 ? d.a_W.x() : d.w_B.x() / kEps;
-    sum += y * y;
+    c[i + m] = kind == 0 || kind == 2 ? d.a_W.x() : d.w_B.x() / kEps;
   }
+  return c;
+}
+
+// Σ_i c_i c_{i+s}: the operator's output autocovariance at a shift of s
+// samples for white unit input (s = 0: its noise gain Σ c²).
+double Autocovariance(const std::vector<double>& c, size_t s) {
+  double sum = 0.0;
+  for (size_t i = 0; i + s < c.size(); ++i) sum += c[i] * c[i + s];
   return sum;
 }
 
@@ -443,17 +451,41 @@ void ImuChannels(const LogData& data, const config::SystemConfig& cfg,
   bo.noise_std_m = ic.accel_noise_std_m_s2;
   bo.noise_std_rad = ic.gyro_noise_std_rad_s;
   bo.capacity = static_cast<int>(data.imu.size()) + 8;
-  out->imu_noise_gain = {OperatorGain(ao, cfg.sensors.mocap.rate_hz, w, 1),
-                         OperatorGain(bo, ic.rate_hz, w, 3),
-                         OperatorGain(ao, cfg.sensors.mocap.rate_hz, w, 0),
-                         OperatorGain(bo, ic.rate_hz, w, 2)};
+  const double mocap_hz = cfg.sensors.mocap.rate_hz;
+  const std::array<std::vector<double>, 4> weights = {
+      OperatorWeights(ao, mocap_hz, w, 1), OperatorWeights(bo, ic.rate_hz, w, 3),
+      OperatorWeights(ao, mocap_hz, w, 0), OperatorWeights(bo, ic.rate_hz, w, 2)};
+  const std::array<double, 4> rates = {mocap_hz, ic.rate_hz, mocap_hz, ic.rate_hz};
+  const std::array<double, 4> noise2 = {
+      cfg.sensors.mocap.noise_std_rad * cfg.sensors.mocap.noise_std_rad,
+      ic.gyro_noise_std_rad_s * ic.gyro_noise_std_rad_s,
+      cfg.sensors.mocap.noise_std_m * cfg.sensors.mocap.noise_std_m,
+      ic.accel_noise_std_m_s2 * ic.accel_noise_std_m_s2};
+  for (int k = 0; k < 4; ++k) out->imu_noise_gain[k] = Autocovariance(weights[k], 0);
   const std::array<double, 4>& g = out->imu_noise_gain;
-  const double var_gyro =
-      g[0] * cfg.sensors.mocap.noise_std_rad * cfg.sensors.mocap.noise_std_rad +
-      g[1] * ic.gyro_noise_std_rad_s * ic.gyro_noise_std_rad_s;
-  const double var_accel =
-      g[2] * cfg.sensors.mocap.noise_std_m * cfg.sensors.mocap.noise_std_m +
-      g[3] * ic.accel_noise_std_m_s2 * ic.accel_noise_std_m_s2;
+  const double var_gyro = g[0] * noise2[0] + g[1] * noise2[1];
+  const double var_accel = g[2] * noise2[2] + g[3] * noise2[3];
+  // The rows' autocorrelation under the model, at lags of whole rows: the
+  // two streams' operator autocovariances, weighted by their noise. (The
+  // accelerometer's σ_att² share is left out, taken as white.)
+  for (int ch = 0; ch < 2; ++ch) {
+    std::vector<double>& acf = out->imu_row_acf[ch];
+    acf.assign(1, 1.0);
+    const double var = ch == 0 ? var_gyro : var_accel;
+    if (!(var > 0)) continue;
+    for (size_t lag = 1;; ++lag) {
+      double cov = 0.0;
+      bool inside = false;
+      for (int j = 2 * ch; j < 2 * ch + 2; ++j) {
+        const auto s =
+            static_cast<size_t>(std::llround(lag * rates[j] / o.imu_row_rate_hz));
+        if (s < weights[j].size()) inside = true;
+        cov += noise2[j] * Autocovariance(weights[j], s);
+      }
+      if (!inside) break;
+      acf.push_back(cov / var);
+    }
+  }
 
   // Frames' instants, for the nearest frame of an IMU row.
   std::vector<double> t_row;

@@ -2,6 +2,7 @@
 // arm they make observable when the ROV turns (tracker issue 15).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -79,6 +80,54 @@ TEST(ReplayImu, CleanTurningLogHasImuResidualsWithinTheNoise) {
     if (c.channel == kImuGyro || c.channel == kImuAccel)
       EXPECT_FALSE(c.significant) << ChannelName(c.channel) << " " << RegimeName(c.regime)
                                   << " band " << c.band << " excess " << c.excess;
+}
+
+// The gyro rows' noise is coloured by the smoothing operator (lag-1
+// correlation ≈ 0.1, more energy at 1.25–5 Hz): each band is tested against
+// the energy the operator implies, not 1. Clean calib_yaw, seed 103 (20 s):
+// the flat expectation put 2 gyro cells at 1.25–2.5 Hz over the threshold.
+TEST(GapGridImu, GyroBandEnergiesMatchTheSmoothersColourOnACleanLog) {
+  const Loaded l = Load("calib_yaw", {"duration_s=20", "seed=103"});
+  ASSERT_TRUE(l.ok) << l.error;
+  const ReplayResult r =
+      Replay(l.data, l.model, ModelValues(l.model), ReplayOptions::FromConfig(l.model));
+  ASSERT_GT(r.imu_row_acf[0].size(), 1u);
+  const GapGrid grid = ComputeGapGrid(r, GapOptions());
+  // The ROV's two regimes (still, moving) split the coefficients: pool them
+  // per band. Bands with ≥ 60 coefficients (the three finest, 0.6–5 Hz,
+  // ≈ 285, 142, 71): E/ν has σ ≈ √(2/ν) · 1.3 (the rows' correlation)
+  // ≤ 0.22, so ±0.45 is ≥ 2 σ per band on the ratio to the expected
+  // energy (fixed seed); the flat expectation is off by the operator's
+  // colour, 1.49 at 1.25–2.5 Hz (measured excess 0.67 there with 1).
+  double worst_model = 0.0, worst_flat = 0.0, all_expected = 0.0;
+  int64_t all_dof = 0;
+  int bands = 0;
+  for (int band = 0; band < 8; ++band) {
+    double e = 0.0, expected = 0.0;
+    int64_t dof = 0;
+    for (const GapCell& c : grid.cells)
+      if (c.channel == kImuGyro && c.band == band && (c.regime == 4 || c.regime == 5)) {
+        e += c.energy;
+        dof += c.dof;
+        expected = c.expected;
+      }
+    all_expected += expected * dof;
+    all_dof += dof;
+    if (dof < 60) continue;
+    ++bands;
+    const double ratio = e / dof;
+    worst_model = std::max(worst_model, std::abs(ratio / expected - 1.0));
+    worst_flat = std::max(worst_flat, std::abs(ratio - 1.0));
+    if (band == 1) EXPECT_GT(expected, 1.3) << "1.25-2.5 Hz";  // The smoother's colour.
+  }
+  EXPECT_EQ(bands, 3);
+  EXPECT_LT(worst_model, 0.45);
+  EXPECT_GT(worst_flat, 0.45);
+  // The Haar transform is orthonormal: Σ over the bands of the expected
+  // energy is the rows' count (ρ(0) = 1, the operator's total gain OperatorGain
+  // normalises): within 3 % (the odd rows each level drops).
+  ASSERT_GT(all_dof, 0);
+  EXPECT_NEAR(all_expected / all_dof, 1.0, 0.03);
 }
 
 // The turning log's contact points and free rod (clean calib_yaw, seeds

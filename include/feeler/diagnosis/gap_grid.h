@@ -10,6 +10,13 @@
 // belongs to the regimes of the row at its centre. The contact channel (rows
 // only in contact, from many taps) has one band, "all".
 //
+// Coloured channels: the IMU rows' noise passes the smoothing operator
+// (replay.h, ReplayResult::imu_row_acf), so a coefficient at level k has
+// the expected energy e_k = Σ_ab ψ_a ψ_b ρ(a − b) (ψ the level's Haar
+// wavelet, ρ the rows' autocorrelation under the model; Σ over the bands of
+// e_k × coefficients is the rows' count, the operator's total gain). A cell
+// is tested as E / e_k against χ²_ν and its excess is E / (ν e_k) − 1.
+//
 // A cell is significant when its channel's mean z² exceeds 1 + min_channel_excess
 // and its E/ν exceeds 1 with p < alpha / (number of cells)
 // (Wilson–Hilferty for χ²_ν, Bonferroni) and its excess E/ν − 1 is above
@@ -45,10 +52,11 @@ struct GapCell {
   int regime = 0;  ///< Index of the Regime bit.
   int band = 0;    ///< 0: finest (Nyquist octave); -1: all frequencies.
   double band_low_hz = 0.0, band_high_hz = 0.0;
-  int64_t dof = 0;      ///< Coefficients in the cell.
-  double energy = 0.0;  ///< Σ of their squares.
-  double excess = 0.0;  ///< energy / dof − 1 (0 under the model).
-  double z = 0.0;       ///< Wilson–Hilferty normal score of χ²_dof.
+  int64_t dof = 0;        ///< Coefficients in the cell.
+  double energy = 0.0;    ///< Σ of their squares.
+  double expected = 1.0;  ///< Energy per coefficient under the model.
+  double excess = 0.0;    ///< energy / (dof · expected) − 1 (0 under the model).
+  double z = 0.0;         ///< Wilson–Hilferty normal score of χ²_dof.
   bool significant = false;
 };
 
@@ -69,6 +77,11 @@ struct GapGrid {
   double z_threshold = 0.0;  ///< Normal score a cell must pass.
   int significant_cells = 0;
 };
+
+/// Expected energy of one Haar coefficient at `level` (1: the finest detail)
+/// of a unit-variance sequence with autocorrelation acf[lag] (0 beyond);
+/// detail false: the level's approximation. 1 when acf has no lag 1.
+double HaarExpectedEnergy(const std::vector<double>& acf, int level, bool detail);
 
 GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& options);
 

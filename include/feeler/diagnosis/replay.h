@@ -208,6 +208,10 @@ struct ReplayResult {
   /// position sample, on an accelerometer sample (σ² = Σ gain · noise²).
   std::array<double, 4> imu_noise_gain{};
   double imu_row_rate_hz = 0.0;  ///< The IMU rows' rate (their bands' scale).
+  /// The IMU rows' autocorrelation under the model (gyro, accel; lag 0 … L
+  /// rows, 0 beyond): the smoothing operator colours their noise, and the
+  /// gap grid gives each band the energy this implies (gap_grid.h).
+  std::array<std::vector<double>, 2> imu_row_acf;
   /// Per decoded frame: the predicted Γ with the zero's share taken off
   /// (N·m; NaN where the replay predicts none), for the Bode overlay.
   std::vector<double> moment_pred;
