@@ -94,6 +94,33 @@ OutOfPlane FrameTilt(const Window& window, const ContactLocaliser& loc, size_t i
 
 using model::RotZ;
 
+// Standard deviations above zero at which a frame's push shows it held.
+constexpr double kHeldSigma = 3.0;
+
+// The release frame m (the first free one) among the candidates [lo, hi]
+// by maximum likelihood: the wall only pushes, so frames [lo, m) held on the
+// wall need a push p_i ≥ 0 and frames [m, hi) would need p_i < 0; with the
+// estimate p̂_i ~ N(p_i, σ_i²), ln L(m) = Σ_{i<m} ln Φ(p̂_i/σ_i) +
+// Σ_{i≥m} ln Φ(−p̂_i/σ_i). push[k], sigma[k] for frame lo + k.
+size_t ReleaseByLikelihood(const std::vector<double>& push,
+                           const std::vector<double>& sigma, size_t lo) {
+  const size_t n = push.size();
+  // A frame whose push is clearly positive is held, and so is every frame
+  // before it (a tap is one interval): the candidates start after the last.
+  size_t k0 = 0;
+  for (size_t k = 0; k < n; ++k)
+    if (push[k] > kHeldSigma * sigma[k]) k0 = k + 1;
+  double ll = 0.0;
+  for (size_t k = k0; k < n; ++k) ll += LogNormalCdf(-push[k] / sigma[k]);
+  double best = ll;
+  size_t best_m = k0;
+  for (size_t k = k0; k < n; ++k) {
+    ll += LogNormalCdf(push[k] / sigma[k]) - LogNormalCdf(-push[k] / sigma[k]);
+    if (ll > best) best = ll, best_m = k + 1;
+  }
+  return lo + best_m;
+}
+
 }  // namespace
 
 LogLocaliser::LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame)
@@ -418,20 +445,57 @@ void LogLocaliser::FinalizeTap(size_t end) {
     auto measured_push = [&](size_t i) {
       return window_[i].state.wall_push + rate_correction(i);
     };
+    // The variance the smoothed rate adds to the push: the encoder's
+    // resolution on the two angles, over their interval, times ∂push/∂θ̇.
+    auto rate_var = [&](size_t i) {
+      if (i == 0 || i + 1 >= window_.size()) return 0.0;
+      const double dt_s = 1e-9 * static_cast<double>(window_[i + 1].state.sample_time_ns -
+                                                     window_[i - 1].state.sample_time_ns);
+      if (!(dt_s > 0.0)) return 0.0;
+      const double k = window_[i].state.wall_push_per_theta_dot / dt_s;
+      return 2.0 * loc.theta_var() * k * k;
+    };
+    // The release frame by maximum likelihood over the candidates [lo, hi)
+    // (ReleaseByLikelihood), push(i, &sd) the push that would hold frame i
+    // and its σ.
+    std::vector<double> cand_push, cand_sd;
+    auto release_ml = [&](size_t lo, size_t hi, auto&& push) {
+      if (hi <= lo) return;
+      cand_push.clear();
+      cand_sd.clear();
+      for (size_t i = lo; i < hi; ++i) {
+        double sd = 0.0;
+        cand_push.push_back(push(i, &sd));
+        cand_sd.push_back(std::max(sd, 1e-9));
+      }
+      last = ReleaseByLikelihood(cand_push, cand_sd, lo);
+    };
+    // Candidates from kBoundaryFrames before the detector's release.
+    const size_t lo_release =
+        std::max(first + 1, end >= kBoundaryFrames ? end - kBoundaryFrames : size_t{0});
     if (!unload.ok()) {
       // No unloading line (a tap of a few frames at the sweep's turnaround):
-      // the detector's rule with the smoothed rate. The last frames the wall
-      // would hold only by pulling are free; the following frames whose push
-      // stays above off_sigma of its noise are in contact.
-      while (last > first + 1 && end - last < kBoundaryFrames &&
-             measured_push(last - 1) <= 0.0)
-        --last;
-      if (last == end)
-        while (last < window_.size() && last - end < kBoundaryFrames &&
-               !window_[last].state.rejected &&
-               measured_push(last) > cc.off_sigma * window_[last].state.wall_push_std &&
-               pushes(window_[last]))
-          ++last;
+      // the detector's push with the smoothed rate, each frame's with its
+      // own noise. The candidates run on over the following frames until one
+      // whose push is clearly pulling (3 σ).
+      //
+      // With the old first-crossing rule (trim while push ≤ 0, extend while
+      // push > off_sigma σ), a frame held with a push within off_sigma σ of
+      // zero was free: at ζ 0.7 and 1 rad/s the damping moment 2ζcθ̇/ω_n
+      // nearly cancels the stiffness at the release, and 32 of 63 taps ended
+      // a frame early (pool_wall seed 1; recall 0.905 → 0.979).
+      auto push = [&](size_t i, double* sd) {
+        const double w = window_[i].state.wall_push_std;
+        *sd = std::sqrt(w * w + rate_var(i));
+        return measured_push(i);
+      };
+      size_t hi = end;
+      double sd_hi = 0.0;
+      while (hi < window_.size() && hi - end < kBoundaryFrames &&
+             !window_[hi].state.rejected && pushes(window_[hi]) &&
+             push(hi, &sd_hi) > -kHeldSigma * sd_hi)
+        ++hi;
+      release_ml(lo_release, hi, push);
     }
     if (unload.ok()) {
       // The detector ends a tap when the wall's push (the force that holds
@@ -489,27 +553,29 @@ void LogLocaliser::FinalizeTap(size_t end) {
         *value = sum / n;
         return true;
       };
-      auto not_pulling = [&](size_t i) {
-        // The push with the line's moment in place of the measured one.
-        const Record& r = window_[i];
-        const double dynamic = measured_push(i) - sign * r.state.gamma;
-        double line = unload.at(r.state.theta);
-        if (planar_release) release_line(i, &line);
-        const double push = sign * line + dynamic;
-        return push > 0.0;
-      };
       while (last > first + 1 && end - last < kBoundaryFrames &&
              !on_line(window_[last - 1]))
         --last;
-      // The same rule inside the detected tap: a last frame that the wall
-      // could hold on the line only by pulling is free (the detector's push
-      // averages one frame's noise; the line averages the tap's).
-      while (last > first + 1 && end - last < kBoundaryFrames && !not_pulling(last - 1))
-        --last;
+      // The release frame by maximum likelihood (ReleaseByLikelihood) among
+      // the frames from kBoundaryFrames before the detector's release to the
+      // last that follow it on the line (when none was trimmed): the push
+      // that would hold frame i on the line, of σ² the line's (the mean of
+      // kTouchLineFrames moments, or the fitted line's) plus the rate's.
+      auto line_push = [&](size_t i, double* sd) {
+        const Record& r = window_[i];
+        double line = unload.at(r.state.theta);
+        double var_line = unload_scatter / unload.n;
+        if (planar_release && release_line(i, &line))
+          var_line = moment_std * moment_std / kTouchLineFrames;
+        *sd = std::sqrt(var_line + rate_var(i));
+        return sign * line + measured_push(i) - sign * r.state.gamma;
+      };
+      size_t hi = last;
       if (last == end)
-        while (last < window_.size() && last - end < kBoundaryFrames &&
-               on_line(window_[last]) && not_pulling(last) && pushes(window_[last]))
-          ++last;
+        while (hi < window_.size() && hi - end < kBoundaryFrames &&
+               on_line(window_[hi]) && pushes(window_[hi]))
+          ++hi;
+      release_ml(std::min(lo_release, last), hi, line_push);
     }
     while (last > first + 1 && !pushes(window_[last - 1])) --last;
     counts_.refined_frames +=

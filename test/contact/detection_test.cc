@@ -176,8 +176,19 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   //    shortfall against the 0.98 (README), not a target: the
   //    bounds sit below the measured 0.980 / 0.928 by about a frame in a
   //    hundred, so that a further loss fails.
+  // The release frame by maximum likelihood over the candidate frames (the
+  // frames held need the wall to push, those after it would need it to pull;
+  // each frame's push with its noise) instead of the first frame whose push
+  // crosses a threshold: a tap of a few frames (no unloading line) kept a
+  // frame only while its push exceeded off_sigma σ. Before → after:
+  //  - ζ 0.7 at 1 rad/s, seed 2: 0.980 / 0.928 → 0.979 / 0.973 (seed 1:
+  //    32 of 63 taps ended a frame early, now 4; 4 end a frame late);
+  //    seed 3 (added): 0.977 / 0.899 → 0.976 / 0.968;
+  //  - 1 rad/s, seed 2: 0.983 / 0.972 → 0.983 / 0.974; the other cases
+  //    here unchanged.
   const std::vector<BoundaryCase> cases = {
-      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.975, 0.92},
+      {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.97, 0.963},
+      {"damped, 1 rad/s, seed 3", "pool_wall", 3, 1.0, 0.7, {}, 0.968, 0.958},
       {"1 rad/s, seed 1", "pool_wall", 1, 1.0, 0.01, {}, 0.98, 0.98},
       {"damped, 0.2 rad/s, 0.4 mN·m",
        "pool_wall",
@@ -240,6 +251,13 @@ TEST(ContactRelease, SlowNoisyOnsetsAreFoundAndEverySweepNoiseAndDampingVariatio
   //  - corrugated: 0.978 / 0.967 → 0.993 / 0.945 (the true taps on the
   //    ridges now end later too, and the detector's release does not
   //    follow them: the wall turns under the tip).
+  // The release frame by maximum likelihood
+  // (FastDampedLateAndOtherWallsKeepTheTapBoundaries), the same seeds,
+  // before → after:
+  //  - ζ 0.3 at 1 rad/s: 0.980 / 0.933 → 0.980 / 0.940;
+  //  - 1 rad/s with 2 mN·m: 0.985 / 0.943 → 0.985 / 0.963; seed 1 (added):
+  //    0.981 / 0.947 → 0.981 / 0.963;
+  //  - corrugated: 0.993 / 0.945 → 0.989 / 0.945; the others unchanged.
   const std::string noise_low =
       "sensors.ft.noise_std=[0.005,0.005,0.01,0.0004,0.0004,0.0004]";
   const std::string noise_2x = "sensors.ft.noise_std=[0.01,0.01,0.02,0.002,0.002,0.002]";
@@ -248,9 +266,10 @@ TEST(ContactRelease, SlowNoisyOnsetsAreFoundAndEverySweepNoiseAndDampingVariatio
       {"0.2 rad/s, 2 mN·m, damped", "pool_wall", 2, 0.2, 0.7, {noise_2x}, 0.975, 0.97},
       {"ζ 0.3, 0.5 rad/s", "pool_wall", 1, 0.5, 0.3, {}, 0.988, 0.982},
       {"ζ 0.3, 0.2 rad/s, 0.4 mN·m", "pool_wall", 1, 0.2, 0.3, {noise_low}, 0.988, 0.988},
-      {"ζ 0.3, 1 rad/s", "pool_wall", 1, 1.0, 0.3, {}, 0.975, 0.925},
+      {"ζ 0.3, 1 rad/s", "pool_wall", 1, 1.0, 0.3, {}, 0.975, 0.932},
       {"1 rad/s, 0.4 mN·m", "pool_wall", 1, 1.0, 0.01, {noise_low}, 0.985, 0.985},
-      {"1 rad/s, 2 mN·m", "pool_wall", 2, 1.0, 0.01, {noise_2x}, 0.98, 0.936},
+      {"1 rad/s, 2 mN·m", "pool_wall", 2, 1.0, 0.01, {noise_2x}, 0.98, 0.955},
+      {"1 rad/s, 2 mN·m, seed 1", "pool_wall", 1, 1.0, 0.01, {noise_2x}, 0.975, 0.955},
       {"2 mN·m", "pool_wall", 1, 0.5, 0.01, {noise_2x}, 0.98, 0.963},
       {"corrugated", "corrugated", 1, 0.5, 0.01, {}, 0.985, 0.94},
   };
