@@ -489,13 +489,29 @@ void LogLocaliser::FinalizeTap(size_t end) {
         *sd = std::sqrt(w * w + rate_var(i));
         return measured_push(i);
       };
-      size_t hi = end;
-      double sd_hi = 0.0;
-      while (hi < window_.size() && hi - end < kBoundaryFrames &&
-             !window_[hi].state.rejected && pushes(window_[hi]) &&
-             push(hi, &sd_hi) > -kHeldSigma * sd_hi)
-        ++hi;
-      release_ml(lo_release, hi, push);
+      if (base_velocity_known_) {
+        size_t hi = end;
+        double sd_hi = 0.0;
+        while (hi < window_.size() && hi - end < kBoundaryFrames &&
+               !window_[hi].state.rejected && pushes(window_[hi]) &&
+               push(hi, &sd_hi) > -kHeldSigma * sd_hi)
+          ++hi;
+        release_ml(lo_release, hi, push);
+      } else {
+        // The base velocity unknown (SetBaseVelocityKnown): the first
+        // crossing. The last frames the wall would hold only by pulling are
+        // free; the following frames whose push stays above off_sigma of its
+        // noise are in contact.
+        while (last > first + 1 && end - last < kBoundaryFrames &&
+               measured_push(last - 1) <= 0.0)
+          --last;
+        if (last == end)
+          while (last < window_.size() && last - end < kBoundaryFrames &&
+                 !window_[last].state.rejected &&
+                 measured_push(last) > cc.off_sigma * window_[last].state.wall_push_std &&
+                 pushes(window_[last]))
+            ++last;
+      }
     }
     if (unload.ok()) {
       // The detector ends a tap when the wall's push (the force that holds
@@ -570,12 +586,28 @@ void LogLocaliser::FinalizeTap(size_t end) {
         *sd = std::sqrt(var_line + rate_var(i));
         return sign * line + measured_push(i) - sign * r.state.gamma;
       };
-      size_t hi = last;
-      if (last == end)
-        while (hi < window_.size() && hi - end < kBoundaryFrames &&
-               on_line(window_[hi]) && pushes(window_[hi]))
-          ++hi;
-      release_ml(std::min(lo_release, last), hi, line_push);
+      if (base_velocity_known_) {
+        size_t hi = last;
+        if (last == end)
+          while (hi < window_.size() && hi - end < kBoundaryFrames &&
+                 on_line(window_[hi]) && pushes(window_[hi]))
+            ++hi;
+        release_ml(std::min(lo_release, last), hi, line_push);
+      } else {
+        // The base velocity unknown: the first crossing on the line. A last
+        // frame that the wall could hold on the line only by pulling is free;
+        // the following frames on the line that it holds by pushing are in
+        // contact.
+        double sd = 0.0;
+        while (last > first + 1 && end - last < kBoundaryFrames &&
+               !(line_push(last - 1, &sd) > 0.0))
+          --last;
+        if (last == end)
+          while (last < window_.size() && last - end < kBoundaryFrames &&
+                 on_line(window_[last]) && line_push(last, &sd) > 0.0 &&
+                 pushes(window_[last]))
+            ++last;
+      }
     }
     while (last > first + 1 && !pushes(window_[last - 1])) --last;
     counts_.refined_frames +=

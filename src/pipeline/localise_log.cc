@@ -25,6 +25,7 @@ bool LocaliseLog(const LocaliseLogOptions& options, LocaliseLogSummary* summary)
   if (!dopt.IsValid(&summary->error)) return false;
   sensors::HapticDecoder decoder(dopt);
   contact::LogLocaliser localiser(options.config, options.on_frame, options.pose_source);
+  localiser.SetBaseVelocityKnown(options.base_velocity_known);
   const std::string haptic_name = source->is_bag() ? options.topics.haptic : "haptic.csv";
 
   int64_t first_stamp = 0, last_stamp = 0;

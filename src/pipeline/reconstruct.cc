@@ -818,6 +818,7 @@ bool RunMocapFree(const ReconstructOptions& options, const std::string& solve_cs
     *pose = contact::PoseEstimate();  // B; the localiser adds the gyro's rate
     return true;
   };
+  lo.base_velocity_known = false;  // the base at rest: its drag is in the push
   std::vector<estimation::ContactMeasurement>& contacts = free->contacts_B;
   lo.on_frame = [&contacts](const contact::FrameResult& f) {
     estimation::ContactMeasurement c;

@@ -92,6 +92,14 @@ class LogLocaliser {
   /// End of the log: everything pending comes out.
   void Finish();
 
+  /// False when the poses carry no base velocity (the mocap-free pass: the
+  /// body frame, the base at rest). The free-rod push then holds the drag of
+  /// the base's own motion, a bias its σ does not cover, and a tap's release
+  /// is the first frame whose push crosses zero (trimmed while ≤ 0, extended
+  /// while above off_sigma σ) instead of the maximum-likelihood frame, which
+  /// takes the push as unbiased. True by default.
+  void SetBaseVelocityKnown(bool known) { base_velocity_known_ = known; }
+
   const LocaliserCounts& counts() const { return counts_; }
 
  private:
@@ -122,7 +130,8 @@ class LogLocaliser {
     Eigen::Vector3d w_B;
   };
   std::deque<GyroSample> gyro_;  // since just before the oldest pending frame
-  bool gyro_active_ = false;     // a gyro sample has come
+  bool base_velocity_known_ = true;
+  bool gyro_active_ = false;  // a gyro sample has come
   std::deque<Record> window_;
   // The open tap in window_: [tap_begin_, tap_end_) once released.
   bool tap_open_ = false;

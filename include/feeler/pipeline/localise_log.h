@@ -24,6 +24,9 @@ struct LocaliseLogOptions {
   /// Optional: the poses from another estimator instead of the smoothed
   /// motion capture (contact::LogLocaliser).
   contact::LogLocaliser::PoseSource pose_source;
+  /// False when pose_source gives no base velocity (the mocap-free pass):
+  /// contact::LogLocaliser::SetBaseVelocityKnown.
+  bool base_velocity_known = true;
   std::function<void(double)> progress;  ///< Fraction of haptic.csv read.
 };
 
