@@ -301,7 +301,10 @@ class CalibratedContactFactor
 //
 // so the cost, gradient, Gauss–Newton matrix, Jacobi scaling, the
 // Levenberg–Marquardt model and the covariances are those of the samples as
-// their own blocks, with 19 residuals per keyframe in place of 6 per sample
+// their own blocks while no sample is beyond its Huber scale (beyond it the
+// cost and gradient still agree; the Gauss–Newton matrix is the exact robust
+// one here, Ceres' corrected one for separate blocks), with 19 residuals per
+// keyframe in place of 6 per sample
 // (40 s of calib_wall: 400 blocks in place of 4800). J' is not the derivative
 // of r' (not for numeric Jacobian checks); without Jacobians r' = (‖r‖, 0, …).
 // Owns its parts.
