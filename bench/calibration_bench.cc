@@ -2,8 +2,9 @@
 // calib_wall log (IMU, motion capture, depth and its tip contacts on wall
 // patches) solved with no calibration state (Arg 0) and with all five (Arg 1),
 // in one solve (reconstruct solves the lever arm first without the contacts).
-// Counters: the build, the solve and the poses' covariance (s); the rest of
-// an iteration is the calibration's covariance (CalibrationProblem::Finish).
+// Counters: the build, the solve, the poses' covariance and the calibration's
+// (CalibrationProblem::Finish: the Jacobian, Σ by the Schur complement along
+// the keyframe chain, the tap-clustered sandwich) in s.
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -62,6 +63,7 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   state.counters["build_s"] = summary.build_time_s;
   state.counters["solve_s"] = summary.solve_time_s;
   state.counters["pose_cov_s"] = summary.covariance_time_s;
+  state.counters["calib_cov_s"] = summary.calibration.covariance_time_s;
 }
 BENCHMARK(BM_BatchSmootherCalibration)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 

@@ -654,12 +654,19 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       if (calibration && o.calibration.AnyContact()) {
         double *b_a = nullptr, *b_b = nullptr, w = 0.0;
         calibration->KnotsAt(c.t_ns, &b_a, &b_b, &w);
+        const internal::CalibratedContactInputs in{&to_sample,
+                                                   &model,
+                                                   o.contact.p_BA_m,
+                                                   internal::GyroAt(imu, c.t_ns),
+                                                   c.theta_rad,
+                                                   c.psi_rad,
+                                                   o.contact.rod->stiffness(),
+                                                   w,
+                                                   radius,
+                                                   sigma_m};
         contact_residuals.push_back(problem.AddResidualBlock(
-            internal::CalibratedContactFactor::Create(
-                to_sample, &model, o.contact.p_BA_m, internal::GyroAt(imu, c.t_ns),
-                c.theta_rad, c.psi_rad, o.contact.rod->stiffness(), w, radius, sigma_m),
-            contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
-            patch_blocks[static_cast<size_t>(j)].data(),
+            internal::CalibratedContactFactor::Create(in), contact_loss.get(), kf[k].q,
+            kf[k].p, kf[k].v, kf[k].b, patch_blocks[static_cast<size_t>(j)].data(),
             patch_blocks[static_cast<size_t>(j)].data() + 3, calibration->contact_block(),
             b_a, b_b));
         calibration->NoteContact(contact_residuals.back(), c.tap);
@@ -708,7 +715,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
   summary->message = solver_summary.message;
   if (solver_summary.termination_type == ceres::FAILURE) return false;
-  if (calibration) calibration->Finish(&problem, &summary->calibration);
+  if (calibration) {
+    std::vector<std::vector<double*>> chain;
+    chain.reserve(kf.size());
+    for (KeyframeBlocks& b : kf) chain.push_back({b.q, b.p, b.v, b.b});
+    calibration->Finish(&problem, chain, &summary->calibration);
+  }
   for (size_t j = 0; j < patch_blocks.size(); ++j) {
     WallPatch& P = impl_->patches[j];
     P.n_W = Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])

@@ -3,6 +3,7 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <sstream>
 #include <unordered_map>
@@ -117,6 +118,199 @@ Eigen::Vector3d GyroAt(const std::vector<ImuSample>& imu, int64_t t_ns) {
   return a.w_B_rad_s + s * (it->w_B_rad_s - a.w_B_rad_s);
 }
 
+namespace {
+
+using RowMajorMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// The Jacobian (tangent columns of `columns` in that order; other blocks
+// held) and the residuals of the residual blocks `ids` in that order, robust
+// losses applied as in the solve, as ceres::Problem::Evaluate gives them, but
+// block by block (Problem::Evaluate builds a compressed-row structure of its
+// own and copies it out: two thirds of the covariance's time on calib_wall).
+// Each row's columns ascending. False when a residual block fails.
+bool EvaluateJacobian(const ceres::Problem& problem, const std::vector<double*>& columns,
+                      const std::vector<ceres::ResidualBlockId>& ids, ceres::CRSMatrix* J,
+                      std::vector<double>* residuals) {
+  std::unordered_map<const double*, std::pair<int, int>> column_of;  // offset, size
+  int n = 0;
+  for (double* b : columns) {
+    const int size = problem.ParameterBlockTangentSize(b);
+    column_of.emplace(b, std::make_pair(n, size));
+    n += size;
+  }
+  J->num_cols = n;
+  J->num_rows = 0;
+  J->rows.assign(1, 0);
+  J->cols.clear();
+  J->values.clear();
+  residuals->clear();
+  std::vector<double*> blocks;
+  std::vector<RowMajorMatrix> Jb;
+  std::vector<double*> jacobians;
+  std::vector<std::pair<int, int>>
+      at;  // (column offset, index) of the blocks with columns
+  std::vector<double> r;
+  for (ceres::ResidualBlockId id : ids) {
+    problem.GetParameterBlocksForResidualBlock(id, &blocks);
+    const int m = problem.GetCostFunctionForResidualBlock(id)->num_residuals();
+    Jb.resize(blocks.size());
+    jacobians.assign(blocks.size(), nullptr);
+    at.clear();
+    for (size_t j = 0; j < blocks.size(); ++j) {
+      const auto c = column_of.find(blocks[j]);
+      if (c == column_of.end()) continue;
+      Jb[j].resize(m, c->second.second);
+      jacobians[j] = Jb[j].data();
+      at.emplace_back(c->second.first, static_cast<int>(j));
+    }
+    std::sort(at.begin(), at.end());
+    r.resize(static_cast<size_t>(m));
+    double cost = 0.0;
+    if (!problem.EvaluateResidualBlock(id, true, &cost, r.data(), jacobians.data()))
+      return false;
+    for (int i = 0; i < m; ++i) {
+      for (const auto& [offset, j] : at) {
+        const RowMajorMatrix& Jj = Jb[static_cast<size_t>(j)];
+        for (int c = 0; c < Jj.cols(); ++c) {
+          J->cols.push_back(offset + c);
+          J->values.push_back(Jj(i, c));
+        }
+      }
+      J->rows.push_back(static_cast<int>(J->cols.size()));
+      residuals->push_back(r[static_cast<size_t>(i)]);
+    }
+    J->num_rows += m;
+  }
+  return true;
+}
+
+// The last `m` columns of H⁻¹ (H = JᵀJ, n × m) by a sparse LDLT of the whole
+// H: the reference of SchurCovariance. False when H is not positive definite.
+bool SparseCovariance(const ceres::CRSMatrix& J, int m, Eigen::MatrixXd* X) {
+  // Ceres's CRS read in place, copied column-major (the copy sorts each
+  // column's rows; the triplet route's sort cost as much as JᵀJ).
+  const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor, int>> Jr(
+      J.num_rows, J.num_cols, static_cast<int>(J.values.size()), J.rows.data(),
+      J.cols.data(), J.values.data());
+  const Eigen::SparseMatrix<double> Js = Jr;
+  const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return false;
+  const int n = J.num_cols;
+  Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, m);
+  for (int c = 0; c < m; ++c) E(n - m + c, c) = 1.0;
+  *X = ldlt.solve(E);
+  return X->allFinite();
+}
+
+// The same columns of H⁻¹ without assembling or factoring H: the columns are
+// a chain of keyframes (keyframe k's columns [begin[k], begin[k + 1]), every
+// row on one keyframe or two consecutive ones) followed by s others (the
+// patches, the calibration states: their last m columns wanted). H's blocks
+// are accumulated row group by row group (the consecutive rows of one
+// residual block share their columns), the diagonal D_k, the chain's B_k =
+// H(k, k+1), the coupling C_k = H(k, S) and H_SS; the keyframes are
+// eliminated in time order, as BlockTridiagonalMarginals (batch_smoother.cc)
+// does,
+//   D̃_0 = D_0, F_0 = C_0,
+//   D̃_{k+1} = D_{k+1} − B_kᵀ D̃_k⁻¹ B_k,  F_{k+1} = C_{k+1} − B_kᵀ D̃_k⁻¹ F_k,
+//   S = H_SS − Σ_k F_kᵀ D̃_k⁻¹ F_k                (the Schur complement onto S),
+// so X_S = S⁻¹ E (E the last m columns of the identity) and, back along the
+// chain, X_{N−1} = −Φ_{N−1} X_S, X_k = −Φ_k X_S − G_k X_{k+1} with Φ_k =
+// D̃_k⁻¹ F_k and G_k = D̃_k⁻¹ B_k. The cost is N (15³ + 15² s + 15 s²) in place
+// of a sparse factorisation of the whole H. False when a row couples
+// keyframes that are not consecutive or a pivot is not positive definite.
+bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, int m,
+                     Eigen::MatrixXd* X) {
+  const int N = static_cast<int>(begin.size()) - 1;
+  const int nK = begin.back(), n = J.num_cols, s = n - nK;
+  if (N < 1 || s < m) return false;
+  std::vector<int> key(static_cast<size_t>(nK)), local(static_cast<size_t>(nK));
+  for (int k = 0; k < N; ++k)
+    for (int c = begin[k]; c < begin[k + 1]; ++c) {
+      key[static_cast<size_t>(c)] = k;
+      local[static_cast<size_t>(c)] = c - begin[k];
+    }
+  auto width = [&](int k) { return begin[k + 1] - begin[k]; };
+  std::vector<Eigen::MatrixXd> D(static_cast<size_t>(N)), B(static_cast<size_t>(N)),
+      F(static_cast<size_t>(N));
+  for (int k = 0; k < N; ++k) {
+    D[k].setZero(width(k), width(k));
+    F[k].setZero(width(k), s);
+    if (k + 1 < N) B[k].setZero(width(k), width(k + 1));
+  }
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(s, s);
+  Eigen::MatrixXd Hb;
+  for (int i = 0; i < J.num_rows;) {
+    const int* cols = J.cols.data() + J.rows[i];
+    const int nc = J.rows[i + 1] - J.rows[i];
+    int i2 = i + 1;
+    while (i2 < J.num_rows && J.rows[i2 + 1] - J.rows[i2] == nc &&
+           std::equal(cols, cols + nc, J.cols.data() + J.rows[i2]))
+      ++i2;
+    const Eigen::Map<const RowMajorMatrix> Jb(J.values.data() + J.rows[i], i2 - i, nc);
+    Hb.noalias() = Jb.transpose() * Jb;
+    for (int a = 0; a < nc; ++a) {
+      const int ca = cols[a];
+      for (int b = 0; b < nc; ++b) {
+        const int cb = cols[b];
+        const double h = Hb(a, b);
+        if (ca < nK) {
+          const int ka = key[static_cast<size_t>(ca)],
+                    la = local[static_cast<size_t>(ca)];
+          if (cb >= nK) {
+            F[ka](la, cb - nK) += h;
+            continue;
+          }
+          const int kb = key[static_cast<size_t>(cb)],
+                    lb = local[static_cast<size_t>(cb)];
+          if (kb == ka)
+            D[ka](la, lb) += h;
+          else if (kb == ka + 1)
+            B[ka](la, lb) += h;
+          else if (ka != kb + 1)
+            return false;
+        } else if (cb >= nK) {
+          S(ca - nK, cb - nK) += h;
+        }
+      }
+    }
+    i = i2;
+  }
+  // Forward: F_k becomes Φ_k, B_k becomes G_k.
+  Eigen::LLT<Eigen::MatrixXd> pivot;
+  for (int k = 0; k < N; ++k) {
+    pivot.compute(D[k]);
+    if (pivot.info() != Eigen::Success) return false;
+    Eigen::MatrixXd Phi = pivot.solve(F[k]);
+    S.noalias() -= F[k].transpose() * Phi;
+    if (k + 1 < N) {
+      Eigen::MatrixXd G = pivot.solve(B[k]);
+      D[k + 1].noalias() -= B[k].transpose() * G;
+      F[k + 1].noalias() -= B[k].transpose() * Phi;
+      B[k] = std::move(G);
+    }
+    F[k] = std::move(Phi);
+    D[k].resize(0, 0);
+  }
+  Eigen::LLT<Eigen::MatrixXd> schur(S);
+  if (schur.info() != Eigen::Success) return false;
+  X->setZero(n, m);
+  Eigen::MatrixXd E = Eigen::MatrixXd::Zero(s, m);
+  for (int c = 0; c < m; ++c) E(s - m + c, c) = 1.0;
+  X->bottomRows(s) = schur.solve(E);
+  const Eigen::MatrixXd XS = X->bottomRows(s);
+  for (int k = N; k-- > 0;) {
+    auto Xk = X->middleRows(begin[k], width(k));
+    Xk.noalias() = -F[k] * XS;
+    if (k + 1 < N) Xk.noalias() -= B[k] * X->middleRows(begin[k + 1], width(k + 1));
+  }
+  return X->allFinite();
+}
+
+}  // namespace
+
 CalibrationProblem::CalibrationProblem(const CalibrationOptions& options)
     : options_(options) {
   std::string error;
@@ -211,7 +405,9 @@ void CalibrationProblem::NoteContact(ceres::ResidualBlockId id, int tap) {
   contact_clusters_[id] = tap;
 }
 
-void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out) const {
+void CalibrationProblem::Finish(ceres::Problem* problem,
+                                const std::vector<std::vector<double*>>& chain,
+                                CalibrationResult* out) const {
   const CalibrationOptions& o = options_;
   *out = CalibrationResult();
   // The estimated scalars, in the order of CalibrationResult::estimates, each
@@ -264,7 +460,8 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
   if (o.ft_bias) column += static_cast<int>(knots_.size());
   const int num_calibration_columns = column;
 
-  // J over every variable block, the calibration blocks last.
+  // J over every variable block: the chain's keyframes in time order, the
+  // other blocks (the patches), the calibration blocks last.
   std::vector<double*> blocks;
   problem->GetParameterBlocks(&blocks);
   std::vector<double*> calibration_blocks;
@@ -273,11 +470,42 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
   if (o.lever_arm) calibration_blocks.push_back(const_cast<double*>(lever_));
   if (o.ft_bias)
     for (const double& b : knots_) calibration_blocks.push_back(const_cast<double*>(&b));
+  auto is_calibration = [&](const double* b) {
+    return std::find(calibration_blocks.begin(), calibration_blocks.end(), b) !=
+           calibration_blocks.end();
+  };
   ceres::Problem::EvaluateOptions eval;
+  // The chain's columns: keyframe k's tangent columns [chain_begin[k],
+  // chain_begin[k + 1]). Without a chain (or with a chain block held or not
+  // in the problem) the sparse LDLT.
+  bool schur =
+      options_.covariance_method == CalibrationOptions::CovarianceMethod::kSchur &&
+      !chain.empty();
+  std::vector<int> chain_begin;
+  std::unordered_map<const double*, int> chain_of;
+  if (schur) {
+    int col = 0;
+    for (size_t k = 0; k < chain.size() && schur; ++k) {
+      chain_begin.push_back(col);
+      for (double* b : chain[k]) {
+        if (!problem->HasParameterBlock(b) || problem->IsParameterBlockConstant(b) ||
+            is_calibration(b) || !chain_of.emplace(b, static_cast<int>(k)).second) {
+          schur = false;
+          break;
+        }
+        eval.parameter_blocks.push_back(b);
+        col += problem->ParameterBlockTangentSize(b);
+      }
+    }
+    chain_begin.push_back(col);
+    if (!schur) {
+      eval.parameter_blocks.clear();
+      chain_begin.clear();
+      chain_of.clear();
+    }
+  }
   for (double* b : blocks) {
-    if (problem->IsParameterBlockConstant(b)) continue;
-    if (std::find(calibration_blocks.begin(), calibration_blocks.end(), b) !=
-        calibration_blocks.end())
+    if (problem->IsParameterBlockConstant(b) || is_calibration(b) || chain_of.count(b))
       continue;
     eval.parameter_blocks.push_back(b);
   }
@@ -285,26 +513,19 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
   problem->GetResidualBlocks(&eval.residual_blocks);
   ceres::CRSMatrix J;
   std::vector<double> residuals;
-  Eigen::MatrixXd sigma, sandwich;
-  bool ok = problem->Evaluate(eval, nullptr, &residuals, nullptr, &J);
+  Eigen::MatrixXd sigma, sandwich, X;
+  const auto t_cov = std::chrono::steady_clock::now();
+  bool ok = EvaluateJacobian(*problem, eval.parameter_blocks, eval.residual_blocks, &J,
+                             &residuals);
+  const int m = num_calibration_columns;
   if (ok) {
-    // Ceres's CRS read in place, copied column-major (the copy sorts each
-    // column's rows; the triplet route's sort cost as much as JᵀJ).
-    const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor, int>> Jr(
-        J.num_rows, J.num_cols, static_cast<int>(J.values.size()), J.rows.data(),
-        J.cols.data(), J.values.data());
-    const Eigen::SparseMatrix<double> Js = Jr;
-    const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
-    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
-    ok = ldlt.info() == Eigen::Success && (ldlt.vectorD().array() > 0).all();
+    ok = schur ? SchurCovariance(J, chain_begin, m, &X) : SparseCovariance(J, m, &X);
     if (ok) {
-      const int n = J.num_cols, m = num_calibration_columns;
-      Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, m);
-      for (int c = 0; c < m; ++c) E(n - m + c, c) = 1.0;
-      const Eigen::MatrixXd X = ldlt.solve(E);
       sigma = X.bottomRows(m);
       sigma = 0.5 * (sigma + sigma.transpose());
       ok = sigma.allFinite();
+    }
+    if (ok) {
       // The tap-clustered sandwich H⁻¹ (Σ_other JᵀJ + Σ_taps g gᵀ) H⁻¹, g =
       // J_tapᵀ r_tap: the information matrix counts every contact frame as
       // independent, but a tap's frames share the localiser's filtered ψ and
@@ -348,6 +569,8 @@ void CalibrationProblem::Finish(ceres::Problem* problem, CalibrationResult* out)
     out->covariance_message = "the Jacobian could not be evaluated";
   }
   out->covariance_ok = ok;
+  out->covariance_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_cov).count();
   // The model variance and the larger of it and the sandwich's; observability
   // is judged on the model's (what the log's geometry allows), the σ reported
   // is the larger.

@@ -93,38 +93,55 @@ inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
 //   ∂r/∂v_i = (Δt − τ) nᵀ / σ,
 //   ∂r/∂b_g = nᵀ (R_i ∂Δp/∂b_g − τ R_i ∂Δv/∂b_g − R_t [E p_BT]× M
 //                 − τ R [p_BT]× J_r(u)) / σ      (ω_B = ω̃ − b_g),
-//   ∂r/∂b_a = nᵀ R_i (∂Δp/∂b_a − τ ∂Δv/∂b_a) / σ,  ∂r/∂n = p_WTᵀ / σ,
-//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,
+//   ∂r/∂b_a = nᵀ R_i (∂Δp/∂b_a − τ ∂Δv/∂b_a) / σ,
+//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,  ∂r/∂n = p_WTᵀ / σ,
 //   ∂r/∂s = −nᵀ R ∂p_BT/∂ψ ψ' ψ_lin / (s σ),  ∂r/∂τ = −nᵀ (v_t + R [ω_B]× p_BT) / σ,
 //   ∂r/∂b_a,b = −nᵀ R ∂p_BT/∂ψ ψ' (1 − w, w) / (c s σ),
 // ψ' = dψ/dψ_lin (ElasticaChordAndDerivative). Equal to the functor's
 // (calibration_factors_test.cc).
+
+// One contact frame's inputs of the calibrated contact factor: the
+// preintegration from keyframe i to the frame (not null, read at
+// construction), the model (not null, outlives the factor), p_BA, the gyro
+// ω̃_B at the frame, its motor angle θ̃ and chord angle ψ (rad), the configured
+// stiffness c (N·m/rad, > 0), the later knot's weight w, the tip radius and
+// σ_c (m, > 0).
+struct CalibratedContactInputs {
+  const ImuPreintegration* to_sample = nullptr;
+  const model::MeasurementModel* model = nullptr;
+  Eigen::Vector3d p_BA = Eigen::Vector3d::Zero();
+  Eigen::Vector3d gyro_B = Eigen::Vector3d::Zero();
+  double theta = 0.0;
+  double psi = 0.0;
+  double stiffness_N_m_rad = 0.0;
+  double knot_weight = 0.0;
+  double radius_m = 0.0;
+  double sigma_m = 0.0;
+};
+
 class CalibratedContactResidual {
  public:
-  CalibratedContactResidual(const ImuPreintegration& to_sample,
-                            const model::MeasurementModel* model,
-                            const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
-                            double theta, double psi, double stiffness_N_m_rad,
-                            double knot_weight, double radius_m, double sigma_m)
-      : delta_(to_sample),
-        model_(model),
-        p_BA_(p_BA),
-        gyro_B_(gyro_B),
-        theta_(theta),
-        psi_(psi),
-        inv_c_(1.0 / stiffness_N_m_rad),
-        w_(knot_weight),
-        radius_m_(radius_m),
-        inv_sigma_m_(1.0 / sigma_m),
-        elastica_(model != nullptr && model->parameters().chord ==
-                                          model::MeasurementModel::Chord::kElastica
+  explicit CalibratedContactResidual(const CalibratedContactInputs& in)
+      : delta_(ToSample(in)),
+        model_(in.model),
+        p_BA_(in.p_BA),
+        gyro_B_(in.gyro_B),
+        theta_(in.theta),
+        psi_(in.psi),
+        inv_c_(1.0 / in.stiffness_N_m_rad),
+        w_(in.knot_weight),
+        radius_m_(in.radius_m),
+        inv_sigma_m_(1.0 / in.sigma_m),
+        elastica_(in.model != nullptr && in.model->parameters().chord ==
+                                             model::MeasurementModel::Chord::kElastica
                       ? &model::SharedElasticaTable()
                       : nullptr) {
-    FEELER_ESTIMATION_CHECK(model != nullptr && sigma_m > 0 && stiffness_N_m_rad > 0,
-                            "contact factor needs a model, stiffness > 0 and noise > 0");
+    FEELER_ESTIMATION_CHECK(
+        in.model != nullptr && in.sigma_m > 0 && in.stiffness_N_m_rad > 0,
+        "contact factor needs a model, stiffness > 0 and noise > 0");
     // psi is the frame's chord angle (model::RodStatics::DeflectionFromMoment);
     // the calibration acts on the moment, ψ̃ = Γ̃ / c.
-    if (elastica_ != nullptr) psi_ = elastica_->MomentRatio(psi) / 3.0;
+    if (elastica_ != nullptr) psi_ = elastica_->MomentRatio(in.psi) / 3.0;
   }
 
   template <typename T>
@@ -159,20 +176,18 @@ class CalibratedContactResidual {
 
   /// The functor under automatic differentiation (the reference of the
   /// analytic CalibratedContactFactor).
-  static ceres::CostFunction* CreateAutoDiff(const ImuPreintegration& to_sample,
-                                             const model::MeasurementModel* model,
-                                             const Eigen::Vector3d& p_BA,
-                                             const Eigen::Vector3d& gyro_B, double theta,
-                                             double psi, double stiffness_N_m_rad,
-                                             double knot_weight, double radius_m,
-                                             double sigma_m) {
+  static ceres::CostFunction* CreateAutoDiff(const CalibratedContactInputs& in) {
     return new ceres::AutoDiffCostFunction<CalibratedContactResidual, 1, 4, 3, 3, 6, 3, 1,
-                                           3, 1, 1>(
-        new CalibratedContactResidual(to_sample, model, p_BA, gyro_B, theta, psi,
-                                      stiffness_N_m_rad, knot_weight, radius_m, sigma_m));
+                                           3, 1, 1>(new CalibratedContactResidual(in));
   }
 
  protected:
+  static const ImuPreintegration& ToSample(const CalibratedContactInputs& in) {
+    FEELER_ESTIMATION_CHECK(in.to_sample != nullptr,
+                            "contact factor needs a preintegration");
+    return *in.to_sample;
+  }
+
   PreintegratedDelta delta_;
   const model::MeasurementModel* model_;
   Eigen::Vector3d p_BA_, gyro_B_;
@@ -183,28 +198,15 @@ class CalibratedContactResidual {
 class CalibratedContactFactor
     : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1, 3, 1, 1> {
  public:
-  CalibratedContactFactor(const ImuPreintegration& to_sample,
-                          const model::MeasurementModel* model,
-                          const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
-                          double theta, double psi, double stiffness_N_m_rad,
-                          double knot_weight, double radius_m, double sigma_m)
-      : r_(to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad, knot_weight,
-           radius_m, sigma_m) {}
+  explicit CalibratedContactFactor(const CalibratedContactInputs& in) : r_(in) {}
 
   bool Evaluate(double const* const* x, double* residual,
                 double** jacobians) const override {
     return r_.Evaluate(x, residual, jacobians);
   }
 
-  static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
-                                     const model::MeasurementModel* model,
-                                     const Eigen::Vector3d& p_BA,
-                                     const Eigen::Vector3d& gyro_B, double theta,
-                                     double psi, double stiffness_N_m_rad,
-                                     double knot_weight, double radius_m,
-                                     double sigma_m) {
-    return new CalibratedContactFactor(to_sample, model, p_BA, gyro_B, theta, psi,
-                                       stiffness_N_m_rad, knot_weight, radius_m, sigma_m);
+  static ceres::CostFunction* Create(const CalibratedContactInputs& in) {
+    return new CalibratedContactFactor(in);
   }
 
  private:
@@ -369,22 +371,14 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
         else
           rows.rightCols<3>().setZero();
       }
-      const double scale = scales_[i];
-      if (scale <= 0) continue;
       auto ri = r.segment(row, mi);
-      const double sq = ri.squaredNorm(), b2 = scale * scale;
-      if (sq <= b2) continue;
-      const double sqrt_s = std::sqrt(sq);
-      const double rho = 2.0 * scale * sqrt_s - b2;
-      const double w = std::sqrt(rho / sq);
-      // dw/ds = (ρ'(s) s − ρ) / (2 w s²), ρ' = b/√s.
-      const double dw_ds = (scale * sqrt_s - rho) / (2.0 * w * sq * sq);
+      HuberPartWeights h;
+      if (!HuberPartWeight(ri.squaredNorm(), scales_[i], &h)) continue;
       if (jac) {
         auto rows = Jt.middleRows(row, mi);
-        const Eigen::Matrix<double, 1, kTangent> g = ri.transpose() * rows;  // ½ ds/dx
-        rows = (w * rows + (2.0 * dw_ds) * ri * g).eval();
+        HuberPartJacobian(h, ri, rows);
       }
-      ri *= w;
+      ri *= h.w;
     }
     if (!jac) {
       out.setZero();
@@ -495,9 +489,15 @@ class CalibrationProblem {
   void NoteContact(ceres::ResidualBlockId id, int tap);
 
   /// Values, marginal σ and observability into `out`, from the Jacobian of
-  /// the whole problem at the solution (H = JᵀJ, the calibration columns last;
-  /// Σ_cc from H⁻¹'s columns by a sparse LDLT).
-  void Finish(ceres::Problem* problem, CalibrationResult* out) const;
+  /// the whole problem at the solution (H = JᵀJ, the calibration columns
+  /// last): Σ_cc from H⁻¹'s last columns. `chain`: the keyframes' blocks in
+  /// time order, every residual on one keyframe or two consecutive ones
+  /// (the smoother's IMU chain); with it (and CovarianceMethod::kSchur) the
+  /// keyframes are eliminated along the chain onto the few other columns
+  /// (SchurCovariance, calibration.cc), without it H is factored whole by a
+  /// sparse LDLT.
+  void Finish(ceres::Problem* problem, const std::vector<std::vector<double*>>& chain,
+              CalibrationResult* out) const;
 
  private:
   CalibrationOptions options_;

@@ -384,13 +384,12 @@ JacobianCheck CheckCalibratedContactFactor(
     const Eigen::Vector3d& calibration, double b_a, double b_b, bool automatic,
     double relative_precision) {
   FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
+  const internal::CalibratedContactInputs in{
+      &to_sample,        model,       p_BA,     gyro_B, theta, psi,
+      stiffness_N_m_rad, knot_weight, radius_m, sigma_m};
   const std::unique_ptr<ceres::CostFunction> cost(
-      automatic ? internal::CalibratedContactResidual::CreateAutoDiff(
-                      to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad,
-                      knot_weight, radius_m, sigma_m)
-                : internal::CalibratedContactFactor::Create(
-                      to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad,
-                      knot_weight, radius_m, sigma_m));
+      automatic ? internal::CalibratedContactResidual::CreateAutoDiff(in)
+                : internal::CalibratedContactFactor::Create(in));
   const ceres::EigenQuaternionManifold quat;
   const ceres::SphereManifold<3> sphere;
   const Blocks a(i);

@@ -562,6 +562,36 @@ class ContactFactor {
   double theta_, psi_, radius_m_, inv_sigma_m_;
 };
 
+// The exact Huber reweighting of one part of a stacked keyframe block
+// (KeyframeMeasurementsFactor, LeverArmKeyframeFactor): with s = ‖r‖² above
+// the scale b², ρ(s) = 2 b √s − b², r' = w r and J' = w J + 2 w'(s) r rᵀ J,
+//
+//   w = √(ρ/s),  dw/ds = (ρ'(s) s − ρ) / (2 w s²),  ρ' = b/√s.
+//
+// HuberPartWeight gives w and 2 dw/ds, false (nothing to change) when s ≤ b²
+// or b ≤ 0; HuberPartJacobian applies J' to the columns of `J` (m rows, any
+// column split: each column's update is its own), the caller r' = w r.
+struct HuberPartWeights {
+  double w = 1.0;
+  double two_dw_ds = 0.0;
+};
+inline bool HuberPartWeight(double squared_norm, double scale, HuberPartWeights* out) {
+  const double s = squared_norm, b2 = scale * scale;
+  if (scale <= 0 || s <= b2) return false;
+  const double sqrt_s = std::sqrt(s);
+  const double rho = 2.0 * scale * sqrt_s - b2;
+  out->w = std::sqrt(rho / s);
+  out->two_dw_ds = 2.0 * ((scale * sqrt_s - rho) / (2.0 * out->w * s * s));
+  return true;
+}
+template <typename Residual, typename Jacobian>
+void HuberPartJacobian(const HuberPartWeights& h, const Eigen::MatrixBase<Residual>& r,
+                       Eigen::MatrixBase<Jacobian>& J) {
+  const Eigen::Matrix<double, 1, Jacobian::ColsAtCompileTime> g =
+      r.transpose() * J;  // ½ ds/dx
+  J = (h.w * J + h.two_dw_ds * r * g).eval();
+}
+
 // The measurements of one keyframe stacked into one residual block: parts
 // (MocapFactor, DepthFactor, ...) on the keyframe's q_i, p_i, v_i, b_i, each
 // with its own Huber scale (0: none), so that Ceres handles one block per
@@ -606,27 +636,19 @@ class KeyframeMeasurementsFactor : public ceres::CostFunction {
         for (int b = 0; b < 4; ++b)
           if (jacobians[b]) J[b] = jacobians[b] + row * kSizes[b];
       if (!parts_[i]->Evaluate(x, residual + row, jacobians ? J : nullptr)) return false;
-      const double scale = scales_[i];
-      if (scale <= 0) continue;
       Eigen::Map<Eigen::VectorXd> r(residual + row, m);
-      const double s = r.squaredNorm(), b2 = scale * scale;
-      if (s <= b2) continue;
-      const double sqrt_s = std::sqrt(s);
-      const double rho = 2.0 * scale * sqrt_s - b2;
-      const double w = std::sqrt(rho / s);
-      // dw/ds = (ρ'(s) s − ρ) / (2 w s²), ρ' = b/√s.
-      const double dw_ds = (scale * sqrt_s - rho) / (2.0 * w * s * s);
+      HuberPartWeights h;
+      if (!HuberPartWeight(r.squaredNorm(), scales_[i], &h)) continue;
       if (jacobians != nullptr) {
         for (int b = 0; b < 4; ++b) {
           if (!J[b]) continue;
           Eigen::Map<
               Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
               Jb(J[b], m, kSizes[b]);
-          const Eigen::RowVectorXd g = r.transpose() * Jb;  // ½ ds/dx
-          Jb = w * Jb + (2.0 * dw_ds) * r * g;
+          HuberPartJacobian(h, r, Jb);
         }
       }
-      r *= w;
+      r *= h.w;
     }
     return true;
   }

@@ -19,10 +19,12 @@
 #include "common/temp_dir.h"
 #include "feeler/config/system_config.h"
 #include "feeler/config/yaml_config.h"
+#include "feeler/estimation/batch_smoother.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/model/rod.h"
 #include "feeler/pipeline/decode_log.h"
+#include "feeler/pipeline/localise_log.h"
 #include "feeler/pipeline/reconstruct.h"
 
 namespace feeler::estimation {
@@ -315,6 +317,62 @@ TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
     }
     // Stiffness, time offset and the three lever-arm axes.
     EXPECT_GE(observed, 5);
+  }
+}
+
+// The calibration covariance by the Schur complement along the keyframe
+// chain (CalibrationOptions::CovarianceMethod::kSchur, the default) against
+// the sparse LDLT of the whole information matrix, on 25 s of calib_wall with
+// every state (stiffness, encoder zero, time offset, lever arm, the Mz
+// zero's knots; 22 patches): the same solve, so the same values, and both
+// σ (the model's and the sandwich's) to 1e-6 relative (the two are the same
+// inverse in another elimination order: they agree to ~1e-12; a wrong block
+// or a missed coupling moves σ by far more than 1e-6).
+TEST(BatchCalibration, SchurCovarianceEqualsTheSparseFactorisation) {
+  const testing::ScenarioRun& run = Simulated(Base(1));
+  ASSERT_TRUE(run.ok) << run.error;
+  io::LogInfo info;
+  std::string error;
+  config::SystemConfig config;
+  ASSERT_TRUE(io::ReadLogInfo(run.dir, &info, &error)) << error;
+  ASSERT_TRUE(ResolveConfig(info, "", {}, &config, &error)) << error;
+  estimation::SmootherInput in;
+  ASSERT_TRUE(estimation::ReadSmootherInput(run.dir, &in, &error)) << error;
+  LocaliseLogOptions lo;
+  lo.log_dir = run.dir;
+  lo.config = config;
+  lo.on_frame = [&in](const contact::FrameResult& f) {
+    estimation::ContactMeasurement c;
+    if (estimation::ContactFromFrame(f, &c)) in.contacts.push_back(c);
+  };
+  LocaliseLogSummary ls;
+  ASSERT_TRUE(LocaliseLog(lo, &ls));
+  ASSERT_GT(in.contacts.size(), 100u);
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(config);
+  ASSERT_TRUE(o.calibration.SetStates("all", &error)) << error;
+  o.compute_covariance = false;  // the poses' covariance is not compared
+  estimation::BatchSmoother::Summary schur, sparse;
+  estimation::BatchSmoother a(o);
+  ASSERT_TRUE(a.Solve(in, &schur)) << schur.message;
+  o.calibration.covariance_method =
+      estimation::CalibrationOptions::CovarianceMethod::kSparseLDLT;
+  estimation::BatchSmoother b(o);
+  ASSERT_TRUE(b.Solve(in, &sparse)) << sparse.message;
+  ASSERT_TRUE(schur.calibration.covariance_ok) << schur.calibration.covariance_message;
+  ASSERT_TRUE(sparse.calibration.covariance_ok) << sparse.calibration.covariance_message;
+  ASSERT_EQ(schur.calibration.estimates.size(), sparse.calibration.estimates.size());
+  EXPECT_EQ(schur.calibration.estimates.size(), 9u);
+  for (size_t i = 0; i < schur.calibration.estimates.size(); ++i) {
+    const estimation::CalibrationEstimate& x = schur.calibration.estimates[i];
+    const estimation::CalibrationEstimate& y = sparse.calibration.estimates[i];
+    SCOPED_TRACE(x.name);
+    EXPECT_EQ(x.name, y.name);
+    EXPECT_EQ(x.value, y.value);
+    EXPECT_EQ(x.observable, y.observable);
+    EXPECT_GT(y.model_std, 0.0);
+    EXPECT_NEAR(x.model_std / y.model_std, 1.0, 1e-6);
+    EXPECT_NEAR(x.std / y.std, 1.0, 1e-6);
   }
 }
 

@@ -42,6 +42,12 @@ struct CalibrationOptions {
   config::CalibrationConfig priors;
   /// Prior mean of p_BM (the configured lever arm).
   Eigen::Vector3d lever_arm_prior_m = Eigen::Vector3d::Zero();
+  /// How the calibration's covariance is computed: kSchur eliminates the
+  /// keyframes along their chain onto the patches and calibration states;
+  /// kSparseLDLT factors the whole information matrix (the reference; the
+  /// same σ to rounding).
+  enum class CovarianceMethod { kSchur, kSparseLDLT };
+  CovarianceMethod covariance_method = CovarianceMethod::kSchur;
 
   /// Any state in the contact factor (all but the lever arm).
   bool AnyContact() const {
@@ -86,6 +92,8 @@ struct CalibrationResult {
   std::vector<CalibrationEstimate> estimates;
   bool covariance_ok = false;
   std::string covariance_message;
+  /// Wall time of the covariance (s): the Jacobian, Σ_cc and the sandwich.
+  double covariance_time_s = 0.0;
   /// The Mz zero's knots (stamp, value N·m), with ft_bias.
   std::vector<int64_t> ft_bias_knot_stamps_ns;
   std::vector<double> ft_bias_knots_N_m;
