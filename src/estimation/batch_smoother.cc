@@ -585,6 +585,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                kf[k].v, kf[k].b, calibration->lever_block());
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
+  bool centred_patches = false;  // d at the patch's centroid_W (calibration)
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
   if (!input.contacts.empty() && o.contact.rod) {
     WallPatchMap patch_map(o.contact.patches);
@@ -606,6 +607,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     summary->patch_merges += patch_map.MergeConsistent();
     const std::vector<WallPatch>& patches = patch_map.patches();
     patch_blocks.resize(patches.size());
+    // With the calibrated contact factor a patch's offset block is the
+    // plane's offset at the patch's centre (CalibratedContactInputs::
+    // patch_centre_W), read out at W's origin after the solve.
+    centred_patches = calibration && o.calibration.AnyContact();
     for (size_t j = 0; j < patches.size(); ++j) {
       std::array<double, 4>& b = patch_blocks[j];
       // A patch whose contacts do not span it in two directions (one tap's
@@ -622,7 +627,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       const Eigen::Vector3d n =
           spanned ? patches[j].n_W : patch_map.PriorNormal(static_cast<int>(j));
       for (int a = 0; a < 3; ++a) b[a] = n[a];
-      b[3] = n.dot(patches[j].centroid_W);
+      b[3] = centred_patches ? 0.0 : n.dot(patches[j].centroid_W);
       problem.AddParameterBlock(b.data(), 3, &sphere_manifold);
       problem.AddParameterBlock(b.data() + 3, 1);
       if (!spanned) {
@@ -654,16 +659,17 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       if (calibration && o.calibration.AnyContact()) {
         double *b_a = nullptr, *b_b = nullptr, w = 0.0;
         calibration->KnotsAt(c.t_ns, &b_a, &b_b, &w);
-        const internal::CalibratedContactInputs in{&to_sample,
-                                                   &model,
-                                                   o.contact.p_BA_m,
-                                                   internal::GyroAt(imu, c.t_ns),
-                                                   c.theta_rad,
-                                                   c.psi_rad,
-                                                   o.contact.rod->stiffness(),
-                                                   w,
-                                                   radius,
-                                                   sigma_m};
+        internal::CalibratedContactInputs in{&to_sample,
+                                             &model,
+                                             o.contact.p_BA_m,
+                                             internal::GyroAt(imu, c.t_ns),
+                                             c.theta_rad,
+                                             c.psi_rad,
+                                             o.contact.rod->stiffness(),
+                                             w,
+                                             radius,
+                                             sigma_m};
+        in.patch_centre_W = patches[j].centroid_W;
         contact_residuals.push_back(problem.AddResidualBlock(
             internal::CalibratedContactFactor::Create(in), contact_loss.get(), kf[k].q,
             kf[k].p, kf[k].v, kf[k].b, patch_blocks[static_cast<size_t>(j)].data(),
@@ -725,7 +731,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     WallPatch& P = impl_->patches[j];
     P.n_W = Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
                 .normalized();
-    P.d_m = patch_blocks[j][3];
+    P.d_m = patch_blocks[j][3] +
+            (centred_patches ? Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1],
+                                               patch_blocks[j][2])
+                                   .dot(P.centroid_W)
+                             : 0.0);
   }
 
   // ---- marginal covariances of the poses

@@ -74,12 +74,19 @@ inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
 //   R = R_t Exp(−ω_B τ),  p = p_t − v_t τ        (first order in τ)
 //   θ = θ̃ − δθ,  ψ = g⁻¹((ψ̃ − b(t) / c) / s),  b(t) = (1 − w) b_a + w b_b
 //   p_WT = p + R (p_BA + Rz(θ) p_AT(ψ))          (model::MeasurementModel)
-//   r_c  = ( nᵀ p_WT − d − r ) / σ_c
+//   r_c  = ( nᵀ (p_WT − o) − d − r ) / σ_c
 //
-// with ω_B the gyro at t less b_g, c the configured stiffness (N·m/rad), ψ̃ =
-// Γ̃ / c, g(ψ) = Γ(ψ) / c the model's moment (the elastica's with its chord,
-// ElasticaChordFromLinear; ψ itself otherwise). 1 residual; parameters q_i,
-// p_i, v_i, b_i, n, d, contact (3), b_a, b_b.
+// where d is the plane's offset at the patch's centre o
+// (CalibratedContactInputs::patch_centre_W): a patch touched along one line
+// turns about that line, and with the offset at W's origin that rotation is
+// a curved valley of (n, d), d = n(φ)ᵀ o with |o| ≈ 1 m, which the
+// Gauss–Newton steps cut across (calib_yaw, time offset: 32–50 iterations at
+// a trust region of ~1e5, the actual decrease 0.6 of the model's at every
+// step); about o it is a turn of n at d fixed. ω_B is the gyro at t less
+// b_g, c the configured stiffness (N·m/rad), ψ̃ = Γ̃ / c, g(ψ) = Γ(ψ) / c the
+// model's moment (the elastica's with its chord, ElasticaChordFromLinear; ψ
+// itself otherwise). 1 residual; parameters q_i, p_i, v_i, b_i, n, d,
+// contact (3), b_a, b_b.
 //
 // CalibratedContactResidual is the templated functor (automatic
 // differentiation: the reference); CalibratedContactFactor the same residual
@@ -94,7 +101,7 @@ inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
 //   ∂r/∂b_g = nᵀ (R_i ∂Δp/∂b_g − τ R_i ∂Δv/∂b_g − R_t [E p_BT]× M
 //                 − τ R [p_BT]× J_r(u)) / σ      (ω_B = ω̃ − b_g),
 //   ∂r/∂b_a = nᵀ R_i (∂Δp/∂b_a − τ ∂Δv/∂b_a) / σ,
-//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,  ∂r/∂n = p_WTᵀ / σ,
+//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,  ∂r/∂n = (p_WT − o)ᵀ / σ,
 //   ∂r/∂s = −nᵀ R ∂p_BT/∂ψ ψ' ψ_lin / (s σ),  ∂r/∂τ = −nᵀ (v_t + R [ω_B]× p_BT) / σ,
 //   ∂r/∂b_a,b = −nᵀ R ∂p_BT/∂ψ ψ' (1 − w, w) / (c s σ),
 // ψ' = dψ/dψ_lin (ElasticaChordAndDerivative). Equal to the functor's
@@ -105,7 +112,7 @@ inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
 // construction), the model (not null, outlives the factor), p_BA, the gyro
 // ω̃_B at the frame, its motor angle θ̃ and chord angle ψ (rad), the configured
 // stiffness c (N·m/rad, > 0), the later knot's weight w, the tip radius and
-// σ_c (m, > 0).
+// σ_c (m, > 0), the patch's centre.
 struct CalibratedContactInputs {
   const ImuPreintegration* to_sample = nullptr;
   const model::MeasurementModel* model = nullptr;
@@ -117,6 +124,9 @@ struct CalibratedContactInputs {
   double knot_weight = 0.0;
   double radius_m = 0.0;
   double sigma_m = 0.0;
+  /// The patch's centre o (W): its offset block d is the plane's offset at o,
+  /// nᵀ(p − o) = d (zero: at W's origin).
+  Eigen::Vector3d patch_centre_W = Eigen::Vector3d::Zero();
 };
 
 class CalibratedContactResidual {
@@ -132,6 +142,7 @@ class CalibratedContactResidual {
         w_(in.knot_weight),
         radius_m_(in.radius_m),
         inv_sigma_m_(1.0 / in.sigma_m),
+        centre_(in.patch_centre_W),
         elastica_(in.model != nullptr && in.model->parameters().chord ==
                                              model::MeasurementModel::Chord::kElastica
                       ? &model::SharedElasticaTable()
@@ -170,7 +181,8 @@ class CalibratedContactResidual {
     const Vec3<T> p_WT = model_->TipPositionInW<T>(q_s.toRotationMatrix(), p_s,
                                                    p_BA_.cast<T>(), theta, psi);
     const Eigen::Map<const Vec3<T>> n_W(n);
-    residual[0] = T(inv_sigma_m_) * (n_W.dot(p_WT) - d[0] - T(radius_m_));
+    residual[0] =
+        T(inv_sigma_m_) * (n_W.dot(p_WT - centre_.cast<T>()) - d[0] - T(radius_m_));
     return true;
   }
 
@@ -192,6 +204,7 @@ class CalibratedContactResidual {
   const model::MeasurementModel* model_;
   Eigen::Vector3d p_BA_, gyro_B_;
   double theta_, psi_, inv_c_, w_, radius_m_, inv_sigma_m_;
+  Eigen::Vector3d centre_;
   const model::ElasticaTable* elastica_;
 };
 
@@ -252,7 +265,8 @@ class CalibratedContactFactor
       const Vector3d R_p_BT = R * p_BT;
       const Vector3d p_WT = pose.p_t - tau * v_t + R_p_BT;
       const Eigen::Map<const Vector3d> n(x[4]);
-      residual[0] = inv_sigma_m_ * (n.dot(p_WT) - x[5][0] - radius_m_);
+      const Vector3d p_CT = p_WT - centre_;  // the tip from the patch's centre
+      residual[0] = inv_sigma_m_ * (n.dot(p_CT) - x[5][0] - radius_m_);
       if (!std::isfinite(residual[0])) return false;
       if (jacobians == nullptr) return true;
       const Eigen::RowVector3d n_s = inv_sigma_m_ * n.transpose();
@@ -273,7 +287,7 @@ class CalibratedContactFactor
                    tau * R * Skew<double>(p_BT) * common::so3::RightJacobian<double>(u));
         J.tail<3>() = n_s * pose.R_i * (delta_.dp_dba - tau * delta_.dv_dba);
       }
-      if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_WT.transpose();
+      if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_CT.transpose();
       if (jacobians[5]) jacobians[5][0] = -inv_sigma_m_;
       const double r_psi = (n_s * (R * dp_dpsi)).value() * dpsi;  // ∂r/∂ψ_lin
       if (jacobians[6]) {

@@ -382,11 +382,12 @@ JacobianCheck CheckCalibratedContactFactor(
     double stiffness_N_m_rad, double knot_weight, double radius_m, double sigma_m,
     const KeyframeState& i, const Eigen::Vector3d& n_W, double d_m,
     const Eigen::Vector3d& calibration, double b_a, double b_b, bool automatic,
-    double relative_precision) {
+    double relative_precision, const Eigen::Vector3d& patch_centre_W) {
   FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
-  const internal::CalibratedContactInputs in{
+  internal::CalibratedContactInputs in{
       &to_sample,        model,       p_BA,     gyro_B, theta, psi,
       stiffness_N_m_rad, knot_weight, radius_m, sigma_m};
+  in.patch_centre_W = patch_centre_W;
   const std::unique_ptr<ceres::CostFunction> cost(
       automatic ? internal::CalibratedContactResidual::CreateAutoDiff(in)
                 : internal::CalibratedContactFactor::Create(in));

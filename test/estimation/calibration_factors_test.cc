@@ -98,7 +98,8 @@ struct Scene {
 // The analytic calibrated contact factor against automatic differentiation
 // of the same residual and against central differences, at the prior (s 1,
 // τ 0, δθ 0) and away from it, at a small and a large deflection (the
-// elastica's inverse and its local slope), with the Mz zero between knots.
+// elastica's inverse and its local slope), with the Mz zero between knots,
+// with the patch's offset at W's origin and at the patch's centre.
 TEST(CalibratedContactFactor, AnalyticJacobiansEqualAutomaticDifferentiation) {
   config::SystemConfig c;
   const model::RodStatics rod(c.rod, c.tip, c.model);
@@ -107,40 +108,47 @@ TEST(CalibratedContactFactor, AnalyticJacobiansEqualAutomaticDifferentiation) {
   const ImuPreintegration to_sample = scene.To(30'000'000);
   const Eigen::Vector3d p_BA(0.25, 0.0, -0.1), gyro(0.05, -0.1, 0.4);
   const Eigen::Vector3d n(0.3, -0.9, 0.2);
-  for (const Eigen::Vector3d& cal :
-       {Eigen::Vector3d(0.0, 1.0, 0.0), Eigen::Vector3d(0.004, 1.08, 0.012)}) {
-    for (double psi : {0.02, 0.3}) {
-      SCOPED_TRACE(psi);
-      const double stiffness = rod.stiffness();
-      const JacobianCheck analytic = CheckCalibratedContactFactor(
-          to_sample, &rod.model(), p_BA, gyro, -0.7, psi, stiffness, 0.3,
-          rod.tip_radius(), 1e-3, scene.i, n, -0.4, cal, 2e-3, -1e-3, false, kPrecision);
-      const JacobianCheck automatic = CheckCalibratedContactFactor(
-          to_sample, &rod.model(), p_BA, gyro, -0.7, psi, stiffness, 0.3,
-          rod.tip_radius(), 1e-3, scene.i, n, -0.4, cal, 2e-3, -1e-3, true, kPrecision);
-      EXPECT_TRUE(analytic.ok) << analytic.error_log;
-      EXPECT_TRUE(automatic.ok) << automatic.error_log;
-      ASSERT_EQ(analytic.residual.size(), 1);
-      ASSERT_EQ(automatic.residual.size(), 1);
-      EXPECT_GT(std::abs(analytic.residual[0]), 1.0);  // a non-trivial probe
-      // The same residual in another order of operations: to rounding of a
-      // residual ~1e2–1e3 (whitened by 1 mm).
-      EXPECT_NEAR(analytic.residual[0], automatic.residual[0],
-                  1e-9 * std::abs(automatic.residual[0]));
-      // Equal Jacobians in the tangent spaces, to rounding of entries up to
-      // ~1e5 (∂r/∂b: 1/(c σ)).
-      ASSERT_EQ(analytic.jacobians.size(), 9u);
-      ASSERT_EQ(automatic.jacobians.size(), 9u);
-      for (size_t b = 0; b < 9; ++b) {
-        const double scale = std::max(1.0, automatic.jacobians[b].cwiseAbs().maxCoeff());
-        EXPECT_LT((analytic.jacobians[b] - automatic.jacobians[b]).cwiseAbs().maxCoeff(),
-                  1e-9 * scale)
-            << "block " << b << "\n"
-            << analytic.jacobians[b] << "\n"
-            << automatic.jacobians[b];
+  for (const Eigen::Vector3d& centre :
+       {Eigen::Vector3d::Zero().eval(), Eigen::Vector3d(0.9, -0.3, -0.6)})
+    for (const Eigen::Vector3d& cal :
+         {Eigen::Vector3d(0.0, 1.0, 0.0), Eigen::Vector3d(0.004, 1.08, 0.012)}) {
+      for (double psi : {0.02, 0.3}) {
+        SCOPED_TRACE(psi);
+        SCOPED_TRACE(centre.transpose());
+        const double stiffness = rod.stiffness();
+        const JacobianCheck analytic = CheckCalibratedContactFactor(
+            to_sample, &rod.model(), p_BA, gyro, -0.7, psi, stiffness, 0.3,
+            rod.tip_radius(), 1e-3, scene.i, n, -0.4, cal, 2e-3, -1e-3, false, kPrecision,
+            centre);
+        const JacobianCheck automatic = CheckCalibratedContactFactor(
+            to_sample, &rod.model(), p_BA, gyro, -0.7, psi, stiffness, 0.3,
+            rod.tip_radius(), 1e-3, scene.i, n, -0.4, cal, 2e-3, -1e-3, true, kPrecision,
+            centre);
+        EXPECT_TRUE(analytic.ok) << analytic.error_log;
+        EXPECT_TRUE(automatic.ok) << automatic.error_log;
+        ASSERT_EQ(analytic.residual.size(), 1);
+        ASSERT_EQ(automatic.residual.size(), 1);
+        EXPECT_GT(std::abs(analytic.residual[0]), 1.0);  // a non-trivial probe
+        // The same residual in another order of operations: to rounding of a
+        // residual ~1e2–1e3 (whitened by 1 mm).
+        EXPECT_NEAR(analytic.residual[0], automatic.residual[0],
+                    1e-9 * std::abs(automatic.residual[0]));
+        // Equal Jacobians in the tangent spaces, to rounding of entries up to
+        // ~1e5 (∂r/∂b: 1/(c σ)).
+        ASSERT_EQ(analytic.jacobians.size(), 9u);
+        ASSERT_EQ(automatic.jacobians.size(), 9u);
+        for (size_t b = 0; b < 9; ++b) {
+          const double scale =
+              std::max(1.0, automatic.jacobians[b].cwiseAbs().maxCoeff());
+          EXPECT_LT(
+              (analytic.jacobians[b] - automatic.jacobians[b]).cwiseAbs().maxCoeff(),
+              1e-9 * scale)
+              << "block " << b << "\n"
+              << analytic.jacobians[b] << "\n"
+              << automatic.jacobians[b];
+        }
       }
     }
-  }
 }
 
 // A keyframe's lever-arm motion-capture and depth samples as one compressed

@@ -142,14 +142,16 @@ JacobianCheck CheckPatchMarginalizationPrior(const Eigen::Vector3d& n0, double d
 /// the frame's (θ, ψ) of `model` (not null), the gyro ω̃ at the frame,
 /// stiffness c (N·m/rad), the later knot's weight w. `automatic`: the functor
 /// under automatic differentiation (the reference), else the analytic factor
-/// the smoother solves with.
+/// the smoother solves with. `patch_centre_W`: the point at which d is the
+/// plane's offset.
 JacobianCheck CheckCalibratedContactFactor(
     const ImuPreintegration& to_sample, const model::MeasurementModel* model,
     const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B, double theta, double psi,
     double stiffness_N_m_rad, double knot_weight, double radius_m, double sigma_m,
     const KeyframeState& i, const Eigen::Vector3d& n_W, double d_m,
     const Eigen::Vector3d& calibration, double b_a, double b_b, bool automatic,
-    double relative_precision);
+    double relative_precision,
+    const Eigen::Vector3d& patch_centre_W = Eigen::Vector3d::Zero());
 
 /// Gauss–Newton quantities of a set of residuals over the tangents of a
 /// keyframe's q, p, v, b and the lever arm p_BM (18): H = JᵀJ, g = Jᵀr and
