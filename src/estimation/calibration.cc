@@ -218,9 +218,10 @@ bool SparseCovariance(const ceres::CRSMatrix& J, int m, Eigen::MatrixXd* X) {
 //   S = H_SS − Σ_k F_kᵀ D̃_k⁻¹ F_k                (the Schur complement onto S),
 // so X_S = S⁻¹ E (E the last m columns of the identity) and, back along the
 // chain, X_{N−1} = −Φ_{N−1} X_S, X_k = −Φ_k X_S − G_k X_{k+1} with Φ_k =
-// D̃_k⁻¹ F_k and G_k = D̃_k⁻¹ B_k. The cost is N (15³ + 15² s + 15 s²) in place
-// of a sparse factorisation of the whole H. False when a row couples
-// keyframes that are not consecutive or a pivot is not positive definite.
+// D̃_k⁻¹ F_k and G_k = D̃_k⁻¹ B_k. The cost is N (15³ + 15² a + 15 a²), a the
+// other columns met so far, in place of a sparse factorisation of the whole
+// H. False when a row couples keyframes that are not consecutive or a pivot
+// is not positive definite.
 bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, int m,
                      Eigen::MatrixXd* X) {
   const int N = static_cast<int>(begin.size()) - 1;
@@ -233,14 +234,41 @@ bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, i
       local[static_cast<size_t>(c)] = c - begin[k];
     }
   auto width = [&](int k) { return begin[k + 1] - begin[k]; };
+  // The other columns in the order of the first keyframe they share a row
+  // with (never: last): F_k is zero beyond the a_k columns first met at or
+  // before k (F_{k+1} = C_{k+1} − B_kᵀ Φ_k), so keyframe k costs 15 a_k² in
+  // place of 15 s² (the patches and knots are met one after another).
+  std::vector<int> first(static_cast<size_t>(s), N);
+  for (int i = 0; i < J.num_rows; ++i) {
+    int k_min = N;
+    for (int p = J.rows[i]; p < J.rows[i + 1]; ++p)
+      if (J.cols[p] < nK) k_min = std::min(k_min, key[static_cast<size_t>(J.cols[p])]);
+    if (k_min == N) continue;
+    for (int p = J.rows[i]; p < J.rows[i + 1]; ++p)
+      if (J.cols[p] >= nK) {
+        int& f = first[static_cast<size_t>(J.cols[p] - nK)];
+        f = std::min(f, k_min);
+      }
+  }
+  std::vector<int> order(static_cast<size_t>(s)), pos(static_cast<size_t>(s));
+  for (int c = 0; c < s; ++c) order[static_cast<size_t>(c)] = c;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return first[static_cast<size_t>(a)] < first[static_cast<size_t>(b)];
+  });
+  for (int c = 0; c < s; ++c) pos[static_cast<size_t>(order[static_cast<size_t>(c)])] = c;
+  std::vector<int> active(static_cast<size_t>(N));  // a_k
+  for (int k = 0, a = 0; k < N; ++k) {
+    while (a < s && first[static_cast<size_t>(order[static_cast<size_t>(a)])] <= k) ++a;
+    active[static_cast<size_t>(k)] = a;
+  }
   std::vector<Eigen::MatrixXd> D(static_cast<size_t>(N)), B(static_cast<size_t>(N)),
       F(static_cast<size_t>(N));
   for (int k = 0; k < N; ++k) {
     D[k].setZero(width(k), width(k));
-    F[k].setZero(width(k), s);
+    F[k].setZero(width(k), active[static_cast<size_t>(k)]);
     if (k + 1 < N) B[k].setZero(width(k), width(k + 1));
   }
-  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(s, s);
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(s, s);  // in the order `order`
   Eigen::MatrixXd Hb;
   for (int i = 0; i < J.num_rows;) {
     const int* cols = J.cols.data() + J.rows[i];
@@ -260,7 +288,7 @@ bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, i
           const int ka = key[static_cast<size_t>(ca)],
                     la = local[static_cast<size_t>(ca)];
           if (cb >= nK) {
-            F[ka](la, cb - nK) += h;
+            F[ka](la, pos[static_cast<size_t>(cb - nK)]) += h;
             continue;
           }
           const int kb = key[static_cast<size_t>(cb)],
@@ -272,7 +300,7 @@ bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, i
           else if (ka != kb + 1)
             return false;
         } else if (cb >= nK) {
-          S(ca - nK, cb - nK) += h;
+          S(pos[static_cast<size_t>(ca - nK)], pos[static_cast<size_t>(cb - nK)]) += h;
         }
       }
     }
@@ -281,14 +309,15 @@ bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, i
   // Forward: F_k becomes Φ_k, B_k becomes G_k.
   Eigen::LLT<Eigen::MatrixXd> pivot;
   for (int k = 0; k < N; ++k) {
+    const int a = active[static_cast<size_t>(k)];
     pivot.compute(D[k]);
     if (pivot.info() != Eigen::Success) return false;
     Eigen::MatrixXd Phi = pivot.solve(F[k]);
-    S.noalias() -= F[k].transpose() * Phi;
+    S.topLeftCorner(a, a).noalias() -= F[k].transpose() * Phi;
     if (k + 1 < N) {
       Eigen::MatrixXd G = pivot.solve(B[k]);
       D[k + 1].noalias() -= B[k].transpose() * G;
-      F[k + 1].noalias() -= B[k].transpose() * Phi;
+      F[k + 1].leftCols(a).noalias() -= B[k].transpose() * Phi;
       B[k] = std::move(G);
     }
     F[k] = std::move(Phi);
@@ -298,12 +327,12 @@ bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, i
   if (schur.info() != Eigen::Success) return false;
   X->setZero(n, m);
   Eigen::MatrixXd E = Eigen::MatrixXd::Zero(s, m);
-  for (int c = 0; c < m; ++c) E(s - m + c, c) = 1.0;
-  X->bottomRows(s) = schur.solve(E);
-  const Eigen::MatrixXd XS = X->bottomRows(s);
+  for (int c = 0; c < m; ++c) E(pos[static_cast<size_t>(s - m + c)], c) = 1.0;
+  const Eigen::MatrixXd XS = schur.solve(E);  // in the order `order`
+  for (int c = 0; c < s; ++c) X->row(nK + order[static_cast<size_t>(c)]) = XS.row(c);
   for (int k = N; k-- > 0;) {
     auto Xk = X->middleRows(begin[k], width(k));
-    Xk.noalias() = -F[k] * XS;
+    Xk.noalias() = -F[k] * XS.topRows(active[static_cast<size_t>(k)]);
     if (k + 1 < N) Xk.noalias() -= B[k] * X->middleRows(begin[k + 1], width(k + 1));
   }
   return X->allFinite();
