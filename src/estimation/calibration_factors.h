@@ -74,12 +74,19 @@ inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
 //   R = R_t Exp(−ω_B τ),  p = p_t − v_t τ        (first order in τ)
 //   θ = θ̃ − δθ,  ψ = g⁻¹((ψ̃ − b(t) / c) / s),  b(t) = (1 − w) b_a + w b_b
 //   p_WT = p + R (p_BA + Rz(θ) p_AT(ψ))          (model::MeasurementModel)
-//   r_c  = ( nᵀ p_WT − d − r ) / σ_c
+//   r_c  = ( nᵀ (p_WT − o) − d − r ) / σ_c
 //
-// with ω_B the gyro at t less b_g, c the configured stiffness (N·m/rad), ψ̃ =
-// Γ̃ / c, g(ψ) = Γ(ψ) / c the model's moment (the elastica's with its chord,
-// ElasticaChordFromLinear; ψ itself otherwise). 1 residual; parameters q_i,
-// p_i, v_i, b_i, n, d, contact (3), b_a, b_b.
+// where d is the plane's offset at the patch's centre o
+// (CalibratedContactInputs::patch_centre_W): a patch touched along one line
+// turns about that line, and with the offset at W's origin that rotation is
+// a curved valley of (n, d), d = n(φ)ᵀ o with |o| ≈ 1 m, which the
+// Gauss–Newton steps cut across (calib_yaw, time offset: 32–50 iterations at
+// a trust region of ~1e5, the actual decrease 0.6 of the model's at every
+// step); about o it is a turn of n at d fixed. ω_B is the gyro at t less
+// b_g, c the configured stiffness (N·m/rad), ψ̃ = Γ̃ / c, g(ψ) = Γ(ψ) / c the
+// model's moment (the elastica's with its chord, ElasticaChordFromLinear; ψ
+// itself otherwise). 1 residual; parameters q_i, p_i, v_i, b_i, n, d,
+// contact (3), b_a, b_b.
 //
 // CalibratedContactResidual is the templated functor (automatic
 // differentiation: the reference); CalibratedContactFactor the same residual
@@ -93,38 +100,59 @@ inline double ElasticaChordAndDerivative(const model::ElasticaTable& table,
 //   ∂r/∂v_i = (Δt − τ) nᵀ / σ,
 //   ∂r/∂b_g = nᵀ (R_i ∂Δp/∂b_g − τ R_i ∂Δv/∂b_g − R_t [E p_BT]× M
 //                 − τ R [p_BT]× J_r(u)) / σ      (ω_B = ω̃ − b_g),
-//   ∂r/∂b_a = nᵀ R_i (∂Δp/∂b_a − τ ∂Δv/∂b_a) / σ,  ∂r/∂n = p_WTᵀ / σ,
-//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,
+//   ∂r/∂b_a = nᵀ R_i (∂Δp/∂b_a − τ ∂Δv/∂b_a) / σ,
+//   ∂r/∂d = −1 / σ,  ∂r/∂δθ = −nᵀ R ∂p_BT/∂θ / σ,  ∂r/∂n = (p_WT − o)ᵀ / σ,
 //   ∂r/∂s = −nᵀ R ∂p_BT/∂ψ ψ' ψ_lin / (s σ),  ∂r/∂τ = −nᵀ (v_t + R [ω_B]× p_BT) / σ,
 //   ∂r/∂b_a,b = −nᵀ R ∂p_BT/∂ψ ψ' (1 − w, w) / (c s σ),
 // ψ' = dψ/dψ_lin (ElasticaChordAndDerivative). Equal to the functor's
 // (calibration_factors_test.cc).
+
+// One contact frame's inputs of the calibrated contact factor: the
+// preintegration from keyframe i to the frame (not null, read at
+// construction), the model (not null, outlives the factor), p_BA, the gyro
+// ω̃_B at the frame, its motor angle θ̃ and chord angle ψ (rad), the configured
+// stiffness c (N·m/rad, > 0), the later knot's weight w, the tip radius and
+// σ_c (m, > 0), the patch's centre.
+struct CalibratedContactInputs {
+  const ImuPreintegration* to_sample = nullptr;
+  const model::MeasurementModel* model = nullptr;
+  Eigen::Vector3d p_BA = Eigen::Vector3d::Zero();
+  Eigen::Vector3d gyro_B = Eigen::Vector3d::Zero();
+  double theta = 0.0;
+  double psi = 0.0;
+  double stiffness_N_m_rad = 0.0;
+  double knot_weight = 0.0;
+  double radius_m = 0.0;
+  double sigma_m = 0.0;
+  /// The patch's centre o (W): its offset block d is the plane's offset at o,
+  /// nᵀ(p − o) = d (zero: at W's origin).
+  Eigen::Vector3d patch_centre_W = Eigen::Vector3d::Zero();
+};
+
 class CalibratedContactResidual {
  public:
-  CalibratedContactResidual(const ImuPreintegration& to_sample,
-                            const model::MeasurementModel* model,
-                            const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
-                            double theta, double psi, double stiffness_N_m_rad,
-                            double knot_weight, double radius_m, double sigma_m)
-      : delta_(to_sample),
-        model_(model),
-        p_BA_(p_BA),
-        gyro_B_(gyro_B),
-        theta_(theta),
-        psi_(psi),
-        inv_c_(1.0 / stiffness_N_m_rad),
-        w_(knot_weight),
-        radius_m_(radius_m),
-        inv_sigma_m_(1.0 / sigma_m),
-        elastica_(model != nullptr && model->parameters().chord ==
-                                          model::MeasurementModel::Chord::kElastica
+  explicit CalibratedContactResidual(const CalibratedContactInputs& in)
+      : delta_(ToSample(in)),
+        model_(in.model),
+        p_BA_(in.p_BA),
+        gyro_B_(in.gyro_B),
+        theta_(in.theta),
+        psi_(in.psi),
+        inv_c_(1.0 / in.stiffness_N_m_rad),
+        w_(in.knot_weight),
+        radius_m_(in.radius_m),
+        inv_sigma_m_(1.0 / in.sigma_m),
+        centre_(in.patch_centre_W),
+        elastica_(in.model != nullptr && in.model->parameters().chord ==
+                                             model::MeasurementModel::Chord::kElastica
                       ? &model::SharedElasticaTable()
                       : nullptr) {
-    FEELER_ESTIMATION_CHECK(model != nullptr && sigma_m > 0 && stiffness_N_m_rad > 0,
-                            "contact factor needs a model, stiffness > 0 and noise > 0");
+    FEELER_ESTIMATION_CHECK(
+        in.model != nullptr && in.sigma_m > 0 && in.stiffness_N_m_rad > 0,
+        "contact factor needs a model, stiffness > 0 and noise > 0");
     // psi is the frame's chord angle (model::RodStatics::DeflectionFromMoment);
     // the calibration acts on the moment, ψ̃ = Γ̃ / c.
-    if (elastica_ != nullptr) psi_ = elastica_->MomentRatio(psi) / 3.0;
+    if (elastica_ != nullptr) psi_ = elastica_->MomentRatio(in.psi) / 3.0;
   }
 
   template <typename T>
@@ -153,58 +181,45 @@ class CalibratedContactResidual {
     const Vec3<T> p_WT = model_->TipPositionInW<T>(q_s.toRotationMatrix(), p_s,
                                                    p_BA_.cast<T>(), theta, psi);
     const Eigen::Map<const Vec3<T>> n_W(n);
-    residual[0] = T(inv_sigma_m_) * (n_W.dot(p_WT) - d[0] - T(radius_m_));
+    residual[0] =
+        T(inv_sigma_m_) * (n_W.dot(p_WT - centre_.cast<T>()) - d[0] - T(radius_m_));
     return true;
   }
 
   /// The functor under automatic differentiation (the reference of the
   /// analytic CalibratedContactFactor).
-  static ceres::CostFunction* CreateAutoDiff(const ImuPreintegration& to_sample,
-                                             const model::MeasurementModel* model,
-                                             const Eigen::Vector3d& p_BA,
-                                             const Eigen::Vector3d& gyro_B, double theta,
-                                             double psi, double stiffness_N_m_rad,
-                                             double knot_weight, double radius_m,
-                                             double sigma_m) {
+  static ceres::CostFunction* CreateAutoDiff(const CalibratedContactInputs& in) {
     return new ceres::AutoDiffCostFunction<CalibratedContactResidual, 1, 4, 3, 3, 6, 3, 1,
-                                           3, 1, 1>(
-        new CalibratedContactResidual(to_sample, model, p_BA, gyro_B, theta, psi,
-                                      stiffness_N_m_rad, knot_weight, radius_m, sigma_m));
+                                           3, 1, 1>(new CalibratedContactResidual(in));
   }
 
  protected:
+  static const ImuPreintegration& ToSample(const CalibratedContactInputs& in) {
+    FEELER_ESTIMATION_CHECK(in.to_sample != nullptr,
+                            "contact factor needs a preintegration");
+    return *in.to_sample;
+  }
+
   PreintegratedDelta delta_;
   const model::MeasurementModel* model_;
   Eigen::Vector3d p_BA_, gyro_B_;
   double theta_, psi_, inv_c_, w_, radius_m_, inv_sigma_m_;
+  Eigen::Vector3d centre_;
   const model::ElasticaTable* elastica_;
 };
 
 class CalibratedContactFactor
     : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1, 3, 1, 1> {
  public:
-  CalibratedContactFactor(const ImuPreintegration& to_sample,
-                          const model::MeasurementModel* model,
-                          const Eigen::Vector3d& p_BA, const Eigen::Vector3d& gyro_B,
-                          double theta, double psi, double stiffness_N_m_rad,
-                          double knot_weight, double radius_m, double sigma_m)
-      : r_(to_sample, model, p_BA, gyro_B, theta, psi, stiffness_N_m_rad, knot_weight,
-           radius_m, sigma_m) {}
+  explicit CalibratedContactFactor(const CalibratedContactInputs& in) : r_(in) {}
 
   bool Evaluate(double const* const* x, double* residual,
                 double** jacobians) const override {
     return r_.Evaluate(x, residual, jacobians);
   }
 
-  static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
-                                     const model::MeasurementModel* model,
-                                     const Eigen::Vector3d& p_BA,
-                                     const Eigen::Vector3d& gyro_B, double theta,
-                                     double psi, double stiffness_N_m_rad,
-                                     double knot_weight, double radius_m,
-                                     double sigma_m) {
-    return new CalibratedContactFactor(to_sample, model, p_BA, gyro_B, theta, psi,
-                                       stiffness_N_m_rad, knot_weight, radius_m, sigma_m);
+  static ceres::CostFunction* Create(const CalibratedContactInputs& in) {
+    return new CalibratedContactFactor(in);
   }
 
  private:
@@ -250,7 +265,8 @@ class CalibratedContactFactor
       const Vector3d R_p_BT = R * p_BT;
       const Vector3d p_WT = pose.p_t - tau * v_t + R_p_BT;
       const Eigen::Map<const Vector3d> n(x[4]);
-      residual[0] = inv_sigma_m_ * (n.dot(p_WT) - x[5][0] - radius_m_);
+      const Vector3d p_CT = p_WT - centre_;  // the tip from the patch's centre
+      residual[0] = inv_sigma_m_ * (n.dot(p_CT) - x[5][0] - radius_m_);
       if (!std::isfinite(residual[0])) return false;
       if (jacobians == nullptr) return true;
       const Eigen::RowVector3d n_s = inv_sigma_m_ * n.transpose();
@@ -271,7 +287,7 @@ class CalibratedContactFactor
                    tau * R * Skew<double>(p_BT) * common::so3::RightJacobian<double>(u));
         J.tail<3>() = n_s * pose.R_i * (delta_.dp_dba - tau * delta_.dv_dba);
       }
-      if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_WT.transpose();
+      if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_CT.transpose();
       if (jacobians[5]) jacobians[5][0] = -inv_sigma_m_;
       const double r_psi = (n_s * (R * dp_dpsi)).value() * dpsi;  // ∂r/∂ψ_lin
       if (jacobians[6]) {
@@ -369,22 +385,14 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
         else
           rows.rightCols<3>().setZero();
       }
-      const double scale = scales_[i];
-      if (scale <= 0) continue;
       auto ri = r.segment(row, mi);
-      const double sq = ri.squaredNorm(), b2 = scale * scale;
-      if (sq <= b2) continue;
-      const double sqrt_s = std::sqrt(sq);
-      const double rho = 2.0 * scale * sqrt_s - b2;
-      const double w = std::sqrt(rho / sq);
-      // dw/ds = (ρ'(s) s − ρ) / (2 w s²), ρ' = b/√s.
-      const double dw_ds = (scale * sqrt_s - rho) / (2.0 * w * sq * sq);
+      HuberPartWeights h;
+      if (!HuberPartWeight(ri.squaredNorm(), scales_[i], &h)) continue;
       if (jac) {
         auto rows = Jt.middleRows(row, mi);
-        const Eigen::Matrix<double, 1, kTangent> g = ri.transpose() * rows;  // ½ ds/dx
-        rows = (w * rows + (2.0 * dw_ds) * ri * g).eval();
+        HuberPartJacobian(h, ri, rows);
       }
-      ri *= w;
+      ri *= h.w;
     }
     if (!jac) {
       out.setZero();
@@ -495,9 +503,15 @@ class CalibrationProblem {
   void NoteContact(ceres::ResidualBlockId id, int tap);
 
   /// Values, marginal σ and observability into `out`, from the Jacobian of
-  /// the whole problem at the solution (H = JᵀJ, the calibration columns last;
-  /// Σ_cc from H⁻¹'s columns by a sparse LDLT).
-  void Finish(ceres::Problem* problem, CalibrationResult* out) const;
+  /// the whole problem at the solution (H = JᵀJ, the calibration columns
+  /// last): Σ_cc from H⁻¹'s last columns. `chain`: the keyframes' blocks in
+  /// time order, every residual on one keyframe or two consecutive ones
+  /// (the smoother's IMU chain); with it (and CovarianceMethod::kSchur) the
+  /// keyframes are eliminated along the chain onto the few other columns
+  /// (SchurCovariance, calibration.cc), without it H is factored whole by a
+  /// sparse LDLT.
+  void Finish(ceres::Problem* problem, const std::vector<std::vector<double*>>& chain,
+              CalibrationResult* out) const;
 
  private:
   CalibrationOptions options_;
