@@ -9,6 +9,8 @@
 namespace feeler::contact {
 namespace {
 
+// Standard deviations above zero at which a frame's push shows it held.
+constexpr double kHeldSigma = 3.0;
 // Frames kept before an onset and after a release for the boundary test.
 // They must hold the detector's lag: the onset fires once the moment has
 // climbed on_sigma σ, on_sigma σ / (c |θ̇| Δt) frames after the touch, ≈ 7
@@ -26,9 +28,15 @@ constexpr int64_t kMaxGyroGap = 100'000'000;
 // after a tap while holding the rod on the unloading line takes the wall
 // pushing (the push is zero at the release).
 
-// ln Φ(x) for the standard normal's distribution function.
+// ln Φ(x) for the standard normal's distribution function. erfc underflows
+// below x ≈ −37; there the asymptotic series ln Φ(x) = −x²/2 − ln(−x √(2π))
+// + ln(1 − 1/x² + 3/x⁴) (relative error below 1e-8 for x < −30) keeps the
+// likelihood falling with x instead of saturating.
 double LogNormalCdf(double x) {
-  return std::log(std::max(0.5 * std::erfc(-x / std::sqrt(2.0)), 1e-300));
+  if (x > -30.0) return std::log(0.5 * std::erfc(-x / std::sqrt(2.0)));
+  const double r = 1.0 / (x * x);
+  return -0.5 * x * x - std::log(-x * std::sqrt(2.0 * M_PI)) +
+         std::log1p(-r + 3.0 * r * r);
 }
 // Frames at the start of a tap through which the touch line (the moment–angle
 // relation of a contact) is drawn.
@@ -94,34 +102,34 @@ OutOfPlane FrameTilt(const Window& window, const ContactLocaliser& loc, size_t i
 
 using model::RotZ;
 
-// Standard deviations above zero at which a frame's push shows it held.
-constexpr double kHeldSigma = 3.0;
+}  // namespace
 
-// The release frame m (the first free one) among the candidates [lo, hi]
-// by maximum likelihood: the wall only pushes, so frames [lo, m) held on the
-// wall need a push p_i ≥ 0 and frames [m, hi) would need p_i < 0; with the
-// estimate p̂_i ~ N(p_i, σ_i²), ln L(m) = Σ_{i<m} ln Φ(p̂_i/σ_i) +
-// Σ_{i≥m} ln Φ(−p̂_i/σ_i). push[k], sigma[k] for frame lo + k.
 size_t ReleaseByLikelihood(const std::vector<double>& push,
-                           const std::vector<double>& sigma, size_t lo) {
-  const size_t n = push.size();
+                           const std::vector<double>& sigma) {
+  const size_t n = std::min(push.size(), sigma.size());
+  // A frame without a finite push and σ carries no information: both
+  // states are equally likely there (its log-likelihood terms are zero).
+  // A σ of zero (no noise configured) decides by the push's sign.
+  auto known = [&](size_t k) {
+    return std::isfinite(push[k]) && std::isfinite(sigma[k]) && sigma[k] >= 0.0;
+  };
+  auto z = [&](size_t k) { return push[k] / std::max(sigma[k], 1e-12); };
   // A frame whose push is clearly positive is held, and so is every frame
   // before it (a tap is one interval): the candidates start after the last.
   size_t k0 = 0;
   for (size_t k = 0; k < n; ++k)
-    if (push[k] > kHeldSigma * sigma[k]) k0 = k + 1;
+    if (known(k) && z(k) > kHeldSigma) k0 = k + 1;
   double ll = 0.0;
-  for (size_t k = k0; k < n; ++k) ll += LogNormalCdf(-push[k] / sigma[k]);
+  for (size_t k = k0; k < n; ++k)
+    if (known(k)) ll += LogNormalCdf(-z(k));
   double best = ll;
   size_t best_m = k0;
   for (size_t k = k0; k < n; ++k) {
-    ll += LogNormalCdf(push[k] / sigma[k]) - LogNormalCdf(-push[k] / sigma[k]);
+    if (known(k)) ll += LogNormalCdf(z(k)) - LogNormalCdf(-z(k));
     if (ll > best) best = ll, best_m = k + 1;
   }
-  return lo + best_m;
+  return best_m;
 }
-
-}  // namespace
 
 LogLocaliser::LogLocaliser(const config::SystemConfig& config, FrameCallback on_frame)
     : LogLocaliser(config, std::move(on_frame), PoseSource()) {}
@@ -426,14 +434,20 @@ void LogLocaliser::FinalizeTap(size_t end) {
     // on the held rod) with the rate from the neighbouring frames' angles:
     // the causal filter's rate lags where the sweep turns, and a damped rod's
     // push is off by its damping times that lag (ζ 0.7 at 1 rad/s: 3 mN·m).
-    auto rate_correction = [&](size_t i) {
-      const Record& r = window_[i];
+    // The interval (s) between frame i's neighbours when both they and the
+    // frame are measurements, else 0 (no smoothed rate: the filter's stands).
+    auto rate_interval = [&](size_t i) {
       if (i == 0 || i + 1 >= window_.size() || window_[i - 1].state.rejected ||
-          window_[i + 1].state.rejected || r.state.rejected)
+          window_[i + 1].state.rejected || window_[i].state.rejected)
         return 0.0;
       const double dt_s = 1e-9 * static_cast<double>(window_[i + 1].state.sample_time_ns -
                                                      window_[i - 1].state.sample_time_ns);
-      if (!(dt_s > 0.0)) return 0.0;
+      return dt_s > 0.0 ? dt_s : 0.0;
+    };
+    auto rate_correction = [&](size_t i) {
+      const double dt_s = rate_interval(i);
+      if (dt_s == 0.0) return 0.0;
+      const Record& r = window_[i];
       const double rate =
           std::remainder(window_[i + 1].state.theta - window_[i - 1].state.theta,
                          2.0 * M_PI) /
@@ -446,12 +460,11 @@ void LogLocaliser::FinalizeTap(size_t end) {
       return window_[i].state.wall_push + rate_correction(i);
     };
     // The variance the smoothed rate adds to the push: the encoder's
-    // resolution on the two angles, over their interval, times ∂push/∂θ̇.
+    // resolution on the two angles, over their interval, times ∂push/∂θ̇;
+    // none where the filter's rate stands (its noise is in wall_push_std).
     auto rate_var = [&](size_t i) {
-      if (i == 0 || i + 1 >= window_.size()) return 0.0;
-      const double dt_s = 1e-9 * static_cast<double>(window_[i + 1].state.sample_time_ns -
-                                                     window_[i - 1].state.sample_time_ns);
-      if (!(dt_s > 0.0)) return 0.0;
+      const double dt_s = rate_interval(i);
+      if (dt_s == 0.0) return 0.0;
       const double k = window_[i].state.wall_push_per_theta_dot / dt_s;
       return 2.0 * loc.theta_var() * k * k;
     };
@@ -466,9 +479,9 @@ void LogLocaliser::FinalizeTap(size_t end) {
       for (size_t i = lo; i < hi; ++i) {
         double sd = 0.0;
         cand_push.push_back(push(i, &sd));
-        cand_sd.push_back(std::max(sd, 1e-9));
+        cand_sd.push_back(sd);
       }
-      last = ReleaseByLikelihood(cand_push, cand_sd, lo);
+      last = lo + ReleaseByLikelihood(cand_push, cand_sd);
     };
     // Candidates from kBoundaryFrames before the detector's release.
     const size_t lo_release =
@@ -579,8 +592,14 @@ void LogLocaliser::FinalizeTap(size_t end) {
       // kTouchLineFrames moments, or the fitted line's) plus the rate's.
       auto line_push = [&](size_t i, double* sd) {
         const Record& r = window_[i];
+        // The fitted line's variance at θ: its mean's and its slope's
+        // (leverage), σ² (1/n + (θ − θ̄)² / S_θθ); the candidates lie at the
+        // end of the unloading phase, where the slope's term is the larger.
         double line = unload.at(r.state.theta);
-        double var_line = unload_scatter / unload.n;
+        const double d_theta = r.state.theta - unload.st / unload.n;
+        double var_line =
+            unload_scatter *
+            (1.0 / unload.n + d_theta * d_theta / (unload.n * unload.var_t()));
         if (planar_release && release_line(i, &line))
           var_line = moment_std * moment_std / kTouchLineFrames;
         *sd = std::sqrt(var_line + rate_var(i));

@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -16,6 +18,7 @@
 #include "common/temp_dir.h"
 #include "feeler/config/system_config.h"
 #include "feeler/contact/contact_estimator.h"
+#include "feeler/contact/log_localiser.h"
 #include "feeler/sensors/haptic_decoder.h"
 
 namespace feeler::contact {
@@ -274,6 +277,94 @@ TEST(ContactRelease, SlowNoisyOnsetsAreFoundAndEverySweepNoiseAndDampingVariatio
       {"corrugated", "corrugated", 1, 0.5, 0.01, {}, 0.985, 0.94},
   };
   CheckBoundaries(cases);
+}
+
+// ReleaseByLikelihood on synthetic pushes with a known release.
+TEST(ReleaseByLikelihood, NoiseFreePushesGiveTheFirstFrameThatWouldNeedAPull) {
+  const std::vector<double> one(8, 1.0);
+  // Held while the push is positive, free from the first frame that would
+  // need the wall to pull.
+  EXPECT_EQ(ReleaseByLikelihood({5, 4, 3, 2, 1, -1, -2, -3}, one), 5u);
+  EXPECT_EQ(ReleaseByLikelihood({-1, -2, -3}, {1, 1, 1}), 0u);  // none held
+  EXPECT_EQ(ReleaseByLikelihood({1, 2, 0.5}, {1, 1, 1}), 3u);   // all held
+  EXPECT_EQ(ReleaseByLikelihood({}, {}), 0u);
+  // A push beyond 3 σ holds every frame before it (a tap is one interval),
+  // although the frames before would rather pull.
+  EXPECT_EQ(ReleaseByLikelihood({-1, -1, 4, -1, -1}, {1, 1, 1, 1, 1}), 3u);
+  // Below 3 σ it is weighed: the two frames in front pulling by 2 σ win.
+  EXPECT_EQ(ReleaseByLikelihood({-2, -2, 2.9, -1, -1}, {1, 1, 1, 1, 1}), 0u);
+  // σ scales the evidence: a small push known well outweighs a larger one
+  // known badly.
+  EXPECT_EQ(ReleaseByLikelihood({2, 0.5, -1}, {1, 0.1, 10}), 2u);
+  EXPECT_EQ(ReleaseByLikelihood({2, -0.5, 1}, {1, 0.1, 10}), 1u);
+}
+
+TEST(ReleaseByLikelihood, FramesWithoutAFinitePushOrSigmaCarryNoInformation) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  // The unknown frame between the last push and the first pull: both
+  // releases around it are equally likely, and the earlier is returned.
+  EXPECT_EQ(ReleaseByLikelihood({2, 1, nan, -1, -2}, {1, 1, 1, 1, 1}), 2u);
+  EXPECT_EQ(ReleaseByLikelihood({2, 1, 5, -1, -2}, {1, 1, nan, 1, 1}), 2u);
+  EXPECT_EQ(ReleaseByLikelihood({2, 1, inf, -1, -2}, {1, 1, 1, 1, 1}), 2u);
+  // Elsewhere it changes nothing.
+  EXPECT_EQ(ReleaseByLikelihood({2, nan, 1, -1, -2}, {1, 1, 1, 1, 1}), 3u);
+  // σ = 0 (no noise configured) decides by the sign.
+  EXPECT_EQ(ReleaseByLikelihood({1e-6, -1e-6}, {0, 0}), 1u);
+  // Mismatched lengths: the common frames only.
+  EXPECT_EQ(ReleaseByLikelihood({2, 1, -1, -2}, {1, 1}), 2u);
+}
+
+TEST(ReleaseByLikelihood, FarTailPushesKeepRankingTheReleases) {
+  // ln Φ(x) underflowed below x ≈ −37 to a floor (ln 1e-300 = −690.8), so a
+  // release that contradicted a frame by 40 σ cost no more than one that
+  // contradicted it by 37 σ. Here one frame pulls by 40 σ (ln Φ(−40) =
+  // −804.6) and the 120 after it push by 2.99 σ (each ln Φ(−2.99) = −6.575,
+  // −789.0 in all): the wall is more likely never to have held it (m = 0)
+  // than to have held all 121 frames; with the floor it was m = 121.
+  std::vector<double> push(121, 2.99), sigma(121, 1.0);
+  push[0] = -40.0;
+  EXPECT_EQ(ReleaseByLikelihood(push, sigma), 0u);
+  // 140 such frames (−920.5) outweigh the pull: held throughout.
+  push.assign(141, 2.99);
+  sigma.assign(141, 1.0);
+  push[0] = -40.0;
+  EXPECT_EQ(ReleaseByLikelihood(push, sigma), 141u);
+}
+
+TEST(ReleaseByLikelihood, NoisyUnloadingRampsAreReleasedAtTheTrueFrame) {
+  // A quasi-static release: the push falls by Δ per frame through zero
+  // between frames m − 1 and m (p_k = Δ (m − k − u), u ~ U(0, 1), the
+  // release's phase within the frame), each push read with noise σ = 1.
+  // The frames on either side of the release have |p| < Δ, so no rule finds
+  // it every time; the likelihood should find the true frame most often and
+  // be early as often as late. Measured over 4000 draws (fixed seed), Δ = 2σ:
+  // exact 0.635, |error| ≤ 1 on 0.9955, mean error +0.007 frames. For
+  // comparison (the same model, numpy): the first frame below zero, exact
+  // 0.612, mean −0.04; the first below off_sigma = 2.5 σ (the detector's
+  // own release), exact 0.083, mean −1.27. Bounds about 3 standard errors
+  // below (exact: ±0.008 each; mean: ±0.01).
+  std::mt19937 rng(19);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::uniform_real_distribution<double> phase(0.0, 1.0);
+  constexpr int kDraws = 4000, kFrames = 16, kRelease = 8;
+  constexpr double kSlope = 2.0;
+  int exact = 0, within_one = 0;
+  double sum_error = 0.0;
+  for (int d = 0; d < kDraws; ++d) {
+    const double u = phase(rng);
+    std::vector<double> push(kFrames), sigma(kFrames, 1.0);
+    for (int k = 0; k < kFrames; ++k) push[k] = kSlope * (kRelease - k - u) + noise(rng);
+    const int m = static_cast<int>(ReleaseByLikelihood(push, sigma));
+    exact += m == kRelease;
+    within_one += std::abs(m - kRelease) <= 1;
+    sum_error += m - kRelease;
+  }
+  std::printf("exact %.4f, within one %.4f, mean error %+.4f frames\n",
+              double(exact) / kDraws, double(within_one) / kDraws, sum_error / kDraws);
+  EXPECT_GE(double(exact) / kDraws, 0.61);
+  EXPECT_GE(double(within_one) / kDraws, 0.99);
+  EXPECT_LT(std::abs(sum_error / kDraws), 0.03);
 }
 
 }  // namespace

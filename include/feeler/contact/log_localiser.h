@@ -30,6 +30,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "feeler/config/system_config.h"
 #include "feeler/contact/contact_estimator.h"
@@ -65,6 +66,18 @@ struct LocaliserCounts {
   int64_t mocap_outliers = 0;  ///< Motion-capture rows dropped by the outlier gate.
   GateCounts gates;            ///< The contact filter's plausibility gates.
 };
+
+/// The release frame m (the first free one) among candidate frames 0 … n−1
+/// by maximum likelihood. The wall only pushes: frames before m, held on the
+/// wall, need a push p_k ≥ 0, and frames from m on would need it to pull
+/// (p_k < 0); with the estimate p̂_k ~ N(p_k, σ_k²),
+/// ln L(m) = Σ_{k<m} ln Φ(p̂_k/σ_k) + Σ_{k≥m} ln Φ(−p̂_k/σ_k). A frame whose
+/// push exceeds 3 σ is held, and every frame before it: m lies after the
+/// last such frame. A frame with a non-finite push or σ carries no
+/// information (both states equally likely). Returns m in [0, n]; the first
+/// of equally likely frames.
+size_t ReleaseByLikelihood(const std::vector<double>& push,
+                           const std::vector<double>& sigma);
 
 class LogLocaliser {
  public:
