@@ -130,7 +130,11 @@ class VoxelTable {
   }
   void Grow() {
     std::vector<uint64_t> old = std::move(slots_);
-    const size_t n = old.empty() ? 4096 : 2 * old.size();
+    // First 2¹⁶ slots (512 KB): a swept wall's map holds ~3·10⁴ voxels
+    // whatever the log's length (pool_wall 70 s and 1 h: 29 200), so that
+    // it is never grown (each step a fresh array, page-faulted again, and a
+    // rehash); a map that touches more grows as before.
+    const size_t n = old.empty() ? kInitialSlots : 2 * old.size();
     slots_.assign(n, kEmpty);
     mask_ = n - 1;
     shift_ = 64;
@@ -143,6 +147,7 @@ class VoxelTable {
     }
     grew_ = true;
   }
+  static constexpr size_t kInitialSlots = size_t{1} << 16;
   std::vector<uint64_t> slots_;
   size_t mask_ = 0, size_ = 0;
   int shift_ = 64;
@@ -258,17 +263,54 @@ struct WallMap::Impl {
   // the inner nodes are brought up to date, and the tree pruned, by Finalize;
   // leaf queries do not need them). Nothing pending: no write at all (the
   // const queries call this).
+  //
+  // The voxels go in in the octree's depth-first order (their Morton codes
+  // sorted), not in the table's hashed order: each descent from the root then
+  // runs through the nodes the last one created or visited, in the cache.
+  // The tree is the same whatever the order (each leaf is set once, to its
+  // own value; no update prunes between them).
   void Sync() {
     if (!pending_free.empty() || pending_samples != 0) FlushFree();
     if (!tree_behind) return;
+    std::vector<uint64_t> order;  // Morton code (48 bits) << 7 | misses.
     for (uint64_t& e : voxels.slots()) {
       if (e == VoxelTable::kEmpty || !(e & VoxelTable::kDirty)) continue;
       e &= ~VoxelTable::kDirty;
       if (e & VoxelTable::kTouched) continue;
-      tree.setNodeValue(Unpack(e & VoxelTable::kKeyMask),
-                        miss_log_odds[VoxelTable::Misses(e)], /*lazy_eval=*/true);
+      order.push_back((Morton(e & VoxelTable::kKeyMask) << 7) | VoxelTable::Misses(e));
     }
+    std::sort(order.begin(), order.end());
+    for (const uint64_t o : order)
+      tree.setNodeValue(FromMorton(o >> 7), miss_log_odds[o & 0x7F], /*lazy_eval=*/true);
     tree_behind = false;
+  }
+
+  // The bits of a 16-bit key component spread to every third bit, and back.
+  static uint64_t Spread(uint64_t x) {
+    x &= 0xFFFF;
+    x = (x | x << 16) & 0x0000FF0000FFull;
+    x = (x | x << 8) & 0x00F00F00F00Full;
+    x = (x | x << 4) & 0x0C30C30C30C3ull;
+    x = (x | x << 2) & 0x249249249249ull;
+    return x;
+  }
+  static uint64_t Compact(uint64_t x) {
+    x &= 0x249249249249ull;
+    x = (x ^ (x >> 2)) & 0x0C30C30C30C3ull;
+    x = (x ^ (x >> 4)) & 0x00F00F00F00Full;
+    x = (x ^ (x >> 8)) & 0x0000FF0000FFull;
+    x = (x ^ (x >> 16)) & 0xFFFF;
+    return x;
+  }
+  // A packed key's Morton code: the octree's child index (x in bit 0, y in
+  // bit 1, z in bit 2) at each depth, the root's highest.
+  static uint64_t Morton(uint64_t packed) {
+    return Spread(packed >> 32) | (Spread(packed >> 16) << 1) | (Spread(packed) << 2);
+  }
+  static octomap::OcTreeKey FromMorton(uint64_t m) {
+    return octomap::OcTreeKey(static_cast<octomap::key_type>(Compact(m)),
+                              static_cast<octomap::key_type>(Compact(m >> 1)),
+                              static_cast<octomap::key_type>(Compact(m >> 2)));
   }
 
   std::vector<Eigen::Vector3d> tip_path;

@@ -139,5 +139,50 @@ TEST(WallMapOctree, MissCountsGiveTheTreeOfOneUpdatePerMiss) {
   EXPECT_GT(summary.occupied_leaves, 10);
 }
 
+TEST(WallMapOctree, GrownTableAndSyncMidwayGiveTheTreeOfOneUpdatePerMiss) {
+  // Rods swept over a wide band (metres of water at 1 cm voxels), so that the
+  // map's voxel table outgrows its first 2^16 slots (3/4 full: 49 152), and
+  // the free space is written into the octree halfway (a query syncs it)
+  // and then updated again: the tree must still be the reference's, byte for
+  // byte (the voxels are written in depth-first order, not the table's).
+  const MapOptions options;
+  WallMap map(options);
+  ReferenceTree reference(options);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < 6000; ++i) {
+    if (i == 3000) (void)map.Occupancy(Eigen::Vector3d::Zero());
+    contact::RodSample s;
+    s.pose_valid = true;
+    s.tip_radius_m = 0.004;
+    s.p_WA = Eigen::Vector3d(0.0, 1.5 * u(rng), 1.5 * u(rng));
+    s.p_WT = s.p_WA + Eigen::Vector3d(0.45 + 0.05 * u(rng), 0.1 * u(rng), 0.1 * u(rng));
+    s.p_W_mid = 0.5 * (s.p_WA + s.p_WT) + Eigen::Vector3d(0, 0.02 * u(rng), 0);
+    ASSERT_TRUE(map.AddRodSample(s));
+    reference.AddRodSample(s);
+    if (i % 13 == 0) {
+      contact::ContactPoint c;
+      c.p_WC = s.p_WT + Eigen::Vector3d(0.004, 0, 0);
+      c.p_WT = s.p_WT;
+      c.cov_W = Eigen::Matrix3d::Identity() * 1e-6;
+      ASSERT_TRUE(map.AddContact(c));
+      reference.AddContact(c.p_WC);
+    }
+  }
+  const std::string expected = reference.Binary();
+  testing::TempDir dir("wall_map_octree_grown");
+  std::string error;
+  ASSERT_TRUE(map.Write(dir.str(), &error)) << error;
+  std::ifstream f(dir / "map.bt", std::ios::binary);
+  const std::string written((std::istreambuf_iterator<char>(f)),
+                            std::istreambuf_iterator<char>());
+  EXPECT_TRUE(written == expected)
+      << written.size() << " vs " << expected.size() << " bytes";
+  // Every leaf is one voxel of the table at least (a pruned leaf is eight
+  // or more): more than 49 152 leaves means the table grew.
+  const MapSummary summary = map.Summary();
+  EXPECT_GT(summary.free_leaves + summary.occupied_leaves, 49152);
+}
+
 }  // namespace
 }  // namespace feeler::mapping
