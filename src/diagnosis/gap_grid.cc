@@ -29,12 +29,24 @@ int RegimeIndex(uint8_t bits, bool rov) {
 
 }  // namespace
 
-double HaarExpectedEnergy(const std::vector<double>& acf, int level, bool detail) {
-  if (acf.size() < 2 || level < 1) return 1.0;
+namespace {
+
+// The level's Haar wavelet (detail) or scaling function (approximation), of
+// length 2^level, unit norm.
+std::vector<double> HaarFilter(int level, bool detail) {
   const size_t len = size_t{1} << level;
   std::vector<double> wv(len, std::pow(2.0, -0.5 * level));
   if (detail)
     for (size_t a = len / 2; a < len; ++a) wv[a] = -wv[a];
+  return wv;
+}
+
+}  // namespace
+
+double HaarExpectedEnergy(const std::vector<double>& acf, int level, bool detail) {
+  if (acf.size() < 2 || level < 1) return 1.0;
+  const std::vector<double> wv = HaarFilter(level, detail);
+  const size_t len = wv.size();
   double e = 0.0;
   for (size_t a = 0; a < len; ++a)
     for (size_t b = 0; b < len; ++b) {
@@ -42,6 +54,34 @@ double HaarExpectedEnergy(const std::vector<double>& acf, int level, bool detail
       if (d < acf.size()) e += wv[a] * wv[b] * acf[d];
     }
   return e;
+}
+
+std::vector<double> HaarCoefficientAcf(const std::vector<double>& acf, int level,
+                                       bool detail) {
+  if (acf.size() < 2 || level < 1) return {1.0};
+  const std::vector<double> wv = HaarFilter(level, detail);
+  const auto len = static_cast<int64_t>(wv.size());
+  const auto nacf = static_cast<int64_t>(acf.size());
+  // W(d) = Σ_{a − b = d} ψ_a ψ_b, d in (−len, len): O(4^level) once.
+  std::vector<double> wd(2 * len - 1, 0.0);
+  for (int64_t a = 0; a < len; ++a)
+    for (int64_t b = 0; b < len; ++b) wd[a - b + len - 1] += wv[a] * wv[b];
+  // γ(m) = Σ_d W(d) ρ(d + m 2^level); ρ(s) = 0 for |s| ≥ acf.size().
+  std::vector<double> gamma;
+  for (int64_t m = 0;; ++m) {
+    const int64_t shift = m * len;
+    if (shift - (len - 1) >= nacf) break;
+    double g = 0.0;
+    for (int64_t d = -(len - 1); d <= len - 1; ++d) {
+      const int64_t s = std::llabs(d + shift);
+      if (s < nacf) g += wd[d + len - 1] * acf[s];
+    }
+    gamma.push_back(g);
+  }
+  const double g0 = gamma[0];
+  if (!(g0 > 0)) return {1.0};
+  for (double& g : gamma) g /= g0;
+  return gamma;
 }
 
 bool GapOptions::IsValid(std::string* error) const {
@@ -131,8 +171,10 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         c == kImuGyro ? replay.imu_row_acf[0]
                       : (c == kImuAccel ? replay.imu_row_acf[1] : no_acf);
     double expected = 1.0;
+    // The coefficients' correlation within the level (lag 0 … M; {1}: white).
+    std::vector<double> coef_acf{1.0};
     auto add = [&](int regime, int band, double lo, double hi,
-                   const std::vector<std::pair<double, int>>& coef) {
+                   const std::vector<std::pair<double, int>>& coef, double pair_sum) {
       GapCell cell;
       cell.channel = c;
       cell.regime = regime;
@@ -147,20 +189,33 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
       if (cell.dof == 0) return;
       cell.expected = expected;
       cell.excess = cell.energy / (cell.dof * expected) - 1.0;
-      cell.z = WilsonHilfertyZ(cell.energy / expected, static_cast<double>(cell.dof));
+      // Satterthwaite: E ≈ g χ²_ν with ν = (tr C)² / tr C², g = n e / ν.
+      const auto nd = static_cast<double>(cell.dof);
+      cell.dof_effective = nd * nd / (nd + 2.0 * pair_sum);
+      cell.z = WilsonHilfertyZ(cell.energy / (nd * expected) * cell.dof_effective,
+                               cell.dof_effective);
       g.cells.push_back(cell);
     };
     auto split = [&](const std::vector<double>& coef, const std::vector<size_t>& centre,
                      int band, double lo, double hi) {
+      std::vector<uint8_t> in(coef.size());
       for (int reg = 0; reg < kNumRegimes; ++reg) {
         std::vector<std::pair<double, int>> sel;
         for (size_t j = 0; j < coef.size(); ++j) {
           const uint8_t bits = rows[centre[j]].regimes;
-          const bool in = reg < kNumExclusiveRegimes ? RegimeIndex(bits, reg >= 4) == reg
-                                                     : (bits & (1 << reg)) != 0;
-          if (in) sel.emplace_back(coef[j], reg);
+          in[j] = reg < kNumExclusiveRegimes ? RegimeIndex(bits, reg >= 4) == reg
+                                             : (bits & (1 << reg)) != 0;
+          if (in[j]) sel.emplace_back(coef[j], reg);
         }
-        add(reg, band, lo, hi, sel);
+        // Σ_{m ≥ 1} (pairs of the cell's coefficients m apart) r(m)²:
+        // tr C² / e² = n + 2 × this.
+        double pair_sum = 0.0;
+        for (size_t m = 1; m < coef_acf.size(); ++m) {
+          int64_t pairs = 0;
+          for (size_t j = 0; j + m < coef.size(); ++j) pairs += in[j] && in[j + m];
+          pair_sum += static_cast<double>(pairs) * coef_acf[m] * coef_acf[m];
+        }
+        add(reg, band, lo, hi, sel, pair_sum);
       }
     };
     if (c == kContactNormal) {
@@ -194,6 +249,7 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         centre[j] = std::min(n - 1, nstart[j] + nwidth[j] / 2);
       }
       expected = HaarExpectedEnergy(acf, k, true);
+      coef_acf = HaarCoefficientAcf(acf, k, true);
       split(det, centre, k - 1, fs / std::pow(2.0, k + 1), fs / std::pow(2.0, k));
       a.swap(next);
       start.swap(nstart);
@@ -203,6 +259,7 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         for (size_t j = 0; j < a.size(); ++j)
           ac[j] = std::min(n - 1, start[j] + width[j] / 2);
         expected = HaarExpectedEnergy(acf, k, false);
+        coef_acf = HaarCoefficientAcf(acf, k, false);
         split(a, ac, k, 0.0, fs / std::pow(2.0, k + 1));
       }
     }
@@ -211,7 +268,7 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
   for (GapCell& cell : g.cells) {
     const bool channel_gap =
         g.channels[cell.channel].mean_z2 > 1.0 + o.min_channel_excess;
-    cell.significant = channel_gap && cell.dof >= 4 && cell.z > g.z_threshold &&
+    cell.significant = channel_gap && cell.dof_effective >= 4 && cell.z > g.z_threshold &&
                        cell.excess > o.min_excess;
     if (cell.significant) ++g.significant_cells;
   }

@@ -143,6 +143,7 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
     e["regime"] = RegimeName(c.regime);
     e["band_hz"] = {c.band_low_hz, c.band_high_hz};
     e["dof"] = c.dof;
+    e["dof_effective"] = c.dof_effective;
     e["excess"] = c.excess;
     e["z"] = c.z;
     e["significant"] = c.significant;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -137,6 +138,73 @@ int SignificantCells(const ReplayResult& r, int channel) {
   for (const GapCell& c : ComputeGapGrid(r, GapOptions()).cells)
     n += c.channel == channel && c.significant;
   return n;
+}
+
+// Satterthwaite's effective dof (gap_grid.h): an AR(1)-coloured unit residual
+// x_i = φ x_{i−1} + √(1 − φ²) e_i on the gyro channel, with its exact acf
+// φ^lag as imu_row_acf, 2048 rows per draw (8 bands), 400 draws (fixed seed).
+// Per band the cells' z must have mean 0 and sd 1: the standard errors over
+// 400 draws are 0.05 (mean) and 0.035 (sd), and the tolerances 0.2 and 0.15
+// are 4 of them (Wilson–Hilferty and the two-moment match are approximations
+// too, at ν ≥ 6 in the lowest band). φ = −0.8 puts the noise near Nyquist,
+// where neighbouring finest-level coefficients correlate by 0.72: with
+// z from the coefficient count n instead of ν its sd there is ≈ 1.7, and
+// the test asserts it is above 1.4 (the ν-based sd's tolerance is 1.15).
+TEST(GapGridImu, EffectiveDofGivesUnitNormalScoresUnderAr1Noise) {
+  for (const double phi : {-0.8, 0.8}) {
+    std::mt19937_64 rng(20261217);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    constexpr int kDraws = 400;
+    constexpr size_t kRows = 2048;
+    ReplayResult r;
+    r.imu_row_rate_hz = 10.0;
+    r.frame_rate_hz = 10.0;
+    std::vector<double>& acf = r.imu_row_acf[0];
+    for (double p = 1.0; std::abs(p) > 1e-9; p *= phi) acf.push_back(p);
+    GapOptions o;
+    std::vector<std::vector<double>> z_nu(8), z_n(8);
+    for (int d = 0; d < kDraws; ++d) {
+      std::vector<ResidualRow>& rows = r.channels[kImuGyro];
+      rows.assign(kRows, ResidualRow{});
+      double x = normal(rng);
+      for (size_t i = 0; i < kRows; ++i) {
+        if (i > 0) x = phi * x + std::sqrt(1.0 - phi * phi) * normal(rng);
+        rows[i].t_s = i / r.imu_row_rate_hz;
+        rows[i].z = x;
+        rows[i].regimes = kFreeSweep | kRovStill;
+      }
+      const GapGrid g = ComputeGapGrid(r, o);
+      for (const GapCell& c : g.cells) {
+        if (c.channel != kImuGyro || c.regime != 0) continue;
+        ASSERT_GE(c.band, 0);
+        ASSERT_LT(c.band, 8);
+        ASSERT_LE(c.dof_effective, c.dof + 1e-9);
+        z_nu[c.band].push_back(c.z);
+        // The score with ν = n (the coefficient count), as before.
+        const double n = static_cast<double>(c.dof), v = 2.0 / (9.0 * n);
+        z_n[c.band].push_back((std::cbrt(c.energy / c.expected / n) - (1.0 - v)) /
+                              std::sqrt(v));
+      }
+    }
+    auto mean_sd = [](const std::vector<double>& z) {
+      double m = 0.0, s = 0.0;
+      for (double v : z) m += v;
+      m /= z.size();
+      for (double v : z) s += (v - m) * (v - m);
+      return std::pair<double, double>(m, std::sqrt(s / (z.size() - 1)));
+    };
+    for (int b = 0; b < 8; ++b) {
+      ASSERT_EQ(z_nu[b].size(), static_cast<size_t>(kDraws)) << "band " << b;
+      const auto [m, sd] = mean_sd(z_nu[b]);
+      EXPECT_NEAR(m, 0.0, 0.2) << "phi " << phi << " band " << b;
+      EXPECT_NEAR(sd, 1.0, 0.15) << "phi " << phi << " band " << b;
+    }
+    if (phi < 0) {
+      const auto [m, sd] = mean_sd(z_n[0]);
+      (void)m;
+      EXPECT_GT(sd, 1.4) << "the coefficient count understates the finest band's spread";
+    }
+  }
 }
 
 TEST(ReplayContacts, GyroAidedPosesFollowTheYawStepsOfATurningLog) {

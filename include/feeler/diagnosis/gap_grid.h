@@ -14,11 +14,15 @@
 // (replay.h, ReplayResult::imu_row_acf), so a coefficient at level k has
 // the expected energy e_k = Σ_ab ψ_a ψ_b ρ(a − b) (ψ the level's Haar
 // wavelet, ρ the rows' autocorrelation under the model; Σ over the bands of
-// e_k × coefficients is the rows' count, the operator's total gain). A cell
-// is tested as E / e_k against χ²_ν and its excess is E / (ν e_k) − 1.
+// e_k × coefficients is the rows' count, the operator's total gain). The
+// operator also correlates a level's coefficients (HaarCoefficientAcf), so a
+// cell of n coefficients is tested by Satterthwaite's match E ≈ g χ²_ν,
+// ν = (tr C)² / tr C² = n² / (n + 2 Σ_m N_m r(m)²) (N_m: the cell's pairs m
+// coefficients apart, r their correlation), g = n e_k / ν; its excess is
+// E / (n e_k) − 1.
 //
-// A cell is significant when its channel's mean z² exceeds 1 + min_channel_excess
-// and its E/ν exceeds 1 with p < alpha / (number of cells)
+// A cell is significant when its channel's mean z² exceeds 1 + min_channel_excess,
+// its ν is at least 4, and its E/g exceeds ν with p < alpha / (number of cells)
 // (Wilson–Hilferty for χ²_ν, Bonferroni) and its excess E/ν − 1 is above
 // min_excess (a practical floor: a model is not exact at 10⁻³ of the noise).
 // Per channel: the Ljung–Box whiteness statistic over `lags` lags against
@@ -56,7 +60,10 @@ struct GapCell {
   double energy = 0.0;    ///< Σ of their squares.
   double expected = 1.0;  ///< Energy per coefficient under the model.
   double excess = 0.0;    ///< energy / (dof · expected) − 1 (0 under the model).
-  double z = 0.0;         ///< Wilson–Hilferty normal score of χ²_dof.
+  /// Satterthwaite's effective degrees of freedom, (tr C)² / tr C² with C
+  /// the coefficients' covariance under the model (= dof when white).
+  double dof_effective = 0.0;
+  double z = 0.0;  ///< Wilson–Hilferty normal score of χ²_dof_effective.
   bool significant = false;
 };
 
@@ -82,6 +89,13 @@ struct GapGrid {
 /// of a unit-variance sequence with autocorrelation acf[lag] (0 beyond);
 /// detail false: the level's approximation. 1 when acf has no lag 1.
 double HaarExpectedEnergy(const std::vector<double>& acf, int level, bool detail);
+
+/// The autocorrelation of the level's coefficients (lag m: coefficients m
+/// apart, rows m 2^level apart) under the rows' acf: γ(m) / γ(0) with
+/// γ(m) = Σ_ab ψ_a ψ_b ρ(a − b + m 2^level), lags 0 … while any term is
+/// inside acf; {1} when acf has no lag 1. O(4^level + acf.size() 2^level).
+std::vector<double> HaarCoefficientAcf(const std::vector<double>& acf, int level,
+                                       bool detail);
 
 GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& options);
 
