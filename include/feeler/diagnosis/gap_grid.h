@@ -23,7 +23,7 @@
 //
 // A cell is significant when its channel's mean z² exceeds 1 + min_channel_excess,
 // its ν is at least 4, and its E/g exceeds ν with p < alpha / (number of cells)
-// (Wilson–Hilferty for χ²_ν, Bonferroni) and its excess E/ν − 1 is above
+// (Wilson–Hilferty for χ²_ν, Bonferroni) and its excess E/(n e_k) − 1 is above
 // min_excess (a practical floor: a model is not exact at 10⁻³ of the noise).
 // Per channel: the Ljung–Box whiteness statistic over `lags` lags against
 // the χ² 99 % quantile, and the correlation of the residual with each
