@@ -1,5 +1,7 @@
 // `feeler <verb>`: thin front ends over the library; each verb is in its own
 // file (verb.h lists them).
+#include <malloc.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -32,6 +34,16 @@ int Exit(int code) {
 
 int main(int argc, char** argv) {
   using namespace feeler::cli;
+  // Large buffers from the heap, not mmap: the batch solve frees and
+  // allocates buffers above glibc's mmap threshold (at most 32 MB) at every
+  // iteration, cholmod's transposed copy of JᵀJ among them (44 + 88 MB on
+  // the 1 h pool_wall, 10 times), and each came back as fresh pages, faulted
+  // in and zeroed again (711 000 minor faults, 5.2 s of system time). With
+  // the trim threshold above them the freed pages are reused (404 000
+  // faults, 2.9-3.3 s; the same estimates; peak 1.39 -> 1.41 GB). A
+  // process-wide policy, so it is the program's choice, not the library's.
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"feeler: wall mapping by touch with an active antenna"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "feeler 0.1.0");

@@ -3,7 +3,6 @@
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
 #include <ceres/sphere_manifold.h>
-#include <malloc.h>
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -714,29 +713,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.logging_type = ceres::SILENT;
   ceres::Solver::Summary solver_summary;
   const auto t_solve = Clock::now();
-  {
-    // The solver frees and allocates buffers above glibc's mmap threshold
-    // (at most 32 MB) at every iteration, cholmod's transposed copy of JᵀJ
-    // among them (44 + 88 MB on the 1 h pool_wall, 10 times): each comes
-    // back as fresh pages, faulted in and zeroed again (711 000 minor faults,
-    // 4.7 s of system time). From the heap, with the trim threshold above
-    // them, the freed pages are reused (404 000 faults; the same estimates).
-    // glibc's defaults are restored after the solve and the heap's free top
-    // returned. The settings are the process's: other threads allocate
-    // from the heap too while a solve runs (no other effect).
-    struct HeapForTheSolve {
-      HeapForTheSolve() {
-        mallopt(M_MMAP_MAX, 0);
-        mallopt(M_TRIM_THRESHOLD, 1 << 30);
-      }
-      ~HeapForTheSolve() {
-        mallopt(M_MMAP_MAX, 65536);             // DEFAULT_MMAP_MAX
-        mallopt(M_TRIM_THRESHOLD, 128 * 1024);  // DEFAULT_TRIM_THRESHOLD
-        malloc_trim(0);
-      }
-    } heap;
-    ceres::Solve(solver_options, &problem, &solver_summary);
-  }
+  ceres::Solve(solver_options, &problem, &solver_summary);
   summary->solve_time_s = SecondsSince(t_solve);
   summary->iterations = static_cast<int>(solver_summary.iterations.size()) - 1;
   summary->initial_cost = solver_summary.initial_cost;
