@@ -1,6 +1,8 @@
 // `feeler <verb>`: thin front ends over the library; each verb is in its own
 // file (verb.h lists them).
+#if defined(__GLIBC__)
 #include <malloc.h>
+#endif
 
 #include <cstdio>
 #include <cstdlib>
@@ -42,8 +44,10 @@ int main(int argc, char** argv) {
   // the trim threshold above them the freed pages are reused (404 000
   // faults, 2.9-3.3 s; the same estimates; peak 1.39 -> 1.41 GB). A
   // process-wide policy, so it is the program's choice, not the library's.
+#if defined(__GLIBC__)
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#endif
   CLI::App app{"feeler: wall mapping by touch with an active antenna"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "feeler 0.1.0");

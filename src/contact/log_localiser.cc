@@ -30,7 +30,8 @@ constexpr int64_t kMaxGyroGap = 100'000'000;
 
 // ln Φ(x) for the standard normal's distribution function. erfc underflows
 // below x ≈ −37; there the asymptotic series ln Φ(x) = −x²/2 − ln(−x √(2π))
-// + ln(1 − 1/x² + 3/x⁴) (relative error below 1e-8 for x < −30) keeps the
+// + ln(1 − 1/x² + 3/x⁴) (absolute error in ln Φ below 3e-8 for x < −30: the
+// first omitted term is 15/x⁶) keeps the
 // likelihood falling with x instead of saturating.
 double LogNormalCdf(double x) {
   if (x > -30.0) return std::log(0.5 * std::erfc(-x / std::sqrt(2.0)));

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <sstream>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "estimation/calibration_factors.h"
 #include "feeler/common/check.h"
@@ -257,10 +258,20 @@ bool SchurCovariance(const ceres::CRSMatrix& J, const std::vector<int>& begin, i
   });
   for (int c = 0; c < s; ++c) pos[static_cast<size_t>(order[static_cast<size_t>(c)])] = c;
   std::vector<int> active(static_cast<size_t>(N));  // a_k
+  double f_entries = 0.0;
   for (int k = 0, a = 0; k < N; ++k) {
     while (a < s && first[static_cast<size_t>(order[static_cast<size_t>(a)])] <= k) ++a;
     active[static_cast<size_t>(k)] = a;
+    f_entries += static_cast<double>(width(k)) * a;
   }
+  // Every F_k is kept for the back-substitution: Σ 15 a_k doubles. The Mz
+  // zero's knots (one per 2 s) and the patches are met one after another, so
+  // a_k grows along the log and the sum with its square (1 h with the knots:
+  // ≈ 1 800 of them, ≈ 8 GB and ≈ 1e12 flops), while the sparse LDLT keeps
+  // each knot beside its keyframes. Past 5e7 entries (400 MB) the sparse
+  // factorisation is the cheaper one.
+  constexpr double kMaxDenseEntries = 5e7;
+  if (f_entries > kMaxDenseEntries) return false;
   std::vector<Eigen::MatrixXd> D(static_cast<size_t>(N)), B(static_cast<size_t>(N)),
       F(static_cast<size_t>(N));
   for (int k = 0; k < N; ++k) {
@@ -499,10 +510,9 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
   if (o.lever_arm) calibration_blocks.push_back(const_cast<double*>(lever_));
   if (o.ft_bias)
     for (const double& b : knots_) calibration_blocks.push_back(const_cast<double*>(&b));
-  auto is_calibration = [&](const double* b) {
-    return std::find(calibration_blocks.begin(), calibration_blocks.end(), b) !=
-           calibration_blocks.end();
-  };
+  const std::unordered_set<const double*> calibration_set(calibration_blocks.begin(),
+                                                          calibration_blocks.end());
+  auto is_calibration = [&](const double* b) { return calibration_set.count(b) != 0; };
   ceres::Problem::EvaluateOptions eval;
   // The chain's columns: keyframe k's tangent columns [chain_begin[k],
   // chain_begin[k + 1]). Without a chain (or with a chain block held or not
@@ -548,7 +558,13 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
                              &residuals);
   const int m = num_calibration_columns;
   if (ok) {
-    ok = schur ? SchurCovariance(J, chain_begin, m, &X) : SparseCovariance(J, m, &X);
+    // The Schur path declines a chain it cannot eliminate (a row coupling
+    // keyframes that are not consecutive, a pivot that is not positive
+    // definite, too many dense columns): then the sparse LDLT of the same
+    // Jacobian, whose columns are the same set in another order.
+    ok = schur && SchurCovariance(J, chain_begin, m, &X);
+    out->covariance_method = ok ? "schur" : "sparse_ldlt";
+    if (!ok) ok = SparseCovariance(J, m, &X);
     if (ok) {
       sigma = X.bottomRows(m);
       sigma = 0.5 * (sigma + sigma.transpose());

@@ -480,19 +480,21 @@ std::string DiagnosisReport(const DiagnoseLogSummary& summary) {
       << Fmt("%.3g", c.mean_z2) << " | " << Fmt("%.1f", c.ljung_box_q) << " ("
       << Fmt("%.1f", c.ljung_box_threshold) << ") | " << corr << " |\n";
   }
-  s << "\n## Gap grid\n\nExcess energy over the noise (E/ν − 1) per cell, before → after "
-       "the "
-       "best candidate; ★ significant (z > "
+  s << "\n## Gap grid\n\nExcess energy over the noise (E/(n e) − 1: n coefficients, e "
+       "their "
+       "expected energy under the model) per cell, before → after the best candidate; ν "
+       "the effective degrees of freedom of the test; ★ significant (z > "
     << Fmt("%.2f", r.before.z_threshold) << ", excess > min_excess).\n\n";
-  s << "| channel | regime | band | ν | excess before | after "
-       "|\n|---|---|---|---|---|---|\n";
+  s << "| channel | regime | band | n | ν | excess before | after "
+       "|\n|---|---|---|---|---|---|---|\n";
   for (size_t i = 0; i < r.before.cells.size(); ++i) {
     const diagnosis::GapCell& c = r.before.cells[i];
-    if (c.dof < 4) continue;
+    if (c.dof_effective < 4) continue;  // the significance rule's own bound
     const double after = i < r.after.cells.size() ? r.after.cells[i].excess : NAN;
     s << "| " << ChannelName(c.channel) << " | " << RegimeName(c.regime) << " | "
-      << BandName(c) << " | " << c.dof << " | " << Fmt("%.3g", c.excess)
-      << (c.significant ? " ★" : "") << " | " << Fmt("%.3g", after) << " |\n";
+      << BandName(c) << " | " << c.dof << " | " << Fmt("%.1f", c.dof_effective) << " | "
+      << Fmt("%.3g", c.excess) << (c.significant ? " ★" : "") << " | "
+      << Fmt("%.3g", after) << " |\n";
   }
   return s.str();
 }

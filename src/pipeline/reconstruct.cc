@@ -64,8 +64,9 @@ constexpr double kFreeVelocityStdMS = 0.1;
 constexpr double kFreeVelocityTimeS = 10.0;
 constexpr double kFreeMaxSolveTimeS = 0.1;
 constexpr int kFreeMaxIterations = 50;
-// The fixed-wall contacts' σ, times this. The window with the contacts at
-// their own σ (0.57 mm along the normal, their actual white scatter: with the
+// The window's contact σ in the mocap-free pass, times this (every contact
+// factor's; with no start wall found, the patch map's model σ too). The window with the
+// contacts at their own σ (0.57 mm along the normal, their actual white scatter: with the
 // localisation given the true base velocity, ψ is off by 1.8 mrad RMS, 0.45
 // mm along the normal, with no bias by direction of travel) drives the yaw
 // away: pool_wall_long seed 1, yaw at 180 s −6.8° (true velocity) / −7.2°
@@ -102,6 +103,7 @@ nlohmann::ordered_json CalibrationJson(const std::string& states,
   nlohmann::ordered_json j;
   j["states"] = states;
   j["covariance"] = c.covariance_ok ? "ok" : c.covariance_message;
+  if (!c.covariance_method.empty()) j["covariance_method"] = c.covariance_method;
   nlohmann::ordered_json& est = j["estimates"];
   est = nlohmann::ordered_json::object();
   for (const estimation::CalibrationEstimate& e : c.estimates) {

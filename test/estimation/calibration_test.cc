@@ -361,6 +361,10 @@ TEST(BatchCalibration, SchurCovarianceEqualsTheSparseFactorisation) {
   ASSERT_TRUE(b.Solve(in, &sparse)) << sparse.message;
   ASSERT_TRUE(schur.calibration.covariance_ok) << schur.calibration.covariance_message;
   ASSERT_TRUE(sparse.calibration.covariance_ok) << sparse.calibration.covariance_message;
+  // The comparison means something only if the default path did not fall
+  // back to the sparse factorisation.
+  EXPECT_EQ(schur.calibration.covariance_method, "schur");
+  EXPECT_EQ(sparse.calibration.covariance_method, "sparse_ldlt");
   ASSERT_EQ(schur.calibration.estimates.size(), sparse.calibration.estimates.size());
   EXPECT_EQ(schur.calibration.estimates.size(), 9u);
   for (size_t i = 0; i < schur.calibration.estimates.size(); ++i) {

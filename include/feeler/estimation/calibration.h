@@ -92,6 +92,11 @@ struct CalibrationResult {
   std::vector<CalibrationEstimate> estimates;
   bool covariance_ok = false;
   std::string covariance_message;
+  /// How the covariance was computed: "schur" (the chain's Schur
+  /// complement), "sparse_ldlt" (asked for, or the chain's blocks do not
+  /// form a chain, its dense columns would exceed the memory budget, or its
+  /// elimination failed) or empty when not computed.
+  std::string covariance_method;
   /// Wall time of the covariance (s): the Jacobian, Σ_cc and the sandwich.
   double covariance_time_s = 0.0;
   /// The Mz zero's knots (stamp, value N·m), with ft_bias.
