@@ -1,9 +1,5 @@
 // `feeler <verb>`: thin front ends over the library; each verb is in its own
 // file (verb.h lists them).
-#if defined(__GLIBC__)
-#include <malloc.h>
-#endif
-
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -11,6 +7,11 @@
 #include <vector>
 
 #include "verb.h"
+
+// After a C library header: <features.h> defines __GLIBC__.
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 namespace {
 
