@@ -284,77 +284,132 @@ void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
 // the lever arm sample by sample and fitted as before.
 class GyroAidedPoses {
  public:
-  GyroAidedPoses(const LogData& data, const config::SystemConfig& cfg) {
+  /// A stretch of [t_begin, t_end] (true instants, ns) without the gyro: an
+  /// IMU step longer than kMaxGyroGap_ns, or before the first or after the
+  /// last usable sample.
+  struct Gap {
+    int64_t start_ns = 0, end_ns = 0;
+  };
+  // [t_begin_ns, t_end_ns]: the span the poses are asked for (the frames').
+  GyroAidedPoses(const LogData& data, const config::SystemConfig& cfg, int64_t t_begin_ns,
+                 int64_t t_end_ns) {
+    // One gyro integral per gap-free segment of the IMU stream.
+    std::vector<Segment> segs(1);
     for (const io::ImuRow& r : data.imu) {
       if (!r.w_B.allFinite()) continue;
-      if (!t_.empty() && r.stamp_ns <= t_.back()) continue;
-      if (!t_.empty() && r.stamp_ns - t_.back() > kMaxGyroGap_ns) return;  // a dropout
-      if (t_.empty()) {
-        g_.push_back(Eigen::Quaterniond::Identity());
-      } else {
-        const double dt = (r.stamp_ns - t_.back()) * 1e-9;
-        g_.push_back((g_.back() * Eigen::Quaterniond(common::so3::Exp<double>(
-                                      0.5 * dt * (w_.back() + r.w_B))))
-                         .normalized());
+      Segment* s = &segs.back();
+      if (!s->t.empty() && r.stamp_ns <= s->t.back()) continue;
+      if (!s->t.empty() && r.stamp_ns - s->t.back() > kMaxGyroGap_ns) {  // a dropout
+        segs.emplace_back();
+        s = &segs.back();
       }
-      t_.push_back(r.stamp_ns);
-      w_.push_back(r.w_B);
+      if (s->t.empty()) {
+        s->g.push_back(Eigen::Quaterniond::Identity());
+      } else {
+        const double dt = (r.stamp_ns - s->t.back()) * 1e-9;
+        s->g.push_back((s->g.back() * Eigen::Quaterniond(common::so3::Exp<double>(
+                                          0.5 * dt * (s->w.back() + r.w_B))))
+                           .normalized());
+      }
+      s->t.push_back(r.stamp_ns);
+      s->w.push_back(r.w_B);
     }
-    if (t_.size() < 2) return;
     contact::PoseBuffer::Options bo = contact::PoseBuffer::Options::FromConfig(cfg);
     const int64_t latency_ns =
         static_cast<int64_t>(std::llround(cfg.sensors.mocap.latency_s * 1e9));
     const Eigen::Vector3d p_BM = cfg.sensors.mocap.p_BM_m;
-    bo.latency_s = 0.0;
-    bo.p_BM.setZero();
-    bo.capacity = static_cast<int>(data.mocap.size()) + 8;
-    buffer_ = std::make_unique<contact::PoseBuffer>(bo);
-    for (const io::MocapRow& r : data.mocap) {
-      const int64_t t = r.stamp_ns - latency_ns;
-      Eigen::Quaterniond g;
-      Eigen::Vector3d w;
-      if (!Gyro(t, &g, &w)) continue;
-      // X_WB = X_WM X_BM⁻¹ (X_BM: the translation p_BM).
-      const Eigen::Quaterniond q = r.q_WM.normalized();
-      buffer_->Push(t, r.p_WM - (q * p_BM), q * g.conjugate());
+    for (Segment& s : segs) {
+      if (s.t.size() < 2) continue;  // a lone sample integrates nothing
+      contact::PoseBuffer::Options so = bo;
+      so.latency_s = 0.0;
+      so.p_BM.setZero();
+      so.capacity = static_cast<int>(data.mocap.size()) + 8;
+      s.buffer = std::make_unique<contact::PoseBuffer>(so);
+      for (const io::MocapRow& r : data.mocap) {
+        const int64_t t = r.stamp_ns - latency_ns;
+        Eigen::Quaterniond g;
+        Eigen::Vector3d w;
+        if (!s.Gyro(t, &g, &w)) continue;
+        // X_WB = X_WM X_BM⁻¹ (X_BM: the translation p_BM).
+        const Eigen::Quaterniond q = r.q_WM.normalized();
+        s.buffer->Push(t, r.p_WM - (q * p_BM), q * g.conjugate());
+      }
+      if (s.buffer->size() >= 2) segments_.push_back(std::move(s));
     }
+    if (segments_.empty()) return;
+    // Between the segments and at the ends: the localiser's own smoother of
+    // the motion capture as it is (latency and lever arm its own).
+    bo.capacity = static_cast<int>(data.mocap.size()) + 8;
+    plain_ = std::make_unique<contact::PoseBuffer>(bo);
+    for (const io::MocapRow& r : data.mocap) plain_->Push(r.stamp_ns, r.p_WM, r.q_WM);
+    int64_t prev = t_begin_ns;
+    for (const Segment& s : segments_) {
+      if (s.t.front() - prev > kMaxGyroGap_ns) gaps_.push_back({prev, s.t.front()});
+      prev = s.t.back();
+    }
+    if (t_end_ns - prev > kMaxGyroGap_ns) gaps_.push_back({prev, t_end_ns});
   }
-  bool ok() const { return buffer_ != nullptr && buffer_->size() >= 2; }
+  bool ok() const { return !segments_.empty(); }
+  const std::vector<Gap>& gaps() const { return gaps_; }
 
-  bool Query(int64_t t_ns, contact::PoseEstimate* pose) const {
+  /// The pose at t; *aided: from a gyro segment (false: the plain smoother).
+  bool Query(int64_t t_ns, contact::PoseEstimate* pose, bool* aided) const {
+    *aided = false;
+    if (!ok()) return false;
+    const Segment* s = SegmentAt(t_ns);
+    if (s == nullptr)
+      return plain_->Query(t_ns, pose) == contact::PoseBuffer::Status::kOk;
     Eigen::Quaterniond g;
     Eigen::Vector3d w;
-    if (!ok() || !Gyro(t_ns, &g, &w)) return false;
-    if (buffer_->Query(t_ns, pose) != contact::PoseBuffer::Status::kOk) return false;
+    if (!s->Gyro(t_ns, &g, &w)) return false;
+    if (s->buffer->Query(t_ns, pose) != contact::PoseBuffer::Status::kOk)
+      // Before the segment's first mocap sample or across a mocap gap.
+      return plain_->Query(t_ns, pose) == contact::PoseBuffer::Status::kOk;
     // R_WB Exp(δ) = D Exp(δ_D) G: δ = G⁻¹ δ_D, and the fit's attitude
     // covariance is isotropic, so it holds for δ as it is.
     pose->q_WB = (pose->q_WB * g).normalized();
     pose->w_WB = pose->q_WB * w;
+    *aided = true;
     return true;
   }
+  /// True when t is in no gyro segment.
+  bool InGap(int64_t t_ns) const { return ok() && SegmentAt(t_ns) == nullptr; }
 
  private:
   static constexpr int64_t kMaxGyroGap_ns = 100'000'000;  // as the localiser's
-  // G and the rate at t (the rate linear between the samples around t).
-  bool Gyro(int64_t t_ns, Eigen::Quaterniond* g, Eigen::Vector3d* w) const {
-    if (t_.size() < 2 || t_ns < t_.front() || t_ns > t_.back()) return false;
-    const size_t b = std::max<size_t>(
-        1,
-        static_cast<size_t>(std::upper_bound(t_.begin(), t_.end(), t_ns) - t_.begin()));
-    const size_t i = std::min(b, t_.size() - 1) - 1;
-    const double h = (t_[i + 1] - t_[i]) * 1e-9, tau = (t_ns - t_[i]) * 1e-9;
-    const Eigen::Vector3d dw =
-        h > 0 ? Eigen::Vector3d((w_[i + 1] - w_[i]) / h) : Eigen::Vector3d::Zero();
-    *w = w_[i] + dw * tau;
-    *g = (g_[i] * Eigen::Quaterniond(
-                      common::so3::Exp<double>(w_[i] * tau + 0.5 * dw * tau * tau)))
-             .normalized();
-    return true;
+  struct Segment {
+    std::vector<int64_t> t;
+    std::vector<Eigen::Quaterniond> g;
+    std::vector<Eigen::Vector3d> w;
+    std::unique_ptr<contact::PoseBuffer> buffer;
+    // G and the rate at t (the rate linear between the samples around t).
+    bool Gyro(int64_t t_ns, Eigen::Quaterniond* g_t, Eigen::Vector3d* w_t) const {
+      if (t.size() < 2 || t_ns < t.front() || t_ns > t.back()) return false;
+      const size_t b = std::max<size_t>(
+          1, static_cast<size_t>(std::upper_bound(t.begin(), t.end(), t_ns) - t.begin()));
+      const size_t i = std::min(b, t.size() - 1) - 1;
+      const double h = (t[i + 1] - t[i]) * 1e-9, tau = (t_ns - t[i]) * 1e-9;
+      const Eigen::Vector3d dw =
+          h > 0 ? Eigen::Vector3d((w[i + 1] - w[i]) / h) : Eigen::Vector3d::Zero();
+      *w_t = w[i] + dw * tau;
+      *g_t = (g[i] * Eigen::Quaterniond(
+                         common::so3::Exp<double>(w[i] * tau + 0.5 * dw * tau * tau)))
+                 .normalized();
+      return true;
+    }
+  };
+  const Segment* SegmentAt(int64_t t_ns) const {
+    // The last segment starting at or before t, if t is within it.
+    auto it =
+        std::upper_bound(segments_.begin(), segments_.end(), t_ns,
+                         [](int64_t t, const Segment& s) { return t < s.t.front(); });
+    if (it == segments_.begin()) return nullptr;
+    --it;
+    return t_ns <= it->t.back() ? &*it : nullptr;
   }
-  std::vector<int64_t> t_;
-  std::vector<Eigen::Quaterniond> g_;
-  std::vector<Eigen::Vector3d> w_;
-  std::unique_ptr<contact::PoseBuffer> buffer_;
+  std::vector<Segment> segments_;
+  std::unique_ptr<contact::PoseBuffer> plain_;
+  std::vector<Gap> gaps_;
 };
 
 // ---------------------------------------------------------------- IMU channels
@@ -729,6 +784,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   std::vector<contact::FrameResult> loc(n);
   std::vector<bool> has_loc(n, false);
   const bool mission = !data.bench && !data.mocap.empty();
+  std::vector<GyroAidedPoses::Gap> imu_gaps;
   if (mission) {
     size_t next = 0;
     auto on_frame = [&](const contact::FrameResult& r) {
@@ -740,13 +796,28 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     };
     std::unique_ptr<GyroAidedPoses> aided;
     if (o.gyro_aided_poses) {
-      aided = std::make_unique<GyroAidedPoses>(data, cfg);
-      if (!aided->ok()) aided.reset();
+      const auto ns = [](double t) {
+        return static_cast<int64_t>(std::llround(t * 1e9));
+      };
+      aided = std::make_unique<GyroAidedPoses>(data, cfg, ns(t_frame.front()),
+                                               ns(t_frame.back()));
+      if (!aided->ok()) {
+        if (!data.imu.empty())
+          out.warnings.push_back(
+              "gyro-aided poses: no gap-free IMU segment with motion capture; the "
+              "plain mocap smoother throughout");
+        aided.reset();
+      } else {
+        imu_gaps = aided->gaps();
+      }
     }
     contact::LogLocaliser::PoseSource source;
     if (aided)
-      source = [&aided](int64_t t_ns, contact::PoseEstimate* pose) {
-        return aided->Query(t_ns, pose);
+      source = [&aided, &out](int64_t t_ns, contact::PoseEstimate* pose) {
+        bool from_gyro = false;
+        const bool ok = aided->Query(t_ns, pose, &from_gyro);
+        if (ok) ++(from_gyro ? out.aided_pose_frames : out.plain_pose_frames);
+        return ok;
       };
     contact::LogLocaliser localiser(cfg, on_frame, source);
     // The marker sits at p_BM on the body (mocap_lever_arm): the
@@ -1113,6 +1184,23 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     }
   }
   if (mission) ImuChannels(data, cfg, o, t_first, frame_row, frame_has_row, &out);
+  // The gyro's gaps: their frames' poses are the plain mocap smoother's.
+  for (const GyroAidedPoses::Gap& g : imu_gaps) {
+    ReplayResult::ImuGap e;
+    e.start_s = g.start_ns * 1e-9 - t_first;
+    e.length_s = (g.end_ns - g.start_ns) * 1e-9;
+    for (size_t i = 0; i < n; ++i) {
+      const int64_t t = static_cast<int64_t>(std::llround(t_frame[i] * 1e9));
+      if (out.contact[i] && t >= g.start_ns && t <= g.end_ns) ++e.contact_frames;
+    }
+    char buf[256];
+    std::snprintf(buf, sizeof buf,
+                  "IMU gap at t = %.3f s for %.3f s: the plain mocap smoother's poses "
+                  "in place of the gyro-aided ones there (%lld contact frames)",
+                  e.start_s, e.length_s, static_cast<long long>(e.contact_frames));
+    out.warnings.push_back(buf);
+    out.imu_gaps.push_back(e);
+  }
   return out;
 }
 

@@ -98,6 +98,7 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
   j["seconds"] = r.seconds;
   j["significant_gap"] = r.significant_gap;
   j["clean"] = !r.significant_gap;
+  if (!r.baseline.warnings.empty()) j["warnings"] = r.baseline.warnings;
   nlohmann::ordered_json& rank = j["ranking"];
   rank = nlohmann::ordered_json::array();
   for (const diagnosis::EffectFit& f : r.ranking) rank.push_back(FitJson(f));
@@ -423,6 +424,7 @@ std::string DiagnoseLogSummary::BriefReport() const {
     << " replays in " << Fmt("%.1f", r.seconds) << " s\n";
   s << (r.significant_gap ? "significant gap" : "clean: no significant gap") << " ("
     << r.before.significant_cells << " significant cells)\n";
+  for (const std::string& w : r.baseline.warnings) s << "warning: " << w << "\n";
   for (const diagnosis::ChannelStats& c : r.before.channels)
     if (c.rows > 0)
       s << "  " << ChannelName(c.channel) << ": " << c.rows << " rows, mean z² "

@@ -215,6 +215,21 @@ struct ReplayResult {
   /// Per decoded frame: the predicted Γ with the zero's share taken off
   /// (N·m; NaN where the replay predicts none), for the Bode overlay.
   std::vector<double> moment_pred;
+  /// Frames whose pose came from a gyro-aided segment, and from the plain
+  /// mocap smoother (an IMU gap; ReplayOptions::gyro_aided_poses; both 0
+  /// when the localiser's own PoseBuffer gave the poses).
+  int64_t aided_pose_frames = 0, plain_pose_frames = 0;
+  /// A stretch of the frames' span without the gyro (an IMU step longer than
+  /// 100 ms, or before its first or after its last sample): start (s, as
+  /// ResidualRow::t_s, at the last sample before it), length (s) and the
+  /// contact frames inside.
+  struct ImuGap {
+    double start_s = 0.0, length_s = 0.0;
+    int64_t contact_frames = 0;
+  };
+  std::vector<ImuGap> imu_gaps;
+  /// What the replay could not use as it is, one line each (an IMU gap, ...).
+  std::vector<std::string> warnings;
 };
 
 /// Replays `model` with `values` against `data`. Never fails: channels that
