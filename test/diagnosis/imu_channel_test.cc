@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -228,6 +230,107 @@ TEST(ReplayContacts, GyroAidedPosesFollowTheYawStepsOfATurningLog) {
   ASSERT_GE(aided.channels[kContactNormal].size(), 300u);
   EXPECT_LT(MeanZ2(aided.channels[kContactNormal]), 1.0);
   EXPECT_EQ(SignificantCells(aided, kContactNormal), 0);
+}
+
+// Drops the imu.csv rows stamped in [from_ns, to_ns) and reloads the log.
+bool DropImuRows(Loaded* l, int64_t from_ns, int64_t to_ns) {
+  const std::string path = l->run.dir + "/imu.csv";
+  std::ifstream in(path);
+  std::vector<std::string> kept;
+  std::string line;
+  while (std::getline(in, line)) {
+    long long stamp = 0;
+    if (std::sscanf(line.c_str(), "%lld", &stamp) == 1 && stamp >= from_ns &&
+        stamp < to_ns)
+      continue;  // a data row in the window (the header does not parse)
+    kept.push_back(line);
+  }
+  in.close();
+  std::ofstream out(path, std::ios::trunc);
+  for (const std::string& k : kept) out << k << "\n";
+  out.close();
+  l->data = LogData();
+  return LoadLogData(l->run.dir, io::BagTopics(), l->run.system, &l->data, &l->error);
+}
+
+TEST(ReplayContacts, GyroAidedPosesBridgeAnImuGapAndReportIt) {
+  Loaded l = Load("calib_yaw", {"duration_s=20", "seed=101"});
+  ASSERT_TRUE(l.ok) << l.error;
+  const ReplayOptions o = ReplayOptions::FromConfig(l.model);
+  const EffectValues v = ModelValues(l.model);
+  const ReplayResult full = Replay(l.data, l.model, v, o);
+  EXPECT_TRUE(full.imu_gaps.empty());
+  EXPECT_TRUE(full.warnings.empty());
+  const int64_t t_first = l.data.haptic.front().stamp_ns;
+  const double h = (l.data.imu.back().stamp_ns - l.data.imu.front().stamp_ns) * 1e-9 /
+                   (l.data.imu.size() - 1);  // the IMU's period
+  ASSERT_TRUE(DropImuRows(&l, t_first + 10'000'000'000, t_first + 10'500'000'000))
+      << l.error;
+  const ReplayResult gapped = Replay(l.data, l.model, v, o);
+  // The gap runs from the last sample before 10 s (within one period of it)
+  // to the first at or after 10.5 s: 0.5 s plus between 0 and 2 periods.
+  ASSERT_EQ(gapped.imu_gaps.size(), 1u);
+  const ReplayResult::ImuGap& g = gapped.imu_gaps.front();
+  EXPECT_NEAR(g.start_s, 10.0 - 0.5 * h, 0.5 * h + 1e-9);
+  EXPECT_NEAR(g.length_s, 0.5 + h, h + 1e-9);
+  ASSERT_EQ(gapped.warnings.size(), 1u);
+  char start[32];
+  std::snprintf(start, sizeof start, "t = %.3f s", g.start_s);
+  EXPECT_NE(gapped.warnings.front().find("IMU gap"), std::string::npos);
+  EXPECT_NE(gapped.warnings.front().find(start), std::string::npos) << gapped.warnings[0];
+  // Its contact frames: the replay's own contact decisions in the window.
+  int64_t in_gap = 0;
+  for (size_t i = 0; i < gapped.contact.size(); ++i) {
+    const double t = (l.data.haptic[i].stamp_ns - t_first) * 1e-9;
+    if (gapped.contact[i] && t > g.start_s + 0.05 && t < g.start_s + g.length_s - 0.05)
+      ++in_gap;
+  }
+  EXPECT_GE(g.contact_frames, in_gap);
+  EXPECT_LE(g.contact_frames, in_gap + 0.1 * full.frame_rate_hz + 1);
+  // Only the gap's frames lose the gyro: ≈ 0.5 s of frames at the frame
+  // rate (the frames' true instants sit within the latency of their
+  // stamps, so ± 2 frames at either end).
+  const double gap_frames = g.length_s * full.frame_rate_hz;
+  EXPECT_NEAR(gapped.plain_pose_frames - full.plain_pose_frames, gap_frames, 4.0);
+  EXPECT_NEAR(full.aided_pose_frames - gapped.aided_pose_frames, gap_frames, 4.0);
+  // The rest keep the aided poses: the contact channel is the aided one's
+  // (GyroAidedPosesFollowTheYawStepsOfATurningLog: ≥ 300 points, mean z²
+  // < 1; the plain smoother throughout, as the whole log fell back before:
+  // 99 points, 1.91). 0.5 s of 20 s is 2.5 % of the taps (≈ 1 of ≈ 40):
+  // the points and mean z² of the ungapped log within 10 % and ± 0.2 (the
+  // σ of the mean of ≈ 40 independent values, one tap's share at most).
+  const std::vector<ResidualRow>& a = full.channels[kContactNormal];
+  const std::vector<ResidualRow>& b = gapped.channels[kContactNormal];
+  ASSERT_GE(b.size(), 300u);
+  EXPECT_NEAR(static_cast<double>(b.size()), static_cast<double>(a.size()),
+              0.1 * a.size());
+  EXPECT_NEAR(MeanZ2(b), MeanZ2(a), 0.2);
+  EXPECT_LT(MeanZ2(b), 1.0);
+}
+
+TEST(ReplayContacts, AnImuGapAtEitherEndOfTheLogIsReportedAndBridged) {
+  for (const bool at_start : {true, false}) {
+    Loaded l = Load("calib_yaw", {"duration_s=20", "seed=101"});
+    ASSERT_TRUE(l.ok) << l.error;
+    const int64_t t_first = l.data.haptic.front().stamp_ns;
+    const int64_t t_last = l.data.haptic.back().stamp_ns;
+    const int64_t half = 500'000'000;
+    ASSERT_TRUE(at_start ? DropImuRows(&l, t_first - 2 * half, t_first + half)
+                         : DropImuRows(&l, t_last - half, t_last + 2 * half))
+        << l.error;
+    const ReplayOptions o = ReplayOptions::FromConfig(l.model);
+    const ReplayResult r = Replay(l.data, l.model, ModelValues(l.model), o);
+    // One gap from the frames' first true instant (or the last IMU sample)
+    // of ≈ 0.5 s: the frames' true instants sit a latency (< 0.1 s) before
+    // their stamps.
+    ASSERT_EQ(r.imu_gaps.size(), 1u) << at_start;
+    const ReplayResult::ImuGap& g = r.imu_gaps.front();
+    EXPECT_NEAR(g.start_s, at_start ? 0.0 : r.duration_s - 0.5, 0.1) << at_start;
+    EXPECT_NEAR(g.length_s, 0.5, 0.1) << at_start;
+    ASSERT_EQ(r.warnings.size(), 1u) << at_start;
+    EXPECT_GT(r.plain_pose_frames, 0) << at_start;
+    EXPECT_GE(r.channels[kContactNormal].size(), 300u) << at_start;
+  }
 }
 
 TEST(ReplayFreeRod, FollowsTheYawRateWithinAFrameAtTheTurns) {
