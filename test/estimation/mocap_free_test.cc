@@ -16,16 +16,26 @@
 namespace feeler::pipeline {
 namespace {
 
-TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
+// pool_wall_long cut to `duration_s` (its own seed), reconstructed with
+// `--poses free --mocap-start 20` and evaluated against its truth.
+testing::ReconstructRun ReconstructFree(const std::string& duration_s,
+                                        const testing::TempDir& out) {
   const testing::ScenarioRun& run =
-      testing::Simulated("pool_wall_long", {"duration_s=60"});
-  ASSERT_TRUE(run.ok) << run.error;
-  testing::TempDir out("mocap_free");
+      testing::Simulated("pool_wall_long", {"duration_s=" + duration_s});
+  if (!run.ok) {
+    testing::ReconstructRun failed;
+    failed.error = run.error;
+    return failed;
+  }
   ReconstructOptions o;
   o.poses = PoseMode::kFree;
   o.mocap_start_s = 20.0;
-  const testing::ReconstructRun r =
-      testing::ReconstructEvaluated(run.dir, out.str(), {}, o);
+  return testing::ReconstructEvaluated(run.dir, out.str(), {}, o);
+}
+
+TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
+  testing::TempDir out("mocap_free");
+  const testing::ReconstructRun r = ReconstructFree("60", out);
   ASSERT_TRUE(r.ok) << r.error;
   ASSERT_EQ(r.summary.estimator.used, PoseMode::kFree) << r.summary.estimator.warning;
   const evaluation::ReconstructionAccuracy& a = r.summary.accuracy;
@@ -69,15 +79,8 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
 // 1e-5 · 160^1.5 / √3 = 0.67° (1σ): the bound is 2° (3σ), and the wall-normal
 // one the tip's lever (0.55 m) times it, 2 cm.
 TEST(MocapFree, PoolWallYawStaysWithinTheGyrosDriftAfterThreeMinutes) {
-  const testing::ScenarioRun& run =
-      testing::Simulated("pool_wall_long", {"duration_s=180"});
-  ASSERT_TRUE(run.ok) << run.error;
   testing::TempDir out("mocap_free_180");
-  ReconstructOptions o;
-  o.poses = PoseMode::kFree;
-  o.mocap_start_s = 20.0;
-  const testing::ReconstructRun r =
-      testing::ReconstructEvaluated(run.dir, out.str(), {}, o);
+  const testing::ReconstructRun r = ReconstructFree("180", out);
   ASSERT_TRUE(r.ok) << r.error;
   ASSERT_EQ(r.summary.estimator.used, PoseMode::kFree) << r.summary.estimator.warning;
   const evaluation::PoseErrorSample& f = r.summary.accuracy.final_pose;
