@@ -1,5 +1,6 @@
 // `feeler <verb>`: thin front ends over the library; each verb is in its own
 // file (verb.h lists them).
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -11,6 +12,10 @@
 // After a C library header: <features.h> defines __GLIBC__.
 #if defined(__GLIBC__)
 #include <malloc.h>
+#endif
+#if defined(__linux__)
+#include <sys/mman.h>
+#include <unistd.h>
 #endif
 
 namespace {
@@ -33,6 +38,33 @@ int Exit(int code) {
   std::_Exit(code);
 }
 
+#if defined(__GLIBC__) && defined(__linux__)
+// One heap for every thread, its first 64 MB reserved now and backed by
+// transparent huge pages where the kernel gives them to a process that asks
+// (THP "madvise", Debian's default). A first write to a 4 KB page costs
+// ~10 us on a virtual machine (a 2 MB page ~0.1 ms), and a short
+// reconstruct touched ~1 000 heap pages for the first time: the octree's
+// nodes, the voxel table, the log's read-ahead. The threads' own arenas
+// (mmap'd, outside this range) would fault page by page; with one arena the
+// threads share its lock instead (the allocations are few and short). Only
+// the address range is reserved: pages count in the resident set once
+// touched, a 2 MB page at a time. Where the kernel has no huge pages the
+// madvise fails and nothing changes.
+void HugePageHeap() {
+  constexpr std::size_t kReserve = std::size_t{64} << 20;
+  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
+  mallopt(M_ARENA_MAX, 1);
+  const auto first = reinterpret_cast<std::uintptr_t>(sbrk(0));
+  void* block = std::malloc(kReserve);  // sbrk: M_MMAP_MAX is 0
+  if (block == nullptr) return;
+  std::free(block);  // back to the top: below M_TRIM_THRESHOLD, not trimmed
+  const auto last = reinterpret_cast<std::uintptr_t>(sbrk(0));
+  const std::uintptr_t begin = (first + kHuge - 1) & ~(kHuge - 1);
+  const std::uintptr_t end = last & ~(kHuge - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+}
+#endif
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -48,6 +80,9 @@ int main(int argc, char** argv) {
 #if defined(__GLIBC__)
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#if defined(__linux__)
+  HugePageHeap();
+#endif
 #endif
   CLI::App app{"feeler: wall mapping by touch with an active antenna"};
   app.require_subcommand(1);
