@@ -212,6 +212,12 @@ struct WallMap::Impl {
   static constexpr int kCarveBatch = 8;
   // Voxels with misses not yet written into the tree.
   bool tree_behind = false;
+  // The slots of the voxels that became dirty since the last WriteDirty
+  // (stale once the table grew: then the table is scanned for the flag).
+  std::vector<size_t> dirty;
+  bool dirty_stale = false;
+  static constexpr size_t kSyncEvery = 2048;
+  std::vector<uint64_t> order;  // WriteDirty's, kept for its capacity.
   // The inner nodes are up to date and the tree pruned (no update since).
   bool inner_current = false;
 
@@ -234,6 +240,7 @@ struct WallMap::Impl {
         if (s[i] != VoxelTable::kEmpty && (s[i] & VoxelTable::kPending))
           pending_free.push_back(i);
       voxels.clear_grew();
+      dirty_stale = true;
     }
     for (const size_t i : pending_free) {
       uint64_t& e = voxels[i];
@@ -251,12 +258,19 @@ struct WallMap::Impl {
         tree.setNodeValue(Unpack(e & VoxelTable::kKeyMask), miss_log_odds[n],
                           /*lazy_eval=*/true);
       } else {
+        if (!(e & VoxelTable::kDirty)) dirty.push_back(i);
         e |= VoxelTable::kDirty;
         tree_behind = true;
       }
     }
     pending_free.clear();
     pending_samples = 0;
+    // Most free voxels never saturate (pool_wall: ~25 000 of ~29 000): left
+    // to the end, their nodes would all be made by Finalize, after the log,
+    // on the critical path. Written every kSyncEvery newly dirty voxels
+    // instead, here in the thread that adds the samples; the last Sync only
+    // has those since (and the few a later miss changed again) left.
+    if (dirty.size() >= kSyncEvery) WriteDirty();
   }
 
   // FlushFree, then the free voxels' log-odds written into the tree (lazily:
@@ -269,16 +283,36 @@ struct WallMap::Impl {
   // runs through the nodes the last one created or visited, in the cache.
   // The tree is the same whatever the order (each leaf is set once, to its
   // own value; no update prunes between them).
+  //
+  // Writing a voxel early and again later changes nothing: each write sets
+  // the leaf to the voxel's whole history (its misses so far), the nodes on
+  // its path are the same, and no update prunes or reads the inner nodes
+  // before Finalize.
   void Sync() {
     if (!pending_free.empty() || pending_samples != 0) FlushFree();
-    if (!tree_behind) return;
-    std::vector<uint64_t> order;  // Morton code (48 bits) << 7 | misses.
-    for (uint64_t& e : voxels.slots()) {
-      if (e == VoxelTable::kEmpty || !(e & VoxelTable::kDirty)) continue;
-      e &= ~VoxelTable::kDirty;
-      if (e & VoxelTable::kTouched) continue;
-      order.push_back((Morton(e & VoxelTable::kKeyMask) << 7) | VoxelTable::Misses(e));
+    WriteDirty();
+  }
+  void WriteDirty() {
+    const bool stale = dirty_stale || voxels.grew();
+    if (!tree_behind) {
+      dirty.clear();
+      dirty_stale = false;
+      return;
     }
+    order.clear();  // Morton code (48 bits) << 7 | misses.
+    auto take = [this](uint64_t& e) {
+      if (e == VoxelTable::kEmpty || !(e & VoxelTable::kDirty)) return;
+      e &= ~VoxelTable::kDirty;
+      if (e & VoxelTable::kTouched) return;
+      order.push_back((Morton(e & VoxelTable::kKeyMask) << 7) | VoxelTable::Misses(e));
+    };
+    if (stale) {
+      for (uint64_t& e : voxels.slots()) take(e);
+    } else {
+      for (const size_t i : dirty) take(voxels[i]);
+    }
+    dirty.clear();
+    dirty_stale = false;
     std::sort(order.begin(), order.end());
     for (const uint64_t o : order)
       tree.setNodeValue(FromMorton(o >> 7), miss_log_odds[o & 0x7F], /*lazy_eval=*/true);
