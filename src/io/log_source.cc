@@ -45,22 +45,37 @@ bool IsValidGraphName(const std::string& name) {
 // its head and its tail only (each the median of up to five parseable stamps,
 // so that one bad row does not move it). False for a file that cannot be read
 // or has no parseable row.
-bool StampSpan(const std::string& path, int64_t* first_ns, int64_t* last_ns) {
+//
+// The head and the tail are read 4 KB first (a log's rows are ~100 bytes):
+// the stamps found there are those of the 64 KB chunks whenever 4 KB holds
+// five parseable rows that the chunk does not cut; else 64 KB as before.
+bool StampSpan(const std::string& path, int64_t* first_ns, int64_t* last_ns,
+               long chunk = 1 << 12) {
   constexpr long kChunk = 1 << 16;
   constexpr size_t kStamps = 5;
   std::FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) return false;
-  std::string head(kChunk, '\0'), tail;
+  std::string head(chunk, '\0'), tail;
   head.resize(std::fread(head.data(), 1, head.size(), f));
   long size = -1;
   if (std::fseek(f, 0, SEEK_END) == 0) size = std::ftell(f);
-  const bool whole = size >= 0 && size <= kChunk;
-  if (!whole && size > kChunk && std::fseek(f, size - kChunk, SEEK_SET) == 0) {
-    tail.assign(kChunk, '\0');
+  const bool whole = size >= 0 && size <= chunk;
+  if (!whole && size > chunk && std::fseek(f, size - chunk, SEEK_SET) == 0) {
+    tail.assign(chunk, '\0');
     tail.resize(std::fread(tail.data(), 1, tail.size(), f));
   }
   std::fclose(f);
   if (whole) tail = head;
+  if (chunk < kChunk && !whole) {
+    // The head's rows up to its last newline (a cut row's stamp may parse
+    // short) and the tail's after its first (the cut one) must hold five
+    // parseable stamps each; then the 64 KB chunks (or the whole file) give
+    // the same first and last five.
+    const size_t cut = head.rfind('\n');
+    if (cut == std::string::npos || tail.empty())
+      return StampSpan(path, first_ns, last_ns, kChunk);
+    head.resize(cut + 1);
+  }
   // The stamps of the lines of `text` after its first line (the header, or a
   // line cut by the chunk's start).
   auto stamps = [](std::string_view text) {
@@ -82,6 +97,8 @@ bool StampSpan(const std::string& path, int64_t* first_ns, int64_t* last_ns) {
     return v[v.size() / 2];
   };
   std::vector<int64_t> a = stamps(head), b = stamps(tail);
+  if (chunk < kChunk && !whole && (a.size() < kStamps || b.size() < kStamps))
+    return StampSpan(path, first_ns, last_ns, kChunk);
   if (a.empty() || b.empty()) return false;
   a.resize(std::min(a.size(), kStamps));
   b.erase(b.begin(), b.end() - std::min(b.size(), kStamps));

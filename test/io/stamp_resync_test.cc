@@ -137,8 +137,10 @@ TEST(StampResync, ExtremeStampsAreJudgedWithoutOverflow) {
 
 // A log directory of haptic.csv and depth.csv, 300 rows each over the same
 // 3 s; `jump_s` added to depth's stamps from row 100 on, and `cut` rows
-// dropped there (an occlusion).
-std::vector<int64_t> DirectoryDepthStamps(double jump_s, int cut, RejectionLog* rej) {
+// dropped there (an occlusion); `bad_tail` rows with no stamp at the end of
+// depth.csv.
+std::vector<int64_t> DirectoryDepthStamps(double jump_s, int cut, RejectionLog* rej,
+                                          int bad_tail = 0) {
   constexpr int kRows = 300;
   TempDir d;
   std::string haptic = "stamp_ns,data\n";
@@ -153,6 +155,7 @@ std::vector<int64_t> DirectoryDepthStamps(double jump_s, int cut, RejectionLog* 
         1'000'000'000 + i * kStep + (i >= 100 ? static_cast<int64_t>(jump_s * 1e9) : 0);
     depth += std::to_string(t) + ",0.5\n";
   }
+  for (int i = 0; i < bad_tail; ++i) depth += "x,0.5\n";
   d.Write("depth.csv", depth);
   std::string error;
   std::unique_ptr<LogSource> source = OpenLog(d.str(), BagTopics(), &error);
@@ -180,6 +183,18 @@ TEST(StampResync, AStreamEndingLateByItsGapIsRealignedAnOcclusionIsNot) {
   ASSERT_EQ(s.size(), 200u);
   EXPECT_EQ(occluded.total(), 0);
   EXPECT_EQ(s[100] - s[99], 101 * kStep);
+}
+
+TEST(StampResync, AJumpIsFoundBehindATailOfRowsWithoutStamps) {
+  // The stream's span is read from the file's head and tail (4 KB first):
+  // here its last 4.8 KB are 800 rows without a stamp, so the end is found
+  // further back (the 64 KB chunk, the whole file here), and the jump too.
+  RejectionLog rej;
+  const std::vector<int64_t> s = DirectoryDepthStamps(1.0, 0, &rej, 800);
+  ASSERT_EQ(s.size(), 300u);
+  EXPECT_EQ(rej.count("clock_jump_realigned"), 1);
+  EXPECT_EQ(s[100] - s[99], kStep);
+  EXPECT_EQ(s.back(), 1'000'000'000 + 299 * kStep);
 }
 
 }  // namespace
