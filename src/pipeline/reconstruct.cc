@@ -228,9 +228,18 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   }
   // A patch touched along one line turns freely about it and so absorbs a
   // tip error that grows along the line, as a deflection error (stiffness)
-  // or a chord rotation (encoder zero) does as the sweep loads the rod: with
-  // either state its normal is held at its contacts' force direction.
-  if (o.calibration.stiffness_scale || o.calibration.encoder_offset)
+  // does as the sweep loads the rod: with the stiffness its normal is held
+  // at its contacts' force direction. Not with the encoder zero: δθ turns
+  // the chord about the motor axis, moving a tip at lever l (the chord's
+  // reach along the wall) by δθ·l along the normal, which on one tap is
+  // affine along the line (a patch's own turn and shift), and the force
+  // direction is turned by the same δθ (the force in A rotated by the
+  // encoder's θ), so a held normal is the wall turned with the error: it
+  // ties δθ̂ to the configured zero while its σ counts the normal as exact
+  // (calib_yaw 80 s, 4.6 mrad, seeds 1–3: −3.1, 2.3, 5.5 ± 1.8 mrad
+  // "observed"; free: 5.5, 4.6, 5.3 ± 2.1–2.3). Free, δθ is seen only where
+  // one patch is touched with different levers.
+  if (o.calibration.stiffness_scale && !o.calibration.encoder_offset)
     o.contact.hold_line_patch_normals = true;
   // A calibration state lies along a weakly observed direction: stopping at a
   // relative cost change of 1e-4 (≈ 2 in χ² on pool_wall) can leave it about

@@ -295,6 +295,50 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
               0.03 * uncalibrated.contact_rms_m);
 }
 
+// The encoder zero δθ turns the chord about the motor axis: a tip at lever l
+// (the chord's reach along the wall, √(L² − D²) at the axis's distance D)
+// moves along the wall normal by δθ·l. A patch's own turn and shift absorb
+// any error affine in the contact's position along it, and the force
+// direction (the line patches' held normal) turns with δθ, so δθ is seen
+// only where one patch is touched with different levers at the same place.
+// 3 ticks (4.602 mrad). calib_encoder (80 s) zig-zags between 0.58 m (lever
+// 0.26 m) and 0.785 m from the wall (0.39 m) every 0.1 m along it: seeds
+// 1–3 5.96, 6.46, 4.64 ± 1.03, 1.08, 1.21 mrad (1.3, 1.7, 0.03σ). calib_yaw
+// (80 s; its weave changes the lever by 0.05 m): 5.46, 4.58, 5.31 ± 2.24,
+// 2.30, 2.10 mrad; with the line patches' normals held at their force
+// direction it gave −3.13, 2.27, 5.53 with σ 1.80 (the information
+// matrix's), seed 1 4.3σ off. Asserted: observed and within 3σ of the truth
+// for the reported σ and for the information matrix's alone (which decides
+// observability; the held normals failed it on calib_yaw seed 1), σ ≤ 1.4
+// mrad on calib_encoder (the largest 1.21). The 1 mrad needs σ ≈
+// 0.3 mrad, about ten times calib_encoder's 26 taps: not asserted. A log
+// whose levers do not vary on a patch does not observe it
+// (EncoderOffsetOnOnePlaneIsNotObservable).
+TEST(BatchCalibration, EncoderOffsetObservedWhereAPatchSeesDifferentLevers) {
+  const double truth_rad = 3 * 2 * M_PI / 4096;
+  struct Case {
+    const char* scenario;
+    int seed;
+  };
+  for (const Case& c : {Case{"calib_encoder", 1}, Case{"calib_encoder", 2},
+                        Case{"calib_encoder", 3}, Case{"calib_yaw", 1}}) {
+    SCOPED_TRACE(std::string(c.scenario) + " seed " + std::to_string(c.seed));
+    std::vector<std::string> overrides = Base(c.seed, 80);
+    overrides.push_back("effects.encoder_offset.enabled=true");
+    overrides.push_back("effects.encoder_offset.value=3");
+    const testing::ScenarioRun& run = Simulated(overrides, c.scenario);
+    ASSERT_TRUE(run.ok) << run.error;
+    const Outcome r = ReconstructCalibrated(run.dir, "encoder_offset");
+    const estimation::CalibrationEstimate* e =
+        r.summary.estimator.calibration.Find("encoder_offset_rad");
+    ASSERT_NE(e, nullptr);
+    EXPECT_TRUE(e->observable);
+    EXPECT_LT(std::abs(e->value - truth_rad), 3 * e->std);
+    EXPECT_LT(std::abs(e->value - truth_rad), 3 * e->model_std);
+    if (std::string(c.scenario) == "calib_encoder") EXPECT_LE(e->std, 1.4e-3);
+  }
+}
+
 // Without an effect every observed estimate is consistent with its nominal
 // value (3σ): seeds 1, 2 stiffness 0.9958, 0.9983 ± 0.0020, time 0.8, 1.5 ±
 // 1.2 ms, lever arm (0.4, 3.2, 0.16), (−3.1, 1.4, −0.10) ± (2.6, 2.6, 0.17)
