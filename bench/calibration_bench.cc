@@ -4,7 +4,10 @@
 // in one solve (reconstruct solves the lever arm first without the contacts).
 // Counters: the build, the solve, the poses' covariance and the calibration's
 // (CalibrationProblem::Finish: the Jacobian, Σ by the Schur complement along
-// the keyframe chain, the tap-clustered sandwich) in s.
+// the keyframe chain, the tap-clustered sandwich) in s; per iteration (the
+// iteration counts differ, so the solve's total compares badly): iter_s the
+// minimiser's time per linear solve, jac_per_eval_s the Jacobian's
+// evaluation, linear_per_iter_s the linear solve (Ceres' own timers).
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -64,6 +67,21 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   state.counters["solve_s"] = summary.solve_time_s;
   state.counters["pose_cov_s"] = summary.covariance_time_s;
   state.counters["calib_cov_s"] = summary.calibration.covariance_time_s;
+  // Per iteration, so that solves of different iteration counts compare:
+  // the minimiser's time (the solve less Ceres' pre- and postprocessing) per
+  // linear solve (one per iteration, successful or not), the Jacobian's
+  // evaluation per evaluation and the linear solve per solve.
+  const double minimiser_s = summary.solve_time_s - summary.preprocess_time_s;
+  if (summary.linear_solves > 0) {
+    state.counters["iter_s"] = minimiser_s / summary.linear_solves;
+    state.counters["linear_per_iter_s"] =
+        summary.linear_solver_time_s / summary.linear_solves;
+  }
+  if (summary.jacobian_evaluations > 0)
+    state.counters["jac_per_eval_s"] =
+        summary.jacobian_time_s / summary.jacobian_evaluations;
+  state.counters["preprocess_s"] = summary.preprocess_time_s;
+  state.counters["linear_solves"] = summary.linear_solves;
 }
 BENCHMARK(BM_BatchSmootherCalibration)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 

@@ -716,6 +716,14 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   ceres::Solve(solver_options, &problem, &solver_summary);
   summary->solve_time_s = SecondsSince(t_solve);
   summary->iterations = static_cast<int>(solver_summary.iterations.size()) - 1;
+  summary->preprocess_time_s = solver_summary.preprocessor_time_in_seconds +
+                               solver_summary.postprocessor_time_in_seconds;
+  summary->evaluation_time_s = solver_summary.residual_evaluation_time_in_seconds +
+                               solver_summary.jacobian_evaluation_time_in_seconds;
+  summary->jacobian_time_s = solver_summary.jacobian_evaluation_time_in_seconds;
+  summary->linear_solver_time_s = solver_summary.linear_solver_time_in_seconds;
+  summary->linear_solves = solver_summary.num_linear_solves;
+  summary->jacobian_evaluations = solver_summary.num_jacobian_evaluations;
   summary->initial_cost = solver_summary.initial_cost;
   summary->final_cost = solver_summary.final_cost;
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;

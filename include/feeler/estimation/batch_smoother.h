@@ -184,6 +184,16 @@ class BatchSmoother {
     double final_cost = 0.0;
     double build_time_s = 0.0;  ///< Preintegration and problem construction.
     double solve_time_s = 0.0;
+    /// solve_time_s split as Ceres times it: problem preprocessing (and
+    /// postprocessing), residual and Jacobian evaluation, the linear solves;
+    /// with the linear solves' and Jacobian evaluations' counts, so that
+    /// solves of different iteration counts compare per iteration.
+    double preprocess_time_s = 0.0;
+    double evaluation_time_s = 0.0;
+    double jacobian_time_s = 0.0;
+    double linear_solver_time_s = 0.0;
+    int linear_solves = 0;
+    int jacobian_evaluations = 0;
     double covariance_time_s = 0.0;
     bool converged = false;
     bool covariance_ok = false;
