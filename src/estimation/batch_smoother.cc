@@ -585,7 +585,6 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                kf[k].v, kf[k].b, calibration->lever_block());
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
-  bool centred_patches = false;  // d at the patch's centroid_W (calibration)
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
   if (!input.contacts.empty() && o.contact.rod) {
     WallPatchMap patch_map(o.contact.patches);
@@ -607,10 +606,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     summary->patch_merges += patch_map.MergeConsistent();
     const std::vector<WallPatch>& patches = patch_map.patches();
     patch_blocks.resize(patches.size());
-    // With the calibrated contact factor a patch's offset block is the
-    // plane's offset at the patch's centre (CalibratedContactInputs::
-    // patch_centre_W), read out at W's origin after the solve.
-    centred_patches = calibration && o.calibration.AnyContact();
+    // A patch's offset block is the plane's offset at the patch's centre
+    // (PlaneContactFactor's and CalibratedContactInputs' patch_centre_W),
+    // read out at W's origin after the solve: about its centre a patch
+    // touched along one line turns at its offset fixed, not along the curved
+    // valley d = n(φ)ᵀ o.
     for (size_t j = 0; j < patches.size(); ++j) {
       std::array<double, 4>& b = patch_blocks[j];
       // A patch whose contacts do not span it in two directions (one tap's
@@ -627,7 +627,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       const Eigen::Vector3d n =
           spanned ? patches[j].n_W : patch_map.PriorNormal(static_cast<int>(j));
       for (int a = 0; a < 3; ++a) b[a] = n[a];
-      b[3] = centred_patches ? 0.0 : n.dot(patches[j].centroid_W);
+      b[3] = 0.0;  // nᵀ (centroid_W − centroid_W)
       problem.AddParameterBlock(b.data(), 3, &sphere_manifold);
       problem.AddParameterBlock(b.data() + 3, 1);
       if (!spanned) {
@@ -681,7 +681,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       }
       contact_residuals.push_back(problem.AddResidualBlock(
           internal::PlaneContactFactor::Create(to_sample, model, o.contact.p_BA_m,
-                                               c.theta_rad, c.psi_rad, radius, sigma_m),
+                                               c.theta_rad, c.psi_rad, radius, sigma_m,
+                                               patches[j].centroid_W),
           contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
           patch_blocks[static_cast<size_t>(j)].data(),
           patch_blocks[static_cast<size_t>(j)].data() + 3));
@@ -731,11 +732,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     WallPatch& P = impl_->patches[j];
     P.n_W = Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
                 .normalized();
+    // At W's origin: nᵀ x = d + nᵀ o (the block is d at the centre o).
     P.d_m = patch_blocks[j][3] +
-            (centred_patches ? Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1],
-                                               patch_blocks[j][2])
-                                   .dot(P.centroid_W)
-                             : 0.0);
+            Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
+                .dot(P.centroid_W);
   }
 
   // ---- marginal covariances of the poses

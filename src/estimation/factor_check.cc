@@ -252,10 +252,11 @@ JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
                                       const Eigen::Vector3d& p_BA, double theta,
                                       double psi, double radius_m, double sigma_m,
                                       const KeyframeState& i, const Eigen::Vector3d& n_W,
-                                      double d_m, double relative_precision) {
+                                      double d_m, double relative_precision,
+                                      const Eigen::Vector3d& patch_centre_W) {
   FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
   const std::unique_ptr<ceres::CostFunction> cost(internal::PlaneContactFactor::Create(
-      to_sample, *model, p_BA, theta, psi, radius_m, sigma_m));
+      to_sample, *model, p_BA, theta, psi, radius_m, sigma_m, patch_centre_W));
   return ProbeContact(*cost, i, n_W, d_m, relative_precision);
 }
 

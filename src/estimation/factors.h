@@ -793,22 +793,29 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
 // measurements, so the tip-sphere centre in B,
 //   p_BT = p_BA + Rz(θ) p_AT(ψ)   (model::MeasurementModel, once),
 // is a constant and the residual of ContactFactor is a point-to-plane one,
-//   r_c = ( nᵀ (p_WB(t) + R_WB(t) p_BT) − d − r ) / σ_c,
-// with the pose propagated as for MocapFactor. With a = R_i Δp(b) + R_t p_BT
+//   r_c = ( nᵀ (p_WB(t) + R_WB(t) p_BT − o) − d − r ) / σ_c,
+// with the pose propagated as for MocapFactor and d the plane's offset at
+// the patch's centre o (`patch_centre_W`; zero: at W's origin, as
+// ContactFactor): a patch touched along one line turns about it, and with
+// the offset at W's origin that turn is a curved valley d = n(φ)ᵀ o of
+// (n, d) that the Gauss–Newton steps cut across; about o it is a turn of n
+// at d fixed (as CalibratedContactResidual). With a = R_i Δp(b) + R_t p_BT
 // and the rotations perturbed in W (Ceres' quaternion tangent δ = φ/2):
 //   ∂r/∂δ_i = −2 nᵀ [a]× / σ,  ∂r/∂p_i = nᵀ / σ,  ∂r/∂v_i = Δt nᵀ / σ,
 //   ∂r/∂b_g = nᵀ (R_i ∂Δp/∂b_g − R_t [p_BT]× M) / σ,
-//   ∂r/∂b_a = nᵀ R_i ∂Δp/∂b_a / σ,  ∂r/∂n = p_WTᵀ / σ,  ∂r/∂d = −1 / σ
-// (M as in PropagatedPose). Equal to ContactFactor (factors_test.cc), ~10×
-// cheaper to evaluate. 1 residual; parameters q_i, p_i, v_i, b_i, n, d.
+//   ∂r/∂b_a = nᵀ R_i ∂Δp/∂b_a / σ,  ∂r/∂n = (p_WT − o)ᵀ / σ,  ∂r/∂d = −1 / σ
+// (M as in PropagatedPose). Equal to ContactFactor at o = 0 (factors_test.cc),
+// ~10× cheaper to evaluate. 1 residual; parameters q_i, p_i, v_i, b_i, n, d.
 class PlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1> {
  public:
   PlaneContactFactor(const ImuPreintegration& to_sample,
                      const model::MeasurementModel& model, const Eigen::Vector3d& p_BA,
-                     double theta, double psi, double radius_m, double sigma_m)
+                     double theta, double psi, double radius_m, double sigma_m,
+                     const Eigen::Vector3d& patch_centre_W = Eigen::Vector3d::Zero())
       : delta_(to_sample),
         p_BT_(model.TipPositionInW<double>(Eigen::Matrix3d::Identity(),
                                            Eigen::Vector3d::Zero(), p_BA, theta, psi)),
+        centre_(patch_centre_W),
         radius_m_(radius_m),
         inv_sigma_m_(1.0 / sigma_m) {
     FEELER_ESTIMATION_CHECK(sigma_m > 0, "contact noise must be > 0");
@@ -819,8 +826,8 @@ class PlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1> 
     const PropagatedPose pose(delta_, x[0], x[1], x[2], x[3]);
     const Eigen::Map<const Eigen::Vector3d> n(x[4]);
     const Eigen::Vector3d R_t_p_BT = pose.R_t * p_BT_;
-    const Eigen::Vector3d p_WT = pose.p_t + R_t_p_BT;
-    residual[0] = inv_sigma_m_ * (n.dot(p_WT) - x[5][0] - radius_m_);
+    const Eigen::Vector3d p_CT = pose.p_t + R_t_p_BT - centre_;  // from the centre
+    residual[0] = inv_sigma_m_ * (n.dot(p_CT) - x[5][0] - radius_m_);
     if (!std::isfinite(residual[0])) return false;
     if (jacobians == nullptr) return true;
     const Eigen::RowVector3d n_s = inv_sigma_m_ * n.transpose();
@@ -839,21 +846,22 @@ class PlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6, 3, 1> 
                            pose.R_t * common::so3::Skew<double>(p_BT_) * pose.M);
       J.tail<3>() = n_s * pose.R_i * delta_.dp_dba;
     }
-    if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_WT.transpose();
+    if (jacobians[4]) MapRow3{jacobians[4]} = inv_sigma_m_ * p_CT.transpose();
     if (jacobians[5]) jacobians[5][0] = -inv_sigma_m_;
     return true;
   }
 
-  static ceres::CostFunction* Create(const ImuPreintegration& to_sample,
-                                     const model::MeasurementModel& model,
-                                     const Eigen::Vector3d& p_BA, double theta,
-                                     double psi, double radius_m, double sigma_m) {
-    return new PlaneContactFactor(to_sample, model, p_BA, theta, psi, radius_m, sigma_m);
+  static ceres::CostFunction* Create(
+      const ImuPreintegration& to_sample, const model::MeasurementModel& model,
+      const Eigen::Vector3d& p_BA, double theta, double psi, double radius_m,
+      double sigma_m, const Eigen::Vector3d& patch_centre_W = Eigen::Vector3d::Zero()) {
+    return new PlaneContactFactor(to_sample, model, p_BA, theta, psi, radius_m, sigma_m,
+                                  patch_centre_W);
   }
 
  private:
   PreintegratedDelta delta_;
-  Eigen::Vector3d p_BT_;
+  Eigen::Vector3d p_BT_, centre_;
   double radius_m_, inv_sigma_m_;
 };
 

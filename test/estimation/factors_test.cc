@@ -232,6 +232,10 @@ TEST(KeyframeMeasurementsFactor, StackedMocapSamplesEqualOneBlockPerSampleAndThe
   }
 }
 
+// With the patch's offset at W's origin and at a patch centre o: d at o is
+// the plane's offset at W's origin less nᵀ o, so the residual and every
+// Jacobian but the normal's equal ContactFactor's (at d + nᵀ o); the
+// normal's, (p_WT − o)ᵀ / σ, against numeric differences.
 TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobians) {
   config::SystemConfig c;
   c.model.large_deflection.enabled = true;
@@ -249,37 +253,52 @@ TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobia
   off.v_WB += Eigen::Vector3d(0.02, -0.01, 0.03);
   off.bias.gyro_rad_s += Eigen::Vector3d(2e-3, 1e-3, -3e-3);
   off.bias.accel_m_s2 += Eigen::Vector3d(0.05, -0.02, 0.01);
-  for (const KeyframeState& i : {m.State(0.4, bias), off}) {
-    for (double psi : {0.02, 0.3}) {
-      const Eigen::Vector3d n(0.3, -0.9, 0.2);
-      const JacobianCheck plane =
-          CheckPlaneContactFactor(to_sample, &rod.model(), p_BA, -0.7, psi,
-                                  rod.tip_radius(), 1e-3, i, n, -0.4, kPrecision);
-      const JacobianCheck model =
-          CheckContactFactor(to_sample, &rod.model(), p_BA, -0.7, psi, rod.tip_radius(),
-                             1e-3, i, n, -0.4, kPrecision);
-      EXPECT_TRUE(plane.ok) << plane.error_log;
-      EXPECT_LT(plane.max_relative_error, kPrecision);
-      ASSERT_EQ(plane.residual.size(), 1);
-      ASSERT_EQ(model.residual.size(), 1);
-      // The same point and plane in another order of operations: equal to
-      // rounding of a residual ~1e3 (whitened by 1 mm).
-      EXPECT_NEAR(plane.residual[0], model.residual[0],
-                  1e-9 * std::abs(model.residual[0]))
-          << psi;
-      EXPECT_GT(std::abs(plane.residual[0]), 1.0);  // a non-trivial probe
-      // Its analytic Jacobians equal those of automatic differentiation
-      // through the model, in the same tangent spaces (Ceres' quaternion and
-      // sphere manifolds): to rounding of entries up to ~1e3.
-      ASSERT_EQ(plane.jacobians.size(), 6u);
-      ASSERT_EQ(model.jacobians.size(), 6u);
-      for (size_t b = 0; b < 6; ++b) {
-        const double scale = std::max(1.0, model.jacobians[b].cwiseAbs().maxCoeff());
-        EXPECT_LT((plane.jacobians[b] - model.jacobians[b]).cwiseAbs().maxCoeff(),
-                  1e-9 * scale)
-            << "block " << b << "\n"
-            << plane.jacobians[b] << "\n"
-            << model.jacobians[b];
+  const Eigen::Vector3d n(0.3, -0.9, 0.2);
+  for (const Eigen::Vector3d& centre :
+       {Eigen::Vector3d::Zero().eval(), Eigen::Vector3d(0.9, -0.3, -0.6)}) {
+    SCOPED_TRACE(centre.transpose());
+    const double d = -0.4;                                   // at the centre
+    const double d_origin = d + n.normalized().dot(centre);  // at W's origin
+    for (const KeyframeState& i : {m.State(0.4, bias), off}) {
+      for (double psi : {0.02, 0.3}) {
+        SCOPED_TRACE(psi);
+        const JacobianCheck plane =
+            CheckPlaneContactFactor(to_sample, &rod.model(), p_BA, -0.7, psi,
+                                    rod.tip_radius(), 1e-3, i, n, d, kPrecision, centre);
+        const JacobianCheck model =
+            CheckContactFactor(to_sample, &rod.model(), p_BA, -0.7, psi, rod.tip_radius(),
+                               1e-3, i, n, d_origin, kPrecision);
+        // Analytic against central differences (all blocks, the normal's
+        // included): to the check's 1e-6 relative.
+        EXPECT_TRUE(plane.ok) << plane.error_log;
+        EXPECT_LT(plane.max_relative_error, kPrecision);
+        ASSERT_EQ(plane.residual.size(), 1);
+        ASSERT_EQ(model.residual.size(), 1);
+        // The same point and plane in another order of operations: equal to
+        // rounding of a residual ~1e3 (whitened by 1 mm).
+        EXPECT_NEAR(plane.residual[0], model.residual[0],
+                    1e-9 * std::abs(model.residual[0]));
+        EXPECT_GT(std::abs(plane.residual[0]), 1.0);  // a non-trivial probe
+        // Its analytic Jacobians equal those of automatic differentiation
+        // through the model, in the same tangent spaces (Ceres' quaternion and
+        // sphere manifolds): to rounding of entries up to ~1e3. The normal's
+        // (block 4) only at o = 0: elsewhere it is (p_WT − o)ᵀ / σ, not p_WTᵀ / σ.
+        ASSERT_EQ(plane.jacobians.size(), 6u);
+        ASSERT_EQ(model.jacobians.size(), 6u);
+        for (size_t b = 0; b < 6; ++b) {
+          if (b == 4 && !centre.isZero()) {
+            // ∂r/∂n differs by −oᵀ / σ on the sphere's tangent: non-zero.
+            EXPECT_GT((plane.jacobians[b] - model.jacobians[b]).cwiseAbs().maxCoeff(),
+                      1.0);
+            continue;
+          }
+          const double scale = std::max(1.0, model.jacobians[b].cwiseAbs().maxCoeff());
+          EXPECT_LT((plane.jacobians[b] - model.jacobians[b]).cwiseAbs().maxCoeff(),
+                    1e-9 * scale)
+              << "block " << b << "\n"
+              << plane.jacobians[b] << "\n"
+              << model.jacobians[b];
+        }
       }
     }
   }

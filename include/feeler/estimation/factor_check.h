@@ -75,12 +75,13 @@ JacobianCheck CheckContactFactor(const ImuPreintegration& to_sample,
 /// The analytic point-to-plane contact factor that the smoother uses when no
 /// calibration state is estimated (θ and ψ fixed: the tip centre is a
 /// constant point of B), with the arguments of CheckContactFactor.
-JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
-                                      const model::MeasurementModel* model,
-                                      const Eigen::Vector3d& p_BA, double theta,
-                                      double psi, double radius_m, double sigma_m,
-                                      const KeyframeState& i, const Eigen::Vector3d& n_W,
-                                      double d_m, double relative_precision);
+/// `patch_centre_W`: the point at which d is the plane's offset.
+JacobianCheck CheckPlaneContactFactor(
+    const ImuPreintegration& to_sample, const model::MeasurementModel* model,
+    const Eigen::Vector3d& p_BA, double theta, double psi, double radius_m,
+    double sigma_m, const KeyframeState& i, const Eigen::Vector3d& n_W, double d_m,
+    double relative_precision,
+    const Eigen::Vector3d& patch_centre_W = Eigen::Vector3d::Zero());
 
 /// Motion-capture samples of keyframe i stacked into one residual block, each
 /// sample's 6 residuals robust above `huber_scale` (0: not): to_sample[s]
