@@ -613,6 +613,18 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     // valley d = n(φ)ᵀ o.
     for (size_t j = 0; j < patches.size(); ++j) {
       std::array<double, 4>& b = patch_blocks[j];
+      // A point-like patch (many contacts on one spot: the ROV holding
+      // station) does not set its normal however many contacts it has: their
+      // errors along n are shared (TiltFloorStd), so the fit's σ / (s √N)
+      // overstates the tilt information N-fold and the solve turns the
+      // normal by what pose and model errors pull (the 1 h pool_wall's last
+      // 8 patches, spread 1.3 mm RMS, 1 900-12 500 contacts: 23-58° off the
+      // wall, 3 rejected steps). Held at its contact normals' mean (the force
+      // direction) when IsPointLike: on pool_wall those patches' contacts add
+      // 0.04 of the prior's tilt information, one tap's sweep 0.6-1.6 (free).
+      const bool point_like =
+          o.contact.hold_point_patch_normals &&
+          IsPointLike(patches[j], o.contact.patches.normal_prior_std_rad);
       // A patch whose contacts do not span it in two directions (one tap's
       // sweep: the fit's tilt σ above kSpannedTiltStd) is free to turn about
       // that line up to what pose and model errors pull; with
@@ -621,9 +633,9 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       constexpr double kSpannedTiltStd = 0.03;  // rad; the prior alone: 0.1
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
           patches[j].covariance.topLeftCorner<2, 2>());
-      const bool spanned =
-          !o.contact.hold_line_patch_normals ||
-          tilt.eigenvalues().maxCoeff() <= kSpannedTiltStd * kSpannedTiltStd;
+      const bool spanned = !point_like && (!o.contact.hold_line_patch_normals ||
+                                           tilt.eigenvalues().maxCoeff() <=
+                                               kSpannedTiltStd * kSpannedTiltStd);
       const Eigen::Vector3d n =
           spanned ? patches[j].n_W : patch_map.PriorNormal(static_cast<int>(j));
       for (int a = 0; a < 3; ++a) b[a] = n[a];

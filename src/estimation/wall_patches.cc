@@ -30,6 +30,21 @@ double WallPatch::PlaneVarianceAt(const Eigen::Vector3d& x) const {
   return j.dot(covariance * j);
 }
 
+double TiltFloorStd(const WallPatch& patch, double prior_std_rad) {
+  const double s2 = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(patch.spread_m2,
+                                                                   Eigen::EigenvaluesOnly)
+                        .eigenvalues()
+                        .maxCoeff();
+  const double info = std::max(0.0, s2) / std::max(patch.contact_var_m2, 1e-30) +
+                      1.0 / (prior_std_rad * prior_std_rad);
+  return 1.0 / std::sqrt(info);
+}
+
+bool IsPointLike(const WallPatch& patch, double prior_std_rad) {
+  constexpr double kInfoRatio = 0.25;  // the contacts' tilt information / the prior's
+  return TiltFloorStd(patch, prior_std_rad) > prior_std_rad / std::sqrt(1.0 + kInfoRatio);
+}
+
 bool WallPatchMap::Options::IsValid(std::string* error) const {
   auto fail = [&](const char* what) {
     if (error) *error = what;
@@ -95,6 +110,8 @@ void WallPatchMap::Fit(const Stats& s, WallPatch* patch) const {
   patch->covariance.setZero();
   patch->covariance.topLeftCorner<2, 2>() = info_n.inverse();
   patch->covariance(2, 2) = 1.0 / s.w;
+  patch->spread_m2 = T.transpose() * C * T / s.w;
+  patch->contact_var_m2 = s.n / s.w;
 }
 
 int WallPatchMap::Add(const Eigen::Vector3d& p_WC, const Eigen::Matrix3d& cov_W,

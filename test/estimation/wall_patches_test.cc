@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -86,6 +87,66 @@ TEST(WallPatchMap, ASingleSweepKeepsTheNormalFromTheContactNormals) {
   const Eigen::Vector2d tilt_var =
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(tilt_cov).eigenvalues();
   EXPECT_NEAR(std::sqrt(tilt_var.maxCoeff()), 0.1, 0.01);
+}
+
+TEST(WallPatchMap, APointLikePatchDoesNotSetItsNormalHoweverManyContacts) {
+  // Defaults: model σ 0.3 mm, normal prior 0.1 rad. Contacts of σ 0.6 mm:
+  // σ² = 0.36e-6 + 0.09e-6 = 0.45e-6 m² along n.
+  const WallPatchMap::Options o;
+  const double sigma2 = 0.6e-3 * 0.6e-3 + o.model_std_m * o.model_std_m;
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 0.6e-3);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  // 5000 contacts on one spot, uniform over a disk of radius 2 mm (the ROV
+  // holding station): second moment R²/4 = 1e-6 m² per in-plane axis.
+  WallPatchMap spot(o);
+  for (int k = 0; k < 5000;) {
+    const double u = 2e-3 * unit(rng), z = 2e-3 * unit(rng);
+    if (u * u + z * z > 4e-6) continue;
+    // The noise within 2 σ: beyond the 3 σ gate a contact would start a
+    // patch of its own (the fit's offset σ shrinks as 1 / √N).
+    const double e = std::clamp(noise(rng), -1.2e-3, 1.2e-3);
+    spot.Add(OnWall(u, z) + e * kNormal, Isotropic(0.6e-3), kNormal);
+    ++k;
+  }
+  ASSERT_EQ(spot.patches().size(), 1u);
+  const WallPatch& P = spot.patches()[0];
+  // The fit's tilt σ: 1 / sqrt(5000 · 1e-6 / 0.45e-6 + 100) = 0.0095 rad
+  // on either axis, well below the 0.03 rad at which a fit counts as
+  // spanning its patch: by its covariance this patch sets its normal.
+  const Eigen::Vector2d fit_var =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(P.covariance.topLeftCorner<2, 2>())
+          .eigenvalues();
+  EXPECT_LT(std::sqrt(fit_var.maxCoeff()), 0.015);
+  // The floor: 1 / sqrt(λ_max · / σ² + 100), λ_max the larger in-plane second
+  // moment (1e-6 for the disk; 5000 samples: within 4 %, and the largest of
+  // two is biased up by ~2 %): 0.0989 rad, within 0.001 for λ_max within
+  // ±10 %. Above 0.1 / √1.25 = 0.0894: point-like, its normal held.
+  EXPECT_NEAR(P.spread_m2.trace(), 2e-6, 0.2e-6);
+  EXPECT_NEAR(P.contact_var_m2, sigma2, 1e-3 * sigma2);
+  EXPECT_NEAR(TiltFloorStd(P, o.normal_prior_std_rad),
+              1.0 / std::sqrt(1e-6 / sigma2 + 100.0), 1e-3);
+  EXPECT_TRUE(IsPointLike(P, o.normal_prior_std_rad));
+
+  // One tap's sweep: 20 contacts evenly along 20 mm of the wall (second
+  // moment L² (n + 1) / (12 (n − 1)) = 3.7e-5 m² along it): the contacts add
+  // 3.7e-5 / 0.45e-6 = 82, 0.82 of the prior's 100, about that axis: floor
+  // 0.074 rad, not point-like (its normal stays free to follow them).
+  WallPatchMap sweep(o);
+  for (int k = 0; k < 20; ++k)
+    sweep.Add(OnWall(-0.01 + 0.02 * k / 19.0, 0.0) + noise(rng) * kNormal,
+              Isotropic(0.6e-3), kNormal);
+  ASSERT_EQ(sweep.patches().size(), 1u);
+  const double lambda = 0.02 * 0.02 * 21.0 / (12.0 * 19.0);
+  EXPECT_NEAR(TiltFloorStd(sweep.patches()[0], o.normal_prior_std_rad),
+              1.0 / std::sqrt(lambda / sigma2 + 100.0), 1e-3);
+  EXPECT_FALSE(IsPointLike(sweep.patches()[0], o.normal_prior_std_rad));
+  // The same sweep shrunk to 4 mm (λ = 1.5e-6, 0.03 of the prior): point-like.
+  WallPatchMap short_sweep(o);
+  for (int k = 0; k < 20; ++k)
+    short_sweep.Add(OnWall(-0.002 + 0.004 * k / 19.0, 0.0), Isotropic(0.6e-3), kNormal);
+  ASSERT_EQ(short_sweep.patches().size(), 1u);
+  EXPECT_TRUE(IsPointLike(short_sweep.patches()[0], o.normal_prior_std_rad));
 }
 
 TEST(WallPatchMap, AssociationGatesOnDistanceExtentAndNormal) {

@@ -122,6 +122,8 @@ TEST(WindowEstimatorContacts, EqualsTheBatchSolutionWhenNothingIsDropped) {
   bo.compute_covariance = false;
   bo.function_tolerance = 1e-6;                // converged, as the window's solves
   bo.contact.patches.merge_gate_sigma = 1e-9;  // no merges: the window has none
+  // The window estimates every patch's normal: so does the batch here.
+  bo.contact.hold_point_patch_normals = false;
   // The window's first keyframe is on the first IMU sample walked after the
   // first motion-capture sample arrives (its stamp is a latency after its
   // instant: one IMU sample later); the batch's on the sample at that

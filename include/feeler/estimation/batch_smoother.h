@@ -148,6 +148,14 @@ class BatchSmoother {
       /// 1.5° of the wall's, but the force direction's error then pulls the
       /// poses (trajectory RMS 0.247 against 0.214 mm).
       bool hold_line_patch_normals = false;
+      /// Hold the normal of a point-like patch (its contacts add less than a
+      /// quarter of the prior's tilt information about their best-spread
+      /// axis, TiltFloorStd: many contacts on one spot) at its contact
+      /// normals' mean. On: the 1 h pool_wall's station-keeping patches no
+      /// longer turn off the wall (23-58° at 8 iterations with the offsets at
+      /// W's origin, to ~±z at 24 with them at the centres; held: 5, no
+      /// rejected step).
+      bool hold_point_patch_normals = true;
     };
     Contact contact;
 
@@ -176,8 +184,10 @@ class BatchSmoother {
     int contacts_unused = 0;  ///< Outside the keyframes' span.
     int patches = 0;
     int patch_merges = 0;
-    /// Patches touched along one line only: normal held at the contact
-    /// normals' mean (fit's tilt σ > 0.03 rad), offset estimated.
+    /// Patches whose normal is held at the contact normals' mean, offset
+    /// estimated: point-like ones (hold_point_patch_normals) and, with
+    /// hold_line_patch_normals, those touched along one line only (fit's
+    /// tilt σ > 0.03 rad).
     int patches_held = 0;
     int iterations = 0;
     double initial_cost = 0.0;

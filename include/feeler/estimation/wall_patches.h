@@ -51,12 +51,37 @@ struct WallPatch {
   /// Over (δn₁, δn₂, δd): tilts about t₁, t₂ (rad) and the offset at the
   /// centroid (m). t₁, t₂: TangentBasis(n_W).
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();
+  /// The contacts' in-plane spread: their second moment about the centroid
+  /// over (t₁, t₂), weighted as in the fit (m²).
+  Eigen::Matrix2d spread_m2 = Eigen::Matrix2d::Zero();
+  /// The contacts' variance along n, their weights' harmonic mean N / Σ w
+  /// (m², model_std_m² included).
+  double contact_var_m2 = 0.0;
 
   /// Signed distance of x from the plane (m), positive outside the wall.
   double Distance(const Eigen::Vector3d& x) const { return n_W.dot(x) - d_m; }
   /// The variance of the plane's position at x along n (m²).
   double PlaneVarianceAt(const Eigen::Vector3d& x) const;
 };
+
+/// The tilt σ (rad) to which a patch's contacts can set its normal about
+/// its best-spanned in-plane axis, with its normal prior (prior_std_rad).
+/// The contacts' errors along n are shared by neighbouring contacts (a tap's
+/// pose error, the rod's model error, the wall's roughness), so N contacts
+/// over a spread s do not tilt-constrain the plane to σ / (s √N), the fit's
+/// covariance, but to σ / s, one contact's worth at the spread:
+///   1 / sqrt(λ_max(spread) / σ² + 1 / prior_std²),  σ² = contact_var_m2.
+/// Above a bound the patch is point-like: the contacts do not set its normal
+/// in any direction, however many there are.
+double TiltFloorStd(const WallPatch& patch, double prior_std_rad);
+
+/// A patch whose contacts do not set its normal in any direction: they add
+/// less than a quarter of the prior's tilt information about their
+/// best-spread axis (λ_max(spread) / σ² < 0.25 / prior_std², i.e.
+/// TiltFloorStd > prior_std / √1.25). With σ = 0.7 mm and the 0.1 rad prior:
+/// a spread below 3.5 mm RMS (many contacts on one spot, the ROV holding
+/// station); one tap's sweep along the wall spreads 5-9 mm.
+bool IsPointLike(const WallPatch& patch, double prior_std_rad);
 
 /// Two unit vectors completing n (unit) to a right-handed orthonormal basis.
 void TangentBasis(const Eigen::Vector3d& n, Eigen::Vector3d* t1, Eigen::Vector3d* t2);
