@@ -301,6 +301,8 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
   if (!(function_tolerance > 0 && function_tolerance < 1))
     return fail("function_tolerance: must be in (0, 1)");
+  if (!(initial_trust_region_radius > 0 && std::isfinite(initial_trust_region_radius)))
+    return fail("initial_trust_region_radius: must be finite and > 0");
   if (num_threads < 1) return fail("num_threads: must be >= 1");
   if (!(contact.theta_var_rad2 >= 0 && contact.psi_var_rad2 >= 0 &&
         contact.stiffness_rel_var >= 0 && contact.time_offset_var_s2 >= 0))
@@ -722,6 +724,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.jacobi_scaling = o.calibration.Any();
   solver_options.max_num_iterations = o.max_iterations;
   solver_options.function_tolerance = o.function_tolerance;
+  solver_options.initial_trust_region_radius = o.initial_trust_region_radius;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
   ceres::Solver::Summary solver_summary;

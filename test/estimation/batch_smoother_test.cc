@@ -262,6 +262,10 @@ TEST(BatchSmoother, OptionsNameTheFieldOutOfRange) {
   o.imu_noise.gyro_bias_walk_rad_s2_sqrt_s = 0.0;
   EXPECT_FALSE(o.IsValid(&error));
   EXPECT_NE(error.find("imu_noise"), std::string::npos);
+  o = BatchSmoother::Options();
+  o.initial_trust_region_radius = 0.0;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("initial_trust_region_radius"), std::string::npos);
 }
 
 }  // namespace

@@ -108,6 +108,17 @@ class BatchSmoother {
     /// the cost's spread; 6 iterations instead of 18, trajectory, contact
     /// and map RMS within 0.2 µm, 0.2 µm and 1.2 µm of the converged ones.
     double function_tolerance = 1e-4;
+    /// Levenberg–Marquardt's first trust region (Ceres'
+    /// initial_trust_region_radius, its default 1e4). The initial guess (the
+    /// motion capture's poses, the IMU's velocities) lies where the problem
+    /// is quadratic: every step's ratio of actual to predicted cost decrease
+    /// is 1.00, so 1e4 only damps the first steps (the radius triples per
+    /// iteration). 1e8: Gauss–Newton's step from the first iteration; on
+    /// the 1 h pool_wall 5 -> 2 iterations (final cost 1151940.6 ->
+    /// 1151936.9), on the 70 s pool_wall, corner and pillar (seeds 1-3) 3-4 ->
+    /// 2, final costs within 2e-5 relative (7 of 9 lower). A step that fails
+    /// shrinks the radius as before.
+    double initial_trust_region_radius = 1e8;
     int num_threads = 1;
     /// Hand each keyframe's stacked motion-capture and depth residuals to
     /// the solver as their Gauss–Newton square root (16 rows for the ~62 of
