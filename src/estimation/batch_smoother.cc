@@ -301,6 +301,8 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
   if (!(function_tolerance > 0 && function_tolerance < 1))
     return fail("function_tolerance: must be in (0, 1)");
+  if (!(initial_trust_region_radius > 0 && std::isfinite(initial_trust_region_radius)))
+    return fail("initial_trust_region_radius: must be finite and > 0");
   if (num_threads < 1) return fail("num_threads: must be >= 1");
   if (!(contact.theta_var_rad2 >= 0 && contact.psi_var_rad2 >= 0 &&
         contact.stiffness_rel_var >= 0 && contact.time_offset_var_s2 >= 0))
@@ -585,7 +587,6 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                kf[k].v, kf[k].b, calibration->lever_block());
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
-  bool centred_patches = false;  // d at the patch's centroid_W (calibration)
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
   if (!input.contacts.empty() && o.contact.rod) {
     WallPatchMap patch_map(o.contact.patches);
@@ -607,12 +608,25 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     summary->patch_merges += patch_map.MergeConsistent();
     const std::vector<WallPatch>& patches = patch_map.patches();
     patch_blocks.resize(patches.size());
-    // With the calibrated contact factor a patch's offset block is the
-    // plane's offset at the patch's centre (CalibratedContactInputs::
-    // patch_centre_W), read out at W's origin after the solve.
-    centred_patches = calibration && o.calibration.AnyContact();
+    // A patch's offset block is the plane's offset at the patch's centre
+    // (PlaneContactFactor's and CalibratedContactInputs' patch_centre_W),
+    // read out at W's origin after the solve: about its centre a patch
+    // touched along one line turns at its offset fixed, not along the curved
+    // valley d = n(φ)ᵀ o.
     for (size_t j = 0; j < patches.size(); ++j) {
       std::array<double, 4>& b = patch_blocks[j];
+      // A point-like patch (many contacts on one spot: the ROV holding
+      // station) does not set its normal however many contacts it has: their
+      // errors along n are shared (TiltFloorStd), so the fit's σ / (s √N)
+      // overstates the tilt information N-fold and the solve turns the
+      // normal by what pose and model errors pull (the 1 h pool_wall's last
+      // 8 patches, spread 1.3 mm RMS, 1 900-12 500 contacts: 23-58° off the
+      // wall, 3 rejected steps). Held at its contact normals' mean (the force
+      // direction) when IsPointLike: on pool_wall those patches' contacts add
+      // 0.04 of the prior's tilt information, one tap's sweep 0.6-1.6 (free).
+      const bool point_like =
+          o.contact.hold_point_patch_normals &&
+          IsPointLike(patches[j], o.contact.patches.normal_prior_std_rad);
       // A patch whose contacts do not span it in two directions (one tap's
       // sweep: the fit's tilt σ above kSpannedTiltStd) is free to turn about
       // that line up to what pose and model errors pull; with
@@ -621,13 +635,13 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       constexpr double kSpannedTiltStd = 0.03;  // rad; the prior alone: 0.1
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
           patches[j].covariance.topLeftCorner<2, 2>());
-      const bool spanned =
-          !o.contact.hold_line_patch_normals ||
-          tilt.eigenvalues().maxCoeff() <= kSpannedTiltStd * kSpannedTiltStd;
+      const bool spanned = !point_like && (!o.contact.hold_line_patch_normals ||
+                                           tilt.eigenvalues().maxCoeff() <=
+                                               kSpannedTiltStd * kSpannedTiltStd);
       const Eigen::Vector3d n =
           spanned ? patches[j].n_W : patch_map.PriorNormal(static_cast<int>(j));
       for (int a = 0; a < 3; ++a) b[a] = n[a];
-      b[3] = centred_patches ? 0.0 : n.dot(patches[j].centroid_W);
+      b[3] = 0.0;  // nᵀ (centroid_W − centroid_W)
       problem.AddParameterBlock(b.data(), 3, &sphere_manifold);
       problem.AddParameterBlock(b.data() + 3, 1);
       if (!spanned) {
@@ -681,7 +695,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
       }
       contact_residuals.push_back(problem.AddResidualBlock(
           internal::PlaneContactFactor::Create(to_sample, model, o.contact.p_BA_m,
-                                               c.theta_rad, c.psi_rad, radius, sigma_m),
+                                               c.theta_rad, c.psi_rad, radius, sigma_m,
+                                               patches[j].centroid_W),
           contact_loss.get(), kf[k].q, kf[k].p, kf[k].v, kf[k].b,
           patch_blocks[static_cast<size_t>(j)].data(),
           patch_blocks[static_cast<size_t>(j)].data() + 3));
@@ -709,6 +724,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.jacobi_scaling = o.calibration.Any();
   solver_options.max_num_iterations = o.max_iterations;
   solver_options.function_tolerance = o.function_tolerance;
+  solver_options.initial_trust_region_radius = o.initial_trust_region_radius;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
   ceres::Solver::Summary solver_summary;
@@ -739,11 +755,10 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     WallPatch& P = impl_->patches[j];
     P.n_W = Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
                 .normalized();
+    // At W's origin: nᵀ x = d + nᵀ o (the block is d at the centre o).
     P.d_m = patch_blocks[j][3] +
-            (centred_patches ? Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1],
-                                               patch_blocks[j][2])
-                                   .dot(P.centroid_W)
-                             : 0.0);
+            Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
+                .dot(P.centroid_W);
   }
 
   // ---- marginal covariances of the poses

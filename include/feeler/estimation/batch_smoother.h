@@ -108,6 +108,17 @@ class BatchSmoother {
     /// the cost's spread; 6 iterations instead of 18, trajectory, contact
     /// and map RMS within 0.2 µm, 0.2 µm and 1.2 µm of the converged ones.
     double function_tolerance = 1e-4;
+    /// Levenberg–Marquardt's first trust region (Ceres'
+    /// initial_trust_region_radius, its default 1e4). The initial guess (the
+    /// motion capture's poses, the IMU's velocities) lies where the problem
+    /// is quadratic: every step's ratio of actual to predicted cost decrease
+    /// is 1.00, so 1e4 only damps the first steps (the radius triples per
+    /// iteration). 1e8: Gauss–Newton's step from the first iteration; on
+    /// the 1 h pool_wall 5 -> 2 iterations (final cost 1151940.6 ->
+    /// 1151936.9), on the 70 s pool_wall, corner and pillar (seeds 1-3) 3-4 ->
+    /// 2, final costs within 2e-5 relative (7 of 9 lower). A step that fails
+    /// shrinks the radius as before.
+    double initial_trust_region_radius = 1e8;
     int num_threads = 1;
     /// Hand each keyframe's stacked motion-capture and depth residuals to
     /// the solver as their Gauss–Newton square root (16 rows for the ~62 of
@@ -148,6 +159,14 @@ class BatchSmoother {
       /// 1.5° of the wall's, but the force direction's error then pulls the
       /// poses (trajectory RMS 0.247 against 0.214 mm).
       bool hold_line_patch_normals = false;
+      /// Hold the normal of a point-like patch (its contacts add less than a
+      /// quarter of the prior's tilt information about their best-spread
+      /// axis, TiltFloorStd: many contacts on one spot) at its contact
+      /// normals' mean. On: the 1 h pool_wall's station-keeping patches no
+      /// longer turn off the wall (23-58° at 8 iterations with the offsets at
+      /// W's origin, to ~±z at 24 with them at the centres; held: 5, no
+      /// rejected step).
+      bool hold_point_patch_normals = true;
     };
     Contact contact;
 
@@ -176,8 +195,10 @@ class BatchSmoother {
     int contacts_unused = 0;  ///< Outside the keyframes' span.
     int patches = 0;
     int patch_merges = 0;
-    /// Patches touched along one line only: normal held at the contact
-    /// normals' mean (fit's tilt σ > 0.03 rad), offset estimated.
+    /// Patches whose normal is held at the contact normals' mean, offset
+    /// estimated: point-like ones (hold_point_patch_normals) and, with
+    /// hold_line_patch_normals, those touched along one line only (fit's
+    /// tilt σ > 0.03 rad).
     int patches_held = 0;
     int iterations = 0;
     double initial_cost = 0.0;
