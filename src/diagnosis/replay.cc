@@ -50,8 +50,43 @@ struct MotorTrace {
   double Bend(double t) const { return Lerp(bend, (t - t0) / kMotorDt); }
 };
 
+// A held command's level reaches the servo at an instant the log does not
+// stamp: the command stream records the level at its own rate (a level that
+// changed since the previous command is stamped at the next one), and a real
+// servo takes a command after the bus's latency and within its own control
+// period. So the instant of each level change is only known to lie within the
+// command period up to its stamp. The encoder reads the servo's response to
+// it (before the gear's play, so no rod effect moves it): each change's
+// instant is fitted to the encoder frames over `kStepFitWindow_s` after it,
+// one change at a time in order (the servo's state at the earliest candidate
+// instant depends only on the earlier changes).
+constexpr double kStepFitWindow_s = 0.04;
+constexpr int kStepFitCandidates = 21;  // over the command period
+
+// The commanded level over the servo step (lo, hi]: the mean of the held
+// levels weighted by their time in it; level k holds from apply[k].
+double HeldLevel(const std::vector<double>& apply, const std::vector<double>& ref,
+                 double lo, double hi, size_t* cursor) {
+  size_t k = *cursor;
+  while (k + 1 < apply.size() && apply[k + 1] <= lo) ++k;
+  *cursor = k;
+  double sum = 0.0, at = lo;
+  size_t i = k;
+  while (i + 1 < apply.size() && apply[i + 1] < hi) {
+    const double next = std::max(at, apply[i + 1]);
+    sum += ref[i] * (next - at);
+    at = next;
+    ++i;
+  }
+  sum += ref[i] * (hi - at);
+  return sum / (hi - lo);
+}
+
 MotorTrace ReplayMotor(const LogData& data, const config::SystemConfig& cfg,
-                       const std::string& hold_mode, double t_end) {
+                       const std::string& hold_mode, double t_end,
+                       const std::vector<double>& enc_t,
+                       const std::vector<double>& enc_theta, bool fit_step_instants,
+                       int* steps_fitted) {
   MotorTrace m;
   const std::vector<io::MotorCmdRow>& cmd = data.commands;
   std::vector<double> t(cmd.size()), ref(cmd.size());
@@ -76,8 +111,87 @@ MotorTrace ReplayMotor(const LogData& data, const config::SystemConfig& cfg,
   m.bend.resize(n);
   model::MotorModel motor(cfg.motor, cfg.model, kMotorDt);
   motor.Reset(ref.front() * cfg.motor.steady_state_ratio);
+  if (hold && fit_step_instants && !enc_t.empty()) {
+    // apply[k]: the instant from which ref[k] drives the servo; as stamped,
+    // the servo step that ends at t[k] is the first with it.
+    std::vector<double> apply(t.size());
+    for (size_t i = 0; i < t.size(); ++i) apply[i] = t[i] - kMotorDt;
+    apply.front() = -std::numeric_limits<double>::infinity();
+    model::MotorModel run = motor;
+    size_t j_run = 0, cursor = 0;
+    auto advance = [&](model::MotorModel* mm, size_t* j, size_t j_to, size_t* cur) {
+      for (; *j < j_to && *j < n; ++*j) {
+        const double lo = m.t0 + *j * kMotorDt;
+        mm->Step(HeldLevel(apply, ref, lo, lo + kMotorDt, cur));
+      }
+    };
+    int fitted = 0;
+    for (size_t k = 1; k < t.size(); ++k) {
+      if (cmd[k].ticks1 == cmd[k - 1].ticks1) continue;
+      const double period = t[k] - t[k - 1];
+      if (!(period > 0)) continue;
+      const double earliest = apply[k] - period;
+      // The next change's earliest instant bounds the frames this one explains.
+      size_t k_next = k + 1;
+      while (k_next < t.size() && cmd[k_next].ticks1 == cmd[k_next - 1].ticks1) ++k_next;
+      double t_stop = t[k] + kStepFitWindow_s;
+      if (k_next < t.size())
+        t_stop = std::min(t_stop, apply[k_next] - (t[k_next] - t[k_next - 1]));
+      const auto first = std::upper_bound(enc_t.begin(), enc_t.end(), earliest);
+      const auto last = std::upper_bound(enc_t.begin(), enc_t.end(), t_stop);
+      if (first >= last) continue;
+      const size_t j_from = static_cast<size_t>(std::clamp(
+          std::floor((earliest - m.t0) / kMotorDt), 0.0, static_cast<double>(n)));
+      advance(&run, &j_run, j_from, &cursor);
+      const size_t j_to =
+          std::min(n, static_cast<size_t>(std::ceil((t_stop - m.t0) / kMotorDt)) + 2);
+      if (j_to < j_from + 2) continue;
+      std::vector<double> cost(kStepFitCandidates);
+      std::vector<double> th(j_to - j_from + 1);
+      for (int c = 0; c < kStepFitCandidates; ++c) {
+        apply[k] = t[k] - kMotorDt - period * c / (kStepFitCandidates - 1);
+        model::MotorModel mm = run;
+        size_t j = j_from, cur = cursor;
+        th[0] = mm.theta();
+        while (j < j_to) {
+          advance(&mm, &j, j + 1, &cur);
+          th[j - j_from] = mm.theta();
+        }
+        double sse = 0.0;
+        for (auto it = first; it != last; ++it) {
+          const double x = std::clamp((*it - m.t0) / kMotorDt - j_from, 0.0,
+                                      static_cast<double>(th.size() - 1));
+          const size_t i0 = std::min(static_cast<size_t>(x), th.size() - 2);
+          const double pred = th[i0] + (x - i0) * (th[i0 + 1] - th[i0]);
+          const double r = sensors::WrapAngle(enc_theta[it - enc_t.begin()] - pred);
+          sse += r * r;
+        }
+        cost[c] = sse;
+      }
+      int best = 0;
+      for (int c = 1; c < kStepFitCandidates; ++c)
+        if (cost[c] < cost[best]) best = c;
+      double shift = best;
+      if (best > 0 && best + 1 < kStepFitCandidates) {  // parabola through the three
+        const double den = cost[best - 1] - 2 * cost[best] + cost[best + 1];
+        if (den > 0) shift += 0.5 * (cost[best - 1] - cost[best + 1]) / den;
+      }
+      apply[k] = t[k] - kMotorDt - period * shift / (kStepFitCandidates - 1);
+      ++fitted;
+    }
+    if (steps_fitted) *steps_fitted = fitted;
+    size_t cur = 0;
+    for (size_t j = 0; j < n; ++j) {
+      const double lo = m.t0 + j * kMotorDt;
+      m.reference[j] = HeldLevel(apply, ref, lo, lo + kMotorDt, &cur);
+      m.bend[j] = 0.0;
+      m.theta[j] = motor.theta();
+      m.out[j] = motor.output_angle();
+      motor.Step(m.reference[j]);
+    }
+  }
   size_t k = 0;
-  for (size_t j = 0; j < n; ++j) {
+  for (size_t j = 0; j < n && !(hold && fit_step_instants && !enc_t.empty()); ++j) {
     // The step from t_j to t_j+1 takes the reference at its end, as the
     // simulator's servo does.
     const double tj = m.t0 + (j + 1) * kMotorDt;
@@ -778,7 +892,13 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   out.duration_s = (data.haptic.back().stamp_ns - data.haptic.front().stamp_ns) * 1e-9;
   out.frame_rate_hz = n > 1 ? (n - 1) / std::max(1e-9, out.duration_s) : 0.0;
 
-  const MotorTrace motor = ReplayMotor(data, cfg, o.command_hold, t_frame.back() + 0.01);
+  std::vector<double> enc_theta(n);
+  for (size_t i = 0; i < n; ++i) enc_theta[i] = frames[i].theta1;
+  const bool sorted = std::is_sorted(t_frame.begin(), t_frame.end());
+  const MotorTrace motor =
+      ReplayMotor(data, cfg, o.command_hold, t_frame.back() + 0.01,
+                  sorted ? t_frame : std::vector<double>(), enc_theta,
+                  o.fit_step_instants, &out.command_steps_fitted);
 
   // Contacts and poses from the localiser (mission logs with motion capture).
   std::vector<contact::FrameResult> loc(n);

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/scenario_run.h"
+#include "feeler/diagnosis/replay.h"
 #include "feeler/pipeline/diagnose_log.h"
 
 namespace feeler::diagnosis {
@@ -269,6 +270,75 @@ TEST(DiagnoseBench, CleanAirChirpIsClean) {
     EXPECT_FALSE(d.result.significant_gap) << "seed " << seed;
     EXPECT_TRUE(d.result.selected.empty()) << "seed " << seed;
   }
+}
+
+// APRBS on the bench (levels held 0.05–0.6 s, commands at 200 Hz): the log
+// stamps a level change at the first command that carries it, up to a
+// command period (5 ms) after the servo took it, and a servo step of up to
+// 0.6 rad moves the encoder by tens of σ in 5 ms. Each change's instant is
+// fitted to the encoder within that period (ReplayOptions::fit_step_instants).
+TEST(ReplayMotor, FitsTheInstantOfEachHeldCommandToTheEncoder) {
+  testing::ScenarioRun run =
+      testing::RunScenario("bench_motor_aprbs", {"duration_s=20", "seed=1"});
+  ASSERT_TRUE(run.ok) << run.error;
+  LogData data;
+  std::string error;
+  ASSERT_TRUE(LoadLogData(run.dir, io::BagTopics(), run.system, &data, &error)) << error;
+  config::SystemConfig model = run.system;
+  model.medium = run.scenario.medium;
+  ReplayOptions o = ReplayOptions::FromConfig(model);
+  auto mean_z2 = [](const std::vector<ResidualRow>& rows) {
+    double s = 0.0;
+    for (const ResidualRow& r : rows) s += r.z * r.z;
+    return rows.empty() ? 0.0 : s / rows.size();
+  };
+  const ReplayResult fitted = Replay(data, model, ModelValues(model), o);
+  o.fit_step_instants = false;
+  const ReplayResult stamped = Replay(data, model, ModelValues(model), o);
+  // ≈ 60 level changes in 20 s (mean hold 0.33 s); every one has encoder
+  // frames after it.
+  EXPECT_GE(fitted.command_steps_fitted, 40);
+  EXPECT_EQ(stamped.command_steps_fitted, 0);
+  // The encoder channel against the servo model: 1 535 rows whose σ is the
+  // tick's quantisation and the servo model's allowance; under the model
+  // mean z² ≈ 1 (measured 0.86 fitted). Applied at their stamps the changes
+  // are 0–5 ms late: 25.4. Bounds 1.5 and 10, far from both.
+  const double z2_fitted = mean_z2(fitted.channels[kMotor]);
+  const double z2_stamped = mean_z2(stamped.channels[kMotor]);
+  EXPECT_LT(z2_fitted, 1.5);
+  EXPECT_GT(z2_stamped, 10.0);
+  // The free rod is driven by the same servo trace: its moment closes too.
+  EXPECT_LT(mean_z2(fitted.channels[kMoment]), mean_z2(stamped.channels[kMoment]));
+}
+
+TEST(DiagnoseBench, CleanAprbsLogIsClean) {
+  // Before the instants were fitted the clean APRBS log read as a time
+  // offset of −1.8 ms (the mean lateness of the stamps), 55 cells.
+  for (int seed : {1, 2}) {
+    const Diagnosed d = DiagnoseScenario(
+        "bench_motor_aprbs", {"duration_s=20", "seed=" + std::to_string(seed)});
+    ASSERT_TRUE(d.ok) << d.error;
+    EXPECT_FALSE(d.result.significant_gap) << "seed " << seed;
+    EXPECT_TRUE(d.result.selected.empty()) << "seed " << seed;
+  }
+}
+
+TEST(DiagnoseBench, NamesTheBacklashOfAnAprbsLog) {
+  // A 12 mrad dead band on the APRBS bench log: the encoder reads the servo
+  // before the play, so the fitted instants do not see it; the free rod's
+  // moment does, at every reversal (the base stops while the servo crosses
+  // the band, then is jerked on). Named first and within 10 % (the issue's
+  // goal); before, every APRBS backlash log was named time_offset.
+  const Diagnosed d =
+      DiagnoseScenario("bench_motor_aprbs",
+                       {"duration_s=20", "seed=1", "effects.motor_backlash.enabled=true",
+                        "effects.motor_backlash.value=0.012"});
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "motor_backlash");
+  EXPECT_TRUE(top.significant);
+  EXPECT_NEAR(top.value, 0.012, 0.1 * 0.012);
 }
 
 TEST(DiagnoseOptions, RejectsAnUnknownEffect) {

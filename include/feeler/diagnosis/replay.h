@@ -166,6 +166,12 @@ struct ReplayOptions {
   /// of the commands' local second difference (the interpolation's error at
   /// a corner).
   std::string command_hold = "auto";  ///< auto | hold | linear
+  /// Held commands (steps, APRBS): fit the instant each level change reaches
+  /// the servo, within the command period up to its stamp, to the encoder
+  /// frames after it (replay.cc, ReplayMotor). The log stamps a change at the
+  /// first command that carries it, up to a period after the servo took it;
+  /// false applies each level from its stamp.
+  bool fit_step_instants = true;
   /// Half-width of the central difference that gives the ROV's acceleration
   /// from the localiser's velocities (s); 0 leaves the acceleration out.
   double nu_dot_window_s = 0.1;
@@ -198,6 +204,8 @@ struct ReplayResult {
   int64_t contact_frames = 0;
   int64_t taps = 0;
   double stiffness_N_m_rad = 0.0;  ///< c of the replayed model.
+  /// Held commands whose level change's instant was fitted to the encoder.
+  int command_steps_fitted = 0;
   /// The FT zero's error profiled out of the moment rows (N·m).
   double zero_offset_N_m = 0.0;
   double zero_offset_cost = 0.0;  ///< Its prior's −2 log-likelihood.
