@@ -15,6 +15,7 @@
 #include "estimation/check.h"
 #include "estimation/factors.h"
 #include "estimation/marginalization.h"
+#include "estimation/mocap_free_factors.h"
 
 namespace feeler::estimation {
 namespace {
@@ -257,6 +258,21 @@ JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
   const std::unique_ptr<ceres::CostFunction> cost(internal::PlaneContactFactor::Create(
       to_sample, *model, p_BA, theta, psi, radius_m, sigma_m));
   return ProbeContact(*cost, i, n_W, d_m, relative_precision);
+}
+
+JacobianCheck CheckFixedPlaneContactFactor(
+    const ImuPreintegration& to_sample, const model::MeasurementModel* model,
+    const Eigen::Vector3d& p_BA, double theta, double psi, double radius_m,
+    const Eigen::Vector3d& n_W, double d_m, double theta_var, double psi_var,
+    double rest_var, const KeyframeState& i, double relative_precision) {
+  FEELER_ESTIMATION_CHECK(model != nullptr, "the contact check needs a model");
+  const internal::FixedPlaneContactFactor cost(to_sample, *model, p_BA, theta, psi,
+                                               radius_m, n_W.normalized(), d_m, theta_var,
+                                               psi_var, rest_var);
+  const ceres::EigenQuaternionManifold quat;
+  const Blocks a(i);
+  return Probe(cost, {&quat, nullptr, nullptr, nullptr},
+               {a.q_xyzw.data(), a.p.data(), a.v.data(), a.b.data()}, relative_precision);
 }
 
 JacobianCheck CheckStackedMocapFactor(const std::vector<ImuPreintegration>& to_sample,

@@ -623,21 +623,22 @@ struct WindowEstimator::Impl {
       ++stats.contacts_unused;
       return;
     }
-    const double sigma_m = internal::ContactSigma(
-        options.contact.rod->model(), k->quaternion(),
-        Eigen::Vector3d(k->v[0], k->v[1], k->v[2]), options.contact.p_BA_m, c.theta_rad,
-        c.psi_rad, best->n_W, options.contact.theta_var_rad2,
-        options.contact.psi_var_rad2, options.contact.stiffness_rel_var,
-        options.contact.time_offset_var_s2,
-        options.contact.patches.model_std_m * options.contact.patches.model_std_m);
+    // σ at the state (FixedPlaneContactFactor): the angles' variances go in
+    // as they are, the time offset's and the model's as a constant.
+    const double psi_var = options.contact.psi_var_rad2 +
+                           c.psi_rad * c.psi_rad * options.contact.stiffness_rel_var;
+    const double v_n = best->n_W.dot(Eigen::Vector3d(k->v[0], k->v[1], k->v[2]));
+    // (1 µm² at least: the factor's σ stays > 0 with the chord along n.)
+    const double rest_var =
+        std::max(1e-12, v_n * v_n * options.contact.time_offset_var_s2 +
+                            options.contact.patches.model_std_m *
+                                options.contact.patches.model_std_m);
     auto stack = std::make_unique<internal::KeyframeMeasurementsFactor>();
-    stack->Add(
-        new internal::FixedPlaneContactFactor(
-            internal::PlaneContactFactor::Create(
-                to_sample, options.contact.rod->model(), options.contact.p_BA_m,
-                c.theta_rad, c.psi_rad, options.contact.rod->tip_radius(), sigma_m),
-            best->n_W, best->d_m),
-        options.contact.huber_scale);
+    stack->Add(new internal::FixedPlaneContactFactor(
+                   to_sample, options.contact.rod->model(), options.contact.p_BA_m,
+                   c.theta_rad, c.psi_rad, options.contact.rod->tip_radius(), best->n_W,
+                   best->d_m, options.contact.theta_var_rad2, psi_var, rest_var),
+               options.contact.huber_scale);
     problem->AddResidualBlock(stack.get(), nullptr, k->q, k->p, k->v, k->b);
     k->plane_contacts.push_back(std::move(stack));
     ++stats.contact_factors;

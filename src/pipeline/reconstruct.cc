@@ -64,22 +64,22 @@ constexpr double kFreeVelocityStdMS = 0.1;
 constexpr double kFreeVelocityTimeS = 10.0;
 constexpr double kFreeMaxSolveTimeS = 0.1;
 constexpr int kFreeMaxIterations = 50;
-// The window's contact σ in the mocap-free pass, times this (every contact
-// factor's; with no start wall found, the patch map's model σ too). The window with the
-// contacts at their own σ (0.57 mm along the normal, their actual white scatter: with the
-// localisation given the true base velocity, ψ is off by 1.8 mrad RMS, 0.45
-// mm along the normal, with no bias by direction of travel) drives the yaw
-// away: pool_wall_long seed 1, yaw at 180 s −6.8° (true velocity) / −7.2°
-// (base at rest) against −1.1° with no contact factor, the reported σ 0.7°.
-// With the true θ and ψ (no noise) the same window holds it at −0.4°, and
-// neither the Huber loss, the solver (50 → 500 iterations, Dogleg or
-// Levenberg–Marquardt) nor the window's length (10 → 100 keyframes) changes
-// it: the window is not consistent with white contact noise at its σ (cause
-// not found). At σ × 10 the contacts no longer turn the yaw (−1.0° at 180 s)
-// and still hold the wall-normal position (9 mm, the lever 0.55 m × the yaw):
-// pool_wall_long 600 s seeds 1 / 2 end at 11.5 / −5.1 mm and −1.0° / +1.0°
-// (before: 692 / 1875 mm, −54° / −42°). ×3 still drifts (−1.7° at 180 s).
-constexpr double kFreeContactSigmaScale = 10.0;
+// The contact factor's unmodelled error (its σ's constant part) in the
+// mocap-free pass, in place of contact.patches.model_std_m (0.3 mm). The
+// fixed-wall factor divides the distance by its σ at the state
+// (FixedPlaneContactFactor: the angles' noise is an error in the variables,
+// which with σ frozen turned the yaw by −7.3° in 180 s and −54° in 600 s,
+// pool_wall_long seed 1). That cancels the pull only for the white error the
+// factor's σ(x) describes: a constant part above the contacts' actual white
+// error leaves the fraction var_rest / σ² of it. The simulated contacts' error
+// is the angles' (ψ 1.8 mrad RMS, 0.45 mm along the normal; the angle part of
+// σ is 0.49 mm): with 0.3 mm (28 % of σ²) the yaw still ran to −2.3° in 180 s
+// and −12.4° in 600 s (seeds 1–3 alike, one sign); with 0.01 mm and with this
+// 0.05 mm (1 % of σ²) it wanders with both signs within the gyro's drift
+// (600 s: −10.2 / 7.0 / −7.3 mm, 1.20 / −0.27 / −0.13°, seeds 1–3). This
+// replaces the former workaround of all contact σ × 10, which held the yaw by
+// taking the contacts' weight off it.
+constexpr double kFreeContactModelStdM = 5e-5;
 
 // ReconstructOptions::keep_map_until_exit: the maps kept until the process
 // exits (freed by the static destructors of a normal exit; a process that
@@ -877,14 +877,7 @@ bool RunMocapFree(const ReconstructOptions& options, const std::string& solve_cs
   for (const estimation::StartWall& w : report->free_walls)
     wo.fixed_planes.push_back({w.n_W, w.d_m});
   wo.fixed_plane_gate_m = kFreeWallGateM;
-  // σ² of the contact factor (ContactSigma) is a sum of these variances: each
-  // times the scale's square scales σ by kFreeContactSigmaScale.
-  const double var_scale = kFreeContactSigmaScale * kFreeContactSigmaScale;
-  wo.contact.theta_var_rad2 *= var_scale;
-  wo.contact.psi_var_rad2 *= var_scale;
-  wo.contact.stiffness_rel_var *= var_scale;
-  wo.contact.time_offset_var_s2 *= var_scale;
-  wo.contact.patches.model_std_m *= kFreeContactSigmaScale;
+  wo.contact.patches.model_std_m = kFreeContactModelStdM;
   wo.velocity_gauss_markov_std_m_s = kFreeVelocityStdMS;
   wo.velocity_gauss_markov_time_s = kFreeVelocityTimeS;
   // Offline: each solve converges (the online caps are for the robot).

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <random>
 #include <vector>
 
 #include "feeler/common/so3.h"
@@ -283,6 +285,106 @@ TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobia
       }
     }
   }
+}
+
+TEST(FixedPlaneContactFactor, JacobiansMatchNumericDifferences) {
+  config::SystemConfig c;
+  c.model.large_deflection.enabled = true;
+  c.model.tip_sphere_radius.enabled = true;
+  const model::RodStatics rod(c.rod, c.tip, c.model);
+  const Eigen::Vector3d p_BA(0.25, 0.0, -0.1);
+  const Motion m;
+  const ImuBias bias = Bias();
+  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
+  ImuPreintegration to_sample(ImuNoise(), bias);
+  to_sample.IntegrateSamples(samples, 400'000'000, 430'000'000);
+  KeyframeState off = m.State(0.4, bias);
+  off.v_WB += Eigen::Vector3d(0.02, -0.01, 0.03);
+  off.bias.gyro_rad_s += Eigen::Vector3d(2e-3, 1e-3, -3e-3);
+  off.bias.accel_m_s2 += Eigen::Vector3d(0.05, -0.02, 0.01);
+  const Eigen::Vector3d n = Eigen::Vector3d(0.3, -0.9, 0.2).normalized();
+  for (const KeyframeState& i : {m.State(0.4, bias), off}) {
+    for (double psi : {0.02, 0.3}) {
+      // Angle variances large enough that σ's dependence on the attitude is
+      // a large part of the Jacobian (≈ 1 mm of σ from each).
+      const JacobianCheck f = CheckFixedPlaneContactFactor(
+          to_sample, &rod.model(), p_BA, -0.7, psi, rod.tip_radius(), n, -0.4, 4e-6, 4e-6,
+          1e-7, i, kPrecision);
+      EXPECT_TRUE(f.ok) << f.error_log;
+      EXPECT_LT(f.max_relative_error, kPrecision);
+      ASSERT_EQ(f.residual.size(), 1);
+      EXPECT_GT(std::abs(f.residual[0]), 1.0);  // a non-trivial probe
+    }
+  }
+}
+
+// The cause of the mocap-free window's yaw drift (pool_wall_long: −7° in
+// 180 s, −54° in 600 s with the contacts at their own σ): a wall followed at
+// a constant distance is touched at one chord angle, so that the contacts
+// measure the wall-normal position and the yaw almost only in one
+// combination; along the other one, w (the yaw turned with the position
+// moved to keep the noise-free contact on the wall), the contacts carry
+// information only through the noise of θ and ψ. The score there, Σ r ∂r/∂w
+// at the true state, must have zero mean, or the least squares walks along w.
+// With σ frozen at the noise-free attitude it has not: E[e ∂e/∂w] =
+// Σ_angles s s′ var ≠ 0 (s = n·R ∂p_BT/∂angle, s′ its change along w); with σ
+// at the state the term −e²σ′/σ³ cancels it. The wall x = 1 m as in
+// pool_wall_long (heading +y, the rod on the right at θ = −0.85 rad), the
+// angles' noise of the simulator (ψ 1.8 mrad: the FT's 1e-3 N·m over c =
+// 0.552 N·m/rad; θ 0.5 mrad) and a white rest of 0.3 mm, as the factor's σ
+// assumes, 20000 contacts (seed 7). Bounds: 3 SE (a zero-mean score exceeds
+// it with probability 0.3 %) and, for the frozen σ, 10 SE.
+TEST(FixedPlaneContactFactor, ScoreAlongTheWeaklyObservedYawHasZeroMeanUnderAngleNoise) {
+  config::SystemConfig c;
+  const model::RodStatics rod(c.rod, c.tip, c.model);
+  const Eigen::Vector3d p_BA(0.3, 0.0, 0.0);
+  const double theta = -0.85, psi = 0.03;
+  const double theta_var = 0.5e-3 * 0.5e-3, psi_var = 1.8e-3 * 1.8e-3, rest_var = 9e-8;
+  KeyframeState i;
+  i.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
+  i.p_WB = Eigen::Vector3d(0.58, 0.0, -0.5);
+  i.v_WB.setZero();
+  const ImuPreintegration to_sample{ImuNoise(), ImuBias()};  // the keyframe's instant
+  const Eigen::Vector3d n(-1.0, 0.0, 0.0);
+  const Eigen::Vector3d p_WT = rod.model().TipPositionInW<double>(
+      i.q_WB.toRotationMatrix(), i.p_WB, p_BA, theta, psi);
+  const double d = n.dot(p_WT) - rod.tip_radius();  // the tip on the wall
+  // The noise-free contact: its Jacobians give w (tangent δ of Ceres'
+  // quaternion, a turn of 2δ in W; the position along n).
+  const JacobianCheck truth = CheckFixedPlaneContactFactor(
+      to_sample, &rod.model(), p_BA, theta, psi, rod.tip_radius(), n, d, theta_var,
+      psi_var, rest_var, i, kPrecision);
+  ASSERT_TRUE(truth.ok) << truth.error_log;
+  ASSERT_NEAR(truth.residual[0], 0.0, 1e-6);
+  const double J_yaw = truth.jacobians[0](0, 2), J_n = truth.jacobians[1].row(0).dot(n);
+  const double sigma0 = 1.0 / J_n;  // ∂e/∂(n·p) = 1
+  const double along_n = -J_yaw / J_n;
+  auto score_mean_over_se = [&](bool frozen) {
+    std::mt19937 rng(7);
+    std::normal_distribution<double> e_theta(0.0, std::sqrt(theta_var)),
+        e_psi(0.0, std::sqrt(psi_var)), e_rest(0.0, std::sqrt(rest_var));
+    constexpr int kContacts = 20000;
+    double sum = 0.0, sum2 = 0.0;
+    for (int k = 0; k < kContacts; ++k) {
+      const double th = theta + e_theta(rng), ps = psi + e_psi(rng);
+      const JacobianCheck f = CheckFixedPlaneContactFactor(
+          to_sample, &rod.model(), p_BA, th, ps, rod.tip_radius(), n, d + e_rest(rng),
+          frozen ? 0.0 : theta_var, frozen ? 0.0 : psi_var,
+          frozen ? sigma0 * sigma0 : rest_var, i, 1.0);
+      const double g =
+          f.residual[0] * (f.jacobians[0](0, 2) + along_n * f.jacobians[1].row(0).dot(n));
+      sum += g;
+      sum2 += g * g;
+    }
+    const double mean = sum / kContacts;
+    const double se = std::sqrt((sum2 / kContacts - mean * mean) / kContacts);
+    return mean / se;
+  };
+  const double at_state = score_mean_over_se(false), frozen = score_mean_over_se(true);
+  std::printf("score along w, mean / SE: σ at the state %.2f, σ frozen %.2f\n", at_state,
+              frozen);
+  EXPECT_LT(std::abs(at_state), 3.0);
+  EXPECT_GT(std::abs(frozen), 10.0);
 }
 
 }  // namespace

@@ -52,17 +52,16 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
   // One wall, fitted in the start phase.
   EXPECT_EQ(r.summary.estimator.free_walls.size(), 1u);
   EXPECT_GT(f.t_s, 55.0);
-  // The wall-normal error at the end: measured 10.8 mm with σ 7.1 mm (seed 1;
-  // the newest keyframes are not smoothed yet; 2.1 mm at the same instant
-  // of a 90 s log). With the contacts' σ scaled × 10 (kFreeContactSigmaScale)
-  // the newest pose is held less tightly than before (6.7 mm, σ 5.6 mm) and
-  // the yaw no longer runs away (180 s: −1.0° against −7.2°). Issue 14's 5 mm
-  // is not met here: the bound is 1.5 cm, and the error must be consistent
-  // with the estimator's own σ (within 3σ).
-  EXPECT_LT(std::abs(f.wall_normal_error_m), 15e-3);
+  // The wall-normal error at the end: measured 5.8 mm with σ 5.3 mm (seed 1;
+  // the newest keyframes are not smoothed yet). It was 10.8 mm (σ 7.1) with
+  // the former workaround of all contact σ × 10, and the bound 1.5 cm; back
+  // to 1 cm with the contacts at their own σ, and the error must be
+  // consistent with the estimator's own σ (within 3σ). Issue 14's 5 mm is for
+  // the smoothed map, not this newest pose.
+  EXPECT_LT(std::abs(f.wall_normal_error_m), 10e-3);
   EXPECT_LT(std::abs(f.wall_normal_error_m), 3.0 * f.wall_normal_std_m);
-  // The yaw: measured −0.03° with σ 0.17° after 40 s on the gyro; the
-  // issue's 0.5° (on 90 s it is −0.24°, σ 0.31°).
+  // The yaw: measured −0.01° with σ 0.17° after 40 s on the gyro; the
+  // issue's 0.5°.
   EXPECT_LT(std::abs(f.yaw_error_rad), 0.5 * M_PI / 180);
   // Nothing holds the position along the wall: its σ grows from the start
   // phase's (motion capture) and exceeds the wall-normal one.
@@ -72,10 +71,12 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
 }
 
 // Three minutes: the contacts must not turn the yaw beyond what the gyro
-// alone allows. Measured (seed 1): yaw −1.02° (σ 0.82°), wall-normal 9.4 mm;
-// with no contact factor the yaw is −1.13° at 180 s, and before the contacts'
-// σ was scaled (kFreeContactSigmaScale) it was −7.2° with 67 mm. The gyro's
-// bias walk (1e-5 rad/s/√s) over the 160 s after the start phase allows
+// alone allows. Measured (seed 1): yaw −0.47° (σ 0.76°), wall-normal 4.7 mm;
+// with no contact factor the yaw is −1.13° at 180 s; with the contact
+// factor's σ frozen at attachment (the angles' noise pulling the yaw, see
+// FixedPlaneContactFactor) −7.3° with 68 mm, and with σ × 10 on all contacts
+// (the former workaround) −1.02° with 9.4 mm. The gyro's bias walk
+// (1e-5 rad/s/√s) over the 160 s after the start phase allows
 // 1e-5 · 160^1.5 / √3 = 0.67° (1σ): the bound is 2° (3σ), and the wall-normal
 // one the tip's lever (0.55 m) times it, 2 cm.
 TEST(MocapFree, PoolWallYawStaysWithinTheGyrosDriftAfterThreeMinutes) {

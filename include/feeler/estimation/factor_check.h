@@ -82,6 +82,16 @@ JacobianCheck CheckPlaneContactFactor(const ImuPreintegration& to_sample,
                                       const KeyframeState& i, const Eigen::Vector3d& n_W,
                                       double d_m, double relative_precision);
 
+/// The mocap-free contact factor on a wall n_W·x = d_m held fixed
+/// (FixedPlaneContactFactor: the distance over its σ at the state, σ² =
+/// (n·R_t ∂p_BT/∂θ)² theta_var + (n·R_t ∂p_BT/∂ψ)² psi_var + rest_var), on
+/// keyframe i's blocks (q, p, v, b).
+JacobianCheck CheckFixedPlaneContactFactor(
+    const ImuPreintegration& to_sample, const model::MeasurementModel* model,
+    const Eigen::Vector3d& p_BA, double theta, double psi, double radius_m,
+    const Eigen::Vector3d& n_W, double d_m, double theta_var, double psi_var,
+    double rest_var, const KeyframeState& i, double relative_precision);
+
 /// Motion-capture samples of keyframe i stacked into one residual block, each
 /// sample's 6 residuals robust above `huber_scale` (0: not): to_sample[s]
 /// preintegrates from the keyframe to samples[s]' true instant (equal sizes).
