@@ -241,6 +241,9 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   // one patch is touched with different levers.
   if (o.calibration.stiffness_scale && !o.calibration.encoder_offset)
     o.contact.hold_line_patch_normals = true;
+  // A point-like patch's held normal is the same force direction, turned by
+  // the same δθ: free with the encoder zero, on its normal prior.
+  if (o.calibration.encoder_offset) o.contact.hold_point_patch_normals = false;
   // A calibration state lies along a weakly observed direction: stopping at a
   // relative cost change of 1e-4 (≈ 2 in χ² on pool_wall) can leave it about
   // its σ short (calib_wall seed 2, lever arm x 6.1 mm off at σ 2.6 mm), so
