@@ -25,6 +25,9 @@ effects:
   - id: none
     scenarios: [bench_air_chirp, bench_water_chirp]
     seeds: {first: 101, count: 2}
+  - id: none                       # the held-command bench (backlash's excitation)
+    scenarios: [bench_motor_aprbs]
+    seeds: {first: 101, count: 5}
 
   # Parameters of the rod and the sensors (the default model has them at
   # their configured values).
