@@ -1,5 +1,5 @@
 name: calib_encoder
-description: planar pool wall at x = 1 m; the ROV zig-zags between 0.58 m from the wall facing along it and 0.785 m with its heading turned 0.30 rad away, every 0.1 m along the wall, tapping on its right, so that the same stretch of wall is touched with chord levers 0.26 to 0.39 m
+description: planar pool wall at x = 1 m; the ROV zig-zags between x = 0.58 m (0.42 m from the wall) facing along it and x = 0.785 m (0.215 m from the wall) with its heading turned 0.30 rad away, every 0.1 m along the wall, tapping on its right, so that the same stretch of wall is touched with chord levers 0.26 to 0.39 m
 setup: mission
 # The encoder zero δθ turns the chord about the motor axis and moves a tip at
 # lever l (the chord's reach along the wall) by δθ·l along the wall normal; a

@@ -61,7 +61,9 @@ void HugePageHeap() {
   const auto last = reinterpret_cast<std::uintptr_t>(sbrk(0));
   const std::uintptr_t begin = (first + kHuge - 1) & ~(kHuge - 1);
   const std::uintptr_t end = last & ~(kHuge - 1);
+#ifdef MADV_HUGEPAGE
   if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#endif
 }
 #endif
 

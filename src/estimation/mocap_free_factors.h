@@ -39,10 +39,11 @@ namespace feeler::estimation::internal {
 // attitude and the score has zero mean at the truth (to first order: the
 // profile likelihood of the true angles, linearised), whatever the angles'
 // variances' common scale, provided var_rest is the white error that does not
-// come from the angles: a var_rest above it leaves the fraction
-// var_rest / σ² of the pull. The derivative of σ is in the Jacobian (through
-// R_t: the attitude and the gyro bias). var_rest (time offset, model) is taken as
-// constant, > 0. 1 residual.
+// come from the angles: a var_rest off the actual one by Δ leaves the fraction
+// |Δ| / σ² of the pull, towards the chord's turn for Δ > 0 and away from it
+// for Δ < 0 (contacts with more unmodelled white error than var_rest). The derivative of
+// σ is in the Jacobian (through R_t: the attitude and the gyro bias). var_rest (time
+// offset, model) is taken as constant, > 0. 1 residual.
 class FixedPlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6> {
  public:
   FixedPlaneContactFactor(const ImuPreintegration& to_sample,
@@ -70,12 +71,6 @@ class FixedPlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6> {
       g_theta_B_[a] = p_BT[a].v[0];
       g_psi_B_[a] = p_BT[a].v[1];
     }
-  }
-
-  /// σ of the distance (m) at the attitude R_t at the contact's instant.
-  double Sigma(const Eigen::Matrix3d& R_t) const {
-    const double s_t = n_W_.dot(R_t * g_theta_B_), s_p = n_W_.dot(R_t * g_psi_B_);
-    return std::sqrt(s_t * s_t * theta_var_ + s_p * s_p * psi_var_ + rest_var_);
   }
 
   bool Evaluate(double const* const* x, double* residual,

@@ -294,11 +294,11 @@ struct WallMap::Impl {
   }
   void WriteDirty() {
     const bool stale = dirty_stale || voxels.grew();
-    if (!tree_behind) {
-      dirty.clear();
-      dirty_stale = false;
-      return;
-    }
+    // Nothing to write: return without touching a member, so that queries on
+    // the finished map (the evaluation's and the writer's, in two threads)
+    // stay reads. Every push to `dirty` sets tree_behind, so `dirty` is empty
+    // here; a stale flag left set costs one scan of the table later.
+    if (!tree_behind) return;
     order.clear();  // Morton code (48 bits) << 7 | misses.
     auto take = [this](uint64_t& e) {
       if (e == VoxelTable::kEmpty || !(e & VoxelTable::kDirty)) return;

@@ -70,8 +70,12 @@ constexpr int kFreeMaxIterations = 50;
 // (FixedPlaneContactFactor: the angles' noise is an error in the variables,
 // which with σ frozen turned the yaw by −7.3° in 180 s and −54° in 600 s,
 // pool_wall_long seed 1). That cancels the pull only for the white error the
-// factor's σ(x) describes: a constant part above the contacts' actual white
-// error leaves the fraction var_rest / σ² of it. The simulated contacts' error
+// factor's σ(x) describes: a constant part off the contacts' actual white
+// error by Δ leaves the fraction |Δ| / σ² of it, its sign that of Δ (a log
+// whose contacts carry more unmodelled white error than this gets the pull
+// reversed). The value is set on the simulator, whose contacts have no such
+// error; on real logs it is to be measured (the contacts' scatter beyond the
+// angles'). The simulated contacts' error
 // is the angles' (ψ 1.8 mrad RMS, 0.45 mm along the normal; the angle part of
 // σ is 0.49 mm): with 0.3 mm (28 % of σ²) the yaw still ran to −2.3° in 180 s
 // and −12.4° in 600 s (seeds 1–3 alike, one sign); with 0.01 mm and with this
@@ -241,9 +245,11 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   // one patch is touched with different levers.
   if (o.calibration.stiffness_scale && !o.calibration.encoder_offset)
     o.contact.hold_line_patch_normals = true;
-  // A point-like patch's held normal is the same force direction, turned by
-  // the same δθ: free with the encoder zero, on its normal prior.
-  if (o.calibration.encoder_offset) o.contact.hold_point_patch_normals = false;
+  // A point-like patch's normal stays held with the encoder zero too: its
+  // contacts lie within ≈ 3.5 mm of its centre, so a normal turned by δθ
+  // moves them by δθ × spread (4.6 mrad × 3.5 mm ≈ 16 µm against σ ≈ 0.7 mm)
+  // and ties δθ̂ to nothing, while a freed one, held by its 0.1 rad prior
+  // only, turned 23–58° off the wall on the 1 h station-keeping log.
   // A calibration state lies along a weakly observed direction: stopping at a
   // relative cost change of 1e-4 (≈ 2 in χ² on pool_wall) can leave it about
   // its σ short (calib_wall seed 2, lever arm x 6.1 mm off at σ 2.6 mm), so

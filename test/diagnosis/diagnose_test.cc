@@ -296,8 +296,13 @@ TEST(ReplayMotor, FitsTheInstantOfEachHeldCommandToTheEncoder) {
   o.fit_step_instants = false;
   const ReplayResult stamped = Replay(data, model, ModelValues(model), o);
   // ≈ 60 level changes in 20 s (mean hold 0.33 s); every one has encoder
-  // frames after it.
-  EXPECT_GE(fitted.command_steps_fitted, 40);
+  // frames after it, but a change in the log's last command period may not.
+  int changes = 0;
+  for (size_t k = 1; k < data.commands.size(); ++k)
+    if (data.commands[k].ticks1 != data.commands[k - 1].ticks1) ++changes;
+  EXPECT_GE(changes, 40);
+  EXPECT_GE(fitted.command_steps_fitted, changes - 1);
+  EXPECT_LE(fitted.command_steps_fitted, changes);
   EXPECT_EQ(stamped.command_steps_fitted, 0);
   // The encoder channel against the servo model: 1 535 rows whose σ is the
   // tick's quantisation and the servo model's allowance; under the model

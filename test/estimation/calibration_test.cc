@@ -301,8 +301,9 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
 // any error affine in the contact's position along it, and the force
 // direction (the line patches' held normal) turns with δθ, so δθ is seen
 // only where one patch is touched with different levers at the same place.
-// 3 ticks (4.602 mrad). calib_encoder (80 s) zig-zags between 0.58 m (lever
-// 0.26 m) and 0.785 m from the wall (0.39 m) every 0.1 m along it: seeds
+// 3 ticks (4.602 mrad). calib_encoder (80 s) zig-zags between x = 0.58 m
+// (lever 0.26 m) and x = 0.785 m (0.39 m; the wall at x = 1 m) every 0.1 m
+// along it: seeds
 // 1–3 5.96, 6.46, 4.64 ± 1.03, 1.08, 1.21 mrad (1.3, 1.7, 0.03σ). calib_yaw
 // (80 s; its weave changes the lever by 0.05 m): 5.46, 4.58, 5.31 ± 2.24,
 // 2.30, 2.10 mrad; with the line patches' normals held at their force

@@ -176,8 +176,10 @@ TEST(WindowEstimatorContacts, EqualsTheBatchSolutionWhenNothingIsDropped) {
   for (size_t j = 0; j < wp.size(); ++j) {
     const WallPatch& b = batch.patches()[j];
     max_n = std::max(max_n, std::acos(std::min(1.0, wp[j].n_W.dot(b.n_W))));
-    // The planes at the batch patch's centroid.
-    max_d = std::max(max_d, std::abs(wp[j].Distance(b.centroid_W)));
+    // The planes at the batch patch's centroid (the batch's offset read out
+    // from its centred block: d = d_c + n·c).
+    max_d = std::max(max_d,
+                     std::abs(wp[j].Distance(b.centroid_W) - b.Distance(b.centroid_W)));
   }
   std::printf(
       "window = batch with %d contacts on %zu patches: keyframes within %.3g m, %.3g "
