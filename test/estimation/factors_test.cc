@@ -238,23 +238,40 @@ TEST(KeyframeMeasurementsFactor, StackedMocapSamplesEqualOneBlockPerSampleAndThe
 // the plane's offset at W's origin less nᵀ o, so the residual and every
 // Jacobian but the normal's equal ContactFactor's (at d + nᵀ o); the
 // normal's, (p_WT − o)ᵀ / σ, against numeric differences.
-TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobians) {
-  config::SystemConfig c;
-  c.model.large_deflection.enabled = true;
-  c.model.tip_sphere_radius.enabled = true;
-  const model::RodStatics rod(c.rod, c.tip, c.model);
-  const Eigen::Vector3d p_BA(0.25, 0.0, -0.1);
+// The contact factors' probe: the rod with large deflection and the tip
+// sphere, an anchor, the IMU from 0.4 s to the contact's instant at 0.43 s,
+// and the keyframe at the truth and away from it (bias and velocity off).
+struct ContactProbe {
+  ContactProbe() : rod(c.rod, c.tip, c.model), to_sample(ImuNoise(), bias) {
+    to_sample.IntegrateSamples(m.Samples(1.0, bias), 400'000'000, 430'000'000);
+    off.v_WB += Eigen::Vector3d(0.02, -0.01, 0.03);
+    off.bias.gyro_rad_s += Eigen::Vector3d(2e-3, 1e-3, -3e-3);
+    off.bias.accel_m_s2 += Eigen::Vector3d(0.05, -0.02, 0.01);
+  }
+  static config::SystemConfig Config() {
+    config::SystemConfig c;
+    c.model.large_deflection.enabled = true;
+    c.model.tip_sphere_radius.enabled = true;
+    return c;
+  }
+  const config::SystemConfig c = Config();
   const Motion m;
   const ImuBias bias = Bias();
-  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
-  ImuPreintegration to_sample(ImuNoise(), bias);
-  to_sample.IntegrateSamples(samples, 400'000'000, 430'000'000);
-  // At the truth and away from it (bias and velocity off), at a small and a
-  // large deflection.
+  const model::RodStatics rod;
+  const Eigen::Vector3d p_BA{0.25, 0.0, -0.1};
+  ImuPreintegration to_sample;
   KeyframeState off = m.State(0.4, bias);
-  off.v_WB += Eigen::Vector3d(0.02, -0.01, 0.03);
-  off.bias.gyro_rad_s += Eigen::Vector3d(2e-3, 1e-3, -3e-3);
-  off.bias.accel_m_s2 += Eigen::Vector3d(0.05, -0.02, 0.01);
+};
+
+TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobians) {
+  const ContactProbe probe;
+  const model::RodStatics& rod = probe.rod;
+  const Eigen::Vector3d& p_BA = probe.p_BA;
+  const Motion& m = probe.m;
+  const ImuBias& bias = probe.bias;
+  const ImuPreintegration& to_sample = probe.to_sample;
+  const KeyframeState& off = probe.off;
+  // At the truth and away from it, at a small and a large deflection.
   const Eigen::Vector3d n(0.3, -0.9, 0.2);
   for (const Eigen::Vector3d& centre :
        {Eigen::Vector3d::Zero().eval(), Eigen::Vector3d(0.9, -0.3, -0.6)}) {
@@ -307,20 +324,13 @@ TEST(PlaneContactFactor, EqualsTheContactFactorThroughTheModelWithNumericJacobia
 }
 
 TEST(FixedPlaneContactFactor, JacobiansMatchNumericDifferences) {
-  config::SystemConfig c;
-  c.model.large_deflection.enabled = true;
-  c.model.tip_sphere_radius.enabled = true;
-  const model::RodStatics rod(c.rod, c.tip, c.model);
-  const Eigen::Vector3d p_BA(0.25, 0.0, -0.1);
-  const Motion m;
-  const ImuBias bias = Bias();
-  const std::vector<ImuSample> samples = m.Samples(1.0, bias);
-  ImuPreintegration to_sample(ImuNoise(), bias);
-  to_sample.IntegrateSamples(samples, 400'000'000, 430'000'000);
-  KeyframeState off = m.State(0.4, bias);
-  off.v_WB += Eigen::Vector3d(0.02, -0.01, 0.03);
-  off.bias.gyro_rad_s += Eigen::Vector3d(2e-3, 1e-3, -3e-3);
-  off.bias.accel_m_s2 += Eigen::Vector3d(0.05, -0.02, 0.01);
+  const ContactProbe probe;
+  const model::RodStatics& rod = probe.rod;
+  const Eigen::Vector3d& p_BA = probe.p_BA;
+  const Motion& m = probe.m;
+  const ImuBias& bias = probe.bias;
+  const ImuPreintegration& to_sample = probe.to_sample;
+  const KeyframeState& off = probe.off;
   const Eigen::Vector3d n = Eigen::Vector3d(0.3, -0.9, 0.2).normalized();
   for (const KeyframeState& i : {m.State(0.4, bias), off}) {
     for (double psi : {0.02, 0.3}) {
