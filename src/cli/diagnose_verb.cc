@@ -1,6 +1,7 @@
 // `feeler diagnose LOG -o OUTDIR`: where the sim-to-real gap lies, which
 // effect explains it, how far it shrinks once added.
 #include <sstream>
+#include <stdexcept>
 
 #include "feeler/pipeline/decode_log.h"
 #include "feeler/pipeline/diagnose_log.h"
@@ -13,6 +14,8 @@ namespace {
 struct DiagnoseArgs {
   std::string log, output, config_path, model = "default", effects = "all";
   std::vector<std::string> overrides;
+  std::vector<std::string> evaluate;  ///< EFFECT=V[,V,V]
+  bool evaluate_only = false;
   int folds = 5;
   double min_excess = 0.5;
   std::string noise = "log";
@@ -43,6 +46,29 @@ int RunDiagnose(const DiagnoseArgs& args) {
     while (std::getline(ss, item, ','))
       if (!item.empty()) options.diagnose.effects.push_back(item);
   }
+  for (const std::string& e : args.evaluate) {
+    const size_t eq = e.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == e.size())
+      return Fail("--evaluate: expected EFFECT=VALUE[,VALUE,VALUE], got '" + e + "'");
+    diagnosis::CandidateValue cv;
+    cv.effect = e.substr(0, eq);
+    std::stringstream ss(e.substr(eq + 1));
+    std::string item;
+    while (std::getline(ss, item, ',')) {
+      size_t used = 0;
+      double x = 0.0;
+      try {
+        x = std::stod(item, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used == 0 || used != item.size())
+        return Fail("--evaluate " + e + ": '" + item + "' is not a number");
+      cv.values.push_back(x);
+    }
+    options.diagnose.evaluate.push_back(cv);
+  }
+  options.diagnose.evaluate_only = args.evaluate_only;
   if (!options.diagnose.IsValid(&error)) return Fail(error);
   ProgressBar bar("diagnose");
   options.diagnose.progress = [&bar](double f) { bar.Update(f); };
@@ -77,6 +103,13 @@ Verb AddDiagnoseVerb(CLI::App& app) {
   c->add_option("--noise", args->noise,
                 "noise floor of the gap: log (the moment's finest octave, at most "
                 "the configured σ; default) or configured");
+  c->add_option(
+      "--evaluate", args->evaluate,
+      "score a candidate at a given value, not fitted: EFFECT=VALUE (a vector: "
+      "x,y,z; drag and added mass as the rod's C_D, C_A), repeatable; "
+      "summary.json 'evaluated' (held-out gain, penalty, closure, significant)");
+  c->add_flag("--evaluate-only", args->evaluate_only,
+              "only the --evaluate values: no ranking, no selection");
   c->add_option("--config", args->config_path, "system config (default: the log's)");
   c->add_option("--set", args->overrides, "config override key=value (repeatable)");
   AddTopicOptions(c, &args->topics);

@@ -215,6 +215,21 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
   if (fine_points < 3 || fine_points % 2 == 0)
     return common::Fail(error, "fine_points must be odd and >= 3");
   if (!spectrum.IsValid(error)) return false;
+  for (const CandidateValue& cv : evaluate) {
+    const EffectCandidate* cand = nullptr;
+    for (const EffectCandidate& c : Catalogue())
+      if (c.effect == cv.effect) cand = &c;
+    if (!cand) return common::Fail(error, "evaluate: unknown effect '" + cv.effect + "'");
+    if (static_cast<int>(cv.values.size()) != cand->components)
+      return common::Fail(
+          error, "evaluate: " + cv.effect + " takes " + std::to_string(cand->components) +
+                     " value(s), got " + std::to_string(cv.values.size()));
+    for (double x : cv.values)
+      if (!std::isfinite(x))
+        return common::Fail(error, "evaluate: " + cv.effect + " has a non-finite value");
+  }
+  if (evaluate_only && evaluate.empty())
+    return common::Fail(error, "evaluate_only without a value to evaluate");
   for (const std::string& e : effects) {
     bool known = false;
     for (const EffectCandidate& c : Catalogue()) known = known || c.effect == e;
@@ -269,6 +284,8 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
                                      std::to_string(k + 1) + ")");
   }
   result->rows = static_cast<int64_t>(n_rows);
+  const double penalty1 = std::log(std::max(2.0, n_eff));
+  result->penalty_per_parameter = penalty1;
 
   // In water the single-mode rod's lumped mass is the tip's plus the added
   // mass: one number, whose change the added mass (SYSTEM.md §10) names; the
@@ -280,10 +297,47 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
          std::find(o.effects.begin(), o.effects.end(), c.effect) != o.effects.end()) &&
         !(in_water && c.effect == "tip_mass"))
       cands.push_back(c);
-  int total = 0;
-  for (const EffectCandidate& c : cands)
-    total += c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
+  int total = static_cast<int>(o.evaluate.size());
+  if (!o.evaluate_only)
+    for (const EffectCandidate& c : cands)
+      total +=
+          c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
   int done = 0;
+  const bool tilt = TiltObserved(data, model);
+
+  // Scores fold k of `fit` with `sk` (the replay at the fold's value)
+  // against `ref`: each channel's cost floored at its noise (fit_candidate
+  // says why), the gaps per channel against the noise floor.
+  auto score_fold = [&](EffectFit* fit, const FoldSums& sk, const FoldSums& ref, int k,
+                        double* heldout_before, double* heldout_after) {
+    if (fit->channel_gap_before.empty()) {
+      fit->channel_gap_before.assign(kNumChannels, 0.0);
+      fit->channel_gap_after.assign(kNumChannels, 0.0);
+    }
+    for (int c = 0; c < kNumChannels; ++c) {
+      const double after = FoldCost(sk, base, k, c), before = FoldCost(ref, base, k, c);
+      const double floor_rows = floor2[c] * FoldRows(base, k, c);
+      *heldout_after += std::max(after, floor_rows);
+      *heldout_before += std::max(before, floor_rows);
+      fit->channel_gap_after[c] += after / floor2[c] - FoldRows(base, k, c);
+      fit->channel_gap_before[c] += before / floor2[c] - FoldRows(base, k, c);
+    }
+  };
+  // Gain, penalty, gap, closure and the significance rule of a scored fit.
+  auto finish = [&](EffectFit* fit, double heldout_before, double heldout_after,
+                    int parameters) {
+    fit->heldout_gain = heldout_before - heldout_after;
+    fit->penalty = std::max(1, parameters) * penalty1;
+    fit->penalised_gain = fit->heldout_gain - fit->penalty;
+    for (int c = 0; c < kNumChannels; ++c) {
+      fit->gap_before += std::max(0.0, fit->channel_gap_before[c]);
+      fit->gap_after += std::max(0.0, fit->channel_gap_after[c]);
+    }
+    fit->closure =
+        fit->gap_before > 0 ? (fit->gap_before - fit->gap_after) / fit->gap_before : 0.0;
+    fit->significant =
+        parameters > 0 && fit->penalised_gain > 0 && fit->closure >= o.min_closure;
+  };
 
   // Fits `cand` with the other parameters at `start` and scores it held
   // out against `ref` (the replay at `start`); values in internal units.
@@ -413,7 +467,8 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     for (double p : fit.fold_values) ss += (p - mean) * (p - mean);
     fit.sigma = std::sqrt((K - 1.0) / K * ss);
     fit.heldout_gain = heldout_before - heldout_after;
-    fit.penalised_gain = fit.heldout_gain - std::log(std::max(2.0, n_eff));
+    fit.penalty = penalty1;
+    fit.penalised_gain = fit.heldout_gain - fit.penalty;
     // The gap: per channel the held-out energy beyond the noise, channels
     // below the noise counting 0.
     for (int c = 0; c < kNumChannels; ++c) {
@@ -440,7 +495,6 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     EffectValues cur = start;
     std::vector<EffectValues> fold_values(K, start);
     static const char* kAxis[3] = {"_x", "_y", "_z"};
-    const bool tilt = TiltObserved(data, model);
     // The lever arm is fitted through the IMU channels when the log has
     // them: the accelerometer sees it without bias, while the contact
     // points' scatter, which it also moves when the ROV turns, carries the
@@ -483,37 +537,66 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     fit.value = fit.component_values[0];
     fit.sigma = fit.component_sigmas[0];
     fit.fold_values = fit.component_fold_values[0];
-    fit.channel_gap_before.assign(kNumChannels, 0.0);
-    fit.channel_gap_after.assign(kNumChannels, 0.0);
     double heldout_after = 0.0, heldout_before = 0.0;
     for (int k = 0; k < K; ++k) {
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
       const FoldSums sk = Sums(replay(fold_values[k]), K);
-      for (int c = 0; c < kNumChannels; ++c) {
-        const double after = FoldCost(sk, base, k, c), before = FoldCost(ref, base, k, c);
-        const double floor_rows = floor2[c] * FoldRows(base, k, c);
-        heldout_after += std::max(after, floor_rows);
-        heldout_before += std::max(before, floor_rows);
-        fit.channel_gap_after[c] += after / floor2[c] - FoldRows(base, k, c);
-        fit.channel_gap_before[c] += before / floor2[c] - FoldRows(base, k, c);
-      }
+      score_fold(&fit, sk, ref, k, &heldout_before, &heldout_after);
     }
-    fit.heldout_gain = heldout_before - heldout_after;
-    // BIC: one ln N_eff per observed component.
+    // BIC: one ln N_eff per observed component (none observed: not
+    // significant).
     int observed = 0;
     for (bool b : fit.component_observable) observed += b;
-    fit.penalised_gain =
-        fit.heldout_gain - std::max(1, observed) * std::log(std::max(2.0, n_eff));
-    for (int c = 0; c < kNumChannels; ++c) {
-      fit.gap_before += std::max(0.0, fit.channel_gap_before[c]);
-      fit.gap_after += std::max(0.0, fit.channel_gap_after[c]);
+    finish(&fit, heldout_before, heldout_after, observed);
+    return fit;
+  };
+  // A candidate at a given value (DiagnoseOptions::evaluate), in the
+  // reported unit: one replay, every fold scored at that value against the
+  // model, penalised by the parameters the candidate's fit would take (the
+  // lever arm's z only where the body tilts).
+  auto evaluate_at = [&](const CandidateValue& cv) {
+    const EffectCandidate* cand = nullptr;
+    for (const EffectCandidate& c : Catalogue())
+      if (c.effect == cv.effect) cand = &c;
+    EffectFit fit;
+    fit.effect = cand->effect;
+    fit.parameter = cand->parameter;
+    fit.unit = cand->unit;
+    const double unit = ModelValueUnit(model, cand->effect);
+    EffectValues w = v0;
+    int parameters = 0;
+    static const char* kAxis[3] = {"_x", "_y", "_z"};
+    for (int comp = 0; comp < cand->components; ++comp) {
+      const double x = unit != 0.0 ? cv.values[comp] / unit : cv.values[comp];
+      EffectValues m = v0;
+      const double p0 = *Parameter(&m, cand->effect, comp);
+      *Parameter(&w, cand->effect, comp) = x;
+      const bool observed = !(cand->effect == "mocap_lever_arm" && comp == 2 && !tilt);
+      parameters += observed;
+      if (cand->components > 1) {
+        fit.component_names.push_back(cand->parameter + (comp < 3 ? kAxis[comp] : ""));
+        fit.component_model_values.push_back(p0);
+        fit.component_values.push_back(x);
+        fit.component_sigmas.push_back(0.0);
+        fit.component_fold_values.push_back(std::vector<double>(K, x));
+        fit.component_observable.push_back(observed);
+      }
+      if (comp == 0) {
+        fit.model_value = p0;
+        fit.value = x;
+        fit.fold_values.assign(K, x);
+      }
     }
-    fit.closure =
-        fit.gap_before > 0 ? (fit.gap_before - fit.gap_after) / fit.gap_before : 0.0;
-    fit.significant =
-        observed > 0 && fit.penalised_gain > 0 && fit.closure >= o.min_closure;
+    ++result->replays;
+    if (o.progress)
+      o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
+    const FoldSums s = Sums(replay(w), K);
+    double heldout_after = 0.0, heldout_before = 0.0;
+    for (int k = 0; k < K; ++k)
+      score_fold(&fit, s, base, k, &heldout_before, &heldout_after);
+    finish(&fit, heldout_before, heldout_after, parameters);
     return fit;
   };
   auto fit_any = [&](const EffectCandidate& cand, const EffectValues& start,
@@ -534,8 +617,11 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     return a.penalised_gain > b.penalised_gain;
   };
 
-  for (const EffectCandidate& cand : cands)
-    result->ranking.push_back(fit_any(cand, v0, base));
+  for (const CandidateValue& cv : o.evaluate)
+    result->evaluated.push_back(evaluate_at(cv));
+  if (!o.evaluate_only)
+    for (const EffectCandidate& cand : cands)
+      result->ranking.push_back(fit_any(cand, v0, base));
   std::stable_sort(result->ranking.begin(), result->ranking.end(), by_gain);
 
   // Forward selection: the best significant effect joins the model at its
@@ -612,6 +698,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   };
   for (EffectFit& f : result->ranking) to_report_units(f);
   for (EffectFit& f : result->selected) to_report_units(f);
+  for (EffectFit& f : result->evaluated) to_report_units(f);
   result->significant_gap =
       result->before.significant_cells > 0 ||
       (!result->ranking.empty() && result->ranking.front().significant);

@@ -59,6 +59,7 @@ nlohmann::ordered_json FitJson(const diagnosis::EffectFit& f) {
   e["fold_values"] = f.fold_values;
   e["heldout_gain"] = f.heldout_gain;
   e["penalised_gain"] = f.penalised_gain;
+  e["penalty"] = f.penalty;
   e["gap_before"] = f.gap_before;
   e["gap_after"] = f.gap_after;
   e["significant"] = f.significant;
@@ -107,6 +108,13 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
   nlohmann::ordered_json& sel = j["selected"];
   sel = nlohmann::ordered_json::array();
   for (const diagnosis::EffectFit& f : r.selected) sel.push_back(FitJson(f));
+  j["penalty_per_parameter"] = r.penalty_per_parameter;
+  // Candidates scored at given values (--evaluate), not fitted.
+  if (!o.diagnose.evaluate.empty()) {
+    nlohmann::ordered_json& ev = j["evaluated"];
+    ev = nlohmann::ordered_json::array();
+    for (const diagnosis::EffectFit& f : r.evaluated) ev.push_back(FitJson(f));
+  }
   // What the selected effects leave: the cells still significant.
   nlohmann::ordered_json& un = j["unexplained"];
   un = nlohmann::ordered_json::array();
@@ -449,6 +457,19 @@ std::string DiagnoseLogSummary::BriefReport() const {
       << (f.significant ? "" : " (not significant)");
     for (const std::string& other : f.confounded_with) s << ", confounded with " << other;
     s << "\n";
+  }
+  for (const diagnosis::EffectFit& f : r.evaluated) {
+    std::string v = Fmt("%.5g", f.value);
+    if (!f.component_values.empty()) {
+      v = "(";
+      for (size_t i = 0; i < f.component_values.size(); ++i)
+        v += (i ? ", " : "") + Fmt("%.4g", f.component_values[i]);
+      v += ")";
+    }
+    s << "evaluated: " << f.effect << " = " << v << " " << f.unit << ": held-out gain "
+      << Fmt("%.1f", f.heldout_gain) << " against a penalty of " << Fmt("%.1f", f.penalty)
+      << ", closure " << Fmt("%.1f", 100.0 * f.closure) << " %"
+      << (f.significant ? ", significant" : ", not significant") << "\n";
   }
   return s.str();
 }

@@ -30,7 +30,8 @@ struct Diagnosed {
 Diagnosed DiagnoseScenario(
     const std::string& scenario, const std::vector<std::string>& overrides,
     const std::function<void(config::SystemConfig*)>& edit_model = nullptr,
-    bool verb_grid = false) {
+    bool verb_grid = false,
+    const std::function<void(DiagnoseOptions*)>& edit_options = nullptr) {
   Diagnosed d;
   testing::ScenarioRun run = testing::RunScenario(scenario, overrides);
   if (!run.ok) {
@@ -51,6 +52,7 @@ Diagnosed DiagnoseScenario(
   config::SystemConfig model = run.system;
   model.medium = run.scenario.medium;
   if (edit_model) edit_model(&model);
+  if (edit_options) edit_options(&o);
   d.ok = Diagnose(data, model, o, &d.result, &d.error);
   return d;
 }
@@ -354,6 +356,69 @@ TEST(DiagnoseOptions, RejectsAnUnknownEffect) {
   EXPECT_NE(error.find("warp_drive"), std::string::npos) << error;
   o.effects = {"time_offset"};
   EXPECT_TRUE(o.IsValid(&error)) << error;
+}
+
+TEST(DiagnoseOptions, RejectsAnEvaluatedValueOfTheWrongShape) {
+  DiagnoseOptions o;
+  std::string error;
+  o.evaluate = {{"time_offset", {0.02}}};
+  EXPECT_TRUE(o.IsValid(&error)) << error;
+  o.evaluate = {{"mocap_lever_arm", {0.05}}};  // a vector: x, y, z
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("3 value"), std::string::npos) << error;
+  o.evaluate = {{"warp_drive", {1.0}}};
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("warp_drive"), std::string::npos) << error;
+  o.evaluate = {{"stiffness_scale", {std::nan("")}}};
+  EXPECT_FALSE(o.IsValid(&error));
+  o.evaluate.clear();
+  o.evaluate_only = true;
+  EXPECT_FALSE(o.IsValid(&error));
+}
+
+TEST(DiagnoseMission, EvaluatesACandidateAtAGivenValueWithoutFitting) {
+  // pool_wall (16 s) with the haptic stream 20 ms late, the time offset
+  // scored at the injected value and at the model's own (0): at the model's
+  // value the replay is the model's, so the gain is 0 to rounding; at the
+  // truth it is what the fit finds, to within the fit's estimation error
+  // (the offset is fitted within 1 % here, first test above, and the gain
+  // is flat at its optimum to second order; bound 2 % of a gain in the
+  // thousands, far above the 1-parameter penalty of ≈ 7).
+  auto evaluate = [](bool only) {
+    return [only](DiagnoseOptions* o) {
+      o->evaluate = {{"time_offset", {0.02}}, {"time_offset", {0.0}}};
+      o->evaluate_only = only;
+    };
+  };
+  const std::vector<std::string> set = {"duration_s=16",
+                                        "effects.time_offset.enabled=true"};
+  const Diagnosed d = DiagnoseScenario("pool_wall", set, nullptr, false, evaluate(false));
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_EQ(d.result.evaluated.size(), 2u);
+  const EffectFit& truth = d.result.evaluated[0];
+  const EffectFit& model = d.result.evaluated[1];
+  EXPECT_EQ(truth.effect, "time_offset");
+  EXPECT_DOUBLE_EQ(truth.value, 0.02);
+  EXPECT_TRUE(truth.significant);
+  EXPECT_DOUBLE_EQ(truth.penalty, d.result.penalty_per_parameter);
+  EXPECT_GT(truth.heldout_gain, truth.penalty);
+  EXPECT_GE(truth.closure, 0.25);
+  EXPECT_NEAR(model.heldout_gain, 0.0, 1e-6);
+  EXPECT_NEAR(model.closure, 0.0, 1e-9);
+  EXPECT_FALSE(model.significant);
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& fitted = d.result.ranking.front();
+  ASSERT_EQ(fitted.effect, "time_offset");
+  EXPECT_NEAR(truth.heldout_gain, fitted.heldout_gain, 0.02 * fitted.heldout_gain);
+  // Only the evaluation: no ranking, the same scores, one replay besides
+  // the model's.
+  const Diagnosed e = DiagnoseScenario("pool_wall", set, nullptr, false, evaluate(true));
+  ASSERT_TRUE(e.ok) << e.error;
+  EXPECT_TRUE(e.result.ranking.empty());
+  EXPECT_TRUE(e.result.selected.empty());
+  ASSERT_EQ(e.result.evaluated.size(), 2u);
+  EXPECT_DOUBLE_EQ(e.result.evaluated[0].heldout_gain, truth.heldout_gain);
+  EXPECT_EQ(e.result.replays, 3);
 }
 
 TEST(DiagnoseLog, ResolvesNominalAndDefaultModels) {

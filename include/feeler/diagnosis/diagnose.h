@@ -74,6 +74,13 @@ struct EffectCandidate {
 /// tip_mass (the sphere's, kg), rod_length (L, m), large_deflection (a switch).
 const std::vector<EffectCandidate>& Catalogue();
 
+/// A candidate at a given value (the reported unit: the rod's C_D and C_A
+/// for drag and added mass; a vector candidate takes all its components).
+struct CandidateValue {
+  std::string effect;
+  std::vector<double> values;
+};
+
 struct DiagnoseOptions {
   int folds = 5;                     ///< K ≥ 2 blocks of equal duration.
   std::vector<std::string> effects;  ///< Candidate ids; empty: all.
@@ -89,6 +96,14 @@ struct DiagnoseOptions {
   /// an effect below it would close "0 % of a gap of 0".
   bool calibrate_noise = true;
   double min_noise_scale = 0.5;
+  /// Candidates scored at given values, not fitted (DiagnosisResult::
+  /// evaluated): the held-out gain, gap and closure the model would see
+  /// with the effect at that value, against the same significance rule.
+  /// A self-test gives the injected value here to tell a draw the log
+  /// cannot show (gain at the truth below the rule's threshold) from a miss
+  /// of the fit; the diagnosis itself never takes a value from outside.
+  std::vector<CandidateValue> evaluate;
+  bool evaluate_only = false;  ///< Only `evaluate`: no ranking, no selection.
   ReplayOptions replay;
   GapOptions gap;
   SpectrumOptions spectrum;              ///< The residual spectra (report.html).
@@ -114,6 +129,9 @@ struct EffectFit {
   std::vector<bool> component_observable;
   double heldout_gain = 0.0;
   double penalised_gain = 0.0;
+  /// The BIC penalty taken off the gain (ln N_eff per fitted parameter; for
+  /// an evaluated value, per parameter the candidate's fit would take).
+  double penalty = 0.0;
   double gap_before = 0.0, gap_after = 0.0;  ///< Held-out, in units of z².
   double closure = 0.0;                      ///< Fraction of the gap closed.
   /// Held-out gap per channel before and after.
@@ -140,6 +158,14 @@ struct DiagnosisResult {
   /// scored held out on top of those before it (gains and closures relative
   /// to the model with them). Empty: nothing significant.
   std::vector<EffectFit> selected;
+  /// DiagnoseOptions::evaluate in its order: each candidate at its given
+  /// value (value, component_values; no folds, σ 0), scored as the ranking's
+  /// entries (heldout_gain: the model's cost less the cost at the value,
+  /// each fold's channels floored at their noise; penalised_gain, closure,
+  /// significant by the same rule).
+  std::vector<EffectFit> evaluated;
+  /// ln N_eff: the BIC penalty of one fitted parameter.
+  double penalty_per_parameter = 0.0;
   bool significant_gap = false;
   int64_t rows = 0;
   /// Per channel: the residual's integrated autocorrelation time (rows).
