@@ -118,11 +118,18 @@ double FoldCost(const FoldSums& s, const FoldSums& base, int k, int channel = -1
     const double n0 = base.count[k][c];
     if (n0 == 0) continue;
     j += (s.count[k][c] > 0 ? n0 * s.sum[k][c] / s.count[k][c] : n0) / base.tau[c];
-    // The zero offset's prior cost, shared among the folds by their rows.
+    // The zero offset's prior cost, shared among the folds by their rows,
+    // divided by the channel's τ as its rows are: the replay profiles the
+    // offset out of rows + prior with equal weights, and that offset is the
+    // optimum only of the cost that weighs them so. With the prior at full
+    // weight and the rows at 1/τ, the prior pulled the candidates that move
+    // the residual's mean: a drift makes the model's residual a ramp, τ 30
+    // (pool_wall, 1e-4 N·m/s; 1.2 detrended), and its fit came out +20 to
+    // +29 % high.
     if (c == kMoment && s.prior_cost > 0) {
       double all = 0.0;
       for (const auto& count : base.count) all += count[kMoment];
-      j += s.prior_cost * n0 / all;
+      j += s.prior_cost * n0 / all / base.tau[c];
     }
   }
   return j;

@@ -69,8 +69,10 @@ struct Case {
 // reach 1 % on these 16 s logs (the motor channel sees them directly, 20 σ per
 // 5 ticks); the stiffness 5 % (seen only through the contact points'
 // scatter and the free rod at the turnarounds: 1.178 on seed 1); the FT drift
-// 20 % on a 25 s log (a ramp of 2.5 mN·m, 2.5 σ at the end: 1.13e-4 on seed 1;
-// 1.23e-4 on 16 s). 10 % is the goal: the drift misses it.
+// 20 % on a 25 s log (a ramp of 2.5 mN·m, 2.5 σ at the end; the verb, 4
+// folds, on the same log: 0.995e-4, 1.10e-4 before the zero's prior was
+// weighed as its rows, diagnose.cc FoldCost). Kept at 20 %: the drift's
+// gain is small (penalised 10.3 there), its fit the least certain here.
 const std::vector<Case>& MissionCases() {
   static const std::vector<Case> cases = {
       {"time_offset", {"effects.time_offset.enabled=true"}, 0.02, 0.01},
