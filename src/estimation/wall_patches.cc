@@ -40,6 +40,19 @@ double TiltFloorStd(const WallPatch& patch, double prior_std_rad) {
   return 1.0 / std::sqrt(info);
 }
 
+Eigen::Matrix2d TiltFloorCovariance(const WallPatch& patch, double prior_std_rad) {
+  const Eigen::Matrix2d spread = 0.5 * (patch.spread_m2 + patch.spread_m2.transpose());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(spread);
+  // Per axis of the spread, as TiltFloorStd (a negative rounding of the
+  // spread counts as none).
+  Eigen::Vector2d var;
+  for (int a = 0; a < 2; ++a)
+    var[a] = 1.0 / (std::max(0.0, eig.eigenvalues()[a]) /
+                        std::max(patch.contact_var_m2, 1e-30) +
+                    1.0 / (prior_std_rad * prior_std_rad));
+  return eig.eigenvectors() * var.asDiagonal() * eig.eigenvectors().transpose();
+}
+
 bool IsPointLike(const WallPatch& patch, double prior_std_rad) {
   constexpr double kInfoRatio = 0.25;  // the contacts' tilt information / the prior's
   return TiltFloorStd(patch, prior_std_rad) > prior_std_rad / std::sqrt(1.0 + kInfoRatio);

@@ -127,6 +127,23 @@ TEST(WallPatchMap, APointLikePatchDoesNotSetItsNormalHoweverManyContacts) {
   EXPECT_NEAR(TiltFloorStd(P, o.normal_prior_std_rad),
               1.0 / std::sqrt(1e-6 / sigma2 + 100.0), 1e-3);
   EXPECT_TRUE(IsPointLike(P, o.normal_prior_std_rad));
+  // The tilt covariance at the floor (what a held point-like patch reports):
+  // per axis of the spread one contact's worth with the prior, so its
+  // smaller σ is the floor and its larger 1 / sqrt(λ_min / σ² + 100) (to
+  // rounding: the same closed forms), ~10× the fit's 0.0095 rad on either
+  // axis (bound 5×).
+  const Eigen::Matrix2d floor_cov = TiltFloorCovariance(P, o.normal_prior_std_rad);
+  const Eigen::Vector2d floor_var =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(floor_cov).eigenvalues();
+  const double spread_min = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(P.spread_m2)
+                                .eigenvalues()
+                                .minCoeff();
+  EXPECT_NEAR(std::sqrt(floor_var.minCoeff()), TiltFloorStd(P, o.normal_prior_std_rad),
+              1e-12);
+  EXPECT_NEAR(std::sqrt(floor_var.maxCoeff()),
+              1.0 / std::sqrt(spread_min / P.contact_var_m2 + 100.0), 1e-12);
+  EXPECT_GT(std::sqrt(floor_var.minCoeff()), 5.0 * std::sqrt(fit_var.maxCoeff()));
+  EXPECT_LE(std::sqrt(floor_var.maxCoeff()), o.normal_prior_std_rad);
 
   // One tap's sweep: 20 contacts evenly along 20 mm of the wall (second
   // moment L² (n + 1) / (12 (n − 1)) = 3.7e-5 m² along it): the contacts add

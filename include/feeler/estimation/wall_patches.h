@@ -75,6 +75,14 @@ struct WallPatch {
 /// in any direction, however many there are.
 double TiltFloorStd(const WallPatch& patch, double prior_std_rad);
 
+/// The tilt covariance over (δn₁, δn₂) at that floor: one contact's worth of
+/// information at the spread, with the prior,
+///   ( spread_m2 / contact_var_m2 + I / prior_std² )⁻¹;
+/// its smaller axis's σ is TiltFloorStd. The honest tilt covariance of a
+/// patch whose contacts share their errors (a point-like one, whose normal
+/// the batch smoother holds), in place of the fit's N-fold one.
+Eigen::Matrix2d TiltFloorCovariance(const WallPatch& patch, double prior_std_rad);
+
 /// A patch whose contacts do not set its normal in any direction: they add
 /// less than a quarter of the prior's tilt information about their
 /// best-spread axis (λ_max(spread) / σ² < 0.25 / prior_std², i.e.
