@@ -74,6 +74,31 @@ void MocapBodyPoseAt(const std::vector<std::pair<int64_t, const MocapSample*>>& 
   *p_WB = p - (*q_WB * p_BM);  // R_BM = I
 }
 
+// Options::stop_on_predicted_decrease: after a successful step k, stops
+// when the next step's cost decrease, predicted from the last two as
+// ΔF_k² / ΔF_{k−1} (Gauss–Newton's steady contraction near the minimum),
+// is below the function tolerance's share of the cost by kSafety.
+class PredictedDecreaseStop : public ceres::IterationCallback {
+ public:
+  explicit PredictedDecreaseStop(double function_tolerance)
+      : tolerance_(function_tolerance) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override {
+    if (it.iteration == 0 || !it.step_is_successful || !(it.cost_change > 0))
+      return ceres::SOLVER_CONTINUE;
+    const double last = previous_;
+    previous_ = it.cost_change;
+    if (!(last > it.cost_change)) return ceres::SOLVER_CONTINUE;
+    const double next = it.cost_change * (it.cost_change / last);
+    return kSafety * next <= tolerance_ * it.cost ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
+                                                  : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  static constexpr double kSafety = 10.0;
+  double tolerance_;
+  double previous_ = 0.0;
+};
+
 // Tangent columns per keyframe in the problem's Jacobian: q (3), p, v, b (6).
 constexpr int kKeyframeTangent = 15;
 using Matrix15d = Eigen::Matrix<double, kKeyframeTangent, kKeyframeTangent>;
@@ -727,6 +752,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.initial_trust_region_radius = o.initial_trust_region_radius;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
+  // Not with self-calibration states: along their weakly observed
+  // directions the steps need not shrink at a steady rate (those solves run
+  // to a function tolerance of 1e-6, reconstruct.cc).
+  PredictedDecreaseStop predicted_stop(o.function_tolerance);
+  if (o.stop_on_predicted_decrease && !o.calibration.Any())
+    solver_options.callbacks.push_back(&predicted_stop);
   ceres::Solver::Summary solver_summary;
   const auto t_solve = Clock::now();
   ceres::Solve(solver_options, &problem, &solver_summary);
@@ -742,7 +773,9 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   summary->jacobian_evaluations = solver_summary.num_jacobian_evaluations;
   summary->initial_cost = solver_summary.initial_cost;
   summary->final_cost = solver_summary.final_cost;
-  summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
+  // USER_SUCCESS: stopped by PredictedDecreaseStop.
+  summary->converged = solver_summary.termination_type == ceres::CONVERGENCE ||
+                       solver_summary.termination_type == ceres::USER_SUCCESS;
   summary->message = solver_summary.message;
   if (solver_summary.termination_type == ceres::FAILURE) return false;
   if (calibration) {

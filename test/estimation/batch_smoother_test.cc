@@ -200,6 +200,40 @@ TEST(BatchSmoother, BeatsTheRawMotionCaptureOnPoolWall) {
   EXPECT_GE(ev.nees_within_95, 0.90);
 }
 
+// Options::stop_on_predicted_decrease stops where Ceres would compute one
+// more step only to find its cost change below the function tolerance and
+// discard it: one linear solve fewer, the same estimate. The pool_wall
+// (20 s, seed 1) from the motion capture's initial guess: without the rule
+// 2 iterations, the third step discarded.
+TEST(BatchSmoother, PredictedDecreaseStopSavesTheDiscardedStep) {
+  config::SystemConfig system;
+  const std::string dir = Simulated("pool_wall", {"seed=1", "duration_s=20"}, &system);
+  SmootherInput in;
+  std::string error;
+  ASSERT_TRUE(ReadSmootherInput(dir, &in, &error)) << error;
+  fs::remove_all(dir);
+  BatchSmoother::Options options = BatchSmoother::Options::FromConfig(system);
+  BatchSmoother::Summary with, without;
+  BatchSmoother stopped(options);
+  ASSERT_TRUE(stopped.Solve(in, &with)) << with.message;
+  options.stop_on_predicted_decrease = false;
+  BatchSmoother full(options);
+  ASSERT_TRUE(full.Solve(in, &without)) << without.message;
+  EXPECT_TRUE(with.converged) << with.message;
+  EXPECT_TRUE(without.converged) << without.message;
+  EXPECT_EQ(with.iterations, without.iterations);
+  EXPECT_EQ(with.linear_solves + 1, without.linear_solves);
+  // The same estimate: the step Ceres takes after is discarded, so the
+  // states are those of the same last successful step, bit for bit.
+  EXPECT_EQ(with.final_cost, without.final_cost);
+  ASSERT_EQ(stopped.keyframes().size(), full.keyframes().size());
+  for (size_t k = 0; k < full.keyframes().size(); ++k) {
+    ASSERT_EQ(stopped.keyframes()[k].state.p_WB, full.keyframes()[k].state.p_WB) << k;
+    ASSERT_EQ(stopped.keyframes()[k].pose_covariance, full.keyframes()[k].pose_covariance)
+        << k;
+  }
+}
+
 // At one depth (both passes at 0.5 m) the simulated IMU is consistent in
 // every axis.
 TEST(BatchSmoother, BeatsTheRawMotionCaptureAtConstantDepth) {

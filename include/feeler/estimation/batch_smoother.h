@@ -108,6 +108,20 @@ class BatchSmoother {
     /// the cost's spread; 6 iterations instead of 18, trajectory, contact
     /// and map RMS within 0.2 µm, 0.2 µm and 1.2 µm of the converged ones.
     double function_tolerance = 1e-4;
+    /// Also stop after a successful step when the next one is predicted to
+    /// change the cost by less than function_tolerance: Gauss–Newton near
+    /// the minimum shrinks its steps at a steady rate, the cost decrease of
+    /// a step being ½ δᵀHδ, so the next decrease is about the last one times
+    /// its ratio to the one before, ΔF_k² / ΔF_{k−1}. Stops when that is
+    /// below function_tolerance × cost with a safety factor of 10 (the ratio
+    /// may grow by that much before the prediction fails). Ceres, without
+    /// it, computes that next step (a linear solve and a cost evaluation) to
+    /// find its change below the tolerance and then discards it, so the
+    /// estimate is the same: on the 1 h pool_wall and the 70 s pool_wall,
+    /// corner and pillar (seeds 1-3) 2 linear solves instead of 3, the same
+    /// final cost and trajectory bit for bit. Not with self-calibration
+    /// states (calibration.Any()).
+    bool stop_on_predicted_decrease = true;
     /// Levenberg–Marquardt's first trust region (Ceres'
     /// initial_trust_region_radius, its default 1e4). The initial guess (the
     /// motion capture's poses, the IMU's velocities) lies where the problem
