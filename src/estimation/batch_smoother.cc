@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <sstream>
 #include <utility>
@@ -400,6 +401,29 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   impl_->patches.clear();
   impl_->contact_patches.assign(input.contacts.size(), -1);
   const Options& o = impl_->options;
+  // The contacts, or those still being produced (taken once the IMU,
+  // motion-capture and depth factors are built).
+  std::vector<ContactMeasurement> pending;
+  const std::vector<ContactMeasurement>* contacts = &input.contacts;
+  bool contacts_taken = !input.pending_contacts;
+  auto take_contacts = [&] {
+    if (contacts_taken) return;
+    contacts_taken = true;
+    pending = input.pending_contacts();
+    contacts = &pending;
+    impl_->contact_patches.assign(pending.size(), -1);
+  };
+  // Every return takes the pending contacts first, so that their producer
+  // is done (a failure of the producer is its caller's to report).
+  struct TakeOnExit {
+    std::function<void()> take;
+    ~TakeOnExit() {
+      try {
+        take();
+      } catch (...) {
+      }
+    }
+  } const take_on_exit{take_contacts};
   const auto t_build = Clock::now();
 
   // ---- inputs
@@ -612,13 +636,15 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                kf[k].v, kf[k].b, calibration->lever_block());
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
+  std::vector<char> held_point_like;                // per patch: held by IsPointLike
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
-  if (!input.contacts.empty() && o.contact.rod) {
+  take_contacts();
+  if (!contacts->empty() && o.contact.rod) {
     WallPatchMap patch_map(o.contact.patches);
     std::vector<size_t> used;
-    int last_tap = input.contacts.front().tap;
-    for (size_t i = 0; i < input.contacts.size(); ++i) {
-      const ContactMeasurement& c = input.contacts[i];
+    int last_tap = contacts->front().tap;
+    for (size_t i = 0; i < contacts->size(); ++i) {
+      const ContactMeasurement& c = (*contacts)[i];
       if (c.t_ns < kf_begin || c.t_ns > imu_end || !c.p_WC.allFinite() ||
           !c.cov_W.allFinite() || !c.normal_W.allFinite() || !std::isfinite(c.psi_rad) ||
           !std::isfinite(c.theta_rad)) {
@@ -633,6 +659,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     summary->patch_merges += patch_map.MergeConsistent();
     const std::vector<WallPatch>& patches = patch_map.patches();
     patch_blocks.resize(patches.size());
+    held_point_like.assign(patches.size(), 0);
     // A patch's offset block is the plane's offset at the patch's centre
     // (PlaneContactFactor's and CalibratedContactInputs' patch_centre_W),
     // read out at W's origin after the solve: about its centre a patch
@@ -673,6 +700,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         problem.SetParameterBlockConstant(b.data());
         ++summary->patches_held;
       }
+      if (point_like) held_point_like[j] = 1;
       patch_prior_residuals.push_back(problem.AddResidualBlock(
           internal::PatchNormalPrior::Create(patch_map.PriorNormal(static_cast<int>(j)),
                                              o.contact.patches.normal_prior_std_rad),
@@ -683,7 +711,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     const double model_var =
         o.contact.patches.model_std_m * o.contact.patches.model_std_m;
     for (size_t u = 0; u < used.size(); ++u) {
-      const ContactMeasurement& c = input.contacts[used[u]];
+      const ContactMeasurement& c = (*contacts)[used[u]];
       const int j = patch_map.assignment()[u];
       impl_->contact_patches[used[u]] = j;
       const size_t k = keyframe_before(c.t_ns);
@@ -792,6 +820,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     P.d_m = patch_blocks[j][3] +
             Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
                 .dot(P.centroid_W);
+    // A held point-like patch's normal is its prior's, which its contacts
+    // set only to the floor (their shared errors), not to the fit's σ.
+    if (held_point_like[j])
+      P.covariance.topLeftCorner<2, 2>() =
+          TiltFloorCovariance(P, o.contact.patches.normal_prior_std_rad);
   }
 
   // ---- marginal covariances of the poses

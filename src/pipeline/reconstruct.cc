@@ -210,10 +210,50 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
                       std::unique_ptr<estimation::BatchSmoother>* smoother,
                       int64_t* mocap_outliers, std::string* error) {
   estimation::SmootherInput input;
+  // The contact pass (the log localised with the motion capture) runs in a
+  // second thread while this one reads the IMU, motion-capture and depth
+  // streams and builds their factors: the solve takes its contacts once
+  // those are built (SmootherInput::pending_contacts). With self-calibration
+  // the contacts are needed before (the lever-arm pass, the second pass),
+  // so they are waited for first. Both passes read the log on their own.
+  estimation::SmootherInput collected;
+  EstimatorReport pass_report;
+  std::string pass_error;
+  bool pass_ok = true;
+  std::exception_ptr pass_failure;
+  std::thread contact_pass;
+  const JoinOnExit join_contact_pass{contact_pass};
+  if (options.patch_radius_m > 0)
+    contact_pass = std::thread([&] {
+      try {
+        pass_ok = CollectContacts(options, &pass_report, &collected, &pass_error);
+      } catch (...) {
+        pass_failure = std::current_exception();
+      }
+    });
+  // Joins the contact pass once; false with `*error` when it failed.
+  bool pass_joined = options.patch_radius_m <= 0;
+  auto join_pass = [&]() -> bool {
+    if (!pass_joined) {
+      pass_joined = true;
+      contact_pass.join();
+      report->contact_pass_seconds += pass_report.contact_pass_seconds;
+    }
+    if (pass_failure) std::rethrow_exception(pass_failure);
+    if (!pass_ok) *error = pass_error;
+    return pass_ok;
+  };
   if (!ReadEstimatorInput(options, report, &input, mocap_outliers, error)) return false;
   if (input.imu.size() < 2) return true;
-  if (options.patch_radius_m > 0 && !CollectContacts(options, report, &input, error))
-    return false;
+  if (!options.calibrate.empty()) {
+    if (!join_pass()) return false;
+    input.contacts = std::move(collected.contacts);
+  } else if (options.patch_radius_m > 0) {
+    input.pending_contacts = [&] {
+      join_pass();
+      return std::move(collected.contacts);
+    };
+  }
   estimation::BatchSmoother::Options o =
       estimation::BatchSmoother::Options::FromConfig(options.config);
   o.covariance_method =
@@ -280,6 +320,8 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   auto s = std::make_unique<estimation::BatchSmoother>(o);
   estimation::BatchSmoother::Summary ss;
   bool ok = s->Solve(input, &ss);
+  input.pending_contacts = nullptr;
+  if (!join_pass()) return false;
   // The contacts were localised with the configured stiffness, encoder zero
   // and delay, and carry errors that the factor's first-order corrections
   // (ψ/s, θ − δθ, t − τ) do not undo: on calib_wall with stiffness_scale 1.1

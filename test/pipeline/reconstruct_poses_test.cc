@@ -3,6 +3,7 @@
 // scenarios' own).
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +15,7 @@
 
 #include "../common/scenario_run.h"
 #include "common/temp_dir.h"
+#include "feeler/estimation/wall_patches.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
@@ -170,6 +172,31 @@ TEST(ReconstructPoses, BatchWallPatchesFitThePoolWallAndTheContactsDoNotDegrade)
   ASSERT_TRUE(e["patches"].is_array());
   EXPECT_EQ(e["patches"].size(), patches.size());
   EXPECT_TRUE(e["patches"][0]["offset_std_m"].is_number());
+  // A point-like patch's normal is held (hold_point_patch_normals): its
+  // tilt σ is the floor's (estimation::TiltFloorCovariance, the larger
+  // axis, at least TiltFloorStd), not the fit's N-fold smaller one; the
+  // other patches keep the fit's. Both from the same patch's statistics:
+  // equal to rounding (1e-12 rad).
+  const double prior = estimation::WallPatchMap::Options().normal_prior_std_rad;
+  int point_like = 0;
+  for (size_t j = 0; j < patches.size(); ++j) {
+    const estimation::WallPatch& p = patches[j];
+    const double reported = e["patches"][j]["tilt_std_rad"].get<double>();
+    const double larger = std::sqrt(
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(p.covariance.topLeftCorner<2, 2>())
+            .eigenvalues()
+            .maxCoeff());
+    EXPECT_NEAR(reported, larger, 1e-12);
+    if (!estimation::IsPointLike(p, prior)) continue;
+    ++point_like;
+    const double floor_larger = std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(
+                                              estimation::TiltFloorCovariance(p, prior))
+                                              .eigenvalues()
+                                              .maxCoeff());
+    EXPECT_NEAR(reported, floor_larger, 1e-12) << "patch " << j;
+    EXPECT_GE(reported, estimation::TiltFloorStd(p, prior) - 1e-12) << "patch " << j;
+  }
+  EXPECT_GT(point_like, 0);
 }
 
 TEST(ReconstructPoses, BatchBeatsMocapOnCorner) { ExpectBatchBeatsMocap("corner"); }

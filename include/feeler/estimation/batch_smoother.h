@@ -40,6 +40,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -85,6 +86,11 @@ struct SmootherInput {
   std::vector<DepthSample> depth;
   /// Optional: tip contacts in time order (estimated jointly with patches).
   std::vector<ContactMeasurement> contacts;
+  /// Optional: the contacts when they are still being produced (a
+  /// localisation pass in another thread): Solve calls it once, after the
+  /// IMU, motion-capture and depth factors are built, and takes the
+  /// contacts it returns (in time order) in place of `contacts`.
+  std::function<std::vector<ContactMeasurement>()> pending_contacts;
 };
 
 /// Reads the IMU, motion-capture and depth streams of a log (directory or bag,
