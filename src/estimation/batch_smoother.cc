@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <sstream>
 #include <utility>
@@ -73,6 +74,31 @@ void MocapBodyPoseAt(const std::vector<std::pair<int64_t, const MocapSample*>>& 
   *q_WB = q.normalized();
   *p_WB = p - (*q_WB * p_BM);  // R_BM = I
 }
+
+// Options::stop_on_predicted_decrease: after a successful step k, stops
+// when the next step's cost decrease, predicted from the last two as
+// ΔF_k² / ΔF_{k−1} (Gauss–Newton's steady contraction near the minimum),
+// is below the function tolerance's share of the cost by kSafety.
+class PredictedDecreaseStop : public ceres::IterationCallback {
+ public:
+  explicit PredictedDecreaseStop(double function_tolerance)
+      : tolerance_(function_tolerance) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override {
+    if (it.iteration == 0 || !it.step_is_successful || !(it.cost_change > 0))
+      return ceres::SOLVER_CONTINUE;
+    const double last = previous_;
+    previous_ = it.cost_change;
+    if (!(last > it.cost_change)) return ceres::SOLVER_CONTINUE;
+    const double next = it.cost_change * (it.cost_change / last);
+    return kSafety * next <= tolerance_ * it.cost ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
+                                                  : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  static constexpr double kSafety = 10.0;
+  double tolerance_;
+  double previous_ = 0.0;
+};
 
 // Tangent columns per keyframe in the problem's Jacobian: q (3), p, v, b (6).
 constexpr int kKeyframeTangent = 15;
@@ -375,6 +401,29 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   impl_->patches.clear();
   impl_->contact_patches.assign(input.contacts.size(), -1);
   const Options& o = impl_->options;
+  // The contacts, or those still being produced (taken once the IMU,
+  // motion-capture and depth factors are built).
+  std::vector<ContactMeasurement> pending;
+  const std::vector<ContactMeasurement>* contacts = &input.contacts;
+  bool contacts_taken = !input.pending_contacts;
+  auto take_contacts = [&] {
+    if (contacts_taken) return;
+    contacts_taken = true;
+    pending = input.pending_contacts();
+    contacts = &pending;
+    impl_->contact_patches.assign(pending.size(), -1);
+  };
+  // Every return takes the pending contacts first, so that their producer
+  // is done (a failure of the producer is its caller's to report).
+  struct TakeOnExit {
+    std::function<void()> take;
+    ~TakeOnExit() {
+      try {
+        take();
+      } catch (...) {
+      }
+    }
+  } const take_on_exit{take_contacts};
   const auto t_build = Clock::now();
 
   // ---- inputs
@@ -587,13 +636,15 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
                                kf[k].v, kf[k].b, calibration->lever_block());
   // ---- wall patches and contact factors
   std::vector<std::array<double, 4>> patch_blocks;  // n (3), d
+  std::vector<char> held_point_like;                // per patch: held by IsPointLike
   std::vector<ceres::ResidualBlockId> contact_residuals, patch_prior_residuals;
-  if (!input.contacts.empty() && o.contact.rod) {
+  take_contacts();
+  if (!contacts->empty() && o.contact.rod) {
     WallPatchMap patch_map(o.contact.patches);
     std::vector<size_t> used;
-    int last_tap = input.contacts.front().tap;
-    for (size_t i = 0; i < input.contacts.size(); ++i) {
-      const ContactMeasurement& c = input.contacts[i];
+    int last_tap = contacts->front().tap;
+    for (size_t i = 0; i < contacts->size(); ++i) {
+      const ContactMeasurement& c = (*contacts)[i];
       if (c.t_ns < kf_begin || c.t_ns > imu_end || !c.p_WC.allFinite() ||
           !c.cov_W.allFinite() || !c.normal_W.allFinite() || !std::isfinite(c.psi_rad) ||
           !std::isfinite(c.theta_rad)) {
@@ -608,6 +659,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     summary->patch_merges += patch_map.MergeConsistent();
     const std::vector<WallPatch>& patches = patch_map.patches();
     patch_blocks.resize(patches.size());
+    held_point_like.assign(patches.size(), 0);
     // A patch's offset block is the plane's offset at the patch's centre
     // (PlaneContactFactor's and CalibratedContactInputs' patch_centre_W),
     // read out at W's origin after the solve: about its centre a patch
@@ -648,6 +700,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
         problem.SetParameterBlockConstant(b.data());
         ++summary->patches_held;
       }
+      if (point_like) held_point_like[j] = 1;
       patch_prior_residuals.push_back(problem.AddResidualBlock(
           internal::PatchNormalPrior::Create(patch_map.PriorNormal(static_cast<int>(j)),
                                              o.contact.patches.normal_prior_std_rad),
@@ -658,7 +711,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     const double model_var =
         o.contact.patches.model_std_m * o.contact.patches.model_std_m;
     for (size_t u = 0; u < used.size(); ++u) {
-      const ContactMeasurement& c = input.contacts[used[u]];
+      const ContactMeasurement& c = (*contacts)[used[u]];
       const int j = patch_map.assignment()[u];
       impl_->contact_patches[used[u]] = j;
       const size_t k = keyframe_before(c.t_ns);
@@ -727,6 +780,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.initial_trust_region_radius = o.initial_trust_region_radius;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
+  // Not with self-calibration states: along their weakly observed
+  // directions the steps need not shrink at a steady rate (those solves run
+  // to a function tolerance of 1e-6, reconstruct.cc).
+  PredictedDecreaseStop predicted_stop(o.function_tolerance);
+  if (o.stop_on_predicted_decrease && !o.calibration.Any())
+    solver_options.callbacks.push_back(&predicted_stop);
   ceres::Solver::Summary solver_summary;
   const auto t_solve = Clock::now();
   ceres::Solve(solver_options, &problem, &solver_summary);
@@ -742,7 +801,9 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   summary->jacobian_evaluations = solver_summary.num_jacobian_evaluations;
   summary->initial_cost = solver_summary.initial_cost;
   summary->final_cost = solver_summary.final_cost;
-  summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
+  // USER_SUCCESS: stopped by PredictedDecreaseStop.
+  summary->converged = solver_summary.termination_type == ceres::CONVERGENCE ||
+                       solver_summary.termination_type == ceres::USER_SUCCESS;
   summary->message = solver_summary.message;
   if (solver_summary.termination_type == ceres::FAILURE) return false;
   if (calibration) {
@@ -759,6 +820,11 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
     P.d_m = patch_blocks[j][3] +
             Eigen::Vector3d(patch_blocks[j][0], patch_blocks[j][1], patch_blocks[j][2])
                 .dot(P.centroid_W);
+    // A held point-like patch's normal is its prior's, which its contacts
+    // set only to the floor (their shared errors), not to the fit's σ.
+    if (held_point_like[j])
+      P.covariance.topLeftCorner<2, 2>() =
+          TiltFloorCovariance(P, o.contact.patches.normal_prior_std_rad);
   }
 
   // ---- marginal covariances of the poses
