@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -52,6 +53,72 @@ TEST(CsvWriter, WritesTheSameTextAsPrintf) {
     ASSERT_TRUE(w.Close(&error)) << error;
   }
   EXPECT_EQ(ReadAll(path), expected);
+}
+
+// Fixed and General format most values by integer arithmetic and the rest
+// by std::to_chars (csv_writer.cc): every precision, over magnitudes from
+// 1e-24 to 1e24, values that are exact binary fractions (exact decimal ties
+// at a fixed precision: 0.0078125 at 6 decimals), the neighbours of decimal
+// ties and of powers of ten (where the rounding carries into a new digit and
+// %g's exponent changes), signed zeros, NaN and infinities: the text must be
+// std::to_chars' to the byte (it is printf's, as the test above checks).
+TEST(CsvWriter, FastFormattingIsByteIdenticalToToChars) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::uniform_int_distribution<int> exponent(-24, 24);
+  std::vector<double> values{0.0,    -0.0,   NAN,  -NAN,  INFINITY, -INFINITY,
+                             1e-310, 5e-324, 0.5,  1.5,   2.5,      0.0078125,
+                             0.125,  -0.375, 1e15, 4.5e15};
+  for (int i = 0; i < 6000; ++i)
+    values.push_back(unit(rng) * std::pow(10.0, exponent(rng)));
+  for (int i = 0; i < 3000; ++i) {
+    // k / 2^n: exact in binary, often an exact decimal tie.
+    const double k = std::floor(unit(rng) * 1e6);
+    values.push_back(std::ldexp(k, -std::uniform_int_distribution<int>(1, 30)(rng)));
+  }
+  for (int e = -20; e <= 20; ++e) {
+    for (int d = 1; d <= 9; ++d) {
+      // 9.99…95 × 10^e and 1.0…05 × 10^e with d digits: ties at d (or d + 1)
+      // significant digits, and their neighbours one ulp away.
+      for (double base :
+           {10.0 - 5.0 * std::pow(10.0, -d), 1.0 + 5.0 * std::pow(10.0, -d)}) {
+        const double v = base * std::pow(10.0, e);
+        for (double w : {v, std::nextafter(v, 0.0), std::nextafter(v, INFINITY)})
+          for (double s : {w, -w}) values.push_back(s);
+      }
+    }
+  }
+  const std::string path = ::testing::TempDir() + "/csv_writer_fast.csv";
+  std::string expected, error;
+  char buf[400];
+  {
+    CsvWriter w;
+    ASSERT_TRUE(w.Open(path, "", &error)) << error;
+    for (double v : values) {
+      for (int p = 0; p <= 17; ++p) {
+        w.Fixed(v, p).General(v, p);
+        expected += std::string(buf, std::to_chars(buf, buf + sizeof(buf), v,
+                                                   std::chars_format::fixed, p)
+                                         .ptr) +
+                    "," +
+                    std::string(buf, std::to_chars(buf, buf + sizeof(buf), v,
+                                                   std::chars_format::general, p)
+                                         .ptr);
+        expected += p == 17 ? "\n" : ",";
+      }
+      w.EndRow();
+    }
+    ASSERT_TRUE(w.Close(&error)) << error;
+  }
+  const std::string got = ReadAll(path);
+  // The first differing row, for the message.
+  if (got != expected) {
+    size_t at = 0;
+    while (at < got.size() && at < expected.size() && got[at] == expected[at]) ++at;
+    const size_t row = expected.rfind('\n', at) + 1;
+    FAIL() << "got      " << got.substr(row, expected.find('\n', at) - row)
+           << "\nexpected " << expected.substr(row, expected.find('\n', at) - row);
+  }
 }
 
 TEST(CsvWriter, ShortestReadsBackExactlyAndSeparatorIsConfigurable) {
