@@ -1277,25 +1277,51 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   }
   map.Finalize();
   octree_done.set_value();
-  if (!map.Write(stage.dir(), &error)) {
-    summary->error = stage.InTarget(error);
-    summary->output_error = true;
-    return false;
-  }
-  if (!surface_built) start_evaluation();
-  for (io::CsvWriter* w : {&contacts_csv, &frames_csv, &tum}) {
-    if (!w->Close(&error)) {
+  // The map's counts (a walk of the finished octree's leaves) and the CSV
+  // files' last writes in another thread while this one writes the map's
+  // files: the octree is only read from here on (Write's and Summary's syncs
+  // find nothing pending), and the CSV writers are no longer used here. Not
+  // when the surface failed: Write builds it again, and Summary reads it.
+  // The errors are reported as before: the map's files' first, then the CSV
+  // files' in their order.
+  mapping::MapSummary ms;
+  std::string close_error;
+  const auto finish_files = [&] {
+    ms = map.Summary();
+    for (io::CsvWriter* w : {&contacts_csv, &frames_csv, &tum})
+      if (!w->Close(&close_error)) return;
+  };
+  std::thread files;
+  std::exception_ptr files_failure;
+  {
+    const JoinOnExit join_files{files};
+    const bool overlap = surface_built && std::thread::hardware_concurrency() > 1;
+    if (overlap)
+      files = std::thread([&] {
+        try {
+          finish_files();
+        } catch (...) {
+          files_failure = std::current_exception();
+        }
+      });
+    if (!map.Write(stage.dir(), &error)) {
       summary->error = stage.InTarget(error);
       summary->output_error = true;
       return false;
     }
+    if (!surface_built) start_evaluation();
+    if (!overlap) finish_files();
+  }
+  if (files_failure) std::rethrow_exception(files_failure);
+  if (!close_error.empty()) {
+    summary->error = stage.InTarget(close_error);
+    summary->output_error = true;
+    return false;
   }
   const auto t_done = std::chrono::steady_clock::now();
   summary->processing_seconds = std::chrono::duration<double>(t_done - t0).count();
   const double surface_seconds =
       std::chrono::duration<double>(t_done - t_surface).count();
-  // While the evaluation goes on (both only read the finished octree).
-  const mapping::MapSummary ms = map.Summary();
   if (evaluation.joinable()) evaluation.join();
   if (evaluation_failure) std::rethrow_exception(evaluation_failure);
   if (!evaluation_ok)
