@@ -80,6 +80,14 @@ target_link_libraries(feeler
 # directories) only: their code is in the modules below, and --as-needed keeps
 # their libraries out of libfeeler's dependencies.
 target_link_options(feeler PRIVATE LINKER:--as-needed)
+# Calls between libfeeler's own functions bind inside the library at link
+# time: no PLT entry to resolve on the first call (about 1 400 lazily bound
+# slots) and no symbol search through the executable and every library
+# before it. Data (function-local statics, typeinfo) stays shared with the
+# executables; the solver stubs are libfeeler's own functions either way.
+if(BUILD_SHARED_LIBS)
+  target_link_options(feeler PRIVATE LINKER:-Bsymbolic-functions)
+endif()
 target_include_directories(feeler SYSTEM PRIVATE ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS}
                            ${FEELER_ROSBAG_INCLUDE_DIRS})
 target_compile_definitions(feeler PRIVATE ${PCL_DEFINITIONS})
