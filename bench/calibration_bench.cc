@@ -1,17 +1,37 @@
 // The batch smoother's cost with the self-calibration states: the 40 s
 // calib_wall log (IMU, motion capture, depth and its tip contacts on wall
-// patches) solved with no calibration state (Arg 0) and with all five (Arg 1),
-// in one solve (reconstruct solves the lever arm first without the contacts).
+// patches), with the heap as the CLI runs it (feeler_main.cc: no mmap, trim
+// threshold 1 GiB; with glibc's defaults every large buffer the solver frees
+// and allocates again comes back as fresh pages, faulted in and zeroed: the
+// calibration covariance 99 -> 34 ms and the none solve 140 -> 107 ms with
+// the CLI's heap, the old bench loaded, medians of 9).
+//   BM_BatchSmootherCalibration/0   no calibration state;
+//   BM_BatchSmootherCalibration/1   all five as `reconstruct --poses batch
+//       --calibrate all` solves them (pipeline/reconstruct.cc): the lever arm
+//       first from the motion capture and the IMU alone (lever_solve_s), then
+//       the contact solve with it held and the four contact states
+//       (solve_s), both at reconstruct's function tolerance for calibrating
+//       solves (1e-6). reconstruct's second pass (the contacts localised
+//       again with an observed stiffness and solved again) is not timed.
+//   BM_BatchSmootherCalibrationJoint/1   all five in one solve at the default
+//       tolerance (this bench's Arg 1 before; the figures' history).
 // Counters: the build, the solve, the poses' covariance and the calibration's
 // (CalibrationProblem::Finish: the Jacobian, Σ by the Schur complement along
 // the keyframe chain, the tap-clustered sandwich) in s; per iteration (the
 // iteration counts differ, so the solve's total compares badly): iter_s the
 // minimiser's time per linear solve, jac_per_eval_s the Jacobian's
-// evaluation, linear_per_iter_s the linear solve (Ceres' own timers).
+// evaluation, linear_per_iter_s the linear solve (Ceres' own timers);
+// minor_faults in the solve and the calibration covariance.
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <string>
 
 #include "bench_logs.h"
@@ -42,25 +62,32 @@ const estimation::SmootherInput* CalibWallInput() {
   return ok ? &in : nullptr;
 }
 
-void BM_BatchSmootherCalibration(benchmark::State& state) {
-  const estimation::SmootherInput* in = CalibWallInput();
-  if (in == nullptr) {
-    state.SkipWithError("no log");
-    return;
+// The CLI's heap policy (src/cli/feeler_main.cc) while a benchmark runs,
+// glibc's defaults after.
+struct CliHeap {
+  CliHeap() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_MAX, 0);
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#endif
   }
-  estimation::BatchSmoother::Options o =
-      estimation::BatchSmoother::Options::FromConfig(DefaultConfig());
-  o.covariance_method =
-      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
-  o.calibration.SetStates(state.range(0) ? "all" : "none", nullptr);
-  estimation::BatchSmoother smoother(o);
-  estimation::BatchSmoother::Summary summary;
-  for (auto _ : state) {
-    if (!smoother.Solve(*in, &summary)) {
-      state.SkipWithError(summary.message.c_str());
-      return;
-    }
+  ~CliHeap() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_MAX, 65536);             // DEFAULT_MMAP_MAX
+    mallopt(M_TRIM_THRESHOLD, 128 * 1024);  // DEFAULT_TRIM_THRESHOLD
+    malloc_trim(0);
+#endif
   }
+};
+
+long MinorFaults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
+void Counters(const estimation::BatchSmoother::Summary& summary, long faults,
+              benchmark::State& state) {
   state.counters["contacts"] = summary.contact_factors;
   state.counters["iterations"] = summary.iterations;
   state.counters["build_s"] = summary.build_time_s;
@@ -82,8 +109,97 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
         summary.jacobian_time_s / summary.jacobian_evaluations;
   state.counters["preprocess_s"] = summary.preprocess_time_s;
   state.counters["linear_solves"] = summary.linear_solves;
+  state.counters["minor_faults"] = static_cast<double>(faults);
+}
+
+estimation::BatchSmoother::Options BaseOptions() {
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(DefaultConfig());
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  return o;
+}
+
+void BM_BatchSmootherCalibration(benchmark::State& state) {
+  const estimation::SmootherInput* in = CalibWallInput();
+  if (in == nullptr) {
+    state.SkipWithError("no log");
+    return;
+  }
+  const CliHeap heap;
+  estimation::BatchSmoother::Options o = BaseOptions();
+  const bool all = state.range(0) != 0;
+  o.calibration.SetStates(all ? "all" : "none", nullptr);
+  // reconstruct's options for calibrating solves (pipeline/reconstruct.cc):
+  // held line-patch normals with the stiffness but not the encoder zero (so
+  // not with all), a function tolerance of at most 1e-6, the lever arm
+  // solved first without the contacts and then held.
+  if (o.calibration.stiffness_scale && !o.calibration.encoder_offset)
+    o.contact.hold_line_patch_normals = true;
+  if (o.calibration.Any()) o.function_tolerance = std::min(o.function_tolerance, 1e-6);
+  estimation::BatchSmoother::Options lever = o;
+  lever.calibration.SetStates("mocap_lever_arm", nullptr);
+  estimation::SmootherInput no_contacts = *in;
+  no_contacts.contacts.clear();
+  estimation::BatchSmoother::Summary summary, lever_summary;
+  long faults = 0;
+  for (auto _ : state) {
+    estimation::BatchSmoother::Options contact = o;
+    if (all) {
+      estimation::BatchSmoother first(lever);
+      if (!first.Solve(no_contacts, &lever_summary) ||
+          !lever_summary.calibration.covariance_ok) {
+        state.SkipWithError("the lever-arm solve failed");
+        return;
+      }
+      for (int a = 0; a < 3; ++a)
+        contact.p_BM_m[a] =
+            lever_summary.calibration.estimates[static_cast<size_t>(a)].value;
+      contact.calibration.lever_arm = false;
+    }
+    estimation::BatchSmoother smoother(contact);
+    const long f0 = MinorFaults();
+    if (!smoother.Solve(*in, &summary)) {
+      state.SkipWithError(summary.message.c_str());
+      return;
+    }
+    faults = MinorFaults() - f0;
+  }
+  Counters(summary, faults, state);
+  if (all) {
+    state.counters["lever_solve_s"] = lever_summary.solve_time_s;
+    state.counters["lever_iterations"] = lever_summary.iterations;
+    state.counters["lever_calib_cov_s"] = lever_summary.calibration.covariance_time_s;
+    state.counters["total_solve_s"] = lever_summary.solve_time_s + summary.solve_time_s;
+  }
 }
 BENCHMARK(BM_BatchSmootherCalibration)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+// All five states in one solve with the contacts, at the default function
+// tolerance: what this bench's Arg 1 timed before (the history's figures).
+void BM_BatchSmootherCalibrationJoint(benchmark::State& state) {
+  const estimation::SmootherInput* in = CalibWallInput();
+  if (in == nullptr) {
+    state.SkipWithError("no log");
+    return;
+  }
+  const CliHeap heap;
+  estimation::BatchSmoother::Options o = BaseOptions();
+  o.calibration.SetStates(state.range(0) ? "all" : "none", nullptr);
+  estimation::BatchSmoother smoother(o);
+  estimation::BatchSmoother::Summary summary;
+  long faults = 0;
+  for (auto _ : state) {
+    const long f0 = MinorFaults();
+    if (!smoother.Solve(*in, &summary)) {
+      state.SkipWithError(summary.message.c_str());
+      return;
+    }
+    faults = MinorFaults() - f0;
+  }
+  Counters(summary, faults, state);
+}
+BENCHMARK(BM_BatchSmootherCalibrationJoint)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace feeler::bench
