@@ -148,8 +148,9 @@ bool Replay(const estimation::SmootherInput& in, estimation::WindowEstimator* es
 // Counters: the time of each Solve call (median, p99, max, ms; Ceres, the
 // covariances and the marginalization included), in wall-clock time and in
 // the thread's CPU time (solve_cpu_*: not inflated by preemption on a loaded
-// machine), its parts (median, ms: Ceres, covariances, marginalization) and
-// the replay speed in × real time.
+// machine), its parts (median, ms: Ceres, covariances, marginalization), the
+// mean number of Ceres iterations per solve, the solves that converged and
+// those stopped by a cap, and the replay speed in × real time.
 void BM_WindowReplayPoolWall(benchmark::State& state) {
   estimation::SmootherInput in;
   if (!PoolWallInput(state.range(1) != 0, &in)) {
@@ -164,8 +165,11 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
       1e-9 * static_cast<double>(in.imu.back().stamp_ns - in.imu.front().stamp_ns);
   std::vector<double> solve_ms, solve_cpu_ms, ceres_ms, covariance_ms, marginalization_ms;
   double replay_s = 0;
-  int capped = 0;
+  int capped = 0, converged = 0;
+  double iterations = 0;
   for (auto _ : state) {
+    iterations = 0;
+    converged = 0;
     solve_ms.clear();
     solve_cpu_ms.clear();
     ceres_ms.clear();
@@ -184,6 +188,8 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
               covariance_ms.push_back(1e3 * s.covariance_time_s);
               marginalization_ms.push_back(1e3 * s.marginalization_time_s);
               if (s.hit_cap) ++capped;
+              if (s.converged) ++converged;
+              iterations += s.iterations;
             },
             &error)) {
       state.SkipWithError(error.c_str());
@@ -205,6 +211,8 @@ void BM_WindowReplayPoolWall(benchmark::State& state) {
   const size_t n = solve_ms.size();
   state.counters["solves"] = static_cast<double>(n);
   state.counters["capped"] = capped;
+  state.counters["converged"] = converged;
+  state.counters["iterations_mean"] = n ? iterations / static_cast<double>(n) : 0.0;
   state.counters["solve_median_ms"] = n ? solve_ms[n / 2] : 0.0;
   state.counters["solve_p99_ms"] =
       n ? solve_ms[std::min(n - 1, static_cast<size_t>(std::ceil(0.99 * n)) - 1)] : 0.0;
