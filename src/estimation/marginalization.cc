@@ -318,6 +318,30 @@ bool MarginalizationPrior::Evaluate(double const* const* parameters, double* res
   return true;
 }
 
+namespace {
+
+// The Cholesky factor L of the symmetric A (its lower triangle read) and
+// L⁻¹, when A is positive definite with every eigenvalue above
+// `relative_eps` of the largest, which tr(A) tr(A⁻¹) < 1 / relative_eps
+// certifies (λ_max ≤ tr(A) and λ_min ≥ 1 / tr(A⁻¹), tr(A⁻¹) = ‖L⁻¹‖²_F):
+// then an eigen-decomposition would keep every eigenvalue, and the factor
+// gives its results (A⁻¹, a square root of A) to round-off at a fraction of
+// its cost. False otherwise (not positive definite, or too ill-conditioned
+// for the certificate).
+bool CertifiedCholesky(const Eigen::MatrixXd& A, double relative_eps, Eigen::MatrixXd* L,
+                       Eigen::MatrixXd* L_inv) {
+  const int n = static_cast<int>(A.rows());
+  const Eigen::LLT<Eigen::MatrixXd> llt(A);
+  if (llt.info() != Eigen::Success) return false;
+  *L = llt.matrixL();
+  *L_inv = L->triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(n, n));
+  const double trace = A.trace(), trace_inv = L_inv->squaredNorm();
+  return std::isfinite(trace * trace_inv) && trace > 0 &&
+         trace * trace_inv * relative_eps < 1.0;
+}
+
+}  // namespace
+
 MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
                                         int dropped_size, const Eigen::MatrixXd& H,
                                         const Eigen::VectorXd& b, double relative_eps) {
@@ -326,40 +350,61 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
   FEELER_ESTIMATION_CHECK(d >= 0 && n > 0 && b.size() == H.rows(),
                           "marginalization: system sizes");
   if (!H.allFinite() || !b.allFinite()) return nullptr;
-  // H_dd⁻¹ by its eigen-decomposition (a pseudo-inverse: directions the
-  // dropped factors do not constrain carry no information).
+  // H_dd⁻¹: by its Cholesky factor when no eigenvalue would be dropped
+  // (CertifiedCholesky), else by its eigen-decomposition (a pseudo-inverse:
+  // directions the dropped factors do not constrain carry no information).
   Eigen::MatrixXd Hs = H.bottomRightCorner(n, n);
   Eigen::VectorXd bs = b.tail(n);
+  Eigen::MatrixXd L, L_inv;
   if (d > 0) {
     const Eigen::MatrixXd Hdd =
         0.5 * (H.topLeftCorner(d, d) + H.topLeftCorner(d, d).transpose());
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hdd);
-    if (eig.info() != Eigen::Success) return nullptr;
-    const double max_ev = std::max(eig.eigenvalues().maxCoeff(), 0.0);
-    const Eigen::VectorXd inv = (eig.eigenvalues().array() > relative_eps * max_ev)
-                                    .select(eig.eigenvalues().array().inverse(), 0.0);
-    const Eigen::MatrixXd Hdd_inv =
-        eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
     const Eigen::MatrixXd Hkd = H.bottomLeftCorner(n, d);
-    Hs -= Hkd * Hdd_inv * Hkd.transpose();
-    bs -= Hkd * Hdd_inv * b.head(d);
+    if (CertifiedCholesky(Hdd, relative_eps, &L, &L_inv)) {
+      // Hkd Hdd⁻¹ Hkdᵀ = Wᵀ W with W = L⁻¹ Hkdᵀ.
+      const Eigen::MatrixXd W = L_inv.triangularView<Eigen::Lower>() * Hkd.transpose();
+      Hs.noalias() -= W.transpose() * W;
+      const Eigen::VectorXd w = L_inv.triangularView<Eigen::Lower>() * b.head(d);
+      bs.noalias() -= W.transpose() * w;
+    } else {
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hdd);
+      if (eig.info() != Eigen::Success) return nullptr;
+      const double max_ev = std::max(eig.eigenvalues().maxCoeff(), 0.0);
+      const Eigen::VectorXd inv = (eig.eigenvalues().array() > relative_eps * max_ev)
+                                      .select(eig.eigenvalues().array().inverse(), 0.0);
+      const Eigen::MatrixXd Hdd_inv =
+          eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+      Hs -= Hkd * Hdd_inv * Hkd.transpose();
+      bs -= Hkd * Hdd_inv * b.head(d);
+    }
   }
-  // H* = V Λ Vᵀ; S = Λ^½ Vᵀ and r0 = Λ^-½ Vᵀ b* over the eigenvalues kept.
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (Hs + Hs.transpose()));
-  if (eig.info() != Eigen::Success) return nullptr;
-  const Eigen::VectorXd& ev = eig.eigenvalues();
-  const double max_ev = ev.maxCoeff();
-  if (!(max_ev > 0)) return nullptr;
-  std::vector<int> rows;
-  for (int k = 0; k < n; ++k)
-    if (ev[k] > relative_eps * max_ev) rows.push_back(k);
-  Eigen::MatrixXd S(rows.size(), n);
-  Eigen::VectorXd r0(rows.size());
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const double lambda = ev[rows[i]];
-    const Eigen::VectorXd v = eig.eigenvectors().col(rows[i]);
-    S.row(i) = std::sqrt(lambda) * v.transpose();
-    r0[i] = v.dot(bs) / std::sqrt(lambda);
+  const Eigen::MatrixXd Hs_sym = 0.5 * (Hs + Hs.transpose());
+  Eigen::MatrixXd S;
+  Eigen::VectorXd r0;
+  if (CertifiedCholesky(Hs_sym, relative_eps, &L, &L_inv)) {
+    // H* = L Lᵀ: S = Lᵀ and r0 = L⁻¹ b*, so that SᵀS = H* and Sᵀr0 = b* (the
+    // same prior as the eigen-decomposition's S = Λ^½ Vᵀ, r0 = Λ^-½ Vᵀ b*,
+    // up to an orthogonal transform of its residual: the same cost).
+    S = L.transpose();
+    r0.noalias() = L_inv.triangularView<Eigen::Lower>() * bs;
+  } else {
+    // H* = V Λ Vᵀ; S = Λ^½ Vᵀ and r0 = Λ^-½ Vᵀ b* over the eigenvalues kept.
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hs_sym);
+    if (eig.info() != Eigen::Success) return nullptr;
+    const Eigen::VectorXd& ev = eig.eigenvalues();
+    const double max_ev = ev.maxCoeff();
+    if (!(max_ev > 0)) return nullptr;
+    std::vector<int> rows;
+    for (int k = 0; k < n; ++k)
+      if (ev[k] > relative_eps * max_ev) rows.push_back(k);
+    S.resize(static_cast<Eigen::Index>(rows.size()), n);
+    r0.resize(static_cast<Eigen::Index>(rows.size()));
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const double lambda = ev[rows[i]];
+      const Eigen::VectorXd v = eig.eigenvectors().col(rows[i]);
+      S.row(static_cast<Eigen::Index>(i)) = std::sqrt(lambda) * v.transpose();
+      r0[static_cast<Eigen::Index>(i)] = v.dot(bs) / std::sqrt(lambda);
+    }
   }
   int ambient = 0;
   for (const BlockRef& block : kept) ambient += block.size;

@@ -78,11 +78,11 @@ class MarginalizationPrior : public ceres::CostFunction {
   Eigen::MatrixXd StS_;  // SᵀS
 };
 
-/// The system over `dropped` then `kept` blocks (H, b from Linearise in that
-/// order) with the dropped ones eliminated, as a prior on `kept` at their
-/// current values. Eigenvalues below `relative_eps` of the largest (of H_dd
-/// for its inverse, of H* for S) are dropped. Null when H* has no positive
-/// eigenvalue or is not finite.
+/// The system over `dropped` then `kept` blocks (H, b from Linearise in that order) with
+/// the dropped ones eliminated, as a prior on `kept` at their current values. Eigenvalues
+/// below `relative_eps` of the largest (of H_dd, of H* for S) are dropped; where tr(A)
+/// tr(A⁻¹) < 1 / relative_eps shows none would be, A is Cholesky-factored: S = Lᵀ,
+/// r0 = L⁻¹ b* (the same quadratic). Null when H* has no positive eigenvalue or is NaN.
 MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
                                         int dropped_size, const Eigen::MatrixXd& H,
                                         const Eigen::VectorXd& b,

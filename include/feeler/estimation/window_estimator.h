@@ -26,8 +26,8 @@
 //
 //   r = S (x ⊟ x0) + r0,   Sᵀ S = H*,  Sᵀ r0 = b*
 //
-// (S = Λ^½ Vᵀ from the eigen-decomposition of H*, eigenvalues below 1e-9 of
-// the largest dropped). x0 is the estimate at marginalization, frozen:
+// (S = Λ^½ Vᵀ of H*'s eigen-decomposition, eigenvalues below 1e-9 of the largest
+// dropped; Lᵀ of its Cholesky factor if none is). x0, the estimate then, is frozen:
 // first-estimate Jacobians. The kept states are the next keyframe and the
 // patches of the system that a later keyframe still touches; the patches
 // that no keyframe of the window touches any more are marginalized with the
