@@ -40,15 +40,139 @@ class TimeCapAfterFirstStep : public ceres::IterationCallback {
   TimeCapAfterFirstStep(Clock::time_point start, double cap_s)
       : start_(start), cap_s_(cap_s) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    // A rejected step whose Gauss–Newton model promised less than
+    // kModelDecreaseTol: the solve is as converged as it gets (see below).
+    if (s.iteration >= 1 && !s.step_is_successful && s.relative_decrease != 0 &&
+        std::abs(s.cost_change / s.relative_decrease) < kModelDecreaseTol) {
+      stopped_converged_ = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
     return s.iteration >= 1 && SecondsSince(start_) >= cap_s_
                ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
                : ceres::SOLVER_CONTINUE;
   }
+  bool stopped_converged() const { return stopped_converged_; }
+
+  // The cost is ½ Σ of whitened residuals squared (½ χ²). Near the optimum
+  // the Gauss–Newton step often raises the cost (the bias-correction
+  // Jacobians are first order), and Dogleg then halves its trust region
+  // without changing the step until the region binds: on the 70 s pool_wall
+  // replay 623 of the 828 iterations of the solves of 8 or more were
+  // rejected, 419 of them the same candidate again, most with a model
+  // decrease of 1e-3 to 1e-2. What such a step promises bounds what the
+  // remaining iterations can gain: a decrease of 0.01 is a move of
+  // √(2 · 0.01) ≈ 0.14 standard deviations along the step. Stopping there
+  // leaves the window's trajectory, contact and map RMS within 0.1 µm and
+  // its NEES fraction equal on pool_wall, corner and pillar seeds 1-3, with
+  // 8 % fewer iterations and a quarter fewer solves stopped by a cap.
+  static constexpr double kModelDecreaseTol = 0.01;
 
  private:
   Clock::time_point start_;
   double cap_s_;
+  bool stopped_converged_ = false;
 };
+
+// A factor evaluated with its Jacobians at every call, the residuals and
+// Jacobians of the last two points kept: a call at one of them (the same
+// parameter values, bit for bit) copies them. Ceres evaluates an accepted
+// step's point twice (its cost, then its Jacobian); a solve that stops on
+// its function tolerance evaluates a candidate that it does not take after
+// the last Jacobian; the covariances and the marginalization linearise at
+// the solution, and the next solve starts there for every factor that no new
+// keyframe touches. With two points kept, each of these is one evaluation.
+// The Jacobians cost little beside the residuals for these factors (the
+// propagated pose and its rotations are shared), so the points evaluated for
+// their cost alone (a rejected or untaken candidate) cost little more: on
+// the 70 s pool_wall replay ~16 % less CPU, results within 0.1 µm (the same
+// values; the order of some sums differs). Owns the factor; not thread-safe
+// (the window solves on one thread).
+class LastPointsCache final : public ceres::CostFunction {
+ public:
+  explicit LastPointsCache(std::unique_ptr<ceres::CostFunction> cost)
+      : cost_(std::move(cost)) {
+    set_num_residuals(cost_->num_residuals());
+    *mutable_parameter_block_sizes() = cost_->parameter_block_sizes();
+    FEELER_ESTIMATION_CHECK(parameter_block_sizes().size() <= kMaxBlocks,
+                            "cached factor: too many parameter blocks");
+    size_t ambient = 0;
+    for (const int32_t n : parameter_block_sizes()) ambient += static_cast<size_t>(n);
+    const size_t m = static_cast<size_t>(num_residuals());
+    for (Point& p : points_) {
+      p.x.resize(ambient);
+      p.r.resize(m);
+      p.J.resize(ambient * m);
+    }
+  }
+
+  bool Evaluate(double const* const* x, double* residuals,
+                double** jacobians) const override {
+    const std::vector<int32_t>& sizes = parameter_block_sizes();
+    const size_t m = static_cast<size_t>(num_residuals());
+    int k = Find(x);
+    if (k < 0) {
+      k = newest_ == 0 ? 1 : 0;  // the older point makes room
+      Point& p = points_[k];
+      p.valid = false;
+      double* J[kMaxBlocks];
+      size_t o = 0, a = 0;
+      for (size_t b = 0; b < sizes.size(); ++b) {
+        J[b] = p.J.data() + o;
+        o += m * static_cast<size_t>(sizes[b]);
+        std::copy(x[b], x[b] + sizes[b], p.x.data() + a);
+        a += static_cast<size_t>(sizes[b]);
+      }
+      if (!cost_->Evaluate(x, p.r.data(), J)) return false;
+      p.valid = true;
+    }
+    newest_ = k;
+    const Point& p = points_[k];
+    std::copy(p.r.begin(), p.r.end(), residuals);
+    if (jacobians != nullptr) {
+      size_t o = 0;
+      for (size_t b = 0; b < sizes.size(); ++b) {
+        const size_t n = m * static_cast<size_t>(sizes[b]);
+        if (jacobians[b] != nullptr)
+          std::copy(p.J.data() + o, p.J.data() + o + n, jacobians[b]);
+        o += n;
+      }
+    }
+    return true;
+  }
+
+ private:
+  static constexpr size_t kMaxBlocks = 8;
+  struct Point {
+    bool valid = false;
+    std::vector<double> x, r, J;  // J: the blocks' row-major Jacobians in turn
+  };
+
+  // The kept point at x, or −1.
+  int Find(double const* const* x) const {
+    const std::vector<int32_t>& sizes = parameter_block_sizes();
+    for (int k = 0; k < 2; ++k) {
+      const Point& p = points_[k];
+      if (!p.valid) continue;
+      bool same = true;
+      size_t a = 0;
+      for (size_t b = 0; same && b < sizes.size(); ++b) {
+        same = std::equal(x[b], x[b] + sizes[b], p.x.data() + a);
+        a += static_cast<size_t>(sizes[b]);
+      }
+      if (same) return k;
+    }
+    return -1;
+  }
+
+  std::unique_ptr<ceres::CostFunction> cost_;
+  mutable Point points_[2];
+  mutable int newest_ = 0;
+};
+
+// `cost` in a LastPointsCache.
+ceres::CostFunction* Cached(ceres::CostFunction* cost) {
+  return new LastPointsCache(std::unique_ptr<ceres::CostFunction>(cost));
+}
 
 using Matrix15d = Eigen::Matrix<double, 15, 15>;
 constexpr int kKeyframeTangent = 15;  // φ/2 (Ceres' δ), p, v, b_g, b_a
@@ -379,7 +503,7 @@ struct WindowEstimator::Impl {
     // one's propagated.
     if (newest_covariance_ok)
       newest_covariance = PropagateCovariance(latest, prev, newest_covariance);
-    k->imu_from_previous.reset(internal::ImuFactor::Create(latest));
+    k->imu_from_previous.reset(Cached(internal::ImuFactor::Create(latest)));
     k->bias_from_previous.reset(
         internal::BiasWalkFactor::Create(latest.dt_s(), options.imu_noise));
     AddBlocks(k.get());
@@ -496,8 +620,9 @@ struct WindowEstimator::Impl {
     }
     pending_depth.erase(pending_depth.begin(), pending_depth.begin() + n);
     for (auto& [k, stack] : stacks) {
-      problem->AddResidualBlock(stack.get(), nullptr, k->q, k->p, k->v, k->b);
-      k->measurements.emplace_back(stack.release());
+      k->measurements.emplace_back(Cached(stack.release()));
+      problem->AddResidualBlock(k->measurements.back().get(), nullptr, k->q, k->p, k->v,
+                                k->b);
     }
     n = 0;
     for (; n < pending_contacts.size(); ++n) {
@@ -582,9 +707,9 @@ struct WindowEstimator::Impl {
     to_sample.Reset(k->bias(), false);
     if (c.t_ns > k->stamp_ns) to_sample.IntegrateSamples(imu, k->stamp_ns, c.t_ns);
     ContactRef ref;
-    ref.cost.reset(internal::PlaneContactFactor::Create(
+    ref.cost.reset(Cached(internal::PlaneContactFactor::Create(
         to_sample, options.contact.rod->model(), options.contact.p_BA_m, c.theta_rad,
-        c.psi_rad, options.contact.rod->tip_radius(), sigma_m));
+        c.psi_rad, options.contact.rod->tip_radius(), sigma_m)));
     ref.patch = P;
     problem->AddResidualBlock(ref.cost.get(), contact_loss.get(), k->q, k->p, k->v, k->b,
                               P->x, P->x + 3);
@@ -953,7 +1078,11 @@ bool WindowEstimator::Solve(Summary* summary) {
   // ---- solve
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  // Eigen's sparse LDLᵀ: for the window's ~165 tangent coordinates its set-up
+  // per solve (ordering, symbolic analysis) costs less than SuiteSparse's;
+  // the 70 s pool_wall replay ~6 % less CPU (CXSparse: as SuiteSparse;
+  // SPARSE_SCHUR and DENSE_SCHUR slower), results within 0.1 µm.
+  solver_options.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
   solver_options.max_num_iterations = m.options.max_iterations;
   const auto t_solve = Clock::now();
   // The time cap from the first step on (TimeCapAfterFirstStep); Ceres' own
@@ -982,8 +1111,14 @@ bool WindowEstimator::Solve(Summary* summary) {
   summary->final_cost = solver_summary.final_cost;
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE;
   summary->hit_cap = solver_summary.termination_type == ceres::NO_CONVERGENCE ||
-                     solver_summary.termination_type == ceres::USER_SUCCESS;
+                     (solver_summary.termination_type == ceres::USER_SUCCESS &&
+                      !time_cap.stopped_converged());
   summary->message = solver_summary.message;
+  if (time_cap.stopped_converged()) {
+    summary->converged = true;
+    summary->message =
+        "a rejected step's model decrease is below the tolerance (converged)";
+  }
   if (solver_summary.termination_type == ceres::FAILURE ||
       solver_summary.termination_type == ceres::USER_FAILURE) {
     for (size_t i = 0; i < m.window.size(); ++i) {

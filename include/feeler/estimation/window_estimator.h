@@ -40,10 +40,10 @@
 //
 // The Ceres problem persists across solves: keyframes, patches and factors
 // are added as they arrive and removed with the states they touch when they
-// are marginalized. Each Solve is Levenberg–Marquardt with
-// SPARSE_NORMAL_CHOLESKY, capped at `max_iterations` and `max_solve_time_s`;
-// then the marginal covariances of the oldest and the newest keyframes and of
-// the patches from the window's Hessian.
+// are marginalized. Each Solve is Dogleg, SPARSE_NORMAL_CHOLESKY (Eigen's), capped at
+// `max_iterations` and `max_solve_time_s`, converged at a relative cost change of 1e-6 or
+// at a rejected step that promised < 0.01 (½ χ²); factors keep their last two points'
+// evaluations. Then the marginal covariances (oldest, newest keyframe, patches) from H.
 //
 // Usage (a replay or a driver loop):
 //   WindowEstimator estimator(WindowEstimator::Options::FromConfig(system));
