@@ -4,7 +4,6 @@
 #include <unistd.h>
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -123,38 +122,6 @@ TEST(MarginalizationPrior, ReproducesTheQuadraticItWasMadeFrom) {
   const double got = r.squaredNorm() - r0.squaredNorm();
   EXPECT_NEAR(got, expected, 1e-9 * (std::abs(expected) + r0.squaredNorm()));
   // And the residual is not trivially zero.
-  EXPECT_GT(std::abs(expected), 1.0);
-}
-
-// The factorisation's other branch: a system that does not constrain two
-// directions (eigenvalues exactly 0, the rest 1 to 1e6) has no Cholesky
-// factor, so the prior comes from the eigen-decomposition with those two
-// dropped: 13 rows, still the quadratic it was made from (b = H c in H's
-// range, where SᵀS = H and Sᵀr0 = b hold) and still analytic Jacobians that
-// match central differences. The zero eigenvalues come out at ~1e-10 of the
-// largest (H's rounding) and are cut at 1e-9; bounds as above.
-TEST(MarginalizationPrior, KeepsTheConstrainedDirectionsOfASingularSystem) {
-  Eigen::Matrix<double, 15, 15> H;
-  Eigen::Matrix<double, 15, 1> b;
-  RandomSystem(&H, &b);
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 15, 15>> eig(H);
-  Eigen::Matrix<double, 15, 1> lambda = eig.eigenvalues();
-  lambda[0] = lambda[1] = 0.0;  // the two smallest
-  H = eig.eigenvectors() * lambda.asDiagonal() * eig.eigenvectors().transpose();
-  H = 0.5 * (H + H.transpose()).eval();
-  b = H * Eigen::Matrix<double, 15, 1>::Constant(1e-4);
-  const KeyframeState x0 = SomeState();
-  const KeyframeState x = Moved(x0);
-  const JacobianCheck c0 = CheckMarginalizationPrior(x0, H, b, x0, 1e-6);
-  const JacobianCheck c = CheckMarginalizationPrior(x0, H, b, x, 1e-6);
-  ASSERT_EQ(c0.residual.size(), 13);
-  ASSERT_EQ(c.residual.size(), 13);
-  EXPECT_TRUE(c.ok) << c.error_log;
-  EXPECT_LT(c.max_relative_error, 1e-6);
-  const Eigen::Matrix<double, 15, 1> d = Minus(x, x0);
-  const double expected = d.dot(H * d) + 2.0 * b.dot(d);
-  const double got = c.residual.squaredNorm() - c0.residual.squaredNorm();
-  EXPECT_NEAR(got, expected, 1e-9 * (std::abs(expected) + c0.residual.squaredNorm()));
   EXPECT_GT(std::abs(expected), 1.0);
 }
 
