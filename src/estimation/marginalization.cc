@@ -318,6 +318,21 @@ bool MarginalizationPrior::Evaluate(double const* const* parameters, double* res
   return true;
 }
 
+namespace {
+// The Jacobi scaling s = diag(H)^-½ (1 where the diagonal is not > 0): the
+// eigenvalue cut is taken on s H s, whose diagonal is 1, so that it drops
+// directions that the system does not determine, not those that are merely
+// in larger units (a keyframe's information on its gyro bias is ~1e11 of that
+// on a position along a wall that only the IMU and a motion prior bound:
+// cut relative to the largest eigenvalue of H itself, that direction was
+// dropped from every prior).
+Eigen::VectorXd JacobiScale(const Eigen::MatrixXd& H) {
+  Eigen::VectorXd s(H.rows());
+  for (int i = 0; i < H.rows(); ++i) s[i] = H(i, i) > 0 ? 1.0 / std::sqrt(H(i, i)) : 1.0;
+  return s;
+}
+}  // namespace
+
 MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
                                         int dropped_size, const Eigen::MatrixXd& H,
                                         const Eigen::VectorXd& b, double relative_eps) {
@@ -333,19 +348,24 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
   if (d > 0) {
     const Eigen::MatrixXd Hdd =
         0.5 * (H.topLeftCorner(d, d) + H.topLeftCorner(d, d).transpose());
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hdd);
+    const Eigen::VectorXd sd = JacobiScale(Hdd);
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sd.asDiagonal() * Hdd *
+                                                             sd.asDiagonal());
     if (eig.info() != Eigen::Success) return nullptr;
     const double max_ev = std::max(eig.eigenvalues().maxCoeff(), 0.0);
     const Eigen::VectorXd inv = (eig.eigenvalues().array() > relative_eps * max_ev)
                                     .select(eig.eigenvalues().array().inverse(), 0.0);
-    const Eigen::MatrixXd Hdd_inv =
-        eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+    const Eigen::MatrixXd V = sd.asDiagonal() * eig.eigenvectors();
+    const Eigen::MatrixXd Hdd_inv = V * inv.asDiagonal() * V.transpose();
     const Eigen::MatrixXd Hkd = H.bottomLeftCorner(n, d);
     Hs -= Hkd * Hdd_inv * Hkd.transpose();
     bs -= Hkd * Hdd_inv * b.head(d);
   }
   // H* = V Λ Vᵀ; S = Λ^½ Vᵀ and r0 = Λ^-½ Vᵀ b* over the eigenvalues kept.
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (Hs + Hs.transpose()));
+  const Eigen::MatrixXd Hsym = 0.5 * (Hs + Hs.transpose());
+  const Eigen::VectorXd ss = JacobiScale(Hsym);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(ss.asDiagonal() * Hsym *
+                                                           ss.asDiagonal());
   if (eig.info() != Eigen::Success) return nullptr;
   const Eigen::VectorXd& ev = eig.eigenvalues();
   const double max_ev = ev.maxCoeff();
@@ -358,8 +378,8 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
   for (size_t i = 0; i < rows.size(); ++i) {
     const double lambda = ev[rows[i]];
     const Eigen::VectorXd v = eig.eigenvectors().col(rows[i]);
-    S.row(i) = std::sqrt(lambda) * v.transpose();
-    r0[i] = v.dot(bs) / std::sqrt(lambda);
+    S.row(i) = std::sqrt(lambda) * v.cwiseQuotient(ss).transpose();
+    r0[i] = v.cwiseProduct(ss).dot(bs) / std::sqrt(lambda);
   }
   int ambient = 0;
   for (const BlockRef& block : kept) ambient += block.size;

@@ -81,7 +81,9 @@ class MarginalizationPrior : public ceres::CostFunction {
 /// The system over `dropped` then `kept` blocks (H, b from Linearise in that
 /// order) with the dropped ones eliminated, as a prior on `kept` at their
 /// current values. Eigenvalues below `relative_eps` of the largest (of H_dd
-/// for its inverse, of H* for S) are dropped. Null when H* has no positive
+/// for its inverse, of H* for S) are dropped, both taken on the system scaled
+/// to a unit diagonal (diag(H)^-½ H diag(H)^-½: the cut is on what the system
+/// does not determine, not on the units' spread). Null when H* has no positive
 /// eigenvalue or is not finite.
 MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
                                         int dropped_size, const Eigen::MatrixXd& H,

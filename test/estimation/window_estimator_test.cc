@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -123,6 +124,39 @@ TEST(MarginalizationPrior, ReproducesTheQuadraticItWasMadeFrom) {
   EXPECT_NEAR(got, expected, 1e-9 * (std::abs(expected) + r0.squaredNorm()));
   // And the residual is not trivially zero.
   EXPECT_GT(std::abs(expected), 1.0);
+}
+
+// A keyframe's information in the mocap-free window: the gyro bias known to
+// ~3e-6 rad/s (1e11), the position along a wall bound only by the motion
+// prior (σ ≈ 1 m, 1), the rest between, with correlations. The smallest
+// eigenvalue is ~1e-11 of the largest, a direction the system does determine;
+// cut relative to H's own largest eigenvalue (1e-9) the prior dropped it, so
+// the along-wall σ read 10⁵–10⁶ mm or the covariance failed. The cut on the
+// Jacobi-scaled system keeps it: all 15 rows, and the quadratic reproduced
+// (relative 1e-6: κ ≈ 1e11 times 1e-16 rounding, with margin).
+TEST(MarginalizationPrior, KeepsAWeakDirectionBesideAStrongOneInOtherUnits) {
+  Eigen::Matrix<double, 15, 15> C;
+  Eigen::Matrix<double, 15, 1> b;
+  RandomSystem(&C, &b);
+  // C: a correlation-like matrix, eigenvalues 1…1e6, scaled to 1 on the diagonal.
+  const Eigen::Matrix<double, 15, 1> c = C.diagonal().cwiseSqrt().cwiseInverse();
+  C = c.asDiagonal() * C * c.asDiagonal();
+  Eigen::Matrix<double, 15, 1> info;
+  info << 1e8, 1e8, 1e8, 1e6, 1.0, 1e6, 1e4, 1e2, 1e4, 1e11, 1e11, 1e11, 1e6, 1e6, 1e6;
+  const Eigen::Matrix<double, 15, 1> s = info.cwiseSqrt();
+  const Eigen::Matrix<double, 15, 15> H = s.asDiagonal() * C * s.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 15, 15>> eig(H);
+  ASSERT_LT(eig.eigenvalues().minCoeff(), 1e-9 * eig.eigenvalues().maxCoeff());
+  b = s.asDiagonal() * b;
+  const KeyframeState x0 = SomeState();
+  const KeyframeState x = Moved(x0);
+  const Eigen::VectorXd r0 = CheckMarginalizationPrior(x0, H, b, x0, 1e-6).residual;
+  const Eigen::VectorXd r = CheckMarginalizationPrior(x0, H, b, x, 1e-6).residual;
+  ASSERT_EQ(r.size(), 15);
+  const Eigen::Matrix<double, 15, 1> d = Minus(x, x0);
+  const double expected = d.dot(H * d) + 2.0 * b.dot(d);
+  EXPECT_NEAR(r.squaredNorm() - r0.squaredNorm(), expected,
+              1e-6 * (std::abs(expected) + r0.squaredNorm()));
 }
 
 // A patch's prior (n on the unit sphere, d), probed 0.2 rad and 5 mm away
