@@ -5,6 +5,7 @@
 #include <ceres/sized_cost_function.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -129,6 +130,25 @@ class FixedPlaneContactFactor : public ceres::SizedCostFunction<1, 4, 3, 3, 6> {
   Eigen::Vector3d g_theta_B_, g_psi_B_;
   double theta_var_, psi_var_, rest_var_;
 };
+
+// The variance of a contact's distance from a fixed wall n·x = d,
+// e = n·(p_WB + R_WB p_BC) − d, for the association gate: the pose's
+// covariance `cov_pose` over (φ, δp) (R_WB = Exp(φ) R̂_WB, φ in W; p_WB =
+// p̂_WB + δp), ∂e/∂φ = (R_WB p_BC × n)ᵀ, ∂e/∂p = nᵀ; plus the contact's
+// localisation covariance `cov_B` (in B) along n and the wall's offset σ.
+inline double FixedPlaneDistanceVariance(const Eigen::Vector3d& n_W,
+                                         const Eigen::Matrix3d& R_WB,
+                                         const Eigen::Vector3d& p_BC,
+                                         const Eigen::Matrix<double, 6, 6>& cov_pose,
+                                         const Eigen::Matrix3d& cov_B,
+                                         double wall_std_m) {
+  Eigen::Matrix<double, 6, 1> J;
+  J.head<3>() = (R_WB * p_BC).cross(n_W);
+  J.tail<3>() = n_W;
+  const Eigen::Vector3d n_B = R_WB.transpose() * n_W;
+  return std::max(0.0, J.dot(cov_pose * J)) + std::max(0.0, n_B.dot(cov_B * n_B)) +
+         wall_std_m * wall_std_m;
+}
 
 // The body's velocity as a first-order Gauss–Markov process between
 // consecutive keyframes (the mocap-free motion prior): a ROV in still water

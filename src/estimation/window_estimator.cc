@@ -218,6 +218,8 @@ bool WindowEstimator::Options::IsValid(std::string* error) const {
           std::isfinite(w.d_m)))
       return fail("fixed_planes: normals must be unit, offsets finite");
   if (!(fixed_plane_gate_m > 0)) return fail("fixed_plane_gate_m: must be > 0");
+  if (!(fixed_plane_gate_sigmas >= 0 && std::isfinite(fixed_plane_gate_sigmas)))
+    return fail("fixed_plane_gate_sigmas: must be >= 0");
   if (!(velocity_gauss_markov_std_m_s >= 0 &&
         std::isfinite(velocity_gauss_markov_std_m_s) &&
         velocity_gauss_markov_time_s > 0 && std::isfinite(velocity_gauss_markov_time_s)))
@@ -609,13 +611,22 @@ struct WindowEstimator::Impl {
     const Eigen::Vector3d normal_W =
         has_normal ? Eigen::Vector3d(R_WB * c.normal_W.normalized()) : Eigen::Vector3d();
     const double cos_gate = std::cos(options.contact.patches.normal_gate_rad);
+    const bool mahalanobis = options.fixed_plane_gate_sigmas > 0 && newest_covariance_ok;
+    const Eigen::Matrix<double, 6, 6> cov_pose = newest_covariance.topLeftCorner<6, 6>();
     const Options::FixedPlane* best = nullptr;
-    double best_m = options.fixed_plane_gate_m;
+    double best_score = 0.0;
     for (const Options::FixedPlane& w : options.fixed_planes) {
       if (has_normal && normal_W.dot(w.n_W) < cos_gate) continue;
       const double e = std::abs(w.n_W.dot(p_WC) - w.d_m);
-      if (e <= best_m) {
-        best_m = e;
+      double gate = options.fixed_plane_gate_m, score = e / gate;
+      if (mahalanobis) {
+        const double sigma = std::sqrt(internal::FixedPlaneDistanceVariance(
+            w.n_W, R_WB, c.p_WC, cov_pose, c.cov_W, w.offset_std_m));
+        gate = std::max(gate, options.fixed_plane_gate_sigmas * sigma);
+        score = e / sigma;
+      }
+      if (e <= gate && (best == nullptr || score < best_score)) {
+        best_score = score;
         best = &w;
       }
     }

@@ -108,6 +108,7 @@ class WindowEstimator {
     struct FixedPlane {
       Eigen::Vector3d n_W = Eigen::Vector3d::UnitX();
       double d_m = 0.0;
+      double offset_std_m = 0.0;  ///< The wall's own σ, for the gate.
     };
     /// When not empty, every contact is in the body frame B at its instant
     /// (p_WC and normal_W localised with the identity pose): it is placed in
@@ -117,8 +118,16 @@ class WindowEstimator {
     /// contact.patches.normal_gate_rad of the contact's and whose distance is
     /// within fixed_plane_gate_m. The walls are constants and no patch is
     /// made; a contact near none is counted as unused.
+    /// With fixed_plane_gate_sigmas > 0 the distance gate is also
+    /// Mahalanobis: a contact is within it when its distance is within
+    /// fixed_plane_gate_sigmas σ, σ² that of the distance from the newest
+    /// keyframe's pose covariance (attitude and position) plus the
+    /// contact's (its localisation covariance) and the wall's; the gate is
+    /// never narrower than fixed_plane_gate_m. Among the walls in the gates the
+    /// contact goes to the one nearest in σ.
     std::vector<FixedPlane> fixed_planes;
     double fixed_plane_gate_m = 0.05;
+    double fixed_plane_gate_sigmas = 0.0;
     /// The velocity in W as a first-order Gauss–Markov process between
     /// consecutive keyframes, of stationary σ (m/s; 0: off) and time constant
     /// (s): a motion prior that bounds the velocity where nothing measures it
