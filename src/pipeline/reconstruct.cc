@@ -56,10 +56,15 @@ struct JoinOnExit {
 // Gauss–Markov of σ and τ (the along-wall motion's only bound).
 constexpr double kFreeWallRadiusM = 1e3;
 constexpr int kFreeMinWallContacts = 30;
-// The association gate to a fixed wall (m): the walls are told apart by their
-// normals; the distance only keeps the far-off detections out (the position
-// along one wall drifts by decimetres while the other is not touched).
+// The association gate to a fixed wall: the walls are told apart by their
+// normals; the distance keeps the far-off detections out. The position along
+// one wall drifts while the other is followed (corner_long: σ ≈ 1 m after
+// 30 s, the along-wall velocity held by the motion prior only), so the gate
+// is 3σ of the distance at the newest pose's covariance (99.7 %), never less
+// than 0.3 m (the fixed gate before, which lost both walls of corner_long
+// within two minutes: 2500–2900 of 3200 contacts unmatched).
 constexpr double kFreeWallGateM = 0.3;
+constexpr double kFreeWallGateSigmas = 3.0;
 constexpr double kFreeVelocityStdMS = 0.1;
 constexpr double kFreeVelocityTimeS = 10.0;
 constexpr double kFreeMaxSolveTimeS = 0.1;
@@ -893,8 +898,9 @@ bool RunMocapFree(const ReconstructOptions& options, const std::string& solve_cs
     return true;
   }
   for (const estimation::StartWall& w : report->free_walls)
-    wo.fixed_planes.push_back({w.n_W, w.d_m});
+    wo.fixed_planes.push_back({w.n_W, w.d_m, w.offset_std_m});
   wo.fixed_plane_gate_m = kFreeWallGateM;
+  wo.fixed_plane_gate_sigmas = kFreeWallGateSigmas;
   wo.contact.patches.model_std_m = kFreeContactModelStdM;
   wo.velocity_gauss_markov_std_m_s = kFreeVelocityStdMS;
   wo.velocity_gauss_markov_time_s = kFreeVelocityTimeS;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "../common/reconstruct_run.h"
 #include "../common/scenario_run.h"
@@ -16,12 +17,14 @@
 namespace feeler::pipeline {
 namespace {
 
-// pool_wall_long cut to `duration_s` (its own seed), reconstructed with
-// `--poses free --mocap-start 20` and evaluated against its truth.
+// `scenario` cut to `duration_s` (its own seed), reconstructed with
+// `--poses free --mocap-start S` and evaluated against its truth.
 testing::ReconstructRun ReconstructFree(const std::string& duration_s,
-                                        const testing::TempDir& out) {
+                                        const testing::TempDir& out,
+                                        const std::string& scenario = "pool_wall_long",
+                                        double mocap_start_s = 20.0) {
   const testing::ScenarioRun& run =
-      testing::Simulated("pool_wall_long", {"duration_s=" + duration_s});
+      testing::Simulated(scenario, {"duration_s=" + duration_s});
   if (!run.ok) {
     testing::ReconstructRun failed;
     failed.error = run.error;
@@ -29,8 +32,20 @@ testing::ReconstructRun ReconstructFree(const std::string& duration_s,
   }
   ReconstructOptions o;
   o.poses = PoseMode::kFree;
-  o.mocap_start_s = 20.0;
+  o.mocap_start_s = mocap_start_s;
   return testing::ReconstructEvaluated(run.dir, out.str(), {}, o);
+}
+
+// The along-wall σ that the Gauss–Markov velocity prior alone allows after t
+// seconds without a measurement of that direction: the position of a
+// velocity of stationary σ_v and time constant τ diffuses as
+// var = 2 σ_v² τ (t − τ (1 − e^(−t/τ))) (reconstruct's 0.1 m/s, 10 s). The
+// IMU tightens it a little (its tilt drift, from the gyro's bias walk, lets
+// the along-wall velocity go within seconds).
+double MotionPriorAlongWallStd(double t_s) {
+  const double sigma_v = 0.1, tau = 10.0;
+  return std::sqrt(2.0 * sigma_v * sigma_v * tau *
+                   (t_s - tau * (1.0 - std::exp(-t_s / tau))));
 }
 
 TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
@@ -52,8 +67,9 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
   // One wall, fitted in the start phase.
   EXPECT_EQ(r.summary.estimator.free_walls.size(), 1u);
   EXPECT_GT(f.t_s, 55.0);
-  // The wall-normal error at the end: measured 5.8 mm with σ 5.3 mm (seed 1;
-  // the newest keyframes are not smoothed yet). It was 10.8 mm (σ 7.1) with
+  // The wall-normal error at the end: measured 5.7 mm with σ 3.1 mm (seed 1;
+  // the newest keyframes are not smoothed yet; 5.8 mm, σ 5.3 mm, before the
+  // marginalization kept the along-wall direction). It was 10.8 mm (σ 7.1) with
   // the former workaround of all contact σ × 10, and the bound 1.5 cm; back
   // to 1 cm with the contacts at their own σ, and the error must be
   // consistent with the estimator's own σ (within 3σ). Issue 14's 5 mm is for
@@ -68,10 +84,16 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
   ASSERT_GE(a.pose_series.size(), 1u);
   EXPECT_GT(f.along_wall_std_m, 10.0 * a.pose_series[0].along_wall_std_m);
   EXPECT_GT(f.along_wall_std_m, 5.0 * f.wall_normal_std_m);
+  // ... as the motion prior lets it (no more: the prior's cut of the
+  // direction in the marginalization made it 17.9 m here), and the error is
+  // within it.
+  EXPECT_LT(f.along_wall_std_m, 1.5 * MotionPriorAlongWallStd(f.t_s - 20.0));
+  EXPECT_LT(std::abs(f.along_wall_error_m), 3.0 * f.along_wall_std_m);
 }
 
 // Three minutes: the contacts must not turn the yaw beyond what the gyro
-// alone allows. Measured (seed 1): yaw −0.47° (σ 0.76°), wall-normal 4.7 mm;
+// alone allows. Measured (seed 1): yaw −0.47° (σ 0.76°), wall-normal 4.6 mm
+// (σ 7.5 mm), along-wall −2.18 m (σ 5.16 m);
 // with no contact factor the yaw is −1.13° at 180 s; with the contact
 // factor's σ frozen at attachment (the angles' noise pulling the yaw, see
 // FixedPlaneContactFactor) −7.3° with 68 mm, and with σ × 10 on all contacts
@@ -90,6 +112,51 @@ TEST(MocapFree, PoolWallYawStaysWithinTheGyrosDriftAfterThreeMinutes) {
   EXPECT_GT(f.t_s, 175.0);
   EXPECT_LT(std::abs(f.yaw_error_rad), 2.0 * M_PI / 180);
   EXPECT_LT(std::abs(f.wall_normal_error_m), 20e-3);
+  EXPECT_LT(std::abs(f.yaw_error_rad), 3.0 * f.yaw_std_rad);
+  // The along-wall σ is honest each minute: it is there (the covariance did
+  // not fail), it grows as the motion prior's random walk (between 0.2 and
+  // 1.5 times it: the IMU tightens it by 10–40 %, scripts/mocap_free_covariance.py),
+  // and the error is within 3σ. Before, it read 0.7–1400 m, or 0.
+  std::vector<evaluation::PoseErrorSample> samples = r.summary.accuracy.pose_series;
+  samples.push_back(f);
+  for (const evaluation::PoseErrorSample& p : samples) {
+    if (p.t_s < 60.0) continue;
+    const double prior = MotionPriorAlongWallStd(p.t_s - 20.0);
+    EXPECT_GT(p.along_wall_std_m, 0.2 * prior) << p.t_s << " s";
+    EXPECT_LT(p.along_wall_std_m, 1.5 * prior) << p.t_s << " s";
+    EXPECT_LT(std::abs(p.along_wall_error_m), 3.0 * p.along_wall_std_m) << p.t_s << " s";
+  }
+}
+
+// The corner, 3 minutes with the motion capture for the first 45 s: the
+// position along each wall drifts while the other one is followed (σ ≈ 1 m
+// after 30 s: the along-wall velocity is held by the motion prior only), so
+// that a fixed 0.3 m gate lost the walls within two minutes (corner_long:
+// 2500–2900 of ≈ 3200 contacts unmatched after 10 min). The gate on the
+// Mahalanobis distance grows with that σ: the contacts stay associated and
+// the errors stay within the estimator's σ.
+TEST(MocapFree, CornerKeepsItsContactsOnBothWallsAsTheAlongWallPositionDrifts) {
+  testing::TempDir out("mocap_free_corner");
+  const testing::ReconstructRun r = ReconstructFree("180", out, "corner_long", 45.0);
+  ASSERT_TRUE(r.ok) << r.error;
+  ASSERT_EQ(r.summary.estimator.used, PoseMode::kFree) << r.summary.estimator.warning;
+  const EstimatorReport& e = r.summary.estimator;
+  const evaluation::PoseErrorSample& f = r.summary.accuracy.final_pose;
+  std::printf(
+      "corner_long free, %.1f s: x %.1f ± %.1f mm, y %.1f ± %.1f mm, yaw %.3f ± %.3f "
+      "deg; "
+      "contacts %d used, %d unused\n",
+      f.t_s, f.error_W.x() * 1e3, f.std_W.x() * 1e3, f.error_W.y() * 1e3,
+      f.std_W.y() * 1e3, f.yaw_error_rad * 180 / M_PI, f.yaw_std_rad * 180 / M_PI,
+      e.contact_factors, e.contacts_unused);
+  EXPECT_EQ(e.free_walls.size(), 2u);
+  EXPECT_GT(f.t_s, 175.0);
+  // Unmatched: the few frames whose normal is off both walls' (the corner's
+  // vertex) and outliers; was 37 % at 180 s.
+  EXPECT_LT(e.contacts_unused, 0.05 * (e.contact_factors + e.contacts_unused));
+  EXPECT_LT(std::abs(f.error_W.x()), 3.0 * f.std_W.x());
+  EXPECT_LT(std::abs(f.error_W.y()), 3.0 * f.std_W.y());
+  EXPECT_LT(std::abs(f.yaw_error_rad), 3.0 * f.yaw_std_rad);
 }
 
 }  // namespace
