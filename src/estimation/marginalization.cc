@@ -340,6 +340,18 @@ bool CertifiedCholesky(const Eigen::MatrixXd& A, double relative_eps, Eigen::Mat
          trace * trace_inv * relative_eps < 1.0;
 }
 
+// The Jacobi scaling s = diag(H)^-½ (1 where the diagonal is not > 0): the
+// eigenvalue cut is taken on s H s, whose diagonal is 1, so that it drops
+// directions that the system does not determine, not those that are merely
+// in larger units (a keyframe's information on its gyro bias is ~1e11 of that
+// on a position along a wall that only the IMU and a motion prior bound:
+// cut relative to the largest eigenvalue of H itself, that direction was
+// dropped from every prior).
+Eigen::VectorXd JacobiScale(const Eigen::MatrixXd& H) {
+  Eigen::VectorXd s(H.rows());
+  for (int i = 0; i < H.rows(); ++i) s[i] = H(i, i) > 0 ? 1.0 / std::sqrt(H(i, i)) : 1.0;
+  return s;
+}
 }  // namespace
 
 MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
@@ -360,36 +372,44 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
     const Eigen::MatrixXd Hdd =
         0.5 * (H.topLeftCorner(d, d) + H.topLeftCorner(d, d).transpose());
     const Eigen::MatrixXd Hkd = H.bottomLeftCorner(n, d);
-    if (CertifiedCholesky(Hdd, relative_eps, &L, &L_inv)) {
-      // Hkd Hdd⁻¹ Hkdᵀ = Wᵀ W with W = L⁻¹ Hkdᵀ.
-      const Eigen::MatrixXd W = L_inv.triangularView<Eigen::Lower>() * Hkd.transpose();
+    // Both paths on the scaled A = s H_dd s (JacobiScale): H_dd⁻¹ = s A⁻¹ s.
+    const Eigen::VectorXd sd = JacobiScale(Hdd);
+    const Eigen::MatrixXd A = sd.asDiagonal() * Hdd * sd.asDiagonal();
+    if (CertifiedCholesky(A, relative_eps, &L, &L_inv)) {
+      // Hkd H_dd⁻¹ Hkdᵀ = Wᵀ W with W = L⁻¹ s Hkdᵀ.
+      const Eigen::MatrixXd W =
+          L_inv.triangularView<Eigen::Lower>() * (sd.asDiagonal() * Hkd.transpose());
       Hs.noalias() -= W.transpose() * W;
-      const Eigen::VectorXd w = L_inv.triangularView<Eigen::Lower>() * b.head(d);
+      const Eigen::VectorXd w =
+          L_inv.triangularView<Eigen::Lower>() * sd.cwiseProduct(b.head(d));
       bs.noalias() -= W.transpose() * w;
     } else {
-      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hdd);
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(A);
       if (eig.info() != Eigen::Success) return nullptr;
       const double max_ev = std::max(eig.eigenvalues().maxCoeff(), 0.0);
       const Eigen::VectorXd inv = (eig.eigenvalues().array() > relative_eps * max_ev)
                                       .select(eig.eigenvalues().array().inverse(), 0.0);
-      const Eigen::MatrixXd Hdd_inv =
-          eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+      const Eigen::MatrixXd V = sd.asDiagonal() * eig.eigenvectors();
+      const Eigen::MatrixXd Hdd_inv = V * inv.asDiagonal() * V.transpose();
       Hs -= Hkd * Hdd_inv * Hkd.transpose();
       bs -= Hkd * Hdd_inv * b.head(d);
     }
   }
+  // H* in the scaled A* = s H* s (JacobiScale), so that SᵀS = H*, Sᵀr0 = b*.
   const Eigen::MatrixXd Hs_sym = 0.5 * (Hs + Hs.transpose());
+  const Eigen::VectorXd ss = JacobiScale(Hs_sym);
+  const Eigen::MatrixXd As = ss.asDiagonal() * Hs_sym * ss.asDiagonal();
   Eigen::MatrixXd S;
   Eigen::VectorXd r0;
-  if (CertifiedCholesky(Hs_sym, relative_eps, &L, &L_inv)) {
-    // H* = L Lᵀ: S = Lᵀ and r0 = L⁻¹ b*, so that SᵀS = H* and Sᵀr0 = b* (the
-    // same prior as the eigen-decomposition's S = Λ^½ Vᵀ, r0 = Λ^-½ Vᵀ b*,
-    // up to an orthogonal transform of its residual: the same cost).
-    S = L.transpose();
-    r0.noalias() = L_inv.triangularView<Eigen::Lower>() * bs;
+  if (CertifiedCholesky(As, relative_eps, &L, &L_inv)) {
+    // A* = L Lᵀ: S = Lᵀ s⁻¹ and r0 = L⁻¹ s b* (the same prior as the
+    // eigen-decomposition's S = Λ^½ Vᵀ s⁻¹, r0 = Λ^-½ Vᵀ s b*, up to an
+    // orthogonal transform of its residual: the same cost).
+    S = L.transpose() * ss.cwiseInverse().asDiagonal();
+    r0.noalias() = L_inv.triangularView<Eigen::Lower>() * ss.cwiseProduct(bs);
   } else {
-    // H* = V Λ Vᵀ; S = Λ^½ Vᵀ and r0 = Λ^-½ Vᵀ b* over the eigenvalues kept.
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Hs_sym);
+    // A* = V Λ Vᵀ; S = Λ^½ Vᵀ s⁻¹ and r0 = Λ^-½ Vᵀ s b* over the eigenvalues kept.
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(As);
     if (eig.info() != Eigen::Success) return nullptr;
     const Eigen::VectorXd& ev = eig.eigenvalues();
     const double max_ev = ev.maxCoeff();
@@ -402,8 +422,9 @@ MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
     for (size_t i = 0; i < rows.size(); ++i) {
       const double lambda = ev[rows[i]];
       const Eigen::VectorXd v = eig.eigenvectors().col(rows[i]);
-      S.row(static_cast<Eigen::Index>(i)) = std::sqrt(lambda) * v.transpose();
-      r0[static_cast<Eigen::Index>(i)] = v.dot(bs) / std::sqrt(lambda);
+      S.row(static_cast<Eigen::Index>(i)) =
+          std::sqrt(lambda) * v.cwiseQuotient(ss).transpose();
+      r0[static_cast<Eigen::Index>(i)] = v.cwiseProduct(ss).dot(bs) / std::sqrt(lambda);
     }
   }
   int ambient = 0;

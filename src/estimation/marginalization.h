@@ -79,10 +79,12 @@ class MarginalizationPrior : public ceres::CostFunction {
 };
 
 /// The system over `dropped` then `kept` blocks (H, b from Linearise in that order) with
-/// the dropped ones eliminated, as a prior on `kept` at their current values. Eigenvalues
-/// below `relative_eps` of the largest (of H_dd, of H* for S) are dropped; where tr(A)
-/// tr(A⁻¹) < 1 / relative_eps shows none would be, A is Cholesky-factored: S = Lᵀ,
-/// r0 = L⁻¹ b* (the same quadratic). Null when H* has no positive eigenvalue or is NaN.
+/// the dropped ones eliminated, as a prior on `kept` at their current values. Both H_dd
+/// and H* are taken scaled to a unit diagonal (diag(H)^-½ H diag(H)^-½: the cut is on
+/// what the system does not determine, not on the units' spread). Eigenvalues below
+/// `relative_eps` of the largest are dropped; where tr(A) tr(A⁻¹) < 1 / relative_eps
+/// shows that none would be, the scaled A is Cholesky-factored instead (the same
+/// quadratic). Null when H* has no positive eigenvalue or is not finite.
 MarginalizationPrior* MarginalizeBlocks(const std::vector<BlockRef>& kept,
                                         int dropped_size, const Eigen::MatrixXd& H,
                                         const Eigen::VectorXd& b,
