@@ -39,23 +39,34 @@ int Exit(int code) {
 }
 
 #if defined(__GLIBC__) && defined(__linux__)
-// One heap for every thread, its first 64 MB reserved now and backed by
+// One heap for every thread, its address range reserved now and backed by
 // transparent huge pages where the kernel gives them to a process that asks
 // (THP "madvise", Debian's default). A first write to a 4 KB page costs
-// ~10 us on a virtual machine (a 2 MB page ~0.1 ms), and a short
-// reconstruct touched ~1 000 heap pages for the first time: the octree's
-// nodes, the voxel table, the log's read-ahead. The threads' own arenas
+// ~10 us on a virtual machine (a 2 MB page ~0.1 ms). A short reconstruct
+// touched ~1 000 heap pages for the first time (the octree's nodes, the voxel
+// table, the log's read-ahead); the batch on a 1 h log touches its 1.35 GB
+// peak once, ~320 000 pages, ~3 s of faults. The threads' own arenas
 // (mmap'd, outside this range) would fault page by page; with one arena the
-// threads share its lock instead (the allocations are few and short). Only
-// the address range is reserved: pages count in the resident set once
-// touched, a 2 MB page at a time. Where the kernel has no huge pages the
+// threads share its lock instead (the allocations are few and short).
+//
+// Only the address range is reserved: pages count in the resident set once
+// touched, a 2 MB page at a time. The reserve is first tried at kLarge
+// (virtual, so its size costs nothing by itself); where the system refuses
+// that much address space (strict overcommit, a small machine) at kSmall,
+// which holds a short reconstruct; where the kernel has no huge pages the
 // madvise fails and nothing changes.
+constexpr std::size_t kLarge = std::size_t{1536} << 20;
+constexpr std::size_t kSmall = std::size_t{64} << 20;
+// Above kLarge, so the freed reserve stays at the top of the heap untrimmed
+// (mallopt takes an int: 2 GiB - 1 at most).
+constexpr int kTrimThreshold = 0x7fffffff;
+
 void HugePageHeap() {
-  constexpr std::size_t kReserve = std::size_t{64} << 20;
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
   mallopt(M_ARENA_MAX, 1);
   const auto first = reinterpret_cast<std::uintptr_t>(sbrk(0));
-  void* block = std::malloc(kReserve);  // sbrk: M_MMAP_MAX is 0
+  void* block = std::malloc(kLarge);  // sbrk: M_MMAP_MAX is 0
+  if (block == nullptr) block = std::malloc(kSmall);
   if (block == nullptr) return;
   std::free(block);  // back to the top: below M_TRIM_THRESHOLD, not trimmed
   const auto last = reinterpret_cast<std::uintptr_t>(sbrk(0));
@@ -79,12 +90,13 @@ int main(int argc, char** argv) {
   // the trim threshold above them the freed pages are reused (404 000
   // faults, 2.9-3.3 s; the same estimates; peak 1.39 -> 1.41 GB). A
   // process-wide policy, so it is the program's choice, not the library's.
-#if defined(__GLIBC__)
+#if defined(__GLIBC__) && defined(__linux__)
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, kTrimThreshold);
+  HugePageHeap();
+#elif defined(__GLIBC__)
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
-#if defined(__linux__)
-  HugePageHeap();
-#endif
 #endif
   CLI::App app{"feeler: wall mapping by touch with an active antenna"};
   app.require_subcommand(1);
