@@ -50,11 +50,13 @@ int Exit(int code) {
 // threads share its lock instead (the allocations are few and short).
 //
 // Only the address range is reserved: pages count in the resident set once
-// touched, a 2 MB page at a time. The reserve is first tried at kLarge
-// (virtual, so its size costs nothing by itself); where the system refuses
-// that much address space (strict overcommit, a small machine) at kSmall,
-// which holds a short reconstruct; where the kernel has no huge pages the
-// madvise fails and nothing changes.
+// touched, a 2 MB page at a time. kSmall, which holds a short reconstruct,
+// comes first; only if it came from the program break (glibc's heap, not a
+// sanitizer's allocator, which would poison the shadow of all kLarge at the
+// free) is the reserve extended to kLarge (virtual, so its size costs
+// nothing by itself; where the system refuses that much address space,
+// strict overcommit or a small machine, kSmall stays). Where the kernel has
+// no huge pages the madvise fails and nothing changes.
 constexpr std::size_t kLarge = std::size_t{1536} << 20;
 constexpr std::size_t kSmall = std::size_t{64} << 20;
 // Above kLarge, so the freed reserve stays at the top of the heap untrimmed
@@ -65,10 +67,14 @@ void HugePageHeap() {
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
   mallopt(M_ARENA_MAX, 1);
   const auto first = reinterpret_cast<std::uintptr_t>(sbrk(0));
-  void* block = std::malloc(kLarge);  // sbrk: M_MMAP_MAX is 0
-  if (block == nullptr) block = std::malloc(kSmall);
+  void* block = std::malloc(kSmall);  // sbrk: M_MMAP_MAX is 0
   if (block == nullptr) return;
+  const bool from_break = reinterpret_cast<std::uintptr_t>(sbrk(0)) != first;
   std::free(block);  // back to the top: below M_TRIM_THRESHOLD, not trimmed
+  if (from_break) {
+    block = std::malloc(kLarge);  // extends the top chunk by the difference
+    if (block != nullptr) std::free(block);
+  }
   const auto last = reinterpret_cast<std::uintptr_t>(sbrk(0));
   const std::uintptr_t begin = (first + kHuge - 1) & ~(kHuge - 1);
   const std::uintptr_t end = last & ~(kHuge - 1);
