@@ -54,14 +54,26 @@ int Exit(int code) {
 // comes first; only if it came from the program break (glibc's heap, not a
 // sanitizer's allocator, which would poison the shadow of all kLarge at the
 // free) is the reserve extended to kLarge (virtual, so its size costs
-// nothing by itself; where the system refuses that much address space,
-// strict overcommit or a small machine, kSmall stays). Where the kernel has
+// nothing by itself under the kernel's default heuristic overcommit; where
+// the system refuses that much address space, kSmall stays). Under strict
+// overcommit (vm.overcommit_memory 2) a reserve counts against the commit
+// limit for the whole run, so there it stays at kSmall. Where the kernel has
 // no huge pages the madvise fails and nothing changes.
 constexpr std::size_t kLarge = std::size_t{1536} << 20;
 constexpr std::size_t kSmall = std::size_t{64} << 20;
 // Above kLarge, so the freed reserve stays at the top of the heap untrimmed
 // (mallopt takes an int: 2 GiB - 1 at most).
 constexpr int kTrimThreshold = 0x7fffffff;
+
+// vm.overcommit_memory is 2 (or unreadable: then assume the strict mode).
+bool StrictOvercommit() {
+  std::FILE* f = std::fopen("/proc/sys/vm/overcommit_memory", "r");
+  if (f == nullptr) return true;
+  int mode = 2;
+  if (std::fscanf(f, "%d", &mode) != 1) mode = 2;
+  std::fclose(f);
+  return mode == 2;
+}
 
 void HugePageHeap() {
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
@@ -71,7 +83,7 @@ void HugePageHeap() {
   if (block == nullptr) return;
   const bool from_break = reinterpret_cast<std::uintptr_t>(sbrk(0)) != first;
   std::free(block);  // back to the top: below M_TRIM_THRESHOLD, not trimmed
-  if (from_break) {
+  if (from_break && !StrictOvercommit()) {
     block = std::malloc(kLarge);  // extends the top chunk by the difference
     if (block != nullptr) std::free(block);
   }

@@ -231,9 +231,12 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
       return common::Fail(
           error, "evaluate: " + cv.effect + " takes " + std::to_string(cand->components) +
                      " value(s), got " + std::to_string(cv.values.size()));
-    for (double x : cv.values)
+    for (double x : cv.values) {
       if (!std::isfinite(x))
         return common::Fail(error, "evaluate: " + cv.effect + " has a non-finite value");
+      if (cand->discrete && x != 0.0 && x != 1.0)
+        return common::Fail(error, "evaluate: " + cv.effect + " is a switch: 0 or 1");
+    }
   }
   if (evaluate_only && evaluate.empty())
     return common::Fail(error, "evaluate_only without a value to evaluate");

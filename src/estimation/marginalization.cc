@@ -347,9 +347,16 @@ bool CertifiedCholesky(const Eigen::MatrixXd& A, double relative_eps, Eigen::Mat
 // on a position along a wall that only the IMU and a motion prior bound:
 // cut relative to the largest eigenvalue of H itself, that direction was
 // dropped from every prior).
+//
+// |H_ii|: a robust loss's second-order correction can leave a diagonal entry
+// negative, and that row is scaled like the others rather than left in raw
+// units.
 Eigen::VectorXd JacobiScale(const Eigen::MatrixXd& H) {
   Eigen::VectorXd s(H.rows());
-  for (int i = 0; i < H.rows(); ++i) s[i] = H(i, i) > 0 ? 1.0 / std::sqrt(H(i, i)) : 1.0;
+  for (int i = 0; i < H.rows(); ++i) {
+    const double h = std::abs(H(i, i));
+    s[i] = h > 0 ? 1.0 / std::sqrt(h) : 1.0;
+  }
   return s;
 }
 }  // namespace

@@ -747,8 +747,10 @@ struct WindowEstimator::Impl {
       if (mahalanobis) {
         const double sigma = std::sqrt(internal::FixedPlaneDistanceVariance(
             w.n_W, R_WB, c.p_WC, cov_pose, c.cov_W, w.offset_std_m));
-        gate = std::max(gate, options.fixed_plane_gate_sigmas * sigma);
-        score = e / sigma;
+        if (sigma > 0) {  // else (a degenerate covariance) the fixed gate
+          gate = std::max(gate, options.fixed_plane_gate_sigmas * sigma);
+          score = e / sigma;
+        }
       }
       if (e <= gate && (best == nullptr || score < best_score)) {
         best_score = score;

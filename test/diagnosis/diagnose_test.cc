@@ -373,6 +373,11 @@ TEST(DiagnoseOptions, RejectsAnEvaluatedValueOfTheWrongShape) {
   EXPECT_NE(error.find("warp_drive"), std::string::npos) << error;
   o.evaluate = {{"stiffness_scale", {std::nan("")}}};
   EXPECT_FALSE(o.IsValid(&error));
+  o.evaluate = {{"large_deflection", {0.7}}};  // a switch: 0 or 1
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("switch"), std::string::npos) << error;
+  o.evaluate = {{"large_deflection", {1.0}}};
+  EXPECT_TRUE(o.IsValid(&error)) << error;
   o.evaluate.clear();
   o.evaluate_only = true;
   EXPECT_FALSE(o.IsValid(&error));
