@@ -130,13 +130,9 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   estimation::BatchSmoother::Options o = BaseOptions();
   const bool all = state.range(0) != 0;
   o.calibration.SetStates(all ? "all" : "none", nullptr);
-  // reconstruct's options for calibrating solves (pipeline/reconstruct.cc):
-  // held line-patch normals with the stiffness but not the encoder zero (so
-  // not with all), a function tolerance of at most 1e-6, the lever arm
-  // solved first without the contacts and then held.
-  if (o.calibration.stiffness_scale && !o.calibration.encoder_offset)
-    o.contact.hold_line_patch_normals = true;
-  if (o.calibration.Any()) o.function_tolerance = std::min(o.function_tolerance, 1e-6);
+  // reconstruct's settings for calibrating solves (pipeline/reconstruct.cc),
+  // and as there the lever arm solved first without the contacts, then held.
+  o.ApplyCalibrationSolveSettings();
   estimation::BatchSmoother::Options lever = o;
   lever.calibration.SetStates("mocap_lever_arm", nullptr);
   estimation::SmootherInput no_contacts = *in;

@@ -316,6 +316,34 @@ BatchSmoother::Options BatchSmoother::Options::FromConfig(
   return o;
 }
 
+void BatchSmoother::Options::ApplyCalibrationSolveSettings() {
+  // A patch touched along one line turns freely about it and so absorbs a
+  // tip error that grows along the line, as a deflection error (stiffness)
+  // does as the sweep loads the rod: with the stiffness its normal is held
+  // at its contacts' force direction. Not with the encoder zero: δθ turns
+  // the chord about the motor axis, moving a tip at lever l (the chord's
+  // reach along the wall) by δθ·l along the normal, which on one tap is
+  // affine along the line (a patch's own turn and shift), and the force
+  // direction is turned by the same δθ (the force in A rotated by the
+  // encoder's θ), so a held normal is the wall turned with the error: it
+  // ties δθ̂ to the configured zero while its σ counts the normal as exact
+  // (calib_yaw 80 s, 4.6 mrad, seeds 1–3: −3.1, 2.3, 5.5 ± 1.8 mrad
+  // "observed"; free: 5.5, 4.6, 5.3 ± 2.1–2.3). Free, δθ is seen only where
+  // one patch is touched with different levers.
+  if (calibration.stiffness_scale && !calibration.encoder_offset)
+    contact.hold_line_patch_normals = true;
+  // A point-like patch's normal stays held with the encoder zero too: its
+  // contacts lie within ≈ 3.5 mm of its centre, so a normal turned by δθ
+  // moves them by δθ × spread (4.6 mrad × 3.5 mm ≈ 16 µm against σ ≈ 0.7 mm)
+  // and ties δθ̂ to nothing, while a freed one, held by its 0.1 rad prior
+  // only, turned 23–58° off the wall on the 1 h station-keeping log.
+  // A calibration state lies along a weakly observed direction: stopping at a
+  // relative cost change of 1e-4 (≈ 2 in χ² on pool_wall) can leave it about
+  // its σ short (calib_wall seed 2, lever arm x 6.1 mm off at σ 2.6 mm), so
+  // calibrating solves converge fully.
+  if (calibration.Any()) function_tolerance = std::min(function_tolerance, 1e-6);
+}
+
 bool BatchSmoother::Options::IsValid(std::string* error) const {
   auto fail = [&](const char* what) {
     if (error) *error = what;

@@ -200,6 +200,11 @@ class BatchSmoother {
     /// .depth), the rod and the contact noise (as the contact localiser's);
     /// the rest at their defaults.
     static Options FromConfig(const config::SystemConfig& system);
+    /// The settings of a solve with the `calibration` states chosen (what
+    /// `reconstruct --calibrate` and its benchmark run): line patches'
+    /// normals held with the stiffness but not the encoder zero, and a
+    /// function tolerance of at most 1e-6. Nothing changes without a state.
+    void ApplyCalibrationSolveSettings();
     /// False with `*error` naming the first field out of range.
     bool IsValid(std::string* error) const;
   };
