@@ -21,6 +21,7 @@
 #include <set>
 #include <vector>
 
+#include "io/bag_lock.h"
 #include "io/bag_records.h"
 
 namespace feeler::io::internal {
@@ -136,8 +137,9 @@ class BagSource final : public LogSource {
       return OpenScanner(error);
     }
     try {
-      bag_.open(path(), rosbag::bagmode::Read);
-      view_ = std::make_unique<rosbag::View>(bag_);
+      bag_ = MakeLockedBag();
+      OpenLocked(bag_.get(), path(), rosbag::bagmode::Read);
+      view_ = std::make_unique<rosbag::View>(*bag_);
       view_size_ = view_->size();
       it_ = view_->begin();
       return true;
@@ -146,9 +148,10 @@ class BagSource final : public LogSource {
       open_error_ = e.what();
       view_.reset();
       try {
-        bag_.close();
+        if (bag_) CloseLocked(bag_.get());
       } catch (const std::exception&) {
       }
+      bag_.reset();
     }
     return OpenScanner(error);
   }
@@ -423,7 +426,7 @@ class BagSource final : public LogSource {
   std::map<std::string, int> topic_stream_;
   std::vector<std::string> topic_names_;
   TypeInfo types_[kNumLogStreams];
-  rosbag::Bag bag_;
+  LockedBag bag_;  ///< Before the view, which refers to it.
   std::unique_ptr<rosbag::View> view_;
   rosbag::View::iterator it_;
   uint32_t view_size_ = 0;

@@ -8,6 +8,7 @@
 
 #include <filesystem>
 
+#include "io/bag_lock.h"
 #include "io/bag_source.h"
 
 namespace feeler::io::internal {
@@ -27,7 +28,9 @@ bool WriteBagEvents(LogSource* source, const std::string& bag_path,
                     const BagTopics& topics, ConvertSummary* summary,
                     std::string* error) {
   try {
-    rosbag::Bag bag(bag_path, rosbag::bagmode::Write);
+    const LockedBag locked = MakeLockedBag();
+    rosbag::Bag& bag = *locked;
+    OpenLocked(&bag, bag_path, rosbag::bagmode::Write);
     bag.setCompression(rosbag::compression::Uncompressed);
     LogEvent e;
     std_msgs::String haptic;
@@ -91,7 +94,7 @@ bool WriteBagEvents(LogSource* source, const std::string& bag_path,
       }
       ++summary->written[s];
     }
-    bag.close();
+    CloseLocked(&bag);
   } catch (const std::exception& ex) {
     *error = bag_path + ": cannot write the bag: " + ex.what();
     std::error_code ec;

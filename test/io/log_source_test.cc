@@ -10,11 +10,13 @@
 #include <std_msgs/String.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <thread>
 
 #include "common/temp_dir.h"
 #include "feeler/io/log_convert.h"
@@ -253,6 +255,55 @@ TEST(LogConvert, DirectoryToBagToDirectoryGivesIdenticalRows) {
   ASSERT_TRUE(WriteLogDirectory(bag.get(), out / "back", &summary, &error)) << error;
   EXPECT_EQ(summary.total_written(), static_cast<int64_t>(original.size()));
   ExpectSameEvents(original, ReadAll(out / "back"));
+}
+
+// rosbag loads and unloads its encryptor plugin through class_loader when a
+// bag is made, opened, closed and destroyed, and class_loader does not lock
+// loading against unloading (reconstruct reads a bag in two threads at once).
+// Four threads each open, read whole and close the bag, or write a copy, 25
+// times; every pass must see every event.
+TEST(BagSource, OpensReadsAndWritesBagsInSeveralThreadsAtOnce) {
+  TempDir d, out;
+  WriteTestLog(d, 200);
+  LogInfo info;
+  info.directory = d.str();
+  ConvertSummary summary;
+  std::string error;
+  ASSERT_TRUE(WriteBag(info, out / "log.bag", BagTopics(), &summary, &error)) << error;
+  const size_t expected = ReadAll(out / "log.bag").size();
+  ASSERT_GT(expected, 200u);
+  std::atomic<int> failures{0};
+  std::vector<std::string> first_error(4);
+  std::vector<std::thread> threads;
+  for (int k = 0; k < 4; ++k)
+    threads.emplace_back([&, k] {
+      for (int i = 0; i < 25; ++i) {
+        std::string e;
+        if (k == 3) {
+          ConvertSummary s;
+          if (!WriteBag(info, out / ("copy" + std::to_string(i) + ".bag"), BagTopics(),
+                        &s, &e)) {
+            ++failures;
+            if (first_error[k].empty()) first_error[k] = e;
+          }
+          continue;
+        }
+        auto source = OpenLog(out / "log.bag", BagTopics(), &e);
+        size_t n = 0;
+        LogEvent ev;
+        if (source)
+          while (source->Next(&ev)) ++n;
+        if (!source || n != expected || source->rejections().total() != 0) {
+          ++failures;
+          if (first_error[k].empty())
+            first_error[k] = e.empty() ? "read " + std::to_string(n) + " events" : e;
+        }
+      }
+    });
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(failures.load(), 0)
+      << first_error[0] << first_error[1] << first_error[2] << first_error[3];
+  EXPECT_EQ(ReadAll(out / "copy24.bag").size(), expected);
 }
 
 TEST(LogConvert, StampZeroCannotBeStoredInABagAndIsCounted) {
