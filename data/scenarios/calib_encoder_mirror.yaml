@@ -1,5 +1,5 @@
 name: calib_encoder_mirror
-description: planar pool wall at x = 1 m; the encoder-zero manoeuvre - the same 0.4 m of wall tapped on two legs whose chords are mirrored about the wall normal (levers +0.385 and -0.385 m), the first facing along the wall at x = 0.782 m, the second nearly facing it at x = 0.397 m, with a turn away from the wall between them
+description: planar pool wall at x = 1 m; the encoder-zero manoeuvre - the same 0.4 m of wall tapped on two legs whose chords are mirrored about the wall normal (levers +0.385 and -0.385 m), the first facing along the wall at x = 0.782 m, the second nearly facing it at x = 0.397 m, with a turn away from the wall between them; two rounds
 setup: mission
 # The encoder zero δθ turns the chord about the motor axis: a tip at lever l
 # (the chord's reach along the wall, tip minus axis) moves along the wall
@@ -21,26 +21,28 @@ setup: mission
 # 0.445). Both legs cover s = −0.1 to 0.3 m with waypoints 0.031 m apart
 # (≈ 0.015 m/s, a tap every ≈ 0.035 m); between them the ROV backs off to
 # x = 0.15 m, where the rod cannot reach the wall at any heading, and turns.
+# Two rounds (A, B, A, B) in 180 s, 49 taps.
 # The rod bends the other way on leg B (ψ < 0), the mirror of leg A. The
 # sweep reaches the wall from opposite directions on the two legs, so a gear
 # play (±b/2 with the sweep's direction) moves both legs' tips the same way
 # along the normal (an offset the patch takes), not as the zero does; with
-# the play on (b = 4.36 mrad) ≈ 0.7 mrad of it is left at the right zero
-# (docs/calibration.md; calib_encoder reads δθ − b/2). A constant Mz zero
+# the play on (b = 4.36 mrad) seeds 1–3 give 4.33, 4.64, 4.91 ± 0.15–0.18
+# mrad (docs/calibration.md; calib_encoder reads δθ − b/2). A constant Mz zero
 # error β (δψ = β/c) moves the tip as δθ does on every manoeuvre: the
 # contact filter's zero tracking between taps is what separates them.
-# Figures (batch, --calibrate encoder_offset, 90 s, 31 taps): without the
-# effect (equivalently: the configured zero already right to the tick),
-# seeds 1–12 scatter 0.23 mrad about −0.09 mrad against σ 0.20–0.40 (RMS
-# 0.29): an honest σ. 3 ticks (4.602 mrad), one pass: seeds 1–3 2.73, 2.07,
-# 2.87 ± 0.43, 0.56, 1.03 mrad, short of the zero: the two legs' contacts,
-# localised with the configured zero, lie 2 δθ l = 3.5 mm apart along the
-# normal, beyond the wall patches' association gate (3σ ≈ 1.8 mm), so the
-# legs fall on different patches. Corrected in whole ticks and calibrated
-# again until the correction is under a tick (docs/calibration.md): 4.77 ±
-# 0.21, 4.84 ± 0.36, 4.72 ± 0.20 mrad in 3, 5, 3 passes.
+# Figures (batch, --calibrate encoder_offset): without the effect
+# (equivalently: the configured zero already right to the tick), seeds 1–12
+# σ 0.13–0.23 mrad; 11 seeds within 1.2σ of zero (scatter 0.12 mrad), seed
+# 8 +0.70 ± 0.19 mrad (3.7σ). 3 ticks (4.602 mrad), one pass: seeds 1–3
+# 2.46, 2.74, 2.56 ± 0.34, 0.30, 0.42 mrad, short of the zero: the two legs'
+# contacts, localised with the configured zero, lie 2 δθ l = 3.5 mm apart
+# along the normal, beyond the wall patches' association gate (3σ ≈ 1.8
+# mm), so the legs fall on different patches. Corrected in whole ticks and
+# calibrated again until the correction is under a tick
+# (docs/calibration.md): 4.55 ± 0.16, 4.61 ± 0.23, 4.63 ± 0.15 mrad in 3
+# passes each. One round (the first 90 s, 31 taps): σ 0.20–0.40 mrad.
 medium: water
-duration_s: 90
+duration_s: 180
 seed: 21
 wall:
   type: plane
@@ -57,6 +59,41 @@ motion:
   arrive_radius_m: 0.02
   yaw_gain_per_s: 1.0
   waypoints:
+    - [0.782, -0.770, 0.5, 1.8800]
+    - [0.782, -0.740, 0.5, 1.8800]
+    - [0.782, -0.709, 0.5, 1.8800]
+    - [0.782, -0.678, 0.5, 1.8800]
+    - [0.782, -0.647, 0.5, 1.8800]
+    - [0.782, -0.617, 0.5, 1.8800]
+    - [0.782, -0.586, 0.5, 1.8800]
+    - [0.782, -0.555, 0.5, 1.8800]
+    - [0.782, -0.524, 0.5, 1.8800]
+    - [0.782, -0.493, 0.5, 1.8800]
+    - [0.782, -0.463, 0.5, 1.8800]
+    - [0.782, -0.432, 0.5, 1.8800]
+    - [0.782, -0.401, 0.5, 1.8800]
+    - [0.782, -0.370, 0.5, 1.8800]
+    - [0.150, -0.370, 0.5, 1.8800]
+    - [0.150, 0.744, 0.5, -0.2000]
+    - [0.297, 0.774, 0.5, -0.2000]
+    - [0.397, 0.744, 0.5, -0.2000]
+    - [0.397, 0.713, 0.5, -0.2000]
+    - [0.397, 0.683, 0.5, -0.2000]
+    - [0.397, 0.652, 0.5, -0.2000]
+    - [0.397, 0.621, 0.5, -0.2000]
+    - [0.397, 0.590, 0.5, -0.2000]
+    - [0.397, 0.560, 0.5, -0.2000]
+    - [0.397, 0.529, 0.5, -0.2000]
+    - [0.397, 0.498, 0.5, -0.2000]
+    - [0.397, 0.467, 0.5, -0.2000]
+    - [0.397, 0.437, 0.5, -0.2000]
+    - [0.397, 0.406, 0.5, -0.2000]
+    - [0.397, 0.375, 0.5, -0.2000]
+    - [0.397, 0.344, 0.5, -0.2000]
+    - [0.150, 0.344, 0.5, -0.2000]
+    - [0.150, -0.213, 0.5, 0.8400]
+    - [0.150, -0.770, 0.5, 1.8800]
+    - [0.682, -0.800, 0.5, 1.8800]
     - [0.782, -0.770, 0.5, 1.8800]
     - [0.782, -0.740, 0.5, 1.8800]
     - [0.782, -0.709, 0.5, 1.8800]
