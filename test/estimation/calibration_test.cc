@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -90,8 +91,10 @@ struct Outcome {
 };
 
 // Reconstructs `log` with the batch smoother and the calibration states
-// `states`, with its ground truth.
-Outcome ReconstructCalibrated(const std::string& log, const std::string& states) {
+// `states`, with its ground truth; `zero_ticks_correction` is added to the
+// configured encoder zero (motor.zero_ticks) first.
+Outcome ReconstructCalibrated(const std::string& log, const std::string& states,
+                              int zero_ticks_correction = 0) {
   Outcome r;
   testing::TempDir out("recon_calib");
   ReconstructOptions o;
@@ -103,6 +106,7 @@ Outcome ReconstructCalibrated(const std::string& log, const std::string& states)
   std::string error;
   EXPECT_TRUE(io::ReadLogInfo(log, &info, &error)) << error;
   EXPECT_TRUE(ResolveConfig(info, "", {}, &o.config, &error)) << error;
+  o.config.motor.zero_ticks += zero_ticks_correction;
   o.calibrate = states;
   auto evaluator =
       evaluation::ReconstructionEvaluator::ForLog(log, o.config.tip.radius_m, &error);
@@ -312,8 +316,11 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
 // for the reported σ and for the information matrix's alone (which decides
 // observability; the held normals failed it on calib_yaw seed 1), σ ≤ 1.4
 // mrad on calib_encoder (the largest 1.21). The 1 mrad needs σ ≈
-// 0.3 mrad, about ten times calib_encoder's 26 taps: not asserted. A log
-// whose levers do not vary on a patch does not observe it
+// 0.3 mrad: the zig-zag changes the lever with the place along the wall, and
+// the patches' turn takes all but 0.02–0.03 m RMS of it; the mirrored levers
+// of calib_encoder_mirror leave 0.3 m
+// (EncoderZeroWithinOneMradFromTheMirroredLevers). A log whose levers do not
+// vary on a patch does not observe it
 // (EncoderOffsetOnOnePlaneIsNotObservable).
 TEST(BatchCalibration, EncoderOffsetObservedWhereAPatchSeesDifferentLevers) {
   const double truth_rad = 3 * 2 * M_PI / 4096;
@@ -337,6 +344,74 @@ TEST(BatchCalibration, EncoderOffsetObservedWhereAPatchSeesDifferentLevers) {
     EXPECT_LT(std::abs(e->value - truth_rad), 3 * e->std);
     EXPECT_LT(std::abs(e->value - truth_rad), 3 * e->model_std);
     if (std::string(c.scenario) == "calib_encoder") EXPECT_LE(e->std, 1.4e-3);
+  }
+}
+
+// The encoder-zero procedure of docs/calibration.md on calib_encoder_mirror
+// (180 s, 49 taps): the same 0.4 m of wall tapped with chord levers +0.385
+// and −0.385 m, twice, 0.29–0.31 m RMS of lever left after the patches'
+// offset and turn (calib_encoder: 0.02–0.03 m). One pass with the 3-tick
+// zero (4.602 mrad) comes out short, 2.46, 2.74, 2.56 ± 0.34, 0.30, 0.42
+// mrad on seeds 1–3: the two legs' contacts, localised with the configured
+// zero, lie 2 δθ l = 3.5 mm apart along the normal, beyond the patches'
+// association gate, and fall on different patches. So the zero is
+// corrected in whole ticks (at least one while the estimate is beyond 2σ
+// of zero: seed 1's second pass read 0.70 ± 0.13 mrad with 1.53 left) and
+// calibrated again until the correction rounds to no tick: seeds 1–3 4.55 ±
+// 0.16, 4.61 ± 0.23, 4.63 ± 0.15 mrad in 3 passes each (seeds 4–6: 4.59,
+// 4.53, 4.66 in 4, 3, 3), contact error 0.954, 0.904, 0.948 mm against the
+// clean logs' 0.954, 0.903, 0.947. At the right zero the log is the clean
+// one: seeds 1–12 σ 0.13–0.23 mrad, 11 within 1.2σ of zero, seed 8 at 3.7σ
+// (+0.70 mrad). Asserted: the 1 mrad and 3σ on the total (the
+// applied ticks plus the last pass's estimate), σ ≤ 0.3 mrad (the largest of
+// 12 seeds 0.23; at 0.3, 1 mrad is 3.3σ), the procedure converged (within 6
+// passes, no zero tried twice), every pass observed, and the contact error
+// within 10 % of the clean log's (a residual of 0.3 mrad moves a tip by
+// 0.15 mm at L = 0.49 m, 1 % in quadrature on 0.95 mm).
+TEST(BatchCalibration, EncoderZeroWithinOneMradFromTheMirroredLevers) {
+  const double tick_rad = 2 * M_PI / 4096;
+  const double truth_rad = 3 * tick_rad;
+  for (int seed : {1, 2, 3}) {
+    SCOPED_TRACE("calib_encoder_mirror seed " + std::to_string(seed));
+    const testing::ScenarioRun& clean =
+        Simulated(Base(seed, 180), "calib_encoder_mirror");
+    std::vector<std::string> overrides = Base(seed, 180);
+    overrides.push_back("effects.encoder_offset.enabled=true");
+    overrides.push_back("effects.encoder_offset.value=3");
+    const testing::ScenarioRun& run = Simulated(overrides, "calib_encoder_mirror");
+    ASSERT_TRUE(clean.ok && run.ok) << clean.error << run.error;
+    const Outcome reference = ReconstructCalibrated(clean.dir, "none");
+    int correction = 0, passes = 0;
+    bool converged = false;  // the last correction rounded to no tick
+    std::vector<int> visited;
+    Outcome last;
+    estimation::CalibrationEstimate e;
+    while (passes < 6 && !converged) {
+      ++passes;
+      visited.push_back(correction);
+      last = ReconstructCalibrated(run.dir, "encoder_offset", correction);
+      const estimation::CalibrationEstimate* found =
+          last.summary.estimator.calibration.Find("encoder_offset_rad");
+      ASSERT_NE(found, nullptr);
+      e = *found;
+      ASSERT_TRUE(e.observable);
+      int ticks = static_cast<int>(std::lround(e.value / tick_rad));
+      if (ticks == 0 && std::abs(e.value) > 2 * e.std) ticks = e.value > 0 ? 1 : -1;
+      converged = ticks == 0;
+      // A zero already tried: the procedure cycles (not converged).
+      if (converged ||
+          std::find(visited.begin(), visited.end(), correction + ticks) != visited.end())
+        break;
+      correction += ticks;
+    }
+    const double total_rad = correction * tick_rad + e.value;
+    std::printf("  seed %d: %d passes, correction %d ticks, total %.3f ± %.3f mrad\n",
+                seed, passes, correction, total_rad * 1e3, e.std * 1e3);
+    EXPECT_TRUE(converged);
+    EXPECT_LT(std::abs(total_rad - truth_rad), 1e-3);
+    EXPECT_LT(std::abs(total_rad - truth_rad), 3 * e.std);
+    EXPECT_LE(e.std, 0.3e-3);
+    EXPECT_LT(last.contact_rms_m, 1.1 * reference.contact_rms_m);
   }
 }
 
