@@ -310,9 +310,29 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   // short) and the contact error stayed at 1.1–1.6 mm against 1.08 clean. A
   // stiffness observed re-localises the contacts with the observed states,
   // and a second solve estimates what is left (the totals are reported).
+  //
+  // The encoder zero is corrected in whole ticks (motor.zero_ticks) and
+  // solved again until the correction rounds to no tick
+  // (docs/calibration.md): the contacts localised with a zero off by δθ lie
+  // 2 δθ l apart where one place is touched with mirrored levers ±l (3.5 mm
+  // at 3 ticks on calib_encoder_mirror), beyond the patches' association
+  // gate, so the legs fall on different patches and one pass comes out
+  // short (2.46, 2.74, 2.56 ± 0.34, 0.30, 0.42 mrad for 4.60). A correction
+  // is at least one tick while the estimate is beyond 2σ of zero (seed 1's
+  // second pass: 0.70 ± 0.13 mrad with 1.53 left); a zero tried before ends
+  // the passes as not converged. Seeds 1–3: 4.55, 4.61, 4.63 mrad in 3
+  // passes; a clean log's estimate stays within 2σ and keeps one pass.
+  constexpr int kMaxCalibrationPasses = 6;
+  const double tick = 2.0 * M_PI / options.config.motor.ticks_per_rev;
+  // Whole ticks to add to the zero after a pass's estimate (0: converged).
+  auto zero_correction = [&](const estimation::CalibrationResult& c) {
+    const estimation::CalibrationEstimate* e = c.Find("encoder_offset_rad");
+    if (e == nullptr || !e->observable) return 0;
+    int k = static_cast<int>(std::lround(e->value / tick));
+    if (k == 0 && std::abs(e->value) > 2.0 * e->std) k = e->value > 0 ? 1 : -1;
+    return k;
+  };
   if (ok && options.patch_radius_m > 0 && ss.calibration.covariance_ok) {
-    config::SystemConfig calibrated = options.config;
-    ApplyCalibration(ss.calibration, &calibrated);
     const estimation::CalibrationResult first = ss.calibration;
     // A stiffness error moves the localised contacts by more than the
     // factor's linearisation holds (8 mm RMS for 10 %). A delay does not move
@@ -327,50 +347,83 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     // pass.
     const estimation::CalibrationEstimate* stiffness = first.Find("stiffness_scale");
     const estimation::CalibrationEstimate* delay = first.Find("time_offset_s");
-    const bool again =
+    bool again =
         (stiffness && stiffness->observable) ||
-        (delay && delay->observable && std::abs(delay->value) > 3.0 * delay->std);
-    ReconstructOptions relocalise = options;
-    relocalise.config = calibrated;
-    estimation::SmootherInput second = input;
-    second.contacts.clear();
-    if (again && CollectContacts(relocalise, report, &second, error)) {
+        (delay && delay->observable && std::abs(delay->value) > 3.0 * delay->std) ||
+        zero_correction(first) != 0;
+    // The configuration the last pass localised with, and the zeros tried.
+    config::SystemConfig current = options.config;
+    std::vector<int> zeros_tried{current.motor.zero_ticks};
+    estimation::CalibrationResult last = first;
+    int passes = 1;
+    bool cycled = false;
+    while (again && passes < kMaxCalibrationPasses) {
+      config::SystemConfig next = current;
+      ApplyCalibration(last, &next);
+      // The zero by the rule above, not ApplyCalibration's nearest tick.
+      next.motor.zero_ticks = current.motor.zero_ticks + zero_correction(last);
+      if (std::find(zeros_tried.begin(), zeros_tried.end(), next.motor.zero_ticks) !=
+              zeros_tried.end() &&
+          next.motor.zero_ticks != current.motor.zero_ticks) {
+        cycled = true;
+        break;
+      }
+      zeros_tried.push_back(next.motor.zero_ticks);
+      ReconstructOptions relocalise = options;
+      relocalise.config = next;
+      estimation::SmootherInput again_input = input;
+      again_input.contacts.clear();
+      if (!CollectContacts(relocalise, report, &again_input, error)) return false;
       estimation::BatchSmoother::Options o2 = o;
       o2.calibration.priors.stiffness_scale_prior = 1.0;
       o2.calibration.priors.encoder_offset_prior_rad = 0.0;
       o2.calibration.priors.time_offset_prior_s = 0.0;
       auto s2 = std::make_unique<estimation::BatchSmoother>(o2);
       estimation::BatchSmoother::Summary ss2;
-      if (s2->Solve(second, &ss2) && ss2.calibration.covariance_ok) {
-        report->build_seconds += ss.build_time_s;
-        report->solve_seconds += ss.solve_time_s;
-        // Totals against the configured values: the first pass's applied
-        // correction composed with the second's estimate, σ the second's.
-        const double tick = 2.0 * M_PI / options.config.motor.ticks_per_rev;
-        for (estimation::CalibrationEstimate& e : ss2.calibration.estimates) {
-          const estimation::CalibrationEstimate* f = first.Find(e.name);
-          if (f == nullptr || !f->observable) continue;
-          if (e.name == "stiffness_scale") {
-            const double s1 = f->value;
-            e.value *= s1;
-            e.std *= s1;
-            e.model_std *= s1;
-          } else if (e.name == "encoder_offset_rad") {
-            e.value +=
-                tick * (calibrated.motor.zero_ticks - options.config.motor.zero_ticks);
-          } else if (e.name == "time_offset_s") {
-            e.value += f->value;
-          }
-          e.prior = f->prior;
-          e.observable = true;
-        }
-        s = std::move(s2);
-        ss = ss2;
-        input = std::move(second);
-      }
-    } else if (again) {
-      return false;
+      if (!s2->Solve(again_input, &ss2) || !ss2.calibration.covariance_ok) break;
+      report->build_seconds += ss.build_time_s;
+      report->solve_seconds += ss.solve_time_s;
+      ++passes;
+      current = next;
+      last = ss2.calibration;
+      s = std::move(s2);
+      ss = ss2;
+      input = std::move(again_input);
+      // After the first re-localisation only the zero's whole ticks go on.
+      again = zero_correction(last) != 0;
     }
+    report->calibration_passes = passes;
+    report->calibration_converged = !cycled && !again;
+    if (passes > 1) {
+      // Totals against the configured values: the corrections applied,
+      // composed with the last pass's estimate, σ the last pass's.
+      for (estimation::CalibrationEstimate& e : ss.calibration.estimates) {
+        const estimation::CalibrationEstimate* f = first.Find(e.name);
+        if (f == nullptr || !f->observable) continue;
+        if (e.name == "stiffness_scale") {
+          const double s1 =
+              (current.model.stiffness_scale.enabled ? current.model.stiffness_scale.value
+                                                     : 1.0) /
+              (options.config.model.stiffness_scale.enabled
+                   ? options.config.model.stiffness_scale.value
+                   : 1.0);
+          e.value *= s1;
+          e.std *= s1;
+          e.model_std *= s1;
+        } else if (e.name == "encoder_offset_rad") {
+          e.value += tick * (current.motor.zero_ticks - options.config.motor.zero_ticks);
+        } else if (e.name == "time_offset_s") {
+          e.value += current.contact.time_offset_s - options.config.contact.time_offset_s;
+        }
+        e.prior = f->prior;
+        e.observable = true;
+      }
+    }
+    if (!report->calibration_converged)
+      report->warning =
+          "calibration: the encoder zero's correction did not converge in " +
+          std::to_string(passes) + " passes" +
+          (cycled ? " (a zero tried before came back)" : "");
   }
   if (!lever_estimates.empty()) {
     if (!o.calibration.Any()) ss.calibration.covariance_ok = true;
@@ -1423,8 +1476,11 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
       // radius, contacts, and the fit's standard deviations of the offset at
       // the centroid (m) and of the normal's tilt (rad, the larger axis).
       e["patches"] = PatchesJson(r.patches);
-      if (r.calibration_states != "none")
+      if (r.calibration_states != "none") {
         e["calibration"] = CalibrationJson(r.calibration_states, r.calibration);
+        e["calibration"]["passes"] = r.calibration_passes;
+        e["calibration"]["converged"] = r.calibration_converged;
+      }
     }
     if (r.used == PoseMode::kWindow || r.used == PoseMode::kFree) {
       e["keyframes"] = r.keyframes;

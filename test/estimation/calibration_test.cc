@@ -91,10 +91,8 @@ struct Outcome {
 };
 
 // Reconstructs `log` with the batch smoother and the calibration states
-// `states`, with its ground truth; `zero_ticks_correction` is added to the
-// configured encoder zero (motor.zero_ticks) first.
-Outcome ReconstructCalibrated(const std::string& log, const std::string& states,
-                              int zero_ticks_correction = 0) {
+// `states`, with its ground truth.
+Outcome ReconstructCalibrated(const std::string& log, const std::string& states) {
   Outcome r;
   testing::TempDir out("recon_calib");
   ReconstructOptions o;
@@ -106,7 +104,6 @@ Outcome ReconstructCalibrated(const std::string& log, const std::string& states,
   std::string error;
   EXPECT_TRUE(io::ReadLogInfo(log, &info, &error)) << error;
   EXPECT_TRUE(ResolveConfig(info, "", {}, &o.config, &error)) << error;
-  o.config.motor.zero_ticks += zero_ticks_correction;
   o.calibrate = states;
   auto evaluator =
       evaluation::ReconstructionEvaluator::ForLog(log, o.config.tip.radius_m, &error);
@@ -308,9 +305,11 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
 // 3 ticks (4.602 mrad). calib_encoder (80 s) zig-zags between x = 0.58 m
 // (lever 0.26 m) and x = 0.785 m (0.39 m; the wall at x = 1 m) every 0.1 m
 // along it: seeds
-// 1–3 5.96, 6.46, 4.64 ± 1.03, 1.08, 1.21 mrad (1.3, 1.7, 0.03σ). calib_yaw
-// (80 s; its weave changes the lever by 0.05 m): 5.46, 4.58, 5.31 ± 2.24,
-// 2.30, 2.10 mrad; with the line patches' normals held at their force
+// 1–3 5.96, 6.46, 4.64 ± 1.03, 1.08, 1.21 mrad (1.3, 1.7, 0.03σ) in one
+// pass; with reconstruct's passes over whole ticks 5.77, 6.63, 5.66 ± 1.10,
+// 1.06, 1.05 (1.1, 1.9, 1.0σ). calib_yaw (80 s; its weave changes the lever
+// by 0.05 m): 5.46, 4.58, 5.31 ± 2.24, 2.30, 2.10 mrad in one pass (seed 1
+// with the passes 7.93 ± 2.23); with the line patches' normals held at their force
 // direction it gave −3.13, 2.27, 5.53 with σ 1.80 (the information
 // matrix's), seed 1 4.3σ off. Asserted: observed and within 3σ of the truth
 // for the reported σ and for the information matrix's alone (which decides
@@ -347,7 +346,8 @@ TEST(BatchCalibration, EncoderOffsetObservedWhereAPatchSeesDifferentLevers) {
   }
 }
 
-// The encoder-zero procedure of docs/calibration.md on calib_encoder_mirror
+// The encoder-zero procedure of docs/calibration.md, as `reconstruct
+// --calibrate encoder_offset` runs it, on calib_encoder_mirror
 // (180 s, 49 taps): the same 0.4 m of wall tapped with chord levers +0.385
 // and −0.385 m, twice, 0.29–0.31 m RMS of lever left after the patches'
 // offset and turn (calib_encoder: 0.02–0.03 m). One pass with the 3-tick
@@ -365,7 +365,7 @@ TEST(BatchCalibration, EncoderOffsetObservedWhereAPatchSeesDifferentLevers) {
 // (+0.70 mrad). Asserted: the 1 mrad and 3σ on the total (the
 // applied ticks plus the last pass's estimate), σ ≤ 0.3 mrad (the largest of
 // 12 seeds 0.23; at 0.3, 1 mrad is 3.3σ), the procedure converged (within 6
-// passes, no zero tried twice), every pass observed, and the contact error
+// passes, no zero tried twice, more than one), observed, and the contact error
 // within 10 % of the clean log's (a residual of 0.3 mrad moves a tip by
 // 0.15 mm at L = 0.49 m, 1 % in quadrature on 0.95 mm).
 TEST(BatchCalibration, EncoderZeroWithinOneMradFromTheMirroredLevers) {
@@ -381,36 +381,20 @@ TEST(BatchCalibration, EncoderZeroWithinOneMradFromTheMirroredLevers) {
     const testing::ScenarioRun& run = Simulated(overrides, "calib_encoder_mirror");
     ASSERT_TRUE(clean.ok && run.ok) << clean.error << run.error;
     const Outcome reference = ReconstructCalibrated(clean.dir, "none");
-    int correction = 0, passes = 0;
-    bool converged = false;  // the last correction rounded to no tick
-    std::vector<int> visited;
-    Outcome last;
-    estimation::CalibrationEstimate e;
-    while (passes < 6 && !converged) {
-      ++passes;
-      visited.push_back(correction);
-      last = ReconstructCalibrated(run.dir, "encoder_offset", correction);
-      const estimation::CalibrationEstimate* found =
-          last.summary.estimator.calibration.Find("encoder_offset_rad");
-      ASSERT_NE(found, nullptr);
-      e = *found;
-      ASSERT_TRUE(e.observable);
-      int ticks = static_cast<int>(std::lround(e.value / tick_rad));
-      if (ticks == 0 && std::abs(e.value) > 2 * e.std) ticks = e.value > 0 ? 1 : -1;
-      converged = ticks == 0;
-      // A zero already tried: the procedure cycles (not converged).
-      if (converged ||
-          std::find(visited.begin(), visited.end(), correction + ticks) != visited.end())
-        break;
-      correction += ticks;
-    }
-    const double total_rad = correction * tick_rad + e.value;
-    std::printf("  seed %d: %d passes, correction %d ticks, total %.3f ± %.3f mrad\n",
-                seed, passes, correction, total_rad * 1e3, e.std * 1e3);
-    EXPECT_TRUE(converged);
-    EXPECT_LT(std::abs(total_rad - truth_rad), 1e-3);
-    EXPECT_LT(std::abs(total_rad - truth_rad), 3 * e.std);
-    EXPECT_LE(e.std, 0.3e-3);
+    const Outcome last = ReconstructCalibrated(run.dir, "encoder_offset");
+    const estimation::CalibrationEstimate* e =
+        last.summary.estimator.calibration.Find("encoder_offset_rad");
+    ASSERT_NE(e, nullptr);
+    const int passes = last.summary.estimator.calibration_passes;
+    std::printf("  seed %d: %d passes, total %.3f ± %.3f mrad\n", seed, passes,
+                e->value * 1e3, e->std * 1e3);
+    EXPECT_TRUE(e->observable);
+    EXPECT_TRUE(last.summary.estimator.calibration_converged);
+    EXPECT_GE(passes, 2);  // One pass is short by 4.8–6.4σ (above).
+    EXPECT_LE(passes, 6);
+    EXPECT_LT(std::abs(e->value - truth_rad), 1e-3);
+    EXPECT_LT(std::abs(e->value - truth_rad), 3 * e->std);
+    EXPECT_LE(e->std, 0.3e-3);
     EXPECT_LT(last.contact_rms_m, 1.1 * reference.contact_rms_m);
   }
 }

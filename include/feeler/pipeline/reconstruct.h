@@ -74,6 +74,11 @@ struct EstimatorReport {
   /// re-localisation (ApplyCalibration).
   std::string calibration_states = "none";
   estimation::CalibrationResult calibration;
+  /// Batch solves with the contacts re-localised by the calibration so far
+  /// (1: the first alone); converged: the encoder zero's last correction
+  /// rounded to no tick (docs/calibration.md).
+  int calibration_passes = 1;
+  bool calibration_converged = true;
   // Window (the log streamed through estimation::WindowEstimator, one Solve
   // per keyframe; each keyframe's pose and covariance as they were when it
   // left the window, smoothed by the keyframes after it; the ones still in
