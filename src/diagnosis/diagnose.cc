@@ -219,6 +219,8 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
   if (max_selected < 1) return common::Fail(error, "max_selected must be >= 1");
   if (!(min_noise_scale > 0 && min_noise_scale <= 1))
     return common::Fail(error, "min_noise_scale must be in (0, 1]");
+  if (!(moved_channel_z2 >= 0) || !std::isfinite(moved_channel_z2))
+    return common::Fail(error, "moved_channel_z2 must be finite and >= 0");
   if (fine_points < 3 || fine_points % 2 == 0)
     return common::Fail(error, "fine_points must be odd and >= 3");
   if (!spectrum.IsValid(error)) return false;
@@ -333,18 +335,43 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       fit->channel_gap_before[c] += before / floor2[c] - FoldRows(base, k, c);
     }
   };
+  // The gap (per channel the held-out energy beyond the noise, channels
+  // below the noise counting 0) and the closure, over every channel and over
+  // the channels the candidate moves: those whose held-out cost it changes
+  // by at least o.moved_channel_z2 (one z² unit: one noise sample's worth).
+  // A channel the candidate leaves as it was (the replay computes it without
+  // the parameter: the IMU for a stiffness, θ for a drag) holds a gap that
+  // no value of it closes, and that gap is the replay's own mismatch there:
+  // on pool_wall (seed 3001) the stiffness 0.94 closed 28 % of the moment
+  // channel's gap but 20 % of the sum, the IMU gyro's 37 z² units included.
+  auto close = [&](EffectFit* fit) {
+    fit->channel_counted.assign(kNumChannels, false);
+    fit->gap_before = fit->gap_after = fit->gap_before_all = fit->gap_after_all = 0.0;
+    for (int c = 0; c < kNumChannels; ++c) {
+      const double b = std::max(0.0, fit->channel_gap_before[c]);
+      const double a = std::max(0.0, fit->channel_gap_after[c]);
+      fit->gap_before_all += b;
+      fit->gap_after_all += a;
+      const bool moved = std::abs(fit->channel_gap_after[c] -
+                                  fit->channel_gap_before[c]) >= o.moved_channel_z2;
+      fit->channel_counted[c] = !o.closure_over_moved_channels || moved;
+      if (!fit->channel_counted[c]) continue;
+      fit->gap_before += b;
+      fit->gap_after += a;
+    }
+    auto share = [](double before, double after) {
+      return before > 0 ? (before - after) / before : 0.0;
+    };
+    fit->closure = share(fit->gap_before, fit->gap_after);
+    fit->closure_all = share(fit->gap_before_all, fit->gap_after_all);
+  };
   // Gain, penalty, gap, closure and the significance rule of a scored fit.
   auto finish = [&](EffectFit* fit, double heldout_before, double heldout_after,
                     int parameters) {
     fit->heldout_gain = heldout_before - heldout_after;
     fit->penalty = std::max(1, parameters) * penalty1;
     fit->penalised_gain = fit->heldout_gain - fit->penalty;
-    for (int c = 0; c < kNumChannels; ++c) {
-      fit->gap_before += std::max(0.0, fit->channel_gap_before[c]);
-      fit->gap_after += std::max(0.0, fit->channel_gap_after[c]);
-    }
-    fit->closure =
-        fit->gap_before > 0 ? (fit->gap_before - fit->gap_after) / fit->gap_before : 0.0;
+    close(fit);
     fit->significant =
         parameters > 0 && fit->penalised_gain > 0 && fit->closure >= o.min_closure;
   };
@@ -476,18 +503,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     double ss = 0.0;
     for (double p : fit.fold_values) ss += (p - mean) * (p - mean);
     fit.sigma = std::sqrt((K - 1.0) / K * ss);
-    fit.heldout_gain = heldout_before - heldout_after;
-    fit.penalty = penalty1;
-    fit.penalised_gain = fit.heldout_gain - fit.penalty;
-    // The gap: per channel the held-out energy beyond the noise, channels
-    // below the noise counting 0.
-    for (int c = 0; c < kNumChannels; ++c) {
-      fit.gap_before += std::max(0.0, fit.channel_gap_before[c]);
-      fit.gap_after += std::max(0.0, fit.channel_gap_after[c]);
-    }
-    fit.closure =
-        fit.gap_before > 0 ? (fit.gap_before - fit.gap_after) / fit.gap_before : 0.0;
-    fit.significant = fit.penalised_gain > 0 && fit.closure >= o.min_closure;
+    finish(&fit, heldout_before, heldout_after, 1);
     return fit;
   };
   // A vector candidate: its components fitted one after the other, each

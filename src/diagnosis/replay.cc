@@ -854,8 +854,12 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
       model.tip.added_mass_coefficient * std::max(0.0, v.added_mass_scale);
   c.model.motor_backlash.enabled = v.backlash_rad > 0.0;
   c.model.motor_backlash.value = std::max(0.0, v.backlash_rad);
-  // The tip sphere: its radius in the contact geometry (its mass and drag
-  // stay the configured sphere's).
+  // The tip sphere: its radius in the contact geometry and, through
+  // tip.radius_m, in the free rod's sphere drag (∝ r²) and added mass
+  // (∝ r³); its mass stays the configured sphere's. At 0 (the model without
+  // the sphere) the contact takes no radius and the rod keeps the configured
+  // sphere's drag and added mass, as the simulator's rod does with the
+  // configured radius.
   c.model.tip_sphere_radius.enabled = v.tip_radius_m > 0.0;
   if (v.tip_radius_m > 0.0) c.tip.radius_m = v.tip_radius_m;
   c.sensors.mocap.p_BM_m =

@@ -138,6 +138,51 @@ TEST(DiagnoseMission, CleanLogsHaveNoSignificantGap) {
   }
 }
 
+TEST(DiagnoseMission, ClosureCountsOnlyTheChannelsTheCandidateMoves) {
+  // pool_wall, rod 6 % softer (the self-test's draw 3, seed 3001, 20 s; the
+  // verb's grid). The stiffness moves the free moment and the contact
+  // points; θ and the IMU channels are replayed without it. The IMU gyro's
+  // own gap on this log (37 z² units against a moment gap of 91, at the
+  // true value) diluted the stiffness's closure below the rule's 25 %, and
+  // the log read clean although its gain beats the BIC penalty. The verb on
+  // the self-test's log of this draw: 0.920 (−2.1 %; tolerance 5 %, as the
+  // stiffness above), penalised gain 6.5, closure 29.9 % over the moment and
+  // contact channels, 21.2 % over all five: the two sides of the rule's
+  // 25 % are what is asserted.
+  const std::vector<std::string> set = {"duration_s=20", "seed=3001",
+                                        "effects.stiffness_scale.enabled=true",
+                                        "effects.stiffness_scale.value=0.94"};
+  const Diagnosed d = DiagnoseScenario("pool_wall", set, nullptr, true);
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "stiffness_scale");
+  EXPECT_TRUE(top.significant);
+  EXPECT_TRUE(d.result.significant_gap);
+  EXPECT_NEAR(top.value, 0.94, 0.05 * 0.94);
+  ASSERT_EQ(top.channel_counted.size(), static_cast<size_t>(kNumChannels));
+  EXPECT_TRUE(top.channel_counted[kMoment]);
+  for (int c : {kMotor, kImuGyro, kImuAccel}) EXPECT_FALSE(top.channel_counted[c]) << c;
+  EXPECT_GE(top.closure, 0.25);
+  EXPECT_LT(top.closure_all, 0.25);
+  // The same log with the closure over every channel: clean, as before.
+  const Diagnosed all = DiagnoseScenario(
+      "pool_wall", set, nullptr, true,
+      [](DiagnoseOptions* o) { o->closure_over_moved_channels = false; });
+  ASSERT_TRUE(all.ok) << all.error;
+  ASSERT_FALSE(all.result.ranking.empty());
+  EXPECT_FALSE(all.result.significant_gap);
+  // The same fit (the closure's channels change no gain, no value): only the
+  // sum differs, so the closures agree to rounding.
+  EXPECT_NEAR(all.result.ranking.front().closure, top.closure_all, 1e-9);
+  // The same seed without the effect stays clean under the new closure.
+  const Diagnosed clean =
+      DiagnoseScenario("pool_wall", {"duration_s=20", "seed=3001"}, nullptr, true);
+  ASSERT_TRUE(clean.ok) << clean.error;
+  EXPECT_FALSE(clean.result.significant_gap);
+  for (const EffectFit& f : clean.result.ranking) EXPECT_FALSE(f.significant) << f.effect;
+}
+
 TEST(DiagnoseMission, NamesABacklashBelowTheConfiguredNoise) {
   // pool_wall with a 10 mrad dead band: the moment's mean z² stays below 1
   // under the configured σ (0.92), which holds the free-rod model's allowance;

@@ -26,6 +26,10 @@
 //   penalised gain Δ − ln N_eff                          (BIC, one parameter)
 //   gap            G = Σ_channels max(0, Σ_k J_k − N_eff)  (energy beyond the noise)
 //   closure        (G_model − G_fitted) / G_model
+// The gap's sum runs over the channels the candidate moves (its held-out
+// cost changes by ≥ 1 z² unit against the floor): a stiffness cannot close
+// the IMU's gap, and that gap is no measure of how much of its own
+// channels' gap it closes.
 //   σ              jackknife of the K fold estimates.
 // A candidate is significant when its penalised gain is > 0 and it closes at
 // least min_closure of the held-out gap. The ranking
@@ -88,6 +92,13 @@ struct DiagnoseOptions {
   int fine_points = 7;               ///< Odd, ≥ 3.
   /// A candidate must close at least this share of the held-out gap.
   double min_closure = 0.25;
+  /// The gap a closure is taken of: the channels the candidate moves (its
+  /// held-out cost at the fitted value differs from the reference's by at
+  /// least moved_channel_z2, in units of z² against the noise floor), so that
+  /// a channel's mismatch that the effect cannot touch does not dilute what
+  /// it closes on its own channels; false: every channel (as before).
+  bool closure_over_moved_channels = true;
+  double moved_channel_z2 = 1.0;
   int max_selected = 3;  ///< Forward selection: at most this many effects.
   /// The moment channel's noise floor from the log itself (its finest
   /// octave), as a scale of the configured σ in [min_noise_scale, 1]: the gap
@@ -132,10 +143,16 @@ struct EffectFit {
   /// The BIC penalty taken off the gain (ln N_eff per fitted parameter; for
   /// an evaluated value, per parameter the candidate's fit would take).
   double penalty = 0.0;
-  double gap_before = 0.0, gap_after = 0.0;  ///< Held-out, in units of z².
-  double closure = 0.0;                      ///< Fraction of the gap closed.
+  /// Held-out, in units of z², over the channels the closure counts
+  /// (DiagnoseOptions::closure_over_moved_channels).
+  double gap_before = 0.0, gap_after = 0.0;
+  double closure = 0.0;  ///< Fraction of the gap closed.
+  /// The same over every channel.
+  double gap_before_all = 0.0, gap_after_all = 0.0, closure_all = 0.0;
   /// Held-out gap per channel before and after.
   std::vector<double> channel_gap_before, channel_gap_after;
+  /// Per channel: whether the closure counts it (the candidate moves it).
+  std::vector<bool> channel_counted;
   bool significant = false;
   /// Selected effects on top of which this one's held-out gain fell below a
   /// fifth of its gain alone (it explains the same residual).
