@@ -62,6 +62,15 @@ nlohmann::ordered_json FitJson(const diagnosis::EffectFit& f) {
   e["penalty"] = f.penalty;
   e["gap_before"] = f.gap_before;
   e["gap_after"] = f.gap_after;
+  // The closure above counts the channels the candidate moves; these, every
+  // channel.
+  e["closure_channels"] = nlohmann::ordered_json::array();
+  for (int c = 0; c < diagnosis::kNumChannels; ++c)
+    if (c < static_cast<int>(f.channel_counted.size()) && f.channel_counted[c])
+      e["closure_channels"].push_back(ChannelName(c));
+  e["closure_all"] = f.closure_all;
+  e["gap_before_all"] = f.gap_before_all;
+  e["gap_after_all"] = f.gap_after_all;
   e["significant"] = f.significant;
   e["confounded_with"] = f.confounded_with;
   // A vector candidate: each component (sigma null where not observed).
