@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "evaluation/row_prefetch.h"
 #include "feeler/common/so3.h"
 #include "feeler/geometry/wall_config.h"
 #include "feeler/io/log_directory.h"
@@ -12,8 +13,9 @@
 namespace feeler::evaluation {
 
 struct ReconstructionEvaluator::PoseCursor {
-  io::MocapStream stream;
-  io::RejectionLog rejections;
+  // truth/pose.csv's rows, their quaternions normalised, read ahead in a
+  // thread of their own.
+  std::unique_ptr<internal::RowPrefetch<io::MocapRow>> rows_ahead;
   io::MocapRow row[2];  ///< row[0].stamp ≤ the last frame's instant < row[1].stamp.
   int rows = 0;         ///< Valid entries of row (0, 1 or 2).
   bool more = true;
@@ -31,8 +33,7 @@ struct ReconstructionEvaluator::PoseCursor {
     return rows == 2 && row[0].stamp_ns <= t;
   }
   void Read() {
-    if (!more || !(more = stream.Next(&row[rows], &rejections))) return;
-    row[rows].q_WM.normalize();
+    if (!more || !(more = rows_ahead->Next(&row[rows]))) return;
     ++rows;
   }
 };
@@ -94,8 +95,21 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
       ContactEvaluator::Streaming(truth_dir + "/antenna.csv", tip_radius_m, error);
   if (!contacts) return nullptr;
   // truth/pose.csv has the columns of mocap.csv, stamped at the true time.
-  auto poses = std::make_unique<PoseCursor>();
-  if (!poses->stream.Open(truth_dir + "/pose.csv", error)) poses.reset();
+  std::unique_ptr<PoseCursor> poses;
+  struct PoseReader {
+    io::MocapStream stream;
+    io::RejectionLog rejections;
+  };
+  auto reader = std::make_shared<PoseReader>();
+  if (reader->stream.Open(truth_dir + "/pose.csv", error)) {
+    poses = std::make_unique<PoseCursor>();
+    poses->rows_ahead = std::make_unique<internal::RowPrefetch<io::MocapRow>>(
+        [reader](io::MocapRow* row) {
+          if (!reader->stream.Next(row, &reader->rejections)) return false;
+          row->q_WM.normalize();
+          return true;
+        });
+  }
   error->clear();
   return std::unique_ptr<ReconstructionEvaluator>(
       new ReconstructionEvaluator(truth_dir, std::move(contacts), std::move(poses)));
