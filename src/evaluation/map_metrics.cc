@@ -222,6 +222,8 @@ class NearMask {
 // The (s, r) grid of a triangle's near-mask prefilter (EvaluateMap), for
 // triangles of 4 G² samples or more.
 constexpr int kPatchGrid = 32;
+// The wall samples of a triangle drawn at once before their tests.
+constexpr int kBlock = 4096;
 
 // Wall samples worth a second thread (its start and the skipped draws cost
 // ~1 ms).
@@ -499,6 +501,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
       // skipped draws not tempered.
       internal::RandomStream rng(options.seed);
       std::vector<char> patch_near(kPatchGrid * kPatchGrid);
+      std::vector<std::pair<double, double>> kept(kBlock);
       for (size_t k = 0; k < to; ++k) {
         const Eigen::Vector3i& t = triangles[k];
         if (!sampled(t)) continue;
@@ -522,6 +525,7 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
         const bool patches = n >= 4 * kPatchGrid * kPatchGrid;
         if (patches) {
           const Eigen::Vector3d ab = b - a, ac = c - a;
+          bool any_near = false;
           for (int i = 0; i < kPatchGrid; ++i)
             for (int j = 0; j < kPatchGrid; ++j) {
               const double s0 = (i - 0.5) / kPatchGrid, s1 = (i + 1.5) / kPatchGrid;
@@ -533,36 +537,52 @@ bool EvaluateMap(const mapping::WallMap& map, const std::string& wall_ply,
               patch_near[i * kPatchGrid + j] = near.MaybeNearBox(
                   p00.cwiseMin(p10).cwiseMin(p01).cwiseMin(p11) - rounding,
                   p00.cwiseMax(p10).cwiseMax(p01).cwiseMax(p11) + rounding);
+              any_near = any_near || patch_near[i * kPatchGrid + j];
             }
-        }
-        for (int i = 0; i < n; ++i) {
-          double s = rng.Uniform01(), r = rng.Uniform01();
-          if (s + r > 1.0) {
-            s = 1.0 - s;
-            r = 1.0 - r;
-          }
-          if (patches &&
-              !patch_near[std::min(static_cast<int>(s * kPatchGrid), kPatchGrid - 1) *
-                              kPatchGrid +
-                          std::min(static_cast<int>(r * kPatchGrid), kPatchGrid - 1)])
+          // No cell near: every sample would be passed over; only the draws.
+          if (!any_near) {
+            rng.Discard(2 * static_cast<uint64_t>(n));
             continue;
-          const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
-          if (!near.MaybeNear(q)) continue;
-          const bool in_swept = tip_grid.AnyWithin(q);
-          const bool in_touched = has_touched ? touched_grid.AnyWithin(q) : in_swept;
-          if (!in_swept && !in_touched) continue;
-          const bool in_cloud = cloud_grid.AnyWithin(q);
-          const bool in_surface =
-              has_surface && surface_bvh.ClosestPoint(q).squared_distance <= tol2;
-          if (in_swept) {
-            ++out->swept;
-            out->swept_by_map += in_cloud || in_surface;
           }
-          if (in_touched) {
-            ++out->touched;
-            out->by_cloud += in_cloud;
-            out->by_surface += in_surface;
-            out->by_map += in_cloud || in_surface;
+        }
+        // kBlock samples at a time: their parameters drawn, and those in a
+        // near cell kept (without a branch per sample: a sample passed over
+        // is overwritten by the next), then those tested, in the same order.
+        for (int from_i = 0; from_i < n; from_i += kBlock) {
+          const int block = std::min(n - from_i, kBlock);
+          int kept_n = 0;
+          for (int i = 0; i < block; ++i) {
+            double s = rng.Uniform01(), r = rng.Uniform01();
+            const bool fold = s + r > 1.0;
+            s = fold ? 1.0 - s : s;
+            r = fold ? 1.0 - r : r;
+            kept[kept_n] = {s, r};
+            kept_n +=
+                !patches ||
+                patch_near[std::min(static_cast<int>(s * kPatchGrid), kPatchGrid - 1) *
+                               kPatchGrid +
+                           std::min(static_cast<int>(r * kPatchGrid), kPatchGrid - 1)];
+          }
+          for (int i = 0; i < kept_n; ++i) {
+            const auto [s, r] = kept[i];
+            const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
+            if (!near.MaybeNear(q)) continue;
+            const bool in_swept = tip_grid.AnyWithin(q);
+            const bool in_touched = has_touched ? touched_grid.AnyWithin(q) : in_swept;
+            if (!in_swept && !in_touched) continue;
+            const bool in_cloud = cloud_grid.AnyWithin(q);
+            const bool in_surface =
+                has_surface && surface_bvh.ClosestPoint(q).squared_distance <= tol2;
+            if (in_swept) {
+              ++out->swept;
+              out->swept_by_map += in_cloud || in_surface;
+            }
+            if (in_touched) {
+              ++out->touched;
+              out->by_cloud += in_cloud;
+              out->by_surface += in_surface;
+              out->by_map += in_cloud || in_surface;
+            }
           }
         }
       }
