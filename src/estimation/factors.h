@@ -20,6 +20,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -690,7 +691,16 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
     using RowMajor =
         Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     const int m = stack_->num_residuals();
-    Eigen::VectorXd r(m);
+    // The stack's residuals and Jacobians in one buffer kept per thread,
+    // grown to the largest stack (six heap blocks per evaluation before);
+    // each array starts on a 64-byte boundary, as a heap matrix's would.
+    const Eigen::Index step = (m + 7) / 8 * 8;
+    thread_local std::vector<double, Eigen::aligned_allocator<double>> scratch;
+    if (scratch.size() < static_cast<size_t>(32 * step) + 8)
+      scratch.resize(static_cast<size_t>(32 * step) + 8);
+    double* const base = reinterpret_cast<double*>(
+        (reinterpret_cast<std::uintptr_t>(scratch.data()) + 63) & ~std::uintptr_t{63});
+    Eigen::Map<Eigen::VectorXd> r(base, m);
     Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>> out(residual);
     if (jacobians == nullptr) {
       if (!stack_->Evaluate(x, r.data(), nullptr)) return false;
@@ -698,22 +708,23 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
       out[0] = r.norm();
       return std::isfinite(out[0]);
     }
-    RowMajor J_q(m, 4), J_p(m, 3), J_v(m, 3), J_b(m, 6);
+    using Map = Eigen::Map<RowMajor>;
+    Map J_q(base + step, m, 4), J_p(base + 5 * step, m, 3), J_v(base + 8 * step, m, 3),
+        J_b(base + 11 * step, m, 6);
     double* J[4] = {J_q.data(), J_p.data(), J_v.data(), J_b.data()};
     if (!stack_->Evaluate(x, r.data(), J)) return false;
     Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
     manifold_.PlusJacobian(x[0], P.data());
-    Eigen::Matrix<double, Eigen::Dynamic, kTangent> Jt(m, kTangent);
+    Eigen::Map<TangentJacobian> Jt(base + 17 * step, m, kTangent);
     Jt.leftCols<3>().noalias() = J_q.lazyProduct(P);  // not the general product's packing
     Jt.middleCols<3>(3) = J_p;
     Jt.middleCols<3>(6) = J_v;
     Jt.rightCols<6>() = J_b;
     Eigen::Matrix<double, kTangent, kTangent> R;
     out.setZero();
-    if (!SquareRootByCholesky(Jt, r, &R, &out)) SquareRootByQr(&Jt, &r, &R, &out);
+    if (!SquareRootByCholesky(Jt, r, &R, &out)) SquareRootByQr(Jt, r, &R, &out);
     if (!out.allFinite() || !R.allFinite()) return false;
     // Ambient Jacobians: the solver takes J_q P (P has orthonormal columns).
-    using Map = Eigen::Map<RowMajor>;
     if (jacobians[0]) {
       Map Jq(jacobians[0], kTangent + 1, 4);
       Jq.topRows<kTangent>().noalias() = R.leftCols<3>() * P.transpose();
@@ -744,7 +755,8 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
   // span of the columns before it (a stack of fewer than 15 rows, or motion-capture
   // samples that do not reach v and b), where rounding in H would show in y.
   static bool SquareRootByCholesky(
-      const TangentJacobian& Jt, const Eigen::VectorXd& r, Matrix15* R,
+      const Eigen::Ref<const TangentJacobian>& Jt,
+      const Eigen::Ref<const Eigen::VectorXd>& r, Matrix15* R,
       Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>>* out) {
     if (Jt.rows() < kTangent) return false;
     constexpr double kMinPivot = 1e-8;
@@ -773,15 +785,21 @@ class CompressedKeyframeFactor : public ceres::CostFunction {
   // Jt and r.
   static void SquareRootByQr(TangentJacobian* Jt, Eigen::VectorXd* r, Matrix15* R,
                              Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>>* out) {
-    const int m = static_cast<int>(Jt->rows());
-    Eigen::HouseholderQR<Eigen::Ref<TangentJacobian>> qr(*Jt);
-    r->applyOnTheLeft(qr.householderQ().transpose());
+    SquareRootByQr(Eigen::Ref<TangentJacobian>(*Jt), Eigen::Ref<Eigen::VectorXd>(*r), R,
+                   out);
+  }
+  static void SquareRootByQr(Eigen::Ref<TangentJacobian> Jt,
+                             Eigen::Ref<Eigen::VectorXd> r, Matrix15* R,
+                             Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>>* out) {
+    const int m = static_cast<int>(Jt.rows());
+    Eigen::HouseholderQR<Eigen::Ref<TangentJacobian>> qr(Jt);
+    r.applyOnTheLeft(qr.householderQ().transpose());
     const int k = std::min(m, kTangent);
     R->setZero();
-    R->topRows(k) = Jt->topRows(k).triangularView<Eigen::Upper>();
+    R->topRows(k) = Jt.topRows(k).triangularView<Eigen::Upper>();
     out->setZero();
-    out->head(k) = r->head(k);
-    (*out)[kTangent] = r->tail(m - k).norm();
+    out->head(k) = r.head(k);
+    (*out)[kTangent] = r.tail(m - k).norm();
   }
 
  private:
