@@ -249,13 +249,19 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     return pass_ok;
   };
   if (!ReadEstimatorInput(options, report, &input, mocap_outliers, error)) return false;
-  if (input.imu.size() < 2) return true;
+  // Without the smoother (no IMU, invalid options) the contact pass's
+  // failure is still the run's: reported before the warning.
+  if (input.imu.size() < 2) return join_pass();
+  // A failed contact pass stops the solve when it takes the contacts
+  // (thrown through BatchSmoother::Solve, caught below): its error is
+  // reported without the solve run to the end first.
+  struct ContactPassFailed {};
   if (!options.calibrate.empty()) {
     if (!join_pass()) return false;
     input.contacts = std::move(collected.contacts);
   } else if (options.patch_radius_m > 0) {
     input.pending_contacts = [&] {
-      join_pass();
+      if (!join_pass()) throw ContactPassFailed();
       return std::move(collected.contacts);
     };
   }
@@ -272,6 +278,7 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     return false;
   }
   if (!o.IsValid(&invalid)) {
+    if (!join_pass()) return false;
     report->warning = "batch smoother: " + invalid + ": poses from the motion capture";
     return true;
   }
@@ -300,7 +307,12 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   }
   auto s = std::make_unique<estimation::BatchSmoother>(o);
   estimation::BatchSmoother::Summary ss;
-  bool ok = s->Solve(input, &ss);
+  bool ok = false;
+  try {
+    ok = s->Solve(input, &ss);
+  } catch (const ContactPassFailed&) {
+    return false;  // *error set by join_pass
+  }
   input.pending_contacts = nullptr;
   if (!join_pass()) return false;
   // The contacts were localised with the configured stiffness, encoder zero

@@ -89,7 +89,8 @@ struct SmootherInput {
   /// Optional: the contacts when they are still being produced (a
   /// localisation pass in another thread): Solve calls it once, after the
   /// IMU, motion-capture and depth factors are built, and takes the
-  /// contacts it returns (in time order) in place of `contacts`.
+  /// contacts it returns (in time order) in place of `contacts`. An
+  /// exception it throws leaves Solve (nothing is solved).
   std::function<std::vector<ContactMeasurement>()> pending_contacts;
 };
 
