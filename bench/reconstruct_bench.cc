@@ -5,15 +5,23 @@
 // wall-clock second (counter `realtime`), on the 70 s pool_wall log and on the
 // same scenario run for 280 s (the fixed costs — tables, surface, exports —
 // weigh less on longer logs). The `_batch` variants take the poses from the
-// batch smoother (a first pass over the IMU, motion capture and depth).
+// batch smoother (a first pass over the IMU, motion capture and depth), and
+// run with the CLI's heap policy (src/cli/feeler_main.cc: no mmap'd blocks,
+// freed memory kept): with glibc's defaults the solver's large buffers
+// (above the mmap threshold) came back as fresh pages at every solve, faulted
+// in and zeroed again, which `feeler reconstruct` does not do.
 //
 //   ./build/bench/feeler_bench --benchmark_filter=Reconstruct \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 //       --benchmark_out=bench_reconstruct.json --benchmark_out_format=json
 #include <benchmark/benchmark.h>
 #include <unistd.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include <filesystem>
+#include <memory>
 
 #include "bench_logs.h"
 #include "feeler/pipeline/reconstruct.h"
@@ -22,8 +30,29 @@ namespace {
 
 using namespace feeler;
 
+// The CLI's heap policy while a benchmark runs (as calibration_bench.cc),
+// glibc's defaults after. Nothing is trimmed at the end: the next
+// repetition starts on the heap this one left, as the CLI's solve iterations
+// do within one run.
+struct CliHeap {
+  CliHeap() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_MAX, 0);
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#endif
+  }
+  ~CliHeap() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_MAX, 65536);             // DEFAULT_MMAP_MAX
+    mallopt(M_TRIM_THRESHOLD, 128 * 1024);  // DEFAULT_TRIM_THRESHOLD
+#endif
+  }
+};
+
 void BM_Reconstruct(benchmark::State& state, double duration_s,
                     pipeline::PoseMode poses) {
+  std::unique_ptr<CliHeap> heap;
+  if (poses == pipeline::PoseMode::kBatch) heap = std::make_unique<CliHeap>();
   const std::string& log = bench::SimulatedLog("pool_wall", duration_s);
   if (log.empty()) {
     state.SkipWithError("simulation failed");
