@@ -13,6 +13,8 @@
 //       (solve_s), both at reconstruct's function tolerance for calibrating
 //       solves (1e-6). reconstruct's second pass (the contacts localised
 //       again with an observed stiffness and solved again) is not timed.
+//   BM_BatchSmootherCalibration/2   /1 with both solves stopped in σ units
+//       (Options::calibration_stop_sigma 0.1) in place of the tolerance.
 //   BM_BatchSmootherCalibrationJoint/1   all five in one solve at the default
 //       tolerance (this bench's Arg 1 before; the figures' history).
 // Counters: the build, the solve, the poses' covariance and the calibration's
@@ -21,7 +23,9 @@
 // iteration counts differ, so the solve's total compares badly): iter_s the
 // minimiser's time per linear solve, jac_per_eval_s the Jacobian's
 // evaluation, linear_per_iter_s the linear solve (Ceres' own timers);
-// minor_faults in the solve and the calibration covariance.
+// minor_faults in the solve and the calibration covariance; last_step_sigma,
+// step_contraction, rest_sigma (and lever_rest_sigma): the contact solve's
+// last step and predicted rest in σ (Summary::last_step_sigma).
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -133,6 +137,8 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   // reconstruct's settings for calibrating solves (pipeline/reconstruct.cc),
   // and as there the lever arm solved first without the contacts, then held.
   o.ApplyCalibrationSolveSettings();
+  // Arg 2: the same with the stop in σ units (Options::calibration_stop_sigma).
+  if (state.range(0) == 2) o.calibration_stop_sigma = 0.1;
   estimation::BatchSmoother::Options lever = o;
   lever.calibration.SetStates("mocap_lever_arm", nullptr);
   estimation::SmootherInput no_contacts = *in;
@@ -167,9 +173,17 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
     state.counters["lever_iterations"] = lever_summary.iterations;
     state.counters["lever_calib_cov_s"] = lever_summary.calibration.covariance_time_s;
     state.counters["total_solve_s"] = lever_summary.solve_time_s + summary.solve_time_s;
+    state.counters["lever_rest_sigma"] = lever_summary.rest_sigma;
   }
+  state.counters["last_step_sigma"] = summary.last_step_sigma;
+  state.counters["step_contraction"] = summary.step_contraction;
+  state.counters["rest_sigma"] = summary.rest_sigma;
 }
-BENCHMARK(BM_BatchSmootherCalibration)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BatchSmootherCalibration)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond);
 
 // All five states in one solve with the contacts, at the default function
 // tolerance: what this bench's Arg 1 timed before (the history's figures).

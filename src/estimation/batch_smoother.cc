@@ -100,6 +100,56 @@ class PredictedDecreaseStop : public ceres::IterationCallback {
   double previous_ = 0.0;
 };
 
+// Options::calibration_stop_sigma: the stop of a calibrating solve in σ
+// units. Ceres' model decrease of a step δ (cost_change / relative_decrease)
+// is m = −gᵀδ − ½δᵀHδ with H = JᵀJ of the Jacobian it solves with (the robust
+// losses' corrected rows: for the Huber loss ρ′JᵀJ, its ρ″ ≤ 0 dropped). The
+// Levenberg–Marquardt step solves (H + μD)δ = −g, so −gᵀδ = δᵀHδ + μδᵀDδ
+// and m = ½δᵀHδ + μδᵀDδ ≥ ½δᵀHδ whatever the damping; by Cauchy–Schwarz
+// δᵢ² ≤ σᵢ² δᵀHδ for every state i (σᵢ² = (H⁻¹)ᵢᵢ, the marginal posterior
+// variance of the cost ½χ²; the calibration's reported σ, the larger of that
+// and the tap-clustered sandwich's, is no smaller). So the step moved every
+// state, each calibration state included, by at most √(2m) of its σ. What
+// is left to the minimum is not that step but the next ones: Gauss–Newton on
+// a residual that is not small contracts its steps linearly, δ_{k+1} ≈ c δ_k,
+// and the rest of the geometric series is √(2m_k) c / (1 − c). c is the
+// larger of the last two ratios √(m_k / m_{k−1}) of successful steps: the
+// first steps (from the motion capture's poses) shrink by 10³ and say nothing
+// of a slow tail along a weakly observed direction, which one ratio alone
+// would miss. Stops when the rest is at most `sigma` (quadratic convergence
+// shrinks c further: conservative there), never while the steps do not
+// shrink; a tail slower than both ratios is not caught.
+class SigmaStepStop : public ceres::IterationCallback {
+ public:
+  explicit SigmaStepStop(double sigma) : sigma_(sigma) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override {
+    if (it.iteration == 0 || !it.step_is_successful || !(it.cost_change > 0) ||
+        !(it.relative_decrease > 0))
+      return ceres::SOLVER_CONTINUE;
+    const double m = it.cost_change / it.relative_decrease;
+    const double last = previous_;
+    previous_ = m;
+    step_sigma_ = std::sqrt(2.0 * m);
+    const double ratio = last > m ? std::sqrt(m / last) : 1.0;
+    const double c = std::max(ratio, previous_ratio_);
+    previous_ratio_ = last > 0 ? ratio : 1.0;
+    if (!(c < 1.0)) return ceres::SOLVER_CONTINUE;
+    contraction_ = c;
+    rest_sigma_ = step_sigma_ * c / (1.0 - c);
+    return rest_sigma_ <= sigma_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
+                                 : ceres::SOLVER_CONTINUE;
+  }
+  double step_sigma() const { return step_sigma_; }
+  double contraction() const { return contraction_; }
+  double rest_sigma() const { return rest_sigma_; }
+
+ private:
+  double sigma_;
+  double previous_ = 0.0;
+  double previous_ratio_ = 1.0;
+  double step_sigma_ = -1.0, contraction_ = -1.0, rest_sigma_ = -1.0;
+};
+
 // Tangent columns per keyframe in the problem's Jacobian: q (3), p, v, b (6).
 constexpr int kKeyframeTangent = 15;
 using Matrix15d = Eigen::Matrix<double, kKeyframeTangent, kKeyframeTangent>;
@@ -355,6 +405,8 @@ bool BatchSmoother::Options::IsValid(std::string* error) const {
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
   if (!(function_tolerance > 0 && function_tolerance < 1))
     return fail("function_tolerance: must be in (0, 1)");
+  if (!(calibration_stop_sigma >= 0 && calibration_stop_sigma < 1))
+    return fail("calibration_stop_sigma: must be in [0, 1)");
   if (!(initial_trust_region_radius > 0 && std::isfinite(initial_trust_region_radius)))
     return fail("initial_trust_region_radius: must be finite and > 0");
   if (num_threads < 1) return fail("num_threads: must be >= 1");
@@ -814,6 +866,13 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   PredictedDecreaseStop predicted_stop(o.function_tolerance);
   if (o.stop_on_predicted_decrease && !o.calibration.Any())
     solver_options.callbacks.push_back(&predicted_stop);
+  // With calibration states the σ bounds of the steps are kept (Summary::
+  // last_step_sigma); with calibration_stop_sigma they stop the solve, and
+  // Ceres' relative tolerance is out of the way.
+  SigmaStepStop sigma_stop(o.calibration_stop_sigma);
+  if (o.calibration.Any()) solver_options.callbacks.push_back(&sigma_stop);
+  if (o.calibration.Any() && o.calibration_stop_sigma > 0)
+    solver_options.function_tolerance = 1e-12;
   ceres::Solver::Summary solver_summary;
   const auto t_solve = Clock::now();
   ceres::Solve(solver_options, &problem, &solver_summary);
@@ -833,6 +892,9 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   summary->converged = solver_summary.termination_type == ceres::CONVERGENCE ||
                        solver_summary.termination_type == ceres::USER_SUCCESS;
   summary->message = solver_summary.message;
+  summary->last_step_sigma = sigma_stop.step_sigma();
+  summary->step_contraction = sigma_stop.contraction();
+  summary->rest_sigma = sigma_stop.rest_sigma();
   if (solver_summary.termination_type == ceres::FAILURE) return false;
   if (calibration) {
     std::vector<std::vector<double*>> chain;

@@ -139,6 +139,17 @@ class BatchSmoother {
     /// 2, final costs within 2e-5 relative (7 of 9 lower). A step that fails
     /// shrinks the radius as before.
     double initial_trust_region_radius = 1e8;
+    /// With calibration states (calibration.Any()) and > 0: stop when the
+    /// steps still to come, predicted from the last two (Gauss–Newton's
+    /// linear contraction), move no state by more than this many of its
+    /// marginal σ (bounded by the step's model decrease, SigmaStepStop in
+    /// batch_smoother.cc); function_tolerance is then not used. 0: Ceres'
+    /// relative function tolerance. Off: on the 40 s calib_wall (all five
+    /// states) the contact solve's steps contract by ≈ 0.93 per iteration
+    /// (Ceres' ratio of actual to model decrease ≈ 1.9 throughout), so at
+    /// 1e-6 its last step is 0.12 σ but the predicted rest 1.5 σ, and 0.1 σ
+    /// takes 40 iterations instead of 17.
+    double calibration_stop_sigma = 0.0;
     int num_threads = 1;
     /// Hand each keyframe's stacked motion-capture and depth residuals to
     /// the solver as their Gauss–Newton square root (16 rows for the ~62 of
@@ -240,6 +251,12 @@ class BatchSmoother {
     double linear_solver_time_s = 0.0;
     int linear_solves = 0;
     int jacobian_evaluations = 0;
+    /// With calibration states: the last successful step's bound on any
+    /// state's move in its σ (√(2 × model decrease)), the steps' contraction
+    /// and the bound on what was left (−1: not reached).
+    double last_step_sigma = -1.0;
+    double step_contraction = -1.0;
+    double rest_sigma = -1.0;
     double covariance_time_s = 0.0;
     bool converged = false;
     bool covariance_ok = false;
