@@ -37,21 +37,47 @@ double SecondsSince(Clock::time_point t0) {
 // 0.1 ms cap: 20 m RMS off; window_time_cap_test.cc).
 class TimeCapAfterFirstStep : public ceres::IterationCallback {
  public:
-  TimeCapAfterFirstStep(Clock::time_point start, double cap_s)
-      : start_(start), cap_s_(cap_s) {}
+  TimeCapAfterFirstStep(Clock::time_point start, double cap_s, bool stop_on_matched_step)
+      : start_(start), cap_s_(cap_s), stop_on_matched_step_(stop_on_matched_step) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
     // A rejected step whose Gauss–Newton model promised less than
     // kModelDecreaseTol: the solve is as converged as it gets (see below).
     if (s.iteration >= 1 && !s.step_is_successful && s.relative_decrease != 0 &&
         std::abs(s.cost_change / s.relative_decrease) < kModelDecreaseTol) {
       stopped_converged_ = true;
+      stopped_message_ =
+          "a rejected step's model decrease is below the tolerance (converged)";
       return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    // A taken step whose actual decrease matched its model's to within
+    // kModelDecreaseTol (or whose model promised less): the cost is quadratic
+    // along the step to that tolerance, the point is at the model's minimum,
+    // and what is left to gain is of the order of the mismatch. On the 70 s
+    // pool_wall replay: 2.04 -> 1.76 iterations per solve, capped solves
+    // 101 -> 46, ~25 % less CPU; window trajectory, contact and map RMS within
+    // 1.1, 0.6 and 10 µm (the 10: pillar seed 2, lower) and NEES fraction
+    // within 0.15 % on pool_wall, corner and pillar seeds 1-3. Not without
+    // motion capture (fixed planes): there the along-wall position is weakly
+    // observed, a small decrease is a large move along it, and on corner_long
+    // the drift grew from 1.0 to 4.3 m at an unchanged σ of 1.2 m
+    // (mocap_free_test.cc).
+    if (stop_on_matched_step_ && s.iteration >= 1 && s.step_is_successful &&
+        s.relative_decrease != 0) {
+      const double model_decrease = s.cost_change / s.relative_decrease;
+      if (std::abs(model_decrease) < kModelDecreaseTol ||
+          std::abs(s.cost_change - model_decrease) < kModelDecreaseTol) {
+        stopped_converged_ = true;
+        stopped_message_ =
+            "a taken step's decrease matches its model's to the tolerance (converged)";
+        return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      }
     }
     return s.iteration >= 1 && SecondsSince(start_) >= cap_s_
                ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
                : ceres::SOLVER_CONTINUE;
   }
   bool stopped_converged() const { return stopped_converged_; }
+  const char* stopped_message() const { return stopped_message_; }
 
   // The cost is ½ Σ of whitened residuals squared (½ χ²). Near the optimum
   // the Gauss–Newton step often raises the cost (the bias-correction
@@ -70,7 +96,9 @@ class TimeCapAfterFirstStep : public ceres::IterationCallback {
  private:
   Clock::time_point start_;
   double cap_s_;
+  bool stop_on_matched_step_;
   bool stopped_converged_ = false;
+  const char* stopped_message_ = "";
 };
 
 // A factor evaluated with its Jacobians at every call, the residuals and
@@ -1100,7 +1128,8 @@ bool WindowEstimator::Solve(Summary* summary) {
   const auto t_solve = Clock::now();
   // The time cap from the first step on (TimeCapAfterFirstStep); Ceres' own
   // stays at its default.
-  TimeCapAfterFirstStep time_cap(t_solve, m.options.max_solve_time_s);
+  TimeCapAfterFirstStep time_cap(t_solve, m.options.max_solve_time_s,
+                                 m.options.fixed_planes.empty());
   solver_options.callbacks.push_back(&time_cap);
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
@@ -1129,8 +1158,7 @@ bool WindowEstimator::Solve(Summary* summary) {
   summary->message = solver_summary.message;
   if (time_cap.stopped_converged()) {
     summary->converged = true;
-    summary->message =
-        "a rejected step's model decrease is below the tolerance (converged)";
+    summary->message = time_cap.stopped_message();
   }
   if (solver_summary.termination_type == ceres::FAILURE ||
       solver_summary.termination_type == ceres::USER_FAILURE) {

@@ -60,7 +60,9 @@ TEST(WindowEstimatorTimeCap, TracksPoolWallWhenEverySolveIsCut) {
     if (!window.SolveDue()) continue;
     ASSERT_TRUE(window.Solve(&s)) << s.message;
     ++solves;
-    if (s.hit_cap) ++cut;
+    // Cut by the cap, or stopped as converged after its one step (a taken
+    // step that matched its model).
+    if (s.hit_cap || (s.converged && s.iterations == 1)) ++cut;
     if (s.hit_cap && s.iterations == 0) ++before_first_step;
     if (s.iterations > 1) ++more_steps;
     for (const BatchSmoother::KeyframeEstimate& e : window.marginalized()) {
@@ -79,11 +81,13 @@ TEST(WindowEstimatorTimeCap, TracksPoolWallWhenEverySolveIsCut) {
   }
   const double rms_m = std::sqrt(sq_m2 / std::max(1, keyframes));
   std::printf(
-      "pool_wall, 0.1 ms cap: %d solves, %d cut by the cap (%d before their first "
+      "pool_wall, 0.1 ms cap: %d solves, %d cut by the cap or converged in one step (%d "
+      "before their first "
       "step), %d of more than one step; %d keyframes as they left, position RMS %.3f "
       "mm, max %.3f mm\n",
       solves, cut, before_first_step, more_steps, keyframes, 1e3 * rms_m, 1e3 * max_m);
-  // The cap stops every solve after its first step, never before (Ceres' own
+  // Every solve stops after its first step (the cap, or converged: a taken
+  // step that matched its model), never before (Ceres' own
   // cap, which the window used before, stopped all but 4 of the 200 before
   // it here: the window then ran on the IMU alone, 20 m RMS off). Not cut:
   // the first solve, over the first keyframe and its initial prior alone,
