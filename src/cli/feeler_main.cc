@@ -81,7 +81,6 @@ void HugePageHeap() {
   const auto first = reinterpret_cast<std::uintptr_t>(sbrk(0));
   void* block = std::malloc(kSmall);  // sbrk: M_MMAP_MAX is 0
   if (block == nullptr) return;
-  const auto reserve = reinterpret_cast<std::uintptr_t>(block);
   const bool from_break = reinterpret_cast<std::uintptr_t>(sbrk(0)) != first;
   std::free(block);  // back to the top: below M_TRIM_THRESHOLD, not trimmed
   if (from_break && !StrictOvercommit()) {
@@ -94,21 +93,6 @@ void HugePageHeap() {
 #ifdef MADV_HUGEPAGE
   if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
 #endif
-  // The free chunk at the top starts where the reserve did, below `begin`
-  // (0 to 2 MB below it, as the heap's start is placed at random): the first
-  // allocations would come from its 4 KB pages, up to 2 MB, about what a
-  // short reconstruct holds. A block from there to `begin`, kept and never
-  // written, moves the top's start to `begin`, so that every later
-  // allocation is in the huge pages (after the madvise: the top's new header
-  // at `begin` is the first write to its page). Its size is the request that
-  // makes a chunk of `begin - chunk` bytes (glibc on 64 bits: a 16-byte
-  // header, 8 bytes of it in the chunk before); a block that does not come
-  // from the top (not at the reserve's address) is given back.
-  const std::uintptr_t chunk = reserve - 16;
-  if (from_break && end > begin && begin > chunk + 64) {
-    void* pad = std::malloc(begin - chunk - 8);
-    if (reinterpret_cast<std::uintptr_t>(pad) != reserve) std::free(pad);
-  }
 }
 #endif
 
