@@ -5,7 +5,6 @@
 #include <cmath>
 #include <sstream>
 
-#include "evaluation/row_prefetch.h"
 #include "feeler/io/csv_reader.h"
 
 namespace feeler::evaluation {
@@ -107,24 +106,13 @@ void ContactEvaluator::Bins::Add(double x, double error) {
     if (x >= edges[k] && x < edges[k + 1]) errors[k].Add(error);
 }
 
-// The streaming reader's position: the first truth row not yet passed. The
-// rows are read ahead in a thread of their own (RowPrefetch).
+// The streaming reader's position: the first truth row not yet passed.
 struct ContactEvaluator::TruthCursor {
-  struct Stamped {
-    int64_t stamp = 0;
-    TruthAntennaRow row;
-  };
-  std::unique_ptr<internal::RowPrefetch<Stamped>> rows;
+  TruthAntennaReader reader;
   bool has_row = false;
   int64_t stamp = 0;
   TruthAntennaRow row;
-  void Advance() {
-    Stamped next;
-    has_row = rows->Next(&next);
-    if (!has_row) return;
-    stamp = next.stamp;
-    row = next.row;
-  }
+  void Advance() { has_row = reader.Next(&stamp, &row); }
 };
 
 ContactEvaluator::ContactEvaluator(std::unordered_map<int64_t, TruthAntennaRow> truth,
@@ -169,11 +157,8 @@ ContactEvaluator::~ContactEvaluator() = default;
 
 std::unique_ptr<ContactEvaluator> ContactEvaluator::Streaming(
     const std::string& antenna_csv, double tip_radius, std::string* error) {
-  auto reader = std::make_shared<TruthAntennaReader>();
-  if (!reader->Open(antenna_csv, error)) return nullptr;
   auto cursor = std::make_unique<TruthCursor>();
-  cursor->rows = std::make_unique<internal::RowPrefetch<TruthCursor::Stamped>>(
-      [reader](TruthCursor::Stamped* r) { return reader->Next(&r->stamp, &r->row); });
+  if (!cursor->reader.Open(antenna_csv, error)) return nullptr;
   return std::unique_ptr<ContactEvaluator>(
       new ContactEvaluator(std::move(cursor), tip_radius));
 }

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <filesystem>
 
-#include "evaluation/row_prefetch.h"
 #include "feeler/common/so3.h"
 #include "feeler/geometry/wall_config.h"
 #include "feeler/io/log_directory.h"
@@ -13,9 +12,8 @@
 namespace feeler::evaluation {
 
 struct ReconstructionEvaluator::PoseCursor {
-  // truth/pose.csv's rows, their quaternions normalised, read ahead in a
-  // thread of their own.
-  std::unique_ptr<internal::RowPrefetch<io::MocapRow>> rows_ahead;
+  io::MocapStream stream;
+  io::RejectionLog rejections;
   io::MocapRow row[2];  ///< row[0].stamp ≤ the last frame's instant < row[1].stamp.
   int rows = 0;         ///< Valid entries of row (0, 1 or 2).
   bool more = true;
@@ -33,7 +31,8 @@ struct ReconstructionEvaluator::PoseCursor {
     return rows == 2 && row[0].stamp_ns <= t;
   }
   void Read() {
-    if (!more || !(more = rows_ahead->Next(&row[rows]))) return;
+    if (!more || !(more = stream.Next(&row[rows], &rejections))) return;
+    row[rows].q_WM.normalize();
     ++rows;
   }
 };
@@ -95,21 +94,8 @@ std::unique_ptr<ReconstructionEvaluator> ReconstructionEvaluator::ForLog(
       ContactEvaluator::Streaming(truth_dir + "/antenna.csv", tip_radius_m, error);
   if (!contacts) return nullptr;
   // truth/pose.csv has the columns of mocap.csv, stamped at the true time.
-  std::unique_ptr<PoseCursor> poses;
-  struct PoseReader {
-    io::MocapStream stream;
-    io::RejectionLog rejections;
-  };
-  auto reader = std::make_shared<PoseReader>();
-  if (reader->stream.Open(truth_dir + "/pose.csv", error)) {
-    poses = std::make_unique<PoseCursor>();
-    poses->rows_ahead = std::make_unique<internal::RowPrefetch<io::MocapRow>>(
-        [reader](io::MocapRow* row) {
-          if (!reader->stream.Next(row, &reader->rejections)) return false;
-          row->q_WM.normalize();
-          return true;
-        });
-  }
+  auto poses = std::make_unique<PoseCursor>();
+  if (!poses->stream.Open(truth_dir + "/pose.csv", error)) poses.reset();
   error->clear();
   return std::unique_ptr<ReconstructionEvaluator>(
       new ReconstructionEvaluator(truth_dir, std::move(contacts), std::move(poses)));
