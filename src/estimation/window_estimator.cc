@@ -49,6 +49,7 @@ class TimeCapAfterFirstStep : public ceres::IterationCallback {
           "a rejected step's model decrease is below the tolerance (converged)";
       return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
     }
+    if (s.iteration >= 1 && !s.step_is_successful) step_rejected_ = true;
     // A taken step whose actual decrease matched its model's to within
     // kModelDecreaseTol (or whose model promised less): the cost is quadratic
     // along the step to that tolerance, the point is at the model's minimum,
@@ -60,9 +61,12 @@ class TimeCapAfterFirstStep : public ceres::IterationCallback {
     // motion capture (fixed planes): there the along-wall position is weakly
     // observed, a small decrease is a large move along it, and on corner_long
     // the drift grew from 1.0 to 4.3 m at an unchanged σ of 1.2 m
-    // (mocap_free_test.cc).
-    if (stop_on_matched_step_ && s.iteration >= 1 && s.step_is_successful &&
-        s.relative_decrease != 0) {
+    // (mocap_free_test.cc). Only while no step of the solve was rejected:
+    // after a rejection Dogleg shrinks its region until it binds, and a step
+    // cut at the region's edge can match its model while the Gauss–Newton
+    // step's decrease is still ahead.
+    if (stop_on_matched_step_ && !step_rejected_ && s.iteration >= 1 &&
+        s.step_is_successful && s.relative_decrease != 0) {
       const double model_decrease = s.cost_change / s.relative_decrease;
       if (std::abs(model_decrease) < kModelDecreaseTol ||
           std::abs(s.cost_change - model_decrease) < kModelDecreaseTol) {
@@ -98,6 +102,7 @@ class TimeCapAfterFirstStep : public ceres::IterationCallback {
   double cap_s_;
   bool stop_on_matched_step_;
   bool stopped_converged_ = false;
+  bool step_rejected_ = false;  ///< A step of this solve was rejected.
   const char* stopped_message_ = "";
 };
 

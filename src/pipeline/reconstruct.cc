@@ -208,6 +208,11 @@ bool CollectContacts(const ReconstructOptions& options, EstimatorReport* report,
   return true;
 }
 
+// The stiffness scale a config applies (1 when the switch is off).
+double StiffnessScaleOf(const config::SystemConfig& c) {
+  return c.model.stiffness_scale.enabled ? c.model.stiffness_scale.value : 1.0;
+}
+
 // The batch smoother over the log (a first pass), or null with
 // report->warning when the log has no IMU or the solve fails. False with
 // `*error` only when the log cannot be read.
@@ -337,12 +342,15 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
   constexpr int kMaxCalibrationPasses = 6;
   const double tick = 2.0 * M_PI / options.config.motor.ticks_per_rev;
   // Whole ticks to add to the zero after a pass's estimate (0: converged).
+  // Only an estimate beyond 2σ of the pass's zero moves it: with σ above a
+  // quarter tick (calib_encoder, σ ≈ 1.1 mrad against a 1.53 mrad tick) a
+  // clean log's estimate would round to a tick about half the time and move
+  // a zero that was right.
   auto zero_correction = [&](const estimation::CalibrationResult& c) {
     const estimation::CalibrationEstimate* e = c.Find("encoder_offset_rad");
-    if (e == nullptr || !e->observable) return 0;
-    int k = static_cast<int>(std::lround(e->value / tick));
-    if (k == 0 && std::abs(e->value) > 2.0 * e->std) k = e->value > 0 ? 1 : -1;
-    return k;
+    if (e == nullptr || !e->observable || std::abs(e->value) <= 2.0 * e->std) return 0;
+    const int k = static_cast<int>(std::lround(e->value / tick));
+    return k != 0 ? k : (e->value > 0 ? 1 : -1);
   };
   if (ok && options.patch_radius_m > 0 && ss.calibration.covariance_ok) {
     const estimation::CalibrationResult first = ss.calibration;
@@ -368,7 +376,7 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     std::vector<int> zeros_tried{current.motor.zero_ticks};
     estimation::CalibrationResult last = first;
     int passes = 1;
-    bool cycled = false;
+    bool cycled = false, pass_failed = false;
     while (again && passes < kMaxCalibrationPasses) {
       config::SystemConfig next = current;
       ApplyCalibration(last, &next);
@@ -386,13 +394,25 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
       estimation::SmootherInput again_input = input;
       again_input.contacts.clear();
       if (!CollectContacts(relocalise, report, &again_input, error)) return false;
+      // The configured priors, expressed against this pass's config (the
+      // states are corrections to it): not re-centred on the last estimate,
+      // which would count the data again as prior at every pass.
       estimation::BatchSmoother::Options o2 = o;
-      o2.calibration.priors.stiffness_scale_prior = 1.0;
-      o2.calibration.priors.encoder_offset_prior_rad = 0.0;
-      o2.calibration.priors.time_offset_prior_s = 0.0;
+      config::CalibrationConfig& pr = o2.calibration.priors;
+      const double scale_ratio =
+          StiffnessScaleOf(options.config) / StiffnessScaleOf(next);
+      pr.stiffness_scale_prior *= scale_ratio;
+      pr.stiffness_scale_std *= scale_ratio;
+      pr.encoder_offset_prior_rad -=
+          tick * (next.motor.zero_ticks - options.config.motor.zero_ticks);
+      pr.time_offset_prior_s -=
+          next.contact.time_offset_s - options.config.contact.time_offset_s;
       auto s2 = std::make_unique<estimation::BatchSmoother>(o2);
       estimation::BatchSmoother::Summary ss2;
-      if (!s2->Solve(again_input, &ss2) || !ss2.calibration.covariance_ok) break;
+      if (!s2->Solve(again_input, &ss2) || !ss2.calibration.covariance_ok) {
+        pass_failed = true;
+        break;
+      }
       report->build_seconds += ss.build_time_s;
       report->solve_seconds += ss.solve_time_s;
       ++passes;
@@ -405,7 +425,7 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
       again = zero_correction(last) != 0;
     }
     report->calibration_passes = passes;
-    report->calibration_converged = !cycled && !again;
+    report->calibration_converged = !cycled && !pass_failed && zero_correction(last) == 0;
     if (passes > 1) {
       // Totals against the configured values: the corrections applied,
       // composed with the last pass's estimate, σ the last pass's.
@@ -413,12 +433,7 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
         const estimation::CalibrationEstimate* f = first.Find(e.name);
         if (f == nullptr || !f->observable) continue;
         if (e.name == "stiffness_scale") {
-          const double s1 =
-              (current.model.stiffness_scale.enabled ? current.model.stiffness_scale.value
-                                                     : 1.0) /
-              (options.config.model.stiffness_scale.enabled
-                   ? options.config.model.stiffness_scale.value
-                   : 1.0);
+          const double s1 = StiffnessScaleOf(current) / StiffnessScaleOf(options.config);
           e.value *= s1;
           e.std *= s1;
           e.model_std *= s1;
@@ -431,7 +446,11 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
         e.observable = true;
       }
     }
-    if (!report->calibration_converged)
+    if (pass_failed)
+      report->warning = "calibration: the solve of pass " + std::to_string(passes + 1) +
+                        " failed; the estimates of pass " + std::to_string(passes) +
+                        " are kept";
+    else if (!report->calibration_converged)
       report->warning =
           "calibration: the encoder zero's correction did not converge in " +
           std::to_string(passes) + " passes" +

@@ -306,10 +306,10 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
 // (lever 0.26 m) and x = 0.785 m (0.39 m; the wall at x = 1 m) every 0.1 m
 // along it: seeds
 // 1–3 5.96, 6.46, 4.64 ± 1.03, 1.08, 1.21 mrad (1.3, 1.7, 0.03σ) in one
-// pass; with reconstruct's passes over whole ticks 5.77, 6.63, 5.66 ± 1.10,
-// 1.06, 1.05 (1.1, 1.9, 1.0σ). calib_yaw (80 s; its weave changes the lever
+// pass; with reconstruct's passes over whole ticks 5.45, 6.35, 5.22 ± 1.10,
+// 1.06, 1.04 (0.8, 1.6, 0.6σ). calib_yaw (80 s; its weave changes the lever
 // by 0.05 m): 5.46, 4.58, 5.31 ± 2.24, 2.30, 2.10 mrad in one pass (seed 1
-// with the passes 7.93 ± 2.23); with the line patches' normals held at their force
+// with the passes 6.18 ± 2.23); with the line patches' normals held at their force
 // direction it gave −3.13, 2.27, 5.53 with σ 1.80 (the information
 // matrix's), seed 1 4.3σ off. Asserted: observed and within 3σ of the truth
 // for the reported σ and for the information matrix's alone (which decides
@@ -321,6 +321,30 @@ TEST(BatchCalibration, EncoderOffsetOnOnePlaneIsNotObservable) {
 // (EncoderZeroWithinOneMradFromTheMirroredLevers). A log whose levers do not
 // vary on a patch does not observe it
 // (EncoderOffsetOnOnePlaneIsNotObservable).
+// Where σ exceeds a quarter tick (calib_encoder, σ ≈ 1.1 mrad against a
+// 1.53 mrad tick) a clean log's estimate rounds to a tick about half the
+// time: only an estimate beyond 2σ moves the zero, so a clean log keeps one
+// pass, its zero and no warning (seeds 1, 2: 1.65 ± 1.08 and 2.09 ± 1.06
+// mrad, 1.5 and 1.97σ; the old rule, the nearest tick, moved seed 2's zero
+// by one. calib_encoder reads the zero 1–2 mrad high, with the 3-tick
+// effect too: seed 2 lies close to the rule).
+TEST(BatchCalibration, CleanLogKeepsItsEncoderZeroWhereSigmaExceedsAQuarterTick) {
+  for (int seed : {1, 2}) {
+    SCOPED_TRACE("calib_encoder seed " + std::to_string(seed));
+    const testing::ScenarioRun& clean = Simulated(Base(seed, 80), "calib_encoder");
+    ASSERT_TRUE(clean.ok) << clean.error;
+    const Outcome r = ReconstructCalibrated(clean.dir, "encoder_offset");
+    const estimation::CalibrationEstimate* e =
+        r.summary.estimator.calibration.Find("encoder_offset_rad");
+    ASSERT_NE(e, nullptr);
+    EXPECT_TRUE(e->observable);
+    EXPECT_LT(std::abs(e->value), 3 * e->std);
+    EXPECT_EQ(r.summary.estimator.calibration_passes, 1);
+    EXPECT_TRUE(r.summary.estimator.calibration_converged);
+    EXPECT_EQ(r.summary.estimator.warning, "");
+  }
+}
+
 TEST(BatchCalibration, EncoderOffsetObservedWhereAPatchSeesDifferentLevers) {
   const double truth_rad = 3 * 2 * M_PI / 4096;
   struct Case {
@@ -381,6 +405,10 @@ TEST(BatchCalibration, EncoderZeroWithinOneMradFromTheMirroredLevers) {
     const testing::ScenarioRun& run = Simulated(overrides, "calib_encoder_mirror");
     ASSERT_TRUE(clean.ok && run.ok) << clean.error << run.error;
     const Outcome reference = ReconstructCalibrated(clean.dir, "none");
+    // The clean log: its estimate within 2σ of zero moves no tick.
+    const Outcome clean_calibrated = ReconstructCalibrated(clean.dir, "encoder_offset");
+    EXPECT_EQ(clean_calibrated.summary.estimator.calibration_passes, 1);
+    EXPECT_TRUE(clean_calibrated.summary.estimator.calibration_converged);
     const Outcome last = ReconstructCalibrated(run.dir, "encoder_offset");
     const estimation::CalibrationEstimate* e =
         last.summary.estimator.calibration.Find("encoder_offset_rad");
