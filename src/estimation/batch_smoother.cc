@@ -136,8 +136,9 @@ class SigmaStepStop : public ceres::IterationCallback {
     if (!(c < 1.0)) return ceres::SOLVER_CONTINUE;
     contraction_ = c;
     rest_sigma_ = step_sigma_ * c / (1.0 - c);
-    return rest_sigma_ <= sigma_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
-                                 : ceres::SOLVER_CONTINUE;
+    // Off (σ 0): it only measures, never stops a solve.
+    return sigma_ > 0.0 && rest_sigma_ <= sigma_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
+                                                 : ceres::SOLVER_CONTINUE;
   }
   double step_sigma() const { return step_sigma_; }
   double contraction() const { return contraction_; }
