@@ -4,6 +4,10 @@
 
 #include <unistd.h>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <filesystem>
 #include <map>
 #include <string>
@@ -15,6 +19,32 @@
 #include "feeler/sim/simulator.h"
 
 namespace feeler::bench {
+
+/// The CLI's heap policy (src/cli/feeler_main.cc: no mmap'd blocks, freed
+/// memory kept) while a benchmark runs, glibc's defaults after; `trim_at_end`
+/// returns the kept memory when it ends (else the next repetition starts on
+/// the heap this one left, as the CLI's solve iterations do within one run).
+class CliHeap {
+ public:
+  explicit CliHeap(bool trim_at_end) : trim_at_end_(trim_at_end) {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_MAX, 0);
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#endif
+  }
+  ~CliHeap() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_MAX, 65536);             // DEFAULT_MMAP_MAX
+    mallopt(M_TRIM_THRESHOLD, 128 * 1024);  // DEFAULT_TRIM_THRESHOLD
+    if (trim_at_end_) malloc_trim(0);
+#endif
+  }
+  CliHeap(const CliHeap&) = delete;
+  CliHeap& operator=(const CliHeap&) = delete;
+
+ private:
+  bool trim_at_end_;
+};
 
 /// The log of data/scenarios/SCENARIO.yaml (default seed; `duration_s` > 0
 /// overrides the scenario's duration). Empty if the simulation failed.

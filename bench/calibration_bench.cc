@@ -29,10 +29,6 @@
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
-
-#if defined(__GLIBC__)
-#include <malloc.h>
-#endif
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -65,24 +61,6 @@ const estimation::SmootherInput* CalibWallInput() {
   }();
   return ok ? &in : nullptr;
 }
-
-// The CLI's heap policy (src/cli/feeler_main.cc) while a benchmark runs,
-// glibc's defaults after.
-struct CliHeap {
-  CliHeap() {
-#if defined(__GLIBC__)
-    mallopt(M_MMAP_MAX, 0);
-    mallopt(M_TRIM_THRESHOLD, 1 << 30);
-#endif
-  }
-  ~CliHeap() {
-#if defined(__GLIBC__)
-    mallopt(M_MMAP_MAX, 65536);             // DEFAULT_MMAP_MAX
-    mallopt(M_TRIM_THRESHOLD, 128 * 1024);  // DEFAULT_TRIM_THRESHOLD
-    malloc_trim(0);
-#endif
-  }
-};
 
 long MinorFaults() {
   rusage u{};
@@ -130,7 +108,7 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
     state.SkipWithError("no log");
     return;
   }
-  const CliHeap heap;
+  const bench::CliHeap heap(/*trim_at_end=*/true);
   estimation::BatchSmoother::Options o = BaseOptions();
   const bool all = state.range(0) != 0;
   o.calibration.SetStates(all ? "all" : "none", nullptr);
@@ -193,7 +171,7 @@ void BM_BatchSmootherCalibrationJoint(benchmark::State& state) {
     state.SkipWithError("no log");
     return;
   }
-  const CliHeap heap;
+  const bench::CliHeap heap(/*trim_at_end=*/true);
   estimation::BatchSmoother::Options o = BaseOptions();
   o.calibration.SetStates(state.range(0) ? "all" : "none", nullptr);
   estimation::BatchSmoother smoother(o);

@@ -15,10 +15,6 @@
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
 //       --benchmark_out=bench_reconstruct.json --benchmark_out_format=json
 #include <benchmark/benchmark.h>
-#include <unistd.h>
-#if defined(__GLIBC__)
-#include <malloc.h>
-#endif
 
 #include <filesystem>
 #include <memory>
@@ -30,29 +26,11 @@ namespace {
 
 using namespace feeler;
 
-// The CLI's heap policy while a benchmark runs (as calibration_bench.cc),
-// glibc's defaults after. Nothing is trimmed at the end: the next
-// repetition starts on the heap this one left, as the CLI's solve iterations
-// do within one run.
-struct CliHeap {
-  CliHeap() {
-#if defined(__GLIBC__)
-    mallopt(M_MMAP_MAX, 0);
-    mallopt(M_TRIM_THRESHOLD, 1 << 30);
-#endif
-  }
-  ~CliHeap() {
-#if defined(__GLIBC__)
-    mallopt(M_MMAP_MAX, 65536);             // DEFAULT_MMAP_MAX
-    mallopt(M_TRIM_THRESHOLD, 128 * 1024);  // DEFAULT_TRIM_THRESHOLD
-#endif
-  }
-};
-
 void BM_Reconstruct(benchmark::State& state, double duration_s,
                     pipeline::PoseMode poses) {
-  std::unique_ptr<CliHeap> heap;
-  if (poses == pipeline::PoseMode::kBatch) heap = std::make_unique<CliHeap>();
+  std::unique_ptr<bench::CliHeap> heap;
+  if (poses == pipeline::PoseMode::kBatch)
+    heap = std::make_unique<bench::CliHeap>(/*trim_at_end=*/false);
   const std::string& log = bench::SimulatedLog("pool_wall", duration_s);
   if (log.empty()) {
     state.SkipWithError("simulation failed");
