@@ -376,7 +376,7 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     std::vector<int> zeros_tried{current.motor.zero_ticks};
     estimation::CalibrationResult last = first;
     int passes = 1;
-    bool cycled = false, pass_failed = false;
+    bool cycled = false, pass_failed = false, between_ticks = false;
     while (again && passes < kMaxCalibrationPasses) {
       config::SystemConfig next = current;
       ApplyCalibration(last, &next);
@@ -385,7 +385,15 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
       if (std::find(zeros_tried.begin(), zeros_tried.end(), next.motor.zero_ticks) !=
               zeros_tried.end() &&
           next.motor.zero_ticks != current.motor.zero_ticks) {
-        cycled = true;
+        // Back to the neighbouring tick with less than half a tick left: the
+        // zero lies between the two, and this pass's estimate is the
+        // fraction (the one-tick nudge beyond 2σ has nowhere better to go;
+        // calib_encoder_mirror with ζ 0.3, seed 1: 2 → 3 → 2 ticks, the
+        // 3-tick pass reading −0.31 ± 0.14 mrad).
+        const estimation::CalibrationEstimate* e = last.Find("encoder_offset_rad");
+        between_ticks = std::abs(next.motor.zero_ticks - current.motor.zero_ticks) == 1 &&
+                        e != nullptr && std::abs(e->value) <= 0.5 * tick;
+        cycled = !between_ticks;
         break;
       }
       zeros_tried.push_back(next.motor.zero_ticks);
@@ -425,7 +433,8 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
       again = zero_correction(last) != 0;
     }
     report->calibration_passes = passes;
-    report->calibration_converged = !cycled && !pass_failed && zero_correction(last) == 0;
+    report->calibration_converged =
+        !cycled && !pass_failed && (between_ticks || zero_correction(last) == 0);
     if (passes > 1) {
       // Totals against the configured values: the corrections applied,
       // composed with the last pass's estimate, σ the last pass's.
