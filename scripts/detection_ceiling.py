@@ -42,7 +42,7 @@ stamp_ns, gamma, gamma_free, contact):
     (--model-std, white). Checked on the noiseless truth: the fraction of
     onsets whose line meets the free moment between the right two frames;
   - the release: the free frames after it (up to 10) whose noiseless moment
-    still lies on the tap's unloading line (fitted through its last frames)
+    still lies on the tap's unloading line (fitted through its frames from the largest |Delta| on)
     within 2 sigma of the line's prediction: the moment-angle relation cannot
     tell them from held frames;
   - an oracle on the onset half that knows the free moment (the no-wall run):
