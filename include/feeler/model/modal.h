@@ -88,6 +88,12 @@ class ModalRodDynamics {
   // State: modal coordinates q_i and rates (unit modal mass).
   double q(int i) const { return q_[i]; }
   double q_dot(int i) const { return q_dot_[i]; }
+  /// Sets mode i's coordinate and rate (i in [0, num_modes); others ignored).
+  void SetModeState(int i, double q, double q_dot) {
+    if (i < 0 || i >= n_) return;
+    q_[i] = q;
+    q_dot_[i] = q_dot;
+  }
   void Reset();
   /// Sets the state to the static shape under a tip force F (N, along y_A):
   /// q_i = F φ_i(L) / ω_i², q̇ = 0.
