@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
 #include "feeler/io/log_directory.h"
+#include "feeler/model/modal.h"
 
 namespace feeler::diagnosis {
 namespace {
@@ -26,6 +28,7 @@ double* Parameter(EffectValues* v, const std::string& effect, int component = 0)
   if (effect == "tip_mass") return &v->tip_mass_kg;
   if (effect == "rod_length") return &v->rod_length_m;
   if (effect == "large_deflection") return &v->large_deflection;
+  if (effect == "higher_modes") return &v->higher_modes;
   FEELER_CHECK(false) << "unknown effect " << effect;
   return nullptr;
 }
@@ -208,6 +211,7 @@ const std::vector<EffectCandidate>& Catalogue() {
       {"tip_mass", "mass", "kg", 0.0012, 0.0001, 0.01},
       {"rod_length", "length", "m", 0.08, 0.2, 1.0},
       {"large_deflection", "on", "switch", 1.0, 0.0, 1.0, true},
+      {"higher_modes", "on", "switch", 1.0, 0.0, 1.0, true},
   };
   return c;
 }
@@ -309,6 +313,35 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
          std::find(o.effects.begin(), o.effects.end(), c.effect) != o.effects.end()) &&
         !(in_water && c.effect == "tip_mass"))
       cands.push_back(c);
+  // The rod's second mode (the modal model's frequency equation with the
+  // model's masses and stiffness) is seen only by a stream whose Nyquist
+  // frequency lies above it: below its resonance the higher modes add a
+  // quasi-static share to the first mode's moment gain, which the stiffness
+  // and the tip mass fit as well, and a mode above the Nyquist frequency
+  // reaches the stream only aliased (48 Hz onto 29 Hz at 77 Hz), which a
+  // sensor's anti-aliasing filter removes and the simulator's instantaneous
+  // sampling keeps: no evidence the diagnosis takes. Not fitted there, nor
+  // within 10 % below the Nyquist frequency: the frames' intervals spread by
+  // ±18 % about the period (5–95 %, the stream's jitter), and a line that
+  // close to it folds onto itself on part of the frames (the water chirp's
+  // 38.8 Hz against 38.4–38.8 Hz at 77 Hz, the mean rate varying by seed).
+  for (size_t i = 0; i < cands.size(); ++i) {
+    if (cands[i].effect != "higher_modes") continue;
+    const model::ModalRodDynamics modes(model.rod, model.tip, model.model,
+                                        model.fluid_density(), 2);
+    const double f2 = modes.omega(1) / 6.283185307179586;
+    const double nyquist = 0.5 * result->baseline.frame_rate_hz;
+    if (!(0.9 * nyquist > f2)) {
+      char buf[160];
+      std::snprintf(
+          buf, sizeof buf,
+          "not observable: second mode at %.1f Hz %s the stream's Nyquist %.1f Hz", f2,
+          f2 >= nyquist ? "above" : "within 10 % below", nyquist);
+      result->not_observable.push_back({cands[i].effect, buf});
+      cands.erase(cands.begin() + i);
+    }
+    break;
+  }
   int total = static_cast<int>(o.evaluate.size());
   if (!o.evaluate_only)
     for (const EffectCandidate& c : cands)

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <limits>
 #include <memory>
+#include <optional>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
@@ -13,6 +14,7 @@
 #include "feeler/contact/log_localiser.h"
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/model/modal.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rod_dynamics.h"
 #include "feeler/sensors/encoder.h"
@@ -764,6 +766,77 @@ void ImuChannels(const LogData& data, const config::SystemConfig& cfg,
   }
 }
 
+// The replay's free rod: the single-mode model, or with higher_modes the
+// modal model, as the simulator's truth rod (sim/truth_rod.h) takes them.
+// Its state is set from a deflection (a contact or a hold: the static shape
+// of the tip at the chord ψ, y(L) = L tan ψ, as TruthRod::Hold) and
+// corrected along two probes' states (the settle window's fit), so that
+// the modes the correction does not touch keep what the release gave them.
+class ReplayRod {
+ public:
+  explicit ReplayRod(const config::SystemConfig& cfg)
+      : single_(cfg.rod, cfg.tip, cfg.model, cfg.fluid_density()) {
+    if (cfg.model.higher_modes.enabled) {
+      modal_.emplace(cfg.rod, cfg.tip, cfg.model, cfg.fluid_density());
+      model::ModalRodDynamics unit = *modal_;
+      unit.SetStaticTipLoad(1.0);
+      const double tip = unit.Deflection(single_.statics().length());
+      for (int i = 0; i < modal_->num_modes(); ++i) shape_[i] = unit.q(i) / tip;
+    }
+  }
+  const model::RodStatics& statics() const { return single_.statics(); }
+  double psi() const { return modal_ ? modal_->ChordAngle() : single_.psi(); }
+  double BaseMoment() const {
+    return modal_ ? modal_->BaseMoment() : single_.BaseMoment();
+  }
+  void Reset() {
+    single_.Reset();
+    if (modal_) modal_->Reset();
+  }
+  void Step(double h, const model::RodBaseMotion& base) {
+    if (modal_)
+      modal_->Step(h, base);
+    else
+      single_.Step(h, base);
+  }
+  /// The static shape of the chord ψ moving at ψ̇ (the modal rod: every mode
+  /// in the static shape's proportion, y(L) = L tan ψ).
+  void SetState(double psi, double psi_dot) {
+    single_.SetState(psi, psi_dot);
+    if (!modal_) return;
+    const double L = single_.statics().length();
+    const double y = L * std::tan(psi);
+    const double y_dot = L * psi_dot / (std::cos(psi) * std::cos(psi));
+    for (int i = 0; i < modal_->num_modes(); ++i)
+      modal_->SetModeState(i, shape_[i] * y, shape_[i] * y_dot);
+  }
+  /// The state moved by xa / sa of the way to `a`'s and xb / sb of the way
+  /// to `b`'s (the probes: the state perturbed by sa and by sb, stepped as
+  /// this one; the dynamics are linear in the state but for the drag).
+  void Correct(const ReplayRod& a, double xa, double sa, const ReplayRod& b, double xb,
+               double sb) {
+    if (!modal_) {
+      const double d_psi = xa * (a.single_.psi() - single_.psi()) / sa +
+                           xb * (b.single_.psi() - single_.psi()) / sb;
+      const double d_rate = xa * (a.single_.psi_dot() - single_.psi_dot()) / sa +
+                            xb * (b.single_.psi_dot() - single_.psi_dot()) / sb;
+      single_.SetState(single_.psi() + d_psi, single_.psi_dot() + d_rate);
+      return;
+    }
+    for (int i = 0; i < modal_->num_modes(); ++i) {
+      const double q = modal_->q(i), r = modal_->q_dot(i);
+      modal_->SetModeState(
+          i, q + xa * (a.modal_->q(i) - q) / sa + xb * (b.modal_->q(i) - q) / sb,
+          r + xa * (a.modal_->q_dot(i) - r) / sa + xb * (b.modal_->q_dot(i) - r) / sb);
+    }
+  }
+
+ private:
+  model::RodDynamics single_;
+  std::optional<model::ModalRodDynamics> modal_;
+  std::array<double, model::ModalRodDynamics::kMaxModes> shape_{};  // q per m of y(L)
+};
+
 }  // namespace
 
 const char* ChannelName(int channel) {
@@ -831,6 +904,7 @@ EffectValues ModelValues(const config::SystemConfig& model) {
   v.tip_mass_kg = model.tip.mass_kg;
   v.rod_length_m = model.rod.length_m;
   v.large_deflection = model.model.large_deflection.enabled ? 1.0 : 0.0;
+  v.higher_modes = model.model.higher_modes.enabled ? 1.0 : 0.0;
   return v;
 }
 
@@ -867,6 +941,7 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
   if (v.tip_mass_kg > 0.0) c.tip.mass_kg = v.tip_mass_kg;
   if (v.rod_length_m > 0.0) c.rod.length_m = v.rod_length_m;
   c.model.large_deflection.enabled = v.large_deflection > 0.5;
+  c.model.higher_modes.enabled = v.higher_modes > 0.5;
   (void)base;
   return c;
 }
@@ -1008,7 +1083,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     if (positive + negative > 0) contact_side = positive >= negative ? 1 : -1;
   }
 
-  model::RodDynamics rod(cfg.rod, cfg.tip, cfg.model, cfg.fluid_density());
+  ReplayRod rod(cfg);
   const double c = rod.statics().stiffness();
   out.stiffness_N_m_rad = c;
   const Eigen::Vector3d p_BA(cfg.joint.offset_m, 0.0, cfg.joint.height_m);
@@ -1043,7 +1118,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   // before the first scored frame. Without it a lightly damped rod (air)
   // rings at its resonance with a phase error of up to one frame period.
   constexpr double kProbePsi_rad = 1e-4, kProbePsiDot_rad_s = 1e-2;
-  model::RodDynamics probe_psi = rod, probe_rate = rod;
+  ReplayRod probe_psi = rod, probe_rate = rod;
   bool fitting_release = false;
   Eigen::Matrix2d release_normal = Eigen::Matrix2d::Zero();
   Eigen::Vector2d release_rhs = Eigen::Vector2d::Zero();
@@ -1130,14 +1205,8 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       a(0, 0) += 1.0 / (0.05 * 0.05);
       a(1, 1) += 1.0 / (5.0 * 5.0);
       const Eigen::Vector2d x = a.ldlt().solve(release_rhs);
-      if (x.allFinite()) {
-        const double d_psi = x[0] * (probe_psi.psi() - rod.psi()) / kProbePsi_rad +
-                             x[1] * (probe_rate.psi() - rod.psi()) / kProbePsiDot_rad_s;
-        const double d_rate =
-            x[0] * (probe_psi.psi_dot() - rod.psi_dot()) / kProbePsi_rad +
-            x[1] * (probe_rate.psi_dot() - rod.psi_dot()) / kProbePsiDot_rad_s;
-        rod.SetState(rod.psi() + d_psi, rod.psi_dot() + d_rate);
-      }
+      if (x.allFinite())
+        rod.Correct(probe_psi, x[0], kProbePsi_rad, probe_rate, x[1], kProbePsiDot_rad_s);
     }
     const double gamma_pred = rod.BaseMoment();
     // The decoder zeroed Γ with the mean of its first frames: the model's

@@ -395,6 +395,84 @@ TEST(DiagnoseBench, NamesTheBacklashOfAnAprbsLog) {
   EXPECT_NEAR(top.value, 0.012, 0.1 * 0.012);
 }
 
+// The rod's second bending mode (higher_modes; 48 Hz in air, the modal
+// model's frequency equation) on the bench air chirp: the release test rings
+// it, and a 200 Hz stream (Nyquist 100 Hz) samples it. The replay's free rod
+// through the modal model closes the gap; the single-mode model's best
+// substitute, a stiffness of 0.997, closes a third of it (20 s, seeds 1–5:
+// higher_modes penalised gain 650–770, closure 0.80–0.86; the stiffness's
+// gain 290–320, closure 0.32–0.37).
+TEST(DiagnoseBench, NamesTheSecondModeOnA200HzAirChirp) {
+  const Diagnosed d = DiagnoseScenario(
+      "bench_air_chirp", {"duration_s=16", "seed=1", "config.sensors.ft.rate_hz=200",
+                          "effects.higher_modes.enabled=true"});
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "higher_modes");
+  EXPECT_EQ(top.value, 1.0);
+  EXPECT_TRUE(top.significant);
+  EXPECT_GE(top.closure, 0.5);  // measured 0.8 and above (the rule: 0.25)
+  EXPECT_TRUE(d.result.not_observable.empty());
+  ASSERT_FALSE(d.result.selected.empty());
+  EXPECT_EQ(d.result.selected.front().effect, "higher_modes");
+}
+
+TEST(DiagnoseBench, Clean200HzAirChirpIsClean) {
+  // The same log without the effect: the modal rod is scored and loses (its
+  // penalised gain is negative: it only moves the first mode by 0.15 % and
+  // adds a ringing the log does not have).
+  for (int seed : {1, 2}) {
+    const Diagnosed d = DiagnoseScenario("bench_air_chirp",
+                                         {"duration_s=16", "seed=" + std::to_string(seed),
+                                          "config.sensors.ft.rate_hz=200"});
+    ASSERT_TRUE(d.ok) << d.error;
+    EXPECT_FALSE(d.result.significant_gap) << "seed " << seed;
+    EXPECT_TRUE(d.result.selected.empty()) << "seed " << seed;
+    const auto it =
+        std::find_if(d.result.ranking.begin(), d.result.ranking.end(),
+                     [](const EffectFit& f) { return f.effect == "higher_modes"; });
+    ASSERT_NE(it, d.result.ranking.end()) << "seed " << seed;
+    EXPECT_LT(it->penalised_gain, 0.0) << "seed " << seed;
+    EXPECT_FALSE(it->significant) << "seed " << seed;
+  }
+}
+
+TEST(DiagnoseBench, HigherModesAreNotObservableAt77Hz) {
+  // The default haptic stream (77 Hz, Nyquist 38.4–38.8 Hz by seed) lies
+  // below the second mode (48.0 Hz in air): the candidate is not fitted and
+  // the result says why; every other candidate comes out as in a diagnosis
+  // that was never offered it (the same gains to the last bit: the gate
+  // costs no replay).
+  const std::vector<std::string> log = {"duration_s=16", "seed=1",
+                                        "effects.higher_modes.enabled=true"};
+  const Diagnosed d = DiagnoseScenario("bench_air_chirp", log);
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_EQ(d.result.not_observable.size(), 1u);
+  EXPECT_EQ(d.result.not_observable[0].effect, "higher_modes");
+  EXPECT_NE(d.result.not_observable[0].reason.find(
+                "not observable: second mode at 48.0 Hz above the stream's Nyquist 38."),
+            std::string::npos)
+      << d.result.not_observable[0].reason;
+  for (const EffectFit& f : d.result.ranking) EXPECT_NE(f.effect, "higher_modes");
+  const Diagnosed without =
+      DiagnoseScenario("bench_air_chirp", log, nullptr, false, [](DiagnoseOptions* o) {
+        for (const EffectCandidate& c : Catalogue())
+          if (c.effect != "higher_modes") o->effects.push_back(c.effect);
+      });
+  ASSERT_TRUE(without.ok) << without.error;
+  EXPECT_TRUE(without.result.not_observable.empty());
+  ASSERT_EQ(d.result.ranking.size(), without.result.ranking.size());
+  for (size_t i = 0; i < d.result.ranking.size(); ++i) {
+    EXPECT_EQ(d.result.ranking[i].effect, without.result.ranking[i].effect) << i;
+    EXPECT_EQ(d.result.ranking[i].penalised_gain,
+              without.result.ranking[i].penalised_gain)
+        << i;
+  }
+  EXPECT_EQ(d.result.replays, without.result.replays);
+  EXPECT_TRUE(d.result.significant_gap);
+}
+
 TEST(DiagnoseOptions, RejectsAnUnknownEffect) {
   DiagnoseOptions o;
   o.effects = {"time_offset", "warp_drive"};

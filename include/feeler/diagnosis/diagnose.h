@@ -75,7 +75,9 @@ struct EffectCandidate {
 /// The candidates: encoder_offset, time_offset, stiffness_scale,
 /// ft_bias_drift, quadratic_drag (reported as the rod's C_D), added_mass (the
 /// rod's C_A), motor_backlash, tip_sphere_radius, mocap_lever_arm (p_BM x, y, z),
-/// tip_mass (the sphere's, kg), rod_length (L, m), large_deflection (a switch).
+/// tip_mass (the sphere's, kg), rod_length (L, m), large_deflection (a switch),
+/// higher_modes (a switch: the free rod through the modal model; fitted only
+/// where the stream's Nyquist frequency lies above the second mode's).
 const std::vector<EffectCandidate>& Catalogue();
 
 /// A candidate at a given value (the reported unit: the rod's C_D and C_A
@@ -190,6 +192,13 @@ struct DiagnosisResult {
   /// Per channel: the noise floor over the configured σ (DiagnoseOptions::
   /// calibrate_noise; 1: the configured σ).
   std::array<double, kNumChannels> noise_scale{1.0, 1.0, 1.0, 1.0, 1.0};
+  /// Candidates asked for but not fitted because the log cannot show them
+  /// (the effect and why: "not observable: second mode at 48.3 Hz above the
+  /// stream's Nyquist 38.5 Hz").
+  struct NotObservable {
+    std::string effect, reason;
+  };
+  std::vector<NotObservable> not_observable;
   int replays = 0;
   double seconds = 0.0;
 };

@@ -57,7 +57,12 @@
 // channels' p_BM;
 // the tip mass and the rod length go into the model's rod (both move the
 // resonance as the stiffness does, but also the moment's gain below it) and
-// large_deflection switches the elastica's statics on or off. The base
+// large_deflection switches the elastica's statics on or off; higher_modes
+// replays the free rod through the modal model (model/modal.h), as the
+// simulator's truth rod does: a contact or a hold restarts it from the
+// static shape of the measured deflection, and the settle window's fit
+// corrects its state along the probes' directions (the static shape and its
+// rate), leaving the higher modes' ringing as the release started it. The base
 // motion includes the ROV's acceleration (nu_dot, by central differences of
 // the localiser's body velocities over ±nu_dot_window_s), as the simulator's
 // rod sees it.
@@ -89,6 +94,9 @@ struct EffectValues {
   double tip_mass_kg = 0.0;       ///< The tip sphere's mass (m of the lumped rod).
   double rod_length_m = 0.0;      ///< L (c = 3EI/L, the lumped m L², the contact chord).
   double large_deflection = 0.0;  ///< 1: the elastica's statics; 0: the linear rod.
+  /// 1: the free rod through model::ModalRodDynamics (effects.higher_modes,
+  /// the model's number of modes); 0: the single-mode rod.
+  double higher_modes = 0.0;
 };
 
 /// The values the model config itself holds (its switches: an effect that is
