@@ -109,6 +109,13 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
   j["significant_gap"] = r.significant_gap;
   j["clean"] = !r.significant_gap;
   if (!r.baseline.warnings.empty()) j["warnings"] = r.baseline.warnings;
+  // Candidates asked for that the log cannot show (not fitted), and why.
+  if (!r.not_observable.empty()) {
+    nlohmann::ordered_json& no = j["not_observable"];
+    no = nlohmann::ordered_json::array();
+    for (const diagnosis::DiagnosisResult::NotObservable& e : r.not_observable)
+      no.push_back({{"effect", e.effect}, {"reason", e.reason}});
+  }
   nlohmann::ordered_json& rank = j["ranking"];
   rank = nlohmann::ordered_json::array();
   for (const diagnosis::EffectFit& f : r.ranking) rank.push_back(FitJson(f));
@@ -467,6 +474,8 @@ std::string DiagnoseLogSummary::BriefReport() const {
     for (const std::string& other : f.confounded_with) s << ", confounded with " << other;
     s << "\n";
   }
+  for (const diagnosis::DiagnosisResult::NotObservable& e : r.not_observable)
+    s << "  " << e.effect << ": " << e.reason << "\n";
   for (const diagnosis::EffectFit& f : r.evaluated) {
     std::string v = Fmt("%.5g", f.value);
     if (!f.component_values.empty()) {
