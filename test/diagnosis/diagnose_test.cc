@@ -400,8 +400,8 @@ TEST(DiagnoseBench, NamesTheBacklashOfAnAprbsLog) {
 // it, and a 200 Hz stream (Nyquist 100 Hz) samples it. The replay's free rod
 // through the modal model closes the gap; the single-mode model's best
 // substitute, a stiffness of 0.997, closes a third of it (20 s, seeds 1–5:
-// higher_modes penalised gain 650–770, closure 0.80–0.86; the stiffness's
-// gain 290–320, closure 0.32–0.37).
+// higher_modes penalised gain 760–773, closure 0.82–0.86; the stiffness's
+// gain 294–324, closure 0.32–0.37).
 TEST(DiagnoseBench, NamesTheSecondModeOnA200HzAirChirp) {
   const Diagnosed d = DiagnoseScenario(
       "bench_air_chirp", {"duration_s=16", "seed=1", "config.sensors.ft.rate_hz=200",
