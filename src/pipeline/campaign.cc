@@ -421,16 +421,15 @@ bool LoadCampaignSpec(const std::string& path, CampaignSpec* spec, std::string* 
       const bool has_value = !e.values.empty();
       const double value = has_value ? e.values[d] : 0.0;
       std::vector<std::string> sim_sets;
-      if (e.id != "none") {
-        if (e.custom_simulate) {
-          for (const std::string& t : e.simulate)
-            sim_sets.push_back(Substitute(t, has_value, value));
-        } else {
-          sim_sets.push_back("effects." + e.id + ".enabled=true");
-          if (has_value)
-            sim_sets.push_back(
-                Substitute("effects." + e.id + ".value={value}", true, value));
-        }
+      // A clean entry's own sets (a faster stream, ...) apply too.
+      if (e.custom_simulate) {
+        for (const std::string& t : e.simulate)
+          sim_sets.push_back(Substitute(t, has_value, value));
+      } else if (e.id != "none") {
+        sim_sets.push_back("effects." + e.id + ".enabled=true");
+        if (has_value)
+          sim_sets.push_back(
+              Substitute("effects." + e.id + ".value={value}", true, value));
       }
       for (const std::string& s : e.scenarios) {
         for (int seed : e.seeds) {
