@@ -8,8 +8,10 @@
 # compete with the stiffness on the bench (tip_mass, in air only, and
 # rod_length): those two are not §10 ids, so they enter as losers only
 # (test/diagnosis: a heavier tip on the air chirp is named tip_mass).
-# higher_modes, shaft_contact and contact_friction have no candidate
-# (docs/diagnosis.md says why); their runs show what they are taken for.
+# shaft_contact and contact_friction have no candidate, and higher_modes is
+# fitted only on a stream whose Nyquist frequency lies above the second
+# mode's (the 200 Hz bench entries; docs/diagnosis.md says why); the other
+# runs show what they are taken for.
 #   feeler campaign run data/campaigns/diagnosis_selftest.yaml -o out/selftest --jobs 1
 #   feeler campaign merge out/selftest     # confusion.csv, diagnosis.json, report.html
 name: diagnosis_selftest
@@ -87,10 +89,18 @@ effects:
     process: [model.added_mass.enabled=false]
 
   # Mechanisms outside the default model.
-  - id: higher_modes               # modes of the modal model; the bench's stream shows them
+  - id: higher_modes               # modes of the modal model; at 77 Hz: not observable
     scenarios: [bench_air_chirp]
     values: [2, 3, 4, 5, 6, 7, 8]
     seeds: [1, 2]
+  - id: higher_modes               # the bench's 200 Hz stream resolves the second mode
+    scenarios: [bench_air_chirp, bench_water_chirp]
+    seeds: {first: 1, count: 5}
+    simulate: [effects.higher_modes.enabled=true, config.sensors.ft.rate_hz=200]
+  - id: none                       # the same stream without them
+    scenarios: [bench_air_chirp, bench_water_chirp]
+    seeds: {first: 201, count: 5}
+    simulate: [config.sensors.ft.rate_hz=200]
   - id: shaft_contact              # no parameter: 10 seeds on the thin pillar
     scenarios: [shaft_edge]
     seeds: {first: 1, count: 10}
