@@ -11,7 +11,8 @@ for the first S seconds (1 mm, 2 mrad at 100 Hz), then each contact of CONTACTS
 from its wall, n·δp + ℓ·δφ with ℓ = n·(z × R p_BC) the tip's lever about z, σ SIGMA_C; the
 window's Gauss-Markov velocity prior (σ 0.1 m/s, τ 10 s) between steps. Walls: x = const
 (normal ±x) and y = const (normal ±y), told apart by the contact's normal turned by the true yaw.
-Prints σ of yaw, x, y and vx each PERIOD seconds. No depth state (the yaw and the horizontal
+Prints σ of yaw, x, y and vx each PERIOD seconds, and the largest x and y σ since the previous
+line (between the taps of a wall its coordinate's σ grows with the tilt's drift). No depth state (the yaw and the horizontal
 position do not depend on it). Needs numpy.
 
   /usr/bin/python3 scripts/mocap_free_covariance.py LOG CONTACTS [--mocap-start=S]
@@ -71,7 +72,8 @@ def main(argv):
         K = P @ H / S
         return P - np.outer(K, H @ P)
 
-    print("t_s yaw_std_deg x_std_mm y_std_mm vx_std_mm_s")
+    print("t_s yaw_std_deg x_std_mm y_std_mm vx_std_mm_s x_std_max_mm y_std_max_mm")
+    var_max = np.zeros(2)
     for k in range(steps):
         F = np.eye(n)
         F[0, 1] = -dt
@@ -125,9 +127,12 @@ def main(argv):
                 H[0] = nw @ np.array([-rw[1], rw[0]])
                 P = update(P, H, sig_c**2)
             ci += 1
+        var_max = np.maximum(var_max, [P[6, 6], P[7, 7]])
         if k % int(round(period / dt)) == 0 or k == steps - 1:
-            print("%.0f %.3f %.2f %.2f %.2f" % (tk, math.degrees(math.sqrt(P[0, 0])), 1e3 * math.sqrt(P[6, 6]),
-                                                1e3 * math.sqrt(P[7, 7]), 1e3 * math.sqrt(P[8, 8])))
+            print("%.0f %.3f %.2f %.2f %.2f %.2f %.2f" % (tk, math.degrees(math.sqrt(P[0, 0])), 1e3 * math.sqrt(P[6, 6]),
+                                                          1e3 * math.sqrt(P[7, 7]), 1e3 * math.sqrt(P[8, 8]),
+                                                          1e3 * math.sqrt(var_max[0]), 1e3 * math.sqrt(var_max[1])))
+            var_max[:] = 0
     return 0
 
 
