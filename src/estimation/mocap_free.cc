@@ -23,8 +23,8 @@ namespace {
 // eigenvector of their horizontal scatter, oriented along `n_hint`; σ from
 // the residuals' scatter s: s/√N for the offset at the centroid and
 // s/√Σu² for the turn about z (u the points' along-wall coordinates).
-bool FitVerticalWall(const std::vector<Eigen::Vector3d>& p, const Eigen::Vector3d& n_hint,
-                     StartWall* w) {
+bool FitVerticalWallOnce(const std::vector<Eigen::Vector3d>& p,
+                         const Eigen::Vector2d& n_hint, StartWall* w) {
   const int n_points = static_cast<int>(p.size());
   if (n_points < 3) return false;
   Eigen::Vector2d c = Eigen::Vector2d::Zero();
@@ -35,7 +35,7 @@ bool FitVerticalWall(const std::vector<Eigen::Vector3d>& p, const Eigen::Vector3
     S += (x.head<2>() - c) * (x.head<2>() - c).transpose();
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(S);
   Eigen::Vector2d n = eig.eigenvectors().col(0).normalized();
-  if (n.dot(n_hint.head<2>()) < 0) n = -n;
+  if (n.dot(n_hint) < 0) n = -n;
   const Eigen::Vector2d t(-n.y(), n.x());
   double r2 = 0.0, u2 = 0.0;
   for (const Eigen::Vector3d& x : p) {
@@ -49,6 +49,38 @@ bool FitVerticalWall(const std::vector<Eigen::Vector3d>& p, const Eigen::Vector3
   w->contacts = n_points;
   w->offset_std_m = std::sqrt(s2 / n_points);
   w->yaw_std_rad = u2 > 0 ? std::sqrt(s2 / u2) : M_PI;
+  return true;
+}
+
+// FitVerticalWallOnce on the points within kOutlierSigmas robust σ (1.4826 ×
+// the residuals' median absolute deviation, at least kMinScaleM) of the
+// previous fit, until their number settles. The start's contacts have heavy
+// tails: a tap localised on the shaft or slid along the wall comes out
+// centimetres off (corner_dwell seed 3: four frames of one tap on the second
+// wall at the far turnaround, 13-46 mm inside it), and the least-squares line
+// through them was 7.9 mm off and turned by 12 mrad.
+bool FitVerticalWall(const std::vector<Eigen::Vector3d>& p, const Eigen::Vector3d& n_hint,
+                     StartWall* w) {
+  constexpr double kOutlierSigmas = 4.0;
+  constexpr double kMinScaleM = 2e-4;
+  constexpr int kMaxRounds = 10;
+  std::vector<Eigen::Vector3d> kept = p;
+  Eigen::Vector2d hint = n_hint.head<2>();
+  for (int round = 0; round < kMaxRounds; ++round) {
+    if (!FitVerticalWallOnce(kept, hint, w)) return false;
+    hint = w->n_W.head<2>();
+    std::vector<double> r(p.size());
+    for (size_t i = 0; i < p.size(); ++i) r[i] = w->n_W.dot(p[i]) - w->d_m;
+    std::vector<double> a(r.size());
+    for (size_t i = 0; i < r.size(); ++i) a[i] = std::abs(r[i]);
+    std::nth_element(a.begin(), a.begin() + a.size() / 2, a.end());
+    const double scale = std::max(kMinScaleM, 1.4826 * a[a.size() / 2]);
+    std::vector<Eigen::Vector3d> next;
+    for (size_t i = 0; i < p.size(); ++i)
+      if (std::abs(r[i]) <= kOutlierSigmas * scale) next.push_back(p[i]);
+    if (next.size() == kept.size()) break;  // settled (or kMaxRounds)
+    kept = std::move(next);
+  }
   return true;
 }
 

@@ -965,11 +965,31 @@ bool RunMocapFree(const ReconstructOptions& options, const std::string& solve_cs
 
   const auto t_contacts = std::chrono::steady_clock::now();
   LocaliseLogOptions lo = ContactPassOptions(options);
-  lo.pose_source = [](int64_t, contact::PoseEstimate* pose) {
+  // In the start phase the motion capture gives the body's velocity, and the
+  // contacts are localised with the drag of the ROV's motion on the rod
+  // (SYSTEM.md §6, quadratic_drag): taken at rest, the taps going forward at
+  // 0.08 m/s came out 1.9 mm (first wall) and 1.0 mm (second) inside the
+  // wall, those going backward 0.5 mm outside, and the start walls fitted to
+  // them were 1.4 mm and 2.0 mm off, the second turned by 2.8 mrad
+  // (corner_dwell seed 1), biasing every later contact of a ROV at rest.
+  // Afterwards the velocity is unknown: the base at rest.
+  auto start_poses = std::make_shared<contact::PoseBuffer>([&] {
+    contact::PoseBuffer::Options po =
+        contact::PoseBuffer::Options::FromConfig(options.config);
+    po.capacity = static_cast<int>(input.mocap.size()) + 1;
+    return po;
+  }());
+  for (const estimation::MocapSample& m : input.mocap)
+    start_poses->Push(m.stamp_ns, m.p_WM, m.q_WM);
+  lo.pose_source = [start_poses](int64_t t_ns, contact::PoseEstimate* pose) {
     *pose = contact::PoseEstimate();  // B; the localiser adds the gyro's rate
+    contact::PoseEstimate m;
+    if (start_poses->size() >= 2 && t_ns <= start_poses->newest_ns() &&
+        start_poses->Query(t_ns, &m) == contact::PoseBuffer::Status::kOk)
+      pose->v_WB = m.q_WB.conjugate() * m.v_WB;  // in B, the pose's frame
     return true;
   };
-  lo.base_velocity_known = false;  // the base at rest: its drag is in the push
+  lo.base_velocity_known = false;  // after the start, the drag is in the push
   std::vector<estimation::ContactMeasurement>& contacts = free->contacts_B;
   lo.on_frame = [&contacts](const contact::FrameResult& f) {
     estimation::ContactMeasurement c;

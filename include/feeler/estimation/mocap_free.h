@@ -39,7 +39,9 @@ struct StartWall {
 /// in the horizontal plane and the ROV level, a start phase at one depth does
 /// not observe a wall's tilt (pool_wall_long: ±0.06 rad, which put the wall
 /// 25 mm off at the other depth). Each wall is a line fitted to its points'
-/// horizontal coordinates; patches of one wall (normals within 0.1 rad,
+/// horizontal coordinates, by least squares on those within 4 robust σ of the
+/// previous fit until their number settles (a tap localised centimetres off
+/// is dropped); patches of one wall (normals within 0.1 rad,
 /// offsets within 3 cm) are fitted together. A wall with fewer than
 /// min_contacts is left out, and so are floors and ceilings. Contacts outside
 /// the motion capture's span are skipped.
