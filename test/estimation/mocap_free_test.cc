@@ -2,8 +2,11 @@
 // over IMU, depth and contacts on the walls touched in the first 20 s of
 // motion capture, held fixed; the first 60 s of pool_wall_long (its own seed)
 // against its ground truth.
+#include "feeler/estimation/mocap_free.h"
+
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -67,7 +70,8 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
   // One wall, fitted in the start phase.
   EXPECT_EQ(r.summary.estimator.free_walls.size(), 1u);
   EXPECT_GT(f.t_s, 55.0);
-  // The wall-normal error at the end: measured 5.7 mm with σ 3.1 mm (seed 1;
+  // The wall-normal error at the end: measured 4.3 mm with σ 3.1 mm (seed 1; 5.7 mm
+  // with the start wall fitted to contacts localised at rest;
   // the newest keyframes are not smoothed yet; 5.8 mm, σ 5.3 mm, before the
   // marginalization kept the along-wall direction). It was 10.8 mm (σ 7.1) with
   // the former workaround of all contact σ × 10, and the bound 1.5 cm; back
@@ -92,8 +96,9 @@ TEST(MocapFree, PoolWallHoldsTheWallNormalAndYawAndLetsTheAlongWallSigmaGrow) {
 }
 
 // Three minutes: the contacts must not turn the yaw beyond what the gyro
-// alone allows. Measured (seed 1): yaw −0.47° (σ 0.76°), wall-normal 4.6 mm
-// (σ 7.5 mm), along-wall −2.18 m (σ 5.16 m);
+// alone allows. Measured (seed 1): yaw −0.58° (σ 0.76°), wall-normal 4.5 mm
+// (σ 7.5 mm), along-wall −2.18 m (σ 5.16 m) (−0.47° and 4.6 mm with the start wall
+// fitted to contacts localised at rest);
 // with no contact factor the yaw is −1.13° at 180 s; with the contact
 // factor's σ frozen at attachment (the angles' noise pulling the yaw, see
 // FixedPlaneContactFactor) −7.3° with 68 mm, and with σ × 10 on all contacts
@@ -157,6 +162,68 @@ TEST(MocapFree, CornerKeepsItsContactsOnBothWallsAsTheAlongWallPositionDrifts) {
   EXPECT_LT(std::abs(f.error_W.x()), 3.0 * f.std_W.x());
   EXPECT_LT(std::abs(f.error_W.y()), 3.0 * f.std_W.y());
   EXPECT_LT(std::abs(f.yaw_error_rad), 3.0 * f.yaw_std_rad);
+}
+
+// corner_dwell, 3 minutes (its own seed, 3): the start along both walls with
+// the motion capture for 45 s, then taps on both walls from one place with
+// the place and the heading varied (each sweep touches both, so x and y are
+// measured every 2 s and the changing levers let the contacts see the yaw).
+// The start walls: localised with the ROV at rest, the start's taps
+// (0.08 m/s) put the walls 1.4-2.1 mm nearer and turned the second by
+// 2.8-2.9 mrad (seeds 1, 2), and on this seed one tap 13-46 mm inside the second wall at
+// its far turnaround took that wall 7.9 mm off, turned by 12 mrad; the errors at 120 s
+// and 180 s were then +17.5 and +20.6 mm in y (σ 1.6, 1.9 mm), the pose NEES 751. With
+// the start's velocity in the contact pass and the robust line fit: 0.4 mm and 0.7 mrad
+// at most (seeds 1-3), y −1.0 and +2.2 mm, x −1.6 and +2.0 mm (σ 2.5, 7.9 mm), yaw −0.36°
+// (σ 0.30°), NEES 8.7.
+TEST(MocapFree, CornerDwellFindsBothWallsAndHoldsBothHorizontalCoordinates) {
+  testing::TempDir out("mocap_free_dwell");
+  const testing::ReconstructRun r = ReconstructFree("180", out, "corner_dwell", 45.0);
+  ASSERT_TRUE(r.ok) << r.error;
+  ASSERT_EQ(r.summary.estimator.used, PoseMode::kFree) << r.summary.estimator.warning;
+  const EstimatorReport& e = r.summary.estimator;
+  const evaluation::PoseErrorSample& f = r.summary.accuracy.final_pose;
+  std::printf(
+      "corner_dwell free, %.1f s: x %.2f ± %.2f mm, y %.2f ± %.2f mm, yaw %.3f ± %.3f "
+      "deg; "
+      "contacts %d used, %d unused\n",
+      f.t_s, f.error_W.x() * 1e3, f.std_W.x() * 1e3, f.error_W.y() * 1e3,
+      f.std_W.y() * 1e3, f.yaw_error_rad * 180 / M_PI, f.yaw_std_rad * 180 / M_PI,
+      e.contact_factors, e.contacts_unused);
+  // The walls x = 1 m (normal −x, d = −1 m) and y = 1.2 m (normal −y,
+  // d = −1.2 m), each by its normal: within 2 mrad and 1 mm (measured at
+  // most 0.7 mrad and 0.4 mm on seeds 1-3, the fit's offset σ 0.1 mm; before,
+  // up to 12 mrad and 7.9 mm).
+  ASSERT_EQ(e.free_walls.size(), 2u);
+  int found = 0;
+  for (const estimation::StartWall& w : e.free_walls) {
+    std::printf("  wall n (%.5f, %.5f) d %.5f m, %d contacts, offset σ %.3f mm\n",
+                w.n_W.x(), w.n_W.y(), w.d_m, w.contacts, w.offset_std_m * 1e3);
+    const bool first = std::abs(w.n_W.x()) > std::abs(w.n_W.y());
+    const Eigen::Vector3d n_true =
+        first ? -Eigen::Vector3d::UnitX() : -Eigen::Vector3d::UnitY();
+    const double d_true = first ? -1.0 : -1.2;
+    found |= first ? 1 : 2;
+    EXPECT_LT(std::acos(std::min(1.0, w.n_W.dot(n_true))), 2e-3) << d_true;
+    EXPECT_LT(std::abs(w.d_m - d_true), 1e-3) << d_true;
+  }
+  EXPECT_EQ(found, 3);
+  EXPECT_GT(f.t_s, 175.0);
+  EXPECT_LT(e.contacts_unused, 0.01 * (e.contact_factors + e.contacts_unused));
+  // Both horizontal coordinates within 3σ of the estimator's own σ and within
+  // the 1 cm, at the end and at each minute of the dwell; the pose
+  // NEES (6 dof, mean 6 if consistent, over the whole log) below 15.
+  std::vector<evaluation::PoseErrorSample> samples = r.summary.accuracy.pose_series;
+  samples.push_back(f);
+  for (const evaluation::PoseErrorSample& p : samples) {
+    if (p.t_s < 100.0) continue;  // the start and the transit to the corner
+    for (int a = 0; a < 2; ++a) {
+      EXPECT_LT(std::abs(p.error_W[a]), 3.0 * p.std_W[a]) << p.t_s << " s, axis " << a;
+      EXPECT_LT(std::abs(p.error_W[a]), 10e-3) << p.t_s << " s, axis " << a;
+    }
+    EXPECT_LT(std::abs(p.yaw_error_rad), 3.0 * p.yaw_std_rad) << p.t_s << " s";
+  }
+  EXPECT_LT(r.summary.accuracy.pose_nees_mean, 15.0);
 }
 
 }  // namespace
