@@ -649,6 +649,8 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   s.gamma = gamma;
   s.ft_bias = f.bias[0];
   s.ft_bias_y = f.bias_y[0];
+  s.ft_bias_rate = f.bias[1];
+  s.ft_bias_cov = f.P.bottomRightCorner<2, 2>();
 
   // Innovation of the free-rod hypothesis: z = Γ(ψ) + b, the rod law's
   // moment (the elastica's with large deflection, as the filter's dynamics

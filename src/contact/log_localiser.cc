@@ -779,6 +779,9 @@ void LogLocaliser::Emit(size_t count) {
     f.gamma = r.state.gamma;
     f.gamma_free = r.state.gamma_free;
     f.residual_sigma = r.state.residual_sigma;
+    f.ft_bias = r.state.ft_bias;
+    f.ft_bias_rate = r.state.ft_bias_rate;
+    f.ft_bias_cov = r.state.ft_bias_cov;
     f.rov_speed_m_s = r.has_pose ? r.pose.v_WB.norm() : 0.0;
     ++counts_.frames;
     if (f.in_contact) ++counts_.contact_frames;

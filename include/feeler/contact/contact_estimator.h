@@ -130,6 +130,10 @@ struct ContactState {
   double psi = 0.0;        ///< Γ / c (rad).
   double ft_bias = 0.0;    ///< The FT moment zero's drift b (N·m).
   double ft_bias_y = 0.0;  ///< ... and My's zero's drift (N·m).
+  /// b's rate ḃ (N·m/s) and the covariance of (b, ḃ) (N²·m², N²·m²/s,
+  /// N²·m²/s²): with ft_bias, the filter's prediction at this frame.
+  double ft_bias_rate = 0.0;
+  Eigen::Matrix2d ft_bias_cov = Eigen::Matrix2d::Zero();
   /// The push a wall would give the rod to hold it at the measured ψ with
   /// the tip still (a moment about A, N·m, > 0 towards the tap's side; the
   /// last tap's side when free), from the rod's dynamics; and its σ.

@@ -51,6 +51,10 @@ struct FrameResult {
   PoseEstimate pose;  ///< The smoothed pose at the frame's instant (if pose_valid).
   double theta = 0.0, theta_dot = 0.0;
   double gamma = 0.0, gamma_free = 0.0, residual_sigma = 0.0;
+  /// The contact filter's FT moment zero b, its rate and their covariance
+  /// at this frame (ContactState::ft_bias, ft_bias_rate, ft_bias_cov).
+  double ft_bias = 0.0, ft_bias_rate = 0.0;
+  Eigen::Matrix2d ft_bias_cov = Eigen::Matrix2d::Zero();
   double rov_speed_m_s = 0.0;
 };
 
