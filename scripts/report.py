@@ -218,17 +218,21 @@ def main():
             value = ("not observable" if e.get("value") is None
                      else f"{num(e['value'])} ± {num(e.get('std'))}")
             cal_rows.append(
-                f"<tr><td>{html.escape(name)}</td><td>{html.escape(e.get('status', ''))}</td>"
+                f"<tr><td>{html.escape(name)}</td><td>{html.escape(e.get('source', 'batch'))}</td>"
+                f"<td>{html.escape(e.get('status', ''))}</td>"
                 f"<td>{html.escape(value)}</td><td>{num(e.get('model_std'))}</td>"
                 f"<td>{num(e.get('prior'))} ± {num(e.get('prior_std'))}</td>"
                 f"<td>{num(e.get('std_over_prior'))}</td></tr>")
         calib_html = (f"<h2>Calibration ({html.escape(str(cal.get('states')))}; covariance "
                       f"{html.escape(str(cal.get('covariance')))})</h2><table><tr><th>state</th>"
-                      "<th>status</th><th>estimate ± σ</th><th>model σ</th><th>prior ± σ</th>"
+                      "<th>source</th><th>status</th><th>estimate ± σ</th><th>model σ</th><th>prior ± σ</th>"
                       "<th>σ / prior σ</th></tr>" + "".join(cal_rows) + "</table>"
                       "<p>σ: the larger of the information matrix's and the tap-clustered "
                       "sandwich's; a state whose model σ exceeds half its prior's is not observed "
-                      "by the log and is not applied.</p>")
+                      "by the log and is not applied. The FT moment zero is the contact filter's "
+                      "(tracked on the free frames; its drift over the log, σ the larger of the "
+                      "filter's and the zero's scatter about its line); the batch's knots are "
+                      "what it left.</p>")
 
     rows = []
 

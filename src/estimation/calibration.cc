@@ -104,6 +104,79 @@ const CalibrationEstimate* CalibrationResult::Find(const std::string& name) cons
   return nullptr;
 }
 
+CalibrationEstimate TrackedFtBiasDrift(
+    const std::vector<TrackedFtBiasSample>& free_frames, double rate_prior_std_N_m_s,
+    double rate_walk_N_m_s_sqrt_s, double observable_std_ratio) {
+  CalibrationEstimate e;
+  e.name = "ft_bias_tracked_drift_N_m_s";
+  e.source = "contact_filter";
+  e.estimated = true;
+  e.prior = 0.0;
+  const size_t n = free_frames.size();
+  const double T =
+      n > 1 ? (free_frames.back().stamp_ns - free_frames.front().stamp_ns) * 1e-9 : 0.0;
+  e.prior_std = std::sqrt(rate_prior_std_N_m_s * rate_prior_std_N_m_s +
+                          rate_walk_N_m_s_sqrt_s * rate_walk_N_m_s_sqrt_s * T);
+  e.std = e.model_std = e.prior_std;
+  if (n < 2) return e;
+  // The settling: the filter starts from its prior (b = 0 within the moment
+  // noise, the rate within rate_prior) and the decoder's zero may be off by
+  // the first sweep's moment; the rate's σ falls to its steady value as the
+  // start is forgotten.
+  const double rate_var_end = free_frames.back().rate_var;
+  size_t first = 0;
+  while (first < n && !(free_frames[first].rate_var <= 4.0 * rate_var_end)) ++first;
+  constexpr size_t kMinFrames = 10;
+  constexpr double kMinSpanS = 2.0;
+  if (first >= n || n - first < kMinFrames) return e;
+  const int64_t t0 = free_frames[first].stamp_ns;
+  const double span = (free_frames.back().stamp_ns - t0) * 1e-9;
+  if (!(span >= kMinSpanS)) return e;
+  // Least-squares line b = a + r (t − t̄).
+  double st = 0.0, sb = 0.0;
+  for (size_t i = first; i < n; ++i) {
+    st += (free_frames[i].stamp_ns - t0) * 1e-9;
+    sb += free_frames[i].b_N_m;
+  }
+  const double m = static_cast<double>(n - first);
+  const double t_mean = st / m, b_mean = sb / m;
+  double stt = 0.0, stb = 0.0;
+  for (size_t i = first; i < n; ++i) {
+    const double dt = (free_frames[i].stamp_ns - t0) * 1e-9 - t_mean;
+    stt += dt * dt;
+    stb += dt * (free_frames[i].b_N_m - b_mean);
+  }
+  if (!(stt > 0)) return e;
+  const double rate = stb / stt;
+  double ss = 0.0;
+  for (size_t i = first; i < n; ++i) {
+    const double dt = (free_frames[i].stamp_ns - t0) * 1e-9 - t_mean;
+    const double r = free_frames[i].b_N_m - (b_mean + rate * dt);
+    ss += r * r;
+  }
+  const double model_var =
+      (free_frames[first].b_var + free_frames.back().b_var) / (span * span);
+  const double scatter_var = 2.0 * (ss / m) / (span * span);
+  if (!std::isfinite(rate) || !(model_var > 0) || !std::isfinite(scatter_var)) return e;
+  e.value = rate;
+  e.model_std = std::sqrt(model_var);
+  e.std = std::sqrt(std::max(model_var, scatter_var));
+  e.observable = e.model_std <= observable_std_ratio * e.prior_std;
+  return e;
+}
+
+void AddTrackedFtBias(const CalibrationEstimate& tracked, CalibrationResult* result) {
+  const CalibrationEstimate* residual = result->Find("ft_bias_residual_drift_N_m_s");
+  if (residual == nullptr) return;
+  // The contacts are corrected by the filter's zero alone (the knots are not
+  // applied to them): the total is the tracked drift, the residual reported
+  // beside it.
+  CalibrationEstimate total = tracked;
+  total.name = "ft_bias_drift_N_m_s";
+  result->estimates.push_back(tracked);
+  result->estimates.push_back(total);
+}
+
 namespace internal {
 
 Eigen::Vector3d GyroAt(const std::vector<ImuSample>& imu, int64_t t_ns) {
@@ -636,9 +709,9 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
               last = knot_column0 + static_cast<int>(knots_.size()) - 1;
     const double T = (knot_stamps_ns_.back() - knot_stamps_ns_.front()) * 1e-9;
     CalibrationEstimate b0, b1, rate;
-    b0.name = "ft_bias_start_N_m";
-    b1.name = "ft_bias_end_N_m";
-    rate.name = "ft_bias_drift_N_m_s";
+    b0.name = "ft_bias_residual_start_N_m";
+    b1.name = "ft_bias_residual_end_N_m";
+    rate.name = "ft_bias_residual_drift_N_m_s";
     b0.estimated = b1.estimated = rate.estimated = true;
     b0.value = knots_.front();
     b1.value = knots_.back();

@@ -118,6 +118,7 @@ nlohmann::ordered_json CalibrationJson(const std::string& states,
   for (const estimation::CalibrationEstimate& e : c.estimates) {
     nlohmann::ordered_json v;
     v["status"] = e.observable ? "observed" : "not observable";
+    v["source"] = e.source;
     v["value"] =
         e.observable ? nlohmann::ordered_json(e.value) : nlohmann::ordered_json();
     v["std"] = c.covariance_ok ? nlohmann::ordered_json(e.std) : nlohmann::ordered_json();
@@ -1286,7 +1287,16 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   if (summary->estimator.used == PoseMode::kBatch)
     ApplyCalibration(summary->estimator.calibration, &lo.config);
   lo.progress = options.progress;
+  // With ft_bias_drift calibrated, the contact filter's zero on the free
+  // frames: the drift it removed (estimation::TrackedFtBiasDrift).
+  const bool track_ft_bias =
+      options.config.contact.track_ft_bias &&
+      summary->estimator.calibration.Find("ft_bias_residual_drift_N_m_s") != nullptr;
+  std::vector<estimation::TrackedFtBiasSample> ft_bias_free;
   const auto consume = [&](const contact::FrameResult& f) {
+    if (track_ft_bias && !f.in_contact)
+      ft_bias_free.push_back(
+          {f.stamp_ns, f.ft_bias, f.ft_bias_cov(0, 0), f.ft_bias_cov(1, 1)});
     if (f.pose_valid) map.AddRodSample(f.rod);
     const double err = evaluator ? evaluator->AddFrame(f) : NAN;
     frames_csv.Int(f.stamp_ns)
@@ -1325,6 +1335,14 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
   if (!localised) {
     summary->error = summary->localise.error;
     return false;
+  }
+  if (track_ft_bias) {
+    const config::ContactConfig& cc = lo.config.contact;
+    estimation::AddTrackedFtBias(
+        estimation::TrackedFtBiasDrift(
+            ft_bias_free, cc.ft_bias_rate_prior_N_m_s, cc.ft_bias_rate_walk,
+            lo.config.estimation.calibration.observable_std_ratio),
+        &summary->estimator.calibration);
   }
   if (window_replay) {
     std::string error;

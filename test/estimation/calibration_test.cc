@@ -535,7 +535,7 @@ TEST(BatchCalibration, StatesWithoutInformationAreNotObservable) {
   const estimation::CalibrationResult& c = s.estimator.calibration;
   ASSERT_TRUE(c.covariance_ok);
   for (const char* name : {"stiffness_scale", "encoder_offset_rad", "time_offset_s",
-                           "ft_bias_drift_N_m_s"}) {
+                           "ft_bias_residual_drift_N_m_s"}) {
     const estimation::CalibrationEstimate* e = c.Find(name);
     ASSERT_NE(e, nullptr) << name;
     EXPECT_FALSE(e->observable) << name;
@@ -547,6 +547,89 @@ TEST(BatchCalibration, StatesWithoutInformationAreNotObservable) {
     ASSERT_NE(e, nullptr) << name;
     EXPECT_TRUE(e->observable) << name;
   }
+}
+
+}  // namespace
+}  // namespace feeler::pipeline
+
+namespace feeler::estimation {
+namespace {
+
+// The tracked zero's slope from synthetic free frames: a line of 3e-4 N·m/s
+// over 20 s at 80 Hz with the filter's settling (rate σ 2e-3 → 3e-5 N·m/s in
+// the first 2 s) and the zero off by 3 mN·m during it (the decoder's zero on a
+// bent rod): the settled frames give the slope exactly (no noise), σ the
+// filter's end variances over the span; 1.5 s of frames is too short.
+TEST(TrackedFtBias, SlopeOfTheSettledZeroWithTheFiltersSigma) {
+  std::vector<TrackedFtBiasSample> frames;
+  for (int i = 0; i <= 1600; ++i) {
+    const double t = i / 80.0;
+    TrackedFtBiasSample s;
+    s.stamp_ns = static_cast<int64_t>(std::llround(t * 1e9));
+    const bool settled = t >= 2.0;
+    s.b_N_m = 3e-4 * t + (settled ? 0.0 : 3e-3);
+    s.b_var = 1e-8;
+    s.rate_var = settled ? 9e-10 : 4e-6;
+    frames.push_back(s);
+  }
+  const CalibrationEstimate e = TrackedFtBiasDrift(frames, 2e-3, 1e-5, 0.5);
+  EXPECT_EQ(e.source, "contact_filter");
+  EXPECT_TRUE(e.observable);
+  EXPECT_NEAR(e.value, 3e-4, 1e-12);
+  // σ² = (1e-8 + 1e-8) / 18² (no scatter about the line).
+  EXPECT_NEAR(e.std, std::sqrt(2e-8) / 18.0, 1e-12);
+  const std::vector<TrackedFtBiasSample> short_log(frames.begin() + 160,
+                                                   frames.begin() + 280);
+  const CalibrationEstimate s = TrackedFtBiasDrift(short_log, 2e-3, 1e-5, 0.5);
+  EXPECT_FALSE(s.observable);
+  EXPECT_DOUBLE_EQ(s.std, s.prior_std);
+  // The total is the tracked rate: the batch's residual, even observed, is
+  // reported beside it (the contacts are corrected by the filter's zero).
+  CalibrationResult r;
+  CalibrationEstimate residual;
+  residual.name = "ft_bias_residual_drift_N_m_s";
+  residual.observable = true;
+  residual.value = 1.0;
+  r.estimates.push_back(residual);
+  AddTrackedFtBias(e, &r);
+  const CalibrationEstimate* total = r.Find("ft_bias_drift_N_m_s");
+  ASSERT_NE(total, nullptr);
+  EXPECT_EQ(total->value, e.value);
+  EXPECT_EQ(total->std, e.std);
+}
+
+}  // namespace
+}  // namespace feeler::estimation
+
+namespace feeler::pipeline {
+namespace {
+
+// The FT moment zero drifting at 3e-4 N·m/s (Mz, and F_y by b/L) on 25 s of
+// calib_wall: the contact filter tracks it on the free frames and the
+// drift it removed is the estimate (ft_bias_drift_N_m_s; the batch's knots,
+// ft_bias_residual_*, see what it left: not observable on one plane).
+// Seeds 1–3 gave 2.84, 2.90, 3.13e-4 ± 1.2e-5 N·m/s (−5.3, −3.5, +4.3 %,
+// within 1.3σ; 1e-3: −1.9, −1.5, +0.9 %); the clean logs −1.5, −0.9, +1.2e-5
+// ± 1.2e-5 (within 1.2σ); contact error 0.983, 0.984, 1.011 × the clean
+// log's. Asserted on seed 1 (the farthest from the truth of the three): 3σ
+// and 10 % (the σ is about 4 % of the rate), the contact error within 10 %
+// of the clean log's, and the clean log within 3σ of zero.
+TEST(BatchCalibration, RecoversTheFtBiasDriftTrackedByTheContactFilter) {
+  const Recovery r = ExpectRecovered(
+      "ft_bias_drift",
+      {"effects.ft_bias_drift.enabled=true", "effects.ft_bias_drift.value=3e-4"},
+      {{"ft_bias_drift_N_m_s", 3e-4, 3e-5, true}}, 1);
+  const estimation::CalibrationEstimate* tracked =
+      r.calibrated.summary.estimator.calibration.Find("ft_bias_tracked_drift_N_m_s");
+  ASSERT_NE(tracked, nullptr);
+  EXPECT_EQ(tracked->source, "contact_filter");
+  EXPECT_LT(r.calibrated.contact_rms_m, 1.10 * r.clean.contact_rms_m);
+  const Outcome clean = ReconstructCalibrated(Simulated(Base(1)).dir, "ft_bias_drift");
+  const estimation::CalibrationEstimate* zero =
+      clean.summary.estimator.calibration.Find("ft_bias_drift_N_m_s");
+  ASSERT_NE(zero, nullptr);
+  EXPECT_TRUE(zero->observable);
+  EXPECT_LT(std::abs(zero->value), 3 * zero->std);
 }
 
 }  // namespace

@@ -4,7 +4,8 @@
 //   - encoder zero offset δθ (rad): the motor angle is θ = θ̃ − δθ
 //     (simulator: encoder_offset, true zero − zero_ticks);
 //   - the Mz zero b(t) (N·m) as a random walk on knots, linear between them
-//     (ft_bias_drift; residual to the contact filter's own zero tracking);
+//     (ft_bias_drift; residual to the contact filter's own zero tracking,
+//     which owns the zero: TrackedFtBiasDrift);
 //   - the haptic stream's extra delay τ (s, + late): the frame's true instant
 //     is t − τ, the pose there p(t) − v(t) τ, R(t) Exp(−ω_B τ) (first order;
 //     v through the IMU propagation, ω_B the bias-corrected gyro);
@@ -70,6 +71,9 @@ struct CalibrationOptions {
 /// One calibrated quantity.
 struct CalibrationEstimate {
   std::string name;  ///< stiffness_scale, encoder_offset_rad, ...
+  /// Who estimated it: "batch" (the smoother's calibration states) or
+  /// "contact_filter" (the free-rod filter's FT zero, TrackedFtBias).
+  std::string source = "batch";
   bool estimated = false;
   /// The log observed it (σ ≤ observable_std_ratio × prior σ). False: `value`
   /// stays the prior's and must not be read as an estimate.
@@ -87,8 +91,10 @@ struct CalibrationEstimate {
 struct CalibrationResult {
   /// In this order, the estimated ones only: stiffness_scale,
   /// encoder_offset_rad, time_offset_s, lever_arm_x_m, _y_m, _z_m,
-  /// ft_bias_start_N_m, ft_bias_end_N_m, ft_bias_drift_N_m_s (the mean rate
-  /// over the log, from the first and last knots).
+  /// ft_bias_residual_start_N_m, ft_bias_residual_end_N_m,
+  /// ft_bias_residual_drift_N_m_s (the knots' mean rate over the log, from
+  /// the first and last: what the contact filter's zero left); with
+  /// AddTrackedFtBias, ft_bias_tracked_drift_N_m_s and ft_bias_drift_N_m_s.
   std::vector<CalibrationEstimate> estimates;
   bool covariance_ok = false;
   std::string covariance_message;
@@ -106,5 +112,36 @@ struct CalibrationResult {
   /// The estimate named `name`, or null.
   const CalibrationEstimate* Find(const std::string& name) const;
 };
+
+/// The contact filter's FT moment zero b at one free frame (contact.
+/// track_ft_bias; ContactState::ft_bias, ft_bias_cov): the filter owns the
+/// zero, the batch's knots estimate what it left (docs/calibration.md).
+struct TrackedFtBiasSample {
+  int64_t stamp_ns = 0;
+  double b_N_m = 0.0;
+  double b_var = 0.0;     ///< N²·m².
+  double rate_var = 0.0;  ///< Of ḃ, N²·m²/s².
+};
+
+/// The drift rate of the zero the filter removed over the log
+/// (`ft_bias_tracked_drift_N_m_s`, source "contact_filter"): the slope of
+/// the tracked b over the free frames from the first one whose rate σ is
+/// within twice the last one's (the filter has forgotten its start: the
+/// decoder's zero, taken on a bent rod, is an offset, not a drift) to the
+/// last. σ is the larger of the filter's (its zero's variance at both ends,
+/// over the span) and the zero's own scatter about the line (√2 RMS over
+/// the span; the free-rod model's errors are not white). Observed when the
+/// filter's σ is ≤ observable_std_ratio × the rate's prior σ without a
+/// free frame, √(rate_prior² + rate_walk² T); fewer than 2 s or 10 frames
+/// after the settling: not observable, σ the prior's.
+CalibrationEstimate TrackedFtBiasDrift(
+    const std::vector<TrackedFtBiasSample>& free_frames, double rate_prior_std_N_m_s,
+    double rate_walk_N_m_s_sqrt_s, double observable_std_ratio);
+
+/// Appends the tracked drift and, as `ft_bias_drift_N_m_s`, the drift
+/// removed from the contacts: the tracked one (the batch's residual knots,
+/// `ft_bias_residual_*`, are reported beside it and not applied to the
+/// contacts). No-op without the batch's residual estimate (ft_bias off).
+void AddTrackedFtBias(const CalibrationEstimate& tracked, CalibrationResult* result);
 
 }  // namespace feeler::estimation
