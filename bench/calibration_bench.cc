@@ -112,6 +112,7 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   estimation::BatchSmoother::Options o = BaseOptions();
   const bool all = state.range(0) != 0;
   o.calibration.SetStates(all ? "all" : "none", nullptr);
+  const double contact_solve_tolerance = o.function_tolerance;
   // reconstruct's settings for calibrating solves (pipeline/reconstruct.cc),
   // and as there the lever arm solved first without the contacts, then held.
   o.ApplyCalibrationSolveSettings();
@@ -136,6 +137,8 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
         contact.p_BM_m[a] =
             lever_summary.calibration.estimates[static_cast<size_t>(a)].value;
       contact.calibration.lever_arm = false;
+      contact.function_tolerance = contact_solve_tolerance;
+      contact.ApplyCalibrationSolveSettings();
     }
     estimation::BatchSmoother smoother(contact);
     const long f0 = MinorFaults();

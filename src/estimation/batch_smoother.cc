@@ -388,11 +388,16 @@ void BatchSmoother::Options::ApplyCalibrationSolveSettings() {
   // moves them by δθ × spread (4.6 mrad × 3.5 mm ≈ 16 µm against σ ≈ 0.7 mm)
   // and ties δθ̂ to nothing, while a freed one, held by its 0.1 rad prior
   // only, turned 23–58° off the wall on the 1 h station-keeping log.
-  // A calibration state lies along a weakly observed direction: stopping at a
-  // relative cost change of 1e-4 (≈ 2 in χ² on pool_wall) can leave it about
-  // its σ short (calib_wall seed 2, lever arm x 6.1 mm off at σ 2.6 mm), so
-  // calibrating solves converge fully.
-  if (calibration.Any()) function_tolerance = std::min(function_tolerance, 1e-6);
+  // The lever arm solved with the contacts lies along a weakly observed
+  // direction: stopping at a relative cost change of 1e-4 (≈ 2 in χ² on
+  // pool_wall) left it about its σ short (calib_wall seed 2, x 6.1 mm off at
+  // σ 2.6 mm), so a solve of the lever arm converges fully. The contact
+  // states do not need it: what a calibrating contact solve converges slowly
+  // along is the line patches' turn about their line of taps (a nearly flat
+  // cost, docs/calibration.md), which the uncalibrated solve shares at the
+  // same tolerance; at 1e-4 the states stop within 0.26σ of the fully
+  // converged solve (calib_wall, calib_yaw, calib_encoder_mirror).
+  if (calibration.lever_arm) function_tolerance = std::min(function_tolerance, 1e-6);
 }
 
 bool BatchSmoother::Options::IsValid(std::string* error) const {

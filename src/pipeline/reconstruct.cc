@@ -287,6 +287,7 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
     report->warning = "batch smoother: " + invalid + ": poses from the motion capture";
     return true;
   }
+  const double contact_solve_tolerance = o.function_tolerance;
   o.ApplyCalibrationSolveSettings();
   // The lever arm from the motion capture and the IMU alone, first: in the
   // joint solve the contacts' model errors (mm, along the line-touched
@@ -306,6 +307,8 @@ bool RunBatchSmoother(const ReconstructOptions& options, EstimatorReport* report
       for (int a = 0; a < 3; ++a)
         o.p_BM_m[a] = lever_estimates[static_cast<size_t>(a)].value;
       o.calibration.lever_arm = false;
+      o.function_tolerance = contact_solve_tolerance;
+      o.ApplyCalibrationSolveSettings();
       report->build_seconds += fs.build_time_s;
       report->solve_seconds += fs.solve_time_s;
     }

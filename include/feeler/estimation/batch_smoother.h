@@ -214,8 +214,10 @@ class BatchSmoother {
     static Options FromConfig(const config::SystemConfig& system);
     /// The settings of a solve with the `calibration` states chosen (what
     /// `reconstruct --calibrate` and its benchmark run): line patches'
-    /// normals held with the stiffness but not the encoder zero, and a
-    /// function tolerance of at most 1e-6. Nothing changes without a state.
+    /// normals held with the stiffness but not the encoder zero, and, with
+    /// the lever arm, a function tolerance of at most 1e-6. Nothing changes
+    /// without a state. Call it again after a state is switched off (the
+    /// tolerance only tightens: restore function_tolerance first).
     void ApplyCalibrationSolveSettings();
     /// False with `*error` naming the first field out of range.
     bool IsValid(std::string* error) const;
