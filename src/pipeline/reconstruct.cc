@@ -1311,9 +1311,12 @@ bool Reconstruct(const ReconstructOptions& options, ReconstructSummary* summary)
     ApplyCalibration(summary->estimator.calibration, &lo.config);
   lo.progress = options.progress;
   // With ft_bias_drift calibrated, the contact filter's zero on the free
-  // frames: the drift it removed (estimation::TrackedFtBiasDrift).
+  // frames: the drift it removed (estimation::TrackedFtBiasDrift). Only
+  // after a calibrating batch: CalibrationResult lives in the solver module,
+  // and a call into it would load Ceres on the default path (≈ 10 ms).
   const bool track_ft_bias =
       options.config.contact.track_ft_bias &&
+      summary->estimator.used == PoseMode::kBatch && !options.calibrate.empty() &&
       summary->estimator.calibration.Find("ft_bias_residual_drift_N_m_s") != nullptr;
   std::vector<estimation::TrackedFtBiasSample> ft_bias_free;
   const auto consume = [&](const contact::FrameResult& f) {

@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <string>
 
+#include "common/scenario_run.h"
+#include "common/temp_dir.h"
 #include "feeler/estimation/batch_smoother.h"
 
 namespace feeler::estimation {
@@ -54,6 +56,25 @@ TEST(SolverModule, TheCliStartsWithoutCeres) {
   EXPECT_EQ(out.find("libfeeler_solver"), std::string::npos) << out;
   EXPECT_EQ(out.find("libglog"), std::string::npos) << out;
   EXPECT_EQ(out.find("libcholmod"), std::string::npos) << out;
+}
+
+// The default reconstruct (poses from the motion capture) needs no solver:
+// a call into the module on that path (CalibrationResult::Find once did)
+// costs ≈ 10 ms of loading on a 70 s log's ≈ 60 ms.
+TEST(SolverModule, TheDefaultReconstructRunsWithoutCeres) {
+  if (!std::filesystem::exists(std::string(FEELER_BINARY_DIR) + "/libfeeler_solver.so"))
+    GTEST_SKIP() << "no solver module (static build or not x86-64): Ceres is linked in";
+  if (!std::filesystem::exists(std::string(FEELER_BINARY_DIR) + "/feeler"))
+    GTEST_SKIP() << "the feeler executable is not built";
+  const testing::ScenarioRun& run = testing::Simulated("pool_wall", {"duration_s=6"});
+  ASSERT_TRUE(run.ok) << run.error;
+  testing::TempDir out("solver_module_reconstruct");
+  const std::string loaded =
+      LoadedBy("reconstruct " + run.dir + " -o " + out.str() + " --no-report");
+  ASSERT_NE(loaded.find("libfeeler.so"), std::string::npos) << loaded;
+  ASSERT_TRUE(std::filesystem::exists(out.str() + "/summary.json")) << loaded;
+  EXPECT_EQ(loaded.find("libfeeler_solver"), std::string::npos);
+  EXPECT_EQ(loaded.find("libcholmod"), std::string::npos);
 }
 
 TEST(SolverModule, TheFirstCallLoadsTheModule) {
