@@ -301,7 +301,8 @@ def analyse(log, nowall, recon, sigma, model_std, quiet=False):
         bdm = boundary_bound(theta, gA, gB, math.hypot(sigma, model_std), idx, s - 1, s)
         if bd is not None:
             ok, sd = bd
-            rate = abs(theta[s] - theta[s - 1]) / (stamps[s] - stamps[s - 1])
+            dt_stamps = stamps[s] - stamps[s - 1]
+            rate = abs(theta[s] - theta[s - 1]) / dt_stamps if dt_stamps > 0 else 0.0
             if rate > 1e-6:
                 exp_on.append(math.sqrt(2 / math.pi) * sd / rate / dt_frame)
                 exp_on_m.append(math.sqrt(2 / math.pi) * bdm[1] / rate / dt_frame)
