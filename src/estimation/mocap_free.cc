@@ -67,7 +67,9 @@ bool FitVerticalWall(const std::vector<Eigen::Vector3d>& p, const Eigen::Vector3
   std::vector<Eigen::Vector3d> kept = p;
   Eigen::Vector2d hint = n_hint.head<2>();
   for (int round = 0; round < kMaxRounds; ++round) {
-    if (!FitVerticalWallOnce(kept, hint, w)) return false;
+    // A later round with fewer than 3 points left keeps the last fit (*w is
+    // written only on success).
+    if (!FitVerticalWallOnce(kept, hint, w)) return round > 0;
     hint = w->n_W.head<2>();
     std::vector<double> r(p.size());
     for (size_t i = 0; i < p.size(); ++i) r[i] = w->n_W.dot(p[i]) - w->d_m;

@@ -121,12 +121,14 @@ nlohmann::ordered_json CalibrationJson(const std::string& states,
     v["source"] = e.source;
     v["value"] =
         e.observable ? nlohmann::ordered_json(e.value) : nlohmann::ordered_json();
-    v["std"] = c.covariance_ok ? nlohmann::ordered_json(e.std) : nlohmann::ordered_json();
+    // The contact filter's σ does not come from the batch's covariance.
+    const bool has_std = c.covariance_ok || e.source == "contact_filter";
+    v["std"] = has_std ? nlohmann::ordered_json(e.std) : nlohmann::ordered_json();
     v["model_std"] =
-        c.covariance_ok ? nlohmann::ordered_json(e.model_std) : nlohmann::ordered_json();
+        has_std ? nlohmann::ordered_json(e.model_std) : nlohmann::ordered_json();
     v["prior"] = e.prior;
     v["prior_std"] = e.prior_std;
-    v["std_over_prior"] = c.covariance_ok && e.prior_std > 0
+    v["std_over_prior"] = has_std && e.prior_std > 0
                               ? nlohmann::ordered_json(e.std / e.prior_std)
                               : nlohmann::ordered_json();
     est[e.name] = std::move(v);
