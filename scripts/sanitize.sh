@@ -67,8 +67,39 @@ rm -rf "$reports"
 mkdir -p "$reports"
 status=0
 ctest --test-dir "$build" --output-on-failure -j"$jobs" -LE fuzz "$@" || status=$?
-done_at=$(date +%s)
+# LeakSanitizer's stop-the-world tracer sometimes crashes at a process's exit
+# ("Tracer caught signal 11 ... LeakSanitizer has encountered a fatal error",
+# google/sanitizers#1353): the leak check did not run, and the process exits
+# non-zero although the test passed. Such a report is no finding, but it is not
+# a clean check either: when every report is of that kind, they are kept aside
+# (BUILD/sanitizer-tracer-crashes/) and the failed tests (every test when none
+# failed: the crash was in a test that expects a failing exit code) run once
+# more. Any report of that second run fails the stage, a tracer crash included.
+tracer_crash() {
+  grep -q 'Tracer caught signal' "$1" && grep -q 'LeakSanitizer has encountered a fatal error' "$1" &&
+    ! grep -q -e 'ERROR: AddressSanitizer' -e 'runtime error:' -e 'detected memory leaks' "$1"
+}
 found=$(find "$reports" -type f | sort)
+if [ -n "$found" ]; then
+  crashes=0
+  for f in $found; do tracer_crash "$f" && crashes=$((crashes + 1))
+  done
+  if [ "$crashes" -eq "$(echo "$found" | wc -l)" ]; then
+    aside=$PWD/$build/sanitizer-tracer-crashes
+    rm -rf "$aside"
+    mkdir -p "$aside"
+    mv $found "$aside"/
+    failed=$build/Testing/Temporary/LastTestsFailed.log
+    rerun=()
+    if [ "$status" -ne 0 ] && [ -s "$failed" ]; then rerun=(--rerun-failed); fi
+    echo "sanitize: LeakSanitizer's tracer crashed in $crashes process(es) (no leak or error" \
+      "report; kept in $aside); running ${rerun[*]:-every test} once more"
+    status=0
+    ctest --test-dir "$build" --output-on-failure -j"$jobs" -LE fuzz "${rerun[@]}" "$@" || status=$?
+    found=$(find "$reports" -type f | sort)
+  fi
+fi
+done_at=$(date +%s)
 if [ -n "$found" ]; then
   echo "sanitize: $(echo "$found" | wc -l) sanitizer report(s):"
   for f in $found; do
