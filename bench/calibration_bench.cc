@@ -4,19 +4,22 @@
 // threshold 1 GiB; with glibc's defaults every large buffer the solver frees
 // and allocates again comes back as fresh pages, faulted in and zeroed: the
 // calibration covariance 99 -> 34 ms and the none solve 140 -> 107 ms with
-// the CLI's heap, the old bench loaded, medians of 9).
-//   BM_BatchSmootherCalibration/0   no calibration state;
-//   BM_BatchSmootherCalibration/1   all five as `reconstruct --poses batch
-//       --calibrate all` solves them (pipeline/reconstruct.cc): the lever arm
-//       first from the motion capture and the IMU alone (lever_solve_s), then
-//       the contact solve with it held and the four contact states
-//       (solve_s), both at reconstruct's function tolerance for calibrating
-//       solves (1e-6). reconstruct's second pass (the contacts localised
-//       again with an observed stiffness and solved again) is not timed.
+// the CLI's heap, the old bench loaded, medians of 9). Every Arg runs
+// estimation::SolveCalibrating, what `reconstruct --poses batch
+// --calibrate X` runs (pipeline/reconstruct.cc):
+//   BM_BatchSmootherCalibration/0   no calibration state (one solve);
+//   BM_BatchSmootherCalibration/1   all five: the lever arm first from the
+//       motion capture and the IMU alone (lever_*), then the contact solve
+//       with it held and the four contact states (solve_s); total_solve_s
+//       both. Without the re-localised passes.
 //   BM_BatchSmootherCalibration/2   /1 with both solves stopped in σ units
 //       (Options::calibration_stop_sigma 0.1) in place of the tolerance.
+//   BM_BatchSmootherCalibration/3   /1 with the re-localised passes (the
+//       contacts localised again with the observed stiffness and solved
+//       again, as reconstruct does; the localisation is timed in the
+//       benchmark's time, not in total_solve_s; solve_s the last pass's).
 //   BM_BatchSmootherCalibrationJoint/1   all five in one solve at the default
-//       tolerance (this bench's Arg 1 before; the figures' history).
+//       tolerance (the figures' history).
 // Counters: the build, the solve, the poses' covariance and the calibration's
 // (CalibrationProblem::Finish: the Jacobian, Σ by the Schur complement along
 // the keyframe chain, the tap-clustered sandwich) in s; per iteration (the
@@ -33,8 +36,10 @@
 
 #include <algorithm>
 #include <string>
+#include <vector>
 
 #include "bench_logs.h"
+#include "feeler/estimation/batch_calibration.h"
 #include "feeler/estimation/batch_smoother.h"
 #include "feeler/pipeline/localise_log.h"
 
@@ -102,6 +107,39 @@ estimation::BatchSmoother::Options BaseOptions() {
   return o;
 }
 
+// The contacts of the calibration bench's log localised again with
+// `config` (the re-localised passes of estimation::SolveCalibrating).
+bool RelocaliseCalibWall(const config::SystemConfig& config,
+                         std::vector<estimation::ContactMeasurement>* contacts,
+                         std::string* error) {
+  pipeline::LocaliseLogOptions lo;
+  lo.log_dir = SimulatedLog("calib_wall");
+  lo.config = config;
+  lo.on_frame = [contacts](const contact::FrameResult& f) {
+    estimation::ContactMeasurement c;
+    if (estimation::ContactFromFrame(f, &c)) contacts->push_back(c);
+  };
+  pipeline::LocaliseLogSummary ls;
+  if (!pipeline::LocaliseLog(lo, &ls)) {
+    *error = ls.error;
+    return false;
+  }
+  return true;
+}
+
+void SolveCounters(const char* prefix, const estimation::BatchSmoother::Summary& s,
+                   benchmark::State& state) {
+  const std::string p = prefix;
+  state.counters[p + "solve_s"] = s.solve_time_s;
+  state.counters[p + "iterations"] = s.iterations;
+  state.counters[p + "linear_solves"] = s.linear_solves;
+  if (s.linear_solves > 0)
+    state.counters[p + "linear_per_iter_s"] = s.linear_solver_time_s / s.linear_solves;
+  if (s.jacobian_evaluations > 0)
+    state.counters[p + "jac_per_eval_s"] = s.jacobian_time_s / s.jacobian_evaluations;
+  state.counters[p + "calib_cov_s"] = s.calibration.covariance_time_s;
+}
+
 void BM_BatchSmootherCalibration(benchmark::State& state) {
   const estimation::SmootherInput* in = CalibWallInput();
   if (in == nullptr) {
@@ -112,58 +150,45 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
   estimation::BatchSmoother::Options o = BaseOptions();
   const bool all = state.range(0) != 0;
   o.calibration.SetStates(all ? "all" : "none", nullptr);
-  const double contact_solve_tolerance = o.function_tolerance;
-  // reconstruct's settings for calibrating solves (pipeline/reconstruct.cc),
-  // and as there the lever arm solved first without the contacts, then held.
-  o.ApplyCalibrationSolveSettings();
   // Arg 2: the same with the stop in σ units (Options::calibration_stop_sigma).
   if (state.range(0) == 2) o.calibration_stop_sigma = 0.1;
-  estimation::BatchSmoother::Options lever = o;
-  lever.calibration.SetStates("mocap_lever_arm", nullptr);
-  estimation::SmootherInput no_contacts = *in;
-  no_contacts.contacts.clear();
-  estimation::BatchSmoother::Summary summary, lever_summary;
+  // Arg 3: with the re-localised passes, as reconstruct runs them.
+  estimation::RelocaliseContacts relocalise;
+  if (state.range(0) == 3) relocalise = RelocaliseCalibWall;
+  const config::SystemConfig system = DefaultConfig();
+  estimation::CalibratingSolve cs;
   long faults = 0;
   for (auto _ : state) {
-    estimation::BatchSmoother::Options contact = o;
-    if (all) {
-      estimation::BatchSmoother first(lever);
-      if (!first.Solve(no_contacts, &lever_summary) ||
-          !lever_summary.calibration.covariance_ok) {
-        state.SkipWithError("the lever-arm solve failed");
-        return;
-      }
-      for (int a = 0; a < 3; ++a)
-        contact.p_BM_m[a] =
-            lever_summary.calibration.estimates[static_cast<size_t>(a)].value;
-      contact.calibration.lever_arm = false;
-      contact.function_tolerance = contact_solve_tolerance;
-      contact.ApplyCalibrationSolveSettings();
-    }
-    estimation::BatchSmoother smoother(contact);
     const long f0 = MinorFaults();
-    if (!smoother.Solve(*in, &summary)) {
-      state.SkipWithError(summary.message.c_str());
+    std::string error;
+    if (!estimation::SolveCalibrating(o, system, *in, relocalise, &cs, &error) ||
+        !cs.solved) {
+      state.SkipWithError(error.empty() ? cs.summary.message.c_str() : error.c_str());
+      return;
+    }
+    if (all && !cs.lever_pass) {
+      state.SkipWithError("the lever-arm solve failed");
       return;
     }
     faults = MinorFaults() - f0;
   }
-  Counters(summary, faults, state);
+  Counters(cs.summary, faults, state);
+  state.counters["total_solve_s"] = cs.solve_seconds;
+  state.counters["passes"] = cs.passes;
   if (all) {
-    state.counters["lever_solve_s"] = lever_summary.solve_time_s;
-    state.counters["lever_iterations"] = lever_summary.iterations;
-    state.counters["lever_calib_cov_s"] = lever_summary.calibration.covariance_time_s;
-    state.counters["total_solve_s"] = lever_summary.solve_time_s + summary.solve_time_s;
-    state.counters["lever_rest_sigma"] = lever_summary.rest_sigma;
+    SolveCounters("lever_", cs.lever_summary, state);
+    state.counters["lever_rest_sigma"] = cs.lever_summary.rest_sigma;
   }
-  state.counters["last_step_sigma"] = summary.last_step_sigma;
-  state.counters["step_contraction"] = summary.step_contraction;
-  state.counters["rest_sigma"] = summary.rest_sigma;
+  state.counters["last_step_sigma"] = cs.summary.last_step_sigma;
+  state.counters["step_contraction"] = cs.summary.step_contraction;
+  state.counters["rest_sigma"] = cs.summary.rest_sigma;
+  state.counters["final_cost"] = cs.summary.final_cost;
 }
 BENCHMARK(BM_BatchSmootherCalibration)
     ->Arg(0)
     ->Arg(1)
     ->Arg(2)
+    ->Arg(3)
     ->Unit(benchmark::kMillisecond);
 
 // All five states in one solve with the contacts, at the default function
@@ -189,6 +214,7 @@ void BM_BatchSmootherCalibrationJoint(benchmark::State& state) {
     faults = MinorFaults() - f0;
   }
   Counters(summary, faults, state);
+  state.counters["final_cost"] = summary.final_cost;
 }
 BENCHMARK(BM_BatchSmootherCalibrationJoint)->Arg(1)->Unit(benchmark::kMillisecond);
 
