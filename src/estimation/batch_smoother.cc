@@ -866,11 +866,15 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.initial_trust_region_radius = o.initial_trust_region_radius;
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
-  // Not with self-calibration states: along their weakly observed
-  // directions the steps need not shrink at a steady rate (those solves run
-  // to a function tolerance of 1e-6, reconstruct.cc).
+  // With self-calibration states too, unless they stop in σ units
+  // (calibration_stop_sigma): a calibrating solve at the configured 1e-4 (the
+  // contact solve) or at 1e-6 (the lever arm, ApplyCalibrationSolveSettings)
+  // takes 2 steps as the uncalibrated one does, and Ceres computed a third
+  // linear solve only to discard it (BM_BatchSmootherCalibration/1: 3 linear
+  // solves in each of its two solves, 2 with this stop; the same states).
   PredictedDecreaseStop predicted_stop(o.function_tolerance);
-  if (o.stop_on_predicted_decrease && !o.calibration.Any())
+  if (o.stop_on_predicted_decrease &&
+      !(o.calibration.Any() && o.calibration_stop_sigma > 0))
     solver_options.callbacks.push_back(&predicted_stop);
   // With calibration states the σ bounds of the steps are kept (Summary::
   // last_step_sigma); with calibration_stop_sigma they stop the solve, and
