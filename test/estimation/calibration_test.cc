@@ -20,6 +20,7 @@
 #include "common/temp_dir.h"
 #include "feeler/config/system_config.h"
 #include "feeler/config/yaml_config.h"
+#include "feeler/estimation/batch_calibration.h"
 #include "feeler/estimation/batch_smoother.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
@@ -269,6 +270,102 @@ TEST(BatchCalibration, RecoversTheLeverArm) {
     EXPECT_LT(r.calibrated.contact_rms_m,
               1.03 * std::hypot(r.clean.contact_rms_m, delta_m.norm()));
   }
+}
+
+// estimation::SolveCalibrating, the sequence reconstruct and the bench run,
+// on 25 s of clean calib_wall (seed 1) with every state: the lever arm from
+// its own pass without contacts (in the joint solve the contacts pulled x to
+// −5.5 ± 1.9 mm on this log; without them −0.1 ± 2.6 mm), appended unchanged
+// to the contact solve's estimates (which hold it); without a re-localiser no
+// further pass; with one, the observed stiffness re-localises once with the
+// first pass's estimate applied (the zero and delay stay: not beyond 2σ and
+// 3σ on a clean log), and the totals are the second pass's. Asserted: the
+// lever arm within 3σ of the configured zero, the appended estimates equal
+// to the lever pass's, one relocalisation with stiffness_scale switched on
+// at the first estimate, solve_seconds the sum of the solves.
+TEST(BatchCalibration, SolveCalibratingRunsTheLeverArmPassThenTheContactPasses) {
+  const testing::ScenarioRun& clean = Simulated(Base(1));
+  ASSERT_TRUE(clean.ok) << clean.error;
+  io::LogInfo info;
+  std::string error;
+  ASSERT_TRUE(io::ReadLogInfo(clean.dir, &info, &error)) << error;
+  config::SystemConfig system;
+  ASSERT_TRUE(ResolveConfig(info, "", {}, &system, &error)) << error;
+  // The contacts as reconstruct collects them (on the motion capture).
+  auto localise = [&](const config::SystemConfig& c,
+                      std::vector<estimation::ContactMeasurement>* contacts,
+                      std::string* e) {
+    LocaliseLogOptions lo;
+    lo.log_dir = clean.dir;
+    lo.config = c;
+    lo.on_frame = [contacts](const contact::FrameResult& f) {
+      estimation::ContactMeasurement m;
+      if (estimation::ContactFromFrame(f, &m)) contacts->push_back(m);
+    };
+    LocaliseLogSummary ls;
+    if (!LocaliseLog(lo, &ls)) {
+      *e = ls.error;
+      return false;
+    }
+    return true;
+  };
+  estimation::SmootherInput input;
+  ASSERT_TRUE(estimation::ReadSmootherInput(clean.dir, &input, &error)) << error;
+  ASSERT_TRUE(localise(system, &input.contacts, &error)) << error;
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(system);
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  ASSERT_TRUE(o.calibration.SetStates("all", &error)) << error;
+
+  estimation::CalibratingSolve one;
+  ASSERT_TRUE(estimation::SolveCalibrating(o, system, input, {}, &one, &error)) << error;
+  ASSERT_TRUE(one.solved) << one.summary.message;
+  ASSERT_TRUE(one.lever_pass);
+  EXPECT_FALSE(one.passes_run);
+  EXPECT_EQ(one.states, o.calibration.StatesString());
+  EXPECT_DOUBLE_EQ(one.solve_seconds,
+                   one.lever_summary.solve_time_s + one.summary.solve_time_s);
+  ASSERT_EQ(one.lever_summary.calibration.estimates.size(), 3u);
+  for (const estimation::CalibrationEstimate& l :
+       one.lever_summary.calibration.estimates) {
+    SCOPED_TRACE(l.name);
+    const estimation::CalibrationEstimate* e = one.summary.calibration.Find(l.name);
+    ASSERT_NE(e, nullptr);
+    EXPECT_EQ(e->value, l.value);
+    EXPECT_EQ(e->std, l.std);
+    EXPECT_TRUE(e->observable);
+    EXPECT_LT(std::abs(e->value - e->prior), 3 * e->std);
+  }
+  const estimation::CalibrationEstimate* s1 =
+      one.summary.calibration.Find("stiffness_scale");
+  ASSERT_NE(s1, nullptr);
+  ASSERT_TRUE(s1->observable);
+
+  int relocalised = 0;
+  double scale_seen = NAN;
+  estimation::RelocaliseContacts counting =
+      [&](const config::SystemConfig& c, std::vector<estimation::ContactMeasurement>* m,
+          std::string* e) {
+        ++relocalised;
+        scale_seen =
+            c.model.stiffness_scale.enabled ? c.model.stiffness_scale.value : NAN;
+        EXPECT_EQ(c.motor.zero_ticks, system.motor.zero_ticks);
+        return localise(c, m, e);
+      };
+  estimation::CalibratingSolve two;
+  ASSERT_TRUE(estimation::SolveCalibrating(o, system, input, counting, &two, &error))
+      << error;
+  ASSERT_TRUE(two.solved);
+  EXPECT_TRUE(two.passes_run);
+  EXPECT_EQ(relocalised, 1);
+  EXPECT_EQ(two.passes, 2);
+  EXPECT_TRUE(two.converged);
+  EXPECT_DOUBLE_EQ(scale_seen, s1->value);
+  const estimation::CalibrationEstimate* s2 =
+      two.summary.calibration.Find("stiffness_scale");
+  ASSERT_NE(s2, nullptr);
+  EXPECT_LT(std::abs(s2->value - 1.0), 3 * s2->std);
 }
 
 // 3 ticks (4.602 mrad, the simulator's offsets are whole ticks; the nearest
