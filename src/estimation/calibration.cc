@@ -261,20 +261,71 @@ bool EvaluateJacobian(const ceres::Problem& problem, const std::vector<double*>&
 
 // The last `m` columns of H⁻¹ (H = JᵀJ, n × m) by a sparse LDLT of the whole
 // H: the reference of SchurCovariance. False when H is not positive definite.
-bool SparseCovariance(const ceres::CRSMatrix& J, int m, Eigen::MatrixXd* X) {
+// `block_begin`: the parameter blocks' first columns, and n last. The
+// fill-reducing ordering runs on the blocks, each block's columns kept
+// together (every column of a block has the same rows in J): Eigen's AMD on
+// the columns took 25 s of the 1 h pool_wall log's 28 s covariance (factor
+// 13.7 M entries), on the block graph 0.6 s and the factorisation 1.7 s
+// (13.5 M entries).
+bool SparseCovariance(const ceres::CRSMatrix& J, int m,
+                      const std::vector<int>& block_begin, Eigen::MatrixXd* X) {
   // Ceres's CRS read in place, copied column-major (the copy sorts each
   // column's rows; the triplet route's sort cost as much as JᵀJ).
   const Eigen::Map<const Eigen::SparseMatrix<double, Eigen::RowMajor, int>> Jr(
       J.num_rows, J.num_cols, static_cast<int>(J.values.size()), J.rows.data(),
       J.cols.data(), J.values.data());
-  const Eigen::SparseMatrix<double> Js = Jr;
-  const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
-  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return false;
+  Eigen::SparseMatrix<double> H;
+  {
+    const Eigen::SparseMatrix<double> Js = Jr;
+    H = Js.transpose() * Js;
+  }
   const int n = J.num_cols;
   Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, m);
   for (int c = 0; c < m; ++c) E(n - m + c, c) = 1.0;
-  *X = ldlt.solve(E);
+  const int nb = static_cast<int>(block_begin.size()) - 1;
+  if (nb < 1 || block_begin.front() != 0 || block_begin.back() != n) return false;
+  // The block graph: block b's neighbours are the blocks of its first
+  // column's rows in H (ascending, so each block once).
+  std::vector<int> block_of(static_cast<size_t>(n));
+  for (int b = 0; b < nb; ++b)
+    for (int c = block_begin[static_cast<size_t>(b)];
+         c < block_begin[static_cast<size_t>(b) + 1]; ++c)
+      block_of[static_cast<size_t>(c)] = b;
+  std::vector<Eigen::Triplet<double>> edges;
+  for (int b = 0; b < nb; ++b) {
+    const int c = block_begin[static_cast<size_t>(b)];
+    int last = -1;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(H, c); it; ++it) {
+      const int a = block_of[static_cast<size_t>(it.row())];
+      if (a != last) edges.emplace_back(a, b, 1.0);
+      last = a;
+    }
+  }
+  Eigen::SparseMatrix<double> G(nb, nb);
+  G.setFromTriplets(edges.begin(), edges.end());
+  edges.clear();
+  edges.shrink_to_fit();
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> block_pinv;
+  Eigen::AMDOrdering<int>()(G, block_pinv);  // new position -> block
+  // The columns' order (new position -> column), each block's together.
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> pinv(n);
+  for (int k = 0, p = 0; k < nb; ++k) {
+    const int b = block_pinv.indices()[k];
+    for (int c = block_begin[static_cast<size_t>(b)];
+         c < block_begin[static_cast<size_t>(b) + 1]; ++c)
+      pinv.indices()[p++] = c;
+  }
+  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> P = pinv.inverse();
+  Eigen::SparseMatrix<double> Hp;
+  Hp = H.selfadjointView<Eigen::Lower>().twistedBy(P);
+  H.resize(0, 0);
+  H.data().squeeze();
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower,
+                        Eigen::NaturalOrdering<int>>
+      ldlt(Hp);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return false;
+  const Eigen::MatrixXd Y = ldlt.solve(P * E);
+  *X = P.inverse() * Y;
   return X->allFinite();
 }
 
@@ -569,22 +620,35 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
       entries.push_back(en);
     }
   }
+  // Of the Mz zero's knots only the first and the last are reported (the
+  // start, the end and the mean rate between them), so only their columns of
+  // H⁻¹ are wanted: the interior knots are eliminated as the patches are.
+  // Wanting all of them made X n × (knots) dense and the sandwich's update
+  // (knots)² per contact row: on pool_wall 1200 s (601 knots) 2.3 GB and 25 s
+  // against 0.46 GB and 3.8 s without the calibration, growing with the
+  // log's length squared.
   const int knot_column0 = column;
-  if (o.ft_bias) column += static_cast<int>(knots_.size());
+  if (o.ft_bias) column += 2;
   const int num_calibration_columns = column;
 
   // J over every variable block: the chain's keyframes in time order, the
-  // other blocks (the patches), the calibration blocks last.
+  // other blocks (the patches, the interior knots), the wanted calibration
+  // blocks last.
   std::vector<double*> blocks;
   problem->GetParameterBlocks(&blocks);
-  std::vector<double*> calibration_blocks;
+  std::vector<double*> calibration_blocks, interior_knots;
   if (contact_on[0] || contact_on[1] || contact_on[2])
     calibration_blocks.push_back(const_cast<double*>(contact_));
   if (o.lever_arm) calibration_blocks.push_back(const_cast<double*>(lever_));
-  if (o.ft_bias)
-    for (const double& b : knots_) calibration_blocks.push_back(const_cast<double*>(&b));
-  const std::unordered_set<const double*> calibration_set(calibration_blocks.begin(),
-                                                          calibration_blocks.end());
+  if (o.ft_bias) {
+    calibration_blocks.push_back(const_cast<double*>(&knots_.front()));
+    calibration_blocks.push_back(const_cast<double*>(&knots_.back()));
+    for (size_t k = 1; k + 1 < knots_.size(); ++k)
+      interior_knots.push_back(const_cast<double*>(&knots_[k]));
+  }
+  std::unordered_set<const double*> calibration_set(calibration_blocks.begin(),
+                                                    calibration_blocks.end());
+  calibration_set.insert(interior_knots.begin(), interior_knots.end());
   auto is_calibration = [&](const double* b) { return calibration_set.count(b) != 0; };
   ceres::Problem::EvaluateOptions eval;
   // The chain's columns: keyframe k's tangent columns [chain_begin[k],
@@ -621,6 +685,7 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
       continue;
     eval.parameter_blocks.push_back(b);
   }
+  for (double* b : interior_knots) eval.parameter_blocks.push_back(b);
   for (double* b : calibration_blocks) eval.parameter_blocks.push_back(b);
   problem->GetResidualBlocks(&eval.residual_blocks);
   ceres::CRSMatrix J;
@@ -635,9 +700,15 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
     // keyframes that are not consecutive, a pivot that is not positive
     // definite, too many dense columns): then the sparse LDLT of the same
     // Jacobian, whose columns are the same set in another order.
+    out->covariance_columns = m;
     ok = schur && SchurCovariance(J, chain_begin, m, &X);
     out->covariance_method = ok ? "schur" : "sparse_ldlt";
-    if (!ok) ok = SparseCovariance(J, m, &X);
+    if (!ok) {
+      std::vector<int> block_begin(1, 0);
+      for (double* b : eval.parameter_blocks)
+        block_begin.push_back(block_begin.back() + problem->ParameterBlockTangentSize(b));
+      ok = SparseCovariance(J, m, block_begin, &X);
+    }
     if (ok) {
       sigma = X.bottomRows(m);
       sigma = 0.5 * (sigma + sigma.transpose());
@@ -705,8 +776,7 @@ void CalibrationProblem::Finish(ceres::Problem* problem,
     out->estimates.push_back(en.e);
   }
   if (o.ft_bias) {
-    const int first = knot_column0,
-              last = knot_column0 + static_cast<int>(knots_.size()) - 1;
+    const int first = knot_column0, last = knot_column0 + 1;
     const double T = (knot_stamps_ns_.back() - knot_stamps_ns_.front()) * 1e-9;
     CalibrationEstimate b0, b1, rate;
     b0.name = "ft_bias_residual_start_N_m";

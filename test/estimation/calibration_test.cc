@@ -634,3 +634,67 @@ TEST(BatchCalibration, RecoversTheFtBiasDriftTrackedByTheContactFilter) {
 
 }  // namespace
 }  // namespace feeler::pipeline
+
+namespace feeler::pipeline {
+namespace {
+
+// The Mz zero's knots (one per ft_bias_knot_interval_s, 2 s) grow with the
+// log, and only the first and the last are reported: the covariance computes
+// those two columns of H⁻¹ (X is n × 2, n the tangent columns), not one per
+// knot (n × knots dense, and the tap-clustered sandwich's update knots² per
+// contact row: 2.3 GB and 25 s on 1200 s of pool_wall, 17 GB and 387 s on
+// 1 h). Asserted on 100 s of calib_wall (51 knots): 2 columns, the knots'
+// σ those of the sparse factorisation (which eliminates the interior knots
+// with the rest, on the block graph's ordering) to 1e-6 relative.
+TEST(BatchCalibration, FtBiasCovarianceComputesTwoColumnsWhateverTheKnots) {
+  const testing::ScenarioRun& run = Simulated(Base(1, 100));
+  ASSERT_TRUE(run.ok) << run.error;
+  io::LogInfo info;
+  std::string error;
+  config::SystemConfig config;
+  ASSERT_TRUE(io::ReadLogInfo(run.dir, &info, &error)) << error;
+  ASSERT_TRUE(ResolveConfig(info, "", {}, &config, &error)) << error;
+  estimation::SmootherInput in;
+  ASSERT_TRUE(estimation::ReadSmootherInput(run.dir, &in, &error)) << error;
+  LocaliseLogOptions lo;
+  lo.log_dir = run.dir;
+  lo.config = config;
+  lo.on_frame = [&in](const contact::FrameResult& f) {
+    estimation::ContactMeasurement c;
+    if (estimation::ContactFromFrame(f, &c)) in.contacts.push_back(c);
+  };
+  LocaliseLogSummary ls;
+  ASSERT_TRUE(LocaliseLog(lo, &ls));
+  ASSERT_GT(in.contacts.size(), 400u);
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(config);
+  ASSERT_TRUE(o.calibration.SetStates("ft_bias_drift", &error)) << error;
+  o.compute_covariance = false;
+  estimation::BatchSmoother::Summary schur, sparse;
+  estimation::BatchSmoother a(o);
+  ASSERT_TRUE(a.Solve(in, &schur)) << schur.message;
+  o.calibration.covariance_method =
+      estimation::CalibrationOptions::CovarianceMethod::kSparseLDLT;
+  estimation::BatchSmoother b(o);
+  ASSERT_TRUE(b.Solve(in, &sparse)) << sparse.message;
+  for (const estimation::BatchSmoother::Summary* s : {&schur, &sparse}) {
+    ASSERT_TRUE(s->calibration.covariance_ok) << s->calibration.covariance_message;
+    EXPECT_GE(s->calibration.ft_bias_knots_N_m.size(), 50u);
+    EXPECT_EQ(s->calibration.covariance_columns, 2);
+  }
+  EXPECT_EQ(schur.calibration.covariance_method, "schur");
+  EXPECT_EQ(sparse.calibration.covariance_method, "sparse_ldlt");
+  for (const char* name : {"ft_bias_residual_start_N_m", "ft_bias_residual_end_N_m",
+                           "ft_bias_residual_drift_N_m_s"}) {
+    SCOPED_TRACE(name);
+    const estimation::CalibrationEstimate* x = schur.calibration.Find(name);
+    const estimation::CalibrationEstimate* y = sparse.calibration.Find(name);
+    ASSERT_TRUE(x != nullptr && y != nullptr);
+    EXPECT_GT(y->model_std, 0.0);
+    EXPECT_NEAR(x->model_std / y->model_std, 1.0, 1e-6);
+    EXPECT_NEAR(x->std / y->std, 1.0, 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace feeler::pipeline

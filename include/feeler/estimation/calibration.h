@@ -105,6 +105,9 @@ struct CalibrationResult {
   std::string covariance_method;
   /// Wall time of the covariance (s): the Jacobian, Σ_cc and the sandwich.
   double covariance_time_s = 0.0;
+  /// Columns of H⁻¹ computed (n × this many): the estimated scalars and the
+  /// first and last Mz knots, whatever the number of knots.
+  int covariance_columns = 0;
   /// The Mz zero's knots (stamp, value N·m), with ft_bias.
   std::vector<int64_t> ft_bias_knot_stamps_ns;
   std::vector<double> ft_bias_knots_N_m;
