@@ -45,6 +45,19 @@ stamp_ns, gamma, gamma_free, contact):
     still lies on the tap's unloading line (fitted through its frames from the largest |Delta| on)
     within 2 sigma of the line's prediction: the moment-angle relation cannot
     tell them from held frames;
+  - the release's bound from the unloading line (release_bound): the line
+    through the tap's last frames meets the moment of the rod with the push
+    at zero at the release; the Cramer-Rao variance of that angle, with the
+    slope fitted and with the rod law's -3EI/L, as expected frames on the
+    wrong side per release, and the oracle that knows the moment at the true
+    release and reads the last frames with the FT noise;
+  - the release half's errors split: missed contact frames whose contact
+    moment left (the unloading line above the release moment) is below
+    2 sigma (the expected count over the release's phase), and false frames
+    whose noiseless moment lies on the unloading line within 2 sigma;
+  - on a plane wall, the unloading line's slope over the rod law in the motor
+    angle, the absolute angle and the angle with the chord's turn from the
+    joint's motion (unloading_slopes);
   - an oracle on the onset half that knows the free moment (the no-wall run):
     r = gamma_meas - gamma_true(NOWALL) with RECON's measured (noisy,
     zero-corrected) gamma; frames with |r| > 5 sigma seed an interval, which
@@ -111,6 +124,10 @@ JOIN_GAP = 2
 # near the touch the line is straight; over a slow sweep's long loading phase
 # the large deflection bends it.
 LINE_FRAMES = 6
+# The joint's offset forward of the centre of mass and the rod's length
+# (data/config/bluerov2_antenna.yaml, SYSTEM.md sec. 3).
+JOINT_OFFSET_M = 0.3
+ROD_LENGTH_M = 0.491
 
 
 def load(path):
@@ -174,6 +191,137 @@ def boundary_bound(theta, g, g_free, sigma, idx, i_free, i_contact):
     var = sigma ** 2 * (1.0 / n + (ts - tm) ** 2 / ((th - tm) ** 2).sum()) / slope ** 2
     lo, hi = sorted((t0, t1))
     return (1 if lo <= ts <= hi else 0), math.sqrt(var)
+
+
+def release_bound(theta, g, stamps, sigma, model_std, c_rod, kmax, s, e, truth, rng,
+                  draws=200):
+    """The release's bound from the unloading line: Gamma = alpha + beta theta
+    through the tap's last frames (at most LINE_FRAMES, from its largest
+    |Delta| on; noiseless truth) meets the moment of the rod with the push at
+    zero at the release, here at theta* midway between the last contact frame
+    and the first free one (the release's phase within the frame interval
+    uniform). The free part of the held rod's moment (drag, inertia, damping)
+    hardly changes with theta over a frame, so the push's line has the
+    unloading line's slope and the Cramer-Rao variance of the release angle is
+    sigma^2 (1/n + (theta* - mean)^2 / S_tt) / beta^2 with the slope fitted,
+    sigma^2 / (n beta^2) with the rod law's beta = -3EI/a (a = L) fixed. In
+    frames through the sweep rate at the release; sqrt(2/pi) sd the expected
+    number of frames on the wrong side. The oracle: a detector that knows the
+    moment at the true release (the noiseless line at theta*, here drawn
+    uniformly between the two frames' angles) and reads the
+    last frames with noise sigma (draws of it) places the release where its
+    line reaches that moment; its mean number of frames on the wrong side,
+    with the fitted and with the rod law's slope (the latter off by the slope's
+    model error too). Returns None for a tap of fewer than 2 frames."""
+    n_all = len(g)
+    idx = np.arange(max(min(kmax, e - 2), e - LINE_FRAMES), e)
+    if len(idx) < 2 or e >= n_all:
+        return None
+    th = theta[idx]
+    if np.ptp(th) < 1e-9:
+        return None
+    X = np.vstack([np.ones(len(idx)), th]).T
+    a0, b0 = np.linalg.lstsq(X, g[idx], rcond=None)[0]
+    ts = 0.5 * (theta[e - 1] + theta[e])
+    g_rel = a0 + b0 * ts
+    dt = stamps[e] - stamps[e - 1]
+    rate = abs(theta[e] - theta[e - 1]) / dt if dt > 0 else 0.0
+    if rate < 1e-6 or abs(b0) < 1e-9:
+        return None
+    dt_frame = np.median(np.diff(stamps))
+    tm = th.mean()
+    stt = ((th - tm) ** 2).sum()
+    n = len(idx)
+    lev = 1.0 / n + (ts - tm) ** 2 / stt
+    beta_rod = -c_rod
+    to_frames = math.sqrt(2 / math.pi) / rate / dt_frame
+    sig_m = math.hypot(sigma, model_std)
+    # Frames the oracle may misplace: the tap's last frames and the free
+    # frames after it up to the next contact (at most 10).
+    j1 = e
+    while j1 < min(e + 10, n_all) and not truth[j1]:
+        j1 += 1
+    th_w = theta[idx[0]:j1]
+
+    def wrong(t_hat):
+        return np.sum((th_w - t_hat) * (th_w - ts) < 0)
+
+    ts_mid, g_mid = ts, g_rel
+
+    mc_fit, mc_rod = 0.0, 0.0
+    for _ in range(draws):
+        # the release's phase within the frame interval, uniform
+        ts = theta[e - 1] + rng.uniform() * (theta[e] - theta[e - 1])
+        g_rel = a0 + b0 * ts
+        gn = g[idx] + sigma * rng.standard_normal(n)
+        a1, b1 = np.linalg.lstsq(X, gn, rcond=None)[0]
+        if abs(b1) > 1e-9:
+            mc_fit += wrong((g_rel - a1) / b1)
+        ar = np.mean(gn - beta_rod * th)
+        mc_rod += wrong((g_rel - ar) / beta_rod)
+    return dict(
+        exp_fit=to_frames * sigma * math.sqrt(lev) / abs(b0),
+        exp_fit_m=to_frames * sig_m * math.sqrt(lev) / abs(b0),
+        exp_rod=to_frames * sigma / math.sqrt(n) / abs(beta_rod),
+        mc_fit=mc_fit / draws, mc_rod=mc_rod / draws,
+        beta=b0, beta_rod=beta_rod, a0=a0, ts=ts_mid, g_rel=g_mid, tap=(s, e))
+
+
+def plane_normal(log):
+    """The wall's normal (x, y) from LOG/truth/wall.yaml for a plane wall,
+    else None."""
+    path = os.path.join(log, "truth", "wall.yaml")
+    if not os.path.exists(path):
+        return None
+    text = open(path).read()
+    if not re.search(r"^type:\s*plane", text, re.M):
+        return None
+    m = re.search(r"normal:\s*\[([^\]]*)\]", text)
+    if not m:
+        return None
+    n = np.array([float(v) for v in m.group(1).split(",")])[:2]
+    return n / np.linalg.norm(n) if np.linalg.norm(n) > 0 else None
+
+
+def unloading_slopes(log, A, taps, c_rod, joint_offset=JOINT_OFFSET_M, length=ROD_LENGTH_M):
+    """The unloading line's slope over each tap's last frames (at most
+    LINE_FRAMES, from its largest |Gamma| on; noiseless truth) over the rod
+    law's -c, against three angles: the motor angle theta; the base's absolute
+    angle yaw + theta; and phi = yaw + theta - (the chord's turn from the
+    joint's motion), the tip held on a plane wall of normal n (it slides, it
+    stays on the plane): n . dp_A + L (n . e_perp) dtheta_t = 0. Medians over
+    the taps; None unless the wall is a plane."""
+    n = plane_normal(log)
+    if n is None or not np.isfinite(c_rod):
+        return None
+    P = load(os.path.join(log, "truth", "pose.csv"))
+    t = A["stamp_ns"]
+    x = np.interp(t, P["stamp_ns"], P["x"])
+    y = np.interp(t, P["stamp_ns"], P["y"])
+    # yaw of a level vehicle from its quaternion (interpolated componentwise:
+    # the poses are 10 ms apart)
+    yaw = 2 * np.arctan2(np.interp(t, P["stamp_ns"], P["qz"]),
+                         np.interp(t, P["stamp_ns"], P["qw"]))
+    xa, ya = x + joint_offset * np.cos(yaw), y + joint_offset * np.sin(yaw)
+    th_abs = yaw + A["theta"]
+    out = ([], [], [])
+    for s, e in taps:
+        kmax = s + int(np.argmax(np.abs(A["gamma"][s:e])))
+        idx = np.arange(max(kmax, e - LINE_FRAMES), e)
+        if len(idx) < 3:
+            continue
+        chord = th_abs[idx] + A["psi"][idx]
+        ne = -np.sin(chord) * n[0] + np.cos(chord) * n[1]
+        if np.min(np.abs(ne)) < 0.25:
+            continue
+        dn = (xa[idx] - xa[idx[0]]) * n[0] + (ya[idx] - ya[idx[0]]) * n[1]
+        phi = th_abs[idx] + dn / (length * ne)
+        for arr, o in zip((A["theta"][idx], th_abs[idx], phi), out):
+            if np.ptp(arr) > 1e-9:
+                o.append(np.polyfit(arr, A["gamma"][idx], 1)[0] / -c_rod)
+    if not out[0]:
+        return None
+    return tuple(float(np.median(o)) for o in out)
 
 
 def analyse(log, nowall, recon, sigma, model_std, quiet=False):
@@ -292,6 +440,11 @@ def analyse(log, nowall, recon, sigma, model_std, quiet=False):
     # lies on the unloading line (within 2 sigma of the measured line): the
     # moment cannot tell them from held frames.
     amb = []
+    rel = []
+    rng_rel = np.random.default_rng(4321)
+    # The rod's stiffness c = 3EI/L from the truth (Gamma = c psi).
+    big = np.abs(A["psi"]) > 1e-4
+    c_rod = float(np.median(A["gamma"][big] / A["psi"][big])) if big.any() else float("nan")
     for s, e in taps:
         if e - s < 2 or s == 0 or e >= n:
             continue
@@ -308,6 +461,9 @@ def analyse(log, nowall, recon, sigma, model_std, quiet=False):
                 exp_on_m.append(math.sqrt(2 / math.pi) * bdm[1] / rate / dt_frame)
                 ok_on[1] += 1
                 ok_on[0] += ok
+        rb = release_bound(theta, gA, stamps, sigma, model_std, c_rod, kmax, s, e, truth, rng_rel)
+        if rb is not None:
+            rel.append(rb)
         idx = np.arange(min(kmax, e - 2), e)
         th = theta[idx]
         X = np.vstack([np.ones(len(idx)), th]).T
@@ -324,6 +480,36 @@ def analyse(log, nowall, recon, sigma, model_std, quiet=False):
             else:
                 break
         amb.append(m)
+    # Release-half errors split by what the moment-angle relation shows: a
+    # missed contact frame is sub-noise when the contact's moment left at it
+    # (the unloading line above the release moment, |beta (theta - theta*)|)
+    # is below 2 sigma, counted as the probability of that over the release's
+    # phase within the last frame interval (uniform); a false frame after the
+    # release when its noiseless moment lies within 2 sigma of the tap's
+    # unloading line.
+    rel_of = {r["tap"][1]: r for r in rel}
+    tap_ends = np.array([e for _, e in taps])
+    rel_split = {"miss": [0, 0], "false": [0, 0]}
+    for i in np.where((truth != det) & ~onset_half)[0]:
+        if truth[i]:
+            k = tap_of[i]
+        else:
+            k = int(np.searchsorted(tap_ends, i, side="right")) - 1
+        if k < 0 or taps[k][1] not in rel_of:
+            continue
+        r = rel_of[taps[k][1]]
+        line = r["a0"] + r["beta"] * theta[i]
+        if truth[i]:
+            e = taps[k][1]
+            step = abs(r["beta"] * (theta[e] - theta[e - 1]))
+            frames_before = abs(theta[i] - theta[e - 1]) / max(abs(theta[e] - theta[e - 1]),
+                                                               1e-12)
+            p_sub = float(np.clip(2 * sigma / max(step, 1e-12) - frames_before, 0.0, 1.0))
+            rel_split["miss"][0] += p_sub
+            rel_split["miss"][1] += 1 - p_sub
+        else:
+            rel_split["false"][0 if abs(gA[i] - line) < 2 * sigma else 1] += 1
+    slopes = unloading_slopes(log, A, taps, c_rod)
     e_on = sum(exp_on)
     crb_rec = 1 - e_on / (2 * max(n_true, 1))
     crb_rec_m = 1 - sum(exp_on_m) / (2 * max(n_true, 1))
@@ -340,7 +526,16 @@ def analyse(log, nowall, recon, sigma, model_std, quiet=False):
         line_ok=ok_on[0] / max(ok_on[1], 1),
         amb_mean=float(np.mean(amb)) if amb else float("nan"),
         amb_frac=float(np.mean(np.array(amb) > 0)) if amb else float("nan"),
-        dpose=dpose)
+        dpose=dpose,
+        rel_fit_tap=float(np.mean([r["exp_fit"] for r in rel])) if rel else float("nan"),
+        rel_fit_m_tap=float(np.mean([r["exp_fit_m"] for r in rel])) if rel else float("nan"),
+        rel_rod_tap=float(np.mean([r["exp_rod"] for r in rel])) if rel else float("nan"),
+        rel_mc_fit=float(np.mean([r["mc_fit"] for r in rel])) if rel else float("nan"),
+        rel_mc_rod=float(np.mean([r["mc_rod"] for r in rel])) if rel else float("nan"),
+        rel_beta=float(np.median([r["beta"] / r["beta_rod"] for r in rel])) if rel else float("nan"),
+        rel_miss_sub=rel_split["miss"][0], rel_miss_det=rel_split["miss"][1],
+        rel_false_sub=rel_split["false"][0], rel_false_det=rel_split["false"][1],
+        slopes=slopes)
     if not quiet:
         print("contact frames %d in %d taps (%.1f per tap); path difference without the wall "
               "%.1f mm" % (n_true, len(taps), n_true / max(len(taps), 1), dpose * 1e3))
@@ -366,6 +561,17 @@ def analyse(log, nowall, recon, sigma, model_std, quiet=False):
               % (out["crb_on_tap"], crb_rec, crb_rec_m, out["line_ok"]))
         print("release: free frames still on the unloading line (2 sigma) per release %.2f; "
               "releases with at least one %.2f" % (out["amb_mean"], out["amb_frac"]))
+        print("release line bound: expected misclassified frames per release %.2f fitted "
+              "slope (with the model error %.2f), %.2f rod-law slope; oracle knowing the "
+              "release moment %.2f fitted, %.2f rod law; fitted slope / rod law %.2f"
+              % (out["rel_fit_tap"], out["rel_fit_m_tap"], out["rel_rod_tap"],
+                 out["rel_mc_fit"], out["rel_mc_rod"], out["rel_beta"]))
+        if slopes is not None:
+            print("unloading slope over the rod law's -3EI/L (last frames, truth, median): "
+                  "in the motor angle %.3f, the absolute angle %.3f, the angle with the "
+                  "chord's turn from the joint's motion %.3f" % slopes)
+        print("release half: missed %d (sub-noise %.1f), false %d (on the unloading line %d)"
+              % (m_off, out["rel_miss_sub"], f_off, out["rel_false_sub"]))
     return out
 
 
@@ -374,7 +580,9 @@ def table(a):
     work = a.table[1]
     seeds = [int(s) for s in a.seeds.split(",")]
     print("case             seed taps main P/R     onset: miss(sub) false /tap  bound (+model) ok"
-          "    release: miss false  rel.amb  oracle P/R   ring model  graz.miss unflag P'")
+          "    release: miss false  rel.amb  oracle P/R   ring model  graz.miss unflag P'"
+          "   release: miss(sub) false(on line) /tap  bound fit (+model) rod  oracle fit rod"
+          "  slope/rod law: motor abs joint")
     for label, sc, sp, z, nz, sig in CASES:
         if not re.search(a.cases, label):
             continue
@@ -403,12 +611,19 @@ def table(a):
             o = analyse(L, NW, O, sig, a.model_std, quiet=True)
             print("%-16s %4d %4d %5.3f/%5.3f   %3d(%3d) %4d  %4.2f  %4.2f (%4.2f) %4.2f"
                   "         %3d %4d    %5.2f   %5.3f/%5.3f %5.1f %5.2f  %3d/%-3d %3d %5.3f"
+                  "            %3d(%3.0f) %4d(%3d)  %4.2f  %4.2f (%4.2f) %4.2f        %4.2f %4.2f"
+                  "    %s"
                   % (label, seed, o["taps"], o["prec_main"], o["rec_main"], o["m_on"],
                      o["miss_on_sub"], o["f_on"], (o["m_on"] + o["f_on"]) / max(o["taps"], 1),
                      o["crb_on_tap"], o["crb_on_tap_m"], o["line_ok"], o["m_off"], o["f_off"],
                      o["amb_mean"], o["o1"][0], o["o1"][1], o["ring_rms"] * 1e3,
                      o["model_rms"] * 1e3, o["grazing_missed"], o["grazing"], o["unflagged"],
-                     o["prec_main_touch"]), flush=True)
+                     o["prec_main_touch"], o["m_off"], o["rel_miss_sub"], o["f_off"],
+                     o["rel_false_sub"], (o["m_off"] + o["f_off"]) / max(o["taps"], 1),
+                     o["rel_fit_tap"], o["rel_fit_m_tap"], o["rel_rod_tap"], o["rel_mc_fit"],
+                     o["rel_mc_rod"],
+                     "%5.3f %5.3f %5.3f" % o["slopes"] if o["slopes"] else "    -     -     -"),
+                  flush=True)
 
 
 def main():
