@@ -29,6 +29,7 @@ double* Parameter(EffectValues* v, const std::string& effect, int component = 0)
   if (effect == "rod_length") return &v->rod_length_m;
   if (effect == "large_deflection") return &v->large_deflection;
   if (effect == "higher_modes") return &v->higher_modes;
+  if (effect == "contact_friction") return &v->friction_mu;
   FEELER_CHECK(false) << "unknown effect " << effect;
   return nullptr;
 }
@@ -44,7 +45,7 @@ double ModelValueUnit(const config::SystemConfig& model, const std::string& effe
 // Per channel and fold: Σ z² and the row count.
 struct FoldSums {
   std::vector<std::array<double, kNumChannels>> sum, count;
-  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0, 1.0, 1.0};
+  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
   double prior_cost = 0.0;  ///< The FT zero's prior (moment channel, whole log).
 };
 
@@ -212,6 +213,7 @@ const std::vector<EffectCandidate>& Catalogue() {
       {"rod_length", "length", "m", 0.08, 0.2, 1.0},
       {"large_deflection", "on", "switch", 1.0, 0.0, 1.0, true},
       {"higher_modes", "on", "switch", 1.0, 0.0, 1.0, true},
+      {"contact_friction", "mu", "1", 1.0, 0.0, 1.0},
   };
   return c;
 }
@@ -338,6 +340,24 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
           "not observable: second mode at %.1f Hz %s the stream's Nyquist %.1f Hz", f2,
           f2 >= nyquist ? "above" : "within 10 % below", nyquist);
       result->not_observable.push_back({cands[i].effect, buf});
+      cands.erase(cands.begin() + i);
+    }
+    break;
+  }
+  // Friction leans the contact force from the wall's normal; only the
+  // contact-force channel sees it (replay.h). A bench log has no wall: the
+  // candidate is not offered there (as the tip mass in water). A mission log
+  // without rows in that channel (no tip contact on a stretch of wall that
+  // the other taps resolve) is told so: no value of μ changes a residual.
+  for (size_t i = 0; i < cands.size(); ++i) {
+    if (cands[i].effect != "contact_friction") continue;
+    if (data.bench) {
+      cands.erase(cands.begin() + i);
+    } else if (result->baseline.channels[kContactForce].empty()) {
+      result->not_observable.push_back(
+          {cands[i].effect,
+           "not observable: no contact-force rows (no tip contact on a stretch of "
+           "wall that the other taps resolve)"});
       cands.erase(cands.begin() + i);
     }
     break;

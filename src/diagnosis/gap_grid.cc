@@ -218,7 +218,7 @@ GapGrid ComputeGapGrid(const ReplayResult& replay, const GapOptions& o) {
         add(reg, band, lo, hi, sel, pair_sum);
       }
     };
-    if (c == kContactNormal) {
+    if (IsContactChannel(c)) {
       std::vector<double> coef(n);
       std::vector<size_t> centre(n);
       for (size_t i = 0; i < n; ++i) {

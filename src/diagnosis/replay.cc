@@ -304,13 +304,16 @@ std::vector<TapShape> TapShapes(const std::vector<contact::FrameResult>& frames,
 void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
                       const std::vector<size_t>& contact_idx, const ReplayOptions& o,
                       std::vector<double>* residual, std::vector<double>* sigma,
-                      std::vector<bool>* valid) {
+                      std::vector<bool>* valid, std::vector<Eigen::Vector2d>* line_normal,
+                      std::vector<double>* line_angle_var) {
   constexpr double kSameHeight_m = 0.02;
   constexpr double kStraight_sigma = 3.0;
   const size_t n = contact_idx.size();
   residual->assign(n, 0.0);
   sigma->assign(n, 1.0);
   valid->assign(n, false);
+  line_normal->assign(n, Eigen::Vector2d::Zero());
+  line_angle_var->assign(n, 0.0);
   const double r2 = o.surface_radius_m * o.surface_radius_m;
   const std::vector<TapShape> shapes = TapShapes(frames, contact_idx);
   std::vector<const TapShape*> nb;
@@ -379,6 +382,86 @@ void SurfaceResiduals(const std::vector<contact::FrameResult>& frames,
     (*residual)[a] = -c0;
     (*sigma)[a] = std::sqrt(std::max(1e-14, var_point + var_fit));
     (*valid)[a] = true;
+    // The line's own direction (slope c1 in the principal frame) and the
+    // variance of its angle, for the contact-force channel.
+    const double c1 = (sw * swuw - swu * sww) / det;
+    (*line_normal)[a] = (normal - c1 * along).normalized();
+    (*line_angle_var)[a] = sw / det / (1.0 + c1 * c1) / (1.0 + c1 * c1);
+  }
+}
+
+// The contact-force channel (replay.h, kContactForce): per tip contact frame
+// with a fused line, the angle of the measured (Fx, Fy) from the line's
+// normal against the lean that Coulomb friction gives a slipping tip. The
+// simulator's friction (sim/rod_contact.cc) anchors the tip and lets it slip
+// once |F_t| > μ F_n; on pool_wall and corner (20 s, seeds 1-3, μ 0.3) the
+// tip slips on every frame (its speed along the wall 0.065-0.07 m/s median,
+// the ROV passing along the wall) and F_t / F_n = −μ sign v_s (mean
+// −0.295 to −0.306, against ±0.08 of noise per frame).
+void ContactForceRows(
+    const std::vector<contact::FrameResult>& loc,
+    const std::vector<sensors::HapticSample>& frames, const std::vector<double>& t_frame,
+    const std::vector<size_t>& contact_idx, const std::vector<ResidualRow>& contact_rows,
+    const std::vector<bool>& valid, const std::vector<Eigen::Vector2d>& line_normal,
+    const std::vector<double>& line_angle_var, const config::SystemConfig& cfg, double mu,
+    const ReplayOptions& o, std::vector<ResidualRow>* rows) {
+  const double sx = cfg.sensors.ft.noise_std[0], sy = cfg.sensors.ft.noise_std[1];
+  const double yaw_var =
+      cfg.sensors.mocap.noise_std_rad * cfg.sensors.mocap.noise_std_rad;
+  const double min_force = o.force_min_sigmas * std::max(sx, sy);
+  const size_t n = contact_idx.size();
+  for (size_t a = 0; a < n; ++a) {
+    if (!valid[a]) continue;
+    const size_t i = contact_idx[a];
+    const contact::FrameResult& r = loc[i];
+    if (r.point.flags & contact::kShaftContact) continue;
+    // The line's normal in W, towards the rod's base (the side the wall
+    // pushes from), and its tangent (+90° about z).
+    Eigen::Vector2d n_W = line_normal[a];
+    if (n_W.dot((r.rod.p_WA - r.point.p_WC).head<2>()) < 0) n_W = -n_W;
+    const Eigen::Vector2d t_W(-n_W.y(), n_W.x());
+    // Into A: R_WA = R_WB Rz(θ); the planar part.
+    const Eigen::Matrix3d R_WA =
+        r.pose.q_WB.toRotationMatrix() *
+        Eigen::AngleAxisd(r.theta, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    const Eigen::Vector3d n3 = R_WA.transpose() * Eigen::Vector3d(n_W.x(), n_W.y(), 0.0);
+    if (!(n3.head<2>().norm() > 0.5)) continue;
+    const Eigen::Vector2d n_A = n3.head<2>().normalized();
+    const Eigen::Vector2d t_A(-n_A.y(), n_A.x());
+    const Eigen::Vector2d F(frames[i].wrench_A[0], frames[i].wrench_A[1]);
+    const double Fn = F.dot(n_A), Ft = F.dot(t_A), F2 = F.squaredNorm();
+    if (!(Fn > min_force)) continue;
+    // The tip's slip velocity along the wall: the slope of its tap's tip
+    // points (along t_W) against time within ±slip_window_s, and its
+    // standard error from the points' covariance along t_W.
+    double sw = 0.0, st = 0.0, stt = 0.0, su = 0.0, stu = 0.0, var_u = 0.0;
+    for (size_t b = 0; b < n; ++b) {
+      const size_t j = contact_idx[b];
+      if (loc[j].point.tap != r.point.tap) continue;
+      const double dt = t_frame[j] - t_frame[i];
+      if (std::abs(dt) > o.slip_window_s) continue;
+      const double u = t_W.dot((loc[j].point.p_WT - r.point.p_WT).head<2>());
+      const Eigen::Vector3d t3(t_W.x(), t_W.y(), 0.0);
+      var_u += t3.dot(loc[j].point.cov_W * t3);
+      sw += 1.0;
+      st += dt;
+      stt += dt * dt;
+      su += u;
+      stu += dt * u;
+    }
+    const double det = sw * stt - st * st;
+    if (sw < 3 || !(det > 0)) continue;
+    const double v = (sw * stu - st * su) / det;
+    const double var_v = var_u / sw * sw / det;
+    const double s = v / std::sqrt(v * v + var_v);
+    const double alpha = std::atan2(Ft, Fn);
+    const double alpha_pred = -std::atan(mu * s);
+    // The FT's noise across the force, over |F|.
+    const double cross2 = (sx * sx * F.y() * F.y() + sy * sy * F.x() * F.x()) / F2;
+    const double var = cross2 / F2 + line_angle_var[a] + yaw_var;
+    ResidualRow row = contact_rows[a];
+    row.z = (alpha - alpha_pred) / std::sqrt(var);
+    rows->push_back(row);
   }
 }
 
@@ -840,8 +923,9 @@ class ReplayRod {
 }  // namespace
 
 const char* ChannelName(int channel) {
-  static const char* names[kNumChannels] = {"motor_theta", "moment_free",
-                                            "contact_normal", "imu_gyro", "imu_accel"};
+  static const char* names[kNumChannels] = {"motor_theta",    "moment_free",
+                                            "contact_normal", "imu_gyro",
+                                            "imu_accel",      "contact_force"};
   FEELER_CHECK(channel >= 0 && channel < kNumChannels) << "channel " << channel;
   return names[channel];
 }
@@ -905,6 +989,8 @@ EffectValues ModelValues(const config::SystemConfig& model) {
   v.rod_length_m = model.rod.length_m;
   v.large_deflection = model.model.large_deflection.enabled ? 1.0 : 0.0;
   v.higher_modes = model.model.higher_modes.enabled ? 1.0 : 0.0;
+  v.friction_mu =
+      model.model.contact_friction.enabled ? model.model.contact_friction.value : 0.0;
   return v;
 }
 
@@ -942,6 +1028,8 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
   if (v.rod_length_m > 0.0) c.rod.length_m = v.rod_length_m;
   c.model.large_deflection.enabled = v.large_deflection > 0.5;
   c.model.higher_modes.enabled = v.higher_modes > 0.5;
+  c.model.contact_friction.enabled = v.friction_mu > 0.0;
+  c.model.contact_friction.value = std::max(0.0, v.friction_mu);
   (void)base;
   return c;
 }
@@ -1368,13 +1456,18 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   if (mission && !contact_idx.empty()) {
     std::vector<double> res, sig;
     std::vector<bool> ok;
-    SurfaceResiduals(loc, contact_idx, o, &res, &sig, &ok);
+    std::vector<Eigen::Vector2d> line_normal;
+    std::vector<double> line_angle_var;
+    SurfaceResiduals(loc, contact_idx, o, &res, &sig, &ok, &line_normal, &line_angle_var);
     for (size_t a = 0; a < contact_idx.size(); ++a) {
       if (!ok[a]) continue;
       ResidualRow row = contact_rows[a];
       row.z = res[a] / sig[a];
       out.channels[kContactNormal].push_back(row);
     }
+    ContactForceRows(loc, frames, t_frame, contact_idx, contact_rows, ok, line_normal,
+                     line_angle_var, cfg, values.friction_mu, o,
+                     &out.channels[kContactForce]);
   }
   if (mission) ImuChannels(data, cfg, o, t_first, frame_row, frame_has_row, &out);
   // The gyro's gaps: their frames' poses are the plain mocap smoother's.

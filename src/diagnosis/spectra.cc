@@ -171,7 +171,7 @@ std::vector<ResidualSpectrum> ResidualSpectra(const ReplayResult& before,
     // The contact channel's rows are a sequence of points from many taps
     // (one band in the grid): its order is its time. Every other channel is
     // cut where rows are missing (contacts, settle windows, pose gaps).
-    const bool gaps = c != kContactNormal;
+    const bool gaps = !IsContactChannel(c);
     const std::vector<size_t> starts = ResidualRunStarts(rows, fs, gaps);
     const std::vector<double> z = Zs(rows);
     const size_t longest = LongestRun(starts, z);
@@ -189,7 +189,7 @@ std::vector<ResidualSpectrum> ResidualSpectra(const ReplayResult& before,
                   &f_after, &s.psd_after, &s.segments_after))
       s.psd_after.clear();
     // The gap grid's octaves (gap_grid.cc: as many levels as the rows allow).
-    if (c != kContactNormal) {
+    if (!IsContactChannel(c)) {
       const int levels = std::max(
           1,
           std::min(max_levels, static_cast<int>(std::floor(std::log2(rows.size()))) - 3));

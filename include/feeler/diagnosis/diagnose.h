@@ -191,7 +191,7 @@ struct DiagnosisResult {
   std::array<double, kNumChannels> correlation_time{};
   /// Per channel: the noise floor over the configured σ (DiagnoseOptions::
   /// calibrate_noise; 1: the configured σ).
-  std::array<double, kNumChannels> noise_scale{1.0, 1.0, 1.0, 1.0, 1.0};
+  std::array<double, kNumChannels> noise_scale{1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
   /// Candidates asked for but not fitted because the log cannot show them
   /// (the effect and why: "not observable: second mode at 48.3 Hz above the
   /// stream's Nyquist 38.5 Hz").

@@ -23,6 +23,18 @@
 //    only where those taps' own tangents show the wall straight between them
 //    (a curved wall sampled once a tap is not resolved); σ from the
 //    localiser's covariance along that normal and the line's own;
+//  - kContactForce (mission logs): per tip contact frame of the contact
+//    channel, the angle of the measured force (Fx, Fy in A) from the normal
+//    of that same fused line (its direction from the other taps' points, not
+//    from the force; oriented towards the rod's base, rotated into A with the
+//    frame's pose and θ), against the friction model's lean: a tip slipping
+//    along the wall at v_s (the slope of its own tap's tip points against
+//    time within ±slip_window_s, along the line) carries a tangential force
+//    μ F_n against the slip, α = −atan(μ v_s / √(v_s² + σ_v²)); a
+//    frictionless tip (μ 0) pushes along the normal. σ² = σ_F⊥² / |F|² (the
+//    FT's Fx, Fy noise across the force) + the line's angle variance + the
+//    mocap's yaw variance; frames with F_n below force_min_sigmas σ_F are
+//    not scored;
 //  - kImuGyro, kImuAccel (mission logs with imu.csv): the IMU against the
 //    motion capture. The body's trajectory is the marker's moved through the
 //    lever arm sample by sample (X_WB = X_WM X_BM⁻¹, so its second derivative
@@ -97,6 +109,9 @@ struct EffectValues {
   /// 1: the free rod through model::ModalRodDynamics (effects.higher_modes,
   /// the model's number of modes); 0: the single-mode rod.
   double higher_modes = 0.0;
+  /// Coulomb μ at the tip (effects.contact_friction): the contact-force
+  /// channel's predicted lean of the force from the wall normal.
+  double friction_mu = 0.0;
 };
 
 /// The values the model config itself holds (its switches: an effect that is
@@ -106,8 +121,20 @@ EffectValues ModelValues(const config::SystemConfig& model);
 config::SystemConfig ApplyEffects(const config::SystemConfig& model,
                                   const EffectValues& values);
 
-enum Channel { kMotor = 0, kMoment = 1, kContactNormal = 2, kImuGyro = 3, kImuAccel = 4 };
-inline constexpr int kNumChannels = 5;
+enum Channel {
+  kMotor = 0,
+  kMoment = 1,
+  kContactNormal = 2,
+  kImuGyro = 3,
+  kImuAccel = 4,
+  kContactForce = 5,
+};
+inline constexpr int kNumChannels = 6;
+/// The channels whose rows are a sequence of contact frames from many taps
+/// (one band in the gap grid and the spectra: their order is their time).
+inline bool IsContactChannel(int channel) {
+  return channel == kContactNormal || channel == kContactForce;
+}
 const char* ChannelName(int channel);
 
 /// Regime bits of a row (a row has one motion regime and one ROV regime).
@@ -167,6 +194,14 @@ struct ReplayOptions {
   double deflected_rad = 0.02;     ///< Deflection bin: |ψ| above this.
   double surface_radius_m = 0.25;  ///< Neighbourhood of the local surface fit.
   int min_neighbours = 8;          ///< Fewer neighbours (other taps): no residual.
+  /// Contact-force channel: frames whose force along the fused normal is
+  /// below this many σ of the FT's Fx, Fy carry no angle (its error is not
+  /// Gaussian there).
+  double force_min_sigmas = 5.0;
+  /// Contact-force channel: half-width of the local line fitted to a tap's
+  /// tip points against time, whose slope is the tip's slip velocity along
+  /// the wall (s).
+  double slip_window_s = 0.1;
   /// How θ* is held between commands: `auto` holds it when most commands
   /// repeat the previous one (steps, APRBS) and interpolates it otherwise
   /// (Catmull–Rom: a sweep or a chirp sampled at the command rate);
