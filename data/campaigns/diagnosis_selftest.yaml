@@ -8,10 +8,12 @@
 # compete with the stiffness on the bench (tip_mass, in air only, and
 # rod_length): those two are not §10 ids, so they enter as losers only
 # (test/diagnosis: a heavier tip on the air chirp is named tip_mass).
-# shaft_contact and contact_friction have no candidate, and higher_modes is
-# fitted only on a stream whose Nyquist frequency lies above the second
-# mode's (the 200 Hz bench entries; docs/diagnosis.md says why); the other
-# runs show what they are taken for.
+# shaft_contact has no candidate; contact_friction is seen by the
+# contact-force channel where the tip slips along the wall (μ up to 0.45 on
+# pool_wall and corner; at 0.6 the tip sticks and the log reads "not
+# observable"), and higher_modes is fitted only on a stream whose Nyquist
+# frequency lies above the second mode's (the 200 Hz bench entries;
+# docs/diagnosis.md says why); the other runs show what they are taken for.
 #   feeler campaign run data/campaigns/diagnosis_selftest.yaml -o out/selftest --jobs 1
 #   feeler campaign merge out/selftest     # confusion.csv, diagnosis.json, report.html
 name: diagnosis_selftest
@@ -104,7 +106,7 @@ effects:
   - id: shaft_contact              # no parameter: 10 seeds on the thin pillar
     scenarios: [shaft_edge]
     seeds: {first: 1, count: 10}
-  - id: contact_friction           # Coulomb μ at the tip
+  - id: contact_friction           # Coulomb μ at the tip (sticks above ≈ 0.5)
     scenarios: [pool_wall, corner]
     range: [0.1, 0.6]
     count: 10

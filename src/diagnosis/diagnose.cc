@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
@@ -280,8 +281,24 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   std::array<double, kNumChannels> floor2;
   for (int c = 0; c < kNumChannels; ++c)
     floor2[c] = result->noise_scale[c] * result->noise_scale[c];
+  // The last full replay: a replay that differs from it in μ alone is it
+  // with the contact-force rows at the new μ (SetFriction; the friction
+  // candidate's grid costs one replay, not 20).
+  EffectValues cached_values;
+  ReplayResult cached;
+  bool have_cached = false;
   auto replay = [&](const EffectValues& w) {
-    return Replay(data, model, w, o.replay, &result->baseline.contact);
+    EffectValues a = w, b = cached_values;
+    a.friction_mu = b.friction_mu = 0.0;
+    if (have_cached && std::memcmp(&a, &b, sizeof a) == 0) {
+      ReplayResult r = cached;
+      SetFriction(w.friction_mu, &r);
+      return r;
+    }
+    cached = Replay(data, model, w, o.replay, &result->baseline.contact);
+    cached_values = w;
+    have_cached = true;
+    return cached;
   };
   result->before = ComputeGapGrid(result->baseline, o.gap);
   FoldSums base = Sums(result->baseline, K);
@@ -369,6 +386,22 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
           c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
   int done = 0;
   const bool tilt = TiltObserved(data, model);
+  // The contact-force channel's prediction is the friction's lean alone: a
+  // frictionless tip pushes along the wall's normal whatever the rod's
+  // stiffness, length or sphere. The other candidates move the channel only
+  // through the contact points (which frames are scored, the fused line the
+  // angle is measured against), and on a turning ROV that moved set closed
+  // the channel's own mismatch: calib_yaw seed 1 (clean, 20 s) named a rod
+  // length of 0.476 m (−3 %) by a contact-force gap of 361 → −32 while the
+  // moment's rose 74 → 176. Their replays keep the reference's rows there.
+  auto pin = [&](const std::string& effect, FoldSums s, const FoldSums& ref) {
+    if (effect == "contact_friction") return s;
+    for (int k = 0; k < K; ++k) {
+      s.sum[k][kContactForce] = ref.sum[k][kContactForce];
+      s.count[k][kContactForce] = ref.count[k][kContactForce];
+    }
+    return s;
+  };
 
   // Scores fold k of `fit` with `sk` (the replay at the fold's value)
   // against `ref`: each channel's cost floored at its noise (fit_candidate
@@ -451,7 +484,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      return Sums(replay(w), K);
+      return pin(cand.effect, Sums(replay(w), K), ref);
     };
     auto grid = [&](double lo, double hi, int points) {
       std::vector<double> x(points);
@@ -621,7 +654,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      const FoldSums sk = Sums(replay(fold_values[k]), K);
+      const FoldSums sk = pin(cand.effect, Sums(replay(fold_values[k]), K), ref);
       score_fold(&fit, sk, ref, k, &heldout_before, &heldout_after);
     }
     // BIC: one ln N_eff per observed component (none observed: not
@@ -671,7 +704,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     ++result->replays;
     if (o.progress)
       o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-    const FoldSums s = Sums(replay(w), K);
+    const FoldSums s = pin(cand->effect, Sums(replay(w), K), base);
     double heldout_after = 0.0, heldout_before = 0.0;
     for (int k = 0; k < K; ++k)
       score_fold(&fit, s, base, k, &heldout_before, &heldout_after);

@@ -404,7 +404,8 @@ void ContactForceRows(
     const std::vector<size_t>& contact_idx, const std::vector<ResidualRow>& contact_rows,
     const std::vector<bool>& valid, const std::vector<Eigen::Vector2d>& line_normal,
     const std::vector<double>& line_angle_var, const config::SystemConfig& cfg, double mu,
-    const ReplayOptions& o, std::vector<ResidualRow>* rows) {
+    const ReplayOptions& o, std::vector<ResidualRow>* rows,
+    std::vector<ReplayResult::ForceRow>* force_rows) {
   const double sx = cfg.sensors.ft.noise_std[0], sy = cfg.sensors.ft.noise_std[1];
   const double yaw_var =
       cfg.sensors.mocap.noise_std_rad * cfg.sensors.mocap.noise_std_rad;
@@ -458,10 +459,15 @@ void ContactForceRows(
     const double alpha_pred = -std::atan(mu * s);
     // The FT's noise across the force, over |F|.
     const double cross2 = (sx * sx * F.y() * F.y() + sy * sy * F.x() * F.x()) / F2;
+    // Not in σ: the rod's own loads in contact (its drag, inertia and added
+    // mass as the base moves), which lean the force at the base too (on
+    // calib_yaw, the ROV turning, by 0.058 rad rms per frame from the truth's
+    // normal against 0.016 of FT noise; docs/diagnosis.md).
     const double var = cross2 / F2 + line_angle_var[a] + yaw_var;
     ResidualRow row = contact_rows[a];
     row.z = (alpha - alpha_pred) / std::sqrt(var);
     rows->push_back(row);
+    force_rows->push_back({alpha, s, std::sqrt(var)});
   }
 }
 
@@ -1034,6 +1040,15 @@ config::SystemConfig ApplyEffects(const config::SystemConfig& model,
   return c;
 }
 
+void SetFriction(double mu, ReplayResult* r) {
+  std::vector<ResidualRow>& rows = r->channels[kContactForce];
+  FEELER_CHECK(rows.size() == r->force_rows.size()) << "SetFriction: rows";
+  for (size_t k = 0; k < rows.size(); ++k) {
+    const ReplayResult::ForceRow& f = r->force_rows[k];
+    rows[k].z = (f.alpha + std::atan(mu * f.slip)) / f.sigma;
+  }
+}
+
 ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
                     const EffectValues& values, const ReplayOptions& o,
                     const std::vector<uint8_t>* contact_mask) {
@@ -1467,7 +1482,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     }
     ContactForceRows(loc, frames, t_frame, contact_idx, contact_rows, ok, line_normal,
                      line_angle_var, cfg, values.friction_mu, o,
-                     &out.channels[kContactForce]);
+                     &out.channels[kContactForce], &out.force_rows);
   }
   if (mission) ImuChannels(data, cfg, o, t_first, frame_row, frame_has_row, &out);
   // The gyro's gaps: their frames' poses are the plain mocap smoother's.

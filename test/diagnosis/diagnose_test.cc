@@ -473,6 +473,58 @@ TEST(DiagnoseBench, HigherModesAreNotObservableAt77Hz) {
   EXPECT_TRUE(d.result.significant_gap);
 }
 
+// Coulomb friction at the tip (contact_friction, μ 0.3) on pool_wall: the
+// tip slips along the wall on every contact frame (the ROV passes along it
+// at the taps) and the force in A leans by atan μ from the wall's normal,
+// against its slip. The contact-force channel (replay.h) sees the lean at
+// about 10 σ per frame (|F| 0.17 N against σ_Fx, σ_Fy 5 mN). The verb on
+// 20 s logs, μ 0.3: 0.3046 ± 0.0017 (pool_wall seed 1), 0.3057 ± 0.0026
+// (corner seed 1), penalised gain 1 575–2 233, closure 1.00. Tolerance 5 %:
+// 3 times the largest error of the μ 0.1–0.6 sweep on seeds 1–2 of both
+// scenarios (docs/diagnosis.md), on a shorter log and the coarser grid.
+TEST(DiagnoseMission, NamesTheContactFrictionAndItsCoefficient) {
+  const Diagnosed d = DiagnoseScenario(
+      "pool_wall", {"duration_s=16", "seed=1", "effects.contact_friction.enabled=true",
+                    "effects.contact_friction.value=0.3"});
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_FALSE(d.result.ranking.empty());
+  const EffectFit& top = d.result.ranking.front();
+  EXPECT_EQ(top.effect, "contact_friction");
+  EXPECT_TRUE(top.significant);
+  EXPECT_NEAR(top.value, 0.3, 0.05 * 0.3);
+  EXPECT_GE(top.closure, 0.5);  // measured 1.00 (the rule: 0.25)
+  ASSERT_EQ(top.channel_counted.size(), static_cast<size_t>(kNumChannels));
+  EXPECT_TRUE(top.channel_counted[kContactForce]);
+  ASSERT_FALSE(d.result.selected.empty());
+  EXPECT_EQ(d.result.selected.front().effect, "contact_friction");
+}
+
+// The same scenarios without friction: the force lies along the fused
+// normal (the channel's mean z² 1.19–1.27 on 20 s logs of pool_wall and
+// corner, seed 1), μ fits 0 and loses its BIC penalty; the candidate is
+// neither significant nor selected. Bounds: rows from 50 (measured 78–115
+// on 20 s), mean z² below 1.6 (a lean of atan 0.1 gives 10 and more).
+TEST(DiagnoseMission, CleanLogsDoNotSelectTheFriction) {
+  for (const std::string scenario : {"pool_wall", "corner"}) {
+    const Diagnosed d = DiagnoseScenario(scenario, {"duration_s=16", "seed=1"});
+    ASSERT_TRUE(d.ok) << scenario << ": " << d.error;
+    const auto it =
+        std::find_if(d.result.ranking.begin(), d.result.ranking.end(),
+                     [](const EffectFit& f) { return f.effect == "contact_friction"; });
+    ASSERT_NE(it, d.result.ranking.end()) << scenario;
+    EXPECT_FALSE(it->significant) << scenario;
+    EXPECT_LT(it->penalised_gain, 0.0) << scenario;
+    EXPECT_LT(it->value, 0.03) << scenario;
+    for (const EffectFit& f : d.result.selected)
+      EXPECT_NE(f.effect, "contact_friction") << scenario;
+    ASSERT_GT(d.result.before.channels.size(), static_cast<size_t>(kContactForce));
+    const ChannelStats& cf = d.result.before.channels[kContactForce];
+    EXPECT_GE(cf.rows, 50) << scenario;
+    EXPECT_LT(cf.mean_z2, 1.6) << scenario;
+    EXPECT_GT(cf.mean_z2, 0.5) << scenario;
+  }
+}
+
 TEST(DiagnoseOptions, RejectsAnUnknownEffect) {
   DiagnoseOptions o;
   o.effects = {"time_offset", "warp_drive"};

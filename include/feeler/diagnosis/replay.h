@@ -113,6 +113,9 @@ struct EffectValues {
   /// channel's predicted lean of the force from the wall normal.
   double friction_mu = 0.0;
 };
+// Diagnose compares two EffectValues bytewise (a replay that differs in μ
+// alone is not run again): doubles only, no padding.
+static_assert(sizeof(EffectValues) == 16 * sizeof(double), "EffectValues: doubles only");
 
 /// The values the model config itself holds (its switches: an effect that is
 /// off is 0 for drag and added mass, 1 for the stiffness scale).
@@ -281,7 +284,19 @@ struct ReplayResult {
   std::vector<ImuGap> imu_gaps;
   /// What the replay could not use as it is, one line each (an IMU gap, ...).
   std::vector<std::string> warnings;
+  /// Per row of channels[kContactForce]: the measured angle α (rad), the
+  /// slip direction ŝ in [−1, 1] and σ (rad); z = (α + atan(μ ŝ)) / σ.
+  struct ForceRow {
+    double alpha = 0.0, slip = 0.0, sigma = 1.0;
+  };
+  std::vector<ForceRow> force_rows;
 };
+
+/// The contact-force rows of `result` at friction `mu`: μ moves nothing else
+/// a replay computes, so a replay at other values of μ and otherwise the
+/// same values is `result` with these rows (Diagnose replays the friction
+/// candidate's grid so).
+void SetFriction(double mu, ReplayResult* result);
 
 /// Replays `model` with `values` against `data`. Never fails: channels that
 /// the log cannot feed (no motion capture: no contact channel) stay empty.
