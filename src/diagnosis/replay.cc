@@ -435,10 +435,13 @@ void ContactForceRows(
     // The tip's slip velocity along the wall: the slope of its tap's tip
     // points (along t_W) against time within ±slip_window_s, and its
     // standard error from the points' covariance along t_W.
+    // A tap's frames are consecutive in contact_idx (frame order).
     double sw = 0.0, st = 0.0, stt = 0.0, su = 0.0, stu = 0.0, var_u = 0.0;
-    for (size_t b = 0; b < n; ++b) {
+    size_t first = a;
+    while (first > 0 && loc[contact_idx[first - 1]].point.tap == r.point.tap) --first;
+    for (size_t b = first; b < n; ++b) {
       const size_t j = contact_idx[b];
-      if (loc[j].point.tap != r.point.tap) continue;
+      if (loc[j].point.tap != r.point.tap) break;
       const double dt = t_frame[j] - t_frame[i];
       if (std::abs(dt) > o.slip_window_s) continue;
       const double u = t_W.dot((loc[j].point.p_WT - r.point.p_WT).head<2>());
