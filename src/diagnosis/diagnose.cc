@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
@@ -29,6 +30,7 @@ double* Parameter(EffectValues* v, const std::string& effect, int component = 0)
   if (effect == "rod_length") return &v->rod_length_m;
   if (effect == "large_deflection") return &v->large_deflection;
   if (effect == "higher_modes") return &v->higher_modes;
+  if (effect == "contact_friction") return &v->friction_mu;
   FEELER_CHECK(false) << "unknown effect " << effect;
   return nullptr;
 }
@@ -44,7 +46,7 @@ double ModelValueUnit(const config::SystemConfig& model, const std::string& effe
 // Per channel and fold: Σ z² and the row count.
 struct FoldSums {
   std::vector<std::array<double, kNumChannels>> sum, count;
-  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0, 1.0, 1.0};
+  std::array<double, kNumChannels> tau{1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
   double prior_cost = 0.0;  ///< The FT zero's prior (moment channel, whole log).
 };
 
@@ -212,6 +214,7 @@ const std::vector<EffectCandidate>& Catalogue() {
       {"rod_length", "length", "m", 0.08, 0.2, 1.0},
       {"large_deflection", "on", "switch", 1.0, 0.0, 1.0, true},
       {"higher_modes", "on", "switch", 1.0, 0.0, 1.0, true},
+      {"contact_friction", "mu", "1", 1.0, 0.0, 1.0},
   };
   return c;
 }
@@ -278,8 +281,24 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   std::array<double, kNumChannels> floor2;
   for (int c = 0; c < kNumChannels; ++c)
     floor2[c] = result->noise_scale[c] * result->noise_scale[c];
+  // The last full replay: a replay that differs from it in μ alone is it
+  // with the contact-force rows at the new μ (SetFriction; the friction
+  // candidate's grid costs one replay, not 20).
+  EffectValues cached_values;
+  ReplayResult cached;
+  bool have_cached = false;
   auto replay = [&](const EffectValues& w) {
-    return Replay(data, model, w, o.replay, &result->baseline.contact);
+    EffectValues a = w, b = cached_values;
+    a.friction_mu = b.friction_mu = 0.0;
+    if (have_cached && std::memcmp(&a, &b, sizeof a) == 0) {
+      ReplayResult r = cached;
+      SetFriction(w.friction_mu, &r);
+      return r;
+    }
+    cached = Replay(data, model, w, o.replay, &result->baseline.contact);
+    cached_values = w;
+    have_cached = true;
+    return cached;
   };
   result->before = ComputeGapGrid(result->baseline, o.gap);
   FoldSums base = Sums(result->baseline, K);
@@ -342,6 +361,24 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     }
     break;
   }
+  // Friction leans the contact force from the wall's normal; only the
+  // contact-force channel sees it (replay.h). A bench log has no wall: the
+  // candidate is not offered there (as the tip mass in water). A mission log
+  // without rows in that channel (no tip contact on a stretch of wall that
+  // the other taps resolve) is told so: no value of μ changes a residual.
+  for (size_t i = 0; i < cands.size(); ++i) {
+    if (cands[i].effect != "contact_friction") continue;
+    if (data.bench) {
+      cands.erase(cands.begin() + i);
+    } else if (result->baseline.channels[kContactForce].empty()) {
+      result->not_observable.push_back(
+          {cands[i].effect,
+           "not observable: no contact-force rows (no tip contact on a stretch of "
+           "wall that the other taps resolve)"});
+      cands.erase(cands.begin() + i);
+    }
+    break;
+  }
   int total = static_cast<int>(o.evaluate.size());
   if (!o.evaluate_only)
     for (const EffectCandidate& c : cands)
@@ -349,6 +386,22 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
           c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
   int done = 0;
   const bool tilt = TiltObserved(data, model);
+  // The contact-force channel's prediction is the friction's lean alone: a
+  // frictionless tip pushes along the wall's normal whatever the rod's
+  // stiffness, length or sphere. The other candidates move the channel only
+  // through the contact points (which frames are scored, the fused line the
+  // angle is measured against), and on a turning ROV that moved set closed
+  // the channel's own mismatch: calib_yaw seed 1 (clean, 20 s) named a rod
+  // length of 0.476 m (−3 %) by a contact-force gap of 361 → −32 while the
+  // moment's rose 74 → 176. Their replays keep the reference's rows there.
+  auto pin = [&](const std::string& effect, FoldSums s, const FoldSums& ref) {
+    if (effect == "contact_friction") return s;
+    for (int k = 0; k < K; ++k) {
+      s.sum[k][kContactForce] = ref.sum[k][kContactForce];
+      s.count[k][kContactForce] = ref.count[k][kContactForce];
+    }
+    return s;
+  };
 
   // Scores fold k of `fit` with `sk` (the replay at the fold's value)
   // against `ref`: each channel's cost floored at its noise (fit_candidate
@@ -431,7 +484,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      return Sums(replay(w), K);
+      return pin(cand.effect, Sums(replay(w), K), ref);
     };
     auto grid = [&](double lo, double hi, int points) {
       std::vector<double> x(points);
@@ -601,7 +654,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      const FoldSums sk = Sums(replay(fold_values[k]), K);
+      const FoldSums sk = pin(cand.effect, Sums(replay(fold_values[k]), K), ref);
       score_fold(&fit, sk, ref, k, &heldout_before, &heldout_after);
     }
     // BIC: one ln N_eff per observed component (none observed: not
@@ -651,7 +704,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     ++result->replays;
     if (o.progress)
       o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-    const FoldSums s = Sums(replay(w), K);
+    const FoldSums s = pin(cand->effect, Sums(replay(w), K), base);
     double heldout_after = 0.0, heldout_before = 0.0;
     for (int k = 0; k < K; ++k)
       score_fold(&fit, s, base, k, &heldout_before, &heldout_after);
