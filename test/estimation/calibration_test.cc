@@ -124,6 +124,26 @@ Outcome ReconstructCalibrated(const std::string& log, const std::string& states)
   return r;
 }
 
+// The log's config and smoother input, with the contacts localised under
+// that config (as reconstruct's first pass collects them).
+void LocalisedInput(const std::string& dir, config::SystemConfig* config,
+                    estimation::SmootherInput* in) {
+  io::LogInfo info;
+  std::string error;
+  ASSERT_TRUE(io::ReadLogInfo(dir, &info, &error)) << error;
+  ASSERT_TRUE(ResolveConfig(info, "", {}, config, &error)) << error;
+  ASSERT_TRUE(estimation::ReadSmootherInput(dir, in, &error)) << error;
+  LocaliseLogOptions lo;
+  lo.log_dir = dir;
+  lo.config = *config;
+  lo.on_frame = [in](const contact::FrameResult& f) {
+    estimation::ContactMeasurement c;
+    if (estimation::ContactFromFrame(f, &c)) in->contacts.push_back(c);
+  };
+  LocaliseLogSummary ls;
+  ASSERT_TRUE(LocaliseLog(lo, &ls));
+}
+
 const testing::ScenarioRun& Simulated(const std::vector<std::string>& overrides,
                                       const std::string& scenario = "calib_wall") {
   static std::map<std::string, testing::ScenarioRun> runs;
@@ -560,22 +580,10 @@ TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
 TEST(BatchCalibration, SchurCovarianceEqualsTheSparseFactorisation) {
   const testing::ScenarioRun& run = Simulated(Base(1));
   ASSERT_TRUE(run.ok) << run.error;
-  io::LogInfo info;
   std::string error;
   config::SystemConfig config;
-  ASSERT_TRUE(io::ReadLogInfo(run.dir, &info, &error)) << error;
-  ASSERT_TRUE(ResolveConfig(info, "", {}, &config, &error)) << error;
   estimation::SmootherInput in;
-  ASSERT_TRUE(estimation::ReadSmootherInput(run.dir, &in, &error)) << error;
-  LocaliseLogOptions lo;
-  lo.log_dir = run.dir;
-  lo.config = config;
-  lo.on_frame = [&in](const contact::FrameResult& f) {
-    estimation::ContactMeasurement c;
-    if (estimation::ContactFromFrame(f, &c)) in.contacts.push_back(c);
-  };
-  LocaliseLogSummary ls;
-  ASSERT_TRUE(LocaliseLog(lo, &ls));
+  ASSERT_NO_FATAL_FAILURE(LocalisedInput(run.dir, &config, &in));
   ASSERT_GT(in.contacts.size(), 100u);
   estimation::BatchSmoother::Options o =
       estimation::BatchSmoother::Options::FromConfig(config);
@@ -746,22 +754,10 @@ namespace {
 TEST(BatchCalibration, FtBiasCovarianceComputesTwoColumnsWhateverTheKnots) {
   const testing::ScenarioRun& run = Simulated(Base(1, 100));
   ASSERT_TRUE(run.ok) << run.error;
-  io::LogInfo info;
   std::string error;
   config::SystemConfig config;
-  ASSERT_TRUE(io::ReadLogInfo(run.dir, &info, &error)) << error;
-  ASSERT_TRUE(ResolveConfig(info, "", {}, &config, &error)) << error;
   estimation::SmootherInput in;
-  ASSERT_TRUE(estimation::ReadSmootherInput(run.dir, &in, &error)) << error;
-  LocaliseLogOptions lo;
-  lo.log_dir = run.dir;
-  lo.config = config;
-  lo.on_frame = [&in](const contact::FrameResult& f) {
-    estimation::ContactMeasurement c;
-    if (estimation::ContactFromFrame(f, &c)) in.contacts.push_back(c);
-  };
-  LocaliseLogSummary ls;
-  ASSERT_TRUE(LocaliseLog(lo, &ls));
+  ASSERT_NO_FATAL_FAILURE(LocalisedInput(run.dir, &config, &in));
   ASSERT_GT(in.contacts.size(), 400u);
   estimation::BatchSmoother::Options o =
       estimation::BatchSmoother::Options::FromConfig(config);
