@@ -394,8 +394,14 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   // the channel's own mismatch: calib_yaw seed 1 (clean, 20 s) named a rod
   // length of 0.476 m (−3 %) by a contact-force gap of 361 → −32 while the
   // moment's rose 74 → 176. Their replays keep the reference's rows there.
+  // Two candidates move the measured force itself and keep their own rows:
+  // ft_bias_drift corrects Fy by the drift's share (drift / L · t: 0.028 N
+  // after 70 s at 2e-4 N·m/s against |F| ≈ 0.17 N, a lean of up to 0.17 rad),
+  // and encoder_offset turns the normal in A by its angle.
   auto pin = [&](const std::string& effect, FoldSums s, const FoldSums& ref) {
-    if (effect == "contact_friction") return s;
+    if (effect == "contact_friction" || effect == "ft_bias_drift" ||
+        effect == "encoder_offset")
+      return s;
     for (int k = 0; k < K; ++k) {
       s.sum[k][kContactForce] = ref.sum[k][kContactForce];
       s.count[k][kContactForce] = ref.count[k][kContactForce];

@@ -79,16 +79,23 @@ void MocapBodyPoseAt(const std::vector<std::pair<int64_t, const MocapSample*>>& 
 // when the next step's cost decrease, predicted from the last two as
 // ΔF_k² / ΔF_{k−1} (Gauss–Newton's steady contraction near the minimum),
 // is below the function tolerance's share of the cost by kSafety.
+// With `small_step` (calibrating solves) the step itself must also be within
+// kSafety of the tolerance: after a large first step the one-ratio
+// prediction can call a tail converged that contracts by only ≈ 7 % per step
+// (the line patches' turn, docs/calibration.md), and a state's σ comes from
+// the point the solve stops at.
 class PredictedDecreaseStop : public ceres::IterationCallback {
  public:
-  explicit PredictedDecreaseStop(double function_tolerance)
-      : tolerance_(function_tolerance) {}
+  PredictedDecreaseStop(double function_tolerance, bool small_step)
+      : tolerance_(function_tolerance), small_step_(small_step) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override {
     if (it.iteration == 0 || !it.step_is_successful || !(it.cost_change > 0))
       return ceres::SOLVER_CONTINUE;
     const double last = previous_;
     previous_ = it.cost_change;
     if (!(last > it.cost_change)) return ceres::SOLVER_CONTINUE;
+    if (small_step_ && it.cost_change > kSafety * tolerance_ * it.cost)
+      return ceres::SOLVER_CONTINUE;
     const double next = it.cost_change * (it.cost_change / last);
     return kSafety * next <= tolerance_ * it.cost ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
                                                   : ceres::SOLVER_CONTINUE;
@@ -97,6 +104,7 @@ class PredictedDecreaseStop : public ceres::IterationCallback {
  private:
   static constexpr double kSafety = 10.0;
   double tolerance_;
+  bool small_step_;
   double previous_ = 0.0;
 };
 
@@ -867,20 +875,23 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
   // With self-calibration states too, unless they stop in σ units
-  // (calibration_stop_sigma): a calibrating solve at the configured 1e-4 (the
-  // contact solve) or at 1e-6 (the lever arm, ApplyCalibrationSolveSettings)
-  // takes 2 steps as the uncalibrated one does, and Ceres computed a third
-  // linear solve only to discard it (BM_BatchSmootherCalibration/1: 3 linear
-  // solves in each of its two solves, 2 with this stop; the same states).
-  PredictedDecreaseStop predicted_stop(o.function_tolerance);
+  // (calibration_stop_sigma), but there only on a step already within
+  // kSafety of the tolerance (PredictedDecreaseStop's small_step): without
+  // that it saved BM_BatchSmootherCalibration/1 a third linear solve in each
+  // pass, and also ended the encoder zero's last pass 1–2 iterations early
+  // (calib_encoder_mirror seed 1: σ 0.140 → 0.114 mrad).
+  //
+  // With calibration states the σ bounds of the steps are kept (Summary::
+  // last_step_sigma); with calibration_stop_sigma they stop the solve, and
+  // Ceres' relative tolerance is out of the way. That callback goes first:
+  // Ceres calls none after one that ends the solve, and it must see the last
+  // step (it only measures unless calibration_stop_sigma is set).
+  SigmaStepStop sigma_stop(o.calibration_stop_sigma);
+  if (o.calibration.Any()) solver_options.callbacks.push_back(&sigma_stop);
+  PredictedDecreaseStop predicted_stop(o.function_tolerance, o.calibration.Any());
   if (o.stop_on_predicted_decrease &&
       !(o.calibration.Any() && o.calibration_stop_sigma > 0))
     solver_options.callbacks.push_back(&predicted_stop);
-  // With calibration states the σ bounds of the steps are kept (Summary::
-  // last_step_sigma); with calibration_stop_sigma they stop the solve, and
-  // Ceres' relative tolerance is out of the way.
-  SigmaStepStop sigma_stop(o.calibration_stop_sigma);
-  if (o.calibration.Any()) solver_options.callbacks.push_back(&sigma_stop);
   if (o.calibration.Any() && o.calibration_stop_sigma > 0)
     solver_options.function_tolerance = 1e-12;
   ceres::Solver::Summary solver_summary;

@@ -127,13 +127,12 @@ class BatchSmoother {
     /// estimate is the same: on the 1 h pool_wall and the 70 s pool_wall,
     /// corner and pillar (seeds 1-3) 2 linear solves instead of 3, the same
     /// final cost and trajectory bit for bit. With self-calibration states
-    /// too, except when they stop in σ units (calibration_stop_sigma > 0):
-    /// the calibrating solves of BM_BatchSmootherCalibration/1 (lever arm at
-    /// 1e-6, contact solve at 1e-4) 3 -> 2 linear solves each, the same
-    /// states; where Ceres would have taken a third step the stop is within
-    /// 0.1 σ of it (calib_encoder_mirror 180 s, 3 ticks, seeds 1 and 3:
-    /// 4.524 ± 0.140 -> 4.513 ± 0.114 and 4.652 ± 0.130 -> 4.638 ± 0.121
-    /// mrad, 4 and 3 -> 2 iterations in the last pass).
+    /// too, except when they stop in σ units (calibration_stop_sigma > 0),
+    /// and there only once the last step's cost change is itself within 10×
+    /// the tolerance's share: after a large first step the one-ratio
+    /// prediction called slow tails converged (calib_encoder_mirror 180 s,
+    /// 3 ticks, seeds 1 and 3: the last pass 2 and 1 iterations early, σ
+    /// 0.140 -> 0.114 and 0.130 -> 0.121 mrad).
     bool stop_on_predicted_decrease = true;
     /// Levenberg–Marquardt's first trust region (Ceres'
     /// initial_trust_region_radius, its default 1e4). The initial guess (the
