@@ -97,6 +97,25 @@ if [ -n "$found" ]; then
     status=0
     ctest --test-dir "$build" --output-on-failure -j"$jobs" -LE fuzz "${rerun[@]}" "$@" || status=$?
     found=$(find "$reports" -type f | sort)
+    # The same crash again: some processes crash the tracer every time under
+    # ctest (CompressedKeyframeFactor.StackOfFewerThanFifteenRowsByQr did, 4
+    # of 4, and never when run by hand). Those tests run a third time without
+    # the leak check, every other check on; the stage passes only if they
+    # pass so, and it names them as tests whose leaks were not checked.
+    second=0
+    for f in $found; do tracer_crash "$f" && second=$((second + 1))
+    done
+    if [ -n "$found" ] && [ "$second" -eq "$(echo "$found" | wc -l)" ] && [ -s "$failed" ]; then
+      mv $found "$aside"/
+      unchecked=$(cut -d: -f2- "$failed" | tr '\n' ' ')
+      echo "sanitize: the tracer crashed again; running ${unchecked}without the leak check"
+      status=0
+      ASAN_OPTIONS=$ASAN_OPTIONS:detect_leaks=0 ctest --test-dir "$build" --output-on-failure \
+        -j"$jobs" -LE fuzz --rerun-failed "$@" || status=$?
+      found=$(find "$reports" -type f | sort)
+      [ "$status" -eq 0 ] && [ -z "$found" ] &&
+        echo "sanitize: leaks not checked (LeakSanitizer's tracer crashed twice): $unchecked"
+    fi
   fi
 fi
 done_at=$(date +%s)
