@@ -10,7 +10,6 @@
 #include <optional>
 #include <sstream>
 #include <thread>
-#include <unordered_map>
 #include <unordered_set>
 #include <utility>
 #include <vector>
@@ -29,15 +28,41 @@ class PointGrid {
  public:
   PointGrid(std::vector<Eigen::Vector3d> points, double radius)
       : radius_(radius), points_(std::move(points)) {
+    // The points' indices by cell (in index order within one), and each
+    // cell's range of them in an open-addressing table: a query looks up 27
+    // cells, and a look-up here is a multiply and a probe or two (a
+    // std::unordered_map's was a division by a prime and a node's pointer).
+    std::vector<std::pair<int64_t, int>> keyed(points_.size());
     for (int i = 0; i < static_cast<int>(points_.size()); ++i)
-      cells_[Key(Cell(points_[i]))].push_back(i);
+      keyed[i] = {Key(Cell(points_[i])), i};
+    std::sort(keyed.begin(), keyed.end());
+    order_.resize(keyed.size());
+    for (size_t i = 0; i < keyed.size(); ++i) order_[i] = keyed[i].second;
+    size_t cells = 0;
+    for (size_t i = 0; i < keyed.size(); ++i)
+      cells += i == 0 || keyed[i].first != keyed[i - 1].first;
+    bits_ = 1;
+    while ((size_t{1} << bits_) < 2 * cells) ++bits_;
+    table_.assign(size_t{1} << bits_, Slot());
+    std::vector<int> firsts;  // Of each cell: its first point.
+    firsts.reserve(cells);
+    for (size_t i = 0; i < keyed.size();) {
+      size_t j = i + 1;
+      while (j < keyed.size() && keyed[j].first == keyed[i].first) ++j;
+      Slot* slot = &table_[Home(keyed[i].first)];
+      while (slot->begin >= 0)
+        slot = &table_[(static_cast<size_t>(slot - table_.data()) + 1) & Mask()];
+      *slot = {keyed[i].first, static_cast<int>(i), static_cast<int>(j)};
+      firsts.push_back(keyed[i].second);
+      i = j;
+    }
     // The cells with a point in one of their 27: most queries (wall samples
     // far from the tip path) end at this one look-up, a bit of a dense box
     // around the points (a hash set when the box would be large).
     if (points_.empty()) return;
     Eigen::Vector3i lo = Cell(points_[0]), hi = lo;
-    for (const auto& cell : cells_) {
-      const Eigen::Vector3i c = Cell(points_[cell.second.front()]);
+    for (const int first : firsts) {
+      const Eigen::Vector3i c = Cell(points_[first]);
       lo = lo.cwiseMin(c);
       hi = hi.cwiseMax(c);
     }
@@ -54,10 +79,10 @@ class PointGrid {
       box_hi_m_ = ((box_lo_ + box_size_).cast<double>().array() + 0.5) * radius_;
       near_bits_.assign(static_cast<size_t>(box_cells), false);
     } else {
-      near_.reserve(27 * cells_.size());
+      near_.reserve(27 * firsts.size());
     }
-    for (const auto& cell : cells_) {
-      const Eigen::Vector3i c = Cell(points_[cell.second.front()]);
+    for (const int first : firsts) {
+      const Eigen::Vector3i c = Cell(points_[first]);
       for (int dx = -1; dx <= 1; ++dx)
         for (int dy = -1; dy <= 1; ++dy)
           for (int dz = -1; dz <= 1; ++dz) {
@@ -87,10 +112,10 @@ class PointGrid {
     for (int dx = -1; dx <= 1; ++dx)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = cells_.find(Key(c + Eigen::Vector3i(dx, dy, dz)));
-          if (it == cells_.end()) continue;
-          for (const int i : it->second)
-            if ((points_[i] - q).squaredNorm() <= r2) return true;
+          const Slot* cell = Find(Key(c + Eigen::Vector3i(dx, dy, dz)));
+          if (cell == nullptr) continue;
+          for (int k = cell->begin; k < cell->end; ++k)
+            if ((points_[order_[k]] - q).squaredNorm() <= r2) return true;
         }
     return false;
   }
@@ -109,9 +134,29 @@ class PointGrid {
            (int64_t{c.z()} & 0x1FFFFF);
   }
 
+  // A cell: its key and its points, order_[begin, end); begin < 0: empty.
+  struct Slot {
+    int64_t key = 0;
+    int begin = -1, end = -1;
+  };
+  size_t Mask() const { return (size_t{1} << bits_) - 1; }
+  size_t Home(int64_t key) const {
+    return static_cast<size_t>((static_cast<uint64_t>(key) * 0x9E3779B97F4A7C15ULL) >>
+                               (64 - bits_));
+  }
+  const Slot* Find(int64_t key) const {
+    for (size_t at = Home(key);; at = (at + 1) & Mask()) {
+      const Slot& slot = table_[at];
+      if (slot.begin < 0) return nullptr;  // At most half full: an empty slot ends it.
+      if (slot.key == key) return &slot;
+    }
+  }
+
   double radius_;
   std::vector<Eigen::Vector3d> points_;
-  std::unordered_map<int64_t, std::vector<int>> cells_;
+  std::vector<int> order_;
+  std::vector<Slot> table_;
+  int bits_ = 1;
   // 2 MB of bits at most: the tip path's box of 1 cm cells is ~10⁵.
   static constexpr int64_t kMaxDenseCells = int64_t{1} << 24;
   bool dense_ = false;

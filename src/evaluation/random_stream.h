@@ -39,8 +39,18 @@ class RandomStream {
   /// divided by 2⁶⁴, and the largest double below 1 for what rounds to 1).
   double Uniform01() {
     // × 2⁻⁶⁴ is the division by 2⁶⁴ exactly (a power of two: no rounding).
-    const double u = static_cast<double>(Next()) * 0x1p-64;
+    const double u = ToDouble(Next()) * 0x1p-64;
     return u < 1.0 ? u : std::nextafter(1.0, 0.0);
+  }
+
+  /// static_cast<double>(x): x rounded once to the nearest double. Without a
+  /// branch: for x ≥ 2⁶³ (half of the numbers, at random) the compiler's
+  /// conversion takes a second path, mispredicted half of the time. The two
+  /// 32-bit halves are exact doubles (the high one × 2³² too), and their sum
+  /// is x rounded once, as the conversion rounds it.
+  static double ToDouble(uint64_t x) {
+    return static_cast<double>(static_cast<int64_t>(x >> 32)) * 0x1p32 +
+           static_cast<double>(static_cast<int64_t>(x & 0xFFFFFFFFULL));
   }
 
   /// As `n` calls of Next (std::mt19937_64::discard).
