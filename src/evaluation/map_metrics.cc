@@ -28,21 +28,21 @@ class PointGrid {
  public:
   PointGrid(std::vector<Eigen::Vector3d> points, double radius)
       : radius_(radius), points_(std::move(points)) {
-    // The points' indices by cell (in index order within one), and each
-    // cell's range of them in an open-addressing table: a query looks up 27
+    // The points by cell (in index order within one), and each cell's range
+    // of them in an open-addressing table: a query looks up 27
     // cells, and a look-up here is a multiply and a probe or two (a
     // std::unordered_map's was a division by a prime and a node's pointer).
     std::vector<std::pair<int64_t, int>> keyed(points_.size());
     for (int i = 0; i < static_cast<int>(points_.size()); ++i)
       keyed[i] = {Key(Cell(points_[i])), i};
     std::sort(keyed.begin(), keyed.end());
-    order_.resize(keyed.size());
-    for (size_t i = 0; i < keyed.size(); ++i) order_[i] = keyed[i].second;
+    sorted_.resize(keyed.size());
+    for (size_t i = 0; i < keyed.size(); ++i) sorted_[i] = points_[keyed[i].second];
     size_t cells = 0;
     for (size_t i = 0; i < keyed.size(); ++i)
       cells += i == 0 || keyed[i].first != keyed[i - 1].first;
     bits_ = 1;
-    while ((size_t{1} << bits_) < 2 * cells) ++bits_;
+    while ((size_t{1} << bits_) < 4 * cells) ++bits_;  // A quarter full at most.
     table_.assign(size_t{1} << bits_, Slot());
     std::vector<int> firsts;  // Of each cell: its first point.
     firsts.reserve(cells);
@@ -108,15 +108,26 @@ class PointGrid {
     } else if (near_.find(Key(c)) == near_.end()) {
       return false;
     }
+    // q's own cell first, then those sharing a face, an edge, a corner with
+    // it: a point within the radius is found sooner (the answer is the same
+    // in any order).
+    static const std::vector<Eigen::Vector3i> kOffsets = [] {
+      std::vector<Eigen::Vector3i> o;
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz) o.emplace_back(dx, dy, dz);
+      std::stable_sort(o.begin(), o.end(), [](const auto& a, const auto& b) {
+        return a.cwiseAbs().sum() < b.cwiseAbs().sum();
+      });
+      return o;
+    }();
     const double r2 = radius_ * radius_;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const Slot* cell = Find(Key(c + Eigen::Vector3i(dx, dy, dz)));
-          if (cell == nullptr) continue;
-          for (int k = cell->begin; k < cell->end; ++k)
-            if ((points_[order_[k]] - q).squaredNorm() <= r2) return true;
-        }
+    for (const Eigen::Vector3i& d : kOffsets) {
+      const Slot* cell = Find(Key(c + d));
+      if (cell == nullptr) continue;
+      for (int k = cell->begin; k < cell->end; ++k)
+        if ((sorted_[k] - q).squaredNorm() <= r2) return true;
+    }
     return false;
   }
 
@@ -134,7 +145,7 @@ class PointGrid {
            (int64_t{c.z()} & 0x1FFFFF);
   }
 
-  // A cell: its key and its points, order_[begin, end); begin < 0: empty.
+  // A cell: its key and its points, sorted_[begin, end); begin < 0: empty.
   struct Slot {
     int64_t key = 0;
     int begin = -1, end = -1;
@@ -147,14 +158,14 @@ class PointGrid {
   const Slot* Find(int64_t key) const {
     for (size_t at = Home(key);; at = (at + 1) & Mask()) {
       const Slot& slot = table_[at];
-      if (slot.begin < 0) return nullptr;  // At most half full: an empty slot ends it.
+      if (slot.begin < 0) return nullptr;  // Not full: an empty slot ends it.
       if (slot.key == key) return &slot;
     }
   }
 
   double radius_;
   std::vector<Eigen::Vector3d> points_;
-  std::vector<int> order_;
+  std::vector<Eigen::Vector3d> sorted_;  // points_ by cell, in index order within one
   std::vector<Slot> table_;
   int bits_ = 1;
   // 2 MB of bits at most: the tip path's box of 1 cm cells is ~10⁵.
