@@ -229,6 +229,95 @@ TEST(EvaluateMap, CompletenessCountsTheTouchedWallNotNearMisses) {
   EXPECT_GT(m.completeness, 0.90);
 }
 
+// The swept and touched areas and the cloud's completeness are counts of wall
+// samples: recounted here by brute force (every tip, touched and fused point
+// against every sample, the same draws of std::mt19937_64 in the same order),
+// they are the evaluation's counts exactly. The evaluation's point grids (a
+// hash of cells, 27 cells per query, a near-mask first) must find every point
+// within reach that the brute force finds, and no other.
+TEST(EvaluateMap, AreasAreTheBruteForceCountsOfTheSamples) {
+  WallMap map = TwoPatchMap();
+  for (double y = -0.02; y <= 0.16; y += 0.001) {
+    contact::RodSample s;
+    s.p_WA = Eigen::Vector3d(0.5, y, -0.48);
+    s.p_W_mid = Eigen::Vector3d(0.75, y, -0.48);
+    s.p_WT = Eigen::Vector3d(1.0 - 0.004 - 0.002, y, -0.48 + 0.01 * std::sin(40 * y));
+    s.tip_radius_m = 0.004;
+    ASSERT_TRUE(map.AddRodSample(s));
+  }
+  std::string error;
+  ASSERT_TRUE(map.BuildSurface(&error)) << error;
+  geometry::TriangleMesh wall;  // x = 1, normal −x toward the water.
+  wall.vertices = {{1, -0.2, -0.7}, {1, 0.3, -0.7}, {1, 0.3, -0.3}, {1, -0.2, -0.3}};
+  wall.triangles = {{0, 2, 1}, {0, 3, 2}};
+  feeler::testing::TempDir dir("brute_force");
+  ASSERT_TRUE(geometry::WritePly(dir / "wall.ply", wall, &error)) << error;
+  std::vector<Eigen::Vector3d> touched;
+  for (const double y0 : {0.0, 0.1})
+    for (int i = 0; i < 16; ++i)
+      for (int j = 0; j < 16; ++j)
+        touched.emplace_back(1.0, y0 + 0.0025 * i + 0.001, -0.5 + 0.0025 * j);
+  const MetricsOptions o;
+  MapMetrics m;
+  ASSERT_TRUE(EvaluateMap(map, dir / "wall.ply", touched, o, &m, &error)) << error;
+
+  const std::vector<Eigen::Vector3d> tips = map.TipPath();
+  ASSERT_FALSE(tips.empty());
+  std::vector<Eigen::Vector3d> cloud;
+  for (const auto& p : map.FusedPoints()) cloud.push_back(p.p_W);
+  const double reach = map.tip_radius_m() + o.swept_reach_m;
+  const auto any_within = [](const std::vector<Eigen::Vector3d>& points,
+                             const Eigen::Vector3d& q, double r) {
+    for (const Eigen::Vector3d& p : points)
+      if ((p - q).squaredNorm() <= r * r) return true;
+    return false;
+  };
+  Eigen::Vector3d lo = tips[0], hi = tips[0];
+  for (const auto& t : tips) {
+    lo = lo.cwiseMin(t);
+    hi = hi.cwiseMax(t);
+  }
+  lo.array() -= reach;
+  hi.array() += reach;
+  const double cell_area = o.sample_spacing_m * o.sample_spacing_m;
+  std::mt19937_64 rng(o.seed);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  int64_t swept = 0, in_touched = 0, by_cloud = 0;
+  for (const Eigen::Vector3i& t : wall.triangles) {
+    const Eigen::Vector3d& a = wall.vertices[t[0]];
+    const Eigen::Vector3d& b = wall.vertices[t[1]];
+    const Eigen::Vector3d& c = wall.vertices[t[2]];
+    const Eigen::Vector3d tlo = a.cwiseMin(b).cwiseMin(c),
+                          thi = a.cwiseMax(b).cwiseMax(c);
+    if ((tlo.array() > hi.array()).any() || (thi.array() < lo.array()).any()) continue;
+    const double expected = 0.5 * (b - a).cross(c - a).norm() / cell_area;
+    int n = static_cast<int>(std::floor(expected));
+    if (u01(rng) < expected - n) ++n;
+    for (int i = 0; i < n; ++i) {
+      double s = u01(rng), r = u01(rng);
+      if (s + r > 1.0) {
+        s = 1.0 - s;
+        r = 1.0 - r;
+      }
+      const Eigen::Vector3d q = a + s * (b - a) + r * (c - a);
+      swept += any_within(tips, q, reach);
+      if (any_within(touched, q, o.swept_reach_m)) {
+        ++in_touched;
+        by_cloud += any_within(cloud, q, o.coverage_tolerance_m);
+      }
+    }
+  }
+  // The band within 9 mm of tip centres 6 mm off the wall, 2 × 6.7 mm high
+  // over 19 cm (≈ 25 cm², ≈ 640 samples of 4 mm²), and the two patches with
+  // their 5 mm rims (≈ 53 cm², ≈ 1300): enough samples on both sides of each
+  // reach for the counts to tell.
+  ASSERT_GT(swept, 300);
+  ASSERT_GT(in_touched, 600);
+  EXPECT_EQ(m.swept_area_m2, swept * cell_area);
+  EXPECT_EQ(m.touched_area_m2, in_touched * cell_area);
+  EXPECT_EQ(m.cloud_completeness, static_cast<double>(by_cloud) / in_touched);
+}
+
 TEST(WallMap, SurfaceCoversPatchesAndLeavesTheGapOpen) {
   WallMap map = TwoPatchMap();
   std::string error;
