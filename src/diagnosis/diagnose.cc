@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 
 #include "feeler/common/check.h"
 #include "feeler/common/error.h"
@@ -199,27 +198,237 @@ bool TiltObserved(const LogData& data, const config::SystemConfig& model) {
 
 }  // namespace
 
+// What each candidate acts on (EffectCandidate::acts): the channels its
+// parameters enter through the effect's physics, as SYSTEM.md §10 and the
+// replay define it (replay.h). A channel left out is one the effect does not
+// reach, or reaches only through which frames are scored or the fused line's
+// position (a shift common to the taps), not through what a frame measures
+// or predicts there.
 const std::vector<EffectCandidate>& Catalogue() {
+  constexpr uint8_t M = kMeasuredSide, P = kPredictedSide;
   static const std::vector<EffectCandidate> c = {
-      {"encoder_offset", "offset", "ticks", 24.0},
-      {"time_offset", "offset", "s", 0.06},
-      {"stiffness_scale", "scale", "EI/EI_model", 0.3, 0.3, 3.0},
-      {"ft_bias_drift", "rate", "N·m/s", 6e-4},
-      {"quadratic_drag", "rod_drag_coefficient", "C_D", 3.0, 0.0, 5.0},
-      {"added_mass", "rod_added_mass_coefficient", "C_A", 3.0, 0.0, 5.0},
-      {"motor_backlash", "dead_band", "rad", 0.03, 0.0, 0.05},
-      {"tip_sphere_radius", "radius", "m", 0.02, 0.0, 0.03},
-      {"mocap_lever_arm", "p_BM", "m", 0.3, -1e300, 1e300, false, 3},
-      {"tip_mass", "mass", "kg", 0.0012, 0.0001, 0.01},
-      {"rod_length", "length", "m", 0.08, 0.2, 1.0},
-      {"large_deflection", "on", "switch", 1.0, 0.0, 1.0, true},
-      {"higher_modes", "on", "switch", 1.0, 0.0, 1.0, true},
-      {"contact_friction", "mu", "1", 1.0, 0.0, 1.0},
+      {"encoder_offset",
+       "offset",
+       "ticks",
+       24.0,
+       -1e300,
+       1e300,
+       false,
+       1,
+       {{kMotor, M, "the decoded θ moves by the offset against the servo's response"},
+        {kContactNormal, M, "the points are placed at the decoded θ + ψ"},
+        {kContactForce, M, "θ rotates the wall's normal into A: α turns by the offset"}}},
+      {"time_offset",
+       "offset",
+       "s",
+       0.06,
+       -1e300,
+       1e300,
+       false,
+       1,
+       {{kMotor, M, "θ is sampled at the frame's instant, the servo run to it"},
+        {kMoment, P, "the rod is driven by θ* and the base's motion up to that instant"},
+        {kContactNormal, M, "the pose at the frame's instant places the point"},
+        {kContactForce, M, "the yaw at that instant rotates the normal into A"}}},
+      {"stiffness_scale",
+       "scale",
+       "EI/EI_model",
+       0.3,
+       0.3,
+       3.0,
+       false,
+       1,
+       {{kMoment, P,
+         "c = 3EI/L: the free rod's resonance and gain, ψ = Γ/c at a restart"},
+        {kContactNormal, M, "ψ = Γ/c places the tip along its arc"}}},
+      {"ft_bias_drift",
+       "rate",
+       "N·m/s",
+       6e-4,
+       -1e300,
+       1e300,
+       false,
+       1,
+       {{kMoment, M, "Mz is corrected by the drift's ramp"},
+        {kContactNormal, M, "the corrected Γ sets ψ and so the tip's place"},
+        {kContactForce, M, "Fy is corrected by drift / L · t: the force turns in A"}}},
+      {"quadratic_drag",
+       "rod_drag_coefficient",
+       "C_D",
+       3.0,
+       0.0,
+       5.0,
+       false,
+       1,
+       {{kMoment, P, "the free rod's drag from the sweep and the base's motion"},
+        {kContactNormal, M,
+         "the detector's free rod holds the drag: which frames are contacts, the taps"}}},
+      {"added_mass",
+       "rod_added_mass_coefficient",
+       "C_A",
+       3.0,
+       0.0,
+       5.0,
+       false,
+       1,
+       {{kMoment, P, "the free rod's inertia against θ̈ and the base's acceleration"},
+        {kContactNormal, M,
+         "the detector's free rod holds that inertia: which frames are contacts"}}},
+      {"motor_backlash",
+       "dead_band",
+       "rad",
+       0.03,
+       0.0,
+       0.05,
+       false,
+       1,
+       {{kMoment, P, "the rod is driven through the dead band, behind the servo"},
+        {kContactNormal, M,
+         "the rod's angle within ±b/2 of the encoder's: the points' σ"}}},
+      {"tip_sphere_radius",
+       "radius",
+       "m",
+       0.02,
+       0.0,
+       0.03,
+       false,
+       1,
+       {{kMoment, P, "the sphere's drag (∝ r²) and added mass (∝ r³) on the free rod"},
+        {kContactNormal, M, "the point lies r from the tip's centre along the normal"}}},
+      {"mocap_lever_arm",
+       "p_BM",
+       "m",
+       0.3,
+       -1e300,
+       1e300,
+       false,
+       3,
+       {{kMoment, P, "the base's velocity and acceleration from the body's pose"},
+        {kContactNormal, M, "the body's position is the marker's less R_WB p_BM"},
+        {kImuAccel, P, "the marker's acceleration moved to B: ω̇ × p + ω × (ω × p)"},
+        {kContactForce, M,
+         "R_WB p_BM turns with the heading: the line's tilt, the slip"}}},
+      {"tip_mass",
+       "mass",
+       "kg",
+       0.0012,
+       0.0001,
+       0.01,
+       false,
+       1,
+       {{kMoment, P, "the lumped rod's mass: its inertia and resonance"},
+        {kContactNormal, M,
+         "the detector's free rod holds that mass: which frames are contacts"}}},
+      {"rod_length",
+       "length",
+       "m",
+       0.08,
+       0.2,
+       1.0,
+       false,
+       1,
+       {{kMoment, P, "c = 3EI/L and the lumped m L²: the free rod's gain and resonance"},
+        {kContactNormal, M, "the contact chord places the tip"}}},
+      {"large_deflection",
+       "on",
+       "switch",
+       1.0,
+       0.0,
+       1.0,
+       true,
+       1,
+       {{kMoment, P, "the elastica's statics: ψ from Γ at a restart, its stiffening"},
+        {kContactNormal, M, "the tip moves inward along the rod as it bends"}}},
+      {"higher_modes",
+       "on",
+       "switch",
+       1.0,
+       0.0,
+       1.0,
+       true,
+       1,
+       {{kMoment, P, "the free rod through the modal model: the higher modes' ringing"}}},
+      {"contact_friction",
+       "mu",
+       "1",
+       1.0,
+       0.0,
+       1.0,
+       false,
+       1,
+       {{kContactForce, P, "the lean −atan(μ ŝ) of the force from the wall's normal"}}},
   };
   return c;
 }
 
+bool CheckDeclarations(const std::vector<EffectCandidate>& candidates,
+                       std::string* error) {
+  for (const EffectCandidate& c : candidates) {
+    if (c.acts.empty())
+      return common::Fail(error, "candidate '" + c.effect +
+                                     "' declares no channel its parameters act on");
+    uint32_t seen = 0;
+    for (const ChannelAct& a : c.acts) {
+      if (a.channel < 0 || a.channel >= kNumChannels)
+        return common::Fail(error, "candidate '" + c.effect + "' declares channel " +
+                                       std::to_string(a.channel) + " (no such channel)");
+      const uint32_t bit = 1u << a.channel;
+      if (seen & bit)
+        return common::Fail(error, "candidate '" + c.effect + "' declares channel " +
+                                       ChannelName(a.channel) + " twice");
+      seen |= bit;
+      if ((a.sides & (kMeasuredSide | kPredictedSide)) == 0 ||
+          (a.sides & ~(kMeasuredSide | kPredictedSide)) != 0)
+        return common::Fail(error, "candidate '" + c.effect + "', channel " +
+                                       ChannelName(a.channel) +
+                                       ": the side must be measured, predicted or both");
+      if (a.reason.empty())
+        return common::Fail(error, "candidate '" + c.effect + "', channel " +
+                                       ChannelName(a.channel) + ": no reason given");
+    }
+  }
+  return true;
+}
+
+uint32_t OwnRows(const EffectCandidate& candidate) {
+  uint32_t mask = 0;
+  for (const ChannelAct& a : candidate.acts)
+    if (a.channel != kContactForce || (a.sides & kMeasuredSide)) mask |= 1u << a.channel;
+  return mask;
+}
+
+uint32_t PredictedRows(const EffectCandidate& candidate) {
+  uint32_t mask = 0;
+  for (const ChannelAct& a : candidate.acts)
+    if (a.channel == kContactForce && a.sides == kPredictedSide) mask |= 1u << a.channel;
+  return mask;
+}
+
+ReplayResult ComposeRows(ReplayResult own, const ReplayResult& ref, uint32_t own_mask,
+                         uint32_t predicted_mask, double mu) {
+  for (int c = 0; c < kNumChannels; ++c) {
+    if (own_mask & (1u << c)) continue;
+    own.channels[c] = ref.channels[c];
+    if (c == kMoment) {
+      own.zero_offset_N_m = ref.zero_offset_N_m;
+      own.zero_offset_cost = ref.zero_offset_cost;
+      own.moment_pred = ref.moment_pred;
+    } else if (c == kImuGyro) {
+      own.imu_gyro_bias = ref.imu_gyro_bias;
+      own.imu_row_acf[0] = ref.imu_row_acf[0];
+    } else if (c == kImuAccel) {
+      own.imu_accel_bias = ref.imu_accel_bias;
+      own.imu_row_acf[1] = ref.imu_row_acf[1];
+    } else if (c == kContactForce) {
+      own.force_rows = ref.force_rows;
+      if (predicted_mask & (1u << c)) SetFriction(mu, &own);
+    }
+  }
+  return own;
+}
+
 bool DiagnoseOptions::IsValid(std::string* error) const {
+  if (!CheckDeclarations(Catalogue(), error)) return false;
   if (folds < 2 || folds > 50) return common::Fail(error, "folds must be in [2, 50]");
   if (coarse_points < 5 || coarse_points % 2 == 0)
     return common::Fail(error, "coarse_points must be odd and >= 5");
@@ -281,24 +490,8 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   std::array<double, kNumChannels> floor2;
   for (int c = 0; c < kNumChannels; ++c)
     floor2[c] = result->noise_scale[c] * result->noise_scale[c];
-  // The last full replay: a replay that differs from it in μ alone is it
-  // with the contact-force rows at the new μ (SetFriction; the friction
-  // candidate's grid costs one replay, not 20).
-  EffectValues cached_values;
-  ReplayResult cached;
-  bool have_cached = false;
   auto replay = [&](const EffectValues& w) {
-    EffectValues a = w, b = cached_values;
-    a.friction_mu = b.friction_mu = 0.0;
-    if (have_cached && std::memcmp(&a, &b, sizeof a) == 0) {
-      ReplayResult r = cached;
-      SetFriction(w.friction_mu, &r);
-      return r;
-    }
-    cached = Replay(data, model, w, o.replay, &result->baseline.contact);
-    cached_values = w;
-    have_cached = true;
-    return cached;
+    return Replay(data, model, w, o.replay, &result->baseline.contact);
   };
   result->before = ComputeGapGrid(result->baseline, o.gap);
   FoldSums base = Sums(result->baseline, K);
@@ -386,27 +579,22 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
           c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
   int done = 0;
   const bool tilt = TiltObserved(data, model);
-  // The contact-force channel's prediction is the friction's lean alone: a
-  // frictionless tip pushes along the wall's normal whatever the rod's
-  // stiffness, length or sphere. The other candidates move the channel only
-  // through the contact points (which frames are scored, the fused line the
-  // angle is measured against), and on a turning ROV that moved set closed
-  // the channel's own mismatch: calib_yaw seed 1 (clean, 20 s) named a rod
+  // The rows a candidate is scored on at `w` against the reference rows
+  // `ref`: its replay's in the channels it acts on, ref's elsewhere
+  // (ComposeRows). Without it the contact-force channel, whose prediction is
+  // the friction's lean alone, moved with every candidate that moves the
+  // contact points (which frames are scored, the fused line the angle is
+  // measured against), and on a turning ROV that moved set closed the
+  // channel's own mismatch: calib_yaw seed 1 (clean, 20 s) named a rod
   // length of 0.476 m (−3 %) by a contact-force gap of 361 → −32 while the
-  // moment's rose 74 → 176. Their replays keep the reference's rows there.
-  // Two candidates move the measured force itself and keep their own rows:
-  // ft_bias_drift corrects Fy by the drift's share (drift / L · t: 0.028 N
-  // after 70 s at 2e-4 N·m/s against |F| ≈ 0.17 N, a lean of up to 0.17 rad),
-  // and encoder_offset turns the normal in A by its angle.
-  auto pin = [&](const std::string& effect, FoldSums s, const FoldSums& ref) {
-    if (effect == "contact_friction" || effect == "ft_bias_drift" ||
-        effect == "encoder_offset")
-      return s;
-    for (int k = 0; k < K; ++k) {
-      s.sum[k][kContactForce] = ref.sum[k][kContactForce];
-      s.count[k][kContactForce] = ref.count[k][kContactForce];
-    }
-    return s;
+  // moment's rose 74 → 176. A candidate that acts on no channel's own rows
+  // (the friction: the contact force's predicted side alone) needs no
+  // replay: ref's measured side at its μ.
+  auto scored = [&](const EffectCandidate& cand, const EffectValues& w,
+                    const ReplayResult& ref) {
+    const uint32_t own = OwnRows(cand);
+    return ComposeRows(own != 0 ? replay(w) : ref, ref, own, PredictedRows(cand),
+                       w.friction_mu);
   };
 
   // Scores fold k of `fit` with `sk` (the replay at the fold's value)
@@ -471,8 +659,9 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   // Fits `cand` with the other parameters at `start` and scores it held
   // out against `ref` (the replay at `start`); values in internal units.
   auto fit_candidate = [&](const EffectCandidate& cand, const EffectValues& start,
-                           const FoldSums& ref, int component = 0,
-                           double* coarse_range = nullptr, int fit_mask = -1) {
+                           const ReplayResult& ref_rows, const FoldSums& ref,
+                           int component = 0, double* coarse_range = nullptr,
+                           int fit_mask = -1) {
     // The cost the parameter is fitted to: the channels of fit_mask (bit c:
     // channel c; -1: all); the held-out scores below take every channel.
     auto fit_cost = [&](const FoldSums& s, int k) {
@@ -490,7 +679,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      return pin(cand.effect, Sums(replay(w), K), ref);
+      return Sums(scored(cand, w, ref_rows), K);
     };
     auto grid = [&](double lo, double hi, int points) {
       std::vector<double> x(points);
@@ -605,7 +794,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   // are replayed and each fold is scored at its own vector, held out
   // exactly (no interpolation), against `ref`.
   auto fit_vector = [&](const EffectCandidate& cand, const EffectValues& start,
-                        const FoldSums& ref) {
+                        const ReplayResult& ref_rows, const FoldSums& ref) {
     EffectFit fit;
     fit.effect = cand.effect;
     fit.parameter = cand.parameter;
@@ -634,7 +823,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       const bool blind = cand.effect == "mocap_lever_arm" && comp == 2 && !tilt;
       EffectFit f;
       if (!blind) {
-        f = fit_candidate(cand, cur, ref, comp, &range, fit_mask);
+        f = fit_candidate(cand, cur, ref_rows, ref, comp, &range, fit_mask);
       } else {
         done += o.coarse_points + o.fine_points;
       }
@@ -660,7 +849,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-      const FoldSums sk = pin(cand.effect, Sums(replay(fold_values[k]), K), ref);
+      const FoldSums sk = Sums(scored(cand, fold_values[k], ref_rows), K);
       score_fold(&fit, sk, ref, k, &heldout_before, &heldout_after);
     }
     // BIC: one ln N_eff per observed component (none observed: not
@@ -710,7 +899,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     ++result->replays;
     if (o.progress)
       o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
-    const FoldSums s = pin(cand->effect, Sums(replay(w), K), base);
+    const FoldSums s = Sums(scored(*cand, w, result->baseline), K);
     double heldout_after = 0.0, heldout_before = 0.0;
     for (int k = 0; k < K; ++k)
       score_fold(&fit, s, base, k, &heldout_before, &heldout_after);
@@ -718,9 +907,9 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     return fit;
   };
   auto fit_any = [&](const EffectCandidate& cand, const EffectValues& start,
-                     const FoldSums& ref) {
-    return cand.components > 1 ? fit_vector(cand, start, ref)
-                               : fit_candidate(cand, start, ref);
+                     const ReplayResult& ref_rows, const FoldSums& ref) {
+    return cand.components > 1 ? fit_vector(cand, start, ref_rows, ref)
+                               : fit_candidate(cand, start, ref_rows, ref);
   };
   // The fitted values into `values` (every component of a vector).
   auto set_fit = [&](EffectValues* values, const EffectFit& f) {
@@ -739,7 +928,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     result->evaluated.push_back(evaluate_at(cv));
   if (!o.evaluate_only)
     for (const EffectCandidate& cand : cands)
-      result->ranking.push_back(fit_any(cand, v0, base));
+      result->ranking.push_back(fit_any(cand, v0, result->baseline, base));
   std::stable_sort(result->ranking.begin(), result->ranking.end(), by_gain);
 
   // Forward selection: the best significant effect joins the model at its
@@ -748,17 +937,31 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   // far (held out, penalised, closing min_closure of what is left). A
   // candidate whose gain on top of the selected ones falls below a fifth of
   // its gain alone explains the same residual: it is confounded with them.
+  // Each selected effect's rows are those it was scored on at its value: its
+  // replay (with the effects before it) in the channels it acts on, the rows
+  // before it elsewhere. They are the next round's reference and, after the
+  // last, the `after` grid and spectra: the report shows the rows the
+  // selection scored, not a replay's rows in channels no selected effect
+  // acts on.
   EffectValues selected_values = v0;
-  FoldSums current = base;
+  ReplayResult current_rows;
   std::vector<std::string> selected_ids;
+  auto select = [&](const EffectFit& f) {
+    const bool first = result->selected.empty();
+    result->selected.push_back(f);
+    selected_ids.push_back(f.effect);
+    set_fit(&selected_values, f);
+    const EffectCandidate* cand = nullptr;
+    for (const EffectCandidate& c : cands)
+      if (c.effect == f.effect) cand = &c;
+    current_rows =
+        scored(*cand, selected_values, first ? result->baseline : current_rows);
+    ++result->replays;
+  };
   if (!result->ranking.empty() && result->ranking.front().significant) {
-    const EffectFit& best = result->ranking.front();
-    result->selected.push_back(best);
-    selected_ids.push_back(best.effect);
-    set_fit(&selected_values, best);
+    select(result->ranking.front());
     for (int round = 1; round < o.max_selected; ++round) {
-      current = Sums(replay(selected_values), K);
-      ++result->replays;
+      const FoldSums current = Sums(current_rows, K);
       std::vector<EffectFit> next;
       for (const EffectFit& solo : result->ranking) {
         if (std::find(selected_ids.begin(), selected_ids.end(), solo.effect) !=
@@ -768,7 +971,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
         const EffectCandidate* cand = nullptr;
         for (const EffectCandidate& c : cands)
           if (c.effect == solo.effect) cand = &c;
-        EffectFit f = fit_any(*cand, selected_values, current);
+        EffectFit f = fit_any(*cand, selected_values, current_rows, current);
         if (f.heldout_gain < 0.2 * solo.heldout_gain)
           for (EffectFit& r : result->ranking)
             if (r.effect == solo.effect &&
@@ -779,19 +982,15 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       }
       std::stable_sort(next.begin(), next.end(), by_gain);
       if (next.empty() || !next.front().significant) break;
-      result->selected.push_back(next.front());
-      selected_ids.push_back(next.front().effect);
-      set_fit(&selected_values, next.front());
+      select(next.front());
     }
   }
 
   if (!result->selected.empty()) {
-    ReplayResult after = replay(selected_values);
-    result->after = ComputeGapGrid(after, o.gap);
+    result->after = ComputeGapGrid(current_rows, o.gap);
     result->spectra =
-        ResidualSpectra(result->baseline, after, o.spectrum, o.gap.max_levels);
-    result->moment_after = std::move(after.moment_pred);
-    ++result->replays;
+        ResidualSpectra(result->baseline, current_rows, o.spectrum, o.gap.max_levels);
+    result->moment_after = std::move(current_rows.moment_pred);
   } else {
     result->after = result->before;
     result->spectra =

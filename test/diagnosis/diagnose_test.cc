@@ -616,5 +616,269 @@ TEST(DiagnoseLog, ResolvesNominalAndDefaultModels) {
   EXPECT_NE(error.find("--model"), std::string::npos) << error;
 }
 
+// ---------------------------------------------------------------------------
+// What each candidate acts on (EffectCandidate::acts) and the rows it is
+// scored on: its replay's in the channels it declares, the reference's in
+// every other (ComposeRows).
+
+TEST(DiagnoseCatalogue, EveryCandidateDeclaresTheChannelsItActsOn) {
+  std::string error;
+  EXPECT_TRUE(CheckDeclarations(Catalogue(), &error)) << error;
+  for (const EffectCandidate& c : Catalogue()) {
+    EXPECT_FALSE(c.acts.empty()) << c.effect;
+    EXPECT_NE(OwnRows(c) | PredictedRows(c), 0u) << c.effect;
+    for (const ChannelAct& a : c.acts) EXPECT_FALSE(a.reason.empty()) << c.effect;
+  }
+  auto acts = [](const std::string& effect) {
+    for (const EffectCandidate& c : Catalogue())
+      if (c.effect == effect) return OwnRows(c);
+    ADD_FAILURE() << effect;
+    return 0u;
+  };
+  const uint32_t force = 1u << kContactForce;
+  // The force's angle from the wall's normal: the FT drift corrects Fy, the
+  // encoder offset turns A; a stiffness or a rod length moves the points
+  // alike, not the angle.
+  EXPECT_TRUE(acts("ft_bias_drift") & force);
+  EXPECT_TRUE(acts("encoder_offset") & force);
+  EXPECT_FALSE(acts("stiffness_scale") & force);
+  EXPECT_FALSE(acts("rod_length") & force);
+  EXPECT_TRUE(acts("stiffness_scale") & (1u << kContactNormal));
+  // The friction: the channel's predicted side alone.
+  for (const EffectCandidate& c : Catalogue())
+    if (c.effect == "contact_friction") {
+      EXPECT_EQ(OwnRows(c), 0u);
+      EXPECT_EQ(PredictedRows(c), force);
+    }
+  // A candidate without a declaration (or with a malformed one) is an error
+  // naming it, not a candidate pinned to the reference everywhere.
+  std::vector<EffectCandidate> bad = Catalogue();
+  bad.push_back({"new_effect", "x", "1", 1.0});
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  EXPECT_NE(error.find("new_effect"), std::string::npos) << error;
+  bad.back().acts = {{kMoment, kPredictedSide, "r"}, {kMoment, kMeasuredSide, "r"}};
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  EXPECT_NE(error.find("twice"), std::string::npos) << error;
+  bad.back().acts = {{kMoment, 0, "r"}};
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  bad.back().acts = {{kNumChannels, kMeasuredSide, "r"}};
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  bad.back().acts = {{kMoment, kPredictedSide, ""}};
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  bad.back().acts = {{kMoment, kPredictedSide, "r"}};
+  EXPECT_TRUE(CheckDeclarations(bad, &error)) << error;
+}
+
+struct LoadedScenario {
+  LogData data;
+  config::SystemConfig model;
+  DiagnoseOptions options;
+  bool ok = false;
+  std::string error;
+};
+
+// As DiagnoseScenario: the test's grid, the scenario's own config.
+LoadedScenario LoadScenario(const std::string& scenario,
+                            const std::vector<std::string>& overrides) {
+  LoadedScenario l;
+  const testing::ScenarioRun& run = testing::Simulated(scenario, overrides);
+  if (!run.ok) {
+    l.error = run.error;
+    return l;
+  }
+  if (!LoadLogData(run.dir, io::BagTopics(), run.system, &l.data, &l.error)) return l;
+  l.options.folds = 4;
+  l.options.coarse_points = 9;
+  l.options.fine_points = 5;
+  const ReplayOptions from_config = ReplayOptions::FromConfig(run.system);
+  l.options.replay.moment_model_std_N_m = from_config.moment_model_std_N_m;
+  l.options.replay.moment_model_rel_std = from_config.moment_model_rel_std;
+  l.model = run.system;
+  l.model.medium = run.scenario.medium;
+  l.ok = true;
+  return l;
+}
+
+bool SameRows(const std::vector<ResidualRow>& a, const std::vector<ResidualRow>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i)
+    if (a[i].t_s != b[i].t_s || a[i].z != b[i].z || a[i].regimes != b[i].regimes)
+      return false;
+  return true;
+}
+
+// calib_yaw seed 1 (20 s, clean): the turning ROV whose contact-force channel
+// the rod length closed through the moved contact points (docs/diagnosis.md).
+// Every candidate's replay away from the model's value, composed with the
+// model's replay: the channels it does not declare are the model's rows to
+// the bit, those it declares its own; the friction's are the model's
+// measured side at its μ. And the composition is not idle: the rod length's
+// own replay moves the contact-force rows (which frames are scored, the
+// line they are measured against).
+TEST(DiagnoseRows, UndeclaredChannelsKeepTheReferenceRows) {
+  const LoadedScenario l = LoadScenario("calib_yaw", {"duration_s=20", "seed=1"});
+  ASSERT_TRUE(l.ok) << l.error;
+  const EffectValues v0 = ModelValues(l.model);
+  const ReplayResult base = Replay(l.data, l.model, v0, l.options.replay);
+  ASSERT_FALSE(base.channels[kContactForce].empty());
+  bool rod_length_moves_the_force = false;
+  for (const EffectCandidate& c : Catalogue()) {
+    EffectValues w = v0;
+    double* p[3] = {nullptr, nullptr, nullptr};
+    if (c.effect == "encoder_offset") p[0] = &w.encoder_offset_ticks;
+    if (c.effect == "time_offset") p[0] = &w.time_offset_s;
+    if (c.effect == "stiffness_scale") p[0] = &w.stiffness_scale;
+    if (c.effect == "ft_bias_drift") p[0] = &w.ft_bias_drift_N_m_s;
+    if (c.effect == "quadratic_drag") p[0] = &w.drag_scale;
+    if (c.effect == "added_mass") p[0] = &w.added_mass_scale;
+    if (c.effect == "motor_backlash") p[0] = &w.backlash_rad;
+    if (c.effect == "tip_sphere_radius") p[0] = &w.tip_radius_m;
+    if (c.effect == "mocap_lever_arm") {
+      p[0] = &w.lever_arm_x_m;
+      p[1] = &w.lever_arm_y_m;
+      p[2] = &w.lever_arm_z_m;
+    }
+    if (c.effect == "tip_mass") p[0] = &w.tip_mass_kg;
+    if (c.effect == "rod_length") p[0] = &w.rod_length_m;
+    if (c.effect == "large_deflection") p[0] = &w.large_deflection;
+    if (c.effect == "higher_modes") p[0] = &w.higher_modes;
+    if (c.effect == "contact_friction") p[0] = &w.friction_mu;
+    ASSERT_NE(p[0], nullptr) << c.effect << ": a candidate this test does not move";
+    for (double* x : p) {
+      if (!x) continue;
+      *x = c.discrete ? 1.0 - *x
+                      : std::clamp(*x + 0.25 * c.half_range, c.min_value, c.max_value);
+    }
+    const ReplayResult own = Replay(l.data, l.model, w, l.options.replay, &base.contact);
+    const uint32_t mine = OwnRows(c), predicted = PredictedRows(c);
+    const ReplayResult rows = ComposeRows(own, base, mine, predicted, w.friction_mu);
+    for (int ch = 0; ch < kNumChannels; ++ch) {
+      const bool declared = mine & (1u << ch);
+      if (predicted & (1u << ch)) continue;  // below
+      EXPECT_TRUE(
+          SameRows(rows.channels[ch], declared ? own.channels[ch] : base.channels[ch]))
+          << c.effect << " " << ChannelName(ch);
+    }
+    EXPECT_EQ(rows.zero_offset_cost,
+              (mine & (1u << kMoment)) ? own.zero_offset_cost : base.zero_offset_cost)
+        << c.effect;
+    if (predicted & (1u << kContactForce)) {
+      const std::vector<ResidualRow>& f = rows.channels[kContactForce];
+      ASSERT_EQ(f.size(), base.force_rows.size()) << c.effect;
+      for (size_t i = 0; i < f.size(); ++i) {
+        const ReplayResult::ForceRow& r = base.force_rows[i];
+        EXPECT_EQ(f[i].t_s, base.channels[kContactForce][i].t_s);
+        EXPECT_EQ(f[i].regimes, base.channels[kContactForce][i].regimes);
+        EXPECT_EQ(f[i].z, (r.alpha + std::atan(w.friction_mu * r.slip)) / r.sigma);
+      }
+    }
+    if (c.effect == "rod_length")
+      rod_length_moves_the_force =
+          !SameRows(own.channels[kContactForce], base.channels[kContactForce]);
+  }
+  EXPECT_TRUE(rod_length_moves_the_force);
+}
+
+// The scoring itself: every ranked candidate's held-out gap in a channel it
+// does not declare is the reference's (its fit and held-out scores read the
+// same rows there). Tolerance: the quadratic interpolation of a constant
+// cost, exact but for rounding (1e-9 relative).
+TEST(DiagnoseRows, FitsScoreUndeclaredChannelsOnTheReferenceRows) {
+  const LoadedScenario l = LoadScenario("calib_yaw", {"duration_s=20", "seed=1"});
+  ASSERT_TRUE(l.ok) << l.error;
+  DiagnosisResult r;
+  std::string error;
+  ASSERT_TRUE(Diagnose(l.data, l.model, l.options, &r, &error)) << error;
+  ASSERT_FALSE(r.ranking.empty());
+  for (const EffectFit& f : r.ranking) {
+    const EffectCandidate* c = nullptr;
+    for (const EffectCandidate& e : Catalogue())
+      if (e.effect == f.effect) c = &e;
+    ASSERT_NE(c, nullptr) << f.effect;
+    const uint32_t declared = OwnRows(*c) | PredictedRows(*c);
+    ASSERT_EQ(f.channel_gap_after.size(), static_cast<size_t>(kNumChannels));
+    for (int ch = 0; ch < kNumChannels; ++ch) {
+      if (declared & (1u << ch)) continue;
+      const double b = f.channel_gap_before[ch];
+      EXPECT_NEAR(f.channel_gap_after[ch], b, 1e-9 * (1.0 + std::abs(b)))
+          << f.effect << " " << ChannelName(ch);
+      EXPECT_FALSE(f.channel_counted[ch]) << f.effect << " " << ChannelName(ch);
+    }
+  }
+}
+
+void ExpectSameGrid(const GapGrid& a, const GapGrid& b, int channel,
+                    const std::string& label) {
+  ASSERT_GT(a.channels.size(), static_cast<size_t>(channel)) << label;
+  ASSERT_GT(b.channels.size(), static_cast<size_t>(channel)) << label;
+  EXPECT_EQ(a.channels[channel].rows, b.channels[channel].rows) << label;
+  EXPECT_EQ(a.channels[channel].mean_z2, b.channels[channel].mean_z2) << label;
+  EXPECT_EQ(a.channels[channel].ljung_box_q, b.channels[channel].ljung_box_q) << label;
+  std::vector<const GapCell*> ca, cb;
+  for (const GapCell& c : a.cells)
+    if (c.channel == channel) ca.push_back(&c);
+  for (const GapCell& c : b.cells)
+    if (c.channel == channel) cb.push_back(&c);
+  ASSERT_EQ(ca.size(), cb.size()) << label;
+  for (size_t i = 0; i < ca.size(); ++i) {
+    EXPECT_EQ(ca[i]->regime, cb[i]->regime) << label;
+    EXPECT_EQ(ca[i]->band, cb[i]->band) << label;
+    EXPECT_EQ(ca[i]->dof, cb[i]->dof) << label;
+    EXPECT_EQ(ca[i]->energy, cb[i]->energy) << label;
+  }
+}
+
+bool SameGrid(const GapGrid& a, const GapGrid& b, int channel) {
+  if (a.channels[channel].mean_z2 != b.channels[channel].mean_z2) return false;
+  std::vector<double> ea, eb;
+  for (const GapCell& c : a.cells)
+    if (c.channel == channel) ea.push_back(c.energy);
+  for (const GapCell& c : b.cells)
+    if (c.channel == channel) eb.push_back(c.energy);
+  return ea == eb;
+}
+
+// pool_wall seed 1 (16 s) with the rod 10 % stiffer: the stiffness is
+// selected. The `after` grid is on the rows it was scored on: the channels
+// it declares from its replay, the others (θ, the IMU, the contact force)
+// the model's, cell for cell; the stiffness's own replay moves some of
+// those (its ψ = Γ/c moves the θ rows' deflection bin, its points which
+// contact frames are scored), which the grid no longer shows as its effect.
+TEST(DiagnoseRows, AfterGridIsOnTheRowsTheSelectionScored) {
+  const LoadedScenario l = LoadScenario(
+      "pool_wall", {"duration_s=16", "seed=1", "effects.stiffness_scale.enabled=true",
+                    "effects.stiffness_scale.value=1.1"});
+  ASSERT_TRUE(l.ok) << l.error;
+  DiagnosisResult r;
+  std::string error;
+  ASSERT_TRUE(Diagnose(l.data, l.model, l.options, &r, &error)) << error;
+  ASSERT_EQ(r.selected.size(), 1u);
+  ASSERT_EQ(r.selected.front().effect, "stiffness_scale");
+  const EffectCandidate* c = nullptr;
+  for (const EffectCandidate& e : Catalogue())
+    if (e.effect == "stiffness_scale") c = &e;
+  ASSERT_NE(c, nullptr);
+  EffectValues w = ModelValues(l.model);
+  w.stiffness_scale = r.selected.front().value;
+  const ReplayResult own =
+      Replay(l.data, l.model, w, l.options.replay, &r.baseline.contact);
+  const GapGrid expected = ComputeGapGrid(
+      ComposeRows(own, r.baseline, OwnRows(*c), PredictedRows(*c), w.friction_mu),
+      l.options.gap);
+  const GapGrid raw = ComputeGapGrid(own, l.options.gap);
+  bool raw_differs = false;
+  for (int ch = 0; ch < kNumChannels; ++ch) {
+    ExpectSameGrid(r.after, expected, ch, std::string("after ") + ChannelName(ch));
+    if (OwnRows(*c) & (1u << ch)) continue;
+    ExpectSameGrid(r.after, r.before, ch, std::string("before ") + ChannelName(ch));
+    raw_differs = raw_differs || !SameGrid(raw, r.before, ch);
+  }
+  EXPECT_TRUE(raw_differs);
+  // The moment, which the stiffness acts on: its replay's prediction.
+  ASSERT_EQ(r.moment_after.size(), own.moment_pred.size());
+  for (size_t i = 0; i < own.moment_pred.size(); ++i)
+    if (!std::isnan(own.moment_pred[i])) EXPECT_EQ(r.moment_after[i], own.moment_pred[i]);
+}
+
 }  // namespace
 }  // namespace feeler::diagnosis

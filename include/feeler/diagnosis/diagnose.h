@@ -31,6 +31,11 @@
 // the IMU's gap, and that gap is no measure of how much of its own
 // channels' gap it closes.
 //   σ              jackknife of the K fold estimates.
+// Rows: every candidate declares the channels its parameters act on
+// (EffectCandidate::acts, from the effect's physics). Its replays are scored
+// on their own rows in those channels and on the reference's rows in every
+// other (ComposeRows); the reference is the model's replay, or in the
+// forward selection the rows the selected effects were scored on.
 // A candidate is significant when its penalised gain is > 0 and it closes at
 // least min_closure of the held-out gap. The ranking
 // orders the candidates by penalised gain. The log has a significant gap when
@@ -40,13 +45,14 @@
 // value; the candidates with a positive penalised gain alone are refitted on
 // top of it (gain, gap and closure against the model so far), and the best
 // joins while significant, up to max_selected effects. What the selected
-// effects leave is the `after` grid (its significant cells: the unexplained
-// gap, located). Confounding: a candidate whose held-out gain on top of a
-// selected effect falls below a fifth of its gain alone explains the same
-// residual (EffectFit::confounded_with).
+// effects leave is the `after` grid, on the rows the selection scored (its
+// significant cells: the unexplained gap, located). Confounding: a candidate whose
+// held-out gain on top of a selected effect falls below a fifth of its gain alone
+// explains the same residual (EffectFit::confounded_with).
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -59,6 +65,23 @@
 
 namespace feeler::diagnosis {
 
+/// The sides of a channel's rows: the measured side (the log's readings as
+/// the replay corrects, places or rotates them: θ decoded, Γ, the contact
+/// points, the force's angle from the fused wall normal in A) and the
+/// predicted side (the model's prediction of them).
+enum RowSide : uint8_t {
+  kMeasuredSide = 1,
+  kPredictedSide = 2,
+};
+
+/// A channel a candidate's parameters act on, the side(s) they act on, and
+/// the physical reason (docs/diagnosis.md, "What each candidate acts on").
+struct ChannelAct {
+  int channel = 0;
+  uint8_t sides = 0;  ///< RowSide bits, at least one.
+  std::string reason;
+};
+
 struct EffectCandidate {
   std::string effect;     ///< SYSTEM.md §10 id.
   std::string parameter;  ///< Its parameter's name.
@@ -70,6 +93,12 @@ struct EffectCandidate {
   /// A vector (the lever arm's x, y, z): fitted component by component,
   /// each over the same grid, then scored held out at the folds' vectors.
   int components = 1;
+  /// The channels the parameters act on (each once). The scoring takes these
+  /// channels' rows from the candidate's replay and every other channel's
+  /// from the reference (ComposeRows): a replay moves channels outside the
+  /// effect's physics too (which contact frames are scored, the fused line
+  /// the force is measured against), and such a move is no evidence for it.
+  std::vector<ChannelAct> acts;
 };
 
 /// The candidates: encoder_offset, time_offset, stiffness_scale,
@@ -79,6 +108,33 @@ struct EffectCandidate {
 /// higher_modes (a switch: the free rod through the modal model; fitted only
 /// where the stream's Nyquist frequency lies above the second mode's).
 const std::vector<EffectCandidate>& Catalogue();
+
+/// Whether every candidate declares what it acts on: at least one channel,
+/// each a valid channel once, with a side and a reason; false names the
+/// first candidate that does not (DiagnoseOptions::IsValid checks the
+/// catalogue: an undeclared candidate is an error, not a silent pin).
+bool CheckDeclarations(const std::vector<EffectCandidate>& candidates,
+                       std::string* error);
+
+/// The channels (bit c) whose rows a candidate is scored on from its own
+/// replay: those it acts on, except the contact-force channel when it acts
+/// on its predicted side alone. The replay keeps the two sides apart only
+/// there (ReplayResult::force_rows): elsewhere a channel acted on from
+/// either side takes the replay's rows.
+uint32_t OwnRows(const EffectCandidate& candidate);
+/// The channels whose predicted side alone the candidate acts on, of those
+/// the replay keeps apart (the contact-force channel): the reference's
+/// measured side (α, ŝ, σ per row) at the replay's friction μ.
+uint32_t PredictedRows(const EffectCandidate& candidate);
+
+/// The rows a candidate (or a set of selected effects) is scored on: per
+/// channel, `own`'s (its replay) where `own_mask` has it and `ref`'s
+/// elsewhere; a channel of `predicted_mask` outside `own_mask` takes `ref`'s
+/// rows at friction `mu` (SetFriction). A channel goes with what belongs to
+/// it: the moment's zero profile and predicted moments, the IMU channels'
+/// biases and row autocorrelation, the contact force's ForceRows.
+ReplayResult ComposeRows(ReplayResult own, const ReplayResult& ref, uint32_t own_mask,
+                         uint32_t predicted_mask, double mu);
 
 /// A candidate at a given value (the reported unit: the rod's C_D and C_A
 /// for drag and added mass; a vector candidate takes all its components).
@@ -164,7 +220,10 @@ struct EffectFit {
 struct DiagnosisResult {
   ReplayResult baseline;  ///< The model's replay.
   GapGrid before;         ///< Its grid.
-  GapGrid after;  ///< The grid with the selected effects at their values (in sample).
+  /// The grid with the selected effects at their values (in sample), on the
+  /// rows the selection scored them on: each selected effect's replay in the
+  /// channels it acts on, the rows before it elsewhere (ComposeRows).
+  GapGrid after;
   /// ReplayResult::moment_pred of the replay with the selected effects (the
   /// model's when none is selected).
   std::vector<double> moment_after;
