@@ -35,6 +35,16 @@ std::string BandName(const diagnosis::GapCell& c) {
 
 // "value ± σ": a vector candidate as (x, y, z) ± (σx, σy, σz), "n/o" for a
 // component the log does not observe.
+// The cell of `grid` at c's channel, regime and band (the after grid's cells
+// are not those of the grid before one for one: a regime or band with no
+// rows in one of them has no cell there); null: none.
+const diagnosis::GapCell* SameCell(const diagnosis::GapGrid& grid,
+                                   const diagnosis::GapCell& c) {
+  for (const diagnosis::GapCell& a : grid.cells)
+    if (a.channel == c.channel && a.regime == c.regime && a.band == c.band) return &a;
+  return nullptr;
+}
+
 std::string ValueText(const diagnosis::EffectFit& f) {
   if (f.component_values.empty())
     return Fmt("%.5g", f.value) + " ± " + Fmt("%.2g", f.sigma);
@@ -172,10 +182,8 @@ nlohmann::ordered_json SummaryJson(const DiagnoseLogOptions& o,
     e["excess"] = c.excess;
     e["z"] = c.z;
     e["significant"] = c.significant;
-    const bool same = i < r.after.cells.size() && r.after.cells[i].channel == c.channel &&
-                      r.after.cells[i].regime == c.regime &&
-                      r.after.cells[i].band == c.band;
-    e["excess_after"] = same ? r.after.cells[i].excess : NAN;
+    const diagnosis::GapCell* after = SameCell(r.after, c);
+    e["excess_after"] = after ? after->excess : NAN;
     cells.push_back(e);
   }
   j["significant_cells"] = r.before.significant_cells;
@@ -531,7 +539,8 @@ std::string DiagnosisReport(const DiagnoseLogSummary& summary) {
   for (size_t i = 0; i < r.before.cells.size(); ++i) {
     const diagnosis::GapCell& c = r.before.cells[i];
     if (c.dof_effective < 4) continue;  // the significance rule's own bound
-    const double after = i < r.after.cells.size() ? r.after.cells[i].excess : NAN;
+    const diagnosis::GapCell* a = SameCell(r.after, c);
+    const double after = a ? a->excess : NAN;
     s << "| " << ChannelName(c.channel) << " | " << RegimeName(c.regime) << " | "
       << BandName(c) << " | " << c.dof << " | " << Fmt("%.1f", c.dof_effective) << " | "
       << Fmt("%.3g", c.excess) << (c.significant ? " ★" : "") << " | "

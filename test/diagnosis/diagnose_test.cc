@@ -880,5 +880,40 @@ TEST(DiagnoseRows, AfterGridIsOnTheRowsTheSelectionScored) {
     if (!std::isnan(own.moment_pred[i])) EXPECT_EQ(r.moment_after[i], own.moment_pred[i]);
 }
 
+// The report's "after" column takes the after grid's cell at the same
+// channel, regime and band: the two grids need not hold the same cells (a
+// regime without rows in one of them has no cell there), and by index the
+// column showed a neighbouring cell's excess.
+TEST(DiagnoseRows, ReportMatchesTheAfterCellsByChannelRegimeAndBand) {
+  pipeline::DiagnoseLogSummary s;
+  GapCell a;
+  a.channel = kMotor;
+  a.regime = 0;
+  a.band = 0;
+  a.dof = 10;
+  a.dof_effective = 10.0;
+  a.excess = 0.5;
+  GapCell b = a;
+  b.channel = kMoment;
+  b.regime = 1;
+  b.excess = 2.0;
+  s.result.before.cells = {a, b};
+  GapCell b_after = b;
+  b_after.excess = 0.25;
+  s.result.after.cells = {b_after};  // no motor cell after
+  const std::string report = pipeline::DiagnosisReport(s);
+  auto line = [&](const std::string& prefix) {
+    const size_t at = report.find(prefix);
+    if (at == std::string::npos) return std::string();
+    return report.substr(at, report.find('\n', at) - at);
+  };
+  const std::string motor = line(std::string("| ") + ChannelName(kMotor) + " | ");
+  const std::string moment = line(std::string("| ") + ChannelName(kMoment) + " | ");
+  ASSERT_FALSE(motor.empty()) << report;
+  ASSERT_FALSE(moment.empty()) << report;
+  EXPECT_NE(moment.find("| 0.25 |"), std::string::npos) << moment;
+  EXPECT_NE(motor.find("| nan |"), std::string::npos) << motor;
+}
+
 }  // namespace
 }  // namespace feeler::diagnosis
