@@ -196,6 +196,37 @@ bool TiltObserved(const LogData& data, const config::SystemConfig& model) {
   return rms > 3.0 * std::sqrt(2.0) * model.sensors.mocap.noise_std_rad;
 }
 
+// Whether the motion capture shows the body's heading varying beyond its
+// attitude noise: the RMS of the yaw about its circular mean above 3 √2
+// σ_rad, as TiltObserved. Without it the lever arm's x and y enter no
+// channel but through that noise: a constant R_WB shifts every pose and
+// contact point alike, and the accelerometer's ω̇×p + ω×(ω×p) is the yaw
+// noise's (pool_wall, corner, pillar: 3.4–4.3 mrad against 8.5; calib_yaw
+// 143 mrad). Fitted there, x and y came out 41–46 mm from the
+// accelerometer's residual, and the contact-force rows at that value moved
+// with the scored set (pool_wall drift 2e-4 N·m/s, seed 3: penalised gain
+// +4.0).
+bool HeadingObserved(const LogData& data, const config::SystemConfig& model) {
+  if (data.mocap.size() < 16) return false;
+  std::vector<double> yaw;
+  yaw.reserve(data.mocap.size());
+  double c = 0.0, s = 0.0;
+  for (const io::MocapRow& r : data.mocap) {
+    const Eigen::Vector3d x = r.q_WM * Eigen::Vector3d::UnitX();
+    yaw.push_back(std::atan2(x.y(), x.x()));
+    c += std::cos(yaw.back());
+    s += std::sin(yaw.back());
+  }
+  const double mean = std::atan2(s, c);
+  double ss = 0.0;
+  for (double y : yaw) {
+    const double d = std::remainder(y - mean, 2.0 * M_PI);
+    ss += d * d;
+  }
+  const double rms = std::sqrt(ss / yaw.size());
+  return rms > 3.0 * std::sqrt(2.0) * model.sensors.mocap.noise_std_rad;
+}
+
 }  // namespace
 
 // What each candidate acts on (EffectCandidate::acts): the channels its
@@ -579,6 +610,12 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
           c.discrete ? 1 : c.components * (o.coarse_points + o.fine_points) + o.folds;
   int done = 0;
   const bool tilt = TiltObserved(data, model);
+  const bool heading = HeadingObserved(data, model);
+  // The lever arm's components a log cannot show: z without tilt, x and y
+  // without the heading varying.
+  auto lever_blind = [&](const std::string& effect, int comp) {
+    return effect == "mocap_lever_arm" && (comp == 2 ? !tilt : !heading);
+  };
   // The rows a candidate is scored on at `w` against the reference rows
   // `ref`: its replay's in the channels it acts on, ref's elsewhere
   // (ComposeRows). Without it the contact-force channel, whose prediction is
@@ -819,8 +856,9 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     for (int comp = 0; comp < cand.components; ++comp) {
       double range = 0.0;
       const double p0 = *Parameter(&cur, cand.effect, comp);
-      // The lever arm's z needs the body to tilt (TiltObserved): not fitted.
-      const bool blind = cand.effect == "mocap_lever_arm" && comp == 2 && !tilt;
+      // The lever arm's z needs the body to tilt (TiltObserved), its x and y
+      // the heading to vary (HeadingObserved): else not fitted.
+      const bool blind = lever_blind(cand.effect, comp);
       EffectFit f;
       if (!blind) {
         f = fit_candidate(cand, cur, ref_rows, ref, comp, &range, fit_mask);
@@ -862,7 +900,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   // A candidate at a given value (DiagnoseOptions::evaluate), in the
   // reported unit: one replay, every fold scored at that value against the
   // model, penalised by the parameters the candidate's fit would take (the
-  // lever arm's z only where the body tilts).
+  // lever arm's z only where the body tilts, x and y where the heading varies).
   auto evaluate_at = [&](const CandidateValue& cv) {
     const EffectCandidate* cand = nullptr;
     for (const EffectCandidate& c : Catalogue())
@@ -880,7 +918,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       EffectValues m = v0;
       const double p0 = *Parameter(&m, cand->effect, comp);
       *Parameter(&w, cand->effect, comp) = x;
-      const bool observed = !(cand->effect == "mocap_lever_arm" && comp == 2 && !tilt);
+      const bool observed = !lever_blind(cand->effect, comp);
       parameters += observed;
       if (cand->components > 1) {
         fit.component_names.push_back(cand->parameter + (comp < 3 ? kAxis[comp] : ""));

@@ -804,6 +804,12 @@ TEST(DiagnoseRows, FitsScoreUndeclaredChannelsOnTheReferenceRows) {
           << f.effect << " " << ChannelName(ch);
       EXPECT_FALSE(f.channel_counted[ch]) << f.effect << " " << ChannelName(ch);
     }
+    // The ROV turns (heading RMS 143 mrad): the lever arm's x, y are fitted.
+    if (f.effect == "mocap_lever_arm") {
+      ASSERT_EQ(f.component_observable.size(), 3u);
+      EXPECT_TRUE(f.component_observable[0]);
+      EXPECT_TRUE(f.component_observable[1]);
+    }
   }
 }
 
@@ -874,6 +880,15 @@ TEST(DiagnoseRows, AfterGridIsOnTheRowsTheSelectionScored) {
     raw_differs = raw_differs || !SameGrid(raw, r.before, ch);
   }
   EXPECT_TRUE(raw_differs);
+  // The ROV holds its yaw (the heading's RMS 3.4 mrad against the gate's
+  // 8.5): the lever arm's x, y are not fitted (none of its components is
+  // observed), so it is not significant, whatever its rows do.
+  for (const EffectFit& f : r.ranking)
+    if (f.effect == "mocap_lever_arm") {
+      ASSERT_EQ(f.component_observable.size(), 3u);
+      for (bool observed : f.component_observable) EXPECT_FALSE(observed);
+      EXPECT_FALSE(f.significant);
+    }
   // The moment, which the stiffness acts on: its replay's prediction.
   ASSERT_EQ(r.moment_after.size(), own.moment_pred.size());
   for (size_t i = 0; i < own.moment_pred.size(); ++i)
