@@ -38,6 +38,11 @@ RodBaseMotion MakeRodBaseMotion(double yaw, const Eigen::Vector3d& nu,
   return b;
 }
 
+Eigen::Vector2d FreeRodBaseForce(double gamma_N_m, double psi_rad, double length_m) {
+  const double f = gamma_N_m / length_m;
+  return Eigen::Vector2d(-f * std::sin(psi_rad), f * std::cos(psi_rad));
+}
+
 RodDynamics::RodDynamics(const config::RodConfig& rod, const config::TipConfig& tip,
                          const config::ModelEffects& effects, double fluid_density_kg_m3,
                          const RodStatics::Options& statics_options)

@@ -2,7 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
+
+#include "common/scenario_run.h"
+#include "feeler/sensors/haptic_decoder.h"
+#include "feeler/sensors/haptic_frame.h"
+#include "feeler/sim/scenario.h"
+#include "feeler/sim/simulator.h"
 
 namespace feeler::model {
 namespace {
@@ -129,6 +137,78 @@ TEST(RodDynamics, BaseMotionFromTheRovState) {
   EXPECT_NEAR(b.angular_acceleration, 0.3, 1e-15);
   EXPECT_TRUE(b.v_WA.isApprox(Eigen::Vector2d(-0.15, 0.0), 1e-12));
   EXPECT_TRUE(b.a_WA.isApprox(Eigen::Vector2d(0.0, -0.075), 1e-12));
+}
+
+// The lumped free rod's force on the sensor: the shear Γ/L across the chord,
+// by hand at Γ = 49.1 mN·m, ψ = 0.1 rad, L = 0.491 m: |F| = 0.1 N at
+// 90° + 0.1 rad from x_A; a negative moment reverses it.
+TEST(RodDynamics, FreeRodBaseForceIsTheShearAcrossTheChord) {
+  const Eigen::Vector2d f = FreeRodBaseForce(0.0491, 0.1, 0.491);
+  EXPECT_NEAR(f.x(), -0.1 * std::sin(0.1), 1e-15);
+  EXPECT_NEAR(f.y(), 0.1 * std::cos(0.1), 1e-15);
+  const Eigen::Vector2d g = FreeRodBaseForce(-0.0491, -0.1, 0.491);
+  EXPECT_NEAR(g.x(), -0.1 * std::sin(0.1), 1e-15);
+  EXPECT_NEAR(g.y(), -0.1 * std::cos(0.1), 1e-15);
+}
+
+// Against the simulator's own free frames: calib_yaw's first 1.5 s (the ROV
+// turns from rest at once, the free rod bent by its drag and inertia up to
+// Γ ≈ 11 mN·m: the decoder's zero frames), the FT's noise set to 0 (its
+// zero offset is 5 σ · N(0, 1), so 0 too). Each free frame's raw (Fx, Fy)
+// against FreeRodBaseForce at the truth's Γ and ψ. Tolerance 4e-4 N: the
+// frame's fields round each channel to 1e-4 V (±5e-5 V), which the
+// calibration rows of Fx, Fy (Σ|C_ij| 6.8 and 5.7) turn into at most 3.4e-4
+// and 2.9e-4 N; the force itself reaches 20 mN (asserted above 10 mN, so
+// that the comparison is not of zeros).
+TEST(RodDynamics, FreeRodBaseForceIsTheSimulatorsFreeWrench) {
+  sim::Scenario scenario;
+  config::SystemConfig system;
+  std::string error;
+  ASSERT_TRUE(sim::LoadScenario(
+      testing::ScenarioPath("calib_yaw"),
+      {"duration_s=1.5", "seed=1", "config.sensors.ft.noise_std=[0,0,0,0,0,0]"},
+      &scenario, &system, &error))
+      << error;
+  auto sim = sim::Simulator::Create(
+      scenario, system, sim::ScenarioDirectory(testing::ScenarioPath("calib_yaw")),
+      &error);
+  ASSERT_NE(sim, nullptr) << error;
+  struct Listener : sim::SimulationListener {
+    std::vector<std::string> frames;
+    std::vector<sim::AntennaTruth> truth;
+    void OnHaptic(int64_t, const char* frame, const sim::AntennaTruth& t) override {
+      frames.emplace_back(frame);
+      truth.push_back(t);
+    }
+    void OnMotorCommand(int64_t, int, int) override {}
+    void OnMocap(int64_t, const Eigen::Vector3d&, const Eigen::Quaterniond&) override {}
+    void OnImu(int64_t, const Eigen::Vector3d&, const Eigen::Vector3d&) override {}
+    void OnDepth(int64_t, double) override {}
+    void OnTruePose(int64_t, const Eigen::Isometry3d&) override {}
+  } l;
+  sim->AddListener(&l);
+  while (sim->Step()) {
+  }
+  ASSERT_TRUE(sim->error().empty()) << sim->error();
+  const sensors::HapticDecoder decoder(
+      sensors::HapticDecoder::Options::FromConfig(system));
+  int free_frames = 0;
+  double max_force = 0.0, max_err = 0.0;
+  for (size_t k = 0; k < l.frames.size(); ++k) {
+    if (l.truth[k].contact) continue;
+    sensors::RawHapticFrame raw;
+    ASSERT_EQ(sensors::ParseHapticFrame(l.frames[k], decoder.options().limits, &raw),
+              sensors::FrameError::kNone);
+    const sensors::Wrench w = decoder.RawWrench(raw);
+    const Eigen::Vector2d f =
+        FreeRodBaseForce(l.truth[k].gamma_N_m, l.truth[k].psi_rad, system.rod.length_m);
+    max_err = std::max(max_err, (w.head<2>() - f).cwiseAbs().maxCoeff());
+    max_force = std::max(max_force, f.norm());
+    ++free_frames;
+  }
+  EXPECT_GE(free_frames, 100);  // 77 Hz over 1.5 s, no wall within reach
+  EXPECT_GT(max_force, 0.01);
+  EXPECT_LT(max_err, 4e-4);
 }
 
 }  // namespace

@@ -68,6 +68,15 @@ RodBaseMotion MakeRodBaseMotion(double yaw, const Eigen::Vector3d& nu,
                                 const Eigen::Vector3d& p_BA, double theta,
                                 double theta_dot, double theta_ddot);
 
+/// The force (N, in A: x_A along the undeflected rod) that the lumped free
+/// rod (SYSTEM.md §6) applies to the sensor at its base: the shear Γ / L
+/// across the chord at deflection ψ, −Γ/L sin ψ along x_A and Γ/L cos ψ
+/// along y_A, as the simulator's free frames carry it (sim/simulator.cc).
+/// The decoder zeroes the wrench on its first frames: a rod bent then (drag
+/// and inertia as the ROV starts to move) leaves this force in the zero of
+/// every later frame, as its Γ in the moment's.
+Eigen::Vector2d FreeRodBaseForce(double gamma_N_m, double psi_rad, double length_m);
+
 class RodDynamics {
  public:
   /// fluid_density_kg_m3: SystemConfig::fluid_density() (water 1000, air 1.2).
