@@ -404,8 +404,14 @@ void ContactForceRows(
     const std::vector<size_t>& contact_idx, const std::vector<ResidualRow>& contact_rows,
     const std::vector<bool>& valid, const std::vector<Eigen::Vector2d>& line_normal,
     const std::vector<double>& line_angle_var, const config::SystemConfig& cfg, double mu,
-    const ReplayOptions& o, std::vector<ResidualRow>* rows,
-    std::vector<ReplayResult::ForceRow>* force_rows) {
+    const Eigen::Vector2d& zero_force, const ReplayOptions& o,
+    std::vector<ResidualRow>* rows, std::vector<ReplayResult::ForceRow>* force_rows) {
+  // Floors for a configuration without noise (every σ set to 0): the slip's
+  // standard error and the angle's σ would be 0, the slip's sign 0/0 and z
+  // infinite. 1 µm/s and 1 µrad are far below any real sensor's (FT 5 mN at
+  // 0.3 N: 17 mrad; the tip points' 1 mm over 0.2 s: 5 mm/s).
+  constexpr double kMinSlipStd_m_s = 1e-6;
+  constexpr double kMinAngleStd_rad = 1e-6;
   const double sx = cfg.sensors.ft.noise_std[0], sy = cfg.sensors.ft.noise_std[1];
   const double yaw_var =
       cfg.sensors.mocap.noise_std_rad * cfg.sensors.mocap.noise_std_rad;
@@ -429,44 +435,53 @@ void ContactForceRows(
     if (!(n3.head<2>().norm() > 0.5)) continue;
     const Eigen::Vector2d n_A = n3.head<2>().normalized();
     const Eigen::Vector2d t_A(-n_A.y(), n_A.x());
-    const Eigen::Vector2d F(frames[i].wrench_A[0], frames[i].wrench_A[1]);
+    // The measured force with the zero's share of the free rod's force back.
+    const Eigen::Vector2d F =
+        Eigen::Vector2d(frames[i].wrench_A[0], frames[i].wrench_A[1]) + zero_force;
     const double Fn = F.dot(n_A), Ft = F.dot(t_A), F2 = F.squaredNorm();
-    if (!(Fn > min_force)) continue;
+    if (!(Fn > min_force) || !(F2 > 0.0)) continue;
     // The tip's slip velocity along the wall: the slope of its tap's tip
     // points (along t_W) against time within ±slip_window_s, and its
-    // standard error from the points' covariance along t_W.
-    // A tap's frames are consecutive in contact_idx (frame order).
+    // standard error from the points' covariance along t_W. A tap's frames
+    // are consecutive in contact_idx (frame order, so in time order): the
+    // scan walks out from a to the window's ends, not over the whole tap.
+    // Shaft-flagged frames are not the tip's points and are left out.
     double sw = 0.0, st = 0.0, stt = 0.0, su = 0.0, stu = 0.0, var_u = 0.0;
-    size_t first = a;
-    while (first > 0 && loc[contact_idx[first - 1]].point.tap == r.point.tap) --first;
-    for (size_t b = first; b < n; ++b) {
+    const Eigen::Vector3d t3(t_W.x(), t_W.y(), 0.0);
+    auto add = [&](size_t b) {
       const size_t j = contact_idx[b];
-      if (loc[j].point.tap != r.point.tap) break;
+      if (loc[j].point.flags & contact::kShaftContact) return;
       const double dt = t_frame[j] - t_frame[i];
-      if (std::abs(dt) > o.slip_window_s) continue;
       const double u = t_W.dot((loc[j].point.p_WT - r.point.p_WT).head<2>());
-      const Eigen::Vector3d t3(t_W.x(), t_W.y(), 0.0);
       var_u += t3.dot(loc[j].point.cov_W * t3);
       sw += 1.0;
       st += dt;
       stt += dt * dt;
       su += u;
       stu += dt * u;
-    }
+    };
+    auto in_window = [&](size_t b) {
+      const size_t j = contact_idx[b];
+      return loc[j].point.tap == r.point.tap &&
+             std::abs(t_frame[j] - t_frame[i]) <= o.slip_window_s;
+    };
+    for (size_t b = a; b > 0 && in_window(b - 1); --b) add(b - 1);
+    for (size_t b = a; b < n && in_window(b); ++b) add(b);
     const double det = sw * stt - st * st;
     if (sw < 3 || !(det > 0)) continue;
     const double v = (sw * stu - st * su) / det;
-    const double var_v = var_u / sw * sw / det;
+    const double var_v =
+        std::max(var_u / sw * sw / det, kMinSlipStd_m_s * kMinSlipStd_m_s);
     const double s = v / std::sqrt(v * v + var_v);
     const double alpha = std::atan2(Ft, Fn);
     const double alpha_pred = -std::atan(mu * s);
     // The FT's noise across the force, over |F|.
     const double cross2 = (sx * sx * F.y() * F.y() + sy * sy * F.x() * F.x()) / F2;
-    // Not in σ: the rod's own loads in contact (its drag, inertia and added
-    // mass as the base moves), which lean the force at the base too (on
-    // calib_yaw, the ROV turning, by 0.058 rad rms per frame from the truth's
-    // normal against 0.016 of FT noise; docs/diagnosis.md).
-    const double var = cross2 / F2 + line_angle_var[a] + yaw_var;
+    // Not in σ: the rod's own drag, inertia and added mass in contact (the
+    // simulator holds the tip quasi-statically: its force is along the
+    // wall's normal whatever the base does, docs/diagnosis.md).
+    const double var = std::max(cross2 / F2 + line_angle_var[a] + yaw_var,
+                                kMinAngleStd_rad * kMinAngleStd_rad);
     ResidualRow row = contact_rows[a];
     row.z = (alpha - alpha_pred) / std::sqrt(var);
     rows->push_back(row);
@@ -1247,6 +1262,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   bool rod_started = false;
   const size_t n_zero = static_cast<size_t>(std::max(1, cfg.decoder.bias_samples));
   double zero_sum = 0.0;
+  Eigen::Vector2d zero_force_sum = Eigen::Vector2d::Zero();
   int zero_count = 0;
   for (size_t i = 0; i < n; ++i) {
     const double ti = t_frame[i];
@@ -1319,6 +1335,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     // moment over the same frames is taken off its prediction.
     if (i < n_zero) {
       zero_sum += gamma_pred;
+      zero_force_sum += model::FreeRodBaseForce(gamma_pred, rod.psi(), cfg.rod.length_m);
       ++zero_count;
     }
     const double gamma_zero = zero_count > 0 ? zero_sum / zero_count : 0.0;
@@ -1483,8 +1500,13 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
       row.z = res[a] / sig[a];
       out.channels[kContactNormal].push_back(row);
     }
+    // The same zero's share of (Fx, Fy): the free rod's base force over the
+    // decoder's frames (calib_yaw: the ROV turns from the start, Γ up to
+    // 11 mN·m in them, F_y off by −6 mN for the whole log).
+    out.zero_force_N = zero_count > 0 ? Eigen::Vector2d(zero_force_sum / zero_count)
+                                      : Eigen::Vector2d::Zero();
     ContactForceRows(loc, frames, t_frame, contact_idx, contact_rows, ok, line_normal,
-                     line_angle_var, cfg, values.friction_mu, o,
+                     line_angle_var, cfg, values.friction_mu, out.zero_force_N, o,
                      &out.channels[kContactForce], &out.force_rows);
   }
   if (mission) ImuChannels(data, cfg, o, t_first, frame_row, frame_has_row, &out);

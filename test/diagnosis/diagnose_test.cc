@@ -525,6 +525,31 @@ TEST(DiagnoseMission, CleanLogsDoNotSelectTheFriction) {
   }
 }
 
+// calib_yaw turns from the start: the decoder's zero frames (its first 50,
+// 0.65 s) hold the free rod bent by its own drag and inertia (Γ up to
+// 11 mN·m, mean 3 mN·m), so every later F_y reads 6 mN low and the contact
+// force leaned from the wall's normal by +0.025 rad on average (mean z²
+// 2.44 at 20 s; 5 significant cells). The channel adds the model's free-rod
+// force over those frames back (replay.cc, FreeRodBaseForce): seed 1 reads
+// clean. The verb on the same 16 s log: 226 rows, mean z² 1.22 and no
+// significant cell (without the zero's force: 2.70, 5 cells). Bounds as the
+// clean pool_wall/corner test's (0.5–1.6: the zero's lean alone gives 2.4
+// at 20 s, a friction of 0.1 gives 10 and more), rows from 150.
+TEST(DiagnoseMission, CleanTurningLogHasNoContactForceGap) {
+  const Diagnosed d = DiagnoseScenario("calib_yaw", {"duration_s=16", "seed=1"});
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_GT(d.result.before.channels.size(), static_cast<size_t>(kContactForce));
+  const ChannelStats& cf = d.result.before.channels[kContactForce];
+  EXPECT_GE(cf.rows, 150);
+  EXPECT_LT(cf.mean_z2, 1.6);
+  EXPECT_GT(cf.mean_z2, 0.5);
+  for (const GapCell& c : d.result.before.cells)
+    EXPECT_FALSE(c.channel == kContactForce && c.significant)
+        << "contact_force cell, regime " << c.regime << ", z " << c.z;
+  EXPECT_FALSE(d.result.significant_gap);
+  for (const EffectFit& f : d.result.selected) ADD_FAILURE() << "selected " << f.effect;
+}
+
 TEST(DiagnoseOptions, RejectsAnUnknownEffect) {
   DiagnoseOptions o;
   o.effects = {"time_offset", "warp_drive"};

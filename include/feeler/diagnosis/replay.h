@@ -31,7 +31,10 @@
 //    along the wall at v_s (the slope of its own tap's tip points against
 //    time within ±slip_window_s, along the line) carries a tangential force
 //    μ F_n against the slip, α = −atan(μ v_s / √(v_s² + σ_v²)); a
-//    frictionless tip (μ 0) pushes along the normal. σ² = σ_F⊥² / |F|² (the
+//    frictionless tip (μ 0) pushes along the normal. The measured force
+//    takes the decoder zero's share back: the model's free-rod base force
+//    (model::FreeRodBaseForce) over the zero frames, as the moment's zero
+//    takes the model's Γ over them. σ² = σ_F⊥² / |F|² (the
 //    FT's Fx, Fy noise across the force) + the line's angle variance + the
 //    mocap's yaw variance; frames with F_n below force_min_sigmas σ_F are
 //    not scored;
@@ -80,6 +83,7 @@
 // rod sees it.
 #pragma once
 
+#include <Eigen/Core>
 #include <array>
 #include <cstdint>
 #include <string>
@@ -255,6 +259,10 @@ struct ReplayResult {
   /// The FT zero's error profiled out of the moment rows (N·m).
   double zero_offset_N_m = 0.0;
   double zero_offset_cost = 0.0;  ///< Its prior's −2 log-likelihood.
+  /// The zero's share of (Fx, Fy) in A that the contact-force channel adds
+  /// back (N): the model's free-rod base force (model::FreeRodBaseForce)
+  /// averaged over the decoder's zero frames.
+  Eigen::Vector2d zero_force_N = Eigen::Vector2d::Zero();
   /// The IMU biases profiled out of the IMU rows (B; rad/s, m/s²).
   std::array<double, 3> imu_gyro_bias{}, imu_accel_bias{};
   /// Σ of the squared weights of the IMU channels' operator: gyro on a
