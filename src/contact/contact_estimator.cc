@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <unsupported/Eigen/MatrixFunctions>
 
 #include "feeler/common/stamp.h"
 #include "feeler/model/measurement_model.h"
@@ -32,6 +33,14 @@ using model::RotZ;
 // Jerk density of the constant-acceleration filter on θ (rad²/s⁵): the servo
 // reverses a 0.5 rad/s sweep in about 50 ms.
 constexpr double kThetaJerkDensity = 4.0e4;
+// Acceleration density of the servo's reference θ* (rad²/s³) in the filter
+// that runs the servo's closed loop for the free rod's drive (SYSTEM.md §5,
+// set_servo_drive): θ* is a random walk in its rate, whose steps are the
+// sweep's reversals (2 V, 0.4–2 rad/s, every 2–10 s) and a commanded move's
+// start and stop.
+constexpr double kReferenceAccelDensity = 50.0;
+// Substep of the free rod driven by the servo's loop (s): θ̈ held over each.
+constexpr double kServoSubstep = 0.001;
 // Acceleration density of the free-rod filter's model error (rad²/s³).
 constexpr double kRodModelAccelDensity = 0.02;
 // Longest substep of the free rod's RK4 (s): ω_n·dt ≈ 0.16 in water, 0.18 in
@@ -327,8 +336,26 @@ struct ContactEstimator::Filters {
         chi2_on(Chi2TwoDofLike(c.contact.on_sigma)),
         chi2_off(Chi2TwoDofLike(c.contact.off_sigma)),
         moment_y_std(c.sensors.ft.noise_std[4]),
-        max_angular_accel(c.sensors.mocap.max_angular_accel_rad_s2) {}
-
+        max_angular_accel(c.sensors.mocap.max_angular_accel_rad_s2) {
+    const config::MotorConfig& m = c.motor;
+    servo_loop = m.a0 > 0.0 && m.a1 >= 0.0 && m.b0 != 0.0 && m.steady_state_ratio > 0.0 &&
+                 std::isfinite(m.a0 + m.a1 + m.b0 + m.b1 + m.steady_state_ratio);
+    if (servo_loop) {
+      const double g = m.steady_state_ratio * m.a0 / m.b0;
+      const double b1 = m.use_zero ? m.b1 : 0.0;
+      servo_A(0, 1) = 1.0;
+      servo_A(2, 3) = 1.0;
+      servo_A(3, 0) = g;
+      servo_A(3, 2) = -m.a0;
+      servo_A(3, 3) = -m.a1;
+      const Eigen::RowVector4d C(0.0, 0.0, m.b0, b1);
+      servo_M.row(0) = C;
+      servo_M.row(1) = C * servo_A;
+      servo_M.row(2) = C * servo_A * servo_A;
+      servo_ratio = m.steady_state_ratio;
+      servo_b0 = m.b0;
+    }
+  }
   model::RodDynamics rod;
   double c;
   double omega;
@@ -342,9 +369,22 @@ struct ContactEstimator::Filters {
   // The ROV's largest angular acceleration (SYSTEM.md §3): bounds the yaw
   // acceleration taken from differenced rates.
   double max_angular_accel;
-  // θ filter: constant acceleration.
+  // θ filter: constant acceleration, (θ, θ̇, θ̈) and its covariance.
   Eigen::Vector3d th = Eigen::Vector3d::Zero();
   Eigen::Matrix3d Pth = Eigen::Matrix3d::Identity();
+  // The servo's loop G(s) = (b1 s + b0)/(s² + a1 s + a0) on θ* (SYSTEM.md
+  // §5): z = (θ*, θ̇*, x1, x2) with ẋ1 = x2, ẋ2 = −a0 x1 − a1 x2 + g θ*,
+  // θ = b0 x1 + b1 x2; θ* a random walk in its rate. It drives the free rod
+  // when `servo` (set_servo_drive).
+  bool servo = false;                                 // the drive on and the loop given
+  bool servo_loop = false;                            // the loop given (motor.a0, b0)
+  Eigen::Matrix4d servo_A = Eigen::Matrix4d::Zero();  // continuous dynamics
+  Eigen::Matrix<double, 3, 4> servo_M =
+      Eigen::Matrix<double, 3, 4>::Zero();  // z → θ, θ̇, θ̈
+  Eigen::Vector4d z = Eigen::Vector4d::Zero();
+  Eigen::Matrix4d Pz = Eigen::Matrix4d::Identity();
+  double servo_ratio = 1.0;  // steady θ / θ*
+  double servo_b0 = 1.0;
   // Free-rod filter: (ψ, ψ̇) of the rod (its mean in `rod`) and the FT zero's
   // drift (b, ḃ), with their joint covariance.
   Eigen::Vector2d bias = Eigen::Vector2d::Zero();
@@ -371,6 +411,12 @@ ContactEstimator::ContactEstimator(const config::SystemConfig& config)
       filters_(std::make_unique<Filters>(config)) {}
 
 ContactEstimator::~ContactEstimator() = default;
+
+void ContactEstimator::set_servo_drive(bool on) {
+  Filters& f = *filters_;
+  f.servo = on && f.servo_loop;
+  f.started = false;
+}
 
 int64_t ContactEstimator::SampleTime(int64_t stamp_ns) const {
   return common::StampSubSaturated(stamp_ns, offset_ns_);
@@ -407,6 +453,15 @@ void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
   f.started = true;
   f.th = Eigen::Vector3d(theta, 0.0, 0.0);
   f.Pth = Eigen::Vector3d(localiser_.theta_var(), 1.0, 100.0).asDiagonal();
+  if (f.servo) {
+    // At rest on θ: θ* = θ / ratio, x1 = θ / b0, its rate unknown within
+    // 1 rad/s (as the constant-acceleration filter's θ̇).
+    f.z = Eigen::Vector4d(theta / f.servo_ratio, 0.0, theta / f.servo_b0, 0.0);
+    f.Pz = Eigen::Vector4d(localiser_.theta_var() / (f.servo_ratio * f.servo_ratio), 1.0,
+                           localiser_.theta_var() / (f.servo_b0 * f.servo_b0),
+                           1.0 / (f.servo_b0 * f.servo_b0))
+               .asDiagonal();
+  }
   if (!f.bias.allFinite()) f.bias.setZero();
   if (!f.bias_y.allFinite()) f.bias_y.setZero();
   f.rod.SetState(localiser_.DeflectionFromMoment(gamma - f.bias[0]), 0.0);
@@ -558,8 +613,6 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
         f.has_pose_before ? BaseMotionOf(f.pose_before, f.yaw_accel, localiser_.p_BA(),
                                          f.th[0], th_dot, th_ddot)
                           : BaseMotion(th_dot, th_ddot);
-    const int steps = std::max(1, static_cast<int>(std::ceil(dt / kRodSubstep)));
-    for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
     Eigen::Matrix4d F = Eigen::Matrix4d::Identity();
     F(0, 1) = dt;
     F(1, 0) = -f.omega * f.omega * dt;
@@ -596,7 +649,8 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       f.P.leftCols<2>() *= k;
     }
 
-    // θ: constant-acceleration predict, gate and update.
+    // θ: constant-acceleration predict, gate and update (the rate and
+    // acceleration the push and the held rod use).
     Eigen::Matrix3d A;
     A << 1, dt, 0.5 * dt * dt, 0, 1, dt, 0, 0, 1;
     const double j = kThetaJerkDensity;
@@ -606,6 +660,28 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
         std::pow(dt, 3) / 6, dt * dt / 2, dt;
     f.th = A * f.th;
     f.Pth = A * f.Pth * A.transpose() + j * Qt;
+    // The servo's loop alongside: its state at the interval's start and its
+    // prediction, for the free rod's drive over the interval.
+    Eigen::Vector4d z_start, z_prior;
+    Eigen::Matrix4d P_start, P_prior, A_interval;
+    if (f.servo) {
+      // z ← e^{A dt} z, the process noise by Van Loan's exponential of
+      // [[−A, G q Gᵀ], [0, Aᵀ]] dt (G = e_θ̇*).
+      Eigen::Matrix<double, 8, 8> vl = Eigen::Matrix<double, 8, 8>::Zero();
+      vl.topLeftCorner<4, 4>() = -f.servo_A * dt;
+      vl(1, 5) = kReferenceAccelDensity * dt;
+      vl.bottomRightCorner<4, 4>() = f.servo_A.transpose() * dt;
+      const Eigen::Matrix<double, 8, 8> e = vl.exp();
+      A_interval = e.bottomRightCorner<4, 4>().transpose();
+      Eigen::Matrix4d Qd = A_interval * e.topRightCorner<4, 4>();
+      Qd = 0.5 * (Qd + Qd.transpose());
+      z_start = f.z;
+      P_start = f.Pz;
+      f.z = A_interval * f.z;
+      f.Pz = A_interval * f.Pz * A_interval.transpose() + Qd;
+      z_prior = f.z;
+      P_prior = f.Pz;
+    }
     const double innov = sensors::WrapAngle(sample.theta1 - f.th[0]);
     const double S = f.Pth(0, 0) + theta_var;
     // The servo cannot turn faster than its velocity limit (plus the encoder's
@@ -622,9 +698,67 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       f.th += K * innov;
       f.th[0] = sensors::WrapAngle(f.th[0]);
       f.Pth -= K * f.Pth.row(0);
+      if (f.servo) {
+        const Eigen::RowVector4d C = f.servo_M.row(0);
+        const double innov_z = sensors::WrapAngle(sample.theta1 - C * f.z);
+        const Eigen::Vector4d K_z =
+            f.Pz * C.transpose() / (C * f.Pz * C.transpose() + theta_var);
+        f.z += K_z * innov_z;
+        f.Pz -= K_z * (C * f.Pz);
+        f.Pz = 0.5 * (f.Pz + f.Pz.transpose());
+      }
       last_theta_ = sample.theta1;
       last_theta_ns_ = t_ns;
       reject_run_ = 0;
+    }
+    if (f.servo) {
+      // θ in (−π, π]: the loop's states shifted by the turn (θ* by
+      // 2π / ratio, x1 by 2π / b0 leave ẋ2 and the rates unchanged).
+      const double th_z = f.servo_M.row(0) * f.z;
+      const double turn = sensors::WrapAngle(th_z) - th_z;
+      if (turn != 0.0) {
+        f.z[0] += turn / f.servo_ratio;
+        f.z[2] += turn / f.servo_b0;
+        z_start[0] += turn / f.servo_ratio;
+        z_start[2] += turn / f.servo_b0;
+        z_prior[0] += turn / f.servo_ratio;
+        z_prior[2] += turn / f.servo_b0;
+      }
+    }
+    if (f.servo) {
+      // The servo's loop gives θ̇ and θ̈ through the interval (a reversal's
+      // θ̈ rises and falls within 2–3 frames: held from the interval's start
+      // it is wrong by most of its peak): the rod is stepped on the loop's
+      // mean trajectory from the interval's start smoothed by this frame's
+      // angle (z(t_prev | t), one Rauch–Tung–Striebel step: the reversal's
+      // first frame is seen in θ(t) before the rod's moment at t is
+      // predicted), the vehicle's part of the base motion at its constant
+      // accelerations.
+      const int steps = std::max(1, static_cast<int>(std::ceil(dt / kServoSubstep)));
+      const double h = dt / steps;
+      const Eigen::Matrix4d Ah = (f.servo_A * h).exp();
+      const double yaw_rate = base.angular_velocity - th_dot;
+      const double yaw_accel = base.angular_acceleration - th_ddot;
+      const Eigen::Matrix4d G = P_start * A_interval.transpose() *
+                                P_prior.ldlt().solve(Eigen::Matrix4d::Identity());
+      Eigen::Vector4d z = z_start + G * (f.z - z_prior);
+      const double theta0 = f.servo_M.row(0) * z;
+      for (int i = 0; i < steps; ++i) {
+        const double tau = i * h;
+        const Eigen::Vector3d th_i = f.servo_M * z;
+        model::RodBaseMotion b = base;
+        b.angle += th_i[0] - theta0 + yaw_rate * tau + 0.5 * yaw_accel * tau * tau;
+        b.angular_velocity = yaw_rate + yaw_accel * tau +
+                             std::clamp(th_i[1], -f.theta_dot_max, f.theta_dot_max);
+        b.angular_acceleration =
+            yaw_accel + std::clamp(th_i[2], -f.theta_ddot_max, f.theta_ddot_max);
+        b.v_WA += base.a_WA * tau;
+        f.rod.Step(h, b);
+        z = Ah * z;
+      }
+    } else {
+      const int steps = std::max(1, static_cast<int>(std::ceil(dt / kRodSubstep)));
+      for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
     }
     base_now = BaseMotion(std::clamp(f.th[1], -f.theta_dot_max, f.theta_dot_max),
                           std::clamp(f.th[2], -f.theta_ddot_max, f.theta_ddot_max));
@@ -632,7 +766,8 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     last_gamma_ns_ = t_ns;
     if (!std::isfinite(f.rod.psi()) || !std::isfinite(f.rod.psi_dot()) ||
         std::abs(f.rod.psi()) > options_.max_deflection_rad || !f.P.allFinite() ||
-        !f.th.allFinite() || !f.Pth.allFinite()) {
+        !f.th.allFinite() || !f.Pth.allFinite() || !f.z.allFinite() ||
+        !f.Pz.allFinite()) {
       // Diverged (an input the gates let through): restart at the sample.
       ++gates_.filter_divergences;
       ++gates_.reinitialisations;

@@ -19,6 +19,8 @@
 #include "feeler/config/system_config.h"
 #include "feeler/contact/contact_estimator.h"
 #include "feeler/contact/log_localiser.h"
+#include "feeler/model/motor.h"
+#include "feeler/model/rod_dynamics.h"
 #include "feeler/sensors/haptic_decoder.h"
 
 namespace feeler::contact {
@@ -277,6 +279,101 @@ TEST(ContactRelease, SlowNoisyOnsetsAreFoundAndEverySweepNoiseAndDampingVariatio
       {"corrugated", "corrugated", 1, 0.5, 0.01, {}, 0.985, 0.94},
   };
   CheckBoundaries(cases);
+}
+
+// The free rod swept by the servo (SYSTEM.md §5, §6) as the simulator drives
+// it: the servo's loop on a triangle reference at `speed` (rad/s) stepped at
+// 1 ms, the rod driven by its angle's differences, frames at 77 Hz with the
+// encoder's ticks and the FT's moment noise. Returns the rms of the estimator's
+// free-rod model error Γ_true − Γ_free (mN·m) on the frames where the servo
+// turns round (|θ̈| ≥ 2 rad/s²) and counts the frames taken for contact.
+struct FreeSweep {
+  double turn_rms_mNm = 0.0, steady_rms_mNm = 0.0;
+  int contact_frames = 0;
+};
+FreeSweep SweepFreeRod(double speed, bool servo_drive) {
+  config::SystemConfig c;
+  ContactEstimator estimator(c);
+  estimator.set_servo_drive(servo_drive);
+  model::MotorModel motor(c.motor, c.model, 1e-3);
+  model::RodDynamics rod(c.rod, c.tip, c.model, c.fluid_density());
+  const Eigen::Vector3d p_BA(c.joint.offset_m, 0.0, c.joint.height_m);
+  const double hi = 0.0, lo = -1.0, period = 2.0 * (hi - lo) / speed;
+  motor.Reset(hi);
+  const double tick = 2.0 * M_PI / c.motor.ticks_per_rev;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n01;
+  double th_prev = hi, thd_prev = 0.0, next_frame = 0.0;
+  double turn_ss = 0.0, steady_ss = 0.0;
+  int turn_n = 0, steady_n = 0;
+  FreeSweep out;
+  for (int k = 1; k <= 40000; ++k) {
+    const double t = 1e-3 * k;
+    const double ph = std::fmod(t, period) / period;
+    motor.Step(ph < 0.5 ? hi - 2.0 * ph * (hi - lo) : lo + (2.0 * ph - 1.0) * (hi - lo));
+    const double th = motor.output_angle();
+    const double thd = (th - th_prev) / 1e-3, thdd = (thd - thd_prev) / 1e-3;
+    th_prev = th;
+    thd_prev = thd;
+    rod.Step(1e-3,
+             model::MakeRodBaseMotion(0.0, Eigen::Vector3d::Zero(),
+                                      Eigen::Vector3d::Zero(), p_BA, th, thd, thdd));
+    if (t < next_frame) continue;
+    next_frame += 1.0 / 77.0;
+    sensors::HapticSample s;
+    s.stamp_ns = static_cast<int64_t>(std::llround(t * 1e9));
+    s.theta1 = tick * std::round(motor.theta() / tick);
+    s.wrench_A[4] = c.sensors.ft.noise_std[4] * n01(rng);
+    s.wrench_A[5] = rod.BaseMoment() + c.sensors.ft.noise_std[5] * n01(rng);
+    const ContactState& st = estimator.UpdateWithoutPose(s);
+    if (t < 2.0) continue;  // the filters settled
+    out.contact_frames += st.in_contact;
+    const double e = rod.BaseMoment() - st.ft_bias - st.gamma_free;
+    if (std::abs(thdd) >= 2.0) {
+      turn_ss += e * e;
+      ++turn_n;
+    } else {
+      steady_ss += e * e;
+      ++steady_n;
+    }
+  }
+  out.turn_rms_mNm = 1e3 * std::sqrt(turn_ss / std::max(turn_n, 1));
+  out.steady_rms_mNm = 1e3 * std::sqrt(steady_ss / std::max(steady_n, 1));
+  std::printf(
+      "free sweep %.1f rad/s, %s: model error rms %.2f mN·m at the turns "
+      "(%d frames), %.2f steady (%d), %d frames taken for contact\n",
+      speed, servo_drive ? "servo drive" : "held rates", out.turn_rms_mNm, turn_n,
+      out.steady_rms_mNm, steady_n, out.contact_frames);
+  return out;
+}
+
+TEST(FreeRodModel, TheServosTurnaroundIsPredictedWithinTheMomentNoise) {
+  // The free rod's moment error Γ_true − Γ_free on the frames where the
+  // servo turns round, with the constant-acceleration θ filter's rate and
+  // acceleration held over each frame interval, and with the rod driven by
+  // the servo's loop smoothed by the frame's angle (set_servo_drive). Seed 7,
+  // 38 s, mN·m (turns / steady):
+  //   0.2 rad/s: 0.73 / 0.52 → 0.53 / 0.45
+  //   0.5 rad/s: 1.56 / 0.60 → 0.63 / 0.51
+  //   1.0 rad/s: 2.68 / 0.70 → 0.78 / 0.40
+  // The held rates lag the reversal's θ̈ (−30 rad/s² peak at 1 rad/s, over
+  // 2–3 frames; I θ̈ ≈ 14 mN·m). With the loop the error at the turns is
+  // within the moment noise σ = 1 mN·m: the bound (1 mN·m) holds it there
+  // with a margin of 0.2 mN·m for the 45–356 frames' scatter (the rms of n
+  // frames of the filter's own error, ≈ 0.5 mN·m, scatters by ≈ 0.5/√(2n),
+  // under 0.06 mN·m); the held rates' error at 0.5 and 1 rad/s is above
+  // 1.2 mN·m (1.56 and 2.68), so the bound fails without the drive.
+  for (double speed : {0.2, 0.5, 1.0}) {
+    const FreeSweep held = SweepFreeRod(speed, false);
+    const FreeSweep r = SweepFreeRod(speed, true);
+    EXPECT_EQ(r.contact_frames, 0) << speed;
+    EXPECT_EQ(held.contact_frames, 0) << speed;
+    EXPECT_LT(r.turn_rms_mNm, 1.0) << speed;
+    // The steady sweep no worse than with the held rates (+0.05 mN·m: the
+    // scatter of ~2600 frames' rms).
+    EXPECT_LT(r.steady_rms_mNm, held.steady_rms_mNm + 0.05) << speed;
+    if (speed >= 0.5) EXPECT_GT(held.turn_rms_mNm, 1.2) << speed;
+  }
 }
 
 // ReleaseByLikelihood on synthetic pushes with a known release.

@@ -261,6 +261,15 @@ class ContactEstimator {
   int taps() const { return taps_; }
   const GateCounts& gates() const { return gates_; }
   void Reset();
+  /// Drives the free rod over each frame interval by the servo's closed loop
+  /// (SYSTEM.md §5: θ* a random walk in its rate, the loop's state smoothed
+  /// by the frame's angle) instead of the constant-acceleration θ filter's
+  /// rate and acceleration held from the interval's start; off by default
+  /// (docs/detection.md: it brings the free rod's error at the sweep's
+  /// turnarounds to the moment noise, and moves the onsets a frame earlier on
+  /// some taps). Without the loop (motor.a0 or b0 zero) it stays off. Set it
+  /// before the first sample (it takes effect at the filters' next start).
+  void set_servo_drive(bool on);
 
  private:
   const ContactState& Step(const sensors::HapticSample& sample, const PoseEstimate* pose);
