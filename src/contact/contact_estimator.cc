@@ -408,7 +408,9 @@ ContactEstimator::ContactEstimator(const config::SystemConfig& config)
           (config.sensors.ft.latency_s + config.contact.time_offset_s) * 1e9))),
       nominal_interval_s_(1.0 / config.sensors.ft.rate_hz),
       localiser_(config),
-      filters_(std::make_unique<Filters>(config)) {}
+      filters_(std::make_unique<Filters>(config)) {
+  set_servo_drive(config.contact.servo_drive);
+}
 
 ContactEstimator::~ContactEstimator() = default;
 

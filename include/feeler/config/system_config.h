@@ -423,6 +423,14 @@ struct ContactConfig {
   double ft_bias_rate_prior_N_m_s = 2.0e-3;
   /// Random walk of the drift rate (N·m/s per √s).
   double ft_bias_rate_walk = 1.0e-5;
+  /// Drive the free rod over each frame by the servo's closed loop (SYSTEM.md
+  /// §5) smoothed by the frame's own angle, instead of the θ filter's rate
+  /// and acceleration held over the frame (ContactEstimator::set_servo_drive).
+  /// Off by default: it brings the free rod's error at the sweep's
+  /// turnarounds down to the moment noise, but the detector's allowance is
+  /// not yet derived for it (docs/detection.md, "The free rod at the
+  /// sweep's turnarounds").
+  bool servo_drive = false;
 
   template <typename A>
   void Serialize(A* a) {
@@ -447,6 +455,7 @@ struct ContactConfig {
     a->Visit("track_ft_bias", &track_ft_bias);
     a->Visit("ft_bias_rate_prior_N_m_s", &ft_bias_rate_prior_N_m_s, InRange(0.0, 0.1));
     a->Visit("ft_bias_rate_walk", &ft_bias_rate_walk, InRange(0.0, 0.01));
+    a->Visit("servo_drive", &servo_drive);
   }
 };
 
