@@ -8,18 +8,18 @@
 // estimation::SolveCalibrating, what `reconstruct --poses batch
 // --calibrate X` runs (pipeline/reconstruct.cc):
 //   BM_BatchSmootherCalibration/0   no calibration state (one solve);
-//   BM_BatchSmootherCalibration/1   all five: the lever arm first from the
-//       motion capture and the IMU alone (lever_*), then the contact solve
-//       with it held and the four contact states (solve_s); total_solve_s
-//       both. Without the re-localised passes.
-//   BM_BatchSmootherCalibration/2   /1 with both solves stopped in σ units
+//   BM_BatchSmootherCalibration/1   all five in one solve (the line
+//       patches' turn about their line held, ApplyCalibrationSolveSettings);
+//       total_solve_s its solve time. Without the re-localised passes.
+//   BM_BatchSmootherCalibration/2   /1 with the solve stopped in σ units
 //       (Options::calibration_stop_sigma 0.1) in place of the tolerance.
 //   BM_BatchSmootherCalibration/3   /1 with the re-localised passes (the
 //       contacts localised again with the observed stiffness and solved
 //       again, as reconstruct does; the localisation is timed in the
 //       benchmark's time, not in total_solve_s; solve_s the last pass's).
-//   BM_BatchSmootherCalibrationJoint/1   all five in one solve at the default
-//       tolerance (the figures' history).
+//   BM_BatchSmootherCalibrationJoint/1   all five in one solve without
+//       ApplyCalibrationSolveSettings (the line patches' normals free; the
+//       figures' history).
 // Counters: the build, the solve, the poses' covariance and the calibration's
 // (CalibrationProblem::Finish: the Jacobian, Σ by the Schur complement along
 // the keyframe chain, the tap-clustered sandwich) in s; per iteration (the
@@ -27,8 +27,9 @@
 // minimiser's time per linear solve, jac_per_eval_s the Jacobian's
 // evaluation, linear_per_iter_s the linear solve (Ceres' own timers);
 // minor_faults in the solve and the calibration covariance; last_step_sigma,
-// step_contraction, rest_sigma (and lever_rest_sigma): the contact solve's
-// last step and predicted rest in σ (Summary::last_step_sigma).
+// step_contraction, rest_sigma: the solve's last step and predicted rest in
+// σ (Summary::last_step_sigma); total_with_cov_s the solve and the
+// calibration covariance.
 //   ./build/bench/feeler_bench --benchmark_filter='BatchSmootherCalibration' \
 //       --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -127,19 +128,6 @@ bool RelocaliseCalibWall(const config::SystemConfig& config,
   return true;
 }
 
-void SolveCounters(const char* prefix, const estimation::BatchSmoother::Summary& s,
-                   benchmark::State& state) {
-  const std::string p = prefix;
-  state.counters[p + "solve_s"] = s.solve_time_s;
-  state.counters[p + "iterations"] = s.iterations;
-  state.counters[p + "linear_solves"] = s.linear_solves;
-  if (s.linear_solves > 0)
-    state.counters[p + "linear_per_iter_s"] = s.linear_solver_time_s / s.linear_solves;
-  if (s.jacobian_evaluations > 0)
-    state.counters[p + "jac_per_eval_s"] = s.jacobian_time_s / s.jacobian_evaluations;
-  state.counters[p + "calib_cov_s"] = s.calibration.covariance_time_s;
-}
-
 void BM_BatchSmootherCalibration(benchmark::State& state) {
   const estimation::SmootherInput* in = CalibWallInput();
   if (in == nullptr) {
@@ -166,19 +154,14 @@ void BM_BatchSmootherCalibration(benchmark::State& state) {
       state.SkipWithError(error.empty() ? cs.summary.message.c_str() : error.c_str());
       return;
     }
-    if (all && !cs.lever_pass) {
-      state.SkipWithError("the lever-arm solve failed");
-      return;
-    }
     faults = MinorFaults() - f0;
   }
   Counters(cs.summary, faults, state);
   state.counters["total_solve_s"] = cs.solve_seconds;
   state.counters["passes"] = cs.passes;
-  if (all) {
-    SolveCounters("lever_", cs.lever_summary, state);
-    state.counters["lever_rest_sigma"] = cs.lever_summary.rest_sigma;
-  }
+  state.counters["total_with_cov_s"] =
+      cs.solve_seconds + cs.summary.calibration.covariance_time_s;
+  state.counters["patch_turns_held"] = cs.summary.patch_turns_held;
   state.counters["last_step_sigma"] = cs.summary.last_step_sigma;
   state.counters["step_contraction"] = cs.summary.step_contraction;
   state.counters["rest_sigma"] = cs.summary.rest_sigma;

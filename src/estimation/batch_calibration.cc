@@ -21,38 +21,12 @@ bool SolveCalibrating(const BatchSmoother::Options& options,
   *out = CalibratingSolve();
   out->states = options.calibration.StatesString();
   BatchSmoother::Options o = options;
-  const double contact_solve_tolerance = o.function_tolerance;
   o.ApplyCalibrationSolveSettings();
-  // Step 1: the lever arm from the motion capture and the IMU alone, then
-  // held. Its poses' covariance is not used.
-  std::vector<CalibrationEstimate> lever_estimates;
-  if (o.calibration.lever_arm && !input.contacts.empty()) {
-    BatchSmoother::Options lo = o;
-    lo.calibration.SetStates("mocap_lever_arm", nullptr);
-    lo.compute_covariance = false;
-    SmootherInput no_contacts;
-    no_contacts.imu = input.imu;
-    no_contacts.mocap = input.mocap;
-    no_contacts.depth = input.depth;
-    BatchSmoother first(lo);
-    BatchSmoother::Summary& fs = out->lever_summary;
-    if (first.Solve(no_contacts, &fs) && fs.calibration.covariance_ok) {
-      out->lever_pass = true;
-      lever_estimates = fs.calibration.estimates;
-      for (int a = 0; a < 3; ++a)
-        o.p_BM_m[a] = lever_estimates[static_cast<size_t>(a)].value;
-      o.calibration.lever_arm = false;
-      o.function_tolerance = contact_solve_tolerance;
-      o.ApplyCalibrationSolveSettings();
-      out->build_seconds += fs.build_time_s;
-      out->solve_seconds += fs.solve_time_s;
-    }
-  }
-  // Step 2: the contact solve.
+  // Step 1: one solve of every state with the contacts.
   auto s = std::make_unique<BatchSmoother>(o);
   BatchSmoother::Summary ss;
   bool ok = s->Solve(input, &ss);
-  // Step 3. The contacts were localised with the configured stiffness,
+  // Step 2. The contacts were localised with the configured stiffness,
   // encoder zero and delay, and carry errors that the factor's first-order
   // corrections (ψ/s, θ − δθ, t − τ) do not undo: on calib_wall with
   // stiffness_scale 1.1 the first pass gave 1.093 (spread 0.004 over seeds
@@ -200,11 +174,6 @@ bool SolveCalibrating(const BatchSmoother::Options& options,
       out->warning = "calibration: the encoder zero's correction did not converge in " +
                      std::to_string(passes) + " passes" +
                      (cycled ? " (a zero tried before came back)" : "");
-  }
-  if (!lever_estimates.empty()) {
-    if (!o.calibration.Any()) ss.calibration.covariance_ok = true;
-    ss.calibration.estimates.insert(ss.calibration.estimates.end(),
-                                    lever_estimates.begin(), lever_estimates.end());
   }
   out->build_seconds += ss.build_time_s;
   out->solve_seconds += ss.solve_time_s;

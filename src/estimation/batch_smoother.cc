@@ -19,6 +19,7 @@
 #include "estimation/calibration_factors.h"
 #include "estimation/check.h"
 #include "estimation/factors.h"
+#include "estimation/line_patch_manifold.h"
 #include "feeler/common/so3.h"
 #include "feeler/contact/log_localiser.h"
 #include "feeler/io/log_source.h"
@@ -396,16 +397,17 @@ void BatchSmoother::Options::ApplyCalibrationSolveSettings() {
   // moves them by δθ × spread (4.6 mrad × 3.5 mm ≈ 16 µm against σ ≈ 0.7 mm)
   // and ties δθ̂ to nothing, while a freed one, held by its 0.1 rad prior
   // only, turned 23–58° off the wall on the 1 h station-keeping log.
-  // The lever arm solved with the contacts lies along a weakly observed
-  // direction: stopping at a relative cost change of 1e-4 (≈ 2 in χ² on
-  // pool_wall) left it about its σ short (calib_wall seed 2, x 6.1 mm off at
-  // σ 2.6 mm), so a solve of the lever arm converges fully. The contact
-  // states do not need it: what a calibrating contact solve converges slowly
-  // along is the line patches' turn about their line of taps (a nearly flat
-  // cost, docs/calibration.md), which the uncalibrated solve shares at the
-  // same tolerance; at 1e-4 the states stop within 0.26σ of the fully
-  // converged solve (calib_wall, calib_yaw, calib_encoder_mirror).
-  if (calibration.lever_arm) function_tolerance = std::min(function_tolerance, 1e-6);
+  // Every other line patch keeps the turn of its normal about its line of
+  // contacts at the start's (hold_line_patch_turn): the turn moves a contact
+  // by its offset across the line, within the tips' scatter along the
+  // normal, so the true cost along it is nearly flat (curvature var(b) −
+  // var(e)) while Gauss–Newton's model keeps var(b): the steps contracted by
+  // ≈ 7 % per iteration, and a tolerance that stopped early left the lever
+  // arm about its σ short (docs/calibration.md). Held, a solve converges in
+  // 2–4 iterations to 1e-12. The encoder zero does not need the turn: δθ·l
+  // is affine along the line (the slope the patch keeps free), and across
+  // it the tips of one tap differ in l by their spread b, not by the lever.
+  if (calibration.Any()) contact.hold_line_patch_turn = true;
 }
 
 bool BatchSmoother::Options::IsValid(std::string* error) const {
@@ -605,6 +607,7 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   if (o.mocap_huber_scale > 0)
     mocap_loss = std::make_unique<ceres::HuberLoss>(o.mocap_huber_scale);
   ceres::SphereManifold<3> sphere_manifold;
+  std::vector<std::unique_ptr<internal::LinePatchNormalManifold>> line_manifolds;
   std::unique_ptr<ceres::LossFunction> contact_loss;
   if (o.contact.huber_scale > 0)
     contact_loss = std::make_unique<ceres::HuberLoss>(o.contact.huber_scale);
@@ -788,7 +791,27 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
           spanned ? patches[j].n_W : patch_map.PriorNormal(static_cast<int>(j));
       for (int a = 0; a < 3; ++a) b[a] = n[a];
       b[3] = 0.0;  // nᵀ (centroid_W − centroid_W)
-      problem.AddParameterBlock(b.data(), 3, &sphere_manifold);
+      // hold_line_patch_turn: a patch not spanned in two directions (as
+      // above) and not point-like turns only about the axis across its line
+      // of contacts (LinePatchNormalManifold), the line the larger axis of
+      // its contacts' in-plane spread.
+      const bool line_turn_held =
+          !point_like && o.contact.hold_line_patch_turn && spanned &&
+          tilt.eigenvalues().maxCoeff() > kSpannedTiltStd * kSpannedTiltStd;
+      if (line_turn_held) {
+        Eigen::Vector3d t1, t2;
+        TangentBasis(patches[j].n_W, &t1, &t2);
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> spread(
+            0.5 * (patches[j].spread_m2 + patches[j].spread_m2.transpose()));
+        const Eigen::Vector2d e = spread.eigenvectors().col(1);  // the larger
+        const Eigen::Vector3d u = e[0] * t1 + e[1] * t2;
+        line_manifolds.push_back(
+            std::make_unique<internal::LinePatchNormalManifold>(patches[j].n_W.cross(u)));
+        problem.AddParameterBlock(b.data(), 3, line_manifolds.back().get());
+        ++summary->patch_turns_held;
+      } else {
+        problem.AddParameterBlock(b.data(), 3, &sphere_manifold);
+      }
       problem.AddParameterBlock(b.data() + 3, 1);
       if (!spanned) {
         problem.SetParameterBlockConstant(b.data());
@@ -875,11 +898,14 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   solver_options.num_threads = o.num_threads;
   solver_options.logging_type = ceres::SILENT;
   // With self-calibration states too, unless they stop in σ units
-  // (calibration_stop_sigma), but there only on a step already within
-  // kSafety of the tolerance (PredictedDecreaseStop's small_step): without
-  // that it saved BM_BatchSmootherCalibration/1 a third linear solve in each
-  // pass, and also ended the encoder zero's last pass 1–2 iterations early
-  // (calib_encoder_mirror seed 1: σ 0.140 → 0.114 mrad).
+  // (calibration_stop_sigma). With the line patches' turn free, only on a
+  // step already within kSafety of the tolerance (PredictedDecreaseStop's
+  // small_step): the one-ratio prediction ended the encoder zero's last pass
+  // 1–2 iterations early along that turn's slow tail (calib_encoder_mirror
+  // seed 1: σ 0.140 → 0.114 mrad). With the turn held
+  // (hold_line_patch_turn) there is no such tail: the same estimates with
+  // and without small_step on calib_encoder_mirror seeds 1–3 (4.532 ± 0.103,
+  // 4.658 ± 0.194, 4.639 ± 0.109 mrad), and 2 linear solves instead of 3.
   //
   // With calibration states the σ bounds of the steps are kept (Summary::
   // last_step_sigma); with calibration_stop_sigma they stop the solve, and
@@ -888,7 +914,8 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   // step (it only measures unless calibration_stop_sigma is set).
   SigmaStepStop sigma_stop(o.calibration_stop_sigma);
   if (o.calibration.Any()) solver_options.callbacks.push_back(&sigma_stop);
-  PredictedDecreaseStop predicted_stop(o.function_tolerance, o.calibration.Any());
+  PredictedDecreaseStop predicted_stop(
+      o.function_tolerance, o.calibration.Any() && !o.contact.hold_line_patch_turn);
   if (o.stop_on_predicted_decrease &&
       !(o.calibration.Any() && o.calibration_stop_sigma > 0))
     solver_options.callbacks.push_back(&predicted_stop);

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -292,18 +293,163 @@ TEST(BatchCalibration, RecoversTheLeverArm) {
   }
 }
 
+// The lever arm in the one calibrating solve, with the contacts. The motion
+// capture sees p_BM only through the attitude's changes (p_M = p_B + R p_BM:
+// a constant body-frame shift of p_B is p_BM's), and so do the contacts (a
+// shift R δ of every pose moves a tap's tips alike, which its patch's offset
+// takes). On 80 s of calib_yaw with p_BM (50, 20, 30) mm (seed 1; its
+// heading turns by ±0.17 rad every 0.1 m): 50.091, 19.979, 30.008 ± 0.441,
+// 0.458, 0.097 mm, against 50.029, 19.968, 30.008 ± 0.458, 0.458, 0.097 mm
+// from the motion capture and the IMU alone (seeds 2, 3: 0.13 and 0.08 mm
+// apart in x). Asserted: each axis within 1σ of the truth and within 0.5σ
+// of the solve without the contacts (the contacts' share of the information
+// is 8 % in x: a consistent shift would be ≈ 0.3σ), the solve converged
+// within 4 iterations at the configured tolerance (measured 3).
+TEST(BatchCalibration, LeverArmWithTheContactsAgreesWithTheMotionCaptureAlone) {
+  const Eigen::Vector3d truth_m(0.05, 0.02, 0.03);
+  std::vector<std::string> overrides = Base(1, 80);
+  overrides.push_back("effects.mocap_lever_arm.enabled=true");
+  overrides.push_back("effects.lever_arm_m=[0.05, 0.02, 0.03]");
+  const testing::ScenarioRun& run = Simulated(overrides, "calib_yaw");
+  ASSERT_TRUE(run.ok) << run.error;
+  config::SystemConfig system;
+  estimation::SmootherInput input;
+  ASSERT_NO_FATAL_FAILURE(LocalisedInput(run.dir, &system, &input));
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(system);
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  std::string error;
+  ASSERT_TRUE(o.calibration.SetStates("mocap_lever_arm", &error)) << error;
+  estimation::CalibratingSolve joint;
+  ASSERT_TRUE(estimation::SolveCalibrating(o, system, input, {}, &joint, &error))
+      << error;
+  ASSERT_TRUE(joint.solved) << joint.summary.message;
+  EXPECT_TRUE(joint.summary.converged);
+  EXPECT_LE(joint.summary.iterations, 4);
+  EXPECT_GT(joint.summary.patch_turns_held, 0);
+  estimation::SmootherInput no_contacts = input;
+  no_contacts.contacts.clear();
+  estimation::BatchSmoother::Options lo = o;
+  lo.ApplyCalibrationSolveSettings();
+  estimation::BatchSmoother alone(lo);
+  estimation::BatchSmoother::Summary as;
+  ASSERT_TRUE(alone.Solve(no_contacts, &as)) << as.message;
+  ASSERT_TRUE(joint.summary.calibration.covariance_ok && as.calibration.covariance_ok);
+  int a = 0;
+  for (const char* name : {"lever_arm_x_m", "lever_arm_y_m", "lever_arm_z_m"}) {
+    SCOPED_TRACE(name);
+    const estimation::CalibrationEstimate* e = joint.summary.calibration.Find(name);
+    const estimation::CalibrationEstimate* m = as.calibration.Find(name);
+    ASSERT_TRUE(e != nullptr && m != nullptr);
+    std::printf("  %s: %.3f ± %.3f mm with the contacts, %.3f ± %.3f mm without\n", name,
+                e->value * 1e3, e->std * 1e3, m->value * 1e3, m->std * 1e3);
+    EXPECT_TRUE(e->observable);
+    EXPECT_LT(std::abs(e->value - truth_m[a]), e->std);
+    EXPECT_LT(std::abs(e->value - m->value), 0.5 * e->std);
+    ++a;
+  }
+}
+
+// Options::Contact::hold_line_patch_turn, which ApplyCalibrationSolveSettings
+// sets with any state: a patch touched along one line (the fit's tilt σ above
+// 0.03 rad, not point-like) keeps its normal's turn about that line and tilts
+// only about the in-plane axis across it, a = n₀ × u (u the larger axis of
+// its contacts' spread). On 25 s of clean calib_wall (seed 1) with every
+// state: the patches so held are those line patches (5 of 7), each solved
+// normal keeps n · a = 0 to rounding (1e-9) while its slope along the line is
+// solved (at least one turns by more than 1e-4 rad), and the solve converges
+// in at most 3 iterations at the configured 1e-4 (measured 2) and in at most
+// 6 at 1e-12 (measured 4; with the turn free 77), its observed states within
+// 0.1σ of the converged ones (measured ≤ 0.02σ).
+TEST(BatchCalibration, LinePatchesKeepTheirTurnAboutTheirLineInACalibratingSolve) {
+  const testing::ScenarioRun& clean = Simulated(Base(1));
+  ASSERT_TRUE(clean.ok) << clean.error;
+  config::SystemConfig system;
+  estimation::SmootherInput input;
+  ASSERT_NO_FATAL_FAILURE(LocalisedInput(clean.dir, &system, &input));
+  ASSERT_FALSE(input.contacts.empty());
+  estimation::BatchSmoother::Options o =
+      estimation::BatchSmoother::Options::FromConfig(system);
+  o.covariance_method =
+      estimation::BatchSmoother::Options::CovarianceMethod::kBlockTridiagonal;
+  std::string error;
+  ASSERT_TRUE(o.calibration.SetStates("all", &error)) << error;
+  o.ApplyCalibrationSolveSettings();
+  ASSERT_TRUE(o.contact.hold_line_patch_turn);
+  ASSERT_FALSE(o.contact.hold_line_patch_normals);  // not with the encoder zero
+  estimation::BatchSmoother s(o);
+  estimation::BatchSmoother::Summary ss;
+  ASSERT_TRUE(s.Solve(input, &ss)) << ss.message;
+  EXPECT_TRUE(ss.converged);
+  EXPECT_LE(ss.iterations, 3);
+  ASSERT_EQ(ss.contacts_unused, 0);
+  // The patches as the smoother makes them: associated in time order,
+  // merged at each new tap and at the end.
+  estimation::WallPatchMap map(o.contact.patches);
+  int last_tap = input.contacts.front().tap;
+  for (const estimation::ContactMeasurement& c : input.contacts) {
+    if (c.tap != last_tap) map.MergeConsistent();
+    last_tap = c.tap;
+    map.Add(c.p_WC, c.cov_W, c.normal_W);
+  }
+  map.MergeConsistent();
+  ASSERT_EQ(map.patches().size(), s.patches().size());
+  const double prior_std = o.contact.patches.normal_prior_std_rad;
+  int line = 0, moved = 0;
+  for (size_t j = 0; j < map.patches().size(); ++j) {
+    const estimation::WallPatch& start = map.patches()[j];
+    if (estimation::IsPointLike(start, prior_std)) continue;
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> tilt(
+        start.covariance.topLeftCorner<2, 2>());
+    if (tilt.eigenvalues().maxCoeff() <= 0.03 * 0.03) continue;
+    ++line;
+    Eigen::Vector3d t1, t2;
+    estimation::TangentBasis(start.n_W, &t1, &t2);
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> spread(
+        0.5 * (start.spread_m2 + start.spread_m2.transpose()));
+    const Eigen::Vector2d e = spread.eigenvectors().col(1);
+    const Eigen::Vector3d u = e[0] * t1 + e[1] * t2;
+    const Eigen::Vector3d a = start.n_W.cross(u).normalized();
+    const Eigen::Vector3d& n = s.patches()[j].n_W;
+    SCOPED_TRACE("patch " + std::to_string(j));
+    EXPECT_LT(std::abs(n.dot(a)), 1e-9);
+    if (std::acos(std::min(1.0, n.dot(start.n_W))) > 1e-4) ++moved;
+  }
+  EXPECT_GT(line, 0);
+  EXPECT_EQ(line, ss.patch_turns_held);
+  EXPECT_GT(moved, 0);
+  estimation::BatchSmoother::Options tight = o;
+  tight.function_tolerance = 1e-12;
+  estimation::BatchSmoother t(tight);
+  estimation::BatchSmoother::Summary ts;
+  ASSERT_TRUE(t.Solve(input, &ts)) << ts.message;
+  EXPECT_TRUE(ts.converged);
+  EXPECT_LE(ts.iterations, 6);
+  std::printf("  %d line patches held of %d, %d turned; %d iterations, %d at 1e-12\n",
+              line, ss.patches, moved, ss.iterations, ts.iterations);
+  ASSERT_TRUE(ss.calibration.covariance_ok);
+  for (const estimation::CalibrationEstimate& e : ss.calibration.estimates) {
+    if (!e.observable) continue;
+    SCOPED_TRACE(e.name);
+    const estimation::CalibrationEstimate* f = ts.calibration.Find(e.name);
+    ASSERT_NE(f, nullptr);
+    std::printf("  %s: %.6g at 1e-4, %.6g at 1e-12 (%.3f σ)\n", e.name.c_str(), e.value,
+                f->value, std::abs(e.value - f->value) / e.std);
+    EXPECT_LT(std::abs(e.value - f->value), 0.1 * e.std);
+  }
+}
+
 // estimation::SolveCalibrating, the sequence reconstruct and the bench run,
-// on 25 s of clean calib_wall (seed 1) with every state: the lever arm from
-// its own pass without contacts (in the joint solve the contacts pulled x to
-// −5.5 ± 1.9 mm on this log; without them −0.1 ± 2.6 mm), appended unchanged
-// to the contact solve's estimates (which hold it); without a re-localiser no
-// further pass; with one, the observed stiffness re-localises once with the
+// on 25 s of clean calib_wall (seed 1) with every state: one solve with the
+// contacts (the line patches' turn held), no further pass without a
+// re-localiser; with one, the observed stiffness re-localises once with the
 // first pass's estimate applied (the zero and delay stay: not beyond 2σ and
 // 3σ on a clean log), and the totals are the second pass's. Asserted: the
-// lever arm within 3σ of the configured zero, the appended estimates equal
-// to the lever pass's, one relocalisation with stiffness_scale switched on
-// at the first estimate, solve_seconds the sum of the solves.
-TEST(BatchCalibration, SolveCalibratingRunsTheLeverArmPassThenTheContactPasses) {
+// lever arm within 3σ of the configured zero, one relocalisation with
+// stiffness_scale switched on at the first estimate, solve_seconds the
+// solve's.
+TEST(BatchCalibration, SolveCalibratingRunsOneSolveThenTheContactPasses) {
   const testing::ScenarioRun& clean = Simulated(Base(1));
   ASSERT_TRUE(clean.ok) << clean.error;
   io::LogInfo info;
@@ -341,19 +487,14 @@ TEST(BatchCalibration, SolveCalibratingRunsTheLeverArmPassThenTheContactPasses) 
   estimation::CalibratingSolve one;
   ASSERT_TRUE(estimation::SolveCalibrating(o, system, input, {}, &one, &error)) << error;
   ASSERT_TRUE(one.solved) << one.summary.message;
-  ASSERT_TRUE(one.lever_pass);
   EXPECT_FALSE(one.passes_run);
   EXPECT_EQ(one.states, o.calibration.StatesString());
-  EXPECT_DOUBLE_EQ(one.solve_seconds,
-                   one.lever_summary.solve_time_s + one.summary.solve_time_s);
-  ASSERT_EQ(one.lever_summary.calibration.estimates.size(), 3u);
-  for (const estimation::CalibrationEstimate& l :
-       one.lever_summary.calibration.estimates) {
-    SCOPED_TRACE(l.name);
-    const estimation::CalibrationEstimate* e = one.summary.calibration.Find(l.name);
+  EXPECT_DOUBLE_EQ(one.solve_seconds, one.summary.solve_time_s);
+  EXPECT_GT(one.summary.patch_turns_held, 0);
+  for (const char* name : {"lever_arm_x_m", "lever_arm_y_m", "lever_arm_z_m"}) {
+    SCOPED_TRACE(name);
+    const estimation::CalibrationEstimate* e = one.summary.calibration.Find(name);
     ASSERT_NE(e, nullptr);
-    EXPECT_EQ(e->value, l.value);
-    EXPECT_EQ(e->std, l.std);
     EXPECT_TRUE(e->observable);
     EXPECT_LT(std::abs(e->value - e->prior), 3 * e->std);
   }
@@ -545,9 +686,9 @@ TEST(BatchCalibration, EncoderZeroWithinOneMradFromTheMirroredLevers) {
 }
 
 // Without an effect every observed estimate is consistent with its nominal
-// value (3σ): seeds 1, 2 stiffness 0.9958, 0.9983 ± 0.0020, time 0.8, 1.5 ±
-// 1.2 ms, lever arm (0.4, 3.2, 0.16), (−3.1, 1.4, −0.10) ± (2.6, 2.6, 0.17)
-// mm.
+// value (3σ): seeds 1, 2 (the totals after the re-localised pass) stiffness
+// 0.9999, 0.9987 ± 0.0022, time −0.5, 1.6 ± 1.4 ms, lever arm (2.4, 3.5,
+// 0.16), (−1.4, 1.7, −0.10) ± (2.4, 2.6, 0.17) mm.
 TEST(BatchCalibration, CleanLogGivesNominalEstimates) {
   for (int seed : {1, 2}) {
     SCOPED_TRACE("seed " + std::to_string(seed));

@@ -1,15 +1,15 @@
 // The calibrating batch solve: what `feeler reconstruct --poses batch
 // --calibrate X` runs (pipeline/reconstruct.cc) and its benchmark
 // (bench/calibration_bench.cc) times, in one place.
-//   1. With the lever arm and contacts: the lever arm from the motion capture
-//      and the IMU alone (no contacts, tolerance ≤ 1e-6,
-//      Options::ApplyCalibrationSolveSettings), then held at its estimate. In
-//      the joint solve the contacts' model errors (mm, along the
-//      line-touched patches' free normals) pull the poses through it
-//      (calib_wall seed 1: x −5.5 ± 1.9 mm on a clean log, −0.1 ± 2.6 mm
-//      without the contacts).
-//   2. The contact solve with the other states at the configured tolerance.
-//   3. With a re-localiser: passes that localise the contacts again with the
+//   1. One solve of every state chosen with the contacts, at the configured
+//      tolerance (Options::ApplyCalibrationSolveSettings: the line patches'
+//      turn about their line of contacts held, so that the solve converges
+//      in 2–4 iterations where it converged by ≈ 7 % per iteration along
+//      that turn). The lever arm is estimated with the contacts: on calib_yaw
+//      80 s (seeds 1–3) within 0.13 mm (0.3σ) of a solve without them; on
+//      clean calib_wall 25 s, whose attitude hardly varies (σ 2.4–2.6 mm),
+//      x reads 1.9–3.0 mm (≈ 1σ) above it (docs/calibration.md).
+//   2. With a re-localiser: passes that localise the contacts again with the
 //      observed states and solve again (an observed stiffness, a delay beyond
 //      3σ, an encoder zero off by a tick or more), the zero in whole ticks
 //      until its correction rounds to none (docs/calibration.md; at most 6
@@ -41,29 +41,26 @@ struct CalibratingSolve {
   std::unique_ptr<BatchSmoother> smoother;
   /// Its summary. calibration: with several passes the totals against the
   /// configured values (the corrections applied composed with the last
-  /// estimate, σ the last pass's); the lever arm's pass's estimates appended.
+  /// estimate, σ the last pass's).
   BatchSmoother::Summary summary;
   /// The last contact solve returned true (BatchSmoother::Solve).
   bool solved = false;
-  /// The lever arm came from its own pass (step 1).
-  bool lever_pass = false;
-  BatchSmoother::Summary lever_summary;
-  /// Step 3 ran (a first pass solved with a covariance and a re-localiser).
+  /// Step 2 ran (a first pass solved with a covariance and a re-localiser).
   bool passes_run = false;
   int passes = 1;
   bool converged = true;
   /// Why the passes stopped short (empty otherwise).
   std::string warning;
-  /// Over the lever-arm pass and every contact pass kept.
+  /// Over every pass kept.
   double build_seconds = 0.0;
   double solve_seconds = 0.0;
   /// The states asked for (CalibrationOptions::StatesString).
   std::string states;
 };
 
-/// Runs steps 1–3 on `input` (contacts localised with `config`) with
+/// Runs steps 1–2 on `input` (contacts localised with `config`) with
 /// `options` (the calibration states chosen, the configured tolerance; Valid).
-/// Without a re-localiser (empty) only steps 1 and 2. False with `*error`
+/// Without a re-localiser (empty) only step 1. False with `*error`
 /// only when a re-localisation fails; a failed solve is `solved` false.
 bool SolveCalibrating(const BatchSmoother::Options& options,
                       const config::SystemConfig& config, const SmootherInput& input,

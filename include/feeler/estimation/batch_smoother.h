@@ -204,6 +204,16 @@ class BatchSmoother {
       /// W's origin, to ~±z at 24 with them at the centres; held: 5, no
       /// rejected step).
       bool hold_point_patch_normals = true;
+      /// Hold only the turn of a line patch's normal (as
+      /// hold_line_patch_normals chooses them) about its line of contacts:
+      /// the normal keeps its start's turn (the fit to the localised
+      /// contacts with the normal prior) and tilts only about the in-plane
+      /// axis across the line, which sets the plane's slope along it. The
+      /// turn is nearly free (the contacts' spread across the line is about
+      /// their scatter along the normal) and is what a solve at a tight
+      /// tolerance converges slowly along (docs/calibration.md). Ignored
+      /// where hold_line_patch_normals holds the whole normal.
+      bool hold_line_patch_turn = false;
     };
     Contact contact;
 
@@ -219,10 +229,9 @@ class BatchSmoother {
     static Options FromConfig(const config::SystemConfig& system);
     /// The settings of a solve with the `calibration` states chosen (what
     /// `reconstruct --calibrate` and its benchmark run): line patches'
-    /// normals held with the stiffness but not the encoder zero, and, with
-    /// the lever arm, a function tolerance of at most 1e-6. Nothing changes
-    /// without a state. Call it again after a state is switched off (the
-    /// tolerance only tightens: restore function_tolerance first).
+    /// normals held with the stiffness but not the encoder zero, and
+    /// otherwise their turn about their line (hold_line_patch_turn). Nothing
+    /// changes without a state.
     void ApplyCalibrationSolveSettings();
     /// False with `*error` naming the first field out of range.
     bool IsValid(std::string* error) const;
@@ -244,6 +253,9 @@ class BatchSmoother {
     /// hold_line_patch_normals, those touched along one line only (fit's
     /// tilt σ > 0.03 rad).
     int patches_held = 0;
+    /// Line patches whose normal's turn about their line is held
+    /// (hold_line_patch_turn).
+    int patch_turns_held = 0;
     int iterations = 0;
     double initial_cost = 0.0;
     double final_cost = 0.0;
