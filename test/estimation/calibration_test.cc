@@ -303,7 +303,7 @@ TEST(BatchCalibration, RecoversTheLeverArm) {
 // from the motion capture and the IMU alone (seeds 2, 3: 0.13 and 0.08 mm
 // apart in x). Asserted: each axis within 1σ of the truth and within 0.5σ
 // of the solve without the contacts (the contacts' share of the information
-// is 8 % in x: a consistent shift would be ≈ 0.3σ), the solve converged
+// is 7 % in x: a consistent shift would be ≈ 0.3σ), the solve converged
 // within 4 iterations at the configured tolerance (measured 3).
 TEST(BatchCalibration, LeverArmWithTheContactsAgreesWithTheMotionCaptureAlone) {
   const Eigen::Vector3d truth_m(0.05, 0.02, 0.03);
@@ -360,8 +360,8 @@ TEST(BatchCalibration, LeverArmWithTheContactsAgreesWithTheMotionCaptureAlone) {
 // normal keeps n · a = 0 to rounding (1e-9) while its slope along the line is
 // solved (at least one turns by more than 1e-4 rad), and the solve converges
 // in at most 3 iterations at the configured 1e-4 (measured 2) and in at most
-// 6 at 1e-12 (measured 4; with the turn free 77), its observed states within
-// 0.1σ of the converged ones (measured ≤ 0.02σ).
+// 6 at 1e-12 (measured 4; the 40 s log with the turn free took 77), its
+// observed states within 0.1σ of the converged ones (measured ≤ 0.02σ).
 TEST(BatchCalibration, LinePatchesKeepTheirTurnAboutTheirLineInACalibratingSolve) {
   const testing::ScenarioRun& clean = Simulated(Base(1));
   ASSERT_TRUE(clean.ok) << clean.error;
