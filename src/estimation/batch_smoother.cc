@@ -888,10 +888,12 @@ bool BatchSmoother::Solve(const SmootherInput& input, Summary* summary) {
   // norm ≫ 1 here) leaves the steps as they are: without it the same
   // iterations and estimates (pool_wall seeds 1–3 and corner: the same
   // trajectory.tum, final costs within 2e-15 relative) without the column norms
-  // and the scaling of the Jacobian at every iteration. The calibration
-  // states' columns (seconds, metres, a scale) need not have norms ≫ 1 and
-  // keep the scaling: not checked without it.
-  solver_options.jacobi_scaling = o.calibration.Any();
+  // and the scaling of the Jacobian at every iteration. With calibration
+  // states too (their columns in seconds, metres, a scale): the same
+  // estimates and σ to the printed digits on clean calib_wall 25 s (all),
+  // calib_yaw 80 s (lever arm), calib_encoder_mirror (seed 1), and
+  // BM_BatchSmootherCalibration/1 57.1 -> 47.1 ms (loaded, medians of 10).
+  solver_options.jacobi_scaling = false;
   solver_options.max_num_iterations = o.max_iterations;
   solver_options.function_tolerance = o.function_tolerance;
   solver_options.initial_trust_region_radius = o.initial_trust_region_radius;

@@ -327,6 +327,7 @@ class CalibratedContactFactor
 class LeverArmKeyframeFactor : public ceres::CostFunction {
  public:
   static constexpr int kTangent = 18;
+  static constexpr int kMaxPartRows = 6;  // a motion-capture sample's
   LeverArmKeyframeFactor() {
     *mutable_parameter_block_sizes() = {4, 3, 3, 6, 3};
     set_num_residuals(kTangent + 1);
@@ -343,6 +344,8 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
                                 (!lever || sizes[4] == 3),
                             "a keyframe part takes the blocks q, p, v, b [, p_BM]");
     FEELER_ESTIMATION_CHECK(huber_scale >= 0, "Huber scale must be >= 0");
+    FEELER_ESTIMATION_CHECK(part->num_residuals() <= kMaxPartRows,
+                            "a keyframe part has at most 6 residuals");
     parts_.emplace_back(part);
     lever_.push_back(lever);
     scales_.push_back(huber_scale);
@@ -356,32 +359,38 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
     using RowMajor =
         Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     const int m = rows_;
-    Eigen::VectorXd r(m);
-    Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>> out(residual);
+    // The stack's residuals and Jacobian in buffers kept per thread, grown to
+    // the largest stack, and the parts' Jacobians on the stack: no heap block
+    // per evaluation (7 per part and 2 per keyframe before).
+    thread_local std::vector<double> r_buffer, jt_buffer;
     const bool jac = jacobians != nullptr;
-    Eigen::Matrix<double, Eigen::Dynamic, kTangent> Jt(jac ? m : 0, kTangent);
+    if (r_buffer.size() < static_cast<size_t>(m)) r_buffer.resize(static_cast<size_t>(m));
+    if (jac && jt_buffer.size() < static_cast<size_t>(m) * kTangent)
+      jt_buffer.resize(static_cast<size_t>(m) * kTangent);
+    Eigen::Map<Eigen::VectorXd> r(r_buffer.data(), m);
+    Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>> out(residual);
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, kTangent>> Jt(jt_buffer.data(),
+                                                                   jac ? m : 0, kTangent);
     Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
     if (jac) manifold_.PlusJacobian(x[0], P.data());
     static constexpr int kSizes[5] = {4, 3, 3, 6, 3};
-    RowMajor J[5];
+    double part_jacobians[5][kMaxPartRows * 6];
     for (size_t i = 0; i < parts_.size(); ++i) {
       const int row = offsets_[i], mi = parts_[i]->num_residuals();
       const int nb = lever_[i] ? 5 : 4;
       double* Jp[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
       if (jac)
-        for (int b = 0; b < nb; ++b) {
-          J[b].resize(mi, kSizes[b]);
-          Jp[b] = J[b].data();
-        }
+        for (int b = 0; b < nb; ++b) Jp[b] = part_jacobians[b];
       if (!parts_[i]->Evaluate(x, r.data() + row, jac ? Jp : nullptr)) return false;
       if (jac) {
+        using PartMap = Eigen::Map<const RowMajor>;
         auto rows = Jt.middleRows(row, mi);
-        rows.leftCols<3>().noalias() = J[0] * P;
-        rows.middleCols<3>(3) = J[1];
-        rows.middleCols<3>(6) = J[2];
-        rows.middleCols<6>(9) = J[3];
+        rows.leftCols<3>().noalias() = PartMap(Jp[0], mi, 4) * P;
+        rows.middleCols<3>(3) = PartMap(Jp[1], mi, 3);
+        rows.middleCols<3>(6) = PartMap(Jp[2], mi, 3);
+        rows.middleCols<6>(9) = PartMap(Jp[3], mi, 6);
         if (nb == 5)
-          rows.rightCols<3>() = J[4];
+          rows.rightCols<3>() = PartMap(Jp[4], mi, 3);
         else
           rows.rightCols<3>().setZero();
       }
