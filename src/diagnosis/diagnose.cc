@@ -198,8 +198,8 @@ bool TiltObserved(const LogData& data, const config::SystemConfig& model) {
 
 // Whether the motion capture shows the body's heading varying beyond its
 // attitude noise: the RMS of the yaw about its circular mean above 3 √2
-// σ_rad, as TiltObserved. Without it the lever arm's x and y enter no
-// channel but through that noise: a constant R_WB shifts every pose and
+// σ_rad, as TiltObserved. Without it, or a tilt, the lever arm's x and y
+// enter no channel but through that noise: a constant R_WB shifts every pose and
 // contact point alike, and the accelerometer's ω̇×p + ω×(ω×p) is the yaw
 // noise's (pool_wall, corner, pillar: 3.4–4.3 mrad against 8.5; calib_yaw
 // 143 mrad). Fitted there, x and y came out 41–46 mm from the
@@ -452,6 +452,7 @@ ReplayResult ComposeRows(ReplayResult own, const ReplayResult& ref, uint32_t own
       own.imu_row_acf[1] = ref.imu_row_acf[1];
     } else if (c == kContactForce) {
       own.force_rows = ref.force_rows;
+      own.zero_force_N = ref.zero_force_N;
       if (predicted_mask & (1u << c)) SetFriction(mu, &own);
     }
   }
@@ -612,9 +613,10 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   const bool tilt = TiltObserved(data, model);
   const bool heading = HeadingObserved(data, model);
   // The lever arm's components a log cannot show: z without tilt, x and y
-  // without the heading varying.
+  // without the heading or the tilt varying (a pitch or roll turns R_WB p_BM
+  // and puts ω̇ × p_BM into the accelerometer's rows as a yaw does).
   auto lever_blind = [&](const std::string& effect, int comp) {
-    return effect == "mocap_lever_arm" && (comp == 2 ? !tilt : !heading);
+    return effect == "mocap_lever_arm" && (comp == 2 ? !tilt : !(heading || tilt));
   };
   // The rows a candidate is scored on at `w` against the reference rows
   // `ref`: its replay's in the channels it acts on, ref's elsewhere

@@ -373,7 +373,6 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
                                                                    jac ? m : 0, kTangent);
     Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
     if (jac) manifold_.PlusJacobian(x[0], P.data());
-    static constexpr int kSizes[5] = {4, 3, 3, 6, 3};
     double part_jacobians[5][kMaxPartRows * 6];
     for (size_t i = 0; i < parts_.size(); ++i) {
       const int row = offsets_[i], mi = parts_[i]->num_residuals();

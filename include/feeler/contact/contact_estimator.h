@@ -268,7 +268,9 @@ class ContactEstimator {
   /// (docs/detection.md: it brings the free rod's error at the sweep's
   /// turnarounds to the moment noise, and moves the onsets a frame earlier on
   /// some taps). Without the loop (motor.a0 or b0 zero) it stays off. Set it
-  /// before the first sample (it takes effect at the filters' next start).
+  /// before the first sample (contact.servo_drive does, in the constructor):
+  /// called later it restarts the filters at the next sample, ending a
+  /// contact in progress, and counts no reinitialisation.
   void set_servo_drive(bool on);
 
  private:

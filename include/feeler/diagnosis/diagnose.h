@@ -224,8 +224,9 @@ struct DiagnosisResult {
   /// rows the selection scored them on: each selected effect's replay in the
   /// channels it acts on, the rows before it elsewhere (ComposeRows).
   GapGrid after;
-  /// ReplayResult::moment_pred of the replay with the selected effects (the
-  /// model's when none is selected).
+  /// ReplayResult::moment_pred of the rows the selection scored: a selected
+  /// effect's replay only if it declares the moment channel, otherwise the
+  /// rows before it (the model's when none is selected).
   std::vector<double> moment_after;
   /// Per channel with enough rows: the Welch PSD of the model's residual and,
   /// when an effect is selected, of the residual with the selected effects
