@@ -338,7 +338,14 @@ const std::vector<EffectCandidate>& Catalogue() {
         {kContactNormal, M, "the body's position is the marker's less R_WB p_BM"},
         {kImuAccel, P, "the marker's acceleration moved to B: ω̇ × p + ω × (ω × p)"},
         {kContactForce, M,
-         "R_WB p_BM turns with the heading: the line's tilt, the slip"}}},
+         "R_WB p_BM turns with the heading: the line's tilt, the slip"}},
+       // x and y enter through R_WB p_BM, which a yaw, a pitch or a roll
+       // turns; z only through a tilt (a yaw about z_B leaves p_z e_z fixed).
+       {kNeedsHeading | kNeedsTilt, kNeedsHeading | kNeedsTilt, kNeedsTilt},
+       // Fitted on the accelerometer's channel (see fit_candidate's caller;
+       // the gyro's rows do not move with p_BM: ComposeRows takes them
+       // from the reference, a constant in the fit's cost).
+       1u << kImuAccel},
       {"tip_mass",
        "mass",
        "kg",
@@ -417,6 +424,16 @@ bool CheckDeclarations(const std::vector<EffectCandidate>& candidates,
         return common::Fail(error, "candidate '" + c.effect + "', channel " +
                                        ChannelName(a.channel) + ": no reason given");
     }
+    if (!c.needs.empty() && static_cast<int>(c.needs.size()) != c.components)
+      return common::Fail(
+          error, "candidate '" + c.effect + "' gives " + std::to_string(c.needs.size()) +
+                     " motion needs for " + std::to_string(c.components) + " components");
+    for (const uint8_t need : c.needs)
+      if ((need & ~(kNeedsTilt | kNeedsHeading)) != 0)
+        return common::Fail(error, "candidate '" + c.effect + "': unknown motion need");
+    if ((c.fit_channels & ~seen) != 0)
+      return common::Fail(error, "candidate '" + c.effect +
+                                     "' is fitted on a channel it does not declare");
   }
   return true;
 }
@@ -522,7 +539,11 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   std::array<double, kNumChannels> floor2;
   for (int c = 0; c < kNumChannels; ++c)
     floor2[c] = result->noise_scale[c] * result->noise_scale[c];
+  // Every replay after the baseline goes through here, and only a replay
+  // run counts (a candidate acting on no channel's own rows, the friction,
+  // is scored on the reference's rows without one).
   auto replay = [&](const EffectValues& w) {
+    ++result->replays;
     return Replay(data, model, w, o.replay, &result->baseline.contact);
   };
   result->before = ComputeGapGrid(result->baseline, o.gap);
@@ -612,11 +633,16 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
   int done = 0;
   const bool tilt = TiltObserved(data, model);
   const bool heading = HeadingObserved(data, model);
-  // The lever arm's components a log cannot show: z without tilt, x and y
-  // without the heading or the tilt varying (a pitch or roll turns R_WB p_BM
-  // and puts ω̇ × p_BM into the accelerometer's rows as a yaw does).
-  auto lever_blind = [&](const std::string& effect, int comp) {
-    return effect == "mocap_lever_arm" && (comp == 2 ? !tilt : !(heading || tilt));
+  // The components a log cannot show: those whose motion need
+  // (EffectCandidate::needs) it does not meet; the lever arm's z without
+  // tilt, its x and y without the heading or the tilt varying (a pitch or
+  // roll turns R_WB p_BM and puts ω̇ × p_BM into the accelerometer's rows as
+  // a yaw does).
+  const uint8_t shown = (tilt ? kNeedsTilt : 0) | (heading ? kNeedsHeading : 0);
+  auto blind_component = [&](const EffectCandidate& cand, int comp) {
+    const uint8_t need =
+        comp < static_cast<int>(cand.needs.size()) ? cand.needs[comp] : uint8_t{0};
+    return need != 0 && (need & shown) == 0;
   };
   // The rows a candidate is scored on at `w` against the reference rows
   // `ref`: its replay's in the channels it acts on, ref's elsewhere
@@ -715,7 +741,6 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     auto run = [&](double p) {
       EffectValues w = start;
       *Parameter(&w, cand.effect, component) = p;
-      ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
       return Sums(scored(cand, w, ref_rows), K);
@@ -841,26 +866,29 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     EffectValues cur = start;
     std::vector<EffectValues> fold_values(K, start);
     static const char* kAxis[3] = {"_x", "_y", "_z"};
-    // The lever arm is fitted through the IMU channels when the log has
-    // them: the accelerometer sees it without bias, while the contact
-    // points' scatter, which it also moves when the ROV turns, carries the
-    // localiser's own yaw-dependent errors (on calib_yaw with p_BM = (50,
-    // 20, 30) mm the contact channel alone put p_x at 75–92 mm on two seeds
-    // of six, the IMU at 49–51 mm) and a jumpy cost (the scored points
-    // change with p).
+    // A candidate with fit channels (EffectCandidate::fit_channels) is
+    // fitted on them when the log has rows there. The lever arm is fitted
+    // through the accelerometer's channel: it sees the arm without bias,
+    // while the contact points' scatter, which it also moves when the ROV
+    // turns, carries the localiser's own yaw-dependent errors (on calib_yaw
+    // with p_BM = (50, 20, 30) mm the contact channel alone put p_x at
+    // 75–92 mm on two seeds of six, the IMU at 49–51 mm) and a jumpy cost
+    // (the scored points change with p).
     int fit_mask = -1;
-    if (cand.effect == "mocap_lever_arm") {
-      double imu_rows = 0.0;
+    if (cand.fit_channels != 0) {
+      double rows = 0.0;
       for (int k = 0; k < K; ++k)
-        imu_rows += base.count[k][kImuGyro] + base.count[k][kImuAccel];
-      if (imu_rows > 0) fit_mask = (1 << kImuGyro) | (1 << kImuAccel);
+        for (int c = 0; c < kNumChannels; ++c)
+          if (cand.fit_channels & (1u << c)) rows += base.count[k][c];
+      if (rows > 0) fit_mask = static_cast<int>(cand.fit_channels);
     }
     for (int comp = 0; comp < cand.components; ++comp) {
       double range = 0.0;
       const double p0 = *Parameter(&cur, cand.effect, comp);
-      // The lever arm's z needs the body to tilt (TiltObserved), its x and y
-      // the heading to vary (HeadingObserved): else not fitted.
-      const bool blind = lever_blind(cand.effect, comp);
+      // A component whose motion need the log does not meet (the lever
+      // arm's z without tilt, its x and y without heading or tilt): not
+      // fitted.
+      const bool blind = blind_component(cand, comp);
       EffectFit f;
       if (!blind) {
         f = fit_candidate(cand, cur, ref_rows, ref, comp, &range, fit_mask);
@@ -886,7 +914,6 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
     fit.fold_values = fit.component_fold_values[0];
     double heldout_after = 0.0, heldout_before = 0.0;
     for (int k = 0; k < K; ++k) {
-      ++result->replays;
       if (o.progress)
         o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
       const FoldSums sk = Sums(scored(cand, fold_values[k], ref_rows), K);
@@ -920,7 +947,7 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       EffectValues m = v0;
       const double p0 = *Parameter(&m, cand->effect, comp);
       *Parameter(&w, cand->effect, comp) = x;
-      const bool observed = !lever_blind(cand->effect, comp);
+      const bool observed = !blind_component(*cand, comp);
       parameters += observed;
       if (cand->components > 1) {
         fit.component_names.push_back(cand->parameter + (comp < 3 ? kAxis[comp] : ""));
@@ -936,7 +963,6 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
         fit.fold_values.assign(K, x);
       }
     }
-    ++result->replays;
     if (o.progress)
       o.progress(std::min(0.99, static_cast<double>(++done) / std::max(1, total)));
     const FoldSums s = Sums(scored(*cand, w, result->baseline), K);
@@ -996,7 +1022,6 @@ bool Diagnose(const LogData& data, const config::SystemConfig& model,
       if (c.effect == f.effect) cand = &c;
     current_rows =
         scored(*cand, selected_values, first ? result->baseline : current_rows);
-    ++result->replays;
   };
   if (!result->ranking.empty() && result->ranking.front().significant) {
     select(result->ranking.front());

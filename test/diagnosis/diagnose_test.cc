@@ -696,6 +696,32 @@ TEST(DiagnoseCatalogue, EveryCandidateDeclaresTheChannelsItActsOn) {
   EXPECT_FALSE(CheckDeclarations(bad, &error));
   bad.back().acts = {{kMoment, kPredictedSide, "r"}};
   EXPECT_TRUE(CheckDeclarations(bad, &error)) << error;
+  // Motion needs, one per component; fit channels among the declared ones.
+  bad.back().needs = {kNeedsTilt, kNeedsTilt};
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  EXPECT_NE(error.find("motion needs"), std::string::npos) << error;
+  bad.back().needs = {8};
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  bad.back().needs = {kNeedsHeading};
+  bad.back().fit_channels = 1u << kImuAccel;
+  EXPECT_FALSE(CheckDeclarations(bad, &error));
+  EXPECT_NE(error.find("does not declare"), std::string::npos) << error;
+  bad.back().fit_channels = 1u << kMoment;
+  EXPECT_TRUE(CheckDeclarations(bad, &error)) << error;
+  // The lever arm: x and y need the heading or a tilt, z a tilt; fitted on
+  // the accelerometer's channel. No other candidate needs a motion.
+  for (const EffectCandidate& c : Catalogue()) {
+    if (c.effect != "mocap_lever_arm") {
+      EXPECT_TRUE(c.needs.empty()) << c.effect;
+      EXPECT_EQ(c.fit_channels, 0u) << c.effect;
+      continue;
+    }
+    ASSERT_EQ(c.needs.size(), 3u);
+    EXPECT_EQ(c.needs[0], kNeedsHeading | kNeedsTilt);
+    EXPECT_EQ(c.needs[1], kNeedsHeading | kNeedsTilt);
+    EXPECT_EQ(c.needs[2], kNeedsTilt);
+    EXPECT_EQ(c.fit_channels, 1u << kImuAccel);
+  }
 }
 
 struct LoadedScenario {

@@ -176,35 +176,59 @@ WallMap TwoPatchMap() {
   return map;
 }
 
+// The patches' contact points without their noise: the touched wall of the
+// evaluation tests below.
+std::vector<Eigen::Vector3d> TwoPatchPoints() {
+  std::vector<Eigen::Vector3d> points;
+  for (const double y0 : {0.0, 0.1})
+    for (int i = 0; i < 16; ++i)
+      for (int j = 0; j < 16; ++j)
+        points.emplace_back(1.0, y0 + 0.0025 * i + 0.001, -0.5 + 0.0025 * j);
+  return points;
+}
+
+// The tip sweeps along y (−0.02…0.16 m, 1 mm steps) at z = −0.48 + tip_dz(y),
+// 2 mm short of the wall x = 1, across the two patches and the 6 cm gap
+// between them; then the surface is built.
+template <typename TipDz>
+void SweepShortOfTheWall(WallMap* map, TipDz tip_dz) {
+  for (double y = -0.02; y <= 0.16; y += 0.001) {
+    contact::RodSample s;
+    s.p_WA = Eigen::Vector3d(0.5, y, -0.48);
+    s.p_W_mid = Eigen::Vector3d(0.75, y, -0.48);
+    s.p_WT = Eigen::Vector3d(1.0 - 0.004 - 0.002, y, -0.48 + tip_dz(y));
+    s.tip_radius_m = 0.004;
+    ASSERT_TRUE(map->AddRodSample(s));
+  }
+  std::string error;
+  ASSERT_TRUE(map->BuildSurface(&error)) << error;
+}
+
+// The wall x = 1 (normal −x toward the water), 0.5 × 0.4 m, written to
+// DIR/wall.ply.
+geometry::TriangleMesh WriteFlatWall(const feeler::testing::TempDir& dir) {
+  geometry::TriangleMesh wall;
+  wall.vertices = {{1, -0.2, -0.7}, {1, 0.3, -0.7}, {1, 0.3, -0.3}, {1, -0.2, -0.3}};
+  wall.triangles = {{0, 2, 1}, {0, 3, 2}};
+  std::string error;
+  EXPECT_TRUE(geometry::WritePly(dir / "wall.ply", wall, &error)) << error;
+  return wall;
+}
+
 // The tip sweeps along y at z = −0.48, 2 mm short of the wall x = 1 (a near
 // miss over the whole sweep), across the two patches and the 6 cm gap between
 // them. The swept region holds the gap, which nothing touched; completeness
 // counts only the touched wall.
 TEST(EvaluateMap, CompletenessCountsTheTouchedWallNotNearMisses) {
   WallMap map = TwoPatchMap();
-  for (double y = -0.02; y <= 0.16; y += 0.001) {
-    contact::RodSample s;
-    s.p_WA = Eigen::Vector3d(0.5, y, -0.48);
-    s.p_W_mid = Eigen::Vector3d(0.75, y, -0.48);
-    s.p_WT = Eigen::Vector3d(1.0 - 0.004 - 0.002, y, -0.48);
-    s.tip_radius_m = 0.004;
-    ASSERT_TRUE(map.AddRodSample(s));
-  }
-  std::string error;
-  ASSERT_TRUE(map.BuildSurface(&error)) << error;
-  geometry::TriangleMesh wall;  // x = 1, normal −x toward the water.
-  wall.vertices = {{1, -0.2, -0.7}, {1, 0.3, -0.7}, {1, 0.3, -0.3}, {1, -0.2, -0.3}};
-  wall.triangles = {{0, 2, 1}, {0, 3, 2}};
+  SweepShortOfTheWall(&map, [](double) { return 0.0; });
+  if (::testing::Test::HasFatalFailure()) return;
   feeler::testing::TempDir dir("touched");
-  ASSERT_TRUE(geometry::WritePly(dir / "wall.ply", wall, &error)) << error;
+  WriteFlatWall(dir);
+  std::string error;
 
-  std::vector<Eigen::Vector3d> on_patches, with_gap;
-  for (const double y0 : {0.0, 0.1})
-    for (int i = 0; i < 16; ++i)
-      for (int j = 0; j < 16; ++j) {
-        on_patches.emplace_back(1.0, y0 + 0.0025 * i + 0.001, -0.5 + 0.0025 * j);
-        with_gap.push_back(on_patches.back());
-      }
+  const std::vector<Eigen::Vector3d> on_patches = TwoPatchPoints();
+  std::vector<Eigen::Vector3d> with_gap = on_patches;
   for (double y = 0.06; y <= 0.08; y += 0.002) with_gap.emplace_back(1.0, y, -0.48);
 
   MapMetrics m;
@@ -234,29 +258,19 @@ TEST(EvaluateMap, CompletenessCountsTheTouchedWallNotNearMisses) {
 // against every sample, the same draws of std::mt19937_64 in the same order),
 // they are the evaluation's counts exactly. The evaluation's point grids (a
 // hash of cells, 27 cells per query, a near-mask first) must find every point
-// within reach that the brute force finds, and no other.
+// within reach that the brute force finds, and no other. The draws are made
+// here as map_metrics.cc makes them, so this test checks the grids, not the
+// sampler: a wrong sample distribution would be shared and pass. The sampler's
+// numbers are checked against the standard engine by
+// RandomStream.SameNumbersAsTheStandardEngine.
 TEST(EvaluateMap, AreasAreTheBruteForceCountsOfTheSamples) {
   WallMap map = TwoPatchMap();
-  for (double y = -0.02; y <= 0.16; y += 0.001) {
-    contact::RodSample s;
-    s.p_WA = Eigen::Vector3d(0.5, y, -0.48);
-    s.p_W_mid = Eigen::Vector3d(0.75, y, -0.48);
-    s.p_WT = Eigen::Vector3d(1.0 - 0.004 - 0.002, y, -0.48 + 0.01 * std::sin(40 * y));
-    s.tip_radius_m = 0.004;
-    ASSERT_TRUE(map.AddRodSample(s));
-  }
-  std::string error;
-  ASSERT_TRUE(map.BuildSurface(&error)) << error;
-  geometry::TriangleMesh wall;  // x = 1, normal −x toward the water.
-  wall.vertices = {{1, -0.2, -0.7}, {1, 0.3, -0.7}, {1, 0.3, -0.3}, {1, -0.2, -0.3}};
-  wall.triangles = {{0, 2, 1}, {0, 3, 2}};
+  SweepShortOfTheWall(&map, [](double y) { return 0.01 * std::sin(40 * y); });
+  if (::testing::Test::HasFatalFailure()) return;
   feeler::testing::TempDir dir("brute_force");
-  ASSERT_TRUE(geometry::WritePly(dir / "wall.ply", wall, &error)) << error;
-  std::vector<Eigen::Vector3d> touched;
-  for (const double y0 : {0.0, 0.1})
-    for (int i = 0; i < 16; ++i)
-      for (int j = 0; j < 16; ++j)
-        touched.emplace_back(1.0, y0 + 0.0025 * i + 0.001, -0.5 + 0.0025 * j);
+  const geometry::TriangleMesh wall = WriteFlatWall(dir);
+  std::string error;
+  const std::vector<Eigen::Vector3d> touched = TwoPatchPoints();
   const MetricsOptions o;
   MapMetrics m;
   ASSERT_TRUE(EvaluateMap(map, dir / "wall.ply", touched, o, &m, &error)) << error;

@@ -74,6 +74,16 @@ enum RowSide : uint8_t {
   kPredictedSide = 2,
 };
 
+/// What the log's motion must show for a parameter component to enter a
+/// channel beyond the attitude noise (bits; a component needs any one of
+/// them): the body's tilt (roll or pitch varying, TiltObserved) or its
+/// heading varying (HeadingObserved). A component without a need is always
+/// fitted.
+enum MotionNeed : uint8_t {
+  kNeedsTilt = 1,
+  kNeedsHeading = 2,
+};
+
 /// A channel a candidate's parameters act on, the side(s) they act on, and
 /// the physical reason (docs/diagnosis.md, "What each candidate acts on").
 struct ChannelAct {
@@ -99,6 +109,14 @@ struct EffectCandidate {
   /// effect's physics too (which contact frames are scored, the fused line
   /// the force is measured against), and such a move is no evidence for it.
   std::vector<ChannelAct> acts;
+  /// Per component, the motion it needs (MotionNeed bits; empty or 0: none).
+  /// A component whose need the log does not meet is reported not observed
+  /// and not fitted, and counts no parameter.
+  std::vector<uint8_t> needs;
+  /// The channels the grid fit is made on when the log has rows in them
+  /// (bit c; 0: every channel). The held-out scoring still takes every
+  /// channel the candidate acts on.
+  uint32_t fit_channels = 0;
 };
 
 /// The candidates: encoder_offset, time_offset, stiffness_scale,
@@ -259,6 +277,8 @@ struct DiagnosisResult {
     std::string effect, reason;
   };
   std::vector<NotObservable> not_observable;
+  /// The replays run, the baseline's included (a value scored on the
+  /// reference's rows without a replay, the friction's, is not counted).
   int replays = 0;
   double seconds = 0.0;
 };
