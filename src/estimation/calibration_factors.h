@@ -16,6 +16,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <unordered_map>
 #include <vector>
@@ -407,18 +408,9 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
       out[0] = r.norm();
       return std::isfinite(out[0]);
     }
-    // Householder QR, Jt = Q (R; 0): y = (Qᵀ r)_{0..17}, and the rest of Qᵀ r
-    // gives ‖r‖² − ‖y‖² without cancellation.
-    Eigen::HouseholderQR<Eigen::Ref<Eigen::Matrix<double, Eigen::Dynamic, kTangent>>> qr(
-        Jt);
-    r.applyOnTheLeft(qr.householderQ().transpose());
-    const int k = std::min(m, kTangent);
-    Eigen::Matrix<double, kTangent, kTangent> R =
-        Eigen::Matrix<double, kTangent, kTangent>::Zero();
-    R.topRows(k) = Jt.topRows(k).triangularView<Eigen::Upper>();
+    Matrix18 R;
     out.setZero();
-    out.head(k) = r.head(k);
-    out[kTangent] = r.tail(m - k).norm();
+    if (!SquareRootByCholesky(Jt, r, &R, &out)) SquareRootByQr(Jt, r, &R, &out);
     if (!out.allFinite() || !R.allFinite()) return false;
     // Ambient Jacobians: the solver takes J_q P (P has orthonormal columns).
     using Map = Eigen::Map<RowMajor>;
@@ -435,6 +427,72 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
       Jb.bottomRows<1>().setZero();
     }
     return true;
+  }
+
+  // The two ways to the square root (public for the tests' checks).
+  using TangentJacobian = Eigen::Matrix<double, Eigen::Dynamic, kTangent>;
+  using Matrix18 = Eigen::Matrix<double, kTangent, kTangent>;
+  using Out = Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>>;
+
+  // From the normal equations, H = JᵀJ = LLᵀ: R = Lᵀ, y = L⁻¹ Jᵀ r, the last
+  // entry √(‖r‖² − ‖y‖²), as CompressedKeyframeFactor::SquareRootByCholesky
+  // (171 dot products of the stack's columns in place of 18 Householder
+  // reflections of the m × 18 stack and Qᵀ r). Within one 0.1 s keyframe the
+  // lever-arm columns (R(t) / σ_p in the position rows) are the position,
+  // velocity and accelerometer-bias columns to second order in the turn ωΔt,
+  // so the last pivots are ∝ (ωΔt)⁶ of their diagonal: below the 1e-8 that
+  // CompressedKeyframeFactor asks for, and the QR took nearly every keyframe
+  // (BM_BatchSmootherCalibration/1's profile: the QR ≈ 14 % of the process
+  // with that test, 0.02 % with this one).
+  // What the solver uses of the square root is J'ᵀJ' = RᵀR and J'ᵀr' = Rᵀy
+  // (it forms the normal equations from them), not y itself, and Cholesky is
+  // backward stable: RᵀR = H + E with |E_ij| ≤ γ √(H_ii H_jj) (γ ≈ 19 ε for
+  // 18 columns), the rounding the solver commits forming H from the samples'
+  // own rows; L y = g is solved backward stably, so Rᵀy = g to the same
+  // order. A small pivot makes y inaccurate, not those products. So the
+  // pivot need only be resolved above rounding: L_ii² ≥ 64 ε H_ii (a pivot
+  // is the squared distance of column i from the span of those before it,
+  // computed with an error of a few ε H_ii); false (leaving *R, *out to the
+  // QR) below it or when the factorisation fails. The cost ‖y‖² + (‖r‖² −
+  // ‖y‖²)₊ = max(‖r‖², ‖y‖²) is then ‖r‖² to y's relative error, at most
+  // ≈ ε / √(64 ε) = √ε / 8 ≈ 2e-9 at the pivot floor: far below the solve's
+  // function tolerance (1e-4 of the cost).
+  static bool SquareRootByCholesky(const Eigen::Ref<const TangentJacobian>& Jt,
+                                   const Eigen::Ref<const Eigen::VectorXd>& r,
+                                   Matrix18* R, Out* out) {
+    if (Jt.rows() < kTangent) return false;
+    constexpr double kMinPivot = 64.0 * std::numeric_limits<double>::epsilon();
+    Matrix18 H;
+    for (int j = 0; j < kTangent; ++j)
+      for (int i = j; i < kTangent; ++i) H(i, j) = Jt.col(i).dot(Jt.col(j));
+    const Eigen::Matrix<double, kTangent, 1> diag = H.diagonal();
+    Eigen::LLT<Eigen::Ref<Matrix18>, Eigen::Lower> llt(H);  // in place
+    if (llt.info() != Eigen::Success) return false;
+    for (int i = 0; i < kTangent; ++i)
+      if (!(H(i, i) * H(i, i) >= kMinPivot * diag[i])) return false;
+    Eigen::Matrix<double, kTangent, 1> y = Jt.transpose() * r;
+    H.triangularView<Eigen::Lower>().solveInPlace(y);
+    const double rest = r.squaredNorm() - y.squaredNorm();
+    *R = H.transpose().triangularView<Eigen::Upper>();
+    out->head<kTangent>() = y;
+    (*out)[kTangent] = std::sqrt(std::max(0.0, rest));
+    return true;
+  }
+
+  // Householder QR, Jt = Q (R; 0): y = (Qᵀ r)_{0..17}, and the rest of Qᵀ r
+  // gives ‖r‖² − ‖y‖² without cancellation; any rank and any m. Overwrites
+  // Jt and r.
+  static void SquareRootByQr(Eigen::Ref<TangentJacobian> Jt,
+                             Eigen::Ref<Eigen::VectorXd> r, Matrix18* R, Out* out) {
+    const int m = static_cast<int>(Jt.rows());
+    Eigen::HouseholderQR<Eigen::Ref<TangentJacobian>> qr(Jt);
+    r.applyOnTheLeft(qr.householderQ().transpose());
+    const int k = std::min(m, kTangent);
+    R->setZero();
+    R->topRows(k) = Jt.topRows(k).triangularView<Eigen::Upper>();
+    out->setZero();
+    out->head(k) = r.head(k);
+    (*out)[kTangent] = r.tail(m - k).norm();
   }
 
  private:

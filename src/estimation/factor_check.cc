@@ -491,14 +491,26 @@ bool LeverArmKeyframeStackNormalEquations(
   parts->H = Eigen::MatrixXd::Zero(kTangent, kTangent);
   parts->g = Eigen::VectorXd::Zero(kTangent);
   parts->cost = 0.0;
+  // The parts' unweighted stack, for the square root's path.
+  using Lever = internal::LeverArmKeyframeFactor;
+  Lever::TangentJacobian J_all(0, kTangent);
+  Eigen::VectorXd r_all(0);
   for (size_t k = 0; k < own.size(); ++k) {
     if (!evaluate(*own[k], &r, &J)) return false;
+    J_all.conservativeResize(J_all.rows() + J.rows(), kTangent);
+    J_all.bottomRows(J.rows()) = J;
+    r_all.conservativeResize(r_all.size() + r.size());
+    r_all.tail(r.size()) = r;
     const double s = r.squaredNorm(), b = scales[k];
     const bool robust = b > 0 && s > b * b;
     parts->cost += robust ? 2.0 * b * std::sqrt(s) - b * b : s;
     parts->g += (robust ? b / std::sqrt(s) : 1.0) * J.transpose() * r;
     parts->H += J.transpose() * J;
   }
+  Lever::Matrix18 R;
+  Eigen::Matrix<double, kTangent + 1, 1> out_buffer;
+  Lever::Out out(out_buffer.data());
+  stack->by_cholesky = Lever::SquareRootByCholesky(J_all, r_all, &R, &out);
   return true;
 }
 

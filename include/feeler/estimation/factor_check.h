@@ -172,6 +172,10 @@ struct NormalEquations {
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
   double cost = 0.0;
+  /// LeverArmKeyframeStackNormalEquations' `stack`: whether the parts'
+  /// unweighted stack takes the square root from its normal equations
+  /// (LeverArmKeyframeFactor::SquareRootByCholesky) rather than the QR.
+  bool by_cholesky = false;
 };
 
 /// Motion-capture samples with the lever arm a parameter block and depth
