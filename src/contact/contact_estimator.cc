@@ -9,6 +9,7 @@
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "feeler/common/stamp.h"
+#include "feeler/model/free_rod_zero.h"
 #include "feeler/model/measurement_model.h"
 #include "feeler/model/rod.h"
 #include "feeler/model/rod_dynamics.h"
@@ -336,7 +337,9 @@ struct ContactEstimator::Filters {
         chi2_on(Chi2TwoDofLike(c.contact.on_sigma)),
         chi2_off(Chi2TwoDofLike(c.contact.off_sigma)),
         moment_y_std(c.sensors.ft.noise_std[4]),
-        max_angular_accel(c.sensors.mocap.max_angular_accel_rad_s2) {
+        max_angular_accel(c.sensors.mocap.max_angular_accel_rad_s2),
+        zero_rod(rod) {
+    bias_samples = std::max(1, c.decoder.bias_samples);
     const config::MotorConfig& m = c.motor;
     servo_loop = m.a0 > 0.0 && m.a1 >= 0.0 && m.b0 != 0.0 && m.steady_state_ratio > 0.0 &&
                  std::isfinite(m.a0 + m.a1 + m.b0 + m.b1 + m.steady_state_ratio);
@@ -392,6 +395,18 @@ struct ContactEstimator::Filters {
   // My's zero's drift (b_y, ḃ_y) and its covariance.
   Eigen::Vector2d bias_y = Eigen::Vector2d::Zero();
   Eigen::Matrix2d P_y = Eigen::Matrix2d::Zero();
+  // The decoder's zero window in progress (HapticSample::zero_window): the
+  // free rod run open loop over its frames (`zero_rod`, from rest at the
+  // log's start), the model's moment and force there (`zero`), the window's
+  // index (`zero_index`, 0: none yet) and whether it is still open.
+  model::FreeRodZero zero;
+  model::RodDynamics zero_rod;
+  int zero_index = 0;
+  bool zero_open = false;
+  // The zero's share of the lateral force (Fx, Fy) in A (N), added back to
+  // the measured force: the model's mean base force over the last window.
+  Eigen::Vector2d zero_force = Eigen::Vector2d::Zero();
+  int bias_samples = 50;
   bool started = false;
   int64_t t_prev_ns = 0;
   PoseEstimate pose;  // last pose (for the base velocity)
@@ -432,6 +447,9 @@ void ContactEstimator::Reset() {
   f.has_pose_before = false;
   f.rod.Reset();
   f.bias.setZero();
+  // The decoder's zero stands: its error starts from the free rod's share of
+  // it (the window's, if one was seen; an open window goes on).
+  f.bias[0] = -f.zero.moment();
   f.bias_y.setZero();
   f.P_y.setZero();
   state_ = ContactState();
@@ -466,7 +484,12 @@ void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {
   }
   if (!f.bias.allFinite()) f.bias.setZero();
   if (!f.bias_y.allFinite()) f.bias_y.setZero();
-  f.rod.SetState(localiser_.DeflectionFromMoment(gamma - f.bias[0]), 0.0);
+  if (first && f.zero_open && f.zero.count() == 0)
+    f.rod.Reset();  // The decoder's zero frames begin with the rod at rest.
+  else
+    f.rod.SetState(localiser_.DeflectionFromMoment(gamma - f.bias[0]), 0.0);
+  if (f.zero_open && f.zero.count() == 0)
+    f.zero_rod.SetState(f.rod.psi(), f.rod.psi_dot());
   const double slope = MomentSlope(f.rod.statics(), f.rod.psi());
   const double psi_var = (sigma_m / slope) * (sigma_m / slope);
   const Eigen::Matrix2d P_bias = f.P.bottomRightCorner<2, 2>();
@@ -544,6 +567,25 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
   if (!sample.wrench_A.allFinite() || !std::isfinite(sample.theta1))
     return refuse(&gates_.non_finite);
 
+  // The decoder's zero windows (HapticSample::zero_window). A window opens
+  // at its first frame, with the free rod's copy that runs open loop over it
+  // (at rest at the log's start, else from the filter's rod); it closes after
+  // bias_samples frames, or at the first frame not in it (a window cut short
+  // by frames refused here). A window after the first is a rezero: the new
+  // zero replaces the old one and its drift, and the moment's step at its
+  // first frame is the zero's, not the rod's.
+  bool rezero = false;
+  if (f.zero_open && sample.zero_window != f.zero_index) f.zero_open = false;
+  if (options_.model_ft_zero && sample.zero_window != 0 &&
+      sample.zero_window != f.zero_index) {
+    rezero = f.started;
+    f.zero.Restart();
+    f.zero_index = sample.zero_window;
+    f.zero_open = true;
+    f.zero_force.setZero();
+    if (f.started) f.zero_rod.SetState(f.rod.psi(), f.rod.psi_dot());
+  }
+
   if (!pose) {
     // No pose: the rod is driven by the last pose's rates, not turning (a
     // yaw acceleration is the difference of two poses' rates).
@@ -589,7 +631,7 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
           f.c * (f.omega * options_.max_deflection_rad + f.theta_dot_max) *
               since_gamma_s +
           6.0 * sigma_m;
-      if (std::abs(gamma_raw - last_gamma_) > max_step)
+      if (!rezero && std::abs(gamma_raw - last_gamma_) > max_step)
         return refuse(&gates_.moment_rejected);
     }
   }
@@ -756,11 +798,15 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
             yaw_accel + std::clamp(th_i[2], -f.theta_ddot_max, f.theta_ddot_max);
         b.v_WA += base.a_WA * tau;
         f.rod.Step(h, b);
+        if (f.zero_open) f.zero_rod.Step(h, b);
         z = Ah * z;
       }
     } else {
       const int steps = std::max(1, static_cast<int>(std::ceil(dt / kRodSubstep)));
-      for (int i = 0; i < steps; ++i) f.rod.Step(dt / steps, base);
+      for (int i = 0; i < steps; ++i) {
+        f.rod.Step(dt / steps, base);
+        if (f.zero_open) f.zero_rod.Step(dt / steps, base);
+      }
     }
     base_now = BaseMotion(std::clamp(f.th[1], -f.theta_dot_max, f.theta_dot_max),
                           std::clamp(f.th[2], -f.theta_ddot_max, f.theta_ddot_max));
@@ -782,12 +828,36 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     }
   }
   if (restart) base_now = BaseMotion(0.0, 0.0);
+  // In a zero window the zero's error is the free rod's share of the zero:
+  // b = −Γ̄, the open-loop model's mean moment over the window's frames so
+  // far (model::FreeRodZero), with the variance of that mean from the
+  // model's error; the window's measurements do not update it (their sum is
+  // zero by construction: what they say of b is that constraint), only the
+  // rod's state. At the window's end b starts from there.
+  if (f.zero_open) {
+    const double g0 = f.zero_rod.BaseMoment();
+    f.zero.Add(
+        g0, f.zero_rod.psi(), localiser_.length(),
+        std::hypot(options_.free_model_rel_std * g0, options_.free_model_abs_std_N_m));
+    f.zero_force = f.zero.force();
+    f.bias[0] = -f.zero.moment();
+    if (options_.track_ft_bias) {
+      f.P.block<2, 2>(0, 2).setZero();
+      f.P.block<2, 2>(2, 0).setZero();
+      f.P(2, 3) = f.P(3, 2) = 0.0;
+      f.P(2, 2) = f.zero.moment_var(sigma_m);
+    }
+  }
+  const Eigen::Vector2d zero_bias = f.bias;
+  const Eigen::Matrix2d zero_bias_cov = f.P.bottomRightCorner<2, 2>();
   const double gamma = gamma_raw - f.bias[0];
   s.gamma = gamma;
   s.ft_bias = f.bias[0];
   s.ft_bias_y = f.bias_y[0];
   s.ft_bias_rate = f.bias[1];
   s.ft_bias_cov = f.P.bottomRightCorner<2, 2>();
+  s.ft_zero_moment = f.zero.moment();
+  s.ft_zero_force = f.zero_force;
 
   // Innovation of the free-rod hypothesis: z = Γ(ψ) + b, the rod law's
   // moment (the elastica's with large deflection, as the filter's dynamics
@@ -902,6 +972,14 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     if (options_.track_ft_bias) f.bias += K.tail<2>() * r;
     f.P -= K * (H.transpose() * f.P);
     f.P = 0.5 * (f.P + f.P.transpose());
+    if (f.zero_open) {
+      // b held at the window's (uncorrelated with the rod's state there, so
+      // the rod's update above is the one with b known to its variance).
+      f.bias = zero_bias;
+      f.P.block<2, 2>(0, 2).setZero();
+      f.P.block<2, 2>(2, 0).setZero();
+      f.P.bottomRightCorner<2, 2>() = zero_bias_cov;
+    }
     if (options_.track_ft_bias) {
       // My's zero: z_y = b_y.
       const Eigen::Vector2d K_y = f.P_y.col(0) / S_y;
@@ -910,6 +988,8 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
       f.P_y = 0.5 * (f.P_y + f.P_y.transpose());
     }
   }
+
+  if (f.zero_open && f.zero.count() >= f.bias_samples) f.zero_open = false;
 
   if (f.has_pose && pose) {
     s.rod = localiser_.Rod(theta, s.psi, *pose);
@@ -927,7 +1007,9 @@ const ContactState& ContactEstimator::Step(const sensors::HapticSample& sample,
     // The contact force in W, summed over the tap: its direction is the
     // wall normal; its angular variance ≈ N σ_F² / |ΣF|².
     const Eigen::Matrix3d R_WA = pose->q_WB.toRotationMatrix() * RotZ(theta);
-    const Eigen::Vector3d F_A(sample.wrench_A[0], sample.wrench_A[1], 0.0);
+    // The measured force plus the free rod's share of the decoder's zero.
+    const Eigen::Vector3d F_A(sample.wrench_A[0] + f.zero_force[0],
+                              sample.wrench_A[1] + f.zero_force[1], 0.0);
     tap_force_W_ += R_WA * F_A;
     ++tap_force_count_;
     Eigen::Vector2d n_A;

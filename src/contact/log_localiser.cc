@@ -647,12 +647,16 @@ void LogLocaliser::FinalizeTap(size_t end) {
     if (!r.has_pose || r.state.rejected) continue;
     const Eigen::Matrix3d R_WA = r.pose.q_WB.toRotationMatrix() * RotZ(r.state.theta);
     // The zero was the mean of the first frames; a free rod bent then (drag
-    // of the first sweep: Γ₀ ≈ 3 mN·m on calib_yaw) left F_y off by Γ₀ / L
-    // as the moment by Γ₀, which the filter's zero b tracks (b → −Γ₀):
-    // uncorrected, the force direction was 10–13 mrad off the wall normal.
-    const double fy_zero_N = -r.state.ft_bias / config_.rod.length_m;
-    F_W += R_WA *
-           Eigen::Vector3d(r.sample.wrench_A[0], r.sample.wrench_A[1] + fy_zero_N, 0.0);
+    // of the first sweep: Γ₀ ≈ 3 mN·m on calib_yaw) left (Fx, Fy) off by the
+    // model's mean base force over them (ft_zero_force, ≈ (0, Γ₀ / L)) as the
+    // moment by Γ₀ (b starts at −Γ₀): uncorrected, the force direction was
+    // 10–13 mrad off the wall normal. The zero's drift since, b + Γ₀, moves
+    // F_y by −(b + Γ₀) / L (the simulator's ft_bias_drift does).
+    const double fy_drift_N =
+        -(r.state.ft_bias + r.state.ft_zero_moment) / config_.rod.length_m;
+    F_W += R_WA * Eigen::Vector3d(
+                      r.sample.wrench_A[0] + r.state.ft_zero_force[0],
+                      r.sample.wrench_A[1] + r.state.ft_zero_force[1] + fy_drift_N, 0.0);
     ++nf;
   }
   const double force_std = loc.force_std();

@@ -14,6 +14,7 @@
 #include "feeler/contact/log_localiser.h"
 #include "feeler/contact/pose_buffer.h"
 #include "feeler/estimation/imu_preintegration.h"
+#include "feeler/model/free_rod_zero.h"
 #include "feeler/model/modal.h"
 #include "feeler/model/motor.h"
 #include "feeler/model/rod_dynamics.h"
@@ -1261,9 +1262,10 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
   std::vector<uint8_t> frame_has_row(n, 0);
   bool rod_started = false;
   const size_t n_zero = static_cast<size_t>(std::max(1, cfg.decoder.bias_samples));
-  double zero_sum = 0.0;
-  Eigen::Vector2d zero_force_sum = Eigen::Vector2d::Zero();
-  int zero_count = 0;
+  // The free rod's share of the decoder's zero (model::FreeRodZero, as the
+  // contact filter takes it): the model over the zero window's frames.
+  model::FreeRodZero zero;
+  int zero_index = 0;
   for (size_t i = 0; i < n; ++i) {
     const double ti = t_frame[i];
     if (!motor.Has(ti)) continue;
@@ -1331,14 +1333,17 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
         rod.Correct(probe_psi, x[0], kProbePsi_rad, probe_rate, x[1], kProbePsiDot_rad_s);
     }
     const double gamma_pred = rod.BaseMoment();
-    // The decoder zeroed Γ with the mean of its first frames: the model's
-    // moment over the same frames is taken off its prediction.
-    if (i < n_zero) {
-      zero_sum += gamma_pred;
-      zero_force_sum += model::FreeRodBaseForce(gamma_pred, rod.psi(), cfg.rod.length_m);
-      ++zero_count;
+    // The decoder zeroed Γ with the mean of its zero frames (HapticSample::
+    // zero_window): the model's moment over the same frames is taken off its
+    // prediction (a rezero's window starts a new mean).
+    if (s.zero_window != 0) {
+      if (s.zero_window != zero_index) {
+        zero.Restart();
+        zero_index = s.zero_window;
+      }
+      zero.Add(gamma_pred, rod.psi(), cfg.rod.length_m);
     }
-    const double gamma_zero = zero_count > 0 ? zero_sum / zero_count : 0.0;
+    const double gamma_zero = zero.moment();
     out.moment_pred[i] = gamma_pred - gamma_zero;
 
     bool in_contact = false;
@@ -1503,8 +1508,7 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     // The same zero's share of (Fx, Fy): the free rod's base force over the
     // decoder's frames (calib_yaw: the ROV turns from the start, Γ up to
     // 11 mN·m in them, F_y off by −6 mN for the whole log).
-    out.zero_force_N = zero_count > 0 ? Eigen::Vector2d(zero_force_sum / zero_count)
-                                      : Eigen::Vector2d::Zero();
+    out.zero_force_N = zero.force();
     ContactForceRows(loc, frames, t_frame, contact_idx, contact_rows, ok, line_normal,
                      line_angle_var, cfg, values.friction_mu, out.zero_force_N, o,
                      &out.channels[kContactForce], &out.force_rows);

@@ -122,17 +122,18 @@ void HapticDecoder::Accept(const Held& h) {
     bias_ = sum / static_cast<double>(held_.size());
     has_bias_ = true;
     collecting_ = false;
-    ReleaseHeld();
+    ReleaseHeld(++zeros_);
   }
 }
 
-void HapticDecoder::ReleaseHeld() {
-  for (const Held& x : held_) Emit(x);
+void HapticDecoder::ReleaseHeld(int zero_window) {
+  for (const Held& x : held_) Emit(x, zero_window);
   held_.clear();
 }
 
-void HapticDecoder::Emit(const Held& h) {
+void HapticDecoder::Emit(const Held& h, int zero_window) {
   HapticSample s;
+  s.zero_window = zero_window;
   s.stamp_ns = h.stamp_ns;
   s.wrench_A = h.raw - bias_;
   s.theta1 = h.theta1;

@@ -17,10 +17,12 @@
 
 #include "../common/scenario_run.h"
 #include "common/temp_dir.h"
+#include "common/truth.h"
 #include "feeler/contact/contact_estimator.h"
 #include "feeler/evaluation/reconstruction_evaluation.h"
 #include "feeler/io/log_directory.h"
 #include "feeler/pipeline/decode_log.h"
+#include "feeler/pipeline/localise_log.h"
 #include "feeler/pipeline/reconstruct.h"
 
 namespace feeler::contact {
@@ -263,6 +265,94 @@ TEST(ContactDetection, YawRateStepsAreReadFromTheGyroNotTakenForTaps) {
     EXPECT_LT(mocap_only.precision, with_gyro.precision - 0.02) << seed;
     EXPECT_GT(mocap_only.map_rms_m, 5.0 * with_gyro.map_rms_m) << seed;
   }
+}
+
+// The zero's error b at the decoder's last zero frame against the truth's:
+// b_true = the mean over the log of (decoded Γ − true Γ) (the decoder's mean
+// over its zero frames of the true moment and of the noise, with the sign
+// that the decoder took them off; no drift in these logs). The frames'
+// FrameResult::gamma is the decoded moment minus b.
+struct ZeroStart {
+  double b = 0.0, b_std = 0.0, b_true = 0.0;
+  int frames = 0;
+};
+
+ZeroStart ZeroAtTheWindowsEnd(const testing::ScenarioRun& run) {
+  ZeroStart z;
+  io::LogInfo info;
+  std::string error;
+  pipeline::LocaliseLogOptions lo;
+  lo.log_dir = run.dir;
+  EXPECT_TRUE(io::ReadLogInfo(run.dir, &info, &error)) << error;
+  EXPECT_TRUE(pipeline::ResolveConfig(info, "", {}, &lo.config, &error)) << error;
+  std::map<int64_t, double> truth;
+  for (const testing::TruthAntennaRow& a : testing::ReadTruthAntenna(run.dir))
+    truth[a.stamp_ns] = a.antenna.gamma_N_m;
+  const int window = lo.config.decoder.bias_samples;
+  double sum = 0.0;
+  int n = 0;
+  lo.on_frame = [&](const FrameResult& f) {
+    if (z.frames++ == window - 1) {
+      z.b = f.ft_bias;
+      z.b_std = std::sqrt(f.ft_bias_cov(0, 0));
+    }
+    const auto it = truth.find(f.stamp_ns);
+    if (it == truth.end()) return;
+    sum += f.gamma + f.ft_bias - it->second;
+    ++n;
+  };
+  pipeline::LocaliseLogSummary s;
+  EXPECT_TRUE(pipeline::LocaliseLog(lo, &s)) << s.error;
+  EXPECT_GT(n, 200);
+  z.b_true = n > 0 ? sum / n : 0.0;
+  return z;
+}
+
+// calib_yaw turns from the start: over the decoder's 50 zero frames the free
+// rod is bent by its drag and inertia (truth: Γ up to 11 mN·m, mean
+// 2.8-3.0 mN·m), which the zero takes for the sensor's offset. The contact
+// filter models the free rod over the same frames and starts its zero's
+// error b at minus that mean (model::FreeRodZero): b is within its own σ of
+// the truth's (seed 1, 5 s: measured b −2.925 mN·m, truth −2.921, σ 0.657). Before,
+// b started at 0 with σ 1 mN·m, 2.9σ off; so that the test sees the effect
+// the truth's b is asserted beyond 2σ of 0. The truth's b is a mean over
+// 380 frames of noise σ 1 mN·m (0.05 mN·m), well inside σ.
+TEST(ContactFtZero, ATurningStartsZeroErrorIsModelled) {
+  const testing::ScenarioRun& run = Simulated("calib_yaw", {"seed=1", "duration_s=5"});
+  ASSERT_TRUE(run.ok) << run.error;
+  const ZeroStart z = ZeroAtTheWindowsEnd(run);
+  std::printf("calib_yaw: b %.3f mN·m (σ %.3f), truth %.3f\n", z.b * 1e3, z.b_std * 1e3,
+              z.b_true * 1e3);
+  ASSERT_GT(z.b_std, 0.0);
+  EXPECT_GT(std::abs(z.b_true), 2.0 * z.b_std);
+  EXPECT_LT(std::abs(z.b - z.b_true), z.b_std);
+}
+
+// pool_wall's ROV nearly holds still over its zero frames: the truth's rod
+// has a mean Γ of −0.28 mN·m there (b_true +0.32 mN·m with the mean's noise),
+// the model's free rod −0.08 mN·m (the smoothed poses' velocity at the log's
+// start), so b starts at +0.08 mN·m, within its σ (0.52: the model's error
+// floor 0.5 mN·m with the mean's noise) of the truth's. Bound on |b|:
+// 0.2 mN·m (0.2 σ_Mz), as the model's share of a nearly still start must
+// be small. The contacts are those of the zero taken as the rod at rest
+// (contact.model_ft_zero=false): seed 1, 20 s, measured precision 1.0000 /
+// 1.0000, recall 0.9898 / 0.9898, contact RMS 1.219 / 1.201 mm. Bounds: one
+// frame of the ≈ 390 contact frames (0.003) in precision and recall, 5 % in
+// RMS (seeds 2–3 move it by −0.9 % and +0.1 %).
+TEST(ContactFtZero, ANearlyStillStartKeepsItsContacts) {
+  const testing::ScenarioRun& run = Simulated("pool_wall", {"seed=1", "duration_s=20"});
+  ASSERT_TRUE(run.ok) << run.error;
+  const ZeroStart z = ZeroAtTheWindowsEnd(run);
+  std::printf("pool_wall: b %.3f mN·m (σ %.3f), truth %.3f\n", z.b * 1e3, z.b_std * 1e3,
+              z.b_true * 1e3);
+  EXPECT_LT(std::abs(z.b), 2e-4);
+  EXPECT_LT(std::abs(z.b - z.b_true), z.b_std);
+  const Outcome with = Reconstructed(run.dir, {}, "pool_wall model_ft_zero");
+  const Outcome without =
+      Reconstructed(run.dir, {"contact.model_ft_zero=false"}, "pool_wall at rest");
+  EXPECT_NEAR(with.precision, without.precision, 0.003);
+  EXPECT_NEAR(with.recall, without.recall, 0.003);
+  EXPECT_NEAR(with.contact_rms_m, without.contact_rms_m, 0.05 * without.contact_rms_m);
 }
 
 }  // namespace

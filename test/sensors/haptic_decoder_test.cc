@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
 #include <vector>
 
 namespace feeler::sensors {
@@ -153,6 +154,33 @@ TEST(HapticDecoder, ResetAtEndReleasesHeldFramesWithOldZero) {
   const std::vector<HapticSample> out = Drain(&d);
   ASSERT_EQ(out.size(), 1u);
   EXPECT_NEAR(out[0].gamma(), 0.08734, 1e-12);
+}
+
+// Each released frame says which zero it formed (HapticSample::zero_window):
+// the first bias_samples valid frames the first, the rezero window after a
+// reset the second, every other frame none; a window cut short by the end of
+// the log (released with the old zero) forms none.
+TEST(HapticDecoder, SamplesNameTheZeroWindowTheyFormed) {
+  HapticDecoder::Options o = DefaultOptions(2);
+  o.rezero_on_reset = true;
+  HapticDecoder d(o);
+  std::string reset(kLoaded);
+  reset[44] = '1';
+  // The last reset starts a rezero that the log's end cuts short.
+  const std::string frames[] = {kZero, kZero, kZero, reset, kLoaded, kLoaded, reset};
+  std::vector<HapticSample> out;
+  int64_t stamp = 0;
+  for (const std::string& f : frames) {
+    EXPECT_EQ(d.Push(++stamp, f), FrameError::kNone);
+    for (const HapticSample& s : Drain(&d)) out.push_back(s);
+  }
+  std::string error;
+  EXPECT_TRUE(d.Finish(&error));
+  for (const HapticSample& s : Drain(&d)) out.push_back(s);
+  ASSERT_EQ(out.size(), 7u);
+  const int expected[] = {1, 1, 0, 2, 2, 0, 0};
+  for (size_t k = 0; k < out.size(); ++k)
+    EXPECT_EQ(out[k].zero_window, expected[k]) << "frame " << k;
 }
 
 TEST(HapticDecoder, FirstOrderFilterFollowsExactExponential) {

@@ -423,6 +423,12 @@ struct ContactConfig {
   double ft_bias_rate_prior_N_m_s = 2.0e-3;
   /// Random walk of the drift rate (N·m/s per √s).
   double ft_bias_rate_walk = 1.0e-5;
+  /// Start the zero's error b from the free rod's share of the decoder's zero:
+  /// minus the free-rod model's mean moment over the decoder's zero frames
+  /// (HapticSample::zero_window; model::FreeRodZero), and add its mean base
+  /// force back to the measured force (docs/detection.md, "The decoder's
+  /// zero"). Off: b starts at 0, as the zero assumes the rod at rest.
+  bool model_ft_zero = true;
   /// Drive the free rod over each frame by the servo's closed loop (SYSTEM.md
   /// §5) smoothed by the frame's own angle, instead of the θ filter's rate
   /// and acceleration held over the frame (ContactEstimator::set_servo_drive).
@@ -455,6 +461,7 @@ struct ContactConfig {
     a->Visit("track_ft_bias", &track_ft_bias);
     a->Visit("ft_bias_rate_prior_N_m_s", &ft_bias_rate_prior_N_m_s, InRange(0.0, 0.1));
     a->Visit("ft_bias_rate_walk", &ft_bias_rate_walk, InRange(0.0, 0.01));
+    a->Visit("model_ft_zero", &model_ft_zero);
     a->Visit("servo_drive", &servo_drive);
   }
 };

@@ -47,7 +47,16 @@
 // moment relaxes to its drag equilibrium at ω_n while the zero does not, so
 // the two are separable). Γ below is the measured moment minus b. My's zero
 // b_y is tracked the same way (z_y = b_y on free frames, the free rod giving
-// no My).
+// no My). The decoder takes its zero on its first frames (and after a
+// rezero) as if the rod were at rest; a rod bent then by its drag and
+// inertia (the ROV turning from the start) leaves its mean moment Γ̄ in the
+// zero. Over the decoder's zero frames (HapticSample::zero_window) a copy of
+// the free rod runs open loop (from rest at the log's start), b is held at
+// −Γ̄ of its moment so far (model::FreeRodZero) with the variance of that
+// mean from the model's error, and the frames update the rod's state only
+// (their sum is zero by construction); b starts from there. The lateral
+// force's share, the model's mean base force, is added back to the tap's
+// force (contact.model_ft_zero; docs/detection.md, "The decoder's zero").
 //
 // Localisation. ψ = Γ/c; the tip centre p_WT and the contact point
 // p_WC = p_WX − ρ n_W from the measurement model (model/measurement_model.h:
@@ -134,6 +143,12 @@ struct ContactState {
   /// N²·m²/s²): with ft_bias, the filter's prediction at this frame.
   double ft_bias_rate = 0.0;
   Eigen::Matrix2d ft_bias_cov = Eigen::Matrix2d::Zero();
+  /// The free rod's share of the decoder's zero (contact.model_ft_zero):
+  /// the model's mean moment Γ̄ (N·m) and base force (Fx, Fy) in A (N) over
+  /// the zero frames so far. b starts at −Γ̄; the true force is the measured
+  /// one plus ft_zero_force (then −(b + Γ̄)/L in F_y for the drift since).
+  double ft_zero_moment = 0.0;
+  Eigen::Vector2d ft_zero_force = Eigen::Vector2d::Zero();
   /// The push a wall would give the rod to hold it at the measured ψ with
   /// the tip still (a moment about A, N·m, > 0 towards the tap's side; the
   /// last tap's side when free), from the rod's dynamics; and its σ.

@@ -15,6 +15,8 @@
 // (the strain-gauge offset is the sensor's, not the board's); with rezero the
 // frames from the reset frame on are held again until `bias_samples` of them
 // give a new zero (if the log ends first, they are released with the old one).
+// Each frame whose mean formed a zero comes out with that zero's index
+// (HapticSample::zero_window: 1 for the first, 2 for the first rezero, ...).
 //
 // Spike gate (Options::spike_threshold; off by default, on in the offline
 // reconstruction): each valid frame is judged once the next one is known, so
@@ -46,6 +48,11 @@ struct HapticSample {
   double theta1 = 0.0;               ///< Motor 1 angle (rad, (−π, π]).
   double theta2 = 0.0;               ///< Motor 2 angle.
   bool reset = false;                ///< The frame carried the reset flag.
+  /// k ≥ 1: the frame is one of those whose mean is the decoder's k-th zero
+  /// (the first bias_samples valid frames, then each rezero window after a
+  /// reset), so that a user can tell what the zero holds of the rod's own
+  /// moment then (contact::ContactEstimator, model::FreeRodZero); 0: not.
+  int zero_window = 0;
 
   /// Bending moment Γ: the z-moment in A (SYSTEM.md §2).
   double gamma() const { return wrench_A[5]; }
@@ -115,8 +122,8 @@ class HapticDecoder {
     double theta1, theta2;
     bool reset;
   };
-  void Emit(const Held& h);
-  void ReleaseHeld();
+  void Emit(const Held& h, int zero_window = 0);
+  void ReleaseHeld(int zero_window = 0);
   void Accept(const Held& h);  ///< After the spike gate: zeroing and output.
   bool IsSpike(const Held& before, const Held& h, const Held& after) const;
 
@@ -125,6 +132,7 @@ class HapticDecoder {
   Stats stats_;
   bool has_bias_ = false;
   Wrench bias_ = Wrench::Zero();
+  int zeros_ = 0;           ///< Zeros formed so far (the last one's index).
   bool collecting_ = true;  ///< Holding frames for a zero.
   std::vector<Held> held_;  ///< Capacity bias_samples.
   // Output ring (capacity bias_samples + 1).
