@@ -277,14 +277,15 @@ struct ZeroStart {
   int frames = 0;
 };
 
-ZeroStart ZeroAtTheWindowsEnd(const testing::ScenarioRun& run) {
+ZeroStart ZeroAtTheWindowsEnd(const testing::ScenarioRun& run,
+                              const std::vector<std::string>& overrides = {}) {
   ZeroStart z;
   io::LogInfo info;
   std::string error;
   pipeline::LocaliseLogOptions lo;
   lo.log_dir = run.dir;
   EXPECT_TRUE(io::ReadLogInfo(run.dir, &info, &error)) << error;
-  EXPECT_TRUE(pipeline::ResolveConfig(info, "", {}, &lo.config, &error)) << error;
+  EXPECT_TRUE(pipeline::ResolveConfig(info, "", overrides, &lo.config, &error)) << error;
   std::map<int64_t, double> truth;
   for (const testing::TruthAntennaRow& a : testing::ReadTruthAntenna(run.dir))
     truth[a.stamp_ns] = a.antenna.gamma_N_m;
@@ -314,9 +315,9 @@ ZeroStart ZeroAtTheWindowsEnd(const testing::ScenarioRun& run) {
 // filter models the free rod over the same frames and starts its zero's
 // error b at minus that mean (model::FreeRodZero): b is within its own σ of
 // the truth's (seed 1, 5 s: measured b −2.925 mN·m, truth −2.921, σ 0.657). Before,
-// b started at 0 with σ 1 mN·m, 2.9σ off; so that the test sees the effect
-// the truth's b is asserted beyond 2σ of 0. The truth's b is a mean over
-// 380 frames of noise σ 1 mN·m (0.05 mN·m), well inside σ.
+// b started at 0 with σ 1 mN·m (2.9σ off at the first frame); so that the
+// test sees the effect the truth's b is asserted beyond 2σ of 0. The truth's b is a mean
+// over 380 frames of noise σ 1 mN·m (0.05 mN·m), well inside σ.
 TEST(ContactFtZero, ATurningStartsZeroErrorIsModelled) {
   const testing::ScenarioRun& run = Simulated("calib_yaw", {"seed=1", "duration_s=5"});
   ASSERT_TRUE(run.ok) << run.error;
@@ -326,6 +327,14 @@ TEST(ContactFtZero, ATurningStartsZeroErrorIsModelled) {
   ASSERT_GT(z.b_std, 0.0);
   EXPECT_GT(std::abs(z.b_true), 2.0 * z.b_std);
   EXPECT_LT(std::abs(z.b - z.b_true), z.b_std);
+  // The zero taken as the rod at rest: the filter learns b from the window's
+  // frames with ψ restarted from the first (offset) one, and overshoots
+  // (measured b −3.350 mN·m at the same frame, σ 0.377: 0.43 mN·m, 1.1σ off); the model's
+  // start is asserted at least twice as close.
+  const ZeroStart rest = ZeroAtTheWindowsEnd(run, {"contact.model_ft_zero=false"});
+  std::printf("calib_yaw, zero taken at rest: b %.3f mN·m (σ %.3f)\n", rest.b * 1e3,
+              rest.b_std * 1e3);
+  EXPECT_LT(std::abs(z.b - z.b_true), 0.5 * std::abs(rest.b - z.b_true));
 }
 
 // pool_wall's ROV nearly holds still over its zero frames: the truth's rod
