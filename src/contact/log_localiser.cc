@@ -665,11 +665,18 @@ void LogLocaliser::FinalizeTap(size_t end) {
   // the tap (one a per tap: the load point moves little within it), with its
   // variance σ_F² / ΣF⊥² · (1 + …) from the force noise.
   double a_var = 0.0;
+  // F⊥ with the zero the moment has (as the normal's sum above): the free
+  // rod's share of the decoder's zero and the drift since; a zero error δ
+  // left in both Γ and F⊥ moves a by δ (1 − a/L) / F⊥, in Γ alone by δ / F⊥.
+  const auto force_perp = [&](const Record& r) {
+    return r.sample.wrench_A[1] + r.state.ft_zero_force[1] -
+           (r.state.ft_bias + r.state.ft_zero_moment) / config_.rod.length_m;
+  };
   if (shaft) {
     double sff = 0, sfg = 0;
     int nff = 0;
     for (size_t i = first; i < last; ++i) {
-      const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].state.gamma;
+      const double f_perp = force_perp(window_[i]), g = window_[i].state.gamma;
       if (window_[i].state.rejected || g * f_perp <= 0) continue;
       sff += f_perp * f_perp;
       sfg += f_perp * g;
@@ -684,7 +691,7 @@ void LogLocaliser::FinalizeTap(size_t end) {
       double s1 = 0, s2 = 0;
       int ns = 0;
       for (size_t i = first; i < last; ++i) {
-        const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].state.gamma;
+        const double f_perp = force_perp(window_[i]), g = window_[i].state.gamma;
         if (window_[i].state.rejected || g * f_perp <= 0 ||
             std::abs(f_perp) < 10.0 * force_std)
           continue;

@@ -321,7 +321,7 @@ ZeroStart ZeroAtTheWindowsEnd(const testing::ScenarioRun& run,
 TEST(ContactFtZero, ATurningStartsZeroErrorIsModelled) {
   const testing::ScenarioRun& run = Simulated("calib_yaw", {"seed=1", "duration_s=5"});
   ASSERT_TRUE(run.ok) << run.error;
-  const ZeroStart z = ZeroAtTheWindowsEnd(run);
+  const ZeroStart z = ZeroAtTheWindowsEnd(run, {"contact.model_ft_zero=true"});
   std::printf("calib_yaw: b %.3f mN·m (σ %.3f), truth %.3f\n", z.b * 1e3, z.b_std * 1e3,
               z.b_true * 1e3);
   ASSERT_GT(z.b_std, 0.0);
@@ -351,12 +351,13 @@ TEST(ContactFtZero, ATurningStartsZeroErrorIsModelled) {
 TEST(ContactFtZero, ANearlyStillStartKeepsItsContacts) {
   const testing::ScenarioRun& run = Simulated("pool_wall", {"seed=1", "duration_s=20"});
   ASSERT_TRUE(run.ok) << run.error;
-  const ZeroStart z = ZeroAtTheWindowsEnd(run);
+  const ZeroStart z = ZeroAtTheWindowsEnd(run, {"contact.model_ft_zero=true"});
   std::printf("pool_wall: b %.3f mN·m (σ %.3f), truth %.3f\n", z.b * 1e3, z.b_std * 1e3,
               z.b_true * 1e3);
   EXPECT_LT(std::abs(z.b), 2e-4);
   EXPECT_LT(std::abs(z.b - z.b_true), z.b_std);
-  const Outcome with = Reconstructed(run.dir, {}, "pool_wall model_ft_zero");
+  const Outcome with =
+      Reconstructed(run.dir, {"contact.model_ft_zero=true"}, "pool_wall model_ft_zero");
   const Outcome without =
       Reconstructed(run.dir, {"contact.model_ft_zero=false"}, "pool_wall at rest");
   EXPECT_NEAR(with.precision, without.precision, 0.003);
