@@ -647,12 +647,16 @@ void LogLocaliser::FinalizeTap(size_t end) {
     if (!r.has_pose || r.state.rejected) continue;
     const Eigen::Matrix3d R_WA = r.pose.q_WB.toRotationMatrix() * RotZ(r.state.theta);
     // The zero was the mean of the first frames; a free rod bent then (drag
-    // of the first sweep: Γ₀ ≈ 3 mN·m on calib_yaw) left F_y off by Γ₀ / L
-    // as the moment by Γ₀, which the filter's zero b tracks (b → −Γ₀):
-    // uncorrected, the force direction was 10–13 mrad off the wall normal.
-    const double fy_zero_N = -r.state.ft_bias / config_.rod.length_m;
-    F_W += R_WA *
-           Eigen::Vector3d(r.sample.wrench_A[0], r.sample.wrench_A[1] + fy_zero_N, 0.0);
+    // of the first sweep: Γ₀ ≈ 3 mN·m on calib_yaw) left (Fx, Fy) off by the
+    // model's mean base force over them (ft_zero_force, ≈ (0, Γ₀ / L)) as the
+    // moment by Γ₀ (b starts at −Γ₀): uncorrected, the force direction was
+    // 10–13 mrad off the wall normal. The zero's drift since, b + Γ₀, moves
+    // F_y by −(b + Γ₀) / L (the simulator's ft_bias_drift does).
+    const double fy_drift_N =
+        -(r.state.ft_bias + r.state.ft_zero_moment) / config_.rod.length_m;
+    F_W += R_WA * Eigen::Vector3d(
+                      r.sample.wrench_A[0] + r.state.ft_zero_force[0],
+                      r.sample.wrench_A[1] + r.state.ft_zero_force[1] + fy_drift_N, 0.0);
     ++nf;
   }
   const double force_std = loc.force_std();
@@ -661,11 +665,18 @@ void LogLocaliser::FinalizeTap(size_t end) {
   // the tap (one a per tap: the load point moves little within it), with its
   // variance σ_F² / ΣF⊥² · (1 + …) from the force noise.
   double a_var = 0.0;
+  // F⊥ with the zero the moment has (as the normal's sum above): the free
+  // rod's share of the decoder's zero and the drift since; a zero error δ
+  // left in both Γ and F⊥ moves a by δ (1 − a/L) / F⊥, in Γ alone by δ / F⊥.
+  const auto force_perp = [&](const Record& r) {
+    return r.sample.wrench_A[1] + r.state.ft_zero_force[1] -
+           (r.state.ft_bias + r.state.ft_zero_moment) / config_.rod.length_m;
+  };
   if (shaft) {
     double sff = 0, sfg = 0;
     int nff = 0;
     for (size_t i = first; i < last; ++i) {
-      const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].state.gamma;
+      const double f_perp = force_perp(window_[i]), g = window_[i].state.gamma;
       if (window_[i].state.rejected || g * f_perp <= 0) continue;
       sff += f_perp * f_perp;
       sfg += f_perp * g;
@@ -680,7 +691,7 @@ void LogLocaliser::FinalizeTap(size_t end) {
       double s1 = 0, s2 = 0;
       int ns = 0;
       for (size_t i = first; i < last; ++i) {
-        const double f_perp = window_[i].sample.wrench_A[1], g = window_[i].state.gamma;
+        const double f_perp = force_perp(window_[i]), g = window_[i].state.gamma;
         if (window_[i].state.rejected || g * f_perp <= 0 ||
             std::abs(f_perp) < 10.0 * force_std)
           continue;
