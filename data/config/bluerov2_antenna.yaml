@@ -142,7 +142,7 @@ contact:                 # detection and localisation
   ft_bias_rate_prior_N_m_s: 0.002   # prior std of the drift rate
   ft_bias_rate_walk: 1.0e-5     # random walk of the drift rate (N·m/s per √s)
   servo_drive: false     # free rod driven by the servo loop (docs/detection.md)
-  model_ft_zero: true    # b starts from the free rod's share of the decoder's zero
+  model_ft_zero: false   # b starts from the free rod's share of the decoder's zero (docs/detection.md)
 
 estimation:
   calibration:             # self-calibration of the batch smoother (reconstruct --poses batch)

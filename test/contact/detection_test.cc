@@ -194,12 +194,10 @@ TEST(ContactRelease, FastDampedLateAndOtherWallsKeepTheTapBoundaries) {
   const std::vector<BoundaryCase> cases = {
       {"damped, 1 rad/s", "pool_wall", 2, 1.0, 0.7, {}, 0.97, 0.963},
       {"damped, 1 rad/s, seed 3", "pool_wall", 3, 1.0, 0.7, {}, 0.968, 0.958},
-      // 0.979 in precision: the FT zero's start from the free rod's share of
-      // it (contact.model_ft_zero) gives 0.9800 here (0.9835 before: two
-      // false frames more, one true frame more, recall 0.9817 → 0.9835);
-      // the 0.98 less a frame in a thousand, so that a further loss
-      // fails.
-      {"1 rad/s, seed 1", "pool_wall", 1, 1.0, 0.01, {}, 0.979, 0.98},
+      // The 0.98 (measured 0.9835 / 0.9817; with the FT zero's
+      // start from the free rod's share of it, contact.model_ft_zero, off
+      // by default, 0.9800 / 0.9835: two false frames more).
+      {"1 rad/s, seed 1", "pool_wall", 1, 1.0, 0.01, {}, 0.98, 0.98},
       {"damped, 0.2 rad/s, 0.4 mN·m",
        "pool_wall",
        1,

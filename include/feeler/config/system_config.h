@@ -427,8 +427,11 @@ struct ContactConfig {
   /// minus the free-rod model's mean moment over the decoder's zero frames
   /// (HapticSample::zero_window; model::FreeRodZero), and add its mean base
   /// force back to the measured force (docs/detection.md, "The decoder's
-  /// zero"). Off: b starts at 0, as the zero assumes the rod at rest.
-  bool model_ft_zero = true;
+  /// zero"). Off (the default): b starts at 0, as the zero assumes the rod
+  /// at rest. Off by default until two losses it brings are traced: the
+  /// batch's contacts with --calibrate all on calib_yaw 20 s 2–13 % worse,
+  /// pool_wall at 1 rad/s two false frames more (precision 0.9835 → 0.9800).
+  bool model_ft_zero = false;
   /// Drive the free rod over each frame by the servo's closed loop (SYSTEM.md
   /// §5) smoothed by the frame's own angle, instead of the θ filter's rate
   /// and acceleration held over the frame (ContactEstimator::set_servo_drive).
