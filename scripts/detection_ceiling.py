@@ -67,7 +67,7 @@ stamp_ns, gamma, gamma_free, contact):
 Usage:
   detection_ceiling.py LOG NOWALL RECON [--sigma 0.001] [--model-std 0.001]
   detection_ceiling.py --table FEELER_BIN WORKDIR [--cases REGEX] [--seeds 1,2,3]
-      [--model-std 0.001] [--scenarios data/scenarios]
+      [--model-std 0.001] [--scenarios data/scenarios] [--recon-set KEY=VALUE ...]
       simulates (cached: WORKDIR/logs/KEY, WORKDIR/nowall/KEY), reconstructs with
       FEELER_BIN into WORKDIR/out/KEY and prints one line per case and seed.
 sigma is the FT's Mz noise std (N m), the log's sensors.ft.noise_std[5].
@@ -606,6 +606,8 @@ def table(a):
                     subprocess.run([feeler, "simulate", yaml, "-o", d, "--seed", str(seed)]
                                    + simset + extra, check=True, stdout=subprocess.DEVNULL)
                     open(os.path.join(d, ".done"), "w").close()
+            for kv in a.recon_set or []:
+                recset += ["--set", kv]
             subprocess.run([feeler, "reconstruct", L, "-o", O, "--no-report"] + recset,
                            check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             o = analyse(L, NW, O, sig, a.model_std, quiet=True)
@@ -634,6 +636,9 @@ def main():
                     help="white free-model error for the second oracle and bound, N m")
     ap.add_argument("--table", nargs=2, metavar=("FEELER_BIN", "WORKDIR"))
     ap.add_argument("--cases", default=".")
+    ap.add_argument("--recon-set", action="append", metavar="KEY=VALUE",
+                    help="a configuration override for the reconstruction only "
+                         "(repeatable), e.g. contact.servo_drive=true")
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--scenarios", default=os.path.join(
         os.path.dirname(os.path.abspath(__file__)), "..", "data", "scenarios"))
