@@ -150,13 +150,9 @@ class DirectorySource final : public LogSource {
   void StartReadAhead() {
     ahead_ = true;
     sink_ = &filling_.rejections;
-    for (Batch* b : {&filling_, &current_}) {
+    for (Batch* b : {&filling_, &ready_, &current_}) {
       b->events.reserve(kBatchEvents);
       b->text_at.reserve(kBatchEvents);
-    }
-    for (Batch& b : ready_) {
-      b.events.reserve(kBatchEvents);
-      b.text_at.reserve(kBatchEvents);
     }
     thread_ = std::thread([this] { ReadAhead(); });
   }
@@ -224,11 +220,8 @@ class DirectorySource final : public LogSource {
   // for a time slice. A haptic event's text is copied into the batch
   // (text_at: its offset there). Each batch's pages are written for the first
   // time once, and a first write costs a page fault (≈ 13 µs of system time
-  // here): 4096 events a batch were 2.5 MB, 620 faults, for a 70 s log. Up
-  // to kQueued batches wait for Next(), so that the reader keeps going while
-  // the caller's thread has lost its time slice, and the other way round.
+  // here): 4096 events a batch were 2.5 MB, 620 faults, for a 70 s log.
   static constexpr size_t kBatchEvents = 1024;
-  static constexpr size_t kQueued = 3;
   struct Batch {
     std::vector<LogEvent> events;
     std::vector<size_t> text_at;
@@ -271,10 +264,10 @@ class DirectorySource final : public LogSource {
       filling_.progress = ReadProgress();
       filling_.last = !got;
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [this] { return queued_ < kQueued || stop_; });
+      changed_.wait(lock, [this] { return !ready_full_ || stop_; });
       if (stop_) return;
-      std::swap(filling_, ready_[(first_ + queued_) % kQueued]);
-      ++queued_;
+      std::swap(filling_, ready_);
+      ready_full_ = true;
       changed_.notify_all();
       lock.unlock();
       filling_.Clear();
@@ -288,10 +281,9 @@ class DirectorySource final : public LogSource {
       if (current_.last) return false;
       {
         std::unique_lock<std::mutex> lock(mutex_);
-        changed_.wait(lock, [this] { return queued_ > 0; });
-        std::swap(ready_[first_], current_);
-        first_ = (first_ + 1) % kQueued;
-        --queued_;
+        changed_.wait(lock, [this] { return ready_full_; });
+        std::swap(ready_, current_);
+        ready_full_ = false;
       }
       changed_.notify_all();
       next_ = 0;
@@ -478,14 +470,11 @@ class DirectorySource final : public LogSource {
   // the batch being filled.
   RejectionLog* sink_ = &rejections_;
   bool ahead_ = false;
-  Batch filling_, current_;  // The reader's, Next()'s.
-  // Handed over, not yet taken: ready_[(first_ + i) % kQueued], i < queued_.
-  Batch ready_[kQueued];
-  size_t first_ = 0, queued_ = 0;
-  size_t next_ = 0;  // current_'s next event.
+  Batch filling_, ready_, current_;  // The reader's, handed over, Next()'s.
+  size_t next_ = 0;                  // current_'s next event.
   std::mutex mutex_;
   std::condition_variable changed_;
-  bool stop_ = false;
+  bool ready_full_ = false, stop_ = false;
   std::thread thread_;
 };
 

@@ -7,9 +7,7 @@ namespace feeler::pipeline::internal {
 FramePipe::FramePipe(Consumer consume)
     : consume_(std::move(consume)), threaded_(std::thread::hardware_concurrency() > 1) {
   if (!threaded_) return;
-  filling_.reserve(kBatch);
-  working_.reserve(kBatch);
-  for (auto& v : ready_) v.reserve(kBatch);
+  for (auto* v : {&filling_, &ready_, &working_}) v->reserve(kBatch);
   thread_ = std::thread([this] { Run(); });
 }
 
@@ -29,9 +27,9 @@ void FramePipe::Push(const contact::FrameResult& frame) {
 
 void FramePipe::HandOver() {
   std::unique_lock<std::mutex> lock(mutex_);
-  changed_.wait(lock, [this] { return queued_ < kQueued; });
-  std::swap(filling_, ready_[(first_ + queued_) % kQueued]);
-  ++queued_;
+  changed_.wait(lock, [this] { return !ready_full_; });
+  std::swap(filling_, ready_);
+  ready_full_ = true;
   changed_.notify_all();
   lock.unlock();
   filling_.clear();
@@ -66,11 +64,10 @@ void FramePipe::Run() {
   for (;;) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [this] { return queued_ > 0 || done_; });
-      if (queued_ == 0) return;  // Done, and everything taken.
-      std::swap(ready_[first_], working_);
-      first_ = (first_ + 1) % kQueued;
-      --queued_;
+      changed_.wait(lock, [this] { return ready_full_ || done_; });
+      if (!ready_full_) return;  // Done, and everything taken.
+      std::swap(ready_, working_);
+      ready_full_ = false;
     }
     changed_.notify_all();
     // After an exception the rest is drained unconsumed, so that the

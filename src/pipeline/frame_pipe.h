@@ -33,15 +33,10 @@ class FramePipe {
   void Finish();
 
  private:
-  // Frames go over in batches: one lock per batch, not per frame. Each
-  // batch's pages are written for the first time once (a page fault each):
-  // batches of 64 frames, 40 KB, where 256 were 160 KB. Up to kQueued of them
-  // wait for the consumer, so that a thread that loses its time slice to
-  // the other (two cores, three threads with the log's reader) does not stop
-  // the other at the next batch: one slot made the localiser and the
-  // consumer take turns batch by batch.
+  // Frames go over in batches: one lock per batch, not per frame. Three
+  // batches of 64 frames are 120 KB of pages written for the first time (a
+  // page fault each), where 256 were 470 KB.
   static constexpr size_t kBatch = 64;
-  static constexpr size_t kQueued = 4;
   void HandOver();
   void Stop();  // Hands over the rest and joins the consumer.
   void Run();
@@ -50,14 +45,11 @@ class FramePipe {
   Consumer consume_;
   bool threaded_ = false;
   std::vector<contact::FrameResult> filling_;  // The producer's.
-  // Handed over, not yet taken: ready_[(first_ + i) % kQueued], i < queued_
-  // (the others are empty, with their capacity kept).
-  std::vector<contact::FrameResult> ready_[kQueued];
-  size_t first_ = 0, queued_ = 0;
+  std::vector<contact::FrameResult> ready_;    // Handed over, not yet taken.
   std::vector<contact::FrameResult> working_;  // The consumer's.
   std::mutex mutex_;
   std::condition_variable changed_;
-  bool done_ = false;
+  bool ready_full_ = false, done_ = false;
   std::exception_ptr consumer_error_;  // Under mutex_, until rethrown.
   bool consumer_failed_ = false;       // Under mutex_.
   std::thread thread_;

@@ -5,11 +5,7 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
-#include <condition_variable>
-#include <mutex>
 #include <stdexcept>
-#include <thread>
 #include <vector>
 
 namespace feeler::pipeline::internal {
@@ -52,43 +48,6 @@ TEST(FramePipe, AnExceptionOfTheConsumerReachesTheProducer) {
   }
   EXPECT_TRUE(thrown);
   EXPECT_EQ(consumed, 300);
-}
-
-TEST(FramePipe, TheProducerRunsAheadOfAStalledConsumerByQueuedBatches) {
-  if (std::thread::hardware_concurrency() <= 1)
-    GTEST_SKIP() << "the consumer runs on the calling thread on one core";
-  // The consumer stalls on the first frame until the producer has pushed
-  // 5 batches of 64 behind it (4 queued, the 5th being filled: 64 + 4 × 64 +
-  // 63 frames fit without a wait). With one slot, as before, the producer
-  // would wait at frame 192 for the stalled consumer: then the consumer's
-  // wait times out (10 s, far beyond any scheduling delay) and the test
-  // fails instead of hanging.
-  constexpr int64_t kAhead = 64 + 4 * 64 + 63;
-  std::mutex mutex;
-  std::condition_variable cv;
-  bool released = false, timed_out = false;
-  std::vector<int64_t> seen;
-  {
-    FramePipe pipe([&](const contact::FrameResult& f) {
-      if (f.stamp_ns == 0) {
-        std::unique_lock<std::mutex> lock(mutex);
-        timed_out =
-            !cv.wait_for(lock, std::chrono::seconds(10), [&] { return released; });
-      }
-      seen.push_back(f.stamp_ns);
-    });
-    for (int64_t i = 0; i < kAhead; ++i) pipe.Push(Frame(i));
-    {
-      const std::lock_guard<std::mutex> lock(mutex);
-      released = true;
-    }
-    cv.notify_all();
-    for (int64_t i = kAhead; i < 1000; ++i) pipe.Push(Frame(i));
-    pipe.Finish();
-  }
-  EXPECT_FALSE(timed_out);
-  ASSERT_EQ(seen.size(), 1000u);
-  for (int64_t i = 0; i < 1000; ++i) EXPECT_EQ(seen[i], i);
 }
 
 }  // namespace
