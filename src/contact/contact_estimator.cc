@@ -447,9 +447,14 @@ void ContactEstimator::Reset() {
   f.has_pose_before = false;
   f.rod.Reset();
   f.bias.setZero();
-  // The decoder's zero stands: its error starts from the free rod's share of
-  // it (the window's, if one was seen; an open window goes on).
-  f.bias[0] = -f.zero.moment();
+  // A reset starts a new stream with a new decoder (Online::Reset), whose
+  // first zero window is again window 1: the old stream's zero, its window
+  // and its force go, so that the new window opens and b starts from its
+  // free rod's share.
+  f.zero.Restart();
+  f.zero_index = 0;
+  f.zero_open = false;
+  f.zero_force.setZero();
   f.bias_y.setZero();
   f.P_y.setZero();
   state_ = ContactState();

@@ -80,8 +80,8 @@ constexpr double kHeldLineZ = 3.090;
 constexpr bool kHeldLineTest = false;
 
 // The chi-square distribution's quantile at the standard normal's z for k
-// degrees of freedom (Wilson–Hilferty; at z = 3.09 within 3 % of the exact
-// value for k = 1, within 0.5 % for k ≥ 3).
+// degrees of freedom (Wilson–Hilferty; at z = 3.09 above the exact value by
+// 3.0 % for k = 1, 1.7 % for k = 3, 1.1 % for k = 5).
 double Chi2Quantile(double k, double z) {
   const double h = 2.0 / (9.0 * k);
   const double c = 1.0 - h + z * std::sqrt(h);
