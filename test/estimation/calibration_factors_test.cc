@@ -199,17 +199,12 @@ TEST(LeverArmKeyframeFactor, EqualsTheSamplesAsTheirOwnFactors) {
   }
 }
 
-// A keyframe turning at 2 rad/s: within its 90 ms of samples the lever arm's
-// columns are the position, velocity and accelerometer-bias columns to
-// second order in ωΔt, the rest ∝ (ωΔt)³ (0.18 rad here), so its last pivot
-// is of order (ωΔt)⁶ ≈ 3e-5 of its diagonal, far above the 64 ε floor
-// (≈ 1.4e-14): the square root comes
-// from the normal equations (Cholesky, not the QR), and it gives the
-// samples' H, g and cost to rounding (relative 1e-9 of the largest entry,
-// as above), the residuals here tens of σ and not in the columns' span.
-TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
-  Scene scene;
-  for (ImuSample& s : scene.samples) s.w_B_rad_s = Eigen::Vector3d(0.3, -0.5, 2.0);
+// The normal equations of a keyframe with 10 motion-capture samples 10 ms
+// apart (attitude turning by `turn_per_sample` rad about z, offsets
+// alternating in sign: not a polynomial of the sample's instant) and 2
+// depth samples, stacked and as separate factors.
+void TenSampleKeyframe(const Scene& scene, double turn_per_sample, NormalEquations* stack,
+                       NormalEquations* parts) {
   const Eigen::Vector3d p_BM(0.05, 0.02, 0.03);
   std::vector<ImuPreintegration> mocap_to, depth_to;
   std::vector<MocapSample> mocap;
@@ -217,9 +212,8 @@ TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
   for (int s = 0; s < 10; ++s) {
     mocap_to.push_back(scene.To(s * 10'000'000));
     MocapSample m;
-    m.q_WM = scene.i.q_WB *
-             Eigen::Quaterniond(Eigen::AngleAxisd(0.02 * s, Eigen::Vector3d::UnitZ()));
-    // Offsets alternating in sign: not a polynomial of the sample's instant.
+    m.q_WM = scene.i.q_WB * Eigen::Quaterniond(Eigen::AngleAxisd(
+                                turn_per_sample * s, Eigen::Vector3d::UnitZ()));
     const double sign = s % 2 == 0 ? 1.0 : -1.0;
     m.p_WM = scene.i.p_WB + Eigen::Vector3d(0.003 * sign, -0.002 * sign, 0.02);
     mocap.push_back(m);
@@ -230,11 +224,15 @@ TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
     d.depth_m = 0.5 + 0.001 * s;
     depth.push_back(d);
   }
-  NormalEquations stack, parts;
   ASSERT_TRUE(LeverArmKeyframeStackNormalEquations(mocap_to, mocap, depth_to, depth, p_BM,
-                                                   1e-3, 2e-3, 2e-3, 0.0, scene.i, &stack,
-                                                   &parts));
-  EXPECT_TRUE(stack.by_cholesky);
+                                                   1e-3, 2e-3, 2e-3, 0.0, scene.i, stack,
+                                                   parts));
+}
+
+// The stacked block gives the samples' H, g and cost to rounding (relative
+// 1e-9 of the largest entry, as above).
+void ExpectTheSamplesNormalEquations(const NormalEquations& stack,
+                                     const NormalEquations& parts) {
   EXPECT_NEAR(stack.cost, parts.cost, 1e-9 * parts.cost);
   EXPECT_LT((stack.g - parts.g).cwiseAbs().maxCoeff(),
             1e-9 * parts.g.cwiseAbs().maxCoeff());
@@ -242,43 +240,37 @@ TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
             1e-9 * parts.H.cwiseAbs().maxCoeff());
 }
 
+// A keyframe turning at 2 rad/s: within its 90 ms of samples the lever arm's
+// columns are the position, velocity and accelerometer-bias columns to
+// second order in ωΔt, the rest ∝ (ωΔt)³ (0.18 rad here), so its last pivot
+// is of order (ωΔt)⁶ ≈ 3e-5 of its diagonal, far above the 64 ε floor
+// (≈ 1.4e-14): the square root comes from the normal equations (Cholesky,
+// not the QR), and it gives the samples' H, g and cost to rounding, the
+// residuals here tens of σ and not in the columns' span.
+TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
+  Scene scene;
+  for (ImuSample& s : scene.samples) s.w_B_rad_s = Eigen::Vector3d(0.3, -0.5, 2.0);
+  NormalEquations stack, parts;
+  TenSampleKeyframe(scene, 0.02, &stack, &parts);
+  if (HasFatalFailure()) return;
+  EXPECT_TRUE(stack.by_cholesky);
+  ExpectTheSamplesNormalEquations(stack, parts);
+}
+
 // A keyframe that does not turn (the gyro reads its bias): the lever arm's
 // columns are R_WB's constant times the position's, so the normal matrix's
 // last pivots are rounding (far below the 64 ε floor) although there are
 // enough rows (10 motion-capture samples and 2 depth samples, 32 rows); the
 // square root is the QR's, and the block still gives the samples' H, g and
-// cost to rounding (relative 1e-9 of the largest entry, as above).
+// cost to rounding.
 TEST(LeverArmKeyframeFactor, AKeyframeThatDoesNotTurnTakesTheQr) {
   Scene scene;
   for (ImuSample& s : scene.samples) s.w_B_rad_s = scene.i.bias.gyro_rad_s;
-  const Eigen::Vector3d p_BM(0.05, 0.02, 0.03);
-  std::vector<ImuPreintegration> mocap_to, depth_to;
-  std::vector<MocapSample> mocap;
-  std::vector<DepthSample> depth;
-  for (int s = 0; s < 10; ++s) {
-    mocap_to.push_back(scene.To(s * 10'000'000));
-    MocapSample m;
-    m.q_WM = scene.i.q_WB;
-    const double sign = s % 2 == 0 ? 1.0 : -1.0;
-    m.p_WM = scene.i.p_WB + Eigen::Vector3d(0.003 * sign, -0.002 * sign, 0.02);
-    mocap.push_back(m);
-  }
-  for (int s = 0; s < 2; ++s) {
-    depth_to.push_back(scene.To(s * 50'000'000 + 5'000'000));
-    DepthSample d;
-    d.depth_m = 0.5 + 0.001 * s;
-    depth.push_back(d);
-  }
   NormalEquations stack, parts;
-  ASSERT_TRUE(LeverArmKeyframeStackNormalEquations(mocap_to, mocap, depth_to, depth, p_BM,
-                                                   1e-3, 2e-3, 2e-3, 0.0, scene.i, &stack,
-                                                   &parts));
+  TenSampleKeyframe(scene, 0.0, &stack, &parts);
+  if (HasFatalFailure()) return;
   EXPECT_FALSE(stack.by_cholesky);
-  EXPECT_NEAR(stack.cost, parts.cost, 1e-9 * parts.cost);
-  EXPECT_LT((stack.g - parts.g).cwiseAbs().maxCoeff(),
-            1e-9 * parts.g.cwiseAbs().maxCoeff());
-  EXPECT_LT((stack.H - parts.H).cwiseAbs().maxCoeff(),
-            1e-9 * parts.H.cwiseAbs().maxCoeff());
+  ExpectTheSamplesNormalEquations(stack, parts);
 }
 
 // A keyframe with fewer rows than the 18 columns (two motion-capture samples
@@ -307,11 +299,7 @@ TEST(LeverArmKeyframeFactor, FewerRowsThanColumnsTakeTheQr) {
                                                    1e-3, 2e-3, 2e-3, 0.0, scene.i, &stack,
                                                    &parts));
   EXPECT_FALSE(stack.by_cholesky);
-  EXPECT_NEAR(stack.cost, parts.cost, 1e-9 * parts.cost);
-  EXPECT_LT((stack.g - parts.g).cwiseAbs().maxCoeff(),
-            1e-9 * parts.g.cwiseAbs().maxCoeff());
-  EXPECT_LT((stack.H - parts.H).cwiseAbs().maxCoeff(),
-            1e-9 * parts.H.cwiseAbs().maxCoeff());
+  ExpectTheSamplesNormalEquations(stack, parts);
 }
 }  // namespace
 }  // namespace feeler::estimation
