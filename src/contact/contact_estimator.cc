@@ -338,7 +338,8 @@ struct ContactEstimator::Filters {
         chi2_off(Chi2TwoDofLike(c.contact.off_sigma)),
         moment_y_std(c.sensors.ft.noise_std[4]),
         max_angular_accel(c.sensors.mocap.max_angular_accel_rad_s2),
-        zero_rod(rod) {
+        zero_rod(rod),
+        config(c) {
     bias_samples = std::max(1, c.decoder.bias_samples);
     const config::MotorConfig& m = c.motor;
     servo_loop = m.a0 > 0.0 && m.a1 >= 0.0 && m.b0 != 0.0 && m.steady_state_ratio > 0.0 &&
@@ -415,6 +416,9 @@ struct ContactEstimator::Filters {
   double yaw_accel = 0.0;    // ṙ between the last two poses (rad/s²)
   PoseEstimate pose_before;  // the pose before `pose` (the interval's start)
   bool has_pose_before = false;
+  // The configuration the filters were made from (ContactEstimator::Reset
+  // makes them anew).
+  config::SystemConfig config;
 };
 
 ContactEstimator::ContactEstimator(const config::SystemConfig& config)
@@ -440,23 +444,15 @@ int64_t ContactEstimator::SampleTime(int64_t stamp_ns) const {
 }
 
 void ContactEstimator::Reset() {
-  Filters& f = *filters_;
-  f.started = false;
-  f.has_pose = false;
-  f.yaw_accel = 0.0;
-  f.has_pose_before = false;
-  f.rod.Reset();
-  f.bias.setZero();
-  // A reset starts a new stream with a new decoder (Online::Reset), whose
-  // first zero window is again window 1: the old stream's zero, its window
-  // and its force go, so that the new window opens and b starts from its
-  // free rod's share.
-  f.zero.Restart();
-  f.zero_index = 0;
-  f.zero_open = false;
-  f.zero_force.setZero();
-  f.bias_y.setZero();
-  f.P_y.setZero();
+  // A reset starts a new stream with a new decoder (Online::Reset): every
+  // filter as constructed (the servo drive's switch kept), so that, among
+  // others, the new decoder's first zero window (window 1 again) opens and b
+  // starts from its free rod's share, and no gate compares the new stream's
+  // first frames with the old one's last.
+  const bool servo = filters_->servo;
+  Filters fresh(filters_->config);
+  fresh.servo = servo;
+  *filters_ = std::move(fresh);
   state_ = ContactState();
   taps_ = 0;
   tap_sign_ = 0.0;
@@ -466,9 +462,14 @@ void ContactEstimator::Reset() {
   wall_weight_ = 0.0;
   wall_normal_sum_.setZero();
   wall_point_sum_.setZero();
+  wall_point_.setZero();
   gates_ = GateCounts();
   reject_run_ = 0;
   suspect_run_ = 0;
+  last_gamma_ = 0.0;
+  last_gamma_ns_ = 0;
+  last_theta_ = 0.0;
+  last_theta_ns_ = 0;
 }
 
 void ContactEstimator::Initialise(double theta, double gamma, int64_t t_ns) {

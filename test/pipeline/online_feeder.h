@@ -28,6 +28,7 @@ class OnlineFeeder : public sim::SimulationListener {
     bool truth_contact = false, online_contact = false;
     Eigen::Vector3d p_WC_true = Eigen::Vector3d::Zero();
     Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();
+    double ft_bias = 0.0;  ///< The contact filter's FT zero error b after the frame.
   };
   std::vector<Pair> pairs;
 
@@ -41,6 +42,7 @@ class OnlineFeeder : public sim::SimulationListener {
     p.stamp_ns = stamp_ns;
     p.truth_contact = truth.contact;
     p.p_WC_true = truth.p_WC;
+    p.ft_bias = online_->state().ft_bias;
     contact::ContactPoint c;
     if (online_->contact_count() > before && online_->LatestContact(&c) &&
         c.stamp_ns == stamp_ns) {

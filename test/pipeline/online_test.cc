@@ -84,6 +84,48 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// Online::Reset starts a new stream with a new decoder, whose first zero
+// window is window 1 again. With the FT zero's start modelled
+// (contact.model_ft_zero) on calib_yaw, which turns from its first frame
+// (the free rod's share of the zero ≈ 3 mN·m), the same log fed twice with
+// a reset between must give the second stream the first's b on every frame
+// (to 1e-9 N·m: the reset makes the contact filter anew, and nothing else
+// of the old stream enters b). The reset used to keep the old stream's zero
+// window shut (its index 1: b learnt as with the zero taken at rest); with
+// only that mended, the filters' other state (the θ filter, the gates' last
+// frame) still put b 1.0 mN·m off the first stream's after the window.
+TEST(Online, AResetStartsTheNewStreamAsAFreshOne) {
+  sim::Scenario sc;
+  config::SystemConfig sys;
+  std::string error;
+  ASSERT_TRUE(sim::LoadScenario(testing::ScenarioPath("calib_yaw"), {"duration_s=1.5"},
+                                &sc, &sys, &error))
+      << error;
+  sys.contact.model_ft_zero = true;
+  Online::Options options;
+  options.system = sys;
+  Online online(options);
+  std::vector<std::vector<double>> b(2);
+  for (int stream = 0; stream < 2; ++stream) {
+    if (stream == 1) online.Reset();
+    auto simulator = sim::Simulator::Create(sc, sys, "", &error);
+    ASSERT_NE(simulator, nullptr) << error;
+    testing::OnlineFeeder feeder(&online);
+    simulator->AddListener(&feeder);
+    while (simulator->Step()) {
+    }
+    ASSERT_TRUE(simulator->error().empty()) << simulator->error();
+    for (const auto& p : feeder.pairs) b[stream].push_back(p.ft_bias);
+  }
+  const size_t window = static_cast<size_t>(sys.decoder.bias_samples);
+  ASSERT_EQ(b[0].size(), b[1].size());
+  ASSERT_GT(b[0].size(), window + 20);
+  // The first stream's b is the modelled share, well away from 0.
+  EXPECT_GT(std::abs(b[0][window + 10]), 1e-3);
+  for (size_t i = 0; i < b[0].size(); ++i)
+    ASSERT_NEAR(b[1][i], b[0][i], 1e-9) << "frame " << i;
+}
+
 TEST(Online, ContactsLieOnTheTouchedPointsOfPoolWall) {
   const OnlineRun run = RunPoolWall(Online::Options(), 30.0);
   std::vector<double> errors;
