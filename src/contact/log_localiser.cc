@@ -61,32 +61,6 @@ constexpr size_t kMaxTapFrames = 20000;
 // Frames on each side of a contact frame whose moments estimate its wall's
 // tilt out of the sweep plane (ContactLocaliser::TiltFromMoments).
 constexpr size_t kTiltHalfWindow = 5;
-// A tap's first frames through which its held line is tested (near the touch
-// the moment–angle relation is straight; over a long tap the large
-// deflection and a curved wall bend it: a pillar's 35-frame taps fit no line).
-constexpr size_t kHeldLineFrames = 6;
-// The held line's slope in the motor angle departs from the contact's −3EI/a
-// by up to this fraction: the joint moves along the wall's normal while the
-// tip is held and turns the chord (the slope over the rod law's in the motor
-// angle, measured on the plane wall: 0.98–1.33, docs/detection.md).
-constexpr double kHeldSlopeRel = 0.3;
-// The standard normal's 0.999 quantile: a tap that the wall held is dropped
-// by the held-line test with probability 1e-3.
-constexpr double kHeldLineZ = 3.090;
-// The held-line test (HeldByTheWall) is off: it removes mesh_wall's kicked-rod
-// taps (precision 0.965/0.957/0.980 → 0.984/0.980/1.000) but drops a faint
-// calib_yaw tap whose first 6 frames include 3 free frames that the onset's
-// backward test added (seed 1 recall 0.991 → 0.980; docs/detection.md).
-constexpr bool kHeldLineTest = false;
-
-// The chi-square distribution's quantile at the standard normal's z for k
-// degrees of freedom (Wilson–Hilferty; at z = 3.09 above the exact value by
-// 3.0 % for k = 1, 1.7 % for k = 3, 1.1 % for k = 5).
-double Chi2Quantile(double k, double z) {
-  const double h = 2.0 / (9.0 * k);
-  const double c = 1.0 - h + z * std::sqrt(h);
-  return k * c * c * c;
-}
 
 // The out-of-plane tilt's sums over frame j of a tap window (skipping a
 // refused frame): Σ Γ², Σ Γ·(−My), n.
@@ -125,80 +99,6 @@ OutOfPlane FrameTilt(const Window& window, const ContactLocaliser& loc, size_t i
   t.q = tap.q + k * (w.q - tap.q);
   t.q_var = tap.q_var + k * w.q_var;
   return t;
-}
-
-template <typename Window>
-bool HeldByTheWall(const Window& window, const ContactLocaliser& loc, size_t first,
-                   size_t last, double a) {
-  // While the wall holds the tip and the base turns one way at a steady rate,
-  // the held rod is quasi-static and its moment follows the contact's
-  // moment–angle relation, Γ = α + β θ_abs with β = −3EI/a in the base's
-  // absolute angle θ_abs = yaw + θ (SYSTEM.md §6; in the motor angle alone
-  // calib_yaw's heading turns lost 0.03 of its recall). A rod
-  // that the wall kicked between two frames and left (a touch shorter than
-  // the frame interval) rings freely after it: its moment departs from the
-  // free rod's by many σ, but it rises and falls while the base turns one
-  // way, which no held tip does. The tap's first kHeldLineFrames frames are
-  // tested against two held lines: the contact's slope (within kHeldSlopeRel
-  // of it, in each frame's variance) and the least-squares slope (any β ≤ 0:
-  // a tilted facet flattens it by 1/(1 + q²), a curved wall changes it). Both
-  // rejected at the 0.999 quantile of their chi-square: the wall did not hold
-  // the rod. Not tested across a turnaround (the motor angle not strictly
-  // monotone over the frames): there the base's acceleration, the held rod's
-  // inertia and the drag's reversal move the moment off any line (a
-  // corrugated crest tapped at the sweep's end: 3 mN·m between two frames at
-  // the same encoder angle).
-  const double var_m = loc.moment_std() * loc.moment_std();
-  if (!(var_m > 0.0) || !(a > 0.0)) return true;
-  const double beta_c = -3.0 * loc.EI() / a;
-  std::vector<double> t, g;
-  for (size_t i = first; i < last && t.size() < kHeldLineFrames; ++i) {
-    const auto& r = window[i];
-    if (r.state.rejected || !std::isfinite(r.state.gamma)) continue;
-    // Yaw on some frames only (a pose gap): the angles do not compare.
-    if (r.has_pose != window[first].has_pose) return true;
-    const double theta_abs = r.sample.theta1 + (r.has_pose ? r.pose.yaw() : 0.0);
-    if (!std::isfinite(theta_abs)) return true;
-    if (!t.empty()) {
-      t.push_back(t.back() + std::remainder(theta_abs - t.back(), 2.0 * M_PI));
-    } else {
-      t.push_back(theta_abs);
-    }
-    g.push_back(r.state.gamma);
-  }
-  const size_t n = t.size();
-  if (n < 3) return true;
-  const double turn = t[1] - t[0];
-  for (size_t k = 1; k < n; ++k)
-    if (!((t[k] - t[k - 1]) * turn > 0.0)) return true;
-  double t_mean = 0.0, g_mean = 0.0;
-  for (size_t k = 0; k < n; ++k) t_mean += t[k] / n, g_mean += g[k] / n;
-  // The contact's slope: the intercept weighted by the frames' variances,
-  // σ_m² + (kHeldSlopeRel β (θ − θ̄))².
-  double sw = 0.0, swr = 0.0;
-  std::vector<double> w(n), res(n);
-  for (size_t k = 0; k < n; ++k) {
-    const double lever = kHeldSlopeRel * beta_c * (t[k] - t_mean);
-    w[k] = 1.0 / (var_m + lever * lever);
-    res[k] = g[k] - beta_c * t[k];
-    sw += w[k];
-    swr += w[k] * res[k];
-  }
-  const double alpha = swr / sw;
-  double chi2_c = 0.0;
-  for (size_t k = 0; k < n; ++k) chi2_c += w[k] * (res[k] - alpha) * (res[k] - alpha);
-  const double dof = static_cast<double>(n);
-  if (chi2_c <= Chi2Quantile(dof - 1.0, kHeldLineZ)) return true;
-  // The fitted slope.
-  double s_tt = 0.0, s_tg = 0.0, s_gg = 0.0;
-  for (size_t k = 0; k < n; ++k) {
-    const double dt = t[k] - t_mean, dg = g[k] - g_mean;
-    s_tt += dt * dt, s_tg += dt * dg, s_gg += dg * dg;
-  }
-  const double beta = s_tg / s_tt;
-  if (beta > 0.0) return false;
-  const double chi2_f = std::max(0.0, s_gg - beta * s_tg) / var_m;
-  return chi2_f <= Chi2Quantile(dof - 2.0, kHeldLineZ);
 }
 
 using model::RotZ;
@@ -735,7 +635,6 @@ void LogLocaliser::FinalizeTap(size_t end) {
         std::abs(static_cast<int64_t>(last) - static_cast<int64_t>(end));
     for (size_t i = last; i < end; ++i) window_[i].contact = false;
     if (static_cast<int>(last - first) < cc.min_tap_frames) return drop(first);
-    if (kHeldLineTest && !HeldByTheWall(window_, loc, first, last, a)) return drop(first);
   }
   const int tap = next_tap_++;
   ++counts_.taps;
