@@ -57,6 +57,26 @@ TEST(StagedOutput, RerunReplacesItsFilesRemovesStaleOnesAndKeepsOthers) {
   EXPECT_EQ(Text(d / "out/summary.json"), "new");
   EXPECT_FALSE(fs::exists(d / "out/report.html"));  // Not written this time: stale.
   EXPECT_EQ(Text(d / "out/notes.txt"), "the user's");
+  EXPECT_FALSE(fs::exists(stage.dir()));  // The old files went with it.
+}
+
+// The new entries take the old ones' places whatever their kinds (a swap
+// where the system has one, else a rename after removing an old folder).
+TEST(StagedOutput, RerunReplacesAFolderByAFileAndAFileByAFolder) {
+  TempDir d;
+  fs::create_directories(d / "out/a.csv");
+  Put(d / "out/a.csv/inside", "old");
+  Put(d / "out/b", "old");
+  StagedOutput stage;
+  std::string error;
+  ASSERT_TRUE(stage.Begin(d / "out", &error)) << error;
+  Put(stage.dir() + "/a.csv", "new");
+  fs::create_directory(stage.dir() + "/b");
+  Put(stage.dir() + "/b/inside", "new");
+  ASSERT_TRUE(stage.Commit({"a.csv", "b"}, "", &error)) << error;
+  EXPECT_EQ(Text(d / "out/a.csv"), "new");
+  EXPECT_EQ(Text(d / "out/b/inside"), "new");
+  EXPECT_FALSE(fs::exists(stage.dir()));
 }
 
 TEST(StagedOutput, AbandonedRunLeavesTheOldOutputsAndNoStagingDirectory) {
