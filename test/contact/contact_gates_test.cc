@@ -339,12 +339,13 @@ TEST(ContactFtZero, ATurningStartsZeroErrorIsModelled) {
 
 // pool_wall's ROV nearly holds still over its zero frames: the truth's rod
 // has a mean Γ of −0.28 mN·m there (b_true +0.32 mN·m with the mean's noise),
-// the model's free rod −0.08 mN·m (the smoothed poses' velocity at the log's
-// start), so b starts at +0.08 mN·m, within its σ (0.52: the model's error
-// floor 0.5 mN·m with the mean's noise) of the truth's. Bound on |b|:
-// 0.2 mN·m (0.2 σ_Mz), as the model's share of a nearly still start must
-// be small. The contacts are those of the zero taken as the rod at rest
-// (contact.model_ft_zero=false): seed 1, 20 s, measured precision 1.0000 /
+// the model's free rod −0.08 mN·m (the servo, still settling as the log
+// starts, rings the rod ±2.1 mN·m, and the model's copy starts at rest; not
+// the poses: docs/detection.md), so b starts at +0.08 mN·m, within its σ
+// (0.52: the model's error floor 0.5 mN·m with the mean's noise) of the
+// truth's. Bound on |b|: 0.2 mN·m (0.2 σ_Mz), as the model's share of a
+// nearly still start must be small. The contacts are those of the zero taken as the rod
+// at rest (contact.model_ft_zero=false): seed 1, 20 s, measured precision 1.0000 /
 // 1.0000, recall 0.9898 / 0.9898, contact RMS 1.219 / 1.201 mm. Bounds: one
 // frame of the ≈ 390 contact frames (0.003) in precision and recall, 5 % in
 // RMS (seeds 2–3 move it by −0.9 % and +0.1 %).

@@ -428,9 +428,9 @@ struct ContactConfig {
   /// (HapticSample::zero_window; model::FreeRodZero), and add its mean base
   /// force back to the measured force (docs/detection.md, "The decoder's
   /// zero"). Off (the default): b starts at 0, as the zero assumes the rod
-  /// at rest. Off by default until two losses it brings are traced: the
-  /// batch's contacts with --calibrate all on calib_yaw 20 s 2–13 % worse,
-  /// pool_wall at 1 rad/s two false frames more (precision 0.9835 → 0.9800).
+  /// at rest. Off by default for two losses, traced and not the start's: the
+  /// calib_yaw contacts with --calibrate all 2–13 % worse (the calibration's
+  /// own bias), pool_wall at 1 rad/s two boundary frames more (coin flips).
   bool model_ft_zero = false;
   /// Drive the free rod over each frame by the servo's closed loop (SYSTEM.md
   /// §5) smoothed by the frame's own angle, instead of the θ filter's rate
