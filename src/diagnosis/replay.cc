@@ -1229,247 +1229,304 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     p90 = speeds[k];
   }
 
-  double t_rod = motor.t0;
-  rod.Reset();
-  // Leaving a contact (or a hold) the rod's state is not measured: the
-  // replay restarts it from the last contact frame's deflection at rest, but
-  // the rod left the surface between frames and moving. Two probe rods, one
-  // with the deflection and one with its rate perturbed, give the moment's
-  // sensitivity to that state over the settle window (whose frames are not
-  // scored); the window's measured moments fix the state by least squares
-  // before the first scored frame. Without it a lightly damped rod (air)
-  // rings at its resonance with a phase error of up to one frame period.
-  constexpr double kProbePsi_rad = 1e-4, kProbePsiDot_rad_s = 1e-2;
-  ReplayRod probe_psi = rod, probe_rate = rod;
-  bool fitting_release = false;
-  Eigen::Matrix2d release_normal = Eigen::Matrix2d::Zero();
-  Eigen::Vector2d release_rhs = Eigen::Vector2d::Zero();
-  double yaw = 0.0;
-  Eigen::Vector3d nu = Eigen::Vector3d::Zero();
-  double prev_rate = 0.0, prev_rate_t = 0.0;  // the last posed frame's yaw rate
-  bool has_prev_rate = false;
-  const double max_yaw_accel = cfg.sensors.mocap.max_angular_accel_rad_s2;
-  Eigen::Vector3d nu_dot = Eigen::Vector3d::Zero();
-  Eigen::Vector2d v_W = Eigen::Vector2d::Zero();
-  double last_contact_t = -1e9;
-  double prev_abs_gamma = 0.0;
   std::vector<size_t> contact_idx;
   std::vector<size_t> moment_frame;  // The frame of each moment row.
   std::vector<double> moment_sigma;  // Its σ (N·m).
   std::vector<ResidualRow> contact_rows;
+  // Per contact_idx entry: 1 when the free rod explains the frame, the first
+  // of a contact whose moment is within kOnsetFreeSigmas σ of the free rod's
+  // (the localiser's onset early, the rod bent by its own drag and inertia):
+  // its force is the free rod's, across the chord, and carries no contact
+  // normal for the contact-force channel.
+  std::vector<uint8_t> contact_onset_free;
+  constexpr double kOnsetFreeSigmas = 3.0;
   // Each frame's regimes and regressors (t_s < 0: no row), for the IMU rows.
   std::vector<ResidualRow> frame_row(n);
   std::vector<uint8_t> frame_has_row(n, 0);
-  bool rod_started = false;
   const size_t n_zero = static_cast<size_t>(std::max(1, cfg.decoder.bias_samples));
   // The free rod's share of the decoder's zero (model::FreeRodZero, as the
   // contact filter takes it): the model over the zero window's frames.
   model::FreeRodZero zero;
-  int zero_index = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const double ti = t_frame[i];
-    if (!motor.Has(ti)) continue;
-    const sensors::HapticSample& s = frames[i];
-    const double gamma = s.gamma();
-    const double th = motor.Theta(ti), thd = motor.ThetaDot(ti),
-                 thdd = motor.ThetaDdot(ti);
+  // The decoder holds a zero window's frames until its mean is known and
+  // emits every one of them with that mean taken off (HapticSample::
+  // zero_window), so the model's moment over the whole window is taken off
+  // each of them too, not its running mean over the frames so far: a first
+  // pass up to the last zero frame gives each window's mean (window_zero[w],
+  // NaN until known), the second replays the log with it. A ROV that turns
+  // from the start (calib_yaw: the free rod's Γ 0 → 11 mN·m → −0.2 mN·m over
+  // the first 50 frames) made the running mean up to 4.7 mN·m off the
+  // window's (4 σ_Mz) on the window's frames.
+  size_t last_zero_frame = 0;
+  int max_zero_window = 0;
+  for (size_t i = 0; i < n; ++i)
+    if (frames[i].zero_window > 0) {
+      last_zero_frame = i;
+      max_zero_window = std::max(max_zero_window, frames[i].zero_window);
+    }
+  std::vector<double> window_zero(static_cast<size_t>(max_zero_window) + 1,
+                                  std::numeric_limits<double>::quiet_NaN());
+  for (int pass = max_zero_window > 0 ? 0 : 1; pass < 2; ++pass) {
+    const bool zero_pass = pass == 0;
+    contact_idx.clear();
+    moment_frame.clear();
+    moment_sigma.clear();
+    contact_rows.clear();
+    contact_onset_free.clear();
+    std::fill(frame_row.begin(), frame_row.end(), ResidualRow());
+    std::fill(frame_has_row.begin(), frame_has_row.end(), 0);
+    zero = model::FreeRodZero();
+    out.contact.assign(n, 0);
+    out.moment_pred.assign(n, std::numeric_limits<double>::quiet_NaN());
+    out.channels[kMotor].clear();
+    out.channels[kMoment].clear();
+    out.contact_frames = 0;
+    out.contact_frame_index.clear();
+    double t_rod = motor.t0;
+    rod.Reset();
+    // Leaving a contact (or a hold) the rod's state is not measured: the
+    // replay restarts it from the last contact frame's deflection at rest, but
+    // the rod left the surface between frames and moving. Two probe rods, one
+    // with the deflection and one with its rate perturbed, give the moment's
+    // sensitivity to that state over the settle window (whose frames are not
+    // scored); the window's measured moments fix the state by least squares
+    // before the first scored frame. Without it a lightly damped rod (air)
+    // rings at its resonance with a phase error of up to one frame period.
+    constexpr double kProbePsi_rad = 1e-4, kProbePsiDot_rad_s = 1e-2;
+    ReplayRod probe_psi = rod, probe_rate = rod;
+    bool fitting_release = false;
+    Eigen::Matrix2d release_normal = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d release_rhs = Eigen::Vector2d::Zero();
+    double yaw = 0.0;
+    Eigen::Vector3d nu = Eigen::Vector3d::Zero();
+    double prev_rate = 0.0, prev_rate_t = 0.0;  // the last posed frame's yaw rate
+    bool has_prev_rate = false;
+    const double max_yaw_accel = cfg.sensors.mocap.max_angular_accel_rad_s2;
+    Eigen::Vector3d nu_dot = Eigen::Vector3d::Zero();
+    Eigen::Vector2d v_W = Eigen::Vector2d::Zero();
+    double last_contact_t = -1e9;
+    double prev_abs_gamma = 0.0;
+    bool prev_in_contact = false;  // the last replayed frame's decision
+    bool rod_started = false;
+    int zero_index = 0;
+    for (size_t i = 0; i < n; ++i) {
+      if (zero_pass && i > last_zero_frame) break;
+      const double ti = t_frame[i];
+      if (!motor.Has(ti)) continue;
+      const sensors::HapticSample& s = frames[i];
+      const double gamma = s.gamma();
+      const double th = motor.Theta(ti), thd = motor.ThetaDot(ti),
+                   thdd = motor.ThetaDdot(ti);
 
-    // The yaw acceleration over the interval to this frame, as the detector
-    // takes it (contact::ContactEstimator): the change of the yaw rate (the
-    // gyro's, in the localiser's pose) since the last posed frame, bounded by
-    // what the ROV can do; none across a frame without a pose. The central
-    // difference over ±nu_dot_window_s spread a controller's rate step (0 to
-    // ≈ 0.9 rad/s within two IMU samples) over 0.2 s and missed the kick it
-    // gives the rod (calib_yaw's clean logs: the free rod's Γ residual at
-    // the turns, mean z² 1.77 on the tenth of the frames with the largest
-    // yaw acceleration).
-    if (mission) {
-      double yaw_accel = 0.0;
-      if (has_loc[i] && loc[i].pose_valid && has_prev_rate) {
-        const double dt = ti - prev_rate_t;
-        if (dt > 0.0 && dt <= cfg.contact.max_frame_gap_s)
-          yaw_accel = std::clamp((loc[i].pose.w_WB.z() - prev_rate) / dt, -max_yaw_accel,
-                                 max_yaw_accel);
+      // The yaw acceleration over the interval to this frame, as the detector
+      // takes it (contact::ContactEstimator): the change of the yaw rate (the
+      // gyro's, in the localiser's pose) since the last posed frame, bounded by
+      // what the ROV can do; none across a frame without a pose. The central
+      // difference over ±nu_dot_window_s spread a controller's rate step (0 to
+      // ≈ 0.9 rad/s within two IMU samples) over 0.2 s and missed the kick it
+      // gives the rod (calib_yaw's clean logs: the free rod's Γ residual at
+      // the turns, mean z² 1.77 on the tenth of the frames with the largest
+      // yaw acceleration).
+      if (mission) {
+        double yaw_accel = 0.0;
+        if (has_loc[i] && loc[i].pose_valid && has_prev_rate) {
+          const double dt = ti - prev_rate_t;
+          if (dt > 0.0 && dt <= cfg.contact.max_frame_gap_s)
+            yaw_accel = std::clamp((loc[i].pose.w_WB.z() - prev_rate) / dt,
+                                   -max_yaw_accel, max_yaw_accel);
+        }
+        nu_dot.z() = yaw_accel;
       }
-      nu_dot.z() = yaw_accel;
-    }
-    // Advance the free rod to ti under the latest base motion.
-    if (!rod_started) {  // At rest at the start, as the log's FT zero assumes.
-      rod.Reset();
-      t_rod = ti;
-      rod_started = true;
-    }
-    // Within the interval the yaw rate goes linearly from the last posed
-    // frame's to this frame's (the yaw acceleration above), and the yaw
-    // with it: held at the last frame's, the rate lagged by up to a frame
-    // (0.36 rad/s a frame in calib_yaw's yaw steps) in the rod's drag and
-    // inertia, and the free rod's Γ left the model by up to 4 σ for 50 ms
-    // after every step (noise-free truth against the replay, seed 102).
-    const double t_interval = has_prev_rate ? prev_rate_t : t_rod;
-    while (t_rod < ti - 1e-12) {
-      const double h = std::min(kMotorDt, ti - t_rod);
-      const double tau = std::max(0.0, t_rod - t_interval);
-      Eigen::Vector3d nu_t = nu;
-      nu_t.z() += nu_dot.z() * tau;
-      const double yaw_t = yaw + nu.z() * tau + 0.5 * nu_dot.z() * tau * tau;
-      const model::RodBaseMotion base =
-          model::MakeRodBaseMotion(yaw_t, nu_t, nu_dot, p_BA, motor.Out(t_rod),
-                                   motor.OutDot(t_rod), motor.OutDdot(t_rod));
-      rod.Step(h, base);
-      if (fitting_release) {
-        probe_psi.Step(h, base);
-        probe_rate.Step(h, base);
+      // Advance the free rod to ti under the latest base motion.
+      if (!rod_started) {  // At rest at the start, as the log's FT zero assumes.
+        rod.Reset();
+        t_rod = ti;
+        rod_started = true;
       }
-      t_rod += h;
-    }
-    if (fitting_release && ti - last_contact_t > o.settle_s) {
-      // The state that fits the settle window (weak priors: 0.05 rad, 5 rad/s).
-      fitting_release = false;
-      Eigen::Matrix2d a = release_normal;
-      a(0, 0) += 1.0 / (0.05 * 0.05);
-      a(1, 1) += 1.0 / (5.0 * 5.0);
-      const Eigen::Vector2d x = a.ldlt().solve(release_rhs);
-      if (x.allFinite())
-        rod.Correct(probe_psi, x[0], kProbePsi_rad, probe_rate, x[1], kProbePsiDot_rad_s);
-    }
-    const double gamma_pred = rod.BaseMoment();
-    // The decoder zeroed Γ with the mean of its zero frames (HapticSample::
-    // zero_window): the model's moment over the same frames is taken off its
-    // prediction (a rezero's window starts a new mean).
-    if (s.zero_window != 0) {
-      if (s.zero_window != zero_index) {
-        zero.Restart();
-        zero_index = s.zero_window;
+      // Within the interval the yaw rate goes linearly from the last posed
+      // frame's to this frame's (the yaw acceleration above), and the yaw
+      // with it: held at the last frame's, the rate lagged by up to a frame
+      // (0.36 rad/s a frame in calib_yaw's yaw steps) in the rod's drag and
+      // inertia, and the free rod's Γ left the model by up to 4 σ for 50 ms
+      // after every step (noise-free truth against the replay, seed 102).
+      const double t_interval = has_prev_rate ? prev_rate_t : t_rod;
+      while (t_rod < ti - 1e-12) {
+        const double h = std::min(kMotorDt, ti - t_rod);
+        const double tau = std::max(0.0, t_rod - t_interval);
+        Eigen::Vector3d nu_t = nu;
+        nu_t.z() += nu_dot.z() * tau;
+        const double yaw_t = yaw + nu.z() * tau + 0.5 * nu_dot.z() * tau * tau;
+        const model::RodBaseMotion base =
+            model::MakeRodBaseMotion(yaw_t, nu_t, nu_dot, p_BA, motor.Out(t_rod),
+                                     motor.OutDot(t_rod), motor.OutDdot(t_rod));
+        rod.Step(h, base);
+        if (fitting_release) {
+          probe_psi.Step(h, base);
+          probe_rate.Step(h, base);
+        }
+        t_rod += h;
       }
-      zero.Add(gamma_pred, rod.psi(), cfg.rod.length_m);
-    }
-    const double gamma_zero = zero.moment();
-    out.moment_pred[i] = gamma_pred - gamma_zero;
+      if (fitting_release && ti - last_contact_t > o.settle_s) {
+        // The state that fits the settle window (weak priors: 0.05 rad, 5 rad/s).
+        fitting_release = false;
+        Eigen::Matrix2d a = release_normal;
+        a(0, 0) += 1.0 / (0.05 * 0.05);
+        a(1, 1) += 1.0 / (5.0 * 5.0);
+        const Eigen::Vector2d x = a.ldlt().solve(release_rhs);
+        if (x.allFinite())
+          rod.Correct(probe_psi, x[0], kProbePsi_rad, probe_rate, x[1],
+                      kProbePsiDot_rad_s);
+      }
+      const double gamma_pred = rod.BaseMoment();
+      // The decoder zeroed Γ with the mean of its zero frames (HapticSample::
+      // zero_window): the model's moment over the same frames is taken off its
+      // prediction (a rezero's window starts a new mean).
+      if (s.zero_window != 0) {
+        if (s.zero_window != zero_index) {
+          zero.Restart();
+          zero_index = s.zero_window;
+        }
+        zero.Add(gamma_pred, rod.psi(), cfg.rod.length_m);
+        if (zero_pass) window_zero[static_cast<size_t>(zero_index)] = zero.moment();
+      }
+      const double gamma_zero =
+          !zero_pass && zero_index > 0 &&
+                  std::isfinite(window_zero[static_cast<size_t>(zero_index)])
+              ? window_zero[static_cast<size_t>(zero_index)]
+              : zero.moment();
+      out.moment_pred[i] = gamma_pred - gamma_zero;
 
-    bool in_contact = false;
-    bool pose_ok = !mission;
-    if (mission && has_loc[i]) {
-      const contact::FrameResult& r = loc[i];
-      in_contact = r.in_contact;
-      if (r.pose_valid) {
-        pose_ok = true;
-        yaw = r.pose.yaw();
-        const Eigen::Matrix3d R_BW = r.pose.q_WB.conjugate().toRotationMatrix();
-        const Eigen::Vector3d v_B = R_BW * r.pose.v_WB;
-        nu = Eigen::Vector3d(v_B.x(), v_B.y(), r.pose.w_WB.z());
-        nu_dot = nu_dot_frame[i];
-        v_W = r.pose.v_WB.head<2>();
-        prev_rate = r.pose.w_WB.z();
-        prev_rate_t = ti;
-        has_prev_rate = true;
+      bool in_contact = false;
+      bool pose_ok = !mission;
+      if (mission && has_loc[i]) {
+        const contact::FrameResult& r = loc[i];
+        in_contact = r.in_contact;
+        if (r.pose_valid) {
+          pose_ok = true;
+          yaw = r.pose.yaw();
+          const Eigen::Matrix3d R_BW = r.pose.q_WB.conjugate().toRotationMatrix();
+          const Eigen::Vector3d v_B = R_BW * r.pose.v_WB;
+          nu = Eigen::Vector3d(v_B.x(), v_B.y(), r.pose.w_WB.z());
+          nu_dot = nu_dot_frame[i];
+          v_W = r.pose.v_WB.head<2>();
+          prev_rate = r.pose.w_WB.z();
+          prev_rate_t = ti;
+          has_prev_rate = true;
+        }
+      }
+      // A stationary reference cannot hold a deflection: something holds the rod.
+      const double sigma_gamma = std::hypot(sigma_mz, rel * (gamma_pred - gamma_zero));
+      if (!in_contact &&
+          std::abs(gamma - (gamma_pred - gamma_zero)) > o.hold_sigma * sigma_mz &&
+          ti - o.hold_still_s > motor.t0 &&
+          std::abs(motor.Reference(ti) - motor.Reference(ti - o.hold_still_s)) < 1e-9 &&
+          std::abs(thd) < 1e-3)
+        in_contact = true;
+      // A graze too light or too short for the localiser (a crest of a
+      // corrugated wall touched for one frame): the free rod cannot leave its
+      // model by the detector's margin towards the wall's side by itself.
+      if (!in_contact && contact_side != 0 &&
+          contact_side * (gamma - (gamma_pred - gamma_zero)) > o.hold_sigma * sigma_mz)
+        in_contact = true;
+      out.contact[i] = in_contact ? 1 : 0;
+      // A contact (or a hold) is detected once its moment stands out of the
+      // noise by the detector's margin; it began when the moment started to
+      // leave the free rod's. The free frames just before the onset whose
+      // residual already points the same way beyond 2 σ belong to it.
+      if (in_contact && !contact_mask && i > 0 && !out.contact[i - 1]) {
+        const double dev = gamma - (gamma_pred - gamma_zero);
+        std::vector<ResidualRow>& free_rows = out.channels[kMoment];
+        while (!free_rows.empty() && !moment_frame.empty() &&
+               ti - t_frame[moment_frame.back()] < o.hold_still_s &&
+               free_rows.back().z * dev > 0 && std::abs(free_rows.back().z) > 2.0) {
+          out.contact[moment_frame.back()] = 1;
+          free_rows.pop_back();
+          moment_frame.pop_back();
+          moment_sigma.pop_back();
+        }
+      }
+      // The frames' decisions of another replay (the model's own), so that a
+      // candidate is judged on the same frames.
+      if (contact_mask) in_contact = (*contact_mask)[i] != 0;
+
+      ResidualRow row;
+      row.t_s = ti - t_first;
+      // ψ from the measured moment through the model's rod law (the
+      // elastica's with large deflection), as the contact filter, the
+      // localiser and the restart below take it.
+      const double psi = rod.statics().DeflectionFromMoment(gamma + gamma_zero);
+      const double ang = yaw + th;
+      const Eigen::Vector2d e_perp(-std::sin(ang), std::cos(ang));
+      const double v_perp = e_perp.dot(v_W);
+      row.x = {thd,
+               thdd,
+               thd * std::abs(thd),
+               v_perp * std::abs(v_perp),
+               psi,
+               psi * psi,
+               psi * psi * psi,
+               static_cast<double>((thd > 0) - (thd < 0)),
+               row.t_s,
+               th};
+      const double speed = v_W.norm();
+      uint8_t rov = (!mission || speed < o.rov_still_m_s) ? kRovStill : kRovMoving;
+      if (in_contact)
+        row.regimes = (std::abs(gamma) >= prev_abs_gamma ? kLoading : kUnloading) | rov;
+      else
+        row.regimes =
+            (std::abs(thd) < o.turnaround_ratio * p90 ? kTurnaround : kFreeSweep) | rov;
+      prev_abs_gamma = std::abs(gamma);
+      if (std::abs(psi) > o.deflected_rad) row.regimes |= kDeflected;
+      if (std::abs(thd) > 0.5 * p90) row.regimes |= kFastSweep;
+      frame_row[i] = row;
+      frame_has_row[i] = 1;
+
+      // Motor channel: every frame.
+      ResidualRow mrow = row;
+      // Between commands θ* is interpolated: up to a quarter of the commands'
+      // second difference off at a corner (a turnaround), through the servo.
+      const double sigma_ref = 0.25 * motor.Bend(ti);
+      mrow.z = sensors::WrapAngle(s.theta1 - th) / std::hypot(sigma_theta, sigma_ref);
+      out.channels[kMotor].push_back(mrow);
+
+      // At a contact's first frame the rod still runs free from the last frame:
+      // its moment there is the free rod's prediction.
+      const bool onset_free =
+          in_contact && !prev_in_contact &&
+          std::abs(gamma - (gamma_pred - gamma_zero)) < kOnsetFreeSigmas * sigma_gamma;
+      prev_in_contact = in_contact;
+      if (in_contact) {
+        ++out.contact_frames;
+        last_contact_t = ti;
+        rod.SetState(rod.statics().DeflectionFromMoment(gamma + gamma_zero), 0.0);
+        probe_psi = rod;
+        probe_psi.SetState(rod.psi() + kProbePsi_rad, 0.0);
+        probe_rate = rod;
+        probe_rate.SetState(rod.psi(), kProbePsiDot_rad_s);
+        fitting_release = true;
+        release_normal.setZero();
+        release_rhs.setZero();
+        if (mission && loc[i].pose_valid && loc[i].in_contact) {
+          out.contact_frame_index.push_back(i);
+          contact_idx.push_back(i);
+          contact_onset_free.push_back(onset_free ? 1 : 0);
+          contact_rows.push_back(row);
+        }
+      } else if (fitting_release) {
+        const Eigen::Vector2d jac(
+            (probe_psi.BaseMoment() - gamma_pred) / kProbePsi_rad,
+            (probe_rate.BaseMoment() - gamma_pred) / kProbePsiDot_rad_s);
+        const double w = 1.0 / (sigma_gamma * sigma_gamma);
+        release_normal += w * jac * jac.transpose();
+        release_rhs += w * jac * (gamma - (gamma_pred - gamma_zero));
+      } else if (pose_ok && ti - last_contact_t > o.settle_s) {
+        ResidualRow grow = row;
+        grow.z = (gamma - (gamma_pred - gamma_zero)) / sigma_gamma;
+        out.channels[kMoment].push_back(grow);
+        moment_frame.push_back(i);
+        moment_sigma.push_back(sigma_gamma);
       }
     }
-    // A stationary reference cannot hold a deflection: something holds the rod.
-    const double sigma_gamma = std::hypot(sigma_mz, rel * (gamma_pred - gamma_zero));
-    if (!in_contact &&
-        std::abs(gamma - (gamma_pred - gamma_zero)) > o.hold_sigma * sigma_mz &&
-        ti - o.hold_still_s > motor.t0 &&
-        std::abs(motor.Reference(ti) - motor.Reference(ti - o.hold_still_s)) < 1e-9 &&
-        std::abs(thd) < 1e-3)
-      in_contact = true;
-    // A graze too light or too short for the localiser (a crest of a
-    // corrugated wall touched for one frame): the free rod cannot leave its
-    // model by the detector's margin towards the wall's side by itself.
-    if (!in_contact && contact_side != 0 &&
-        contact_side * (gamma - (gamma_pred - gamma_zero)) > o.hold_sigma * sigma_mz)
-      in_contact = true;
-    out.contact[i] = in_contact ? 1 : 0;
-    // A contact (or a hold) is detected once its moment stands out of the
-    // noise by the detector's margin; it began when the moment started to
-    // leave the free rod's. The free frames just before the onset whose
-    // residual already points the same way beyond 2 σ belong to it.
-    if (in_contact && !contact_mask && i > 0 && !out.contact[i - 1]) {
-      const double dev = gamma - (gamma_pred - gamma_zero);
-      std::vector<ResidualRow>& free_rows = out.channels[kMoment];
-      while (!free_rows.empty() && !moment_frame.empty() &&
-             ti - t_frame[moment_frame.back()] < o.hold_still_s &&
-             free_rows.back().z * dev > 0 && std::abs(free_rows.back().z) > 2.0) {
-        out.contact[moment_frame.back()] = 1;
-        free_rows.pop_back();
-        moment_frame.pop_back();
-        moment_sigma.pop_back();
-      }
-    }
-    // The frames' decisions of another replay (the model's own), so that a
-    // candidate is judged on the same frames.
-    if (contact_mask) in_contact = (*contact_mask)[i] != 0;
-
-    ResidualRow row;
-    row.t_s = ti - t_first;
-    // ψ from the measured moment through the model's rod law (the
-    // elastica's with large deflection), as the contact filter, the
-    // localiser and the restart below take it.
-    const double psi = rod.statics().DeflectionFromMoment(gamma + gamma_zero);
-    const double ang = yaw + th;
-    const Eigen::Vector2d e_perp(-std::sin(ang), std::cos(ang));
-    const double v_perp = e_perp.dot(v_W);
-    row.x = {thd,
-             thdd,
-             thd * std::abs(thd),
-             v_perp * std::abs(v_perp),
-             psi,
-             psi * psi,
-             psi * psi * psi,
-             static_cast<double>((thd > 0) - (thd < 0)),
-             row.t_s,
-             th};
-    const double speed = v_W.norm();
-    uint8_t rov = (!mission || speed < o.rov_still_m_s) ? kRovStill : kRovMoving;
-    if (in_contact)
-      row.regimes = (std::abs(gamma) >= prev_abs_gamma ? kLoading : kUnloading) | rov;
-    else
-      row.regimes =
-          (std::abs(thd) < o.turnaround_ratio * p90 ? kTurnaround : kFreeSweep) | rov;
-    prev_abs_gamma = std::abs(gamma);
-    if (std::abs(psi) > o.deflected_rad) row.regimes |= kDeflected;
-    if (std::abs(thd) > 0.5 * p90) row.regimes |= kFastSweep;
-    frame_row[i] = row;
-    frame_has_row[i] = 1;
-
-    // Motor channel: every frame.
-    ResidualRow mrow = row;
-    // Between commands θ* is interpolated: up to a quarter of the commands'
-    // second difference off at a corner (a turnaround), through the servo.
-    const double sigma_ref = 0.25 * motor.Bend(ti);
-    mrow.z = sensors::WrapAngle(s.theta1 - th) / std::hypot(sigma_theta, sigma_ref);
-    out.channels[kMotor].push_back(mrow);
-
-    if (in_contact) {
-      ++out.contact_frames;
-      last_contact_t = ti;
-      rod.SetState(rod.statics().DeflectionFromMoment(gamma + gamma_zero), 0.0);
-      probe_psi = rod;
-      probe_psi.SetState(rod.psi() + kProbePsi_rad, 0.0);
-      probe_rate = rod;
-      probe_rate.SetState(rod.psi(), kProbePsiDot_rad_s);
-      fitting_release = true;
-      release_normal.setZero();
-      release_rhs.setZero();
-      if (mission && loc[i].pose_valid && loc[i].in_contact) {
-        out.contact_frame_index.push_back(i);
-        contact_idx.push_back(i);
-        contact_rows.push_back(row);
-      }
-    } else if (fitting_release) {
-      const Eigen::Vector2d jac(
-          (probe_psi.BaseMoment() - gamma_pred) / kProbePsi_rad,
-          (probe_rate.BaseMoment() - gamma_pred) / kProbePsiDot_rad_s);
-      const double w = 1.0 / (sigma_gamma * sigma_gamma);
-      release_normal += w * jac * jac.transpose();
-      release_rhs += w * jac * (gamma - (gamma_pred - gamma_zero));
-    } else if (pose_ok && ti - last_contact_t > o.settle_s) {
-      ResidualRow grow = row;
-      grow.z = (gamma - (gamma_pred - gamma_zero)) / sigma_gamma;
-      out.channels[kMoment].push_back(grow);
-      moment_frame.push_back(i);
-      moment_sigma.push_back(sigma_gamma);
-    }
-  }
+  }  // pass
 
   // The decoder's zero is the mean of its first bias_samples frames, noise
   // included: every later moment carries that mean's error, a constant of
@@ -1509,9 +1566,12 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
     // decoder's frames (calib_yaw: the ROV turns from the start, Γ up to
     // 11 mN·m in them, F_y off by −6 mN for the whole log).
     out.zero_force_N = zero.force();
-    ContactForceRows(loc, frames, t_frame, contact_idx, contact_rows, ok, line_normal,
-                     line_angle_var, cfg, values.friction_mu, out.zero_force_N, o,
-                     &out.channels[kContactForce], &out.force_rows);
+    std::vector<bool> force_ok = ok;
+    for (size_t a = 0; a < contact_idx.size(); ++a)
+      if (contact_onset_free[a]) force_ok[a] = false;
+    ContactForceRows(loc, frames, t_frame, contact_idx, contact_rows, force_ok,
+                     line_normal, line_angle_var, cfg, values.friction_mu,
+                     out.zero_force_N, o, &out.channels[kContactForce], &out.force_rows);
   }
   if (mission) ImuChannels(data, cfg, o, t_first, frame_row, frame_has_row, &out);
   // The gyro's gaps: their frames' poses are the plain mocap smoother's.

@@ -534,11 +534,8 @@ TEST(DiagnoseMission, CleanLogsDoNotSelectTheFriction) {
 // clean. The verb on the same 16 s log: 226 rows, mean z² 1.22 and no
 // significant cell (without the zero's force: 2.70, 5 cells). Bounds as the
 // clean pool_wall/corner test's (0.5–1.6: the zero's lean alone gives 2.4
-// at 20 s, a friction of 0.1 gives 10 and more), rows from 150. Seed 1
-// only: seed 2 (20 s) keeps 4 contact-force cells from one frame that the
-// localiser takes for contact a frame early while the free rod is bent 0.062
-// rad by its own loads (mean z² 2.00; 0.87 without it), a detector matter
-// that this channel reports rightly; seed 3 reads 0.92 with no such cell.
+// at 20 s, a friction of 0.1 gives 10 and more), rows from 150. Seed 2's
+// contact taken a frame early: CleanTurningLogSeed2IsClean below.
 TEST(DiagnoseMission, CleanTurningLogHasNoContactForceGap) {
   const Diagnosed d = DiagnoseScenario("calib_yaw", {"duration_s=16", "seed=1"});
   ASSERT_TRUE(d.ok) << d.error;
@@ -550,6 +547,49 @@ TEST(DiagnoseMission, CleanTurningLogHasNoContactForceGap) {
   for (const GapCell& c : d.result.before.cells)
     EXPECT_FALSE(c.channel == kContactForce && c.significant)
         << "contact_force cell, regime " << c.regime << ", z " << c.z;
+  EXPECT_FALSE(d.result.significant_gap);
+  for (const EffectFit& f : d.result.selected) ADD_FAILURE() << "selected " << f.effect;
+}
+
+// Clean calib_yaw seed 2 (16 s) read 15 significant cells, two causes in the
+// replay (replay.cc):
+//  - the decoder's zero window: the decoder emits its first 50 frames with
+//    their mean taken off, the replay took off the model's running mean over
+//    the frames so far; the ROV turns from the start (the free rod's Γ 0 →
+//    11 mN·m → −0.2 mN·m over those frames), so the running mean was up to
+//    4.7 mN·m (4 σ) off the window's: the window's moment rows had mean z²
+//    5.39 (11 moment cells at 0–1.2 and 2.4–4.8 Hz; channel mean z² 1.26).
+//    With the window's mean: 0.85 on those rows, 0.96 on the channel;
+//  - the contact at 4.62 s that the localiser starts a frame early, where
+//    the truth is still free and the free rod is bent by its own loads: its
+//    moment is the free rod's within 0.5 σ, and its force (across the chord)
+//    was scored against the wall's normal at z −11.7 (4 contact-force cells,
+//    mean z² 2.00 over 120 rows); a contact's first frame that the free rod
+//    explains within 3 σ is not scored now (119 rows, 0.88).
+// Bounds: the window's rows below 2 (5.4 before, ≈ 1 under the model: 51
+// rows, χ²₅₁/51 exceeds 1.6 with p < 10⁻³); the channels' as the seed-1
+// test's above.
+TEST(DiagnoseMission, CleanTurningLogSeed2IsClean) {
+  const Diagnosed d = DiagnoseScenario("calib_yaw", {"duration_s=16", "seed=2"});
+  ASSERT_TRUE(d.ok) << d.error;
+  ASSERT_GT(d.result.before.channels.size(), static_cast<size_t>(kContactForce));
+  double z2 = 0.0;
+  int rows = 0;
+  for (const ResidualRow& r : d.result.baseline.channels[kMoment])
+    if (r.t_s < 0.64) {
+      z2 += r.z * r.z;
+      ++rows;
+    }
+  ASSERT_GE(rows, 40);
+  EXPECT_LT(z2 / rows, 2.0) << rows << " moment rows in the zero window";
+  EXPECT_LT(d.result.before.channels[kMoment].mean_z2, 1.1);
+  const ChannelStats& cf = d.result.before.channels[kContactForce];
+  EXPECT_GE(cf.rows, 100);
+  EXPECT_LT(cf.mean_z2, 1.6);
+  EXPECT_GT(cf.mean_z2, 0.5);
+  for (const GapCell& c : d.result.before.cells)
+    EXPECT_FALSE(c.significant) << ChannelName(c.channel) << " cell, regime " << c.regime
+                                << ", band " << c.band << ", z " << c.z;
   EXPECT_FALSE(d.result.significant_gap);
   for (const EffectFit& f : d.result.selected) ADD_FAILURE() << "selected " << f.effect;
 }
