@@ -360,31 +360,41 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
     using RowMajor =
         Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     const int m = rows_;
-    // The stack's residuals and Jacobian in buffers kept per thread, grown to
-    // the largest stack, and the parts' Jacobians on the stack: no heap block
-    // per evaluation (7 per part and 2 per keyframe before).
-    thread_local std::vector<double> r_buffer, jt_buffer;
+    // The stack's rows in buffers kept per thread, grown to the largest
+    // stack, and the parts' Jacobians on the stack: no heap block per
+    // evaluation (7 per part and 2 per keyframe before). The rows go to two
+    // stacks (the order of the rows changes neither JᵀJ nor Jᵀr): the full
+    // rows (m_f × 18) and the attitude rows (m_a × 6), those whose only
+    // non-zero columns are q's and the gyro bias's (kAttitudeColumns: a
+    // motion-capture sample's attitude residual below its Huber scale).
+    thread_local std::vector<double> rf_buffer, jf_buffer, ra_buffer, ja_buffer;
     const bool jac = jacobians != nullptr;
-    if (r_buffer.size() < static_cast<size_t>(m)) r_buffer.resize(static_cast<size_t>(m));
-    if (jac && jt_buffer.size() < static_cast<size_t>(m) * kTangent)
-      jt_buffer.resize(static_cast<size_t>(m) * kTangent);
-    Eigen::Map<Eigen::VectorXd> r(r_buffer.data(), m);
+    if (rf_buffer.size() < static_cast<size_t>(m)) {
+      rf_buffer.resize(static_cast<size_t>(m));
+      ra_buffer.resize(static_cast<size_t>(m));
+    }
+    if (jac && jf_buffer.size() < static_cast<size_t>(m) * kTangent) {
+      jf_buffer.resize(static_cast<size_t>(m) * kTangent);
+      ja_buffer.resize(static_cast<size_t>(m) * kAttitudeColumns);
+    }
     Eigen::Map<Eigen::Matrix<double, kTangent + 1, 1>> out(residual);
-    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, kTangent>> Jt(jt_buffer.data(),
-                                                                   jac ? m : 0, kTangent);
     Eigen::Matrix<double, 4, 3, Eigen::RowMajor> P;
     if (jac) manifold_.PlusJacobian(x[0], P.data());
     double part_jacobians[5][kMaxPartRows * 6];
+    Eigen::Matrix<double, kMaxPartRows, kTangent, Eigen::RowMajor> Jl;
+    Eigen::Matrix<double, kMaxPartRows, 1> rl;
+    int mf = 0, ma = 0;  // the full and the attitude rows so far
     for (size_t i = 0; i < parts_.size(); ++i) {
-      const int row = offsets_[i], mi = parts_[i]->num_residuals();
+      const int mi = parts_[i]->num_residuals();
       const int nb = lever_[i] ? 5 : 4;
       double* Jp[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
       if (jac)
         for (int b = 0; b < nb; ++b) Jp[b] = part_jacobians[b];
-      if (!parts_[i]->Evaluate(x, r.data() + row, jac ? Jp : nullptr)) return false;
+      if (!parts_[i]->Evaluate(x, rl.data(), jac ? Jp : nullptr)) return false;
+      auto ri = rl.head(mi);
+      auto rows = Jl.topRows(mi);
       if (jac) {
         using PartMap = Eigen::Map<const RowMajor>;
-        auto rows = Jt.middleRows(row, mi);
         rows.leftCols<3>().noalias() = PartMap(Jp[0], mi, 4) * P;
         rows.middleCols<3>(3) = PartMap(Jp[1], mi, 3);
         rows.middleCols<3>(6) = PartMap(Jp[2], mi, 3);
@@ -394,23 +404,46 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
         else
           rows.rightCols<3>().setZero();
       }
-      auto ri = r.segment(row, mi);
       HuberPartWeights h;
-      if (!HuberPartWeight(ri.squaredNorm(), scales_[i], &h)) continue;
-      if (jac) {
-        auto rows = Jt.middleRows(row, mi);
-        HuberPartJacobian(h, ri, rows);
+      if (HuberPartWeight(ri.squaredNorm(), scales_[i], &h)) {
+        if (jac) HuberPartJacobian(h, ri, rows);
+        ri *= h.w;
       }
-      ri *= h.w;
+      for (int k = 0; k < mi; ++k) {
+        if (jac && IsAttitudeRow(Jl.row(k))) {
+          for (int c = 0; c < kAttitudeColumns; ++c)
+            ja_buffer[static_cast<size_t>(c * m + ma)] = Jl(k, kAttitudeColumn[c]);
+          ra_buffer[static_cast<size_t>(ma++)] = rl[k];
+          continue;
+        }
+        if (jac)
+          for (int c = 0; c < kTangent; ++c)
+            jf_buffer[static_cast<size_t>(c * m + mf)] = Jl(k, c);
+        rf_buffer[static_cast<size_t>(mf++)] = rl[k];
+      }
     }
+    const Eigen::Map<const Eigen::VectorXd> rf(rf_buffer.data(), mf),
+        ra(ra_buffer.data(), ma);
     if (!jac) {
       out.setZero();
-      out[0] = r.norm();
+      out[0] = rf.norm();
       return std::isfinite(out[0]);
     }
+    const StackMap Jf(jf_buffer.data(), mf, kTangent, Eigen::OuterStride<>(m));
+    const AttitudeMap Ja(ja_buffer.data(), ma, kAttitudeColumns, Eigen::OuterStride<>(m));
     Matrix18 R;
     out.setZero();
-    if (!SquareRootByCholesky(Jt, r, &R, &out)) SquareRootByQr(Jt, r, &R, &out);
+    if (!SquareRootByCholesky(Jf, rf, Ja, ra, &R, &out)) {
+      // The whole stack (the attitude rows in their columns) to the QR.
+      TangentJacobian Jt = TangentJacobian::Zero(mf + ma, kTangent);
+      Eigen::VectorXd r(mf + ma);
+      Jt.topRows(mf) = Jf;
+      r.head(mf) = rf;
+      for (int c = 0; c < kAttitudeColumns; ++c)
+        Jt.col(kAttitudeColumn[c]).tail(ma) = Ja.col(c);
+      r.tail(ma) = ra;
+      SquareRootByQr(Jt, r, &R, &out);
+    }
     if (!out.allFinite() || !R.allFinite()) return false;
     // Ambient Jacobians: the solver takes J_q P (P has orthonormal columns).
     using Map = Eigen::Map<RowMajor>;
@@ -473,6 +506,59 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
     Eigen::Matrix<double, kTangent, 1> y = Jt.transpose() * r;
     H.triangularView<Eigen::Lower>().solveInPlace(y);
     const double rest = r.squaredNorm() - y.squaredNorm();
+    *R = H.transpose().triangularView<Eigen::Upper>();
+    out->head<kTangent>() = y;
+    (*out)[kTangent] = std::sqrt(std::max(0.0, rest));
+    return true;
+  }
+
+  // The attitude rows: their only non-zero columns are q's (0–2) and the
+  // gyro bias's (9–11): a motion-capture sample's attitude residual
+  // (MocapFactor) below its Huber scale, half of a keyframe's rows. Their
+  // share of H is a 6 × 6 block: 21 column products in place of 171 (the
+  // normal matrix of 12 samples and 3 depth rows 2.1 → 1.2 µs; the Jacobian
+  // evaluation of BM_BatchSmootherCalibration/1 3.9 → 3.6–3.7 ms).
+  static constexpr int kAttitudeColumns = 6;
+  static constexpr int kAttitudeColumn[kAttitudeColumns] = {0, 1, 2, 9, 10, 11};
+  template <typename Row>
+  static bool IsAttitudeRow(const Row& row) {
+    return (row.template segment<6>(3).array() == 0.0).all() &&
+           (row.template segment<6>(12).array() == 0.0).all();
+  }
+  using StackMap = Eigen::Map<const TangentJacobian, 0, Eigen::OuterStride<>>;
+  using AttitudeMap =
+      Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, kAttitudeColumns>, 0,
+                 Eigen::OuterStride<>>;
+
+  // SquareRootByCholesky of the stack (Jf ; Ja in the attitude columns),
+  // (rf ; ra): the same H = JfᵀJf + Σ JaᵀJa and Jᵀr to rounding (the sums
+  // in another order), the same pivot test.
+  static bool SquareRootByCholesky(
+      const Eigen::Ref<const TangentJacobian, 0, Eigen::OuterStride<>>& Jf,
+      const Eigen::Ref<const Eigen::VectorXd>& rf,
+      const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, kAttitudeColumns>, 0,
+                       Eigen::OuterStride<>>& Ja,
+      const Eigen::Ref<const Eigen::VectorXd>& ra, Matrix18* R, Out* out) {
+    if (Jf.rows() + Ja.rows() < kTangent) return false;
+    constexpr double kMinPivot = 64.0 * std::numeric_limits<double>::epsilon();
+    Matrix18 H;
+    for (int j = 0; j < kTangent; ++j)
+      for (int i = j; i < kTangent; ++i) H(i, j) = Jf.col(i).dot(Jf.col(j));
+    Eigen::Matrix<double, kTangent, 1> y = Jf.transpose() * rf;
+    if (Ja.rows() > 0) {
+      for (int j = 0; j < kAttitudeColumns; ++j) {
+        for (int i = j; i < kAttitudeColumns; ++i)
+          H(kAttitudeColumn[i], kAttitudeColumn[j]) += Ja.col(i).dot(Ja.col(j));
+        y[kAttitudeColumn[j]] += Ja.col(j).dot(ra);
+      }
+    }
+    const Eigen::Matrix<double, kTangent, 1> diag = H.diagonal();
+    Eigen::LLT<Eigen::Ref<Matrix18>, Eigen::Lower> llt(H);  // in place
+    if (llt.info() != Eigen::Success) return false;
+    for (int i = 0; i < kTangent; ++i)
+      if (!(H(i, i) * H(i, i) >= kMinPivot * diag[i])) return false;
+    H.triangularView<Eigen::Lower>().solveInPlace(y);
+    const double rest = rf.squaredNorm() + ra.squaredNorm() - y.squaredNorm();
     *R = H.transpose().triangularView<Eigen::Upper>();
     out->head<kTangent>() = y;
     (*out)[kTangent] = std::sqrt(std::max(0.0, rest));

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <sstream>
 #include <utility>
@@ -507,10 +508,65 @@ bool LeverArmKeyframeStackNormalEquations(
     parts->g += (robust ? b / std::sqrt(s) : 1.0) * J.transpose() * r;
     parts->H += J.transpose() * J;
   }
-  Lever::Matrix18 R;
-  Eigen::Matrix<double, kTangent + 1, 1> out_buffer;
-  Lever::Out out(out_buffer.data());
-  stack->by_cholesky = Lever::SquareRootByCholesky(J_all, r_all, &R, &out);
+  // The factor's path: the attitude rows apart (Lever::IsAttitudeRow), with
+  // the same rows weighted as the block weights them.
+  Lever::TangentJacobian J_w(0, kTangent);
+  Eigen::VectorXd r_w(0);
+  {
+    int row = 0;
+    for (size_t k = 0; k < own.size(); ++k) {
+      const int m = own[k]->num_residuals();
+      Eigen::MatrixXd Jk = J_all.middleRows(row, m);
+      Eigen::VectorXd rk = r_all.segment(row, m);
+      internal::HuberPartWeights h;
+      if (internal::HuberPartWeight(rk.squaredNorm(), scales[k], &h)) {
+        internal::HuberPartJacobian(h, rk, Jk);
+        rk *= h.w;
+      }
+      J_w.conservativeResize(J_w.rows() + m, kTangent);
+      J_w.bottomRows(m) = Jk;
+      r_w.conservativeResize(r_w.size() + m);
+      r_w.tail(m) = rk;
+      row += m;
+    }
+  }
+  std::vector<int> full_rows, attitude_rows;
+  for (int k = 0; k < J_w.rows(); ++k)
+    (Lever::IsAttitudeRow(J_w.row(k)) ? attitude_rows : full_rows).push_back(k);
+  const int mf = static_cast<int>(full_rows.size());
+  const int ma = static_cast<int>(attitude_rows.size());
+  Lever::TangentJacobian Jf(mf, kTangent);
+  Eigen::Matrix<double, Eigen::Dynamic, Lever::kAttitudeColumns> Ja(
+      ma, Lever::kAttitudeColumns);
+  Eigen::VectorXd rf(mf), ra(ma);
+  for (int k = 0; k < mf; ++k) {
+    Jf.row(k) = J_w.row(full_rows[static_cast<size_t>(k)]);
+    rf[k] = r_w[full_rows[static_cast<size_t>(k)]];
+  }
+  for (int k = 0; k < ma; ++k) {
+    for (int c = 0; c < Lever::kAttitudeColumns; ++c)
+      Ja(k, c) = J_w(attitude_rows[static_cast<size_t>(k)], Lever::kAttitudeColumn[c]);
+    ra[k] = r_w[attitude_rows[static_cast<size_t>(k)]];
+  }
+  stack->attitude_rows = ma;
+  Lever::Matrix18 R_split, R_full;
+  Eigen::Matrix<double, kTangent + 1, 1> split_buffer, full_buffer;
+  Lever::Out split(split_buffer.data()), full(full_buffer.data());
+  stack->by_cholesky = Lever::SquareRootByCholesky(Jf, rf, Ja, ra, &R_split, &split);
+  if (stack->by_cholesky && Lever::SquareRootByCholesky(J_w, r_w, &R_full, &full)) {
+    const Eigen::MatrixXd H_split = R_split.transpose() * R_split;
+    const Eigen::MatrixXd H_full = R_full.transpose() * R_full;
+    const Eigen::VectorXd g_split = R_split.transpose() * split.head<kTangent>();
+    const Eigen::VectorXd g_full = R_full.transpose() * full.head<kTangent>();
+    stack->split_H_difference =
+        (H_split - H_full).cwiseAbs().maxCoeff() / H_full.cwiseAbs().maxCoeff();
+    stack->split_g_difference =
+        (g_split - g_full).cwiseAbs().maxCoeff() / g_full.cwiseAbs().maxCoeff();
+    stack->split_cost_difference =
+        std::abs(split.squaredNorm() - full.squaredNorm()) / full.squaredNorm();
+  } else if (stack->by_cholesky) {
+    stack->split_H_difference = std::numeric_limits<double>::infinity();
+  }
   return true;
 }
 

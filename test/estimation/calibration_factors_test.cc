@@ -257,6 +257,59 @@ TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
   ExpectTheSamplesNormalEquations(stack, parts);
 }
 
+// The block's square root takes the motion-capture attitude rows (non-zero
+// only in q's and the gyro bias's columns) apart, as a 6 × 6 share of H: on
+// the turning keyframe above it gives the whole stack's RᵀR, Rᵀy and cost
+// to rounding. Both are Cholesky square roots of the same H summed in
+// another order: relative 1e-12 of the largest entry (the sums' rounding is
+// ≈ 1e-15; the pivots here are far above the 64 ε floor). Without a Huber
+// loss the 10 samples' 30 attitude rows are apart; with the Huber scale 5σ
+// the rank-one Huber term fills the attitude rows of the 9 samples beyond it,
+// and only the one sample within it keeps its 3 apart.
+TEST(LeverArmKeyframeFactor, TheAttitudeRowsApartGiveTheWholeStacksSquareRoot) {
+  Scene scene;
+  for (ImuSample& s : scene.samples) s.w_B_rad_s = Eigen::Vector3d(0.3, -0.5, 2.0);
+  const Eigen::Vector3d p_BM(0.05, 0.02, 0.03);
+  std::vector<ImuPreintegration> mocap_to, depth_to;
+  std::vector<MocapSample> mocap;
+  std::vector<DepthSample> depth;
+  for (int s = 0; s < 10; ++s) {
+    mocap_to.push_back(scene.To(s * 10'000'000));
+    MocapSample m;
+    m.q_WM = scene.i.q_WB *
+             Eigen::Quaterniond(Eigen::AngleAxisd(0.02 * s, Eigen::Vector3d::UnitZ()));
+    const double sign = s % 2 == 0 ? 1.0 : -1.0;
+    m.p_WM = scene.i.p_WB + Eigen::Vector3d(0.003 * sign, -0.002 * sign, 0.02);
+    mocap.push_back(m);
+  }
+  for (int s = 0; s < 2; ++s) {
+    depth_to.push_back(scene.To(s * 50'000'000 + 5'000'000));
+    DepthSample d;
+    d.depth_m = 0.5 + 0.001 * s;
+    depth.push_back(d);
+  }
+  for (double huber : {0.0, 5.0}) {
+    SCOPED_TRACE(huber);
+    NormalEquations stack, parts;
+    ASSERT_TRUE(LeverArmKeyframeStackNormalEquations(mocap_to, mocap, depth_to, depth,
+                                                     p_BM, 1e-3, 2e-3, 2e-3, huber,
+                                                     scene.i, &stack, &parts));
+    EXPECT_TRUE(stack.by_cholesky);
+    EXPECT_EQ(stack.attitude_rows, huber == 0.0 ? 30 : 3);
+    EXPECT_LT(stack.split_H_difference, 1e-12);
+    EXPECT_LT(stack.split_g_difference, 1e-12);
+    EXPECT_LT(stack.split_cost_difference, 1e-12);
+    // And the block's Evaluate (this path) the samples' own H, g and cost.
+    EXPECT_NEAR(stack.cost, parts.cost, 1e-9 * parts.cost);
+    EXPECT_LT((stack.g - parts.g).cwiseAbs().maxCoeff(),
+              1e-9 * parts.g.cwiseAbs().maxCoeff());
+    if (huber == 0.0) {
+      EXPECT_LT((stack.H - parts.H).cwiseAbs().maxCoeff(),
+                1e-9 * parts.H.cwiseAbs().maxCoeff());
+    }
+  }
+}
+
 // A keyframe that does not turn (the gyro reads its bias): the lever arm's
 // columns are R_WB's constant times the position's, so the normal matrix's
 // last pivots are rounding (far below the 64 ε floor) although there are

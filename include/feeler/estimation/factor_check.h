@@ -176,6 +176,16 @@ struct NormalEquations {
   /// unweighted stack takes the square root from its normal equations
   /// (LeverArmKeyframeFactor::SquareRootByCholesky) rather than the QR.
   bool by_cholesky = false;
+  /// LeverArmKeyframeStackNormalEquations' `stack`: the rows the block's
+  /// square root takes as attitude rows (non-zero only in q's and the gyro
+  /// bias's columns: a 6 × 6 share of H), and the largest differences of
+  /// that square root's RᵀR, Rᵀy and residual (its H, g and cost) from the
+  /// whole stack's (both by the Cholesky when it is taken), relative to the
+  /// largest entry of each. 0 when the QR is taken.
+  int attitude_rows = 0;
+  double split_H_difference = 0.0;
+  double split_g_difference = 0.0;
+  double split_cost_difference = 0.0;
 };
 
 /// Motion-capture samples with the lever arm a parameter block and depth
