@@ -143,6 +143,7 @@ contact:                 # detection and localisation
   ft_bias_rate_walk: 1.0e-5     # random walk of the drift rate (N·m/s per √s)
   servo_drive: false     # free rod driven by the servo loop (docs/detection.md)
   model_ft_zero: false   # b starts from the free rod's share of the decoder's zero (docs/detection.md)
+  held_line_test: false  # a tap kept only if its first frames follow a held tip's moment-angle line (docs/detection.md)
 
 estimation:
   calibration:             # self-calibration of the batch smoother (reconstruct --poses batch)

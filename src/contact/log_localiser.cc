@@ -61,6 +61,29 @@ constexpr size_t kMaxTapFrames = 20000;
 // Frames on each side of a contact frame whose moments estimate its wall's
 // tilt out of the sweep plane (ContactLocaliser::TiltFromMoments).
 constexpr size_t kTiltHalfWindow = 5;
+// The held-line test (contact.held_line_test, HeldByTheWall): a tap's first
+// frames from the touch on through which its held line is tested (near the
+// touch the moment–angle relation is straight; over a long tap the large
+// deflection and a curved wall bend it: a pillar's 35-frame taps fit no line).
+constexpr size_t kHeldLineFrames = 6;
+// The held line's slope in θ + yaw departs from the contact's −3EI/a by this
+// standard deviation (a fraction of it): the joint moves along the wall's
+// normal while the tip is held and turns the chord (the slope over the rod
+// law's in θ + yaw on the plane wall 1.00–1.17, in the motor angle up to
+// 1.33: docs/detection.md, "The release's bound").
+constexpr double kHeldSlopeRel = 0.3;
+// The standard normal's 0.999 quantile: a tap that the wall held is dropped
+// by the held-line test with probability below 1e-3.
+constexpr double kHeldLineZ = 3.090;
+
+// The chi-square distribution's quantile at the standard normal's z for k
+// degrees of freedom (Wilson–Hilferty; at z = 3.09 within 3 % of the exact
+// value for k = 1, within 0.5 % for k ≥ 3).
+double Chi2Quantile(double k, double z) {
+  const double h = 2.0 / (9.0 * k);
+  const double c = 1.0 - h + z * std::sqrt(h);
+  return k * c * c * c;
+}
 
 // The out-of-plane tilt's sums over frame j of a tap window (skipping a
 // refused frame): Σ Γ², Σ Γ·(−My), n.
@@ -99,6 +122,85 @@ OutOfPlane FrameTilt(const Window& window, const ContactLocaliser& loc, size_t i
   t.q = tap.q + k * (w.q - tap.q);
   t.q_var = tap.q_var + k * w.q_var;
   return t;
+}
+
+// Whether the tap's frames from `touch` (its first frame above the release
+// threshold) to `last` look held by the wall. While the wall holds the tip
+// and the base turns one way at a steady rate, the held rod is quasi-static
+// and its moment follows the contact's moment–angle relation, Γ = α + β θ_abs
+// with β = −3EI/a in the base's absolute angle θ_abs = yaw + θ (SYSTEM.md §6;
+// in the motor angle alone calib_yaw's heading turns lost 0.03 of its
+// recall), the wall only pushing (β ≤ 0). A rod that the wall kicked between
+// two frames and left (a touch shorter than the frame interval) rings freely
+// after it: its moment departs from the free rod's by many σ, but it rises
+// and falls while the base turns one way, which no held tip does.
+//
+// Over the first kHeldLineFrames frames from the touch (the frames that the
+// onset's backward test adds before it can be free: a faint calib_yaw tap's
+// three such frames fitted no line), each of variance σ_m² + β² σ_θ² (the
+// moment's noise and the encoder's through the slope), two held lines:
+//  - the contact's: α free, β with the prior N(−3EI/a, (kHeldSlopeRel β)²)
+//    (the slope's spread on the plane wall), fitted jointly; its minimum is
+//    χ² with n − 1 degrees of freedom (n frames and the prior, two unknowns);
+//  - any β ≤ 0 (a tilted facet flattens the in-plane slope by 1/(1 + q²), a
+//    curved wall changes it): least squares under the constraint. With the
+//    fitted slope ≤ 0 its residual is χ² with n − 2 degrees of freedom; with
+//    it positive the constrained fit is the flat line, χ² with n − 1 (the
+//    residual of the free fit plus the slope's own χ²(1)).
+// The tap is held when either is within its 0.999 quantile: a held tap is
+// dropped with probability below 1e-3. Not tested across a turnaround (θ_abs
+// not strictly monotone over the frames): there the base's acceleration, the
+// held rod's inertia and the drag's reversal move the moment off any line (a
+// corrugated crest tapped at the sweep's end read 3 mN·m apart on two frames
+// at the same encoder angle).
+template <typename Window>
+bool HeldByTheWall(const Window& window, const ContactLocaliser& loc, size_t touch,
+                   size_t last, double a) {
+  const double var_m = loc.moment_std() * loc.moment_std();
+  if (!(var_m > 0.0) || !(a > 0.0) || touch >= last) return true;
+  const double beta_c = -3.0 * loc.EI() / a;
+  const double var_theta = std::max(loc.theta_var(), 0.0);
+  std::vector<double> t, g;
+  for (size_t i = touch; i < last && t.size() < kHeldLineFrames; ++i) {
+    const auto& r = window[i];
+    if (r.state.rejected || !std::isfinite(r.state.gamma)) continue;
+    // Yaw on some frames only (a pose gap): the angles do not compare.
+    if (r.has_pose != window[touch].has_pose) return true;
+    const double theta_abs = r.sample.theta1 + (r.has_pose ? r.pose.yaw() : 0.0);
+    if (!std::isfinite(theta_abs)) return true;
+    t.push_back(t.empty() ? theta_abs
+                          : t.back() + std::remainder(theta_abs - t.back(), 2.0 * M_PI));
+    g.push_back(r.state.gamma);
+  }
+  const size_t n = t.size();
+  if (n < 3) return true;
+  const double turn = t[1] - t[0];
+  for (size_t k = 1; k < n; ++k)
+    if (!((t[k] - t[k - 1]) * turn > 0.0)) return true;
+  const double dof = static_cast<double>(n);
+  double t_mean = 0.0, g_mean = 0.0;
+  for (size_t k = 0; k < n; ++k) t_mean += t[k] / dof, g_mean += g[k] / dof;
+  double s_tt = 0.0, s_tg = 0.0, s_gg = 0.0;
+  for (size_t k = 0; k < n; ++k) {
+    const double dt = t[k] - t_mean, dg = g[k] - g_mean;
+    s_tt += dt * dt, s_tg += dt * dg, s_gg += dg * dg;
+  }
+  // The contact's line: with α eliminated, χ²(β) = (S_gg − 2β S_tg + β² S_tt)
+  // / σ² + (β − β_c)² / σ_β², minimised over β.
+  const double var_c = var_m + beta_c * beta_c * var_theta;
+  const double var_beta = kHeldSlopeRel * beta_c * kHeldSlopeRel * beta_c;
+  const double beta_p =
+      (s_tg / var_c + beta_c / var_beta) / (s_tt / var_c + 1.0 / var_beta);
+  const double chi2_c = (s_gg - 2.0 * beta_p * s_tg + beta_p * beta_p * s_tt) / var_c +
+                        (beta_p - beta_c) * (beta_p - beta_c) / var_beta;
+  if (chi2_c <= Chi2Quantile(dof - 1.0, kHeldLineZ)) return true;
+  // Any β ≤ 0.
+  const double beta_f = std::min(s_tg / s_tt, 0.0);
+  const double var_f = var_m + beta_f * beta_f * var_theta;
+  const double chi2_f =
+      std::max(0.0, s_gg - 2.0 * beta_f * s_tg + beta_f * beta_f * s_tt) / var_f;
+  const double dof_f = beta_f < 0.0 ? dof - 2.0 : dof - 1.0;
+  return chi2_f <= Chi2Quantile(dof_f, kHeldLineZ);
 }
 
 using model::RotZ;
@@ -635,6 +737,16 @@ void LogLocaliser::FinalizeTap(size_t end) {
         std::abs(static_cast<int64_t>(last) - static_cast<int64_t>(end));
     for (size_t i = last; i < end; ++i) window_[i].contact = false;
     if (static_cast<int>(last - first) < cc.min_tap_frames) return drop(first);
+    if (cc.held_line_test) {
+      // The touch: the first frame whose residual is above the release
+      // threshold (the frames that the onset's backward test added before it
+      // may be free: a held line drawn through them fits neither side).
+      size_t touch = first;
+      while (touch < last &&
+             (window_[touch].state.rejected || !above_release(window_[touch])))
+        ++touch;
+      if (!HeldByTheWall(window_, loc, touch, last, a)) return drop(first);
+    }
   }
   const int tap = next_tap_++;
   ++counts_.taps;

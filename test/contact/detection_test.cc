@@ -5,17 +5,21 @@
 // against the simulator's ground truth (fixed seeds).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "../common/scenario_run.h"
+#include "common/numeric_csv.h"
 #include "common/reconstruct_run.h"
 #include "common/temp_dir.h"
+#include "common/truth.h"
 #include "feeler/config/system_config.h"
 #include "feeler/contact/contact_estimator.h"
 #include "feeler/contact/log_localiser.h"
@@ -105,6 +109,130 @@ TEST(ContactDetection, TiltedFacetsOfARoughWallAreDetectedOnMzAndMy) {
     EXPECT_GE(r.recall, 0.90) << "seed " << seed;
     EXPECT_GE(r.precision, 0.94) << "seed " << seed;
   }
+}
+
+// Per frame of `reconstruct` of `log` (its config with `overrides`): the
+// detector's contact and the truth's at the frame's stamp, with precision and
+// recall.
+struct FrameDetection {
+  Detection d;
+  std::vector<bool> detected, truth;
+};
+FrameDetection DetectedFrames(const std::string& log,
+                              const std::vector<std::string>& overrides,
+                              const std::string& label) {
+  FrameDetection f;
+  testing::TempDir out("detection_frames");
+  const testing::ReconstructRun run =
+      testing::ReconstructEvaluated(log, out.str(), overrides);
+  EXPECT_TRUE(run.ok) << run.error;
+  f.d.precision = run.summary.accuracy.contacts.precision;
+  f.d.recall = run.summary.accuracy.contacts.recall;
+  std::map<int64_t, bool> truth;
+  for (const testing::TruthAntennaRow& r : testing::ReadTruthAntenna(log))
+    truth[r.stamp_ns] = r.antenna.contact;
+  // frames.csv: stamp_ns, theta, gamma, gamma_free, sigma, contact, ...
+  for (const auto& row : testing::ReadNumericCsv(out.str() + "/frames.csv")) {
+    if (row.size() < 6) continue;
+    const auto it = truth.find(static_cast<int64_t>(row[0]));
+    f.detected.push_back(row[5] == 1.0);
+    f.truth.push_back(it != truth.end() && it->second);
+  }
+  std::printf("%s: precision %.4f, recall %.4f\n", label.c_str(), f.d.precision,
+              f.d.recall);
+  return f;
+}
+
+// Detected runs of contact frames with no true contact frame in them or on
+// either side.
+int RunsWithoutContact(const FrameDetection& f) {
+  int count = 0;
+  const size_t n = f.detected.size();
+  for (size_t i = 0; i < n;) {
+    if (!f.detected[i]) {
+      ++i;
+      continue;
+    }
+    size_t j = i;
+    while (j < n && f.detected[j]) ++j;
+    bool touched = false;
+    for (size_t k = i > 0 ? i - 1 : 0; k < std::min(n, j + 1); ++k) touched |= f.truth[k];
+    if (!touched) {
+      std::printf("  detected frames %zu–%zu: no true contact in or next to them\n", i,
+                  j - 1);
+      ++count;
+    }
+    i = j;
+  }
+  return count;
+}
+
+TEST(ContactDetection, ARodKickedBetweenTwoFramesIsNotTakenForAHeldTap) {
+  // mesh_wall, 30 s: at the first waypoint's turn (t ≈ 26 s on every seed)
+  // the tip strikes a facet and leaves it within one 13 ms frame interval; no
+  // frame's stamp finds it on the wall, and the freed rod rings 13–19σ off
+  // the no-wall run, its moment rising and falling while the base turns away
+  // from the wall. Without the held-line test (contact.held_line_test) the
+  // detector takes it for a 5–6-frame tap on every seed: precision
+  // 0.881 / 0.877 / 0.922, one such run per seed. With it, a tap is kept only
+  // when its first frames from the touch on follow a held tip's line in
+  // θ + yaw (the contact's slope, or any slope ≤ 0) at the 0.999 χ²
+  // quantile: seeds 1 and 2 (χ² 29.5 and 72.7 against 18.7 and 20.7 for the
+  // contact's line, 22.0 and 67.2 against 16.5 and 18.7 for the best slope
+  // ≤ 0) are dropped, precision 0.952 / 0.966. Seed 3's kicked rod (Γ 2.8,
+  // 4.3, 7.3, 5.7, 3.3 mN·m over 5 frames) has a least-squares slope of
+  // +0.04 N·m/rad: the constrained fit is the flat line, χ² 13.6 against
+  // 18.7 on 4 degrees of freedom (p ≈ 0.01), and 5 frames cannot reject it
+  // at 0.999: it stays (precision 0.922 either way). Recall 0.868 / 0.864 /
+  // 0.894 either way. Bounds: seeds 1 and 2 no such run and precision 0.94
+  // (a frame of 62 above the measured 0.952 and 5 points above the 0.88
+  // without the test); seed 3 at most its one run and precision 0.91 (one
+  // frame of 64 below the measured); recall 0.85 (2 frames of 66 below the
+  // lowest).
+  for (int seed = 1; seed <= 3; ++seed) {
+    const testing::ScenarioRun& run = testing::Simulated(
+        "mesh_wall", {"seed=" + std::to_string(seed), "duration_s=30"});
+    ASSERT_TRUE(run.ok) << run.error;
+    const FrameDetection f =
+        DetectedFrames(run.dir, {"contact.held_line_test=true"},
+                       "mesh_wall 30 s seed " + std::to_string(seed));
+    const int orphans = RunsWithoutContact(f);
+    if (seed < 3) {
+      EXPECT_EQ(orphans, 0) << "seed " << seed;
+      EXPECT_GE(f.d.precision, 0.94) << "seed " << seed;
+    } else {
+      EXPECT_LE(orphans, 1) << "seed " << seed;
+      EXPECT_GE(f.d.precision, 0.91) << "seed " << seed;
+    }
+    EXPECT_GE(f.d.recall, 0.85) << "seed " << seed;
+  }
+}
+
+TEST(ContactDetection, AFaintTapOfATurningVehicleIsKeptByTheHeldLineTest) {
+  // calib_yaw seed 1 (12 s): a faint tap at t ≈ 9.6 s, true contact on
+  // frames 741–756, Γ ≤ 6 mN·m, while the vehicle's heading turns. The
+  // onset's backward test extends it over 3 free frames before the touch
+  // (Γ −1.8, −1.3, −0.9 mN·m, then 3.2, 2.2, 3.8): a held line through the
+  // tap's first 6 frames from there fitted neither side and the first
+  // version of the test dropped the whole tap (recall over the 80 s log
+  // 0.991 → 0.980). From the touch on (the first frame above the release
+  // threshold) the contact's line fits, χ² 14.8 against 20.7: the tap is
+  // kept, its 16 true frames detected (frames 738–757) with the test on as
+  // off; tested from the boundary-extended first frame instead, this
+  // version's fits drop it too (0 of 16 found, recall 0.992 → 0.930). Bound:
+  // 14 of the 16 (a frame at each end may move; a dropped tap gives none).
+  const testing::ScenarioRun& run =
+      testing::Simulated("calib_yaw", {"seed=1", "duration_s=12"});
+  ASSERT_TRUE(run.ok) << run.error;
+  const FrameDetection f =
+      DetectedFrames(run.dir, {"contact.held_line_test=true"}, "calib_yaw 12 s seed 1");
+  int true_frames = 0, found = 0;
+  for (size_t i = 730; i < std::min<size_t>(770, f.truth.size()); ++i) {
+    true_frames += f.truth[i];
+    found += f.truth[i] && f.detected[i];
+  }
+  EXPECT_EQ(true_frames, 16);
+  EXPECT_GE(found, 14);
 }
 
 struct BoundaryCase {

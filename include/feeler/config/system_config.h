@@ -440,6 +440,15 @@ struct ContactConfig {
   /// not yet derived for it (docs/detection.md, "The free rod at the
   /// sweep's turnarounds").
   bool servo_drive = false;
+  /// Offline (refine_taps): keep a tap only when its first frames from the
+  /// touch on follow a held tip's moment–angle line, Γ = α + β (yaw + θ) with
+  /// β ≤ 0 (SYSTEM.md §6), at the noise's 0.999 χ² quantile: a rod that the
+  /// wall kicked between two frames and left rings freely, its moment rising
+  /// and falling while the base turns one way (LogLocaliser;
+  /// docs/detection.md, "mesh_wall and corrugated"). Off by default: on the
+  /// ceiling table it drops only mesh_wall's kicked-rod taps, but a held tap
+  /// of pool_wall at 0.5 rad/s, ζ 0.7, 0.4 mN·m (seed 2) too, recall 0.951.
+  bool held_line_test = false;
 
   template <typename A>
   void Serialize(A* a) {
@@ -466,6 +475,7 @@ struct ContactConfig {
     a->Visit("ft_bias_rate_walk", &ft_bias_rate_walk, InRange(0.0, 0.01));
     a->Visit("model_ft_zero", &model_ft_zero);
     a->Visit("servo_drive", &servo_drive);
+    a->Visit("held_line_test", &held_line_test);
   }
 };
 
