@@ -1490,9 +1490,18 @@ ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
 
       // At a contact's first frame the rod still runs free from the last frame:
       // its moment there is the free rod's prediction.
-      const bool onset_free =
-          in_contact && !prev_in_contact &&
-          std::abs(gamma - (gamma_pred - gamma_zero)) < kOnsetFreeSigmas * sigma_gamma;
+      // The model's own replay decides it; a candidate's replay takes that
+      // decision with the mask (2), so that every candidate scores the same
+      // rows whatever its prediction or the mask's back-filled onsets.
+      bool onset_free;
+      if (contact_mask) {
+        onset_free = (*contact_mask)[i] == 2;
+      } else {
+        onset_free =
+            in_contact && !prev_in_contact &&
+            std::abs(gamma - (gamma_pred - gamma_zero)) < kOnsetFreeSigmas * sigma_gamma;
+        if (onset_free) out.contact[i] = 2;
+      }
       prev_in_contact = in_contact;
       if (in_contact) {
         ++out.contact_frames;

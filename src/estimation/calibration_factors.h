@@ -434,9 +434,17 @@ class LeverArmKeyframeFactor : public ceres::CostFunction {
     Matrix18 R;
     out.setZero();
     if (!SquareRootByCholesky(Jf, rf, Ja, ra, &R, &out)) {
-      // The whole stack (the attitude rows in their columns) to the QR.
-      TangentJacobian Jt = TangentJacobian::Zero(mf + ma, kTangent);
-      Eigen::VectorXd r(mf + ma);
+      // The whole stack (the attitude rows in their columns) to the QR, in
+      // buffers kept per thread as the stacks' are.
+      thread_local std::vector<double> qj_buffer, qr_buffer;
+      const size_t n = static_cast<size_t>(mf + ma);
+      if (qr_buffer.size() < n) {
+        qr_buffer.resize(n);
+        qj_buffer.resize(n * kTangent);
+      }
+      Eigen::Map<TangentJacobian> Jt(qj_buffer.data(), mf + ma, kTangent);
+      Eigen::Map<Eigen::VectorXd> r(qr_buffer.data(), mf + ma);
+      Jt.setZero();
       Jt.topRows(mf) = Jf;
       r.head(mf) = rf;
       for (int c = 0; c < kAttitudeColumns; ++c)

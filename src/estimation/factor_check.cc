@@ -485,6 +485,7 @@ bool LeverArmKeyframeStackNormalEquations(
   if (!evaluate(factor, &r, &J)) return false;
   stack->H = J.transpose() * J;
   stack->g = J.transpose() * r;
+  const double jacobian_path_cost = r.squaredNorm();
   // Without Jacobians the compressed block's residual is (‖r‖, 0, …).
   Eigen::VectorXd r0(factor.num_residuals());
   if (!factor.Evaluate(x, r0.data(), nullptr)) return false;
@@ -562,11 +563,16 @@ bool LeverArmKeyframeStackNormalEquations(
         (H_split - H_full).cwiseAbs().maxCoeff() / H_full.cwiseAbs().maxCoeff();
     stack->split_g_difference =
         (g_split - g_full).cwiseAbs().maxCoeff() / g_full.cwiseAbs().maxCoeff();
-    stack->split_cost_difference =
-        std::abs(split.squaredNorm() - full.squaredNorm()) / full.squaredNorm();
   } else if (stack->by_cholesky) {
     stack->split_H_difference = std::numeric_limits<double>::infinity();
   }
+  // The block's own Evaluate (with Jacobians) against the weighted stack
+  // built here: its H (the Huber weights included) and its cost.
+  const Eigen::MatrixXd H_w = J_w.transpose() * J_w;
+  stack->weighted_H_difference =
+      (stack->H - H_w).cwiseAbs().maxCoeff() / H_w.cwiseAbs().maxCoeff();
+  stack->split_cost_difference =
+      std::abs(jacobian_path_cost - r_w.squaredNorm()) / r_w.squaredNorm();
   return true;
 }
 

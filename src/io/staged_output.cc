@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdio>
 #include <filesystem>
 #include <set>
@@ -86,17 +87,36 @@ bool StagedOutput::Commit(const std::vector<std::string>& owned, const std::stri
     const fs::path from = fs::path(staging_) / name;
 #if defined(__linux__) && defined(RENAME_EXCHANGE)
     // The new entry and the old one swap places (Linux 3.15, ext4, xfs,
-    // btrfs, tmpfs), and the old one goes with the staging directory below.
-    // A rename over an existing file has ext4 start the new file's writeback
-    // first (its auto_da_alloc: the new data on disk before the old is gone,
-    // without a sync): 0.3-4 ms a file on a shared virtual machine, where
-    // the swap and the old file's unlink take ~0.05 ms. Where the target has
-    // no such entry or the file system cannot swap, the rename below.
+    // btrfs, tmpfs), and the old one is removed from the staging directory
+    // at once. A rename over an existing file has ext4 start the new file's
+    // writeback first (its auto_da_alloc: the new data on disk before the old
+    // is gone, without a sync): 0.3-4 ms a file on a shared virtual machine,
+    // where the swap and the old file's unlink take ~0.05 ms. Where the
+    // target has no such entry or the file system cannot swap, the rename
+    // below; any other failure is the target's and is reported.
     if (::renameat2(AT_FDCWD, from.c_str(), AT_FDCWD, (t / name).c_str(),
-                    RENAME_EXCHANGE) == 0)
-      return true;
+                    RENAME_EXCHANGE) == 0) {
+      fs::remove_all(from, rc);
+      if (rc)
+        *error = (t / name).string() +
+                 ": in place, but the old one could not be removed from " +
+                 from.string() + " (" + rc.message() + ")";
+      return !rc;
+    }
+    const int swap_errno = errno;
+    if (swap_errno != ENOENT && swap_errno != EINVAL && swap_errno != ENOSYS &&
+        swap_errno != EOPNOTSUPP) {
+      *error = (t / name).string() + ": cannot move into place (" +
+               std::error_code(swap_errno, std::generic_category()).message() + ")";
+      return false;
+    }
 #endif
-    if (fs::is_directory(t / name, rc)) fs::remove_all(t / name, rc);
+    // A rename replaces a file by a file only: a folder on either side goes
+    // first.
+    if (fs::exists(t / name, rc) &&
+        (fs::is_directory(t / name, rc) || fs::is_directory(from, rc)))
+      fs::remove_all(t / name, rc);
+    rc.clear();
     fs::rename(from, t / name, rc);
     if (rc)
       *error = (t / name).string() + ": cannot move into place (" + rc.message() + ")";
@@ -105,7 +125,12 @@ bool StagedOutput::Commit(const std::vector<std::string>& owned, const std::stri
   for (const std::string& name : staged)
     if (name != last && !move(name)) return false;
   if (staged.count(last) && !move(last)) return false;
-  fs::remove_all(staging_, ec);
+  fs::remove(staging_, ec);
+  if (ec) {
+    *error = "the outputs are in place, but " + staging_ + " could not be removed (" +
+             ec.message() + ")";
+    return false;
+  }
   committed_ = true;
   return true;
 }

@@ -245,7 +245,9 @@ struct ReplayOptions {
 
 struct ReplayResult {
   /// Per decoded frame: 1 when this replay took it as a contact (the
-  /// localiser's decision, or a hold); the mask for other replays.
+  /// localiser's decision, or a hold), 2 for a contact's first frame whose
+  /// moment the free rod explains (not scored in the contact force); the
+  /// mask for other replays.
   std::vector<uint8_t> contact;
   std::vector<size_t> contact_frame_index;
   std::array<std::vector<ResidualRow>, kNumChannels> channels;
@@ -309,7 +311,8 @@ void SetFriction(double mu, ReplayResult* result);
 /// Replays `model` with `values` against `data`. Never fails: channels that
 /// the log cannot feed (no motion capture: no contact channel) stay empty.
 /// `contact_mask` (optional, one entry per decoded frame): the contact
-/// decisions to use for the moment channel instead of this replay's own.
+/// decisions to use for the moment channel instead of this replay's own,
+/// and its first frames left out of the contact force (`contact` above).
 ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
                     const EffectValues& values, const ReplayOptions& options,
                     const std::vector<uint8_t>* contact_mask = nullptr);

@@ -172,19 +172,25 @@ struct NormalEquations {
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
   double cost = 0.0;
-  /// LeverArmKeyframeStackNormalEquations' `stack`: whether the parts'
-  /// unweighted stack takes the square root from its normal equations
+  /// LeverArmKeyframeStackNormalEquations' `stack`: whether the block's
+  /// weighted stack (the Huber weights applied, the attitude rows apart)
+  /// takes the square root from its normal equations
   /// (LeverArmKeyframeFactor::SquareRootByCholesky) rather than the QR.
   bool by_cholesky = false;
   /// LeverArmKeyframeStackNormalEquations' `stack`: the rows the block's
   /// square root takes as attitude rows (non-zero only in q's and the gyro
-  /// bias's columns: a 6 × 6 share of H), and the largest differences of
-  /// that square root's RᵀR, Rᵀy and residual (its H, g and cost) from the
-  /// whole stack's (both by the Cholesky when it is taken), relative to the
-  /// largest entry of each. 0 when the QR is taken.
+  /// bias's columns: a 6 × 6 share of H; counted whichever path is taken),
+  /// and the largest differences of that square root's RᵀR and Rᵀy (its H
+  /// and g) from the whole weighted stack's, both by the Cholesky, relative
+  /// to the largest entry of each: 0 when the split stack takes the QR,
+  /// infinite when only the whole stack's Cholesky fails.
   int attitude_rows = 0;
   double split_H_difference = 0.0;
   double split_g_difference = 0.0;
+  /// The block's Evaluate with Jacobians against the weighted stack built
+  /// apart from it: JᵀJ (relative to its largest entry) and the cost
+  /// (relative).
+  double weighted_H_difference = 0.0;
   double split_cost_difference = 0.0;
 };
 
