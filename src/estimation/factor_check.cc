@@ -567,11 +567,14 @@ bool LeverArmKeyframeStackNormalEquations(
     stack->split_H_difference = std::numeric_limits<double>::infinity();
   }
   // The block's own Evaluate (with Jacobians) against the weighted stack
-  // built here: its H (the Huber weights included) and its cost.
+  // built here: its H, g (the Huber weights included) and cost.
   const Eigen::MatrixXd H_w = J_w.transpose() * J_w;
   stack->weighted_H_difference =
       (stack->H - H_w).cwiseAbs().maxCoeff() / H_w.cwiseAbs().maxCoeff();
-  stack->split_cost_difference =
+  const Eigen::VectorXd g_w = J_w.transpose() * r_w;
+  stack->weighted_g_difference =
+      (stack->g - g_w).cwiseAbs().maxCoeff() / g_w.cwiseAbs().maxCoeff();
+  stack->weighted_cost_difference =
       std::abs(jacobian_path_cost - r_w.squaredNorm()) / r_w.squaredNorm();
   return true;
 }

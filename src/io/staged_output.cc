@@ -82,9 +82,13 @@ bool StagedOutput::Commit(const std::vector<std::string>& owned, const std::stri
   if (!last.empty() && !remove(last)) return false;
   for (const std::string& name : owned)
     if (!staged.count(name) && !remove(name)) return false;
+  // An old entry that cannot be removed after its swap stops nothing: every
+  // new entry is moved in first, and the commit then fails naming it.
+  std::string leftover;
   auto move = [&](const std::string& name) {
     std::error_code rc;
     const fs::path from = fs::path(staging_) / name;
+    const fs::path to = t / name;
 #if defined(__linux__) && defined(RENAME_EXCHANGE)
     // The new entry and the old one swap places (Linux 3.15, ext4, xfs,
     // btrfs, tmpfs), and the old one is removed from the staging directory
@@ -92,43 +96,52 @@ bool StagedOutput::Commit(const std::vector<std::string>& owned, const std::stri
     // writeback first (its auto_da_alloc: the new data on disk before the old
     // is gone, without a sync): 0.3-4 ms a file on a shared virtual machine,
     // where the swap and the old file's unlink take ~0.05 ms. Where the
-    // target has no such entry or the file system cannot swap, the rename
-    // below; any other failure is the target's and is reported.
-    if (::renameat2(AT_FDCWD, from.c_str(), AT_FDCWD, (t / name).c_str(),
-                    RENAME_EXCHANGE) == 0) {
-      fs::remove_all(from, rc);
-      if (rc)
-        *error = (t / name).string() +
-                 ": in place, but the old one could not be removed from " +
-                 from.string() + " (" + rc.message() + ")";
-      return !rc;
-    }
+    // target has no such entry or the file system cannot swap (overlayfs
+    // across layers: EXDEV), the rename below; any other failure is the
+    // target's and is reported.
+    const int swapped =
+        ::renameat2(AT_FDCWD, from.c_str(), AT_FDCWD, to.c_str(), RENAME_EXCHANGE);
     const int swap_errno = errno;
+    if (swapped == 0) {
+      fs::remove_all(from, rc);
+      if (rc && leftover.empty())
+        leftover = to.string() +
+                   ": in place, but the old one could not be removed from " +
+                   from.string() + " (" + rc.message() + ")";
+      return true;
+    }
     if (swap_errno != ENOENT && swap_errno != EINVAL && swap_errno != ENOSYS &&
-        swap_errno != EOPNOTSUPP) {
-      *error = (t / name).string() + ": cannot move into place (" +
+        swap_errno != EOPNOTSUPP && swap_errno != EXDEV) {
+      *error = to.string() + ": cannot move into place (" +
                std::error_code(swap_errno, std::generic_category()).message() + ")";
       return false;
     }
 #endif
     // A rename replaces a file by a file only: a folder on either side goes
     // first.
-    if (fs::exists(t / name, rc) &&
-        (fs::is_directory(t / name, rc) || fs::is_directory(from, rc)))
-      fs::remove_all(t / name, rc);
-    rc.clear();
-    fs::rename(from, t / name, rc);
-    if (rc)
-      *error = (t / name).string() + ": cannot move into place (" + rc.message() + ")";
+    const bool exists = fs::exists(to, rc);
+    const bool folder =
+        !rc && exists && (fs::is_directory(to, rc) || fs::is_directory(from, rc));
+    if (!rc && folder) fs::remove_all(to, rc);
+    if (rc) {
+      *error = to.string() + ": cannot remove (" + rc.message() + ")";
+      return false;
+    }
+    fs::rename(from, to, rc);
+    if (rc) *error = to.string() + ": cannot move into place (" + rc.message() + ")";
     return !rc;
   };
   for (const std::string& name : staged)
     if (name != last && !move(name)) return false;
   if (staged.count(last) && !move(last)) return false;
-  fs::remove(staging_, ec);
-  if (ec) {
-    *error = "the outputs are in place, but " + staging_ + " could not be removed (" +
-             ec.message() + ")";
+  if (leftover.empty()) {
+    fs::remove(staging_, ec);
+    if (ec)
+      leftover = "the outputs are in place, but " + staging_ + " could not be removed (" +
+                 ec.message() + ")";
+  }
+  if (!leftover.empty()) {
+    *error = leftover;
     return false;
   }
   committed_ = true;

@@ -298,10 +298,11 @@ TEST(LeverArmKeyframeFactor, TheAttitudeRowsApartGiveTheWholeStacksSquareRoot) {
     EXPECT_EQ(stack.attitude_rows, huber == 0.0 ? 30 : 3);
     EXPECT_LT(stack.split_H_difference, 1e-12);
     EXPECT_LT(stack.split_g_difference, 1e-12);
-    // The factor's own H and cost, with the Huber weights, against the
+    // The factor's own H, g and cost, with the Huber weights, against the
     // weighted stack built apart (rounding of 10 samples' sums: 1e-12).
     EXPECT_LT(stack.weighted_H_difference, 1e-12);
-    EXPECT_LT(stack.split_cost_difference, 1e-12);
+    EXPECT_LT(stack.weighted_g_difference, 1e-12);
+    EXPECT_LT(stack.weighted_cost_difference, 1e-12);
     // And the block's Evaluate (this path) the samples' own H, g and cost.
     EXPECT_NEAR(stack.cost, parts.cost, 1e-9 * parts.cost);
     EXPECT_LT((stack.g - parts.g).cwiseAbs().maxCoeff(),

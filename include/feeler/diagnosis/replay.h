@@ -312,7 +312,9 @@ void SetFriction(double mu, ReplayResult* result);
 /// the log cannot feed (no motion capture: no contact channel) stay empty.
 /// `contact_mask` (optional, one entry per decoded frame): the contact
 /// decisions to use for the moment channel instead of this replay's own,
-/// and its first frames left out of the contact force (`contact` above).
+/// and its first frames left out of the contact force (`contact` above):
+/// the model's own replay's `contact`, whose 2s a masked replay does not
+/// write again (a masked replay's `contact` is no mask for another).
 ReplayResult Replay(const LogData& data, const config::SystemConfig& model,
                     const EffectValues& values, const ReplayOptions& options,
                     const std::vector<uint8_t>* contact_mask = nullptr);

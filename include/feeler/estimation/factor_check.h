@@ -188,10 +188,11 @@ struct NormalEquations {
   double split_H_difference = 0.0;
   double split_g_difference = 0.0;
   /// The block's Evaluate with Jacobians against the weighted stack built
-  /// apart from it: JᵀJ (relative to its largest entry) and the cost
-  /// (relative).
+  /// apart from it: JᵀJ and Jᵀr (relative to the largest entry of each) and
+  /// the cost (relative).
   double weighted_H_difference = 0.0;
-  double split_cost_difference = 0.0;
+  double weighted_g_difference = 0.0;
+  double weighted_cost_difference = 0.0;
 };
 
 /// Motion-capture samples with the lever arm a parameter block and depth
