@@ -202,9 +202,10 @@ TEST(LeverArmKeyframeFactor, EqualsTheSamplesAsTheirOwnFactors) {
 // The normal equations of a keyframe with 10 motion-capture samples 10 ms
 // apart (attitude turning by `turn_per_sample` rad about z, offsets
 // alternating in sign: not a polynomial of the sample's instant) and 2
-// depth samples, stacked and as separate factors.
+// depth samples, stacked and as separate factors; the motion capture's
+// parts with the Huber scale `huber` (0: none).
 void TenSampleKeyframe(const Scene& scene, double turn_per_sample, NormalEquations* stack,
-                       NormalEquations* parts) {
+                       NormalEquations* parts, double huber = 0.0) {
   const Eigen::Vector3d p_BM(0.05, 0.02, 0.03);
   std::vector<ImuPreintegration> mocap_to, depth_to;
   std::vector<MocapSample> mocap;
@@ -225,8 +226,8 @@ void TenSampleKeyframe(const Scene& scene, double turn_per_sample, NormalEquatio
     depth.push_back(d);
   }
   ASSERT_TRUE(LeverArmKeyframeStackNormalEquations(mocap_to, mocap, depth_to, depth, p_BM,
-                                                   1e-3, 2e-3, 2e-3, 0.0, scene.i, stack,
-                                                   parts));
+                                                   1e-3, 2e-3, 2e-3, huber, scene.i,
+                                                   stack, parts));
 }
 
 // The stacked block gives the samples' H, g and cost to rounding (relative
@@ -269,31 +270,11 @@ TEST(LeverArmKeyframeFactor, ATurningKeyframeTakesTheCholesky) {
 TEST(LeverArmKeyframeFactor, TheAttitudeRowsApartGiveTheWholeStacksSquareRoot) {
   Scene scene;
   for (ImuSample& s : scene.samples) s.w_B_rad_s = Eigen::Vector3d(0.3, -0.5, 2.0);
-  const Eigen::Vector3d p_BM(0.05, 0.02, 0.03);
-  std::vector<ImuPreintegration> mocap_to, depth_to;
-  std::vector<MocapSample> mocap;
-  std::vector<DepthSample> depth;
-  for (int s = 0; s < 10; ++s) {
-    mocap_to.push_back(scene.To(s * 10'000'000));
-    MocapSample m;
-    m.q_WM = scene.i.q_WB *
-             Eigen::Quaterniond(Eigen::AngleAxisd(0.02 * s, Eigen::Vector3d::UnitZ()));
-    const double sign = s % 2 == 0 ? 1.0 : -1.0;
-    m.p_WM = scene.i.p_WB + Eigen::Vector3d(0.003 * sign, -0.002 * sign, 0.02);
-    mocap.push_back(m);
-  }
-  for (int s = 0; s < 2; ++s) {
-    depth_to.push_back(scene.To(s * 50'000'000 + 5'000'000));
-    DepthSample d;
-    d.depth_m = 0.5 + 0.001 * s;
-    depth.push_back(d);
-  }
   for (double huber : {0.0, 5.0}) {
     SCOPED_TRACE(huber);
     NormalEquations stack, parts;
-    ASSERT_TRUE(LeverArmKeyframeStackNormalEquations(mocap_to, mocap, depth_to, depth,
-                                                     p_BM, 1e-3, 2e-3, 2e-3, huber,
-                                                     scene.i, &stack, &parts));
+    TenSampleKeyframe(scene, 0.02, &stack, &parts, huber);
+    if (HasFatalFailure()) return;
     EXPECT_TRUE(stack.by_cholesky);
     EXPECT_EQ(stack.attitude_rows, huber == 0.0 ? 30 : 3);
     EXPECT_LT(stack.split_H_difference, 1e-12);
